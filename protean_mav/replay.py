@@ -77,6 +77,34 @@ class Replay:
         lat, lon, alt = self.positions([t_s])[0]
         return float(lat), float(lon), float(alt)
 
+    def schedule_lag_s(self, lat: float, lon: float, t_s: float,
+                       window_s: float = 30.0) -> float:
+        """How far behind the key's timetable a vehicle seen at (lat, lon) at mission time
+        ``t_s`` is, in seconds (negative: ahead). It is ``t_s - tau``, where ``tau`` is the
+        time in [t_s - window_s, t_s + window_s] at which the predicted path passes closest
+        to the vehicle. The prediction is linear in time between its knots, so each piece
+        has one closest point in closed form; the window keeps a path that crosses itself
+        from matching a pass of another lap."""
+        e, n = self._frame.to_enu(np.array([lon]), np.array([lat]))
+        p = np.array([float(e[0]), float(n[0])])
+        lo, hi = t_s - window_s, t_s + window_s
+        inside = self._t[(self._t > lo) & (self._t < hi)]
+        knots = np.unique(np.clip(np.concatenate([[lo], inside, [hi]]),
+                                  self._t[0], self._t[-1]))
+        if knots.size == 1:
+            return float(t_s - knots[0])
+        xa, ya = self.enu_at(knots)
+        a = np.column_stack([xa[:-1], ya[:-1]])
+        d = np.column_stack([np.diff(xa), np.diff(ya)])
+        dd = np.einsum("ij,ij->i", d, d)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(dd > 0, np.einsum("ij,ij->i", p - a, d) / dd, 0.0)
+        u = np.clip(u, 0.0, 1.0)
+        dist = np.hypot(*(a + u[:, None] * d - p).T)
+        k = int(np.argmin(dist))
+        tau = knots[k] + u[k] * (knots[k + 1] - knots[k])
+        return float(t_s - tau)
+
 
 
 def read_start_file(path: str | os.PathLike) -> str:
