@@ -1,0 +1,390 @@
+"""A MAVLink FTP client as a sans-IO state machine: read, write, truncate, reset.
+
+One operation at a time. The driver starts it (``read``, ``write``, ``truncate``,
+``reset``), sends what comes back, hands every FILE_TRANSFER_PROTOCOL payload from the
+vehicle to ``feed(raw, now)`` and calls ``poll(now)`` when ``next_timeout`` passes; each
+returns the payloads to send. ``done`` is set when the operation ends, with ``result``
+(the file's bytes for a read) or ``error`` (an FtpError, one sentence).
+
+How it talks (MAVLink guide ``en/services/ftp.md``; MAVSDK's ``mavlink_ftp_client.cpp``
+and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
+
+* every request has a new seq number; an answer must carry that seq + 1 and name the
+  request's opcode (``req_opcode``), else it is stale and ignored;
+* each operation uses a fresh session id (ArduPilot keeps the client's id), and the
+  client's first operation starts with ResetSessions, closing what an earlier run left;
+* on silence the request is sent again unchanged (same seq), so a server that lost only
+  its answer re-sends that answer; a bounded number of consecutive silences per step
+  (``retries``) ends the operation with an error, as does a NAK;
+* reads: OpenFileRO, then BurstReadFile; data is placed by offset, so duplicates and
+  late packets of an earlier burst do no harm; gaps left by loss are filled with
+  ReadFile; the end of file is a short packet, or NAK EndOfFile to a ReadFile (the size
+  in OpenFileRO's answer is ignored: ArduPilot reports 1 MiB for its mission files);
+* writes: CreateFile, WriteFile blocks of 239 bytes with up to ``window`` in flight, then
+  TerminateSession, whose answer is the verdict (ArduPilot parses a mission there);
+* a NAK Fail to a *repeated* open or create means the first one arrived and the file is
+  open (ArduPilot re-executes a request when its one-deep reply cache moved on).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import protocol as P
+
+BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's transfer_size)
+
+
+class FtpError(Exception):
+    """An FTP operation failed; the message is one sentence."""
+
+    def __init__(self, text: str, nak: int | None = None):
+        super().__init__(text)
+        self.nak = nak
+
+
+@dataclass
+class _Pending:
+    payload: P.Payload
+    sent_at: float
+    tries: int = 0  # re-sends so far
+
+
+class _Timer:
+    """Retransmission timeout from round trips answered at the first try (Karn's rule)."""
+
+    def __init__(self, floor_s: float, ceiling_s: float, initial_s: float):
+        self.floor_s, self.ceiling_s = floor_s, ceiling_s
+        self.srtt_s: float | None = None
+        self.rttvar_s = 0.0
+        self.initial_s = initial_s
+
+    def sample(self, rtt_s: float) -> None:
+        if self.srtt_s is None:
+            self.srtt_s, self.rttvar_s = rtt_s, rtt_s / 2
+        else:
+            self.rttvar_s = 0.75 * self.rttvar_s + 0.25 * abs(self.srtt_s - rtt_s)
+            self.srtt_s = 0.875 * self.srtt_s + 0.125 * rtt_s
+
+    @property
+    def rto_s(self) -> float:
+        if self.srtt_s is None:
+            return self.initial_s
+        return min(self.ceiling_s, max(self.floor_s, self.srtt_s + 4 * self.rttvar_s))
+
+
+class FtpClient:
+    def __init__(self, *, session: int = 0, seq: int = 0, window: int = 8, retries: int = 12,
+                 burst_size: int = P.DATA_LEN, min_timeout_s: float = 0.05,
+                 max_timeout_s: float = 2.0, initial_timeout_s: float = 1.0,
+                 reset_first: bool = True):
+        self._session_next = session & 0xFF
+        self._seq = seq & 0xFFFF
+        self.window = max(1, window)
+        self.retries = retries
+        self.burst_size = max(1, min(P.DATA_LEN, burst_size))
+        self.timer = _Timer(min_timeout_s, max_timeout_s, initial_timeout_s)
+        self._reset_pending = reset_first
+        self.retransmissions = 0
+        self.done = True
+        self.result: bytes | None = None
+        self.error: FtpError | None = None
+        self._op: str | None = None
+        self._pending: dict[int, _Pending] = {}  # seq -> request waiting for its answer
+
+    # -- starting an operation -------------------------------------------------------------
+    def read(self, path: str, now: float) -> list[bytes]:
+        """Download ``path``; ``result`` is its bytes."""
+        self._begin("read", path, now)
+        self._chunks: dict[int, bytes] = {}
+        self._end: int | None = None
+        self._burst_eof = False
+        self._last_burst_packet = now
+        self._burst_gap_s = 0.0
+        return self._first(now)
+
+    def write(self, path: str, data: bytes, now: float) -> list[bytes]:
+        """Create (or truncate) ``path`` and write ``data``; the server's verdict on the
+        closed file decides success."""
+        self._begin("write", path, now)
+        self._data = bytes(data)
+        self._blocks = list(range(0, len(self._data), P.DATA_LEN)) or []
+        self._acked: set[int] = set()
+        self._next_block = 0
+        return self._first(now)
+
+    def truncate(self, path: str, size: int, now: float) -> list[bytes]:
+        self._begin("truncate", path, now)
+        self._size = size
+        return self._first(now)
+
+    def reset(self, now: float) -> list[bytes]:
+        """ResetSessions: the server closes every session of this client."""
+        self._begin("reset", "", now)
+        self._reset_pending = True
+        return self._first(now)
+
+    def _begin(self, op: str, path: str, now: float) -> None:
+        if not self.done:
+            raise RuntimeError("an FTP operation is already running")
+        if op != "reset":
+            P.path_data(path)  # FtpFormatError now, not after the first round trip
+        self._op, self.path = op, path
+        self.done, self.result, self.error = False, None, None
+        self._pending.clear()
+        self.session = self._session_next
+        self._session_next = (self._session_next + 1) & 0xFF
+        self._step = ""
+        self.started_at = now
+
+    def _first(self, now: float) -> list[bytes]:
+        if self._reset_pending:
+            self._reset_pending = False
+            return self._request("reset", P.OP_RESET_SESSIONS, now)
+        return self._after_reset(now)
+
+    def _after_reset(self, now: float) -> list[bytes]:
+        if self._op == "reset":
+            return self._finish(None)
+        path = P.path_data(self.path)
+        if self._op == "read":
+            return self._request("open", P.OP_OPEN_FILE_RO, now, data=path)
+        if self._op == "write":
+            return self._request("create", P.OP_CREATE_FILE, now, data=path)
+        return self._request("truncate", P.OP_TRUNCATE_FILE, now, data=path, offset=self._size)
+
+    # -- progress --------------------------------------------------------------------------
+    @property
+    def progress(self) -> tuple[int, int | None]:
+        """(bytes done, bytes in all or None while unknown)."""
+        if self._op == "read" and not self.done:
+            return sum(len(c) for c in self._chunks.values()), self._end
+        if self._op == "write" and not self.done:
+            done = sum(min(P.DATA_LEN, len(self._data) - o) for o in self._acked)
+            return done, len(self._data)
+        n = len(self.result) if self.result is not None else 0
+        return n, n
+
+    @property
+    def next_timeout(self) -> float | None:
+        """When ``poll`` has something to do (None: nothing pending)."""
+        if self.done or not self._pending:
+            return None
+        if self._step == "burst":
+            return self._last_burst_packet + self._burst_timeout()
+        return min(p.sent_at for p in self._pending.values()) + self._rto(None)
+
+    def _rto(self, p: _Pending | None) -> float:
+        return self.timer.rto_s
+
+    def _burst_timeout(self) -> float:
+        return max(self.timer.rto_s, 4.0 * self._burst_gap_s)
+
+    # -- sending ---------------------------------------------------------------------------
+    def _request(self, step: str, opcode: int, now: float, *, data: bytes = b"",
+                 offset: int = 0, size: int | None = None) -> list[bytes]:
+        self._step = step
+        seq = self._seq
+        self._seq = (self._seq + 1) & 0xFFFF
+        sid = 0 if opcode == P.OP_RESET_SESSIONS else self.session
+        req = P.request(seq, sid, opcode, offset=offset, data=data, size=size)
+        if step != "write":
+            self._pending.clear()
+        self._pending[seq] = _Pending(req, now)
+        if step == "burst":
+            self._last_burst_packet = now
+            self._burst_eof = False
+            # leave the burst's answer numbers behind, so that late packets of this burst
+            # never pass for answers to a later request
+            self._seq = (seq + BURST_PACKETS + 1) & 0xFFFF
+        return [req.pack()]
+
+    def _finish(self, result) -> list[bytes]:
+        self.done, self.result = True, result
+        self._pending.clear()
+        return []
+
+    def _fail(self, text: str, nak: int | None = None) -> list[bytes]:
+        self.done, self.error = True, FtpError(text, nak)
+        self._pending.clear()
+        return []
+
+    # -- time ------------------------------------------------------------------------------
+    def poll(self, now: float) -> list[bytes]:
+        if self.done or not self._pending:
+            return []
+        if self._step == "burst":
+            if now < self._last_burst_packet + self._burst_timeout():
+                return []
+            p = next(iter(self._pending.values()))
+            p.tries += 1
+            if p.tries > self.retries:
+                return self._silence()
+            self.retransmissions += 1
+            # the stream stopped: ask again from the first missing byte
+            return self._next_read(now, stalled=True)
+        out = []
+        rto = self.timer.rto_s
+        for p in self._pending.values():
+            if now >= p.sent_at + rto:
+                p.tries += 1
+                if p.tries > self.retries:
+                    return self._silence()
+                self.retransmissions += 1
+                p.sent_at = now
+                out.append(p.payload.pack())
+        return out
+
+    def _silence(self) -> list[bytes]:
+        if self._op == "read" and self._step == "terminate":
+            return self._finish(self._assembled())  # all data is here; the server times out
+        what = {"reset": "ResetSessions", "open": "opening", "create": "creating",
+                "burst": "reading", "read": "reading", "write": "writing",
+                "terminate": "closing", "truncate": "truncating"}.get(self._step, self._step)
+        return self._fail(f"FTP {what} {self.path or 'sessions'}: no answer from the vehicle "
+                          f"after {self.retries + 1} tries (link lost?)")
+
+    # -- answers ---------------------------------------------------------------------------
+    def feed(self, raw, now: float) -> list[bytes]:
+        if self.done:
+            return []
+        try:
+            r = P.Payload.unpack(raw)
+        except P.FtpFormatError:
+            return []  # not a payload we can read: as if lost
+        if r.opcode not in (P.OP_ACK, P.OP_NAK):
+            return []
+        if self._step in ("burst", "read") and r.session == self.session and r.req_opcode in (
+                P.OP_BURST_READ_FILE, P.OP_READ_FILE):
+            return self._read_answer(r, now)
+        p = self._pending.get((r.seq - 1) & 0xFFFF)
+        if p is None or p.payload.opcode != r.req_opcode:
+            return []  # stale or foreign answer
+        if r.req_opcode != P.OP_RESET_SESSIONS and r.session != self.session:
+            return []
+        if p.tries == 0:
+            self.timer.sample(now - p.sent_at)
+        del self._pending[(r.seq - 1) & 0xFFFF]
+        return self._answer(p, r, now)
+
+    def _nak_text(self, r: P.Payload) -> str:
+        errno = r.data[1] if r.nak_code == P.ERR_FAIL_ERRNO and len(r.data) > 1 else None
+        return P.nak_sentence(r.nak_code, errno)
+
+    def _answer(self, p: _Pending, r: P.Payload, now: float) -> list[bytes]:
+        nak = r.opcode == P.OP_NAK
+        step = self._step
+        if step == "reset":
+            if nak:  # a server without ResetSessions: carry on regardless
+                pass
+            return self._after_reset(now)
+        if step in ("open", "create"):
+            if nak and not (r.nak_code == P.ERR_FAIL and p.tries > 0):
+                what = "open" if step == "open" else "create"
+                return self._fail(f"the vehicle cannot {what} {self.path} over FTP: "
+                                  f"{self._nak_text(r)}", r.nak_code)
+            if step == "open":
+                return self._next_read(now)
+            return self._send_writes(now)
+        if step == "write":
+            if nak:
+                return self._fail(f"the vehicle refused a write to {self.path} at byte "
+                                  f"{p.payload.offset}: {self._nak_text(r)}", r.nak_code)
+            self._acked.add(p.payload.offset)
+            return self._send_writes(now)
+        if step == "terminate":
+            if nak and self._op == "write":
+                return self._fail(f"the vehicle rejected {self.path} when it was closed: "
+                                  f"{self._nak_text(r)}", r.nak_code)
+            return self._finish(self._assembled() if self._op == "read" else None)
+        if step == "truncate":
+            if nak:
+                return self._fail(f"the vehicle cannot truncate {self.path}: "
+                                  f"{self._nak_text(r)}", r.nak_code)
+            return self._finish(None)
+        return []
+
+    # -- writing ---------------------------------------------------------------------------
+    def _send_writes(self, now: float) -> list[bytes]:
+        if len(self._acked) == len(self._blocks):
+            return self._request("terminate", P.OP_TERMINATE_SESSION, now)
+        out = []
+        self._step = "write"
+        while len(self._pending) < self.window and self._next_block < len(self._blocks):
+            off = self._blocks[self._next_block]
+            self._next_block += 1
+            out += self._request("write", P.OP_WRITE_FILE, now, offset=off,
+                                 data=self._data[off:off + P.DATA_LEN])
+        return out
+
+    # -- reading ---------------------------------------------------------------------------
+    def _contiguous(self) -> int:
+        end = 0
+        while end in self._chunks and self._chunks[end]:
+            end += len(self._chunks[end])
+        return end
+
+    def _assembled(self) -> bytes:
+        return b"".join(self._chunks[o] for o in sorted(self._chunks))[: self._end]
+
+    def _read_answer(self, r: P.Payload, now: float) -> list[bytes]:
+        p = next(iter(self._pending.values()), None)
+        # a burst's answers count on from the request's seq + 1, one per packet
+        span = BURST_PACKETS if self._step == "burst" else 1
+        current = p is not None and (r.seq - 1 - p.payload.seq) & 0xFFFF < span
+        if r.opcode == P.OP_ACK:
+            if r.size == 0:
+                return []
+            if r.req_opcode == P.OP_BURST_READ_FILE:
+                gap = now - self._last_burst_packet
+                self._burst_gap_s = gap if not self._burst_gap_s else (
+                    0.8 * self._burst_gap_s + 0.2 * gap)
+                self._last_burst_packet = now
+                asked = self.burst_size
+            else:
+                asked = p.payload.size if current else P.DATA_LEN
+            self._chunks.setdefault(r.offset, r.data)
+            if r.size < asked and (current or r.req_opcode == P.OP_BURST_READ_FILE):
+                self._end = r.offset + r.size if self._end is None else min(
+                    self._end, r.offset + r.size)
+            if self._step == "burst" and not r.burst_complete:
+                return []
+            if self._step == "read" and not current:
+                return []
+            if current and p.tries == 0 and self._step == "read":
+                self.timer.sample(now - p.sent_at)
+            return self._next_read(now)
+        # NAK
+        if not current:
+            return []
+        if r.nak_code == P.ERR_EOF:
+            if r.req_opcode == P.OP_READ_FILE:
+                self._end = p.payload.offset if self._end is None else min(
+                    self._end, p.payload.offset)
+            else:
+                self._burst_eof = True
+            return self._next_read(now)
+        return self._fail(f"the vehicle stopped the read of {self.path}: {self._nak_text(r)}",
+                          r.nak_code)
+
+    def _next_read(self, now: float, stalled: bool = False) -> list[bytes]:
+        """Ask for the first missing bytes: a gap with ReadFile, the rest with a burst."""
+        tries = 0
+        old = next(iter(self._pending.values()), None)
+        if stalled and old is not None:
+            tries = old.tries
+        have = self._contiguous()
+        if self._end is not None and have >= self._end:
+            return self._request("terminate", P.OP_TERMINATE_SESSION, now)
+        later = [o for o in self._chunks if o > have]
+        if later:
+            size = min(P.DATA_LEN, min(later) - have)
+            out = self._request("read", P.OP_READ_FILE, now, offset=have, size=size)
+        elif self._burst_eof and not stalled:
+            out = self._request("read", P.OP_READ_FILE, now, offset=have, size=P.DATA_LEN)
+        else:
+            out = self._request("burst", P.OP_BURST_READ_FILE, now, offset=have,
+                                size=self.burst_size)
+        if stalled:
+            next(iter(self._pending.values())).tries = tries
+        return out

@@ -1,0 +1,456 @@
+"""MAVLink FTP client and server state machines, with a fake clock and scripted faults.
+
+No sockets: ``Wire`` carries payloads between one FtpClient and one FtpServer with a
+latency, and a fault script may drop, duplicate or rewrite any payload in either
+direction. Every test names the fault it survives (or the error it must report).
+"""
+
+from __future__ import annotations
+
+import heapq
+import random
+import struct
+
+import pytest
+
+from protean_mav.mavlink.ftp import protocol as P
+from protean_mav.mavlink.ftp.client import FtpClient
+from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer
+
+PEER = (255, 190)
+
+
+class MemFs(FileSystem):
+    """Files in a dict; a write replaces the file on close; ``reject`` refuses closes."""
+
+    def __init__(self, files=None, reject=False):
+        self.files = dict(files or {})
+        self.reject = reject
+        self.closed_writes = 0
+
+    def stat_size(self, path):
+        if path not in self.files:
+            raise FsError(P.ERR_FILE_NOT_FOUND)
+        return len(self.files[path])
+
+    def open_read(self, path):
+        self.stat_size(path)
+        return self.files[path]
+
+    def open_write(self, path, create):
+        if not create and path not in self.files:
+            raise FsError(P.ERR_FILE_NOT_FOUND)
+        return [path, bytearray(b"" if create else self.files[path])]
+
+    def write(self, handle, offset, data):
+        buf = handle[1]
+        if len(buf) < offset + len(data):
+            buf.extend(bytes(offset + len(data) - len(buf)))
+        buf[offset:offset + len(data)] = data
+
+    def close_write(self, handle):
+        self.closed_writes += 1
+        if self.reject:
+            raise FsError(P.ERR_FAIL_ERRNO, 22)
+        self.files[handle[0]] = bytes(handle[1])
+
+    def truncate(self, path, size):
+        if path not in self.files:
+            raise FsError(P.ERR_FILE_NOT_FOUND)
+        self.files[path] = self.files[path][:size]
+
+
+class Wire:
+    """Client <-> server with a one-way latency; ``fault(direction, n, payload)`` returns
+    the payloads to deliver instead (``[]`` drops, two copies duplicate)."""
+
+    def __init__(self, client, server, *, latency_s=0.02, fault=None):
+        self.c, self.s = client, server
+        self.latency_s = latency_s
+        self.fault = fault
+        self.now = 0.0
+        self.q: list = []
+        self.k = 0
+        self.sent = {"up": 0, "down": 0}
+        self.log: list[tuple[str, P.Payload]] = []
+
+    def put(self, direction, payloads):
+        for raw in payloads:
+            n = self.sent[direction]
+            self.sent[direction] += 1
+            self.log.append((direction, P.Payload.unpack(raw)))
+            copies = self.fault(direction, n, raw) if self.fault else [raw]
+            for c in copies:
+                self.k += 1
+                heapq.heappush(self.q, (self.now + self.latency_s, self.k, direction, c))
+
+    def run(self, first, limit_s=120.0):
+        self.put("up", first)
+        while not self.c.done:
+            times = [t for t in (self.q[0][0] if self.q else None, self.c.next_timeout,
+                                 self.now + 0.001 if self.s.busy else None) if t is not None]
+            if not times:
+                break
+            self.now = max(self.now, min(times))
+            assert self.now < limit_s, "the client hangs"
+            self.put("down", [raw for _p, raw in self.s.poll(self.now)])
+            while self.q and self.q[0][0] <= self.now:
+                _, _, d, raw = heapq.heappop(self.q)
+                if d == "up":
+                    self.put("down", [r for _p, r in self.s.feed(raw, PEER, self.now)])
+                else:
+                    self.put("up", self.c.feed(raw, self.now))
+            self.put("up", self.c.poll(self.now))
+        return self.c
+
+
+def _file(n, seed=1):
+    return random.Random(seed).randbytes(n)
+
+
+def _read(fs, path="@MISSION/mission.dat", fault=None, client=None, **kw):
+    c = client or FtpClient(**kw)
+    w = Wire(c, FtpServer(fs), fault=fault)
+    w.run(c.read(path, 0.0))
+    return c, w
+
+
+def _write(fs, data, path="@MISSION/mission.dat", fault=None, **kw):
+    c = FtpClient(**kw)
+    w = Wire(c, FtpServer(fs), fault=fault)
+    w.run(c.write(path, data, 0.0))
+    return c, w
+
+
+def _drop(direction, predicate, times=1):
+    """Drop the first ``times`` payloads going ``direction`` that match ``predicate``."""
+    left = [times]
+
+    def fault(d, n, raw):
+        if d == direction and left[0] > 0 and predicate(P.Payload.unpack(raw)):
+            left[0] -= 1
+            return []
+        return [raw]
+    return fault
+
+
+# -- payload layout ------------------------------------------------------------------------
+
+def test_payload_layout_matches_the_guide():
+    p = P.Payload(0x1234, 7, P.OP_ACK, 3, P.OP_READ_FILE, 1, 0xA1B2C3D4, b"abc")
+    raw = p.pack()
+    assert len(raw) == 251
+    assert raw[:12] == bytes([0x34, 0x12, 7, 128, 3, 5, 1, 0, 0xD4, 0xC3, 0xB2, 0xA1])
+    assert raw[12:15] == b"abc" and raw[15:] == bytes(236)
+    assert P.Payload.unpack(raw) == p
+
+
+def test_payload_rejects_wrong_length_and_oversized_data_field():
+    with pytest.raises(P.FtpFormatError):
+        P.Payload.unpack(bytes(250))
+    bad = bytearray(P.Payload(1, 0, P.OP_ACK).pack())
+    bad[4] = 240
+    with pytest.raises(P.FtpFormatError):
+        P.Payload.unpack(bad)
+
+
+# -- reads ---------------------------------------------------------------------------------
+
+def test_read_clean_link_one_burst():
+    data = _file(11_410)
+    c, w = _read(MemFs({"@MISSION/mission.dat": data}))
+    assert c.error is None and c.result == data
+    ops = [p.opcode for d, p in w.log if d == "up"]
+    assert ops == [P.OP_RESET_SESSIONS, P.OP_OPEN_FILE_RO, P.OP_BURST_READ_FILE,
+                   P.OP_TERMINATE_SESSION]
+    assert c.retransmissions == 0
+
+
+def test_read_file_of_exact_multiple_of_239_bytes_confirms_eof_with_readfile():
+    data = _file(239 * 5)
+    c, w = _read(MemFs({"f": data}), path="f")
+    assert c.result == data
+    ups = [p for d, p in w.log if d == "up"]
+    assert ups[-2].opcode == P.OP_READ_FILE and ups[-2].offset == len(data)
+
+
+def test_read_empty_file():
+    c, _ = _read(MemFs({"f": b""}), path="f")
+    assert c.error is None and c.result == b""
+
+
+def test_read_lost_open_answer_is_asked_again():
+    data = _file(3000)
+    c, _ = _read(MemFs({"f": data}), path="f",
+                 fault=_drop("down", lambda p: p.req_opcode == P.OP_OPEN_FILE_RO))
+    assert c.result == data and c.retransmissions >= 1
+
+
+def test_read_lost_open_request():
+    data = _file(3000)
+    c, _ = _read(MemFs({"f": data}), path="f",
+                 fault=_drop("up", lambda p: p.opcode == P.OP_OPEN_FILE_RO))
+    assert c.result == data
+
+
+def test_read_lost_burst_packets_in_the_middle_are_filled_with_readfile():
+    data = _file(239 * 20 + 17)
+    c, w = _read(MemFs({"f": data}), path="f",
+                 fault=_drop("down", lambda p: p.req_opcode == P.OP_BURST_READ_FILE
+                             and p.offset in (239 * 3, 239 * 4, 239 * 11), times=3))
+    assert c.result == data
+    reads = [p.offset for d, p in w.log if d == "up" and p.opcode == P.OP_READ_FILE]
+    assert {239 * 3, 239 * 4, 239 * 11} <= set(reads)
+
+
+def test_read_lost_last_burst_packet_and_eof_nak():
+    data = _file(239 * 6 + 100)
+    c, _ = _read(MemFs({"f": data}), path="f",
+                 fault=_drop("down", lambda p: p.req_opcode == P.OP_BURST_READ_FILE
+                             and (p.offset >= 239 * 6 or p.opcode == P.OP_NAK), times=2))
+    assert c.result == data
+
+
+def test_read_whole_burst_lost_is_asked_again():
+    data = _file(2000)
+    c, _ = _read(MemFs({"f": data}), path="f",
+                 fault=_drop("down", lambda p: p.req_opcode == P.OP_BURST_READ_FILE, times=10))
+    assert c.result == data and c.retransmissions >= 1
+
+
+def test_read_duplicated_packets_each_way():
+    data = _file(5000)
+    c, _ = _read(MemFs({"f": data}), path="f", fault=lambda d, n, raw: [raw, raw])
+    assert c.result == data
+
+
+def test_read_missing_file_is_a_nak_sentence():
+    c, _ = _read(MemFs({}), path="/etc/passwd")
+    assert c.result is None and "no such file" in str(c.error)
+    assert c.error.nak == P.ERR_FILE_NOT_FOUND
+
+
+def test_read_answers_with_wrong_session_or_seq_are_ignored():
+    data = _file(1000)
+
+    def tamper(d, n, raw):
+        p = P.Payload.unpack(raw)
+        if d == "down" and p.req_opcode == P.OP_OPEN_FILE_RO:
+            # a forged answer first (wrong seq), then one for another session, then the real
+            return [P.Payload(p.seq + 5, p.session, P.OP_NAK, 1, p.req_opcode, 0, 0,
+                              bytes([P.ERR_FAIL])).pack(),
+                    P.Payload(p.seq, p.session + 1, P.OP_NAK, 1, p.req_opcode, 0, 0,
+                              bytes([P.ERR_FAIL])).pack(), raw]
+        return [raw]
+    c, _ = _read(MemFs({"f": data}), path="f", fault=tamper)
+    assert c.error is None and c.result == data
+
+
+def test_read_garbage_payloads_from_the_vehicle_are_ignored():
+    data = _file(1000)
+    rng = random.Random(3)
+
+    def garbage(d, n, raw):
+        return [rng.randbytes(251), rng.randbytes(17), raw] if d == "down" else [raw]
+    c, _ = _read(MemFs({"f": data}), path="f", fault=garbage)
+    assert c.result == data
+
+
+def test_dead_link_ends_in_an_error_within_the_retry_budget():
+    c = FtpClient(retries=5, max_timeout_s=0.5)
+    w = Wire(c, FtpServer(MemFs({"f": b"x"})), fault=lambda d, n, raw: [])
+    w.run(c.read("f", 0.0), limit_s=30)
+    assert c.done and "no answer from the vehicle after 6 tries" in str(c.error)
+    assert w.now < 10
+
+
+def test_lost_terminate_answer_after_a_read_still_returns_the_data():
+    data = _file(700)
+    c, _ = _read(MemFs({"f": data}), path="f",
+                 fault=_drop("down", lambda p: p.req_opcode == P.OP_TERMINATE_SESSION, 50))
+    assert c.result == data
+
+
+# -- writes --------------------------------------------------------------------------------
+
+def test_write_clean_windowed():
+    data = _file(239 * 30 + 5)
+    fs = MemFs()
+    c, w = _write(fs, data, path="f", window=8)
+    assert c.error is None and fs.files["f"] == data and fs.closed_writes == 1
+    ups = [p for d, p in w.log if d == "up"]
+    assert [p.opcode for p in ups[:2]] == [P.OP_RESET_SESSIONS, P.OP_CREATE_FILE]
+    assert ups[-1].opcode == P.OP_TERMINATE_SESSION
+    assert sorted(p.offset for p in ups if p.opcode == P.OP_WRITE_FILE) == list(
+        range(0, len(data), 239))
+
+
+def test_write_lost_write_answer_is_sent_again_same_seq():
+    data = _file(239 * 10)
+    fs = MemFs()
+    c, w = _write(fs, data, path="f",
+                  fault=_drop("down", lambda p: p.req_opcode == P.OP_WRITE_FILE
+                              and p.offset == 239 * 4))
+    assert fs.files["f"] == data
+    sends = [p.seq for d, p in w.log if d == "up" and p.opcode == P.OP_WRITE_FILE
+             and p.offset == 239 * 4]
+    assert len(sends) == 2 and sends[0] == sends[1]
+
+
+def test_write_lost_write_request():
+    data = _file(239 * 10)
+    fs = MemFs()
+    c, _ = _write(fs, data, path="f",
+                  fault=_drop("up", lambda p: p.opcode == P.OP_WRITE_FILE, times=3))
+    assert fs.files["f"] == data
+
+
+def test_write_lost_create_answer_repeat_finds_the_file_open():
+    """The server's one-deep reply cache has moved on (another answer went out), so the
+    repeated CreateFile is executed again: NAK Fail means the first one took."""
+    data = _file(500)
+    fs = MemFs()
+    c, _ = _write(fs, data, path="f",
+                  fault=_drop("down", lambda p: p.req_opcode == P.OP_CREATE_FILE))
+    assert c.error is None and fs.files["f"] == data
+
+
+def test_write_lost_terminate_answer_gets_the_cached_answer():
+    data = _file(600)
+    fs = MemFs()
+    c, _ = _write(fs, data, path="f",
+                  fault=_drop("down", lambda p: p.req_opcode == P.OP_TERMINATE_SESSION))
+    assert c.error is None and fs.files["f"] == data and fs.closed_writes == 1
+
+
+def test_write_rejected_at_close_is_an_error_sentence():
+    c, _ = _write(MemFs(reject=True), _file(300), path="f")
+    assert "rejected f when it was closed" in str(c.error) and "errno 22" in str(c.error)
+
+
+def test_write_nak_to_create_is_an_error_and_long_paths_are_refused_locally():
+    class ReadOnly(MemFs):
+        def open_write(self, path, create):
+            raise FsError(P.ERR_FILE_PROTECTED)
+    c, _ = _write(ReadOnly(), b"abc", path="f")
+    assert "cannot create f over FTP: the file is write-protected" in str(c.error)
+    with pytest.raises(P.FtpFormatError):
+        FtpClient().write("x" * 300, b"abc", 0.0)
+
+
+def test_truncate_and_reset():
+    fs = MemFs({"f": b"0123456789"})
+    c = FtpClient()
+    w = Wire(c, FtpServer(fs))
+    w.run(c.truncate("f", 4, 0.0))
+    assert c.error is None and fs.files["f"] == b"0123"
+    w.run(c.reset(w.now))
+    assert c.error is None
+    w.run(c.truncate("g", 1, w.now))
+    assert "cannot truncate g" in str(c.error)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_loss_and_duplicates_both_ways_bit_identical(seed):
+    rng = random.Random(seed)
+
+    def lossy(d, n, raw):
+        if rng.random() < 0.2:
+            return []
+        return [raw, raw] if rng.random() < 0.05 else [raw]
+    data = _file(239 * 40 + 11, seed)
+    fs = MemFs()
+    c, _ = _write(fs, data, path="f", fault=lossy)
+    assert c.error is None and fs.files["f"] == data
+    c2, _ = _read(fs, path="f", fault=lossy)
+    assert c2.error is None and c2.result == data
+
+
+# -- the server alone ----------------------------------------------------------------------
+
+def _ask(server, payload, now=0.0, peer=PEER):
+    return [P.Payload.unpack(r) for _p, r in server.feed(payload.pack(), peer, now)]
+
+
+def test_server_naks_a_malformed_size_field():
+    s = FtpServer(MemFs({"f": b"x"}))
+    raw = bytearray(P.request(3, 0, P.OP_OPEN_FILE_RO, data=b"f").pack())
+    raw[4] = 250
+    (r,) = [P.Payload.unpack(x) for _p, x in s.feed(bytes(raw), PEER, 0.0)]
+    assert r.opcode == P.OP_NAK and r.nak_code == P.ERR_INVALID_DATA_SIZE and r.seq == 4
+
+
+def test_server_naks_a_path_whose_size_disagrees():
+    s = FtpServer(MemFs({"f": b"x"}))
+    (r,) = _ask(s, P.request(0, 0, P.OP_OPEN_FILE_RO, data=b"f", size=5))
+    assert r.nak_code == P.ERR_INVALID_DATA_SIZE
+
+
+def test_server_read_without_open_session_is_file_not_found():
+    s = FtpServer(MemFs({"f": b"x"}))
+    (r,) = _ask(s, P.request(0, 9, P.OP_READ_FILE, size=10))
+    assert r.nak_code == P.ERR_FILE_NOT_FOUND and r.session == 9
+
+
+def test_server_unknown_opcode_and_unsupported_operations_nak():
+    s = FtpServer(MemFs({"f": b"x"}))
+    for i, op in enumerate((77, P.OP_REMOVE_FILE, P.OP_RENAME, P.OP_CALC_FILE_CRC32)):
+        (r,) = _ask(s, P.request(10 * i, 0, op, data=b"f"))
+        assert r.opcode == P.OP_NAK and r.req_opcode == op
+
+
+def test_server_rerequest_gets_the_identical_answer_not_a_second_execution():
+    fs = MemFs()
+    s = FtpServer(fs)
+    _ask(s, P.request(0, 1, P.OP_CREATE_FILE, data=b"f"))
+    (a,) = _ask(s, P.request(1, 1, P.OP_TERMINATE_SESSION))
+    (b,) = _ask(s, P.request(1, 1, P.OP_TERMINATE_SESSION))
+    assert a == b and fs.closed_writes == 1 and s.counters["rerequests"] == 1
+
+
+def test_server_sessions_run_out_while_busy_and_free_after_idle():
+    s = FtpServer(MemFs({"f": b"x"}), max_sessions=2)
+    for sid in (1, 2):
+        (r,) = _ask(s, P.request(sid * 10, sid, P.OP_OPEN_FILE_RO, data=b"f"), now=0.0)
+        assert r.opcode == P.OP_ACK
+    (r,) = _ask(s, P.request(30, 3, P.OP_OPEN_FILE_RO, data=b"f"), now=1.0)
+    assert r.nak_code == P.ERR_NO_SESSIONS_AVAILABLE
+    (r,) = _ask(s, P.request(40, 3, P.OP_OPEN_FILE_RO, data=b"f"), now=5.0)
+    assert r.opcode == P.OP_ACK
+    (r,) = _ask(s, P.request(50, 0, P.OP_RESET_SESSIONS), now=5.1)
+    assert r.opcode == P.OP_ACK and all(x is None for x in s.sessions)
+
+
+def test_server_burst_is_paced_and_ends_with_eof():
+    data = _file(239 * 3 + 10)
+    s = FtpServer(MemFs({"f": data}), burst_interval_s=0.1)
+    _ask(s, P.request(0, 1, P.OP_OPEN_FILE_RO, data=b"f"))
+    first = _ask(s, P.request(1, 1, P.OP_BURST_READ_FILE, size=239), now=1.0)
+    assert len(first) == 1 and first[0].offset == 0
+    got = first + [P.Payload.unpack(r) for t in (1.05, 1.15, 1.25, 1.35, 1.45)
+                   for _p, r in s.poll(t)]
+    assert [p.offset for p in got[:4]] == [0, 239, 478, 717]
+    assert [p.seq for p in got] == [2, 3, 4, 5, 6]
+    assert got[3].size == 10 and got[3].burst_complete == 1
+    assert got[4].nak_code == P.ERR_EOF and got[4].offset == 727
+
+
+def test_server_never_raises_on_random_payloads():
+    rng = random.Random(11)
+    s = FtpServer(MemFs({"f": b"abc" * 400}))
+    for i in range(5000):
+        raw = bytearray(rng.randbytes(251))
+        raw[3] = rng.choice([0, 1, 2, 3, 4, 5, 6, 7, 11, 12, 15, 128, 129, rng.randrange(256)])
+        raw[4] = rng.randrange(256)
+        if rng.random() < 0.3:
+            raw[12:14] = b"f\0"
+        for _p, r in s.feed(bytes(raw), (rng.randrange(3), 1), i * 0.01):
+            P.Payload.unpack(r)
+        for _p, r in s.poll(i * 0.01):
+            P.Payload.unpack(r)
+    assert s.counters["requests"] == 5000
+
+
+def test_nak_sentence_names_errno():
+    assert P.nak_sentence(P.ERR_FAIL_ERRNO, 22).endswith("(errno 22)")
+    assert struct.calcsize("<HBBBBBBI") == P.HEADER_LEN
