@@ -22,6 +22,9 @@ Examples:
   # a bad radio: 20% loss each way, 150 ms latency, 57600 baud, reproducible
   protean-sitl --loss 0.2 --latency-ms 150 --baud 57600 --seed 7
 \b
+  # a vehicle without MAVLink FTP (uploads fall back to the mission protocol)
+  protean-sitl --no-ftp
+\b
   # MAVLink 2 signing (key: 64 hex digits, mode 0600); unsigned packets are rejected
   python -c "from protean_mav.mavlink.signing import create_signing_key as c; c('link.key')"
   protean-sitl --signing-key link.key
@@ -78,9 +81,12 @@ def _home(ctx, param, value):
               help="Range of the obstacle sensor used with --world.")
 @click.option("--port-file", type=click.Path(dir_okay=False),
               help="Write the bound UDP port to this file once listening.")
+@click.option("--no-ftp", "no_ftp", is_flag=True,
+              help="Do not serve the @MISSION/@FENCE/@RALLY files over MAVLink FTP (and do "
+                   "not advertise FTP): ground stations must use the mission protocol.")
 def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, signing_key,
                  loss, latency_ms, duplicate, baud, seed, telemetry_hz, world_path,
-                 sensor_range_m, port_file):
+                 sensor_range_m, port_file, no_ftp):
     """Run a kinematic MAVLink vehicle (ArduPilot flavour) that ground stations can fly.
 
     The first stdout line is "listening on HOST:PORT" (udpin) or "sending to HOST:PORT from
@@ -107,7 +113,7 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
                          telemetry_hz=telemetry_hz, capacity=capacity, sysid=sysid,
                          track_path=track_path, signing_key=key, loss=loss,
                          latency_ms=latency_ms, duplicate=duplicate, baud=baud, seed=seed,
-                         navigator=navigator)
+                         navigator=navigator, ftp=not no_ftp)
         v = SitlVehicle(cfg)
         v.open()
     except ProteanError as exc:

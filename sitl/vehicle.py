@@ -51,6 +51,7 @@ from protean_mav.sim.kinematics import COPTER, ROVER, VehicleLimits  # noqa: E40
 from protean_mav.sim.navigation import Navigator  # noqa: E402
 
 from . import missions as mp  # noqa: E402
+from .ftp import FtpService  # noqa: E402
 from .link import Endpoint, LinkFaults, UdpLink  # noqa: E402
 from .params import (  # noqa: E402
     COMMON_PARAMS,
@@ -70,8 +71,9 @@ COPTER_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "RTL": 6, "LAND": 9}
 #: receiver may accept RADIO_STATUS unsigned, it comes from the radio itself).
 UNSIGNED_OK = frozenset({M.MAVLINK_MSG_ID_RADIO_STATUS})
 
-#: Capabilities actually implemented (AUTOPILOT_VERSION). No MAVLink FTP: it is answered
-#: with a NAK so ground stations fall back to the mission protocol.
+#: Capabilities actually implemented (AUTOPILOT_VERSION). MAVLink FTP (the three virtual
+#: mission files, sitl/ftp.py) is added unless --no-ftp; without it FTP requests are
+#: answered with a NAK so ground stations fall back to the mission protocol.
 CAPABILITIES = (
     M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
     | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
@@ -119,6 +121,7 @@ class SitlConfig:
     baud: int = 0
     seed: int = 0
     navigator: Navigator | None = None
+    ftp: bool = True  # serve @MISSION/@FENCE/@RALLY over MAVLink FTP (--no-ftp: False)
 
     def validate(self) -> None:
         if self.vehicle not in (ROVER, COPTER):
@@ -165,6 +168,7 @@ class SitlVehicle:
             # an obstacle-avoiding navigator (--world) must brake within its sensor range
             c.navigator.max_accel_mps2 = self.mover.limits.max_accel_mps2
         self.store = mp.PlanStore(c.capacity)
+        self.ftp = FtpService(self) if c.ftp else None
         self.on_reached = on_reached
         self.dt_s = 1.0 / c.physics_hz
         self.sim_t = 0.0
@@ -367,6 +371,8 @@ class SitlVehicle:
                     wake.append(self.upload.deadline)
                 if self._ack_repeat is not None:
                     wake.append(self._ack_repeat[3])
+                if self.ftp is not None and self.ftp.next_due() is not None:
+                    wake.append(self.ftp.next_due())
                 timeout = max(0.0, min(wake) - time.monotonic())
                 if timeout > 0:
                     try:
@@ -522,7 +528,8 @@ class SitlVehicle:
                              alt, s.vz)
         elif msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             uid = 0x5052_4F54_0000_0000 | self.cfg.sysid  # "PROT" + sysid
-            mav.autopilot_version_send(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
+            caps = CAPABILITIES | (M.MAV_PROTOCOL_CAPABILITY_FTP if self.ftp else 0)
+            mav.autopilot_version_send(caps, FLIGHT_SW_VERSION, 0, 0, 0,
                                        b"protean\0", [0] * 8, [0] * 8, 0, 0, uid)
         else:
             return False
@@ -999,6 +1006,8 @@ class SitlVehicle:
             self._send_mission_current()
 
     def _timeouts(self, now: float) -> None:
+        if self.ftp is not None:
+            self.ftp.poll(now)
         rep = self._ack_repeat
         if rep is not None and now >= rep[3]:
             self._mack(rep[0], mp.MAV_MISSION_ACCEPTED, rep[1])
@@ -1075,8 +1084,11 @@ class SitlVehicle:
             self._replace_plan(t, [])
         self._mack(peer, mp.MAV_MISSION_ACCEPTED, mtype)
 
-    # ---- FTP: not implemented, say so ---------------------------------------------------
+    # ---- FTP: the virtual mission files (sitl/ftp.py), or with --no-ftp a NAK -----------
     def _h_file_transfer_protocol(self, msg) -> None:
+        if self.ftp is not None:
+            self.ftp.handle(msg, self._wall)
+            return
         if msg.target_system not in (0, self.cfg.sysid):
             return
         req = bytes(msg.payload)

@@ -350,6 +350,17 @@ def test_truncate_and_reset():
     assert "cannot truncate g" in str(c.error)
 
 
+def test_probe_opens_and_closes():
+    s = FtpServer(MemFs({"f": b"abc"}))
+    c = FtpClient()
+    w = Wire(c, s)
+    w.run(c.probe("f", 0.0))
+    assert c.error is None and c.result == 3 and all(x is None or not x.is_open
+                                                     for x in s.sessions)
+    w.run(c.probe("g", w.now))
+    assert c.error.nak == P.ERR_FILE_NOT_FOUND
+
+
 @pytest.mark.parametrize("seed", range(12))
 def test_random_loss_and_duplicates_both_ways_bit_identical(seed):
     rng = random.Random(seed)

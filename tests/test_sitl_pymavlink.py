@@ -94,7 +94,7 @@ def test_telemetry_set_streams(vehicle):
     assert caps & ML.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     assert caps & ML.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert caps & ML.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-    assert not caps & ML.MAV_PROTOCOL_CAPABILITY_FTP
+    assert caps & ML.MAV_PROTOCOL_CAPABILITY_FTP  # the @MISSION files (sitl/ftp.py)
     # SET_MESSAGE_INTERVAL: switch ATTITUDE off
     assert command(m, ML.MAV_CMD_SET_MESSAGE_INTERVAL, ML.MAVLINK_MSG_ID_ATTITUDE,
                    -1) == ML.MAV_RESULT_ACCEPTED

@@ -16,12 +16,16 @@ Examples:
   protean-mav upload out/campus/mission.plan --connect /dev/ttyUSB0 --baud 57600 \\
       --signing-key team.sig --verify --start
   protean-mav upload mission.waypoints --connect udpin:0.0.0.0:14550 --backend mavsdk
+  protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --via ftp --verify
 
 \b
 SOURCE is a folder written by `protean-mav plan` (its mission.plan is used), a .plan
 (mission and fence) or a .waypoints file. CONNECT uses pymavlink's syntax: udpin:HOST:PORT,
 udpout:HOST:PORT, tcp:HOST:PORT, or a serial device with --baud. On ArduPilot the plan's
 home goes in as item 0; PX4 and generic autopilots get the items as they are.
+--via auto (the default) sends the mission as ArduPilot's @MISSION file over MAVLink FTP
+when the vehicle offers it (many items per packet; --verify reads it back in a burst),
+else by the mission protocol; the first status line names the path taken.
 --start switches to AUTO, arms and starts the mission (each step confirmed by COMMAND_ACK)
 and writes the acknowledged start time to OUTDIR/start.json for `watch` and ally replay.
 Status goes to stdout, a failure to stderr as one line (exit code 3 for link problems).""",
@@ -42,7 +46,11 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
               show_default=True, help="Mission-protocol client to use.")
 @click.option("--target-system", type=click.IntRange(1, 255), default=None,
               help="System id of the vehicle, when several are on the link.")
-def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system):
+@click.option("--via", type=click.Choice(["auto", "ftp", "mission"]), default="auto",
+              show_default=True,
+              help="MAVLink FTP (@MISSION file) when the vehicle has it, or insist on one path.")
+def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system,
+            via):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
     from ..mavlink.progress import TransferProgress
@@ -64,6 +72,9 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 
         be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                               target_system=target_system)
+    from ..mavlink.upload_path import ChosenPath
+
+    be = ChosenPath(be, via, log=lambda text: click.echo(f"protean-mav: {text}"))
     try:
         report = run_upload(
             src, be, verify=verify, start=start,

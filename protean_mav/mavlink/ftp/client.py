@@ -113,6 +113,12 @@ class FtpClient:
         self._next_block = 0
         return self._first(now)
 
+    def probe(self, path: str, now: float) -> list[bytes]:
+        """Open ``path`` read-only and close it again: does the file exist? ``result`` is
+        the size the server reported."""
+        self._begin("probe", path, now)
+        return self._first(now)
+
     def truncate(self, path: str, size: int, now: float) -> list[bytes]:
         self._begin("truncate", path, now)
         self._size = size
@@ -147,7 +153,7 @@ class FtpClient:
         if self._op == "reset":
             return self._finish(None)
         path = P.path_data(self.path)
-        if self._op == "read":
+        if self._op in ("read", "probe"):
             return self._request("open", P.OP_OPEN_FILE_RO, now, data=path)
         if self._op == "write":
             return self._request("create", P.OP_CREATE_FILE, now, data=path)
@@ -164,6 +170,13 @@ class FtpClient:
             return done, len(self._data)
         n = len(self.result) if self.result is not None else 0
         return n, n
+
+    @property
+    def head(self) -> bytes:
+        """The first bytes of a file being read (its header, once it has arrived)."""
+        if self._op != "read":
+            return b""
+        return getattr(self, "_chunks", {}).get(0, b"")
 
     @property
     def next_timeout(self) -> float | None:
@@ -238,6 +251,8 @@ class FtpClient:
     def _silence(self) -> list[bytes]:
         if self._op == "read" and self._step == "terminate":
             return self._finish(self._assembled())  # all data is here; the server times out
+        if self._op == "probe" and self._step == "terminate":
+            return self._finish(self._size)
         what = {"reset": "ResetSessions", "open": "opening", "create": "creating",
                 "burst": "reading", "read": "reading", "write": "writing",
                 "terminate": "closing", "truncate": "truncating"}.get(self._step, self._step)
@@ -283,6 +298,9 @@ class FtpClient:
                 what = "open" if step == "open" else "create"
                 return self._fail(f"the vehicle cannot {what} {self.path} over FTP: "
                                   f"{self._nak_text(r)}", r.nak_code)
+            if step == "open" and self._op == "probe":
+                self._size = int.from_bytes(r.data[:4], "little") if r.size >= 4 and not nak else 0
+                return self._request("terminate", P.OP_TERMINATE_SESSION, now)
             if step == "open":
                 return self._next_read(now)
             return self._send_writes(now)
@@ -296,6 +314,8 @@ class FtpClient:
             if nak and self._op == "write":
                 return self._fail(f"the vehicle rejected {self.path} when it was closed: "
                                   f"{self._nak_text(r)}", r.nak_code)
+            if self._op == "probe":
+                return self._finish(self._size)
             return self._finish(self._assembled() if self._op == "read" else None)
         if step == "truncate":
             if nak:

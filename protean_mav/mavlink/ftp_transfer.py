@@ -1,0 +1,154 @@
+"""Missions over MAVLink FTP on a real link: the FtpClient state machine driven over a
+pymavlink ``Link``, ArduPilot's @MISSION/@FENCE/@RALLY files, and the capability check.
+
+``FtpLink`` moves payloads: our requests go out as FILE_TRANSFER_PROTOCOL to the vehicle,
+the vehicle's answers addressed to us go into the client. Everything else on the link
+(heartbeats, telemetry) is read and dropped, but it tells us the vehicle is still there.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+from ..errors import LinkError
+from .autopilot import Vehicle
+from .ftp import mission_file as mf
+from .ftp.client import FtpClient, FtpError
+from .ftp.protocol import ERR_FILE_NOT_FOUND
+from .items import MAV_MISSION_TYPE_MISSION, MissionItem
+from .link import Link
+
+MAV_PROTOCOL_CAPABILITY_FTP = 32  # common.xml MAV_PROTOCOL_CAPABILITY
+MAVLINK_MSG_ID_AUTOPILOT_VERSION = 148
+MAV_CMD_REQUEST_MESSAGE = 512
+
+
+def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
+                   timeout_s: float = 2.0) -> bool:
+    """Ask for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE, again every 0.5 s) and read its
+    MAV_PROTOCOL_CAPABILITY_FTP bit; False if the vehicle does not answer in time."""
+    end = min(deadline, time.monotonic() + timeout_s)
+    next_ask = 0.0
+    while True:
+        now = time.monotonic()
+        if now >= end:
+            return False
+        if now >= next_ask:
+            link.mav.command_long_send(vehicle.system_id, vehicle.component_id,
+                                       MAV_CMD_REQUEST_MESSAGE, 0,
+                                       MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+            next_ask = now + 0.5
+        msg = link.recv(min(end, next_ask))
+        if (msg is not None and msg.get_type() == "AUTOPILOT_VERSION"
+                and msg.get_srcSystem() == vehicle.system_id):
+            return bool(msg.capabilities & MAV_PROTOCOL_CAPABILITY_FTP)
+
+
+class FtpLink:
+    """One FtpClient over one link to one vehicle, bounded by ``deadline``."""
+
+    def __init__(self, link: Link, vehicle: Vehicle, *, deadline: float, **client_kw):
+        self.link = link
+        self.vehicle = vehicle
+        self.deadline = deadline
+        self.client = FtpClient(**client_kw)
+
+    def _send(self, payloads) -> None:
+        for raw in payloads:
+            self.link.mav.file_transfer_protocol_send(
+                0, self.vehicle.system_id, self.vehicle.component_id, list(raw))
+
+    def _for_us(self, msg) -> bool:
+        return (msg.get_type() == "FILE_TRANSFER_PROTOCOL"
+                and msg.get_srcSystem() == self.vehicle.system_id
+                and msg.target_system in (0, self.link.source_system)
+                and msg.target_component in (0, self.link.source_component))
+
+    def run(self, first, progress=None):
+        """Drive the started operation to its end; its result, or LinkError."""
+        c = self.client
+        self._send(first)
+        while not c.done:
+            now = time.monotonic()
+            if now >= self.deadline:
+                raise LinkError(f"FTP {c.path or 'reset'}: no result before the timeout")
+            nt = c.next_timeout
+            wait_until = min(self.deadline, nt if nt is not None else now + 0.1)
+            msg = self.link.recv(wait_until)
+            now = time.monotonic()
+            if msg is not None and self._for_us(msg):
+                self._send(c.feed(bytes(msg.payload), now))
+                if progress is not None:
+                    progress(*c.progress)
+            self._send(c.poll(now))
+        if c.error is not None:
+            raise c.error
+        return c.result
+
+    def read(self, path: str, progress=None) -> bytes:
+        return self.run(self.client.read(path, time.monotonic()), progress)
+
+    def write(self, path: str, data: bytes, progress=None) -> None:
+        self.run(self.client.write(path, data, time.monotonic()), progress)
+
+    def has_file(self, path: str) -> bool:
+        """Does ``path`` open read-only? (False on NAK FileNotFound; other NAKs raise.)"""
+        try:
+            self.run(self.client.probe(path, time.monotonic()))
+            return True
+        except FtpError as exc:
+            if exc.nak == ERR_FILE_NOT_FOUND:
+                return False
+            raise
+
+
+def _items_progress(progress):
+    """Bytes of a mission file -> (item k, of N) for a TransferProgress."""
+    if progress is None:
+        return None
+
+    def bytes_to_items(done: int, total: int | None, n: list = [None]):  # noqa: B006
+        if total is not None:
+            n[0] = max(0, (total - mf.HEADER.size) // mf.ITEM_LEN)
+        k = max(0, (done - mf.HEADER.size) // mf.ITEM_LEN)
+        progress(k, n[0] if n[0] is not None else max(k, 1))
+    return bytes_to_items
+
+
+def read_plan(ftp: FtpLink, mission_type: int, progress=None) -> list[MissionItem]:
+    """Download the vehicle's mission (fence, rally) file and decode it."""
+    path = mf.PATHS[mission_type]
+    try:
+        raw = ftp.read(path, _read_progress(ftp, progress))
+        f = mf.decode(raw, expect_type=mission_type)
+    except FtpError as exc:
+        raise LinkError(str(exc)) from None
+    except mf.MissionFileError as exc:
+        raise LinkError(f"{path} from the vehicle: {exc}") from None
+    items = [replace(it, mission_type=mission_type) for it in f.items]
+    if progress is not None:
+        progress(len(items), len(items))
+    return items
+
+
+def _read_progress(ftp: FtpLink, progress):
+    """During a read the file's size is unknown until its end; its header names the count."""
+    if progress is None:
+        return None
+
+    def on_bytes(done: int, _total):
+        head = ftp.client.head
+        n = mf.HEADER.unpack_from(head)[4] if len(head) >= mf.HEADER.size else None
+        k = max(0, (done - mf.HEADER.size) // mf.ITEM_LEN)
+        progress(min(k, n) if n is not None else k, n if n is not None else max(k, 1))
+    return on_bytes
+
+
+def write_mission(ftp: FtpLink, items, progress=None) -> None:
+    """Write the mission file; the vehicle's verdict on closing it decides (LinkError)."""
+    raw = mf.encode(list(items), MAV_MISSION_TYPE_MISSION)
+    try:
+        ftp.write(mf.PATHS[MAV_MISSION_TYPE_MISSION], raw, _items_progress(progress))
+    except FtpError as exc:
+        raise LinkError(str(exc)) from None

@@ -1,0 +1,112 @@
+"""Which way a mission travels: MAVLink FTP (ArduPilot's @MISSION file) or the mission
+protocol, chosen per vehicle (``--via auto|ftp|mission``) and reported.
+
+``ChosenPath`` wraps a mission-protocol backend (``transfer.PymavlinkBackend`` or the
+MAVSDK one) with the same interface ``transfer.run_upload`` uses. With FTP chosen, the
+mission is written as one file and every plan is read back as a file (a burst read, not
+one round trip per item); the fence still goes up by the mission protocol, because
+ArduPilot applies an uploaded file to the mission whatever its name (see sitl/ftp.py).
+
+``auto`` takes FTP when the vehicle advertises MAV_PROTOCOL_CAPABILITY_FTP in
+AUTOPILOT_VERSION *and* ``@MISSION/mission.dat`` opens (PX4 advertises FTP but has no such
+file); otherwise the mission protocol. ``ftp`` insists (a one-line error if either check
+fails), ``mission`` never asks.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ..errors import LinkError
+from .ftp import mission_file as mf
+from .ftp.client import FtpError
+from .items import MAV_MISSION_TYPE_MISSION
+from .transfer import UploadResult
+
+VIA_CHOICES = ("auto", "ftp", "mission")
+
+
+class ChosenPath:
+    def __init__(self, backend, via: str = "auto", log=None):
+        if via not in VIA_CHOICES:
+            raise ValueError(f"via must be one of {VIA_CHOICES}")
+        self.backend = backend
+        self.via = via
+        self.log = log or (lambda _text: None)
+        self.path = "mission"  # decided in connect()
+        self.ftp = None
+
+    @property
+    def name(self) -> str:
+        return self.backend.name
+
+    def connect(self, heartbeat_timeout_s: float):
+        vehicle = self.backend.connect(heartbeat_timeout_s)
+        self.vehicle = vehicle
+        self.path, self.why = self._choose(vehicle)
+        self._told = False
+        return vehicle
+
+    def _tell(self) -> None:
+        """Say once, before the first transfer, which path this run takes."""
+        if self._told:
+            return
+        self._told = True
+        if self.path == "ftp":
+            self.log("path: MAVLink FTP (@MISSION/mission.dat; a fence by the mission protocol)")
+        else:
+            self.log(f"path: mission protocol ({self.why})")
+
+    def _choose(self, vehicle) -> tuple[str, str]:
+        if self.via == "mission":
+            return "mission", "--via mission"
+        link = getattr(self.backend, "link", None)
+        if link is None:
+            return self._no_ftp(f"the {self.backend.name} backend has no MAVLink FTP client")
+        from .ftp_transfer import FtpLink, advertises_ftp
+
+        deadline = self.backend.deadline
+        if not advertises_ftp(link, vehicle, deadline=deadline):
+            return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
+        ftp = FtpLink(link, vehicle, deadline=deadline)
+        path = mf.PATHS[MAV_MISSION_TYPE_MISSION]
+        try:
+            if not ftp.has_file(path):
+                return self._no_ftp(f"{vehicle.describe()} serves FTP but has no {path}")
+        except (FtpError, LinkError) as exc:
+            return self._no_ftp(f"FTP probe of {path} failed: {exc}")
+        self.ftp = ftp
+        return "ftp", ""
+
+    def _no_ftp(self, why: str) -> tuple[str, str]:
+        if self.via == "ftp":
+            raise LinkError(f"--via ftp: {why}")
+        return "mission", why
+
+    def upload(self, items, mission_type, progress=None) -> UploadResult:
+        self._tell()
+        if self.path != "ftp" or mission_type != MAV_MISSION_TYPE_MISSION:
+            return self.backend.upload(items, mission_type, progress)
+        from .ftp_transfer import write_mission
+
+        t0 = time.monotonic()
+        r0 = self.ftp.client.retransmissions
+        write_mission(self.ftp, items, progress)
+        if progress is not None:
+            progress(len(items), len(items))
+        return UploadResult(len(items), time.monotonic() - t0,
+                            self.ftp.client.retransmissions - r0)
+
+    def download(self, mission_type, progress=None):
+        self._tell()
+        if self.path != "ftp":
+            return self.backend.download(mission_type, progress)
+        from .ftp_transfer import read_plan
+
+        return read_plan(self.ftp, mission_type, progress)
+
+    def start(self, items, log=None):
+        return self.backend.start(items, log=log)
+
+    def close(self) -> None:
+        self.backend.close()

@@ -1,0 +1,158 @@
+"""The vehicle's MAVLink FTP service: ArduPilot's three virtual mission files, nothing else.
+
+``@MISSION/mission.dat``, ``@FENCE/fence.dat`` and ``@RALLY/rally.dat`` are served as
+ArduPilot's ``libraries/AP_Filesystem/AP_Filesystem_Mission.cpp`` serves them (the file
+layout is ``protean_mav.mavlink.ftp.mission_file``); the FTP protocol itself is
+``protean_mav.mavlink.ftp.server`` (ArduPilot's ``GCS_FTP.cpp``). There is no real file
+system behind it: every other path is NAK FileNotFound, so nothing on the host's disk can
+be reached. The replies travel on the vehicle's link, so its faults (loss, latency, baud,
+duplicates) apply to FTP as to everything else.
+
+As in ArduPilot:
+
+* a read is a snapshot of the plan when the file is opened; its size in the OpenFileRO
+  answer is a fixed 1 MiB (``AP_Filesystem_Mission::stat``), the end is found by reading;
+* an upload is collected in memory and applied when the session is closed
+  (TerminateSession): the header's count must match the bytes written, no item may be all
+  zero, every item must be one the mission protocol would accept; then the mission is
+  replaced (or, with option NO_CLEAR, patched from ``start``) exactly as a
+  mission-protocol upload replaces it (current item reset to 0, AUTO restarted). A refused
+  file is NAK FailErrno with EINVAL and leaves the stored mission untouched;
+* one upload at a time.
+
+Where we differ: ArduPilot's ``finish_upload`` applies any uploaded file to the *mission*,
+whatever its name, so a write to fence.dat would overwrite the mission; here writes to
+``@FENCE``/``@RALLY`` are refused (NAK FileProtected) and fences go by the mission
+protocol. Bursts are paced to a third of the ``--baud`` bandwidth as ArduPilot paces them
+on links without flow control (``burst_delay_ms``).
+"""
+
+from __future__ import annotations
+
+import errno
+from dataclasses import replace
+
+from protean_mav.mavlink.ftp import mission_file as mf
+from protean_mav.mavlink.ftp import protocol as P
+from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer
+from protean_mav.mavlink.items import MAV_MISSION_TYPE_MISSION
+
+from . import missions as mp
+
+STAT_SIZE = 1024 * 1024  # what AP_Filesystem_Mission::stat reports for every file
+FRAME_BYTES = 12 + P.PAYLOAD_LEN  # a MAVLink 2 FILE_TRANSFER_PROTOCOL frame, unsigned
+
+
+class _Upload:
+    def __init__(self, mission_type: int):
+        self.mission_type = mission_type
+        self.buf = bytearray()
+        self.closed = False
+
+
+class MissionFiles(FileSystem):
+    """The three virtual files over the vehicle's PlanStore."""
+
+    def __init__(self, vehicle):
+        self.vehicle = vehicle
+        self.writing: _Upload | None = None
+
+    def _type(self, path: str) -> int:
+        t = mf.type_of_path(path)
+        if t is None:
+            raise FsError(P.ERR_FILE_NOT_FOUND)
+        return t
+
+    def stat_size(self, path: str) -> int:
+        self._type(path)
+        return STAT_SIZE
+
+    def open_read(self, path: str) -> bytes:
+        t = self._type(path)
+        return mf.encode(self.vehicle.store.plans[t], t)
+
+    def open_write(self, path: str, create: bool) -> object:
+        t = self._type(path)
+        if t != MAV_MISSION_TYPE_MISSION:
+            raise FsError(P.ERR_FILE_PROTECTED)
+        if self.writing is not None and not self.writing.closed:
+            raise FsError(P.ERR_FAIL)  # only one upload at a time
+        self.writing = _Upload(t)
+        return self.writing
+
+    def write(self, handle: object, offset: int, data: bytes) -> None:
+        limit = mf.HEADER.size + self.vehicle.store.capacity * mf.ITEM_LEN
+        if offset + len(data) > limit:
+            raise FsError(P.ERR_FAIL_ERRNO, errno.ENOSPC)
+        buf = handle.buf
+        if len(buf) < offset + len(data):
+            buf.extend(bytes(offset + len(data) - len(buf)))
+        buf[offset:offset + len(data)] = data
+
+    def close_write(self, handle: object) -> None:
+        handle.closed = True
+        items = self._parse(bytes(handle.buf))
+        if items is None:
+            raise FsError(P.ERR_FAIL_ERRNO, errno.EINVAL)
+        self.vehicle._replace_plan(handle.mission_type, items)
+        self.vehicle._statustext(6, f"Received {len(items)} mission items by FTP")
+
+    def _parse(self, raw: bytes):
+        """The mission after this upload, or None to refuse it (finish_upload's checks)."""
+        if len(raw) < mf.HEADER.size:
+            return None
+        magic, _mtype, options, start, count = mf.HEADER.unpack_from(raw)
+        n = (len(raw) - mf.HEADER.size) // mf.ITEM_LEN  # trailing odd bytes are ignored
+        if magic != mf.MAGIC or n != count:
+            return None
+        body = raw[mf.HEADER.size:mf.HEADER.size + n * mf.ITEM_LEN]
+        chunks = [body[i * mf.ITEM_LEN:(i + 1) * mf.ITEM_LEN] for i in range(n)]
+        if any(not any(c) for c in chunks):
+            return None  # the client did not fill the whole file
+        new = [mf.decode_item(c) for c in chunks]
+        plan = [] if not options & mf.OPTION_NO_CLEAR else list(self.vehicle.store.plans[0])
+        for i, it in enumerate(new):
+            idx = start + i
+            if idx > len(plan):
+                return None
+            it = replace(it, seq=idx, mission_type=MAV_MISSION_TYPE_MISSION)
+            if mp.check_item(it, MAV_MISSION_TYPE_MISSION) != mp.MAV_MISSION_ACCEPTED:
+                return None
+            if idx == len(plan):
+                plan.append(it)
+            else:
+                plan[idx] = it
+        if len(plan) > self.vehicle.store.capacity:
+            return None
+        return plan
+
+
+class FtpService:
+    """Connects the FTP server to the vehicle's MAVLink object and loop."""
+
+    def __init__(self, vehicle):
+        self.vehicle = vehicle
+        baud = vehicle.cfg.baud
+        interval = 3.0 * FRAME_BYTES * 10.0 / baud if baud else 0.0
+        self.files = MissionFiles(vehicle)
+        self.server = FtpServer(self.files, burst_interval_s=interval)
+
+    def handle(self, msg, now: float) -> None:
+        c = self.vehicle.cfg
+        if msg.target_system not in (0, c.sysid) or msg.target_component not in (0, c.compid):
+            return
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        self._send(self.server.feed(bytes(msg.payload), peer, now))
+
+    def poll(self, now: float) -> None:
+        if self.server.busy:
+            self._send(self.server.poll(now))
+
+    def next_due(self) -> float | None:
+        b = self.server._burst
+        return b.next_at if b is not None else None
+
+    def _send(self, replies) -> None:
+        mav = self.vehicle.mav
+        for (sysid, compid), raw in replies:
+            mav.file_transfer_protocol_send(0, sysid, compid, list(raw))
