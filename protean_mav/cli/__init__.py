@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("replay", "Predict the vehicle's position at a time, from the mission key alone."),
     "metrics": ("metrics", "Unpredictability metrics (MAE, ANDC, MAA, RA) of a planned mission."),
     "upload": ("upload", "Upload a planned mission (and fence) to an autopilot over MAVLink."),
+    "download": ("download", "Download the vehicle's mission, fence and rally points to a file."),
     "watch": ("watch", "Live view of a vehicle's actual position against the key's prediction."),
     "simulate": ("simulate", "Fly a mission offline with the simulated vehicle and write its track."),
     "evaluate": ("evaluate", "Reproduce the paper's case studies and write a results table."),

@@ -96,8 +96,10 @@ def _fence_polygons(fence_items: Sequence[MissionItem]) -> list[dict]:
 
 
 def plan_json(items: Sequence[MissionItem], fence_items: Sequence[MissionItem],
-              home_lonlat_alt: Sequence[float], vehicle: str) -> str:
-    """The ``.plan`` text for mission ``items`` (no home item) and ``fence_items``."""
+              home_lonlat_alt: Sequence[float], vehicle: str,
+              rally_items: Sequence[MissionItem] = ()) -> str:
+    """The ``.plan`` text for mission ``items`` (no home item), ``fence_items`` and
+    ``rally_items`` (rallyPoints version 2: ``[lat, lon, alt]`` each)."""
     if vehicle not in VEHICLE_TYPES:
         raise ValueError(f"vehicle must be one of {', '.join(VEHICLE_TYPES)}, got {vehicle!r}")
     if not items:
@@ -127,7 +129,8 @@ def plan_json(items: Sequence[MissionItem], fence_items: Sequence[MissionItem],
             "vehicleType": VEHICLE_TYPES[vehicle],
             "version": 2,
         },
-        "rallyPoints": {"points": [], "version": 2},
+        "rallyPoints": {"points": [[e7_float(r.x), e7_float(r.y), _p(r.z)]
+                                   for r in rally_items], "version": 2},
         "version": 1,
     }
     # The document is indented like QGC's own files, but each mission item is one compact

@@ -53,7 +53,7 @@ class ChosenPath:
             return
         self._told = True
         if self.path == "ftp":
-            self.log("path: MAVLink FTP (@MISSION/mission.dat; a fence by the mission protocol)")
+            self.log("path: MAVLink FTP (ArduPilot's @MISSION/@FENCE/@RALLY files)")
         else:
             self.log(f"path: mission protocol ({self.why})")
 
@@ -86,6 +86,9 @@ class ChosenPath:
     def upload(self, items, mission_type, progress=None) -> UploadResult:
         self._tell()
         if self.path != "ftp" or mission_type != MAV_MISSION_TYPE_MISSION:
+            if self.path == "ftp":
+                self.log("fence: by the mission protocol (ArduPilot applies an FTP upload "
+                         "to the mission only)")
             return self.backend.upload(items, mission_type, progress)
         from .ftp_transfer import write_mission
 
