@@ -56,6 +56,8 @@ def test_upload_plan_to_mavsdk_autopilot_bit_exact(tmp_path, backend):
     assert [it.key() for it in items] == [it.key() for it in sample_items(150)]
     assert "verified" in proc.stdout
     assert f"{len(fence)} fence items" in proc.stdout
+    # MissionRawServer has no @MISSION file: the upload falls back and says so
+    assert "path: mission protocol (" in proc.stdout, proc.stdout
 
 
 def test_upload_waypoints_file(tmp_path):
