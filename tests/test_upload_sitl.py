@@ -1,6 +1,7 @@
 """`protean-mav upload` through the project's SITL stand-in (ArduPilot flavour).
 
-* 20 consecutive `upload --verify` runs over a link losing 20 % of datagrams each way,
+* 20 consecutive `upload --verify --via mission` runs over a link losing 20 % of datagrams
+  each way (the same through MAVLink FTP: tests/test_upload_ftp.py),
   each mission bit-identical to the plan (checked by --verify, and independently by a
   pymavlink download of our own afterwards). Mission size is kept modest (100 items +
   home) so the runs stay within the suite's time budget.
@@ -49,7 +50,7 @@ def test_twenty_consecutive_lossy_verified_uploads(tmp_path, capsys):
     with Sitl("--loss", "0.2", "--seed", "11") as sitl:
         for run in range(20):
             rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
-                           "--timeout", "90"])
+                           "--timeout", "90", "--via", "mission"])
             out, err = capsys.readouterr()
             assert rc == 0, f"run {run}: {err}"
             assert "verified: the vehicle holds exactly the planned 101 items" in out

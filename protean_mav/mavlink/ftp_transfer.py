@@ -25,9 +25,11 @@ MAV_CMD_REQUEST_MESSAGE = 512
 
 
 def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
-                   timeout_s: float = 2.0) -> bool:
-    """Ask for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE, again every 0.5 s) and read its
-    MAV_PROTOCOL_CAPABILITY_FTP bit; False if the vehicle does not answer in time."""
+                   timeout_s: float = 3.0) -> bool:
+    """Ask for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE, again every 0.25 s: a lossy
+    radio loses some asks and answers) and read its MAV_PROTOCOL_CAPABILITY_FTP bit.
+    False when the answer lacks the bit, when the vehicle refuses the request
+    (COMMAND_ACK not accepted) or nothing comes within ``timeout_s``."""
     end = min(deadline, time.monotonic() + timeout_s)
     next_ask = 0.0
     while True:
@@ -38,11 +40,17 @@ def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
             link.mav.command_long_send(vehicle.system_id, vehicle.component_id,
                                        MAV_CMD_REQUEST_MESSAGE, 0,
                                        MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
-            next_ask = now + 0.5
+            next_ask = now + 0.25
         msg = link.recv(min(end, next_ask))
-        if (msg is not None and msg.get_type() == "AUTOPILOT_VERSION"
-                and msg.get_srcSystem() == vehicle.system_id):
+        if msg is None or msg.get_srcSystem() != vehicle.system_id:
+            continue
+        t = msg.get_type()
+        if t == "AUTOPILOT_VERSION":
             return bool(msg.capabilities & MAV_PROTOCOL_CAPABILITY_FTP)
+        if (t == "COMMAND_ACK" and msg.command == MAV_CMD_REQUEST_MESSAGE
+                and msg.result not in (0, 5)  # ACCEPTED, IN_PROGRESS
+                and getattr(msg, "target_system", 0) in (0, link.source_system)):
+            return False
 
 
 class FtpLink:
@@ -139,9 +147,10 @@ def _read_progress(ftp: FtpLink, progress):
 
     def on_bytes(done: int, _total):
         head = ftp.client.head
-        n = mf.HEADER.unpack_from(head)[4] if len(head) >= mf.HEADER.size else None
-        k = max(0, (done - mf.HEADER.size) // mf.ITEM_LEN)
-        progress(min(k, n) if n is not None else k, n if n is not None else max(k, 1))
+        if len(head) < mf.HEADER.size:
+            return  # the count is not known yet
+        n = mf.HEADER.unpack_from(head)[4]
+        progress(min(n, max(0, (done - mf.HEADER.size) // mf.ITEM_LEN)), n)
     return on_bytes
 
 

@@ -168,7 +168,9 @@ class FtpClient:
         if self._op == "write" and not self.done:
             done = sum(min(P.DATA_LEN, len(self._data) - o) for o in self._acked)
             return done, len(self._data)
-        n = len(self.result) if self.result is not None else 0
+        if self._op == "write" and self.error is None:
+            return len(self._data), len(self._data)
+        n = len(self.result) if isinstance(self.result, bytes) else 0
         return n, n
 
     @property

@@ -1,0 +1,145 @@
+"""`protean-mav upload` choosing MAVLink FTP or the mission protocol, through protean-sitl.
+
+* 20 consecutive FTP `upload --verify` runs through `--loss 0.2`, each bit-identical
+  (checked by --verify's FTP read-back, and independently by a mission-protocol download
+  afterwards);
+* `protean-sitl --no-ftp`: `upload` falls back to the mission protocol and says so;
+  `--via ftp` insists, and fails in one line;
+* `download` writes what the vehicle holds as .plan and .waypoints, by either path;
+* progress is reported in items for the FTP path too.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from upload_helpers import Sitl, run_cli, sample_items, stderr_lines
+
+from protean_mav.cli import main as cli_main
+from protean_mav.formats.qgc_plan import plan_json, read_plan
+from protean_mav.formats.wpl import read_waypoints
+from protean_mav.mission_items import fence_items_e7
+
+SITL_HOME = (8.545594, 47.397742, 488.0)
+
+
+def _plan(tmp_path, n, fence=()):
+    out = tmp_path / "m"
+    out.mkdir(exist_ok=True)
+    text = plan_json(sample_items(n), list(fence), SITL_HOME, "rover")
+    (out / "mission.plan").write_text(text)
+    items, fence_items, _home = read_plan(text)
+    return out, items, fence_items
+
+
+def _stored_by_mission_protocol(url):
+    from protean_mav.mavlink.autopilot import find_autopilot
+    from protean_mav.mavlink.link import open_link
+    from protean_mav.mavlink.transfer import MissionClient
+
+    with open_link(url) as link:
+        v = find_autopilot(link, timeout_s=10)
+        return MissionClient(link, v, deadline=time.monotonic() + 60).download()
+
+
+@pytest.mark.slow
+def test_twenty_consecutive_lossy_ftp_uploads_bit_identical(tmp_path, capsys):
+    outdir, items, _ = _plan(tmp_path, 200)
+    with Sitl("--loss", "0.2", "--seed", "14") as sitl:
+        for run in range(20):
+            rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
+                           "--via", "ftp", "--timeout", "90"])
+            out, err = capsys.readouterr()
+            assert rc == 0, f"run {run}: {err}"
+            assert "path: MAVLink FTP" in out
+            assert "verified: the vehicle holds exactly the planned 201 items" in out
+        stored = _stored_by_mission_protocol(sitl.url)
+    assert len(stored) == 201
+    assert [s.key()[1:] for s in stored[1:]] == [i.key()[1:] for i in items]
+
+
+def test_no_ftp_vehicle_gets_the_mission_protocol_and_the_user_is_told(tmp_path):
+    outdir, items, _ = _plan(tmp_path, 40)
+    with Sitl("--no-ftp") as sitl:
+        proc = run_cli("upload", str(outdir), "--connect", sitl.url, "--verify",
+                       "--timeout", "30")
+        assert proc.returncode == 0, proc.stderr
+        assert ("path: mission protocol (ArduPilot rover (system 1, component 1) does not "
+                "advertise MAVLink FTP)") in proc.stdout
+        assert "verified" in proc.stdout
+        proc = run_cli("upload", str(outdir), "--connect", sitl.url, "--via", "ftp",
+                       "--timeout", "30")
+        assert proc.returncode == 3
+        assert stderr_lines(proc) == ["protean-mav: error: --via ftp: ArduPilot rover "
+                                      "(system 1, component 1) does not advertise MAVLink FTP"]
+
+
+def test_auto_takes_ftp_when_offered_and_mission_when_told(tmp_path):
+    fence = fence_items_e7([(True, [(473950000, 85420000), (473950000, 85490000),
+                                    (474000000, 85490000), (474000000, 85420000)])])
+    outdir, items, fence_items = _plan(tmp_path, 80, fence)
+    with Sitl() as sitl:
+        proc = run_cli("upload", str(outdir), "--connect", sitl.url, "--verify",
+                       "--timeout", "30")
+        assert proc.returncode == 0, proc.stderr
+        assert "path: MAVLink FTP" in proc.stdout
+        assert "fence: by the mission protocol" in proc.stdout
+        assert "verified: the vehicle holds exactly the planned 81 items and 4 fence items" \
+            in proc.stdout
+        for via in ("ftp", "mission"):
+            for suffix in ("plan", "waypoints"):
+                out = tmp_path / f"{via}.{suffix}"
+                proc = run_cli("download", "--connect", sitl.url, "-o", str(out),
+                               "--via", via, "--timeout", "30")
+                assert proc.returncode == 0, proc.stderr
+                assert ("path: MAVLink FTP" if via == "ftp" else
+                        "path: mission protocol (--via mission)") in proc.stdout
+        # both paths write the same files, and they hold what was planned
+        for suffix in ("plan", "waypoints"):
+            assert (tmp_path / f"ftp.{suffix}").read_text() == \
+                (tmp_path / f"mission.{suffix}").read_text()
+        got, got_fence, home = read_plan((tmp_path / "ftp.plan").read_text())
+        assert [g.key() for g in got] == [i.key() for i in items]
+        assert [g.key() for g in got_fence] == [f.key() for f in fence_items]
+        _home, wp = read_waypoints((tmp_path / "ftp.waypoints").read_text())
+        assert [g.key() for g in wp] == [i.key() for i in items]
+        assert "4 fence and 0 rally items not written" in proc.stdout
+
+
+def test_download_refuses_other_suffixes_before_connecting(tmp_path):
+    proc = run_cli("download", "--connect", "udpout:127.0.0.1:9", "-o",
+                   str(tmp_path / "x.json"), "--timeout", "5")
+    assert proc.returncode == 2
+    assert stderr_lines(proc) == [f"protean-mav: error: {tmp_path / 'x.json'}: the output "
+                                  "must end in .waypoints or .plan"]
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_ftp_path_reports_progress_in_items():
+    from protean_mav.mavlink.transfer import PymavlinkBackend
+    from protean_mav.mavlink.upload_path import ChosenPath
+    from sitl import SitlConfig, SitlVehicle
+
+    items = sample_items(300)
+    with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10)) as v:
+        said = []
+        be = ChosenPath(PymavlinkBackend(f"udpout:127.0.0.1:{v.port}",
+                                         deadline=time.monotonic() + 60), "auto", said.append)
+        try:
+            be.connect(10)
+            from protean_mav.mavlink.transfer import renumber
+
+            items = renumber(items, 0)
+            up, down = [], []
+            res = be.upload(items, 0, lambda k, n: up.append((k, n)))
+            back = be.download(0, lambda k, n: down.append((k, n)))
+        finally:
+            be.close()
+    assert be.path == "ftp" and said == ["path: MAVLink FTP (ArduPilot's @MISSION/@FENCE/@RALLY "
+                                         "files)"]
+    assert res.count == 300 and [b.key() for b in back] == [i.key() for i in items]
+    for seen in (up, down):
+        assert seen[-1] == (300, 300)
+        assert len(seen) > 3 and all(n == 300 for _k, n in seen), seen
+        assert [k for k, _n in seen] == sorted(k for k, _n in seen)
