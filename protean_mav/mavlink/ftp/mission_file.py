@@ -53,17 +53,11 @@ class MissionFile:
 
 
 def _to_message(item: MissionItem):
-    """MissionItem -> pymavlink's MISSION_ITEM_INT (targets 0: the file has no addressee)."""
+    """MissionItem -> pymavlink's MISSION_ITEM_INT (targets 0: the file has no addressee).
+    The other direction is the mission client's own conversion (transfer._from_message)."""
     return _MSG(0, 0, item.seq, item.frame, item.command, item.current, item.autocontinue,
                 item.param1, item.param2, item.param3, item.param4, int(item.x), int(item.y),
                 float(item.z), item.mission_type)
-
-
-def _from_message(msg) -> MissionItem:
-    return MissionItem(seq=msg.seq, frame=msg.frame, command=msg.command, current=msg.current,
-                       autocontinue=msg.autocontinue, param1=msg.param1, param2=msg.param2,
-                       param3=msg.param3, param4=msg.param4, x=msg.x, y=msg.y, z=msg.z,
-                       mission_type=msg.mission_type)
 
 
 def encode_item(item: MissionItem) -> bytes:
@@ -75,7 +69,10 @@ def encode_item(item: MissionItem) -> bytes:
 def decode_item(raw: bytes) -> MissionItem:
     values = _MSG.unpacker.unpack(raw)
     fields = dict(zip(_MSG.ordered_fieldnames, values))
-    return _from_message(_MSG(*(fields[f] for f in _MSG.fieldnames)))
+    from ..transfer import _from_message
+
+    msg = _MSG(*(fields[f] for f in _MSG.fieldnames))
+    return _from_message(msg, msg.mission_type)
 
 
 def encode(items: Sequence[MissionItem], mission_type: int = MAV_MISSION_TYPE_MISSION,
