@@ -13,7 +13,7 @@ import subprocess
 import sys
 
 import pytest
-from test_sitl_mavproxy import _mavproxy
+from test_sitl_mavproxy import _mavproxy, stop
 from upload_helpers import run_cli, sample_items
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
@@ -45,12 +45,7 @@ def _run_mavproxy(v, tmp_path, command: str, until, timeout_s=60.0) -> str:
         try:
             ok = v.wait_for(lambda s: until(s, log_path.read_text(errors="replace")), timeout_s)
         finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop(proc)
     log = log_path.read_text(errors="replace")
     assert ok, f"MAVProxy did not finish '{command}':\n{log[-2000:]}"
     return log

@@ -285,6 +285,17 @@ def test_write_clean_windowed():
         range(0, len(data), 239))
 
 
+def test_write_over_an_existing_file_with_open_file_wo():
+    fs = MemFs({"f": b"0123456789"})
+    c = FtpClient()
+    w = Wire(c, FtpServer(fs))
+    w.run(c.write("f", b"abc", 0.0, create=False))
+    assert c.error is None and fs.files["f"] == b"abc3456789"
+    assert [p.opcode for d, p in w.log if d == "up"][1] == P.OP_OPEN_FILE_WO
+    w.run(c.write("nope", b"abc", w.now, create=False))
+    assert c.error.nak == P.ERR_FILE_NOT_FOUND
+
+
 def test_write_lost_write_answer_is_sent_again_same_seq():
     data = _file(239 * 10)
     fs = MemFs()

@@ -32,6 +32,16 @@ def _mavproxy() -> str:
     return found
 
 
+def stop(proc) -> None:
+    """End a MAVProxy we started (terminate, then kill if it lingers)."""
+    proc.terminate()
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def test_mavproxy_wp_load_headless(tmp_path):
     wpfile = tmp_path / "patrol.waypoints"
     wpfile.write_text(WPL)
@@ -48,12 +58,7 @@ def test_mavproxy_wp_load_headless(tmp_path):
             try:
                 ok = v.wait_for(lambda s: len(s.store.plans[0]) == 5, 60.0)
             finally:
-                proc.terminate()
-                try:
-                    proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+                stop(proc)
         log = (tmp_path / "mavproxy.out").read_text(errors="replace")
         assert ok, f"SITL holds {len(v.store.plans[0])} items; MAVProxy said:\n{log[-2000:]}"
         assert "MISSION_ACK: TYPE_MISSION: ACCEPTED" in log

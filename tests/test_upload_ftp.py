@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 
 import pytest
+from test_upload_sitl import _stored_mission
 from upload_helpers import Sitl, run_cli, sample_items, stderr_lines
 
 from protean_mav.cli import main as cli_main
@@ -33,16 +34,6 @@ def _plan(tmp_path, n, fence=()):
     return out, items, fence_items
 
 
-def _stored_by_mission_protocol(url):
-    from protean_mav.mavlink.autopilot import find_autopilot
-    from protean_mav.mavlink.link import open_link
-    from protean_mav.mavlink.transfer import MissionClient
-
-    with open_link(url) as link:
-        v = find_autopilot(link, timeout_s=10)
-        return MissionClient(link, v, deadline=time.monotonic() + 60).download()
-
-
 @pytest.mark.slow
 def test_twenty_consecutive_lossy_ftp_uploads_bit_identical(tmp_path, capsys):
     outdir, items, _ = _plan(tmp_path, 200)
@@ -54,7 +45,7 @@ def test_twenty_consecutive_lossy_ftp_uploads_bit_identical(tmp_path, capsys):
             assert rc == 0, f"run {run}: {err}"
             assert "path: MAVLink FTP" in out
             assert "verified: the vehicle holds exactly the planned 201 items" in out
-        stored = _stored_by_mission_protocol(sitl.url)
+        stored = _stored_mission(sitl.url)
     assert len(stored) == 201
     assert [s.key()[1:] for s in stored[1:]] == [i.key()[1:] for i in items]
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..transfer import _Rto
 from . import protocol as P
 
 BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's transfer_size)
@@ -50,29 +51,6 @@ class _Pending:
     tries: int = 0  # re-sends so far
 
 
-class _Timer:
-    """Retransmission timeout from round trips answered at the first try (Karn's rule)."""
-
-    def __init__(self, floor_s: float, ceiling_s: float, initial_s: float):
-        self.floor_s, self.ceiling_s = floor_s, ceiling_s
-        self.srtt_s: float | None = None
-        self.rttvar_s = 0.0
-        self.initial_s = initial_s
-
-    def sample(self, rtt_s: float) -> None:
-        if self.srtt_s is None:
-            self.srtt_s, self.rttvar_s = rtt_s, rtt_s / 2
-        else:
-            self.rttvar_s = 0.75 * self.rttvar_s + 0.25 * abs(self.srtt_s - rtt_s)
-            self.srtt_s = 0.875 * self.srtt_s + 0.125 * rtt_s
-
-    @property
-    def rto_s(self) -> float:
-        if self.srtt_s is None:
-            return self.initial_s
-        return min(self.ceiling_s, max(self.floor_s, self.srtt_s + 4 * self.rttvar_s))
-
-
 class FtpClient:
     def __init__(self, *, session: int = 0, seq: int = 0, window: int = 8, retries: int = 12,
                  burst_size: int = P.DATA_LEN, min_timeout_s: float = 0.05,
@@ -83,7 +61,10 @@ class FtpClient:
         self.window = max(1, window)
         self.retries = retries
         self.burst_size = max(1, min(P.DATA_LEN, burst_size))
-        self.timer = _Timer(min_timeout_s, max_timeout_s, initial_timeout_s)
+        # the mission client's retransmission timer (RFC 6298 style, Karn's rule: only
+        # answers to a first try are samples), one rule for both protocols
+        self.timer = _Rto(floor_s=min_timeout_s, ceiling_s=max_timeout_s,
+                          rto_s=initial_timeout_s)
         self._reset_pending = reset_first
         self.retransmissions = 0
         self.done = True
@@ -103,10 +84,12 @@ class FtpClient:
         self._burst_gap_s = 0.0
         return self._first(now)
 
-    def write(self, path: str, data: bytes, now: float) -> list[bytes]:
-        """Create (or truncate) ``path`` and write ``data``; the server's verdict on the
-        closed file decides success."""
+    def write(self, path: str, data: bytes, now: float, *, create: bool = True) -> list[bytes]:
+        """Write ``data`` to ``path``: CreateFile (create or truncate), or with
+        ``create=False`` OpenFileWO (an existing file, written over from offset 0). The
+        server's verdict on the closed file decides success."""
         self._begin("write", path, now)
+        self._create = create
         self._data = bytes(data)
         self._blocks = list(range(0, len(self._data), P.DATA_LEN)) or []
         self._acked: set[int] = set()
@@ -156,7 +139,8 @@ class FtpClient:
         if self._op in ("read", "probe"):
             return self._request("open", P.OP_OPEN_FILE_RO, now, data=path)
         if self._op == "write":
-            return self._request("create", P.OP_CREATE_FILE, now, data=path)
+            op = P.OP_CREATE_FILE if self._create else P.OP_OPEN_FILE_WO
+            return self._request("create", op, now, data=path)
         return self._request("truncate", P.OP_TRUNCATE_FILE, now, data=path, offset=self._size)
 
     # -- progress --------------------------------------------------------------------------
