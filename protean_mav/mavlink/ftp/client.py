@@ -377,9 +377,10 @@ class FtpClient:
         """Ask for the first missing bytes: a gap with ReadFile, the rest with a burst."""
         tries = 0
         old = next(iter(self._pending.values()), None)
-        if stalled and old is not None:
-            tries = old.tries
         have = self._contiguous()
+        if stalled and old is not None and have <= getattr(self, "_have_asked", -1):
+            tries = old.tries  # a stall without progress counts against the budget
+        self._have_asked = have
         if self._end is not None and have >= self._end:
             return self._request("terminate", P.OP_TERMINATE_SESSION, now)
         later = [o for o in self._chunks if o > have]
