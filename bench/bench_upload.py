@@ -33,7 +33,8 @@ from upload_helpers import Sitl, free_udp_port, sample_items  # noqa: E402
 
 from protean_mav.mavlink.autopilot import find_autopilot  # noqa: E402
 from protean_mav.mavlink.link import open_link  # noqa: E402
-from protean_mav.mavlink.transfer import MissionClient, with_home  # noqa: E402
+from protean_mav.mavlink.mission_client import MissionClient  # noqa: E402
+from protean_mav.mavlink.upload import with_home  # noqa: E402
 
 AUTOPILOT_SCRIPT = r"""
 import sys, threading, time
@@ -112,7 +113,7 @@ def bench_radio(n: int, latency_ms: float, baud: int) -> dict:
         t0 = time.perf_counter()
         res = client.upload(full)
         elapsed = time.perf_counter() - t0
-        srtt = client._rto.srtt_s
+        srtt = client.timer.srtt_s
         link.close()
     # protean-sitl caps its own transmissions at baud/10 bytes/s (what the radio on the
     # vehicle can send); a MISSION_REQUEST_INT is 17 bytes on the wire (MAVLink 2: 5-byte

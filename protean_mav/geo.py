@@ -37,7 +37,7 @@ import numpy as np
 
 from .errors import MissionInputError
 from .frame import LocalFrame
-from .mission import VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
+from .patrol import VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
 
 ROLES = ("patrol", "danger", "obstacle", "boundary")
 

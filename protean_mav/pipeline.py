@@ -18,7 +18,7 @@ import numpy as np
 from .errors import InfeasibleMissionError, KeyFileError, MissionInputError
 from .frame import LocalFrame
 from .key import MissionKey, mission_digest
-from .mission import GeoMission, LocalMission, MissionParams
+from .patrol import GeoMission, LocalMission, MissionParams
 from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
 
 OUTPUT_FILES = ("mission.plan", "mission.waypoints", "path.geojson")
@@ -172,10 +172,10 @@ def vehicle_limits(params: MissionParams):
 
 def uploaded_items(planned: PlannedMission) -> list:
     """The mission as an ArduPilot-flavour autopilot stores it: home as item 0."""
-    from .mission_items import home_item
+    from .items import home_item, with_home_item
 
     items, _ = mission_items(planned)
-    return [home_item(planned.home_lonlat, 0.0)] + [it.with_seq(k + 1) for k, it in enumerate(items)]
+    return with_home_item(items, home_item(planned.home_lonlat, 0.0))
 
 
 def kinematic_track(planned: PlannedMission):
@@ -285,7 +285,7 @@ def render_outputs(planned: PlannedMission) -> dict[str, str]:
 
 def mission_items(planned: PlannedMission):
     """(mission items, fence items) of a planned mission."""
-    from .mission_items import build_fence_items, build_mission_items
+    from .item_builder import build_fence_items, build_mission_items
 
     p = planned.geo.params
     items = build_mission_items(

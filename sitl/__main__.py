@@ -100,7 +100,7 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
         if world_path:
             from protean_mav.frame import LocalFrame
 
-            from .vehicle import world_navigator
+            from .config import world_navigator
 
             navigator = world_navigator(world_path, LocalFrame(home[1], home[0]), sensor_range_m)
         cfg = SitlConfig(connect=connect, home=home, vehicle=vehicle, speedup=speedup,

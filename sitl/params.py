@@ -78,3 +78,49 @@ class ParamTable:
             return False
         self.values[name] = float(value)
         return True
+
+
+def _param_name(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).split("\0", 1)[0]
+
+
+class ParamsRoom:
+    """The parameter protocol (PARAM_REQUEST_LIST / _READ, PARAM_SET -> PARAM_VALUE) over
+    ``self.params``; a change takes effect at once. One part of ``SitlVehicle``."""
+
+    def _send_param(self, name: str) -> None:
+        self.mav.param_value_send(name.encode("ascii"), self.params[name],
+                                  MAV_PARAM_TYPE_REAL32, len(self.params),
+                                  self.params.index(name))
+
+    def _h_param_request_list(self, msg) -> None:
+        if self._for_me(msg):
+            for spec in self.params.specs:
+                self._send_param(spec.name)
+
+    def _h_param_request_read(self, msg) -> None:
+        if not self._for_me(msg):
+            return
+        if msg.param_index >= 0:
+            name = self.params.name_at(msg.param_index)
+        else:
+            name = _param_name(msg.param_id)
+        if name is not None and name in self.params:
+            self._send_param(name)
+
+    def _h_param_set(self, msg) -> None:
+        if not self._for_me(msg):
+            return
+        name = _param_name(msg.param_id)
+        if name not in self.params:
+            self._statustext(4, f"Unknown parameter {name[:30]}")
+            return
+        if self.params.set(name, float(msg.param_value)):
+            self.mover.limits = self._limits()
+            for f in (self.follower, self.mode_follower):
+                if f is not None:
+                    f.acceptance_radius_m = self.acceptance_radius_m
+                    f.set_speed(self.cruise_mps)
+        self._send_param(name)  # the value now in force (unchanged if refused)

@@ -16,17 +16,20 @@ if not mavutil.mavlink.__name__.startswith("pymavlink.dialects.v20."):
     # set: it speaks MAVLink 1, which cannot sign. Reload its dialect as MAVLink 2.
     mavutil.set_dialect(mavutil.current_dialect)
 
+from dataclasses import replace  # noqa: E402
+
 from protean_mav.frame import LocalFrame  # noqa: E402
-from protean_mav.mavlink.items import (  # noqa: E402
+from protean_mav.items import MissionItem, deg_to_e7  # noqa: E402
+from protean_mav.mavlink.mission_protocol.client import Download, Upload  # noqa: E402
+from protean_mav.mavlink.mission_protocol.constants import (  # noqa: E402
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_INT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MAV_FRAME_MISSION,
-    MissionItem,
-    deg_to_e7,
 )
+from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
 
@@ -104,46 +107,45 @@ def _mine(m):
     return lambda x: getattr(x, "target_system", 0) in (0, m.mav.srcSystem)
 
 
+def _drive(m, machine, target, mission_type, timeout_s):
+    """Run one of the project's client state machines (mission_protocol.client) over the
+    pymavlink connection ``m``: the same client the uploader drives, not a second one."""
+    now = time.monotonic()
+    transfer = machine(own=(m.mav.srcSystem, m.mav.srcComponent), target=target,
+                       mission_type=mission_type,
+                       timer=RoundTripTimer(floor_s=0.02, ceiling_s=1.5, initial_s=1.0),
+                       deadline=now + timeout_s, last_heard=now)
+    for x in transfer.start(now):
+        m.mav.send(x)
+    while not transfer.done:
+        left = transfer.next_due() - time.monotonic()
+        msg = m.recv_match(blocking=True, timeout=min(max(left, 0.0), 0.5))
+        now = time.monotonic()
+        out = transfer.feed(msg, now) if msg is not None and msg.get_type() != "BAD_DATA" else []
+        if not transfer.done:
+            out += transfer.poll(now)
+        for x in out:
+            m.mav.send(x)
+    return transfer
+
+
 def upload(m, items, mission_type: int = 0, timeout_s: float = 30.0, target=(1, 1)):
     """Upload with the plain mission protocol, answering the vehicle's requests.
     Returns the MISSION_ACK type."""
-    m.mav.mission_count_send(*target, len(items), mission_type)
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        msg = recv(m, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 2.0, _mine(m))
-        if msg is None:
-            m.mav.mission_count_send(*target, len(items), mission_type)
-            continue
-        if msg.get_type() == "MISSION_ACK":
-            if msg.mission_type == mission_type:
-                return msg.type
-            continue
-        it = items[msg.seq]
-        m.mav.mission_item_int_send(*target, it.seq, it.frame, it.command, it.current,
-                                    it.autocontinue, it.param1, it.param2, it.param3,
-                                    it.param4, it.x, it.y, it.z, mission_type)
-    raise AssertionError("upload did not finish")
+    items = [replace(it, mission_type=mission_type) for it in items]
+    up = _drive(m, lambda **kw: Upload(items, **kw), target, mission_type, timeout_s)
+    if up.error is None:
+        return mavutil.mavlink.MAV_MISSION_ACCEPTED
+    if up.error.result is not None:
+        return up.error.result
+    raise AssertionError(f"upload did not finish: {up.error.text}")
 
 
 def download(m, mission_type: int = 0, timeout_s: float = 30.0, target=(1, 1)):
     """Download with MISSION_REQUEST_LIST / MISSION_REQUEST_INT; returns MissionItems."""
-    m.mav.mission_request_list_send(*target, mission_type)
-    cnt = recv(m, "MISSION_COUNT", 5.0,
-               lambda x: x.mission_type == mission_type and _mine(m)(x))
-    assert cnt is not None, "no MISSION_COUNT"
-    out = []
-    deadline = time.monotonic() + timeout_s
-    while len(out) < cnt.count and time.monotonic() < deadline:
-        seq = len(out)
-        m.mav.mission_request_int_send(*target, seq, mission_type)
-        it = recv(m, "MISSION_ITEM_INT", 1.0, lambda x: x.seq == seq and _mine(m)(x))  # noqa: B023
-        if it is None:
-            continue
-        out.append(MissionItem(it.seq, it.frame, it.command, it.current, it.autocontinue,
-                               it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z,
-                               it.mission_type))
-    m.mav.mission_ack_send(*target, 0, mission_type)
-    return out
+    dl = _drive(m, Download, target, mission_type, timeout_s)
+    assert dl.error is None, dl.error.text
+    return dl.result
 
 
 def command(m, cmd: int, *params, timeout_s: float = 5.0, target=(1, 1)):

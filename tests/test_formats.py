@@ -20,9 +20,10 @@ from protean_mav.formats import e7_text
 from protean_mav.formats.geojson_out import path_geojson
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints, waypoints_text
-from protean_mav.mavlink import items as mi
-from protean_mav.mission import NamedPolygon
-from protean_mav.mission_items import build_fence_items, build_mission_items, home_item
+from protean_mav.item_builder import build_fence_items, build_mission_items
+from protean_mav.items import MissionItem, deg_to_e7, home_item
+from protean_mav.mavlink.mission_protocol import constants as mi
+from protean_mav.patrol import NamedPolygon
 
 HOME = (8.545594, 47.397742, 0.0)
 
@@ -65,7 +66,7 @@ def test_waypoints_load_in_pymavlink_mavwp(tmp_path, vehicle):
     assert loader.count() == len(items) + 1
     home = loader.wp(0)
     assert (home.seq, home.current, home.frame, home.command) == (0, 1, 0, 16)
-    assert mi.deg_to_e7(home.x) == 473977420 and mi.deg_to_e7(home.y) == 85455940
+    assert deg_to_e7(home.x) == 473977420 and deg_to_e7(home.y) == 85455940
     for i, (item, pj) in enumerate(zip(items, plan["mission"]["items"]), start=1):
         w = loader.wp(i)
         assert w.seq == i and w.current == 0
@@ -77,10 +78,10 @@ def test_waypoints_load_in_pymavlink_mavwp(tmp_path, vehicle):
             assert f32(got) == f32(want)
         if item.command in (mi.MAV_CMD_NAV_WAYPOINT, mi.MAV_CMD_NAV_TAKEOFF):
             # rounding (QGC, MAVSDK, us) and truncating (MAVProxy: int(x * 1e7)) readers agree
-            assert mi.deg_to_e7(w.x) == item.x == int(w.x * 1e7)
-            assert mi.deg_to_e7(w.y) == item.y == int(w.y * 1e7)
-            assert mi.deg_to_e7(w.x) == mi.deg_to_e7(pj["params"][4])
-            assert mi.deg_to_e7(w.y) == mi.deg_to_e7(pj["params"][5])
+            assert deg_to_e7(w.x) == item.x == int(w.x * 1e7)
+            assert deg_to_e7(w.y) == item.y == int(w.y * 1e7)
+            assert deg_to_e7(w.x) == deg_to_e7(pj["params"][4])
+            assert deg_to_e7(w.y) == deg_to_e7(pj["params"][5])
         else:
             assert (w.x, w.y) == (item.x, item.y) == (0, 0)
 
@@ -261,7 +262,7 @@ def mission_item(draw, seq):
     cmd = draw(st.sampled_from([mi.MAV_CMD_NAV_WAYPOINT, mi.MAV_CMD_NAV_TAKEOFF,
                                 mi.MAV_CMD_DO_CHANGE_SPEED, mi.MAV_CMD_NAV_RETURN_TO_LAUNCH]))
     located = cmd in (mi.MAV_CMD_NAV_WAYPOINT, mi.MAV_CMD_NAV_TAKEOFF)
-    return mi.MissionItem(
+    return MissionItem(
         seq=seq,
         frame=draw(st.sampled_from([0, 3, 5, 6])) if located else mi.MAV_FRAME_MISSION,
         command=cmd, autocontinue=draw(st.sampled_from([0, 1])),
@@ -294,7 +295,7 @@ def fences(draw):
 def test_waypoints_round_trip_exact(items, home):
     h, back = read_waypoints(waypoints_text(items, home))
     assert keys(back) == keys(items)
-    assert (h.x, h.y) == (mi.deg_to_e7(home[1]), mi.deg_to_e7(home[0]))
+    assert (h.x, h.y) == (deg_to_e7(home[1]), deg_to_e7(home[0]))
 
 
 @settings(max_examples=150, deadline=None)
@@ -309,7 +310,7 @@ def test_plan_round_trip_exact(items, polys, vehicle):
 @given(st.integers(-1800000000, 1800000000))
 def test_latlon_text_survives_rounding_and_truncating_readers(v):
     value = float(e7_text(v))
-    assert mi.deg_to_e7(value) == v  # QGC, MAVSDK, protean-mav
+    assert deg_to_e7(value) == v  # QGC, MAVSDK, protean-mav
     assert int(value * 1e7) == v  # MAVProxy, Mission Planner
     assert abs(value * 1e7 - v) <= 0.25 + 1e-6
 

@@ -18,7 +18,7 @@ from protean_mav.geo import (
     parse_mission,
     validate_params,
 )
-from protean_mav.mission import MissionParams
+from protean_mav.patrol import MissionParams
 
 LON0, LAT0 = 8.545594, 47.397742
 

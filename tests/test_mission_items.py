@@ -9,13 +9,9 @@ import pytest
 from shapely.geometry import Polygon
 
 from protean_mav.errors import InfeasibleMissionError, MissionInputError
-from protean_mav.mavlink import items as mi
-from protean_mav.mission_items import (
-    MAX_MISSION_ITEMS,
-    build_fence_items,
-    build_mission_items,
-    home_item,
-)
+from protean_mav.item_builder import MAX_MISSION_ITEMS, build_fence_items, build_mission_items
+from protean_mav.items import deg_to_e7, home_item
+from protean_mav.mavlink.mission_protocol import constants as mi
 
 HOME = (8.545594, 47.397742)
 WPS = np.array([[8.5456, 47.39775], [8.54561, 47.39776], [8.545621, 47.397771]])
@@ -40,7 +36,7 @@ def test_rover_items():
         assert it.frame == mi.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
         assert (it.param1, it.param2, it.param3) == (0.0, 0.4, 0.0)
         assert math.isnan(it.param4)
-        assert (it.x, it.y) == (mi.deg_to_e7(lat), mi.deg_to_e7(lon))
+        assert (it.x, it.y) == (deg_to_e7(lat), deg_to_e7(lon))
         assert it.z == 0.0 and it.mission_type == mi.MAV_MISSION_TYPE_MISSION
         assert it.current == 0 and it.autocontinue == 1
     assert items[1].x == 473977500 and items[1].y == 85456000
@@ -53,7 +49,7 @@ def test_copter_items():
         [mi.MAV_CMD_NAV_WAYPOINT] * len(WPS) + [mi.MAV_CMD_NAV_RETURN_TO_LAUNCH]
     takeoff = items[0]
     assert takeoff.frame == mi.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-    assert (takeoff.x, takeoff.y, takeoff.z) == (mi.deg_to_e7(HOME[1]), mi.deg_to_e7(HOME[0]),
+    assert (takeoff.x, takeoff.y, takeoff.z) == (deg_to_e7(HOME[1]), deg_to_e7(HOME[0]),
                                                  15.0)
     assert all(it.z == 15.0 for it in items[2:-1])
     assert items[-1].frame == mi.MAV_FRAME_MISSION
@@ -136,14 +132,14 @@ def test_vectorised_degE7_matches_deg_to_e7_bit_for_bit():
     from hypothesis import given, settings
     from hypothesis import strategies as st
 
-    from protean_mav.mission_items import _deg_to_e7_array
+    from protean_mav.item_builder import _deg_to_e7_array
 
     @settings(max_examples=300, deadline=None)
     @given(st.lists(st.floats(-180.0, 180.0), min_size=1, max_size=50))
     def check(values):
         got = _deg_to_e7_array(np.array(values)).tolist()
-        assert got == [mi.deg_to_e7(v) for v in values]
+        assert got == [deg_to_e7(v) for v in values]
 
     check()
     halves = np.array([0.00000005, -0.00000005, 0.00000015, -47.39774205, 8.54559395])
-    assert _deg_to_e7_array(halves).tolist() == [mi.deg_to_e7(v) for v in halves]
+    assert _deg_to_e7_array(halves).tolist() == [deg_to_e7(v) for v in halves]

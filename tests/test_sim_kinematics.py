@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protean_mav.frame import LocalFrame
-from protean_mav.mavlink.items import (
+from protean_mav.items import MissionItem, deg_to_e7
+from protean_mav.mavlink.mission_protocol.constants import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
@@ -18,8 +19,6 @@ from protean_mav.mavlink.items import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MAV_FRAME_MISSION,
-    MissionItem,
-    deg_to_e7,
 )
 from protean_mav.sim import COPTER, ROVER, VehicleLimits, simulate_items
 

@@ -29,7 +29,7 @@ def _raw(it):
 
 
 def _key(r):
-    from protean_mav.mavlink.items import MissionItem
+    from protean_mav.items import MissionItem
 
     return MissionItem(r.seq, r.frame, r.command, r.current, r.autocontinue, r.param1,
                        r.param2, r.param3, r.param4, r.x, r.y, r.z, r.mission_type).key()

@@ -9,13 +9,12 @@ import pytest
 from pymavlink import mavutil
 from sitl_helpers import command, download, gcs, recv, upload, wait_heartbeat, zigzag_mission
 
-from protean_mav.mavlink.items import (
+from protean_mav.items import MissionItem, deg_to_e7
+from protean_mav.mavlink.mission_protocol.constants import (
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_CMD_NAV_RALLY_POINT,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_INT,
-    MissionItem,
-    deg_to_e7,
 )
 from sitl import SitlConfig, SitlVehicle
 

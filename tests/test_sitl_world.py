@@ -95,7 +95,7 @@ def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
     from sitl_helpers import HOME, zigzag_mission
 
     from sitl import SitlConfig, SitlVehicle
-    from sitl.vehicle import world_navigator
+    from sitl.config import world_navigator
 
     items = zigzag_mission(9, copter=False, spacing_m=5.0, speed_mps=1.0)
     frame = LocalFrame(HOME[1], HOME[0])

@@ -16,7 +16,8 @@ from upload_helpers import ScriptedVehicle, run_cli, sample_items, stderr_lines
 from protean_mav.formats.qgc_plan import plan_json
 from protean_mav.mavlink.autopilot import find_autopilot
 from protean_mav.mavlink.link import open_link
-from protean_mav.mavlink.transfer import MissionClient, with_home
+from protean_mav.mavlink.mission_client import MissionClient
+from protean_mav.mavlink.upload import with_home
 
 HOME = (8.5456, 47.3977, 408.0)
 
@@ -142,7 +143,7 @@ def test_ghost_and_gcs_heartbeats_are_not_the_vehicle():
 def test_verify_names_first_differing_item_and_field():
     from dataclasses import replace
 
-    from protean_mav.mavlink.transfer import compare_items
+    from protean_mav.items import compare_items
 
     a = sample_items(5)
     b = list(a)

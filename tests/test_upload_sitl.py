@@ -36,7 +36,7 @@ def _stored_mission(url):
 
     from protean_mav.mavlink.autopilot import find_autopilot
     from protean_mav.mavlink.link import open_link
-    from protean_mav.mavlink.transfer import MissionClient
+    from protean_mav.mavlink.mission_client import MissionClient
 
     with open_link(url) as link:
         v = find_autopilot(link, timeout_s=10)

@@ -1,9 +1,10 @@
-"""Peers for the uploader's tests: MAVSDK as the autopilot, and a small pymavlink vehicle.
+"""Peers for the uploader's tests: MAVSDK as the autopilot, and the mission server with faults.
 
 MAVSDK (``MissionRawServer`` in the autopilot role) is the independent judge of what
 arrived. ``ScriptedVehicle`` exists only for behaviours MAVSDK cannot be made to show: a
 vehicle that never answers, runs out of room (NO_SPACE) or drops the link halfway, asks
-with the legacy MISSION_REQUEST, or asks out of order.
+with the legacy MISSION_REQUEST, or asks out of order. It is the project's own server state
+machine (the SITL's) behind a socket, with fault hooks, not a second implementation.
 """
 
 from __future__ import annotations
@@ -20,13 +21,15 @@ from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 
-from protean_mav.mavlink.items import (  # noqa: E402
+from protean_mav.items import MissionItem, deg_to_e7  # noqa: E402
+from protean_mav.mavlink.mission_protocol.constants import (  # noqa: E402
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    MissionItem,
-    deg_to_e7,
+    MAV_MISSION_ACCEPTED,  # noqa: E402
 )
+from protean_mav.mavlink.mission_protocol.server import ACK_REPEATS, MissionServer  # noqa: E402
+from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -138,21 +141,22 @@ def as_key(item) -> tuple:
     ).key()
 
 
-# -- a scripted pymavlink vehicle for failure behaviours --------------------------------------
+# -- the mission server state machine as a vehicle, with fault hooks ------------------------
 
 
 class ScriptedVehicle(threading.Thread):
-    """A minimal vehicle on udpin:127.0.0.1:PORT speaking just enough mission protocol.
+    """A minimal vehicle on udpin:127.0.0.1:PORT: the project's mission server state machine
+    (``mission_protocol.server.MissionServer``) behind a pymavlink socket, with heartbeats,
+    COMMAND_ACKs, and faults injected at the seams:
 
-    behaviour:
-      "normal"    request every item in order, ACK at the end (stores the mission)
+      "normal"    the server as it is (requests in order, ACK at the end)
       "silent"    heartbeats only, never answers mission messages
       "mute"      no heartbeat, nothing at all
-      "no_space"  NO_SPACE for any MISSION_COUNT above ``capacity``
+      "no_space"  NO_SPACE for any MISSION_COUNT above ``capacity`` (the server's own rule)
       "drop"      stop answering (and stop heartbeats) after ``drop_after`` requests
       "legacy"    ask with MISSION_REQUEST instead of MISSION_REQUEST_INT
       "shuffle"   ask in random order, some items twice, then ACK
-      "lose_ack"  never send the final MISSION_ACK (but answer downloads)
+      "lose_ack"  never send an upload's final MISSION_ACK (but answer downloads)
     """
 
     def __init__(self, behaviour="normal", *, autopilot=12, vehicle_type=10, capacity=1000,
@@ -160,7 +164,6 @@ class ScriptedVehicle(threading.Thread):
         super().__init__(daemon=True)
         from pymavlink import mavutil
 
-        self.mu = mavutil
         self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}",
                                                source_system=sysid, source_component=1)
@@ -170,15 +173,29 @@ class ScriptedVehicle(threading.Thread):
         self.behaviour = behaviour
         self.autopilot = autopilot
         self.vehicle_type = vehicle_type
-        self.capacity = capacity
         self.drop_after = drop_after
-        self.rng = random.Random(seed)
-        self.stored: dict[int, list] = {}
+        rng = random.Random(seed)
+
+        def shuffled(n):
+            order = list(range(n))
+            rng.shuffle(order)
+            return order + rng.sample(range(n), k=min(n, 5))
+
+        self.server = MissionServer(
+            (sysid, 1), capacity=capacity,
+            timer=RoundTripTimer(floor_s=0.1, ceiling_s=0.4, initial_s=0.1, backoff_after=None),
+            request_order=shuffled if behaviour == "shuffle" else None,
+            legacy_requests=behaviour == "legacy",
+            ack_repeats=0 if behaviour == "lose_ack" else ACK_REPEATS)
+        self.requests = 0  # requests sent
         self.counts_seen: list[int] = []
         self.commands: list[int] = []
         self._halt = threading.Event()
         self._peer_known = False
-        self.peer = (255, 190)  # the ground station's ids, learnt from its packets
+
+    @property
+    def stored(self) -> dict[int, list[MissionItem]]:
+        return self.server.store.plans
 
     @property
     def url(self) -> str:
@@ -196,111 +213,52 @@ class ScriptedVehicle(threading.Thread):
     def __exit__(self, *exc):
         self.stop()
 
-    def _hb(self):
-        if self._peer_known and self.behaviour != "mute":
-            self.conn.mav.heartbeat_send(self.vehicle_type, self.autopilot, 0, 0, 0)
+    def _dropped(self) -> bool:
+        return self.behaviour == "drop" and self.requests >= self.drop_after
 
-    def _recv(self, timeout_s):
-        deadline = time.monotonic() + timeout_s
-        while not self._halt.is_set():
-            m = self.conn.recv_match(blocking=True, timeout=min(0.05, timeout_s))
-            if m is not None and m.get_type() != "BAD_DATA":
-                self._peer_known = True
-                self.peer = (m.get_srcSystem(), m.get_srcComponent())
-                return m
-            if time.monotonic() >= deadline:
-                return None
-        return None
+    def _answers(self) -> bool:
+        return self.behaviour not in ("silent", "mute") and not self._dropped()
+
+    def _send(self, msgs) -> None:
+        for m in msgs:
+            t = m.get_type()
+            if (self.behaviour == "lose_ack" and t == "MISSION_ACK"
+                    and m.type == MAV_MISSION_ACCEPTED):
+                continue
+            if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                if self._dropped():
+                    continue
+                self.requests += 1
+            self.conn.mav.send(m)
 
     def run(self):
         next_hb = 0.0
-        requests = 0
         while not self._halt.is_set():
-            if time.monotonic() >= next_hb:
-                if not (self.behaviour == "drop" and requests >= self.drop_after):
-                    self._hb()
-                next_hb = time.monotonic() + 0.5
-            m = self._recv(0.1)
-            if m is None:
-                continue
-            t = m.get_type()
-            if self.behaviour in ("silent", "mute"):
-                continue
-            if self.behaviour == "drop" and requests >= self.drop_after:
-                continue
-            if t == "MISSION_COUNT":
-                self.counts_seen.append(m.count)
-                requests = self._receive_upload(m, requests)
-            elif t == "MISSION_REQUEST_LIST":
-                self._serve_download(m.mission_type)
-            elif t == "COMMAND_LONG":
-                self.commands.append(m.command)
-                self.conn.mav.command_ack_send(m.command, 0, 0, 0, m.get_srcSystem(),
-                                               m.get_srcComponent())
+            now = time.monotonic()
+            if now >= next_hb:
+                if self._peer_known and self.behaviour != "mute" and not self._dropped():
+                    self.conn.mav.heartbeat_send(self.vehicle_type, self.autopilot, 0, 0, 0)
+                next_hb = now + 0.5
+            due = self.server.next_due()
+            wait_s = 0.05 if due is None else min(0.05, max(0.0, due - now))
+            m = self.conn.recv_match(blocking=True, timeout=wait_s)
+            now = time.monotonic()
+            if m is not None and m.get_type() != "BAD_DATA":
+                self._peer_known = True
+                if self._answers():
+                    self._message(m, now)
+            if self._answers():
+                self._send(self.server.poll(now))
 
-    def _request(self, seq, mission_type):
-        if self.behaviour == "legacy":
-            self.conn.mav.mission_request_send(*self.peer, seq, mission_type)
-        else:
-            self.conn.mav.mission_request_int_send(*self.peer, seq, mission_type)
-
-    def _receive_upload(self, count_msg, requests):
-        n, mt = count_msg.count, count_msg.mission_type
-        if self.behaviour == "no_space" and n > self.capacity:
-            self.conn.mav.mission_ack_send(*self.peer, 4, mt)
-            return requests
-        order = list(range(n))
-        if self.behaviour == "shuffle":
-            self.rng.shuffle(order)
-            order += self.rng.sample(range(n), k=min(n, 5))
-        got: dict[int, object] = {}
-        for seq in order:
-            if self.behaviour == "drop" and requests >= self.drop_after:
-                return requests
-            for _attempt in range(20):
-                self._request(seq, mt)
-                requests += 1
-                m = self._recv(0.5)
-                while m is not None and not (m.get_type() in ("MISSION_ITEM_INT", "MISSION_ACK")
-                                             or m.get_type() == "MISSION_COUNT"):
-                    m = self._recv(0.5)
-                if m is None:
-                    if self._halt.is_set():
-                        return requests
-                    continue
-                if m.get_type() == "MISSION_ACK":  # cancelled by the client (capacity probe)
-                    return requests
-                if m.get_type() == "MISSION_COUNT":
-                    self.counts_seen.append(m.count)
-                    return self._receive_upload(m, requests)
-                if m.seq == seq:
-                    got[seq] = m
-                    break
-            else:
-                return requests
-        self.stored[mt] = [got[i] for i in range(n)]
-        if self.behaviour != "lose_ack":
-            self.conn.mav.mission_ack_send(*self.peer, 0, mt)
-        return requests
-
-    def _serve_download(self, mt):
-        items = self.stored.get(mt, [])
-        self.conn.mav.mission_count_send(*self.peer, len(items), mt)
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline and not self._halt.is_set():
-            m = self._recv(0.5)
-            if m is None:
-                continue
-            t = m.get_type()
-            if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and m.seq < len(items):
-                it = items[m.seq]
-                self.conn.mav.mission_item_int_send(
-                    *self.peer, it.seq, it.frame, it.command, it.current, it.autocontinue,
-                    it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mt)
-            elif t == "MISSION_REQUEST_LIST":
-                self.conn.mav.mission_count_send(*self.peer, len(items), mt)
-            elif t == "MISSION_ACK":
-                return
+    def _message(self, m, now: float) -> None:
+        t = m.get_type()
+        if t == "MISSION_COUNT":
+            self.counts_seen.append(m.count)
+        elif t == "COMMAND_LONG":
+            self.commands.append(m.command)
+            self.conn.mav.command_ack_send(m.command, 0, 0, 0, m.get_srcSystem(),
+                                           m.get_srcComponent())
+        self._send(self.server.feed(m, now))
 
 
 # -- the project's SITL stand-in (protean-sitl) as a subprocess -------------------------------

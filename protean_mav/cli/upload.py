@@ -45,8 +45,9 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
 def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
+    from ..formats.mission_file import load_mission_source
     from ..mavlink.progress import TransferProgress
-    from ..mavlink.transfer import load_mission_source, run_upload
+    from ..mavlink.upload import run_upload
 
     src = load_mission_source(source)
     key = None
@@ -60,7 +61,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                            target_system=target_system)
     else:
-        from ..mavlink.transfer import PymavlinkBackend
+        from ..mavlink.upload import PymavlinkBackend
 
         be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                               target_system=target_system)

@@ -13,21 +13,7 @@ exactly with 9 decimals (e.g. degE7 473977420 is written 47.397742025). A reader
 
 from __future__ import annotations
 
-from ..mavlink.items import (
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-    MAV_CMD_NAV_RALLY_POINT,
-    NAV_COMMANDS_WITH_POSITION,
-    deg_to_e7,
-)
-
-#: Commands whose x/y are a latitude/longitude (degE7); for any other command x/y are plain
-#: integer parameters 5/6 and are written as integers.
-COMMANDS_WITH_LATLON = NAV_COMMANDS_WITH_POSITION | {
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-    MAV_CMD_NAV_RALLY_POINT,
-}
+from ..items import deg_to_e7
 
 
 def e7_text(v: int) -> str:

@@ -19,16 +19,16 @@ import math
 from collections.abc import Sequence
 
 from ..errors import MissionInputError
-from ..mavlink.items import (
+from ..items import MissionItem, deg_to_e7
+from ..mavlink.mission_protocol.constants import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
-    MissionItem,
-    deg_to_e7,
+    xy_is_latlon,
 )
-from . import COMMANDS_WITH_LATLON, e7_float
+from . import e7_float
 
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_TYPE_QUADROTOR = 2
@@ -52,7 +52,7 @@ def _p(v: float) -> float | None:
 
 
 def _latlon(item: MissionItem) -> tuple[float | int, float | int]:
-    if item.command in COMMANDS_WITH_LATLON:
+    if xy_is_latlon(item.frame, item.command):
         return e7_float(item.x), e7_float(item.y)
     return int(item.x), int(item.y)
 
@@ -163,7 +163,7 @@ def read_plan(text: str, *, source: str = "plan file"
               ) -> tuple[list[MissionItem], list[MissionItem], tuple[float, float, float]]:
     """Parse ``.plan`` text into (mission items seq from 0, fence items, (lon, lat, alt))."""
     from ..geo import loads_json
-    from ..mission_items import fence_items_e7
+    from ..item_builder import fence_items_e7
 
     doc = loads_json(text, source)  # one-line errors; NaN/Infinity literals refused
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
@@ -197,7 +197,7 @@ def read_plan(text: str, *, source: str = "plan file"
             raise _err(source, f"{where}: frame must be an integer")
         p = [_number(v, source, f"{where} param{j}", nullable=(j not in (5, 6)))
              for j, v in enumerate(params, start=1)]
-        if command in COMMANDS_WITH_LATLON:
+        if xy_is_latlon(frame, command):
             if not (math.isfinite(p[4]) and math.isfinite(p[5])):
                 raise _err(source, f"{where}: latitude/longitude not finite")
             x, y = deg_to_e7(p[4]), deg_to_e7(p[5])

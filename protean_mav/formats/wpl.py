@@ -18,16 +18,16 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 from ..errors import MissionInputError
-from ..mavlink.items import (
+from ..items import MissionItem, deg_to_e7, home_item
+from ..mavlink.mission_protocol.constants import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_INT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    MissionItem,
-    deg_to_e7,
+    xy_is_latlon,
 )
-from . import COMMANDS_WITH_LATLON, e7_text
+from . import e7_text
 
 HEADER = "QGC WPL 110"
 
@@ -46,7 +46,7 @@ def _num(v: float) -> str:
 
 
 def _line(index: int, current: int, item: MissionItem) -> str:
-    if item.command in COMMANDS_WITH_LATLON:
+    if xy_is_latlon(item.frame, item.command):
         lat, lon = e7_text(item.x), e7_text(item.y)
     else:
         lat, lon = str(int(item.x)), str(int(item.y))
@@ -65,8 +65,6 @@ def waypoints_text(items: Sequence[MissionItem],
     if isinstance(home_lonlat_alt, MissionItem):
         home = home_lonlat_alt
     else:
-        from ..mission_items import home_item
-
         lon, lat, alt = home_lonlat_alt
         home = home_item((lon, lat), alt)
     lines = [HEADER, _line(0, 1, home)]
@@ -105,7 +103,7 @@ def read_waypoints(text: str, *, source: str = "waypoints file"
             raise MissionInputError(f"{source}: line {lineno}: latitude/longitude not finite")
         if command == 0 and not rows and index == 0:
             command = MAV_CMD_NAV_WAYPOINT  # Mission Planner writes its home as command 0
-        if command in COMMANDS_WITH_LATLON or (index == 0 and not rows):
+        if xy_is_latlon(frame, command) or (index == 0 and not rows):
             x, y = deg_to_e7(xf), deg_to_e7(yf)
         else:
             x, y = int(round(xf)), int(round(yf))

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 
 from ..errors import LinkError
+from ..items import MissionItem
+from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
 from .autopilot import Vehicle
-from .items import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION, MissionItem
 from .link import Link
 
 MAV_CMD_DO_SET_MODE = 176

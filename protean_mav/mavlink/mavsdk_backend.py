@@ -1,6 +1,6 @@
 """The ``--backend mavsdk`` uploader: MAVSDK's MissionRaw client (ground-station role).
 
-Same interface and messages as ``transfer.PymavlinkBackend``: connect → upload (mission,
+Same interface and messages as ``upload.PymavlinkBackend``: connect → upload (mission,
 fence) with progress → download for verify → start (Action.arm, MissionRaw.start_mission).
 MAVSDK runs its own mission-transfer state machine (timeouts, retries); we wait on its
 asynchronous callbacks against our own deadline and cancel the transfer when it passes.
@@ -17,6 +17,7 @@ import time
 from datetime import UTC, datetime
 
 from ..errors import LinkError
+from ..items import MissionItem, compare_items
 from .autopilot import (
     GHOST_SYSTEM_IDS,
     MAV_AUTOPILOT_ARDUPILOTMEGA,
@@ -25,9 +26,9 @@ from .autopilot import (
     Vehicle,
 )
 from .control import CommandAck, StartRecord, check_startable
-from .items import MAV_MISSION_TYPE_FENCE, MissionItem
 from .link import parse_url
-from .transfer import TYPE_NAMES, UploadResult, compare_items
+from .mission_protocol.client import UploadResult
+from .mission_protocol.constants import MAV_MISSION_TYPE_FENCE, TYPE_NAMES
 
 
 class _MavsdkTimeout(Exception):

@@ -28,23 +28,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mavlink.items import (
+from ..items import MissionItem
+from ..mavlink.mission_protocol.constants import (
+    AMSL_FRAMES,
+    GLOBAL_FRAMES,
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
-    MAV_FRAME_GLOBAL_INT,
-    MissionItem,
+    xy_is_latlon,
 )
 from .kinematics import COPTER, VehicleLimits, VehicleState, approach_speed, step_copter, step_rover
 from .navigation import Navigator, StraightLine
-
-#: Frames whose x/y are latitude/longitude (degE7 in MISSION_ITEM_INT).
-GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
-#: Frames whose z is above mean sea level (the rest of GLOBAL_FRAMES are above home).
-AMSL_FRAMES = frozenset({MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT})
 
 LANDED_Z_M = 0.05
 
@@ -83,7 +79,7 @@ def targets_from_items(items: Sequence[MissionItem], frame,
     out = []
     for i, it in enumerate(items):
         x = y = z = math.nan
-        if it.frame in GLOBAL_FRAMES and not (it.x == 0 and it.y == 0):
+        if xy_is_latlon(it.frame, it.command) and not (it.x == 0 and it.y == 0):
             x, y = float(e[i]), float(n[i])
         if it.frame in GLOBAL_FRAMES and math.isfinite(it.z):
             z = float(it.z) - home_alt_m if it.frame in AMSL_FRAMES else float(it.z)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mavlink.items import MissionItem
+from ..items import MissionItem
 from .follower import MissionFollower, Mover, ReachedEvent, targets_from_items, targets_from_xy
 from .kinematics import VehicleLimits, VehicleState
 from .navigation import Navigator

@@ -9,7 +9,7 @@ The list built here is exactly what the autopilot should store, and the mission 
 
 Positions use MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (altitude relative to home, lat/lon as int32
 degE7, which is how MISSION_ITEM_INT carries them); commands without a position use
-MAV_FRAME_MISSION. The home item (ArduPilot's item 0) is separate: ``home_item``.
+MAV_FRAME_MISSION. The home item (ArduPilot's item 0) is separate: ``protean_mav.items.home_item``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from .errors import InfeasibleMissionError, MissionInputError
-from .mavlink.items import (
+from .items import MissionItem, deg_to_e7, lon_to_e7
+from .mavlink.mission_protocol.constants import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
@@ -31,10 +32,8 @@ from .mavlink.items import (
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MAV_FRAME_MISSION,
     MAV_MISSION_TYPE_FENCE,
-    MissionItem,
-    deg_to_e7,
 )
-from .mission import VEHICLES
+from .patrol import VEHICLES
 
 #: MAVLink mission sequence numbers are uint16; ArduPilot also keeps item 0 for home.
 MAX_MISSION_ITEMS = 65535
@@ -59,11 +58,6 @@ def _lonlat_array(points, what: str) -> np.ndarray:
     if np.any(np.abs(arr[:, 1]) > 90.0):
         raise MissionInputError(f"{what} contain a latitude outside [-90, 90]")
     return arr
-
-
-def _lon_e7(lon: float) -> int:
-    """Longitude in degE7, normalised to [-180, 180) so it fits int32."""
-    return deg_to_e7(((float(lon) + 180.0) % 360.0) - 180.0)
 
 
 def build_mission_items(
@@ -106,7 +100,7 @@ def build_mission_items(
     if vehicle == "copter":
         add(frame=MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=MAV_CMD_NAV_TAKEOFF,
             param1=0.0, param2=0.0, param3=0.0, param4=math.nan,
-            x=deg_to_e7(home[1]), y=_lon_e7(home[0]), z=alt)
+            x=deg_to_e7(home[1]), y=lon_to_e7(home[0]), z=alt)
     add(frame=MAV_FRAME_MISSION, command=MAV_CMD_DO_CHANGE_SPEED,
         param1=SPEED_TYPE_GROUND, param2=speed, param3=-1.0, param4=0.0)
     lat_e7 = _deg_to_e7_array(wps[:, 1])
@@ -126,16 +120,6 @@ def _deg_to_e7_array(deg: np.ndarray) -> np.ndarray:
     """``deg_to_e7`` element-wise, bit for bit (same float64 product, round half away from 0)."""
     v = np.asarray(deg, dtype=np.float64) * 1e7
     return np.where(v >= 0, np.floor(v + 0.5), -np.floor(-v + 0.5)).astype(np.int64)
-
-
-def home_item(home_lonlat: Sequence[float], alt: float) -> MissionItem:
-    """ArduPilot's mission item 0: the home position (NAV_WAYPOINT, MAV_FRAME_GLOBAL)."""
-    (home,) = _lonlat_array([home_lonlat], "home")
-    alt = float(alt)
-    if not math.isfinite(alt):
-        raise MissionInputError(f"home altitude must be finite, got {alt!r}")
-    return MissionItem(seq=0, frame=MAV_FRAME_GLOBAL, command=MAV_CMD_NAV_WAYPOINT, current=1,
-                       autocontinue=1, x=deg_to_e7(home[1]), y=_lon_e7(home[0]), z=alt)
 
 
 def _ring_vertices(ring, what: str) -> list[tuple[float, float]]:
@@ -180,8 +164,8 @@ def build_fence_items(boundary_lonlat, obstacles_lonlat: Sequence) -> list[Missi
     polys: list[tuple[bool, list[tuple[int, int]]]] = []
     if boundary_lonlat is not None:
         verts = _ring_vertices(boundary_lonlat, "boundary")
-        polys.append((True, [(deg_to_e7(lat), _lon_e7(lon)) for lon, lat in verts]))
+        polys.append((True, [(deg_to_e7(lat), lon_to_e7(lon)) for lon, lat in verts]))
     for k, ring in enumerate(obstacles_lonlat, start=1):
         verts = _ring_vertices(ring, f"obstacle #{k}")
-        polys.append((False, [(deg_to_e7(lat), _lon_e7(lon)) for lon, lat in verts]))
+        polys.append((False, [(deg_to_e7(lat), lon_to_e7(lon)) for lon, lat in verts]))
     return fence_items_e7(polys)

@@ -1,0 +1,63 @@
+"""Read a planned mission back for upload: OUTDIR/mission.plan, a .plan or a .waypoints file.
+
+``load_mission_source`` picks the reader by suffix (``qgc_plan`` or ``wpl``) and returns a
+``MissionSource``: the mission items, the fence items and home, as the files hold them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import MissionInputError
+from ..items import MissionItem
+from .qgc_plan import read_plan
+from .wpl import read_waypoints
+
+
+@dataclass(frozen=True)
+class MissionSource:
+    """What to upload, read from OUTDIR/mission.plan, a .plan or a .waypoints file."""
+
+    path: str  # the file read
+    outdir: str  # where start.json goes
+    items: tuple[MissionItem, ...]
+    fence: tuple[MissionItem, ...]
+    home_lonlat_alt: tuple[float, float, float] | None
+
+
+def load_mission_source(path) -> MissionSource:
+    """Read a planned mission; MissionInputError (one line) for anything wrong."""
+    p = Path(path)
+    if p.is_dir():
+        for name in ("mission.plan", "mission.waypoints"):
+            if (p / name).is_file():
+                return load_mission_source(p / name)
+        found = sorted(q.name for q in p.iterdir() if q.suffix in (".plan", ".waypoints"))
+        if len(found) == 1:
+            return load_mission_source(p / found[0])
+        raise MissionInputError(
+            f"{p}: no mission.plan or mission.waypoints in this folder"
+            + (f" (found {', '.join(found)}; name one)" if found else
+               " (run: protean-mav plan ... -o " + str(p) + ")")
+        )
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionInputError(f"{p}: no such file or folder") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionInputError(f"{p}: cannot read ({exc.__class__.__name__})") from None
+    if p.suffix == ".plan":
+        items, fence, home = read_plan(text, source=str(p))
+    elif p.suffix in (".waypoints", ".txt") or text.startswith("QGC WPL"):
+        home, items = read_waypoints(text, source=str(p))
+        fence = []
+    else:
+        raise MissionInputError(f"{p}: expected a .plan or .waypoints file")
+    if isinstance(home, MissionItem):
+        home = (home.lon_deg, home.lat_deg, float(home.z))
+    elif home is not None:
+        home = tuple(float(v) for v in home)
+    if not items:
+        raise MissionInputError(f"{p}: the mission has no items")
+    return MissionSource(str(p), str(p.parent), tuple(items), tuple(fence), home)

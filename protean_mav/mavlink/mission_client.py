@@ -1,0 +1,111 @@
+"""The mission-protocol client over a pymavlink link: a thin driver of
+``mission_protocol.client`` (upload, download, clear).
+
+The state machines decide what to send and when; this module owns the socket and the
+clock: it feeds every message the link delivers, polls when a timeout is due, sends what
+they return, and turns a failure into one LinkError sentence (adding, when the vehicle
+never answered, a hint about MAVLink signing).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+from ..errors import LinkError
+from ..items import MissionItem
+from .autopilot import Vehicle
+from .link import Link
+from .mission_protocol.client import Clear, Download, Progress, Upload, UploadResult
+from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
+from .mission_protocol.timer import RoundTripTimer
+
+__all__ = ["MissionClient", "UploadResult"]
+
+
+class MissionClient:
+    """Mission-protocol client for one vehicle on one link.
+
+    ``deadline`` is an absolute ``time.monotonic()`` after which every operation gives up
+    with a LinkError; ``step_timeout_s`` is the ceiling of the adaptive per-step timeout,
+    ``retries`` the number of consecutive silent steps tolerated (see
+    ``mission_protocol.client`` for how it stretches while the vehicle is still heard).
+    """
+
+    def __init__(
+        self,
+        link: Link,
+        vehicle: Vehicle,
+        *,
+        deadline: float | None = None,
+        step_timeout_s: float = 1.5,
+        min_step_timeout_s: float = 0.02,
+        retries: int = 8,
+        link_lost_s: float = 3.0,
+    ):
+        self.link = link
+        self.vehicle = vehicle
+        self.deadline = deadline if deadline is not None else time.monotonic() + 3600.0
+        self.retries = retries
+        self.link_lost_s = link_lost_s
+        self.timer = RoundTripTimer(floor_s=min_step_timeout_s, ceiling_s=step_timeout_s,
+                                    initial_s=min(1.0, step_timeout_s))
+        self.retransmissions = 0
+        self._last_heard = time.monotonic()
+
+    def _kw(self, mission_type: int, progress: Progress | None) -> dict:
+        return dict(own=(self.link.source_system, self.link.source_component),
+                    target=(self.vehicle.system_id, self.vehicle.component_id),
+                    mission_type=mission_type, timer=self.timer, deadline=self.deadline,
+                    retries=self.retries, link_lost_s=self.link_lost_s,
+                    last_heard=self._last_heard, peer_name=self.vehicle.describe(),
+                    progress=progress)
+
+    def _run(self, machine):
+        send = self.link.mav.send
+        try:
+            for m in machine.start(time.monotonic()):
+                send(m)
+            while not machine.done:
+                msg = self.link.recv(machine.next_due())
+                now = time.monotonic()
+                out = machine.feed(msg, now) if msg is not None else []
+                if not machine.done:
+                    out += machine.poll(now)
+                for m in out:
+                    send(m)
+        except KeyboardInterrupt:
+            # Interrupted (Ctrl-C): MISSION_ACK(OPERATION_CANCELLED), so the vehicle stops
+            # waiting for items and keeps its previous plan.
+            for m in machine.cancel(time.monotonic()):
+                send(m)
+            raise
+        finally:
+            self.retransmissions += machine.retransmissions
+            self._last_heard = machine.last_heard
+        if machine.error is not None:
+            raise LinkError(self._sentence(machine.error))
+        return machine.result
+
+    def _sentence(self, error) -> str:
+        if error.kind != "no_answer":
+            return error.text
+        if not self.link.signed:
+            return error.text + " — is the vehicle expecting signed MAVLink?"
+        if self.link.signing_rejects:
+            return (error.text + f" — {self.link.signing_rejects} packets came unsigned or "
+                    f"signed with another key; does the vehicle use this signing key?")
+        return error.text
+
+    def upload(self, items: Sequence[MissionItem], mission_type: int = MAV_MISSION_TYPE_MISSION,
+               progress: Progress | None = None) -> UploadResult:
+        """Upload ``items`` (numbered 0..n-1 by the caller); LinkError on any failure."""
+        return self._run(Upload(items, **self._kw(mission_type, progress)))
+
+    def download(self, mission_type: int = MAV_MISSION_TYPE_MISSION,
+                 progress: Progress | None = None) -> list[MissionItem]:
+        """Read what the vehicle stores; LinkError on failure."""
+        return self._run(Download(**self._kw(mission_type, progress)))
+
+    def clear(self, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
+        self._run(Clear(**self._kw(mission_type, None)))

@@ -1,0 +1,485 @@
+"""The ground station's side of the mission protocol, sans-IO: upload, download, clear.
+
+The protocol (mavlink.io, "Mission Protocol") is driven by the vehicle: we announce
+MISSION_COUNT, the vehicle asks for each item with MISSION_REQUEST_INT (or the deprecated
+MISSION_REQUEST), and ends with MISSION_ACK. Over a lossy radio any of these can vanish,
+so an ``Upload``
+
+* answers requests in whatever order and however often they come,
+* on silence re-sends what the vehicle has not answered yet (MISSION_COUNT before the
+  first request, otherwise the item last asked for), with the adaptive ``RoundTripTimer``
+  and a bounded number of consecutive retries (larger while the vehicle's heartbeat or
+  telemetry still arrives, so random loss is not taken for a lost link),
+* turns every MISSION_ACK error into a sentence, and for NO_SPACE asks the vehicle how
+  many items it can hold (bisection over MISSION_COUNT, each probe cancelled at once),
+* when the final MISSION_ACK is lost after every item was requested, reads the mission
+  back (a ``Download`` inside) and succeeds only if it is identical,
+* keeps one overall deadline that no retry may exceed.
+
+A ``Download`` is MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT per item ->
+MISSION_ACK, a ``Clear`` is MISSION_CLEAR_ALL -> MISSION_ACK, with the same retry rules.
+
+Every transfer is driven the same way: ``start(now)``, then ``feed(message, now)`` for
+every message received and ``poll(now)`` when ``next_due()`` has passed; each returns the
+messages to send. ``done`` says it has finished; then ``result`` holds what it produced or
+``error`` (a ``TransferError``) why it failed. ``cancel(now)`` abandons it (Ctrl-C).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from ...items import MissionItem, compare_items
+from . import codec
+from .constants import (
+    MAV_MISSION_ACCEPTED,
+    MAV_MISSION_NO_SPACE,
+    MAV_MISSION_OPERATION_CANCELLED,
+    MAV_MISSION_TYPE_MISSION,
+    TYPE_NAMES,
+    ack_sentence,
+)
+from .timer import RoundTripTimer
+
+Progress = Callable[[int, int], None]  # (items done, items total)
+
+
+@dataclass(frozen=True)
+class TransferError:
+    """Why a transfer failed. ``kind``: "no_answer" (nothing came back: the driver may add
+    a hint about signing), "stopped" (the vehicle went quiet halfway), "rejected" (a
+    MISSION_ACK error; ``result`` is its code), "no_space", "protocol", "cancelled"."""
+
+    kind: str
+    text: str
+    result: int | None = None
+
+
+@dataclass(frozen=True)
+class UploadResult:
+    count: int
+    elapsed_s: float
+    retransmissions: int
+    confirmed_by_readback: bool = False
+
+    @property
+    def items_per_s(self) -> float:
+        return self.count / self.elapsed_s if self.elapsed_s > 0 else float("inf")
+
+
+class _Transfer:
+    """What every client transfer shares: addressing, the clock rules, the outcome."""
+
+    verb = "transfer"
+
+    def __init__(self, *, own: codec.Target, target: codec.Target, mission_type: int,
+                 timer: RoundTripTimer, deadline: float, retries: int = 8,
+                 link_lost_s: float = 3.0, last_heard: float | None = None,
+                 peer_name: str = "the vehicle", progress: Progress | None = None):
+        self.own, self.target = own, target
+        self.mission_type = mission_type
+        self.timer = timer
+        self.deadline = deadline
+        self.retries = retries
+        self.link_lost_s = link_lost_s
+        self.last_heard = last_heard
+        self.peer_name = peer_name
+        self.progress = progress
+        self.retransmissions = 0
+        self.done = False
+        self.result = None
+        self.error: TransferError | None = None
+        self.step_deadline = deadline
+        self.what = f"{TYPE_NAMES.get(mission_type, 'mission')} {self.verb}"
+
+    # -- outcome ---------------------------------------------------------------------------
+    def _finish(self, result) -> list:
+        self.done, self.result = True, result
+        return []
+
+    def _fail(self, kind: str, text: str, result: int | None = None) -> list:
+        self.done, self.error = True, TransferError(kind, text, result)
+        return []
+
+    def cancel(self, now: float) -> list:
+        """Abandon the transfer: tell the vehicle so it stops waiting and keeps its plan."""
+        if self.done:
+            return []
+        self._fail("cancelled", f"{self.what} cancelled")
+        return [codec.ack_message(self.target, MAV_MISSION_OPERATION_CANCELLED,
+                                  self.mission_type)]
+
+    def next_due(self) -> float:
+        return min(self.step_deadline, self.deadline)
+
+    # -- shared rules ----------------------------------------------------------------------
+    def _heard(self, msg, now: float) -> bool:
+        """Note that the vehicle is alive; True if ``msg`` is a mission message for us."""
+        if msg.get_srcSystem() == self.target[0]:
+            self.last_heard = now
+        else:
+            return False
+        return (codec.addressed_to(msg, *self.own)
+                and getattr(msg, "mission_type", 0) == self.mission_type)
+
+    def _give_up(self, silent: int, now: float, *, answered: bool) -> bool:
+        """Whether a run of ``silent`` unanswered sends means the link is gone.
+
+        Before the vehicle has answered anything in this transfer, ``retries`` silences
+        are enough. Once it has, a step is abandoned after ``retries`` silences only if
+        nothing at all (heartbeat, telemetry) has come from the vehicle for
+        ``link_lost_s``; while it is still heard, random loss gets four times the budget:
+        at 20 % loss each way (36 % per exchange) nine losses in a row happen about once
+        in 10,000 exchanges, a real risk over many uploads, 33 in a row practically never.
+        """
+        if silent <= self.retries:
+            return False
+        heard = self.last_heard if self.last_heard is not None else -float("inf")
+        if not answered or now - heard > self.link_lost_s:
+            return True
+        return silent > 4 * self.retries
+
+    def _silence(self, k: int, n: int, step: str, now: float) -> list:
+        if step == "count":
+            when = ("before the timeout" if now >= self.deadline
+                    else f"after {self.retries + 1} tries")
+            return self._fail("no_answer", f"{self.what}: no answer from {self.peer_name} {when}")
+        return self._fail(
+            "stopped", f"{self.what} stopped at item {k} of {n}: the vehicle stopped answering "
+            f"(link lost?); its {self.what.split()[0]} is incomplete, upload again")
+
+    def _rejected(self, result: int, seq: int | None = None) -> list:
+        return self._fail("rejected", f"{self.what} failed: " + ack_sentence(
+            result, TYPE_NAMES.get(self.mission_type, "mission"), seq), result)
+
+
+class Download(_Transfer):
+    """Read what the vehicle stores; ``result`` is the list of MissionItems."""
+
+    verb = "download"
+
+    def start(self, now: float) -> list:
+        self.items: list[MissionItem] = []
+        self.count: int | None = None
+        return self._ask(now)
+
+    def _request(self) -> object:
+        if self.count is None:
+            return codec.request_list_message(self.target, self.mission_type)
+        return codec.request_message(self.target, len(self.items), self.mission_type)
+
+    def _ask(self, now: float) -> list:
+        self.silent = 0
+        self.timer.new_step()
+        self.sent_at = now
+        self.fresh = True
+        self.step_deadline = now + self.timer.rto_s
+        return [self._request()]
+
+    def _step(self) -> tuple[int, int, str]:
+        if self.count is None:
+            return 0, 0, "count"
+        return len(self.items), self.count, "item"
+
+    def feed(self, msg, now: float) -> list:
+        if self.done or not self._heard(msg, now):
+            return []
+        t = msg.get_type()
+        if self.count is None and t == "MISSION_COUNT":
+            self._sampled(now)
+            self.count = msg.count
+            return self._next(now)
+        if (self.count is not None and t in codec.ITEM_TYPES
+                and msg.seq == len(self.items)):
+            self._sampled(now)
+            self.items.append(codec.item_from_message(msg))
+            if self.progress:
+                self.progress(len(self.items), self.count)
+            return self._next(now)
+        if t == "MISSION_ACK" and msg.type != MAV_MISSION_ACCEPTED:
+            return self._rejected(msg.type)
+        return []
+
+    def _sampled(self, now: float) -> None:
+        if self.fresh:
+            self.timer.sample(now - self.sent_at)
+
+    def _next(self, now: float) -> list:
+        if len(self.items) < self.count:
+            return self._ask(now)
+        self._finish(self.items)
+        return [codec.ack_message(self.target, MAV_MISSION_ACCEPTED, self.mission_type)]
+
+    def poll(self, now: float) -> list:
+        if self.done:
+            return []
+        k, n, step = self._step()
+        if now >= self.deadline:
+            return self._silence(k, n, step, now)
+        if now < self.step_deadline:
+            return []
+        self.silent += 1
+        if self._give_up(self.silent, now, answered=step == "item"):
+            return self._silence(k, n, step, now)
+        self.timer.backoff()
+        self.retransmissions += 1
+        self.fresh = False
+        self.sent_at = now
+        self.step_deadline = now + self.timer.rto_s
+        return [self._request()]
+
+
+class Clear(Download):
+    """MISSION_CLEAR_ALL -> MISSION_ACK; ``result`` is True."""
+
+    verb = "clear"
+
+    def start(self, now: float) -> list:
+        self.count = None
+        self.items = []
+        return self._ask(now)
+
+    def _request(self) -> object:
+        return codec.clear_all_message(self.target, self.mission_type)
+
+    def _step(self) -> tuple[int, int, str]:
+        return 0, 0, "count"
+
+    def feed(self, msg, now: float) -> list:
+        if self.done or not self._heard(msg, now) or msg.get_type() != "MISSION_ACK":
+            return []
+        self._sampled(now)
+        if msg.type != MAV_MISSION_ACCEPTED:
+            return self._fail("rejected", f"{self.what} failed: "
+                              + ack_sentence(msg.type, "mission"), msg.type)
+        return self._finish(True)
+
+
+class Upload(_Transfer):
+    """Upload ``items`` (numbered 0..n-1, all of ``mission_type``); ``result`` is an
+    ``UploadResult``."""
+
+    verb = "upload"
+
+    def __init__(self, items: Sequence[MissionItem], **kw):
+        super().__init__(**kw)
+        self.items = list(items)
+        for i, it in enumerate(self.items):
+            if it.seq != i or it.mission_type != self.mission_type:
+                raise ValueError(f"item {i} has seq {it.seq}, mission_type {it.mission_type}")
+        # Messages built once (packing, sequence number and signature happen per send).
+        # Both request kinds are answered with MISSION_ITEM_INT: MISSION_ITEM would carry
+        # lat/lon as float32 degrees (~1 m steps), and the mission must arrive bit-exact;
+        # the MAVLink guide lets a GCS answer either request with MISSION_ITEM_INT.
+        self.encoded = [codec.item_message(it, self.target) for it in self.items]
+        self.sub: Download | None = None  # read-back (lost final ACK)
+        self.probe: _CapacityProbe | None = None  # NO_SPACE: how many fit?
+
+    @property
+    def n(self) -> int:
+        return len(self.items)
+
+    def start(self, now: float) -> list:
+        self.t0 = now
+        self.requested: set[int] = set()
+        self.last_seq: int | None = None  # the item last sent (None: only MISSION_COUNT)
+        self.sent_at = now
+        self.fresh = True  # the pending send is not a retransmission (Karn's rule)
+        self.silent = 0
+        self.step_deadline = now + self.timer.rto_s
+        return [codec.count_message(self.target, self.n, self.mission_type)]
+
+    def next_due(self) -> float:
+        inner = self.sub or self.probe
+        return inner.next_due() if inner is not None else super().next_due()
+
+    def _step(self) -> str:
+        return "count" if self.last_seq is None else "item"
+
+    def feed(self, msg, now: float) -> list:
+        if self.done:
+            return []
+        if self.sub is not None or self.probe is not None:
+            return self._inner(msg, now)
+        if not self._heard(msg, now):
+            return []
+        t = msg.get_type()
+        if t == "MISSION_ACK":
+            return self._ack(msg.type, now)
+        if t not in codec.REQUEST_TYPES:
+            return []
+        seq = msg.seq
+        if not 0 <= seq < self.n:
+            return []  # a request outside the mission: ignore, keep waiting
+        if self.fresh and seq not in self.requested:
+            self.timer.sample(now - self.sent_at)  # also restarts the step's timeout
+        elif self.silent or not self.fresh:
+            self.timer.new_step()
+        self.silent = 0
+        self.requested.add(seq)
+        self.last_seq = seq
+        self.fresh = True
+        self.sent_at = now
+        self.step_deadline = now + self.timer.rto_s
+        if self.progress:
+            self.progress(len(self.requested), self.n)
+        return [self.encoded[seq]]
+
+    def _ack(self, result: int, now: float) -> list:
+        n = self.n
+        if result == MAV_MISSION_ACCEPTED:
+            if self.last_seq is None and n > 0:
+                return []  # stale ACK of an earlier transfer
+            if len(self.requested) < n:
+                return self._fail("protocol", (
+                    f"{self.what}: the vehicle acknowledged after only {len(self.requested)} "
+                    f"of {n} items (protocol error); upload again"))
+            if self.progress:
+                self.progress(n, n)
+            return self._finish(UploadResult(n, now - self.t0, self.retransmissions))
+        if result == MAV_MISSION_NO_SPACE:
+            name = TYPE_NAMES.get(self.mission_type, "mission")
+            if self.requested:
+                k = len(self.requested) - 1  # it took the earlier items, refused the last
+                return self._fail("no_space", (
+                    f"{self.what} failed: the vehicle ran out of room after {k} of {n} items "
+                    f"(it holds at most about {k}); shorten the {name} by {n - k} items"),
+                    result)
+            self.probe = _CapacityProbe(self, n)
+            return self.probe.start(now)
+        return self._rejected(result, self.last_seq)
+
+    def poll(self, now: float) -> list:
+        if self.done:
+            return []
+        if self.sub is not None or self.probe is not None:
+            return self._inner(None, now)
+        if now >= self.deadline:
+            return self._silence(len(self.requested), self.n, self._step(), now)
+        if now < self.step_deadline:
+            return []
+        self.silent += 1
+        all_asked = self.n > 0 and len(self.requested) == self.n
+        # Waiting only for the final ACK: a few re-sends of the last item, then read the
+        # mission back rather than wait out the full retry budget.
+        if all_asked and self.silent > min(3, self.retries):
+            return self._start_readback(now)
+        if self._give_up(self.silent, now, answered=self.last_seq is not None):
+            return self._silence(len(self.requested), self.n, self._step(), now)
+        self.timer.backoff()
+        self.retransmissions += 1
+        self.fresh = False
+        self.sent_at = now
+        self.step_deadline = now + self.timer.rto_s
+        if self.last_seq is None:
+            return [codec.count_message(self.target, self.n, self.mission_type)]
+        return [self.encoded[self.last_seq]]
+
+    # -- the final ACK was lost: read back and compare ----------------------------------------
+    def _start_readback(self, now: float) -> list:
+        self.sub = Download(own=self.own, target=self.target, mission_type=self.mission_type,
+                            timer=self.timer, deadline=self.deadline, retries=self.retries,
+                            link_lost_s=self.link_lost_s, last_heard=self.last_heard,
+                            peer_name=self.peer_name)
+        return self.sub.start(now)
+
+    def _inner(self, msg, now: float) -> list:
+        inner = self.sub or self.probe
+        out = inner.feed(msg, now) if msg is not None else inner.poll(now)
+        if self.sub is not None and self.sub.done:
+            self._readback_done(now)
+        return out
+
+    def _readback_done(self, now: float) -> None:
+        sub = self.sub
+        self.retransmissions += sub.retransmissions
+        self.last_heard = sub.last_heard
+        if sub.error is not None:
+            self._fail("stopped", (
+                f"{self.what}: all items sent but the vehicle never acknowledged, and reading "
+                f"it back failed ({sub.error.text})"))
+            return
+        diff = compare_items(self.items, sub.result)
+        if diff:
+            self._fail("protocol", (
+                f"{self.what}: the vehicle never acknowledged and holds a different "
+                f"{TYPE_NAMES.get(self.mission_type, 'mission')}: {diff}"))
+            return
+        self._finish(UploadResult(self.n, now - self.t0, self.retransmissions,
+                                  confirmed_by_readback=True))
+
+
+class _CapacityProbe:
+    """After NO_SPACE: the largest count the vehicle accepts, by bisection over MISSION_COUNT.
+
+    Each probe the vehicle accepts (it asks for item 0) is cancelled at once with
+    MISSION_ACK(OPERATION_CANCELLED); each is tried three times before the vehicle is
+    taken to have stopped answering. Ends the upload with a "no_space" error.
+    """
+
+    ATTEMPTS = 3
+
+    def __init__(self, upload: Upload, n: int):
+        self.up = upload
+        self.n = n
+        self.lo, self.hi = 0, n  # lo: known to fit (0 always does), hi: known not to fit
+        self.step_deadline = upload.deadline
+
+    def next_due(self) -> float:
+        return min(self.step_deadline, self.up.deadline)
+
+    def start(self, now: float) -> list:
+        return self._next_probe(now)
+
+    def _next_probe(self, now: float) -> list:
+        if self.hi - self.lo <= 1:
+            return self._end(self.lo)
+        if now >= self.up.deadline:
+            return self._end(None)
+        self.mid = (self.lo + self.hi) // 2
+        self.attempt = 0
+        return self._send(now)
+
+    def _send(self, now: float) -> list:
+        self.attempt += 1
+        wait_s = max(0.3, self.up.timer.rto_s * 2)
+        self.step_deadline = min(self.up.deadline, now + wait_s)
+        return [codec.count_message(self.up.target, self.mid, self.up.mission_type)]
+
+    def feed(self, msg, now: float) -> list:
+        if not self.up._heard(msg, now):
+            return []
+        t = msg.get_type()
+        if t == "MISSION_ACK" and msg.type == MAV_MISSION_NO_SPACE:
+            self.hi = self.mid
+            return self._next_probe(now)
+        if t in codec.REQUEST_TYPES and msg.seq == 0:
+            self.lo = self.mid
+            cancel = codec.ack_message(self.up.target, MAV_MISSION_OPERATION_CANCELLED,
+                                       self.up.mission_type)
+            return [cancel, *self._next_probe(now)]
+        return []
+
+    def poll(self, now: float) -> list:
+        if now < self.step_deadline:
+            return []
+        if self.attempt >= self.ATTEMPTS or now >= self.up.deadline:
+            return self._end(None)
+        return self._send(now)
+
+    def _end(self, cap: int | None) -> list:
+        up, n = self.up, self.n
+        name = TYPE_NAMES.get(up.mission_type, "mission")
+        if cap is None:
+            text = (f"{up.what} failed: the vehicle has no room for {n} items and did not "
+                    f"answer when asked how many fit")
+        else:
+            text = (f"{up.what} failed: the vehicle has no room for {n} items; it accepts at "
+                    f"most {cap} (found by asking it), so shorten the {name} by {n - cap} items")
+        up.capacity = cap
+        return up._fail("no_space", text, MAV_MISSION_NO_SPACE)
+
+
+__all__ = ["Clear", "Download", "MAV_MISSION_TYPE_MISSION", "TransferError", "Upload",
+           "UploadResult"]

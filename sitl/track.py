@@ -1,0 +1,39 @@
+"""The SITL's track file (``--track``): one CSV row per telemetry sample, written atomically.
+
+Rows go to a temporary file next to the target, which replaces the target only when the
+vehicle stops (``finish``), so a reader never sees a half-written track.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+HEADER = "time_s,lat_deg,lon_deg,alt_m,speed_mps,current_item\n"
+
+
+class TrackWriter:
+    def __init__(self, path: str):
+        self.path = path
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, self._tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                         dir=target.parent)
+        self._fh = os.fdopen(fd, "w", encoding="utf-8")
+        os.fchmod(self._fh.fileno(), 0o644)
+        self._fh.write(HEADER)
+
+    def row(self, t_s: float, lat: float, lon: float, alt: float, speed_mps: float,
+            current_item: int) -> None:
+        self._fh.write(f"{t_s:.3f},{lat:.8f},{lon:.8f},{alt:.3f},{speed_mps:.3f},{current_item}\n")
+
+    def finish(self) -> None:
+        """Flush, sync and move the file into place (once; later calls do nothing)."""
+        fh, self._fh = self._fh, None
+        if fh is None:
+            return
+        fh.flush()
+        os.fsync(fh.fileno())
+        fh.close()
+        os.replace(self._tmp, self.path)
