@@ -564,3 +564,32 @@ def test_timer_first_sample_is_three_round_trips_then_backs_off_after_two():
     assert t.rto_s == 1.5
     t.sample(0.0001)
     assert t.rto_s >= 0.02
+
+
+def test_server_download_answers_repeated_requests_each_time():
+    srv = server()
+    srv.store.replace(0, items(3))
+    for _ in range(3):  # the ground station lost our answer and asks again
+        (it,) = srv.feed(gcs_msg(codec.request_message(VEHICLE, 1, 0)), 0.0)
+        assert it.get_type() == "MISSION_ITEM_INT" and it.seq == 1
+    assert types(srv.feed(gcs_msg(codec.request_list_message(VEHICLE, 0)), 0.0)) == [
+        "MISSION_COUNT"]
+
+
+def test_server_upload_in_its_own_order_stores_items_by_seq():
+    srv = server(request_order=lambda n: [2, 0, 1])
+    out = srv.feed(gcs_msg(codec.count_message(VEHICLE, 3, 0)), 0.0)
+    plan = items(3)
+    for _ in range(3):
+        (req,) = out
+        out = srv.feed(gcs_msg(codec.item_message(plan[req.seq], VEHICLE)), 0.01)
+    assert types(out) == ["MISSION_ACK", "STATUSTEXT"]
+    assert keys(srv.store.plans[0]) == keys(plan)
+
+
+def test_client_download_cancel_sends_operation_cancelled():
+    dl = Download(**client_kw())
+    dl.start(0.0)
+    (ack,) = dl.cancel(0.1)
+    assert ack.type == C.MAV_MISSION_OPERATION_CANCELLED and dl.error.kind == "cancelled"
+    assert dl.cancel(0.2) == []

@@ -23,6 +23,10 @@ Every transfer is driven the same way: ``start(now)``, then ``feed(message, now)
 every message received and ``poll(now)`` when ``next_due()`` has passed; each returns the
 messages to send. ``done`` says it has finished; then ``result`` holds what it produced or
 ``error`` (a ``TransferError``) why it failed. ``cancel(now)`` abandons it (Ctrl-C).
+
+One module of about 500 lines, on purpose: the three transfers share ``_Transfer``'s
+addressing, retry and give-up rules, and an ``Upload`` contains a ``Download`` (read-back)
+and a capacity probe; apart, each would import the others' internals.
 """
 
 from __future__ import annotations
@@ -36,7 +40,6 @@ from .constants import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_NO_SPACE,
     MAV_MISSION_OPERATION_CANCELLED,
-    MAV_MISSION_TYPE_MISSION,
     TYPE_NAMES,
     ack_sentence,
 )
@@ -481,5 +484,4 @@ class _CapacityProbe:
         return up._fail("no_space", text, MAV_MISSION_NO_SPACE)
 
 
-__all__ = ["Clear", "Download", "MAV_MISSION_TYPE_MISSION", "TransferError", "Upload",
-           "UploadResult"]
+__all__ = ["Clear", "Download", "TransferError", "Upload", "UploadResult"]
