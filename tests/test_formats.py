@@ -117,6 +117,24 @@ def test_read_waypoints_accepts_mission_planner_home_and_comments():
     assert (items[0].seq, items[0].frame, items[0].x, items[0].y) == (0, 3, 473978000, 85456000)
 
 
+def test_files_use_the_one_frame_rule_for_x_y():
+    """x/y are lat/lon exactly when the frame is global and the command has a location
+    (mission_protocol.constants.xy_is_latlon): a Mission Planner LOITER_UNLIM (17) or
+    DO_SET_ROI (201) in frame 3 carries degrees (it was read as an integer when the rule
+    was a list of six commands), DO_CHANGE_SPEED in frame 3 carries plain params."""
+    text = ("QGC WPL 110\n"
+            "0\t1\t0\t16\t0\t0\t0\t0\t47.3977420\t8.5455940\t488.5\t1\n"
+            "1\t0\t3\t17\t0\t0\t5\t0\t47.39780000\t8.54560000\t10\t1\n"
+            "2\t0\t3\t201\t0\t0\t0\t0\t47.39790000\t8.54570000\t0\t1\n"
+            "3\t0\t3\t178\t1\t2.5\t-1\t0\t0\t0\t0\t1\n")
+    home, items = read_waypoints(text)
+    assert [(it.x, it.y) for it in items] == [(473978000, 85456000), (473979000, 85457000),
+                                              (0, 0)]
+    back = read_waypoints(waypoints_text(items, home))[1]
+    assert [it.key() for it in back] == [it.key() for it in items]
+    assert read_plan(plan_json(items, [], (8.5455940, 47.3977420, 488.5), "rover"))[0] == items
+
+
 @pytest.mark.parametrize("text,match", [
     ("", "not a QGC WPL 110 file"),
     ("QGC WPL 100\n", r"not a QGC WPL 110 file \(first line 'QGC WPL 100'\)"),
