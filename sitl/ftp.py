@@ -30,14 +30,18 @@ on links without flow control (``burst_delay_ms``).
 from __future__ import annotations
 
 import errno
+import struct
 from dataclasses import replace
 
 from protean_mav.mavlink.ftp import mission_file as mf
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer
-from protean_mav.mavlink.items import MAV_MISSION_TYPE_MISSION
+from protean_mav.mavlink.mission_protocol.constants import (
+    MAV_MISSION_ACCEPTED,
+    MAV_MISSION_TYPE_MISSION,
+)
 
-from . import missions as mp
+from .mission_server import check_item
 
 STAT_SIZE = 1024 * 1024  # what AP_Filesystem_Mission::stat reports for every file
 FRAME_BYTES = 12 + P.PAYLOAD_LEN  # a MAVLink 2 FILE_TRANSFER_PROTOCOL frame, unsigned
@@ -116,7 +120,7 @@ class MissionFiles(FileSystem):
             if idx > len(plan):
                 return None
             it = replace(it, seq=idx, mission_type=MAV_MISSION_TYPE_MISSION)
-            if mp.check_item(it, MAV_MISSION_TYPE_MISSION) != mp.MAV_MISSION_ACCEPTED:
+            if check_item(it, MAV_MISSION_TYPE_MISSION) != MAV_MISSION_ACCEPTED:
                 return None
             if idx == len(plan):
                 plan.append(it)
@@ -127,32 +131,44 @@ class MissionFiles(FileSystem):
         return plan
 
 
-class FtpService:
-    """Connects the FTP server to the vehicle's MAVLink object and loop."""
+class FtpRoom:
+    """Owns ``ftp`` (the FtpServer over MissionFiles; None with ``--no-ftp``).
 
-    def __init__(self, vehicle):
-        self.vehicle = vehicle
-        baud = vehicle.cfg.baud
+    One part of ``SitlVehicle`` (sitl/vehicle.py assembles the rooms).
+    """
+
+    def _init_ftp(self) -> None:
+        baud = self.cfg.baud
         interval = 3.0 * FRAME_BYTES * 10.0 / baud if baud else 0.0
-        self.files = MissionFiles(vehicle)
-        self.server = FtpServer(self.files, burst_interval_s=interval)
+        self.ftp = FtpServer(MissionFiles(self), burst_interval_s=interval) if self.cfg.ftp \
+            else None
 
-    def handle(self, msg, now: float) -> None:
-        c = self.vehicle.cfg
-        if msg.target_system not in (0, c.sysid) or msg.target_component not in (0, c.compid):
+    def _h_file_transfer_protocol(self, msg) -> None:
+        if not self._for_me(msg):
+            return
+        if self.ftp is None:
+            self._ftp_unknown_command(msg)
             return
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        self._send(self.server.feed(bytes(msg.payload), peer, now))
+        self._ftp_send(self.ftp.feed(bytes(msg.payload), peer, self._wall))
 
-    def poll(self, now: float) -> None:
-        if self.server.busy:
-            self._send(self.server.poll(now))
+    def _ftp_poll(self, now: float) -> None:
+        if self.ftp is not None and self.ftp.busy:
+            self._ftp_send(self.ftp.poll(now))
 
-    def next_due(self) -> float | None:
-        b = self.server._burst
+    def _ftp_next_due(self) -> float | None:
+        b = self.ftp._burst if self.ftp is not None else None
         return b.next_at if b is not None else None
 
-    def _send(self, replies) -> None:
-        mav = self.vehicle.mav
+    def _ftp_send(self, replies) -> None:
         for (sysid, compid), raw in replies:
-            mav.file_transfer_protocol_send(0, sysid, compid, list(raw))
+            self.mav.file_transfer_protocol_send(0, sysid, compid, list(raw))
+
+    def _ftp_unknown_command(self, msg) -> None:
+        """--no-ftp: every request is NAK UnknownCommand, so clients fall back quickly."""
+        req = bytes(msg.payload)
+        seq, session, opcode = struct.unpack_from("<HBB", req + bytes(4))
+        nak = P.Payload((seq + 1) & 0xFFFF, session, P.OP_NAK, 1, opcode, 0, 0,
+                        bytes([P.ERR_UNKNOWN_COMMAND]))
+        self.counters["ftp_naks"] += 1
+        self._ftp_send([((msg.get_srcSystem(), msg.get_srcComponent()), nak.pack())])

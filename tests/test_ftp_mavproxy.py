@@ -62,7 +62,7 @@ def test_protean_ftp_upload_then_mavproxy_wp_ftp(tmp_path):
                        "--via", "ftp", "--verify", "--timeout", "60")
         assert proc.returncode == 0, proc.stderr
         assert "path: MAVLink FTP" in proc.stdout
-        assert v.ftp.server.counters["requests"] > 0
+        assert v.ftp.counters["requests"] > 0
         log = _run_mavproxy(v, tmp_path, "wp ftp",
                             lambda s, text: "Saved 61 waypoints" in text)
     # the items MAVProxy printed ("command frame lat lon alt p1=.. p2=.. ...")

@@ -13,13 +13,13 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as ML
 from sitl_helpers import download, gcs, recv, upload, wait_heartbeat, zigzag_mission
 
+from protean_mav.item_builder import fence_items_e7
 from protean_mav.mavlink.autopilot import find_autopilot
 from protean_mav.mavlink.ftp import mission_file as mf
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp.client import FtpError
 from protean_mav.mavlink.ftp_transfer import FtpLink, advertises_ftp, read_plan, write_mission
 from protean_mav.mavlink.link import open_link
-from protean_mav.mission_items import fence_items_e7
 from sitl import SitlConfig, SitlVehicle
 
 

@@ -82,7 +82,7 @@ def test_fifty_thousand_random_ftp_payloads():
         sock.close()
         st = v.stats()
         assert st["error"] is None and v._thread.is_alive()
-        c = v.ftp.server.counters
+        c = v.ftp.counters
         # every payload addressed to this vehicle reached the FTP server, no other did
         assert c["requests"] == for_us and c["naks"] > 1000 and c["bad"] > 100
         assert wait_heartbeat(m, 5) is not None

@@ -53,8 +53,9 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             via):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
+    from ..formats.mission_file import load_mission_source
     from ..mavlink.progress import TransferProgress
-    from ..mavlink.transfer import load_mission_source, run_upload
+    from ..mavlink.upload import run_upload
 
     src = load_mission_source(source)
     key = None
@@ -68,7 +69,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                            target_system=target_system)
     else:
-        from ..mavlink.transfer import PymavlinkBackend
+        from ..mavlink.upload import PymavlinkBackend
 
         be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                               target_system=target_system)

@@ -7,11 +7,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import MissionInputError
-from .items import (
+from ..items import MissionItem
+from .mission_protocol.constants import (
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
     MAV_MISSION_TYPE_RALLY,
-    MissionItem,
 )
 
 SUFFIXES = (".waypoints", ".plan")

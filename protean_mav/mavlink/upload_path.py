@@ -1,8 +1,8 @@
 """Which way a mission travels: MAVLink FTP (ArduPilot's @MISSION file) or the mission
 protocol, chosen per vehicle (``--via auto|ftp|mission``) and reported.
 
-``ChosenPath`` wraps a mission-protocol backend (``transfer.PymavlinkBackend`` or the
-MAVSDK one) with the same interface ``transfer.run_upload`` uses. With FTP chosen, the
+``ChosenPath`` wraps a mission-protocol backend (``upload.PymavlinkBackend`` or the
+MAVSDK one) with the same interface ``upload.run_upload`` uses. With FTP chosen, the
 mission is written as one file and every plan is read back as a file (a burst read, not
 one round trip per item); the fence still goes up by the mission protocol, because
 ArduPilot applies an uploaded file to the mission whatever its name (see sitl/ftp.py).
@@ -20,8 +20,8 @@ import time
 from ..errors import LinkError
 from .ftp import mission_file as mf
 from .ftp.client import FtpError
-from .items import MAV_MISSION_TYPE_MISSION
-from .transfer import UploadResult
+from .mission_client import UploadResult
+from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 
 VIA_CHOICES = ("auto", "ftp", "mission")
 

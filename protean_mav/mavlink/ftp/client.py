@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..transfer import _Rto
+from ..mission_protocol.timer import RoundTripTimer
 from . import protocol as P
 
 BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's transfer_size)
@@ -61,10 +61,10 @@ class FtpClient:
         self.window = max(1, window)
         self.retries = retries
         self.burst_size = max(1, min(P.DATA_LEN, burst_size))
-        # the mission client's retransmission timer (RFC 6298 style, Karn's rule: only
-        # answers to a first try are samples), one rule for both protocols
-        self.timer = _Rto(floor_s=min_timeout_s, ceiling_s=max_timeout_s,
-                          rto_s=initial_timeout_s)
+        # the mission protocol's round-trip timer (RFC 6298, Karn's rule: only answers to
+        # a first try are samples), one rule for both protocols
+        self.timer = RoundTripTimer(floor_s=min_timeout_s, ceiling_s=max_timeout_s,
+                                    initial_s=initial_timeout_s)
         self._reset_pending = reset_first
         self.retransmissions = 0
         self.done = True

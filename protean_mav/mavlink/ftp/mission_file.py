@@ -6,7 +6,8 @@ MAVProxy's (``MAVProxy/modules/lib/mission_item_protocol.py``, ``wp ftp`` / ``wp
 a 10-byte header ``struct "<HHHHH"`` = magic 0x763d, MAV_MISSION_TYPE, options (bit 0:
 NO_CLEAR), start (index of the first item), count; then ``count`` MISSION_ITEM_INT payloads
 of 38 bytes each, packed in MAVLink's wire order (fields sorted by size, as pymavlink's
-``MAVLink_mission_item_int_message.unpacker`` does). Pure: bytes in, items out.
+``MAVLink_mission_item_int_message.unpacker`` does). MissionItem <-> MISSION_ITEM_INT is
+the mission protocol's codec (``mission_protocol.codec``). Pure: bytes in, items out.
 """
 
 from __future__ import annotations
@@ -19,11 +20,12 @@ from dataclasses import dataclass
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as _mav  # noqa: E402
 
-from ..items import (  # noqa: E402
+from ...items import MissionItem  # noqa: E402
+from ..mission_protocol.codec import item_from_message, item_message  # noqa: E402
+from ..mission_protocol.constants import (  # noqa: E402
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
     MAV_MISSION_TYPE_RALLY,
-    MissionItem,
 )
 
 MAGIC = 0x763D
@@ -52,27 +54,16 @@ class MissionFile:
     start: int = 0
 
 
-def _to_message(item: MissionItem):
-    """MissionItem -> pymavlink's MISSION_ITEM_INT (targets 0: the file has no addressee).
-    The other direction is the mission client's own conversion (transfer._from_message)."""
-    return _MSG(0, 0, item.seq, item.frame, item.command, item.current, item.autocontinue,
-                item.param1, item.param2, item.param3, item.param4, int(item.x), int(item.y),
-                float(item.z), item.mission_type)
-
-
 def encode_item(item: MissionItem) -> bytes:
     """One item as the 38-byte packed MISSION_ITEM_INT payload (wire field order)."""
-    m = _to_message(item)
+    m = item_message(item, (0, 0))  # targets 0: the file has no addressee
     return _MSG.unpacker.pack(*(getattr(m, f) for f in _MSG.ordered_fieldnames))
 
 
 def decode_item(raw: bytes) -> MissionItem:
     values = _MSG.unpacker.unpack(raw)
     fields = dict(zip(_MSG.ordered_fieldnames, values))
-    from ..transfer import _from_message
-
-    msg = _MSG(*(fields[f] for f in _MSG.fieldnames))
-    return _from_message(msg, msg.mission_type)
+    return item_from_message(_MSG(*(fields[f] for f in _MSG.fieldnames)))
 
 
 def encode(items: Sequence[MissionItem], mission_type: int = MAV_MISSION_TYPE_MISSION,
