@@ -216,3 +216,16 @@ def test_sitl_on_disk_nothing_is_served(tmp_path):
             module.__file__).encode()))
         assert r.nak_code == P.ERR_FILE_NOT_FOUND
         m.close()
+
+
+def test_a_file_larger_than_the_vehicle_holds_is_no_space():
+    from protean_mav.mavlink.ftp_transfer import NoSpaceError
+
+    with _vehicle(capacity=25) as v:
+        link, _veh, ftp = _ftp(v)
+        try:
+            with pytest.raises(NoSpaceError, match="no room for 41 items.*errno 28"):
+                write_mission(ftp, zigzag_mission(41, copter=False))
+        finally:
+            link.close()
+        assert v.store.plans[0] == []

@@ -8,6 +8,7 @@ the vehicle's answers addressed to us go into the client. Everything else on the
 
 from __future__ import annotations
 
+import errno
 import time
 from dataclasses import replace
 
@@ -155,10 +156,18 @@ def _read_progress(ftp: FtpLink, progress):
     return on_bytes
 
 
+class NoSpaceError(LinkError):
+    """The vehicle ran out of room for the mission file (FailErrno ENOSPC)."""
+
+
 def write_mission(ftp: FtpLink, items, progress=None) -> None:
     """Write the mission file; the vehicle's verdict on closing it decides (LinkError)."""
-    raw = mf.encode(list(items), MAV_MISSION_TYPE_MISSION)
+    items = list(items)
+    raw = mf.encode(items, MAV_MISSION_TYPE_MISSION)
     try:
         ftp.write(mf.PATHS[MAV_MISSION_TYPE_MISSION], raw, _items_progress(progress))
     except FtpError as exc:
-        raise LinkError(str(exc)) from None
+        if exc.errno == errno.ENOSPC:
+            raise NoSpaceError(f"mission upload failed: the vehicle has no room for {len(items)} "
+                            f"items (MAVLink FTP: {exc})") from None
+        raise LinkError(f"mission upload failed: {exc}") from None

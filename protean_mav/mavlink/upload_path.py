@@ -90,11 +90,17 @@ class ChosenPath:
                 self.log("fence: by the mission protocol (ArduPilot applies an FTP upload "
                          "to the mission only)")
             return self.backend.upload(items, mission_type, progress)
-        from .ftp_transfer import write_mission
+        from .ftp_transfer import NoSpaceError, write_mission
 
         t0 = time.monotonic()
         r0 = self.ftp.client.retransmissions
-        write_mission(self.ftp, items, progress)
+        try:
+            write_mission(self.ftp, items, progress)
+        except NoSpaceError:
+            # FTP cannot say how many items fit; the mission protocol's NO_SPACE answer and
+            # capacity probe can, so the user learns by how much to shorten the mission
+            self.log("mission: no room for the file; asking by the mission protocol")
+            return self.backend.upload(items, mission_type, progress)
         if progress is not None:
             progress(len(items), len(items))
         return UploadResult(len(items), time.monotonic() - t0,

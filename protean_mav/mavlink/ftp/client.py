@@ -39,9 +39,10 @@ BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's tran
 class FtpError(Exception):
     """An FTP operation failed; the message is one sentence."""
 
-    def __init__(self, text: str, nak: int | None = None):
+    def __init__(self, text: str, nak: int | None = None, errno: int | None = None):
         super().__init__(text)
         self.nak = nak
+        self.errno = errno
 
 
 @dataclass
@@ -203,8 +204,8 @@ class FtpClient:
         self._pending.clear()
         return []
 
-    def _fail(self, text: str, nak: int | None = None) -> list[bytes]:
-        self.done, self.error = True, FtpError(text, nak)
+    def _fail(self, text: str, nak: int | None = None, errno: int | None = None) -> list[bytes]:
+        self.done, self.error = True, FtpError(text, nak, errno)
         self._pending.clear()
         return []
 
@@ -268,9 +269,12 @@ class FtpClient:
         del self._pending[(r.seq - 1) & 0xFFFF]
         return self._answer(p, r, now)
 
+    @staticmethod
+    def _errno(r: P.Payload) -> int | None:
+        return r.data[1] if r.nak_code == P.ERR_FAIL_ERRNO and len(r.data) > 1 else None
+
     def _nak_text(self, r: P.Payload) -> str:
-        errno = r.data[1] if r.nak_code == P.ERR_FAIL_ERRNO and len(r.data) > 1 else None
-        return P.nak_sentence(r.nak_code, errno)
+        return P.nak_sentence(r.nak_code, self._errno(r))
 
     def _answer(self, p: _Pending, r: P.Payload, now: float) -> list[bytes]:
         nak = r.opcode == P.OP_NAK
@@ -293,13 +297,14 @@ class FtpClient:
         if step == "write":
             if nak:
                 return self._fail(f"the vehicle refused a write to {self.path} at byte "
-                                  f"{p.payload.offset}: {self._nak_text(r)}", r.nak_code)
+                                  f"{p.payload.offset}: {self._nak_text(r)}", r.nak_code,
+                                  self._errno(r))
             self._acked.add(p.payload.offset)
             return self._send_writes(now)
         if step == "terminate":
             if nak and self._op == "write":
                 return self._fail(f"the vehicle rejected {self.path} when it was closed: "
-                                  f"{self._nak_text(r)}", r.nak_code)
+                                  f"{self._nak_text(r)}", r.nak_code, self._errno(r))
             if self._op == "probe":
                 return self._finish(self._size)
             return self._finish(self._assembled() if self._op == "read" else None)
