@@ -172,10 +172,7 @@ class FtpClient:
             return None
         if self._step == "burst":
             return self._last_burst_packet + self._burst_timeout()
-        return min(p.sent_at for p in self._pending.values()) + self._rto(None)
-
-    def _rto(self, p: _Pending | None) -> float:
-        return self.timer.rto_s
+        return min(p.sent_at for p in self._pending.values()) + self.timer.rto_s
 
     def _burst_timeout(self) -> float:
         return max(self.timer.rto_s, 4.0 * self._burst_gap_s)
@@ -233,6 +230,8 @@ class FtpClient:
                 self.retransmissions += 1
                 p.sent_at = now
                 out.append(p.payload.pack())
+        if out:
+            self.timer.backoff()  # two silences at the same timeout, then doubling
         return out
 
     def _silence(self) -> list[bytes]:
@@ -266,6 +265,8 @@ class FtpClient:
             return []
         if p.tries == 0:
             self.timer.sample(now - p.sent_at)
+        else:
+            self.timer.new_step()  # answered: the back-off does not carry over
         del self._pending[(r.seq - 1) & 0xFFFF]
         return self._answer(p, r, now)
 
