@@ -37,6 +37,7 @@ def test_signed_upload_succeeds(setup):
                    "--verify", "--timeout", "30")
     assert proc.returncode == 0, proc.stderr
     assert "verified" in proc.stdout
+    assert "path: MAVLink FTP" in proc.stdout  # FTP packets are signed like the rest
     for s in _secrets(good, bad):
         assert s not in proc.stdout + proc.stderr
 
