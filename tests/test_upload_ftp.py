@@ -14,10 +14,9 @@ from __future__ import annotations
 import time
 
 import pytest
-from test_upload_sitl import _stored_mission
+from test_upload_sitl import twenty_lossy_runs
 from upload_helpers import Sitl, run_cli, sample_items, stderr_lines
 
-from protean_mav.cli import main as cli_main
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints
 from protean_mav.item_builder import fence_items_e7
@@ -37,17 +36,7 @@ def _plan(tmp_path, n, fence=()):
 @pytest.mark.slow
 def test_twenty_consecutive_lossy_ftp_uploads_bit_identical(tmp_path, capsys):
     outdir, items, _ = _plan(tmp_path, 200)
-    with Sitl("--loss", "0.2", "--seed", "14") as sitl:
-        for run in range(20):
-            rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
-                           "--via", "ftp", "--timeout", "90"])
-            out, err = capsys.readouterr()
-            assert rc == 0, f"run {run}: {err}"
-            assert "path: MAVLink FTP" in out
-            assert "verified: the vehicle holds exactly the planned 201 items" in out
-        stored = _stored_mission(sitl.url)
-    assert len(stored) == 201
-    assert [s.key()[1:] for s in stored[1:]] == [i.key()[1:] for i in items]
+    twenty_lossy_runs(capsys, outdir, items, seed=14, via="ftp", said="path: MAVLink FTP")
 
 
 def test_no_ftp_vehicle_gets_the_mission_protocol_and_the_user_is_told(tmp_path):

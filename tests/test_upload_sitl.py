@@ -44,20 +44,30 @@ def _stored_mission(url):
         return MissionClient(link, v, deadline=time.monotonic() + 60).download()
 
 
+def twenty_lossy_runs(capsys, outdir, items, *, seed: int, via: str, said: str):
+    """20 consecutive `upload --verify --via VIA` on one SITL losing 20 % each way; each
+    must print ``said`` and verify; then the stored mission, read by a fresh client, must
+    be the plan bit for bit (item 0 is home on the ArduPilot flavour). Returns it."""
+    with Sitl("--loss", "0.2", "--seed", str(seed)) as sitl:
+        for run in range(20):
+            rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
+                           "--timeout", "90", "--via", via])
+            out, err = capsys.readouterr()
+            assert rc == 0, f"run {run}: {err}"
+            assert said in out
+            assert f"verified: the vehicle holds exactly the planned {len(items) + 1} items" \
+                in out
+        stored = _stored_mission(sitl.url)
+    assert len(stored) == len(items) + 1
+    assert [s.key()[1:] for s in stored[1:]] == [i.key()[1:] for i in items]
+    return stored
+
+
 @pytest.mark.slow
 def test_twenty_consecutive_lossy_verified_uploads(tmp_path, capsys):
     outdir, items = _plan(tmp_path)
-    with Sitl("--loss", "0.2", "--seed", "11") as sitl:
-        for run in range(20):
-            rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
-                           "--timeout", "90", "--via", "mission"])
-            out, err = capsys.readouterr()
-            assert rc == 0, f"run {run}: {err}"
-            assert "verified: the vehicle holds exactly the planned 101 items" in out
-        stored = _stored_mission(sitl.url)
-    # ArduPilot flavour: item 0 is home, the plan follows bit for bit.
-    assert len(stored) == N_ITEMS + 1
-    assert [s.key()[1:] for s in stored[1:]] == [i.key()[1:] for i in items]
+    stored = twenty_lossy_runs(capsys, outdir, items, seed=11, via="mission",
+                               said="path: mission protocol (--via mission)")
     assert (stored[0].x, stored[0].y) == (473977420, 85455940)
 
 
