@@ -256,6 +256,21 @@ def test_read_garbage_payloads_from_the_vehicle_are_ignored():
     assert c.result == data
 
 
+def test_no_sessions_available_waits_and_asks_again():
+    """Another client holds the server's only session; ours gets NAK NoSessionsAvailable,
+    waits, and opens once the other session has been idle for 3 s."""
+    data = _file(500)
+    s = FtpServer(MemFs({"f": data}), max_sessions=1)
+    other = P.request(0, 200, P.OP_OPEN_FILE_RO, data=b"f")
+    s.feed(other.pack(), (42, 42), 0.0)
+    c = FtpClient(reset_first=False)
+    w = Wire(c, s)
+    w.run(c.read("f", 0.0))
+    assert c.error is None and c.result == data
+    naks = [p for d, p in w.log if d == "down" and p.nak_code == P.ERR_NO_SESSIONS_AVAILABLE]
+    assert naks and w.now > 3.0
+
+
 def test_dead_link_ends_in_an_error_within_the_retry_budget():
     c = FtpClient(retries=5, max_timeout_s=0.5)
     w = Wire(c, FtpServer(MemFs({"f": b"x"})), fault=lambda d, n, raw: [])
@@ -476,3 +491,9 @@ def test_server_never_raises_on_random_payloads():
 def test_nak_sentence_names_errno():
     assert P.nak_sentence(P.ERR_FAIL_ERRNO, 22).endswith("(errno 22)")
     assert struct.calcsize("<HBBBBBBI") == P.HEADER_LEN
+
+
+def test_server_takes_a_path_with_its_terminator_counted_as_mavsdk_sends_it():
+    s = FtpServer(MemFs({"f": b"abc"}))
+    (r,) = _ask(s, P.request(0, 1, P.OP_OPEN_FILE_RO, data=b"f\0"))
+    assert r.opcode == P.OP_ACK

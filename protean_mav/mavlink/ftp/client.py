@@ -34,6 +34,7 @@ from ..mission_protocol.timer import RoundTripTimer
 from . import protocol as P
 
 BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's transfer_size)
+NO_SESSION_WAIT_S = 3.0  # after NAK NoSessionsAvailable (ArduPilot frees idle sessions at 3 s)
 
 
 class FtpError(Exception):
@@ -280,6 +281,12 @@ class FtpClient:
     def _answer(self, p: _Pending, r: P.Payload, now: float) -> list[bytes]:
         nak = r.opcode == P.OP_NAK
         step = self._step
+        if nak and r.nak_code == P.ERR_NO_SESSIONS_AVAILABLE and p.tries < self.retries:
+            # another client holds every session: ask again later (MAVSDK waits 3 s too)
+            p.tries += 1
+            p.sent_at = now + NO_SESSION_WAIT_S - self.timer.rto_s
+            self._pending[p.payload.seq] = p
+            return []
         if step == "reset":
             if nak:  # a server without ResetSessions: carry on regardless
                 pass
