@@ -123,3 +123,13 @@ def test_ftp_path_reports_progress_in_items():
         assert seen[-1] == (300, 300)
         assert len(seen) > 3 and all(n == 300 for _k, n in seen), seen
         assert [k for k, _n in seen] == sorted(k for k, _n in seen)
+
+
+def test_via_ftp_with_the_mavsdk_backend_is_a_one_line_error(tmp_path):
+    outdir, _items, _ = _plan(tmp_path, 5)
+    with Sitl() as sitl:
+        proc = run_cli("upload", str(outdir), "--connect", sitl.url, "--backend", "mavsdk",
+                       "--via", "ftp", "--timeout", "20")
+    assert proc.returncode == 3
+    assert stderr_lines(proc) == ["protean-mav: error: --via ftp: the mavsdk backend has no "
+                                  "MAVLink FTP client"]
