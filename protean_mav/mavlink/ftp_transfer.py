@@ -27,13 +27,16 @@ MAV_CMD_REQUEST_MESSAGE = 512
 
 
 def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
-                   timeout_s: float = 3.0) -> bool:
+                   timeout_s: float = 3.0, rtt: list | None = None) -> bool:
     """Ask for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE, again every 0.25 s: a lossy
     radio loses some asks and answers) and read its MAV_PROTOCOL_CAPABILITY_FTP bit.
     False when the answer lacks the bit, when the vehicle refuses the request
-    (COMMAND_ACK not accepted) or nothing comes within ``timeout_s``."""
+    (COMMAND_ACK not accepted) or nothing comes within ``timeout_s``. An answer to the
+    first ask is a round-trip sample (Karn's rule), appended to ``rtt`` if given."""
     end = min(deadline, time.monotonic() + timeout_s)
     next_ask = 0.0
+    first_ask: float | None = None
+    asks = 0
     while True:
         now = time.monotonic()
         if now >= end:
@@ -42,12 +45,16 @@ def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
             link.mav.command_long_send(vehicle.system_id, vehicle.component_id,
                                        MAV_CMD_REQUEST_MESSAGE, 0,
                                        MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+            first_ask = now if first_ask is None else first_ask
+            asks += 1
             next_ask = now + 0.25
         msg = link.recv(min(end, next_ask))
         if msg is None or msg.get_srcSystem() != vehicle.system_id:
             continue
         t = msg.get_type()
         if t == "AUTOPILOT_VERSION":
+            if rtt is not None and asks == 1:
+                rtt.append(time.monotonic() - first_ask)
             return bool(msg.capabilities & MAV_PROTOCOL_CAPABILITY_FTP)
         if (t == "COMMAND_ACK" and msg.command == MAV_CMD_REQUEST_MESSAGE
                 and msg.result not in (0, 5)  # ACCEPTED, IN_PROGRESS

@@ -66,9 +66,12 @@ class ChosenPath:
         from .ftp_transfer import FtpLink, advertises_ftp
 
         deadline = self.backend.deadline
-        if not advertises_ftp(link, vehicle, deadline=deadline):
+        rtt: list[float] = []
+        if not advertises_ftp(link, vehicle, deadline=deadline, rtt=rtt):
             return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
         ftp = FtpLink(link, vehicle, deadline=deadline)
+        for sample in rtt:  # the FTP timer starts from this link's round trip, not 1 s
+            ftp.client.timer.sample(sample)
         path = mf.PATHS[MAV_MISSION_TYPE_MISSION]
         try:
             if not ftp.has_file(path):
