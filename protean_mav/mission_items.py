@@ -7,9 +7,16 @@ The list built here is exactly what the autopilot should store, and the mission 
 * copter: NAV_TAKEOFF (at home, to the patrol altitude), DO_CHANGE_SPEED, the waypoints,
   NAV_RETURN_TO_LAUNCH.
 
-Positions use MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (altitude relative to home, lat/lon as int32
-degE7, which is how MISSION_ITEM_INT carries them); commands without a position use
-MAV_FRAME_MISSION. The home item (ArduPilot's item 0) is separate: ``home_item``.
+Positions use MAV_FRAME_GLOBAL_RELATIVE_ALT (3, altitude relative to home) unless the caller
+asks for another altitude reference. MISSION_ITEM_INT carries x/y of every global frame as
+int32 degE7, frame 3 included; frame 3 is also the frame QGroundControl and Mission Planner
+edit as "relative" (frame 6 is shown raw or blank), and ArduPilot reports frame 6 back as 3
+anyway (docs/formats.md). Commands without a position use MAV_FRAME_MISSION. The home item
+(ArduPilot's item 0) is separate: ``home_item``.
+
+Yaw (param4 of NAV_WAYPOINT / NAV_TAKEOFF) is 0, not NaN: ArduPilot's AP_Mission keeps only
+param1 of these commands on Rover and Copter, so the value never reaches the vehicle, and a
+NaN becomes a null in a .plan that Mission Planner reads as 0 anyway.
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ from .mavlink.items import (
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_MISSION,
     MAV_MISSION_TYPE_FENCE,
     MissionItem,
@@ -74,8 +81,12 @@ def build_mission_items(
     speed_mps: float,
     acceptance_radius_m: float,
     home_lonlat: Sequence[float],
+    frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT,
 ) -> list[MissionItem]:
-    """Mission items (no home item) for the planned positions, sequence numbers from 0."""
+    """Mission items (no home item) for the planned positions, sequence numbers from 0.
+
+    ``frame`` is the altitude reference of every positioned item (relative to home unless a
+    mission asks for another)."""
     if vehicle not in VEHICLES:
         raise MissionInputError(f"vehicle must be one of {', '.join(VEHICLES)}, got {vehicle!r}")
     wps = _lonlat_array(waypoints_lonlat, "waypoints")
@@ -104,8 +115,8 @@ def build_mission_items(
         items.append(MissionItem(seq=len(items), **kw))
 
     if vehicle == "copter":
-        add(frame=MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=MAV_CMD_NAV_TAKEOFF,
-            param1=0.0, param2=0.0, param3=0.0, param4=math.nan,
+        add(frame=frame, command=MAV_CMD_NAV_TAKEOFF,
+            param1=0.0, param2=0.0, param3=0.0, param4=0.0,
             x=deg_to_e7(home[1]), y=_lon_e7(home[0]), z=alt)
     add(frame=MAV_FRAME_MISSION, command=MAV_CMD_DO_CHANGE_SPEED,
         param1=SPEED_TYPE_GROUND, param2=speed, param3=-1.0, param4=0.0)
@@ -113,8 +124,8 @@ def build_mission_items(
     lon_e7 = _deg_to_e7_array(((wps[:, 0] + 180.0) % 360.0) - 180.0)
     first = len(items)
     items.extend(
-        MissionItem(first + k, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV_CMD_NAV_WAYPOINT, 0, 1,
-                    0.0, accept, 0.0, math.nan, x, y, alt)
+        MissionItem(first + k, frame, MAV_CMD_NAV_WAYPOINT, 0, 1,
+                    0.0, accept, 0.0, 0.0, x, y, alt)
         for k, (x, y) in enumerate(zip(lat_e7.tolist(), lon_e7.tolist()))
     )
     if vehicle == "copter":

@@ -91,8 +91,8 @@ def test_waypoints_text_layout():
     assert lines[0] == "QGC WPL 110"
     assert lines[1].split("\t") == ["0", "1", "0", "16", "0", "0", "0", "0", "47.397742025",
                                     "8.545594025", "0", "1"]
-    assert lines[2].split("\t")[:4] == ["1", "0", "6", "22"]
-    assert lines[2].split("\t")[7] == "NaN"
+    assert lines[2].split("\t")[:4] == ["1", "0", "3", "22"]
+    assert lines[2].split("\t")[7] == "0"
     assert all(len(ln.split("\t")) == 12 for ln in lines[1:])
     assert [ln.split("\t")[0] for ln in lines[1:]] == [str(i) for i in range(len(items) + 1)]
 
@@ -141,12 +141,18 @@ def test_plan_has_qgc_structure(vehicle, vtype):
     m = doc["mission"]
     assert (m["version"], m["firmwareType"], m["vehicleType"]) == (2, 3, vtype)
     assert m["globalPlanAltitudeMode"] == 1
-    speed_key = "cruiseSpeed" if vehicle == "rover" else "hoverSpeed"
-    assert m[speed_key] == pytest.approx(1.1301810375)
+    # no cruiseSpeed/hoverSpeed: Mission Planner reads them as C# ints (docs/formats.md)
+    assert "cruiseSpeed" not in m and "hoverSpeed" not in m
     assert m["plannedHomePosition"] == [47.397742025, 8.545594025, 0.0]
     assert len(m["items"]) == len(items)
     for k, (pj, item) in enumerate(zip(m["items"], items), start=1):
-        assert set(pj) == {"autoContinue", "command", "doJumpId", "frame", "params", "type"}
+        base = {"autoContinue", "command", "doJumpId", "frame", "params", "type"}
+        if item.command in (16, 22):  # positioned: QGC's three altitude keys
+            assert set(pj) == base | {"AltitudeMode", "Altitude", "AMSLAltAboveTerrain"}
+            assert (pj["AltitudeMode"], pj["Altitude"], pj["AMSLAltAboveTerrain"]) == (
+                1, item.z, None)
+        else:
+            assert set(pj) == base
         assert pj["type"] == "SimpleItem" and pj["doJumpId"] == k
         assert pj["autoContinue"] is True
         assert (pj["command"], pj["frame"]) == (item.command, item.frame)

@@ -3,6 +3,13 @@
 These hashes pin key-format version 1 (protean_mav.key.VERSION). If a change alters them,
 it changed what allies recompute from a key: that is a breaking change of the key format -
 bump VERSION and update the vectors in the same commit, saying why.
+
+The mission.plan / mission.waypoints vectors changed once without a key-format change (issue
+12): the planned waypoints, path.geojson and the fingerprints stayed bit-identical; only how
+the files encode the same mission changed, so the ground stations' loaders read it as meant:
+frame 3 (GLOBAL_RELATIVE_ALT) instead of 6, QGC's three altitude keys on every positioned
+.plan item, no float cruiseSpeed/hoverSpeed, and yaw (param4) 0 instead of NaN/null, which
+ArduPilot never stores for NAV_WAYPOINT / NAV_TAKEOFF (docs/formats.md).
 """
 
 import hashlib
@@ -18,20 +25,20 @@ PAPER_STATE = (0.4, 0.644)
 
 GOLDEN = {
     "case1_octagon": {
-        "mission.plan": "a70c386d7aefabe5",
-        "mission.waypoints": "91a70e66da2247bc",
+        "mission.plan": "611bb58ed994e092",
+        "mission.waypoints": "9aae0ec69001bacf",
         "path.geojson": "947ae7e63289bb24",
         "fingerprint": "8b13-da50-59da",
     },
     "case2_square": {
-        "mission.plan": "215f538be6edc28e",
-        "mission.waypoints": "908eb0015b17b9d0",
+        "mission.plan": "609c32f481a813d6",
+        "mission.waypoints": "8500da215f36f5b6",
         "path.geojson": "34da8831ef7fd7ce",
         "fingerprint": "5b71-e862-4a3a",
     },
     "campus_patrol": {
-        "mission.plan": "72e1c4900f27821f",
-        "mission.waypoints": "ce5d7c3c1edbae4d",
+        "mission.plan": "029b8b3ad1542dbd",
+        "mission.waypoints": "0afa90af2c61e88a",
         "path.geojson": "4590efd0c1834ee2",
         "fingerprint": "a91f-8495-f1bc",
     },

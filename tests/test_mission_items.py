@@ -37,9 +37,10 @@ def test_rover_items():
     assert (speed.param1, speed.param2, speed.param3) == (1.0, 1.25, -1.0)
     for it, (lon, lat) in zip(items[1:], WPS):
         assert it.command == mi.MAV_CMD_NAV_WAYPOINT
-        assert it.frame == mi.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-        assert (it.param1, it.param2, it.param3) == (0.0, 0.4, 0.0)
-        assert math.isnan(it.param4)
+        assert it.frame == mi.MAV_FRAME_GLOBAL_RELATIVE_ALT  # 3, as QGC and MP edit it
+        # yaw 0: ArduPilot keeps only param1 of NAV_WAYPOINT, and a null in a .plan would be
+        # read as 0 by Mission Planner anyway (docs/formats.md)
+        assert (it.param1, it.param2, it.param3, it.param4) == (0.0, 0.4, 0.0, 0.0)
         assert (it.x, it.y) == (mi.deg_to_e7(lat), mi.deg_to_e7(lon))
         assert it.z == 0.0 and it.mission_type == mi.MAV_MISSION_TYPE_MISSION
         assert it.current == 0 and it.autocontinue == 1
@@ -52,7 +53,7 @@ def test_copter_items():
     assert cmds == [mi.MAV_CMD_NAV_TAKEOFF, mi.MAV_CMD_DO_CHANGE_SPEED] + \
         [mi.MAV_CMD_NAV_WAYPOINT] * len(WPS) + [mi.MAV_CMD_NAV_RETURN_TO_LAUNCH]
     takeoff = items[0]
-    assert takeoff.frame == mi.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    assert takeoff.frame == mi.MAV_FRAME_GLOBAL_RELATIVE_ALT and takeoff.param4 == 0.0
     assert (takeoff.x, takeoff.y, takeoff.z) == (mi.deg_to_e7(HOME[1]), mi.deg_to_e7(HOME[0]),
                                                  15.0)
     assert all(it.z == 15.0 for it in items[2:-1])

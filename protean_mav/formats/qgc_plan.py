@@ -1,15 +1,25 @@
 """QGroundControl's ``.plan`` format (JSON): mission, geofence and rally points in one file.
 
-Structure per QGC's developer guide, "Plan File Format": ``fileType`` "Plan", ``version`` 1;
-``mission`` version 2 with ``firmwareType`` (MAV_AUTOPILOT), ``vehicleType`` (MAV_TYPE),
-``cruiseSpeed``/``hoverSpeed``, ``globalPlanAltitudeMode``, ``items`` of ``SimpleItem``
-(``params`` p1..p7 with p5/p6/p7 = lat/lon/alt, NaN written as null) and
-``plannedHomePosition`` [lat, lon, alt]; ``geoFence`` version 2 with ``polygons``
-({inclusion, polygon [[lat, lon], ...], version 1}) and ``circles``; ``rallyPoints`` version 2.
+Structure per QGC's developer guide, "Plan File Format", and QGC's own loader
+(``MissionController::_loadJsonMissionFileV2``, ``MissionItem::load``,
+``SimpleMissionItem::load``; docs/formats.md cites each rule): ``fileType`` "Plan",
+``version`` 1; ``mission`` version 2 with ``firmwareType`` (MAV_AUTOPILOT), ``vehicleType``
+(MAV_TYPE), ``globalPlanAltitudeMode``, ``items`` of ``SimpleItem`` (``params`` p1..p7 with
+p5/p6/p7 = lat/lon/alt, NaN written as null) and ``plannedHomePosition`` [lat, lon, alt];
+``geoFence`` version 2 with ``polygons`` ({inclusion, polygon [[lat, lon], ...], version 1})
+and ``circles``; ``rallyPoints`` version 2.
+
+What the loaders need, and we therefore write:
+
+* every item with a position carries ``AltitudeMode`` / ``Altitude`` / ``AMSLAltAboveTerrain``
+  as QGC's own files do (``test/plans/ArduPilotSITL-ArduRover.plan``): without them QGC
+  takes the altitude mode from the frame alone;
+* no ``cruiseSpeed`` / ``hoverSpeed``: Mission Planner (``MissionFile.cs``) declares them as
+  C# ``int`` and its JSON reader refuses ``1.13``; they are optional for QGC, and the speed
+  is in the mission's DO_CHANGE_SPEED item anyway.
 
 Output is deterministic: sorted keys, 4-space indent with one mission item per line, Python's
-shortest round-trip float repr.
-Frames are written as the items carry them (see ``protean_mav.formats.wpl``).
+shortest round-trip float repr. Frames are written as the items carry them.
 """
 
 from __future__ import annotations
@@ -20,9 +30,10 @@ from collections.abc import Sequence
 
 from ..errors import MissionInputError
 from ..mavlink.items import (
-    MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
     MissionItem,
@@ -30,15 +41,20 @@ from ..mavlink.items import (
 )
 from . import COMMANDS_WITH_LATLON, e7_float
 
+MAV_FRAME_GLOBAL_TERRAIN_ALT = 10
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_TYPE_QUADROTOR = 2
 MAV_TYPE_GROUND_ROVER = 10
 VEHICLE_TYPES = {"rover": MAV_TYPE_GROUND_ROVER, "copter": MAV_TYPE_QUADROTOR}
-#: QGC's own defaults, used when the mission carries no DO_CHANGE_SPEED.
-DEFAULT_CRUISE_SPEED_MPS = 15.0
-DEFAULT_HOVER_SPEED_MPS = 5.0
-#: globalPlanAltitudeMode 1 = altitudes relative to home (our waypoint frame).
+#: QGC's altitude modes (QGroundControlQmlGlobal::AltMode) as its files number them.
 ALTITUDE_MODE_RELATIVE = 1
+ALTITUDE_MODE_ABSOLUTE = 2
+ALTITUDE_MODE_TERRAIN_FRAME = 4
+#: The frame of an item -> the AltitudeMode QGC writes for it. Other frames (the _INT twins)
+#: get no altitude keys: QGC then shows the item for raw editing only.
+ALTITUDE_MODE_OF_FRAME = {MAV_FRAME_GLOBAL: ALTITUDE_MODE_ABSOLUTE,
+                          MAV_FRAME_GLOBAL_RELATIVE_ALT: ALTITUDE_MODE_RELATIVE,
+                          MAV_FRAME_GLOBAL_TERRAIN_ALT: ALTITUDE_MODE_TERRAIN_FRAME}
 _ITEMS_SLOT = "\u0000protean-mav mission items\u0000"
 
 
@@ -59,7 +75,7 @@ def _latlon(item: MissionItem) -> tuple[float | int, float | int]:
 
 def _simple_item(item: MissionItem, jump_id: int) -> dict:
     lat, lon = _latlon(item)
-    return {
+    out = {
         "autoContinue": bool(item.autocontinue),
         "command": int(item.command),
         "doJumpId": jump_id,
@@ -68,6 +84,12 @@ def _simple_item(item: MissionItem, jump_id: int) -> dict:
                    lat, lon, _p(item.z)],
         "type": "SimpleItem",
     }
+    mode = ALTITUDE_MODE_OF_FRAME.get(item.frame)
+    if item.command in COMMANDS_WITH_LATLON and mode is not None and math.isfinite(item.z):
+        # As SimpleMissionItem::save writes them; AMSLAltAboveTerrain is only known for
+        # terrain-following items, null (NaN) otherwise, as in QGC's own test plans.
+        out.update({"AltitudeMode": mode, "Altitude": _p(item.z), "AMSLAltAboveTerrain": None})
+    return out
 
 
 def _fence_polygons(fence_items: Sequence[MissionItem]) -> list[dict]:
@@ -108,19 +130,13 @@ def plan_json(items: Sequence[MissionItem], fence_items: Sequence[MissionItem],
                              f"{it.mission_type})")
     lon, lat, alt = (float(v) for v in home_lonlat_alt)
     lon = ((lon + 180.0) % 360.0) - 180.0
-    speed = next((float(it.param2) for it in items if it.command == MAV_CMD_DO_CHANGE_SPEED
-                  and math.isfinite(it.param2) and it.param2 > 0), None)
-    cruise = speed if (speed is not None and vehicle == "rover") else DEFAULT_CRUISE_SPEED_MPS
-    hover = speed if (speed is not None and vehicle == "copter") else DEFAULT_HOVER_SPEED_MPS
     doc = {
         "fileType": "Plan",
         "geoFence": {"circles": [], "polygons": _fence_polygons(fence_items), "version": 2},
         "groundStation": "protean-mav",
         "mission": {
-            "cruiseSpeed": cruise,
             "firmwareType": MAV_AUTOPILOT_ARDUPILOTMEGA,
             "globalPlanAltitudeMode": ALTITUDE_MODE_RELATIVE,
-            "hoverSpeed": hover,
             "items": _ITEMS_SLOT,
             "plannedHomePosition": [e7_float(deg_to_e7(lat)), e7_float(deg_to_e7(lon)),
                                     _p(alt)],
@@ -159,9 +175,12 @@ def _number(v, source: str, what: str, *, nullable: bool = False) -> float:
     return float(v)
 
 
-def read_plan(text: str, *, source: str = "plan file"
+def read_plan(text: str, *, source: str = "plan file", ignore_rally: bool = False
               ) -> tuple[list[MissionItem], list[MissionItem], tuple[float, float, float]]:
-    """Parse ``.plan`` text into (mission items seq from 0, fence items, (lon, lat, alt))."""
+    """Parse ``.plan`` text into (mission items seq from 0, fence items, (lon, lat, alt)).
+
+    Rally points are refused (the uploader would silently drop them) unless ``ignore_rally``.
+    """
     from ..geo import loads_json
     from ..mission_items import fence_items_e7
 
@@ -234,6 +253,6 @@ def read_plan(text: str, *, source: str = "plan file"
             raise _err(source, f"geoFence polygon {k} has {len(verts)} vertices, at least 3")
         polys.append((bool(poly.get("inclusion", True)), verts))
     rally = doc.get("rallyPoints") or {}
-    if isinstance(rally, dict) and rally.get("points"):
+    if isinstance(rally, dict) and rally.get("points") and not ignore_rally:
         raise _err(source, "rally points are not supported by protean-mav; remove them")
     return items, fence_items_e7(polys), home_lonlat_alt

@@ -4,10 +4,12 @@ Layout (mavlink.io "File Formats"): a ``QGC WPL 110`` header, then one tab-separ
 item: index, current, frame, command, param1-4, latitude, longitude, altitude, autocontinue.
 Line 0 is the home position (current 1); the mission items follow, re-indexed from 1.
 
-Frames are written exactly as the items carry them (MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for
+Frames are written exactly as the items carry them (MAV_FRAME_GLOBAL_RELATIVE_ALT, 3, for
 waypoints): MAVProxy sends a loaded file as MISSION_ITEM_INT with the file's frame, so the
-autopilot then stores precisely the planned items. NaN parameters ("autopilot default") are
-written ``NaN``; Python, Qt and .NET all parse that spelling. Latitude/longitude text: see
+autopilot then stores precisely the planned items, and Mission Planner's reader
+(``WaypointFile.ReadWaypointFile``) knows 3 as "relative" (any frame but 3 and 10 is taken as
+absolute there). NaN parameters ("autopilot default"), which our own items no longer carry,
+are written ``NaN``; Python and .NET parse that spelling. Latitude/longitude text: see
 ``protean_mav.formats`` (exact degE7 for rounding and truncating readers).
 """
 
