@@ -10,6 +10,12 @@ A mission file is a FeatureCollection; every feature says what it is in ``proper
   planner may see it; ``properties.name`` names it in messages.
 * ``boundary`` - at most one Polygon the whole route must stay inside.
 
+QGIS and most shapefile-derived layers export every line and polygon as a single-part
+``MultiLineString`` / ``MultiPolygon``: for the patrol and the boundary such a geometry is read
+as its one part; several parts are an error naming the feature and the count. A ``crs``
+member naming WGS84 longitude/latitude (QGIS writes ``urn:ogc:def:crs:OGC:1.3:CRS84``) is
+accepted; any other CRS is refused.
+
 Conventions chosen here (documented for users in missions/README.md):
 
 * Consecutive duplicate vertices (closer than ``DUPLICATE_TOL_DEG``, about 0.1 mm) are dropped
@@ -60,7 +66,14 @@ _WGS84_CRS_NAMES = {
 
 
 def load_mission(path: str | os.PathLike) -> GeoMission:
-    """Read and validate a mission GeoJSON file."""
+    """Read and validate a mission file: GeoJSON, or GeoPackage / Shapefile / KML
+    (``protean_mav.gis``, the optional ``gis`` extra)."""
+    from .gis import is_gis_path
+
+    if is_gis_path(path):
+        from .gis import read_gis_mission
+
+        return read_gis_mission(path)
     source = str(path)
     try:
         raw = Path(path).read_bytes()
@@ -183,6 +196,8 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
         counts[role] += 1
         fname = _name(role, props, counts[role])
         where = f"{src}: {_label(role, fname, k)}"
+        if role in ("patrol", "boundary"):
+            geom, gtype = _single_part(geom, role, where)
         if role == "patrol":
             if gtype not in ("LineString", "Polygon"):
                 raise MissionInputError(
@@ -275,6 +290,24 @@ def _check_crs(crs: Any, src: str) -> None:
         f"{src}: coordinates are in CRS {name or crs!r}; export the layer as WGS84 "
         "(EPSG:4326) longitude/latitude GeoJSON"
     )
+
+
+def _single_part(geom: dict, role: str, where: str) -> tuple[dict, Any]:
+    """A single-part MultiLineString / MultiPolygon as its one part (how QGIS exports)."""
+    gtype = geom.get("type")
+    if gtype not in ("MultiLineString", "MultiPolygon"):
+        return geom, gtype
+    parts = geom.get("coordinates")
+    if not isinstance(parts, list):
+        raise MissionInputError(f"{where}: {gtype} coordinates must be an array")
+    if len(parts) != 1:
+        what = "a patrol route" if role == "patrol" else "the boundary"
+        raise MissionInputError(
+            f"{where}: {gtype} has {len(parts)} parts; {what} must be one "
+            f"{gtype[len('Multi'):]} (split or merge the parts in the GIS)"
+        )
+    single = gtype[len("Multi"):]
+    return {"type": single, "coordinates": parts[0]}, single
 
 
 def _name(role: str, props: dict, count: int) -> str:

@@ -1,0 +1,216 @@
+"""Mission input from GIS files: GeoPackage, Shapefile and KML, read through pyogrio (GDAL).
+
+Field teams keep their areas in these formats; QGroundControl itself imports KML and SHP
+polygons. A file is read into the same GeoJSON-like FeatureCollection ``geo.parse_mission``
+validates, so every rule and every message of the GeoJSON input holds here too:
+
+* the role of a feature is its ``role`` attribute, or else the name of its layer
+  (``patrol``, ``danger``, ``obstacle``, ``boundary``, or their plurals): one layer per role;
+* a Shapefile holds one geometry type, so the patrol line and the polygons cannot share one:
+  ``plan area/patrol.shp`` reads that file and the Shapefiles beside it named after a role
+  (``obstacles.shp``, ``boundary.shp``, ...), each a layer;
+* attribute names are matched case-insensitively (KML's ``Name`` is ``name``); a Shapefile
+  field name cut to 10 characters by the format (``max_speed_``) is read as the one mission
+  parameter it starts;
+* polygon rings are oriented by RFC 7946's right-hand rule (exterior counterclockwise), as
+  GDAL's own GeoJSON export does: a Shapefile stores exterior rings clockwise;
+* geometries in another CRS are reprojected to WGS84 longitude/latitude with pyproj; a
+  Shapefile without a .prj is taken as WGS84, as GDAL reports no CRS for it.
+
+pyogrio is an optional extra (``pip install 'protean-mav[gis]'``); without it these formats
+end in one line saying so. GeoJSON never needs it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from .errors import MissionInputError
+from .geo import ROLES, parse_mission
+from .mission import GeoMission
+
+__all__ = ["GIS_SUFFIXES", "is_gis_path", "read_gis_mission", "gis_document"]
+
+#: File name endings read through GDAL, and the GDAL driver that writes each.
+GIS_SUFFIXES = {".gpkg": "GPKG", ".shp": "ESRI Shapefile", ".kml": "KML"}
+
+INSTALL_HINT = "pip install 'protean-mav[gis]' (it installs pyogrio, a GDAL binding)"
+
+_PARAM_KEYS = ("alpha_m", "tmax_s", "speed_mps", "laps", "tau_s", "altitude_m", "vehicle",
+               "max_speed_mps", "acceptance_radius_m", "safety_buffer_m", "max_accel_mps2",
+               "max_yaw_rate_dps", "frame_origin", "home", "known", "name", "role")
+_SHAPEFILE_FIELD_CHARS = 10
+
+
+def is_gis_path(path: str | os.PathLike) -> bool:
+    return Path(path).suffix.lower() in GIS_SUFFIXES
+
+
+def _pyogrio(source: str):
+    try:
+        import pyogrio
+    except ImportError:
+        kind = Path(source).suffix.lower()
+        raise MissionInputError(
+            f"{source}: reading {kind} files needs the GIS extra: {INSTALL_HINT}"
+        ) from None
+    return pyogrio
+
+
+def read_gis_mission(path: str | os.PathLike) -> GeoMission:
+    """Read and validate a mission kept as GeoPackage, Shapefile or KML."""
+    source = str(path)
+    return parse_mission(gis_document(path), source, default_name=Path(path).stem)
+
+
+def gis_document(path: str | os.PathLike) -> dict:
+    """The file's features as a GeoJSON FeatureCollection (WGS84 lon/lat, roles resolved)."""
+    source = str(path)
+    pyogrio = _pyogrio(source)
+    if not Path(path).exists():
+        raise MissionInputError(f"{source}: no such file")
+    layers: list[tuple[str, str]] = []  # (data source, layer)
+    for ds in _data_sources(Path(path)):
+        try:
+            layers += [(ds, str(row[0])) for row in pyogrio.list_layers(ds)]
+        except Exception as exc:  # pyogrio.errors.DataSourceError and GDAL's own errors
+            raise MissionInputError(f"{ds}: cannot read: {_first_line(exc)}") from None
+    features: list[dict] = []
+    for ds, layer in layers:
+        features.extend(_layer_features(pyogrio, ds, layer, len(layers)))
+    if not features:
+        raise MissionInputError(f"{source}: no features in any layer")
+    return {"type": "FeatureCollection", "features": features}
+
+
+def _data_sources(path: Path) -> list[str]:
+    """The file itself; for a Shapefile also its siblings named after a role."""
+    if path.suffix.lower() != ".shp":
+        return [str(path)]
+    siblings = sorted(p for p in path.parent.glob("*") if p.suffix.lower() == ".shp"
+                      and p != path and _layer_role(p.stem) is not None)
+    return [str(path)] + [str(p) for p in siblings]
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0][:200] if text else type(exc).__name__
+
+
+def _layer_features(pyogrio, source: str, layer: str, n_layers: int) -> list[dict]:
+    import shapely
+    from shapely.geometry import mapping
+
+    try:
+        meta, _fids, wkb, field_data = pyogrio.raw.read(source, layer=layer)
+    except Exception as exc:
+        raise MissionInputError(f"{source}: layer {layer!r}: cannot read: "
+                                f"{_first_line(exc)}") from None
+    fields = [str(f) for f in meta["fields"]]
+    is_shapefile = Path(source).suffix.lower() == ".shp"
+    keys = [_field_key(f, is_shapefile) for f in fields]
+    layer_role = _layer_role(layer)
+    to_wgs84 = _transformer(meta.get("crs"), source, layer)
+    out = []
+    for i in range(len(wkb)):
+        props: dict[str, Any] = {}
+        for key, column in zip(keys, field_data):
+            value = _plain(column[i])
+            if value is not None:
+                props[key] = value
+        if "known" in props:
+            props["known"] = _flag(props["known"])
+        if props.get("role") is None:
+            if layer_role is None:
+                where = f"layer {layer!r}" if n_layers > 1 else f"layer {layer!r} (the only one)"
+                raise MissionInputError(
+                    f"{source}: {where}, feature {i + 1} has no 'role' attribute and the "
+                    f"layer is not named after a role ({', '.join(ROLES)})"
+                )
+            props["role"] = layer_role
+        geom = None
+        if wkb[i] is not None:
+            g = shapely.from_wkb(wkb[i])
+            if to_wgs84 is not None:
+                g = shapely.transform(g, to_wgs84, include_z=False)
+            g = shapely.orient_polygons(g, exterior_cw=False)  # RFC 7946's right-hand rule
+            geom = mapping(shapely.force_2d(g))
+        out.append({"type": "Feature", "properties": props,
+                    "geometry": _lists(geom) if geom is not None else None})
+    return out
+
+
+def _field_key(field: str, is_shapefile: bool) -> str:
+    key = field.strip().lower()
+    if is_shapefile and len(key) == _SHAPEFILE_FIELD_CHARS and key not in _PARAM_KEYS:
+        full = [k for k in _PARAM_KEYS if k.startswith(key)]
+        if len(full) == 1:  # the .dbf cut the name at 10 characters
+            return full[0]
+    return key
+
+
+def _layer_role(layer: str) -> str | None:
+    name = layer.strip().lower()
+    for role in ROLES:
+        if name in (role, role + "s", role + "es") or (role == "boundary" and
+                                                         name == "boundaries"):
+            return role
+    return "danger" if name in ("danger zone", "danger zones", "danger_zones") else None
+
+
+def _plain(v: Any) -> Any:
+    """A GDAL attribute value as plain JSON (numpy scalars unwrapped; NaN / empty = absent)."""
+    if hasattr(v, "item"):
+        v = v.item()
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "replace")
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, str) and not v.strip():
+        return None
+    return v
+
+
+def _flag(v: Any) -> Any:
+    """``known`` as KML and Shapefile store it: text or an integer field."""
+    if isinstance(v, str) and v.strip().lower() in ("true", "false", "1", "0", "yes", "no"):
+        return v.strip().lower() in ("true", "1", "yes")
+    return v
+
+
+def _lists(obj: Any) -> Any:
+    """shapely's ``mapping`` gives tuples; the GeoJSON reader wants JSON arrays."""
+    if isinstance(obj, (list, tuple)):
+        return [_lists(x) for x in obj]
+    if isinstance(obj, dict):
+        return {k: _lists(v) for k, v in obj.items()}
+    return obj
+
+
+def _transformer(crs: str | None, source: str, layer: str):
+    """A vectorised (x, y) -> (lon, lat) function, or None when the layer is already WGS84."""
+    if not crs:
+        return None
+    from pyproj import CRS, Transformer
+    from pyproj.exceptions import CRSError
+
+    try:
+        src = CRS.from_user_input(crs)
+    except CRSError:
+        raise MissionInputError(f"{source}: layer {layer!r} has a CRS pyproj cannot read: "
+                                f"{str(crs)[:80]}") from None
+    wgs84 = CRS.from_epsg(4326)
+    if src.equals(wgs84, ignore_axis_order=True) or src == CRS.from_user_input("OGC:CRS84"):
+        return None
+    t = Transformer.from_crs(src, wgs84, always_xy=True)
+
+    def apply(xy):
+        import numpy as np
+
+        lon, lat = t.transform(xy[:, 0], xy[:, 1])
+        return np.column_stack([lon, lat])
+
+    return apply
