@@ -207,7 +207,11 @@ def test_unknown_role_is_named():
     ("patrol", "Point", [0, 0], "a patrol must be a LineString or Polygon, got Point"),
     ("danger", "LineString", [[0, 0], [1, 1]], "a danger area must be a Polygon or MultiPolygon"),
     ("obstacle", "Point", [0, 0], "an obstacle area must be a Polygon or MultiPolygon, got Point"),
-    ("boundary", "MultiPolygon", [box(0, 0, 1, 1)], "the boundary must be a Polygon, got Multi"),
+    # a single-part MultiPolygon is read as its part (QGIS exports so); two parts are not one
+    ("boundary", "MultiPolygon", [box(0, 0, 1, 1), box(2, 0, 3, 1)],
+     "MultiPolygon has 2 parts; the boundary must be one Polygon"),
+    ("patrol", "MultiLineString", [[[0, 0], [1, 1]], [[2, 2], [3, 3]]],
+     "MultiLineString has 2 parts; a patrol route must be one LineString"),
 ])
 def test_wrong_geometry_for_role(role, gtype, coords, expected):
     feats = [] if role == "patrol" else [patrol()]
