@@ -216,7 +216,7 @@ def _plan_doc():
     (lambda d: d["mission"].update(plannedHomePosition=[47.0]), "plannedHomePosition must be"),
     (lambda d: d["geoFence"]["circles"].append({"circle": {}}), "circles are not supported"),
     (lambda d: d["geoFence"]["polygons"][0].update(polygon=[[47, 8], [47.1, 8]]),
-     "geoFence polygon 1 has 2 vertices"),
+     "geoFence polygon 1 does not close: it has 2 vertices"),
     (lambda d: d["rallyPoints"]["points"].append([47, 8, 10]), "rally points are not supported"),
 ])
 def test_read_plan_errors(mutate, match):

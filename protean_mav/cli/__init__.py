@@ -22,6 +22,7 @@ from ..errors import ProteanError
 #: command name -> (module under protean_mav.cli, one-line help shown by --help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("plan", "Plan a protean mission from a GeoJSON patrol and write the mission files."),
+    "import": ("import_", "Turn a QGroundControl .plan or a .waypoints file into a mission GeoJSON."),
     "keygen": ("keygen", "Create a new secret mission key (mode 0600)."),
     "replay": ("replay", "Predict the vehicle's position at a time, from the mission key alone."),
     "metrics": ("metrics", "Unpredictability metrics (MAE, ANDC, MAA, RA) of a planned mission."),

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from .options import mission_parameter_options
+
 
 @click.command(
     "plan",
@@ -16,7 +18,10 @@ Examples:
   protean-mav plan missions/campus_patrol.geojson -o out/campus
   protean-mav plan missions/case1_octagon.geojson -o out/oct --laps 12 --json
   protean-mav keygen team.key && protean-mav plan area.geojson -o out/a --key team.key
+  protean-mav plan field/area.gpkg -o out/field      # GeoPackage, Shapefile, KML: gis extra
 
+MISSION is GeoJSON, or (with `pip install 'protean-mav[gis]'`) a GeoPackage, Shapefile
+or KML file whose features carry a `role` attribute or sit in one layer per role.
 Writes OUTDIR/mission.plan (QGroundControl), OUTDIR/mission.waypoints (QGC WPL 110,
 Mission Planner / MAVProxy), OUTDIR/path.geojson (any GIS), and the secret key
 (OUTDIR/patrol.key unless --key names one; mode 0600). Same key + same mission gives
@@ -27,25 +32,12 @@ byte-identical files.""",
               help="Output folder (created if missing).")
 @click.option("--key", "key_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Mission key to use (created here if missing). Default: OUTDIR/patrol.key.")
-@click.option("--alpha", "alpha_m", type=float, help="AWG spread alpha, metres (default: chosen below alpha_max).")
-@click.option("--tmax", "tmax_s", type=float, help="Time per lap of the reference route, s (eq. 9).")
-@click.option("--speed", "speed_mps", type=float, help="Instead of --tmax: v of eq. (9), m/s.")
-@click.option("--laps", type=int, help="Number of laps.")
-@click.option("--tau", "tau_s", type=float, help="tau of eq. (10), s (default 1).")
-@click.option("--vehicle", type=click.Choice(["rover", "copter"]), help="Vehicle kind.")
-@click.option("--max-speed", "max_speed_mps", type=float, help="The vehicle's top speed, m/s.")
-@click.option("--altitude", "altitude_m", type=float, help="Altitude above home, m.")
-@click.option("--acceptance-radius", "acceptance_radius_m", type=float, help="Waypoint acceptance radius, m.")
-@click.option("--safety-buffer", "safety_buffer_m", type=float, help="Obstacle safety buffer, m.")
-@click.option("--max-accel", "max_accel_mps2", type=float,
-              help="The vehicle's measured acceleration limit, m/s^2: schedule by kinematics.")
-@click.option("--max-yaw-rate", "max_yaw_rate_dps", type=float,
-              help="The rover's measured yaw-rate limit, deg/s (with --max-accel).")
+@mission_parameter_options
 @click.option("--max-items", type=int, help="Autopilot mission capacity: reduce laps to fit.")
 @click.option("--start", "start_utc", help="Planned start time (ISO-8601), stored in a new key.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 def command(mission, outdir, key_path, max_items, start_utc, as_json, **overrides):
-    """Plan a protean patrol mission from a GeoJSON file."""
+    """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
 
     from ..errors import MissionInputError

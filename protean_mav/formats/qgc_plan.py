@@ -250,7 +250,8 @@ def read_plan(text: str, *, source: str = "plan file", ignore_rally: bool = Fals
             lat, lon = (_number(c, source, f"geoFence polygon {k} vertex") for c in v)
             verts.append((deg_to_e7(lat), deg_to_e7(lon)))
         if len(verts) < 3:
-            raise _err(source, f"geoFence polygon {k} has {len(verts)} vertices, at least 3")
+            raise _err(source, f"geoFence polygon {k} does not close: it has {len(verts)} "
+                               "vertices, a polygon needs at least 3")
         polys.append((bool(poly.get("inclusion", True)), verts))
     rally = doc.get("rallyPoints") or {}
     if isinstance(rally, dict) and rally.get("points") and not ignore_rally:
