@@ -333,3 +333,32 @@ def test_our_plan_parses_with_strict_integer_reading():
     for key in ("cruiseSpeed", "hoverSpeed"):
         assert key not in doc["mission"]  # left out; the speed is the DO_CHANGE_SPEED item
     assert len(mp_load_plan(text)) == len(doc["mission"]["items"]) + 1  # home + items
+
+
+@pytest.mark.parametrize("vehicle", ["rover", "copter"])
+def test_frame3_and_yaw0_fly_bit_identically_to_the_old_frame6_and_nan(vehicle):
+    """The replay's kinematic schedule comes from flying the uploaded items: the encoding
+    issue 12 changed (frame 6 -> 3, yaw NaN -> 0) must not move it by one bit."""
+    import numpy as np
+
+    from protean_mav import pipeline
+    from protean_mav.frame import LocalFrame
+    from protean_mav.sim.simulate import simulate_items
+
+    geo = load_mission(MISSIONS / "campus_patrol.geojson")
+    params = replace(geo.params, vehicle=vehicle, laps=1, max_accel_mps2=1.5,
+                     max_yaw_rate_dps=60.0 if vehicle == "rover" else None,
+                     altitude_m=COPTER_ALT_M if vehicle == "copter" else None)
+    planned = plan_geo_mission(replace(geo, params=params), *STATE)
+    items = pipeline.uploaded_items(planned)
+    old = [replace(it, frame=6, param4=math.nan) if it.frame == 3 else it for it in items]
+    assert sum(it.frame == 6 for it in old) >= len(planned.lonlat)
+    kw = dict(frame=LocalFrame(*planned.home_lonlat), acceptance_radius_m=0.8,
+              cruise_speed_mps=planned.plan.speed_mps, tmax_s=2000.0)
+    limits = pipeline.vehicle_limits(params)
+    new_track = simulate_items(items, limits, pipeline.KINEMATIC_DT_S, **kw)
+    old_track = simulate_items(old, limits, pipeline.KINEMATIC_DT_S, **kw)
+    assert new_track.finished
+    for field in ("t_s", "x", "y", "z", "speed_mps", "current_seq"):
+        assert np.array_equal(getattr(new_track, field), getattr(old_track, field)), field
+    assert new_track.events == old_track.events
