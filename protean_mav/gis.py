@@ -152,13 +152,18 @@ def _field_key(field: str, is_shapefile: bool) -> str:
     return key
 
 
+#: Layer names that say a role (lower case): the role itself, plurals, "danger zones".
+_LAYER_ROLES = {
+    **{role: role for role in ROLES},
+    "patrols": "patrol", "routes": "patrol", "route": "patrol",
+    "dangers": "danger", "danger zone": "danger", "danger zones": "danger",
+    "danger_zone": "danger", "danger_zones": "danger",
+    "obstacles": "obstacle", "boundaries": "boundary",
+}
+
+
 def _layer_role(layer: str) -> str | None:
-    name = layer.strip().lower()
-    for role in ROLES:
-        if name in (role, role + "s", role + "es") or (role == "boundary" and
-                                                         name == "boundaries"):
-            return role
-    return "danger" if name in ("danger zone", "danger zones", "danger_zones") else None
+    return _LAYER_ROLES.get(layer.strip().lower())
 
 
 def _plain(v: Any) -> Any:
