@@ -134,6 +134,30 @@ def qgc_load_plan(text: str) -> dict:
             "vehicle_type": mission.get("vehicleType")}
 
 
+def qgc_load_waypoints(text: str) -> list[dict]:
+    """MissionController::_loadTextMissionFile with MissionItem::load(QTextStream&): a header
+    "QGC WPL 110" (three space-separated words), then every line split on tabs into exactly
+    12 fields ("The mission file is corrupted" otherwise); line 0 is the planned home.
+    Stricter than QGC in one point, on purpose: every field must be a plain decimal number.
+    QGC converts with QString::toDouble and ignores failures (a field it cannot read becomes
+    0); whether Qt takes "NaN" is Qt's business, so our files must not need it."""
+    import re
+
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines = lines[:-1]  # QTextStream is at its end after the last newline
+    if not lines or lines[0].split(" ") != ["QGC", "WPL", "110"]:
+        raise LoaderRefused("not compatible with this version of QGroundControl")
+    number = re.compile(r"^-?\d+(\.\d+)?$")  # what QString::toDouble/toInt surely take
+    items = []
+    for line in lines[1:]:
+        f = line.split("\t")
+        if len(f) != 12 or not all(number.match(v) for v in f):
+            raise LoaderRefused("The mission file is corrupted.")
+        items.append({"command": int(f[3]), "frame": int(f[2]), "alt": float(f[10])})
+    return items
+
+
 # --------------------------------------------------------------------------- Mission Planner
 
 MP_INT_FIELDS_MISSION = ("cruiseSpeed", "firmwareType", "hoverSpeed", "vehicleType", "version")
@@ -236,6 +260,10 @@ def test_qgroundcontrol_reads_every_waypoint_relative_at_the_planned_altitude(pl
         assert (takeoff["command"], takeoff["mode"], takeoff["altitude"]) == (
             22, ALT_MODE_RELATIVE, COPTER_ALT_M)
     assert got["vehicle_type"] == {"rover": 10, "copter": 2}[planned.geo.params.vehicle]
+    text_items = qgc_load_waypoints(files["mission.waypoints"])[1:]  # after the home line
+    assert [(t["command"], t["frame"]) for t in text_items] == [
+        (it["command"], it["frame"]) for it in got["items"]]
+    assert all(t["alt"] == alt for t in text_items if t["command"] == 16)
     n_fence = (planned.geo.boundary is not None) + sum(o.known for o in planned.geo.obstacles)
     assert len(got["fence"]) == n_fence
 
@@ -304,6 +332,14 @@ def test_qgc_rules_misread_a_frame6_item_without_altitude_keys():
 def test_qgc_rules_refuse_incomplete_altitude_keys(keys):
     with pytest.raises(LoaderRefused):
         qgc_load_plan(_qgc_style_plan([_wp(3, 20.0, **keys)]))
+
+
+def test_qgc_text_rules_refuse_a_short_line_and_a_nan_field():
+    good = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3977\t8.5456\t488\t1\n"
+    assert len(qgc_load_waypoints(good)) == 1
+    for bad in (good.replace("\t488", ""), good.replace("\t0\t47", "\tNaN\t47")):
+        with pytest.raises(LoaderRefused):
+            qgc_load_waypoints(bad)
 
 
 @pytest.mark.parametrize("speed", ["5.0", "1.1319441739430034", "5e0"])
