@@ -2,7 +2,8 @@
 
 The campus mission is written here with pyogrio (GDAL) the way a field team keeps it: as
 QGIS exports GeoJSON (every geometry a single-part Multi*, a CRS84 ``crs`` member), as a
-GeoPackage with a ``role`` attribute, as KML with one folder (layer) per role, and as
+GeoPackage with a ``role`` attribute, as KML with one folder (layer) per role or with a
+``role`` field, and as
 Shapefiles, one per role, whose field names the format cuts at 10 characters. Each is planned
 by the real CLI with a key made by ``keygen --state``; the files must be byte-identical to the
 plan of the original GeoJSON with the same state.
@@ -91,6 +92,11 @@ def inputs(tmp_path_factory):
     for k, (role, fs) in enumerate(by_role(feats).items()):
         write_layer(kml, "KML", role, fs, drop=("role",), append=k > 0)
     made["kml"] = kml
+    # KML, one folder, roles in a `role` field (ExtendedData)
+    kml_role = tmp / "kml_role" / "campus_patrol.kml"
+    kml_role.parent.mkdir()
+    write_layer(kml_role, "KML", "campus", feats)
+    made["kml_role"] = kml_role
     # Shapefiles, one per role (a .shp holds one geometry type), 10-character field names
     shp = tmp / "shp"
     shp.mkdir()
@@ -122,7 +128,7 @@ def test_shapefile_fields_are_cut_to_ten_characters(inputs):
     assert "max_speed_" in fields and "acceptance" in fields and "safety_buf" in fields
 
 
-@pytest.mark.parametrize("name", ["qgis.geojson", "gpkg", "kml", "shp"])
+@pytest.mark.parametrize("name", ["qgis.geojson", "gpkg", "kml", "kml_role", "shp"])
 def test_gis_input_plans_the_same_waypoints_as_the_geojson(planned, name):
     assert planned[name] == planned["original"]
 
