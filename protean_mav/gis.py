@@ -30,7 +30,7 @@ from typing import Any
 
 from .errors import MissionInputError
 from .geo import ROLES, parse_mission
-from .mission import GeoMission
+from .patrol import GeoMission
 
 __all__ = ["GIS_SUFFIXES", "is_gis_path", "read_gis_mission", "gis_document"]
 

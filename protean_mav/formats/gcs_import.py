@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MissionInputError
-from ..mavlink.items import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT, MissionItem
+from ..items import MissionItem
+from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
 
 __all__ = ["import_mission", "mission_geojson_text"]
 
