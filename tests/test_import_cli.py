@@ -95,12 +95,14 @@ def test_copter_plan_gives_vehicle_and_altitude(tmp_path):
                "params": [0, 0, 0, None, HOME[1], HOME[0], 25], "type": "SimpleItem"}
     doc = qgc_plan(vehicle_type=2, altitude=25.0)
     doc["mission"]["items"].insert(0, takeoff)
+    doc["rallyPoints"]["points"] = [[HOME[1], HOME[0], 30.0]]
     path = tmp_path / "copter.plan"
     path.write_text(json.dumps(doc))
     mission, notes = import_mission(path, {"tmax_s": 300.0})
     props = mission["features"][0]["properties"]
     assert (props["vehicle"], props["altitude_m"], props["tmax_s"]) == ("copter", 25.0, 300.0)
     assert any("altitude: 25 m above home" in n for n in notes)
+    assert "rally points: 1 ignored (a patrol has no use for them)" in notes
 
 
 def test_mission_planner_waypoints_import(tmp_path):

@@ -96,8 +96,9 @@ def _from_plan(text: str, source: str) -> dict:
         vehicle = {**_ROVER_TYPES, **_COPTER_TYPES}.get(vehicle_type)
     if vehicle is None and any(it.command == MAV_CMD_NAV_TAKEOFF for it in items):
         vehicle = "copter"
+    rally = (doc.get("rallyPoints") or {}).get("points") or []
     return {"route": route, "waypoints": wp_items, "polygons": polygons, "home": home,
-            "vehicle": vehicle, "kind": "plan"}
+            "vehicle": vehicle, "kind": "plan", "ignored_rally": len(rally)}
 
 
 def _from_waypoints(text: str, source: str) -> dict:
@@ -176,6 +177,9 @@ def _document(drawn: dict, params: dict[str, Any], name: str, source: str
                                  {"role": "boundary", "name": "fence inclusion"}))
     if drawn["polygons"]:
         notes.append(f"fence: {len(inclusions)} boundary, {len(exclusions)} obstacle(s)")
+    if drawn.get("ignored_rally"):
+        notes.append(f"rally points: {drawn['ignored_rally']} ignored (a patrol has no use "
+                     "for them)")
     doc = {"type": "FeatureCollection", "name": name, "features": features}
     parse_mission(json.loads(json.dumps(doc)), source, default_name=name)  # loads as written
     return doc, notes
