@@ -98,7 +98,7 @@ def _from_plan(text: str, source: str) -> dict:
         vehicle = "copter"
     rally = (doc.get("rallyPoints") or {}).get("points") or []
     return {"route": route, "waypoints": wp_items, "polygons": polygons, "home": home,
-            "vehicle": vehicle, "kind": "plan", "ignored_rally": len(rally)}
+            "vehicle": vehicle, "ignored_rally": len(rally)}
 
 
 def _from_waypoints(text: str, source: str) -> dict:
@@ -109,7 +109,7 @@ def _from_waypoints(text: str, source: str) -> dict:
     route = [(it.y / 1e7, it.x / 1e7) for it in wp_items]
     vehicle = "copter" if any(it.command == MAV_CMD_NAV_TAKEOFF for it in items) else None
     return {"route": route, "waypoints": wp_items, "polygons": [],
-            "home": (home.y / 1e7, home.x / 1e7, home.z), "vehicle": vehicle, "kind": "waypoints"}
+            "home": (home.y / 1e7, home.x / 1e7, home.z), "vehicle": vehicle}
 
 
 def _closed_ring(verts: list[tuple[float, float]], what: str, source: str) -> list:
