@@ -19,6 +19,12 @@ class InfeasibleMissionError(ProteanError):
     """The mission cannot be flown as asked (speed, obstacles, boundary)."""
 
 
+class KeyDoesNotFitError(InfeasibleMissionError):
+    """The mission's alpha satisfies eq. (8) for the long-run alpha_max of Sec. 4, but this
+    key's own laps happen to be longer than average and need more speed than the vehicle
+    has: another key fits (``pipeline.plan_new_key`` draws one)."""
+
+
 class KeyFileError(ProteanError):
     """The mission key is unreadable, malformed, or belongs to another mission."""
 

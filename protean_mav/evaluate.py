@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import bundled
 from .metrics import angle_range, describe_range, direction_changes, maa, mae
 
 METHODS = ("none", "awg", "fto", "hybrid")
@@ -40,7 +41,6 @@ HUG_M = 0.3  # closer than this to an obstacle: hugging its boundary (TangentBug
 #: from the short periodic orbits of small-denominator rational states.
 SEED_STATES = tuple((math.modf(k * 0.6180339887498949)[0], math.modf(k * 1.4142135623730951)[0])
                     for k in range(1, 6))
-MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
 SCENES = ("scene_small", "scene_medium", "scene_large", "scene_unknown")
 
 #: The paper's numbers (Curiac et al. 2018, Sec. 5.1-5.2).
@@ -253,14 +253,14 @@ def _fig11_world():
 
 
 def evaluate(quick: bool = False, log: Callable[[str], None] | None = None,
-             missions_dir: str | Path = MISSIONS_DIR) -> dict:
+             missions_dir: str | Path | None = None) -> dict:
     """Run the case studies and scenes; returns {"rows": [...], "settings": {...}}.
 
     ``quick``: one lap everywhere and only the large-obstacle scene (for tests); the full
     run flies 12 laps on the obstacle-free square (as the paper's L = 1440) and every scene.
     """
     say = log or (lambda s: None)
-    md = Path(missions_dir)
+    md = bundled.missions_dir() if missions_dir is None else Path(missions_dir)
     laps = 1 if quick else 12
     rows: list[dict] = []
 

@@ -252,11 +252,11 @@ def fig7_altered_path(state=PAPER_STATE):
 
 def campus_planned(state=PAPER_STATE):
     """missions/campus_patrol.geojson planned with the paper's state (pipeline)."""
+    from .bundled import mission_path
     from .geo import load_mission
     from .pipeline import plan_geo_mission
 
-    root = Path(__file__).resolve().parent.parent
-    return plan_geo_mission(load_mission(root / "missions" / "campus_patrol.geojson"), *state)
+    return plan_geo_mission(load_mission(mission_path("campus_patrol")), *state)
 
 
 def fig8_danger_zones(state=PAPER_STATE, zoom_half_m: float = 14.0):

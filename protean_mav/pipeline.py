@@ -10,14 +10,15 @@ that the key records *resolved* parameters and replay never has to guess.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InfeasibleMissionError, KeyFileError, MissionInputError
+from .errors import InfeasibleMissionError, KeyDoesNotFitError, KeyFileError, MissionInputError
 from .frame import LocalFrame
-from .key import MissionKey, mission_digest
+from .key import MissionKey, mission_digest, new_key
 from .mission import GeoMission, LocalMission, MissionParams
 from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
 
@@ -124,12 +125,7 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
             raise MissionInputError(f"alpha must be positive, got {alpha_m!r}")
         plan = _plan(local, tmax_s, x0, y0, alpha_m)
         if p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
-            alpha_max_m = alpha_max()
-            raise InfeasibleMissionError(
-                f"alpha {alpha_m:g} m needs {plan.speed_mps:.3f} m/s but the vehicle's maximum "
-                f"is {p.max_speed_mps:g} m/s; the largest feasible alpha is about "
-                f"{alpha_max_m:.2f} m"
-            )
+            _alpha_does_not_fit(local, tmax_s, x0, y0, alpha_m, plan.speed_mps, alpha_max())
         selected = False
 
     resolved = replace(p, alpha_m=alpha_m, tmax_s=tmax_s, speed_mps=None)
@@ -149,6 +145,52 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
     if resolved.max_accel_mps2 is not None:
         planned = replace(planned, track=kinematic_track(planned))
     return planned
+
+
+def _alpha_does_not_fit(local: LocalMission, tmax_s: float, x0: float, y0: float,
+                        alpha_m: float, speed_mps: float, alpha_max_m: float) -> None:
+    """Raise the error for a given alpha this key's laps cannot fly. The message names the
+    largest alpha that fits *this key and these laps* (bisected on [0, alpha_m]), so it never
+    suggests an alpha that fails; when alpha_m is below Sec. 4's long-run alpha_max (eq. 8
+    holds) the key's path is merely longer than average and another key fits:
+    KeyDoesNotFitError."""
+    p = local.params
+    lo, hi = 0.0, alpha_m
+    while hi - lo > 1e-3:
+        mid = 0.5 * (lo + hi)
+        if _plan(local, tmax_s, x0, y0, mid).speed_mps <= p.max_speed_mps:
+            lo = mid
+        else:
+            hi = mid
+    head = (f"alpha {alpha_m:g} m needs {speed_mps:.3f} m/s on this key's {p.laps} lap(s) but "
+            f"the vehicle's maximum is {p.max_speed_mps:g} m/s; this key fits alpha up to "
+            f"{math.floor(lo * 100) / 100:.2f} m")
+    if alpha_m < alpha_max_m:
+        raise KeyDoesNotFitError(
+            f"{head}, while the {max(20, p.laps)}-lap estimate of Sec. 4 allows "
+            f"{alpha_max_m:.2f} m (this key's path is longer than average): lower alpha_m, or "
+            "use another key (plan without --key draws one that fits)")
+    raise InfeasibleMissionError(f"{head}; lower alpha_m or allow more time per lap")
+
+
+def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 8
+                 ) -> tuple[PlannedMission, MissionKey]:
+    """Plan ``geo`` with a fresh key from the CSPRNG (``key.new_key``), drawing again while
+    the key does not fit (KeyDoesNotFitError: the mission's alpha is below Sec. 4's alpha_max
+    but this key's laps need more speed than the vehicle has; about 1 key in 30 for case
+    study 1's one lap at alpha 1.7 m). Rejecting such keys tells an adversary only that the
+    vehicle can fly its mission, which its top speed and t_max already say. ``attempts``
+    bounds the draws (a miss has probability about 1/30 per draw on case study 1)."""
+    if attempts < 1:
+        raise ValueError("attempts must be >= 1")
+    for k in range(attempts):
+        key = new_key().with_start(start_utc)
+        try:
+            return plan_geo_mission(geo, key.x0, key.y0), key
+        except KeyDoesNotFitError:
+            if k == attempts - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 #: Physics step of the kinematic schedule; the SITL runs the same step.

@@ -142,7 +142,7 @@ def test_bad_mission_files_fail_cleanly(tmp_path, case):
 
 @pytest.mark.parametrize("args,needle", [
     (["--alpha", "0"], "alpha"), (["--alpha", "-2"], "alpha"), (["--tmax", "10"], "too short"),
-    (["--alpha", "25"], "largest feasible alpha"), (["--laps", "0"], "laps"),
+    (["--alpha", "25"], "fits alpha up to"), (["--laps", "0"], "laps"),
     (["--tmax", "100", "--speed", "1"], "not both"),
 ])
 def test_bad_parameters_fail_cleanly_and_change_nothing(tmp_path, args, needle):

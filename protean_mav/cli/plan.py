@@ -48,12 +48,20 @@ def command(mission, outdir, key_path, max_items, start_utc, as_json, **override
     """Plan a protean patrol mission from a GeoJSON file."""
     from dataclasses import replace
 
+    from ..bundled import resolve
     from ..errors import MissionInputError
     from ..geo import load_mission, validate_params
-    from ..key import load_key, new_key, parse_start, save_key
-    from ..pipeline import bind_key, fit_capacity, plan_geo_mission, render_outputs, summary
+    from ..key import load_key, parse_start, save_key
+    from ..pipeline import (
+        bind_key,
+        fit_capacity,
+        plan_geo_mission,
+        plan_new_key,
+        render_outputs,
+        summary,
+    )
 
-    geo = load_mission(mission)
+    geo = load_mission(resolve(mission))  # missions/NAME.geojson: also the bundled copy
     if overrides.get("tmax_s") is not None and overrides.get("speed_mps") is not None:
         raise MissionInputError("give --tmax or --speed, not both")
     params = geo.params
@@ -65,17 +73,15 @@ def command(mission, outdir, key_path, max_items, start_utc, as_json, **override
 
     key_path = key_path or outdir / "patrol.key"
     creating = not key_path.exists()
-    if creating:
-        key = new_key()
+    if creating:  # a fresh key, drawn again if its laps need more speed than the vehicle has
         if start_utc:
             parse_start(start_utc)
-            key = key.with_start(start_utc)
+        planned, key = plan_new_key(geo, start_utc or None)
     else:
         key = load_key(key_path)
         if start_utc and key.start_utc != start_utc:
             raise MissionInputError("--start can only be set when the key is created")
-
-    planned = plan_geo_mission(geo, key.x0, key.y0)
+        planned = plan_geo_mission(geo, key.x0, key.y0)
     if max_items is not None:
         planned, note = fit_capacity(planned, key, max_items)
         if note:

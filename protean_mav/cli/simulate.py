@@ -50,6 +50,7 @@ def command(mission: Path, key_path: Path | None, method: str, laps: int | None,
             track_path: Path | None, sensor_range_m: float, speed_mps: float | None,
             reach_radius_m: float, as_json: bool, quiet: bool):
     """Fly a mission offline with obstacle avoidance and write the flown track."""
+    from ..bundled import resolve
     from ..errors import InfeasibleMissionError, MissionInputError
     from ..evaluate import PAPER_STATE, flight_row, fly, load_planned, simulate_track_csv
 
@@ -65,7 +66,7 @@ def command(mission: Path, key_path: Path | None, method: str, laps: int | None,
             from ..sim.hybrid import HYBRID_PARAMS
 
             fto_params = FtoParams.from_key(key, interval_s=HYBRID_PARAMS.interval_s)
-    planned = load_planned(mission, state, laps)
+    planned = load_planned(resolve(mission), state, laps)  # missions/NAME: bundled too
 
     def progress(t_s: float, done: int, total: int) -> None:
         if not quiet:

@@ -1,0 +1,63 @@
+"""The bundled missions: the package finds them (importlib.resources), each plans for 50
+fresh keys in a row, and a key that does not fit gets a message that agrees with itself."""
+
+import pytest
+from cli_helpers import MISSIONS
+
+from protean_mav import bundled
+from protean_mav.errors import KeyDoesNotFitError
+from protean_mav.geo import load_mission
+from protean_mav.pipeline import plan_geo_mission, plan_new_key
+
+NAMES = sorted(p.stem for p in MISSIONS.glob("*.geojson"))
+
+
+def test_the_package_finds_every_file_of_missions():
+    assert bundled.names() == NAMES and len(NAMES) >= 7
+    for name in NAMES:
+        assert bundled.mission_path(name).read_bytes() == (MISSIONS / f"{name}.geojson").read_bytes()
+
+
+def test_resolve_maps_the_readme_paths_only_when_they_are_absent(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert bundled.resolve("missions/case1_octagon.geojson") == bundled.mission_path("case1_octagon")
+    assert str(bundled.resolve("missions/nope.geojson")) == "missions/nope.geojson"
+    (tmp_path / "missions").mkdir()
+    own = tmp_path / "missions" / "case1_octagon.geojson"
+    own.write_text("{}")
+    assert bundled.resolve("missions/case1_octagon.geojson").resolve() == own
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_bundled_mission_plans_for_50_fresh_keys_in_a_row(name):
+    geo = load_mission(bundled.mission_path(name))
+    fingerprints = set()
+    for _ in range(50):
+        planned, key = plan_new_key(geo)
+        assert planned.plan.speed_mps <= (geo.params.max_speed_mps or float("inf"))
+        fingerprints.add((key.x0, key.y0))
+    assert len(fingerprints) == 50
+
+
+def test_a_key_that_does_not_fit_case1_says_which_alpha_would():
+    """Case study 1 at alpha 1.7 m (the paper's choice for its state) needs more than the
+    rover's 1 m/s on one lap for about 1 key in 30. Such a key is refused with an alpha that
+    really fits it, and plan_new_key never returns one."""
+    geo = load_mission(MISSIONS / "case1_octagon.geojson")
+    from protean_mav.key import new_key
+
+    for _ in range(2000):
+        k = new_key()
+        try:
+            plan_geo_mission(geo, k.x0, k.y0)
+        except KeyDoesNotFitError as exc:
+            msg = str(exc)
+            break
+    else:
+        pytest.fail("no key in 2000 failed to fit: the test lost its subject")
+    fits = float(msg.split("fits alpha up to ")[1].split(" m")[0])
+    assert 0 < fits < 1.7 and "another key" in msg
+    from dataclasses import replace
+
+    lower = replace(geo, params=replace(geo.params, alpha_m=fits))
+    assert plan_geo_mission(lower, k.x0, k.y0).plan.speed_mps <= 1.0

@@ -1,0 +1,92 @@
+"""The package works outside the checkout: build the wheel, install it with its
+dependencies into a fresh venv (from pip's warm cache; the registry is reachable here and
+in CI), and run the README's plan example, `evaluate --quick` and `figures` from a folder
+that is not the checkout. evaluate's tables must be the checkout's, byte for byte."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from protean_mav.evaluate import evaluate, results_markdown
+
+ROOT = Path(__file__).resolve().parent.parent
+SOURCE = ("pyproject.toml", "README.md", "protean_mav", "sitl", "missions")
+
+pytestmark = pytest.mark.slow
+
+
+def _run(args, cwd, timeout=600, env=None) -> subprocess.CompletedProcess:
+    proc = subprocess.run([str(a) for a in args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+    assert proc.returncode == 0, f"{' '.join(map(str, args))} failed:\n{proc.stderr[-3000:]}"
+    return proc
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    """(venv bin folder, a scratch folder outside the checkout)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"  # a copy: building in the worktree would leave build/ and egg-info
+    src.mkdir()
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
+    for name in SOURCE:
+        p = ROOT / name
+        if p.is_dir():
+            shutil.copytree(p, src / name, symlinks=True, ignore=skip)
+        else:
+            shutil.copy2(p, src / name)
+    dist = tmp / "dist"
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", dist, src], tmp)
+    wheel = next(dist.glob("protean_mav-*.whl"))
+    venv = tmp / "venv"
+    _run([sys.executable, "-m", "venv", venv], tmp)
+    bin_ = venv / "bin"
+    _run([bin_ / "python", "-m", "pip", "install", "-q", "--disable-pip-version-check",
+          wheel], tmp)
+    work = tmp / "user"
+    work.mkdir()
+    return bin_, work
+
+
+def _env(bin_: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env.update(MPLBACKEND="Agg", PATH=f"{bin_}{os.pathsep}{env.get('PATH', '')}")
+    return env
+
+
+def test_the_wheel_carries_the_bundled_missions(installed):
+    bin_, work = installed
+    out = _run([bin_ / "python", "-c", "import protean_mav, protean_mav.bundled as b; "
+                "print(protean_mav.__file__); print(','.join(b.names()))"], work,
+               env=_env(bin_)).stdout.splitlines()
+    assert "site-packages" in out[0] and not out[0].startswith(str(ROOT))
+    assert out[1].split(",") == sorted(p.stem for p in (ROOT / "missions").glob("*.geojson"))
+
+
+def test_readme_plan_example_runs_outside_the_checkout(installed):
+    bin_, work = installed
+    p = _run([bin_ / "protean-mav", "plan", "missions/case1_octagon.geojson", "-o", "out/case1",
+              "--json"], work, env=_env(bin_))
+    info = json.loads(p.stdout)
+    assert info["alpha_m"] == 1.7 and (work / "out" / "case1" / "mission.plan").is_file()
+
+
+def test_evaluate_quick_from_the_wheel_writes_the_checkouts_tables(installed):
+    bin_, work = installed
+    _run([bin_ / "protean-mav", "evaluate", "--quick", "-q", "-o", "res"], work, env=_env(bin_))
+    got = (work / "res" / "results.md").read_text(encoding="utf-8")
+    assert got == results_markdown(evaluate(quick=True))
+
+
+def test_figures_from_the_wheel(installed):
+    bin_, work = installed
+    _run([bin_ / "protean-mav", "figures", "-q", "-o", "figs", "--only", "fig7,fig8"], work,
+         env=_env(bin_))
+    assert sorted(p.name for p in (work / "figs").iterdir()) == ["fig7.png", "fig8.png"]
