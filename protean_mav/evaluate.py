@@ -28,9 +28,9 @@ import numpy as np
 
 from . import bundled
 from .metrics import angle_range, describe_range, direction_changes, maa, mae
+from .paper import PAPER, PAPER_STATE
+from .sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, fly_plan
 
-METHODS = ("none", "awg", "fto", "hybrid")
-PAPER_STATE = (0.4, 0.644)
 POINTS_PER_LAP = 120
 TRACK_SAMPLE_S = 1.0  # tau of the paper
 TURN_MIN_RAD = 0.1  # a flown-track direction change
@@ -42,15 +42,6 @@ HUG_M = 0.3  # closer than this to an obstacle: hugging its boundary (TangentBug
 SEED_STATES = tuple((math.modf(k * 0.6180339887498949)[0], math.modf(k * 1.4142135623730951)[0])
                     for k in range(1, 6))
 SCENES = ("scene_small", "scene_medium", "scene_large", "scene_unknown")
-
-#: The paper's numbers (Curiac et al. 2018, Sec. 5.1-5.2).
-PAPER = {
-    "case1_awg": {"required_speed_mps": 0.9651, "mae_m": 0.9352, "maa_rad": 0.7815,
-                  "andc": 0.4024, "ra": "(-pi, pi]"},
-    "case2_awg": {"mae_m": 0.7120, "maa_rad": 0.7854, "andc": 0.4024, "ra": "(-pi, pi]"},
-    "case2_fto": {"mae_m": 1.5769, "maa_rad": 0.3681, "andc": 0.4024, "ra": "[-pi/2, pi/2]"},
-}
-
 
 @dataclass
 class Flight:
@@ -90,15 +81,12 @@ def robot_speed(planned) -> float:
 
 
 def fly(planned, method: str, *, world=None, speed_mps: float | None = None,
-        sensor_range_m: float = 0.5, reach_radius_m: float = 0.05, fto_params=None,
-        progress: Callable[[float, int, int], None] | None = None, name: str = "") -> Flight:
-    """Fly ``planned`` with ``method`` (see the module docstring). ``world`` defaults to all
-    of the mission's obstacles; ``fto_params`` to the FTO's documented seed."""
-    from .sim.fto import FtoNavigator
-    from .sim.hybrid import HybridNavigator
-    from .sim.offline import run_offline
-    from .sim.sensor import RangeSensor
-    from .sim.tangentbug import TangentBug
+        sensor_range_m: float = SENSOR_RANGE_M, reach_radius_m: float = REACH_RADIUS_M,
+        fto_params=None, progress: Callable[[float, int, int], None] | None = None,
+        name: str = "") -> Flight:
+    """Fly ``planned`` with ``method`` (``sim.offline.fly_plan``) and keep what the metrics
+    need. ``world`` defaults to all of the mission's obstacles; ``speed_mps`` to the robot's
+    (``robot_speed``); ``fto_params`` to the FTO's documented seed."""
     from .sim.world import World
 
     if method not in METHODS:
@@ -106,38 +94,12 @@ def fly(planned, method: str, *, world=None, speed_mps: float | None = None,
     if world is None:
         world = World.from_local_mission(planned.local)
     plan = planned.plan
-    reference = plan.reference_path
     speed = robot_speed(planned) if speed_mps is None else float(speed_mps)
-    dt_s = min(0.05, 0.1 / speed)
-    built: list = []
-
-    def make(w):
-        bug = TangentBug(RangeSensor(w, radius_m=sensor_range_m))
-        if method == "fto":
-            nav = FtoNavigator(bug, fto_params)
-        elif method == "hybrid":
-            nav = HybridNavigator(bug, fto_params)
-        else:
-            nav = bug
-        built.append(nav)
-        return nav
-
-    if method in ("awg", "hybrid"):
-        wp, is_awg = plan.path, plan.is_awg
-    else:
-        wp, is_awg = reference, np.zeros(len(reference), dtype=bool)
-    run = run_offline(wp, world, make, speed, dt_s, is_awg=is_awg,
-                      reach_radius_m=reach_radius_m, progress=progress)
-    fictive = []
-    nav = built[0]
-    if method == "fto":
-        fictive = [(e.polygon, e.draw.onset_s) for e in nav.events if e.polygon is not None]
-    elif method == "hybrid":
-        fictive = [(e.polygon, t) for e, t in zip(nav.events, nav.placed_at_s)
-                   if e.polygon is not None]
-    f = Flight(name or planned.geo.name, method, run, np.asarray(wp), reference, world, speed,
-               int(plan.laps), fictive)
-    f.violations = world.check_track(run.xy)
+    flown = fly_plan(plan, method, world, speed, sensor_range_m=sensor_range_m,
+                     reach_radius_m=reach_radius_m, fto_params=fto_params, progress=progress)
+    f = Flight(name or planned.geo.name, method, flown.run, flown.waypoints,
+               plan.reference_path, world, speed, int(plan.laps), list(flown.fictive))
+    f.violations = world.check_track(flown.run.xy)
     return f
 
 

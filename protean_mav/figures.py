@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: The paper's cat-map initial state (Sec. 5.1), used wherever the paper uses it.
-PAPER_STATE = (0.4, 0.644)
+from .paper import PAPER_STATE
+from .sim.offline import SENSOR_RANGE_M
+
 #: Case study 1 (Sec. 5.1): the octagon P1..P9 in metres, t_max 120 s, robot limit 1 m/s.
 OCTAGON = np.array([(5, 0), (0, 5), (0, 10), (5, 15), (10, 15), (15, 10), (15, 5), (10, 0),
                     (5, 0)], dtype=float)
@@ -34,11 +35,6 @@ CASE2_ALPHA_M = 1.3
 CASE2_V_MPS = 0.4024  # the paper's ANDC = 0.4024 changes/s = v of eq. (9) with tau = 1 s
 CASE2_TMAX_S = 40.0 / CASE2_V_MPS
 CASE2_ROBOT_SPEED_MPS = 1.0  # "moving with a constant speed of 1 m/s"
-SENSOR_RANGE_M = 0.5
-SIM_DT_S = 0.05
-#: Waypoint reached within this radius in Figs. 11-13: small next to the ~0.4-0.8 m
-#: zig-zag steps (the offline default of 0.2 m cuts a visible corner at every waypoint).
-REACH_RADIUS_M = 0.05
 
 DPI = 100
 REF_STYLE = {"color": "0.35", "lw": 1.6, "ls": "--"}
@@ -364,41 +360,30 @@ def case2_plan(state=PAPER_STATE):
     return plan_local(SQUARE, CASE2_TMAX_S, *state, CASE2_ALPHA_M)
 
 
-def fly_awg(obstacles=(), state=PAPER_STATE) -> FlownRun:
-    """The case-study-2 AWG plan flown by the offline robot (1 m/s, TangentBug, 0.5 m
-    sensor); obstacles unknown to it (dropped by the 2x time rule or as unreachable)."""
-    from .sim.offline import run_offline, tangentbug_factory
+def _fly_case2(method: str, obstacles, state) -> FlownRun:
+    """The case-study-2 plan flown by the offline robot (``sim.offline.fly_plan``: 1 m/s,
+    TangentBug, 0.5 m sensor), the obstacles unknown to it."""
+    from .sim.offline import fly_plan
     from .sim.world import Obstacle, World
 
     plan = case2_plan(state)
     world = World(Obstacle(n, g, False) for n, g in obstacles)
-    run = run_offline(plan.path, world, tangentbug_factory(SENSOR_RANGE_M),
-                      CASE2_ROBOT_SPEED_MPS, SIM_DT_S, is_awg=plan.is_awg,
-                      reach_radius_m=REACH_RADIUS_M)
-    gone = np.array([plan.path[d.index] for d in run.dropped]).reshape(-1, 2)
-    return FlownRun("AWG", run.xy, plan.path, plan.is_awg, gone, float(run.t_s[-1]), run.ok)
+    flown = fly_plan(plan, method, world, CASE2_ROBOT_SPEED_MPS)
+    run = flown.run
+    gone = np.array([flown.waypoints[d.index] for d in run.dropped]).reshape(-1, 2)
+    return FlownRun(method.upper(), run.xy, flown.waypoints, run.is_awg, gone,
+                    float(run.t_s[-1]), run.ok, flown.fictive)
+
+
+def fly_awg(obstacles=(), state=PAPER_STATE) -> FlownRun:
+    """The case-study-2 AWG plan flown; additional waypoints among the obstacles are dropped
+    by the 2x time rule or as unreachable."""
+    return _fly_case2("awg", obstacles, state)
 
 
 def fly_fto(obstacles=()) -> FlownRun:
     """The square flown with the FTO baseline (our reconstruction, docs/fto.md)."""
-    from .sim.fto import FtoNavigator
-    from .sim.offline import run_offline
-    from .sim.sensor import RangeSensor
-    from .sim.tangentbug import TangentBug
-    from .sim.world import Obstacle, World
-
-    world = World(Obstacle(n, g, False) for n, g in obstacles)
-    navs: list = []
-
-    def make(w):
-        navs.append(FtoNavigator(TangentBug(RangeSensor(w, radius_m=SENSOR_RANGE_M))))
-        return navs[-1]
-
-    run = run_offline(SQUARE, world, make, CASE2_ROBOT_SPEED_MPS, SIM_DT_S,
-                      reach_radius_m=REACH_RADIUS_M)
-    fictive = tuple((e.polygon, e.draw.onset_s) for e in navs[0].events if e.polygon is not None)
-    return FlownRun("FTO", run.xy, SQUARE, np.zeros(len(SQUARE), bool), np.empty((0, 2)),
-                    float(run.t_s[-1]), run.ok, fictive)
+    return _fly_case2("fto", obstacles, PAPER_STATE)
 
 
 def _track_mae(xy: np.ndarray) -> float:
@@ -439,7 +424,7 @@ def fig11_obstacles(state=PAPER_STATE):
     ax.plot(*free.xy.T, "-", color="0.75", lw=0.8, label="same plan, no obstacles")
     _draw_run(ax, run, ALT_COLOR, obstacles)
     _metres(ax, "Fig. 11 - AWG among fixed obstacles (case study 2, alpha 1.3 m)\n"
-                f"TangentBug, {SENSOR_RANGE_M:g} m sensor, 1 m/s; "
+                f"TangentBug, {SENSOR_RANGE_M:g} m sensor, {CASE2_ROBOT_SPEED_MPS:g} m/s; "
                 f"{len(run.dropped)} of {int(run.is_awg.sum())} additional waypoints dropped")
     ax.legend(fontsize=7, loc="center")
     return fig
@@ -466,8 +451,8 @@ def fig12_fto_vs_awg(state=PAPER_STATE):
 
 def fig13_obstacles_compare(state=PAPER_STATE):
     return _fig_compare(case2_obstacles(), "Fig. 13 - AWG vs FTO among fixed obstacles "
-                                           "(case study 2), TangentBug with a 0.5 m sensor",
-                        state)
+                                           "(case study 2), TangentBug with a "
+                                           f"{SENSOR_RANGE_M:g} m sensor", state)
 
 
 #: name -> (function, one-line description)

@@ -13,6 +13,7 @@ import pytest
 from cli_helpers import run_cli
 
 from protean_mav import figures as F
+from protean_mav.sim.offline import REACH_RADIUS_M
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -133,4 +134,4 @@ def test_fig12_runs_reach_every_reference_waypoint_and_stay_clear():
     assert max(square.distance(Point(p)) for p in fto.xy[::4]) > 0.2
     # the obstacle-free AWG track passes every planned waypoint within the reach radius
     for q in free.waypoints:
-        assert np.hypot(*(free.xy - q).T).min() <= F.REACH_RADIUS_M + 1e-9
+        assert np.hypot(*(free.xy - q).T).min() <= REACH_RADIUS_M + 1e-9

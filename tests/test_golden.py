@@ -12,9 +12,8 @@ from cli_helpers import MISSIONS
 
 from protean_mav.geo import load_mission
 from protean_mav.key import VERSION, MissionKey
+from protean_mav.paper import PAPER_STATE
 from protean_mav.pipeline import bind_key, mission_items, plan_geo_mission, render_outputs
-
-PAPER_STATE = (0.4, 0.644)
 
 GOLDEN = {
     "case1_octagon": {

@@ -52,7 +52,8 @@ def command(mission: Path, key_path: Path | None, method: str, laps: int | None,
     """Fly a mission offline with obstacle avoidance and write the flown track."""
     from ..bundled import resolve
     from ..errors import InfeasibleMissionError, MissionInputError
-    from ..evaluate import PAPER_STATE, flight_row, fly, load_planned, simulate_track_csv
+    from ..evaluate import flight_row, fly, load_planned, simulate_track_csv
+    from ..paper import PAPER_STATE
 
     state, fto_params = PAPER_STATE, None
     if key_path is not None:

@@ -19,6 +19,13 @@ waypoints:
 
 Reference waypoints are never dropped: one the navigator gives up on is skipped and
 reported in ``unreachable`` (the run then has ``ok == False``).
+
+``fly_plan(plan, method, world, speed_mps)`` is the one "fly offline" entry point that
+``protean-mav simulate``, ``evaluate`` and ``figures`` use: it builds the method's
+navigator -- ``none`` (the reference route) and ``awg`` (the planned path) with TangentBug,
+``fto`` (the reference route with fictive temporary obstacles, docs/fto.md), ``hybrid``
+(AWG plus FTOs while following a boundary, docs/hybrid.md) -- and flies ``run_offline``
+with the paper's settings (SENSOR_RANGE_M, REACH_RADIUS_M).
 """
 
 from __future__ import annotations
@@ -32,7 +39,18 @@ import numpy as np
 from .follower import MissionFollower, Mover, targets_from_xy
 from .kinematics import VehicleLimits, VehicleState
 from .navigation import Navigator
+from .simulate import fly_follower
 from .world import TrackViolation, World
+
+METHODS = ("none", "awg", "fto", "hybrid")
+#: The paper's obstacle sensor range (Sec. 5.1, 5.2).
+SENSOR_RANGE_M = 0.5
+#: A waypoint counts as reached within this radius in ``fly_plan``: small next to the
+#: ~0.4-0.8 m zig-zag steps (run_offline's default of 0.2 m cuts a visible corner at every
+#: waypoint).
+REACH_RADIUS_M = 0.05
+#: Longest physics step in ``fly_plan`` (metres per step stay below the sensor's reach).
+MAX_DT_S = 0.05
 
 INSIDE_KNOWN = "inside known obstacle"
 TIMEOUT = "not reached in time"
@@ -201,41 +219,39 @@ def run_offline(
         max_time_s = 20.0 * free_time + 600.0
     accel_s = 0.0 if vehicle is None else speed_mps / vehicle.max_accel_mps2
 
-    ts = [0.0]
-    xs = [state.x]
-    ys = [state.y]
-    unreachable: list[int] = []
     timed_out: set[int] = set()
     gave_up: set[int] = set()
-    cur = -1
-    deadline = math.inf
-    next_progress = progress_every_s
-    n_steps = 0
-    while not follower.finished and follower.t_s < max_time_s:
-        seq = follower.current_seq
-        if seq != cur:  # a new target: start its obstacle-free clock
-            cur = seq
-            g = wp[fly_idx[seq]]
-            d = math.hypot(g[0] - mover.state.x, g[1] - mover.state.y)
-            deadline = follower.t_s + timeout_factor * (d / speed_mps + accel_s)
-        i = int(fly_idx[seq])
-        if awg[i] and follower.t_s >= deadline:
-            timed_out.add(seq)
-            follower.skip_current()
-            continue
-        follower.step(dt_s)
-        n_steps += 1
-        ts.append(follower.t_s)
-        xs.append(mover.state.x)
-        ys.append(mover.state.y)
-        if getattr(nav, "unreachable", False) and not follower.finished \
-                and follower.current_seq == seq:
-            gave_up.add(seq)
-            follower.skip_current()
-        if progress is not None and follower.t_s >= next_progress:
-            progress(follower.t_s, len(follower.events), len(fly_idx))
-            next_progress += progress_every_s
+    cur = [-1]  # the follower seq whose obstacle-free clock runs
+    deadline = [math.inf]
+    next_progress = [progress_every_s]
+    n_steps = [0]
 
+    def drop_late(f: MissionFollower) -> None:
+        """The 2x obstacle-free time rule, before each step (skips may cascade)."""
+        while not f.finished:
+            seq = f.current_seq
+            if seq != cur[0]:  # a new target: start its obstacle-free clock
+                cur[0] = seq
+                g = wp[fly_idx[seq]]
+                d = math.hypot(g[0] - mover.state.x, g[1] - mover.state.y)
+                deadline[0] = f.t_s + timeout_factor * (d / speed_mps + accel_s)
+            if not (awg[int(fly_idx[seq])] and f.t_s >= deadline[0]):
+                return
+            timed_out.add(seq)
+            f.skip_current()
+
+    def after_step(f: MissionFollower) -> None:
+        n_steps[0] += 1
+        if getattr(nav, "unreachable", False) and not f.finished and f.current_seq == cur[0]:
+            gave_up.add(cur[0])
+            f.skip_current()
+        if progress is not None and f.t_s >= next_progress[0]:
+            progress(f.t_s, len(f.events), len(fly_idx))
+            next_progress[0] += progress_every_s
+
+    track = fly_follower(follower, dt_s, until_s=max_time_s, before_step=drop_late,
+                         on_step=after_step)
+    unreachable: list[int] = []
     reached = []
     for ev in follower.events:
         i = int(fly_idx[ev.seq])
@@ -250,12 +266,12 @@ def run_offline(
                 unreachable.append(i)
     if progress is not None:
         progress(follower.t_s, len(follower.events), len(fly_idx))
-    info = {"steps": n_steps, "sim_time_s": follower.t_s}
+    info = {"steps": n_steps[0], "sim_time_s": follower.t_s}
     for key in ("stats", "reason"):
         if hasattr(nav, key):
             info[key] = getattr(nav, key)
     return OfflineRun(
-        t_s=np.asarray(ts), xy=np.column_stack([xs, ys]), is_awg=awg,
+        t_s=track.t_s, xy=np.column_stack([track.x, track.y]), is_awg=awg,
         reached=tuple(reached), dropped=tuple(sorted(dropped, key=lambda d: d.index)),
         unreachable=tuple(unreachable), finished=follower.finished, info=info,
     )
@@ -271,3 +287,67 @@ def tangentbug_factory(radius_m: float = 0.5, n_rays: int = 180, **kwargs
         return TangentBug(RangeSensor(world, radius_m=radius_m, n_rays=n_rays), **kwargs)
 
     return make
+
+
+@dataclass(frozen=True)
+class FlownPlan:
+    """What ``fly_plan`` flew: the run, the waypoints given to the robot, and (fto,
+    hybrid) every fictive obstacle placed, as (shapely polygon, onset mission time s)."""
+
+    method: str
+    run: OfflineRun
+    waypoints: np.ndarray
+    fictive: tuple = ()
+
+
+def method_navigator(method: str, sensor_range_m: float = SENSOR_RANGE_M, fto_params=None
+                     ) -> Callable[[World], Navigator]:
+    """The ``navigator_factory`` of a ``fly_plan`` method; the navigator it built last is
+    kept in ``factory.built``."""
+    from .fto import FtoNavigator
+    from .hybrid import HybridNavigator
+    from .sensor import RangeSensor
+    from .tangentbug import TangentBug
+
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+
+    def make(world: World) -> Navigator:
+        bug = TangentBug(RangeSensor(world, radius_m=sensor_range_m))
+        nav: Navigator = bug
+        if method == "fto":
+            nav = FtoNavigator(bug, fto_params)
+        elif method == "hybrid":
+            nav = HybridNavigator(bug, fto_params)
+        make.built = nav  # type: ignore[attr-defined]
+        return nav
+
+    make.built = None  # type: ignore[attr-defined]
+    return make
+
+
+def fly_plan(plan, method: str, world: World, speed_mps: float, *,
+             sensor_range_m: float = SENSOR_RANGE_M, reach_radius_m: float = REACH_RADIUS_M,
+             fto_params=None, progress: Callable[[float, int, int], None] | None = None,
+             ) -> FlownPlan:
+    """Fly a ``planner.Plan`` with ``method`` (see the module docstring) in ``world`` at
+    ``speed_mps``: ``awg`` and ``hybrid`` fly ``plan.path`` (its additional waypoints
+    droppable), ``none`` and ``fto`` its reference route over all laps. ``fto_params``
+    defaults to the FTO's documented seed (docs/fto.md; the hybrid's own interval)."""
+    factory = method_navigator(method, sensor_range_m, fto_params)
+    if method in ("awg", "hybrid"):
+        wp, is_awg = plan.path, plan.is_awg
+    else:
+        ref = plan.reference_path
+        wp, is_awg = ref, np.zeros(len(ref), dtype=bool)
+    speed = float(speed_mps)
+    run = run_offline(wp, world, factory, speed, min(MAX_DT_S, 0.1 / speed), is_awg=is_awg,
+                      reach_radius_m=reach_radius_m, progress=progress)
+    nav = factory.built  # type: ignore[attr-defined]
+    fictive: tuple = ()
+    if method == "fto":
+        fictive = tuple((e.polygon, e.draw.onset_s) for e in nav.events if e.polygon is not None)
+    elif method == "hybrid":
+        fictive = tuple((e.polygon, t) for e, t in zip(nav.events, nav.placed_at_s)
+                        if e.polygon is not None)
+    return FlownPlan(method, run, np.asarray(wp), fictive)

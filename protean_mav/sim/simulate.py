@@ -1,9 +1,14 @@
-"""Offline flight of a mission: the track the SITL would fly, without network or clock.
+"""Offline flight: the one physics loop that flies a ``MissionFollower`` without network or
+clock, and ``simulate_items``, the track the SITL would fly.
 
-``simulate_items`` runs exactly the follower and kinematics the live SITL runs (same
-``MissionFollower.step``), at a fixed physics step, so the replay can predict what a vehicle
-really does once accelerations and yaw-rate limits cost time. Deterministic: the same
-inputs give a bit-identical track.
+``fly_follower`` steps a follower at a fixed physics step and records the track; every
+offline flight of the project goes through it: ``simulate_items`` (the kinematic schedule
+the replay uses), and ``sim.offline.run_offline`` (the paper's robot with a navigator and
+the unknown-obstacle rules) behind ``sim.offline.fly_plan``, which ``simulate``,
+``evaluate`` and ``figures`` call. ``simulate_items`` runs exactly the follower and
+kinematics the live SITL runs (same ``MissionFollower.step``), so the replay can predict
+what a vehicle really does once accelerations and yaw-rate limits cost time.
+Deterministic: the same inputs give a bit-identical track.
 """
 
 from __future__ import annotations
@@ -86,7 +91,28 @@ def simulate_items(
         targets, mover, acceptance_radius_m=acceptance_radius_m,
         cruise_speed_mps=cruise_speed_mps, navigator=navigator, start_seq=first,
     )
-    nmax = int(math.ceil(tmax_s / dt_s))
+    return fly_follower(follower, dt_s, max_steps=int(math.ceil(tmax_s / dt_s)),
+                        on_step=on_step, record_every=record_every)
+
+
+def fly_follower(
+    follower: MissionFollower,
+    dt_s: float,
+    *,
+    max_steps: int | None = None,
+    until_s: float | None = None,
+    before_step: Callable[[MissionFollower], None] | None = None,
+    on_step: Callable[[MissionFollower], None] | None = None,
+    record_every: int = 1,
+) -> Track:
+    """Step ``follower`` by ``dt_s`` until its mission is finished, ``max_steps`` steps were
+    taken or its clock reached ``until_s``; return the track (the start, then one row per
+    ``record_every`` steps, the last step always kept).
+
+    ``before_step(follower)`` may skip targets before a step (the run ends if that finishes
+    the mission); ``on_step(follower)`` is called after every step, before it is recorded.
+    """
+    mover = follower.mover
     cols: list[list[float]] = [[] for _ in range(6)]
     s = mover.state
 
@@ -100,7 +126,12 @@ def simulate_items(
 
     record()
     k = 0
-    while not follower.finished and k < nmax:
+    while (not follower.finished and (max_steps is None or k < max_steps)
+           and (until_s is None or follower.t_s < until_s)):
+        if before_step is not None:
+            before_step(follower)
+            if follower.finished:
+                break
         follower.step(dt_s)
         k += 1
         if on_step is not None:
