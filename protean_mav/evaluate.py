@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from . import bundled
+from .formats.track_csv import offline_track_csv
 from .metrics import angle_range, describe_range, direction_changes, maa, mae
 from .paper import PAPER, PAPER_STATE
 from .sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, fly_plan
@@ -459,13 +460,8 @@ def write_results(result: dict, outdir: str | Path) -> list[Path]:
 
 
 def simulate_track_csv(flight: Flight, frame) -> str:
-    """The flown track as CSV: t_s, x_m, y_m (local ENU), lat, lon (WGS84, via ``frame``),
-    clearance_m (distance to the nearest obstacle; empty when there is none)."""
+    """The flown track as CSV (``formats.track_csv.OFFLINE_COLUMNS``): local ENU, WGS84 via
+    ``frame``, and the clearance to the nearest obstacle."""
     xy = flight.run.xy
     lon, lat = frame.to_lonlat(xy[:, 0], xy[:, 1])
-    clr = flight.world.clearance(xy)
-    lines = ["t_s,x_m,y_m,lat,lon,clearance_m"]
-    for t, (x, y), la, lo, c in zip(flight.run.t_s, xy, lat, lon, clr):
-        lines.append(f"{t:.3f},{x:.4f},{y:.4f},{la:.9f},{lo:.9f},"
-                     + (f"{c:.4f}" if math.isfinite(c) else ""))
-    return "\n".join(lines) + "\n"
+    return offline_track_csv(flight.run.t_s, xy, lat, lon, flight.world.clearance(xy))

@@ -12,7 +12,7 @@ from cli_helpers import MISSIONS, run_cli
 from sitl_helpers import gcs, recv, wait_heartbeat
 from upload_helpers import Sitl
 
-from protean_mav.figures import load_scene, read_track_csv, track_over_plan
+from protean_mav.scene import load_scene, read_track_xy, track_over_plan
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -83,7 +83,7 @@ def test_plan_scene_is_the_same_from_key_and_from_geojson(campus):
 
 def test_plot_sitl_track_alone_and_over_its_plan(octagon_flown, tmp_path):
     out, track = octagon_flown
-    t, xy, _ = read_track_csv(track)
+    t, xy, _ = read_track_xy(track)
     assert len(xy) > 20 and np.all(np.diff(t) >= 0)
     for args in ((track,), (track, "--plan", out)):
         png = tmp_path / f"t{len(args)}.png"
@@ -108,7 +108,7 @@ def test_plot_xy_track_of_the_offline_robot(tmp_path):
     t = np.arange(len(run.xy)) * 0.05
     csv.write_text("t_s,x_m,y_m\n" + "".join(f"{a:.2f},{x:.4f},{y:.4f}\n"
                                              for a, (x, y) in zip(t, run.xy)))
-    tt, xy, frame = read_track_csv(csv)
+    tt, xy, frame = read_track_xy(csv)
     assert frame is None and np.allclose(xy, run.xy, atol=1e-4)
     png = tmp_path / "sim.png"
     proc = run_cli("plot", csv, "-o", png)

@@ -13,6 +13,7 @@ import pytest
 import shapely
 from upload_helpers import REPO, Sitl, run_cli
 
+from protean_mav.formats.track_csv import read_sitl_track, sitl_header
 from protean_mav.frame import LocalFrame
 from protean_mav.geo import load_mission
 from protean_mav.key import load_key
@@ -127,7 +128,7 @@ def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
     how = {e.seq: e.how for e in v.reached}
     assert how[5] == "skipped"
     assert [s for s, h in how.items() if h == "reached"] == [1, 2, 3, 4, 6, 7, 8]
-    rows = list(csv.DictReader(track_csv.open()))
-    x, y = frame.to_enu(np.array([float(r["lon_deg"]) for r in rows]),
-                        np.array([float(r["lat_deg"]) for r in rows]))
+    flown = read_sitl_track(track_csv)  # the SITL writes the track module's vehicle layout
+    assert track_csv.read_text().startswith(sitl_header())
+    x, y = frame.to_enu(flown.lon_deg, flown.lat_deg)
     assert not shapely.LineString(np.column_stack([x, y])).intersects(block)
