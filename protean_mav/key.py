@@ -29,6 +29,7 @@ from pathlib import Path
 from .chaos import MIN_DYADIC_DEPTH, check_initial_state, dyadic_depth
 from .errors import KeyFileError, ProteanError
 from .fileio import check_secret_mode, write_atomic
+from .start_time import parse_utc
 
 FORMAT = "protean-mav-key"
 VERSION = 1
@@ -94,14 +95,8 @@ def save_key(key: MissionKey, path: str | os.PathLike) -> Path:
 
 
 def parse_start(value: str) -> datetime:
-    """ISO-8601 with a timezone ('Z' allowed) -> aware datetime."""
-    try:
-        dt = datetime.fromisoformat(value.replace("Z", "+00:00"))
-    except (TypeError, ValueError):
-        raise ProteanError(f"start time {value!r} is not ISO-8601 (e.g. 2026-12-13T10:00:00Z)") from None
-    if dt.tzinfo is None:
-        raise ProteanError(f"start time {value!r} has no timezone; add Z for UTC")
-    return dt
+    """ISO-8601 with a timezone ('Z' allowed) -> aware datetime (``start_time.parse_utc``)."""
+    return parse_utc(value)
 
 
 def load_key(path: str | os.PathLike) -> MissionKey:

@@ -19,14 +19,15 @@ from datetime import datetime
 
 import numpy as np
 
-from .key import MissionKey, load_key, parse_start
+from .key import MissionKey, load_key
 from .pipeline import PlannedMission, planned_from_key
+from .start_time import parse_utc
 
 
 class Replay:
     def __init__(self, planned: PlannedMission, start_utc: str | None = None):
         self.planned = planned
-        self.start: datetime | None = parse_start(start_utc) if start_utc else None
+        self.start: datetime | None = parse_utc(start_utc) if start_utc else None
         plan = planned.plan
         if planned.track is None:
             self._frame = planned.frame
@@ -104,19 +105,3 @@ class Replay:
         k = int(np.argmin(dist))
         tau = knots[k] + u[k] * (knots[k + 1] - knots[k])
         return float(t_s - tau)
-
-
-
-def read_start_file(path: str | os.PathLike) -> str:
-    """The start time (ISO-8601) from the start.json that `upload --start` writes."""
-    import json
-
-    from .errors import ProteanError
-
-    try:
-        doc = json.loads(open(path, encoding="utf-8").read())
-        start = doc["start_utc"]
-        parse_start(start)
-    except (OSError, ValueError, KeyError, TypeError):
-        raise ProteanError(f"{path} is not a start file (expected JSON with start_utc)") from None
-    return start

@@ -132,14 +132,15 @@ def test_start_json_is_read_by_replay(tmp_path):
     from protean_mav.mavlink.autopilot import Vehicle
     from protean_mav.mavlink.control import CommandAck, StartRecord, write_start_file
     from protean_mav.mavlink.transfer import MissionSource
-    from protean_mav.replay import read_start_file
+    from protean_mav.start_time import read_start_file
 
     t = 1_800_000_123.5
     ack = CommandAck(300, 0, t)
     rec = StartRecord(datetime.fromtimestamp(t, tz=UTC), ack, ack, ack)
     src = MissionSource(str(tmp_path / "mission.plan"), str(tmp_path), (), (), None)
     path = write_start_file(src, Vehicle(1, 1, 12, 2), rec, 5)
-    start = read_start_file(path)
+    start, when = read_start_file(path)
+    assert when.timestamp() == t
     assert datetime.fromisoformat(start.replace("Z", "+00:00")).timestamp() == t
 
 

@@ -31,10 +31,11 @@ t_s, lat, lon, alt_m (altitude above home).""",
 def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
     """Predict the vehicle's position from the mission key alone."""
     from ..errors import ProteanError
-    from ..replay import Replay, read_start_file
+    from ..replay import Replay
+    from ..start_time import read_start_file
 
     if start_file is not None:
-        start_utc = read_start_file(start_file)
+        start_utc, _ = read_start_file(start_file)
     if (at is None) == (t_from is None and t_to is None):
         raise ProteanError("give --at T, or --from T0 --to T1 [--step S]")
     if at is None and (t_from is None or t_to is None):
@@ -47,9 +48,9 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
         try:
             return float(text)
         except ValueError:
-            from ..key import parse_start
+            from ..start_time import parse_utc
 
-            return replay.seconds_since_start(parse_start(text))
+            return replay.seconds_since_start(parse_utc(text, source="time"))
 
     if at is not None:
         times = [seconds(at)]

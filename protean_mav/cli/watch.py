@@ -62,10 +62,9 @@ def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, 
     if start_utc and start_file:
         raise MissionInputError("give --start or --start-file, not both")
     if start_file is not None:
-        from ..replay import read_start_file
+        from ..start_time import read_start_file
 
-        p = start_file / "start.json" if start_file.is_dir() else start_file
-        start_utc = read_start_file(p)
+        start_utc, _ = read_start_file(start_file)
     replay = Replay.from_key_file(key_path, start_utc)
     if replay.start is None:
         raise MissionInputError(
