@@ -27,9 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from . import bundled
+from .awg import awg
 from .formats.track_csv import offline_track_csv
 from .metrics import angle_range, describe_range, direction_changes, maa, mae
 from .paper import PAPER, PAPER_STATE
+from .planner import lap_sequence, polyline_length
+from .sim.fto import FtoParams
+from .sim.hybrid import HYBRID_PARAMS
 from .sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, fly_plan
 
 POINTS_PER_LAP = 120
@@ -260,10 +264,14 @@ def evaluate(quick: bool = False, log: Callable[[str], None] | None = None,
             say(f"{scene}: flying {method.upper()}")
             rows.append(flight_row(scene, fly(planned, method, name=scene), none))
     seeds = [] if quick else seed_study(md, say)
-    return {"quick": quick, "rows": rows, "seed_study": seeds, "settings": {
-        "cat_map_state": list(PAPER_STATE), "fto_seed": "docs/fto.md defaults (0.18, 1/sqrt 2)",
-        "hybrid_fto_interval_s": [0.5, 3.0], "sensor_range_m": 0.5,
-        "reach_radius_m": 0.05, "points_per_lap": POINTS_PER_LAP,
+    fto = FtoParams()
+    y0 = "1/sqrt 2" if fto.y0 == 0.5**0.5 else f"{fto.y0:g}"
+    return {"quick": quick, "rows": rows, "seed_study": seeds,
+            "readings": readings(c1, c1_one), "settings": {
+        "cat_map_state": list(PAPER_STATE), "fto_seed": f"docs/fto.md defaults ({fto.x0:g}, {y0})",
+        "hybrid_fto_interval_s": list(HYBRID_PARAMS.interval_s),
+        "sensor_range_m": SENSOR_RANGE_M,
+        "reach_radius_m": REACH_RADIUS_M, "points_per_lap": POINTS_PER_LAP,
         "track_sample_s": TRACK_SAMPLE_S, "turn_min_rad": TURN_MIN_RAD,
         "large_area_m2": LARGE_AREA_M2, "near_m": NEAR_M, "hug_m": HUG_M,
         "seed_states": [list(x) for x in SEED_STATES]}}
@@ -274,9 +282,6 @@ def seed_study(md: Path, say: Callable[[str], None]) -> list[dict]:
     SEED_STATES (AWG path and FTO stream both from the state, as ``FtoParams.from_key``
     does for a key; the paper's state keeps the FTO's documented seed)."""
     from types import SimpleNamespace
-
-    from .sim.fto import FtoParams
-    from .sim.hybrid import HYBRID_PARAMS
 
     scenes = [("case 2 + Fig. 11 obstacles", md / "case2_square.geojson", _fig11_world()),
               ("scene_large", md / "scene_large.geojson", None)]
@@ -322,29 +327,86 @@ def _paper(row: dict, key: str) -> str:
     return _f(p.get(key)) if key in p else "n/a"
 
 
-NOTES = {
-    "case1_awg": (
-        "Point counts and v match exactly; required speed and MAE differ because we take "
-        "eq. (3)'s theta = atan(dy/dx) literally, which points the cat-map square backwards "
-        "on the three octagon legs heading towards -x (README.md: with atan2 MAE is 0.8971, "
-        "the paper lies between the two readings)."),
-    "case2_awg": "Reproduces the paper's planned path within 0.2 % (MAE) and 0.1 % (MAA).",
-    "case2_fto": (
-        "FTO is our reconstruction of ref. [35] (docs/fto.md): its MAE depends on the FTO "
-        "sizes and placement [35] defines and the seed does not; same seed as documented. "
-        "Our fictive walls (0.6-1.6 m wide, 0.3-2.5 s) push the robot off the route by well "
-        "under a metre, so MAE stays near the AWG path's rather than the paper's 1.58 m. Our "
-        "flown RA goes beyond +-pi/2 because the 1 s-sampled track also turns at the "
-        "square's corners and back onto the route behind a fictive wall."),
-    "flown": (
-        "Flown AWG tracks differ from the planned path by the robot's 1 m/s (the plan's own "
-        "speed is lower), corner cutting within the 0.05 m reach radius, and, with "
-        "obstacles, the dropped waypoints and the detours: so compare flown with flown."),
-    "andc": (
-        "ANDC: we count direction changes per second (about one per tau on planned paths; "
-        "turns > 0.1 rad of the 1 s-sampled track on flown ones); the paper's 0.4024 is "
-        "numerically its v of eq. (9), a unit we cannot reconcile with a count per second."),
-}
+def _words(n: int) -> str:
+    return ("no", "one", "two", "three", "four", "five", "six", "seven", "eight")[n] \
+        if 0 <= n <= 8 else str(n)
+
+
+def notes(result: dict) -> dict[str, str]:
+    """Why ours differs from the paper, as far as we know; every number in the text comes
+    from ``result`` (this run), the settings, or ``paper.PAPER``."""
+    by = {(r["case"], r["method"], r["path"]): r for r in result["rows"]}
+    s, rd = result["settings"], result["readings"]
+    c1 = by[("case 1 octagon", "awg", "planned")]
+    c2 = by[("case 2 square", "awg", "planned")]
+    lit, alt, paper = c1["mae_m"], rd["case1_atan2_mae_m"], PAPER["case1_awg"]["mae_m"]
+    where = "lies between" if min(lit, alt) <= paper <= max(lit, alt) else "is outside"
+    d_mae = abs(c2["mae_m"] - c2["paper"]["mae_m"]) / c2["paper"]["mae_m"] * 100
+    d_maa = abs(c2["maa_rad"] - c2["paper"]["maa_rad"]) / c2["paper"]["maa_rad"] * 100
+    fto = FtoParams()
+    speeds = sorted({r["speed_mps"] for r in result["rows"] if r["path"] == "flown"})
+    return {
+        "case1_awg": (
+            "Point counts and v match exactly; required speed and MAE differ because we take "
+            "eq. (3)'s theta = atan(dy/dx) literally, which points the cat-map square "
+            f"backwards on the {_words(rd['case1_legs_towards_minus_x'])} octagon legs heading towards "
+            f"-x (README.md: with atan2 MAE is {alt:.4f}, the paper {where} the two "
+            "readings)."),
+        "case2_awg": (f"Reproduces the paper's planned path within {d_mae:.1f} % (MAE) and "
+                      f"{d_maa:.1f} % (MAA)."),
+        "case2_fto": (
+            "FTO is our reconstruction of ref. [35] (docs/fto.md): its MAE depends on the FTO "
+            "sizes and placement [35] defines and the seed does not; same seed as documented. "
+            f"Our fictive walls ({fto.width_m[0]:g}-{fto.width_m[1]:g} m wide, "
+            f"{fto.duration_s[0]:g}-{fto.duration_s[1]:g} s) push the robot off the route by "
+            "well under a metre, so MAE stays near the AWG path's rather than the paper's "
+            f"{PAPER['case2_fto']['mae_m']:.2f} m. Our flown RA goes beyond +-pi/2 because the "
+            f"{s['track_sample_s']:g} s-sampled track also turns at the square's corners and "
+            "back onto the route behind a fictive wall."),
+        "flown": (
+            "Flown AWG tracks differ from the planned path by the robot's "
+            f"{'/'.join(f'{v:g}' for v in speeds)} m/s (the plan's own speed is lower), corner "
+            f"cutting within the {s['reach_radius_m']:g} m reach radius, and, with "
+            "obstacles, the dropped waypoints and the detours: so compare flown with flown."),
+        "andc": (
+            "ANDC: we count direction changes per second (about one per tau on planned paths; "
+            f"turns > {s['turn_min_rad']:g} rad of the {s['track_sample_s']:g} s-sampled track "
+            f"on flown ones); the paper's {PAPER['case1_awg']['andc']:.4f} is numerically its v "
+            "of eq. (9), a unit we cannot reconcile with a count per second."),
+    }
+
+
+def atan2_path(plan) -> np.ndarray:
+    """The altered path of an obstacle-free, all-in-danger ``plan`` re-made with eq. (3)'s
+    theta = atan2(dy, dx) instead of the paper's atan. Rotating the cat-map square by
+    theta + pi flips the sign of every alpha term of eq. (7) while the drag (pseudocode lines
+    4-5) keeps its sign, so this is AWG with -alpha on the legs heading towards -x, the state
+    carried leg to leg and lap to lap as the planner does (README: the two readings)."""
+    if (not plan.closed or not plan.leg_in_danger.all() or plan.dropped_obstacle
+            or plan.dropped_boundary):
+        raise ValueError("the atan2 reading is made for obstacle-free all-danger plans")
+    ref = plan.reference_xy
+    points = [ref[0]]
+    x, y = plan.x0, plan.y0
+    for lap in lap_sequence(ref, plan.laps, plan.closed):
+        for k, (p, q) in enumerate(zip(lap[:-1], lap[1:])):
+            alpha = -plan.alpha_m if q[0] - p[0] < 0 else plan.alpha_m
+            Q, x, y = awg(p, q, int(plan.M_i[k]), x, y, plan.v_mps * plan.tau_s, alpha)
+            points.extend(Q)
+            points.append(q)
+    return np.asarray(points, dtype=float)
+
+
+def readings(c1, c1_one) -> dict:
+    """Case study 1 under the atan2 reading of eq. (3) (``atan2_path``): MAE over the run's
+    laps and the required speed of one lap, and how many legs head towards -x."""
+    plan = c1.plan
+    alt = atan2_path(plan)
+    one = atan2_path(c1_one.plan)
+    ref = plan.reference_xy
+    return {"case1_atan2_mae_m": mae(plan.reference_path, alt, POINTS_PER_LAP * plan.laps),
+            "case1_atan2_required_speed_mps": polyline_length(one) / c1_one.plan.tmax_s,
+            "case1_legs_towards_minus_x": int(np.count_nonzero(np.diff(ref[:, 0]) < 0))}
 
 
 def results_markdown(result: dict) -> str:
@@ -359,7 +421,10 @@ def results_markdown(result: dict) -> str:
         f"AWG cat-map state {tuple(s['cat_map_state'])} (the paper's); FTO seed: "
         f"{s['fto_seed']}; hybrid FTO onsets every {s['hybrid_fto_interval_s'][0]:g}-"
         f"{s['hybrid_fto_interval_s'][1]:g} s of boundary following (docs/hybrid.md). "
-        f"Robot: a point at the mission's top speed (1 m/s), TangentBug with a "
+        "Robot: a point at the mission's top speed ("
+        + "/".join(f"{v:g}" for v in sorted({r["speed_mps"] for r in rows
+                                             if r["path"] == "flown"}))
+        + f" m/s), TangentBug with a "
         f"{s['sensor_range_m']:g} m range sensor, waypoint reached within "
         f"{s['reach_radius_m']:g} m, every obstacle unknown to it unless the mission maps it.",
         "",
@@ -388,7 +453,7 @@ def results_markdown(result: dict) -> str:
             f"{_f(r['andc_per_s'])} ({_paper(r, 'andc')}) | "
             f"{_f(r.get('required_speed_mps'))} ({_paper(r, 'required_speed_mps')}) |")
     out += ["", "Why ours differs, as far as we know:", ""]
-    out += [f"- **{k}**: {v}" for k, v in NOTES.items()]
+    out += [f"- **{k}**: {v}" for k, v in notes(result).items()]
     out += [
         "",
         "## Flown tracks, with and without obstacles",

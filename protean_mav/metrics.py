@@ -96,8 +96,9 @@ def angle_range(path, mode: str = "heading") -> tuple[float, float]:
 
 
 def describe_range(lo: float, hi: float) -> str:
-    """The paper's notation for an observed RA: '(-pi, pi]' when turns reach near a
-    reversal on both sides, '[-pi/2, pi/2]' when they stay within a right angle."""
+    """An observed RA as multiples of pi with two decimals, e.g. '[-0.99pi, +1.00pi]'.
+    (The paper writes the theoretical ranges, '(-pi, pi]' or '[-pi/2, pi/2]'; this is the
+    observed one, to be read beside them.)"""
 
     def frac(v: float) -> str:
         return f"{v / math.pi:+.2f}pi"

@@ -87,7 +87,14 @@ def test_metrics_command(tmp_path):
     plan_json(OCT, tmp_path / "o", "--laps", "12", "--key", key)
     proc = run_cli("metrics", key, "--json", check=True)
     m = json.loads(proc.stdout)
-    assert m["L"] == 1440 and 0.5 < m["mae_m"] < 1.5 and 0.6 < m["maa_rad"] < 0.9
+    # the command reports plan_metrics of the key's 12-lap plan (README: MAE 1.0602)
+    from protean_mav.key import load_key
+    from protean_mav.metrics import plan_metrics
+    from protean_mav.pipeline import planned_from_key
+
+    want = plan_metrics(planned_from_key(load_key(key)).plan)
+    assert m["L"] == want.L == 1440 and m["mae_m"] == want.mae_m and round(m["mae_m"], 4) == 1.0602
+    assert m["maa_rad"] == want.maa_rad
     key.rename(tmp_path / "o" / "patrol.key")  # an OUTDIR stands for its patrol.key
     proc = run_cli("metrics", tmp_path / "o", "--json", check=True)
     assert json.loads(proc.stdout) == m

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from protean_mav.evaluate import PAPER
+from protean_mav.evaluate import PAPER, atan2_path, results_markdown
 from tests.cli_helpers import ROOT, run_cli
 
 
@@ -36,8 +36,14 @@ def test_committed_full_results_match_the_paper_where_we_say_they_do():
     by = {(r["case"], r["method"], r["path"]): r for r in res["rows"]}
     c2 = by[("case 2 square", "awg", "planned")]
     assert c2["L"] == 1440
-    assert abs(c2["mae_m"] - 0.7120) / 0.7120 < 0.01  # "within 0.2 %" is what the docs say
-    assert abs(c2["maa_rad"] - 0.7854) / 0.7854 < 0.01
+    # README and results.md say "within 0.2 % (MAE) and 0.1 % (MAA)": pinned to that rounding
+    assert round(abs(c2["mae_m"] - 0.7120) / 0.7120 * 100, 1) == 0.2
+    assert round(abs(c2["maa_rad"] - 0.7854) / 0.7854 * 100, 1) == 0.1
+    # README's atan2 reading of case 1 (12 laps), computed by the same run
+    assert round(res["readings"]["case1_atan2_mae_m"], 4) == 0.8971
+    assert round(res["readings"]["case1_atan2_required_speed_mps"], 4) == 0.9482
+    # every sentence of the committed results.md is rendered from the committed JSON
+    assert results_markdown(res) == (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
     flown = [r for r in res["rows"] if r["path"] == "flown"]
     assert flown and all(r["ok"] and r["violations"] == 0 for r in flown)
     assert {r["case"] for r in flown} >= {"scene_small", "scene_medium", "scene_large",
@@ -56,3 +62,27 @@ def test_output_is_a_file(tmp_path):
     p = run_cli("evaluate", "-o", f, "--quick", "-q")
     assert p.returncode != 0 and len(p.stderr.strip().splitlines()) == 1
     assert f.read_text() == "keep"
+
+
+def test_atan2_reading_is_awg_with_atan2_in_eq3(monkeypatch):
+    """atan2_path (AWG with -alpha on legs heading towards -x) is the planner run with
+    eq. (3)'s theta = atan2(dy, dx): patch the planner's leg angle and compare."""
+    import math
+
+    import numpy as np
+
+    from protean_mav import awg as awg_module
+    from protean_mav.planner import plan_local
+
+    octagon = np.array([(5, 0), (0, 5), (0, 10), (5, 15), (10, 15), (15, 10), (15, 5), (10, 0),
+                        (5, 0)], dtype=float)
+    literal = plan_local(octagon, 120.0, 0.4, 0.644, 1.7, laps=2)
+    ours = atan2_path(literal)
+    monkeypatch.setattr(awg_module, "leg_angle",
+                        lambda dx, dy: math.atan2(dy, dx) if (dx, dy) != (0, 0) else 0.0)
+    patched = plan_local(octagon, 120.0, 0.4, 0.644, 1.7, laps=2)
+    assert ours.shape == patched.path.shape
+    np.testing.assert_allclose(ours, patched.path, atol=1e-9)
+    assert not np.allclose(ours, literal.path)  # the three -x legs moved
+    flipped = np.diff(octagon[:, 0]) < 0
+    assert flipped.sum() == 3

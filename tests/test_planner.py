@@ -32,15 +32,19 @@ def test_case1_speed_and_point_counts():
 
 
 def test_case1_metrics_against_paper():
+    """Ours pinned to 4 decimals (README's table) and compared with the paper's figure for
+    the same quantity: required speed and MAA for one lap, MAE for 12 laps (L = 1440)."""
     plan = plan_local(OCTAGON, 120.0, 0.4, 0.644, 1.7, laps=12)
     m = plan_metrics(plan)
     assert m.L == 1440
-    # Ours vs the paper (README discusses the gap): required speed 0.946 vs 0.9651,
-    # MAE 1.060 vs 0.9352, MAA 0.754 vs 0.7815.
     one = plan_local(OCTAGON, 120.0, 0.4, 0.644, 1.7)
-    assert one.speed_mps == pytest.approx(0.9651, rel=0.03)
-    assert m.mae_m == pytest.approx(0.9352, rel=0.15)
-    assert m.maa_rad == pytest.approx(0.7815, rel=0.05)
+    m1 = plan_metrics(one)
+    assert round(one.speed_mps, 4) == 0.9464  # paper 0.9651: -1.9 %
+    assert round((one.speed_mps - 0.9651) / 0.9651, 3) == -0.019
+    assert round(m.mae_m, 4) == 1.0602  # paper 0.9352 (12 laps): +13 %
+    assert round((m.mae_m - 0.9352) / 0.9352, 2) == 0.13
+    assert round(m1.maa_rad, 4) == 0.7704  # paper 0.7815 (one lap): -1.4 %
+    assert round((m1.maa_rad - 0.7815) / 0.7815, 3) == -0.014
     assert m.ra_rad[0] < -0.95 * math.pi and m.ra_rad[1] > 0.95 * math.pi  # RA = (-pi, pi]
 
 
