@@ -9,7 +9,8 @@ and put our numbers beside the paper's.
   robot follows an obstacle boundary, docs/hybrid.md).
 - ``track_metrics`` and ``near_obstacle_metrics`` measure a flown track;
 - ``evaluate(quick=...)`` runs case studies 1 and 2 and the obstacle scenes of missions/
-  and returns the results rows; ``results_markdown`` renders them with the paper's numbers.
+  and returns the results rows; ``results.results_markdown`` renders them with the paper's
+  numbers.
 
 Flown-track metrics (our definitions, docs/results.md): MAE is eq. (11) against the
 reference route with L = 120 points per lap; MAA, RA and ANDC are computed on the track
@@ -310,72 +311,6 @@ def seed_study(md: Path, say: Callable[[str], None]) -> list[dict]:
     return out
 
 
-# ---- the results table ------------------------------------------------------------------
-
-def _f(v, nd: int = 4) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "**NO**"
-    if isinstance(v, float):
-        return f"{v:.{nd}f}"
-    return str(v)
-
-
-def _paper(row: dict, key: str) -> str:
-    p = row.get("paper") or {}
-    return _f(p.get(key)) if key in p else "n/a"
-
-
-def _words(n: int) -> str:
-    return ("no", "one", "two", "three", "four", "five", "six", "seven", "eight")[n] \
-        if 0 <= n <= 8 else str(n)
-
-
-def notes(result: dict) -> dict[str, str]:
-    """Why ours differs from the paper, as far as we know; every number in the text comes
-    from ``result`` (this run), the settings, or ``paper.PAPER``."""
-    by = {(r["case"], r["method"], r["path"]): r for r in result["rows"]}
-    s, rd = result["settings"], result["readings"]
-    c1 = by[("case 1 octagon", "awg", "planned")]
-    c2 = by[("case 2 square", "awg", "planned")]
-    lit, alt, paper = c1["mae_m"], rd["case1_atan2_mae_m"], PAPER["case1_awg"]["mae_m"]
-    where = "lies between" if min(lit, alt) <= paper <= max(lit, alt) else "is outside"
-    d_mae = abs(c2["mae_m"] - c2["paper"]["mae_m"]) / c2["paper"]["mae_m"] * 100
-    d_maa = abs(c2["maa_rad"] - c2["paper"]["maa_rad"]) / c2["paper"]["maa_rad"] * 100
-    fto = FtoParams()
-    speeds = sorted({r["speed_mps"] for r in result["rows"] if r["path"] == "flown"})
-    return {
-        "case1_awg": (
-            "Point counts and v match exactly; required speed and MAE differ because we take "
-            "eq. (3)'s theta = atan(dy/dx) literally, which points the cat-map square "
-            f"backwards on the {_words(rd['case1_legs_towards_minus_x'])} octagon legs heading towards "
-            f"-x (README.md: with atan2 MAE is {alt:.4f}, the paper {where} the two "
-            "readings)."),
-        "case2_awg": (f"Reproduces the paper's planned path within {d_mae:.1f} % (MAE) and "
-                      f"{d_maa:.1f} % (MAA)."),
-        "case2_fto": (
-            "FTO is our reconstruction of ref. [35] (docs/fto.md): its MAE depends on the FTO "
-            "sizes and placement [35] defines and the seed does not; same seed as documented. "
-            f"Our fictive walls ({fto.width_m[0]:g}-{fto.width_m[1]:g} m wide, "
-            f"{fto.duration_s[0]:g}-{fto.duration_s[1]:g} s) push the robot off the route by "
-            "well under a metre, so MAE stays near the AWG path's rather than the paper's "
-            f"{PAPER['case2_fto']['mae_m']:.2f} m. Our flown RA goes beyond +-pi/2 because the "
-            f"{s['track_sample_s']:g} s-sampled track also turns at the square's corners and "
-            "back onto the route behind a fictive wall."),
-        "flown": (
-            "Flown AWG tracks differ from the planned path by the robot's "
-            f"{'/'.join(f'{v:g}' for v in speeds)} m/s (the plan's own speed is lower), corner "
-            f"cutting within the {s['reach_radius_m']:g} m reach radius, and, with "
-            "obstacles, the dropped waypoints and the detours: so compare flown with flown."),
-        "andc": (
-            "ANDC: we count direction changes per second (about one per tau on planned paths; "
-            f"turns > {s['turn_min_rad']:g} rad of the {s['track_sample_s']:g} s-sampled track "
-            f"on flown ones); the paper's {PAPER['case1_awg']['andc']:.4f} is numerically its v "
-            "of eq. (9), a unit we cannot reconcile with a count per second."),
-    }
-
-
 def atan2_path(plan) -> np.ndarray:
     """The altered path of an obstacle-free, all-in-danger ``plan`` re-made with eq. (3)'s
     theta = atan2(dy, dx) instead of the paper's atan. Rotating the cat-map square by
@@ -407,121 +342,6 @@ def readings(c1, c1_one) -> dict:
     return {"case1_atan2_mae_m": mae(plan.reference_path, alt, POINTS_PER_LAP * plan.laps),
             "case1_atan2_required_speed_mps": polyline_length(one) / c1_one.plan.tmax_s,
             "case1_legs_towards_minus_x": int(np.count_nonzero(np.diff(ref[:, 0]) < 0))}
-
-
-def results_markdown(result: dict) -> str:
-    rows = result["rows"]
-    s = result["settings"]
-    out = [
-        "# Results: the seed paper's Sec. 5, reproduced",
-        "",
-        "Generated by `protean-mav evaluate`"
-        + (" --quick (one lap, one scene)" if result.get("quick") else "")
-        + "; do not edit by hand (docs/results.json holds the same rows with every field).",
-        f"AWG cat-map state {tuple(s['cat_map_state'])} (the paper's); FTO seed: "
-        f"{s['fto_seed']}; hybrid FTO onsets every {s['hybrid_fto_interval_s'][0]:g}-"
-        f"{s['hybrid_fto_interval_s'][1]:g} s of boundary following (docs/hybrid.md). "
-        "Robot: a point at the mission's top speed ("
-        + "/".join(f"{v:g}" for v in sorted({r["speed_mps"] for r in rows
-                                             if r["path"] == "flown"}))
-        + f" m/s), TangentBug with a "
-        f"{s['sensor_range_m']:g} m range sensor, waypoint reached within "
-        f"{s['reach_radius_m']:g} m, every obstacle unknown to it unless the mission maps it.",
-        "",
-        "Metrics. Planned paths: `protean_mav.metrics` on the waypoints (MAE eq. 11 with "
-        f"L = {s['points_per_lap']} points per lap; MAA eq. 12 on line orientations; RA of "
-        "signed heading changes). Flown tracks: MAE against the reference route the same way; "
-        f"MAA, RA and ANDC on the track sampled every {s['track_sample_s']:g} s (tau).",
-        "",
-        "## Ours beside the paper's numbers",
-        "",
-        "| case | method | path | laps (L) | MAE m (paper) | MAA rad (paper) | RA (paper) "
-        "| ANDC /s (paper) | required speed m/s (paper) |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        if "paper" not in r:
-            continue
-        p = r["paper"]
-        maa_v = r.get("maa_rad_one_lap", r["maa_rad"])
-        maa_note = " (1 lap)" if "maa_rad_one_lap" in r else ""
-        out.append(
-            f"| {r['case']} | {r['method'].upper()} | {r['path']} | "
-            f"{r['L'] // s['points_per_lap']} ({r['L']}) | "
-            f"{_f(r['mae_m'])} ({_paper(r, 'mae_m')}) | {_f(maa_v)}{maa_note} "
-            f"({_paper(r, 'maa_rad')}) | {r['ra']} ({p.get('ra', 'n/a')}) | "
-            f"{_f(r['andc_per_s'])} ({_paper(r, 'andc')}) | "
-            f"{_f(r.get('required_speed_mps'))} ({_paper(r, 'required_speed_mps')}) |")
-    out += ["", "Why ours differs, as far as we know:", ""]
-    out += [f"- **{k}**: {v}" for k, v in notes(result).items()]
-    out += [
-        "",
-        "## Flown tracks, with and without obstacles",
-        "",
-        "`ok`: every reference waypoint reached in order; `enters`: track segments inside "
-        "an obstacle (shapely, World.check_track). `dropped`: additional waypoints dropped "
-        "(2x obstacle-free time, unreachable, or inside a mapped obstacle). Near large "
-        f"obstacles (>= {s['large_area_m2']:g} m2, within {s['near_m']:g} m): time there, "
-        "mean distance of the track there from the method-none track (TangentBug alone: the "
-        "detour an adversary can foresee), and MAA of the 1 s-sampled track there; `hug`: "
-        f"share of that time closer than {s['hug_m']:g} m to an obstacle. The Fig. 11 "
-        "obstacles are ours (`figures.case2_obstacles`: the paper draws its own without "
-        "coordinates), unknown to the robot; the scenes are missions/scene_*.geojson.",
-        "",
-        "| case | method | ok | enters | dropped / additional | FTOs | time s | MAE m "
-        "| MAA rad | RA | ANDC /s | near s | hug | dev. from none m | near MAA rad |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        if r["path"] != "flown":
-            continue
-        out.append(
-            f"| {r['case']} | {r['method']} | {_f(r['ok'])} | {r['violations']} | "
-            f"{r['dropped']} / {r['additional']} | {r['fictive']} | {r['time_s']:.1f} | "
-            f"{_f(r['mae_m'])} | {_f(r['maa_rad'])} | {r['ra']} | {_f(r['andc_per_s'])} | "
-            f"{_f(r.get('near_time_s'), 1)} | {_f(r.get('near_hug_frac'), 2)} | "
-            f"{_f(r.get('near_dev_from_none_m'), 3)} | "
-            f"{_f(r.get('near_maa_rad'), 3)} |")
-    if result.get("seed_study"):
-        out += [
-            "",
-            "## Does the hybrid pay? Near large obstacles, over six cat-map states",
-            "",
-            f"Mean +- standard deviation over the paper's state and {len(s['seed_states'])} "
-            "more (docs/hybrid.md). `hug`: share of the time near a large obstacle spent "
-            f"closer than {s['hug_m']:g} m to it (following its boundary, predictable).",
-            "",
-            "| case | method | ok | near MAA rad | hug | dev. from none m | near s | MAE m "
-            "| MAA rad | time s |",
-            "|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in result["seed_study"]:
-            def ms(key, nd=3, r=r):
-                v = r.get(key)
-                return "-" if v is None else f"{v[0]:.{nd}f} +- {v[1]:.{nd}f}"
-            out.append(
-                f"| {r['case']} | {r['method']} | {r['ok']}/{r['runs']} | {ms('near_maa_rad')} "
-                f"| {ms('near_hug_frac', 2)} | {ms('near_dev_from_none_m')} | "
-                f"{ms('near_time_s', 1)} | {ms('mae_m')} | {ms('maa_rad')} | "
-                f"{ms('time_s', 1)} |")
-    out.append("")
-    return "\n".join(out)
-
-
-def results_json(result: dict) -> str:
-    import json
-
-    return json.dumps(result, indent=1, sort_keys=True, allow_nan=False) + "\n"
-
-
-def write_results(result: dict, outdir: str | Path) -> list[Path]:
-    """docs/results.md and docs/results.json, both or neither (atomic)."""
-    from .fileio import write_many_atomic
-
-    d = Path(outdir)
-    d.mkdir(parents=True, exist_ok=True)
-    return write_many_atomic({d / "results.md": results_markdown(result),
-                              d / "results.json": results_json(result)})
 
 
 def simulate_track_csv(flight: Flight, frame) -> str:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 
-from protean_mav.evaluate import PAPER, atan2_path, results_markdown
+from protean_mav.evaluate import PAPER, atan2_path
+from protean_mav.results import results_markdown
 from tests.cli_helpers import ROOT, run_cli
 
 
