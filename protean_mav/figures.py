@@ -9,6 +9,10 @@ is hand-drawn. matplotlib is imported inside the functions and only its object A
 
 ``FIGURES`` lists them by name; ``draw_figures(outdir, only=...)`` renders them to PNG files
 atomically (``fileio.write_atomic``).
+
+This module is longer than 400 lines because it holds one function per figure of the paper
+(ten) beside the drawing helpers and styles they share; each figure is short, and a module
+per figure would scatter one consistent look over ten files.
 """
 
 from __future__ import annotations

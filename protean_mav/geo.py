@@ -21,6 +21,10 @@ Conventions chosen here (documented for users in missions/README.md):
 
 Everything a user can get wrong raises ``MissionInputError`` with one line naming the file, the
 feature and the problem.
+
+This module is longer than 400 lines because reading, the checks of every role and
+parameter, and localisation of the one mission format stay together, so that every message
+names file, feature and problem the same way.
 """
 
 from __future__ import annotations

@@ -6,6 +6,9 @@
 
 Parameter resolution lives here (CLI over file, t_max from a speed, alpha selection) so
 that the key records *resolved* parameters and replay never has to guess.
+
+This module is longer than 400 lines because it is that one path, from a mission to its
+files and key, with the parameter resolution and key binding the key depends on.
 """
 
 from __future__ import annotations

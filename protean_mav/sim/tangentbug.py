@@ -35,6 +35,10 @@ Robustness additions (ours, documented in docs/tangentbug.md):
 
 When unreachable, ``steer`` returns the current position (hold); the caller decides (the
 offline run skips the waypoint).
+
+This module is longer than 400 lines because TangentBug is one state machine: its two
+behaviours, the robustness additions above and their shared geometry read the same state
+every step, and splitting them would pass that state between modules.
 """
 
 from __future__ import annotations

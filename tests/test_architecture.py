@@ -1,0 +1,140 @@
+"""The shape of the package: no import cycle between its modules, and no module over about
+400 lines unless its docstring says why (an explicit, short allow-list)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "protean_mav"
+
+#: Cycles known today, each with why it is still there. The test fails when one is gone
+#: too, so the list cannot go stale.
+KNOWN_CYCLES: dict[frozenset, str] = {
+    frozenset({"protean_mav.mavlink.autopilot", "protean_mav.mavlink.link"}):
+        "link.py imports MAV_AUTOPILOT_GENERIC from autopilot.py (lazily); mavlink/ is being "
+        "restructured on issue-13 stage 1",
+}
+
+LINE_LIMIT = 400
+#: Modules allowed over LINE_LIMIT; each docstring carries the sentence saying why.
+LONG_MODULES = {
+    "protean_mav/figures.py",
+    "protean_mav/geo.py",
+    "protean_mav/pipeline.py",
+    "protean_mav/sim/tangentbug.py",
+}
+WHY = "longer than 400 lines because"
+#: Folders another engineer is restructuring right now (issue-13 stage 1 splits
+#: mavlink/transfer.py); drop the entry when that lands.
+UNDER_RESTRUCTURING = ("protean_mav/mavlink/",)
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for p in sorted(PACKAGE.rglob("*.py")):
+        parts = list(p.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = p
+    return out
+
+
+def import_graph() -> dict[str, set[str]]:
+    """module -> the package's modules it imports anywhere in its code (module level or in
+    a function: a lazy import is a dependency too)."""
+    mods = _modules()
+    graph: dict[str, set[str]] = {}
+    for name, path in mods.items():
+        pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        deps: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+                    mod = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    mod = node.module or ""
+                targets = [f"{mod}.{a.name}" if f"{mod}.{a.name}" in mods else mod
+                           for a in node.names]
+            for t in targets:
+                while t and t not in mods:  # a name inside a module: the module
+                    t = t.rpartition(".")[0]
+                if t and t != name and t != "protean_mav":
+                    deps.add(t)
+        graph[name] = deps
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[frozenset]:
+    """Strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[frozenset] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(frozenset(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    g = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert cycles(g) == [frozenset({"a", "b", "c"})]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_the_graph_sees_relative_and_lazy_imports():
+    g = import_graph()
+    assert "protean_mav.planner" in g["protean_mav.pipeline"]  # from .planner import ...
+    assert "protean_mav.sim.fto" in g["protean_mav.sim.offline"]  # inside a function
+    assert "protean_mav.evaluate" in g["protean_mav.cli.evaluate"]  # from ..evaluate
+
+
+def test_no_import_cycle_between_modules():
+    found = set(cycles(import_graph()))
+    assert found == set(KNOWN_CYCLES), (
+        f"new cycles: {[sorted(c) for c in found - set(KNOWN_CYCLES)]}; "
+        f"gone (drop them from KNOWN_CYCLES): {[sorted(c) for c in set(KNOWN_CYCLES) - found]}")
+
+
+def test_no_long_module_without_a_reason():
+    too_long = {}
+    for path in _modules().values():
+        rel = path.relative_to(ROOT).as_posix()
+        n = len(path.read_text(encoding="utf-8").splitlines())
+        if n > LINE_LIMIT and not rel.startswith(UNDER_RESTRUCTURING):
+            too_long[rel] = n
+    assert set(too_long) == LONG_MODULES, (
+        f"over {LINE_LIMIT} lines and not allowed: {sorted(set(too_long) - LONG_MODULES)}; "
+        f"allowed but no longer long (drop them): {sorted(LONG_MODULES - set(too_long))}")
+    for rel in LONG_MODULES:
+        doc = ast.get_docstring(ast.parse((ROOT / rel).read_text(encoding="utf-8"))) or ""
+        assert WHY in " ".join(doc.split()), f"{rel}: its docstring does not say why it is long"
