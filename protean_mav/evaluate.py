@@ -35,7 +35,8 @@ from .paper import PAPER, PAPER_STATE
 from .planner import lap_sequence, polyline_length
 from .sim.fto import FtoParams
 from .sim.hybrid import HYBRID_PARAMS
-from .sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, fly_plan
+from .sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, OfflineRun, fly_plan
+from .sim.world import World
 
 POINTS_PER_LAP = 120
 TRACK_SAMPLE_S = 1.0  # tau of the paper
@@ -55,10 +56,10 @@ class Flight:
 
     name: str
     method: str
-    run: object  # sim.offline.OfflineRun
+    run: OfflineRun
     waypoints: np.ndarray
     reference: np.ndarray  # the reference route flown over all laps
-    world: object  # sim.world.World
+    world: World
     speed_mps: float
     laps: int = 1
     fictive: list = field(default_factory=list)  # (polygon, onset mission time s)
@@ -93,7 +94,6 @@ def fly(planned, method: str, *, world=None, speed_mps: float | None = None,
     """Fly ``planned`` with ``method`` (``sim.offline.fly_plan``) and keep what the metrics
     need. ``world`` defaults to all of the mission's obstacles; ``speed_mps`` to the robot's
     (``robot_speed``); ``fto_params`` to the FTO's documented seed."""
-    from .sim.world import World
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -153,10 +153,11 @@ def near_obstacle_metrics(flight: Flight, predictable: Flight | None) -> dict | 
     run = flight.run
     inside = shapely.contains_xy(zone, run.xy[:, 0], run.xy[:, 1])
     dt = np.diff(run.t_s, prepend=run.t_s[0])
-    out = {"near_time_s": float(dt[inside].sum())}
+    out: dict[str, float | None] = {"near_time_s": float(dt[inside].sum())}
     clr = flight.world.clearance(run.xy[inside])
-    out["near_hug_frac"] = (float(dt[inside][clr < HUG_M].sum()) / out["near_time_s"]
-                            if out["near_time_s"] > 0 else None)
+    near_s = float(dt[inside].sum())
+    out["near_hug_frac"] = (float(dt[inside][clr < HUG_M].sum()) / near_s
+                            if near_s > 0 else None)
     if predictable is not None and inside.any():
         line = LineString(predictable.run.xy)
         d = shapely.distance(shapely.points(run.xy[inside]), line)

@@ -130,7 +130,7 @@ def compound_motion(x0: float, y0: float, v: float, steps: int) -> np.ndarray:
     return np.column_stack([xt, yt])
 
 
-def fig3_compound_motion(speeds=(0.0, 0.25, 0.5), steps: int = 100, state=PAPER_STATE):
+def fig3_compound_motion(speeds=(0.0, 0.25, 0.5), steps: int = 100, state: tuple[float, float] = PAPER_STATE):
     fig = _figure(6.4, 6.0)
     axes = fig.subplots(len(speeds), 1)
     for ax, v in zip(np.atleast_1d(axes), speeds):
@@ -150,7 +150,7 @@ def fig3_compound_motion(speeds=(0.0, 0.25, 0.5), steps: int = 100, state=PAPER_
 # ---- Fig. 5: one leg -------------------------------------------------------------------
 
 def fig5_one_leg(p_i=(1.0, 4.0), p_next=(5.0, 1.0), alpha_m: float = 2.0, v: float = 0.5,
-                 state=PAPER_STATE):
+                 state: tuple[float, float] = PAPER_STATE):
     from .awg import awg
     from .planner import additional_count
 
@@ -194,18 +194,18 @@ def fig5_one_leg(p_i=(1.0, 4.0), p_next=(5.0, 1.0), alpha_m: float = 2.0, v: flo
 
 # ---- case study 1 ----------------------------------------------------------------------
 
-def case1_plan(alpha_m: float = CASE1_ALPHA_M, laps: int = 1, danger=None, state=PAPER_STATE):
+def case1_plan(alpha_m: float = CASE1_ALPHA_M, laps: int = 1, danger=None, state: tuple[float, float] = PAPER_STATE):
     from .planner import plan_local
 
     return plan_local(OCTAGON, CASE1_TMAX_S, *state, alpha_m, laps, danger=danger)
 
 
-def speed_vs_alpha(alphas: Sequence[float], laps: int = 20, state=PAPER_STATE) -> np.ndarray:
+def speed_vs_alpha(alphas: Sequence[float], laps: int = 20, state: tuple[float, float] = PAPER_STATE) -> np.ndarray:
     """Required constant speed (m/s) of ``laps`` laps of case study 1, per alpha."""
     return np.array([case1_plan(float(a), laps, state=state).speed_mps for a in alphas])
 
 
-def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state=PAPER_STATE):
+def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state: tuple[float, float] = PAPER_STATE):
     from .planner import estimate_alpha_max
 
     alphas = np.round(np.arange(0.1, 3.01, 0.1), 6) if alphas is None else np.asarray(alphas)
@@ -231,7 +231,7 @@ def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state=PAPER_STATE):
     return fig
 
 
-def fig7_altered_path(state=PAPER_STATE):
+def fig7_altered_path(state: tuple[float, float] = PAPER_STATE):
     from .metrics import plan_metrics
 
     plan = case1_plan(state=state)
@@ -250,7 +250,7 @@ def fig7_altered_path(state=PAPER_STATE):
     return fig
 
 
-def campus_planned(state=PAPER_STATE):
+def campus_planned(state: tuple[float, float] = PAPER_STATE):
     """missions/campus_patrol.geojson planned with the paper's state (pipeline)."""
     from .bundled import mission_path
     from .geo import load_mission
@@ -259,7 +259,7 @@ def campus_planned(state=PAPER_STATE):
     return plan_geo_mission(load_mission(mission_path("campus_patrol")), *state)
 
 
-def fig8_danger_zones(state=PAPER_STATE, zoom_half_m: float = 14.0):
+def fig8_danger_zones(state: tuple[float, float] = PAPER_STATE, zoom_half_m: float = 14.0):
     planned = campus_planned(state)
     local, plan = planned.local, planned.plan
     route = np.asarray(local.route_xy)
@@ -289,7 +289,7 @@ def fig8_danger_zones(state=PAPER_STATE, zoom_half_m: float = 14.0):
     return fig
 
 
-def fig9_three_laps(state=PAPER_STATE):
+def fig9_three_laps(state: tuple[float, float] = PAPER_STATE):
     plan = case1_plan(laps=3, state=state)
     fig = _figure(6.0, 6.0)
     ax = fig.subplots()
@@ -315,14 +315,14 @@ def fig9_three_laps(state=PAPER_STATE):
 
 
 def mae_vs_alpha(alphas: Sequence[float], laps: int = 12, points_per_lap: int = 120,
-                 state=PAPER_STATE) -> np.ndarray:
+                 state: tuple[float, float] = PAPER_STATE) -> np.ndarray:
     from .metrics import plan_metrics
 
     return np.array([plan_metrics(case1_plan(float(a), laps, state=state), points_per_lap).mae_m
                      for a in alphas])
 
 
-def fig10_mae_vs_alpha(alphas=None, laps: int = 12, state=PAPER_STATE):
+def fig10_mae_vs_alpha(alphas=None, laps: int = 12, state: tuple[float, float] = PAPER_STATE):
     alphas = np.round(np.arange(0.1, 3.01, 0.1), 6) if alphas is None else np.asarray(alphas)
     maes = mae_vs_alpha(alphas, laps, 120, state)
     k, c = np.polyfit(alphas, maes, 1)
@@ -358,7 +358,7 @@ class FlownRun:
     fictive: tuple = ()  # FTO baseline: (polygon, onset_s) of every fictive obstacle placed
 
 
-def case2_plan(state=PAPER_STATE):
+def case2_plan(state: tuple[float, float] = PAPER_STATE):
     from .planner import plan_local
 
     return plan_local(SQUARE, CASE2_TMAX_S, *state, CASE2_ALPHA_M)
@@ -379,7 +379,7 @@ def _fly_case2(method: str, obstacles, state) -> FlownRun:
                     float(run.t_s[-1]), run.ok, flown.fictive)
 
 
-def fly_awg(obstacles=(), state=PAPER_STATE) -> FlownRun:
+def fly_awg(obstacles=(), state: tuple[float, float] = PAPER_STATE) -> FlownRun:
     """The case-study-2 AWG plan flown; additional waypoints among the obstacles are dropped
     by the 2x time rule or as unreachable."""
     return _fly_case2("awg", obstacles, state)
@@ -419,7 +419,7 @@ def _draw_run(ax, run: FlownRun, color: str, obstacles, show_wp: bool = True) ->
     ax.set_ylim(-0.5, 13.0)
 
 
-def fig11_obstacles(state=PAPER_STATE):
+def fig11_obstacles(state: tuple[float, float] = PAPER_STATE):
     obstacles = case2_obstacles()
     run = fly_awg(obstacles, state)
     free = fly_awg((), state)
@@ -434,7 +434,7 @@ def fig11_obstacles(state=PAPER_STATE):
     return fig
 
 
-def _fig_compare(obstacles, title: str, state=PAPER_STATE):
+def _fig_compare(obstacles, title: str, state: tuple[float, float] = PAPER_STATE):
     awg_run = fly_awg(obstacles, state)
     fto_run = fly_fto(obstacles)
     fig = _figure(10.0, 5.4)
@@ -448,12 +448,12 @@ def _fig_compare(obstacles, title: str, state=PAPER_STATE):
     return fig
 
 
-def fig12_fto_vs_awg(state=PAPER_STATE):
+def fig12_fto_vs_awg(state: tuple[float, float] = PAPER_STATE):
     return _fig_compare((), "Fig. 12 - AWG (alpha 1.3 m) vs FTO baseline, obstacle-free "
                             "square (case study 2), flown by the offline robot", state)
 
 
-def fig13_obstacles_compare(state=PAPER_STATE):
+def fig13_obstacles_compare(state: tuple[float, float] = PAPER_STATE):
     return _fig_compare(case2_obstacles(), "Fig. 13 - AWG vs FTO among fixed obstacles "
                                            "(case study 2), TangentBug with a "
                                            f"{SENSOR_RANGE_M:g} m sensor", state)

@@ -6,7 +6,7 @@ the tests cite as the paper's."""
 from __future__ import annotations
 
 #: The cat-map initial state (x^0, y^0) of both case studies (Sec. 5.1).
-PAPER_STATE = (0.4, 0.644)
+PAPER_STATE: tuple[float, float] = (0.4, 0.644)
 
 #: The paper's results (Sec. 5.1-5.2), by case and method.
 PAPER = {

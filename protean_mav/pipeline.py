@@ -24,6 +24,7 @@ from .frame import LocalFrame
 from .key import MissionKey, mission_digest, new_key
 from .mission import GeoMission, LocalMission, MissionParams
 from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
+from .sim.simulate import Track, simulate_items
 
 OUTPUT_FILES = ("mission.plan", "mission.waypoints", "path.geojson")
 
@@ -38,7 +39,7 @@ class PlannedMission:
     altitude_m: float
     alpha_selected: bool  # alpha was chosen by the planner (Sec. 4), not given
     alpha_max_m: float | None  # estimate, when the vehicle's max speed is known
-    track: object | None = None  # sim Track of the mission flown with the vehicle's limits
+    track: Track | None = None  # the mission flown with the vehicle's limits
 
     @property
     def home_lonlat(self) -> tuple[float, float]:
@@ -101,6 +102,7 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
     danger = local.danger if local.danger else None
 
     def alpha_max() -> float:
+        assert p.max_speed_mps is not None  # called only when the vehicle's speed is known
         return estimate_alpha_max(
             route, tmax_s, x0, y0, p.max_speed_mps, tau_s=p.tau_s,
             closed=local.closed, danger=danger, sim_laps=max(20, p.laps),
@@ -158,6 +160,7 @@ def _alpha_does_not_fit(local: LocalMission, tmax_s: float, x0: float, y0: float
     holds) the key's path is merely longer than average and another key fits:
     KeyDoesNotFitError."""
     p = local.params
+    assert p.max_speed_mps is not None  # only called when the vehicle's speed is known
     lo, hi = 0.0, alpha_m
     while hi - lo > 1e-3:
         mid = 0.5 * (lo + hi)
@@ -226,8 +229,6 @@ def uploaded_items(planned: PlannedMission) -> list:
 def kinematic_track(planned: PlannedMission):
     """Fly the mission as uploaded with protean_mav.sim (the SITL's own code path), from
     rest at home: the schedule a real vehicle with these limits keeps."""
-    from .sim.simulate import simulate_items
-
     p = planned.geo.params
     limits = vehicle_limits(p)
     track = simulate_items(

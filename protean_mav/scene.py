@@ -25,7 +25,7 @@ class Scene:
     """What ``protean-mav plot`` draws, in local metres (shapely polygons for areas)."""
 
     title: str
-    frame: object | None = None  # the LocalFrame used, when the input was lon/lat
+    frame: LocalFrame | None = None  # the LocalFrame used, when the input was lon/lat
     reference_xy: np.ndarray | None = None
     altered_xy: np.ndarray | None = None
     awg_xy: np.ndarray | None = None
@@ -127,13 +127,15 @@ def scene_from_path_geojson(path: str | Path, frame=None) -> Scene:
     )
 
 
-def read_track_xy(path: str | Path, frame=None) -> tuple[np.ndarray | None, np.ndarray, object]:
+def read_track_xy(path: str | Path, frame: LocalFrame | None = None
+                  ) -> tuple[np.ndarray | None, np.ndarray, LocalFrame | None]:
     """A track CSV (``formats.track_csv``, either layout) in local metres: (t_s or None, xy,
     frame). Lat/lon are projected with ``frame`` (default: around the track's centre); x/y
     columns are taken as local metres already (frame stays as given)."""
     table = read_track(path)
-    if table.lonlat is None:
+    if table.xy is not None:
         return table.t_s, table.xy, frame
+    assert table.lonlat is not None
     ll = table.lonlat
     if frame is None:
         frame = LocalFrame(0.5 * (ll[:, 0].min() + ll[:, 0].max()),

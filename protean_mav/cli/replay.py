@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import click
@@ -65,7 +66,7 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
     import numpy as np
 
     pos = replay.positions(np.asarray(times))
-    out = click.get_text_stream("stdout")
+    out = sys.stdout  # click 8.5 deprecates get_text_stream
     for t, (lat, lon, alt) in zip(times, pos):
         out.write(json.dumps({"t_s": round(t, 6), "lat": round(float(lat), 9),
                               "lon": round(float(lon), 9), "alt_m": round(float(alt), 3)}) + "\n")

@@ -208,7 +208,7 @@ class FtoNavigator:
         self.resets = 0  # inner restarts after an FTO-caused "unreachable"
 
     # Navigator protocol
-    def reset(self, start_xy, goal_xy) -> None:
+    def reset(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> None:
         self.inner.reset(start_xy, goal_xy)
 
     @property
@@ -224,7 +224,7 @@ class FtoNavigator:
         return {**self.inner.stats, "fto_placed": sum(1 for e in self.events if e.polygon),
                 "fto_suppressed": sum(1 for e in self.events if not e.polygon)}
 
-    def steer(self, pos_xy, goal_xy, t_s: float) -> np.ndarray:
+    def steer(self, pos_xy: np.ndarray, goal_xy: np.ndarray, t_s: float) -> np.ndarray:
         pos = np.asarray(pos_xy, dtype=float).reshape(2)
         goal = np.asarray(goal_xy, dtype=float).reshape(2)
         if self._prev is not None:

@@ -19,8 +19,12 @@ other FTO quantity as in docs/fto.md).
 
 from __future__ import annotations
 
-from .fto import FtoNavigator, FtoParams
+from collections.abc import Callable
+
+from .fto import FtoDraw, FtoNavigator, FtoParams
+from .sensor import RangeSensor
 from .tangentbug import BOUNDARY_FOLLOWING, TangentBug
+from .world import World
 
 #: FTO parameters of the hybrid: onsets every 0.5-3 s of boundary-following time.
 HYBRID_PARAMS = FtoParams(interval_s=(0.5, 3.0))
@@ -52,20 +56,20 @@ class HybridNavigator(FtoNavigator):
         self._t_prev = float(t_s)
         return self.follow_time_s
 
-    def _end_s(self, draw, t_s: float) -> float:
+    def _end_s(self, draw: FtoDraw, t_s: float) -> float:
         return t_s + draw.duration_s  # active time on mission time, from when it appeared
 
 
-def hybrid_factory(radius_m: float = 0.5, params: FtoParams | None = None, n_rays: int = 180):
+def hybrid_factory(radius_m: float = 0.5, params: FtoParams | None = None, n_rays: int = 180
+                   ) -> Callable[[World], HybridNavigator]:
     """A ``navigator_factory`` for ``offline.run_offline``; the last navigator built is
     kept in ``factory.built`` (for its FTO events)."""
-    from .sensor import RangeSensor
 
-    def make(world):
+    def make(world: World) -> HybridNavigator:
         nav = HybridNavigator(TangentBug(RangeSensor(world, radius_m=radius_m, n_rays=n_rays)),
                               params)
-        make.built = nav
+        make.built = nav  # type: ignore[attr-defined]
         return nav
 
-    make.built = None
+    make.built = None  # type: ignore[attr-defined]
     return make

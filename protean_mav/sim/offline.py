@@ -33,13 +33,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from ..planner import Plan
 from .follower import MissionFollower, Mover, targets_from_xy
+from .fto import FtoNavigator, FtoParams
+from .hybrid import HybridNavigator
 from .kinematics import VehicleLimits, VehicleState
 from .navigation import Navigator
+from .sensor import RangeSensor
 from .simulate import fly_follower
+from .tangentbug import TangentBug
 from .world import TrackViolation, World
 
 METHODS = ("none", "awg", "fto", "hybrid")
@@ -65,7 +72,8 @@ class PointMover(Mover):
         super().__init__(VehicleLimits(max_speed_mps=max_speed_mps, max_accel_mps2=1e9),
                          state)
 
-    def move(self, aim_x, aim_y, aim_z, dist_m, end_speed_mps, cruise_mps, dt_s) -> None:
+    def move(self, aim_x: float, aim_y: float, aim_z: float, dist_m: float,
+             end_speed_mps: float, cruise_mps: float, dt_s: float) -> None:
         s = self.state
         dx, dy = aim_x - s.x, aim_y - s.y
         d = math.hypot(dx, dy)
@@ -78,7 +86,7 @@ class PointMover(Mover):
         else:
             s.vx = s.vy = 0.0
 
-    def brake(self, dt_s, aim_z=None) -> None:
+    def brake(self, dt_s: float, aim_z: float | None = None) -> None:
         self.state.vx = self.state.vy = 0.0
 
 
@@ -137,14 +145,14 @@ class OfflineRun:
 
 
 def run_offline(
-    waypoints_xy,
+    waypoints_xy: ArrayLike,
     world: World,
     navigator_factory: Callable[[World], Navigator],
     speed_mps: float,
     dt_s: float = 0.05,
     *,
     is_awg: Sequence[bool] | np.ndarray | None = None,
-    start_xy=None,
+    start_xy: ArrayLike | None = None,
     reach_radius_m: float = 0.2,
     timeout_factor: float = 2.0,
     vehicle: VehicleLimits | None = None,
@@ -182,8 +190,8 @@ def run_offline(
     keep = np.ones(len(wp), dtype=bool)
     if world.known and awg.any():
         in_known = world.inside(wp, known_only=True) & awg
-        for i in np.flatnonzero(in_known):
-            dropped.append(Dropped(int(i), INSIDE_KNOWN, 0.0))
+        for k in np.flatnonzero(in_known):
+            dropped.append(Dropped(int(k), INSIDE_KNOWN, 0.0))
         keep &= ~in_known
     fly_idx = np.flatnonzero(keep)  # follower seq k flies input waypoint fly_idx[k]
     if fly_idx.size == 0:
@@ -199,7 +207,7 @@ def run_offline(
     else:
         mover = Mover(vehicle, state)
     nav = navigator_factory(world)
-    bug = getattr(nav, "inner", nav)  # the FTO baseline wraps a TangentBug
+    bug: Any = getattr(nav, "inner", nav)  # the FTO baseline wraps a TangentBug
     if vehicle is not None and getattr(bug, "max_accel_mps2", False) is None:
         bug.max_accel_mps2 = vehicle.max_accel_mps2  # let TangentBug brake in time
     if vehicle is not None and hasattr(bug, "safe_speed_mps"):
@@ -277,11 +285,9 @@ def run_offline(
     )
 
 
-def tangentbug_factory(radius_m: float = 0.5, n_rays: int = 180, **kwargs
+def tangentbug_factory(radius_m: float = SENSOR_RANGE_M, n_rays: int = 180, **kwargs: Any
                        ) -> Callable[[World], Navigator]:
     """A ``navigator_factory`` for ``run_offline``: TangentBug with a ``radius_m`` sensor."""
-    from .sensor import RangeSensor
-    from .tangentbug import TangentBug
 
     def make(world: World) -> Navigator:
         return TangentBug(RangeSensor(world, radius_m=radius_m, n_rays=n_rays), **kwargs)
@@ -300,15 +306,10 @@ class FlownPlan:
     fictive: tuple = ()
 
 
-def method_navigator(method: str, sensor_range_m: float = SENSOR_RANGE_M, fto_params=None
-                     ) -> Callable[[World], Navigator]:
+def method_navigator(method: str, sensor_range_m: float = SENSOR_RANGE_M,
+                     fto_params: FtoParams | None = None) -> Callable[[World], Navigator]:
     """The ``navigator_factory`` of a ``fly_plan`` method; the navigator it built last is
     kept in ``factory.built``."""
-    from .fto import FtoNavigator
-    from .hybrid import HybridNavigator
-    from .sensor import RangeSensor
-    from .tangentbug import TangentBug
-
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
 
@@ -326,10 +327,10 @@ def method_navigator(method: str, sensor_range_m: float = SENSOR_RANGE_M, fto_pa
     return make
 
 
-def fly_plan(plan, method: str, world: World, speed_mps: float, *,
+def fly_plan(plan: Plan, method: str, world: World, speed_mps: float, *,
              sensor_range_m: float = SENSOR_RANGE_M, reach_radius_m: float = REACH_RADIUS_M,
-             fto_params=None, progress: Callable[[float, int, int], None] | None = None,
-             ) -> FlownPlan:
+             fto_params: FtoParams | None = None,
+             progress: Callable[[float, int, int], None] | None = None) -> FlownPlan:
     """Fly a ``planner.Plan`` with ``method`` (see the module docstring) in ``world`` at
     ``speed_mps``: ``awg`` and ``hybrid`` fly ``plan.path`` (its additional waypoints
     droppable), ``none`` and ``fto`` its reference route over all laps. ``fto_params``

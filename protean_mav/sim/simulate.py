@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..frame import LocalFrame
 from ..mavlink.items import MissionItem
 from .follower import MissionFollower, Mover, ReachedEvent, targets_from_items, targets_from_xy
 from .kinematics import VehicleLimits, VehicleState
@@ -52,7 +53,7 @@ def simulate_items(
     limits: VehicleLimits,
     dt_s: float = 0.02,
     *,
-    frame=None,
+    frame: LocalFrame | None = None,
     home_alt_m: float = 0.0,
     start_seq: int | None = None,
     acceptance_radius_m: float = 2.0,
@@ -116,7 +117,7 @@ def fly_follower(
     cols: list[list[float]] = [[] for _ in range(6)]
     s = mover.state
 
-    def record():
+    def record() -> None:
         cols[0].append(follower.t_s)
         cols[1].append(s.x)
         cols[2].append(s.y)

@@ -120,7 +120,7 @@ class TangentBug:
         self.reset(np.zeros(2), np.zeros(2))
 
     # ---- Navigator protocol ------------------------------------------------------------
-    def reset(self, start_xy, goal_xy) -> None:
+    def reset(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> None:
         start = np.asarray(start_xy, dtype=float).reshape(2).copy()
         self._goal = np.asarray(goal_xy, dtype=float).reshape(2).copy()
         self.mode = MOTION_TO_GOAL
@@ -148,7 +148,7 @@ class TangentBug:
     def unreachable(self) -> bool:
         return self.mode == UNREACHABLE
 
-    def steer(self, pos_xy, goal_xy, t_s: float) -> np.ndarray:
+    def steer(self, pos_xy: np.ndarray, goal_xy: np.ndarray, t_s: float) -> np.ndarray:
         pos = np.asarray(pos_xy, dtype=float).reshape(2)
         goal = np.asarray(goal_xy, dtype=float).reshape(2)
         if self._goal is None or goal[0] != self._goal[0] or goal[1] != self._goal[1]:
@@ -230,17 +230,17 @@ class TangentBug:
                 sgn.append(s)
         if not ang:
             return np.empty((0, 2))
-        ang = np.asarray(ang)
-        rng = np.asarray(rng)
-        delta = np.arcsin(np.minimum(1.0, self.clearance_m / np.maximum(rng, 1e-9)))
-        phi = ang + np.asarray(sgn) * delta
+        ang_a = np.asarray(ang)
+        rng_a = np.asarray(rng)
+        delta = np.arcsin(np.minimum(1.0, self.clearance_m / np.maximum(rng_a, 1e-9)))
+        phi = ang_a + np.asarray(sgn) * delta
         dirs = np.stack([np.cos(phi), np.sin(phi)], axis=1)
-        reach = np.minimum(rng, scan.radius_m - self.clearance_m)
+        reach = np.minimum(rng_a, scan.radius_m - self.clearance_m)
         ok = np.array([
             _corridor_clear(scan.hit_points, pos, dirs[i:i + 1], reach[i],
                             self.visible_margin_m)[0] for i in range(len(dirs))
         ])
-        return (pos + dirs * rng[:, None])[ok]
+        return (pos + dirs * rng_a[:, None])[ok]
 
     def _enter_follow(self, scan: Scan, pos, goal) -> None:
         self.mode = BOUNDARY_FOLLOWING

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -162,7 +163,8 @@ class World:
         n = len(pts)
         if n == 0:
             return out
-        items = [(o.name, o.polygon, None) for o in self.obstacles] + list(extra)
+        items: list[tuple[str, Any, Any]] = ([(o.name, o.polygon, None) for o in self.obstacles]
+                                             + list(extra))
         if not items:
             return out
         segs = shapely.linestrings(np.stack([pts[:-1], pts[1:]], axis=1)) if n > 1 else None
@@ -190,7 +192,7 @@ class World:
         return out
 
 
-def polygon_edges(polygons: Iterable[object]) -> np.ndarray:
+def polygon_edges(polygons: Iterable[Any]) -> np.ndarray:
     """All ring edges of shapely polygons as rows (ax, ay, bx, by)."""
     rows = []
     for p in polygons:
