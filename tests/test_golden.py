@@ -59,3 +59,18 @@ def test_first_waypoints_of_case1_in_plain_numbers():
         (473977420, 85456602), (473977461, 85456602), (473977383, 85456631), (473977488, 85456525),
     ]
     assert len(items) == 118 and fence == []
+
+
+def test_no_golden_vector_is_written_twice():
+    """A dict literal with a repeated key keeps only the last value silently (the
+    "fingerprint" of case2_square once stood there twice): every key of every dict literal
+    in this file is unique."""
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse(Path(__file__).read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            keys = [k.value for k in node.keys if isinstance(k, ast.Constant)]
+            assert len(keys) == len(set(keys)), f"line {node.lineno}: a key repeats: {keys}"
+    assert all(len(v) == 4 for v in GOLDEN.values())
