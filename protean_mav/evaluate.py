@@ -269,7 +269,7 @@ def evaluate(quick: bool = False, log: Callable[[str], None] | None = None,
     fto = FtoParams()
     y0 = "1/sqrt 2" if fto.y0 == 0.5**0.5 else f"{fto.y0:g}"
     return {"quick": quick, "rows": rows, "seed_study": seeds,
-            "readings": readings(c1, c1_one), "settings": {
+            "readings": readings(c1, c1_one, c2), "settings": {
         "cat_map_state": list(PAPER_STATE), "fto_seed": f"docs/fto.md defaults ({fto.x0:g}, {y0})",
         "hybrid_fto_interval_s": list(HYBRID_PARAMS.interval_s),
         "sensor_range_m": SENSOR_RANGE_M,
@@ -333,16 +333,19 @@ def atan2_path(plan) -> np.ndarray:
     return np.asarray(points, dtype=float)
 
 
-def readings(c1, c1_one) -> dict:
-    """Case study 1 under the atan2 reading of eq. (3) (``atan2_path``): MAE over the run's
-    laps and the required speed of one lap, and how many legs head towards -x."""
-    plan = c1.plan
-    alt = atan2_path(plan)
+def readings(c1, c1_one, c2) -> dict:
+    """The case studies under the atan2 reading of eq. (3) (``atan2_path``): MAE over the
+    run's laps, case 1's required speed for one lap, and how many legs head towards -x."""
+    def atan2_mae(planned) -> float:
+        plan = planned.plan
+        return mae(plan.reference_path, atan2_path(plan), POINTS_PER_LAP * plan.laps)
+
     one = atan2_path(c1_one.plan)
-    ref = plan.reference_xy
-    return {"case1_atan2_mae_m": mae(plan.reference_path, alt, POINTS_PER_LAP * plan.laps),
+    ref = c1.plan.reference_xy
+    return {"case1_atan2_mae_m": atan2_mae(c1),
             "case1_atan2_required_speed_mps": polyline_length(one) / c1_one.plan.tmax_s,
-            "case1_legs_towards_minus_x": int(np.count_nonzero(np.diff(ref[:, 0]) < 0))}
+            "case1_legs_towards_minus_x": int(np.count_nonzero(np.diff(ref[:, 0]) < 0)),
+            "case2_atan2_mae_m": atan2_mae(c2)}
 
 
 def simulate_track_csv(flight: Flight, frame) -> str:

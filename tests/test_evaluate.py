@@ -43,6 +43,7 @@ def test_committed_full_results_match_the_paper_where_we_say_they_do():
     # README's atan2 reading of case 1 (12 laps), computed by the same run
     assert round(res["readings"]["case1_atan2_mae_m"], 4) == 0.8971
     assert round(res["readings"]["case1_atan2_required_speed_mps"], 4) == 0.9482
+    assert round(res["readings"]["case2_atan2_mae_m"], 4) == 0.5763
     # every sentence of the committed results.md is rendered from the committed JSON
     assert results_markdown(res) == (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
     flown = [r for r in res["rows"] if r["path"] == "flown"]
