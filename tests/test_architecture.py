@@ -22,13 +22,11 @@ LINE_LIMIT = 400
 LONG_MODULES = {
     "protean_mav/figures.py",
     "protean_mav/geo.py",
+    "protean_mav/mavlink/mission_protocol/client.py",
     "protean_mav/pipeline.py",
     "protean_mav/sim/tangentbug.py",
 }
 WHY = "longer than 400 lines because"
-#: Folders another engineer is restructuring right now (issue-13 stage 1 splits
-#: mavlink/transfer.py); drop the entry when that lands.
-UNDER_RESTRUCTURING = ("protean_mav/mavlink/",)
 
 
 def _modules() -> dict[str, Path]:
@@ -130,7 +128,7 @@ def test_no_long_module_without_a_reason():
     for path in _modules().values():
         rel = path.relative_to(ROOT).as_posix()
         n = len(path.read_text(encoding="utf-8").splitlines())
-        if n > LINE_LIMIT and not rel.startswith(UNDER_RESTRUCTURING):
+        if n > LINE_LIMIT:
             too_long[rel] = n
     assert set(too_long) == LONG_MODULES, (
         f"over {LINE_LIMIT} lines and not allowed: {sorted(set(too_long) - LONG_MODULES)}; "
