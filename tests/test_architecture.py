@@ -11,11 +11,7 @@ PACKAGE = ROOT / "protean_mav"
 
 #: Cycles known today, each with why it is still there. The test fails when one is gone
 #: too, so the list cannot go stale.
-KNOWN_CYCLES: dict[frozenset, str] = {
-    frozenset({"protean_mav.mavlink.autopilot", "protean_mav.mavlink.link"}):
-        "link.py imports MAV_AUTOPILOT_GENERIC from autopilot.py (lazily); mavlink/ is being "
-        "restructured on issue-13 stage 1",
-}
+KNOWN_CYCLES: dict[frozenset, str] = {}
 
 LINE_LIMIT = 400
 #: Modules allowed over LINE_LIMIT; each docstring carries the sentence saying why.

@@ -109,9 +109,9 @@ def test_start_json_format_roundtrip(tmp_path):
     from protean_mav.mavlink.control import (
         CommandAck,
         StartRecord,
-        read_start_file,
         write_start_file,
     )
+    from protean_mav.start_time import read_start_file
 
     t = 1_800_000_000.123456
     ack = CommandAck(300, 0, t)
@@ -121,7 +121,7 @@ def test_start_json_format_roundtrip(tmp_path):
     doc = json.loads(path.read_text())
     assert doc["format"] == "protean-mav start" and doc["first_item"] == 1
     assert doc["start_utc"].endswith("Z")
-    assert read_start_file(tmp_path).timestamp() == pytest.approx(t, abs=1e-6)
+    assert read_start_file(tmp_path)[1].timestamp() == pytest.approx(t, abs=1e-6)
     assert (path.stat().st_mode & 0o777) == 0o644
 
 

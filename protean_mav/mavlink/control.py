@@ -17,6 +17,7 @@ from datetime import UTC, datetime
 from ..errors import LinkError
 from ..items import MissionItem
 from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
+from ..start_time import START_FILE_FORMAT, START_FILE_NAME
 from .autopilot import Vehicle
 from .link import Link
 
@@ -173,8 +174,6 @@ def start_mission(
     )
 
 
-START_FILE_NAME = "start.json"
-START_FILE_FORMAT = "protean-mav start"
 
 
 def write_start_file(source, vehicle: Vehicle, record: StartRecord, n_items: int):
@@ -206,38 +205,3 @@ def write_start_file(source, vehicle: Vehicle, record: StartRecord, n_items: int
     path = Path(source.outdir) / START_FILE_NAME
     write_atomic(path, json.dumps(doc, indent=2) + "\n")
     return path
-
-
-def read_start_file(path) -> datetime:
-    """The start time recorded by ``upload --start``; KeyFileError-free: MissionInputError."""
-    import json
-    from pathlib import Path
-
-    from ..errors import MissionInputError
-
-    p = Path(path)
-    if p.is_dir():
-        p = p / START_FILE_NAME
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MissionInputError(f"{p}: no such start file (run upload --start first)") from None
-    except (OSError, ValueError) as exc:
-        raise MissionInputError(
-            f"{p}: not a readable start file ({exc.__class__.__name__})"
-        ) from None
-    if not isinstance(doc, dict) or doc.get("format") != START_FILE_FORMAT:
-        raise MissionInputError(f"{p}: not a protean-mav start file")
-    return parse_utc(doc.get("start_utc", ""), source=str(p))
-
-
-def parse_utc(text: str, *, source: str = "--start") -> datetime:
-    from ..errors import MissionInputError
-
-    try:
-        dt = datetime.fromisoformat(str(text).replace("Z", "+00:00"))
-    except ValueError:
-        raise MissionInputError(f"{source}: {text!r} is not an ISO-8601 time") from None
-    if dt.tzinfo is None:
-        raise MissionInputError(f"{source}: {text!r} has no time zone (add Z for UTC)")
-    return dt.astimezone(UTC)

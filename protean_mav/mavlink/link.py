@@ -284,12 +284,10 @@ class GhostVehicle:
     """
 
     def __init__(self, url: str, *, system_id: int, vehicle_type: int = 10):
-        from .autopilot import MAV_AUTOPILOT_GENERIC
-
         self.link = Link(url, source_system=system_id, source_component=1)
         self.system_id = system_id
         self.vehicle_type = vehicle_type
-        self._autopilot = MAV_AUTOPILOT_GENERIC
+        self._autopilot = mavutil().mavlink.MAV_AUTOPILOT_GENERIC  # pymavlink's constant, 0
         self._t0 = time.monotonic()
         self._next_hb = 0.0
         self.sent_positions = 0
