@@ -31,7 +31,7 @@ from . import bundled
 from .awg import awg
 from .formats.track_csv import offline_track_csv
 from .metrics import angle_range, describe_range, direction_changes, maa, mae
-from .paper import PAPER, PAPER_STATE
+from .paper import PAPER, PAPER_STATE, case2_obstacles
 from .planner import lap_sequence, polyline_length
 from .sim.fto import FtoParams
 from .sim.hybrid import HYBRID_PARAMS
@@ -215,7 +215,6 @@ def plan_row(case: str, planned, paper_key: str | None = None, *, maa_one_lap=No
 
 
 def _fig11_world():
-    from .figures import case2_obstacles
     from .sim.world import Obstacle, World
 
     return World(Obstacle(n, g, False) for n, g in case2_obstacles())

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .paper import PAPER_STATE
+from .paper import PAPER_STATE, case2_obstacles
 from .sim.offline import SENSOR_RANGE_M
 
 #: Case study 1 (Sec. 5.1): the octagon P1..P9 in metres, t_max 120 s, robot limit 1 m/s.
@@ -44,23 +44,6 @@ DPI = 100
 REF_STYLE = {"color": "0.35", "lw": 1.6, "ls": "--"}
 ALT_COLOR = "tab:blue"
 FTO_COLOR = "tab:red"
-
-
-def case2_obstacles():
-    """Our obstacles for Figs. 11 and 13 (the paper draws its own without coordinates):
-    'various shapes and sizes' on the 12 x 12 m workspace - three small ones (discs of
-    0.6-0.7 m, a 0.9 m disc), a medium quadrilateral, and two large blocks of about 3 x 3 m,
-    every one on or next to the route, none covering a reference waypoint."""
-    from shapely.geometry import Point, Polygon, box
-
-    return [
-        ("small disc", Point(1.2, 3.5).buffer(0.3)),
-        ("small disc", Point(4.5, 11.0).buffer(0.35)),
-        ("medium quad", Polygon([(0.2, 7.0), (1.8, 6.6), (2.2, 8.2), (0.6, 8.6)])),
-        ("large block", box(6.8, 10.0, 9.6, 12.3)),
-        ("large quad", Polygon([(9.6, 3.0), (12.4, 3.2), (12.2, 6.8), (9.8, 6.0)])),
-        ("disc", Point(6.5, 1.0).buffer(0.45)),
-    ]
 
 
 # ---- helpers ---------------------------------------------------------------------------
