@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+from protean_mav.bundled import mission_path
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     bindir = Path(sys.executable).parent
     mav, sitl = str(bindir / "protean-mav"), str(bindir / "protean-sitl")
 
-    _run(mav, "plan", str(ROOT / "missions" / "campus_patrol.geojson"), "-o", str(out),
+    _run(mav, "plan", str(mission_path("campus_patrol")), "-o", str(out),
          "--key", str(out / "patrol.key"), "--laps", "1", "--max-accel", "2", "--max-yaw-rate", "90")
 
     from protean_mav.formats.track_csv import read_sitl_track
