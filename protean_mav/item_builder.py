@@ -139,12 +139,12 @@ def _ring_vertices(ring, what: str) -> list[tuple[float, float]]:
         ring = list(ring.exterior.coords)
     pts = [tuple(float(v) for v in p[:2]) for p in ring]
     arr = _lonlat_array(pts, what) if pts else np.zeros((0, 2))
-    pts = [(float(a), float(b)) for a, b in arr]
-    if len(pts) > 1 and pts[0] == pts[-1]:
-        pts = pts[:-1]
-    if len(pts) < 3:
-        raise MissionInputError(f"{what} has {len(pts)} vertices; a fence polygon needs 3")
-    return pts
+    verts = [(float(a), float(b)) for a, b in arr]
+    if len(verts) > 1 and verts[0] == verts[-1]:
+        verts = verts[:-1]
+    if len(verts) < 3:
+        raise MissionInputError(f"{what} has {len(verts)} vertices; a fence polygon needs 3")
+    return verts
 
 
 def fence_items_e7(polygons: Sequence[tuple[bool, Sequence[tuple[int, int]]]]) -> list[MissionItem]:

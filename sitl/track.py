@@ -10,7 +10,9 @@ import os
 import tempfile
 from pathlib import Path
 
-HEADER = "time_s,lat_deg,lon_deg,alt_m,speed_mps,current_item\n"
+from protean_mav.formats.track_csv import sitl_header, sitl_row
+
+HEADER = sitl_header()  # the one track CSV module's vehicle layout
 
 
 class TrackWriter:
@@ -26,7 +28,7 @@ class TrackWriter:
 
     def row(self, t_s: float, lat: float, lon: float, alt: float, speed_mps: float,
             current_item: int) -> None:
-        self._fh.write(f"{t_s:.3f},{lat:.8f},{lon:.8f},{alt:.3f},{speed_mps:.3f},{current_item}\n")
+        self._fh.write(sitl_row(t_s, lat, lon, alt, speed_mps, current_item))
 
     def finish(self) -> None:
         """Flush, sync and move the file into place (once; later calls do nothing)."""
