@@ -9,7 +9,8 @@ and put our numbers beside the paper's.
   robot follows an obstacle boundary, docs/hybrid.md).
 - ``track_metrics`` and ``near_obstacle_metrics`` measure a flown track;
 - ``evaluate(quick=...)`` runs case studies 1 and 2 and the obstacle scenes of missions/
-  and returns the results rows; ``results_markdown`` renders them with the paper's numbers.
+  and returns the results rows; ``results.results_markdown`` renders them with the paper's
+  numbers.
 
 Flown-track metrics (our definitions, docs/results.md): MAE is eq. (11) against the
 reference route with L = 120 points per lap; MAA, RA and ANDC are computed on the track
@@ -26,10 +27,17 @@ from pathlib import Path
 
 import numpy as np
 
+from . import bundled
+from .awg import awg
+from .formats.track_csv import offline_track_csv
 from .metrics import angle_range, describe_range, direction_changes, maa, mae
+from .paper import PAPER, PAPER_STATE, case2_obstacles
+from .planner import lap_sequence, polyline_length
+from .sim.fto import FtoParams
+from .sim.hybrid import HYBRID_PARAMS
+from .sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, OfflineRun, fly_plan
+from .sim.world import World
 
-METHODS = ("none", "awg", "fto", "hybrid")
-PAPER_STATE = (0.4, 0.644)
 POINTS_PER_LAP = 120
 TRACK_SAMPLE_S = 1.0  # tau of the paper
 TURN_MIN_RAD = 0.1  # a flown-track direction change
@@ -40,17 +48,7 @@ HUG_M = 0.3  # closer than this to an obstacle: hugging its boundary (TangentBug
 #: from the short periodic orbits of small-denominator rational states.
 SEED_STATES = tuple((math.modf(k * 0.6180339887498949)[0], math.modf(k * 1.4142135623730951)[0])
                     for k in range(1, 6))
-MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
 SCENES = ("scene_small", "scene_medium", "scene_large", "scene_unknown")
-
-#: The paper's numbers (Curiac et al. 2018, Sec. 5.1-5.2).
-PAPER = {
-    "case1_awg": {"required_speed_mps": 0.9651, "mae_m": 0.9352, "maa_rad": 0.7815,
-                  "andc": 0.4024, "ra": "(-pi, pi]"},
-    "case2_awg": {"mae_m": 0.7120, "maa_rad": 0.7854, "andc": 0.4024, "ra": "(-pi, pi]"},
-    "case2_fto": {"mae_m": 1.5769, "maa_rad": 0.3681, "andc": 0.4024, "ra": "[-pi/2, pi/2]"},
-}
-
 
 @dataclass
 class Flight:
@@ -58,10 +56,10 @@ class Flight:
 
     name: str
     method: str
-    run: object  # sim.offline.OfflineRun
+    run: OfflineRun
     waypoints: np.ndarray
     reference: np.ndarray  # the reference route flown over all laps
-    world: object  # sim.world.World
+    world: World
     speed_mps: float
     laps: int = 1
     fictive: list = field(default_factory=list)  # (polygon, onset mission time s)
@@ -90,54 +88,24 @@ def robot_speed(planned) -> float:
 
 
 def fly(planned, method: str, *, world=None, speed_mps: float | None = None,
-        sensor_range_m: float = 0.5, reach_radius_m: float = 0.05, fto_params=None,
-        progress: Callable[[float, int, int], None] | None = None, name: str = "") -> Flight:
-    """Fly ``planned`` with ``method`` (see the module docstring). ``world`` defaults to all
-    of the mission's obstacles; ``fto_params`` to the FTO's documented seed."""
-    from .sim.fto import FtoNavigator
-    from .sim.hybrid import HybridNavigator
-    from .sim.offline import run_offline
-    from .sim.sensor import RangeSensor
-    from .sim.tangentbug import TangentBug
-    from .sim.world import World
+        sensor_range_m: float = SENSOR_RANGE_M, reach_radius_m: float = REACH_RADIUS_M,
+        fto_params=None, progress: Callable[[float, int, int], None] | None = None,
+        name: str = "") -> Flight:
+    """Fly ``planned`` with ``method`` (``sim.offline.fly_plan``) and keep what the metrics
+    need. ``world`` defaults to all of the mission's obstacles; ``speed_mps`` to the robot's
+    (``robot_speed``); ``fto_params`` to the FTO's documented seed."""
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if world is None:
         world = World.from_local_mission(planned.local)
     plan = planned.plan
-    reference = plan.reference_path
     speed = robot_speed(planned) if speed_mps is None else float(speed_mps)
-    dt_s = min(0.05, 0.1 / speed)
-    built: list = []
-
-    def make(w):
-        bug = TangentBug(RangeSensor(w, radius_m=sensor_range_m))
-        if method == "fto":
-            nav = FtoNavigator(bug, fto_params)
-        elif method == "hybrid":
-            nav = HybridNavigator(bug, fto_params)
-        else:
-            nav = bug
-        built.append(nav)
-        return nav
-
-    if method in ("awg", "hybrid"):
-        wp, is_awg = plan.path, plan.is_awg
-    else:
-        wp, is_awg = reference, np.zeros(len(reference), dtype=bool)
-    run = run_offline(wp, world, make, speed, dt_s, is_awg=is_awg,
-                      reach_radius_m=reach_radius_m, progress=progress)
-    fictive = []
-    nav = built[0]
-    if method == "fto":
-        fictive = [(e.polygon, e.draw.onset_s) for e in nav.events if e.polygon is not None]
-    elif method == "hybrid":
-        fictive = [(e.polygon, t) for e, t in zip(nav.events, nav.placed_at_s)
-                   if e.polygon is not None]
-    f = Flight(name or planned.geo.name, method, run, np.asarray(wp), reference, world, speed,
-               int(plan.laps), fictive)
-    f.violations = world.check_track(run.xy)
+    flown = fly_plan(plan, method, world, speed, sensor_range_m=sensor_range_m,
+                     reach_radius_m=reach_radius_m, fto_params=fto_params, progress=progress)
+    f = Flight(name or planned.geo.name, method, flown.run, flown.waypoints,
+               plan.reference_path, world, speed, int(plan.laps), list(flown.fictive))
+    f.violations = world.check_track(flown.run.xy)
     return f
 
 
@@ -185,10 +153,11 @@ def near_obstacle_metrics(flight: Flight, predictable: Flight | None) -> dict | 
     run = flight.run
     inside = shapely.contains_xy(zone, run.xy[:, 0], run.xy[:, 1])
     dt = np.diff(run.t_s, prepend=run.t_s[0])
-    out = {"near_time_s": float(dt[inside].sum())}
+    out: dict[str, float | None] = {"near_time_s": float(dt[inside].sum())}
     clr = flight.world.clearance(run.xy[inside])
-    out["near_hug_frac"] = (float(dt[inside][clr < HUG_M].sum()) / out["near_time_s"]
-                            if out["near_time_s"] > 0 else None)
+    near_s = float(dt[inside].sum())
+    out["near_hug_frac"] = (float(dt[inside][clr < HUG_M].sum()) / near_s
+                            if near_s > 0 else None)
     if predictable is not None and inside.any():
         line = LineString(predictable.run.xy)
         d = shapely.distance(shapely.points(run.xy[inside]), line)
@@ -246,21 +215,20 @@ def plan_row(case: str, planned, paper_key: str | None = None, *, maa_one_lap=No
 
 
 def _fig11_world():
-    from .figures import case2_obstacles
     from .sim.world import Obstacle, World
 
     return World(Obstacle(n, g, False) for n, g in case2_obstacles())
 
 
 def evaluate(quick: bool = False, log: Callable[[str], None] | None = None,
-             missions_dir: str | Path = MISSIONS_DIR) -> dict:
+             missions_dir: str | Path | None = None) -> dict:
     """Run the case studies and scenes; returns {"rows": [...], "settings": {...}}.
 
     ``quick``: one lap everywhere and only the large-obstacle scene (for tests); the full
     run flies 12 laps on the obstacle-free square (as the paper's L = 1440) and every scene.
     """
     say = log or (lambda s: None)
-    md = Path(missions_dir)
+    md = bundled.missions_dir() if missions_dir is None else Path(missions_dir)
     laps = 1 if quick else 12
     rows: list[dict] = []
 
@@ -297,10 +265,14 @@ def evaluate(quick: bool = False, log: Callable[[str], None] | None = None,
             say(f"{scene}: flying {method.upper()}")
             rows.append(flight_row(scene, fly(planned, method, name=scene), none))
     seeds = [] if quick else seed_study(md, say)
-    return {"quick": quick, "rows": rows, "seed_study": seeds, "settings": {
-        "cat_map_state": list(PAPER_STATE), "fto_seed": "docs/fto.md defaults (0.18, 1/sqrt 2)",
-        "hybrid_fto_interval_s": [0.5, 3.0], "sensor_range_m": 0.5,
-        "reach_radius_m": 0.05, "points_per_lap": POINTS_PER_LAP,
+    fto = FtoParams()
+    y0 = "1/sqrt 2" if fto.y0 == 0.5**0.5 else f"{fto.y0:g}"
+    return {"quick": quick, "rows": rows, "seed_study": seeds,
+            "readings": readings(c1, c1_one, c2), "settings": {
+        "cat_map_state": list(PAPER_STATE), "fto_seed": f"docs/fto.md defaults ({fto.x0:g}, {y0})",
+        "hybrid_fto_interval_s": list(HYBRID_PARAMS.interval_s),
+        "sensor_range_m": SENSOR_RANGE_M,
+        "reach_radius_m": REACH_RADIUS_M, "points_per_lap": POINTS_PER_LAP,
         "track_sample_s": TRACK_SAMPLE_S, "turn_min_rad": TURN_MIN_RAD,
         "large_area_m2": LARGE_AREA_M2, "near_m": NEAR_M, "hug_m": HUG_M,
         "seed_states": [list(x) for x in SEED_STATES]}}
@@ -311,9 +283,6 @@ def seed_study(md: Path, say: Callable[[str], None]) -> list[dict]:
     SEED_STATES (AWG path and FTO stream both from the state, as ``FtoParams.from_key``
     does for a key; the paper's state keeps the FTO's documented seed)."""
     from types import SimpleNamespace
-
-    from .sim.fto import FtoParams
-    from .sim.hybrid import HYBRID_PARAMS
 
     scenes = [("case 2 + Fig. 11 obstacles", md / "case2_square.geojson", _fig11_world()),
               ("scene_large", md / "scene_large.geojson", None)]
@@ -342,168 +311,45 @@ def seed_study(md: Path, say: Callable[[str], None]) -> list[dict]:
     return out
 
 
-# ---- the results table ------------------------------------------------------------------
-
-def _f(v, nd: int = 4) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "**NO**"
-    if isinstance(v, float):
-        return f"{v:.{nd}f}"
-    return str(v)
-
-
-def _paper(row: dict, key: str) -> str:
-    p = row.get("paper") or {}
-    return _f(p.get(key)) if key in p else "n/a"
-
-
-NOTES = {
-    "case1_awg": (
-        "Point counts and v match exactly; required speed and MAE differ because we take "
-        "eq. (3)'s theta = atan(dy/dx) literally, which points the cat-map square backwards "
-        "on the three octagon legs heading towards -x (README.md: with atan2 MAE is 0.8971, "
-        "the paper lies between the two readings)."),
-    "case2_awg": "Reproduces the paper's planned path within 0.2 % (MAE) and 0.1 % (MAA).",
-    "case2_fto": (
-        "FTO is our reconstruction of ref. [35] (docs/fto.md): its MAE depends on the FTO "
-        "sizes and placement [35] defines and the seed does not; same seed as documented. "
-        "Our fictive walls (0.6-1.6 m wide, 0.3-2.5 s) push the robot off the route by well "
-        "under a metre, so MAE stays near the AWG path's rather than the paper's 1.58 m. Our "
-        "flown RA goes beyond +-pi/2 because the 1 s-sampled track also turns at the "
-        "square's corners and back onto the route behind a fictive wall."),
-    "flown": (
-        "Flown AWG tracks differ from the planned path by the robot's 1 m/s (the plan's own "
-        "speed is lower), corner cutting within the 0.05 m reach radius, and, with "
-        "obstacles, the dropped waypoints and the detours: so compare flown with flown."),
-    "andc": (
-        "ANDC: we count direction changes per second (about one per tau on planned paths; "
-        "turns > 0.1 rad of the 1 s-sampled track on flown ones); the paper's 0.4024 is "
-        "numerically its v of eq. (9), a unit we cannot reconcile with a count per second."),
-}
+def atan2_path(plan) -> np.ndarray:
+    """The altered path of an obstacle-free, all-in-danger ``plan`` re-made with eq. (3)'s
+    theta = atan2(dy, dx) instead of the paper's atan. Rotating the cat-map square by
+    theta + pi flips the sign of every alpha term of eq. (7) while the drag (pseudocode lines
+    4-5) keeps its sign, so this is AWG with -alpha on the legs heading towards -x, the state
+    carried leg to leg and lap to lap as the planner does (README: the two readings)."""
+    if (not plan.closed or not plan.leg_in_danger.all() or plan.dropped_obstacle
+            or plan.dropped_boundary):
+        raise ValueError("the atan2 reading is made for obstacle-free all-danger plans")
+    ref = plan.reference_xy
+    points = [ref[0]]
+    x, y = plan.x0, plan.y0
+    for lap in lap_sequence(ref, plan.laps, plan.closed):
+        for k, (p, q) in enumerate(zip(lap[:-1], lap[1:])):
+            alpha = -plan.alpha_m if q[0] - p[0] < 0 else plan.alpha_m
+            Q, x, y = awg(p, q, int(plan.M_i[k]), x, y, plan.v_mps * plan.tau_s, alpha)
+            points.extend(Q)
+            points.append(q)
+    return np.asarray(points, dtype=float)
 
 
-def results_markdown(result: dict) -> str:
-    rows = result["rows"]
-    s = result["settings"]
-    out = [
-        "# Results: the seed paper's Sec. 5, reproduced",
-        "",
-        "Generated by `protean-mav evaluate`"
-        + (" --quick (one lap, one scene)" if result.get("quick") else "")
-        + "; do not edit by hand (docs/results.json holds the same rows with every field).",
-        f"AWG cat-map state {tuple(s['cat_map_state'])} (the paper's); FTO seed: "
-        f"{s['fto_seed']}; hybrid FTO onsets every {s['hybrid_fto_interval_s'][0]:g}-"
-        f"{s['hybrid_fto_interval_s'][1]:g} s of boundary following (docs/hybrid.md). "
-        f"Robot: a point at the mission's top speed (1 m/s), TangentBug with a "
-        f"{s['sensor_range_m']:g} m range sensor, waypoint reached within "
-        f"{s['reach_radius_m']:g} m, every obstacle unknown to it unless the mission maps it.",
-        "",
-        "Metrics. Planned paths: `protean_mav.metrics` on the waypoints (MAE eq. 11 with "
-        f"L = {s['points_per_lap']} points per lap; MAA eq. 12 on line orientations; RA of "
-        "signed heading changes). Flown tracks: MAE against the reference route the same way; "
-        f"MAA, RA and ANDC on the track sampled every {s['track_sample_s']:g} s (tau).",
-        "",
-        "## Ours beside the paper's numbers",
-        "",
-        "| case | method | path | laps (L) | MAE m (paper) | MAA rad (paper) | RA (paper) "
-        "| ANDC /s (paper) | required speed m/s (paper) |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        if "paper" not in r:
-            continue
-        p = r["paper"]
-        maa_v = r.get("maa_rad_one_lap", r["maa_rad"])
-        maa_note = " (1 lap)" if "maa_rad_one_lap" in r else ""
-        out.append(
-            f"| {r['case']} | {r['method'].upper()} | {r['path']} | "
-            f"{r['L'] // s['points_per_lap']} ({r['L']}) | "
-            f"{_f(r['mae_m'])} ({_paper(r, 'mae_m')}) | {_f(maa_v)}{maa_note} "
-            f"({_paper(r, 'maa_rad')}) | {r['ra']} ({p.get('ra', 'n/a')}) | "
-            f"{_f(r['andc_per_s'])} ({_paper(r, 'andc')}) | "
-            f"{_f(r.get('required_speed_mps'))} ({_paper(r, 'required_speed_mps')}) |")
-    out += ["", "Why ours differs, as far as we know:", ""]
-    out += [f"- **{k}**: {v}" for k, v in NOTES.items()]
-    out += [
-        "",
-        "## Flown tracks, with and without obstacles",
-        "",
-        "`ok`: every reference waypoint reached in order; `enters`: track segments inside "
-        "an obstacle (shapely, World.check_track). `dropped`: additional waypoints dropped "
-        "(2x obstacle-free time, unreachable, or inside a mapped obstacle). Near large "
-        f"obstacles (>= {s['large_area_m2']:g} m2, within {s['near_m']:g} m): time there, "
-        "mean distance of the track there from the method-none track (TangentBug alone: the "
-        "detour an adversary can foresee), and MAA of the 1 s-sampled track there; `hug`: "
-        f"share of that time closer than {s['hug_m']:g} m to an obstacle. The Fig. 11 "
-        "obstacles are ours (`figures.case2_obstacles`: the paper draws its own without "
-        "coordinates), unknown to the robot; the scenes are missions/scene_*.geojson.",
-        "",
-        "| case | method | ok | enters | dropped / additional | FTOs | time s | MAE m "
-        "| MAA rad | RA | ANDC /s | near s | hug | dev. from none m | near MAA rad |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        if r["path"] != "flown":
-            continue
-        out.append(
-            f"| {r['case']} | {r['method']} | {_f(r['ok'])} | {r['violations']} | "
-            f"{r['dropped']} / {r['additional']} | {r['fictive']} | {r['time_s']:.1f} | "
-            f"{_f(r['mae_m'])} | {_f(r['maa_rad'])} | {r['ra']} | {_f(r['andc_per_s'])} | "
-            f"{_f(r.get('near_time_s'), 1)} | {_f(r.get('near_hug_frac'), 2)} | "
-            f"{_f(r.get('near_dev_from_none_m'), 3)} | "
-            f"{_f(r.get('near_maa_rad'), 3)} |")
-    if result.get("seed_study"):
-        out += [
-            "",
-            "## Does the hybrid pay? Near large obstacles, over six cat-map states",
-            "",
-            f"Mean +- standard deviation over the paper's state and {len(s['seed_states'])} "
-            "more (docs/hybrid.md). `hug`: share of the time near a large obstacle spent "
-            f"closer than {s['hug_m']:g} m to it (following its boundary, predictable).",
-            "",
-            "| case | method | ok | near MAA rad | hug | dev. from none m | near s | MAE m "
-            "| MAA rad | time s |",
-            "|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in result["seed_study"]:
-            def ms(key, nd=3, r=r):
-                v = r.get(key)
-                return "-" if v is None else f"{v[0]:.{nd}f} +- {v[1]:.{nd}f}"
-            out.append(
-                f"| {r['case']} | {r['method']} | {r['ok']}/{r['runs']} | {ms('near_maa_rad')} "
-                f"| {ms('near_hug_frac', 2)} | {ms('near_dev_from_none_m')} | "
-                f"{ms('near_time_s', 1)} | {ms('mae_m')} | {ms('maa_rad')} | "
-                f"{ms('time_s', 1)} |")
-    out.append("")
-    return "\n".join(out)
+def readings(c1, c1_one, c2) -> dict:
+    """The case studies under the atan2 reading of eq. (3) (``atan2_path``): MAE over the
+    run's laps, case 1's required speed for one lap, and how many legs head towards -x."""
+    def atan2_mae(planned) -> float:
+        plan = planned.plan
+        return mae(plan.reference_path, atan2_path(plan), POINTS_PER_LAP * plan.laps)
 
-
-def results_json(result: dict) -> str:
-    import json
-
-    return json.dumps(result, indent=1, sort_keys=True, allow_nan=False) + "\n"
-
-
-def write_results(result: dict, outdir: str | Path) -> list[Path]:
-    """docs/results.md and docs/results.json, both or neither (atomic)."""
-    from .fileio import write_many_atomic
-
-    d = Path(outdir)
-    d.mkdir(parents=True, exist_ok=True)
-    return write_many_atomic({d / "results.md": results_markdown(result),
-                              d / "results.json": results_json(result)})
+    one = atan2_path(c1_one.plan)
+    ref = c1.plan.reference_xy
+    return {"case1_atan2_mae_m": atan2_mae(c1),
+            "case1_atan2_required_speed_mps": polyline_length(one) / c1_one.plan.tmax_s,
+            "case1_legs_towards_minus_x": int(np.count_nonzero(np.diff(ref[:, 0]) < 0)),
+            "case2_atan2_mae_m": atan2_mae(c2)}
 
 
 def simulate_track_csv(flight: Flight, frame) -> str:
-    """The flown track as CSV: t_s, x_m, y_m (local ENU), lat, lon (WGS84, via ``frame``),
-    clearance_m (distance to the nearest obstacle; empty when there is none)."""
+    """The flown track as CSV (``formats.track_csv.OFFLINE_COLUMNS``): local ENU, WGS84 via
+    ``frame``, and the clearance to the nearest obstacle."""
     xy = flight.run.xy
     lon, lat = frame.to_lonlat(xy[:, 0], xy[:, 1])
-    clr = flight.world.clearance(xy)
-    lines = ["t_s,x_m,y_m,lat,lon,clearance_m"]
-    for t, (x, y), la, lo, c in zip(flight.run.t_s, xy, lat, lon, clr):
-        lines.append(f"{t:.3f},{x:.4f},{y:.4f},{la:.9f},{lo:.9f},"
-                     + (f"{c:.4f}" if math.isfinite(c) else ""))
-    return "\n".join(lines) + "\n"
+    return offline_track_csv(flight.run.t_s, xy, lat, lon, flight.world.clearance(xy))

@@ -55,7 +55,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
     deadline = time.monotonic() + timeout_s
     from ..formats.mission_file import load_mission_source
     from ..mavlink.progress import TransferProgress
-    from ..mavlink.upload import run_upload
+    from ..mavlink.upload import UploadBackend, run_upload
 
     src = load_mission_source(source)
     key = None
@@ -63,6 +63,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         from ..mavlink.signing import load_signing_key
 
         key = load_signing_key(signing_key)
+    be: UploadBackend
     if backend == "mavsdk":
         from ..mavlink.mavsdk_backend import MavsdkBackend
 

@@ -78,7 +78,8 @@ class MissionWatch:
         self.dt_s = 1.0 / rate_hz
         self.clock = clock or time.time
         self._geod = Geod(ellps="WGS84")
-        self.fix = None  # (lat, lon, alt_amsl_m, rel_alt_m, received_unix_s)
+        # (lat, lon, alt_amsl_m, rel_alt_m, received_unix_s)
+        self.fix: tuple[float, float, float, float, float] | None = None
         self.errors_m: list[float] = []
         self.ticks = 0
         self._drawn_lines = 0

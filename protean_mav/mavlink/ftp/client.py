@@ -32,18 +32,10 @@ from dataclasses import dataclass
 
 from ..mission_protocol.timer import RoundTripTimer
 from . import protocol as P
+from .protocol import FtpError
 
 BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's transfer_size)
 NO_SESSION_WAIT_S = 3.0  # after NAK NoSessionsAvailable (ArduPilot frees idle sessions at 3 s)
-
-
-class FtpError(Exception):
-    """An FTP operation failed; the message is one sentence."""
-
-    def __init__(self, text: str, nak: int | None = None, errno: int | None = None):
-        super().__init__(text)
-        self.nak = nak
-        self.errno = errno
 
 
 @dataclass
@@ -126,7 +118,6 @@ class FtpClient:
         self.session = self._session_next
         self._session_next = (self._session_next + 1) & 0xFF
         self._step = ""
-        self.started_at = now
 
     def _first(self, now: float) -> list[bytes]:
         if self._reset_pending:
@@ -162,9 +153,7 @@ class FtpClient:
     @property
     def head(self) -> bytes:
         """The first bytes of a file being read (its header, once it has arrived)."""
-        if self._op != "read":
-            return b""
-        return getattr(self, "_chunks", {}).get(0, b"")
+        return self._chunks.get(0, b"") if self._op == "read" else b""
 
     @property
     def next_timeout(self) -> float | None:

@@ -91,6 +91,16 @@ ERR_SENTENCES = {
 }
 
 
+class FtpError(Exception):
+    """An FTP operation failed (the client's verdict); the message is one sentence, with
+    the NAK's error code and errno when the vehicle gave them."""
+
+    def __init__(self, text: str, nak: int | None = None, errno: int | None = None):
+        super().__init__(text)
+        self.nak = nak
+        self.errno = errno
+
+
 class FtpFormatError(ValueError):
     """A payload that is not a FILE_TRANSFER_PROTOCOL payload (wrong length, bad size)."""
 
