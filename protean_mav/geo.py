@@ -214,7 +214,7 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
                     f"{where}: {'an obstacle' if role == 'obstacle' else 'a danger'} area must "
                     f"be a Polygon or MultiPolygon, got {gtype}"
                 )
-            known = True
+            known: Any = True
             if role == "obstacle":
                 known = props.get("known")
                 if known is None:  # absent, or an empty attribute field (QGIS writes null)
@@ -254,13 +254,13 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
     route, closed = _patrol_route(geom, where)
     params, frame_origin, home = _params(props, where)
 
-    name = props.get("name") if isinstance(props.get("name"), str) else None
-    if not name and isinstance(obj.get("name"), str):
-        name = obj["name"]
-    name = name or default_name or Path(src).stem or "mission"
+    given = props.get("name") if isinstance(props.get("name"), str) else None
+    if not given and isinstance(obj.get("name"), str):
+        given = obj["name"]
+    mission_name = given or default_name or Path(src).stem or "mission"
 
     geo = GeoMission(
-        name=name,
+        name=mission_name,
         patrol_lonlat=tuple(route),
         closed=closed,
         danger=tuple(danger),
@@ -511,7 +511,7 @@ def _lonlat_prop(props: dict, key: str, where: str) -> tuple[float, float] | Non
 def _param_values(props: dict, where: str, what: str = "property") -> dict[str, Any]:
     """Type- and range-checked mission parameters found in ``props`` (absent ones omitted)."""
     kw: dict[str, Any] = {}
-    checks = {
+    checks: dict[str, dict[str, Any]] = {
         "alpha_m": {}, "tmax_s": {}, "speed_mps": {}, "tau_s": {},
         "altitude_m": {"positive": False, "minimum": 0.0, "maximum": 10_000.0},
         "max_speed_mps": {}, "acceptance_radius_m": {},
@@ -577,10 +577,12 @@ def _check_inside_boundary_deg(geo: GeoMission, src: str) -> None:
         lons = _unwrap([p[0] for p in pts], ref)
         return [(float(u), p[1]) for u, p in zip(lons, pts)]
 
-    b = geo.boundary.geometry
-    bpoly = Polygon(un(b.exterior.coords))
+    boundary = geo.boundary
+    if boundary is None:
+        return
+    bpoly = Polygon(un(boundary.geometry.exterior.coords))
     route = LineString(un(geo.patrol_lonlat))
-    _report_outside(route, bpoly, geo.boundary.name, src, lambda x, y: (x, y))
+    _report_outside(route, bpoly, boundary.name, src, lambda x, y: (x, y))
     if geo.home_lonlat is not None:
         from shapely.geometry import Point
 
