@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+#: The roles a mission file's features play (GeoJSON `role` property, a GIS layer or field).
+ROLES = ("patrol", "danger", "obstacle", "boundary")
+
 VEHICLES = ("rover", "copter")
 
 
