@@ -47,9 +47,7 @@ import numpy as np
 
 from .errors import MissionInputError
 from .frame import LocalFrame
-from .patrol import VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
-
-ROLES = ("patrol", "danger", "obstacle", "boundary")
+from .patrol import ROLES, VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
 
 #: Consecutive vertices closer than this (degrees, ~0.1 mm) are one vertex.
 DUPLICATE_TOL_DEG = 1e-9
@@ -72,13 +70,11 @@ _WGS84_CRS_NAMES = {
 def load_mission(path: str | os.PathLike) -> GeoMission:
     """Read and validate a mission file: GeoJSON, or GeoPackage / Shapefile / KML
     (``protean_mav.gis``, the optional ``gis`` extra)."""
-    from .gis import is_gis_path
+    from .gis import gis_document, is_gis_path
 
-    if is_gis_path(path):
-        from .gis import read_gis_mission
-
-        return read_gis_mission(path)
     source = str(path)
+    if is_gis_path(path):  # gis builds the FeatureCollection; parsing it is ours
+        return parse_mission(gis_document(path), source, default_name=Path(path).stem)
     try:
         raw = Path(path).read_bytes()
     except FileNotFoundError:

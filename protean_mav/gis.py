@@ -29,10 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from .errors import MissionInputError
-from .geo import ROLES, parse_mission
-from .patrol import GeoMission
+from .patrol import ROLES
 
-__all__ = ["GIS_SUFFIXES", "is_gis_path", "read_gis_mission", "gis_document"]
+__all__ = ["GIS_SUFFIXES", "is_gis_path", "gis_document"]
 
 #: File name endings read through GDAL, and the GDAL driver that writes each.
 GIS_SUFFIXES = {".gpkg": "GPKG", ".shp": "ESRI Shapefile", ".kml": "KML"}
@@ -58,12 +57,6 @@ def _pyogrio(source: str):
             f"{source}: reading {kind} files needs the GIS extra: {INSTALL_HINT}"
         ) from None
     return pyogrio
-
-
-def read_gis_mission(path: str | os.PathLike) -> GeoMission:
-    """Read and validate a mission kept as GeoPackage, Shapefile or KML."""
-    source = str(path)
-    return parse_mission(gis_document(path), source, default_name=Path(path).stem)
 
 
 def gis_document(path: str | os.PathLike) -> dict:

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 VEHICLES = ("rover", "copter")
+#: The roles of a mission file's features (``geo`` reads GeoJSON, ``gis`` the GIS formats).
+ROLES = ("patrol", "danger", "obstacle", "boundary")
 
 
 @dataclass(frozen=True)

@@ -159,13 +159,13 @@ def test_boundary_of_several_parts_is_refused(tmp_path):
 
 def test_a_layer_without_role_is_named_in_the_error(tmp_path):
     from protean_mav.errors import MissionInputError
-    from protean_mav.gis import read_gis_mission
+    from protean_mav.geo import load_mission
 
     path = tmp_path / "areas.gpkg"
     write_layer(path, "GPKG", "areas", _features()[1:], drop=("role",))
     with pytest.raises(MissionInputError, match=r"layer 'areas' \(the only one\), feature 1 "
                                                 r"has no 'role' attribute"):
-        read_gis_mission(path)
+        load_mission(path)
 
 
 def test_projected_geopackage_is_reprojected(tmp_path):
