@@ -72,9 +72,9 @@ def load_mission(path: str | os.PathLike) -> GeoMission:
     (``protean_mav.gis``, the optional ``gis`` extra)."""
     from .gis import gis_document, is_gis_path
 
+    if is_gis_path(path):
+        return parse_mission(gis_document(path), str(path), default_name=Path(path).stem)
     source = str(path)
-    if is_gis_path(path):  # gis builds the FeatureCollection; parsing it is ours
-        return parse_mission(gis_document(path), source, default_name=Path(path).stem)
     try:
         raw = Path(path).read_bytes()
     except FileNotFoundError:

@@ -10,9 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-VEHICLES = ("rover", "copter")
-#: The roles of a mission file's features (``geo`` reads GeoJSON, ``gis`` the GIS formats).
+#: The roles a mission file's features play (GeoJSON `role` property, a GIS layer or field).
 ROLES = ("patrol", "danger", "obstacle", "boundary")
+
+VEHICLES = ("rover", "copter")
 
 
 @dataclass(frozen=True)
