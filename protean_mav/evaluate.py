@@ -24,19 +24,32 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
+import shapely
+from shapely.geometry import LineString
 
 from . import bundled
 from .awg import awg
 from .formats.track_csv import offline_track_csv
-from .metrics import angle_range, describe_range, direction_changes, maa, mae
+from .geo import load_mission
+from .metrics import (
+    angle_range,
+    describe_range,
+    direction_changes,
+    maa,
+    mae,
+    plan_metrics,
+    segment_angles,
+)
 from .paper import PAPER, PAPER_STATE, case2_obstacles
+from .pipeline import plan_geo_mission
 from .planner import lap_sequence, polyline_length
 from .sim.fto import FtoParams
 from .sim.hybrid import HYBRID_PARAMS
 from .sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, OfflineRun, fly_plan
-from .sim.world import World
+from .sim.world import Obstacle, World
 
 POINTS_PER_LAP = 120
 TRACK_SAMPLE_S = 1.0  # tau of the paper
@@ -72,8 +85,6 @@ class Flight:
 
 def load_planned(path, state=PAPER_STATE, laps: int | None = None):
     """Plan a mission file with cat-map state ``state`` (optionally overriding its laps)."""
-    from .geo import load_mission
-    from .pipeline import plan_geo_mission
 
     geo = load_mission(path)
     if laps is not None:
@@ -143,8 +154,6 @@ def near_obstacle_metrics(flight: Flight, predictable: Flight | None) -> dict | 
     there, mean distance of the track there from ``predictable`` (the method-none track:
     TangentBug alone, the detour an adversary can foresee), and the MAA (line orientation)
     of the 1 s-sampled track there. None when the scene has no large obstacle."""
-    import shapely
-    from shapely.geometry import LineString
 
     big = large_obstacles(flight.world)
     if not big:
@@ -168,7 +177,6 @@ def near_obstacle_metrics(flight: Flight, predictable: Flight | None) -> dict | 
     seg = np.diff(s, axis=0)
     ok = np.hypot(seg[:, 0], seg[:, 1]) > 0
     if ok.sum() >= 2:
-        from .metrics import segment_angles
 
         th = segment_angles(s, "orientation")
         idx = np.flatnonzero(ok)[1:]  # the sample starting each later non-degenerate segment
@@ -199,7 +207,6 @@ def flight_row(case: str, flight: Flight, predictable: Flight | None = None,
 
 
 def plan_row(case: str, planned, paper_key: str | None = None, *, maa_one_lap=None) -> dict:
-    from .metrics import plan_metrics
 
     m = plan_metrics(planned.plan, POINTS_PER_LAP)
     row = {"case": case, "method": "awg", "path": "planned", "obstacles": 0, "laps":
@@ -215,7 +222,6 @@ def plan_row(case: str, planned, paper_key: str | None = None, *, maa_one_lap=No
 
 
 def _fig11_world():
-    from .sim.world import Obstacle, World
 
     return World(Obstacle(n, g, False) for n, g in case2_obstacles())
 
@@ -282,7 +288,6 @@ def seed_study(md: Path, say: Callable[[str], None]) -> list[dict]:
     """Near-large-obstacle metrics of AWG, FTO and hybrid over the paper's state and the
     SEED_STATES (AWG path and FTO stream both from the state, as ``FtoParams.from_key``
     does for a key; the paper's state keeps the FTO's documented seed)."""
-    from types import SimpleNamespace
 
     scenes = [("case 2 + Fig. 11 obstacles", md / "case2_square.geojson", _fig11_world()),
               ("scene_large", md / "scene_large.geojson", None)]

@@ -18,14 +18,29 @@ per figure would scatter one consistent look over ten files.
 from __future__ import annotations
 
 import io
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import PathPatch
+from matplotlib.path import Path as MPath
 
+from .awg import awg
+from .bundled import mission_path
+from .chaos import cat_map_orbit
+from .errors import MissionInputError
+from .fileio import write_atomic
+from .geo import load_mission
+from .metrics import mae, plan_metrics
 from .paper import PAPER_STATE, case2_obstacles
-from .sim.offline import SENSOR_RANGE_M
+from .pipeline import plan_geo_mission
+from .planner import additional_count, estimate_alpha_max, plan_local
+from .sim.offline import SENSOR_RANGE_M, fly_plan
+from .sim.world import Obstacle, World
 
 #: Case study 1 (Sec. 5.1): the octagon P1..P9 in metres, t_max 120 s, robot limit 1 m/s.
 OCTAGON = np.array([(5, 0), (0, 5), (0, 10), (5, 15), (10, 15), (15, 10), (15, 5), (10, 0),
@@ -49,7 +64,6 @@ FTO_COLOR = "tab:red"
 # ---- helpers ---------------------------------------------------------------------------
 
 def _figure(width_in: float = 6.4, height_in: float = 5.2):
-    from matplotlib.figure import Figure
 
     return Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
 
@@ -65,8 +79,6 @@ def _metres(ax, title: str, equal: bool = True) -> None:
 
 def _poly_patch(ax, geom, **style) -> None:
     """Fill a shapely (Multi)Polygon in local metres."""
-    from matplotlib.patches import PathPatch
-    from matplotlib.path import Path as MPath
 
     geom = getattr(geom, "geometry", geom)
     parts = getattr(geom, "geoms", [geom])
@@ -84,7 +96,6 @@ def _poly_patch(ax, geom, **style) -> None:
 
 def to_png(fig) -> bytes:
     """The PNG bytes of a Figure (Agg canvas, DPI dpi)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
@@ -94,7 +105,6 @@ def to_png(fig) -> bytes:
 
 def save_png(fig, path: str | Path) -> Path:
     """Write a Figure as PNG atomically (temp file + rename)."""
-    from .fileio import write_atomic
 
     return write_atomic(path, to_png(fig))
 
@@ -104,7 +114,6 @@ def save_png(fig, path: str | Path) -> Path:
 def compound_motion(x0: float, y0: float, v: float, steps: int) -> np.ndarray:
     """Eq. (2): the cat map (1) in a frame dragged along x at v per step; rows j = 0..steps
     (row 0 is the initial state, at x~ = x0)."""
-    from .chaos import cat_map_orbit
 
     xs, ys = cat_map_orbit(x0, y0, steps)
     j = np.arange(1, steps + 1, dtype=float)
@@ -134,8 +143,6 @@ def fig3_compound_motion(speeds=(0.0, 0.25, 0.5), steps: int = 100, state: tuple
 
 def fig5_one_leg(p_i=(1.0, 4.0), p_next=(5.0, 1.0), alpha_m: float = 2.0, v: float = 0.5,
                  state: tuple[float, float] = PAPER_STATE):
-    from .awg import awg
-    from .planner import additional_count
 
     p_i, p_next = np.asarray(p_i, float), np.asarray(p_next, float)
     L = float(np.hypot(*(p_next - p_i)))
@@ -178,7 +185,6 @@ def fig5_one_leg(p_i=(1.0, 4.0), p_next=(5.0, 1.0), alpha_m: float = 2.0, v: flo
 # ---- case study 1 ----------------------------------------------------------------------
 
 def case1_plan(alpha_m: float = CASE1_ALPHA_M, laps: int = 1, danger=None, state: tuple[float, float] = PAPER_STATE):
-    from .planner import plan_local
 
     return plan_local(OCTAGON, CASE1_TMAX_S, *state, alpha_m, laps, danger=danger)
 
@@ -189,7 +195,6 @@ def speed_vs_alpha(alphas: Sequence[float], laps: int = 20, state: tuple[float, 
 
 
 def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state: tuple[float, float] = PAPER_STATE):
-    from .planner import estimate_alpha_max
 
     alphas = np.round(np.arange(0.1, 3.01, 0.1), 6) if alphas is None else np.asarray(alphas)
     speeds = speed_vs_alpha(alphas, laps, state)
@@ -215,7 +220,6 @@ def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state: tuple[float, float] 
 
 
 def fig7_altered_path(state: tuple[float, float] = PAPER_STATE):
-    from .metrics import plan_metrics
 
     plan = case1_plan(state=state)
     m = plan_metrics(plan)
@@ -235,9 +239,6 @@ def fig7_altered_path(state: tuple[float, float] = PAPER_STATE):
 
 def campus_planned(state: tuple[float, float] = PAPER_STATE):
     """missions/campus_patrol.geojson planned with the paper's state (pipeline)."""
-    from .bundled import mission_path
-    from .geo import load_mission
-    from .pipeline import plan_geo_mission
 
     return plan_geo_mission(load_mission(mission_path("campus_patrol")), *state)
 
@@ -299,7 +300,6 @@ def fig9_three_laps(state: tuple[float, float] = PAPER_STATE):
 
 def mae_vs_alpha(alphas: Sequence[float], laps: int = 12, points_per_lap: int = 120,
                  state: tuple[float, float] = PAPER_STATE) -> np.ndarray:
-    from .metrics import plan_metrics
 
     return np.array([plan_metrics(case1_plan(float(a), laps, state=state), points_per_lap).mae_m
                      for a in alphas])
@@ -342,7 +342,6 @@ class FlownRun:
 
 
 def case2_plan(state: tuple[float, float] = PAPER_STATE):
-    from .planner import plan_local
 
     return plan_local(SQUARE, CASE2_TMAX_S, *state, CASE2_ALPHA_M)
 
@@ -350,8 +349,6 @@ def case2_plan(state: tuple[float, float] = PAPER_STATE):
 def _fly_case2(method: str, obstacles, state) -> FlownRun:
     """The case-study-2 plan flown by the offline robot (``sim.offline.fly_plan``: 1 m/s,
     TangentBug, 0.5 m sensor), the obstacles unknown to it."""
-    from .sim.offline import fly_plan
-    from .sim.world import Obstacle, World
 
     plan = case2_plan(state)
     world = World(Obstacle(n, g, False) for n, g in obstacles)
@@ -374,7 +371,6 @@ def fly_fto(obstacles=()) -> FlownRun:
 
 
 def _track_mae(xy: np.ndarray) -> float:
-    from .metrics import mae
 
     return mae(SQUARE, xy, 120)
 
@@ -459,7 +455,6 @@ FIGURES: dict[str, tuple[Callable, str]] = {
 
 def parse_only(only: str | None) -> list[str]:
     """``"fig3,fig7"`` (or ``"3,7"``) -> figure names; unknown names are a MissionInputError."""
-    from .errors import MissionInputError
 
     if not only:
         return list(FIGURES)
@@ -484,7 +479,6 @@ def draw_figures(outdir: str | Path, names: Iterable[str] | None = None,
                  progress: Callable[[str, Path, float], None] | None = None) -> list[Path]:
     """Render the named figures (default: all) to ``outdir/<name>.png``; returns the paths.
     ``progress(name, path, seconds)`` is called after each one."""
-    import time
 
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)

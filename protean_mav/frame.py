@@ -13,6 +13,7 @@ import math
 from functools import cached_property
 
 import numpy as np
+from pyproj import CRS, Transformer
 
 from .errors import MissionInputError
 
@@ -37,7 +38,6 @@ class LocalFrame:
 
     @cached_property
     def _transformers(self):
-        from pyproj import CRS, Transformer
 
         local = CRS.from_proj4(
             f"+proj=aeqd +lat_0={self.lat0_deg!r} +lon_0={self.lon0_deg!r} "

@@ -39,14 +39,17 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from shapely.geometry import LineString, Point, Polygon
+from shapely.validation import explain_validity
 
 from .errors import MissionInputError
 from .frame import LocalFrame
+from .gis import gis_document, is_gis_path
 from .patrol import ROLES, VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
 
 #: Consecutive vertices closer than this (degrees, ~0.1 mm) are one vertex.
@@ -70,7 +73,6 @@ _WGS84_CRS_NAMES = {
 def load_mission(path: str | os.PathLike) -> GeoMission:
     """Read and validate a mission file: GeoJSON, or GeoPackage / Shapefile / KML
     (``protean_mav.gis``, the optional ``gis`` extra)."""
-    from .gis import gis_document, is_gis_path
 
     if is_gis_path(path):
         return parse_mission(gis_document(path), str(path), default_name=Path(path).stem)
@@ -404,7 +406,6 @@ def _unwrap(lons, lon_ref: float) -> np.ndarray:
 
 
 def _polygons(geom: dict, where: str, *, allow_holes: bool) -> list:
-    from shapely.geometry import Polygon
 
     gtype = geom["type"]
     coords = geom.get("coordinates")
@@ -434,7 +435,6 @@ def _polygons(geom: dict, where: str, *, allow_holes: bool) -> list:
               for r in rings]
         poly_un = Polygon(un[0], un[1:])
         if not poly_un.is_valid:
-            from shapely.validation import explain_validity
 
             raise MissionInputError(f"{pw}: invalid polygon: {explain_validity(poly_un)}")
         out.append(Polygon(rings[0], rings[1:]))
@@ -553,7 +553,6 @@ def _params(props: dict, where: str):
 def validate_params(params: MissionParams, source: str) -> MissionParams:
     """Check a ``MissionParams`` built elsewhere (e.g. file values merged with the command
     line) with the same rules as the file's properties; returns it unchanged when valid."""
-    from dataclasses import asdict
 
     return replace(params, **_param_values(asdict(params), source, what="parameter"))
 
@@ -564,7 +563,6 @@ def validate_params(params: MissionParams, source: str) -> MissionParams:
 
 def _check_inside_boundary_deg(geo: GeoMission, src: str) -> None:
     """The route must lie inside the boundary (judged in unwrapped lon/lat degrees)."""
-    from shapely.geometry import LineString, Polygon
 
     ref = geo.patrol_lonlat[0][0]
 
@@ -578,7 +576,6 @@ def _check_inside_boundary_deg(geo: GeoMission, src: str) -> None:
     route = LineString(un(geo.patrol_lonlat))
     _report_outside(route, bpoly, geo.boundary.name, src, lambda x, y: (x, y))
     if geo.home_lonlat is not None:
-        from shapely.geometry import Point
 
         hx, hy = un([geo.home_lonlat])[0]
         if not bpoly.covers(Point(hx, hy)):
@@ -628,7 +625,6 @@ def _all_lonlat(geo: GeoMission) -> tuple[np.ndarray, np.ndarray]:
 
 def localize(geo: GeoMission) -> tuple[LocalMission, LocalFrame]:
     """Project a ``GeoMission`` to local ENU metres (pyproj azimuthal equidistant)."""
-    from shapely.geometry import LineString, Polygon
 
     origin = geo.frame_origin_lonlat or mission_bbox_centre(geo)
     frame = LocalFrame(*origin)
@@ -646,7 +642,6 @@ def localize(geo: GeoMission) -> tuple[LocalMission, LocalFrame]:
         g = npoly.geometry
         poly = Polygon(xy(g.exterior.coords), [xy(h.coords) for h in g.interiors])
         if not poly.is_valid:
-            from shapely.validation import explain_validity
 
             raise MissionInputError(
                 f"{npoly.name}: polygon becomes invalid in the local frame: "

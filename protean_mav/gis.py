@@ -28,6 +28,12 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import shapely
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+from shapely.geometry import mapping
+
 from .errors import MissionInputError
 from .patrol import ROLES
 
@@ -94,8 +100,6 @@ def _first_line(exc: BaseException) -> str:
 
 
 def _layer_features(pyogrio, source: str, layer: str, n_layers: int) -> list[dict]:
-    import shapely
-    from shapely.geometry import mapping
 
     try:
         meta, _fids, wkb, field_data = pyogrio.raw.read(source, layer=layer)
@@ -192,8 +196,6 @@ def _transformer(crs: str | None, source: str, layer: str):
     """A vectorised (x, y) -> (lon, lat) function, or None when the layer is already WGS84."""
     if not crs:
         return None
-    from pyproj import CRS, Transformer
-    from pyproj.exceptions import CRSError
 
     try:
         src = CRS.from_user_input(crs)
@@ -206,7 +208,6 @@ def _transformer(crs: str | None, source: str, layer: str):
     t = Transformer.from_crs(src, wgs84, always_xy=True)
 
     def apply(xy):
-        import numpy as np
 
         lon, lat = t.transform(xy[:, 0], xy[:, 1])
         return np.column_stack([lon, lat])

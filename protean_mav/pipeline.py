@@ -14,16 +14,25 @@ files and key, with the parameter resolution and key binding the key depends on.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InfeasibleMissionError, KeyDoesNotFitError, KeyFileError, MissionInputError
+from .fileio import write_many_atomic
+from .formats.geojson_out import path_geojson
+from .formats.qgc_plan import plan_json
+from .formats.wpl import waypoints_text
 from .frame import LocalFrame
+from .geo import localize, parse_mission
+from .item_builder import build_fence_items, build_mission_items
+from .items import home_item, with_home_item
 from .key import MissionKey, mission_digest, new_key
+from .metrics import plan_metrics
 from .patrol import GeoMission, LocalMission, MissionParams
 from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
+from .sim.kinematics import VehicleLimits
 from .sim.simulate import Track, simulate_items
 
 OUTPUT_FILES = ("mission.plan", "mission.waypoints", "path.geojson")
@@ -83,7 +92,6 @@ def _plan(local: LocalMission, tmax_s: float, x0: float, y0: float, alpha_m: flo
 
 def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
     """Plan a GeoMission with the cat-map state (x0, y0) of its key."""
-    from .geo import localize
 
     local, frame = localize(geo)
     # Quantise the route to 1 micrometre. The projection round trip leaves ~1e-10 m of noise,
@@ -207,7 +215,6 @@ def vehicle_limits(params: MissionParams):
     """The sim's VehicleLimits for a mission's measured limits (None: constant speed)."""
     if params.max_accel_mps2 is None:
         return None
-    from .sim.kinematics import VehicleLimits
 
     base = VehicleLimits.default(params.vehicle)
     return replace(
@@ -220,7 +227,6 @@ def vehicle_limits(params: MissionParams):
 
 def uploaded_items(planned: PlannedMission) -> list:
     """The mission as an ArduPilot-flavour autopilot stores it: home as item 0."""
-    from .items import home_item, with_home_item
 
     items, _ = mission_items(planned)
     return with_home_item(items, home_item(planned.home_lonlat, 0.0))
@@ -251,7 +257,6 @@ def kinematic_track(planned: PlannedMission):
 def mission_document(geo: GeoMission) -> dict:
     """A normalised GeoJSON FeatureCollection of the mission; ``geo.parse_mission`` reads it
     back to the same GeoMission. This is what a key stores."""
-    from dataclasses import asdict
 
     params = {k: v for k, v in asdict(geo.params).items() if v is not None}
     patrol = [list(c) for c in geo.patrol_lonlat]
@@ -302,7 +307,6 @@ def bind_key(key: MissionKey, planned: PlannedMission) -> tuple[MissionKey, bool
 
 def planned_from_key(key: MissionKey) -> PlannedMission:
     """Recompute the mission from the key alone (what an ally does)."""
-    from .geo import parse_mission
 
     if key.mission is None:
         raise KeyFileError("this key is not bound to a mission yet; run `protean-mav plan --key`")
@@ -315,9 +319,6 @@ def planned_from_key(key: MissionKey) -> PlannedMission:
 
 def render_outputs(planned: PlannedMission) -> dict[str, str]:
     """The mission files' contents, by file name (deterministic bytes)."""
-    from .formats.geojson_out import path_geojson
-    from .formats.qgc_plan import plan_json
-    from .formats.wpl import waypoints_text
 
     items, fence = mission_items(planned)
     home = (*planned.home_lonlat, 0.0)
@@ -331,7 +332,6 @@ def render_outputs(planned: PlannedMission) -> dict[str, str]:
 
 def mission_items(planned: PlannedMission):
     """(mission items, fence items) of a planned mission."""
-    from .item_builder import build_fence_items, build_mission_items
 
     p = planned.geo.params
     items = build_mission_items(
@@ -352,7 +352,6 @@ def mission_items(planned: PlannedMission):
 
 def write_outputs(planned: PlannedMission, outdir: str | Path) -> list[Path]:
     """Write every mission file into ``outdir`` atomically (all or none)."""
-    from .fileio import write_many_atomic
 
     out = Path(outdir)
     files = {out / name: text for name, text in render_outputs(planned).items()}
@@ -361,7 +360,6 @@ def write_outputs(planned: PlannedMission, outdir: str | Path) -> list[Path]:
 
 def summary(planned: PlannedMission, key: MissionKey) -> dict:
     """What `plan --json` prints: counts, lengths, speeds, alpha, metrics. No secret."""
-    from .metrics import plan_metrics
 
     plan = planned.plan
     m = plan_metrics(plan)

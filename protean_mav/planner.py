@@ -20,10 +20,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
+from shapely.geometry import LineString, Point
 
 from .awg import awg_legs
 from .chaos import check_initial_state
 from .errors import InfeasibleMissionError, MissionInputError
+from .safety import SafetyFilter
 
 # Point kinds in a plan.
 REFERENCE = 0  # a vertex of the user's route
@@ -158,7 +161,6 @@ def plan_local(
     v_mps = speed_from_tmax(pts, tmax_s)  # eq. (9), on the user's route
     ref, in_danger = split_at_danger(pts, danger)
 
-    from .safety import SafetyFilter
 
     safety = SafetyFilter.build(obstacles, boundary, safety_buffer_m)
     safety.check_reference(ref)
@@ -250,8 +252,6 @@ def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
     """
     if danger is None:
         return pts, np.ones(len(pts) - 1, dtype=bool)
-    import shapely
-    from shapely.geometry import LineString, Point
 
     zones = [getattr(z, "geometry", z) for z in danger]
     if not zones:

@@ -19,6 +19,8 @@ from datetime import datetime
 
 import numpy as np
 
+from .errors import ProteanError
+from .frame import LocalFrame
 from .key import MissionKey, load_key
 from .pipeline import PlannedMission, planned_from_key
 from .start_time import parse_utc
@@ -34,7 +36,6 @@ class Replay:
             self._t, self._x, self._y = plan.t_s, plan.path[:, 0], plan.path[:, 1]
             self._z = np.full(len(self._t), planned.altitude_m)
         else:
-            from .frame import LocalFrame
 
             tr = planned.track
             self._frame = LocalFrame(*planned.home_lonlat)
@@ -54,7 +55,6 @@ class Replay:
 
     def seconds_since_start(self, when: datetime) -> float:
         if self.start is None:
-            from .errors import ProteanError
 
             raise ProteanError(
                 "no mission start time: give --start (ISO-8601) or the start.json written by "

@@ -15,6 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
+from shapely.geometry import LineString
 
 from .errors import InfeasibleMissionError
 
@@ -52,7 +54,6 @@ class SafetyFilter:
         """Rule 1: the user's route itself must be clear."""
         if not self.active:
             return
-        import shapely
 
         if self.inside is not None:
             out = ~shapely.contains_xy(self.inside, ref[:, 0], ref[:, 1])
@@ -72,7 +73,6 @@ class SafetyFilter:
             )
 
     def _blocker(self, a, b) -> str:
-        from shapely.geometry import LineString
 
         seg = LineString([a, b])
         for name, g in zip(self.names, self.grown):
@@ -82,7 +82,6 @@ class SafetyFilter:
 
     def _bad_segments(self, path: np.ndarray) -> np.ndarray:
         """Indices k of legs path[k] -> path[k+1] that cut an obstacle or leave the boundary."""
-        import shapely
 
         if len(path) < 2:
             return np.empty(0, dtype=np.int64)
@@ -104,7 +103,6 @@ class SafetyFilter:
         keep = np.ones(len(path), dtype=bool)
         if not self.active:
             return keep, 0, 0
-        import shapely
 
         n_obst = n_bound = 0
         if self.grown:

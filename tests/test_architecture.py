@@ -1,5 +1,6 @@
-"""The shape of the package: no import cycle between its modules, and no module over about
-400 lines unless its docstring says why (an explicit, short allow-list)."""
+"""The shape of the package: no import cycle between its modules, imports at module top in
+the library (lazy only in protean_mav/cli/, for start-up time), and no module over about
+400 lines unless its docstring says why (explicit, short allow-lists)."""
 
 from __future__ import annotations
 
@@ -132,3 +133,45 @@ def test_no_long_module_without_a_reason():
     for rel in LONG_MODULES:
         doc = ast.get_docstring(ast.parse((ROOT / rel).read_text(encoding="utf-8"))) or ""
         assert WHY in " ".join(doc.split()), f"{rel}: its docstring does not say why it is long"
+
+
+#: Imports that stay inside functions in the library, each with why.
+LAZY_IMPORTS: dict[tuple[str, str], str] = {
+    ("protean_mav/mavlink/link.py", "pymavlink"):
+        "MAVLINK20=1 must be in the environment before pymavlink is first imported",
+}
+
+
+def _nested_imports(node: ast.AST, in_func: bool = False, in_try: bool = False):
+    """(imported module, line) of imports inside functions, outside try blocks."""
+    for child in ast.iter_child_nodes(node):
+        f = in_func or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef))
+        t = in_try or isinstance(child, ast.Try)
+        if in_func and not in_try and isinstance(child, (ast.Import, ast.ImportFrom)):
+            if isinstance(child, ast.ImportFrom):
+                mod = "." * child.level + (child.module or "")
+            else:
+                mod = child.names[0].name
+            yield mod, child.lineno
+        yield from _nested_imports(child, f, t)
+
+
+def function_level_imports() -> list[tuple[str, str, int]]:
+    """(module path, imported module, line) of every import inside a function of a library
+    module outside protean_mav/cli/ (where imports are lazy on purpose: start-up time) and
+    outside try blocks (optional dependencies)."""
+    out = []
+    for path in _modules().values():
+        rel = path.relative_to(ROOT).as_posix()
+        if not rel.startswith("protean_mav/cli/"):
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+            out += [(rel, mod, line) for mod, line in _nested_imports(tree)]
+    return out
+
+
+def test_library_imports_sit_at_module_top():
+    lazy = [(rel, mod, line) for rel, mod, line in function_level_imports()
+            if not any(rel == r and (mod == m or mod.startswith(m + "."))
+                       for r, m in LAZY_IMPORTS)]
+    assert lazy == [], "imports inside library functions (move them to the top): " + ", ".join(
+        f"{rel}:{line} {mod}" for rel, mod, line in lazy)

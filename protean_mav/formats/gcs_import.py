@@ -21,8 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MissionInputError
+from ..geo import loads_json, parse_mission
 from ..items import MissionItem
 from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
+from .qgc_plan import read_plan
+from .wpl import read_waypoints
 
 __all__ = ["import_mission", "mission_geojson_text"]
 
@@ -70,8 +73,6 @@ def import_mission(path: str | Path, params: dict[str, Any] | None = None,
 
 
 def _from_plan(text: str, source: str) -> dict:
-    from ..geo import loads_json
-    from .qgc_plan import read_plan
 
     items, _fence, _home = read_plan(text, source=source, ignore_rally=True)
     doc = loads_json(text, source)  # read_plan checked its structure
@@ -102,7 +103,6 @@ def _from_plan(text: str, source: str) -> dict:
 
 
 def _from_waypoints(text: str, source: str) -> dict:
-    from .wpl import read_waypoints
 
     home, items = read_waypoints(text, source=source)
     wp_items = [it for it in items if it.command == MAV_CMD_NAV_WAYPOINT]
@@ -135,7 +135,6 @@ def _same(a, b) -> bool:
 
 def _document(drawn: dict, params: dict[str, Any], name: str, source: str
               ) -> tuple[dict, list[str]]:
-    from ..geo import parse_mission
 
     route = drawn["route"]
     if not route:

@@ -17,6 +17,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
+from pyproj import Geod
 
 COORD_DECIMALS = 8
 
@@ -82,7 +83,6 @@ def _point_line(i: int, lon: float, lat: float, t_s: float, awg: bool, lap: int)
 
 def path_length_m(lonlat) -> float:
     """Geodesic length (WGS84) of a lon/lat polyline, metres (pyproj.Geod)."""
-    from pyproj import Geod
 
     arr = np.asarray(lonlat, dtype=float).reshape(-1, 2)
     if len(arr) < 2:

@@ -29,6 +29,8 @@ import math
 from collections.abc import Sequence
 
 from ..errors import MissionInputError
+from ..geo import loads_json
+from ..item_builder import fence_items_e7
 from ..items import MissionItem, deg_to_e7
 from ..mavlink.mission_protocol.constants import (
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
@@ -181,8 +183,6 @@ def read_plan(text: str, *, source: str = "plan file", ignore_rally: bool = Fals
 
     Rally points are refused (the uploader would silently drop them) unless ``ignore_rally``.
     """
-    from ..geo import loads_json
-    from ..item_builder import fence_items_e7
 
     doc = loads_json(text, source)  # one-line errors; NaN/Infinity literals refused
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":

@@ -9,12 +9,15 @@ mission's start time that ally replay (``protean_mav.replay``) needs.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from pathlib import Path
 
 from ..errors import LinkError
+from ..fileio import write_atomic
 from ..items import MissionItem
 from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
 from ..start_time import START_FILE_FORMAT, START_FILE_NAME
@@ -181,10 +184,7 @@ def write_start_file(source, vehicle: Vehicle, record: StartRecord, n_items: int
 
     The key file is never touched: ally replay reads ``start_utc`` from here.
     """
-    import json
-    from pathlib import Path
 
-    from ..fileio import write_atomic
 
     doc = {
         "format": START_FILE_FORMAT,

@@ -26,6 +26,7 @@ import time
 from dataclasses import dataclass
 
 from ..errors import LinkError
+from ..items import deg_to_e7
 
 # Must be set before pymavlink.mavutil is imported anywhere in this process.
 os.environ["MAVLINK20"] = "1"
@@ -303,7 +304,6 @@ class GhostVehicle:
 
     def send_position(self, lat_deg: float, lon_deg: float, alt_amsl_m: float,
                       rel_alt_m: float, heading_deg: float | None = None) -> None:
-        from ..items import deg_to_e7
 
         self.tick()
         hdg = 65535 if heading_deg is None else int(round(heading_deg % 360.0 * 100)) % 36000

@@ -18,6 +18,13 @@ from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from typing import Any
 
+from mavsdk.component_type import ComponentType
+from mavsdk.logging import log_subscribe
+from mavsdk.mavsdk import Configuration, Mavsdk
+from mavsdk.plugins.action.action import Action, ActionResult
+from mavsdk.plugins.mission_raw.mission_raw import MissionItem as MI
+from mavsdk.plugins.mission_raw.mission_raw import MissionPlan, MissionRaw, MissionRawResult
+
 from ..errors import LinkError
 from ..items import MissionItem, compare_items
 from .autopilot import (
@@ -74,9 +81,6 @@ class MavsdkBackend:
         if signing_key is not None:
             raise LinkError("the mavsdk backend cannot sign MAVLink (MAVSDK's Python API has "
                             "no signing); use --backend pymavlink with --signing-key")
-        from mavsdk.component_type import ComponentType
-        from mavsdk.logging import log_subscribe
-        from mavsdk.mavsdk import Configuration, Mavsdk
 
         log_subscribe(lambda *a: True)  # MAVSDK logs to stdout; keep our output clean
         self.endpoint = parse_url(url, baud)
@@ -99,7 +103,6 @@ class MavsdkBackend:
 
     # -- discovery -----------------------------------------------------------------------
     def connect(self, heartbeat_timeout_s: float) -> Vehicle:
-        from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
 
         until = min(self.deadline, time.monotonic() + heartbeat_timeout_s)
         first_seen: dict[int, float] = {}
@@ -159,7 +162,6 @@ class MavsdkBackend:
 
     @staticmethod
     def _to_mavsdk(items):
-        from mavsdk.plugins.mission_raw.mission_raw import MissionItem as MI
 
         # MAVSDK refuses a plan in which no item (or more than one) is marked current
         # (CURRENT_INVALID); autopilots ignore the flag on upload, so mark item 0 when the
@@ -194,7 +196,6 @@ class MavsdkBackend:
         raise AssertionError("unreachable")
 
     def _upload_once(self, items, mission_type, progress=None) -> UploadResult:
-        from mavsdk.plugins.mission_raw.mission_raw import MissionPlan, MissionRawResult
 
         n = len(items)
         what = f"{TYPE_NAMES.get(mission_type, 'mission')} upload"
@@ -251,7 +252,6 @@ class MavsdkBackend:
         raise AssertionError("unreachable")
 
     def _download_once(self, mission_type, progress=None) -> list[MissionItem]:
-        from mavsdk.plugins.mission_raw.mission_raw import MissionRawResult
 
         what = f"{TYPE_NAMES.get(mission_type, 'mission')} download"
         mr = self.mission_raw
@@ -271,8 +271,6 @@ class MavsdkBackend:
 
     def start(self, items: Sequence[MissionItem], log: Callable[[str], None] | None = None
               ) -> StartRecord:
-        from mavsdk.plugins.action.action import Action, ActionResult
-        from mavsdk.plugins.mission_raw.mission_raw import MissionRawResult
 
         check_startable(items, self._vehicle())
         action = Action(self.system)

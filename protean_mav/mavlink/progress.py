@@ -6,8 +6,12 @@ stays silent, so scripts and CI logs get only the final summary line.
 
 from __future__ import annotations
 
+import json
 import sys
 import time
+from datetime import UTC, datetime
+
+from pyproj import Geod
 
 
 class TransferProgress:
@@ -66,7 +70,6 @@ class MissionWatch:
 
     def __init__(self, link, vehicle, replay, *, ghost=None, stream=None, tty=None,
                  rate_hz: float = 2.0, clock=None):
-        from pyproj import Geod
 
         self.link = link
         self.vehicle = vehicle
@@ -116,7 +119,6 @@ class MissionWatch:
         return self.summary()
 
     def _tick(self) -> None:
-        from datetime import UTC, datetime
 
         now_unix = self.clock()
         t_s = self.replay.seconds_since_start(datetime.fromtimestamp(now_unix, tz=UTC))
@@ -144,7 +146,6 @@ class MissionWatch:
         self._draw(row, t_s, err)
 
     def _draw(self, row: dict, t_s: float, err) -> None:
-        import json
 
         if not self.tty:
             self.stream.write(json.dumps(row, separators=(",", ":")) + "\n")

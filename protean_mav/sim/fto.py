@@ -29,6 +29,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from shapely import affinity
+from shapely.geometry import Point, box
 
 from ..chaos import cat_map, check_initial_state
 from .sensor import EdgeSet
@@ -168,8 +170,6 @@ def place_fto(draw: FtoDraw, pos_xy, heading_rad: float, depth_m: float):
     """The FTO rectangle for ``draw`` in front of a robot at ``pos_xy`` heading
     ``heading_rad`` (ENU, from east): a wall ``width x depth`` across the course, its near
     face at least ``ahead_m`` from the robot."""
-    from shapely import affinity
-    from shapely.geometry import Point, box
 
     pos = np.asarray(pos_xy, dtype=float)
     h = np.array((math.cos(heading_rad), math.sin(heading_rad)))
@@ -265,7 +265,6 @@ class FtoNavigator:
         return draw.onset_s + draw.duration_s
 
     def _spawn(self, draw: FtoDraw, pos, goal, t_s: float) -> None:
-        from shapely.geometry import Point
 
         heading = self._heading
         if heading is None:

@@ -16,6 +16,8 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
 
 from ..errors import MissionInputError
 
@@ -48,8 +50,6 @@ class World:
     """Static polygon obstacles (metres). Immutable after construction."""
 
     def __init__(self, obstacles: Iterable[Obstacle | object] = ()):
-        import shapely
-        from shapely.geometry import MultiPolygon, Polygon
 
         obs: list[Obstacle] = []
         for k, ob in enumerate(obstacles):
@@ -102,7 +102,6 @@ class World:
 
     @cached_property
     def _tree(self):
-        import shapely
 
         return shapely.STRtree(self.polygons)
 
@@ -122,7 +121,6 @@ class World:
     # ---- queries -----------------------------------------------------------------------
     def inside(self, xy, *, known_only: bool = False) -> np.ndarray:
         """Bool per point of ``xy`` (shape (2,) or (N, 2)): strictly inside some obstacle."""
-        import shapely
 
         pts = np.atleast_2d(np.asarray(xy, dtype=float))
         out = np.zeros(len(pts), dtype=bool)
@@ -134,7 +132,6 @@ class World:
 
     def clearance(self, xy) -> np.ndarray:
         """Distance (m) of each point to the nearest obstacle; 0 inside one, inf if none."""
-        import shapely
 
         pts = np.atleast_2d(np.asarray(xy, dtype=float))
         if not self.obstacles:
@@ -154,7 +151,6 @@ class World:
         adds time-limited obstacles as ``(name, polygon, active)`` with ``active`` a bool per
         track point; a segment is judged against it when either end is active.
         """
-        import shapely
 
         pts = np.asarray(xy, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2:
