@@ -7,6 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import MissionInputError
+from ..formats.qgc_plan import plan_json
+from ..formats.wpl import waypoints_text
 from ..items import MissionItem
 from .mission_protocol.constants import (
     MAV_MISSION_TYPE_FENCE,
@@ -55,16 +57,12 @@ def file_text(d: Downloaded, path: Path, log=None) -> str:
     if d.vehicle.home_is_item0 and items:
         home, items = items[0], items[1:]
     if path.suffix == ".waypoints":
-        from ..formats.wpl import waypoints_text
-
         if d.fence or d.rally:
             say(f"{len(d.fence)} fence and {len(d.rally)} rally items not written: a "
                 f".waypoints file holds the mission only (use .plan)")
         if home is None:
             home = MissionItem(seq=0, frame=0, command=16)  # no home item on this autopilot
         return waypoints_text(items, home)
-    from ..formats.qgc_plan import plan_json
-
     if not items:
         raise MissionInputError("the vehicle holds no mission items: nothing to write as "
                                 "a .plan (a .waypoints file can hold home alone)")

@@ -20,6 +20,7 @@ import time
 from ..errors import LinkError
 from .ftp import mission_file as mf
 from .ftp.client import FtpError
+from .ftp_transfer import FtpLink, NoSpaceError, advertises_ftp, read_plan, write_mission
 from .mission_client import UploadResult
 from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 
@@ -63,8 +64,6 @@ class ChosenPath:
         link = getattr(self.backend, "link", None)
         if link is None:
             return self._no_ftp(f"the {self.backend.name} backend has no MAVLink FTP client")
-        from .ftp_transfer import FtpLink, advertises_ftp
-
         deadline = self.backend.deadline
         rtt: list[float] = []
         if not advertises_ftp(link, vehicle, deadline=deadline, rtt=rtt):
@@ -93,8 +92,6 @@ class ChosenPath:
                 self.log("fence: by the mission protocol (ArduPilot applies an FTP upload "
                          "to the mission only)")
             return self.backend.upload(items, mission_type, progress)
-        from .ftp_transfer import NoSpaceError, write_mission
-
         t0 = time.monotonic()
         r0 = self.ftp.client.retransmissions
         try:
@@ -113,8 +110,6 @@ class ChosenPath:
         self._tell()
         if self.path != "ftp":
             return self.backend.download(mission_type, progress)
-        from .ftp_transfer import read_plan
-
         return read_plan(self.ftp, mission_type, progress)
 
     def start(self, items, log=None):
