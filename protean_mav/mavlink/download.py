@@ -10,6 +10,7 @@ from ..errors import MissionInputError
 from ..formats.qgc_plan import plan_json
 from ..formats.wpl import waypoints_text
 from ..items import MissionItem
+from .autopilot import Vehicle
 from .mission_protocol.constants import (
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
@@ -21,7 +22,7 @@ SUFFIXES = (".waypoints", ".plan")
 
 @dataclass(frozen=True)
 class Downloaded:
-    vehicle: object
+    vehicle: Vehicle
     mission: tuple[MissionItem, ...]
     fence: tuple[MissionItem, ...]
     rally: tuple[MissionItem, ...]

@@ -53,7 +53,7 @@ def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
             continue
         t = msg.get_type()
         if t == "AUTOPILOT_VERSION":
-            if rtt is not None and asks == 1:
+            if rtt is not None and asks == 1 and first_ask is not None:
                 rtt.append(time.monotonic() - first_ask)
             return bool(msg.capabilities & MAV_PROTOCOL_CAPABILITY_FTP)
         if (t == "COMMAND_ACK" and msg.command == MAV_CMD_REQUEST_MESSAGE

@@ -34,12 +34,9 @@ class ChosenPath:
         self.backend = backend
         self.via = via
         self.log = log or (lambda _text: None)
+        self.name = backend.name
         self.path = "mission"  # decided in connect()
-        self.ftp = None
-
-    @property
-    def name(self) -> str:
-        return self.backend.name
+        self.ftp: FtpLink | None = None
 
     def connect(self, heartbeat_timeout_s: float):
         vehicle = self.backend.connect(heartbeat_timeout_s)
@@ -92,10 +89,12 @@ class ChosenPath:
                 self.log("fence: by the mission protocol (ArduPilot applies an FTP upload "
                          "to the mission only)")
             return self.backend.upload(items, mission_type, progress)
+        ftp = self.ftp
+        assert ftp is not None  # path "ftp" is chosen only with a link
         t0 = time.monotonic()
-        r0 = self.ftp.client.retransmissions
+        r0 = ftp.client.retransmissions
         try:
-            write_mission(self.ftp, items, progress)
+            write_mission(ftp, items, progress)
         except NoSpaceError:
             # FTP cannot say how many items fit; the mission protocol's NO_SPACE answer and
             # capacity probe can, so the user learns by how much to shorten the mission
@@ -104,12 +103,13 @@ class ChosenPath:
         if progress is not None:
             progress(len(items), len(items))
         return UploadResult(len(items), time.monotonic() - t0,
-                            self.ftp.client.retransmissions - r0)
+                            ftp.client.retransmissions - r0)
 
     def download(self, mission_type, progress=None):
         self._tell()
         if self.path != "ftp":
             return self.backend.download(mission_type, progress)
+        assert self.ftp is not None
         return read_plan(self.ftp, mission_type, progress)
 
     def start(self, items, log=None):

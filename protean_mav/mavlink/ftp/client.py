@@ -36,6 +36,8 @@ from .protocol import FtpError
 
 BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's transfer_size)
 NO_SESSION_WAIT_S = 3.0  # after NAK NoSessionsAvailable (ArduPilot frees idle sessions at 3 s)
+_DOING = {"reset": "ResetSessions", "open": "opening", "create": "creating", "burst": "reading",
+          "read": "reading", "write": "writing", "terminate": "closing", "truncate": "truncating"}
 
 
 @dataclass
@@ -91,8 +93,7 @@ class FtpClient:
         return self._first(now)
 
     def probe(self, path: str, now: float) -> list[bytes]:
-        """Open ``path`` read-only and close it again: does the file exist? ``result`` is
-        the size the server reported."""
+        """Open ``path`` read-only and close it: ``result`` is the size it reported."""
         self._begin("probe", path, now)
         return self._first(now)
 
@@ -229,9 +230,7 @@ class FtpClient:
             return self._finish(self._assembled())  # all data is here; the server times out
         if self._op == "probe" and self._step == "terminate":
             return self._finish(self._size)
-        what = {"reset": "ResetSessions", "open": "opening", "create": "creating",
-                "burst": "reading", "read": "reading", "write": "writing",
-                "terminate": "closing", "truncate": "truncating"}.get(self._step, self._step)
+        what = _DOING.get(self._step, self._step)
         return self._fail(f"FTP {what} {self.path or 'sessions'}: no answer from the vehicle "
                           f"after {self.retries + 1} tries (link lost?)")
 
@@ -337,6 +336,8 @@ class FtpClient:
 
     def _read_answer(self, r: P.Payload, now: float) -> list[bytes]:
         p = next(iter(self._pending.values()), None)
+        if p is None:
+            return []  # nothing asked: a late packet of a finished step
         # a burst's answers count on from the request's seq + 1, one per packet
         span = BURST_PACKETS if self._step == "burst" else 1
         current = p is not None and (r.seq - 1 - p.payload.seq) & 0xFFFF < span
@@ -345,8 +346,8 @@ class FtpClient:
                 return []
             if r.req_opcode == P.OP_BURST_READ_FILE:
                 gap = now - self._last_burst_packet
-                self._burst_gap_s = gap if not self._burst_gap_s else (
-                    0.8 * self._burst_gap_s + 0.2 * gap)
+                g = self._burst_gap_s
+                self._burst_gap_s = 0.8 * g + 0.2 * gap if g else gap
                 self._last_burst_packet = now
                 asked = self.burst_size
             else:

@@ -160,9 +160,10 @@ class FtpServer:
             if s is None:
                 idx = i
                 break
-        if idx is None:
-            idx = min(range(len(self.sessions)), key=lambda i: self.sessions[i].last_send)
-            old = self.sessions[idx]
+        if idx is None:  # every slot taken: the one idle longest, if idle long enough
+            taken = [x for x in self.sessions if x is not None]
+            old = min(taken, key=lambda x: x.last_send)
+            idx = self.sessions.index(old)
             if old.last_send != 0 and now - old.last_send < SESSION_BUSY_S:
                 return None
             self._close(old)
