@@ -31,6 +31,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("evaluate", "Reproduce the paper's case studies and write a results table."),
     "figures": ("figures", "Draw the paper's figures (PNG) from our implementation."),
     "plot": ("plot", "Draw a plan or a flown track as a PNG."),
+    "preview": ("preview", "Draw a plan on a map in one self-contained HTML file (offline)."),
+    "serve": ("serve", "Live map of several vehicles beside where their keys say they are."),
 }
 
 

@@ -1,0 +1,241 @@
+"""Several vehicles' telemetry against their keys: the live state of the command post.
+
+Built on the same pieces as ``watch``: ``mavlink.link.open_link`` for each connection,
+``mavlink.autopilot.is_autopilot_heartbeat`` to tell a flight controller from ground
+stations, peripherals and ghosts, the GCS heartbeat and MAV_CMD_REQUEST_MESSAGE that
+``find_autopilot`` sends so a ``udpout`` vehicle learns our address, and ``Replay`` (with
+``Replay.schedule_lag_s``) for the prediction. What is new is only the bookkeeping of
+several system ids at once.
+
+State of one vehicle (the exact shape of ``GET /api/state``)::
+
+    {"sysid", "actual": {"lat", "lon", "alt_m"} | null, "predicted": {"lat", "lon"} | null,
+     "error_m", "schedule_s", "current_item", "link_ok"}
+
+``alt_m`` is GLOBAL_POSITION_INT's altitude (AMSL, as the SITL's track CSV records it).
+While a vehicle's fix is fresh (heard within ``link_timeout_s``) everything is evaluated
+at the moment that fix was received, so the error compares positions of one instant;
+otherwise the prediction is for now and the error is null. ``link_ok``: a heartbeat from
+that system within ``link_timeout_s`` (3 s, the mission client's "link lost").
+Nothing of the key but these positions ever leaves this module.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+
+__all__ = ["Fleet", "FleetReader", "VehicleEntry", "assign_keys"]
+
+LINK_TIMEOUT_S = 3.0
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MSG_GLOBAL_POSITION_INT = 33
+
+
+def iso_utc(unix_s: float) -> str:
+    return datetime.fromtimestamp(unix_s, tz=UTC).isoformat(
+        timespec="milliseconds").replace("+00:00", "Z")
+
+
+@dataclass
+class VehicleEntry:
+    sysid: int
+    replay: object | None = None  # Replay with its start set, or None (no key for it)
+    fix: tuple | None = None  # (lat, lon, alt_amsl_m, received_unix_s)
+    current_item: int | None = None
+    heartbeat_unix_s: float | None = None
+    fixes: int = 0
+    state: dict = field(default_factory=dict)
+
+
+def assign_keys(missions, explicit: dict[int, object]) -> tuple[dict[int, object], list]:
+    """(sysid -> mission, missions still unmatched). ``explicit`` comes from
+    ``--key SYSID=FILE``; the others are matched by the system id in their start.json."""
+    from ..errors import MissionInputError
+
+    by_sysid = dict(explicit)
+    unmatched = []
+    for m in missions:
+        if m.system_id is None:
+            unmatched.append(m)
+            continue
+        if m.system_id in by_sysid:
+            raise MissionInputError(f"two keys for system {m.system_id}: "
+                                    f"{by_sysid[m.system_id].key_path} and {m.key_path}")
+        by_sysid[m.system_id] = m
+    return by_sysid, unmatched
+
+
+class Fleet:
+    """Thread-safe state of every vehicle heard or expected.
+
+    ``missions`` maps system id -> LoadedMission; ``spare`` missions (no system id known)
+    are given, in order, to the first vehicles heard that have no key. ``listeners`` are
+    called as ``f(sysid, received_unix_s)`` after each position update, from the reader
+    thread.
+    """
+
+    def __init__(self, missions: dict[int, object], spare=(), *, clock=time.time,
+                 link_timeout_s: float = LINK_TIMEOUT_S):
+        from pyproj import Geod
+
+        self._geod = Geod(ellps="WGS84")
+        self._lock = threading.Lock()
+        self.clock = clock
+        self.link_timeout_s = link_timeout_s
+        self.missions = dict(missions)
+        self._spare = list(spare)
+        self.vehicles: dict[int, VehicleEntry] = {
+            s: VehicleEntry(s, m.replay) for s, m in sorted(self.missions.items())}
+        self.listeners: list = []
+        self.on_new_vehicle = None  # f(sysid, mission or None), called once per new sysid
+        for v in self.vehicles.values():
+            v.state = self._evaluate(v, clock())
+
+    # -- input: one MAVLink message -----------------------------------------------------
+    def handle(self, msg, now_unix: float | None = None) -> None:
+        from ..mavlink.autopilot import is_autopilot_heartbeat
+
+        now = self.clock() if now_unix is None else now_unix
+        t = msg.get_type()
+        sysid = msg.get_srcSystem()
+        if t == "HEARTBEAT":
+            if not is_autopilot_heartbeat(msg):
+                return
+            with self._lock:
+                v = self._entry(sysid)
+                v.heartbeat_unix_s = now
+            return
+        if t not in ("GLOBAL_POSITION_INT", "MISSION_CURRENT"):
+            return
+        with self._lock:
+            v = self.vehicles.get(sysid)
+            if v is None:
+                return  # positions count only from systems that sent an autopilot heartbeat
+            if t == "MISSION_CURRENT":
+                v.current_item = int(msg.seq)
+                v.state = self._evaluate(v, now)
+                return
+            v.fix = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, now)
+            v.fixes += 1
+            v.state = self._evaluate(v, now)
+            listeners = list(self.listeners)
+        for f in listeners:
+            f(sysid, now)
+
+    def _entry(self, sysid: int) -> VehicleEntry:
+        v = self.vehicles.get(sysid)
+        if v is None:
+            m = self._spare.pop(0) if self._spare else None
+            if m is not None:
+                self.missions[sysid] = m
+            v = self.vehicles[sysid] = VehicleEntry(sysid, m.replay if m else None)
+            if self.on_new_vehicle is not None:
+                self.on_new_vehicle(sysid, m)
+        return v
+
+    # -- output: the state ---------------------------------------------------------------
+    def _evaluate(self, v: VehicleEntry, now: float) -> dict:
+        fresh = v.fix is not None and now - v.fix[3] <= self.link_timeout_s
+        at = v.fix[3] if fresh else now
+        actual = predicted = err = sched = None
+        if v.fix is not None:
+            lat, lon, alt, _ = v.fix
+            actual = {"lat": round(lat, 7), "lon": round(lon, 7), "alt_m": round(alt, 3)}
+        r = v.replay
+        if r is not None and r.start is not None:
+            t_s = r.seconds_since_start(datetime.fromtimestamp(at, tz=UTC))
+            plat, plon, _ = r.position_at(t_s)
+            predicted = {"lat": round(plat, 7), "lon": round(plon, 7)}
+            if fresh:
+                lat, lon = v.fix[0], v.fix[1]
+                _, _, d = self._geod.inv(lon, lat, plon, plat)
+                err = round(float(d), 2)
+                sched = round(r.schedule_lag_s(lat, lon, t_s), 2)
+        return {"sysid": v.sysid, "actual": actual, "predicted": predicted, "error_m": err,
+                "schedule_s": sched, "current_item": v.current_item,
+                "link_ok": self._link_ok(v, now)}
+
+    def _link_ok(self, v: VehicleEntry, now: float) -> bool:
+        return v.heartbeat_unix_s is not None and now - v.heartbeat_unix_s <= \
+            self.link_timeout_s
+
+    def refresh(self) -> None:
+        """Re-evaluate vehicles whose fix went stale or that have none (prediction moves
+        on, link_ok goes false); called periodically by the server."""
+        now = self.clock()
+        with self._lock:
+            for v in self.vehicles.values():
+                if v.fix is None or now - v.fix[3] > self.link_timeout_s:
+                    v.state = self._evaluate(v, now)
+                else:
+                    v.state = {**v.state, "link_ok": self._link_ok(v, now)}
+
+    def snapshot(self) -> list[tuple[dict, float | None]]:
+        """[(state, fix received unix s or None)] in system-id order."""
+        with self._lock:
+            return [(dict(v.state), v.fix[3] if v.fix else None)
+                    for _, v in sorted(self.vehicles.items())]
+
+    def state(self) -> dict:
+        """The document of ``GET /api/state``."""
+        return {"vehicles": [s for s, _ in self.snapshot()], "t_utc": iso_utc(self.clock())}
+
+
+class FleetReader:
+    """One thread per link feeding a Fleet; GCS heartbeat once a second on each link (a
+    ``udpout`` vehicle learns our address from it) and a request for GLOBAL_POSITION_INT
+    at ``telemetry_hz`` to every vehicle heard."""
+
+    def __init__(self, fleet: Fleet, links, *, telemetry_hz: float = 10.0):
+        self.fleet = fleet
+        self.links = list(links)
+        self.telemetry_hz = telemetry_hz
+        self._halt = threading.Event()
+        self._threads = [threading.Thread(target=self._run, args=(lk,), daemon=True,
+                                          name=f"mavlink {lk.endpoint}") for lk in self.links]
+        self.error: Exception | None = None
+
+    def start(self) -> None:
+        for t in self._threads:
+            t.start()
+
+    def stop(self) -> None:
+        self._halt.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        for lk in self.links:
+            lk.close()
+
+    def _run(self, link) -> None:
+        from ..errors import LinkError
+        from ..mavlink.autopilot import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS
+
+        asked: set[int] = set()
+        next_hb = 0.0
+        interval_us = int(round(1e6 / self.telemetry_hz))
+        try:
+            while not self._halt.is_set():
+                now = time.monotonic()
+                if now >= next_hb:
+                    link.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                    if not asked:
+                        link.mav.command_long_send(0, 0, MAV_CMD_REQUEST_MESSAGE, 0,
+                                                   0, 0, 0, 0, 0, 0, 0)
+                    next_hb = now + 1.0
+                msg = link.recv(min(next_hb, now + 0.2))
+                while msg is not None:
+                    self.fleet.handle(msg)
+                    s = msg.get_srcSystem()
+                    if msg.get_type() == "HEARTBEAT" and s not in asked and \
+                            s in self.fleet.vehicles:
+                        asked.add(s)
+                        link.mav.command_long_send(
+                            s, msg.get_srcComponent(), MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                            MSG_GLOBAL_POSITION_INT, interval_us, 0, 0, 0, 0, 0)
+                    msg = link.recv(0.0)
+        except LinkError as exc:
+            self.error = exc

@@ -1,0 +1,63 @@
+"""What the pages are drawn from: a key (or the output folder of ``plan`` holding one),
+checked against the mission files and the start.json beside it.
+
+One rule for both commands: a key whose folder holds a mission.plan that the key does not
+produce is the key of another mission (KeyFileError); the start.json that
+``upload --start`` wrote there gives the start time and the vehicle's system id.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["LoadedMission", "load_mission"]
+
+
+@dataclass
+class LoadedMission:
+    key_path: Path
+    planned: object  # pipeline.PlannedMission
+    replay: object  # replay.Replay (start set when known)
+    system_id: int | None  # the vehicle start.json names, if any
+
+
+def load_mission(path: str | Path) -> LoadedMission:
+    """The mission of an output folder of ``plan`` or of a key file."""
+    from ..errors import KeyFileError, MissionInputError
+    from ..key import load_key
+    from ..pipeline import planned_from_key, render_outputs
+    from ..replay import Replay, read_start_file
+
+    p = Path(path)
+    if p.is_dir():
+        key_path = p / "patrol.key"
+        if not key_path.is_file():
+            raise MissionInputError(f"{p} holds no patrol.key: not an output folder of "
+                                    "`protean-mav plan` (or give the key file)")
+    elif p.is_file():
+        key_path = p
+    else:
+        raise MissionInputError(f"{p}: no such output folder or key file")
+    key = load_key(key_path)
+    planned = planned_from_key(key)
+    folder = key_path.parent
+    plan_file = folder / "mission.plan"
+    if plan_file.is_file():
+        try:
+            on_disk = plan_file.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise MissionInputError(f"cannot read {plan_file}: {exc}") from None
+        if on_disk != render_outputs(planned)["mission.plan"]:
+            raise KeyFileError(f"{key_path} is the key of another mission than {plan_file}; "
+                               "re-plan, or give the right key")
+    start, system_id = None, None
+    start_file = folder / "start.json"
+    if start_file.is_file():
+        start = read_start_file(start_file)
+        try:
+            system_id = int(json.loads(start_file.read_text())["vehicle"]["system_id"])
+        except (KeyError, TypeError, ValueError):
+            system_id = None
+    return LoadedMission(key_path, planned, Replay(planned, start or key.start_utc), system_id)

@@ -1,0 +1,86 @@
+"""Debian's chromium driven by playwright for the browser tests of `preview` and `serve`.
+
+Nothing is downloaded: the browser is /usr/bin/chromium (installed by .ci/run). Every
+request that is not a file: URL or to 127.0.0.1 is aborted and recorded, so a page that
+needs the network shows up as a failed request, not as a slow test.
+"""
+
+from __future__ import annotations
+
+import shutil
+from contextlib import contextmanager
+from urllib.parse import urlparse
+
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+# The flags that keep chromium from calling home on a machine with no network
+# (/work/.library/env/machines/python.md, "Known to work").
+CHROMIUM_ARGS = ["--no-sandbox", "--headless", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync"]
+
+needs_chromium = pytest.mark.skipif(shutil.which(CHROMIUM) is None,
+                                    reason=f"{CHROMIUM} absent (apt-get install chromium)")
+
+
+class Page:
+    """A playwright page with its console errors and blocked requests recorded."""
+
+    def __init__(self, page):
+        self.page = page
+        self.console_errors: list[str] = []
+        self.blocked: list[str] = []
+        self.websocket_frames: list[str] = []
+        page.on("console", lambda m: m.type == "error" and self.console_errors.append(m.text))
+        page.on("pageerror", lambda e: self.console_errors.append(str(e)))
+        page.on("websocket", self._on_ws)
+        page.route("**/*", self._route)
+
+    def _on_ws(self, ws):
+        ws.on("framereceived", lambda payload: self.websocket_frames.append(
+            payload if isinstance(payload, str) else payload.decode("utf-8", "replace")))
+
+    def _route(self, route):
+        url = route.request.url
+        u = urlparse(url)
+        if u.scheme in ("file", "data", "blob") or u.hostname == "127.0.0.1":
+            route.continue_()
+        else:
+            self.blocked.append(url)
+            route.abort()
+
+
+@contextmanager
+def browser_page(width: int = 1200, height: int = 900):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": width, "height": height})
+            yield Page(page)
+        finally:
+            browser.close()
+
+
+def colour_pixels(png: bytes, rgb: tuple[int, int, int], tol: int = 10):
+    """(count, (mean x, mean y)) of the screenshot's pixels within ``tol`` of ``rgb``."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    mask = (np.abs(img - np.array(rgb)) <= tol).all(axis=2)
+    n = int(mask.sum())
+    if n == 0:
+        return 0, None
+    ys, xs = np.nonzero(mask)
+    return n, (float(xs.mean()), float(ys.mean()))
+
+
+def blend(hex_colour: str, alpha: float, under=(255, 255, 255)) -> tuple[int, int, int]:
+    """The colour a fill of ``hex_colour`` at ``alpha`` shows over ``under``."""
+    c = [int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)]
+    return tuple(round(alpha * a + (1 - alpha) * b) for a, b in zip(c, under))
