@@ -60,34 +60,34 @@ def draw_mission(fig, layers, *, show_path: bool = True, suffix: str = ""):
     if len(layers.boundary):
         fig.patches("xs", "ys", source=src(layers.boundary.columns(), "boundary"),
                     fill_alpha=0.0, line_color=c["boundary"], line_width=2, line_dash="dashed",
-                    legend_label="boundary", name=f"boundary{suffix}")
+                    legend_label="boundary", name=f"boundary{suffix}_layer")
     if len(layers.danger):
         fig.patches("xs", "ys", source=src(layers.danger.columns(), "danger"),
                     fill_color=c["danger"], fill_alpha=ALPHA["danger"],
                     line_color=c["danger"], line_width=1.5, legend_label="danger zone",
-                    name=f"danger{suffix}")
+                    name=f"danger{suffix}_layer")
     if len(layers.obstacles_known):
         fig.patches("xs", "ys", source=src(layers.obstacles_known.columns(), "obstacles"),
                     fill_color=c["obstacle"], fill_alpha=ALPHA["obstacle"],
                     line_color=c["obstacle"], legend_label="obstacle (known)",
-                    name=f"obstacles{suffix}")
+                    name=f"obstacles{suffix}_layer")
     if len(layers.obstacles_unknown):
         fig.patches("xs", "ys", source=src(layers.obstacles_unknown.columns(), "unknown"),
                     fill_color=c["unknown"], fill_alpha=ALPHA["unknown"],
                     line_color=c["unknown"], line_dash="dotted",
-                    legend_label="obstacle (unknown to the planner)", name=f"unknown{suffix}")
+                    legend_label="obstacle (unknown to the planner)", name=f"unknown{suffix}_layer")
     fig.line("x", "y", source=src(layers.reference, "reference"), line_color=c["reference"],
              line_width=4, line_dash=[10, 6], legend_label="reference route",
-             name=f"reference{suffix}")
+             name=f"reference{suffix}_layer")
     wp = None
     if show_path:
         path = src(layers.path, "path")
         fig.line("x", "y", source=path, line_color=c["path"], line_width=1.5,
-                 legend_label="altered path", name=f"path{suffix}")
+                 legend_label="altered path", name=f"path{suffix}_layer")
         wp = fig.scatter("x", "y", source=path, size=5, color=c["path"],
-                         legend_label="altered path", name=f"waypoints{suffix}")
+                         legend_label="altered path", name=f"waypoints{suffix}_layer")
     fig.scatter("x", "y", source=src(layers.home, "home"), marker="square", size=11,
-                color=c["home"], legend_label="home", name=f"home{suffix}")
+                color=c["home"], legend_label="home", name=f"home{suffix}_layer")
     fig.legend.click_policy = "hide"
     fig.legend.location = "top_left"
     fig.legend.background_fill_alpha = 0.8
