@@ -1,0 +1,217 @@
+"""`protean-mav serve` against two protean-sitl vehicles flying missions started by
+`upload --start`: the page in Debian's chromium (network blocked but for 127.0.0.1)
+shows both vehicles' actual and predicted markers moving, /api/state agrees with the
+SITLs' own track CSVs, and nothing the browser receives holds a key's secret."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+from test_web_preview import one_line_error, secrets_of
+from upload_helpers import REPO, Sitl, run_cli
+from web_helpers import browser_page, needs_chromium
+
+from protean_mav.formats.qgc_plan import read_plan
+from protean_mav.formats.track_csv import read_sitl_track
+
+TELEMETRY_PERIOD_S = 0.1  # protean-sitl's default --telemetry-hz 10
+
+
+class Serve:
+    """`protean-mav serve ... --port 0` as a subprocess; ``url`` from its first line."""
+
+    def __init__(self, *args: str):
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "protean_mav", "serve", "--port", "0", *args], cwd=REPO,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.banner = self.proc.stdout.readline()
+        if not self.banner.startswith("serving "):
+            err = self.close()
+            raise RuntimeError(f"serve did not start: {self.banner!r} {err}")
+        self.url = self.banner.split()[1]
+
+    def get(self, path: str) -> str:
+        with urllib.request.urlopen(self.url + path.lstrip("/"), timeout=10) as r:
+            return r.read().decode("utf-8")
+
+    def close(self) -> str:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            _, err = self.proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        self.returncode = self.proc.returncode
+        return err
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stderr = self.close()
+
+
+@pytest.fixture(scope="module")
+def planned_pair(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fleet")
+    for name in ("alpha", "bravo"):
+        p = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o",
+                    str(d / name))
+        assert p.returncode == 0, p.stderr
+    return d
+
+
+def markers(page) -> dict:
+    """{source name: {sysid: (x, y)}} of the live page's actual and predicted markers."""
+    data = page.evaluate("""() => Object.fromEntries(['actual', 'predicted'].map(k => {
+        const d = Bokeh.documents[0].get_model_by_name(k).data;
+        return [k, Array.from(d.sysid).map((s, i) => [s, d.x[i], d.y[i]])]; }))""")
+    return {k: {int(s): (x, y) for s, x, y in rows} for k, rows in data.items()}
+
+
+@needs_chromium
+@pytest.mark.slow
+def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
+    alpha, bravo = tmp_path / "alpha", tmp_path / "bravo"
+    shutil.copytree(planned_pair / "alpha", alpha)
+    shutil.copytree(planned_pair / "bravo", bravo)
+    _i, _f, (lon, lat, alt) = read_plan((alpha / "mission.plan").read_text())
+    tracks = {1: tmp_path / "t1.csv", 2: tmp_path / "t2.csv"}
+    samples = []  # (wall time of the request, /api/state document)
+    with Sitl("--home", f"{lat},{lon},{alt}", "--sysid", "1", "--track", str(tracks[1])) as s1, \
+            Sitl("--home", f"{lat},{lon},{alt}", "--sysid", "2", "--track",
+                 str(tracks[2])) as s2:
+        for sitl, out in ((s1, alpha), (s2, bravo)):
+            up = run_cli("upload", str(out), "--connect", sitl.url, "--verify", "--start",
+                         "--timeout", "30")
+            assert up.returncode == 0, up.stderr
+        # keys matched by the system id in each start.json
+        with Serve("--connect", s1.url, "--connect", s2.url, "--key", str(alpha),
+                   "--key", str(bravo / "patrol.key")) as srv:
+            assert srv.url.startswith("http://127.0.0.1:") and "loopback" in srv.banner
+            html = srv.get("/")
+            with browser_page() as P:
+                page = P.page
+                page.goto(srv.url)
+                page.wait_for_function(
+                    """() => window.Bokeh && Bokeh.documents.length > 0 &&
+                       ['actual', 'predicted'].every(k =>
+                         Bokeh.documents[0].get_model_by_name(k).data.x.length == 2)""",
+                    timeout=20000)
+                first = markers(page)
+                t_end = time.monotonic() + 3.0
+                while time.monotonic() < t_end:
+                    w0 = time.time()
+                    doc = srv.get("/api/state")
+                    samples.append(((w0 + time.time()) / 2, doc))
+                    time.sleep(0.1)
+                later = markers(page)
+                page_html = page.content()
+                frames = list(P.websocket_frames)
+    assert P.console_errors == [] and P.blocked == []
+    # Both vehicles, both markers, moved over 3 s (the campus rover flies ~1.1 m/s).
+    for kind in ("actual", "predicted"):
+        assert set(first[kind]) == set(later[kind]) == {1, 2}
+        for s in (1, 2):
+            (x0, y0), (x1, y1) = first[kind][s], later[kind][s]
+            assert np.hypot(x1 - x0, y1 - y0) > 1.0, (kind, s, first, later)
+    assert len(frames) > 20  # updates came over Bokeh's WebSocket, not by reloading
+    # Nothing the browser received holds either key's secret.
+    received = [html, page_html, *frames, *(d for _, d in samples)]
+    for key in (alpha / "patrol.key", bravo / "patrol.key"):
+        for secret in secrets_of(key):
+            assert not any(secret in r for r in received), secret
+    # /api/state: the exact shape, and each fix is a sample of that SITL's own track,
+    # at most one telemetry period older than the freshest one seen.
+    states = [(w, json.loads(d)) for w, d in samples]
+    assert len(states) >= 10
+    for _w, st in states:
+        assert set(st) == {"vehicles", "t_utc"}
+        assert [v["sysid"] for v in st["vehicles"]] == [1, 2]
+        for v in st["vehicles"]:
+            assert set(v) == {"sysid", "actual", "predicted", "error_m", "schedule_s",
+                              "current_item", "link_ok"}
+            assert set(v["actual"]) == {"lat", "lon", "alt_m"}
+            assert set(v["predicted"]) == {"lat", "lon"}
+            assert v["link_ok"] is True and v["current_item"] >= 1
+            assert v["error_m"] < 5.0 and abs(v["schedule_s"]) < 5.0
+    from pyproj import Geod
+
+    geod = Geod(ellps="WGS84")
+    for s in (1, 2):
+        tr = read_sitl_track(tracks[s])
+        offsets, misses = [], []
+        for w, st in states:
+            a = st["vehicles"][s - 1]["actual"]
+            _, _, d = geod.inv(np.full(len(tr.t_s), a["lon"]), np.full(len(tr.t_s), a["lat"]),
+                               tr.lon_deg, tr.lat_deg)
+            k = int(np.argmin(d))
+            misses.append(float(d[k]))
+            assert abs(tr.alt_m[k] - a["alt_m"]) < 0.01
+            offsets.append(w - tr.t_s[k])  # wall clock minus the fix's simulated time
+        assert max(misses) < 0.05, misses  # the fix is a track sample (1e-7 deg rounding)
+        staleness = np.array(offsets) - min(offsets)
+        print(f"system {s}: {len(states)} states, fix misses the track by <= "
+              f"{max(misses):.3f} m, staleness spread {staleness.max():.3f} s")
+        # one telemetry period, plus 50 ms for the HTTP round trip on a loaded machine
+        assert staleness.max() <= TELEMETRY_PERIOD_S + 0.05, staleness.round(3).tolist()
+
+
+def free_tcp_port_in_use():
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(1)
+    return s, s.getsockname()[1]
+
+
+def test_serve_bad_input_is_one_line(planned_pair, tmp_path):
+    key = str(planned_pair / "alpha")
+    one_line_error(run_cli("serve", "--connect", "udpout:127.0.0.1:9", "--key",
+                           str(tmp_path / "nope"), "--duration", "1"), "no such")
+    holder, port = free_tcp_port_in_use()
+    try:
+        one_line_error(run_cli("serve", "--connect", "udpout:127.0.0.1:9", "--key", key,
+                               "--port", str(port), "--duration", "1"), "cannot listen",
+                       str(port))
+    finally:
+        holder.close()
+    # a folder whose patrol.key is the key of another mission than its mission.plan
+    mixed = tmp_path / "mixed"
+    shutil.copytree(planned_pair / "alpha", mixed)
+    shutil.copy2(planned_pair / "bravo" / "patrol.key", mixed / "patrol.key")
+    one_line_error(run_cli("serve", "--connect", "udpout:127.0.0.1:9", "--key", str(mixed),
+                           "--duration", "1"), "another mission")
+    # a key started on another vehicle than the one named
+    started = tmp_path / "started"
+    shutil.copytree(planned_pair / "alpha", started)
+    (started / "start.json").write_text(json.dumps({
+        "format": "protean-mav start", "version": 1, "start_utc": "2026-12-13T10:00:00Z",
+        "vehicle": {"system_id": 7}}))
+    one_line_error(run_cli("serve", "--connect", "udpout:127.0.0.1:9", "--key",
+                           f"3={started}", "--duration", "1"), "system 7")
+    one_line_error(run_cli("serve", "--connect", "bogus:1", "--key", key, "--duration", "1"),
+                   "bogus")
+
+
+def test_serve_says_it_binds_loopback_and_answers_api_without_vehicles(planned_pair):
+    with Serve("--connect", "udpout:127.0.0.1:9", "--key", str(planned_pair / "alpha"),
+               "--duration", "30") as srv:
+        assert "127.0.0.1" in srv.banner and "loopback only" in srv.banner
+        st = json.loads(srv.get("/api/state"))
+    # no start time (never uploaded): a key-only vehicle with nothing known yet
+    assert st["vehicles"] == [] or all(v["actual"] is None for v in st["vehicles"])
+    assert st["t_utc"].endswith("Z")
+
+
+def test_serve_help_has_examples():
+    proc = run_cli("serve", "--help")
+    assert proc.returncode == 0 and "Examples:" in proc.stdout and "/api/state" in proc.stdout
