@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install example demo test lint bench clean
+.PHONY: install example demo demo-web test lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ example: $(STAMP)
 ## The whole loop: SITL up, plan, upload --verify --start, a minute of flight, replay error.
 demo: $(STAMP)
 	$(BIN)/python -m sitl.demo --out out/demo
+
+## The same flight at real time with the command post in a browser: prints its URL.
+demo-web: $(STAMP)
+	$(BIN)/python -m sitl.demo --out out/demo-web --speedup 1 --seconds 600 --serve
 
 ## The whole test suite (what .ci/run calls).
 test: $(STAMP)

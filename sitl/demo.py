@@ -5,6 +5,11 @@ the SITL rover's limits) -> `protean-mav upload --verify --start` -> about a min
 flight -> the flown track against ally replay from the key alone, printed.
 
     python -m sitl.demo [--out out/demo] [--speedup 20] [--seconds 60]
+    python -m sitl.demo --serve --speedup 1 --seconds 600   # `make demo-web`
+
+With --serve, `protean-mav serve` shows the flight in a browser meanwhile: its URL is
+printed; Ctrl-C ends the flight early (the report is still printed). The prediction runs
+on the wall clock, so the live map agrees with the vehicle at --speedup 1.
 """
 
 from __future__ import annotations
@@ -36,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     ap.add_argument("--speedup", type=float, default=20.0)
     ap.add_argument("--seconds", type=float, default=60.0, help="wall-clock flight time")
+    ap.add_argument("--serve", action="store_true",
+                    help="run `protean-mav serve` for the demo vehicle during the flight")
+    ap.add_argument("--port", type=int, default=8765, help="port of --serve (0: any free)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     bindir = Path(sys.executable).parent
@@ -58,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
            "--speedup", str(a.speedup), "--track", str(track)]
     print("$", " ".join(cmd), flush=True)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    web = None
     try:
         banner = proc.stdout.readline().strip()
         print(banner)
@@ -66,12 +75,26 @@ def main(argv: list[str] | None = None) -> int:
         port = banner.rsplit(":", 1)[1]
         _run(mav, "upload", str(out), "--connect", f"udpout:127.0.0.1:{port}", "--verify",
              "--start", "--timeout", "30")
+        if a.serve:
+            web = subprocess.Popen([mav, "serve", "--connect", f"udpout:127.0.0.1:{port}",
+                                    "--key", str(out), "--port", str(a.port)],
+                                   stdout=subprocess.PIPE, text=True)
+            line = web.stdout.readline().strip()
+            if not line.startswith("serving "):
+                sys.exit("demo: serve did not start")
+            print(f"command post: {line.split()[1]}  (open it in a browser; "
+                  f"state as JSON at {line.split()[1]}api/state)", flush=True)
         print(f"flying for {a.seconds:.0f} s of wall time ({a.seconds * a.speedup:.0f} s simulated) ...",
               flush=True)
-        time.sleep(a.seconds)  # the demo's whole point: let the vehicle fly a while
+        try:
+            time.sleep(a.seconds)  # the demo's whole point: let the vehicle fly a while
+        except KeyboardInterrupt:
+            print("stopped early", flush=True)
     finally:
-        proc.terminate()
-        proc.wait(timeout=15)
+        for p in (web, proc):
+            if p is not None:
+                p.terminate()
+                p.wait(timeout=15)
 
     flown = read_sitl_track(track)
     frame = LocalFrame(lon0, lat0)
