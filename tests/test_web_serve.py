@@ -72,10 +72,15 @@ def planned_pair(tmp_path_factory):
 
 def markers(page) -> dict:
     """{source name: {sysid: (x, y)}} of the live page's actual and predicted markers."""
-    data = page.evaluate("""() => Object.fromEntries(['actual', 'predicted'].map(k => {
-        const d = Bokeh.documents[0].get_model_by_name(k).data;
-        return [k, Array.from(d.sysid).map((s, i) => [s, d.x[i], d.y[i]])]; }))""")
-    return {k: {int(s): (x, y) for s, x, y in rows} for k, rows in data.items()}
+    d = page.evaluate("""() => { const d = Bokeh.documents[0].get_model_by_name('vehicles')
+        .data; return ['sysid', 'x', 'y', 'px', 'py'].map(k => Array.from(d[k])); }""")
+    out = {"actual": {}, "predicted": {}}
+    for s, x, y, px, py in zip(*d):
+        if x is not None and x == x:  # NaN (no fix) comes as null or NaN
+            out["actual"][int(s)] = (x, y)
+        if px is not None and px == px:
+            out["predicted"][int(s)] = (px, py)
+    return out
 
 
 @needs_chromium
@@ -103,9 +108,10 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
                 page = P.page
                 page.goto(srv.url)
                 page.wait_for_function(
-                    """() => window.Bokeh && Bokeh.documents.length > 0 &&
-                       ['actual', 'predicted'].every(k =>
-                         Bokeh.documents[0].get_model_by_name(k).data.x.length == 2)""",
+                    """() => { if (!window.Bokeh || Bokeh.documents.length == 0) return false;
+                       const d = Bokeh.documents[0].get_model_by_name('vehicles').data;
+                       return d.sysid.length == 2 && ['x', 'px'].every(k =>
+                         Array.from(d[k]).every(v => Number.isFinite(v))); }""",
                     timeout=20000)
                 first = markers(page)
                 t_end = time.monotonic() + 3.0

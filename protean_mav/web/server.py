@@ -7,10 +7,11 @@ pushes the change to that browser. ``GET /api/state`` is one more Tornado handle
 it. We bind the sockets ourselves (``bokeh.server.util.bind_sockets``) so that port 0
 works and the WebSocket origin check names the port actually bound.
 
-Pushes are coalesced per session: a telemetry message schedules one update of a session
-(``Document.add_next_tick_callback``, the thread-safe way into Bokeh's loop) unless one is
-already waiting, and that update sends the newest state of every vehicle. So a session
-gets the telemetry rate when it keeps up and the newest state when it does not.
+Pushes are coalesced: a telemetry message (from a reader thread) wakes the loop, which
+flushes at most every ``min_push_s`` (40 ms): the newest state of every vehicle, as one
+data source, goes to each session that has no update still waiting
+(``Document.add_next_tick_callback``). So a session gets every fix of a 10 Hz vehicle
+while the server keeps up, and the newest state when it does not.
 
 The page receives positions only: the reference route and the areas of each mission, the
 actual and predicted position of each vehicle and the numbers of the state. Neither the
@@ -32,13 +33,18 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 class CommandPost:
     def __init__(self, fleet, *, host: str = "127.0.0.1", port: int = 8765,
-                 tiles: bool = False, allow_origins=(), refresh_s: float = 1.0):
+                 tiles: bool = False, allow_origins=(), refresh_s: float = 1.0,
+                 min_push_s: float = 0.04):
         self.fleet = fleet
         self.host = host
         self.port = port
         self.tiles = tiles
         self.allow_origins = list(allow_origins)
         self.refresh_s = refresh_s
+        self.min_push_s = min_push_s
+        self._loop = None
+        self._flush_scheduled = False
+        self._last_flush = 0.0
         self._docs: dict = {}  # Document -> update pending
         self._docs_lock = threading.Lock()
         self._cache = (None, None)  # (version, columns)
@@ -89,7 +95,8 @@ class CommandPost:
             extra_patterns=[(r"/api/state", _StateHandler, {"fleet": self.fleet})])
         http = HTTPServer(tornado_app)
         http.add_sockets(sockets)
-        self.server = BaseServer(IOLoop.current(), tornado_app, http)
+        self._loop = IOLoop.current()
+        self.server = BaseServer(self._loop, tornado_app, http)
         self.server.start()
         self._ticker = PeriodicCallback(self._tick, self.refresh_s * 1000.0)
         self._ticker.start()
@@ -121,31 +128,28 @@ class CommandPost:
             draw_mission(fig, lay, show_path=False, suffix=f"_{sysid}")
         for i, lay in enumerate(self._spare_layers):
             draw_mission(fig, lay, show_path=False, suffix=f"_spare{i}")
-        cols = self._columns()
-        err = ColumnDataSource(cols["error"], name="error_lines")
-        actual = ColumnDataSource(cols["actual"], name="actual")
-        predicted = ColumnDataSource(cols["predicted"], name="predicted")
-        table = ColumnDataSource(cols["table"], name="table")
-        fig.multi_line("xs", "ys", source=err, line_color="#555555", line_width=1.5,
-                       line_dash="dashed", legend_label="error")
-        fig.scatter("x", "y", source=predicted, size=16, color=COLOURS["predicted"],
+        # One source for markers, error lines and table: one WebSocket message per push.
+        src = ColumnDataSource(self._columns(), name="vehicles")
+        fig.segment("x", "y", "px", "py", source=src, line_color="#555555", line_width=1.5,
+                    line_dash="dashed", legend_label="error")
+        fig.scatter("px", "py", source=src, size=16, color=COLOURS["predicted"],
                     line_color="white", line_width=2, legend_label="predicted (from key)",
                     name="predicted_marker")
-        a = fig.scatter("x", "y", source=actual, size=16, marker="triangle",
+        a = fig.scatter("x", "y", source=src, size=16, marker="triangle",
                         color=COLOURS["actual"], line_color="white", line_width=2,
                         legend_label="actual (telemetry)", name="actual_marker")
-        fig.add_layout(LabelSet(x="x", y="y", text="label", source=actual, x_offset=10,
+        fig.add_layout(LabelSet(x="x", y="y", text="label", source=src, x_offset=10,
                                 y_offset=6, text_font_size="12px"))
         fig.add_tools(HoverTool(renderers=[a], tooltips=[
-            ("system", "@sysid"), ("error", "@error_m m"), ("schedule", "@schedule_s s")]))
-        head = Div(text=self._header(cols), name="header", sizing_mode="stretch_width")
-        grid = DataTable(source=table, name="state_table", height=180,
+            ("system", "@label"), ("error", "@error m"), ("behind schedule", "@schedule s")]))
+        head = Div(text=self._header(), name="header", sizing_mode="stretch_width")
+        grid = DataTable(source=src, name="state_table", height=180,
                          sizing_mode="stretch_width", index_position=None, columns=[
-                             TableColumn(field="sysid", title="system"),
+                             TableColumn(field="label", title="system"),
                              TableColumn(field="link", title="link"),
-                             TableColumn(field="error_m", title="error (m)"),
-                             TableColumn(field="schedule_s", title="behind schedule (s)"),
-                             TableColumn(field="current_item", title="mission item"),
+                             TableColumn(field="error", title="error (m)"),
+                             TableColumn(field="schedule", title="behind schedule (s)"),
+                             TableColumn(field="item", title="mission item"),
                              TableColumn(field="lat", title="lat"),
                              TableColumn(field="lon", title="lon")])
         doc.add_root(column(head, fig, grid, sizing_mode="stretch_width"))
@@ -158,98 +162,100 @@ class CommandPost:
         with self._docs_lock:
             self._docs.pop(doc, None)
 
-    def _header(self, cols) -> str:
-        n = len(cols["table"]["sysid"])
-        ok = sum(1 for s in cols["table"]["link"] if s == "ok")
-        return (f"<b>protean-mav command post</b> &middot; {n} vehicle(s), {ok} heard "
-                f"&middot; {cols['t_utc']} &middot; actual &#9650; from telemetry, "
-                "predicted &#9679; from each key (keys stay on the server)")
+    def _header(self) -> str:
+        from .fleet import iso_utc
+
+        snap = self.fleet.snapshot()
+        ok = sum(1 for st, _ in snap if st["link_ok"])
+        return (f"<b>protean-mav command post</b> &middot; {len(snap)} vehicle(s), {ok} "
+                f"heard &middot; {iso_utc(self.fleet.clock())} &middot; actual &#9650; from "
+                "telemetry, predicted &#9679; from each key (keys stay on the server)")
 
     # -- state -> columns -----------------------------------------------------------------
     def _columns(self) -> dict:
-        from .fleet import iso_utc
+        """The fleet's newest state as the page's one data source (NaN: not known)."""
         from .mapdata import to_mercator
 
         version = self._version
         if self._cache[0] == version:
             return self._cache[1]
         snap = self.fleet.snapshot()
-        act = {"x": [], "y": [], "sysid": [], "label": [], "error_m": [], "schedule_s": [],
-               "rx_unix": []}
-        pred = {"x": [], "y": [], "sysid": []}
-        err = {"xs": [], "ys": [], "sysid": []}
-        tab = {k: [] for k in ("sysid", "link", "error_m", "schedule_s", "current_item",
-                               "lat", "lon")}
-        for s, rx in snap:
-            a, p = s["actual"], s["predicted"]
-            ax = ay = px = py = None
-            if a is not None:
-                ax, ay = (float(v[0]) for v in to_mercator([a["lon"]], [a["lat"]]))
-                act["x"].append(ax)
-                act["y"].append(ay)
-                act["sysid"].append(s["sysid"])
-                act["label"].append(f"{s['sysid']}")
-                act["error_m"].append(s["error_m"])
-                act["schedule_s"].append(s["schedule_s"])
-                act["rx_unix"].append(rx)
-            if p is not None:
-                px, py = (float(v[0]) for v in to_mercator([p["lon"]], [p["lat"]]))
-                pred["x"].append(px)
-                pred["y"].append(py)
-                pred["sysid"].append(s["sysid"])
-            if ax is not None and px is not None:
-                err["xs"].append([ax, px])
-                err["ys"].append([ay, py])
-                err["sysid"].append(s["sysid"])
-            tab["sysid"].append(s["sysid"])
-            tab["link"].append("ok" if s["link_ok"] else "lost")
-            tab["error_m"].append("" if s["error_m"] is None else f"{s['error_m']:.2f}")
-            tab["schedule_s"].append("" if s["schedule_s"] is None else
-                                     f"{s['schedule_s']:+.1f}")
-            tab["current_item"].append("" if s["current_item"] is None else
-                                       str(s["current_item"]))
-            tab["lat"].append("" if a is None else f"{a['lat']:.7f}")
-            tab["lon"].append("" if a is None else f"{a['lon']:.7f}")
-        cols = {"actual": act, "predicted": pred, "error": err, "table": tab,
-                "t_utc": iso_utc(self.fleet.clock())}
+        nan = float("nan")
+        lon = [st["actual"]["lon"] if st["actual"] else nan for st, _ in snap]
+        lat = [st["actual"]["lat"] if st["actual"] else nan for st, _ in snap]
+        plon = [st["predicted"]["lon"] if st["predicted"] else nan for st, _ in snap]
+        plat = [st["predicted"]["lat"] if st["predicted"] else nan for st, _ in snap]
+        x, y = to_mercator(lon + plon, lat + plat)
+        n = len(snap)
+
+        def fmt(v, spec):
+            return "" if v is None else format(v, spec)
+
+        cols = {
+            "sysid": [st["sysid"] for st, _ in snap],
+            "label": [str(st["sysid"]) for st, _ in snap],
+            "x": x[:n].tolist(), "y": y[:n].tolist(),
+            "px": x[n:].tolist(), "py": y[n:].tolist(),
+            "rx_unix": [nan if rx is None else rx for _, rx in snap],
+            "link": ["ok" if st["link_ok"] else "lost" for st, _ in snap],
+            "error": [fmt(st["error_m"], ".2f") for st, _ in snap],
+            "schedule": [fmt(st["schedule_s"], "+.1f") for st, _ in snap],
+            "item": [fmt(st["current_item"], "d") for st, _ in snap],
+            "lat": ["" if v != v else f"{v:.7f}" for v in lat],
+            "lon": ["" if v != v else f"{v:.7f}" for v in lon],
+        }
         self._cache = (version, cols)
         return cols
 
     # -- pushing --------------------------------------------------------------------------
     def _on_telemetry(self, _sysid, _rx_unix) -> None:
+        """From a reader thread: new state. IOLoop.add_callback is thread-safe."""
         self._version += 1
-        self._schedule_all()
+        if self._loop is not None:
+            self._loop.add_callback(self._wake)
 
-    def _schedule_all(self) -> None:
+    def _wake(self) -> None:
+        """On the loop: one flush at most every ``min_push_s``, each with the newest state
+        of every vehicle (a 10 Hz vehicle's every fix goes out while the server keeps up)."""
+        import time
+
+        if self._flush_scheduled:
+            return
+        self._flush_scheduled = True
+        delay = max(0.0, self._last_flush + self.min_push_s - time.monotonic())
+        self._loop.call_later(delay, self._flush)
+
+    def _flush(self) -> None:
+        import time
+
+        self._flush_scheduled = False
+        self._last_flush = time.monotonic()
+        cols = self._columns()
         with self._docs_lock:
             docs = [d for d, pending in self._docs.items() if not pending]
             for d in docs:
                 self._docs[d] = True
         for d in docs:
-            d.add_next_tick_callback(partial(self._push, d))
+            d.add_next_tick_callback(partial(self._push, d, cols))
 
-    def _push(self, doc) -> None:
+    def _push(self, doc, cols) -> None:
         with self._docs_lock:
             if doc not in self._docs:
                 return
             self._docs[doc] = False
-        cols = self._columns()
-        doc.get_model_by_name("actual").data = cols["actual"]
-        doc.get_model_by_name("predicted").data = cols["predicted"]
-        doc.get_model_by_name("error_lines").data = cols["error"]
-        doc.get_model_by_name("table").data = cols["table"]
+        doc.get_model_by_name("vehicles").data = {k: list(v) for k, v in cols.items()}
 
     def _tick(self) -> None:
         """Once a second: stale fixes, link state and predictions without telemetry move
         on, and the header's clock."""
         self.fleet.refresh()
         self._version += 1
-        cols = self._columns()
+        text = self._header()
         with self._docs_lock:
             docs = list(self._docs)
         for d in docs:
-            d.add_next_tick_callback(partial(self._push_header, d, self._header(cols)))
-        self._schedule_all()
+            d.add_next_tick_callback(partial(self._push_header, d, text))
+        self._wake()
 
     def _push_header(self, doc, text) -> None:
         h = doc.get_model_by_name("header")

@@ -1,0 +1,307 @@
+"""The live command post under load: 10 vehicles at 10 Hz telemetry, 5 sessions.
+
+1. Ten missions are planned (campus patrol, ten keys), each with a start.json naming its
+   system id (1..10) and a start time of now.
+2. An emitter process speaks MAVLink 2 as ten ArduPilot rovers on one UDP link (a router's
+   view): HEARTBEAT and MISSION_CURRENT at 1 Hz, GLOBAL_POSITION_INT at ``--hz`` for each,
+   at each key's predicted position.
+3. The server: serve's own objects (``Fleet``, ``FleetReader``, ``CommandPost``, what
+   ``protean-mav serve --connect udpin:... --key 1=...`` builds) in this process, with a
+   stamp after each push (the WebSocket frame has been written).
+4. ``--sessions`` client processes, each a Bokeh client session (``bokeh.client``, the
+   same WebSocket protocol and document a browser gets): for every vehicle row whose
+   receive stamp (``rx_unix``, taken by serve when the telemetry message was parsed) is
+   new to that client, client latency = client's clock at delivery - rx_unix: an upper
+   bound of the server's (received -> sent), which is stamped in the server.
+   Fixes superseded before a push went out (pushes are coalesced) are not counted as sent.
+5. The server's CPU share = this process's CPU time over the window / the window.
+
+Usage: ``python -m bench.bench_serve [--vehicles 10] [--hz 10] [--sessions 5]
+[--seconds 30] [--write]``; ``--write`` replaces this section of BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+BEGIN = "<!-- section: serve (bench/bench_serve.py, protean_mav/web/) -->"
+END = "<!-- end section: serve -->"
+
+
+# -- the emitter: ten vehicles on one link --------------------------------------------------
+
+def emit(port: int, keys: list[str], hz: float, seconds: float) -> None:
+    from protean_mav.mavlink.items import deg_to_e7
+    from protean_mav.mavlink.link import mavutil
+    from protean_mav.replay import Replay
+
+    replays = [Replay.from_key_file(k, json.loads((Path(k).parent / "start.json")
+                                                  .read_text())["start_utc"]) for k in keys]
+    conn = mavutil().mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1)
+    mav = conn.mav
+    t0 = time.monotonic()
+    next_hb = 0.0
+    k = 0
+    period = 1.0 / hz
+    while time.monotonic() - t0 < seconds:
+        now = time.monotonic()
+        hb = now >= next_hb
+        if hb:
+            next_hb = now + 1.0
+        for i, r in enumerate(replays):
+            mav.srcSystem, mav.srcComponent = i + 1, 1
+            if hb:
+                mav.heartbeat_send(10, 3, 1 | 128, 4, 4)  # ArduPilot rover, AUTO (4)
+                mav.mission_current_send(1 + k // 10, 0)
+            t_s = r.seconds_since_start(datetime.now(UTC))
+            lat, lon, _ = r.position_at(t_s)
+            boot_ms = int((now - t0) * 1000)
+            mav.global_position_int_send(boot_ms, deg_to_e7(lat), deg_to_e7(lon), 488_000, 0,
+                                         0, 0, 0, 65535)
+        k += 1
+        time.sleep(max(0.0, t0 + k * period - time.monotonic()))
+
+
+# -- a client session ------------------------------------------------------------------------
+
+def client(url: str, seconds: float, out_path: str) -> None:
+    from bokeh.client import pull_session
+    from tornado.ioloop import IOLoop
+
+    loop = IOLoop()
+    session = pull_session(url=url, io_loop=loop)
+    src = session.document.get_model_by_name("vehicles")
+    seen: dict[int, float] = {}
+    lat_ms: list[float] = []
+    at_s: list[float] = []
+
+    def on_event(event):
+        # every change of the session's document, as applied from the server's messages
+        now = time.time()
+        if getattr(event, "model", None) is not src:
+            return
+        new = src.data
+        for s, rx in zip(new["sysid"], new["rx_unix"]):
+            if rx == rx and seen.get(s) != rx:  # NaN: no fix yet
+                seen[s] = rx
+                lat_ms.append((now - rx) * 1000.0)
+                at_s.append(now)
+
+    session.document.on_change(on_event)
+    # Bokeh 3 keeps the client's read loop private (loop_until_closed was public in 2.x)
+    loop.call_later(seconds, session.close)
+    session._loop_until_closed()
+    Path(out_path).write_text(json.dumps({"lat_ms": lat_ms, "at_s": at_s,
+                                                 "window_s": seconds}))
+
+
+# -- the run ---------------------------------------------------------------------------------
+
+class _Instrumented:
+    """CommandPost with a stamp after each push: by then Bokeh has serialised the change
+    and handed the WebSocket frame to Tornado, whose write goes to the socket at once."""
+
+    @staticmethod
+    def make(post_cls):
+        class Post(post_cls):
+            def __init__(self, *a, **k):
+                super().__init__(*a, **k)
+                self.sent_ms: list[float] = []
+                self._seen: dict = {}
+                self.measure = False
+
+            def _push(self, doc, cols):
+                super()._push(doc, cols)
+                now = time.time()
+                seen = self._seen.setdefault(id(doc), {})
+                for s, rx in zip(cols["sysid"], cols["rx_unix"]):
+                    if rx == rx and seen.get(s) != rx:
+                        seen[s] = rx
+                        if self.measure:
+                            self.sent_ms.append((now - rx) * 1000.0)
+
+        return Post
+
+
+def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path) -> dict:
+    """serve's library objects in this process (what ``protean-mav serve`` runs: Fleet,
+    FleetReader, CommandPost); emitter and clients in their own processes."""
+    import numpy as np
+    from tornado.ioloop import IOLoop
+    from upload_helpers import free_udp_port, run_cli
+
+    from protean_mav.fileio import write_atomic
+    from protean_mav.mavlink.link import open_link
+    from protean_mav.web.fleet import Fleet, FleetReader
+    from protean_mav.web.server import CommandPost
+    from protean_mav.web.sources import load_mission
+
+    keys = []
+    start = datetime.now(UTC).isoformat().replace("+00:00", "Z")
+    for i in range(n_vehicles):
+        out = work / f"v{i + 1}"
+        if not (out / "patrol.key").is_file():
+            p = run_cli("plan", str(ROOT / "missions" / "campus_patrol.geojson"), "-o", str(out))
+            if p.returncode:
+                raise SystemExit(p.stderr)
+        write_atomic(out / "start.json", json.dumps({
+            "format": "protean-mav start", "version": 1, "start_utc": start,
+            "vehicle": {"system_id": i + 1}}))
+        keys.append(str(out / "patrol.key"))
+    missions = {i + 1: load_mission(k) for i, k in enumerate(keys)}
+    port = free_udp_port()
+    fleet = Fleet(missions)
+    post = _Instrumented.make(CommandPost)(fleet, port=0)
+    loop = IOLoop.current()
+    post.start()
+    reader = FleetReader(fleet, [open_link(f"udpin:127.0.0.1:{port}")], telemetry_hz=hz)
+    reader.start()
+    warm_s = 5.0
+    me = [sys.executable, "-m", "bench.bench_serve"]
+    em = subprocess.Popen([*me, "--emit", str(port), "--hz", str(hz), "--seconds",
+                           str(warm_s + seconds + 25.0), *keys], cwd=ROOT)
+    outs = [work / f"client{j}.json" for j in range(n_sessions)]
+    clients: list = []
+    marks: dict = {}
+
+    def start_clients():
+        clients.extend(subprocess.Popen([*me, "--client", post.url, "--seconds",
+                                         str(seconds + 20.0), "--out", str(o)], cwd=ROOT)
+                       for o in outs)
+
+    def wait_sessions():
+        if len(post._docs) < n_sessions:
+            loop.call_later(0.2, wait_sessions)
+            return
+        loop.call_later(3.0, begin)  # past the sessions' first reads
+
+    def begin():
+        loop.call_later(seconds, end)
+        post.measure = True
+        marks["c0"], marks["w0"] = time.process_time(), time.monotonic()
+        marks["load"] = os.getloadavg()[0]
+        marks["docs"] = len(post._docs)
+
+    def end():
+        post.measure = False
+        marks["c1"], marks["w1"] = time.process_time(), time.monotonic()
+        loop.stop()
+
+    loop.call_later(warm_s, start_clients)  # vehicles heard and streaming first
+    loop.call_later(warm_s + 0.5, wait_sessions)
+    loop.start()
+    for c in clients:
+        c.wait(timeout=60)
+    em.wait(timeout=60)
+    reader.stop()
+    post.stop()
+    a = np.array(post.sent_ms)
+    docs = [json.loads(o.read_text()) for o in outs]
+    # the client's view, from 3 s after it connected (its first reads drain what was
+    # queued while it pulled the document)
+    cl = np.array([x for d in docs for x, t in zip(d["lat_ms"], d["at_s"])
+                   if t - d["at_s"][0] >= 3.0])
+    window = marks["w1"] - marks["w0"]
+    expected = n_vehicles * hz * window * marks["docs"]
+    return {"vehicles": n_vehicles, "hz": hz, "sessions": marks["docs"], "seconds": window,
+            "sent": len(a), "sent_share": len(a) / expected,
+            "p50_ms": float(np.percentile(a, 50)), "p95_ms": float(np.percentile(a, 95)),
+            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max()),
+            "client_p50_ms": float(np.percentile(cl, 50)),
+            "client_p95_ms": float(np.percentile(cl, 95)),
+            "cpu_share": (marks["c1"] - marks["c0"]) / window, "load": marks["load"]}
+
+
+def section(results: list[dict]) -> str:
+    cpu = platform.processor() or platform.machine()
+    lines = [BEGIN, "",
+             f"### Live command post: telemetry to WebSocket ({datetime.now(UTC):%Y-%m-%d})",
+             "",
+             f"Machine: {platform.machine()} ({cpu}), {os.cpu_count()} cores, Python "
+             f"{platform.python_version()}, Bokeh 3.9, `python -m bench.bench_serve`. Ten "
+             "vehicles are one emitter process speaking MAVLink 2 over one UDP link; the "
+             "server is serve's own objects (Fleet, FleetReader, CommandPost) in the bench "
+             "process; each session is a Bokeh client process (`bokeh.client`: the protocol "
+             "and document a browser gets). **sent**: from serve's receive stamp of a "
+             "GLOBAL_POSITION_INT to the end of the push that put it on that session's "
+             "WebSocket (Bokeh has serialised it and Tornado written it), per session and "
+             "fix. **client**: the same stamp to the moment the client process has applied "
+             "the message (an upper bound; from 3 s after it connected). CPU: the server "
+             "process's CPU seconds per wall second (100 % = one core).", "",
+             "| vehicles × Hz | sessions | s | fixes sent | of all | sent p50 ms | sent p95 "
+             "ms | sent p99 ms | sent max ms | client p50 ms | client p95 ms | server CPU "
+             "| load avg |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lines.append(
+            f"| {r['vehicles']} × {r['hz']:g} | {r['sessions']} | {r['seconds']:.0f} | "
+            f"{r['sent']:,} | {100 * r['sent_share']:.0f} % | {r['p50_ms']:.1f} | "
+            f"{r['p95_ms']:.1f} | {r['p99_ms']:.1f} | {r['max_ms']:.1f} | "
+            f"{r['client_p50_ms']:.1f} | {r['client_p95_ms']:.1f} | "
+            f"{100 * r['cpu_share']:.0f} % | {r['load']:.1f} |")
+    lines += ["", "Target: p95 < 100 ms (sent).", "", END]
+    return "\n".join(lines)
+
+
+def write_section(text: str) -> None:
+    path = ROOT / "BENCHMARKS.md"
+    doc = path.read_text() if path.exists() else "# Benchmarks\n"
+    if BEGIN in doc and END in doc:
+        head, rest = doc.split(BEGIN, 1)
+        _, tail = rest.split(END, 1)
+        doc = head + text + tail
+    else:
+        doc = doc.rstrip("\n") + "\n\n" + text + "\n"
+    from protean_mav.fileio import write_atomic
+
+    write_atomic(path, doc)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicles", type=int, default=10)
+    ap.add_argument("--hz", type=float, default=10.0)
+    ap.add_argument("--sessions", type=int, default=5)
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--write", action="store_true", help="update BENCHMARKS.md")
+    ap.add_argument("--emit", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--client", help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    ap.add_argument("keys", nargs="*", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.emit:
+        emit(a.emit, a.keys, a.hz, a.seconds)
+        return 0
+    if a.client:
+        client(a.client, a.seconds, a.out)
+        return 0
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="bench_serve.", dir=os.environ.get("BENCH_TMP")) as tmp:
+        results = []
+        for _ in range(a.repeat):
+            r = run(a.vehicles, a.hz, a.sessions, a.seconds, Path(tmp))
+            print(json.dumps(r), flush=True)
+            results.append(r)
+    text = section(results)
+    print(text)
+    if a.write:
+        write_section(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
