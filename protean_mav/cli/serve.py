@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 
 def _parse_key(value: str):
     """``FILE`` or ``SYSID=FILE`` -> (sysid or None, path)."""
-    from pathlib import Path
-
     from ..errors import MissionInputError
 
     head, sep, tail = value.partition("=")
@@ -56,9 +56,11 @@ the port sees the positions). Ctrl-C stops.""",
 @click.option("--tiles", is_flag=True, help="Background map tiles (the browser fetches them).")
 @click.option("--telemetry-hz", type=click.FloatRange(min=0.5, max=50.0), default=10.0,
               show_default=True, help="GLOBAL_POSITION_INT rate to ask each vehicle for.")
+@click.option("--signing-key", type=click.Path(dir_okay=False, path_type=Path),
+              help="MAVLink 2 signing key file for the vehicle links.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
               help="Stop after this many seconds (default: until Ctrl-C).")
-def command(urls, keys, host, port, origins, tiles, telemetry_hz, duration_s):
+def command(urls, keys, host, port, origins, tiles, telemetry_hz, signing_key, duration_s):
     """Live map of several vehicles beside where their keys say they are."""
     import signal
     import sys
@@ -76,6 +78,11 @@ def command(urls, keys, host, port, origins, tiles, telemetry_hz, duration_s):
 
     for u in urls:
         parse_url(u)  # a bad URL is one line before anything is loaded
+    sign = None
+    if signing_key is not None:
+        from ..mavlink.signing import load_signing_key
+
+        sign = load_signing_key(signing_key)
     explicit, implicit = {}, []
     for value in keys:
         sysid, path = _parse_key(value)
@@ -98,7 +105,7 @@ def command(urls, keys, host, port, origins, tiles, telemetry_hz, duration_s):
     links = []
     try:
         for u in urls:
-            links.append(open_link(u))
+            links.append(open_link(u, signing_key=sign))
     except Exception:
         for lk in links:
             lk.close()

@@ -46,32 +46,34 @@ def map_figure(bounds, *, tiles: bool = False, title: str | None = None, height:
     return fig
 
 
-def draw_mission(fig, layers, *, show_path: bool = True, suffix: str = ""):
+def draw_mission(fig, layers, *, show_path: bool = True, suffix: str = "",
+                 areas: bool = True):
     """Draw a MapLayers on ``fig``; returns the waypoint renderer (for hover), or None.
 
     ``suffix`` distinguishes the models of several missions on one map (names are how the
-    browser tests find them)."""
+    browser tests find them); ``areas=False`` leaves out the zones, obstacles and boundary
+    (another mission on the same map already drew the same ones)."""
     from bokeh.models import ColumnDataSource
 
     def src(data, name):
         return ColumnDataSource(data, name=f"{name}{suffix}")
 
     c = COLOURS
-    if len(layers.boundary):
+    if areas and len(layers.boundary):
         fig.patches("xs", "ys", source=src(layers.boundary.columns(), "boundary"),
                     fill_alpha=0.0, line_color=c["boundary"], line_width=2, line_dash="dashed",
                     legend_label="boundary", name=f"boundary{suffix}_layer")
-    if len(layers.danger):
+    if areas and len(layers.danger):
         fig.patches("xs", "ys", source=src(layers.danger.columns(), "danger"),
                     fill_color=c["danger"], fill_alpha=ALPHA["danger"],
                     line_color=c["danger"], line_width=1.5, legend_label="danger zone",
                     name=f"danger{suffix}_layer")
-    if len(layers.obstacles_known):
+    if areas and len(layers.obstacles_known):
         fig.patches("xs", "ys", source=src(layers.obstacles_known.columns(), "obstacles"),
                     fill_color=c["obstacle"], fill_alpha=ALPHA["obstacle"],
                     line_color=c["obstacle"], legend_label="obstacle (known)",
                     name=f"obstacles{suffix}_layer")
-    if len(layers.obstacles_unknown):
+    if areas and len(layers.obstacles_unknown):
         fig.patches("xs", "ys", source=src(layers.obstacles_unknown.columns(), "unknown"),
                     fill_color=c["unknown"], fill_alpha=ALPHA["unknown"],
                     line_color=c["unknown"], line_dash="dotted",

@@ -108,6 +108,7 @@ class Fleet:
             with self._lock:
                 v = self._entry(sysid)
                 v.heartbeat_unix_s = now
+                v.state = self._evaluate(v, now)
             return
         if t not in ("GLOBAL_POSITION_INT", "MISSION_CURRENT"):
             return

@@ -66,6 +66,11 @@ class MapLayers:
     boundary: Areas
     home: dict  # x, y
 
+    def areas_signature(self) -> tuple:
+        """Equal for missions with the same zones, obstacles and boundary."""
+        return tuple((tuple(map(tuple, a.xs)), tuple(map(tuple, a.ys))) for a in (
+            self.danger, self.obstacles_known, self.obstacles_unknown, self.boundary))
+
     def bounds(self) -> tuple[float, float, float, float]:
         xs = [*self.path["x"], *self.reference["x"], *self.home["x"]]
         ys = [*self.path["y"], *self.reference["y"], *self.home["y"]]

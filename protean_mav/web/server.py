@@ -124,17 +124,21 @@ class CommandPost:
         all_layers = [*self.layers.values(), *self._spare_layers]
         x0, x1, y0, y1 = zip(*(lay.bounds() for lay in all_layers))
         fig = map_figure((min(x0), max(x1), min(y0), max(y1)), tiles=self.tiles)
-        for sysid, lay in self.layers.items():
-            draw_mission(fig, lay, show_path=False, suffix=f"_{sysid}")
-        for i, lay in enumerate(self._spare_layers):
-            draw_mission(fig, lay, show_path=False, suffix=f"_spare{i}")
+        drawn = set()
+        named = [(f"_{s}", lay) for s, lay in self.layers.items()]
+        named += [(f"_spare{i}", lay) for i, lay in enumerate(self._spare_layers)]
+        for suffix, lay in named:
+            same = lay.areas_signature() in drawn  # two vehicles in one area: draw it once
+            drawn.add(lay.areas_signature())
+            draw_mission(fig, lay, show_path=False, suffix=suffix, areas=not same)
         # One source for markers, error lines and table: one WebSocket message per push.
         src = ColumnDataSource(self._columns(), name="vehicles")
         fig.segment("x", "y", "px", "py", source=src, line_color="#555555", line_width=1.5,
                     line_dash="dashed", legend_label="error")
-        fig.scatter("px", "py", source=src, size=16, color=COLOURS["predicted"],
-                    line_color="white", line_width=2, legend_label="predicted (from key)",
-                    name="predicted_marker")
+        # a ring, so that it shows around the actual marker when the two agree
+        fig.scatter("px", "py", source=src, size=24, fill_alpha=0.0,
+                    line_color=COLOURS["predicted"], line_width=3,
+                    legend_label="predicted (from key)", name="predicted_marker")
         a = fig.scatter("x", "y", source=src, size=16, marker="triangle",
                         color=COLOURS["actual"], line_color="white", line_width=2,
                         legend_label="actual (telemetry)", name="actual_marker")
