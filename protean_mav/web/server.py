@@ -173,7 +173,7 @@ class CommandPost:
         ok = sum(1 for st, _ in snap if st["link_ok"])
         return (f"<b>protean-mav command post</b> &middot; {len(snap)} vehicle(s), {ok} "
                 f"heard &middot; {iso_utc(self.fleet.clock())} &middot; actual &#9650; from "
-                "telemetry, predicted &#9679; from each key (keys stay on the server)")
+                "telemetry, predicted &#9675; from each key (keys stay on the server)")
 
     # -- state -> columns -----------------------------------------------------------------
     def _columns(self) -> dict:
