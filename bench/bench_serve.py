@@ -43,7 +43,7 @@ END = "<!-- end section: serve -->"
 # -- the emitter: ten vehicles on one link --------------------------------------------------
 
 def emit(port: int, keys: list[str], hz: float, seconds: float) -> None:
-    from protean_mav.mavlink.items import deg_to_e7
+    from protean_mav.items import deg_to_e7
     from protean_mav.mavlink.link import mavutil
     from protean_mav.replay import Replay
 
