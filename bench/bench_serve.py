@@ -8,11 +8,12 @@
 3. The server: serve's own objects (``Fleet``, ``FleetReader``, ``CommandPost``, what
    ``protean-mav serve --connect udpin:... --key 1=...`` builds) in this process, with a
    stamp after each push (the WebSocket frame has been written).
-4. ``--sessions`` client processes, each a Bokeh client session (``bokeh.client``, the
-   same WebSocket protocol and document a browser gets): for every vehicle row whose
-   receive stamp (``rx_unix``, taken by serve when the telemetry message was parsed) is
-   new to that client, client latency = client's clock at delivery - rx_unix: an upper
-   bound of the server's (received -> sent), which is stamped in the server.
+4. ``--sessions`` pages in one headless Debian chromium (playwright), each its own Bokeh
+   session: for every vehicle row whose receive stamp (``rx_unix``, taken by serve when
+   the telemetry message was parsed) is new to that page, browser latency = the page's
+   clock when BokehJS applied it - rx_unix: an upper bound of the server's
+   (received -> sent), which is stamped in the server. (Bokeh's Python client is not used:
+   its read loop recurses once per message and fails after about a thousand.)
    Fixes superseded before a push went out (pushes are coalesced) are not counted as sent.
 5. The server's CPU share = this process's CPU time over the window / the window.
 
@@ -74,37 +75,45 @@ def emit(port: int, keys: list[str], hz: float, seconds: float) -> None:
         time.sleep(max(0.0, t0 + k * period - time.monotonic()))
 
 
-# -- a client session ------------------------------------------------------------------------
+# -- the browser sessions ----------------------------------------------------------------
 
-def client(url: str, seconds: float, out_path: str) -> None:
-    from bokeh.client import pull_session
-    from tornado.ioloop import IOLoop
+LISTEN_JS = """() => {
+  // In the page: every change of the vehicles source that BokehJS applies from the
+  // WebSocket; a row whose receive stamp is new is one fix delivered to this browser.
+  const src = Bokeh.documents[0].get_model_by_name('vehicles');
+  window.__lat = []; window.__at = []; const seen = {};
+  src.properties.data.change.connect(() => {
+    const now = Date.now() / 1000, d = src.data;
+    for (let i = 0; i < d.sysid.length; i++) {
+      const rx = d.rx_unix[i];
+      if (Number.isFinite(rx) && seen[d.sysid[i]] !== rx) {
+        seen[d.sysid[i]] = rx; window.__lat.push((now - rx) * 1000); window.__at.push(now);
+      }
+    }
+  });
+}"""
 
-    loop = IOLoop()
-    session = pull_session(url=url, io_loop=loop)
-    src = session.document.get_model_by_name("vehicles")
-    seen: dict[int, float] = {}
-    lat_ms: list[float] = []
-    at_s: list[float] = []
 
-    def on_event(event):
-        # every change of the session's document, as applied from the server's messages
-        now = time.time()
-        if getattr(event, "model", None) is not src:
-            return
-        new = src.data
-        for s, rx in zip(new["sysid"], new["rx_unix"]):
-            if rx == rx and seen.get(s) != rx:  # NaN: no fix yet
-                seen[s] = rx
-                lat_ms.append((now - rx) * 1000.0)
-                at_s.append(now)
+def browsers(url: str, n: int, seconds: float, out_path: str) -> None:
+    """``n`` pages (n Bokeh sessions) in Debian's chromium, network limited to loopback."""
+    from playwright.sync_api import sync_playwright
+    from web_helpers import CHROMIUM, CHROMIUM_ARGS
 
-    session.document.on_change(on_event)
-    # Bokeh 3 keeps the client's read loop private (loop_until_closed was public in 2.x)
-    loop.call_later(seconds, session.close)
-    session._loop_until_closed()
-    Path(out_path).write_text(json.dumps({"lat_ms": lat_ms, "at_s": at_s,
-                                                 "window_s": seconds}))
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        pages = []
+        for _ in range(n):
+            page = browser.new_page(viewport={"width": 1200, "height": 900})
+            page.goto(url)
+            page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
+                                   "Bokeh.documents[0].get_model_by_name('vehicles')")
+            page.evaluate(LISTEN_JS)
+            pages.append(page)
+        time.sleep(seconds)
+        res = [page.evaluate("() => ({lat_ms: window.__lat, at_s: window.__at})")
+               for page in pages]
+        browser.close()
+    Path(out_path).write_text(json.dumps(res))
 
 
 # -- the run ---------------------------------------------------------------------------------
@@ -135,7 +144,8 @@ class _Instrumented:
         return Post
 
 
-def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path) -> dict:
+def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
+        browser_nice: int = 19, min_push_s: float = 0.02) -> dict:
     """serve's library objects in this process (what ``protean-mav serve`` runs: Fleet,
     FleetReader, CommandPost); emitter and clients in their own processes."""
     import numpy as np
@@ -163,7 +173,7 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path)
     missions = {i + 1: load_mission(k) for i, k in enumerate(keys)}
     port = free_udp_port()
     fleet = Fleet(missions)
-    post = _Instrumented.make(CommandPost)(fleet, port=0)
+    post = _Instrumented.make(CommandPost)(fleet, port=0, min_push_s=min_push_s)
     loop = IOLoop.current()
     post.start()
     reader = FleetReader(fleet, [open_link(f"udpin:127.0.0.1:{port}")], telemetry_hz=hz)
@@ -171,15 +181,19 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path)
     warm_s = 5.0
     me = [sys.executable, "-m", "bench.bench_serve"]
     em = subprocess.Popen([*me, "--emit", str(port), "--hz", str(hz), "--seconds",
-                           str(warm_s + seconds + 25.0), *keys], cwd=ROOT)
-    outs = [work / f"client{j}.json" for j in range(n_sessions)]
+                           str(warm_s + seconds + 60.0), *keys], cwd=ROOT)
+    out = work / "browsers.json"
     clients: list = []
     marks: dict = {}
 
+    # Operators' browsers run on their own machines; here they share the two cores with
+    # the server, so they run at the lowest priority (--nice 0 to give them equal share).
+    nice = ["nice", "-n", str(browser_nice)] if browser_nice else []
+
     def start_clients():
-        clients.extend(subprocess.Popen([*me, "--client", post.url, "--seconds",
-                                         str(seconds + 20.0), "--out", str(o)], cwd=ROOT)
-                       for o in outs)
+        clients.append(subprocess.Popen([*nice, *me, "--client", post.url, "--sessions",
+                                         str(n_sessions), "--seconds", str(seconds + 5.0),
+                                         "--out", str(out)], cwd=ROOT))
 
     def wait_sessions():
         if len(post._docs) < n_sessions:
@@ -197,20 +211,26 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path)
     def end():
         post.measure = False
         marks["c1"], marks["w1"] = time.process_time(), time.monotonic()
-        loop.stop()
+        finish()
+
+    def finish():  # the loop serves the clients until they have closed their sessions
+        if any(c.poll() is None for c in clients):
+            loop.call_later(0.2, finish)
+        else:
+            loop.stop()
 
     loop.call_later(warm_s, start_clients)  # vehicles heard and streaming first
     loop.call_later(warm_s + 0.5, wait_sessions)
     loop.start()
     for c in clients:
         c.wait(timeout=60)
-    em.wait(timeout=60)
+    em.terminate()
+    em.wait(timeout=15)
     reader.stop()
     post.stop()
     a = np.array(post.sent_ms)
-    docs = [json.loads(o.read_text()) for o in outs]
-    # the client's view, from 3 s after it connected (its first reads drain what was
-    # queued while it pulled the document)
+    docs = json.loads(out.read_text())
+    # the browsers' view, from 3 s after each page started listening
     cl = np.array([x for d in docs for x, t in zip(d["lat_ms"], d["at_s"])
                    if t - d["at_s"][0] >= 3.0])
     window = marks["w1"] - marks["w0"]
@@ -219,9 +239,10 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path)
             "sent": len(a), "sent_share": len(a) / expected,
             "p50_ms": float(np.percentile(a, 50)), "p95_ms": float(np.percentile(a, 95)),
             "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max()),
-            "client_p50_ms": float(np.percentile(cl, 50)),
-            "client_p95_ms": float(np.percentile(cl, 95)),
-            "cpu_share": (marks["c1"] - marks["c0"]) / window, "load": marks["load"]}
+            "browser_p50_ms": float(np.percentile(cl, 50)),
+            "browser_p95_ms": float(np.percentile(cl, 95)),
+            "cpu_share": (marks["c1"] - marks["c0"]) / window, "load": marks["load"],
+            "nice": browser_nice, "min_push_ms": min_push_s * 1000.0}
 
 
 def section(results: list[dict]) -> str:
@@ -230,18 +251,24 @@ def section(results: list[dict]) -> str:
              f"### Live command post: telemetry to WebSocket ({datetime.now(UTC):%Y-%m-%d})",
              "",
              f"Machine: {platform.machine()} ({cpu}), {os.cpu_count()} cores, Python "
-             f"{platform.python_version()}, Bokeh 3.9, `python -m bench.bench_serve`. Ten "
-             "vehicles are one emitter process speaking MAVLink 2 over one UDP link; the "
-             "server is serve's own objects (Fleet, FleetReader, CommandPost) in the bench "
-             "process; each session is a Bokeh client process (`bokeh.client`: the protocol "
-             "and document a browser gets). **sent**: from serve's receive stamp of a "
-             "GLOBAL_POSITION_INT to the end of the push that put it on that session's "
-             "WebSocket (Bokeh has serialised it and Tornado written it), per session and "
-             "fix. **client**: the same stamp to the moment the client process has applied "
-             "the message (an upper bound; from 3 s after it connected). CPU: the server "
-             "process's CPU seconds per wall second (100 % = one core).", "",
+             f"{platform.python_version()}, Bokeh 3.9, Debian chromium, "
+             "`python -m bench.bench_serve` (30 s per run). Ten vehicles are one emitter "
+             "process speaking MAVLink 2 over one UDP link (HEARTBEAT and MISSION_CURRENT at "
+             "1 Hz, GLOBAL_POSITION_INT at 10 Hz each, at each key's predicted position); "
+             "the server is serve's own objects (Fleet, FleetReader, CommandPost) in the "
+             "bench process; the five sessions are five pages in one headless chromium "
+             "(playwright), run at nice 19 because operators' browsers are on other machines "
+             "while here they share the two cores with the server. **sent**: from serve's "
+             "receive stamp of a GLOBAL_POSITION_INT to the end of the push that put it on "
+             "a session's WebSocket (Bokeh has serialised it and Tornado has written it), "
+             "per session and fix; **of all**: such deliveries over vehicles × Hz × seconds "
+             "× sessions (fixes superseded before a push are not sent; pushes at most every "
+             "20 ms). **browser**: the same stamp to the moment BokehJS in the page has "
+             "applied the change (same clock). CPU: the server process's CPU seconds per "
+             "wall second (100 % = one core). The load average is the machine's (shared "
+             "with other engineers' test suites) at the start of the window.", "",
              "| vehicles × Hz | sessions | s | fixes sent | of all | sent p50 ms | sent p95 "
-             "ms | sent p99 ms | sent max ms | client p50 ms | client p95 ms | server CPU "
+             "ms | sent p99 ms | sent max ms | browser p50 ms | browser p95 ms | server CPU "
              "| load avg |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
@@ -249,7 +276,7 @@ def section(results: list[dict]) -> str:
             f"| {r['vehicles']} × {r['hz']:g} | {r['sessions']} | {r['seconds']:.0f} | "
             f"{r['sent']:,} | {100 * r['sent_share']:.0f} % | {r['p50_ms']:.1f} | "
             f"{r['p95_ms']:.1f} | {r['p99_ms']:.1f} | {r['max_ms']:.1f} | "
-            f"{r['client_p50_ms']:.1f} | {r['client_p95_ms']:.1f} | "
+            f"{r['browser_p50_ms']:.1f} | {r['browser_p95_ms']:.1f} | "
             f"{100 * r['cpu_share']:.0f} % | {r['load']:.1f} |")
     lines += ["", "Target: p95 < 100 ms (sent).", "", END]
     return "\n".join(lines)
@@ -276,6 +303,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sessions", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--nice", type=int, default=19, help="niceness of the browsers")
+    ap.add_argument("--min-push-ms", type=float, default=20.0,
+                    help="serve's shortest interval between two pushes")
     ap.add_argument("--write", action="store_true", help="update BENCHMARKS.md")
     ap.add_argument("--emit", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--client", help=argparse.SUPPRESS)
@@ -286,14 +316,15 @@ def main(argv=None) -> int:
         emit(a.emit, a.keys, a.hz, a.seconds)
         return 0
     if a.client:
-        client(a.client, a.seconds, a.out)
+        browsers(a.client, a.sessions, a.seconds, a.out)
         return 0
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="bench_serve.", dir=os.environ.get("BENCH_TMP")) as tmp:
         results = []
         for _ in range(a.repeat):
-            r = run(a.vehicles, a.hz, a.sessions, a.seconds, Path(tmp))
+            r = run(a.vehicles, a.hz, a.sessions, a.seconds, Path(tmp), a.nice,
+                    a.min_push_ms / 1000.0)
             print(json.dumps(r), flush=True)
             results.append(r)
     text = section(results)

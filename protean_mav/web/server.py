@@ -8,7 +8,7 @@ it. We bind the sockets ourselves (``bokeh.server.util.bind_sockets``) so that p
 works and the WebSocket origin check names the port actually bound.
 
 Pushes are coalesced: a telemetry message (from a reader thread) wakes the loop, which
-flushes at most every ``min_push_s`` (40 ms): the newest state of every vehicle, as one
+flushes at most every ``min_push_s`` (20 ms): the newest state of every vehicle, as one
 data source, goes to each session that has no update still waiting
 (``Document.add_next_tick_callback``). So a session gets every fix of a 10 Hz vehicle
 while the server keeps up, and the newest state when it does not.
@@ -34,7 +34,7 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 class CommandPost:
     def __init__(self, fleet, *, host: str = "127.0.0.1", port: int = 8765,
                  tiles: bool = False, allow_origins=(), refresh_s: float = 1.0,
-                 min_push_s: float = 0.04):
+                 min_push_s: float = 0.02):
         self.fleet = fleet
         self.host = host
         self.port = port
