@@ -1,1 +1,19 @@
 """Benchmarks (not timed tests): ``python -m bench`` runs every bench/bench_*.py."""
+
+
+def write_section(begin: str, end: str, text: str) -> None:
+    """Replace the BENCHMARKS.md section between the ``begin`` and ``end`` markers with
+    ``text`` (which carries both markers), or append it; written atomically."""
+    from pathlib import Path
+
+    from protean_mav.fileio import write_atomic
+
+    path = Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
+    doc = path.read_text() if path.exists() else "# Benchmarks\n"
+    if begin in doc and end in doc:
+        head, rest = doc.split(begin, 1)
+        _, tail = rest.split(end, 1)
+        doc = head + text + tail
+    else:
+        doc = doc.rstrip("\n") + "\n\n" + text + "\n"
+    write_atomic(path, doc)

@@ -283,17 +283,9 @@ def section(results: list[dict]) -> str:
 
 
 def write_section(text: str) -> None:
-    path = ROOT / "BENCHMARKS.md"
-    doc = path.read_text() if path.exists() else "# Benchmarks\n"
-    if BEGIN in doc and END in doc:
-        head, rest = doc.split(BEGIN, 1)
-        _, tail = rest.split(END, 1)
-        doc = head + text + tail
-    else:
-        doc = doc.rstrip("\n") + "\n\n" + text + "\n"
-    from protean_mav.fileio import write_atomic
+    from bench import write_section as write
 
-    write_atomic(path, doc)
+    write(BEGIN, END, text)
 
 
 def main(argv=None) -> int:
