@@ -17,8 +17,8 @@
    Fixes superseded before a push went out (pushes are coalesced) are not counted as sent.
 5. The server's CPU share = this process's CPU time over the window / the window.
 
-Usage: ``python -m bench.bench_serve [--vehicles 10] [--hz 10] [--sessions 5]
-[--seconds 30] [--write]``; ``--write`` replaces this section of BENCHMARKS.md.
+Usage: ``python -m bench.bench_serve [--vehicles 10] [--hz 10] [--sessions 5,1]
+[--seconds 30] [--repeat 2] [--write]``; ``--write`` replaces this section of BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -128,12 +128,20 @@ class _Instrumented:
             def __init__(self, *a, **k):
                 super().__init__(*a, **k)
                 self.sent_ms: list[float] = []
+                self.split_ms: list[tuple[float, float]] = []
                 self._seen: dict = {}
                 self.measure = False
 
+            def _flush(self):
+                self._tf = time.time()
+                super()._flush()
+
             def _push(self, doc, cols):
+                t_in = time.time()
                 super()._push(doc, cols)
                 now = time.time()
+                if self.measure:  # (flush -> push starts, push itself)
+                    self.split_ms.append(((t_in - self._tf) * 1000, (now - t_in) * 1000))
                 seen = self._seen.setdefault(id(doc), {})
                 for s, rx in zip(cols["sysid"], cols["rx_unix"]):
                     if rx == rx and seen.get(s) != rx:
@@ -180,7 +188,8 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
     reader.start()
     warm_s = 5.0
     me = [sys.executable, "-m", "bench.bench_serve"]
-    em = subprocess.Popen([*me, "--emit", str(port), "--hz", str(hz), "--seconds",
+    back = ["nice", "-n", str(-os.nice(0))] if os.nice(0) else []  # emitter at 0 again
+    em = subprocess.Popen([*back, *me, "--emit", str(port), "--hz", str(hz), "--seconds",
                            str(warm_s + seconds + 60.0), *keys], cwd=ROOT)
     out = work / "browsers.json"
     clients: list = []
@@ -188,7 +197,7 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
 
     # Operators' browsers run on their own machines; here they share the two cores with
     # the server, so they run at the lowest priority (--nice 0 to give them equal share).
-    nice = ["nice", "-n", str(browser_nice)] if browser_nice else []
+    nice = ["nice", "-n", str(browser_nice - os.nice(0))] if browser_nice else []
 
     def start_clients():
         clients.append(subprocess.Popen([*nice, *me, "--client", post.url, "--sessions",
@@ -229,6 +238,7 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
     reader.stop()
     post.stop()
     a = np.array(post.sent_ms)
+    split = np.array(post.split_ms)
     docs = json.loads(out.read_text())
     # the browsers' view, from 3 s after each page started listening
     cl = np.array([x for d in docs for x, t in zip(d["lat_ms"], d["at_s"])
@@ -242,7 +252,11 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
             "browser_p50_ms": float(np.percentile(cl, 50)),
             "browser_p95_ms": float(np.percentile(cl, 95)),
             "cpu_share": (marks["c1"] - marks["c0"]) / window, "load": marks["load"],
-            "nice": browser_nice, "min_push_ms": min_push_s * 1000.0}
+            "nice": browser_nice, "min_push_ms": min_push_s * 1000.0,
+            "server_nice": os.nice(0),
+            "queue_p95_ms": float(np.percentile(split[:, 0], 95)),
+            "push_p50_ms": float(np.percentile(split[:, 1], 50)),
+            "push_max_ms": float(split[:, 1].max())}
 
 
 def section(results: list[dict]) -> str:
@@ -266,18 +280,21 @@ def section(results: list[dict]) -> str:
              "20 ms). **browser**: the same stamp to the moment BokehJS in the page has "
              "applied the change (same clock). CPU: the server process's CPU seconds per "
              "wall second (100 % = one core). The load average is the machine's (shared "
-             "with other engineers' test suites) at the start of the window.", "",
+             "with other engineers' test suites) at the start of the window. **queue**: from a "
+             "flush to the start of a session's push on the server's loop; **push**: the "
+             "push itself (set the source's data, Bokeh serialises and writes).", "",
              "| vehicles × Hz | sessions | s | fixes sent | of all | sent p50 ms | sent p95 "
              "ms | sent p99 ms | sent max ms | browser p50 ms | browser p95 ms | server CPU "
-             "| load avg |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| queue p95 ms | push p50 / max ms | load avg |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         lines.append(
             f"| {r['vehicles']} × {r['hz']:g} | {r['sessions']} | {r['seconds']:.0f} | "
             f"{r['sent']:,} | {100 * r['sent_share']:.0f} % | {r['p50_ms']:.1f} | "
             f"{r['p95_ms']:.1f} | {r['p99_ms']:.1f} | {r['max_ms']:.1f} | "
             f"{r['browser_p50_ms']:.1f} | {r['browser_p95_ms']:.1f} | "
-            f"{100 * r['cpu_share']:.0f} % | {r['load']:.1f} |")
+            f"{100 * r['cpu_share']:.0f} % | {r['queue_p95_ms']:.1f} | "
+            f"{r['push_p50_ms']:.1f} / {r['push_max_ms']:.1f} | {r['load']:.1f} |")
     lines += ["", "Target: p95 < 100 ms (sent).", "", END]
     return "\n".join(lines)
 
@@ -292,10 +309,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, default=10)
     ap.add_argument("--hz", type=float, default=10.0)
-    ap.add_argument("--sessions", type=int, default=5)
+    ap.add_argument("--sessions", default="5",
+                    help="browser sessions; a list such as 5,1 runs each in turn")
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--nice", type=int, default=19, help="niceness of the browsers")
+    ap.add_argument("--server-nice", type=int, default=0,
+                    help="niceness of the server (negative: before others; needs root)")
     ap.add_argument("--min-push-ms", type=float, default=20.0,
                     help="serve's shortest interval between two pushes")
     ap.add_argument("--write", action="store_true", help="update BENCHMARKS.md")
@@ -308,17 +328,20 @@ def main(argv=None) -> int:
         emit(a.emit, a.keys, a.hz, a.seconds)
         return 0
     if a.client:
-        browsers(a.client, a.sessions, a.seconds, a.out)
+        browsers(a.client, int(a.sessions), a.seconds, a.out)
         return 0
     import tempfile
 
+    if a.server_nice:
+        os.nice(a.server_nice)
     with tempfile.TemporaryDirectory(prefix="bench_serve.", dir=os.environ.get("BENCH_TMP")) as tmp:
         results = []
-        for _ in range(a.repeat):
-            r = run(a.vehicles, a.hz, a.sessions, a.seconds, Path(tmp), a.nice,
-                    a.min_push_ms / 1000.0)
-            print(json.dumps(r), flush=True)
-            results.append(r)
+        for n in (int(x) for x in str(a.sessions).split(",")):
+            for _ in range(a.repeat):
+                r = run(a.vehicles, a.hz, n, a.seconds, Path(tmp), a.nice,
+                        a.min_push_ms / 1000.0)
+                print(json.dumps(r), flush=True)
+                results.append(r)
     text = section(results)
     print(text)
     if a.write:
