@@ -3,24 +3,20 @@ blocked, draws the mission, and moves the predicted marker with the time slider.
 
 from __future__ import annotations
 
-import json
 import shutil
 
 import pytest
 from cli_helpers import MISSIONS, run_cli, snapshot
-from web_helpers import blend, browser_page, colour_pixels, needs_chromium
+from web_helpers import (
+    blend,
+    browser_page,
+    colour_pixels,
+    needs_chromium,
+    one_line_error,
+    secrets_of,
+)
 
 from protean_mav.web.figure import ALPHA, COLOURS
-
-
-def secrets_of(key_path) -> list[str]:
-    """The key's secret as the key file writes it (hex) and as Python prints the floats."""
-    sec = json.loads(key_path.read_text())["secret"]
-    out = [sec["x0"], sec["y0"]]
-    for v in sec.values():
-        f = float.fromhex(v)
-        out += [repr(f), repr(f)[:10]]
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -106,14 +102,6 @@ def test_preview_draws_unknown_obstacles(tmp_path):
         count, _ = colour_pixels(P.page.screenshot(), blend(COLOURS["unknown"], ALPHA["unknown"]))
         assert count > 20
     assert P.console_errors == [] and P.blocked == []
-
-
-def one_line_error(proc, *words):
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert proc.returncode != 0 and len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
-    for w in words:
-        assert w in lines[0], lines[0]
 
 
 def test_preview_bad_input_is_one_line_and_writes_nothing(campus, tmp_path):

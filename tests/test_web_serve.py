@@ -15,9 +15,8 @@ import urllib.request
 
 import numpy as np
 import pytest
-from test_web_preview import one_line_error, secrets_of
 from upload_helpers import REPO, Sitl, run_cli
-from web_helpers import browser_page, needs_chromium
+from web_helpers import browser_page, needs_chromium, one_line_error, secrets_of
 
 from protean_mav.formats.qgc_plan import read_plan
 from protean_mav.formats.track_csv import read_sitl_track

@@ -7,6 +7,7 @@ needs the network shows up as a failed request, not as a slow test.
 
 from __future__ import annotations
 
+import json
 import shutil
 from contextlib import contextmanager
 from urllib.parse import urlparse
@@ -84,3 +85,21 @@ def blend(hex_colour: str, alpha: float, under=(255, 255, 255)) -> tuple[int, in
     """The colour a fill of ``hex_colour`` at ``alpha`` shows over ``under``."""
     c = [int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)]
     return tuple(round(alpha * a + (1 - alpha) * b) for a, b in zip(c, under))
+
+
+def secrets_of(key_path) -> list[str]:
+    """The key's secret as the key file writes it (hex) and as Python prints the floats."""
+    sec = json.loads(key_path.read_text())["secret"]
+    out = [sec["x0"], sec["y0"]]
+    for v in sec.values():
+        f = float.fromhex(v)
+        out += [repr(f), repr(f)[:10]]
+    return out
+
+
+def one_line_error(proc, *words):
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode != 0 and len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
