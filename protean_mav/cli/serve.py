@@ -111,7 +111,8 @@ def command(urls, keys, host, port, origins, tiles, telemetry_hz, signing_key, d
             lk.close()
         post.stop()
         raise
-    reader = FleetReader(fleet, links, telemetry_hz=telemetry_hz)
+    reader = FleetReader(fleet, links, telemetry_hz=telemetry_hz,
+                         on_error=lambda exc: loop.add_callback(loop.stop))
 
     def say(text):
         click.echo(f"protean-mav serve: {text}", err=True)

@@ -87,7 +87,7 @@ class Fleet:
         self.clock = clock
         self.link_timeout_s = link_timeout_s
         self.missions = dict(missions)
-        self._spare = list(spare)
+        self.spare = list(spare)  # missions waiting for a vehicle
         self.vehicles: dict[int, VehicleEntry] = {
             s: VehicleEntry(s, m.replay) for s, m in sorted(self.missions.items())}
         self.listeners: list = []
@@ -130,7 +130,7 @@ class Fleet:
     def _entry(self, sysid: int) -> VehicleEntry:
         v = self.vehicles.get(sysid)
         if v is None:
-            m = self._spare.pop(0) if self._spare else None
+            m = self.spare.pop(0) if self.spare else None
             if m is not None:
                 self.missions[sysid] = m
             v = self.vehicles[sysid] = VehicleEntry(sysid, m.replay if m else None)
@@ -191,8 +191,9 @@ class FleetReader:
     ``udpout`` vehicle learns our address from it) and a request for GLOBAL_POSITION_INT
     at ``telemetry_hz`` to every vehicle heard."""
 
-    def __init__(self, fleet: Fleet, links, *, telemetry_hz: float = 10.0):
+    def __init__(self, fleet: Fleet, links, *, telemetry_hz: float = 10.0, on_error=None):
         self.fleet = fleet
+        self.on_error = on_error  # f(LinkError), from the reader thread
         self.links = list(links)
         self.telemetry_hz = telemetry_hz
         self._halt = threading.Event()
@@ -240,3 +241,5 @@ class FleetReader:
                     msg = link.recv(0.0)
         except LinkError as exc:
             self.error = exc
+            if self.on_error is not None:
+                self.on_error(exc)

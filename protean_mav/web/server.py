@@ -55,7 +55,7 @@ class CommandPost:
 
         for sysid, m in sorted(fleet.missions.items()):
             self.layers[sysid] = layers_from_planned(m.planned)
-        self._spare_layers = [layers_from_planned(m.planned) for m in fleet._spare]
+        self._spare_layers = [layers_from_planned(m.planned) for m in fleet.spare]
         fleet.listeners.append(self._on_telemetry)
 
     @property
