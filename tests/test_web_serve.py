@@ -220,3 +220,25 @@ def test_serve_says_it_binds_loopback_and_answers_api_without_vehicles(planned_p
 def test_serve_help_has_examples():
     proc = run_cli("serve", "--help")
     assert proc.returncode == 0 and "Examples:" in proc.stdout and "/api/state" in proc.stdout
+
+
+def test_serve_with_signing_hears_only_a_vehicle_with_its_key(planned_pair, tmp_path):
+    from protean_mav.mavlink.signing import create_signing_key
+
+    good, bad = tmp_path / "good.key", tmp_path / "bad.key"
+    create_signing_key(good)
+    create_signing_key(bad)
+    key = f"1={planned_pair / 'alpha'}"
+    with Sitl("--signing-key", str(good)) as sitl:
+        for sign, heard in ((good, True), (bad, False)):
+            with Serve("--connect", sitl.url, "--key", key, "--signing-key", str(sign)) as srv:
+                deadline = time.monotonic() + 10.0
+                st = json.loads(srv.get("/api/state"))
+                while time.monotonic() < deadline and not (
+                        st["vehicles"][0]["link_ok"] and st["vehicles"][0]["actual"]):
+                    time.sleep(0.2)
+                    st = json.loads(srv.get("/api/state"))
+                    if not heard and time.monotonic() > deadline - 7.0:
+                        break  # 3 s of silence is enough to call it unheard
+            v = st["vehicles"][0]
+            assert (v["link_ok"] and v["actual"] is not None) is heard, (sign, v)
