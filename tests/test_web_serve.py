@@ -27,11 +27,14 @@ TELEMETRY_PERIOD_S = 0.1  # protean-sitl's default --telemetry-hz 10
 class Serve:
     """`protean-mav serve ... --port 0` as a subprocess; ``url`` from its first line."""
 
-    def __init__(self, *args: str):
+    def __init__(self, *args: str, startup_timeout_s: float = 60.0):
+        import select
+
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "protean_mav", "serve", "--port", "0", *args], cwd=REPO,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.banner = self.proc.stdout.readline()
+        ready, _, _ = select.select([self.proc.stdout], [], [], startup_timeout_s)
+        self.banner = self.proc.stdout.readline() if ready else ""
         if not self.banner.startswith("serving "):
             err = self.close()
             raise RuntimeError(f"serve did not start: {self.banner!r} {err}")
