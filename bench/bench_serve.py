@@ -94,7 +94,8 @@ LISTEN_JS = """() => {
 }"""
 
 
-def browsers(url: str, n: int, seconds: float, out_path: str) -> None:
+def browsers(url: str, n: int, seconds: float, out_path: str,
+             viewport: str = "1200x900") -> None:
     """``n`` pages (n Bokeh sessions) in Debian's chromium, network limited to loopback."""
     from playwright.sync_api import sync_playwright
     from web_helpers import CHROMIUM, CHROMIUM_ARGS
@@ -103,7 +104,8 @@ def browsers(url: str, n: int, seconds: float, out_path: str) -> None:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         pages = []
         for _ in range(n):
-            page = browser.new_page(viewport={"width": 1200, "height": 900})
+            w, h = (int(v) for v in viewport.split("x"))
+            page = browser.new_page(viewport={"width": w, "height": h})
             page.goto(url)
             page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
                                    "Bokeh.documents[0].get_model_by_name('vehicles')")
@@ -153,7 +155,7 @@ class _Instrumented:
 
 
 def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
-        browser_nice: int = 19, min_push_s: float = 0.02) -> dict:
+        browser_nice: int = 19, min_push_s: float = 0.02, viewport: str = "1200x900") -> dict:
     """serve's library objects in this process (what ``protean-mav serve`` runs: Fleet,
     FleetReader, CommandPost); emitter and clients in their own processes."""
     import numpy as np
@@ -202,7 +204,8 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
     def start_clients():
         clients.append(subprocess.Popen([*nice, *me, "--client", post.url, "--sessions",
                                          str(n_sessions), "--seconds", str(seconds + 5.0),
-                                         "--out", str(out)], cwd=ROOT))
+                                         "--out", str(out), "--viewport", viewport],
+                                        cwd=ROOT))
 
     def wait_sessions():
         if len(post._docs) < n_sessions:
@@ -314,6 +317,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--nice", type=int, default=19, help="niceness of the browsers")
+    ap.add_argument("--viewport", default="1200x900", help="each page's size, WxH")
     ap.add_argument("--server-nice", type=int, default=0,
                     help="niceness of the server (negative: before others; needs root)")
     ap.add_argument("--min-push-ms", type=float, default=20.0,
@@ -328,7 +332,7 @@ def main(argv=None) -> int:
         emit(a.emit, a.keys, a.hz, a.seconds)
         return 0
     if a.client:
-        browsers(a.client, int(a.sessions), a.seconds, a.out)
+        browsers(a.client, int(a.sessions), a.seconds, a.out, a.viewport)
         return 0
     import tempfile
 
@@ -339,7 +343,7 @@ def main(argv=None) -> int:
         for n in (int(x) for x in str(a.sessions).split(",")):
             for _ in range(a.repeat):
                 r = run(a.vehicles, a.hz, n, a.seconds, Path(tmp), a.nice,
-                        a.min_push_ms / 1000.0)
+                        a.min_push_ms / 1000.0, a.viewport)
                 print(json.dumps(r), flush=True)
                 results.append(r)
     text = section(results)
