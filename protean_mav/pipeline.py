@@ -6,20 +6,25 @@
 
 Parameter resolution lives here (CLI over file, t_max from a speed, alpha selection) so
 that the key records *resolved* parameters and replay never has to guess.
+
+This module is longer than 400 lines because it is that one path, from a mission to its
+files and key, with the parameter resolution and key binding the key depends on.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InfeasibleMissionError, KeyFileError, MissionInputError
+from .errors import InfeasibleMissionError, KeyDoesNotFitError, KeyFileError, MissionInputError
 from .frame import LocalFrame
-from .key import MissionKey, mission_digest
+from .key import MissionKey, mission_digest, new_key
 from .patrol import GeoMission, LocalMission, MissionParams
 from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
+from .sim.simulate import Track, simulate_items
 
 OUTPUT_FILES = ("mission.plan", "mission.waypoints", "path.geojson")
 
@@ -34,7 +39,7 @@ class PlannedMission:
     altitude_m: float
     alpha_selected: bool  # alpha was chosen by the planner (Sec. 4), not given
     alpha_max_m: float | None  # estimate, when the vehicle's max speed is known
-    track: object | None = None  # sim Track of the mission flown with the vehicle's limits
+    track: Track | None = None  # the mission flown with the vehicle's limits
 
     @property
     def home_lonlat(self) -> tuple[float, float]:
@@ -97,6 +102,7 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
     danger = local.danger if local.danger else None
 
     def alpha_max() -> float:
+        assert p.max_speed_mps is not None  # called only when the vehicle's speed is known
         return estimate_alpha_max(
             route, tmax_s, x0, y0, p.max_speed_mps, tau_s=p.tau_s,
             closed=local.closed, danger=danger, sim_laps=max(20, p.laps),
@@ -124,12 +130,7 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
             raise MissionInputError(f"alpha must be positive, got {alpha_m!r}")
         plan = _plan(local, tmax_s, x0, y0, alpha_m)
         if p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
-            alpha_max_m = alpha_max()
-            raise InfeasibleMissionError(
-                f"alpha {alpha_m:g} m needs {plan.speed_mps:.3f} m/s but the vehicle's maximum "
-                f"is {p.max_speed_mps:g} m/s; the largest feasible alpha is about "
-                f"{alpha_max_m:.2f} m"
-            )
+            _alpha_does_not_fit(local, tmax_s, x0, y0, alpha_m, plan.speed_mps, alpha_max())
         selected = False
 
     resolved = replace(p, alpha_m=alpha_m, tmax_s=tmax_s, speed_mps=None)
@@ -149,6 +150,53 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
     if resolved.max_accel_mps2 is not None:
         planned = replace(planned, track=kinematic_track(planned))
     return planned
+
+
+def _alpha_does_not_fit(local: LocalMission, tmax_s: float, x0: float, y0: float,
+                        alpha_m: float, speed_mps: float, alpha_max_m: float) -> None:
+    """Raise the error for a given alpha this key's laps cannot fly. The message names the
+    largest alpha that fits *this key and these laps* (bisected on [0, alpha_m]), so it never
+    suggests an alpha that fails; when alpha_m is below Sec. 4's long-run alpha_max (eq. 8
+    holds) the key's path is merely longer than average and another key fits:
+    KeyDoesNotFitError."""
+    p = local.params
+    assert p.max_speed_mps is not None  # only called when the vehicle's speed is known
+    lo, hi = 0.0, alpha_m
+    while hi - lo > 1e-3:
+        mid = 0.5 * (lo + hi)
+        if _plan(local, tmax_s, x0, y0, mid).speed_mps <= p.max_speed_mps:
+            lo = mid
+        else:
+            hi = mid
+    head = (f"alpha {alpha_m:g} m needs {speed_mps:.3f} m/s on this key's {p.laps} lap(s) but "
+            f"the vehicle's maximum is {p.max_speed_mps:g} m/s; this key fits alpha up to "
+            f"{math.floor(lo * 100) / 100:.2f} m")
+    if alpha_m < alpha_max_m:
+        raise KeyDoesNotFitError(
+            f"{head}, while the {max(20, p.laps)}-lap estimate of Sec. 4 allows "
+            f"{alpha_max_m:.2f} m (this key's path is longer than average): lower alpha_m, or "
+            "use another key (plan without --key draws one that fits)")
+    raise InfeasibleMissionError(f"{head}; lower alpha_m or allow more time per lap")
+
+
+def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 8
+                 ) -> tuple[PlannedMission, MissionKey]:
+    """Plan ``geo`` with a fresh key from the CSPRNG (``key.new_key``), drawing again while
+    the key does not fit (KeyDoesNotFitError: the mission's alpha is below Sec. 4's alpha_max
+    but this key's laps need more speed than the vehicle has; about 1 key in 30 for case
+    study 1's one lap at alpha 1.7 m). Rejecting such keys tells an adversary only that the
+    vehicle can fly its mission, which its top speed and t_max already say. ``attempts``
+    bounds the draws (a miss has probability about 1/30 per draw on case study 1)."""
+    if attempts < 1:
+        raise ValueError("attempts must be >= 1")
+    for k in range(attempts):
+        key = new_key().with_start(start_utc)
+        try:
+            return plan_geo_mission(geo, key.x0, key.y0), key
+        except KeyDoesNotFitError:
+            if k == attempts - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 #: Physics step of the kinematic schedule; the SITL runs the same step.
@@ -181,8 +229,6 @@ def uploaded_items(planned: PlannedMission) -> list:
 def kinematic_track(planned: PlannedMission):
     """Fly the mission as uploaded with protean_mav.sim (the SITL's own code path), from
     rest at home: the schedule a real vehicle with these limits keeps."""
-    from .sim.simulate import simulate_items
-
     p = planned.geo.params
     limits = vehicle_limits(p)
     track = simulate_items(

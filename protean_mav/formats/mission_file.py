@@ -47,6 +47,7 @@ def load_mission_source(path) -> MissionSource:
         raise MissionInputError(f"{p}: no such file or folder") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise MissionInputError(f"{p}: cannot read ({exc.__class__.__name__})") from None
+    home: MissionItem | tuple[float, float, float] | None
     if p.suffix == ".plan":
         items, fence, home = read_plan(text, source=str(p))
     elif p.suffix in (".waypoints", ".txt") or text.startswith("QGC WPL"):
@@ -54,10 +55,12 @@ def load_mission_source(path) -> MissionSource:
         fence = []
     else:
         raise MissionInputError(f"{p}: expected a .plan or .waypoints file")
+    home_lla: tuple[float, float, float] | None = None
     if isinstance(home, MissionItem):
-        home = (home.lon_deg, home.lat_deg, float(home.z))
+        home_lla = (home.lon_deg, home.lat_deg, float(home.z))
     elif home is not None:
-        home = tuple(float(v) for v in home)
+        lon, lat, alt = (float(v) for v in home)
+        home_lla = (lon, lat, alt)
     if not items:
         raise MissionInputError(f"{p}: the mission has no items")
-    return MissionSource(str(p), str(p.parent), tuple(items), tuple(fence), home)
+    return MissionSource(str(p), str(p.parent), tuple(items), tuple(fence), home_lla)

@@ -24,7 +24,7 @@ every message received and ``poll(now)`` when ``next_due()`` has passed; each re
 messages to send. ``done`` says it has finished; then ``result`` holds what it produced or
 ``error`` (a ``TransferError``) why it failed. ``cancel(now)`` abandons it (Ctrl-C).
 
-One module of about 500 lines, on purpose: the three transfers share ``_Transfer``'s
+One module, longer than 400 lines because the three transfers share ``_Transfer``'s
 addressing, retry and give-up rules, and an ``Upload`` contains a ``Download`` (read-back)
 and a capacity probe; apart, each would import the others' internals.
 """
@@ -209,6 +209,7 @@ class Download(_Transfer):
             self.timer.sample(now - self.sent_at)
 
     def _next(self, now: float) -> list:
+        assert self.count is not None  # set by MISSION_COUNT before any item is taken
         if len(self.items) < self.count:
             return self._ask(now)
         self._finish(self.items)
@@ -278,6 +279,7 @@ class Upload(_Transfer):
         self.encoded = [codec.item_message(it, self.target) for it in self.items]
         self.sub: Download | None = None  # read-back (lost final ACK)
         self.probe: _CapacityProbe | None = None  # NO_SPACE: how many fit?
+        self.capacity: int | None = None  # NO_SPACE: items the vehicle accepts, if it said
 
     @property
     def n(self) -> int:
@@ -389,6 +391,7 @@ class Upload(_Transfer):
 
     def _inner(self, msg, now: float) -> list:
         inner = self.sub or self.probe
+        assert inner is not None  # only called while a read-back or a probe runs
         out = inner.feed(msg, now) if msg is not None else inner.poll(now)
         if self.sub is not None and self.sub.done:
             self._readback_done(now)
@@ -396,6 +399,7 @@ class Upload(_Transfer):
 
     def _readback_done(self, now: float) -> None:
         sub = self.sub
+        assert sub is not None  # called when the read-back has finished
         self.retransmissions += sub.retransmissions
         self.last_heard = sub.last_heard
         if sub.error is not None:
@@ -403,6 +407,7 @@ class Upload(_Transfer):
                 f"{self.what}: all items sent but the vehicle never acknowledged, and reading "
                 f"it back failed ({sub.error.text})"))
             return
+        assert sub.result is not None  # a download that did not fail has its items
         diff = compare_items(self.items, sub.result)
         if diff:
             self._fail("protocol", (
