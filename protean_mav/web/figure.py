@@ -26,13 +26,14 @@ ALPHA = {"danger": 0.25, "obstacle": 0.85, "unknown": 0.35}
 
 def map_figure(bounds, *, tiles: bool = False, title: str | None = None, height: int = 640):
     """A figure with mercator axes framing ``bounds`` (x0, x1, y0, y1) with a margin."""
+    from bokeh.models import Range1d
     from bokeh.plotting import figure
 
     x0, x1, y0, y1 = bounds
     pad = max(x1 - x0, y1 - y0, 20.0) * 0.08
     fig = figure(
         title=title, x_axis_type="mercator", y_axis_type="mercator", match_aspect=True,
-        x_range=(x0 - pad, x1 + pad), y_range=(y0 - pad, y1 + pad),
+        x_range=Range1d(x0 - pad, x1 + pad), y_range=Range1d(y0 - pad, y1 + pad),
         sizing_mode="stretch_width", height=height,
         tools="pan,wheel_zoom,box_zoom,reset,save", active_scroll="wheel_zoom",
         output_backend="canvas",

@@ -24,8 +24,14 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..replay import Replay
+    from .sources import LoadedMission
 
 __all__ = ["Fleet", "FleetReader", "VehicleEntry", "assign_keys"]
 
@@ -43,15 +49,16 @@ def iso_utc(unix_s: float) -> str:
 @dataclass
 class VehicleEntry:
     sysid: int
-    replay: object | None = None  # Replay with its start set, or None (no key for it)
-    fix: tuple | None = None  # (lat, lon, alt_amsl_m, received_unix_s)
+    replay: Replay | None = None  # with its start set, or None (no key for it)
+    fix: tuple[float, float, float, float] | None = None  # lat, lon, alt_amsl_m, rx unix s
     current_item: int | None = None
     heartbeat_unix_s: float | None = None
     fixes: int = 0
     state: dict = field(default_factory=dict)
 
 
-def assign_keys(missions, explicit: dict[int, object]) -> tuple[dict[int, object], list]:
+def assign_keys(missions: list[LoadedMission], explicit: dict[int, LoadedMission]
+                ) -> tuple[dict[int, LoadedMission], list[LoadedMission]]:
     """(sysid -> mission, missions still unmatched). ``explicit`` comes from
     ``--key SYSID=FILE``; the others are matched by the system id in their start.json."""
     from ..errors import MissionInputError
@@ -78,7 +85,7 @@ class Fleet:
     thread.
     """
 
-    def __init__(self, missions: dict[int, object], spare=(), *, clock=time.time,
+    def __init__(self, missions: dict[int, LoadedMission], spare=(), *, clock=time.time,
                  link_timeout_s: float = LINK_TIMEOUT_S):
         from pyproj import Geod
 
@@ -91,7 +98,8 @@ class Fleet:
         self.vehicles: dict[int, VehicleEntry] = {
             s: VehicleEntry(s, m.replay) for s, m in sorted(self.missions.items())}
         self.listeners: list = []
-        self.on_new_vehicle = None  # f(sysid, mission or None), called once per new sysid
+        # f(sysid, mission or None), called once per new system id
+        self.on_new_vehicle: Callable[[int, LoadedMission | None], None] | None = None
         for v in self.vehicles.values():
             v.state = self._evaluate(v, clock())
 
@@ -113,9 +121,10 @@ class Fleet:
         if t not in ("GLOBAL_POSITION_INT", "MISSION_CURRENT"):
             return
         with self._lock:
-            v = self.vehicles.get(sysid)
-            if v is None:
+            known = self.vehicles.get(sysid)
+            if known is None:
                 return  # positions count only from systems that sent an autopilot heartbeat
+            v = known
             if t == "MISSION_CURRENT":
                 v.current_item = int(msg.seq)
                 v.state = self._evaluate(v, now)
@@ -140,19 +149,23 @@ class Fleet:
 
     # -- output: the state ---------------------------------------------------------------
     def _evaluate(self, v: VehicleEntry, now: float) -> dict:
-        fresh = v.fix is not None and now - v.fix[3] <= self.link_timeout_s
-        at = v.fix[3] if fresh else now
-        actual = predicted = err = sched = None
-        if v.fix is not None:
-            lat, lon, alt, _ = v.fix
+        fix = v.fix
+        fresh = fix is not None and now - fix[3] <= self.link_timeout_s
+        at = fix[3] if fix is not None and fresh else now
+        actual: dict | None = None
+        predicted: dict | None = None
+        err: float | None = None
+        sched: float | None = None
+        if fix is not None:
+            lat, lon, alt, _ = fix
             actual = {"lat": round(lat, 7), "lon": round(lon, 7), "alt_m": round(alt, 3)}
         r = v.replay
         if r is not None and r.start is not None:
             t_s = r.seconds_since_start(datetime.fromtimestamp(at, tz=UTC))
             plat, plon, _ = r.position_at(t_s)
             predicted = {"lat": round(plat, 7), "lon": round(plon, 7)}
-            if fresh:
-                lat, lon = v.fix[0], v.fix[1]
+            if fix is not None and fresh:
+                lat, lon = fix[0], fix[1]
                 _, _, d = self._geod.inv(lon, lat, plon, plat)
                 err = round(float(d), 2)
                 sched = round(r.schedule_lag_s(lat, lon, t_s), 2)

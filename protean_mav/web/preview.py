@@ -17,14 +17,9 @@ def preview_html(planned, replay, *, tiles: bool = False) -> str:
 
     from bokeh.embed import file_html
     from bokeh.layouts import column
-    from bokeh.models import (
-        ColumnDataSource,
-        CustomJS,
-        Div,
-        HoverTool,
-        LinearInterpolator,
-        Slider,
-    )
+    from bokeh.models import ColumnDataSource, CustomJS, HoverTool, LinearInterpolator
+    from bokeh.models.widgets.markups import Div
+    from bokeh.models.widgets.sliders import Slider
     from bokeh.resources import INLINE
     from bokeh.transform import transform
 

@@ -23,8 +23,13 @@ from __future__ import annotations
 import json
 import threading
 from functools import partial
+from typing import TYPE_CHECKING
 
 from tornado.web import RequestHandler
+
+if TYPE_CHECKING:
+    from bokeh.server.server import BaseServer
+    from tornado.ioloop import IOLoop
 
 __all__ = ["CommandPost"]
 
@@ -42,14 +47,14 @@ class CommandPost:
         self.allow_origins = list(allow_origins)
         self.refresh_s = refresh_s
         self.min_push_s = min_push_s
-        self._loop = None
+        self._loop: IOLoop | None = None
         self._flush_scheduled = False
         self._last_flush = 0.0
         self._docs: dict = {}  # Document -> update pending
         self._docs_lock = threading.Lock()
-        self._cache = (None, None)  # (version, columns)
+        self._cache: tuple[int | None, dict] = (None, {})  # (version, columns)
         self._version = 0
-        self.server = None
+        self.server: BaseServer | None = None
         self.layers = {}
         from .mapdata import layers_from_planned
 
@@ -95,9 +100,9 @@ class CommandPost:
             extra_patterns=[(r"/api/state", _StateHandler, {"fleet": self.fleet})])
         http = HTTPServer(tornado_app)
         http.add_sockets(sockets)
-        self._loop = IOLoop.current()
-        self.server = BaseServer(self._loop, tornado_app, http)
-        self.server.start()
+        loop = self._loop = IOLoop.current()
+        self.server = server = BaseServer(loop, tornado_app, http)
+        server.start()
         self._ticker = PeriodicCallback(self._tick, self.refresh_s * 1000.0)
         self._ticker.start()
 
@@ -110,14 +115,10 @@ class CommandPost:
     # -- the page -------------------------------------------------------------------------
     def _make_doc(self, doc) -> None:
         from bokeh.layouts import column
-        from bokeh.models import (
-            ColumnDataSource,
-            DataTable,
-            Div,
-            HoverTool,
-            LabelSet,
-            TableColumn,
-        )
+        from bokeh.models import ColumnDataSource, HoverTool
+        from bokeh.models.annotations.labels import LabelSet
+        from bokeh.models.widgets.markups import Div
+        from bokeh.models.widgets.tables import DataTable, TableColumn
 
         from .figure import COLOURS, draw_mission, map_figure
 
@@ -227,6 +228,7 @@ class CommandPost:
             return
         self._flush_scheduled = True
         delay = max(0.0, self._last_flush + self.min_push_s - time.monotonic())
+        assert self._loop is not None  # started
         self._loop.call_later(delay, self._flush)
 
     def _flush(self) -> None:

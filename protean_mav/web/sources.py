@@ -11,6 +11,11 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..pipeline import PlannedMission
+    from ..replay import Replay
 
 __all__ = ["LoadedMission", "load_mission"]
 
@@ -18,8 +23,8 @@ __all__ = ["LoadedMission", "load_mission"]
 @dataclass
 class LoadedMission:
     key_path: Path
-    planned: object  # pipeline.PlannedMission
-    replay: object  # replay.Replay (start set when known)
+    planned: PlannedMission
+    replay: Replay  # start set when known
     system_id: int | None  # the vehicle start.json names, if any
 
 
@@ -28,7 +33,8 @@ def load_mission(path: str | Path) -> LoadedMission:
     from ..errors import KeyFileError, MissionInputError
     from ..key import load_key
     from ..pipeline import planned_from_key, render_outputs
-    from ..replay import Replay, read_start_file
+    from ..replay import Replay
+    from ..start_time import read_start_file
 
     p = Path(path)
     if p.is_dir():
@@ -55,7 +61,7 @@ def load_mission(path: str | Path) -> LoadedMission:
     start, system_id = None, None
     start_file = folder / "start.json"
     if start_file.is_file():
-        start = read_start_file(start_file)
+        start, _ = read_start_file(start_file)
         try:
             system_id = int(json.loads(start_file.read_text())["vehicle"]["system_id"])
         except (KeyError, TypeError, ValueError):
