@@ -69,22 +69,23 @@ def test_preview_offline_draws_mission_and_slider_moves_marker(campus):
         magenta = blend(COLOURS["predicted"], 1.0)
         n0, at0 = colour_pixels(shot, magenta)
         assert n0 > 50
-        # Drag the slider's handle two thirds of the way, as a user would.
+        # Drag the slider's handle a sixth of the way (half a lap of the three: the far side
+        # of the loop from where the vehicle starts), as a user would.
         handle = page.locator(".noUi-handle").first
         box = handle.bounding_box()
         bar = page.locator(".noUi-base").first.bounding_box()
         page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
         page.mouse.down()
-        page.mouse.move(bar["x"] + bar["width"] * 0.66, box["y"] + box["height"] / 2, steps=8)
+        page.mouse.move(bar["x"] + bar["width"] * 0.17, box["y"] + box["height"] / 2, steps=8)
         page.mouse.up()
         t = page.evaluate(f"() => {doc}.get_model_by_name('predicted').data.t_s[0]")
         end = page.evaluate(f"() => {doc}.get_model_by_name('t_slider').end")
-        assert 0.5 * end < t < 0.8 * end
+        assert 0.1 * end < t < 0.25 * end
         page.wait_for_timeout(300)
         n1, at1 = colour_pixels(page.screenshot(), magenta)
         assert n1 > 50
         moved_px = ((at1[0] - at0[0]) ** 2 + (at1[1] - at0[1]) ** 2) ** 0.5
-        assert moved_px > 20, (at0, at1)
+        assert moved_px > 100, (at0, at1)
     assert P.console_errors == [] and P.blocked == []
 
 
