@@ -39,17 +39,18 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from shapely.geometry import LineString, Point, Polygon
+from shapely.validation import explain_validity
 
 from .errors import MissionInputError
 from .frame import LocalFrame
-from .patrol import VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
-
-ROLES = ("patrol", "danger", "obstacle", "boundary")
+from .gis import gis_document, is_gis_path
+from .patrol import ROLES, VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
 
 #: Consecutive vertices closer than this (degrees, ~0.1 mm) are one vertex.
 DUPLICATE_TOL_DEG = 1e-9
@@ -72,12 +73,9 @@ _WGS84_CRS_NAMES = {
 def load_mission(path: str | os.PathLike) -> GeoMission:
     """Read and validate a mission file: GeoJSON, or GeoPackage / Shapefile / KML
     (``protean_mav.gis``, the optional ``gis`` extra)."""
-    from .gis import is_gis_path
 
     if is_gis_path(path):
-        from .gis import read_gis_mission
-
-        return read_gis_mission(path)
+        return parse_mission(gis_document(path), str(path), default_name=Path(path).stem)
     source = str(path)
     try:
         raw = Path(path).read_bytes()
@@ -214,7 +212,7 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
                     f"{where}: {'an obstacle' if role == 'obstacle' else 'a danger'} area must "
                     f"be a Polygon or MultiPolygon, got {gtype}"
                 )
-            known = True
+            known: Any = True
             if role == "obstacle":
                 known = props.get("known")
                 if known is None:  # absent, or an empty attribute field (QGIS writes null)
@@ -254,13 +252,13 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
     route, closed = _patrol_route(geom, where)
     params, frame_origin, home = _params(props, where)
 
-    name = props.get("name") if isinstance(props.get("name"), str) else None
-    if not name and isinstance(obj.get("name"), str):
-        name = obj["name"]
-    name = name or default_name or Path(src).stem or "mission"
+    given = props.get("name") if isinstance(props.get("name"), str) else None
+    if not given and isinstance(obj.get("name"), str):
+        given = obj["name"]
+    mission_name = given or default_name or Path(src).stem or "mission"
 
     geo = GeoMission(
-        name=name,
+        name=mission_name,
         patrol_lonlat=tuple(route),
         closed=closed,
         danger=tuple(danger),
@@ -408,7 +406,6 @@ def _unwrap(lons, lon_ref: float) -> np.ndarray:
 
 
 def _polygons(geom: dict, where: str, *, allow_holes: bool) -> list:
-    from shapely.geometry import Polygon
 
     gtype = geom["type"]
     coords = geom.get("coordinates")
@@ -438,7 +435,6 @@ def _polygons(geom: dict, where: str, *, allow_holes: bool) -> list:
               for r in rings]
         poly_un = Polygon(un[0], un[1:])
         if not poly_un.is_valid:
-            from shapely.validation import explain_validity
 
             raise MissionInputError(f"{pw}: invalid polygon: {explain_validity(poly_un)}")
         out.append(Polygon(rings[0], rings[1:]))
@@ -511,7 +507,7 @@ def _lonlat_prop(props: dict, key: str, where: str) -> tuple[float, float] | Non
 def _param_values(props: dict, where: str, what: str = "property") -> dict[str, Any]:
     """Type- and range-checked mission parameters found in ``props`` (absent ones omitted)."""
     kw: dict[str, Any] = {}
-    checks = {
+    checks: dict[str, dict[str, Any]] = {
         "alpha_m": {}, "tmax_s": {}, "speed_mps": {}, "tau_s": {},
         "altitude_m": {"positive": False, "minimum": 0.0, "maximum": 10_000.0},
         "max_speed_mps": {}, "acceptance_radius_m": {},
@@ -557,7 +553,6 @@ def _params(props: dict, where: str):
 def validate_params(params: MissionParams, source: str) -> MissionParams:
     """Check a ``MissionParams`` built elsewhere (e.g. file values merged with the command
     line) with the same rules as the file's properties; returns it unchanged when valid."""
-    from dataclasses import asdict
 
     return replace(params, **_param_values(asdict(params), source, what="parameter"))
 
@@ -568,7 +563,6 @@ def validate_params(params: MissionParams, source: str) -> MissionParams:
 
 def _check_inside_boundary_deg(geo: GeoMission, src: str) -> None:
     """The route must lie inside the boundary (judged in unwrapped lon/lat degrees)."""
-    from shapely.geometry import LineString, Polygon
 
     ref = geo.patrol_lonlat[0][0]
 
@@ -577,12 +571,13 @@ def _check_inside_boundary_deg(geo: GeoMission, src: str) -> None:
         lons = _unwrap([p[0] for p in pts], ref)
         return [(float(u), p[1]) for u, p in zip(lons, pts)]
 
-    b = geo.boundary.geometry
-    bpoly = Polygon(un(b.exterior.coords))
+    boundary = geo.boundary
+    if boundary is None:
+        return
+    bpoly = Polygon(un(boundary.geometry.exterior.coords))
     route = LineString(un(geo.patrol_lonlat))
-    _report_outside(route, bpoly, geo.boundary.name, src, lambda x, y: (x, y))
+    _report_outside(route, bpoly, boundary.name, src, lambda x, y: (x, y))
     if geo.home_lonlat is not None:
-        from shapely.geometry import Point
 
         hx, hy = un([geo.home_lonlat])[0]
         if not bpoly.covers(Point(hx, hy)):
@@ -632,7 +627,6 @@ def _all_lonlat(geo: GeoMission) -> tuple[np.ndarray, np.ndarray]:
 
 def localize(geo: GeoMission) -> tuple[LocalMission, LocalFrame]:
     """Project a ``GeoMission`` to local ENU metres (pyproj azimuthal equidistant)."""
-    from shapely.geometry import LineString, Polygon
 
     origin = geo.frame_origin_lonlat or mission_bbox_centre(geo)
     frame = LocalFrame(*origin)
@@ -650,7 +644,6 @@ def localize(geo: GeoMission) -> tuple[LocalMission, LocalFrame]:
         g = npoly.geometry
         poly = Polygon(xy(g.exterior.coords), [xy(h.coords) for h in g.interiors])
         if not poly.is_valid:
-            from shapely.validation import explain_validity
 
             raise MissionInputError(
                 f"{npoly.name}: polygon becomes invalid in the local frame: "

@@ -28,11 +28,16 @@ import os
 from pathlib import Path
 from typing import Any
 
-from .errors import MissionInputError
-from .geo import ROLES, parse_mission
-from .patrol import GeoMission
+import numpy as np
+import shapely
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+from shapely.geometry import mapping
 
-__all__ = ["GIS_SUFFIXES", "is_gis_path", "read_gis_mission", "gis_document"]
+from .errors import MissionInputError
+from .patrol import ROLES
+
+__all__ = ["GIS_SUFFIXES", "is_gis_path", "gis_document"]
 
 #: File name endings read through GDAL, and the GDAL driver that writes each.
 GIS_SUFFIXES = {".gpkg": "GPKG", ".shp": "ESRI Shapefile", ".kml": "KML"}
@@ -58,12 +63,6 @@ def _pyogrio(source: str):
             f"{source}: reading {kind} files needs the GIS extra: {INSTALL_HINT}"
         ) from None
     return pyogrio
-
-
-def read_gis_mission(path: str | os.PathLike) -> GeoMission:
-    """Read and validate a mission kept as GeoPackage, Shapefile or KML."""
-    source = str(path)
-    return parse_mission(gis_document(path), source, default_name=Path(path).stem)
 
 
 def gis_document(path: str | os.PathLike) -> dict:
@@ -101,8 +100,6 @@ def _first_line(exc: BaseException) -> str:
 
 
 def _layer_features(pyogrio, source: str, layer: str, n_layers: int) -> list[dict]:
-    import shapely
-    from shapely.geometry import mapping
 
     try:
         meta, _fids, wkb, field_data = pyogrio.raw.read(source, layer=layer)
@@ -199,8 +196,6 @@ def _transformer(crs: str | None, source: str, layer: str):
     """A vectorised (x, y) -> (lon, lat) function, or None when the layer is already WGS84."""
     if not crs:
         return None
-    from pyproj import CRS, Transformer
-    from pyproj.exceptions import CRSError
 
     try:
         src = CRS.from_user_input(crs)
@@ -213,7 +208,6 @@ def _transformer(crs: str | None, source: str, layer: str):
     t = Transformer.from_crs(src, wgs84, always_xy=True)
 
     def apply(xy):
-        import numpy as np
 
         lon, lat = t.transform(xy[:, 0], xy[:, 1])
         return np.column_stack([lon, lat])
