@@ -8,6 +8,10 @@ the page refers to the network.
 
 from __future__ import annotations
 
+import xyzservices.providers as xyz
+from bokeh.models import ColumnDataSource, Range1d
+from bokeh.plotting import figure
+
 __all__ = ["COLOURS", "draw_mission", "map_figure"]
 
 COLOURS = {
@@ -26,8 +30,6 @@ ALPHA = {"danger": 0.25, "obstacle": 0.85, "unknown": 0.35}
 
 def map_figure(bounds, *, tiles: bool = False, title: str | None = None, height: int = 640):
     """A figure with mercator axes framing ``bounds`` (x0, x1, y0, y1) with a margin."""
-    from bokeh.models import Range1d
-    from bokeh.plotting import figure
 
     x0, x1, y0, y1 = bounds
     pad = max(x1 - x0, y1 - y0, 20.0) * 0.08
@@ -41,7 +43,6 @@ def map_figure(bounds, *, tiles: bool = False, title: str | None = None, height:
     fig.xaxis.axis_label = "longitude"
     fig.yaxis.axis_label = "latitude"
     if tiles:
-        import xyzservices.providers as xyz
 
         fig.add_tile(xyz.OpenStreetMap.Mapnik, retina=False)
     return fig
@@ -54,7 +55,6 @@ def draw_mission(fig, layers, *, show_path: bool = True, suffix: str = "",
     ``suffix`` distinguishes the models of several missions on one map (names are how the
     browser tests find them); ``areas=False`` leaves out the zones, obstacles and boundary
     (another mission on the same map already drew the same ones)."""
-    from bokeh.models import ColumnDataSource
 
     def src(data, name):
         return ColumnDataSource(data, name=f"{name}{suffix}")

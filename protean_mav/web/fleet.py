@@ -29,6 +29,11 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
+from pyproj import Geod
+
+from ..errors import LinkError, MissionInputError
+from ..mavlink.autopilot import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, is_autopilot_heartbeat
+
 if TYPE_CHECKING:
     from ..replay import Replay
     from .sources import LoadedMission
@@ -61,7 +66,6 @@ def assign_keys(missions: list[LoadedMission], explicit: dict[int, LoadedMission
                 ) -> tuple[dict[int, LoadedMission], list[LoadedMission]]:
     """(sysid -> mission, missions still unmatched). ``explicit`` comes from
     ``--key SYSID=FILE``; the others are matched by the system id in their start.json."""
-    from ..errors import MissionInputError
 
     by_sysid = dict(explicit)
     unmatched = []
@@ -87,7 +91,6 @@ class Fleet:
 
     def __init__(self, missions: dict[int, LoadedMission], spare=(), *, clock=time.time,
                  link_timeout_s: float = LINK_TIMEOUT_S):
-        from pyproj import Geod
 
         self._geod = Geod(ellps="WGS84")
         self._lock = threading.Lock()
@@ -105,7 +108,6 @@ class Fleet:
 
     # -- input: one MAVLink message -----------------------------------------------------
     def handle(self, msg, now_unix: float | None = None) -> None:
-        from ..mavlink.autopilot import is_autopilot_heartbeat
 
         now = self.clock() if now_unix is None else now_unix
         t = msg.get_type()
@@ -226,8 +228,6 @@ class FleetReader:
             lk.close()
 
     def _run(self, link) -> None:
-        from ..errors import LinkError
-        from ..mavlink.autopilot import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS
 
         asked: set[int] = set()
         next_hb = 0.0

@@ -11,13 +11,13 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from pyproj import Transformer
 
 __all__ = ["MapLayers", "layers_from_planned", "predicted_samples", "to_mercator"]
 
 
 @lru_cache(maxsize=1)
 def _transformer():
-    from pyproj import Transformer
 
     return Transformer.from_crs("EPSG:4326", "EPSG:3857", always_xy=True)
 

@@ -8,23 +8,27 @@ sets the marker's time.
 
 from __future__ import annotations
 
+import html
+from datetime import timedelta
+
+from bokeh.embed import file_html
+from bokeh.layouts import column
+from bokeh.models import ColumnDataSource, CustomJS, HoverTool, LinearInterpolator
+from bokeh.models.widgets.markups import Div
+from bokeh.models.widgets.sliders import Slider
+from bokeh.resources import INLINE
+from bokeh.transform import transform
+
+from .figure import COLOURS, draw_mission, map_figure
+from .mapdata import layers_from_planned, predicted_samples
+
 __all__ = ["preview_html"]
 
 
 def preview_html(planned, replay, *, tiles: bool = False) -> str:
     """The page as one HTML string (BokehJS inline)."""
-    from datetime import timedelta
 
-    from bokeh.embed import file_html
-    from bokeh.layouts import column
-    from bokeh.models import ColumnDataSource, CustomJS, HoverTool, LinearInterpolator
-    from bokeh.models.widgets.markups import Div
-    from bokeh.models.widgets.sliders import Slider
-    from bokeh.resources import INLINE
-    from bokeh.transform import transform
 
-    from .figure import COLOURS, draw_mission, map_figure
-    from .mapdata import layers_from_planned, predicted_samples
 
     layers = layers_from_planned(planned, replay)
     plan = planned.plan
@@ -64,6 +68,5 @@ def preview_html(planned, replay, *, tiles: bool = False) -> str:
 
 
 def _escape(text: str) -> str:
-    import html
 
     return html.escape(text, quote=True)

@@ -22,14 +22,27 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from functools import partial
-from typing import TYPE_CHECKING
 
+from bokeh.application import Application
+from bokeh.application.handlers.function import FunctionHandler
+from bokeh.layouts import column
+from bokeh.models import ColumnDataSource, HoverTool
+from bokeh.models.annotations.labels import LabelSet
+from bokeh.models.widgets.markups import Div
+from bokeh.models.widgets.tables import DataTable, TableColumn
+from bokeh.server.server import BaseServer
+from bokeh.server.tornado import BokehTornado
+from bokeh.server.util import bind_sockets
+from tornado.httpserver import HTTPServer
+from tornado.ioloop import IOLoop, PeriodicCallback
 from tornado.web import RequestHandler
 
-if TYPE_CHECKING:
-    from bokeh.server.server import BaseServer
-    from tornado.ioloop import IOLoop
+from ..errors import ProteanError
+from .figure import COLOURS, draw_mission, map_figure
+from .fleet import iso_utc
+from .mapdata import layers_from_planned, to_mercator
 
 __all__ = ["CommandPost"]
 
@@ -56,7 +69,6 @@ class CommandPost:
         self._version = 0
         self.server: BaseServer | None = None
         self.layers = {}
-        from .mapdata import layers_from_planned
 
         for sysid, m in sorted(fleet.missions.items()):
             self.layers[sysid] = layers_from_planned(m.planned)
@@ -75,15 +87,7 @@ class CommandPost:
     # -- start / stop ---------------------------------------------------------------------
     def start(self) -> None:
         """Bind and start serving on the current IOLoop; ProteanError if the port is taken."""
-        from bokeh.application import Application
-        from bokeh.application.handlers.function import FunctionHandler
-        from bokeh.server.server import BaseServer
-        from bokeh.server.tornado import BokehTornado
-        from bokeh.server.util import bind_sockets
-        from tornado.httpserver import HTTPServer
-        from tornado.ioloop import IOLoop, PeriodicCallback
 
-        from ..errors import ProteanError
 
         try:
             sockets, self.port = bind_sockets(self.host, self.port)
@@ -114,13 +118,7 @@ class CommandPost:
 
     # -- the page -------------------------------------------------------------------------
     def _make_doc(self, doc) -> None:
-        from bokeh.layouts import column
-        from bokeh.models import ColumnDataSource, HoverTool
-        from bokeh.models.annotations.labels import LabelSet
-        from bokeh.models.widgets.markups import Div
-        from bokeh.models.widgets.tables import DataTable, TableColumn
 
-        from .figure import COLOURS, draw_mission, map_figure
 
         all_layers = [*self.layers.values(), *self._spare_layers]
         x0, x1, y0, y1 = zip(*(lay.bounds() for lay in all_layers))
@@ -168,7 +166,6 @@ class CommandPost:
             self._docs.pop(doc, None)
 
     def _header(self) -> str:
-        from .fleet import iso_utc
 
         snap = self.fleet.snapshot()
         ok = sum(1 for st, _ in snap if st["link_ok"])
@@ -179,7 +176,6 @@ class CommandPost:
     # -- state -> columns -----------------------------------------------------------------
     def _columns(self) -> dict:
         """The fleet's newest state as the page's one data source (NaN: not known)."""
-        from .mapdata import to_mercator
 
         version = self._version
         if self._cache[0] == version:
@@ -222,7 +218,6 @@ class CommandPost:
     def _wake(self) -> None:
         """On the loop: one flush at most every ``min_push_s``, each with the newest state
         of every vehicle (a 10 Hz vehicle's every fix goes out while the server keeps up)."""
-        import time
 
         if self._flush_scheduled:
             return
@@ -232,7 +227,6 @@ class CommandPost:
         self._loop.call_later(delay, self._flush)
 
     def _flush(self) -> None:
-        import time
 
         self._flush_scheduled = False
         self._last_flush = time.monotonic()

@@ -11,11 +11,12 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from ..pipeline import PlannedMission
-    from ..replay import Replay
+from ..errors import KeyFileError, MissionInputError
+from ..key import load_key
+from ..pipeline import PlannedMission, planned_from_key, render_outputs
+from ..replay import Replay
+from ..start_time import read_start_file
 
 __all__ = ["LoadedMission", "load_mission"]
 
@@ -30,11 +31,6 @@ class LoadedMission:
 
 def load_mission(path: str | Path) -> LoadedMission:
     """The mission of an output folder of ``plan`` or of a key file."""
-    from ..errors import KeyFileError, MissionInputError
-    from ..key import load_key
-    from ..pipeline import planned_from_key, render_outputs
-    from ..replay import Replay
-    from ..start_time import read_start_file
 
     p = Path(path)
     if p.is_dir():
