@@ -30,7 +30,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from upload_helpers import Sitl, sample_items  # noqa: E402
 
-from bench.bench_upload import _cpu_model, write_section  # noqa: E402
+from bench import write_section  # noqa: E402
+from bench.bench_upload import _cpu_model  # noqa: E402
 from protean_mav.cli import main as cli_main  # noqa: E402
 from protean_mav.formats.qgc_plan import plan_json  # noqa: E402
 
@@ -112,7 +113,7 @@ def main(argv=None) -> int:
     text = render(rows, a.repeat)
     print(text)
     if a.write:
-        write_section(text, BEGIN, END)
+        write_section(BEGIN, END, text)
     return 0
 
 

@@ -200,19 +200,10 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown CPU"
 
 
-def write_section(text: str, begin: str = BEGIN, end: str = END) -> None:
-    """Replace the section between ``begin`` and ``end`` of BENCHMARKS.md (or append)."""
-    path = ROOT / "BENCHMARKS.md"
-    doc = path.read_text() if path.exists() else "# Benchmarks\n"
-    if begin in doc and end in doc:
-        head, rest = doc.split(begin, 1)
-        _, tail = rest.split(end, 1)
-        doc = head + text + tail
-    else:
-        doc = doc.rstrip("\n") + "\n\n" + text + "\n"
-    from protean_mav.fileio import write_atomic
+def write_section(text: str) -> None:
+    from bench import write_section as write
 
-    write_atomic(path, doc)
+    write(BEGIN, END, text)
 
 
 def main(argv=None) -> int:
