@@ -55,7 +55,7 @@ def main(argv=None) -> int:
 
         key = new_key()
         planned = plan_geo_mission(load_mission(ROOT / "missions" / "campus_patrol.geojson"),
-                                   key.x0, key.y0)
+                                   source=key.entropy())
         key, _ = bind_key(key, planned)
         write_outputs(planned, tmp)
         save_key(key, Path(tmp) / "patrol.key")

@@ -56,14 +56,40 @@ def awg_legs(starts, ends, M, x0: float, y0: float, v: float, alpha: float):
     with one cat-map loop and one vectorised affine step for the whole path instead of
     per-leg numpy overhead. Returns (Q, xM, yM) with Q of shape (sum(M), 2).
     """
+    M = np.asarray(M, dtype=np.int64).reshape(-1)
+    total = int(M.sum())
+    if total == 0:
+        return np.empty((0, 2)), float(x0), float(y0)
+    xs, ys = cat_map_orbit(x0, y0, total)  # first two rows of (7)
+    return awg_legs_from_points(starts, ends, M, xs, ys, v, alpha), xs[-1], ys[-1]
+
+
+def leg_constants(dx: float, dy: float, v: float, alpha: float) -> tuple[float, ...]:
+    """The constants of (7) for a leg with direction (dx, dy): (a cos(-th), a sin(-th),
+    0.5 a sin(th), 0.5 a cos(th), v_ix, v_iy). Scalar libm calls (correctly rounded on the
+    platforms we support), so that every machine gets the same bits; the adversary's
+    state-recovery attack inverts (7) with these same numbers."""
+    theta_i = leg_angle(dx, dy)  # line 3
+    return (
+        alpha * math.cos(-theta_i),
+        alpha * math.sin(-theta_i),
+        0.5 * alpha * math.sin(theta_i),
+        0.5 * alpha * math.cos(theta_i),
+        _sgn(dx) * abs(v * math.cos(theta_i)),  # line 4
+        _sgn(dy) * abs(v * math.sin(theta_i)),  # line 5
+    )
+
+
+def awg_legs_from_points(starts, ends, M, xs, ys, v: float, alpha: float) -> np.ndarray:
+    """Eq. (7) for consecutive legs starts[k] -> ends[k] with M[k] points each, the
+    unit-square points (xs, ys) given in flying order (from any entropy source of
+    protean_mav.chaos). Returns Q of shape (sum(M), 2)."""
     starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
     ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
     M = np.asarray(M, dtype=np.int64).reshape(-1)
     total = int(M.sum())
     if total == 0:
-        return np.empty((0, 2)), float(x0), float(y0)
-    # Per-leg constants of (7), computed with scalar libm calls (correctly rounded on the
-    # platforms we support) so that every machine gets the same bits.
+        return np.empty((0, 2))
     n = len(M)
     a_c, a_s, off_x, off_y, v_x, v_y = (np.empty(n) for _ in range(6))
     cache: dict = {}
@@ -72,20 +98,11 @@ def awg_legs(starts, ends, M, x0: float, y0: float, v: float, alpha: float):
         dx, dy = float(ends[k, 0]) - xi, float(ends[k, 1]) - yi
         key = (dx, dy)
         if key not in cache:
-            theta_i = leg_angle(dx, dy)  # line 3
-            cache[key] = (
-                alpha * math.cos(-theta_i),
-                alpha * math.sin(-theta_i),
-                0.5 * alpha * math.sin(theta_i),
-                0.5 * alpha * math.cos(theta_i),
-                _sgn(dx) * abs(v * math.cos(theta_i)),  # line 4
-                _sgn(dy) * abs(v * math.sin(theta_i)),  # line 5
-            )
+            cache[key] = leg_constants(dx, dy, v, alpha)
         c, s, hs, hc, vx, vy = cache[key]
         a_c[k], a_s[k], v_x[k], v_y[k] = c, s, vx, vy
         off_x[k] = xi + hs
         off_y[k] = yi - hc
-    xs, ys = cat_map_orbit(x0, y0, total)  # first two rows of (7)
     xh = np.asarray(xs)
     yh = np.asarray(ys)
     leg = np.repeat(np.arange(n), M)
@@ -94,4 +111,4 @@ def awg_legs(starts, ends, M, x0: float, y0: float, v: float, alpha: float):
     Q = np.empty((total, 2))
     Q[:, 0] = a_c[leg] * xh + a_s[leg] * yh + off_x[leg] + v_x[leg] * j  # (7)
     Q[:, 1] = -a_s[leg] * xh + a_c[leg] * yh + off_y[leg] + v_y[leg] * j  # (7)
-    return Q, xs[-1], ys[-1]
+    return Q

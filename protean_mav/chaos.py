@@ -62,3 +62,99 @@ def cat_map_orbit(x0: float, y0: float, n: int) -> tuple[list[float], list[float
         xs[j] = x
         ys[j] = y
     return xs, ys
+
+
+# ------------------------------------------------------------------------------------------
+# Entropy sources: where the AWG's unit-square points come from.
+#
+# The cat map above is linear mod 1: an observer who knows the method recovers its state from
+# two waypoints and predicts every later one (protean_mav.adversary.recovery). The keyed
+# source replaces it with a standard pseudo-random function, so that observing any number of
+# points reveals nothing about the next ones, while the key holder recomputes them exactly.
+
+SOURCES = ("catmap", "keyed")
+
+#: Bytes of secret of a keyed source (256 bits from the OS CSPRNG).
+KEYED_SECRET_BYTES = 32
+
+_KEYED_DOMAIN = b"protean-mav keyed v1\0"
+_TWO_53 = float(1 << 53)
+
+
+def keyed_point(secret: bytes, lap: int, leg: int, index: int) -> tuple[float, float]:
+    """The unit-square point (x, y) of the keyed source for lap ``lap``, leg ``leg`` (of the
+    split route) and index ``index`` (j = 1..M_i), all 0 <= n < 2^32.
+
+    HMAC-SHA256 (RFC 2104, FIPS 180-4; Python's standard ``hmac``) of the 33-byte message
+    ``b"protean-mav keyed v1\\0" + struct.pack(">III", lap, leg, index)`` under ``secret``.
+    Of the 32-byte digest, bytes 0-7 and 8-15 are read as big-endian unsigned 64-bit
+    integers; the top 53 bits of each, divided by 2^53, give x and y in [0, 1). Integers and
+    one exact division: every machine gets the same bits.
+    """
+    import hmac
+    import struct
+
+    d = hmac.digest(secret, _KEYED_DOMAIN + struct.pack(">III", lap, leg, index), "sha256")
+    return ((int.from_bytes(d[0:8], "big") >> 11) / _TWO_53,
+            (int.from_bytes(d[8:16], "big") >> 11) / _TWO_53)
+
+
+def keyed_points(secret: bytes, laps, legs, M) -> tuple[list[float], list[float]]:
+    """``keyed_point`` for every index j = 1..M[k] of every flown leg k (lap laps[k], leg
+    legs[k]), in flying order: the keyed counterpart of ``cat_map_orbit``."""
+    import hmac
+    import struct
+
+    if len(secret) != KEYED_SECRET_BYTES:
+        raise MissionInputError(f"a keyed source needs a {KEYED_SECRET_BYTES}-byte secret")
+    xs: list[float] = []
+    ys: list[float] = []
+    pack = struct.Struct(">III").pack
+    digest = hmac.digest
+    for lap, leg, m in zip(laps, legs, M):
+        lap, leg = int(lap), int(leg)
+        for j in range(1, int(m) + 1):
+            d = digest(secret, _KEYED_DOMAIN + pack(lap, leg, j), "sha256")
+            xs.append((int.from_bytes(d[0:8], "big") >> 11) / _TWO_53)
+            ys.append((int.from_bytes(d[8:16], "big") >> 11) / _TWO_53)
+    return xs, ys
+
+
+class CatMapSource:
+    """The paper's source: one cat-map orbit from (x0, y0), carried leg to leg and lap to
+    lap (Sec. 4, lines 6-13)."""
+
+    name = "catmap"
+
+    def __init__(self, x0: float, y0: float):
+        check_initial_state(x0, y0)
+        self.x0, self.y0 = float(x0), float(y0)
+
+    def __repr__(self) -> str:  # never show the secret
+        return "CatMapSource(...)"
+
+    def unit_points(self, laps, legs, M):
+        """(xs, ys, final_state): the unit-square points of every flown leg in order."""
+        total = int(sum(int(m) for m in M))
+        if total == 0:
+            return [], [], (self.x0, self.y0)
+        xs, ys = cat_map_orbit(self.x0, self.y0, total)
+        return xs, ys, (xs[-1], ys[-1])
+
+
+class KeyedSource:
+    """HMAC-SHA256 of a 256-bit secret: each point depends on (lap, leg, index) only."""
+
+    name = "keyed"
+
+    def __init__(self, secret: bytes):
+        if not isinstance(secret, bytes) or len(secret) != KEYED_SECRET_BYTES:
+            raise MissionInputError(f"a keyed source needs a {KEYED_SECRET_BYTES}-byte secret")
+        self.secret = secret
+
+    def __repr__(self) -> str:  # never show the secret
+        return "KeyedSource(...)"
+
+    def unit_points(self, laps, legs, M):
+        xs, ys = keyed_points(self.secret, laps, legs, M)
+        return xs, ys, (float("nan"), float("nan"))

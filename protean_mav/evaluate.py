@@ -73,13 +73,16 @@ class Flight:
 
 
 def load_planned(path, state=PAPER_STATE, laps: int | None = None):
-    """Plan a mission file with cat-map state ``state`` (optionally overriding its laps)."""
+    """Plan a mission file with cat-map state ``state`` - or an entropy source of
+    protean_mav.chaos - optionally overriding its laps."""
     from .geo import load_mission
     from .pipeline import plan_geo_mission
 
     geo = load_mission(path)
     if laps is not None:
         geo = replace(geo, params=replace(geo.params, laps=int(laps)))
+    if hasattr(state, "unit_points"):
+        return plan_geo_mission(geo, source=state)
     return plan_geo_mission(geo, *state)
 
 

@@ -506,6 +506,15 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
                 f"{vehicle!r}"
             )
         kw["vehicle"] = vehicle
+    if "source" in props and props["source"] is not None:
+        from .chaos import SOURCES
+
+        if props["source"] not in SOURCES:
+            raise MissionInputError(
+                f"{where}: {what} 'source' must be one of {', '.join(SOURCES)}, got "
+                f"{props['source']!r}"
+            )
+        kw["source"] = props["source"]
     if kw.get("vehicle") == "copter" and kw.get("altitude_m") is not None \
             and kw["altitude_m"] <= 0:
         raise MissionInputError(f"{where}: {what} 'altitude_m' must be > 0 for a copter")

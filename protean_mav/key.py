@@ -1,14 +1,24 @@
 """The shared mission key, ``patrol.key`` (paper Sec. 4: the parameters "can be viewed as
 components of a secret-key" that lets allies predict the robot).
 
-A versioned JSON document, self-contained: the secret cat-map initial state plus, once a
+A versioned JSON document, self-contained: the secret of the entropy source plus, once a
 mission is bound to it, the whole mission (geometry as a normalised GeoJSON
 FeatureCollection and every resolved parameter), so that ``replay`` needs nothing else.
 
-    {"format": "protean-mav-key", "version": 1,
-     "secret": {"x0": "0x1.99...p-2", "y0": "0x1.49...p-1"},     # exact float64, hex
+Version 2 names the source (protean_mav.chaos.SOURCES) and carries its secret:
+
+    {"format": "protean-mav-key", "version": 2, "source": "keyed",
+     "secret": {"keyed": "<64 hex digits: 256 bits from the OS CSPRNG>"},
      "mission": {...FeatureCollection...} | null,
      "start_utc": "2026-12-13T10:00:00Z" | null}
+
+    {"format": "protean-mav-key", "version": 2, "source": "catmap",
+     "secret": {"x0": "0x1.99...p-2", "y0": "0x1.49...p-1"}, ...}   # exact float64, hex
+
+Version 1 (no "source") is the cat-map key of the first releases and still loads as
+``catmap``. A cat-map key is *written* as version 1, byte for byte as before: its file, its
+fingerprint and its waypoints stay what they were (tests/test_golden.py), and older
+protean-mav releases keep reading it. Keyed keys are written as version 2.
 
 The file is created with mode 0600 and its contents are never printed or logged; the
 *fingerprint* (a short hash of the whole key) is what two people compare aloud.
@@ -22,42 +32,78 @@ import json
 import math
 import os
 import secrets
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 
-from .chaos import MIN_DYADIC_DEPTH, check_initial_state, dyadic_depth
+from .chaos import (
+    KEYED_SECRET_BYTES,
+    MIN_DYADIC_DEPTH,
+    SOURCES,
+    CatMapSource,
+    KeyedSource,
+    check_initial_state,
+    dyadic_depth,
+)
 from .errors import KeyFileError, ProteanError
 from .fileio import check_secret_mode, write_atomic
 
 FORMAT = "protean-mav-key"
-VERSION = 1
+VERSION = 2  # the newest format this release reads and writes (keyed keys)
+READABLE_VERSIONS = (1, 2)
+
+#: The source of keys made without an explicit choice (keygen, plan without --key).
+#: Keyed, because the cat map falls to the state-recovery attack: docs/adversary.md.
+DEFAULT_SOURCE = "keyed"
 
 
 @dataclass(frozen=True)
 class MissionKey:
-    x0: float
-    y0: float
+    x0: float | None  # cat-map secret (source "catmap"); None for a keyed key
+    y0: float | None
     mission: dict | None = None  # normalised GeoJSON FeatureCollection, or None (unbound)
     start_utc: str | None = None
+    source: str = "catmap"
+    keyed_secret: bytes | None = field(default=None, repr=False)  # 32 bytes (source "keyed")
+
+    def __post_init__(self):
+        if self.source not in SOURCES:
+            raise ProteanError(f"unknown entropy source {self.source!r}")
 
     def __repr__(self) -> str:  # never show the secret
-        return f"MissionKey(fingerprint={self.fingerprint()!r}, bound={self.mission is not None})"
+        return (f"MissionKey(source={self.source!r}, fingerprint={self.fingerprint()!r}, "
+                f"bound={self.mission is not None})")
 
     __str__ = __repr__
 
+    def entropy(self):
+        """The entropy source this key's secret drives (protean_mav.chaos)."""
+        if self.source == "keyed":
+            return KeyedSource(self.keyed_secret)
+        return CatMapSource(self.x0, self.y0)
+
     def to_json(self) -> str:
-        doc = {
-            "format": FORMAT,
-            "version": VERSION,
-            "secret": {"x0": float(self.x0).hex(), "y0": float(self.y0).hex()},
-            "mission": self.mission,
-            "start_utc": self.start_utc,
-        }
+        if self.source == "keyed":
+            doc = {
+                "format": FORMAT,
+                "version": 2,
+                "source": "keyed",
+                "secret": {"keyed": self.keyed_secret.hex()},
+                "mission": self.mission,
+                "start_utc": self.start_utc,
+            }
+        else:  # version 1, exactly as the first releases wrote it
+            doc = {
+                "format": FORMAT,
+                "version": 1,
+                "secret": {"x0": float(self.x0).hex(), "y0": float(self.y0).hex()},
+                "mission": self.mission,
+                "start_utc": self.start_utc,
+            }
         return json.dumps(doc, sort_keys=True, indent=1, allow_nan=False) + "\n"
 
     def fingerprint(self) -> str:
-        """12 hex digits in three groups; safe to say aloud (the secret has 104 bits)."""
+        """12 hex digits in three groups; safe to say aloud (the secret has 104 or 256 bits)."""
         h = hashlib.sha256(b"protean-mav key v1\0" + self.to_json().encode()).hexdigest()[:12]
         return "-".join(h[i : i + 4] for i in range(0, 12, 4))
 
@@ -84,8 +130,13 @@ def _random_unit() -> float:
             return v
 
 
-def new_key() -> MissionKey:
-    """A fresh unbound key from the operating system's CSPRNG."""
+def new_key(source: str = DEFAULT_SOURCE) -> MissionKey:
+    """A fresh unbound key of ``source`` from the operating system's CSPRNG."""
+    if source == "keyed":
+        return MissionKey(x0=None, y0=None, source="keyed",
+                          keyed_secret=secrets.token_bytes(KEYED_SECRET_BYTES))
+    if source != "catmap":
+        raise ProteanError(f"unknown entropy source {source!r}; choose {' or '.join(SOURCES)}")
     return MissionKey(x0=_random_unit(), y0=_random_unit())
 
 
@@ -117,21 +168,34 @@ def load_key(path: str | os.PathLike) -> MissionKey:
         raise KeyFileError(f"{p} is not a protean-mav key (not JSON)") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise KeyFileError(f"{p} is not a protean-mav key")
-    if doc.get("version") != VERSION:
+    version = doc.get("version")
+    if version not in READABLE_VERSIONS or isinstance(version, bool):
         raise KeyFileError(
-            f"{p} is a version {doc.get('version')!r} key; this protean-mav reads version {VERSION}"
+            f"{p} is a version {version!r} key; this protean-mav reads versions "
+            f"{', '.join(map(str, READABLE_VERSIONS))}"
         )
+    source = "catmap" if version == 1 else doc.get("source")
+    if source not in SOURCES:
+        raise KeyFileError(f"{p}: unknown entropy source {source!r}")
+    x0 = y0 = keyed_secret = None
     try:
         sec = doc["secret"]
-        x0, y0 = float.fromhex(sec["x0"]), float.fromhex(sec["y0"])
+        if source == "keyed":
+            keyed_secret = bytes.fromhex(sec["keyed"])
+        else:
+            x0, y0 = float.fromhex(sec["x0"]), float.fromhex(sec["y0"])
     except (KeyError, TypeError, ValueError):
         raise KeyFileError(f"{p}: the secret is missing or damaged") from None
-    if not (math.isfinite(x0) and math.isfinite(y0)):
-        raise KeyFileError(f"{p}: the secret is damaged")
-    try:
-        check_initial_state(x0, y0)
-    except ProteanError:
-        raise KeyFileError(f"{p}: the secret is not a usable cat-map state") from None
+    if source == "keyed":
+        if len(keyed_secret) != KEYED_SECRET_BYTES:
+            raise KeyFileError(f"{p}: the keyed secret must be {KEYED_SECRET_BYTES} bytes")
+    else:
+        if not (math.isfinite(x0) and math.isfinite(y0)):
+            raise KeyFileError(f"{p}: the secret is damaged")
+        try:
+            check_initial_state(x0, y0)
+        except ProteanError:
+            raise KeyFileError(f"{p}: the secret is not a usable cat-map state") from None
     mission = doc.get("mission")
     if mission is not None and not isinstance(mission, dict):
         raise KeyFileError(f"{p}: the mission section is damaged")
@@ -143,7 +207,8 @@ def load_key(path: str | os.PathLike) -> MissionKey:
             raise KeyFileError(f"{p}: start_utc is not an ISO-8601 time") from None
     if not check_secret_mode(p):
         raise KeyFileError(f"key {p} is readable by others; run: chmod 600 {p}")
-    return MissionKey(x0=x0, y0=y0, mission=mission, start_utc=start)
+    return MissionKey(x0=x0, y0=y0, mission=mission, start_utc=start, source=source,
+                      keyed_secret=keyed_secret)
 
 
 def _reject_constant(name: str):

@@ -32,6 +32,9 @@ class MissionParams:
     # constant speed: turns and acceleration cost time on a real vehicle.
     max_accel_mps2: float | None = None
     max_yaw_rate_dps: float | None = None  # rover only
+    # The entropy source a new key for this mission gets ("catmap" or "keyed", see
+    # protean_mav.chaos); None: the default. An existing key's own source must match it.
+    source: str | None = None
 
     def merged(self, overrides: dict[str, Any]) -> MissionParams:
         """A copy with every non-None value of ``overrides`` applied (CLI over file)."""

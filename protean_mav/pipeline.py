@@ -58,13 +58,13 @@ def _closed_route(local: LocalMission) -> np.ndarray:
     return r
 
 
-def _plan(local: LocalMission, tmax_s: float, x0: float, y0: float, alpha_m: float) -> Plan:
+def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
     p = local.params
     return plan_local(
         _closed_route(local),
         tmax_s,
-        x0,
-        y0,
+        None,
+        None,
         alpha_m,
         laps=p.laps,
         tau_s=p.tau_s,
@@ -73,12 +73,19 @@ def _plan(local: LocalMission, tmax_s: float, x0: float, y0: float, alpha_m: flo
         obstacles=local.obstacles,
         boundary=local.boundary.geometry if local.boundary is not None else None,
         safety_buffer_m=p.safety_buffer_m,
+        source=source,
     )
 
 
-def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
-    """Plan a GeoMission with the cat-map state (x0, y0) of its key."""
+def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
+                     source=None) -> PlannedMission:
+    """Plan a GeoMission with the cat-map state (x0, y0), or with an entropy ``source`` of
+    protean_mav.chaos (what ``MissionKey.entropy()`` returns)."""
+    from .chaos import CatMapSource
     from .geo import localize
+
+    if source is None:
+        source = CatMapSource(x0, y0)
 
     local, frame = localize(geo)
     # Quantise the route to 1 micrometre. The projection round trip leaves ~1e-10 m of noise,
@@ -98,8 +105,8 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
 
     def alpha_max() -> float:
         return estimate_alpha_max(
-            route, tmax_s, x0, y0, p.max_speed_mps, tau_s=p.tau_s,
-            closed=local.closed, danger=danger, sim_laps=max(20, p.laps),
+            route, tmax_s, None, None, p.max_speed_mps, tau_s=p.tau_s,
+            closed=local.closed, danger=danger, sim_laps=max(20, p.laps), source=source,
         )
 
     alpha_max_m = None
@@ -113,16 +120,16 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
                 f"no zig-zag fits: the largest feasible alpha is {alpha_max_m:.3f} m; "
                 "allow more time per lap"
             )
-        plan = _plan(local, tmax_s, x0, y0, alpha_m)
+        plan = _plan(local, tmax_s, source, alpha_m)
         while p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
             alpha_m = round(alpha_m * 0.95, 2)  # the long-path estimate was optimistic
-            plan = _plan(local, tmax_s, x0, y0, alpha_m)
+            plan = _plan(local, tmax_s, source, alpha_m)
         selected = True
     else:
         alpha_m = float(p.alpha_m)
         if not alpha_m > 0:
             raise MissionInputError(f"alpha must be positive, got {alpha_m!r}")
-        plan = _plan(local, tmax_s, x0, y0, alpha_m)
+        plan = _plan(local, tmax_s, source, alpha_m)
         if p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
             alpha_max_m = alpha_max()
             raise InfeasibleMissionError(
@@ -264,7 +271,7 @@ def planned_from_key(key: MissionKey) -> PlannedMission:
         geo = parse_mission(key.mission, source="key")
     except MissionInputError as exc:
         raise KeyFileError(f"the key's mission is damaged: {exc}") from None
-    return plan_geo_mission(geo, key.x0, key.y0)
+    return plan_geo_mission(geo, source=key.entropy())
 
 
 def render_outputs(planned: PlannedMission) -> dict[str, str]:
@@ -335,6 +342,7 @@ def summary(planned: PlannedMission, key: MissionKey) -> dict:
         "duration_s": round(plan.duration_s, 3),
         "timing": "constant-speed" if planned.track is None else "kinematic",
         "flown_duration_s": round(float(planned.track.t_s[-1]), 3) if planned.track is not None else None,
+        "source": plan.source,
         "alpha_m": plan.alpha_m,
         "alpha_selected": planned.alpha_selected,
         "alpha_max_m": None if planned.alpha_max_m is None else round(planned.alpha_max_m, 3),
@@ -365,11 +373,11 @@ def fit_capacity(planned: PlannedMission, key: MissionKey, max_items: int):
         # Items grow about linearly with laps: jump close, then step.
         laps = max(1, min(laps - 1, int(laps * max_items / n)))
         geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps))
-        planned = plan_geo_mission(geo, key.x0, key.y0)
+        planned = plan_geo_mission(geo, source=key.entropy())
         n = item_count(planned)
     while n <= max_items and laps < laps0:  # step back up to the most laps that fit
         geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps + 1))
-        trial = plan_geo_mission(geo, key.x0, key.y0)
+        trial = plan_geo_mission(geo, source=key.entropy())
         if item_count(trial) > max_items:
             break
         planned, laps, n = trial, laps + 1, item_count(trial)

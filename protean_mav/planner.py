@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .awg import awg_legs
-from .chaos import check_initial_state
+from .awg import awg_legs_from_points
+from .chaos import CatMapSource
 from .errors import InfeasibleMissionError, MissionInputError
 
 # Point kinds in a plan.
@@ -55,6 +55,10 @@ class Plan:
     final_state: tuple[float, float]  # cat-map state after the last additional waypoint
     dropped_obstacle: int = 0  # additional waypoints dropped for known obstacles
     dropped_boundary: int = 0  # additional waypoints dropped for the boundary
+    source: str = "catmap"  # entropy source of the AWG points (protean_mav.chaos.SOURCES)
+    # (K,) index j = 1..M_i of each additional waypoint on its leg (eq. 7); 0 on reference
+    # points. What an observer who knows the method can work out from the public route.
+    index: np.ndarray | None = None
 
     @property
     def is_awg(self) -> np.ndarray:
@@ -135,6 +139,7 @@ def plan_local(
     obstacles=(),
     boundary=None,
     safety_buffer_m: float = 0.5,
+    source=None,
 ) -> Plan:
     """Plan ``laps`` laps of the route ``points_xy`` (local metres) with the AWG method.
 
@@ -142,6 +147,8 @@ def plan_local(
     ``obstacles``: NamedPolygon or (name, polygon) pairs of known obstacles.
     ``boundary``: shapely Polygon every waypoint and leg must stay inside, or None.
     ``closed``: whether the route is a loop (default: last point equals the first).
+    ``source``: the entropy source of the AWG points (protean_mav.chaos.CatMapSource or
+    KeyedSource); default the paper's cat map from (x0, y0).
     """
     pts = _validate_route(points_xy)
     for name, val in (("t_max", tmax_s), ("alpha", alpha_m), ("tau", tau_s)):
@@ -149,7 +156,8 @@ def plan_local(
             raise MissionInputError(f"{name} must be a positive number, got {val!r}")
     if not isinstance(laps, int) or isinstance(laps, bool) or laps < 1:
         raise MissionInputError(f"laps must be a whole number >= 1, got {laps!r}")
-    check_initial_state(x0, y0)
+    if source is None:
+        source = CatMapSource(x0, y0)  # checks the state
     if closed is None:
         closed = bool(np.array_equal(pts[0], pts[-1]))
     if closed and not np.array_equal(pts[0], pts[-1]):
@@ -186,7 +194,8 @@ def plan_local(
     end_all = np.concatenate(end_seq)
     start_all = np.where(end_all == leg_all + 1, leg_all, leg_all + 1)
     M_all = M_i[leg_all]
-    Q, x, y = awg_legs(ref[start_all], ref[end_all], M_all, x0, y0, v_mps * tau_s, alpha_m)
+    xs, ys, (x, y) = source.unit_points(lap_all, leg_all, M_all)
+    Q = awg_legs_from_points(ref[start_all], ref[end_all], M_all, xs, ys, v_mps * tau_s, alpha_m)
 
     # Assemble: start vertex, then per leg its M additional waypoints and its end vertex.
     block = M_all + 1
@@ -206,9 +215,11 @@ def plan_local(
     lap = np.repeat(lap_all, block)
     lap = np.concatenate([[0], lap]).astype(np.int32)
     leg = np.concatenate([[0], np.repeat(leg_all, block)]).astype(np.int32)
+    index = np.zeros(K, dtype=np.int32)
+    index[~is_end] = np.arange(int(M_all.sum())) - np.repeat(np.cumsum(M_all) - M_all, M_all) + 1
 
     keep, n_obst, n_bound = safety.filter(path, kind == ADDITIONAL)
-    path, kind, lap, leg = path[keep], kind[keep], lap[keep], leg[keep]
+    path, kind, lap, leg, index = path[keep], kind[keep], lap[keep], leg[keep], index[keep]
 
     seg = np.hypot(*np.diff(path, axis=0).T)
     length_m = float(seg.sum())
@@ -230,11 +241,13 @@ def plan_local(
         tau_s=float(tau_s),
         laps=laps,
         closed=bool(closed),
-        x0=float(x0),
-        y0=float(y0),
+        x0=float(getattr(source, "x0", math.nan)),
+        y0=float(getattr(source, "y0", math.nan)),
         final_state=(x, y),
         dropped_obstacle=n_obst,
         dropped_boundary=n_bound,
+        source=source.name,
+        index=index,
     )
 
 
@@ -290,6 +303,7 @@ def estimate_alpha_max(
     danger=None,
     sim_laps: int = 20,
     tol_m: float = 1e-3,
+    source=None,
 ) -> float:
     """Largest alpha whose altered path needs no more than ``max_speed_mps`` (Sec. 4, Fig. 6).
 
@@ -306,7 +320,8 @@ def estimate_alpha_max(
         )
 
     def speed(alpha: float) -> float:
-        p = plan_local(pts, tmax_s, x0, y0, alpha, sim_laps, tau_s, closed=closed, danger=danger)
+        p = plan_local(pts, tmax_s, x0, y0, alpha, sim_laps, tau_s, closed=closed, danger=danger,
+                       source=source)
         return p.speed_mps
 
     lo, hi = 0.0, 1.0

@@ -1,12 +1,19 @@
 """Golden vectors: same key + same mission = byte-identical outputs, on every machine.
 
-These hashes pin key-format version 1 (protean_mav.key.VERSION). If a change alters them,
-it changed what allies recompute from a key: that is a breaking change of the key format -
-bump VERSION and update the vectors in the same commit, saying why.
+GOLDEN pins cat-map keys, which are still written as key-format version 1; GOLDEN_KEYED pins
+keyed keys (version 2, protean_mav.key.VERSION). If a change alters them, it changed what
+allies recompute from a key: that is a breaking change of the key format - bump VERSION
+and update the vectors in the same commit, saying why.
+
+The keyed vectors pin the waypoint array itself (``path_sha256``: SHA-256 of the plan's
+path as little-endian float64) apart from the files, so that a change of how files encode
+the same waypoints (frame, speed item) moves only the file hashes. To regenerate after such
+a change, print ``keyed_vectors(name)`` for each mission and paste it in.
 """
 
 import hashlib
 
+import numpy as np
 import pytest
 from cli_helpers import MISSIONS
 
@@ -38,8 +45,56 @@ GOLDEN = {
 }
 
 
+#: A fixed 256-bit keyed secret for the vectors (never a real patrol's).
+KEYED_SECRET = bytes.fromhex("5f0e3b2a9c4d71e8a6b5c4d3e2f10987" "1a2b3c4d5e6f708192a3b4c5d6e7f801")
+
+GOLDEN_KEYED = {
+    "campus_patrol": {
+        "mission.plan": "25b364f1f1e9d26b",
+        "mission.waypoints": "8cb0d41b2bb1da4e",
+        "path.geojson": "6eb1926e7ede4701",
+        "path_sha256": "e2ccb1862c54aec5",
+        "fingerprint": "f638-d0a9-51f2",
+    },
+    "case1_octagon": {
+        "mission.plan": "935e49f868825064",
+        "mission.waypoints": "09a64c15931d456b",
+        "path.geojson": "795e1cc8471e1384",
+        "path_sha256": "8cc227dd314f3623",
+        "fingerprint": "710a-83d0-2c3e",
+    },
+    "case2_square": {
+        "mission.plan": "286eb5f314821e3a",
+        "mission.waypoints": "13042676c548a2ef",
+        "path.geojson": "126d011e7dee8048",
+        "path_sha256": "498553db08f467ed",
+        "fingerprint": "1808-8000-4dcc",
+    },
+}
+
+
+def keyed_vectors(name: str) -> dict:
+    """The pinned quantities of the keyed source on one bundled mission."""
+    key = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET)
+    planned = plan_geo_mission(load_mission(MISSIONS / f"{name}.geojson"), source=key.entropy())
+    got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
+    path = np.ascontiguousarray(planned.plan.path, dtype="<f8").tobytes()
+    got["path_sha256"] = hashlib.sha256(path).hexdigest()[:16]
+    got["fingerprint"] = bind_key(key, planned)[0].fingerprint()
+    return got
+
+
 def test_key_format_version_is_the_one_pinned():
-    assert VERSION == 1
+    # Version 2 added the keyed source; cat-map keys are still written as version 1 so
+    # that their files, fingerprints and the vectors below stay what they were.
+    assert VERSION == 2
+    assert '"version": 1' in MissionKey(*PAPER_STATE).to_json()
+    assert '"version": 2' in MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET).to_json()
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN))
+def test_keyed_outputs_are_pinned(name):
+    assert keyed_vectors(name) == GOLDEN_KEYED[name]
 
 
 @pytest.mark.parametrize("name", sorted(GOLDEN))

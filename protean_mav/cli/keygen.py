@@ -14,8 +14,10 @@ Examples:
   protean-mav keygen team.key
   protean-mav plan area.geojson -o out/area --key team.key
   protean-mav keygen paper.key --state 0.4,0.644   # the paper's case-study state
+  protean-mav keygen old.key --source catmap       # a random cat-map key (version 1)
 
-The key holds the secret cat-map state drawn from the operating system's CSPRNG; it is
+The key holds a secret drawn from the operating system's CSPRNG (256 bits for the keyed
+source, the default; a cat-map state for --source catmap or --state); it is
 written with mode 0600 and never printed. Its fingerprint is safe to read aloud. `plan`
 binds the key to the mission it plans; share the bound key with allies for `replay`.""",
 )
@@ -25,14 +27,20 @@ binds the key to the mission it plans; share the bound key with allies for `repl
 @click.option("--state", "state", metavar="X0,Y0",
               help="Use this cat-map initial state instead of a random one - for reproducing "
                    "published results (e.g. the paper's 0.4,0.644), never for a real patrol.")
-def command(path: Path, force: bool, start_utc: str | None, state: str | None):
+@click.option("--source", type=click.Choice(["keyed", "catmap"]),
+              help="Entropy source: keyed (HMAC-SHA256 of a 256-bit secret, the default) or "
+                   "the paper's catmap (implied by --state).")
+def command(path: Path, force: bool, start_utc: str | None, state: str | None,
+            source: str | None):
     """Create a new secret mission key (mode 0600)."""
     from ..chaos import check_initial_state
     from ..errors import ProteanError
-    from ..key import MissionKey, new_key, parse_start, save_key
+    from ..key import DEFAULT_SOURCE, MissionKey, new_key, parse_start, save_key
 
     if path.exists() and not force:
         raise ProteanError(f"{path} exists; pass --force to replace it (the old key is lost)")
+    if state is not None and source == "keyed":
+        raise ProteanError("--state is a cat-map state; it cannot make a keyed key")
     if state is not None:
         try:
             x0, y0 = (float(v) for v in state.split(","))
@@ -41,7 +49,7 @@ def command(path: Path, force: bool, start_utc: str | None, state: str | None):
         check_initial_state(x0, y0)
         key = MissionKey(x0=x0, y0=y0)
     else:
-        key = new_key()
+        key = new_key(source or DEFAULT_SOURCE)
     if start_utc:
         parse_start(start_utc)
         key = key.with_start(start_utc)

@@ -16,6 +16,7 @@ Examples:
   protean-mav plan missions/campus_patrol.geojson -o out/campus
   protean-mav plan missions/case1_octagon.geojson -o out/oct --laps 12 --json
   protean-mav keygen team.key && protean-mav plan area.geojson -o out/a --key team.key
+  protean-mav plan missions/case1_octagon.geojson -o out/paper --source catmap
 
 Writes OUTDIR/mission.plan (QGroundControl), OUTDIR/mission.waypoints (QGC WPL 110,
 Mission Planner / MAVProxy), OUTDIR/path.geojson (any GIS), and the secret key
@@ -43,14 +44,17 @@ byte-identical files.""",
               help="The rover's measured yaw-rate limit, deg/s (with --max-accel).")
 @click.option("--max-items", type=int, help="Autopilot mission capacity: reduce laps to fit.")
 @click.option("--start", "start_utc", help="Planned start time (ISO-8601), stored in a new key.")
+@click.option("--source", type=click.Choice(["keyed", "catmap"]),
+              help="Entropy source of a new key: keyed (HMAC-SHA256, the default) or the "
+                   "paper's catmap (falls to a state-recovery attack, docs/adversary.md).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
-def command(mission, outdir, key_path, max_items, start_utc, as_json, **overrides):
+def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **overrides):
     """Plan a protean patrol mission from a GeoJSON file."""
     from dataclasses import replace
 
     from ..errors import MissionInputError
     from ..geo import load_mission, validate_params
-    from ..key import load_key, new_key, parse_start, save_key
+    from ..key import DEFAULT_SOURCE, load_key, new_key, parse_start, save_key
     from ..pipeline import bind_key, fit_capacity, plan_geo_mission, render_outputs, summary
 
     geo = load_mission(mission)
@@ -65,8 +69,9 @@ def command(mission, outdir, key_path, max_items, start_utc, as_json, **override
 
     key_path = key_path or outdir / "patrol.key"
     creating = not key_path.exists()
+    wanted = source or geo.params.source  # the command line over the file
     if creating:
-        key = new_key()
+        key = new_key(wanted or DEFAULT_SOURCE)
         if start_utc:
             parse_start(start_utc)
             key = key.with_start(start_utc)
@@ -74,8 +79,13 @@ def command(mission, outdir, key_path, max_items, start_utc, as_json, **override
         key = load_key(key_path)
         if start_utc and key.start_utc != start_utc:
             raise MissionInputError("--start can only be set when the key is created")
+        if wanted and wanted != key.source:
+            raise MissionInputError(
+                f"{key_path} is a {key.source} key but source {wanted} was asked for; "
+                "make a new key or drop --source"
+            )
 
-    planned = plan_geo_mission(geo, key.x0, key.y0)
+    planned = plan_geo_mission(geo, source=key.entropy())
     if max_items is not None:
         planned, note = fit_capacity(planned, key, max_items)
         if note:
@@ -105,6 +115,7 @@ def _print_human(info: dict, out) -> None:
         f"length         reference {info['reference_length_m']:.1f} m, altered {info['altered_length_m']:.1f} m",
         f"speed          v (eq. 9) {info['v_mps']:.4f} m/s, required {info['required_speed_mps']:.4f} m/s",
         f"alpha          {info['alpha_m']:g} m" + (" (chosen)" if info["alpha_selected"] else ""),
+        f"source         {info['source']}",
         f"metrics        MAE {m['mae_m']:.4f} m, MAA {m['maa_rad']:.4f} rad, ANDC {m['andc_per_s']:.4f}/s, RA {m['ra']}",
         f"key            fingerprint {info['key_fingerprint']}",
     ]

@@ -59,7 +59,7 @@ def command(mission: Path, key_path: Path | None, method: str, laps: int | None,
         from ..sim.fto import FtoParams
 
         key = load_key(key_path)
-        state = (key.x0, key.y0)
+        state = key.entropy()
         fto_params = FtoParams.from_key(key)
         if method == "hybrid":
             from ..sim.hybrid import HYBRID_PARAMS

@@ -69,8 +69,13 @@ class FtoParams:
         """Seed the FTO cat map from a ``protean_mav.key.MissionKey`` (or any object with
         float ``x0``/``y0``), domain-separated so the FTO stream differs from the AWG one
         while every ally holding the key can recompute it."""
-        h = hashlib.sha256(b"protean-mav fto v1\0" + float(key.x0).hex().encode() + b"\0"
-                           + float(key.y0).hex().encode()).digest()
+        if getattr(key, "source", "catmap") == "keyed":  # HMAC of the 256-bit secret
+            import hmac
+
+            h = hmac.digest(key.keyed_secret, b"protean-mav fto v1\0", "sha256")
+        else:
+            h = hashlib.sha256(b"protean-mav fto v1\0" + float(key.x0).hex().encode() + b"\0"
+                               + float(key.y0).hex().encode()).digest()
         # 53-bit odd numerators: strictly inside (0, 1) with 53 binary digits
         x0 = ((int.from_bytes(h[:7], "big") >> 3) | 1) / float(1 << 53)
         y0 = ((int.from_bytes(h[7:14], "big") >> 3) | 1) / float(1 << 53)

@@ -1,0 +1,142 @@
+"""The keyed entropy source and key format version 2, beside the paper's cat map."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import stat
+import struct
+
+import numpy as np
+import pytest
+from cli_helpers import MISSIONS, plan_json, run_cli, snapshot
+from test_golden import GOLDEN, KEYED_SECRET, PAPER_STATE
+
+from protean_mav.chaos import KeyedSource, keyed_point, keyed_points
+from protean_mav.geo import load_mission
+from protean_mav.key import MissionKey, load_key, new_key, save_key
+from protean_mav.pipeline import plan_geo_mission, planned_from_key, render_outputs
+
+OCT = MISSIONS / "case1_octagon.geojson"
+CAMPUS = MISSIONS / "campus_patrol.geojson"
+
+
+def test_keyed_point_is_the_documented_hmac_in_plain_numbers():
+    # Pinned literals, and the documented recipe spelled out with hmac.new.
+    assert [v.hex() for v in keyed_point(KEYED_SECRET, 0, 0, 1)] == \
+        ["0x1.b8c814b20fea0p-2", "0x1.9687d9cb7e570p-4"]
+    assert [v.hex() for v in keyed_point(KEYED_SECRET, 2, 7, 31)] == \
+        ["0x1.4539b3e57ac28p-1", "0x1.c03251be92361p-1"]
+    d = hmac.new(KEYED_SECRET, b"protean-mav keyed v1\0" + struct.pack(">III", 2, 7, 31),
+                 hashlib.sha256).digest()
+    x = (int.from_bytes(d[:8], "big") >> 11) / 2.0 ** 53
+    y = (int.from_bytes(d[8:16], "big") >> 11) / 2.0 ** 53
+    assert keyed_point(KEYED_SECRET, 2, 7, 31) == (x, y)
+    xs, ys = keyed_points(KEYED_SECRET, [2], [7], [31])
+    assert (xs[-1], ys[-1]) == (x, y) and len(xs) == 31
+    assert all(0.0 <= v < 1.0 for v in xs + ys)
+
+
+def test_keyed_plans_are_deterministic_and_depend_on_the_secret():
+    geo = load_mission(CAMPUS)
+    a = plan_geo_mission(geo, source=KeyedSource(KEYED_SECRET))
+    b = plan_geo_mission(geo, source=KeyedSource(KEYED_SECRET))
+    c = plan_geo_mission(geo, source=KeyedSource(bytes(32)))
+    assert a.plan.source == "keyed"
+    assert render_outputs(a) == render_outputs(b)
+    assert not np.array_equal(a.plan.path, c.plan.path)
+    # A point depends on (lap, leg, index) only: the same leg in another lap differs.
+    p = a.plan
+    sel0 = (p.lap == 0) & (p.index > 0)
+    sel1 = (p.lap == 1) & (p.index > 0)
+    assert not np.array_equal(p.path[sel0][:5], p.path[sel1][:5])
+
+
+V1_KEY = {"format": "protean-mav-key", "version": 1,
+          "secret": {"x0": (0.4).hex(), "y0": (0.644).hex()}, "mission": None, "start_utc": None}
+
+
+def test_a_version_1_key_loads_as_catmap_and_plans_the_golden_files(tmp_path):
+    path = tmp_path / "old.key"
+    path.write_text(json.dumps(V1_KEY))
+    path.chmod(0o600)
+    key = load_key(path)
+    assert key.source == "catmap" and (key.x0, key.y0) == PAPER_STATE
+    planned = plan_geo_mission(load_mission(OCT), source=key.entropy())
+    got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
+    assert got == {k: v for k, v in GOLDEN["case1_octagon"].items() if k != "fingerprint"}
+    # Saved again it is still a version 1 file, byte for byte as written by earlier releases.
+    save_key(key, tmp_path / "again.key")
+    assert json.loads((tmp_path / "again.key").read_text())["version"] == 1
+
+
+def test_keyed_key_round_trip_never_shows_the_secret(tmp_path):
+    key = new_key("keyed")
+    assert key.source == "keyed" and len(key.keyed_secret) == 32
+    assert key.keyed_secret.hex() not in repr(key) + str(key)
+    path = save_key(key, tmp_path / "k.key")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    doc = json.loads(path.read_text())
+    assert doc["version"] == 2 and doc["source"] == "keyed"
+    back = load_key(path)
+    assert back == key
+    bound = back.bound_to({"type": "FeatureCollection", "features": []})
+    assert bound.fingerprint() != key.fingerprint()
+
+
+@pytest.mark.parametrize("doc, msg", [
+    ({**V1_KEY, "version": 2, "source": "chacha"}, "unknown entropy source"),
+    ({**V1_KEY, "version": 2, "source": "keyed", "secret": {"keyed": "00" * 16}}, "32 bytes"),
+    ({**V1_KEY, "version": 2, "source": "keyed", "secret": {"keyed": "zz"}}, "damaged"),
+    ({**V1_KEY, "version": 3}, "version 3"),
+])
+def test_damaged_version_2_keys_are_one_sentence(tmp_path, doc, msg):
+    path = tmp_path / "bad.key"
+    path.write_text(json.dumps(doc))
+    path.chmod(0o600)
+    proc = run_cli("replay", path, "--at", "1")
+    assert proc.returncode != 0 and msg in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_cli_default_key_is_keyed_state_key_is_catmap_and_sources_must_agree(tmp_path):
+    run_cli("keygen", tmp_path / "k.key", check=True)
+    assert json.loads((tmp_path / "k.key").read_text())["source"] == "keyed"
+    run_cli("keygen", tmp_path / "p.key", "--state", "0.4,0.644", check=True)
+    assert json.loads((tmp_path / "p.key").read_text())["version"] == 1
+    info = plan_json(OCT, tmp_path / "o", "--source", "catmap")
+    assert info["source"] == "catmap"
+    assert json.loads((tmp_path / "o/patrol.key").read_text())["version"] == 1
+    # A keyed key asked to plan as catmap: one line, nothing written.
+    before = snapshot(tmp_path)
+    proc = run_cli("plan", OCT, "-o", tmp_path / "x", "--key", tmp_path / "k.key",
+                   "--source", "catmap")
+    assert proc.returncode != 0 and "is a keyed key" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert snapshot(tmp_path) == before
+    proc = run_cli("keygen", tmp_path / "q.key", "--state", "0.4,0.644", "--source", "keyed")
+    assert proc.returncode != 0 and not (tmp_path / "q.key").exists()
+
+
+def test_keyed_key_replays_bit_identically(tmp_path):
+    info = plan_json(CAMPUS, tmp_path / "o")
+    assert info["source"] == "keyed"
+    key = load_key(tmp_path / "o/patrol.key")
+    planned = planned_from_key(key)
+    again = render_outputs(planned)
+    for name, text in again.items():
+        assert (tmp_path / "o" / name).read_text() == text, name
+
+
+def test_mission_property_source_chooses_a_new_keys_source(tmp_path):
+    doc = json.loads(OCT.read_text())
+    doc["features"][0]["properties"]["source"] = "catmap"
+    m = tmp_path / "m.geojson"
+    m.write_text(json.dumps(doc))
+    assert plan_json(m, tmp_path / "o")["source"] == "catmap"
+    doc["features"][0]["properties"]["source"] = "lfsr"
+    m.write_text(json.dumps(doc))
+    proc = run_cli("plan", m, "-o", tmp_path / "p")
+    assert proc.returncode != 0 and "'source' must be one of" in proc.stderr
+    assert MissionKey(*PAPER_STATE).source == "catmap"
