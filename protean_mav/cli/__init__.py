@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("evaluate", "Reproduce the paper's case studies and write a results table."),
     "figures": ("figures", "Draw the paper's figures (PNG) from our implementation."),
     "plot": ("plot", "Draw a plan or a flown track as a PNG."),
+    "assess": ("assess", "Hit probability of an adversary against a mission's paths."),
 }
 
 

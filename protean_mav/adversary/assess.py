@@ -1,0 +1,273 @@
+"""Hit probability of an adversary against the paths of one mission (``protean-mav assess``).
+
+``build_scenario`` turns a planned mission into targets - the reference route, the AWG path
+with each entropy source, FTO and the hybrid (flown only: they are navigators), and a random
+walk of the same path length and speed - planned and flown, each with the public knowledge
+its predictors use. ``shot_tasks`` cuts the Monte Carlo into tasks; ``run_task`` is a pure
+function of (scenario, task) whose random numbers come from ``SeedSequence((seed, task
+index))`` only, so any executor (a local pool, a Dask cluster) gives the same numbers;
+``aggregate`` sums them into rates with 99 % Wilson intervals.
+
+No I/O here; flying (protean_mav.sim) and planning are pure computations too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .predictors import ConstantTurnRate, ConstantVelocity, Kalman, KnowsMethod, KnowsRoute
+from .recovery import LegFrame
+from .shots import Observer, Shooter, Target, draw_shots, wilson_interval
+
+PREDICTORS = ("constant-velocity", "ctrv", "kalman", "knows-route", "knows-method")
+PATHS = ("reference", "awg-catmap", "awg-keyed", "fto", "hybrid", "random-walk")
+#: Shots per task: big enough for numpy to pay, small enough to spread over workers.
+TASK_SHOTS = 500
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    """A target and the public knowledge about it."""
+
+    target: Target
+    route_xy: np.ndarray  # one lap of the reference route (closed: first == last)
+    closed: bool
+    route_speed_mps: float  # eq. (9) v: the route's progress per second
+    path_speed_mps: float  # the vehicle's speed along its own path
+    legs: tuple = ()  # flown legs (lap, leg, M_i, LegFrame, end vertex) for knows-method
+
+
+@dataclass(frozen=True)
+class Scenario:
+    specs: tuple[TargetSpec, ...]
+    observer: Observer
+    shooter: Shooter
+    seed: int
+
+    @property
+    def names(self) -> list[str]:
+        return [f"{s.target.name} ({'flown' if s.target.flown else 'planned'})" for s in self.specs]
+
+
+def _legs(plan) -> tuple:
+    from ..planner import lap_forward
+
+    ref = plan.reference_xy
+    v = plan.v_mps * plan.tau_s
+    out = []
+    for lap in range(plan.laps):
+        fwd = lap_forward(lap, plan.closed)
+        order = range(len(ref) - 1) if fwd else range(len(ref) - 2, -1, -1)
+        for leg in order:
+            a, b = (ref[leg], ref[leg + 1]) if fwd else (ref[leg + 1], ref[leg])
+            out.append((lap, leg, int(plan.M_i[leg]), LegFrame.of(a, b, v, plan.alpha_m),
+                        np.asarray(b, dtype=float)))
+    return tuple(out)
+
+
+def _planned_target(name: str, plan) -> Target:
+    return Target(name, False, plan.t_s, plan.path, plan.path, plan.t_s,
+                  plan.lap.astype(np.int64), plan.leg.astype(np.int64),
+                  plan.index.astype(np.int64))
+
+
+def _flown_kinematic(name: str, waypoints, limits, cruise_mps: float, acceptance_m: float,
+                     plan=None) -> Target:
+    """Fly ``waypoints`` with protean_mav.sim's kinematics (the vehicle's limits), starting
+    at rest on the first one."""
+    from ..sim.kinematics import VehicleState
+    from ..sim.simulate import simulate_items
+
+    wp = np.asarray(waypoints, dtype=float)
+    tr = simulate_items(wp, limits, 0.05, acceptance_radius_m=acceptance_m,
+                        cruise_speed_mps=cruise_mps,
+                        start_state=VehicleState(x=float(wp[0, 0]), y=float(wp[0, 1])),
+                        tmax_s=20.0 * len(wp) * 10 + 600.0, record_every=2)
+    xy = np.column_stack([tr.x, tr.y])
+    if plan is None:
+        return Target(name, True, tr.t_s, xy)
+    seqs = np.array([e.seq for e in tr.events if e.how == "reached"], dtype=np.int64)
+    ts = np.array([e.t_s for e in tr.events if e.how == "reached"])
+    return Target(name, True, tr.t_s, xy, wp[seqs], ts, plan.lap[seqs].astype(np.int64),
+                  plan.leg[seqs].astype(np.int64), plan.index[seqs].astype(np.int64))
+
+
+def random_walk(plan, rng) -> Target:
+    """A 2-D random walk from the route's start, of the AWG path's length and speed: steps
+    of the mean length of the AWG path's zig-zag segments, i.i.d. uniform headings."""
+    from ..planner import ADDITIONAL
+
+    seg = np.hypot(*np.diff(plan.path, axis=0).T)
+    zig = (plan.kind[:-1] == ADDITIONAL) | (plan.kind[1:] == ADDITIONAL)
+    step = float(seg[zig].mean()) if np.any(zig) else float(seg.mean())
+    n = max(2, int(round(float(seg.sum()) / step)))
+    heading = rng.uniform(-np.pi, np.pi, n)
+    steps = step * np.column_stack([np.cos(heading), np.sin(heading)])
+    xy = np.vstack([plan.path[:1], plan.path[0] + np.cumsum(steps, axis=0)])
+    t = np.arange(n + 1) * (step / plan.speed_mps)
+    return Target("random-walk", False, t, xy)
+
+
+def derived_sources(seed: int):
+    """A cat-map and a keyed source derived from ``seed`` (for a mission given without a
+    key: the assessment must be reproducible, and these keys are thrown away)."""
+    import hashlib
+
+    from ..chaos import CatMapSource, KeyedSource
+
+    h = hashlib.sha256(b"protean-mav assess v1\0" + str(int(seed)).encode()).digest()
+    x0 = ((int.from_bytes(h[:7], "big") >> 3) | 1) / float(1 << 53)
+    y0 = ((int.from_bytes(h[7:14], "big") >> 3) | 1) / float(1 << 53)
+    return CatMapSource(x0, y0), KeyedSource(hashlib.sha256(h).digest())
+
+
+def build_scenario(geo, *, seed: int = 0, sources=None, paths=PATHS, flown: bool = True,
+                   observer: Observer | None = None, shooter: Shooter | None = None,
+                   progress=None) -> Scenario:
+    """The targets of ``geo`` (a GeoMission). ``sources``: {"catmap": src, "keyed": src}
+    (default: derived from the seed); ``paths``: which of PATHS; ``flown``: also fly them."""
+    from ..evaluate import fly
+    from ..pipeline import plan_geo_mission, vehicle_limits
+    from ..sim.kinematics import VehicleLimits
+
+    say = progress or (lambda _msg: None)
+    if sources is None:
+        cat, keyed = derived_sources(seed)
+        sources = {"catmap": cat, "keyed": keyed}
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2**31]))
+    planned = {}
+    for name, src in sources.items():
+        if f"awg-{name}" in paths or (name == "catmap" and
+                                       {"reference", "fto", "hybrid", "random-walk"} & set(paths)):
+            say(f"planning with the {name} source")
+            planned[name] = plan_geo_mission(geo, source=src)
+    base = planned.get("catmap") or next(iter(planned.values()))
+    plan0 = base.plan
+    p = base.local.params
+    limits = vehicle_limits(p) or replace(
+        VehicleLimits.default(p.vehicle),
+        max_speed_mps=p.max_speed_mps or VehicleLimits.default(p.vehicle).max_speed_mps)
+    route = plan0.reference_xy
+    common = dict(route_xy=route, closed=plan0.closed, route_speed_mps=plan0.v_mps)
+    specs = []
+
+    zone = None
+    if base.local.danger:
+        import shapely
+
+        zone = shapely.union_all([z.geometry for z in base.local.danger])
+
+    def add(target, path_speed, legs=(), exposed=True):
+        specs.append(TargetSpec(target.exposed_in(zone) if exposed else target,
+                                path_speed_mps=path_speed, legs=legs, **common))
+
+    if "reference" in paths:
+        ref = plan0.reference_path
+        seg = np.hypot(*np.diff(ref, axis=0).T)
+        t = np.concatenate([[0.0], np.cumsum(seg)]) / plan0.v_mps
+        add(Target("reference", False, t, ref), plan0.v_mps)
+        if flown:
+            say("flying the reference route")
+            add(_flown_kinematic("reference", ref, limits, plan0.v_mps, p.acceptance_radius_m),
+                plan0.v_mps)
+    for name in ("catmap", "keyed"):
+        if f"awg-{name}" not in paths or name not in planned:
+            continue
+        plan = planned[name].plan
+        legs = _legs(plan)
+        add(_planned_target(f"awg-{name}", plan), plan.speed_mps, legs)
+        if flown:
+            say(f"flying the AWG path ({name})")
+            tg = _flown_kinematic(f"awg-{name}", plan.path, limits, plan.speed_mps,
+                                  p.acceptance_radius_m, plan)
+            add(tg, (float(np.hypot(*np.diff(tg.xy, axis=0).T).sum()) / tg.duration_s), legs)
+    for method in ("fto", "hybrid"):
+        if method in paths and flown:
+            say(f"flying {method} (TangentBug with fictive obstacles)")
+            speed = plan0.v_mps if method == "fto" else plan0.speed_mps
+            f = fly(base, method, speed_mps=speed)
+            if method == "hybrid":  # AWG waypoints (base's source) with FTOs on top
+                seq = np.array([i for i, _t in f.run.reached], dtype=np.int64)
+                ts = np.array([t for _i, t in f.run.reached])
+                tg = Target(method, True, f.run.t_s, f.run.xy, plan0.path[seq], ts,
+                            plan0.lap[seq].astype(np.int64), plan0.leg[seq].astype(np.int64),
+                            plan0.index[seq].astype(np.int64))
+                add(tg, speed, _legs(plan0))
+            else:
+                add(Target(method, True, f.run.t_s, f.run.xy), speed)
+    if "random-walk" in paths:
+        add(random_walk(plan0, rng), plan0.speed_mps, exposed=False)  # not tied to the zone
+    return Scenario(tuple(specs), observer or Observer(), shooter or Shooter(), int(seed))
+
+
+def predictors_for(spec: TargetSpec, observer: Observer) -> dict:
+    route = KnowsRoute(spec.route_xy, spec.closed, spec.route_speed_mps)
+    method = KnowsMethod(spec.target, spec.legs, spec.path_speed_mps, route) if spec.legs \
+        else route
+    return {
+        "constant-velocity": ConstantVelocity(),
+        "ctrv": ConstantTurnRate(),
+        "kalman": Kalman(observer.sigma_m),
+        "knows-route": route,
+        "knows-method": method,
+    }
+
+
+@dataclass(frozen=True)
+class Task:
+    index: int  # global task number: the seed of its random numbers
+    target: int  # index into Scenario.specs
+    shots: int
+
+
+def shot_tasks(scenario: Scenario, shots: int, task_shots: int = TASK_SHOTS) -> list[Task]:
+    """``shots`` shots at every target, in tasks of at most ``task_shots``."""
+    if shots <= 0:
+        raise ValueError("the number of shots must be positive")
+    tasks = []
+    for k in range(len(scenario.specs)):
+        left = shots
+        while left > 0:
+            n = min(task_shots, left)
+            tasks.append(Task(len(tasks), k, n))
+            left -= n
+    return tasks
+
+
+def run_task(scenario: Scenario, task: Task) -> np.ndarray:
+    """Hits (predictor, flight time) of one task: a pure function of its arguments."""
+    rng = np.random.default_rng(np.random.SeedSequence([scenario.seed, task.index]))
+    spec = scenario.specs[task.target]
+    t0, obs, truth, wp_noise = draw_shots(spec.target, scenario.observer, scenario.shooter,
+                                          task.shots, rng)
+    rel = scenario.observer.rel_t_s
+    hz = scenario.shooter.horizons_s
+    hits = np.zeros((len(PREDICTORS), len(hz)), dtype=np.int64)
+    for i, pr in enumerate(predictors_for(spec, scenario.observer).values()):
+        pred = pr.predict(rel, obs, t0, hz, wp_noise)
+        err = np.hypot(*(pred - truth).transpose(2, 0, 1))
+        hits[i] = np.count_nonzero(err <= scenario.shooter.radius_m, axis=0)
+    return hits
+
+
+def aggregate(scenario: Scenario, tasks: list[Task], results: list[np.ndarray]) -> list[dict]:
+    """Rows: one per (target, predictor, flight time) with rate and 99 % interval."""
+    F = len(scenario.shooter.flight_times_s)
+    hits = np.zeros((len(scenario.specs), len(PREDICTORS), F), dtype=np.int64)
+    n = np.zeros(len(scenario.specs), dtype=np.int64)
+    for task, res in zip(tasks, results):
+        hits[task.target] += res
+        n[task.target] += task.shots
+    rows = []
+    for k, spec in enumerate(scenario.specs):
+        for i, pname in enumerate(PREDICTORS):
+            for f, tf in enumerate(scenario.shooter.flight_times_s):
+                h = int(hits[k, i, f])
+                lo, hi = wilson_interval(h, int(n[k]))
+                rows.append({"path": spec.target.name,
+                             "track": "flown" if spec.target.flown else "planned",
+                             "predictor": pname, "flight_s": float(tf), "shots": int(n[k]),
+                             "hits": h, "rate": h / int(n[k]), "ci99": [lo, hi]})
+    return rows
