@@ -123,83 +123,113 @@ def derived_sources(seed: int):
     return CatMapSource(x0, y0), KeyedSource(hashlib.sha256(h).digest())
 
 
-def build_scenario(geo, *, seed: int = 0, sources=None, paths=PATHS, flown: bool = True,
-                   observer: Observer | None = None, shooter: Shooter | None = None,
-                   progress=None) -> Scenario:
-    """The targets of ``geo`` (a GeoMission). ``sources``: {"catmap": src, "keyed": src}
-    (default: derived from the seed); ``paths``: which of PATHS; ``flown``: also fly them."""
+def target_jobs(paths=PATHS, flown: bool = True) -> list[tuple[str, bool]]:
+    """(path name, flown) of every target, in the order of the report."""
+    jobs = []
+    for name in PATHS:
+        if name not in paths:
+            continue
+        if name in ("reference", "awg-catmap", "awg-keyed", "random-walk"):
+            jobs.append((name, False))
+        if flown and name in ("reference", "awg-catmap", "awg-keyed", "fto", "hybrid"):
+            jobs.append((name, True))
+    return jobs
+
+
+_PLANS: dict = {}
+
+
+def _planned(shared, source_name: str):
+    """The mission planned with one of the shared sources (cached per worker)."""
+    from ..pipeline import plan_geo_mission
+
+    geo, sources, _seed = shared
+    key = (id(shared), source_name)
+    if key not in _PLANS:
+        _PLANS.clear()  # one scenario at a time
+        _PLANS[key] = plan_geo_mission(geo, source=sources[source_name])
+    return _PLANS[key]
+
+
+def make_target(shared, job: tuple[str, bool]):
+    """One target: (Target, path speed, legs, exposed). A pure function of (shared, job),
+    shared = (GeoMission, {"catmap": source, "keyed": source}, seed), so the flights can run
+    on any executor."""
     from ..evaluate import fly
-    from ..pipeline import plan_geo_mission, vehicle_limits
+    from ..pipeline import vehicle_limits
     from ..sim.kinematics import VehicleLimits
 
-    say = progress or (lambda _msg: None)
-    if sources is None:
-        cat, keyed = derived_sources(seed)
-        sources = {"catmap": cat, "keyed": keyed}
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2**31]))
-    planned = {}
-    for name, src in sources.items():
-        if f"awg-{name}" in paths or (name == "catmap" and
-                                       {"reference", "fto", "hybrid", "random-walk"} & set(paths)):
-            say(f"planning with the {name} source")
-            planned[name] = plan_geo_mission(geo, source=src)
-    base = planned.get("catmap") or next(iter(planned.values()))
+    name, flown = job
+    _geo, _sources, seed = shared
+    base = _planned(shared, "catmap")
     plan0 = base.plan
     p = base.local.params
     limits = vehicle_limits(p) or replace(
         VehicleLimits.default(p.vehicle),
         max_speed_mps=p.max_speed_mps or VehicleLimits.default(p.vehicle).max_speed_mps)
-    route = plan0.reference_xy
-    common = dict(route_xy=route, closed=plan0.closed, route_speed_mps=plan0.v_mps)
-    specs = []
+    if name == "reference":
+        ref = plan0.reference_path
+        if flown:
+            return (_flown_kinematic("reference", ref, limits, plan0.v_mps, p.acceptance_radius_m),
+                    plan0.v_mps, (), True)
+        seg = np.hypot(*np.diff(ref, axis=0).T)
+        t = np.concatenate([[0.0], np.cumsum(seg)]) / plan0.v_mps
+        return Target("reference", False, t, ref), plan0.v_mps, (), True
+    if name.startswith("awg-"):
+        plan = _planned(shared, name[4:]).plan
+        legs = _legs(plan)
+        if not flown:
+            return _planned_target(name, plan), plan.speed_mps, legs, True
+        tg = _flown_kinematic(name, plan.path, limits, plan.speed_mps, p.acceptance_radius_m, plan)
+        return tg, float(np.hypot(*np.diff(tg.xy, axis=0).T).sum()) / tg.duration_s, legs, True
+    if name in ("fto", "hybrid"):
+        speed = plan0.v_mps if name == "fto" else plan0.speed_mps
+        f = fly(base, name, speed_mps=speed)
+        if name == "fto":
+            return Target(name, True, f.run.t_s, f.run.xy), speed, (), True
+        # the hybrid flies the AWG waypoints (cat-map source) with FTOs on top
+        seq = np.array([i for i, _t in f.run.reached], dtype=np.int64)
+        ts = np.array([t for _i, t in f.run.reached])
+        tg = Target(name, True, f.run.t_s, f.run.xy, plan0.path[seq], ts,
+                    plan0.lap[seq].astype(np.int64), plan0.leg[seq].astype(np.int64),
+                    plan0.index[seq].astype(np.int64))
+        return tg, speed, _legs(plan0), True
+    if name == "random-walk":
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2**31]))
+        return random_walk(plan0, rng), plan0.speed_mps, (), False  # not tied to the zone
+    raise ValueError(f"unknown path {name!r}")
 
+
+def build_scenario(geo, *, seed: int = 0, sources=None, paths=PATHS, flown: bool = True,
+                   observer: Observer | None = None, shooter: Shooter | None = None,
+                   progress=None, executor=None, on_done=None) -> Scenario:
+    """The targets of ``geo`` (a GeoMission). ``sources``: {"catmap": src, "keyed": src}
+    (default: derived from the seed); ``paths``: which of PATHS; ``flown``: also fly them
+    (protean_mav.sim), the flights spread over ``executor`` (default: this process)."""
+    from ..executor import LocalExecutor
+
+    if sources is None:
+        cat, keyed = derived_sources(seed)
+        sources = {"catmap": cat, "keyed": keyed}
+    shared = (geo, dict(sources), int(seed))
+    base = _planned(shared, "catmap")
+    jobs = target_jobs(paths, flown)
+    executor = executor or LocalExecutor(1)
+    if progress:
+        progress(f"planning and flying {len(jobs)} paths on {executor.describe()}")
+    made = executor.map(make_target, shared, jobs, on_done=on_done)
     zone = None
     if base.local.danger:
         import shapely
 
         zone = shapely.union_all([z.geometry for z in base.local.danger])
-
-    def add(target, path_speed, legs=(), exposed=True):
-        specs.append(TargetSpec(target.exposed_in(zone) if exposed else target,
-                                path_speed_mps=path_speed, legs=legs, **common))
-
-    if "reference" in paths:
-        ref = plan0.reference_path
-        seg = np.hypot(*np.diff(ref, axis=0).T)
-        t = np.concatenate([[0.0], np.cumsum(seg)]) / plan0.v_mps
-        add(Target("reference", False, t, ref), plan0.v_mps)
-        if flown:
-            say("flying the reference route")
-            add(_flown_kinematic("reference", ref, limits, plan0.v_mps, p.acceptance_radius_m),
-                plan0.v_mps)
-    for name in ("catmap", "keyed"):
-        if f"awg-{name}" not in paths or name not in planned:
-            continue
-        plan = planned[name].plan
-        legs = _legs(plan)
-        add(_planned_target(f"awg-{name}", plan), plan.speed_mps, legs)
-        if flown:
-            say(f"flying the AWG path ({name})")
-            tg = _flown_kinematic(f"awg-{name}", plan.path, limits, plan.speed_mps,
-                                  p.acceptance_radius_m, plan)
-            add(tg, (float(np.hypot(*np.diff(tg.xy, axis=0).T).sum()) / tg.duration_s), legs)
-    for method in ("fto", "hybrid"):
-        if method in paths and flown:
-            say(f"flying {method} (TangentBug with fictive obstacles)")
-            speed = plan0.v_mps if method == "fto" else plan0.speed_mps
-            f = fly(base, method, speed_mps=speed)
-            if method == "hybrid":  # AWG waypoints (base's source) with FTOs on top
-                seq = np.array([i for i, _t in f.run.reached], dtype=np.int64)
-                ts = np.array([t for _i, t in f.run.reached])
-                tg = Target(method, True, f.run.t_s, f.run.xy, plan0.path[seq], ts,
-                            plan0.lap[seq].astype(np.int64), plan0.leg[seq].astype(np.int64),
-                            plan0.index[seq].astype(np.int64))
-                add(tg, speed, _legs(plan0))
-            else:
-                add(Target(method, True, f.run.t_s, f.run.xy), speed)
-    if "random-walk" in paths:
-        add(random_walk(plan0, rng), plan0.speed_mps, exposed=False)  # not tied to the zone
-    return Scenario(tuple(specs), observer or Observer(), shooter or Shooter(), int(seed))
+    plan0 = base.plan
+    specs = tuple(
+        TargetSpec(target.exposed_in(zone) if exposed else target, route_xy=plan0.reference_xy,
+                   closed=plan0.closed, route_speed_mps=plan0.v_mps, path_speed_mps=speed,
+                   legs=legs)
+        for target, speed, legs, exposed in made)
+    return Scenario(specs, observer or Observer(), shooter or Shooter(), int(seed))
 
 
 def predictors_for(spec: TargetSpec, observer: Observer) -> dict:

@@ -24,6 +24,8 @@ predictor works on all n shots at once (numpy), so 10,000 shots cost millisecond
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from .recovery import cat_step, recover_state
@@ -97,30 +99,38 @@ class Kalman:
         n = obs.shape[0]
         x = np.zeros((n, 4))
         x[:, :2] = obs[:, 0, :]
-        P = np.diag([self.r, self.r, 4.0, 4.0])
-        H = np.zeros((2, 4))
-        H[0, 0] = H[1, 1] = 1.0
-        R = np.eye(2) * self.r
-        for k in range(1, len(rel_t)):
-            dt = float(rel_t[k] - rel_t[k - 1])
-            F = np.eye(4)
-            F[0, 2] = F[1, 3] = dt
-            q = self.q
-            Q1 = np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]]) * q
-            Q = np.zeros((4, 4))
-            Q[np.ix_([0, 2], [0, 2])] = Q1
-            Q[np.ix_([1, 3], [1, 3])] = Q1
+        for k, (F, K) in enumerate(_kalman_gains(tuple(np.diff(rel_t)), self.r, self.q), 1):
             x = x @ F.T
-            P = F @ P @ F.T + Q
-            S = H @ P @ H.T + R
-            K = P @ H.T @ np.linalg.inv(S)  # the same for every shot
             x = x + (obs[:, k, :] - x[:, :2]) @ K.T
-            P = (np.eye(4) - K @ H) @ P
         return x
 
     def predict(self, rel_t, obs, t0, horizons, wp_noise=None):
         x = self.filter(rel_t, obs)
         return x[:, None, :2] + x[:, None, 2:] * horizons[None, :, None]
+
+
+@lru_cache(maxsize=16)
+def _kalman_gains(dts: tuple, r: float, q: float) -> tuple:
+    """(F, K) per step of the constant-velocity Kalman filter. Covariances and gains do not
+    depend on the measurements, so every shot with the same times shares them."""
+    P = np.diag([r, r, 4.0, 4.0])
+    H = np.zeros((2, 4))
+    H[0, 0] = H[1, 1] = 1.0
+    R = np.eye(2) * r
+    out = []
+    for dt in dts:
+        F = np.eye(4)
+        F[0, 2] = F[1, 3] = dt
+        Q1 = np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]]) * q
+        Q = np.zeros((4, 4))
+        Q[np.ix_([0, 2], [0, 2])] = Q1
+        Q[np.ix_([1, 3], [1, 3])] = Q1
+        P = F @ P @ F.T + Q
+        S = H @ P @ H.T + R
+        K = P @ H.T @ np.linalg.inv(S)
+        P = (np.eye(4) - K @ H) @ P
+        out.append((F, K))
+    return tuple(out)
 
 
 class _Polyline:
@@ -225,53 +235,75 @@ class KnowsMethod:
             last[k], prev[k] = b, a
         self.last_awg, self.prev_awg = last, prev
 
-    def _unit(self, wp: int, q: np.ndarray) -> np.ndarray:
-        slot = self.wp_slot[wp]
-        return self.slot_frame[slot].to_unit(q, float(self.slot_j[slot]))
+        # Per-slot constants of (7) as arrays, for all shots at once.
+        ns = len(slot_j)
+        self.K = np.full((ns, 6), np.nan)  # c, s, ox, oy, vx, vy
+        self.alpha = float(legs[0][3].alpha) if legs else 1.0
+        self.end = np.full((ns, 2), np.nan)
+        for k in range(ns):
+            fr = slot_frame[k]
+            if fr is None:
+                self.end[k] = slot_end[k]
+            else:
+                self.K[k] = (fr.c, fr.s, fr.ox, fr.oy, fr.vx, fr.vy)
+        self.J = np.array(slot_j, dtype=float)
+        self.is_awg = np.array([f is not None for f in slot_frame], dtype=bool)
+
+    def _to_unit(self, slot: np.ndarray, q: np.ndarray) -> np.ndarray:
+        c, s, ox, oy, vx, vy = self.K[slot].T
+        j = self.J[slot]
+        u = q[:, 0] - ox - vx * j
+        w = q[:, 1] - oy - vy * j
+        a2 = self.alpha * self.alpha
+        return np.stack([(c * u - s * w) / a2, (s * u + c * w) / a2], -1)
+
+    def _to_world(self, slot: np.ndarray, p: np.ndarray) -> np.ndarray:
+        c, s, ox, oy, vx, vy = self.K[slot].T
+        j = self.J[slot]
+        return np.stack([c * p[:, 0] + s * p[:, 1] + ox + vx * j,
+                         -s * p[:, 0] + c * p[:, 1] + oy + vy * j], -1)
 
     def predict(self, rel_t, obs, t0, horizons, wp_noise):
         out = self.fallback.predict(rel_t, obs, t0, horizons)
         tg = self.t
         if len(tg.wp_t_s) < 2:
             return out
-        m = np.searchsorted(tg.wp_t_s, t0, side="right") - 1  # last visited waypoint
-        m = np.clip(m, 0, None)
+        m = np.clip(np.searchsorted(tg.wp_t_s, t0, side="right") - 1, 0, None)  # last visited
         b, a = self.last_awg[m], self.prev_awg[m]
         ok = (a >= 0) & (self.wp_slot[m] >= 0)
         ok[ok] &= self.slot_stream[self.wp_slot[b[ok]]] == self.slot_stream[self.wp_slot[a[ok]]] + 1
-        n_slots = len(self.slot_j)
-        for mm in np.unique(m[ok]):
-            idx = np.flatnonzero(ok & (m == mm))
-            ia, ib = int(a[idx[0]]), int(b[idx[0]])
-            qa = tg.wp_xy[ia] + wp_noise[idx, 0]
-            qb = tg.wp_xy[ib] + wp_noise[idx, 1]
-            s = recover_state(self._unit(ia, qa), self._unit(ib, qb))
-            # The state at b; step it through every AWG slot from b's to the last visited.
-            for slot in range(int(self.wp_slot[ib]) + 1, int(self.wp_slot[mm]) + 1):
-                if self.slot_frame[slot] is not None:
-                    s = cat_step(s)
-            qm = qb if mm == ib else tg.wp_xy[mm] + wp_noise[idx, 1]
-            path = [qm]
-            for slot in range(int(self.wp_slot[mm]) + 1,
-                              min(n_slots, int(self.wp_slot[mm]) + 1 + self.lookahead)):
-                fr = self.slot_frame[slot]
-                if fr is None:
-                    path.append(np.broadcast_to(self.slot_end[slot], qm.shape))
-                else:
-                    s = cat_step(s)
-                    path.append(fr.to_world(s, float(self.slot_j[slot])))
-            if len(path) < 2:
-                continue
-            poly = np.stack(path, 1)  # (k, L, 2)
-            seg = np.hypot(*np.diff(poly, axis=1).transpose(2, 0, 1))
-            cum = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(seg, 1)], 1)
-            dist = self.speed * (t0[idx, None] + horizons[None, :] - tg.wp_t_s[mm])
-            # Piecewise-linear lookup of arc length ``dist`` on each shot's polyline.
-            k = np.clip(np.sum(cum[:, None, :] <= dist[:, :, None], axis=2) - 1, 0, poly.shape[1] - 2)
-            c0 = np.take_along_axis(cum, k, 1)
-            L = np.maximum(np.take_along_axis(seg, k, 1), 1e-12)
-            u = np.clip((dist - c0) / L, 0.0, 1.0)
-            p0 = np.take_along_axis(poly, k[..., None], 1)
-            p1 = np.take_along_axis(poly, (k + 1)[..., None], 1)
-            out[idx] = p0 + u[..., None] * (p1 - p0)
+        idx = np.flatnonzero(ok)
+        if len(idx) == 0:
+            return out
+        a, b, m = a[idx], b[idx], m[idx]
+        sa_slot, sb_slot, sm_slot = self.wp_slot[a], self.wp_slot[b], self.wp_slot[m]
+        qa = tg.wp_xy[a] + wp_noise[idx, 0]
+        qb = tg.wp_xy[b] + wp_noise[idx, 1]
+        s = recover_state(self._to_unit(sa_slot, qa), self._to_unit(sb_slot, qb))
+        # b is the last AWG waypoint visited, so only leg-end vertices lie between b and m:
+        # the state at b is the state before the next AWG slot.
+        qm = np.where((m == b)[:, None], qb, tg.wp_xy[m] + wp_noise[idx, 1])
+        n_slots = len(self.J)
+        path = [qm]
+        for step in range(1, self.lookahead + 1):
+            slot = sm_slot + step
+            beyond = slot >= n_slots
+            slot = np.minimum(slot, n_slots - 1)
+            awg = self.is_awg[slot] & ~beyond
+            s = np.where(awg[:, None], cat_step(s), s)
+            nxt = np.where(awg[:, None], self._to_world(slot, s), self.end[slot])
+            nxt = np.where(beyond[:, None], path[-1], nxt)
+            path.append(nxt)
+        poly = np.stack(path, 1)  # (k, L, 2)
+        seg = np.hypot(*np.diff(poly, axis=1).transpose(2, 0, 1))
+        cum = np.concatenate([np.zeros((len(idx), 1)), np.cumsum(seg, 1)], 1)
+        dist = self.speed * (t0[idx, None] + horizons[None, :] - tg.wp_t_s[m][:, None])
+        # Piecewise-linear lookup of arc length ``dist`` on each shot's polyline.
+        k = np.clip(np.sum(cum[:, None, :] <= dist[:, :, None], axis=2) - 1, 0, poly.shape[1] - 2)
+        c0 = np.take_along_axis(cum, k, 1)
+        L = np.maximum(np.take_along_axis(seg, k, 1), 1e-12)
+        u = np.clip((dist - c0) / L, 0.0, 1.0)
+        p0 = np.take_along_axis(poly, k[..., None], 1)
+        p1 = np.take_along_axis(poly, (k + 1)[..., None], 1)
+        out[idx] = p0 + u[..., None] * (p1 - p0)
         return out

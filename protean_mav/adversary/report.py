@@ -33,10 +33,11 @@ def assess_mission(geo, *, key=None, seed: int = 0, shots: int = 2000, paths=PAT
     if key is not None:
         bind_key(key, plan_geo_mission(geo, source=key.entropy()))  # another mission: error
         sources[key.source] = key.entropy()
-    scenario = build_scenario(geo, seed=seed, sources=sources, paths=paths, flown=flown,
-                              observer=observer, shooter=shooter, progress=progress)
-    tasks = shot_tasks(scenario, shots)
     executor = executor or LocalExecutor(1)
+    scenario = build_scenario(geo, seed=seed, sources=sources, paths=paths, flown=flown,
+                              observer=observer, shooter=shooter, progress=progress,
+                              executor=executor, on_done=on_done)
+    tasks = shot_tasks(scenario, shots)
     if progress:
         progress(f"{len(tasks)} tasks of up to {tasks[0].shots} shots on {executor.describe()}")
     results = executor.map(run_task, scenario, tasks, on_done=on_done)
