@@ -73,18 +73,53 @@ def _planned_target(name: str, plan) -> Target:
                   plan.index.astype(np.int64))
 
 
-def _flown_kinematic(name: str, waypoints, limits, cruise_mps: float, acceptance_m: float,
-                     plan=None) -> Target:
-    """Fly ``waypoints`` with protean_mav.sim's kinematics (the vehicle's limits), starting
-    at rest on the first one."""
+def _fly(name: str, waypoints, limits, cruise_mps: float, acceptance_m: float, local,
+         method: str = "none", plan=None) -> Target:
+    """Fly ``waypoints`` with protean_mav.sim's kinematics (the vehicle's limits), from rest
+    on the first one - the SITL's own follower. Where the mission has obstacles (known or
+    not) the navigator is TangentBug with a 0.5 m range sensor, braking within its range;
+    ``method`` "fto" / "hybrid" adds the fictive temporary obstacles of docs/fto.md and
+    docs/hybrid.md. A waypoint the navigator declares unreachable is skipped (as the SITL
+    does), and so is an AWG waypoint not reached within twice its obstacle-free time (the
+    paper's Sec. 4 rule) plus AWG_SKIP_SLACK_S for turning and accelerating."""
+    from ..sim.fto import FtoNavigator
+    from ..sim.hybrid import HybridNavigator
     from ..sim.kinematics import VehicleState
+    from ..sim.sensor import RangeSensor
     from ..sim.simulate import simulate_items
+    from ..sim.tangentbug import TangentBug
+    from ..sim.world import World
 
     wp = np.asarray(waypoints, dtype=float)
+    nav = None
+    if local.obstacles or method in ("fto", "hybrid"):
+        bug = TangentBug(RangeSensor(World.from_local_mission(local), radius_m=0.5),
+                         max_accel_mps2=limits.max_accel_mps2)
+        nav = {"fto": FtoNavigator, "hybrid": HybridNavigator}.get(method, lambda b: b)(bug)
+
+    is_awg = np.zeros(len(wp), dtype=bool) if plan is None else plan.index > 0
+    leg_len = np.concatenate([[0.0], np.hypot(*np.diff(wp, axis=0).T)])
+    current = {"seq": -1, "since": 0.0}
+
+    def skip_rule(follower) -> None:
+        if follower.finished:
+            return
+        seq = follower.current_seq
+        if seq != current["seq"]:
+            current.update(seq=seq, since=follower.t_s)
+        if nav is not None and nav.unreachable:
+            follower.skip_current()
+        elif 0 <= seq < len(wp) and is_awg[seq] and follower.t_s - current["since"] > \
+                2.0 * leg_len[seq] / cruise_mps + AWG_SKIP_SLACK_S:
+            follower.skip_current()  # Sec. 4: an AWG waypoint not reached in 2x its free time
+
     tr = simulate_items(wp, limits, 0.05, acceptance_radius_m=acceptance_m,
-                        cruise_speed_mps=cruise_mps,
+                        cruise_speed_mps=cruise_mps, navigator=nav,
                         start_state=VehicleState(x=float(wp[0, 0]), y=float(wp[0, 1])),
-                        tmax_s=20.0 * len(wp) * 10 + 600.0, record_every=2)
+                        tmax_s=4.0 * float(leg_len.sum()) / cruise_mps + 600.0, record_every=2,
+                        on_step=skip_rule)
+    if not tr.finished:
+        raise ValueError(f"the simulated vehicle did not finish the {name} path")
     xy = np.column_stack([tr.x, tr.y])
     if plan is None:
         return Target(name, True, tr.t_s, xy)
@@ -123,6 +158,32 @@ def derived_sources(seed: int):
     return CatMapSource(x0, y0), KeyedSource(hashlib.sha256(h).digest())
 
 
+EXPOSURES = ("danger", "obstacles", "everywhere")
+#: Slack on the Sec. 4 skip rule for a vehicle with limits (turn on the spot, speed up).
+AWG_SKIP_SLACK_S = 3.0
+#: "Near an obstacle" for --exposure obstacles: within this many metres of one.
+NEAR_OBSTACLE_M = 2.0
+
+
+def exposure_zone(local, exposure: str):
+    """Where the adversary shoots: "danger" - inside the mission's danger zones (everywhere
+    when it has none); "obstacles" - within NEAR_OBSTACLE_M of an obstacle, known or not
+    (the adversary sees the real world; this is where the hybrid differs from AWG);
+    "everywhere". A shapely geometry in local metres, or None."""
+    import shapely
+
+    if exposure == "everywhere" or (exposure == "danger" and not local.danger):
+        return None
+    if exposure == "danger":
+        return shapely.union_all([z.geometry for z in local.danger])
+    if exposure == "obstacles":
+        near = [o.geometry.buffer(NEAR_OBSTACLE_M) for o in local.obstacles]
+        if not near:
+            raise ValueError("the mission has no obstacles to be near")
+        return shapely.union_all(near)
+    raise ValueError(f"exposure must be one of {', '.join(EXPOSURES)}, got {exposure!r}")
+
+
 def target_jobs(paths=PATHS, flown: bool = True) -> list[tuple[str, bool]]:
     """(path name, flown) of every target, in the order of the report."""
     jobs = []
@@ -155,7 +216,6 @@ def make_target(shared, job: tuple[str, bool]):
     """One target: (Target, path speed, legs, exposed). A pure function of (shared, job),
     shared = (GeoMission, {"catmap": source, "keyed": source}, seed), so the flights can run
     on any executor."""
-    from ..evaluate import fly
     from ..pipeline import vehicle_limits
     from ..sim.kinematics import VehicleLimits
 
@@ -167,33 +227,26 @@ def make_target(shared, job: tuple[str, bool]):
     limits = vehicle_limits(p) or replace(
         VehicleLimits.default(p.vehicle),
         max_speed_mps=p.max_speed_mps or VehicleLimits.default(p.vehicle).max_speed_mps)
+    acc = p.acceptance_radius_m
     if name == "reference":
         ref = plan0.reference_path
         if flown:
-            return (_flown_kinematic("reference", ref, limits, plan0.v_mps, p.acceptance_radius_m),
-                    plan0.v_mps, (), True)
+            return _fly(name, ref, limits, plan0.v_mps, acc, base.local), plan0.v_mps, (), True
         seg = np.hypot(*np.diff(ref, axis=0).T)
         t = np.concatenate([[0.0], np.cumsum(seg)]) / plan0.v_mps
         return Target("reference", False, t, ref), plan0.v_mps, (), True
-    if name.startswith("awg-"):
-        plan = _planned(shared, name[4:]).plan
+    if name.startswith("awg-") or name == "hybrid":
+        # the hybrid flies the AWG waypoints of the cat-map source with FTOs on top
+        plan = _planned(shared, "catmap" if name == "hybrid" else name[4:]).plan
         legs = _legs(plan)
         if not flown:
             return _planned_target(name, plan), plan.speed_mps, legs, True
-        tg = _flown_kinematic(name, plan.path, limits, plan.speed_mps, p.acceptance_radius_m, plan)
+        tg = _fly(name, plan.path, limits, plan.speed_mps, acc, base.local,
+                  "hybrid" if name == "hybrid" else "none", plan)
         return tg, float(np.hypot(*np.diff(tg.xy, axis=0).T).sum()) / tg.duration_s, legs, True
-    if name in ("fto", "hybrid"):
-        speed = plan0.v_mps if name == "fto" else plan0.speed_mps
-        f = fly(base, name, speed_mps=speed)
-        if name == "fto":
-            return Target(name, True, f.run.t_s, f.run.xy), speed, (), True
-        # the hybrid flies the AWG waypoints (cat-map source) with FTOs on top
-        seq = np.array([i for i, _t in f.run.reached], dtype=np.int64)
-        ts = np.array([t for _i, t in f.run.reached])
-        tg = Target(name, True, f.run.t_s, f.run.xy, plan0.path[seq], ts,
-                    plan0.lap[seq].astype(np.int64), plan0.leg[seq].astype(np.int64),
-                    plan0.index[seq].astype(np.int64))
-        return tg, speed, _legs(plan0), True
+    if name == "fto":
+        ref = plan0.reference_path
+        return _fly(name, ref, limits, plan0.v_mps, acc, base.local, "fto"), plan0.v_mps, (), True
     if name == "random-walk":
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 2**31]))
         return random_walk(plan0, rng), plan0.speed_mps, (), False  # not tied to the zone
@@ -202,10 +255,12 @@ def make_target(shared, job: tuple[str, bool]):
 
 def build_scenario(geo, *, seed: int = 0, sources=None, paths=PATHS, flown: bool = True,
                    observer: Observer | None = None, shooter: Shooter | None = None,
-                   progress=None, executor=None, on_done=None) -> Scenario:
+                   progress=None, executor=None, on_done=None,
+                   exposure: str = "danger") -> Scenario:
     """The targets of ``geo`` (a GeoMission). ``sources``: {"catmap": src, "keyed": src}
     (default: derived from the seed); ``paths``: which of PATHS; ``flown``: also fly them
-    (protean_mav.sim), the flights spread over ``executor`` (default: this process)."""
+    (protean_mav.sim), the flights spread over ``executor`` (default: this process);
+    ``exposure``: where shots are taken (see ``exposure_zone``)."""
     from ..executor import LocalExecutor
 
     if sources is None:
@@ -218,11 +273,7 @@ def build_scenario(geo, *, seed: int = 0, sources=None, paths=PATHS, flown: bool
     if progress:
         progress(f"planning and flying {len(jobs)} paths on {executor.describe()}")
     made = executor.map(make_target, shared, jobs, on_done=on_done)
-    zone = None
-    if base.local.danger:
-        import shapely
-
-        zone = shapely.union_all([z.geometry for z in base.local.danger])
+    zone = exposure_zone(base.local, exposure)
     plan0 = base.plan
     specs = tuple(
         TargetSpec(target.exposed_in(zone) if exposed else target, route_xy=plan0.reference_xy,

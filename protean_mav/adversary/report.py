@@ -20,7 +20,7 @@ from .shots import Observer, Shooter, wilson_interval
 def assess_mission(geo, *, key=None, seed: int = 0, shots: int = 2000, paths=PATHS,
                    flown: bool = True, observer: Observer | None = None,
                    shooter: Shooter | None = None, executor=None, progress=None,
-                   on_done=None) -> dict:
+                   on_done=None, exposure: str = "danger") -> dict:
     """Plan, fly, shoot and count. ``key``: a MissionKey whose source's AWG path is the
     key's own (it must belong to ``geo``); the other source comes from ``seed``."""
     from ..executor import LocalExecutor
@@ -36,7 +36,7 @@ def assess_mission(geo, *, key=None, seed: int = 0, shots: int = 2000, paths=PAT
     executor = executor or LocalExecutor(1)
     scenario = build_scenario(geo, seed=seed, sources=sources, paths=paths, flown=flown,
                               observer=observer, shooter=shooter, progress=progress,
-                              executor=executor, on_done=on_done)
+                              executor=executor, on_done=on_done, exposure=exposure)
     tasks = shot_tasks(scenario, shots)
     if progress:
         progress(f"{len(tasks)} tasks of up to {tasks[0].shots} shots on {executor.describe()}")
@@ -63,6 +63,8 @@ def assess_mission(geo, *, key=None, seed: int = 0, shots: int = 2000, paths=PAT
         "shooter": {"aim_s": shooter.aim_s, "radius_m": shooter.radius_m,
                     "flight_times_s": list(shooter.flight_times_s)},
         "danger_zones": bool(geo.danger),
+        "exposure": exposure,
+        "laps": int(geo.params.laps),
         "rows": rows,
         "next_waypoint": nxt,
     }

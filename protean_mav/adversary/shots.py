@@ -111,7 +111,7 @@ def draw_shots(target: Target, observer: Observer, shooter: Shooter, n: int, rng
     else:  # uniform over the exposed time: a grid cell at random, then uniform in it
         cells = target.exposed_t_s[(target.exposed_t_s >= lo) & (target.exposed_t_s < hi)]
         if len(cells) == 0:
-            raise ValueError(f"target {target.name} is never inside a danger zone")
+            raise ValueError(f"target {target.name} never enters the zone where shots are taken")
         t0 = cells[rng.integers(0, len(cells), n)] + EXPOSED_GRID_S * rng.random(n)
     rel = observer.rel_t_s
     obs = target.at(t0[:, None] + rel[None, :])

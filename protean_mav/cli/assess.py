@@ -18,6 +18,7 @@ Examples:
   protean-mav assess missions/campus_patrol.geojson --source catmap --method awg --planned-only
   protean-mav assess missions/campus_patrol.geojson --scheduler tcp://127.0.0.1:8786
   protean-mav assess missions/campus_patrol.geojson --plot hits.png
+  protean-mav assess missions/campus_patrol.geojson --exposure obstacles --method awg --method hybrid
 
 An observer sees the vehicle at --rate Hz with Gaussian noise --sigma over the last
 --history seconds, while it is inside a danger zone; the shooter aims for --aim seconds, then
@@ -49,6 +50,11 @@ See docs/adversary.md.""",
               help="Observation rate, Hz.")
 @click.option("--history", "history_s", type=float, default=4.0, show_default=True,
               help="Observation history before each shot, s.")
+@click.option("--exposure", type=click.Choice(["danger", "obstacles", "everywhere"]),
+              default="danger", show_default=True,
+              help="Where shots are taken: inside the danger zones, near obstacles "
+                   "(within 2 m, known or not), or everywhere.")
+@click.option("--laps", type=int, help="Override the mission's number of laps.")
 @click.option("--planned-only", is_flag=True, help="Skip the flown tracks (faster).")
 @click.option("--workers", type=int, help="Local worker processes (default: the CPUs).")
 @click.option("--scheduler", help="Run the shots on a Dask cluster at tcp://HOST:PORT.")
@@ -57,8 +63,8 @@ See docs/adversary.md.""",
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON on stdout.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s, radius_m,
-            sigma_m, rate_hz, history_s, planned_only, workers, scheduler, plot_path, as_json,
-            quiet):
+            sigma_m, rate_hz, history_s, exposure, laps, planned_only, workers, scheduler,
+            plot_path, as_json, quiet):
     """Hit probability of an adversary against a mission's paths."""
     from ..adversary.report import assess_mission, text_table
     from ..errors import MissionInputError
@@ -74,6 +80,14 @@ def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s
     except ValueError as exc:
         raise MissionInputError(str(exc)) from None
     geo, key = _mission_and_key(target, key_path)
+    if laps is not None:
+        if laps < 1:
+            raise MissionInputError(f"--laps must be at least 1, got {laps}")
+        if key is not None:
+            raise MissionInputError("--laps changes the mission, so a key cannot be used with it")
+        from dataclasses import replace
+
+        geo = replace(geo, params=replace(geo.params, laps=laps))
     paths = _paths(sources, methods)
     from ..executor import make_executor
 
@@ -91,7 +105,10 @@ def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s
     try:
         result = assess_mission(geo, key=key, seed=seed, shots=shots, paths=paths,
                                 flown=not planned_only, observer=observer, shooter=shooter,
-                                executor=executor, progress=say, on_done=on_done)
+                                executor=executor, progress=say, on_done=on_done,
+                                exposure=exposure)
+    except ValueError as exc:  # e.g. no obstacles to be near, a path too short to observe
+        raise MissionInputError(str(exc)) from None
     finally:
         if hasattr(executor, "close"):
             executor.close()
