@@ -99,24 +99,27 @@ def keyed_point(secret: bytes, lap: int, leg: int, index: int) -> tuple[float, f
             (int.from_bytes(d[8:16], "big") >> 11) / _TWO_53)
 
 
-def keyed_points(secret: bytes, laps, legs, M) -> tuple[list[float], list[float]]:
+def keyed_points(secret: bytes, laps, legs, M):
     """``keyed_point`` for every index j = 1..M[k] of every flown leg k (lap laps[k], leg
-    legs[k]), in flying order: the keyed counterpart of ``cat_map_orbit``."""
+    legs[k]), in flying order: the keyed counterpart of ``cat_map_orbit``. Returns two
+    float64 arrays, bit-identical to ``keyed_point``: the digests are joined and read as
+    big-endian uint64 by numpy (a value below 2^53 converts to float64 exactly)."""
     import hmac
     import struct
 
+    import numpy as np
+
     if len(secret) != KEYED_SECRET_BYTES:
         raise MissionInputError(f"a keyed source needs a {KEYED_SECRET_BYTES}-byte secret")
-    xs: list[float] = []
-    ys: list[float] = []
     pack = struct.Struct(">III").pack
     digest = hmac.digest
-    for lap, leg, m in zip(laps, legs, M):
-        lap, leg = int(lap), int(leg)
-        for j in range(1, int(m) + 1):
-            d = digest(secret, _KEYED_DOMAIN + pack(lap, leg, j), "sha256")
-            xs.append((int.from_bytes(d[0:8], "big") >> 11) / _TWO_53)
-            ys.append((int.from_bytes(d[8:16], "big") >> 11) / _TWO_53)
+    blob = b"".join(
+        digest(secret, _KEYED_DOMAIN + pack(int(lap), int(leg), j), "sha256")
+        for lap, leg, m in zip(laps, legs, M) for j in range(1, int(m) + 1)
+    )
+    words = np.frombuffer(blob, dtype=">u8").reshape(-1, 4)
+    xs = (words[:, 0] >> np.uint64(11)).astype(np.float64) / _TWO_53
+    ys = (words[:, 1] >> np.uint64(11)).astype(np.float64) / _TWO_53
     return xs, ys
 
 

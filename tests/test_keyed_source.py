@@ -35,7 +35,8 @@ def test_keyed_point_is_the_documented_hmac_in_plain_numbers():
     assert keyed_point(KEYED_SECRET, 2, 7, 31) == (x, y)
     xs, ys = keyed_points(KEYED_SECRET, [2], [7], [31])
     assert (xs[-1], ys[-1]) == (x, y) and len(xs) == 31
-    assert all(0.0 <= v < 1.0 for v in xs + ys)
+    assert all(0.0 <= v < 1.0 for v in list(xs) + list(ys))
+    assert [keyed_point(KEYED_SECRET, 2, 7, j) for j in range(1, 32)] == list(zip(xs, ys))
 
 
 def test_keyed_plans_are_deterministic_and_depend_on_the_secret():
