@@ -5,7 +5,8 @@ in under 10 s on the 2-core machine. Measured as a new user runs it: the whole c
 start (a fresh interpreter), 10,000 shots at *every* path (reference, AWG with each source,
 FTO, hybrid, random walk; planned and flown: 9 targets, 90,000 shots in all), T_f = 1 s.
 Then the same with 1 and 2 local workers, and on a local Dask cluster of 2 single-thread
-worker processes. Every run's JSON must be identical (same seed). Run:
+worker processes. Every run's JSON must be identical (same seed). Also the planner core with
+each entropy source on a 250,000-point plan (the keyed source's cost). Run:
 `python -m bench.bench_assess` (prints a Markdown block for BENCHMARKS.md).
 """
 
@@ -35,6 +36,26 @@ def run(extra: list[str], repeats: int) -> tuple[float, float, bytes]:
         times.append(time.perf_counter() - t0)
         out = proc.stdout
     return min(times), statistics.median(times), out
+
+
+def core_sources(repeats: int = 5) -> list[tuple[str, int, float]]:
+    """(source, AWG points, best s) of plan_local on a 5 km square, 5 laps."""
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT))
+    from protean_mav.chaos import CatMapSource, KeyedSource
+    from protean_mav.planner import plan_local
+
+    square = np.array([(0, 0), (0, 5000), (5000, 5000), (5000, 0), (0, 0)], dtype=float)
+    out = []
+    for src in (CatMapSource(0.4, 0.644), KeyedSource(bytes(range(32)))):
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            plan = plan_local(square, 20000 / 0.4, 0.4, 0.644, 1.7, laps=5, source=src)
+            times.append(time.perf_counter() - t0)
+        out.append((src.name, int(plan.is_awg.sum()), min(times)))
+    return out
 
 
 def main() -> int:
@@ -69,7 +90,12 @@ def main() -> int:
              "planning and flying included. Target: under 10 s.", "",
              "| executor | best (s) | median (s) |", "|---|---:|---:|"]
     lines += [f"| {label} | {best:.2f} | {med:.2f} |" for label, best, med in rows]
-    lines += ["", f"Identical JSON from every executor: {'yes' if same else 'NO'}.", ""]
+    lines += ["", f"Identical JSON from every executor: {'yes' if same else 'NO'}.", "",
+              "Planner core by entropy source (`plan_local`, 5 km square, 5 laps, best of 5):",
+              "", "| source | AWG points | best s | AWG points/s |", "|---|---:|---:|---:|"]
+    lines += [f"| {name} | {n:,} | {best:.3f} | {n / best:,.0f} |"
+              for name, n, best in core_sources()]
+    lines.append("")
     print("\n".join(lines))
     return 0 if same else 1
 
