@@ -84,6 +84,7 @@ class DaskExecutor:
             ) from None
         if not isinstance(address, str) or "://" not in address:
             raise ProteanError(f"scheduler address {address!r} is not like tcp://HOST:PORT")
+        _probe(address, timeout_s)
         try:
             self.client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:
@@ -109,6 +110,28 @@ class DaskExecutor:
             if on_done:
                 on_done(len(out), len(tasks))
         return out
+
+
+def _probe(address: str, timeout_s: float) -> None:
+    """Fail fast, in one sentence, when nothing listens at a tcp:// address (the Dask client
+    would retry until its timeout and then raise a long error)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(address)
+    if u.scheme != "tcp":
+        return  # tls://, ucx://...: leave it to dask
+    try:
+        host, port = u.hostname, u.port
+    except ValueError:
+        host = port = None
+    if not host or not port:
+        raise ProteanError(f"scheduler address {address!r} is not like tcp://HOST:PORT")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise ProteanError(f"cannot reach the Dask scheduler at {address}: "
+                           f"{exc.strerror or type(exc).__name__}") from None
 
 
 def make_executor(scheduler: str | None, workers: int | None):

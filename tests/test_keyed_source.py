@@ -141,3 +141,14 @@ def test_mission_property_source_chooses_a_new_keys_source(tmp_path):
     proc = run_cli("plan", m, "-o", tmp_path / "p")
     assert proc.returncode != 0 and "'source' must be one of" in proc.stderr
     assert MissionKey(*PAPER_STATE).source == "catmap"
+
+
+def test_fto_seed_from_a_keyed_key_is_deterministic_and_per_key():
+    from protean_mav.sim.fto import FtoParams
+
+    k1 = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET)
+    k2 = MissionKey(None, None, source="keyed", keyed_secret=bytes(32))
+    p1 = FtoParams.from_key(k1)
+    assert (p1.x0, p1.y0) == (FtoParams.from_key(k1).x0, FtoParams.from_key(k1).y0)
+    assert (p1.x0, p1.y0) != (FtoParams.from_key(k2).x0, FtoParams.from_key(k2).y0)
+    assert 0.0 < p1.x0 < 1.0 and 0.0 < p1.y0 < 1.0
