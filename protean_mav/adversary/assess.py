@@ -125,7 +125,16 @@ def _fly(name: str, waypoints, limits, cruise_mps: float, acceptance_m: float, l
         return Target(name, True, tr.t_s, xy)
     seqs = np.array([e.seq for e in tr.events if e.how == "reached"], dtype=np.int64)
     ts = np.array([e.t_s for e in tr.events if e.how == "reached"])
-    return Target(name, True, tr.t_s, xy, wp[seqs], ts, plan.lap[seqs].astype(np.int64),
+    # What an observer sees of a waypoint is the track where the vehicle turned for the
+    # next one, within the acceptance radius of it. Knowing that radius (a public mission
+    # parameter) and the heading it came in on, it puts the waypoint one radius further.
+    at = np.column_stack([np.interp(ts, tr.t_s, xy[:, 0]), np.interp(ts, tr.t_s, xy[:, 1])])
+    before = np.column_stack([np.interp(ts - 0.2, tr.t_s, xy[:, 0]),
+                              np.interp(ts - 0.2, tr.t_s, xy[:, 1])])
+    d = at - before
+    n = np.hypot(d[:, 0], d[:, 1])
+    seen = at + acceptance_m * d / np.where(n > 1e-9, n, 1.0)[:, None] * (n > 1e-9)[:, None]
+    return Target(name, True, tr.t_s, xy, seen, ts, plan.lap[seqs].astype(np.int64),
                   plan.leg[seqs].astype(np.int64), plan.index[seqs].astype(np.int64))
 
 

@@ -189,13 +189,16 @@ class KnowsMethod:
     in flying order (one "stream" index per slot), so two visited AWG waypoints with
     consecutive stream indices - on one leg or on two legs with only safe legs between -
     give the state, and the slots after the vehicle's last waypoint are predicted from it.
+    When the two observations fit eq. (1) worse than ``gate_m`` (the residual of the fit, in
+    metres), the attacker does not trust them and aims as ``fallback`` does.
     """
 
     name = "knows-method"
 
     def __init__(self, target, legs, speed_mps: float, fallback: KnowsRoute,
-                 lookahead: int = 10):
+                 lookahead: int = 10, gate_m: float = 0.5):
         self.t = target
+        self.gate_m = float(gate_m)
         self.speed = float(speed_mps)
         self.fallback = fallback
         self.lookahead = lookahead
@@ -279,7 +282,15 @@ class KnowsMethod:
         sa_slot, sb_slot, sm_slot = self.wp_slot[a], self.wp_slot[b], self.wp_slot[m]
         qa = tg.wp_xy[a] + wp_noise[idx, 0]
         qb = tg.wp_xy[b] + wp_noise[idx, 1]
-        s = recover_state(self._to_unit(sa_slot, qa), self._to_unit(sb_slot, qb))
+        s, rss = recover_state(self._to_unit(sa_slot, qa), self._to_unit(sb_slot, qb),
+                               with_residual=True)
+        # Observations that eq. (1) does not explain (a bad waypoint estimate, or a source
+        # that is not the cat map) are not trusted: those shots keep the route prediction.
+        trust = rss * self.alpha <= self.gate_m
+        if not np.any(trust):
+            return out
+        idx, a, b, m, s = idx[trust], a[trust], b[trust], m[trust], s[trust]
+        sm_slot, qb = sm_slot[trust], qb[trust]
         # b is the last AWG waypoint visited, so only leg-end vertices lie between b and m:
         # the state at b is the state before the next AWG slot.
         qm = np.where((m == b)[:, None], qb, tg.wp_xy[m] + wp_noise[idx, 1])

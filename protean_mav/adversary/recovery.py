@@ -66,9 +66,11 @@ class LegFrame:
         return np.stack([x, y], -1)
 
 
-def recover_state(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
+def recover_state(sa: np.ndarray, sb: np.ndarray, with_residual: bool = False):
     """The state s_b (n, 2), least-squares consistent with two noisy consecutive states
-    sa ~ s_j and sb ~ s_{j+1} = A s_j mod 1, for the best of the enumerated wraps."""
+    sa ~ s_j and sb ~ s_{j+1} = A s_j mod 1, for the best of the enumerated wraps; with
+    ``with_residual`` also the root of that fit's residual sum of squares (n,), in units of
+    the square's side: how well the two observations agree with eq. (1)."""
     sa = np.atleast_2d(sa)
     sb = np.atleast_2d(sb)
     # For each wrap k: s minimising |sa - s|^2 + |sb + k - A s|^2, i.e.
@@ -82,7 +84,10 @@ def recover_state(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
     best = np.argmin(res, axis=1)
     idx = np.arange(len(sa))
     s_a = s[idx, best]
-    return s_a @ A.T - WRAPS[best]  # s_b = A s_a - k
+    s_b = s_a @ A.T - WRAPS[best]  # s_b = A s_a - k
+    if with_residual:
+        return s_b, np.sqrt(res[idx, best])
+    return s_b
 
 
 def cat_step(s: np.ndarray) -> np.ndarray:

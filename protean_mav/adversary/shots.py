@@ -67,6 +67,8 @@ class Target:
     t_s: np.ndarray  # (T,) increasing
     xy: np.ndarray  # (T, 2)
     # Waypoints visited, in order, with the time each was reached (for "knows the method"):
+    # on a planned path the waypoint itself, on a flown track the track's position when the
+    # vehicle reached it (what an observer sees; within the acceptance radius of the plan).
     wp_xy: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     wp_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
     wp_lap: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
