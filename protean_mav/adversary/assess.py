@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .predictors import ConstantTurnRate, ConstantVelocity, Kalman, KnowsMethod, KnowsRoute
-from .recovery import LegFrame
+from .recovery import flown_legs
 from .shots import Observer, Shooter, Target, draw_shots, wilson_interval
 
 PREDICTORS = ("constant-velocity", "ctrv", "kalman", "knows-route", "knows-method")
@@ -45,26 +45,6 @@ class Scenario:
     observer: Observer
     shooter: Shooter
     seed: int
-
-    @property
-    def names(self) -> list[str]:
-        return [f"{s.target.name} ({'flown' if s.target.flown else 'planned'})" for s in self.specs]
-
-
-def _legs(plan) -> tuple:
-    from ..planner import lap_forward
-
-    ref = plan.reference_xy
-    v = plan.v_mps * plan.tau_s
-    out = []
-    for lap in range(plan.laps):
-        fwd = lap_forward(lap, plan.closed)
-        order = range(len(ref) - 1) if fwd else range(len(ref) - 2, -1, -1)
-        for leg in order:
-            a, b = (ref[leg], ref[leg + 1]) if fwd else (ref[leg + 1], ref[leg])
-            out.append((lap, leg, int(plan.M_i[leg]), LegFrame.of(a, b, v, plan.alpha_m),
-                        np.asarray(b, dtype=float)))
-    return tuple(out)
 
 
 def _planned_target(name: str, plan) -> Target:
@@ -247,7 +227,7 @@ def make_target(shared, job: tuple[str, bool]):
     if name.startswith("awg-") or name == "hybrid":
         # the hybrid flies the AWG waypoints of the cat-map source with FTOs on top
         plan = _planned(shared, "catmap" if name == "hybrid" else name[4:]).plan
-        legs = _legs(plan)
+        legs = flown_legs(plan)
         if not flown:
             return _planned_target(name, plan), plan.speed_mps, legs, True
         tg = _fly(name, plan.path, limits, plan.speed_mps, acc, base.local,

@@ -138,19 +138,26 @@ def awg_triples(plan) -> np.ndarray:
     return k[ok]
 
 
-def leg_frames(plan) -> dict:
-    """LegFrame per (lap, leg): the public constants of (7) for every flown leg."""
+def flown_legs(plan) -> tuple:
+    """Every leg in flying order, lap after lap: (lap, leg, M_i, LegFrame, end vertex) - the
+    public structure of the plan (route, danger legs, eq. 10) an attacker can rebuild."""
     from ..planner import lap_forward
 
     ref = plan.reference_xy
     v = plan.v_mps * plan.tau_s
-    out = {}
+    out = []
     for lap in range(plan.laps):
         fwd = lap_forward(lap, plan.closed)
-        for leg in range(len(ref) - 1):
+        for leg in (range(len(ref) - 1) if fwd else range(len(ref) - 2, -1, -1)):
             a, b = (ref[leg], ref[leg + 1]) if fwd else (ref[leg + 1], ref[leg])
-            out[(lap, leg)] = LegFrame.of(a, b, v, plan.alpha_m)
-    return out
+            out.append((lap, leg, int(plan.M_i[leg]), LegFrame.of(a, b, v, plan.alpha_m),
+                        np.asarray(b, dtype=float)))
+    return tuple(out)
+
+
+def leg_frames(plan) -> dict:
+    """LegFrame per (lap, leg): the public constants of (7) for every flown leg."""
+    return {(lap, leg): frame for lap, leg, _m, frame, _end in flown_legs(plan)}
 
 
 def next_waypoint_experiment(plan, sigma_m: float, radius_m: float, rng) -> WindowResult:
