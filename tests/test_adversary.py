@@ -123,3 +123,21 @@ def test_tasks_are_pure_and_the_local_pool_gives_the_same_numbers(small_scenario
         by[("awg-keyed", "knows-method", 1.0)]["ci99"][1]
     for r in rows:
         assert r["ci99"][0] <= r["rate"] <= r["ci99"][1] and r["shots"] == 700
+
+
+def test_without_noise_knows_method_follows_the_orbit_across_legs_and_laps():
+    # Case 2's square has every leg in danger: the cat-map state runs on through the corner
+    # vertices and from lap to lap. With sigma = 0 and the plan's own speed, every shot that
+    # the attack takes must hit (the history of 4 s always holds two AWG waypoints here).
+    from protean_mav.adversary.shots import Observer, Shooter
+
+    geo = load_mission(MISSIONS / "case2_square.geojson")
+    geo = replace(geo, params=replace(geo.params, laps=3))
+    sc = build_scenario(geo, seed=4, paths=("awg-catmap",), flown=False,
+                        observer=Observer(sigma_m=0.0), shooter=Shooter(radius_m=0.01))
+    tasks = shot_tasks(sc, 1000)
+    rows = aggregate(sc, tasks, [run_task(sc, t) for t in tasks])
+    method = [r for r in rows if r["predictor"] == "knows-method"]
+    assert [r["hits"] for r in method] == [1000] * 4
+    route = [r for r in rows if r["predictor"] == "knows-route"]
+    assert all(r["hits"] < 500 for r in route)
