@@ -1,5 +1,6 @@
 """The seed paper's figures (Curiac et al., Entropy 2018, Figs. 3, 5-13) drawn from OUR
-implementation, and the scene plot behind ``protean-mav plot``.
+implementation, and the scene drawing behind ``protean-mav plot`` (its inputs are read by
+``protean_mav.scene``).
 
 Pure plotting: every ``figN_*`` function computes its data with the project's own code
 (chaos, awg, planner, metrics, pipeline, sim) and returns a matplotlib ``Figure``; nothing
@@ -8,20 +9,24 @@ is hand-drawn. matplotlib is imported inside the functions and only its object A
 
 ``FIGURES`` lists them by name; ``draw_figures(outdir, only=...)`` renders them to PNG files
 atomically (``fileio.write_atomic``).
+
+This module is longer than 400 lines because it holds one function per figure of the paper
+(ten) beside the drawing helpers and styles they share; each figure is short, and a module
+per figure would scatter one consistent look over ten files.
 """
 
 from __future__ import annotations
 
 import io
-import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-#: The paper's cat-map initial state (Sec. 5.1), used wherever the paper uses it.
-PAPER_STATE = (0.4, 0.644)
+from .paper import PAPER_STATE, case2_obstacles
+from .sim.offline import SENSOR_RANGE_M
+
 #: Case study 1 (Sec. 5.1): the octagon P1..P9 in metres, t_max 120 s, robot limit 1 m/s.
 OCTAGON = np.array([(5, 0), (0, 5), (0, 10), (5, 15), (10, 15), (15, 10), (15, 5), (10, 0),
                     (5, 0)], dtype=float)
@@ -34,33 +39,11 @@ CASE2_ALPHA_M = 1.3
 CASE2_V_MPS = 0.4024  # the paper's ANDC = 0.4024 changes/s = v of eq. (9) with tau = 1 s
 CASE2_TMAX_S = 40.0 / CASE2_V_MPS
 CASE2_ROBOT_SPEED_MPS = 1.0  # "moving with a constant speed of 1 m/s"
-SENSOR_RANGE_M = 0.5
-SIM_DT_S = 0.05
-#: Waypoint reached within this radius in Figs. 11-13: small next to the ~0.4-0.8 m
-#: zig-zag steps (the offline default of 0.2 m cuts a visible corner at every waypoint).
-REACH_RADIUS_M = 0.05
 
 DPI = 100
 REF_STYLE = {"color": "0.35", "lw": 1.6, "ls": "--"}
 ALT_COLOR = "tab:blue"
 FTO_COLOR = "tab:red"
-
-
-def case2_obstacles():
-    """Our obstacles for Figs. 11 and 13 (the paper draws its own without coordinates):
-    'various shapes and sizes' on the 12 x 12 m workspace - three small ones (discs of
-    0.6-0.7 m, a 0.9 m disc), a medium quadrilateral, and two large blocks of about 3 x 3 m,
-    every one on or next to the route, none covering a reference waypoint."""
-    from shapely.geometry import Point, Polygon, box
-
-    return [
-        ("small disc", Point(1.2, 3.5).buffer(0.3)),
-        ("small disc", Point(4.5, 11.0).buffer(0.35)),
-        ("medium quad", Polygon([(0.2, 7.0), (1.8, 6.6), (2.2, 8.2), (0.6, 8.6)])),
-        ("large block", box(6.8, 10.0, 9.6, 12.3)),
-        ("large quad", Polygon([(9.6, 3.0), (12.4, 3.2), (12.2, 6.8), (9.8, 6.0)])),
-        ("disc", Point(6.5, 1.0).buffer(0.45)),
-    ]
 
 
 # ---- helpers ---------------------------------------------------------------------------
@@ -130,7 +113,7 @@ def compound_motion(x0: float, y0: float, v: float, steps: int) -> np.ndarray:
     return np.column_stack([xt, yt])
 
 
-def fig3_compound_motion(speeds=(0.0, 0.25, 0.5), steps: int = 100, state=PAPER_STATE):
+def fig3_compound_motion(speeds=(0.0, 0.25, 0.5), steps: int = 100, state: tuple[float, float] = PAPER_STATE):
     fig = _figure(6.4, 6.0)
     axes = fig.subplots(len(speeds), 1)
     for ax, v in zip(np.atleast_1d(axes), speeds):
@@ -150,7 +133,7 @@ def fig3_compound_motion(speeds=(0.0, 0.25, 0.5), steps: int = 100, state=PAPER_
 # ---- Fig. 5: one leg -------------------------------------------------------------------
 
 def fig5_one_leg(p_i=(1.0, 4.0), p_next=(5.0, 1.0), alpha_m: float = 2.0, v: float = 0.5,
-                 state=PAPER_STATE):
+                 state: tuple[float, float] = PAPER_STATE):
     from .awg import awg
     from .planner import additional_count
 
@@ -194,18 +177,18 @@ def fig5_one_leg(p_i=(1.0, 4.0), p_next=(5.0, 1.0), alpha_m: float = 2.0, v: flo
 
 # ---- case study 1 ----------------------------------------------------------------------
 
-def case1_plan(alpha_m: float = CASE1_ALPHA_M, laps: int = 1, danger=None, state=PAPER_STATE):
+def case1_plan(alpha_m: float = CASE1_ALPHA_M, laps: int = 1, danger=None, state: tuple[float, float] = PAPER_STATE):
     from .planner import plan_local
 
     return plan_local(OCTAGON, CASE1_TMAX_S, *state, alpha_m, laps, danger=danger)
 
 
-def speed_vs_alpha(alphas: Sequence[float], laps: int = 20, state=PAPER_STATE) -> np.ndarray:
+def speed_vs_alpha(alphas: Sequence[float], laps: int = 20, state: tuple[float, float] = PAPER_STATE) -> np.ndarray:
     """Required constant speed (m/s) of ``laps`` laps of case study 1, per alpha."""
     return np.array([case1_plan(float(a), laps, state=state).speed_mps for a in alphas])
 
 
-def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state=PAPER_STATE):
+def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state: tuple[float, float] = PAPER_STATE):
     from .planner import estimate_alpha_max
 
     alphas = np.round(np.arange(0.1, 3.01, 0.1), 6) if alphas is None else np.asarray(alphas)
@@ -231,7 +214,7 @@ def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state=PAPER_STATE):
     return fig
 
 
-def fig7_altered_path(state=PAPER_STATE):
+def fig7_altered_path(state: tuple[float, float] = PAPER_STATE):
     from .metrics import plan_metrics
 
     plan = case1_plan(state=state)
@@ -250,16 +233,16 @@ def fig7_altered_path(state=PAPER_STATE):
     return fig
 
 
-def campus_planned(state=PAPER_STATE):
+def campus_planned(state: tuple[float, float] = PAPER_STATE):
     """missions/campus_patrol.geojson planned with the paper's state (pipeline)."""
+    from .bundled import mission_path
     from .geo import load_mission
     from .pipeline import plan_geo_mission
 
-    root = Path(__file__).resolve().parent.parent
-    return plan_geo_mission(load_mission(root / "missions" / "campus_patrol.geojson"), *state)
+    return plan_geo_mission(load_mission(mission_path("campus_patrol")), *state)
 
 
-def fig8_danger_zones(state=PAPER_STATE, zoom_half_m: float = 14.0):
+def fig8_danger_zones(state: tuple[float, float] = PAPER_STATE, zoom_half_m: float = 14.0):
     planned = campus_planned(state)
     local, plan = planned.local, planned.plan
     route = np.asarray(local.route_xy)
@@ -289,7 +272,7 @@ def fig8_danger_zones(state=PAPER_STATE, zoom_half_m: float = 14.0):
     return fig
 
 
-def fig9_three_laps(state=PAPER_STATE):
+def fig9_three_laps(state: tuple[float, float] = PAPER_STATE):
     plan = case1_plan(laps=3, state=state)
     fig = _figure(6.0, 6.0)
     ax = fig.subplots()
@@ -315,14 +298,14 @@ def fig9_three_laps(state=PAPER_STATE):
 
 
 def mae_vs_alpha(alphas: Sequence[float], laps: int = 12, points_per_lap: int = 120,
-                 state=PAPER_STATE) -> np.ndarray:
+                 state: tuple[float, float] = PAPER_STATE) -> np.ndarray:
     from .metrics import plan_metrics
 
     return np.array([plan_metrics(case1_plan(float(a), laps, state=state), points_per_lap).mae_m
                      for a in alphas])
 
 
-def fig10_mae_vs_alpha(alphas=None, laps: int = 12, state=PAPER_STATE):
+def fig10_mae_vs_alpha(alphas=None, laps: int = 12, state: tuple[float, float] = PAPER_STATE):
     alphas = np.round(np.arange(0.1, 3.01, 0.1), 6) if alphas is None else np.asarray(alphas)
     maes = mae_vs_alpha(alphas, laps, 120, state)
     k, c = np.polyfit(alphas, maes, 1)
@@ -358,47 +341,36 @@ class FlownRun:
     fictive: tuple = ()  # FTO baseline: (polygon, onset_s) of every fictive obstacle placed
 
 
-def case2_plan(state=PAPER_STATE):
+def case2_plan(state: tuple[float, float] = PAPER_STATE):
     from .planner import plan_local
 
     return plan_local(SQUARE, CASE2_TMAX_S, *state, CASE2_ALPHA_M)
 
 
-def fly_awg(obstacles=(), state=PAPER_STATE) -> FlownRun:
-    """The case-study-2 AWG plan flown by the offline robot (1 m/s, TangentBug, 0.5 m
-    sensor); obstacles unknown to it (dropped by the 2x time rule or as unreachable)."""
-    from .sim.offline import run_offline, tangentbug_factory
+def _fly_case2(method: str, obstacles, state) -> FlownRun:
+    """The case-study-2 plan flown by the offline robot (``sim.offline.fly_plan``: 1 m/s,
+    TangentBug, 0.5 m sensor), the obstacles unknown to it."""
+    from .sim.offline import fly_plan
     from .sim.world import Obstacle, World
 
     plan = case2_plan(state)
     world = World(Obstacle(n, g, False) for n, g in obstacles)
-    run = run_offline(plan.path, world, tangentbug_factory(SENSOR_RANGE_M),
-                      CASE2_ROBOT_SPEED_MPS, SIM_DT_S, is_awg=plan.is_awg,
-                      reach_radius_m=REACH_RADIUS_M)
-    gone = np.array([plan.path[d.index] for d in run.dropped]).reshape(-1, 2)
-    return FlownRun("AWG", run.xy, plan.path, plan.is_awg, gone, float(run.t_s[-1]), run.ok)
+    flown = fly_plan(plan, method, world, CASE2_ROBOT_SPEED_MPS)
+    run = flown.run
+    gone = np.array([flown.waypoints[d.index] for d in run.dropped]).reshape(-1, 2)
+    return FlownRun(method.upper(), run.xy, flown.waypoints, run.is_awg, gone,
+                    float(run.t_s[-1]), run.ok, flown.fictive)
+
+
+def fly_awg(obstacles=(), state: tuple[float, float] = PAPER_STATE) -> FlownRun:
+    """The case-study-2 AWG plan flown; additional waypoints among the obstacles are dropped
+    by the 2x time rule or as unreachable."""
+    return _fly_case2("awg", obstacles, state)
 
 
 def fly_fto(obstacles=()) -> FlownRun:
     """The square flown with the FTO baseline (our reconstruction, docs/fto.md)."""
-    from .sim.fto import FtoNavigator
-    from .sim.offline import run_offline
-    from .sim.sensor import RangeSensor
-    from .sim.tangentbug import TangentBug
-    from .sim.world import Obstacle, World
-
-    world = World(Obstacle(n, g, False) for n, g in obstacles)
-    navs: list = []
-
-    def make(w):
-        navs.append(FtoNavigator(TangentBug(RangeSensor(w, radius_m=SENSOR_RANGE_M))))
-        return navs[-1]
-
-    run = run_offline(SQUARE, world, make, CASE2_ROBOT_SPEED_MPS, SIM_DT_S,
-                      reach_radius_m=REACH_RADIUS_M)
-    fictive = tuple((e.polygon, e.draw.onset_s) for e in navs[0].events if e.polygon is not None)
-    return FlownRun("FTO", run.xy, SQUARE, np.zeros(len(SQUARE), bool), np.empty((0, 2)),
-                    float(run.t_s[-1]), run.ok, fictive)
+    return _fly_case2("fto", obstacles, PAPER_STATE)
 
 
 def _track_mae(xy: np.ndarray) -> float:
@@ -430,7 +402,7 @@ def _draw_run(ax, run: FlownRun, color: str, obstacles, show_wp: bool = True) ->
     ax.set_ylim(-0.5, 13.0)
 
 
-def fig11_obstacles(state=PAPER_STATE):
+def fig11_obstacles(state: tuple[float, float] = PAPER_STATE):
     obstacles = case2_obstacles()
     run = fly_awg(obstacles, state)
     free = fly_awg((), state)
@@ -439,13 +411,13 @@ def fig11_obstacles(state=PAPER_STATE):
     ax.plot(*free.xy.T, "-", color="0.75", lw=0.8, label="same plan, no obstacles")
     _draw_run(ax, run, ALT_COLOR, obstacles)
     _metres(ax, "Fig. 11 - AWG among fixed obstacles (case study 2, alpha 1.3 m)\n"
-                f"TangentBug, {SENSOR_RANGE_M:g} m sensor, 1 m/s; "
+                f"TangentBug, {SENSOR_RANGE_M:g} m sensor, {CASE2_ROBOT_SPEED_MPS:g} m/s; "
                 f"{len(run.dropped)} of {int(run.is_awg.sum())} additional waypoints dropped")
     ax.legend(fontsize=7, loc="center")
     return fig
 
 
-def _fig_compare(obstacles, title: str, state=PAPER_STATE):
+def _fig_compare(obstacles, title: str, state: tuple[float, float] = PAPER_STATE):
     awg_run = fly_awg(obstacles, state)
     fto_run = fly_fto(obstacles)
     fig = _figure(10.0, 5.4)
@@ -459,15 +431,15 @@ def _fig_compare(obstacles, title: str, state=PAPER_STATE):
     return fig
 
 
-def fig12_fto_vs_awg(state=PAPER_STATE):
+def fig12_fto_vs_awg(state: tuple[float, float] = PAPER_STATE):
     return _fig_compare((), "Fig. 12 - AWG (alpha 1.3 m) vs FTO baseline, obstacle-free "
                             "square (case study 2), flown by the offline robot", state)
 
 
-def fig13_obstacles_compare(state=PAPER_STATE):
+def fig13_obstacles_compare(state: tuple[float, float] = PAPER_STATE):
     return _fig_compare(case2_obstacles(), "Fig. 13 - AWG vs FTO among fixed obstacles "
-                                           "(case study 2), TangentBug with a 0.5 m sensor",
-                        state)
+                                           "(case study 2), TangentBug with a "
+                                           f"{SENSOR_RANGE_M:g} m sensor", state)
 
 
 #: name -> (function, one-line description)
@@ -565,267 +537,6 @@ def scene_figure(title: str, **scene):
     return fig
 
 
-# ---- inputs of `protean-mav plot`: a plan folder, a key, a path.geojson, a track CSV -----
-
-@dataclass
-class Scene:
-    """What ``protean-mav plot`` draws, in local metres (shapely polygons for areas)."""
-
-    title: str
-    frame: object | None = None  # the LocalFrame used, when the input was lon/lat
-    reference_xy: np.ndarray | None = None
-    altered_xy: np.ndarray | None = None
-    awg_xy: np.ndarray | None = None
-    track_xy: np.ndarray | None = None
-    danger: list | None = None
-    obstacles: list | None = None
-    boundary: object | None = None
-
-    def kwargs(self) -> dict:
-        return {"reference_xy": self.reference_xy, "altered_xy": self.altered_xy,
-                "awg_xy": self.awg_xy, "track_xy": self.track_xy,
-                "danger": self.danger or [], "obstacles": self.obstacles or [],
-                "boundary": self.boundary}
-
-
-def scene_from_planned(planned) -> Scene:
-    """A PlannedMission (pipeline) as a Scene in its own local frame."""
-    local, plan = planned.local, planned.plan
-    return Scene(
-        title=(f"{local.name}\n{len(plan.path)} waypoints, {plan.laps} lap(s), "
-               f"alpha {plan.alpha_m:g} m, {plan.speed_mps:.3f} m/s"),
-        frame=planned.frame,
-        reference_xy=np.asarray(local.route_xy, dtype=float),
-        altered_xy=plan.path, awg_xy=plan.path[plan.is_awg],
-        danger=[z.geometry for z in local.danger],
-        obstacles=[o.geometry for o in local.obstacles],
-        boundary=local.boundary.geometry if local.boundary is not None else None,
-    )
-
-
-def scene_from_key(path: str | Path) -> Scene:
-    """Re-plan the mission a key holds (what an ally does) and draw it."""
-    from .key import load_key
-    from .pipeline import planned_from_key
-
-    return scene_from_planned(planned_from_key(load_key(path)))
-
-
-def _project_geom(geom, frame):
-    import shapely
-
-    return shapely.transform(geom, lambda c: np.column_stack(frame.to_enu(c[:, 0], c[:, 1])))
-
-
-def scene_from_path_geojson(path: str | Path, frame=None) -> Scene:
-    """A ``path.geojson`` written by ``plan`` (roles reference / altered / waypoint / danger /
-    obstacle / boundary), projected to metres around the centre of its route (or ``frame``)."""
-    import json
-
-    from shapely.geometry import shape
-
-    from .errors import MissionInputError
-    from .frame import LocalFrame
-
-    p = Path(path)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise MissionInputError(f"cannot read {p}: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, ValueError):
-        raise MissionInputError(f"{p} is not JSON") from None
-    feats = doc.get("features") if isinstance(doc, dict) else None
-    if not isinstance(feats, list):
-        raise MissionInputError(f"{p} is not a GeoJSON FeatureCollection")
-    by_role: dict[str, list] = {}
-    wp_awg = []
-    try:
-        for f in feats:
-            role = (f.get("properties") or {}).get("role")
-            if role not in ("reference", "altered", "waypoint", "danger", "obstacle",
-                            "boundary"):
-                continue
-            by_role.setdefault(role, []).append(shape(f["geometry"]))
-            if role == "waypoint":
-                wp_awg.append(bool(f["properties"].get("awg")))
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise MissionInputError(f"{p}: a feature is not valid GeoJSON ({exc})") from None
-    if not by_role.get("reference") and not by_role.get("altered"):
-        raise MissionInputError(
-            f"{p} has no 'reference' or 'altered' path: not a path.geojson from `protean-mav "
-            "plan` (a mission file is planned first: protean-mav plan FILE -o DIR)")
-    lines = by_role.get("reference", []) + by_role.get("altered", [])
-    if frame is None:
-        lon0, lat0, lon1, lat1 = np.array([g.bounds for g in lines]).T
-        frame = LocalFrame(0.5 * (lon0.min() + lon1.max()), 0.5 * (lat0.min() + lat1.max()))
-
-    def xy(g) -> np.ndarray:
-        c = np.asarray(g.coords, dtype=float)[:, :2]
-        e, n = frame.to_enu(c[:, 0], c[:, 1])
-        return np.column_stack([e, n])
-
-    ref = xy(by_role["reference"][0]) if by_role.get("reference") else None
-    alt = xy(by_role["altered"][0]) if by_role.get("altered") else None
-    awg = None
-    if by_role.get("waypoint"):
-        pts = np.array([g.coords[0][:2] for g in by_role["waypoint"]], dtype=float)
-        sel = np.asarray(wp_awg, dtype=bool)
-        e, n = frame.to_enu(pts[sel, 0], pts[sel, 1])
-        awg = np.column_stack([e, n])
-    bnd = by_role.get("boundary")
-    name = next((f.get("properties", {}).get("name") for f in feats
-                 if isinstance(f, dict) and (f.get("properties") or {}).get("role") == "altered"),
-                None) or p.stem
-    return Scene(
-        title=f"{name}\n{0 if alt is None else len(alt)} waypoints ({p.name})",
-        frame=frame, reference_xy=ref, altered_xy=alt, awg_xy=awg,
-        danger=[_project_geom(g, frame) for g in by_role.get("danger", [])],
-        obstacles=[_project_geom(g, frame) for g in by_role.get("obstacle", [])],
-        boundary=_project_geom(bnd[0], frame) if bnd else None,
-    )
-
-
-_X_COLS = ("x_m", "east_m", "e_m", "x")
-_Y_COLS = ("y_m", "north_m", "n_m", "y")
-_LAT_COLS = ("lat_deg", "lat", "latitude")
-_LON_COLS = ("lon_deg", "lon", "lng", "longitude")
-_T_COLS = ("time_s", "t_s", "time", "t")
-
-
-def read_track_csv(path: str | Path, frame=None) -> tuple[np.ndarray, np.ndarray, object]:
-    """A track CSV (``protean-sitl --track``: time_s,lat_deg,lon_deg,...; ``simulate
-    --track``: t_s,x_m,y_m,...), columns found by header name. Returns (t_s or None, xy in
-    metres, frame). Lat/lon are projected with ``frame`` (default: around the track's
-    centre); x/y columns are taken as local metres already."""
-    import csv
-
-    from .errors import MissionInputError
-    from .frame import LocalFrame
-
-    p = Path(path)
-    try:
-        with p.open(newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise MissionInputError(f"cannot read {p}: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, csv.Error):
-        raise MissionInputError(f"{p} is not a CSV text file") from None
-    if not rows:
-        raise MissionInputError(f"{p} is empty")
-    head = [h.strip().lower() for h in rows[0]]
-
-    def col(names) -> int | None:
-        return next((head.index(n) for n in names if n in head), None)
-
-    ix, iy, ilat, ilon, it = (col(c) for c in (_X_COLS, _Y_COLS, _LAT_COLS, _LON_COLS, _T_COLS))
-    if ilat is not None and ilon is not None:
-        cols, geo = (ilon, ilat), True
-    elif ix is not None and iy is not None:
-        cols, geo = (ix, iy), False
-    else:
-        raise MissionInputError(
-            f"{p}: no position columns in the header (want lat_deg,lon_deg or x_m,y_m; "
-            f"found {','.join(head[:8]) or 'nothing'})")
-    data = []
-    for lineno, r in enumerate(rows[1:], start=2):
-        if not r or all(not c.strip() for c in r):
-            continue
-        try:
-            vals = [float(r[c]) for c in cols] + [float(r[it]) if it is not None else math.nan]
-        except (IndexError, ValueError):
-            raise MissionInputError(f"{p} line {lineno}: not a number where a position "
-                                    "should be") from None
-        data.append(vals)
-    arr = np.asarray(data, dtype=float).reshape(-1, 3)
-    arr = arr[np.all(np.isfinite(arr[:, :2]), axis=1)]
-    if len(arr) == 0:
-        raise MissionInputError(f"{p} has no track rows")
-    if geo:
-        if np.any(np.abs(arr[:, 1]) > 90.0) or np.any(np.abs(arr[:, 0]) > 360.0):
-            raise MissionInputError(f"{p}: latitudes/longitudes out of range")
-        if frame is None:
-            frame = LocalFrame(0.5 * (arr[:, 0].min() + arr[:, 0].max()),
-                               0.5 * (arr[:, 1].min() + arr[:, 1].max()))
-        e, n = frame.to_enu(arr[:, 0], arr[:, 1])
-        xy = np.column_stack([e, n])
-    else:
-        xy = arr[:, :2]
-    t = arr[:, 2] if it is not None else None
-    return t, xy, frame
-
-
-def _sniff(path: Path) -> str:
-    """'plan-dir', 'key', 'geojson' or 'track' from what the file is, not only its name."""
-    from .errors import MissionInputError
-
-    if path.is_dir():
-        return "plan-dir"
-    if not path.exists():
-        raise MissionInputError(f"{path} does not exist")
-    try:
-        with path.open("rb") as fh:
-            head = fh.read(4096)
-    except OSError as exc:
-        raise MissionInputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    text = head.decode("utf-8", errors="replace").lstrip("\ufeff \t\r\n")
-    if b"\0" in head or not text:
-        raise MissionInputError(f"{path} is {'empty' if not text else 'binary'}: want a plan "
-                                "folder, patrol.key, path.geojson or a track CSV")
-    if text.startswith("{"):
-        return "key" if '"protean-mav-key"' in head.decode("utf-8", "replace") else "geojson"
-    first = text.splitlines()[0].lower()
-    if "," in first and any(c in [h.strip() for h in first.split(",")]
-                            for c in _X_COLS + _LAT_COLS):
-        return "track"
-    raise MissionInputError(f"cannot tell what {path} is: want a plan folder, patrol.key, "
-                            "path.geojson or a track CSV with a header line")
-
-
-def load_scene(path: str | Path) -> Scene:
-    """The Scene of a plan folder, a key, a path.geojson or a track CSV."""
-    from .errors import MissionInputError
-
-    p = Path(path)
-    kind = _sniff(p)
-    if kind == "plan-dir":
-        if (p / "patrol.key").is_file():
-            return scene_from_key(p / "patrol.key")
-        if (p / "path.geojson").is_file():
-            return scene_from_path_geojson(p / "path.geojson")
-        raise MissionInputError(f"{p} holds neither patrol.key nor path.geojson: not an "
-                                "output folder of `protean-mav plan`")
-    if kind == "key":
-        return scene_from_key(p)
-    if kind == "geojson":
-        return scene_from_path_geojson(p)
-    t, xy, frame = read_track_csv(p)
-    return Scene(title=_track_title(p, t, xy), frame=frame, track_xy=xy)
-
-
-def _track_title(p: Path, t, xy) -> str:
-    length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
-    dur = "" if t is None or not np.isfinite(t).any() else \
-        f", {np.nanmax(t) - np.nanmin(t):.1f} s"
-    return f"track {p.name}: {len(xy)} samples, {length:.1f} m{dur}"
-
-
-def track_over_plan(track_path: str | Path, plan_path: str | Path) -> Scene:
-    """A flown track drawn over the plan it flew: lat/lon tracks are projected into the
-    plan's frame; x/y tracks are taken to be in that frame already."""
-    from .errors import MissionInputError
-
-    scene = load_scene(plan_path)
-    if scene.track_xy is not None:
-        raise MissionInputError(f"{plan_path} is a track, not a plan")
-    p = Path(track_path)
-    if _sniff(p) != "track":
-        raise MissionInputError(f"{p} is not a track CSV")
-    t, xy, _ = read_track_csv(p, scene.frame)
-    scene.track_xy = xy
-    scene.title = scene.title + "\n" + _track_title(p, t, xy)
-    return scene
-
-
-def plot_scene(scene: Scene):
-    """The Figure of a Scene (``protean-mav plot``)."""
+def plot_scene(scene):
+    """The Figure of a ``scene.Scene`` (``protean-mav plot``)."""
     return scene_figure(scene.title, **scene.kwargs())

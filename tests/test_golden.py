@@ -5,6 +5,15 @@ keyed keys (version 2, protean_mav.key.VERSION). If a change alters them, it cha
 allies recompute from a key: that is a breaking change of the key format - bump VERSION
 and update the vectors in the same commit, saying why.
 
+The mission.plan / mission.waypoints vectors changed once without a key-format change (issue
+12): the planned waypoints, path.geojson and the fingerprints stayed bit-identical; only how
+the files encode the same mission changed, so the ground stations' loaders read it as meant:
+frame 3 (GLOBAL_RELATIVE_ALT) instead of 6, QGC's three altitude keys on every positioned
+.plan item, no float cruiseSpeed/hoverSpeed, and yaw (param4) 0 instead of NaN/null, which
+ArduPilot never stores for NAV_WAYPOINT / NAV_TAKEOFF (docs/formats.md). The keyed vectors'
+file hashes were regenerated for the same reason when issue 12 met issue 8; their
+path_sha256, path.geojson and fingerprints did not move.
+
 The keyed vectors pin the waypoint array itself (``path_sha256``: SHA-256 of the plan's
 path as little-endian float64) apart from the files, so that a change of how files encode
 the same waypoints (frame, speed item) moves only the file hashes. To regenerate after such
@@ -19,26 +28,25 @@ from cli_helpers import MISSIONS
 
 from protean_mav.geo import load_mission
 from protean_mav.key import VERSION, MissionKey
+from protean_mav.paper import PAPER_STATE
 from protean_mav.pipeline import bind_key, mission_items, plan_geo_mission, render_outputs
-
-PAPER_STATE = (0.4, 0.644)
 
 GOLDEN = {
     "case1_octagon": {
-        "mission.plan": "a70c386d7aefabe5",
-        "mission.waypoints": "91a70e66da2247bc",
+        "mission.plan": "611bb58ed994e092",
+        "mission.waypoints": "9aae0ec69001bacf",
         "path.geojson": "947ae7e63289bb24",
         "fingerprint": "8b13-da50-59da",
     },
     "case2_square": {
-        "mission.plan": "215f538be6edc28e",
-        "mission.waypoints": "908eb0015b17b9d0",
+        "mission.plan": "609c32f481a813d6",
+        "mission.waypoints": "8500da215f36f5b6",
         "path.geojson": "34da8831ef7fd7ce",
         "fingerprint": "5b71-e862-4a3a",
     },
     "campus_patrol": {
-        "mission.plan": "72e1c4900f27821f",
-        "mission.waypoints": "ce5d7c3c1edbae4d",
+        "mission.plan": "029b8b3ad1542dbd",
+        "mission.waypoints": "0afa90af2c61e88a",
         "path.geojson": "4590efd0c1834ee2",
         "fingerprint": "a91f-8495-f1bc",
     },
@@ -50,22 +58,22 @@ KEYED_SECRET = bytes.fromhex("5f0e3b2a9c4d71e8a6b5c4d3e2f10987" "1a2b3c4d5e6f708
 
 GOLDEN_KEYED = {
     "campus_patrol": {
-        "mission.plan": "25b364f1f1e9d26b",
-        "mission.waypoints": "8cb0d41b2bb1da4e",
+        "mission.plan": "c52b74e804ac0038",
+        "mission.waypoints": "2a338dfc96d68fa1",
         "path.geojson": "6eb1926e7ede4701",
         "path_sha256": "e2ccb1862c54aec5",
         "fingerprint": "f638-d0a9-51f2",
     },
     "case1_octagon": {
-        "mission.plan": "935e49f868825064",
-        "mission.waypoints": "09a64c15931d456b",
+        "mission.plan": "e622369aa7a54e12",
+        "mission.waypoints": "d93b65c5c0b00da1",
         "path.geojson": "795e1cc8471e1384",
         "path_sha256": "8cc227dd314f3623",
         "fingerprint": "710a-83d0-2c3e",
     },
     "case2_square": {
-        "mission.plan": "286eb5f314821e3a",
-        "mission.waypoints": "13042676c548a2ef",
+        "mission.plan": "0bbb7610214134db",
+        "mission.waypoints": "2132c736fd7fcf1f",
         "path.geojson": "126d011e7dee8048",
         "path_sha256": "498553db08f467ed",
         "fingerprint": "1808-8000-4dcc",
@@ -115,3 +123,18 @@ def test_first_waypoints_of_case1_in_plain_numbers():
         (473977420, 85456602), (473977461, 85456602), (473977383, 85456631), (473977488, 85456525),
     ]
     assert len(items) == 118 and fence == []
+
+
+def test_no_golden_vector_is_written_twice():
+    """A dict literal with a repeated key keeps only the last value silently (the
+    "fingerprint" of case2_square once stood there twice): every key of every dict literal
+    in this file is unique."""
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse(Path(__file__).read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            keys = [k.value for k in node.keys if isinstance(k, ast.Constant)]
+            assert len(keys) == len(set(keys)), f"line {node.lineno}: a key repeats: {keys}"
+    assert all(len(v) == 4 for v in GOLDEN.values())

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
+from typing import Any
 
 from ..errors import LinkError
 from ..items import MissionItem, compare_items
@@ -27,7 +29,7 @@ from .autopilot import (
 )
 from .control import CommandAck, StartRecord, check_startable
 from .link import parse_url
-from .mission_protocol.client import UploadResult
+from .mission_protocol.client import Progress, UploadResult
 from .mission_protocol.constants import MAV_MISSION_TYPE_FENCE, TYPE_NAMES
 
 
@@ -67,7 +69,7 @@ class MavsdkBackend:
 
     name = "mavsdk"
 
-    def __init__(self, url: str, *, baud=None, signing_key: bytes | None = None,
+    def __init__(self, url: str, *, baud: int | None = None, signing_key: bytes | None = None,
                  deadline: float, target_system: int | None = None):
         if signing_key is not None:
             raise LinkError("the mavsdk backend cannot sign MAVLink (MAVSDK's Python API has "
@@ -86,9 +88,14 @@ class MavsdkBackend:
         if int(res) != 0:  # ConnectionResult.SUCCESS
             self.mavsdk.destroy()
             raise LinkError(f"cannot open {self.endpoint}: MAVSDK {getattr(res, 'name', res)}")
-        self.system = None
+        self.system: Any = None  # mavsdk.System (MAVSDK ships no type stubs)
         self.vehicle: Vehicle | None = None
-        self.mission_raw = None
+        self.mission_raw: Any = None  # mavsdk MissionRaw plugin
+
+    def _vehicle(self) -> Vehicle:
+        if self.vehicle is None:
+            raise LinkError("not connected to a vehicle (connect first)")
+        return self.vehicle
 
     # -- discovery -----------------------------------------------------------------------
     def connect(self, heartbeat_timeout_s: float) -> Vehicle:
@@ -171,7 +178,8 @@ class MavsdkBackend:
                            mission_type=m.mission_type)
 
     # -- transfer ------------------------------------------------------------------------
-    def upload(self, items, mission_type, progress=None) -> UploadResult:
+    def upload(self, items: Sequence[MissionItem], mission_type: int,
+               progress: Progress | None = None) -> UploadResult:
         """Upload; MAVSDK's transfer gives up after a few silent steps (seen at 20 % loss),
         so a TIMEOUT while the vehicle is still heard is retried whole, up to 3 times."""
         t0 = time.monotonic()
@@ -218,7 +226,7 @@ class MavsdkBackend:
                 if reached[0]:
                     raise LinkError(f"{what} stopped at item {reached[0]} of {n}: the "
                                     f"timeout ran out (link lost?); upload again")
-                raise LinkError(f"{what}: no answer from {self.vehicle.describe()} before "
+                raise LinkError(f"{what}: no answer from {self._vehicle().describe()} before "
                                 f"the timeout — is the vehicle expecting signed MAVLink?")
             result = box[0]
             if result == MissionRawResult.TIMEOUT and 0 < reached[0] < n:
@@ -232,7 +240,8 @@ class MavsdkBackend:
             progress(n, n)
         return UploadResult(n, time.monotonic() - t0, 0)
 
-    def download(self, mission_type, progress=None) -> list[MissionItem]:
+    def download(self, mission_type: int, progress: Progress | None = None
+                 ) -> list[MissionItem]:
         for attempt in range(4):
             try:
                 return self._download_once(mission_type, progress)
@@ -260,15 +269,16 @@ class MavsdkBackend:
             progress(len(items), len(items))
         return items
 
-    def start(self, items, log=None) -> StartRecord:
+    def start(self, items: Sequence[MissionItem], log: Callable[[str], None] | None = None
+              ) -> StartRecord:
         from mavsdk.plugins.action.action import Action, ActionResult
         from mavsdk.plugins.mission_raw.mission_raw import MissionRawResult
 
-        check_startable(items, self.vehicle)
+        check_startable(items, self._vehicle())
         action = Action(self.system)
         result, _ud = self._wait(action.arm_async, "arming")
         if result != ActionResult.SUCCESS:
-            raise LinkError(f"arming: {self.vehicle.describe()} answered {result.name}")
+            raise LinkError(f"arming: {self._vehicle().describe()} answered {result.name}")
         arm_ack = CommandAck(400, 0, time.time())
         if log:
             log("armed")

@@ -9,15 +9,17 @@ them item by item, and optionally starts the mission. The backend is ours
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 from ..errors import LinkError
 from ..items import MissionItem, compare_items, home_item, renumber, with_home_item
 from .autopilot import Vehicle, find_autopilot
-from .control import start_mission, write_start_file
+from .control import StartRecord, start_mission, write_start_file
 from .link import open_link
 from .mission_client import MissionClient, UploadResult
+from .mission_protocol.client import Progress
 from .mission_protocol.constants import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION
 
 
@@ -46,9 +48,38 @@ class UploadReport:
     mission: UploadResult
     fence: UploadResult | None
     verified: bool
-    started: object | None  # control.StartRecord
+    started: StartRecord | None
     start_file: str | None
     uploaded_items: tuple[MissionItem, ...]
+
+
+class UploadBackend(Protocol):
+    """The seam between ``run_upload`` and a mission-protocol implementation: ours
+    (``PymavlinkBackend``) or MAVSDK's (``mavsdk_backend.MavsdkBackend``). Every failure is
+    a LinkError with one sentence."""
+
+    name: str
+
+    def connect(self, heartbeat_timeout_s: float) -> Vehicle:
+        """Find the autopilot (heartbeat) and return what it is."""
+        ...
+
+    def upload(self, items: Sequence[MissionItem], mission_type: int,
+               progress: Progress | None = None) -> UploadResult:
+        """Put ``items`` (numbered 0..n-1) on the vehicle as ``mission_type``."""
+        ...
+
+    def download(self, mission_type: int, progress: Progress | None = None
+                 ) -> list[MissionItem]:
+        """Read what the vehicle stores as ``mission_type``."""
+        ...
+
+    def start(self, items: Sequence[MissionItem], log: Callable[[str], None] | None = None
+              ) -> StartRecord:
+        """AUTO, arm, start; each step acknowledged."""
+        ...
+
+    def close(self) -> None: ...
 
 
 class PymavlinkBackend:
@@ -56,7 +87,7 @@ class PymavlinkBackend:
 
     name = "pymavlink"
 
-    def __init__(self, url: str, *, baud=None, signing_key: bytes | None = None,
+    def __init__(self, url: str, *, baud: int | None = None, signing_key: bytes | None = None,
                  deadline: float, target_system: int | None = None):
         self.deadline = deadline
         self.target_system = target_system
@@ -71,14 +102,23 @@ class PymavlinkBackend:
         self.client = MissionClient(self.link, self.vehicle, deadline=self.deadline)
         return self.vehicle
 
-    def upload(self, items, mission_type, progress=None) -> UploadResult:
-        return self.client.upload(items, mission_type, progress)
+    def _connected(self) -> tuple[MissionClient, Vehicle]:
+        if self.client is None or self.vehicle is None:
+            raise LinkError("not connected to a vehicle (connect first)")
+        return self.client, self.vehicle
 
-    def download(self, mission_type, progress=None) -> list[MissionItem]:
-        return self.client.download(mission_type, progress)
+    def upload(self, items: Sequence[MissionItem], mission_type: int,
+               progress: Progress | None = None) -> UploadResult:
+        return self._connected()[0].upload(items, mission_type, progress)
 
-    def start(self, items, log=None):
-        return start_mission(self.link, self.vehicle, items, deadline=self.deadline, log=log)
+    def download(self, mission_type: int, progress: Progress | None = None
+                 ) -> list[MissionItem]:
+        return self._connected()[0].download(mission_type, progress)
+
+    def start(self, items: Sequence[MissionItem], log: Callable[[str], None] | None = None
+              ) -> StartRecord:
+        return start_mission(self.link, self._connected()[1], items, deadline=self.deadline,
+                             log=log)
 
     def close(self) -> None:
         self.link.close()
@@ -86,7 +126,7 @@ class PymavlinkBackend:
 
 def run_upload(
     source,
-    backend,
+    backend: UploadBackend,
     *,
     verify: bool = False,
     start: bool = False,

@@ -19,6 +19,13 @@ waypoints:
 
 Reference waypoints are never dropped: one the navigator gives up on is skipped and
 reported in ``unreachable`` (the run then has ``ok == False``).
+
+``fly_plan(plan, method, world, speed_mps)`` is the one "fly offline" entry point that
+``protean-mav simulate``, ``evaluate`` and ``figures`` use: it builds the method's
+navigator -- ``none`` (the reference route) and ``awg`` (the planned path) with TangentBug,
+``fto`` (the reference route with fictive temporary obstacles, docs/fto.md), ``hybrid``
+(AWG plus FTOs while following a boundary, docs/hybrid.md) -- and flies ``run_offline``
+with the paper's settings (SENSOR_RANGE_M, REACH_RADIUS_M).
 """
 
 from __future__ import annotations
@@ -26,13 +33,31 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from ..planner import Plan
 from .follower import MissionFollower, Mover, targets_from_xy
+from .fto import FtoNavigator, FtoParams
+from .hybrid import HybridNavigator
 from .kinematics import VehicleLimits, VehicleState
 from .navigation import Navigator
+from .sensor import RangeSensor
+from .simulate import fly_follower
+from .tangentbug import TangentBug
 from .world import TrackViolation, World
+
+METHODS = ("none", "awg", "fto", "hybrid")
+#: The paper's obstacle sensor range (Sec. 5.1, 5.2).
+SENSOR_RANGE_M = 0.5
+#: A waypoint counts as reached within this radius in ``fly_plan``: small next to the
+#: ~0.4-0.8 m zig-zag steps (run_offline's default of 0.2 m cuts a visible corner at every
+#: waypoint).
+REACH_RADIUS_M = 0.05
+#: Longest physics step in ``fly_plan`` (metres per step stay below the sensor's reach).
+MAX_DT_S = 0.05
 
 INSIDE_KNOWN = "inside known obstacle"
 TIMEOUT = "not reached in time"
@@ -47,7 +72,8 @@ class PointMover(Mover):
         super().__init__(VehicleLimits(max_speed_mps=max_speed_mps, max_accel_mps2=1e9),
                          state)
 
-    def move(self, aim_x, aim_y, aim_z, dist_m, end_speed_mps, cruise_mps, dt_s) -> None:
+    def move(self, aim_x: float, aim_y: float, aim_z: float, dist_m: float,
+             end_speed_mps: float, cruise_mps: float, dt_s: float) -> None:
         s = self.state
         dx, dy = aim_x - s.x, aim_y - s.y
         d = math.hypot(dx, dy)
@@ -60,7 +86,7 @@ class PointMover(Mover):
         else:
             s.vx = s.vy = 0.0
 
-    def brake(self, dt_s, aim_z=None) -> None:
+    def brake(self, dt_s: float, aim_z: float | None = None) -> None:
         self.state.vx = self.state.vy = 0.0
 
 
@@ -119,14 +145,14 @@ class OfflineRun:
 
 
 def run_offline(
-    waypoints_xy,
+    waypoints_xy: ArrayLike,
     world: World,
     navigator_factory: Callable[[World], Navigator],
     speed_mps: float,
     dt_s: float = 0.05,
     *,
     is_awg: Sequence[bool] | np.ndarray | None = None,
-    start_xy=None,
+    start_xy: ArrayLike | None = None,
     reach_radius_m: float = 0.2,
     timeout_factor: float = 2.0,
     vehicle: VehicleLimits | None = None,
@@ -164,8 +190,8 @@ def run_offline(
     keep = np.ones(len(wp), dtype=bool)
     if world.known and awg.any():
         in_known = world.inside(wp, known_only=True) & awg
-        for i in np.flatnonzero(in_known):
-            dropped.append(Dropped(int(i), INSIDE_KNOWN, 0.0))
+        for k in np.flatnonzero(in_known):
+            dropped.append(Dropped(int(k), INSIDE_KNOWN, 0.0))
         keep &= ~in_known
     fly_idx = np.flatnonzero(keep)  # follower seq k flies input waypoint fly_idx[k]
     if fly_idx.size == 0:
@@ -181,7 +207,7 @@ def run_offline(
     else:
         mover = Mover(vehicle, state)
     nav = navigator_factory(world)
-    bug = getattr(nav, "inner", nav)  # the FTO baseline wraps a TangentBug
+    bug: Any = getattr(nav, "inner", nav)  # the FTO baseline wraps a TangentBug
     if vehicle is not None and getattr(bug, "max_accel_mps2", False) is None:
         bug.max_accel_mps2 = vehicle.max_accel_mps2  # let TangentBug brake in time
     if vehicle is not None and hasattr(bug, "safe_speed_mps"):
@@ -201,41 +227,39 @@ def run_offline(
         max_time_s = 20.0 * free_time + 600.0
     accel_s = 0.0 if vehicle is None else speed_mps / vehicle.max_accel_mps2
 
-    ts = [0.0]
-    xs = [state.x]
-    ys = [state.y]
-    unreachable: list[int] = []
     timed_out: set[int] = set()
     gave_up: set[int] = set()
-    cur = -1
-    deadline = math.inf
-    next_progress = progress_every_s
-    n_steps = 0
-    while not follower.finished and follower.t_s < max_time_s:
-        seq = follower.current_seq
-        if seq != cur:  # a new target: start its obstacle-free clock
-            cur = seq
-            g = wp[fly_idx[seq]]
-            d = math.hypot(g[0] - mover.state.x, g[1] - mover.state.y)
-            deadline = follower.t_s + timeout_factor * (d / speed_mps + accel_s)
-        i = int(fly_idx[seq])
-        if awg[i] and follower.t_s >= deadline:
-            timed_out.add(seq)
-            follower.skip_current()
-            continue
-        follower.step(dt_s)
-        n_steps += 1
-        ts.append(follower.t_s)
-        xs.append(mover.state.x)
-        ys.append(mover.state.y)
-        if getattr(nav, "unreachable", False) and not follower.finished \
-                and follower.current_seq == seq:
-            gave_up.add(seq)
-            follower.skip_current()
-        if progress is not None and follower.t_s >= next_progress:
-            progress(follower.t_s, len(follower.events), len(fly_idx))
-            next_progress += progress_every_s
+    cur = [-1]  # the follower seq whose obstacle-free clock runs
+    deadline = [math.inf]
+    next_progress = [progress_every_s]
+    n_steps = [0]
 
+    def drop_late(f: MissionFollower) -> None:
+        """The 2x obstacle-free time rule, before each step (skips may cascade)."""
+        while not f.finished:
+            seq = f.current_seq
+            if seq != cur[0]:  # a new target: start its obstacle-free clock
+                cur[0] = seq
+                g = wp[fly_idx[seq]]
+                d = math.hypot(g[0] - mover.state.x, g[1] - mover.state.y)
+                deadline[0] = f.t_s + timeout_factor * (d / speed_mps + accel_s)
+            if not (awg[int(fly_idx[seq])] and f.t_s >= deadline[0]):
+                return
+            timed_out.add(seq)
+            f.skip_current()
+
+    def after_step(f: MissionFollower) -> None:
+        n_steps[0] += 1
+        if getattr(nav, "unreachable", False) and not f.finished and f.current_seq == cur[0]:
+            gave_up.add(cur[0])
+            f.skip_current()
+        if progress is not None and f.t_s >= next_progress[0]:
+            progress(f.t_s, len(f.events), len(fly_idx))
+            next_progress[0] += progress_every_s
+
+    track = fly_follower(follower, dt_s, until_s=max_time_s, before_step=drop_late,
+                         on_step=after_step)
+    unreachable: list[int] = []
     reached = []
     for ev in follower.events:
         i = int(fly_idx[ev.seq])
@@ -250,24 +274,81 @@ def run_offline(
                 unreachable.append(i)
     if progress is not None:
         progress(follower.t_s, len(follower.events), len(fly_idx))
-    info = {"steps": n_steps, "sim_time_s": follower.t_s}
+    info = {"steps": n_steps[0], "sim_time_s": follower.t_s}
     for key in ("stats", "reason"):
         if hasattr(nav, key):
             info[key] = getattr(nav, key)
     return OfflineRun(
-        t_s=np.asarray(ts), xy=np.column_stack([xs, ys]), is_awg=awg,
+        t_s=track.t_s, xy=np.column_stack([track.x, track.y]), is_awg=awg,
         reached=tuple(reached), dropped=tuple(sorted(dropped, key=lambda d: d.index)),
         unreachable=tuple(unreachable), finished=follower.finished, info=info,
     )
 
 
-def tangentbug_factory(radius_m: float = 0.5, n_rays: int = 180, **kwargs
+def tangentbug_factory(radius_m: float = SENSOR_RANGE_M, n_rays: int = 180, **kwargs: Any
                        ) -> Callable[[World], Navigator]:
     """A ``navigator_factory`` for ``run_offline``: TangentBug with a ``radius_m`` sensor."""
-    from .sensor import RangeSensor
-    from .tangentbug import TangentBug
 
     def make(world: World) -> Navigator:
         return TangentBug(RangeSensor(world, radius_m=radius_m, n_rays=n_rays), **kwargs)
 
     return make
+
+
+@dataclass(frozen=True)
+class FlownPlan:
+    """What ``fly_plan`` flew: the run, the waypoints given to the robot, and (fto,
+    hybrid) every fictive obstacle placed, as (shapely polygon, onset mission time s)."""
+
+    method: str
+    run: OfflineRun
+    waypoints: np.ndarray
+    fictive: tuple = ()
+
+
+def method_navigator(method: str, sensor_range_m: float = SENSOR_RANGE_M,
+                     fto_params: FtoParams | None = None) -> Callable[[World], Navigator]:
+    """The ``navigator_factory`` of a ``fly_plan`` method; the navigator it built last is
+    kept in ``factory.built``."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+
+    def make(world: World) -> Navigator:
+        bug = TangentBug(RangeSensor(world, radius_m=sensor_range_m))
+        nav: Navigator = bug
+        if method == "fto":
+            nav = FtoNavigator(bug, fto_params)
+        elif method == "hybrid":
+            nav = HybridNavigator(bug, fto_params)
+        make.built = nav  # type: ignore[attr-defined]
+        return nav
+
+    make.built = None  # type: ignore[attr-defined]
+    return make
+
+
+def fly_plan(plan: Plan, method: str, world: World, speed_mps: float, *,
+             sensor_range_m: float = SENSOR_RANGE_M, reach_radius_m: float = REACH_RADIUS_M,
+             fto_params: FtoParams | None = None,
+             progress: Callable[[float, int, int], None] | None = None) -> FlownPlan:
+    """Fly a ``planner.Plan`` with ``method`` (see the module docstring) in ``world`` at
+    ``speed_mps``: ``awg`` and ``hybrid`` fly ``plan.path`` (its additional waypoints
+    droppable), ``none`` and ``fto`` its reference route over all laps. ``fto_params``
+    defaults to the FTO's documented seed (docs/fto.md; the hybrid's own interval)."""
+    factory = method_navigator(method, sensor_range_m, fto_params)
+    if method in ("awg", "hybrid"):
+        wp, is_awg = plan.path, plan.is_awg
+    else:
+        ref = plan.reference_path
+        wp, is_awg = ref, np.zeros(len(ref), dtype=bool)
+    speed = float(speed_mps)
+    run = run_offline(wp, world, factory, speed, min(MAX_DT_S, 0.1 / speed), is_awg=is_awg,
+                      reach_radius_m=reach_radius_m, progress=progress)
+    nav = factory.built  # type: ignore[attr-defined]
+    fictive: tuple = ()
+    if method == "fto":
+        fictive = tuple((e.polygon, e.draw.onset_s) for e in nav.events if e.polygon is not None)
+    elif method == "hybrid":
+        fictive = tuple((e.polygon, t) for e, t in zip(nav.events, nav.placed_at_s)
+                        if e.polygon is not None)
+    return FlownPlan(method, run, np.asarray(wp), fictive)
