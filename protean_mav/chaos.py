@@ -28,7 +28,7 @@ def dyadic_depth(v: float) -> int:
     return den.bit_length() - 1 if num else 0
 
 
-def check_initial_state(x0: float, y0: float) -> None:
+def check_initial_state(x0: float | None, y0: float | None) -> None:
     """Raise MissionInputError unless (x0, y0) is a usable, non-degenerate cat-map state."""
     for name, v in (("x0", x0), ("y0", y0)):
         if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
@@ -129,8 +129,9 @@ class CatMapSource:
 
     name = "catmap"
 
-    def __init__(self, x0: float, y0: float):
+    def __init__(self, x0: float | None, y0: float | None):
         check_initial_state(x0, y0)
+        assert x0 is not None and y0 is not None  # checked above
         self.x0, self.y0 = float(x0), float(y0)
 
     def __repr__(self) -> str:  # never show the secret

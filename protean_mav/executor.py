@@ -51,12 +51,12 @@ class LocalExecutor:
             on_done: Callable[[int, int], None] | None = None) -> list:
         total = len(tasks)
         if self.workers == 1 or total <= 1:
-            out = []
+            here: list = []
             for k, t in enumerate(tasks):
-                out.append(fn(shared, t))
+                here.append(fn(shared, t))
                 if on_done:
                     on_done(k + 1, total)
-            return out
+            return here
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 

@@ -80,8 +80,13 @@ class MissionKey:
     def entropy(self):
         """The entropy source this key's secret drives (protean_mav.chaos)."""
         if self.source == "keyed":
-            return KeyedSource(self.keyed_secret)
+            return KeyedSource(self._keyed_secret())
         return CatMapSource(self.x0, self.y0)
+
+    def _keyed_secret(self) -> bytes:
+        if self.keyed_secret is None:
+            raise ProteanError("a keyed key without its secret")
+        return self.keyed_secret
 
     def to_json(self) -> str:
         if self.source == "keyed":
@@ -89,11 +94,13 @@ class MissionKey:
                 "format": FORMAT,
                 "version": 2,
                 "source": "keyed",
-                "secret": {"keyed": self.keyed_secret.hex()},
+                "secret": {"keyed": self._keyed_secret().hex()},
                 "mission": self.mission,
                 "start_utc": self.start_utc,
             }
         else:  # version 1, exactly as the first releases wrote it
+            if self.x0 is None or self.y0 is None:
+                raise ProteanError("a cat-map key without its state")
             doc = {
                 "format": FORMAT,
                 "version": 1,
@@ -172,7 +179,9 @@ def load_key(path: str | os.PathLike) -> MissionKey:
     source = "catmap" if version == 1 else doc.get("source")
     if source not in SOURCES:
         raise KeyFileError(f"{p}: unknown entropy source {source!r}")
-    x0 = y0 = keyed_secret = None
+    x0: float | None = None
+    y0: float | None = None
+    keyed_secret: bytes | None = None
     try:
         sec = doc["secret"]
         if source == "keyed":
@@ -181,10 +190,10 @@ def load_key(path: str | os.PathLike) -> MissionKey:
             x0, y0 = float.fromhex(sec["x0"]), float.fromhex(sec["y0"])
     except (KeyError, TypeError, ValueError):
         raise KeyFileError(f"{p}: the secret is missing or damaged") from None
-    if source == "keyed":
+    if keyed_secret is not None:
         if len(keyed_secret) != KEYED_SECRET_BYTES:
             raise KeyFileError(f"{p}: the keyed secret must be {KEYED_SECRET_BYTES} bytes")
-    else:
+    elif x0 is not None and y0 is not None:
         if not (math.isfinite(x0) and math.isfinite(y0)):
             raise KeyFileError(f"{p}: the secret is damaged")
         try:

@@ -128,8 +128,8 @@ def _validate_route(points_xy) -> np.ndarray:
 def plan_local(
     points_xy,
     tmax_s: float,
-    x0: float,
-    y0: float,
+    x0: float | None,
+    y0: float | None,
     alpha_m: float,
     laps: int = 1,
     tau_s: float = 1.0,
@@ -294,8 +294,8 @@ def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
 def estimate_alpha_max(
     points_xy,
     tmax_s: float,
-    x0: float,
-    y0: float,
+    x0: float | None,
+    y0: float | None,
     max_speed_mps: float,
     *,
     tau_s: float = 1.0,

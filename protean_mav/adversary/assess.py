@@ -296,7 +296,7 @@ def shot_tasks(scenario: Scenario, shots: int, task_shots: int = TASK_SHOTS) -> 
     """``shots`` shots at every target, in tasks of at most ``task_shots``."""
     if shots <= 0:
         raise ValueError("the number of shots must be positive")
-    tasks = []
+    tasks: list[Task] = []
     for k in range(len(scenario.specs)):
         left = shots
         while left > 0:

@@ -203,7 +203,10 @@ class KnowsMethod:
         self.fallback = fallback
         self.lookahead = lookahead
         # Slots in flying order: AWG slots (frame, j, stream) and leg-end vertices.
-        slot_frame, slot_j, slot_stream, slot_end = [], [], [], []
+        slot_frame: list = []
+        slot_j: list[int] = []
+        slot_stream: list[int] = []
+        slot_end: list = []
         where: dict = {}  # (lap, leg, j) -> slot; j = 0 is the leg's end vertex
         stream = 0
         for lap, leg, M, frame, end in legs:

@@ -139,9 +139,7 @@ def _mission_and_key(target: Path, key_path: Path | None):
         if key.mission is None:
             raise MissionInputError(f"{key_path} is not bound to a mission; give the mission file")
         return parse_mission(key.mission, source=str(key_path)), key
-    geo = load_mission(target)
-    key = load_key(key_path) if key_path is not None else None
-    return geo, key
+    return load_mission(target), (load_key(key_path) if key_path is not None else None)
 
 
 def _paths(sources, methods) -> tuple[str, ...]:
