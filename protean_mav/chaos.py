@@ -14,7 +14,11 @@ digits (0.5, 0.25, 0.375 ...) give short, visibly periodic orbits and are refuse
 
 from __future__ import annotations
 
+import hmac
 import math
+import struct
+
+import numpy as np
 
 from .errors import MissionInputError
 
@@ -91,8 +95,6 @@ def keyed_point(secret: bytes, lap: int, leg: int, index: int) -> tuple[float, f
     integers; the top 53 bits of each, divided by 2^53, give x and y in [0, 1). Integers and
     one exact division: every machine gets the same bits.
     """
-    import hmac
-    import struct
 
     d = hmac.digest(secret, _KEYED_DOMAIN + struct.pack(">III", lap, leg, index), "sha256")
     return ((int.from_bytes(d[0:8], "big") >> 11) / _TWO_53,
@@ -104,10 +106,7 @@ def keyed_points(secret: bytes, laps, legs, M):
     legs[k]), in flying order: the keyed counterpart of ``cat_map_orbit``. Returns two
     float64 arrays, bit-identical to ``keyed_point``: the digests are joined and read as
     big-endian uint64 by numpy (a value below 2^53 converts to float64 exactly)."""
-    import hmac
-    import struct
 
-    import numpy as np
 
     if len(secret) != KEYED_SECRET_BYTES:
         raise MissionInputError(f"a keyed source needs a {KEYED_SECRET_BYTES}-byte secret")

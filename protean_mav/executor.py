@@ -14,8 +14,12 @@ never from the worker), so every executor returns the same list, in task order:
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
+import socket
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from urllib.parse import urlsplit
 
 from .errors import ProteanError
 
@@ -57,8 +61,6 @@ class LocalExecutor:
                 if on_done:
                     on_done(k + 1, total)
             return here
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # fork shares the parent's imported modules; fall back to spawn where unavailable
         methods = mp.get_all_start_methods()
@@ -115,8 +117,6 @@ class DaskExecutor:
 def _probe(address: str, timeout_s: float) -> None:
     """Fail fast, in one sentence, when nothing listens at a tcp:// address (the Dask client
     would retry until its timeout and then raise a long error)."""
-    import socket
-    from urllib.parse import urlsplit
 
     u = urlsplit(address)
     if u.scheme != "tcp":

@@ -13,10 +13,23 @@ No I/O here; flying (protean_mav.sim) and planning are pure computations too.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, replace
 
 import numpy as np
+import shapely
 
+from ..chaos import CatMapSource, KeyedSource
+from ..executor import LocalExecutor
+from ..pipeline import plan_geo_mission, vehicle_limits
+from ..planner import ADDITIONAL
+from ..sim.fto import FtoNavigator
+from ..sim.hybrid import HybridNavigator
+from ..sim.kinematics import VehicleLimits, VehicleState
+from ..sim.sensor import RangeSensor
+from ..sim.simulate import simulate_items
+from ..sim.tangentbug import TangentBug
+from ..sim.world import World
 from .predictors import ConstantTurnRate, ConstantVelocity, Kalman, KnowsMethod, KnowsRoute
 from .recovery import flown_legs
 from .shots import Observer, Shooter, Target, draw_shots, wilson_interval
@@ -62,13 +75,6 @@ def _fly(name: str, waypoints, limits, cruise_mps: float, acceptance_m: float, l
     docs/hybrid.md. A waypoint the navigator declares unreachable is skipped (as the SITL
     does), and so is an AWG waypoint not reached within twice its obstacle-free time (the
     paper's Sec. 4 rule) plus AWG_SKIP_SLACK_S for turning and accelerating."""
-    from ..sim.fto import FtoNavigator
-    from ..sim.hybrid import HybridNavigator
-    from ..sim.kinematics import VehicleState
-    from ..sim.sensor import RangeSensor
-    from ..sim.simulate import simulate_items
-    from ..sim.tangentbug import TangentBug
-    from ..sim.world import World
 
     wp = np.asarray(waypoints, dtype=float)
     nav = None
@@ -121,7 +127,6 @@ def _fly(name: str, waypoints, limits, cruise_mps: float, acceptance_m: float, l
 def random_walk(plan, rng) -> Target:
     """A 2-D random walk from the route's start, of the AWG path's length and speed: steps
     of the mean length of the AWG path's zig-zag segments, i.i.d. uniform headings."""
-    from ..planner import ADDITIONAL
 
     seg = np.hypot(*np.diff(plan.path, axis=0).T)
     zig = (plan.kind[:-1] == ADDITIONAL) | (plan.kind[1:] == ADDITIONAL)
@@ -137,9 +142,7 @@ def random_walk(plan, rng) -> Target:
 def derived_sources(seed: int):
     """A cat-map and a keyed source derived from ``seed`` (for a mission given without a
     key: the assessment must be reproducible, and these keys are thrown away)."""
-    import hashlib
 
-    from ..chaos import CatMapSource, KeyedSource
 
     h = hashlib.sha256(b"protean-mav assess v1\0" + str(int(seed)).encode()).digest()
     x0 = ((int.from_bytes(h[:7], "big") >> 3) | 1) / float(1 << 53)
@@ -159,7 +162,6 @@ def exposure_zone(local, exposure: str):
     when it has none); "obstacles" - within NEAR_OBSTACLE_M of an obstacle, known or not
     (the adversary sees the real world; this is where the hybrid differs from AWG);
     "everywhere". A shapely geometry in local metres, or None."""
-    import shapely
 
     if exposure == "everywhere" or (exposure == "danger" and not local.danger):
         return None
@@ -191,7 +193,6 @@ _PLANS: dict = {}
 
 def _planned(shared, source_name: str):
     """The mission planned with one of the shared sources (cached per worker)."""
-    from ..pipeline import plan_geo_mission
 
     geo, sources, _seed = shared
     key = (id(shared), source_name)
@@ -205,8 +206,6 @@ def make_target(shared, job: tuple[str, bool]):
     """One target: (Target, path speed, legs, exposed). A pure function of (shared, job),
     shared = (GeoMission, {"catmap": source, "keyed": source}, seed), so the flights can run
     on any executor."""
-    from ..pipeline import vehicle_limits
-    from ..sim.kinematics import VehicleLimits
 
     name, flown = job
     _geo, _sources, seed = shared
@@ -250,7 +249,6 @@ def build_scenario(geo, *, seed: int = 0, sources=None, paths=PATHS, flown: bool
     (default: derived from the seed); ``paths``: which of PATHS; ``flown``: also fly them
     (protean_mav.sim), the flights spread over ``executor`` (default: this process);
     ``exposure``: where shots are taken (see ``exposure_zone``)."""
-    from ..executor import LocalExecutor
 
     if sources is None:
         cat, keyed = derived_sources(seed)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..awg import leg_constants
+from ..planner import ADDITIONAL, lap_forward
 
 A = np.array([[1.0, 1.0], [1.0, 2.0]])  # eq. (1) as a matrix
 #: Integer wraps of A s for s in [0, 1)^2 (with a noise margin): A s - (A s mod 1).
@@ -127,7 +128,6 @@ class WindowResult:
 def awg_triples(plan) -> np.ndarray:
     """Path indices k of plan points where k, k+1, k+2 are AWG waypoints with indices
     j, j+1, j+2 on one leg of one lap (no waypoint dropped between them)."""
-    from ..planner import ADDITIONAL
 
     aw = plan.kind == ADDITIONAL
     k = np.arange(len(plan.path) - 2)
@@ -141,7 +141,6 @@ def awg_triples(plan) -> np.ndarray:
 def flown_legs(plan) -> tuple:
     """Every leg in flying order, lap after lap: (lap, leg, M_i, LegFrame, end vertex) - the
     public structure of the plan (route, danger legs, eq. 10) an attacker can rebuild."""
-    from ..planner import lap_forward
 
     ref = plan.reference_xy
     v = plan.v_mps * plan.tau_s

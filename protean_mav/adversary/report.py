@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
-import numpy as np
+import io
 
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..executor import LocalExecutor
+from ..pipeline import bind_key, plan_geo_mission
 from .assess import (
     PATHS,
     PREDICTORS,
@@ -23,9 +28,6 @@ def assess_mission(geo, *, key=None, seed: int = 0, shots: int = 2000, paths=PAT
                    on_done=None, exposure: str = "danger") -> dict:
     """Plan, fly, shoot and count. ``key``: a MissionKey whose source's AWG path is the
     key's own (it must belong to ``geo``); the other source comes from ``seed``."""
-    from ..executor import LocalExecutor
-    from ..pipeline import bind_key, plan_geo_mission
-
     observer = observer or Observer()
     shooter = shooter or Shooter()
     cat, keyed = derived_sources(seed)
@@ -99,21 +101,15 @@ def _cell(r: dict) -> str:
 
 def plot_png(result: dict) -> bytes:
     """Hit rate per path and predictor, one panel per flight time, with 99 % intervals."""
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     flights = result["shooter"]["flight_times_s"]
     labels = []
     for r in result["rows"]:
         lab = f"{r['path']}\n({r['track']})"
         if lab not in labels:
             labels.append(lab)
-    fig, axes = plt.subplots(len(flights), 1, figsize=(11, 2.6 * len(flights)), sharex=True,
-                             squeeze=False)
+    # matplotlib's object API (no pyplot): no global backend or figure state to touch
+    fig = Figure(figsize=(11, 2.6 * len(flights)))
+    axes = fig.subplots(len(flights), 1, sharex=True, squeeze=False)
     width = 0.8 / len(PREDICTORS)
     x = np.arange(len(labels))
     for ax, tf in zip(axes[:, 0], flights):
@@ -135,5 +131,4 @@ def plot_png(result: dict) -> bytes:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
     return buf.getvalue()

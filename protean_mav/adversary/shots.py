@@ -15,9 +15,10 @@ Pure numpy, no I/O.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+import shapely
 
 #: Time resolution of a target's exposure (inside a danger zone), seconds.
 EXPOSED_GRID_S = 0.1
@@ -89,11 +90,9 @@ class Target:
 
     def exposed_in(self, zone) -> Target:
         """This target with its exposure to ``zone`` (a shapely geometry, or None)."""
-        from dataclasses import replace
 
         if zone is None:
             return self
-        import shapely
 
         grid = np.arange(float(self.t_s[0]), float(self.t_s[-1]), EXPOSED_GRID_S)
         p = self.at(grid)

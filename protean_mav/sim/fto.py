@@ -25,10 +25,13 @@ the set of active FTOs and hands their edges to the inner TangentBug's sensor.
 from __future__ import annotations
 
 import hashlib
+import hmac
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from shapely import affinity
+from shapely.geometry import Point, box
 
 from ..chaos import cat_map, check_initial_state
 from .sensor import EdgeSet
@@ -70,7 +73,6 @@ class FtoParams:
         float ``x0``/``y0``), domain-separated so the FTO stream differs from the AWG one
         while every ally holding the key can recompute it."""
         if getattr(key, "source", "catmap") == "keyed":  # HMAC of the 256-bit secret
-            import hmac
 
             h = hmac.digest(key.keyed_secret, b"protean-mav fto v1\0", "sha256")
         else:
@@ -173,8 +175,6 @@ def place_fto(draw: FtoDraw, pos_xy, heading_rad: float, depth_m: float):
     """The FTO rectangle for ``draw`` in front of a robot at ``pos_xy`` heading
     ``heading_rad`` (ENU, from east): a wall ``width x depth`` across the course, its near
     face at least ``ahead_m`` from the robot."""
-    from shapely import affinity
-    from shapely.geometry import Point, box
 
     pos = np.asarray(pos_xy, dtype=float)
     h = np.array((math.cos(heading_rad), math.sin(heading_rad)))
@@ -270,7 +270,6 @@ class FtoNavigator:
         return draw.onset_s + draw.duration_s
 
     def _spawn(self, draw: FtoDraw, pos, goal, t_s: float) -> None:
-        from shapely.geometry import Point
 
         heading = self._heading
         if heading is None:
