@@ -33,6 +33,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "figures": ("figures", "Draw the paper's figures (PNG) from our implementation."),
     "plot": ("plot", "Draw a plan or a flown track as a PNG."),
     "assess": ("assess", "Hit probability of an adversary against a mission's paths."),
+    "preview": ("preview", "Draw a plan on a map in one self-contained HTML file (offline)."),
+    "serve": ("serve", "Live map of several vehicles beside where their keys say they are."),
 }
 
 
