@@ -47,6 +47,7 @@ import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 from shapely.validation import explain_validity
 
+from .chaos import SOURCES
 from .errors import MissionInputError
 from .frame import LocalFrame
 from .gis import gis_document, is_gis_path
@@ -539,6 +540,14 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
                 f"{vehicle!r}"
             )
         kw["vehicle"] = vehicle
+    if "source" in props and props["source"] is not None:
+
+        if props["source"] not in SOURCES:
+            raise MissionInputError(
+                f"{where}: {what} 'source' must be one of {', '.join(SOURCES)}, got "
+                f"{props['source']!r}"
+            )
+        kw["source"] = props["source"]
     if kw.get("vehicle") == "copter" and kw.get("altitude_m") is not None \
             and kw["altitude_m"] <= 0:
         raise MissionInputError(f"{where}: {what} 'altitude_m' must be > 0 for a copter")

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .chaos import CatMapSource
 from .errors import InfeasibleMissionError, KeyDoesNotFitError, KeyFileError, MissionInputError
 from .fileio import write_many_atomic
 from .formats.geojson_out import path_geojson
@@ -28,7 +29,7 @@ from .frame import LocalFrame
 from .geo import localize, parse_mission
 from .item_builder import build_fence_items, build_mission_items
 from .items import home_item, with_home_item
-from .key import MissionKey, mission_digest, new_key
+from .key import DEFAULT_SOURCE, MissionKey, mission_digest, new_key
 from .metrics import plan_metrics
 from .patrol import GeoMission, LocalMission, MissionParams
 from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
@@ -72,13 +73,13 @@ def _closed_route(local: LocalMission) -> np.ndarray:
     return r
 
 
-def _plan(local: LocalMission, tmax_s: float, x0: float, y0: float, alpha_m: float) -> Plan:
+def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
     p = local.params
     return plan_local(
         _closed_route(local),
         tmax_s,
-        x0,
-        y0,
+        None,
+        None,
         alpha_m,
         laps=p.laps,
         tau_s=p.tau_s,
@@ -87,11 +88,17 @@ def _plan(local: LocalMission, tmax_s: float, x0: float, y0: float, alpha_m: flo
         obstacles=local.obstacles,
         boundary=local.boundary.geometry if local.boundary is not None else None,
         safety_buffer_m=p.safety_buffer_m,
+        source=source,
     )
 
 
-def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
-    """Plan a GeoMission with the cat-map state (x0, y0) of its key."""
+def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
+                     source=None) -> PlannedMission:
+    """Plan a GeoMission with the cat-map state (x0, y0), or with an entropy ``source`` of
+    protean_mav.chaos (what ``MissionKey.entropy()`` returns)."""
+
+    if source is None:
+        source = CatMapSource(x0, y0)
 
     local, frame = localize(geo)
     # Quantise the route to 1 micrometre. The projection round trip leaves ~1e-10 m of noise,
@@ -112,8 +119,8 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
     def alpha_max() -> float:
         assert p.max_speed_mps is not None  # called only when the vehicle's speed is known
         return estimate_alpha_max(
-            route, tmax_s, x0, y0, p.max_speed_mps, tau_s=p.tau_s,
-            closed=local.closed, danger=danger, sim_laps=max(20, p.laps),
+            route, tmax_s, None, None, p.max_speed_mps, tau_s=p.tau_s,
+            closed=local.closed, danger=danger, sim_laps=max(20, p.laps), source=source,
         )
 
     alpha_max_m = None
@@ -127,18 +134,18 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
                 f"no zig-zag fits: the largest feasible alpha is {alpha_max_m:.3f} m; "
                 "allow more time per lap"
             )
-        plan = _plan(local, tmax_s, x0, y0, alpha_m)
+        plan = _plan(local, tmax_s, source, alpha_m)
         while p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
             alpha_m = round(alpha_m * 0.95, 2)  # the long-path estimate was optimistic
-            plan = _plan(local, tmax_s, x0, y0, alpha_m)
+            plan = _plan(local, tmax_s, source, alpha_m)
         selected = True
     else:
         alpha_m = float(p.alpha_m)
         if not alpha_m > 0:
             raise MissionInputError(f"alpha must be positive, got {alpha_m!r}")
-        plan = _plan(local, tmax_s, x0, y0, alpha_m)
+        plan = _plan(local, tmax_s, source, alpha_m)
         if p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
-            _alpha_does_not_fit(local, tmax_s, x0, y0, alpha_m, plan.speed_mps, alpha_max())
+            _alpha_does_not_fit(local, tmax_s, source, alpha_m, plan.speed_mps, alpha_max())
         selected = False
 
     resolved = replace(p, alpha_m=alpha_m, tmax_s=tmax_s, speed_mps=None)
@@ -160,7 +167,7 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
     return planned
 
 
-def _alpha_does_not_fit(local: LocalMission, tmax_s: float, x0: float, y0: float,
+def _alpha_does_not_fit(local: LocalMission, tmax_s: float, source,
                         alpha_m: float, speed_mps: float, alpha_max_m: float) -> None:
     """Raise the error for a given alpha this key's laps cannot fly. The message names the
     largest alpha that fits *this key and these laps* (bisected on [0, alpha_m]), so it never
@@ -172,7 +179,7 @@ def _alpha_does_not_fit(local: LocalMission, tmax_s: float, x0: float, y0: float
     lo, hi = 0.0, alpha_m
     while hi - lo > 1e-3:
         mid = 0.5 * (lo + hi)
-        if _plan(local, tmax_s, x0, y0, mid).speed_mps <= p.max_speed_mps:
+        if _plan(local, tmax_s, source, mid).speed_mps <= p.max_speed_mps:
             lo = mid
         else:
             hi = mid
@@ -187,9 +194,10 @@ def _alpha_does_not_fit(local: LocalMission, tmax_s: float, x0: float, y0: float
     raise InfeasibleMissionError(f"{head}; lower alpha_m or allow more time per lap")
 
 
-def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 8
-                 ) -> tuple[PlannedMission, MissionKey]:
-    """Plan ``geo`` with a fresh key from the CSPRNG (``key.new_key``), drawing again while
+def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 8,
+                 source: str = DEFAULT_SOURCE) -> tuple[PlannedMission, MissionKey]:
+    """Plan ``geo`` with a fresh key of entropy ``source`` from the CSPRNG
+    (``key.new_key``), drawing again while
     the key does not fit (KeyDoesNotFitError: the mission's alpha is below Sec. 4's alpha_max
     but this key's laps need more speed than the vehicle has; about 1 key in 30 for case
     study 1's one lap at alpha 1.7 m). Rejecting such keys tells an adversary only that the
@@ -198,9 +206,9 @@ def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 
     if attempts < 1:
         raise ValueError("attempts must be >= 1")
     for k in range(attempts):
-        key = new_key().with_start(start_utc)
+        key = new_key(source).with_start(start_utc)
         try:
-            return plan_geo_mission(geo, key.x0, key.y0), key
+            return plan_geo_mission(geo, source=key.entropy()), key
         except KeyDoesNotFitError:
             if k == attempts - 1:
                 raise
@@ -314,7 +322,7 @@ def planned_from_key(key: MissionKey) -> PlannedMission:
         geo = parse_mission(key.mission, source="key")
     except MissionInputError as exc:
         raise KeyFileError(f"the key's mission is damaged: {exc}") from None
-    return plan_geo_mission(geo, key.x0, key.y0)
+    return plan_geo_mission(geo, source=key.entropy())
 
 
 def render_outputs(planned: PlannedMission) -> dict[str, str]:
@@ -379,6 +387,7 @@ def summary(planned: PlannedMission, key: MissionKey) -> dict:
         "duration_s": round(plan.duration_s, 3),
         "timing": "constant-speed" if planned.track is None else "kinematic",
         "flown_duration_s": round(float(planned.track.t_s[-1]), 3) if planned.track is not None else None,
+        "source": plan.source,
         "alpha_m": plan.alpha_m,
         "alpha_selected": planned.alpha_selected,
         "alpha_max_m": None if planned.alpha_max_m is None else round(planned.alpha_max_m, 3),
@@ -409,11 +418,11 @@ def fit_capacity(planned: PlannedMission, key: MissionKey, max_items: int):
         # Items grow about linearly with laps: jump close, then step.
         laps = max(1, min(laps - 1, int(laps * max_items / n)))
         geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps))
-        planned = plan_geo_mission(geo, key.x0, key.y0)
+        planned = plan_geo_mission(geo, source=key.entropy())
         n = item_count(planned)
     while n <= max_items and laps < laps0:  # step back up to the most laps that fit
         geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps + 1))
-        trial = plan_geo_mission(geo, key.x0, key.y0)
+        trial = plan_geo_mission(geo, source=key.entropy())
         if item_count(trial) > max_items:
             break
         planned, laps, n = trial, laps + 1, item_count(trial)
