@@ -593,3 +593,31 @@ def test_client_download_cancel_sends_operation_cancelled():
     (ack,) = dl.cancel(0.1)
     assert ack.type == C.MAV_MISSION_OPERATION_CANCELLED and dl.error.kind == "cancelled"
     assert dl.cancel(0.2) == []
+
+
+def test_client_upload_survives_a_late_duplicate_count_that_restarts_the_vehicle():
+    """The first MISSION_COUNT reaches the vehicle a second time, late, after it has asked
+    for later items: the vehicle begins its receive again (as ArduPilot does on a new count
+    from the same ground station) and NAKs the next item as out of sequence. The client
+    takes the NAK as final only if no request follows; the vehicle asks again from item 0
+    and the upload completes."""
+    late = lambda d, m, k: ([0.0, 0.35] if d == "up" and m.get_type() == "MISSION_COUNT"  # noqa: E731
+                            and k == 0 else [0.0])
+    srv = server()
+    up, wire = upload(srv, items(20), late)
+    assert up.error is None, up.error
+    assert wire.sent["down"].count("MISSION_ACK") >= 2  # the NAK, then the acceptance
+    assert keys(srv.store.plans[0]) == keys(items(20))
+
+
+def test_client_upload_out_of_sequence_nak_with_no_request_after_it_fails_in_a_sentence():
+    up = Upload(items(3), **client_kw())
+    up.start(0.0)
+    veh = Side(VEHICLE)
+    assert up.feed(on_wire(veh, codec.request_message(GCS, 0, 0)), 0.01) != []
+    nak = on_wire(veh, codec.ack_message(GCS, C.MAV_MISSION_INVALID_SEQUENCE, 0))
+    assert up.feed(nak, 0.02) == [] and not up.done
+    assert up.poll(0.03) == [] and not up.done  # within the step's timeout: still waiting
+    up.poll(up.next_due() + 1e-6)
+    assert up.done and up.error is not None and up.error.kind == "rejected"
+    assert "out of sequence" in up.error.text

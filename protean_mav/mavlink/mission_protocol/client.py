@@ -38,6 +38,7 @@ from ...items import MissionItem, compare_items
 from . import codec
 from .constants import (
     MAV_MISSION_ACCEPTED,
+    MAV_MISSION_INVALID_SEQUENCE,
     MAV_MISSION_NO_SPACE,
     MAV_MISSION_OPERATION_CANCELLED,
     TYPE_NAMES,
@@ -280,6 +281,7 @@ class Upload(_Transfer):
         self.sub: Download | None = None  # read-back (lost final ACK)
         self.probe: _CapacityProbe | None = None  # NO_SPACE: how many fit?
         self.capacity: int | None = None  # NO_SPACE: items the vehicle accepts, if it said
+        self.nak: int | None = None  # a mid-transfer NAK not yet followed by a request
 
     @property
     def n(self) -> int:
@@ -322,6 +324,7 @@ class Upload(_Transfer):
         elif self.silent or not self.fresh:
             self.timer.new_step()
         self.silent = 0
+        self.nak = None
         self.requested.add(seq)
         self.last_seq = seq
         self.fresh = True
@@ -353,6 +356,15 @@ class Upload(_Transfer):
                     result)
             self.probe = _CapacityProbe(self, n)
             return self.probe.start(now)
+        if result == MAV_MISSION_INVALID_SEQUENCE and self.last_seq is not None:
+            # Not the end, yet: a MISSION_COUNT we re-sent may have reached the vehicle
+            # late, after it had asked for later items; it then began its receive again
+            # (a vehicle restarts on a new count from the same ground station, as
+            # ArduPilot's MissionItemProtocol does) and NAKs the item we sent for its
+            # earlier request. It will ask again from item 0. Only when it does not ask
+            # within the step's timeout is the NAK its verdict.
+            self.nak = result
+            return []
         return self._rejected(result, self.last_seq)
 
     def poll(self, now: float) -> list:
@@ -364,6 +376,8 @@ class Upload(_Transfer):
             return self._silence(len(self.requested), self.n, self._step(), now)
         if now < self.step_deadline:
             return []
+        if self.nak is not None:  # the vehicle NAKed and did not ask again
+            return self._rejected(self.nak, self.last_seq)
         self.silent += 1
         all_asked = self.n > 0 and len(self.requested) == self.n
         # Waiting only for the final ACK: a few re-sends of the last item, then read the
