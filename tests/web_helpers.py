@@ -88,8 +88,13 @@ def blend(hex_colour: str, alpha: float, under=(255, 255, 255)) -> tuple[int, in
 
 
 def secrets_of(key_path) -> list[str]:
-    """The key's secret as the key file writes it (hex) and as Python prints the floats."""
+    """The key's secret as the key file writes it, and as Python would print it: a keyed
+    key's 256-bit secret (hex, both halves), or a cat-map key's state (hex floats, repr)."""
     sec = json.loads(key_path.read_text())["secret"]
+    if "keyed" in sec:
+        hx = sec["keyed"]
+        assert len(hx) == 64
+        return [hx, hx[:32], hx[32:], hx.upper()]
     out = [sec["x0"], sec["y0"]]
     for v in sec.values():
         f = float.fromhex(v)
