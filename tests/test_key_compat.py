@@ -1,0 +1,52 @@
+"""Keys made before the kinematic default still replay bit-identically.
+
+tests/data/v1_keys/ holds key files (format version 1, bound to their mission) written by
+`protean-mav keygen --state 0.4,0.644` and `protean-mav plan --key` at commit a591de8,
+before `plan` learnt to record "timing" and the vehicle's default limits in the mission:
+two without limits (constant-speed schedule) and one planned with --max-accel 2
+--max-yaw-rate 90 (kinematic schedule). The hashes below were taken with that commit's code;
+an ally holding one of these keys must see exactly the same files and positions today.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from protean_mav.key import load_key
+from protean_mav.pipeline import planned_from_key, render_outputs
+from protean_mav.replay import Replay
+
+DATA = Path(__file__).parent / "data" / "v1_keys"
+
+PINNED = {
+    "campus_patrol": {"mission.plan": "72e1c4900f27821f", "mission.waypoints": "ce5d7c3c1edbae4d",
+                      "path.geojson": "4590efd0c1834ee2", "replay": "6b27251d7b3fd092",
+                      "fingerprint": "a91f-8495-f1bc"},
+    "case2_square": {"mission.plan": "215f538be6edc28e", "mission.waypoints": "908eb0015b17b9d0",
+                     "path.geojson": "34da8831ef7fd7ce", "replay": "b0f5b75ca5c5cf33",
+                     "fingerprint": "5b71-e862-4a3a"},
+    "campus_kin": {"mission.plan": "a9bf3f2e4fe7c7de", "mission.waypoints": "ac313bac933d3e0c",
+                   "path.geojson": "b9e60da9bb371ffc", "replay": "0db52493beb2cd22",
+                   "fingerprint": "3a65-d86c-481f"},
+}
+
+
+@pytest.mark.parametrize("name", sorted(PINNED))
+def test_v1_key_replays_bit_identically(name, tmp_path):
+    path = tmp_path / f"{name}.key"
+    shutil.copy(DATA / f"{name}.key", path)
+    path.chmod(0o600)  # git does not keep the 0600 mode; a key file must have it
+    key = load_key(path)
+    assert "timing" not in key.mission["features"][0]["properties"]
+    planned = planned_from_key(key)
+    got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
+    r = Replay(planned)
+    t = np.linspace(-5, r.duration_s + 5, 2001)
+    got["replay"] = hashlib.sha256(r.positions(t).tobytes()).hexdigest()[:16]
+    got["fingerprint"] = key.fingerprint()
+    assert got == PINNED[name]
