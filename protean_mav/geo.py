@@ -37,7 +37,7 @@ import numpy as np
 
 from .errors import MissionInputError
 from .frame import LocalFrame
-from .mission import VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
+from .mission import TIMINGS, VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
 
 ROLES = ("patrol", "danger", "obstacle", "boundary")
 
@@ -480,6 +480,7 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
         "max_speed_mps": {}, "acceptance_radius_m": {},
         "safety_buffer_m": {"positive": False, "minimum": 0.0},
         "max_accel_mps2": {}, "max_yaw_rate_dps": {},
+        "speed_reserve_pct": {"positive": False, "minimum": 0.0, "maximum": 90.0},
     }
     for key, opts in checks.items():
         val = _num(props, key, where, what=what, **opts)
@@ -506,6 +507,13 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
                 f"{vehicle!r}"
             )
         kw["vehicle"] = vehicle
+    if "timing" in props and props["timing"] is not None:
+        timing = props["timing"]
+        if timing not in TIMINGS:
+            raise MissionInputError(
+                f"{where}: {what} 'timing' must be one of {', '.join(TIMINGS)}, got {timing!r}"
+            )
+        kw["timing"] = timing
     if kw.get("vehicle") == "copter" and kw.get("altitude_m") is not None \
             and kw["altitude_m"] <= 0:
         raise MissionInputError(f"{where}: {what} 'altitude_m' must be > 0 for a copter")

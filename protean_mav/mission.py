@@ -11,6 +11,9 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 VEHICLES = ("rover", "copter")
+#: How the schedule (waypoint k due at t_k) is computed: the plan's constant speed, or the
+#: vehicle's kinematics (protean_mav.sim) flying the mission as uploaded.
+TIMINGS = ("constant-speed", "kinematic")
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,12 @@ class MissionParams:
     # constant speed: turns and acceleration cost time on a real vehicle.
     max_accel_mps2: float | None = None
     max_yaw_rate_dps: float | None = None  # rover only
+    # "constant-speed" or "kinematic"; None (missions and keys made before it existed):
+    # kinematic exactly when max_accel_mps2 is given. `plan` always records it.
+    timing: str | None = None
+    # Share of max_speed_mps the planned cruise speed must leave free, percent, so that a
+    # vehicle that lost time can make it up (the time-keeper). None: no reserve (old keys).
+    speed_reserve_pct: float | None = None
 
     def merged(self, overrides: dict[str, Any]) -> MissionParams:
         """A copy with every non-None value of ``overrides`` applied (CLI over file)."""

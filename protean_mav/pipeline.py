@@ -40,6 +40,20 @@ class PlannedMission:
     def home_lonlat(self) -> tuple[float, float]:
         return self.geo.home_lonlat or self.geo.patrol_lonlat[0]
 
+    @property
+    def waypoint_t_s(self) -> np.ndarray:
+        """When each waypoint of ``plan.path`` is due on the key's schedule: the plan's
+        constant-speed times, or when the kinematic track reaches it."""
+        if self.track is None:
+            return self.plan.t_s
+        first = 3 if self.geo.params.vehicle == "copter" else 2  # home, (takeoff), speed
+        reached = {e.seq: e.t_s for e in self.track.events if e.how == "reached"}
+        t, last = [], 0.0
+        for k in range(len(self.plan.path)):
+            last = reached.get(first + k, last)
+            t.append(last)
+        return np.array(t)
+
 
 def resolve_tmax(local: LocalMission) -> float:
     p = local.params
@@ -94,11 +108,13 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
             f"t_max {tmax_s:g} s is too short for this vehicle: the reference route alone "
             f"needs {v_mps:.3f} m/s, its maximum is {p.max_speed_mps:g} m/s"
         )
+    # The cruise speed may use only what the speed reserve leaves of the vehicle's maximum.
+    cruise_max = cruise_limit_mps(p)
     danger = local.danger if local.danger else None
 
     def alpha_max() -> float:
         return estimate_alpha_max(
-            route, tmax_s, x0, y0, p.max_speed_mps, tau_s=p.tau_s,
+            route, tmax_s, x0, y0, cruise_max, tau_s=p.tau_s,
             closed=local.closed, danger=danger, sim_laps=max(20, p.laps),
         )
 
@@ -114,7 +130,7 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
                 "allow more time per lap"
             )
         plan = _plan(local, tmax_s, x0, y0, alpha_m)
-        while p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
+        while cruise_max is not None and plan.speed_mps > cruise_max:
             alpha_m = round(alpha_m * 0.95, 2)  # the long-path estimate was optimistic
             plan = _plan(local, tmax_s, x0, y0, alpha_m)
         selected = True
@@ -123,7 +139,9 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
         if not alpha_m > 0:
             raise MissionInputError(f"alpha must be positive, got {alpha_m!r}")
         plan = _plan(local, tmax_s, x0, y0, alpha_m)
-        if p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
+        if cruise_max is not None and plan.speed_mps > cruise_max:
+            if plan.speed_mps <= p.max_speed_mps:
+                raise InfeasibleMissionError(_reserve_message(plan, p, tmax_s))
             alpha_max_m = alpha_max()
             raise InfeasibleMissionError(
                 f"alpha {alpha_m:g} m needs {plan.speed_mps:.3f} m/s but the vehicle's maximum "
@@ -146,9 +164,93 @@ def plan_geo_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
         alpha_selected=selected,
         alpha_max_m=alpha_max_m,
     )
-    if resolved.max_accel_mps2 is not None:
+    if schedule_timing(resolved) == "kinematic":
         planned = replace(planned, track=kinematic_track(planned))
     return planned
+
+
+def cruise_limit_mps(params: MissionParams) -> float | None:
+    """The fastest cruise speed a plan may ask for: max_speed_mps less the speed reserve."""
+    if params.max_speed_mps is None:
+        return None
+    return params.max_speed_mps * (1.0 - (params.speed_reserve_pct or 0.0) / 100.0)
+
+
+def _reserve_message(plan: Plan, p: MissionParams, tmax_s: float) -> str:
+    left_pct = 100.0 * (1.0 - plan.speed_mps / p.max_speed_mps)
+    need_tmax_s = tmax_s * plan.speed_mps / cruise_limit_mps(p)
+    return (
+        f"no speed reserve: the plan cruises at {plan.speed_mps:.3f} m/s, leaving "
+        f"{left_pct:.1f} % of the vehicle's {p.max_speed_mps:g} m/s free, and the speed "
+        f"reserve is {p.speed_reserve_pct:g} % (cruise at most {cruise_limit_mps(p):.3f} m/s); "
+        f"allow about {need_tmax_s:.0f} s per lap, a smaller alpha, or a lower --speed-reserve"
+    )
+
+
+def schedule_timing(params: MissionParams) -> str:
+    """Which schedule a mission's parameters ask for. A mission without ``timing`` (every
+    key made before it was recorded) keeps the old rule: kinematic exactly when the
+    vehicle's acceleration limit is given."""
+    if params.timing is not None:
+        return params.timing
+    return "kinematic" if params.max_accel_mps2 is not None else "constant-speed"
+
+
+#: Share of the vehicle's top speed a new plan keeps in reserve unless told otherwise.
+DEFAULT_SPEED_RESERVE_PCT = 15.0
+
+
+def resolve_new_mission(geo: GeoMission) -> GeoMission:
+    """What `plan` does to a mission before planning it: every choice the schedule depends
+    on is made here and recorded in the parameters (so in the key). Right by default: with
+    no timing asked for, the schedule is kinematic, and limits not given are the vehicle
+    type's defaults (``VehicleLimits.default``: ArduPilot's own parameter defaults, the
+    ones protean-sitl starts with)."""
+    from .sim.kinematics import VehicleLimits
+
+    p = geo.params
+    base = VehicleLimits.default(p.vehicle)
+    fill = {
+        "timing": p.timing or "kinematic",
+        "speed_reserve_pct": (DEFAULT_SPEED_RESERVE_PCT if p.speed_reserve_pct is None
+                              else p.speed_reserve_pct),
+        "max_speed_mps": p.max_speed_mps or base.max_speed_mps,
+    }
+    if fill["timing"] == "kinematic":
+        fill["max_accel_mps2"] = p.max_accel_mps2 or base.max_accel_mps2
+        if p.vehicle == "rover":
+            fill["max_yaw_rate_dps"] = p.max_yaw_rate_dps or base.max_yaw_rate_dps
+    return replace(geo, params=replace(p, **fill))
+
+
+def plan_new_mission(geo: GeoMission, x0: float, y0: float) -> PlannedMission:
+    """Plan a mission read from a file (what `plan` runs): defaults resolved and recorded
+    (``resolve_new_mission``), then the checks that only a new plan makes."""
+    planned = plan_geo_mission(resolve_new_mission(geo), x0, y0)
+    check_acceptance_radius(planned)
+    return planned
+
+
+def check_acceptance_radius(planned: PlannedMission) -> None:
+    """A waypoint is reached anywhere inside the acceptance radius; when that radius is not
+    small against the spacing of the zig-zag's waypoints, the vehicle turns for the next one
+    before it has flown the last: the zig-zag is cut and the replay is wrong. Refuse a
+    radius above half the median spacing of consecutive AWG waypoints."""
+    plan = planned.plan
+    awg = plan.is_awg
+    pair = awg[1:] | awg[:-1]
+    if not pair.any():
+        return
+    gaps = np.hypot(*np.diff(plan.path, axis=0).T)[pair]
+    median_m = float(np.median(gaps))
+    radius_m = planned.geo.params.acceptance_radius_m
+    if radius_m > 0.5 * median_m:
+        raise InfeasibleMissionError(
+            f"acceptance radius {radius_m:g} m is too large for this zig-zag: its waypoints "
+            f"are a median {median_m:.2f} m apart (10th percentile "
+            f"{float(np.percentile(gaps, 10)):.2f} m), so the vehicle would cut it; use at "
+            f"most {0.5 * median_m:.2f} m (half the median spacing), or a larger alpha or tau"
+        )
 
 
 #: Physics step of the kinematic schedule; the SITL runs the same step.
@@ -156,16 +258,15 @@ KINEMATIC_DT_S = 0.02
 
 
 def vehicle_limits(params: MissionParams):
-    """The sim's VehicleLimits for a mission's measured limits (None: constant speed)."""
-    if params.max_accel_mps2 is None:
-        return None
+    """The sim's VehicleLimits for a mission's limits; ones not given are the vehicle
+    type's defaults."""
     from .sim.kinematics import VehicleLimits
 
     base = VehicleLimits.default(params.vehicle)
     return replace(
         base,
         max_speed_mps=params.max_speed_mps or base.max_speed_mps,
-        max_accel_mps2=params.max_accel_mps2,
+        max_accel_mps2=params.max_accel_mps2 or base.max_accel_mps2,
         max_yaw_rate_dps=params.max_yaw_rate_dps or base.max_yaw_rate_dps,
     )
 
@@ -334,6 +435,10 @@ def summary(planned: PlannedMission, key: MissionKey) -> dict:
         "tmax_s": plan.tmax_s,
         "duration_s": round(plan.duration_s, 3),
         "timing": "constant-speed" if planned.track is None else "kinematic",
+        "speed_reserve_pct": planned.geo.params.speed_reserve_pct,
+        "max_accel_mps2": planned.geo.params.max_accel_mps2,
+        "max_yaw_rate_dps": planned.geo.params.max_yaw_rate_dps,
+        "acceptance_radius_m": planned.geo.params.acceptance_radius_m,
         "flown_duration_s": round(float(planned.track.t_s[-1]), 3) if planned.track is not None else None,
         "alpha_m": plan.alpha_m,
         "alpha_selected": planned.alpha_selected,

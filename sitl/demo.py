@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     mav, sitl = str(bindir / "protean-mav"), str(bindir / "protean-sitl")
 
     _run(mav, "plan", str(ROOT / "missions" / "campus_patrol.geojson"), "-o", str(out),
-         "--key", str(out / "patrol.key"), "--laps", "1", "--max-accel", "2", "--max-yaw-rate", "90")
+         "--key", str(out / "patrol.key"), "--laps", "1")
 
     from protean_mav.formats.track_csv import read_sitl_track
     from protean_mav.frame import LocalFrame

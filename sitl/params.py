@@ -10,6 +10,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from protean_mav.sim.kinematics import VehicleLimits
+
+# The limits' defaults are ArduPilot's (VehicleLimits.default cites the sources), the same
+# the planner assumes for a mission that gives none.
+_ROVER = VehicleLimits.default("rover")
+_COPTER = VehicleLimits.default("copter")
+
 MAV_PARAM_TYPE_REAL32 = 9
 
 
@@ -26,8 +33,9 @@ ROVER_PARAMS = (
     ParamSpec("WP_RADIUS", 2.0, 0.05, 100.0, "waypoint acceptance radius (m)"),
     ParamSpec("WP_SPEED", 5.0, 0.1, 50.0, "cruise speed in AUTO (m/s)"),
     ParamSpec("SIM_SPEED_MAX", 5.0, 0.1, 50.0, "vehicle's top speed (m/s)"),
-    ParamSpec("ATC_ACCEL_MAX", 2.0, 0.05, 50.0, "max acceleration and braking (m/s/s)"),
-    ParamSpec("ATC_STR_RAT_MAX", 90.0, 1.0, 1000.0, "max yaw rate (deg/s)"),
+    ParamSpec("ATC_ACCEL_MAX", _ROVER.max_accel_mps2, 0.05, 50.0,
+              "max acceleration and braking (m/s/s)"),
+    ParamSpec("ATC_STR_RAT_MAX", _ROVER.max_yaw_rate_dps, 1.0, 1000.0, "max yaw rate (deg/s)"),
 )
 
 COPTER_PARAMS = (
@@ -35,9 +43,10 @@ COPTER_PARAMS = (
     ParamSpec("WPNAV_SPEED", 1000.0, 10.0, 5000.0, "cruise speed in AUTO (cm/s)"),
     ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, "max climb rate (cm/s)"),
     ParamSpec("WPNAV_SPEED_DN", 150.0, 10.0, 500.0, "max descent rate (cm/s)"),
-    ParamSpec("WPNAV_ACCEL", 300.0, 50.0, 1000.0, "max horizontal acceleration (cm/s/s)"),
+    ParamSpec("WPNAV_ACCEL", 100.0 * _COPTER.max_accel_mps2, 50.0, 1000.0,
+              "max horizontal acceleration (cm/s/s)"),
     ParamSpec("WPNAV_ACCEL_Z", 200.0, 50.0, 1000.0, "max vertical acceleration (cm/s/s)"),
-    ParamSpec("SIM_SPEED_MAX", 10.0, 0.1, 50.0, "vehicle's top speed (m/s)"),
+    ParamSpec("SIM_SPEED_MAX", _COPTER.max_speed_mps, 0.1, 50.0, "vehicle's top speed (m/s)"),
 )
 
 COMMON_PARAMS = (

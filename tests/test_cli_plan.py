@@ -54,10 +54,17 @@ def test_case1_summary_matches_paper_parameters(tmp_path):
     assert info["alpha_m"] == 1.7
 
 
-def test_replay_returns_waypoints_at_their_times(tmp_path):
+@pytest.mark.parametrize("timing", ["constant-speed", "kinematic"])
+def test_replay_returns_waypoints_at_their_times(tmp_path, timing):
+    """path.geojson's t_s is the key's schedule. At constant speed the replay is exactly at
+    each waypoint at its time; on the kinematic schedule the waypoint is reached when the
+    vehicle enters its acceptance radius (0.2 m in this mission)."""
+    from protean_mav.frame import LocalFrame
+
     out = tmp_path / "o"
     key = paper_key(tmp_path)
-    plan_json(OCT, out, "--key", key)
+    info = plan_json(OCT, out, "--key", key, "--timing", timing)
+    assert info["timing"] == timing
     gj = json.loads((out / "path.geojson").read_text())
     pts = [f for f in gj["features"] if f["geometry"]["type"] == "Point" and "t_s" in f["properties"]]
     assert pts
@@ -66,7 +73,11 @@ def test_replay_returns_waypoints_at_their_times(tmp_path):
         proc = run_cli("replay", key, "--at", t, check=True)
         got = json.loads(proc.stdout)
         lon, lat = f["geometry"]["coordinates"][:2]
-        assert abs(got["lat"] - lat) < 1e-7 and abs(got["lon"] - lon) < 1e-7
+        if timing == "constant-speed":
+            assert abs(got["lat"] - lat) < 1e-7 and abs(got["lon"] - lon) < 1e-7
+        else:
+            e, n = LocalFrame(lon, lat).to_enu(np.array([got["lon"]]), np.array([got["lat"]]))
+            assert float(np.hypot(e[0], n[0])) <= 0.2 + 0.02  # + one 20 ms physics step
 
 
 def test_replay_series_and_iso_time(tmp_path):

@@ -1,8 +1,9 @@
 """End to end on the SITL: plan a bundled mission, `upload --verify --start`, fly it at
 40x, then check the flown track against the plan and against ally replay from the key.
 
-The mission carries the vehicle's limits (the SITL rover's defaults: 2 m/s^2, 90 deg/s),
-so the key's schedule is the kinematic one (README, "Calibrating the vehicle's limits").
+Out of the box: the mission gives no limits and no timing, so `plan` schedules by the
+rover's default limits (ArduPilot's ATC_ACCEL_MAX 1 m/s^2, ATC_STR_RAT_MAX 120 deg/s, which
+protean-sitl starts with); the key's schedule is the kinematic one.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def _wait_mission_end(url_port: int, last_seq: int, timeout_s: float) -> None:
 def test_fly_campus_patrol_and_replay_predicts_the_track(tmp_path):
     out = tmp_path / "campus"
     plan = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o", str(out),
-                   "--laps", "1", "--max-accel", "2", "--max-yaw-rate", "90", "--json")
+                   "--laps", "1", "--json")
     assert plan.returncode == 0, plan.stderr
     info = json.loads(plan.stdout)
     assert info["timing"] == "kinematic"

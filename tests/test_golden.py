@@ -3,6 +3,15 @@
 These hashes pin key-format version 1 (protean_mav.key.VERSION). If a change alters them,
 it changed what allies recompute from a key: that is a breaking change of the key format -
 bump VERSION and update the vectors in the same commit, saying why.
+
+The vectors are of what `protean-mav plan` makes (``plan_new_mission``). Fingerprints changed
+when `plan` began to record the schedule's timing ("kinematic" by default), the vehicle's
+default limits and the speed reserve in the mission bound into the key (issue 9): the
+mission files' bytes did not change, the key's mission document did. case1_octagon.geojson
+gained "speed_reserve_pct": 0 (the paper's vehicle has no reserve), which changed its key
+too. path.geojson changed because its per-waypoint t_s is now the key's schedule (the
+kinematic one: when the flown track reaches each waypoint), not the constant-speed times.
+mission.plan and mission.waypoints are unchanged. Keys made before keep replaying bit-identically: tests/test_key_compat.py.
 """
 
 import hashlib
@@ -12,7 +21,7 @@ from cli_helpers import MISSIONS
 
 from protean_mav.geo import load_mission
 from protean_mav.key import VERSION, MissionKey
-from protean_mav.pipeline import bind_key, mission_items, plan_geo_mission, render_outputs
+from protean_mav.pipeline import bind_key, mission_items, plan_new_mission, render_outputs
 
 PAPER_STATE = (0.4, 0.644)
 
@@ -20,20 +29,20 @@ GOLDEN = {
     "case1_octagon": {
         "mission.plan": "a70c386d7aefabe5",
         "mission.waypoints": "91a70e66da2247bc",
-        "path.geojson": "947ae7e63289bb24",
-        "fingerprint": "8b13-da50-59da",
+        "path.geojson": "123698effe3b7a92",
+        "fingerprint": "219c-1c45-90af",
     },
     "case2_square": {
         "mission.plan": "215f538be6edc28e",
         "mission.waypoints": "908eb0015b17b9d0",
-        "path.geojson": "34da8831ef7fd7ce",
-        "fingerprint": "5b71-e862-4a3a",
+        "path.geojson": "d4622cf65ddb88cb",
+        "fingerprint": "2cf8-9e8b-e0e3",
     },
     "campus_patrol": {
         "mission.plan": "72e1c4900f27821f",
         "mission.waypoints": "ce5d7c3c1edbae4d",
-        "path.geojson": "4590efd0c1834ee2",
-        "fingerprint": "a91f-8495-f1bc",
+        "path.geojson": "d20e6745a578bb8b",
+        "fingerprint": "2508-d9a7-133f",
     },
 }
 
@@ -45,7 +54,7 @@ def test_key_format_version_is_the_one_pinned():
 @pytest.mark.parametrize("name", sorted(GOLDEN))
 def test_outputs_are_pinned(name):
     geo = load_mission(MISSIONS / f"{name}.geojson")
-    planned = plan_geo_mission(geo, *PAPER_STATE)
+    planned = plan_new_mission(geo, *PAPER_STATE)
     got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
     key, _ = bind_key(MissionKey(*PAPER_STATE), planned)
     got["fingerprint"] = key.fingerprint()
@@ -53,7 +62,7 @@ def test_outputs_are_pinned(name):
 
 
 def test_first_waypoints_of_case1_in_plain_numbers():
-    planned = plan_geo_mission(load_mission(MISSIONS / "case1_octagon.geojson"), *PAPER_STATE)
+    planned = plan_new_mission(load_mission(MISSIONS / "case1_octagon.geojson"), *PAPER_STATE)
     items, fence = mission_items(planned)
     assert items[0].command == 178  # DO_CHANGE_SPEED with the required speed
     assert [(it.x, it.y) for it in items[1:5]] == [

@@ -6,6 +6,9 @@ before `plan` learnt to record "timing" and the vehicle's default limits in the 
 two without limits (constant-speed schedule) and one planned with --max-accel 2
 --max-yaw-rate 90 (kinematic schedule). The hashes below were taken with that commit's code;
 an ally holding one of these keys must see exactly the same files and positions today.
+One deliberate exception: campus_kin's path.geojson, whose per-waypoint t_s were the
+constant-speed times although its replay is kinematic; they are now the kinematic schedule's
+(pinned below as 292b660b96650671, was b9e60da9bb371ffc). Its replay is unchanged.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ PINNED = {
                      "path.geojson": "34da8831ef7fd7ce", "replay": "b0f5b75ca5c5cf33",
                      "fingerprint": "5b71-e862-4a3a"},
     "campus_kin": {"mission.plan": "a9bf3f2e4fe7c7de", "mission.waypoints": "ac313bac933d3e0c",
-                   "path.geojson": "b9e60da9bb371ffc", "replay": "0db52493beb2cd22",
+                   "path.geojson": "292b660b96650671", "replay": "0db52493beb2cd22",
                    "fingerprint": "3a65-d86c-481f"},
 }
 

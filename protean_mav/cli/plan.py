@@ -16,11 +16,14 @@ Examples:
   protean-mav plan missions/campus_patrol.geojson -o out/campus
   protean-mav plan missions/case1_octagon.geojson -o out/oct --laps 12 --json
   protean-mav keygen team.key && protean-mav plan area.geojson -o out/a --key team.key
+  protean-mav plan area.geojson -o out/a --max-accel 1.5 --max-yaw-rate 60 --speed-reserve 20
 
 Writes OUTDIR/mission.plan (QGroundControl), OUTDIR/mission.waypoints (QGC WPL 110,
 Mission Planner / MAVProxy), OUTDIR/path.geojson (any GIS), and the secret key
 (OUTDIR/patrol.key unless --key names one; mode 0600). Same key + same mission gives
-byte-identical files.""",
+byte-identical files. The schedule allies replay is, by default, the vehicle's
+kinematics (its limits, or the autopilot's defaults) flying the mission; the timing and
+limits used are recorded in the key and shown by --json.""",
 )
 @click.argument("mission", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False, path_type=Path),
@@ -38,9 +41,16 @@ byte-identical files.""",
 @click.option("--acceptance-radius", "acceptance_radius_m", type=float, help="Waypoint acceptance radius, m.")
 @click.option("--safety-buffer", "safety_buffer_m", type=float, help="Obstacle safety buffer, m.")
 @click.option("--max-accel", "max_accel_mps2", type=float,
-              help="The vehicle's measured acceleration limit, m/s^2: schedule by kinematics.")
+              help="The vehicle's acceleration limit, m/s^2 (default: the autopilot's, "
+                   "ArduPilot Rover ATC_ACCEL_MAX 1.0, Copter WPNAV_ACCEL 2.5).")
 @click.option("--max-yaw-rate", "max_yaw_rate_dps", type=float,
-              help="The rover's measured yaw-rate limit, deg/s (with --max-accel).")
+              help="The rover's yaw-rate limit, deg/s (default: ATC_STR_RAT_MAX 120).")
+@click.option("--timing", type=click.Choice(["kinematic", "constant-speed"]),
+              help="Schedule: the vehicle's kinematics flying the mission (default), or "
+                   "the plan's constant speed.")
+@click.option("--speed-reserve", "speed_reserve_pct", type=float,
+              help="Share of the top speed the cruise speed leaves free, percent "
+                   "(default 15): what a late vehicle can use to catch up.")
 @click.option("--max-items", type=int, help="Autopilot mission capacity: reduce laps to fit.")
 @click.option("--start", "start_utc", help="Planned start time (ISO-8601), stored in a new key.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
@@ -51,7 +61,7 @@ def command(mission, outdir, key_path, max_items, start_utc, as_json, **override
     from ..errors import MissionInputError
     from ..geo import load_mission, validate_params
     from ..key import load_key, new_key, parse_start, save_key
-    from ..pipeline import bind_key, fit_capacity, plan_geo_mission, render_outputs, summary
+    from ..pipeline import bind_key, fit_capacity, plan_new_mission, render_outputs, summary
 
     geo = load_mission(mission)
     if overrides.get("tmax_s") is not None and overrides.get("speed_mps") is not None:
@@ -75,7 +85,7 @@ def command(mission, outdir, key_path, max_items, start_utc, as_json, **override
         if start_utc and key.start_utc != start_utc:
             raise MissionInputError("--start can only be set when the key is created")
 
-    planned = plan_geo_mission(geo, key.x0, key.y0)
+    planned = plan_new_mission(geo, key.x0, key.y0)
     if max_items is not None:
         planned, note = fit_capacity(planned, key, max_items)
         if note:
@@ -104,6 +114,8 @@ def _print_human(info: dict, out) -> None:
         f"waypoints      {info['waypoints']} ({info['additional_waypoints']} AWG)",
         f"length         reference {info['reference_length_m']:.1f} m, altered {info['altered_length_m']:.1f} m",
         f"speed          v (eq. 9) {info['v_mps']:.4f} m/s, required {info['required_speed_mps']:.4f} m/s",
+        f"timing         {info['timing']}" + (
+            f" (flown in {info['flown_duration_s']:.1f} s)" if info["flown_duration_s"] else ""),
         f"alpha          {info['alpha_m']:g} m" + (" (chosen)" if info["alpha_selected"] else ""),
         f"metrics        MAE {m['mae_m']:.4f} m, MAA {m['maa_rad']:.4f} rad, ANDC {m['andc_per_s']:.4f}/s, RA {m['ra']}",
         f"key            fingerprint {info['key_fingerprint']}",

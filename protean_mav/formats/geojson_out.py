@@ -111,7 +111,7 @@ def planned_arrays(planned) -> dict:
         "name": geo.name,
         "reference_lonlat": [list(c) for c in geo.patrol_lonlat],
         "waypoints_lonlat": planned.lonlat,
-        "t_s": plan.t_s,
+        "t_s": planned.waypoint_t_s,
         "is_awg": plan.is_awg,
         "lap": np.asarray(plan.lap) + 1,
         "speed_mps": plan.speed_mps,

@@ -44,9 +44,20 @@ class VehicleLimits:
 
     @classmethod
     def default(cls, kind: str) -> VehicleLimits:
+        """The vehicle type's default limits: ArduPilot's own parameter defaults, which
+        protean-sitl starts with and `plan` assumes when a mission gives none.
+
+        - Rover ``ATC_ACCEL_MAX`` 1.0 m/s^2 (``AR_ATTCONTROL_THR_ACCEL_MAX``) and
+          ``ATC_STR_RAT_MAX`` 120 deg/s (``AR_ATTCONTROL_STEER_RATE_MAX``),
+          libraries/APM_Control/AR_AttitudeControl.cpp;
+        - Copter ``WPNAV_ACCEL`` 250 cm/s^2 (``WPNAV_ACCELERATION``) and ``WPNAV_SPEED``
+          1000 cm/s (``WPNAV_WP_SPEED``), libraries/AC_WPNav/AC_WPNav.h.
+        ArduPilot has no top-speed parameter for a rover; 5 m/s is protean-sitl's own
+        ``SIM_SPEED_MAX``.
+        """
         if kind == COPTER:
-            return cls(kind=COPTER, max_speed_mps=10.0, max_accel_mps2=3.0)
-        return cls(kind=ROVER)
+            return cls(kind=COPTER, max_speed_mps=10.0, max_accel_mps2=2.5)
+        return cls(kind=ROVER, max_speed_mps=5.0, max_accel_mps2=1.0, max_yaw_rate_dps=120.0)
 
 
 @dataclass
