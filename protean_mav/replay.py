@@ -28,6 +28,7 @@ class Replay:
         self.planned = planned
         self.start: datetime | None = parse_start(start_utc) if start_utc else None
         plan = planned.plan
+        self._t_wp = None  # waypoint due times, computed on first use
         if planned.track is None:
             self._frame = planned.frame
             self._t, self._x, self._y = plan.t_s, plan.path[:, 0], plan.path[:, 1]
@@ -105,6 +106,43 @@ class Replay:
         tau = knots[k] + u[k] * (knots[k + 1] - knots[k])
         return float(t_s - tau)
 
+
+    def waypoint_index(self, seq: int, home_is_item0: bool = True) -> int:
+        """Index into the planned path of the NAV_WAYPOINT a vehicle reports as mission item
+        ``seq`` (ArduPilot keeps home as item 0; a copter's mission begins with a takeoff;
+        every mission begins with its DO_CHANGE_SPEED)."""
+        first = (1 if home_is_item0 else 0) + (2 if self.planned.geo.params.vehicle == "copter"
+                                                 else 1)
+        return seq - first
+
+    def item_lag_s(self, lat: float, lon: float, t_s: float, index: int) -> float | None:
+        """Seconds behind the timetable (negative: ahead) of a vehicle at (lat, lon) at
+        mission time ``t_s`` flying towards waypoint ``index`` of the path: its progress
+        along the leg from waypoint ``index - 1`` is turned into the schedule time of that
+        progress. Unlike ``schedule_lag_s`` it cannot match a pass of another zig-zag leg
+        (the current item says which leg); None when ``index`` is not a waypoint after the
+        first."""
+        if not 1 <= index < len(self.planned.plan.path):
+            return None  # before the first waypoint there is no leg of the path to measure
+        if self._t_wp is None:
+            self._t_wp = self.planned.waypoint_t_s
+        t_wp = self._t_wp
+        e, n = self._frame.to_enu(np.array([lon]), np.array([lat]))
+        lon_w, lat_w = self.planned.lonlat[index - 1:index + 1].T
+        xs, ys = self._frame.to_enu(lon_w, lat_w)
+        d = np.array([xs[1] - xs[0], ys[1] - ys[0]])
+        dd = float(d @ d)
+        u = 0.0 if dd == 0 else float(np.clip(((e[0] - xs[0]) * d[0] + (n[0] - ys[0]) * d[1]) / dd,
+                                              0.0, 1.0))
+        tau = t_wp[index - 1] + u * (t_wp[index] - t_wp[index - 1])
+        return float(t_s - tau)
+
+    def timetable_lag_s(self, lat: float, lon: float, t_s: float,
+                        index: int | None = None) -> float:
+        """The lag the time-keeper steers by: ``item_lag_s`` when the vehicle says which
+        waypoint it flies to, else ``schedule_lag_s`` over a 15 s window."""
+        lag = None if index is None else self.item_lag_s(lat, lon, t_s, index)
+        return lag if lag is not None else self.schedule_lag_s(lat, lon, t_s, window_s=15.0)
 
 
 def read_start_file(path: str | os.PathLike) -> str:

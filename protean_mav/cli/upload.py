@@ -16,6 +16,8 @@ Examples:
   protean-mav upload out/campus/mission.plan --connect /dev/ttyUSB0 --baud 57600 \\
       --signing-key team.sig --verify --start
   protean-mav upload mission.waypoints --connect udpin:0.0.0.0:14550 --backend mavsdk
+  protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --start --keep-time
+  protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --restore-params
 
 \b
 SOURCE is a folder written by `protean-mav plan` (its mission.plan is used), a .plan
@@ -24,6 +26,12 @@ udpout:HOST:PORT, tcp:HOST:PORT, or a serial device with --baud. On ArduPilot th
 home goes in as item 0; PX4 and generic autopilots get the items as they are.
 --start switches to AUTO, arms and starts the mission (each step confirmed by COMMAND_ACK)
 and writes the acknowledged start time to OUTDIR/start.json for `watch` and ally replay.
+ArduPilot Rover and Copter ignore the acceptance radius in the items and use WP_RADIUS /
+WPNAV_RADIUS: when that is larger than the mission's radius, upload sets it (PARAM_SET
+confirmed by PARAM_VALUE) and records the old value in OUTDIR/params-restore.json;
+--restore-params puts it back (and uploads nothing); --no-set-params leaves it. PX4 honours
+the items' radius. --keep-time (with --start) then runs `protean-mav keep-time` on this
+link with OUTDIR/patrol.key until the mission ends.
 Status goes to stdout, a failure to stderr as one line (exit code 3 for link problems).""",
 )
 @click.argument("source", type=click.Path(path_type=Path))
@@ -42,7 +50,16 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
               show_default=True, help="Mission-protocol client to use.")
 @click.option("--target-system", type=click.IntRange(1, 255), default=None,
               help="System id of the vehicle, when several are on the link.")
-def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system):
+@click.option("--no-set-params", "no_set_params", is_flag=True,
+              help="Leave the vehicle's acceptance-radius parameter alone (warns).")
+@click.option("--restore-params", "restore", is_flag=True,
+              help="Put back the parameters an earlier upload changed; upload nothing.")
+@click.option("--keep-time", "keep_time", is_flag=True,
+              help="After --start, hold the vehicle to the key's timetable (keep-time).")
+@click.option("--key", "key_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Mission key for --keep-time (default: OUTDIR/patrol.key).")
+def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system,
+            no_set_params, restore, keep_time, key_path):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
     from ..mavlink.progress import TransferProgress
@@ -64,16 +81,69 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 
         be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                               target_system=target_system)
+    from ..errors import MissionInputError
+
+    if keep_time and not start:
+        raise MissionInputError("--keep-time needs --start (it holds a started mission)")
+    if restore and (start or verify or keep_time):
+        raise MissionInputError("--restore-params uploads nothing: use it alone")
+    if (restore or not no_set_params) and backend != "pymavlink":
+        raise MissionInputError("parameters need --backend pymavlink (or give --no-set-params)")
+    replay = None
+    if keep_time:
+        from ..replay import Replay
+
+        replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key")
+        _check_key_matches(replay, src)
+    say = lambda text: click.echo(f"protean-mav: {text}")  # noqa: E731
     try:
+        if restore:
+            from ..mavlink.params import ParamClient, restore_params
+
+            vehicle = be.connect(min(10.0, timeout_s))
+            say(restore_params(ParamClient(be.link, vehicle, deadline=deadline), src.outdir))
+            return
         report = run_upload(
-            src, be, verify=verify, start=start,
+            src, be, verify=verify, start=False,
             heartbeat_timeout_s=min(10.0, timeout_s),
             progress_factory=TransferProgress,
-            log=lambda text: click.echo(f"protean-mav: {text}"),
+            log=say,
         )
+        if backend == "pymavlink":
+            from ..mavlink.params import ParamClient, apply_acceptance_radius, mission_radius_m
+
+            radius_m = mission_radius_m(report.uploaded_items)
+            if radius_m is not None:
+                client = ParamClient(be.link, report.vehicle, deadline=deadline)
+                say(apply_acceptance_radius(client, radius_m, src.outdir,
+                                            set_params=not no_set_params))
+        started = None
+        if start:
+            from ..mavlink.control import write_start_file
+
+            started = be.start(report.uploaded_items, log=say)
+            start_file = write_start_file(src, report.vehicle, started, len(report.uploaded_items))
+            say(f"mission started at {started.started_iso} (recorded in {start_file})")
+        click.echo(f"protean-mav: done: {report.mission.count} mission items"
+                   + (f", {report.fence.count} fence items" if report.fence else "")
+                   + (", verified" if report.verified else "")
+                   + (f", started {started.started_iso}" if started else ""))
+        if keep_time:
+            from ..replay import Replay
+            from .keep_time import run_keeper
+
+            replay = Replay(replay.planned, started.started_iso)
+            run_keeper(be.link, report.vehicle, replay)
     finally:
         be.close()
-    click.echo(f"protean-mav: done: {report.mission.count} mission items"
-               + (f", {report.fence.count} fence items" if report.fence else "")
-               + (", verified" if report.verified else "")
-               + (f", started {report.started.started_iso}" if report.started else ""))
+
+
+def _check_key_matches(replay, src) -> None:
+    """The key must be the one this mission was planned with (allies replay from it)."""
+    from ..errors import KeyFileError
+    from ..mavlink.transfer import compare_items
+    from ..pipeline import mission_items
+
+    items, _ = mission_items(replay.planned)
+    if compare_items(list(items), list(src.items)):
+        raise KeyFileError("the key belongs to another mission than the one uploaded")

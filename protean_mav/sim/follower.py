@@ -112,9 +112,11 @@ def targets_from_xy(waypoints, z_m: float = 0.0) -> list[Target]:
 class Mover:
     """The vehicle body: state + limits, moved towards an aim point each step."""
 
-    def __init__(self, limits: VehicleLimits, state: VehicleState | None = None):
+    def __init__(self, limits: VehicleLimits, state: VehicleState | None = None,
+                 disturbance=None):
         self.limits = limits
         self.state = state if state is not None else VehicleState()
+        self.disturbance = disturbance  # sim.disturbance.Disturbance: wind, speed factor
 
     @property
     def is_copter(self) -> bool:
@@ -126,8 +128,17 @@ class Mover:
         at no more than ``end_speed_mps``."""
         lim = self.limits
         want = approach_speed(dist_m, end_speed_mps, cruise_mps, lim.max_accel_mps2)
+        d = self.disturbance
+        if d is not None:
+            d.advance(dt_s)
+            want = d.rover_speed(want, self.state.yaw_rad) if not self.is_copter \
+                else want * d.speed_factor
         if self.is_copter:
             step_copter(self.state, lim, aim_x, aim_y, want, aim_z, dt_s)
+            if d is not None:  # carried by the air
+                wx, wy = d.copter_drift_enu(self.state.speed_mps)
+                self.state.x += wx * dt_s
+                self.state.y += wy * dt_s
         else:
             step_rover(self.state, lim, aim_x, aim_y, want, dt_s)
 

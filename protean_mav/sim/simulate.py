@@ -57,6 +57,7 @@ def simulate_items(
     tmax_s: float = 86_400.0,
     record_every: int = 1,
     on_step: Callable[[MissionFollower], None] | None = None,
+    disturbance=None,
 ) -> Track:
     """Fly ``items`` and return the track.
 
@@ -69,7 +70,8 @@ def simulate_items(
     ``record_every`` keeps one physics step in that many (the last one is always kept).
     ``on_step(follower)`` is called after every step (e.g. to apply the paper's "skip an
     additional waypoint not reached in 2x its obstacle-free time" rule with
-    ``follower.skip_current()``). The run stops when the mission is finished or at ``tmax_s``.
+    ``follower.skip_current()``). ``disturbance`` (sim.disturbance.Disturbance) adds wind
+    and a speed factor. The run stops when the mission is finished or at ``tmax_s``.
     """
     if not (math.isfinite(dt_s) and dt_s > 0):
         raise ValueError("dt_s must be a positive number of seconds")
@@ -81,7 +83,8 @@ def simulate_items(
             raise ValueError("simulate_items needs the LocalFrame around home for mission items")
         targets = targets_from_items(list(items), frame, home_alt_m)
         first = 1 if start_seq is None else start_seq
-    mover = Mover(limits, start_state.copy() if start_state is not None else VehicleState())
+    mover = Mover(limits, start_state.copy() if start_state is not None else VehicleState(),
+                  disturbance)
     follower = MissionFollower(
         targets, mover, acceptance_radius_m=acceptance_radius_m,
         cruise_speed_mps=cruise_speed_mps, navigator=navigator, start_seq=first,

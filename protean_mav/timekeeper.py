@@ -1,0 +1,101 @@
+"""The time-keeper's control law: from how far behind the key's timetable the vehicle is,
+the cruise speed to command so that it is where the key says at each waypoint's time.
+
+Pure: fed (mission time, schedule lag) pairs, it returns the speed to command, or None when
+the last command still stands. No I/O, no clock; ``protean-mav keep-time`` does the link.
+
+The law is proportional-integral on the lag, as a factor on the planned cruise speed:
+
+    u = cruise * (1 + lag / catch_up_s + I),   I += lag * dt / (catch_up_s * integral_s)
+
+so a lag of ``catch_up_s`` seconds asks for twice the cruise speed, and the integral finds
+the steady extra a vehicle that reaches only part of its commanded speed (battery sag) or
+fights a wind needs. The command is clamped to [floor, ceiling]: at most the vehicle's
+``max_speed_mps`` (the plan's speed reserve is what it can use to catch up) and at most
+``1 + max_boost`` times the cruise speed (a zig-zag flown much faster than planned overshoots
+its turns and loses more time than it gains: seen in protean_mav.sim, copter in wind); the
+integral stops growing while the command is clamped (anti-windup). The gains were chosen by
+flying the 60 x 40 m test patrol offline (tests/test_timekeeper.py) with fixes every 0.1 to
+0.8 s: a faster catch-up (2 s) with one command a second oscillated, a slower one (10 s)
+left the copter several metres off in wind. It never moves a waypoint: allies
+compute positions from the key alone.
+
+Link loss: when fixes stop, nothing is commanded and the vehicle keeps its last speed; a
+gap longer than ``link_timeout_s`` is not integrated, so the law resumes where it was.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class KeeperLimits:
+    cruise_mps: float  # the plan's cruise speed (what the mission's DO_CHANGE_SPEED set)
+    max_speed_mps: float  # the vehicle's top speed
+    min_speed_mps: float = 0.0  # 0: a third of the cruise speed
+    catch_up_s: float = 3.0
+    integral_s: float = 10.0
+    max_boost: float = 0.6  # never more than (1 + max_boost) x cruise
+    deadband_mps: float = 0.02  # smaller changes are not sent
+    min_interval_s: float = 1.0  # mission seconds between two commands
+    link_timeout_s: float = 3.0
+
+    def __post_init__(self):
+        for name in ("cruise_mps", "max_speed_mps", "catch_up_s", "integral_s",
+                     "min_interval_s", "link_timeout_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        if self.cruise_mps > self.max_speed_mps:
+            raise ValueError(f"cruise {self.cruise_mps:g} m/s exceeds the vehicle's "
+                             f"{self.max_speed_mps:g} m/s")
+
+    @property
+    def ceiling_mps(self) -> float:
+        return min(self.max_speed_mps, self.cruise_mps * (1.0 + self.max_boost))
+
+    @property
+    def floor_mps(self) -> float:
+        return self.min_speed_mps if self.min_speed_mps > 0 else self.cruise_mps / 3.0
+
+
+class TimeKeeper:
+    def __init__(self, limits: KeeperLimits):
+        self.limits = limits
+        self.integral = 0.0
+        self.commanded_mps = limits.cruise_mps  # what the vehicle flies now (the mission's)
+        self.wanted_mps = limits.cruise_mps
+        self.lag_s = 0.0
+        self._t_prev: float | None = None
+        self._t_cmd: float | None = None
+
+    def update(self, t_s: float, lag_s: float) -> float | None:
+        """One fix: mission time ``t_s`` and the schedule lag there (seconds behind, negative
+        ahead). Returns the new speed to command, or None to leave the last one."""
+        lim = self.limits
+        if not (math.isfinite(t_s) and math.isfinite(lag_s)):
+            return None
+        dt = 0.0 if self._t_prev is None else t_s - self._t_prev
+        if dt < 0 or dt > lim.link_timeout_s:
+            dt = 0.0  # a gap (link lost) or a clock step: do not integrate across it
+        self._t_prev = t_s
+        self.lag_s = lag_s
+        raw = lim.cruise_mps * (1.0 + lag_s / lim.catch_up_s + self.integral)
+        u = min(lim.ceiling_mps, max(lim.floor_mps, raw))
+        clamped_up = raw > lim.ceiling_mps and lag_s > 0
+        clamped_down = raw < lim.floor_mps and lag_s < 0
+        if not (clamped_up or clamped_down):
+            self.integral += lag_s * dt / (lim.catch_up_s * lim.integral_s)
+        self.wanted_mps = u
+        if self._t_cmd is not None and t_s - self._t_cmd < lim.min_interval_s:
+            return None
+        if abs(u - self.commanded_mps) < lim.deadband_mps:
+            return None
+        self._t_cmd = t_s
+        return u
+
+    def confirmed(self, speed_mps: float) -> None:
+        """The vehicle acknowledged ``speed_mps`` (COMMAND_ACK): it flies that now."""
+        self.commanded_mps = speed_mps

@@ -1,0 +1,179 @@
+"""The time-keeper's control law (protean_mav.timekeeper), alone and flying offline.
+
+The offline flights run protean_mav.sim (the SITL's own follower and kinematics) with the
+disturbances of protean_mav.sim.disturbance, feeding the keeper one fix every 0.8 s of
+mission time - what it gets from protean-sitl at 40x (telemetry is capped at 50 Hz of wall
+time) - and applying each command as DO_CHANGE_SPEED does.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from protean_mav.frame import LocalFrame
+from protean_mav.geo import parse_mission
+from protean_mav.pipeline import KINEMATIC_DT_S, plan_new_mission, uploaded_items, vehicle_limits
+from protean_mav.replay import Replay
+from protean_mav.sim.disturbance import Disturbance
+from protean_mav.sim.simulate import simulate_items
+from protean_mav.timekeeper import KeeperLimits, TimeKeeper
+
+
+def yard_mission(vehicle: str = "rover", laps: int = 2) -> dict:
+    """The issue's new-user patrol: a 60 x 40 m rectangle, t_max 200 s, alpha 2 m."""
+    lon0, lat0, dlon, dlat = 8.5456, 47.3977, 60 / 75_300.0, 40 / 111_200.0
+    ring = [[lon0, lat0], [lon0 + dlon, lat0], [lon0 + dlon, lat0 + dlat], [lon0, lat0 + dlat],
+            [lon0, lat0]]
+    props = {"role": "patrol", "name": "yard", "tmax_s": 200, "alpha_m": 2.0, "laps": laps,
+             "vehicle": vehicle}
+    return {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": props,
+            "geometry": {"type": "LineString", "coordinates": ring}}]}
+
+
+# ---- the law alone ------------------------------------------------------------------------
+
+LIM = KeeperLimits(cruise_mps=1.0, max_speed_mps=5.0)
+
+
+def test_on_time_nothing_is_commanded():
+    k = TimeKeeper(LIM)
+    assert all(k.update(t * 0.5, 0.0) is None for t in range(100))
+
+
+def test_behind_speeds_up_ahead_slows_down_within_limits():
+    k = TimeKeeper(LIM)
+    u = k.update(0.0, 2.0)
+    assert u is not None and 1.0 < u <= LIM.ceiling_mps
+    k = TimeKeeper(LIM)
+    u = k.update(0.0, -2.0)
+    assert u is not None and LIM.floor_mps <= u < 1.0
+    k = TimeKeeper(LIM)
+    assert k.update(0.0, 1e6) == LIM.ceiling_mps == 1.6
+    assert TimeKeeper(LIM).update(0.0, -1e6) == LIM.floor_mps
+    tight = KeeperLimits(cruise_mps=1.0, max_speed_mps=1.2)
+    assert TimeKeeper(tight).update(0.0, 1e6) == 1.2  # the vehicle's top speed first
+
+
+def test_commands_are_rate_limited_and_deadbanded():
+    k = TimeKeeper(LIM)
+    sent = [t for t in np.arange(0, 10, 0.1) if k.update(float(t), 3.0 + t) is not None]
+    assert sent and all(b - a >= LIM.min_interval_s - 1e-9 for a, b in zip(sent, sent[1:]))
+    k = TimeKeeper(LIM)
+    k.confirmed(1.0 + LIM.deadband_mps / 2)
+    assert k.update(0.0, 0.0) is None
+
+
+def test_integral_removes_a_steady_lag_and_does_not_wind_up_when_clamped():
+    # a vehicle that reaches 0.8 x the commanded speed: the lag grows while u < cruise / 0.8
+    k = TimeKeeper(LIM)
+    lag, u = 0.0, 1.0
+    for step in range(4000):
+        t = step * 0.1
+        got = k.update(t, lag)
+        if got is not None:
+            k.confirmed(got)
+            u = got
+        lag += 0.1 * (1.0 - 0.8 * u / LIM.cruise_mps)
+    assert abs(lag) < 0.05 and abs(u - 1.25) < 0.02
+    k = TimeKeeper(LIM)
+    for step in range(1000):
+        k.update(step * 0.1, 50.0)  # hopelessly late: clamped at the ceiling all along
+    assert k.integral == 0.0
+
+
+def test_link_loss_holds_and_the_gap_is_not_integrated():
+    k = TimeKeeper(LIM)
+    k.update(0.0, 1.0)
+    before = k.integral
+    k.update(10.0, 1.0)  # ten seconds without a fix: link lost, nothing integrated
+    assert k.integral == before
+    k.update(11.0, 1.0)
+    assert k.integral > before  # resumed
+
+
+def test_bad_limits_refused():
+    with pytest.raises(ValueError):
+        KeeperLimits(cruise_mps=2.0, max_speed_mps=1.0)
+    with pytest.raises(ValueError):
+        KeeperLimits(cruise_mps=0.0, max_speed_mps=1.0)
+
+
+# ---- flying offline ---------------------------------------------------------------------
+
+
+def fly(vehicle: str, disturbance: Disturbance, keep: bool, *, fix_every_s: float = 0.8,
+        drop: tuple[float, float] | None = None):
+    """(p95 error after the first lap, m; commands sent; acceptance radius, m)."""
+    planned = plan_new_mission(parse_mission(yard_mission(vehicle), source="test"), 0.4, 0.644)
+    replay = Replay(planned)
+    p = planned.geo.params
+    frame = LocalFrame(*planned.home_lonlat)
+    keeper = TimeKeeper(KeeperLimits(cruise_mps=planned.plan.speed_mps,
+                                     max_speed_mps=p.max_speed_mps))
+    state = {"next": 0.0, "sent": 0}
+
+    def on_step(f):
+        if not keep or f.t_s < state["next"]:
+            return
+        state["next"] = f.t_s + fix_every_s
+        if drop and drop[0] <= f.t_s < drop[1]:
+            return  # no telemetry: the vehicle keeps its last speed
+        s = f.mover.state
+        lon, lat = frame.to_lonlat(np.array([s.x]), np.array([s.y]))
+        lag = replay.timetable_lag_s(float(lat[0]), float(lon[0]), f.t_s,
+                                     replay.waypoint_index(f.current_seq))
+        u = keeper.update(f.t_s, lag)
+        if u is not None:
+            f.set_speed(u)
+            keeper.confirmed(u)
+            state["sent"] += 1
+
+    tr = simulate_items(uploaded_items(planned), vehicle_limits(p), KINEMATIC_DT_S, frame=frame,
+                        acceptance_radius_m=p.acceptance_radius_m,
+                        cruise_speed_mps=planned.plan.speed_mps, tmax_s=3 * replay.duration_s,
+                        on_step=on_step, disturbance=disturbance)
+    px, py = replay.enu_at(tr.t_s)
+    err = np.hypot(tr.x - px, tr.y - py)
+    lap2 = (tr.t_s > replay.duration_s / 2) & (tr.t_s <= replay.duration_s)
+    return float(np.percentile(err[lap2], 95)), state["sent"], p.acceptance_radius_m
+
+
+def test_rover_at_0_9_of_its_speed_is_held_to_the_timetable():
+    without, _, radius = fly("rover", Disturbance(speed_factor=0.9), keep=False)
+    with_keeper, sent, _ = fly("rover", Disturbance(speed_factor=0.9), keep=True)
+    print(json.dumps({"rover_speed_factor_0.9": {"p95_without_m": without,
+                                                 "p95_with_m": with_keeper, "commands": sent}}))
+    assert without > 10 * radius  # it falls behind and never catches up
+    assert with_keeper <= 2 * radius
+
+
+def test_copter_in_wind_is_held_to_the_timetable():
+    wind = dict(wind_mps=4.0, wind_from_deg=270.0, gust_mps=1.5, seed=1)
+    without, _, radius = fly("copter", Disturbance(**wind), keep=False)
+    with_keeper, sent, _ = fly("copter", Disturbance(**wind), keep=True)
+    print(json.dumps({"copter_wind_4_270_1.5": {"p95_without_m": without,
+                                                "p95_with_m": with_keeper, "commands": sent}}))
+    assert without > 10 * radius
+    assert with_keeper <= 2 * radius
+
+
+def test_link_drop_of_10_s_mid_mission_is_recovered_within_a_lap():
+    p95, _, radius = fly("rover", Disturbance(speed_factor=0.9), keep=True, drop=(60.0, 70.0))
+    assert p95 <= 2 * radius
+
+
+def test_disturbances_are_deterministic_under_a_seed():
+    a = Disturbance(wind_mps=4, wind_from_deg=270, gust_mps=1.5, seed=7)
+    b = Disturbance(wind_mps=4, wind_from_deg=270, gust_mps=1.5, seed=7)
+    c = Disturbance(wind_mps=4, wind_from_deg=270, gust_mps=1.5, seed=8)
+    wa, wb, wc = [], [], []
+    for _ in range(500):
+        for d, w in ((a, wa), (b, wb), (c, wc)):
+            d.advance(0.02)
+            w.append(d.wind_enu())
+    assert wa == wb and wa != wc
+    e, n = Disturbance(wind_mps=4, wind_from_deg=270).wind_enu()  # from the west: blows east
+    assert abs(e - 4.0) < 1e-12 and abs(n) < 1e-12
