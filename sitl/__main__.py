@@ -76,11 +76,15 @@ def _home(ctx, param, value):
                    "it avoids them with TangentBug and a range sensor.")
 @click.option("--sensor-range-m", type=float, default=0.5, show_default=True,
               help="Range of the obstacle sensor used with --world.")
+@click.option("--wind", default=None, metavar="MPS[,FROM_DEG[,GUST_MPS]]",
+              help="Wind: speed, direction it blows from (compass deg), gust strength.")
+@click.option("--speed-factor", type=float, default=1.0, show_default=True,
+              help="The vehicle reaches only this share of the commanded speed.")
 @click.option("--port-file", type=click.Path(dir_okay=False),
               help="Write the bound UDP port to this file once listening.")
 def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, signing_key,
                  loss, latency_ms, duplicate, baud, seed, telemetry_hz, world_path,
-                 sensor_range_m, port_file):
+                 sensor_range_m, wind, speed_factor, port_file):
     """Run a kinematic MAVLink vehicle (ArduPilot flavour) that ground stations can fly.
 
     The first stdout line is "listening on HOST:PORT" (udpin) or "sending to HOST:PORT from
@@ -103,11 +107,12 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
             from .vehicle import world_navigator
 
             navigator = world_navigator(world_path, LocalFrame(home[1], home[0]), sensor_range_m)
+        disturbance = _disturbance(wind, speed_factor, seed)
         cfg = SitlConfig(connect=connect, home=home, vehicle=vehicle, speedup=speedup,
                          telemetry_hz=telemetry_hz, capacity=capacity, sysid=sysid,
                          track_path=track_path, signing_key=key, loss=loss,
                          latency_ms=latency_ms, duplicate=duplicate, baud=baud, seed=seed,
-                         navigator=navigator)
+                         navigator=navigator, disturbance=disturbance)
         v = SitlVehicle(cfg)
         v.open()
     except ProteanError as exc:
@@ -137,6 +142,28 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
     click.echo(f"stopped at t={s['sim_time_s']:.1f} s (simulated); "
                f"{s['rx_messages']} messages in, {s['rx_bad']} bad, "
                f"{s['signing_rejected']} rejected by signing")
+
+
+def _disturbance(wind, speed_factor, seed):
+    """The --wind / --speed-factor disturbance (gusts seeded by --seed), or None."""
+    from protean_mav.errors import MissionInputError
+    from protean_mav.sim.disturbance import Disturbance
+
+    parts = [0.0, 0.0, 0.0]
+    if wind:
+        try:
+            vals = [float(v) for v in wind.split(",")]
+        except ValueError:
+            vals = []
+        if not 1 <= len(vals) <= 3:
+            raise MissionInputError("--wind expects MPS[,FROM_DEG[,GUST_MPS]], e.g. 4,270,1.5")
+        parts[:len(vals)] = vals
+    try:
+        d = Disturbance(wind_mps=parts[0], wind_from_deg=parts[1], gust_mps=parts[2],
+                        speed_factor=speed_factor, seed=seed)
+    except ValueError as exc:
+        raise MissionInputError(f"--wind/--speed-factor: {exc}") from None
+    return d if d.active else None
 
 
 def main(argv=None):

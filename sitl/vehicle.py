@@ -46,6 +46,7 @@ from protean_mav.sim.follower import (  # noqa: E402
     ReachedEvent,
     Target,
     targets_from_items,
+    without_item_radius,
 )
 from protean_mav.sim.kinematics import COPTER, ROVER, VehicleLimits  # noqa: E402
 from protean_mav.sim.navigation import Navigator  # noqa: E402
@@ -119,6 +120,7 @@ class SitlConfig:
     baud: int = 0
     seed: int = 0
     navigator: Navigator | None = None
+    disturbance: object | None = None  # protean_mav.sim.disturbance.Disturbance
 
     def validate(self) -> None:
         if self.vehicle not in (ROVER, COPTER):
@@ -160,7 +162,7 @@ class SitlVehicle:
                                  + COMMON_PARAMS)
         self.params.set("SYSID_THISMAV", float(c.sysid), force=True)
         self.params.set("SIM_SPEEDUP", float(c.speedup), force=True)
-        self.mover = Mover(self._limits())
+        self.mover = Mover(self._limits(), disturbance=c.disturbance)
         if c.navigator is not None and getattr(c.navigator, "max_accel_mps2", False) is None:
             # an obstacle-avoiding navigator (--world) must brake within its sensor range
             c.navigator.max_accel_mps2 = self.mover.limits.max_accel_mps2
@@ -800,7 +802,8 @@ class SitlVehicle:
 
     def _start_follower(self, start_seq: int) -> None:
         plan = self.store.plans[MAV_MISSION_TYPE_MISSION]
-        targets = targets_from_items(plan, self.frame, self.home_alt)
+        # ArduPilot Rover/Copter ignore NAV_WAYPOINT's param2: WP_RADIUS / WPNAV_RADIUS rules
+        targets = without_item_radius(targets_from_items(plan, self.frame, self.home_alt))
         self.follower = MissionFollower(
             targets, self.mover, acceptance_radius_m=self.acceptance_radius_m,
             cruise_speed_mps=self.cruise_mps, navigator=self.cfg.navigator,

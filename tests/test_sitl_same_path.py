@@ -32,11 +32,29 @@ def test_sitl_and_simulate_items_agree_exactly():
         reached, limits, radius, cruise = _fly_in_sitl(kind, items, 400.0)
         tr = simulate_items(items, limits, 0.02, frame=LocalFrame(HOME[1], HOME[0]),
                             home_alt_m=HOME[2], acceptance_radius_m=radius,
-                            cruise_speed_mps=cruise)
+                            cruise_speed_mps=cruise, item_radius=False)
         assert tr.finished
         assert [(e.seq, e.t_s, e.how) for e in reached] == [
             (e.seq, e.t_s, e.how) for e in tr.events]
         assert reached[-1].seq == 59
+
+
+def test_sitl_ignores_the_items_radius_as_ardupilot_does():
+    """The zig-zag's items carry param2 = 1 m; the SITL (ArduPilot flavour, WP_RADIUS /
+    WPNAV_RADIUS 2 m by default) reaches each waypoint within 2 m, as AP_Mission.cpp makes
+    Rover and Copter do; a vehicle honouring param2 would fly another track."""
+    for kind in (ROVER, COPTER):
+        items = zigzag_mission(30, copter=kind == COPTER, spacing_m=5.0, speed_mps=4.0)
+        assert {it.param2 for it in items if it.command == 16 and it.seq > 0} == {1.0}
+        reached, limits, radius, cruise = _fly_in_sitl(kind, items, 300.0)
+        assert radius == 2.0
+        kw = dict(frame=LocalFrame(HOME[1], HOME[0]), home_alt_m=HOME[2],
+                  acceptance_radius_m=radius, cruise_speed_mps=cruise)
+        honoured = simulate_items(items, limits, 0.02, **kw)
+        ignored = simulate_items(items, limits, 0.02, item_radius=False, **kw)
+        got = [(e.seq, e.t_s) for e in reached]
+        assert got == [(e.seq, e.t_s) for e in ignored.events]
+        assert got != [(e.seq, e.t_s) for e in honoured.events]
 
 
 def test_event_times_are_vehicle_time_after_waiting_disarmed():

@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "metrics": ("metrics", "Unpredictability metrics (MAE, ANDC, MAA, RA) of a planned mission."),
     "upload": ("upload", "Upload a planned mission (and fence) to an autopilot over MAVLink."),
     "watch": ("watch", "Live view of a vehicle's actual position against the key's prediction."),
+    "keep-time": ("keep_time", "Hold a flying vehicle to the key's timetable (speed commands)."),
     "simulate": ("simulate", "Fly a mission offline with the simulated vehicle and write its track."),
     "evaluate": ("evaluate", "Reproduce the paper's case studies and write a results table."),
     "figures": ("figures", "Draw the paper's figures (PNG) from our implementation."),

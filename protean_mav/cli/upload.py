@@ -129,8 +129,8 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
                    + (", verified" if report.verified else "")
                    + (f", started {started.started_iso}" if started else ""))
         if keep_time:
+            from ..mavlink.keeper_link import run_keeper
             from ..replay import Replay
-            from .keep_time import run_keeper
 
             replay = Replay(replay.planned, started.started_iso)
             run_keeper(be.link, report.vehicle, replay)

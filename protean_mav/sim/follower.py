@@ -97,6 +97,16 @@ def targets_from_items(items: Sequence[MissionItem], frame,
     return out
 
 
+def without_item_radius(targets: Sequence[Target]) -> list[Target]:
+    """The targets as ArduPilot Rover and Copter fly them: NAV_WAYPOINT's param2 (acceptance
+    radius) is not kept (libraries/AP_Mission/AP_Mission.cpp stores it only in Plane builds),
+    so every waypoint is reached within the vehicle's WP_RADIUS / WPNAV_RADIUS."""
+    from dataclasses import replace
+
+    return [replace(t, radius_m=0.0) if t.command == MAV_CMD_NAV_WAYPOINT else t
+            for t in targets]
+
+
 def targets_from_xy(waypoints, z_m: float = 0.0) -> list[Target]:
     """Plain ENU waypoints (N, 2) or (N, 3) as NAV_WAYPOINT targets, seq 0..N-1."""
     w = np.asarray(waypoints, dtype=float)

@@ -15,7 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mavlink.items import MissionItem
-from .follower import MissionFollower, Mover, ReachedEvent, targets_from_items, targets_from_xy
+from .follower import (
+    MissionFollower,
+    Mover,
+    ReachedEvent,
+    targets_from_items,
+    targets_from_xy,
+    without_item_radius,
+)
 from .kinematics import VehicleLimits, VehicleState
 from .navigation import Navigator
 
@@ -58,6 +65,7 @@ def simulate_items(
     record_every: int = 1,
     on_step: Callable[[MissionFollower], None] | None = None,
     disturbance=None,
+    item_radius: bool = True,
 ) -> Track:
     """Fly ``items`` and return the track.
 
@@ -71,7 +79,8 @@ def simulate_items(
     ``on_step(follower)`` is called after every step (e.g. to apply the paper's "skip an
     additional waypoint not reached in 2x its obstacle-free time" rule with
     ``follower.skip_current()``). ``disturbance`` (sim.disturbance.Disturbance) adds wind
-    and a speed factor. The run stops when the mission is finished or at ``tmax_s``.
+    and a speed factor. ``item_radius=False`` flies as ArduPilot Rover/Copter do: NAV_WAYPOINT's
+    param2 is ignored and every waypoint uses ``acceptance_radius_m``. The run stops when the mission is finished or at ``tmax_s``.
     """
     if not (math.isfinite(dt_s) and dt_s > 0):
         raise ValueError("dt_s must be a positive number of seconds")
@@ -82,6 +91,8 @@ def simulate_items(
         if frame is None:
             raise ValueError("simulate_items needs the LocalFrame around home for mission items")
         targets = targets_from_items(list(items), frame, home_alt_m)
+        if not item_radius:
+            targets = without_item_radius(targets)
         first = 1 if start_seq is None else start_seq
     mover = Mover(limits, start_state.copy() if start_state is not None else VehicleState(),
                   disturbance)

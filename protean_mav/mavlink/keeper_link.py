@@ -1,0 +1,231 @@
+"""The time-keeper on a MAVLink link: telemetry in, DO_CHANGE_SPEED out.
+
+From GLOBAL_POSITION_INT (position and the vehicle's own clock, ``time_boot_ms``) and
+MISSION_CURRENT (the waypoint being flown) it computes the lag behind the key's timetable
+(``Replay.timetable_lag_s``), feeds ``protean_mav.timekeeper.TimeKeeper`` and sends the speed
+it asks for as MAV_CMD_DO_CHANGE_SPEED, re-sent until a COMMAND_ACK arrives. Nothing here
+blocks on an acknowledgement: telemetry keeps flowing into the law while a command is in
+flight. A refusal (DENIED, UNSUPPORTED, FAILED) ends the run with a LinkError; silence is a
+lost link: nothing is commanded, the vehicle keeps its last speed, and the law resumes when
+fixes return.
+
+Mission time is the vehicle's clock since the start: the first fix maps the ground
+station's start time (start.json) to ``time_boot_ms``, with the vehicle's clock rate read
+from its ``SIM_SPEEDUP`` parameter when it has one (a simulator running faster than real
+time: protean-sitl and ArduPilot's SITL both have it), else 1.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+from ..errors import LinkError
+from ..timekeeper import KeeperLimits, TimeKeeper
+
+MAV_CMD_DO_CHANGE_SPEED = 178
+SPEED_TYPE_GROUND = 1.0
+_REFUSALS = {2: "denied", 3: "does not support", 4: "failed"}
+ACK_RESEND_S = 0.25  # wall seconds between re-sends of an unacknowledged command
+ACK_TRIES = 6
+LINK_LOST_S = 1.5  # wall seconds of silence that mean the link is lost
+
+
+def vehicle_clock_rate(link, vehicle) -> float:
+    """Vehicle seconds per wall second: SIM_SPEEDUP when the vehicle has it, else 1."""
+    from .params import ParamClient
+
+    client = ParamClient(link, vehicle, deadline=time.monotonic() + 1.5, step_timeout_s=0.5,
+                         retries=2)
+    try:
+        v = client.read("SIM_SPEEDUP").value
+    except LinkError:
+        return 1.0
+    return v if math.isfinite(v) and v > 0 else 1.0
+
+
+def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
+    """The vehicle must hold the key's mission; KeyFileError when it holds another."""
+    from ..errors import KeyFileError
+    from ..pipeline import mission_items, uploaded_items
+    from .items import MAV_MISSION_TYPE_MISSION
+    from .transfer import MissionClient, compare_items
+
+    planned = replay.planned
+    expected = uploaded_items(planned) if vehicle.home_is_item0 else mission_items(planned)[0]
+    stored = MissionClient(link, vehicle, deadline=deadline).download(MAV_MISSION_TYPE_MISSION)
+    diff = compare_items(list(expected), stored, skip_first=vehicle.home_is_item0)
+    if diff:
+        raise KeyFileError(f"the vehicle flies another mission than this key's ({diff})")
+
+
+class KeeperRun:
+    def __init__(self, link, vehicle, replay, *, clock_rate: float = 1.0, stream=None,
+                 tty: bool | None = None, limits: KeeperLimits | None = None):
+        p = replay.planned.geo.params
+        self.link, self.vehicle, self.replay = link, vehicle, replay
+        self.keeper = TimeKeeper(limits or KeeperLimits(
+            cruise_mps=replay.planned.plan.speed_mps,
+            max_speed_mps=p.max_speed_mps or replay.planned.plan.speed_mps / 0.85))
+        self.rate = clock_rate
+        self.stream = stream if stream is not None else sys.stdout
+        self.tty = tty if tty is not None else bool(getattr(self.stream, "isatty", None)
+                                                    and self.stream.isatty())
+        self.boot_start_s: float | None = None
+        self.seq: int | None = None
+        self.pending = None  # [speed, confirmation, next send wall, tries]
+        self.fixes = 0
+        self.acked = 0
+        self.lags: list[tuple[float, float]] = []  # (mission t, lag)
+        self.link_losses = 0
+        self.last_rx = time.monotonic()
+        self.lost = False
+        self.finished = False
+        self.last_seq = len(replay.planned.plan.path) - 1
+
+    # ---- messages ----------------------------------------------------------------------
+    def _mission_t(self, msg) -> float:
+        boot_s = msg.time_boot_ms / 1000.0
+        if self.boot_start_s is None:
+            since = self.replay.seconds_since_start(_utc_now()) * self.rate
+            self.boot_start_s = boot_s - since
+        return boot_s - self.boot_start_s
+
+    def handle(self, msg) -> None:
+        if msg.get_srcSystem() != self.vehicle.system_id:
+            return
+        kind = msg.get_type()
+        self.last_rx = time.monotonic()
+        if self.lost:
+            self.lost = False
+        if kind == "MISSION_CURRENT":
+            self.seq = int(msg.seq)
+        elif kind == "MISSION_ITEM_REACHED":
+            idx = self.replay.waypoint_index(int(msg.seq), self.vehicle.home_is_item0)
+            if idx >= self.last_seq:
+                self.finished = True
+        elif kind == "GLOBAL_POSITION_INT":
+            self._fix(msg)
+        elif kind == "COMMAND_ACK" and msg.command == MAV_CMD_DO_CHANGE_SPEED:
+            self._ack(msg)
+
+    def _fix(self, msg) -> None:
+        t = self._mission_t(msg)
+        lat, lon = msg.lat / 1e7, msg.lon / 1e7
+        idx = None if self.seq is None else self.replay.waypoint_index(
+            self.seq, self.vehicle.home_is_item0)
+        lag = self.replay.timetable_lag_s(lat, lon, t, idx)
+        self.fixes += 1
+        self.lags.append((t, lag))
+        if t > self.replay.duration_s:
+            if t > self.replay.duration_s + 30.0:
+                self.finished = True  # the end was not reported; the timetable is over
+            return  # past the timetable: nothing left to keep
+        u = self.keeper.update(t, lag)
+        if u is not None:
+            self.pending = [u, 0, 0.0, 0]
+            self._send_pending()
+
+    def _send_pending(self) -> None:
+        if self.pending is None:
+            return
+        now = time.monotonic()
+        if now < self.pending[2]:
+            return
+        if self.pending[3] >= ACK_TRIES:
+            self.pending = None  # unacknowledged: the link is poor; the law will ask again
+            return
+        u, conf = self.pending[0], self.pending[1]
+        self.link.mav.command_long_send(self.vehicle.system_id, self.vehicle.component_id,
+                                        MAV_CMD_DO_CHANGE_SPEED, conf, SPEED_TYPE_GROUND, u,
+                                        -1.0, 0, 0, 0, 0)
+        self.pending[1] = min(255, conf + 1)
+        self.pending[2] = now + ACK_RESEND_S
+        self.pending[3] += 1
+
+    def _ack(self, msg) -> None:
+        if msg.result == 0:
+            if self.pending is not None:
+                self.keeper.confirmed(self.pending[0])
+                self.acked += 1
+                self.pending = None
+            return
+        if msg.result in _REFUSALS:
+            raise LinkError(f"{self.vehicle.describe()} {_REFUSALS[msg.result]} "
+                            f"MAV_CMD_DO_CHANGE_SPEED: the time-keeper cannot set its speed")
+
+    # ---- the loop ----------------------------------------------------------------------
+    def run(self, *, duration_s: float | None = None) -> dict:
+        end = None if duration_s is None else time.monotonic() + duration_s
+        # GLOBAL_POSITION_INT at 10 Hz (MAV_CMD_SET_MESSAGE_INTERVAL, best effort)
+        self.link.mav.command_long_send(self.vehicle.system_id, self.vehicle.component_id,
+                                        511, 0, 33, 100_000, 0, 0, 0, 0, 0)
+        next_hb = next_status = 0.0
+        while not self.finished and (end is None or time.monotonic() < end):
+            now = time.monotonic()
+            if now >= next_hb:
+                self.link.mav.heartbeat_send(6, 8, 0, 0, 0)
+                next_hb = now + 1.0
+            if not self.lost and now - self.last_rx > LINK_LOST_S:
+                self.lost = True
+                self.link_losses += 1
+                self.pending = None
+            if now >= next_status:
+                self._status()
+                next_status = now + 1.0
+            self._send_pending()
+            msg = self.link.recv(min(next_hb, next_status, now + 0.05))
+            while msg is not None:
+                self.handle(msg)
+                msg = self.link.recv(0.0)
+        self._status(final=True)
+        return self.summary()
+
+    def _status(self, final: bool = False) -> None:
+        t, lag = self.lags[-1] if self.lags else (0.0, 0.0)
+        row = {"t_s": round(t, 2), "behind_s": round(lag, 2),
+               "speed_mps": round(self.keeper.commanded_mps, 3),
+               "link": "lost" if self.lost else "ok", "commands": self.acked}
+        if self.tty:
+            word = "behind" if lag >= 0 else "ahead"
+            state = "  LINK LOST: vehicle holds its last speed" if self.lost else ""
+            self.stream.write(f"\rt {t:8.1f} s  {abs(lag):6.2f} s {word:6}  speed "
+                              f"{self.keeper.commanded_mps:5.2f} m/s{state}\x1b[K"
+                              + ("\n" if final else ""))
+        else:
+            self.stream.write(json.dumps(row, separators=(",", ":")) + "\n")
+        self.stream.flush()
+
+    def summary(self) -> dict:
+        import numpy as np
+
+        lags = np.array([lag for _, lag in self.lags]) if self.lags else np.zeros(0)
+        out = {"fixes": self.fixes, "commands_acknowledged": self.acked,
+               "link_losses": self.link_losses, "finished": self.finished}
+        if lags.size:
+            a = np.abs(lags)
+            out.update(lag_median_s=round(float(np.median(a)), 3),
+                       lag_p95_s=round(float(np.percentile(a, 95)), 3),
+                       lag_max_s=round(float(a.max()), 3))
+        return out
+
+
+def _utc_now():
+    from datetime import UTC, datetime
+
+    return datetime.now(tz=UTC)
+
+
+def run_keeper(link, vehicle, replay, *, stream=None, duration_s: float | None = None,
+               clock_rate: float | None = None) -> dict:
+    """Hold ``vehicle`` to ``replay``'s timetable until its mission ends; the summary."""
+    rate = vehicle_clock_rate(link, vehicle) if clock_rate is None else clock_rate
+    run = KeeperRun(link, vehicle, replay, clock_rate=rate, stream=stream)
+    summary = run.run(duration_s=duration_s)
+    out = stream if stream is not None else sys.stdout
+    if not run.tty:
+        out.write(json.dumps({"summary": summary}) + "\n")
+        out.flush()
+    return summary
