@@ -11,10 +11,15 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def motion_start_s(t_s: np.ndarray, speed_mps: np.ndarray) -> float:
+def motion_start_s(t_s: np.ndarray, speed_mps: np.ndarray, alt_m=None) -> float:
     """Clock origin of a vehicle track: the last sample at rest before it first moves (the
-    start was acknowledged within one sample of it)."""
-    moving = np.flatnonzero(np.asarray(speed_mps) > 0)
+    start was acknowledged within one sample of it). With ``alt_m``, climbing counts as
+    moving (a copter's mission begins with a vertical take-off)."""
+    moving_mask = np.asarray(speed_mps) > 0
+    if alt_m is not None:
+        alt = np.asarray(alt_m, dtype=float)
+        moving_mask |= np.abs(alt - alt[0]) > 0.005
+    moving = np.flatnonzero(moving_mask)
     if moving.size == 0:
         raise ValueError("the vehicle never moved")
     return float(t_s[moving[0] - 1] if moving[0] > 0 else t_s[0])
@@ -49,13 +54,14 @@ class ReplayError:
                 f"(flown {self.flown_s:.1f} s, predicted {self.predicted_s:.1f} s)")
 
 
-def replay_error(replay, frame, t_s, lat, lon, speed_mps) -> ReplayError:
+def replay_error(replay, frame, t_s, lat, lon, speed_mps, from_s: float = 0.0,
+                 alt_m=None) -> ReplayError:
     """Distance between each track sample and the replay's prediction at the same time,
-    over the mission (from the start to the predicted end; a vehicle parked after its
-    mission says nothing more about the prediction)."""
+    over the mission (from the start, or ``from_s`` seconds after it, to the predicted end;
+    a vehicle parked after its mission says nothing more about the prediction)."""
     t_s = np.asarray(t_s, dtype=float)
-    t0 = motion_start_s(t_s, speed_mps)
-    after = (t_s >= t0) & (t_s - t0 <= replay.duration_s)
+    t0 = motion_start_s(t_s, speed_mps, alt_m)
+    after = (t_s >= t0 + from_s) & (t_s - t0 <= replay.duration_s)
     x, y = frame.to_enu(np.asarray(lon)[after], np.asarray(lat)[after])
     pred = replay.positions(t_s[after] - t0)
     px, py = frame.to_enu(pred[:, 1], pred[:, 0])

@@ -116,6 +116,8 @@ def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
     v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=0, navigator=nav,
                                track_path=str(track_csv)))
     assert nav.max_accel_mps2 == v.mover.limits.max_accel_mps2  # braking told to TangentBug
+    # ArduPilot (and the SITL) ignore the items' 1 m radius: WP_RADIUS rules, as `upload` sets it
+    assert v.params.set("WP_RADIUS", 1.0)
     v.open()
     try:
         v._replace_plan(0, items)

@@ -153,6 +153,8 @@ class ScriptedVehicle(threading.Thread):
       "legacy"    ask with MISSION_REQUEST instead of MISSION_REQUEST_INT
       "shuffle"   ask in random order, some items twice, then ACK
       "lose_ack"  never send the final MISSION_ACK (but answer downloads)
+      "deny_speed" like "normal", streams GLOBAL_POSITION_INT (parked at 47.3977, 8.5456)
+                  and answers MAV_CMD_DO_CHANGE_SPEED with MAV_RESULT_DENIED
     """
 
     def __init__(self, behaviour="normal", *, autopilot=12, vehicle_type=10, capacity=1000,
@@ -213,9 +215,14 @@ class ScriptedVehicle(threading.Thread):
         return None
 
     def run(self):
-        next_hb = 0.0
+        next_hb = next_fix = 0.0
         requests = 0
+        t0 = time.monotonic()
         while not self._halt.is_set():
+            if self.behaviour == "deny_speed" and self._peer_known and time.monotonic() >= next_fix:
+                next_fix = time.monotonic() + 0.1
+                self.conn.mav.global_position_int_send(
+                    int((time.monotonic() - t0) * 1000), 473977000, 85456000, 0, 0, 0, 0, 0, 0)
             if time.monotonic() >= next_hb:
                 if not (self.behaviour == "drop" and requests >= self.drop_after):
                     self._hb()
@@ -235,7 +242,8 @@ class ScriptedVehicle(threading.Thread):
                 self._serve_download(m.mission_type)
             elif t == "COMMAND_LONG":
                 self.commands.append(m.command)
-                self.conn.mav.command_ack_send(m.command, 0, 0, 0, m.get_srcSystem(),
+                result = 2 if self.behaviour == "deny_speed" and m.command == 178 else 0
+                self.conn.mav.command_ack_send(m.command, result, 0, 0, m.get_srcSystem(),
                                                m.get_srcComponent())
 
     def _request(self, seq, mission_type):

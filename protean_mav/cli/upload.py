@@ -87,8 +87,8 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         raise MissionInputError("--keep-time needs --start (it holds a started mission)")
     if restore and (start or verify or keep_time):
         raise MissionInputError("--restore-params uploads nothing: use it alone")
-    if (restore or not no_set_params) and backend != "pymavlink":
-        raise MissionInputError("parameters need --backend pymavlink (or give --no-set-params)")
+    if restore and backend != "pymavlink":
+        raise MissionInputError("--restore-params needs --backend pymavlink")
     replay = None
     if keep_time:
         from ..replay import Replay
@@ -109,7 +109,10 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             progress_factory=TransferProgress,
             log=say,
         )
-        if backend == "pymavlink":
+        if backend != "pymavlink":
+            say("warning: the mavsdk backend does not check the vehicle's acceptance-radius "
+                "parameter; use --backend pymavlink to have it set")
+        else:
             from ..mavlink.params import ParamClient, apply_acceptance_radius, mission_radius_m
 
             radius_m = mission_radius_m(report.uploaded_items)

@@ -154,7 +154,13 @@ def apply_acceptance_radius(client: ParamClient, radius_m: float, restore_dir, *
     if rp is None:
         return (f"{vehicle.describe()} honours each waypoint's acceptance radius "
                 f"({radius_m:g} m); no parameter set")
-    old = client.read(rp.name)
+    try:
+        old = client.read(rp.name)
+    except LinkError:
+        if set_params:
+            raise
+        return (f"warning: not checked (--no-set-params): this autopilot ignores the items' "
+                f"{radius_m:g} m and uses {rp.name}; if that is larger the zig-zag will be cut")
     old_m = rp.to_metres(old.value)
     if old_m <= radius_m + 1e-6:
         return f"{rp.name} is {old.value:g} ({old_m:g} m), within the mission's {radius_m:g} m"

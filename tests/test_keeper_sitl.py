@@ -1,0 +1,279 @@
+"""Issue 9 on protean-sitl, run as a user would: the acceptance radius reaches the vehicle,
+replay is right out of the box, and keep-time holds a disturbed vehicle to the timetable.
+
+Missions are the 60 x 40 m yard patrol of tests/test_timekeeper.py (t_max 200 s, alpha 2 m,
+acceptance radius 0.5 m), flown at 40x. Figures are printed as JSON lines (pytest -s).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from test_e2e_flight import _wait_mission_end
+from test_timekeeper import yard_mission
+from upload_helpers import REPO, ScriptedVehicle, Sitl, free_udp_port, run_cli, stderr_lines
+
+from protean_mav.formats.track_csv import read_sitl_track
+from protean_mav.frame import LocalFrame
+from protean_mav.key import load_key
+from protean_mav.pipeline import planned_from_key, uploaded_items
+from protean_mav.replay import Replay
+from protean_mav.trackcheck import replay_error
+
+SPEEDUP = 40.0
+pytestmark = pytest.mark.slow
+
+
+def plan(tmp_path, vehicle="rover", laps=2, name="o"):
+    src = tmp_path / f"yard_{vehicle}.geojson"
+    src.write_text(json.dumps(yard_mission(vehicle, laps)))
+    out = tmp_path / name
+    proc = run_cli("plan", str(src), "-o", str(out), "--json")
+    assert proc.returncode == 0, proc.stderr
+    planned = planned_from_key(load_key(out / "patrol.key"))
+    return out, planned
+
+
+def fly(tmp_path, out, planned, sitl_args=(), upload_args=(), track="track.csv"):
+    """Upload --start on a fresh SITL and fly to the end; (track, upload's stdout)."""
+    lon0, lat0 = planned.home_lonlat
+    csv = tmp_path / track
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv),
+              "--vehicle", planned.geo.params.vehicle, *sitl_args) as sitl:
+        up = run_cli("upload", str(out), "--connect", sitl.url, "--start", "--timeout", "60",
+                     *upload_args, timeout_s=90)
+        assert up.returncode == 0, up.stderr
+        if "--keep-time" not in upload_args:
+            _wait_mission_end(sitl.port, len(uploaded_items(planned)) - 1,
+                              timeout_s=Replay(planned).duration_s / SPEEDUP * 3 + 20)
+    return read_sitl_track(csv), up.stdout
+
+
+def error(planned, flown, from_s=0.0):
+    frame = LocalFrame(*planned.home_lonlat)
+    return replay_error(Replay(planned), frame, flown.t_s, flown.lat_deg, flown.lon_deg,
+                        flown.speed_mps, from_s=from_s, alt_m=flown.alt_m)
+
+
+def awg_misses(planned, flown, slack_m):
+    """Waypoints the flown track never came within the acceptance radius (+ slack) of:
+    [(index, closest distance m)]."""
+    frame = LocalFrame(*planned.home_lonlat)
+    x, y = frame.to_enu(flown.lon_deg, flown.lat_deg)
+    wx, wy = frame.to_enu(planned.lonlat[:, 0], planned.lonlat[:, 1])
+    d = np.hypot(x[None, :] - wx[:, None], y[None, :] - wy[:, None]).min(axis=1)
+    limit = planned.geo.params.acceptance_radius_m + slack_m
+    return [(int(k), float(d[k])) for k in np.flatnonzero(d > limit)]
+
+
+def read_param(port: int, name: str) -> float:
+    """An independent pymavlink ground station reads one parameter."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=251)
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            m.mav.param_request_read_send(1, 1, name.encode(), -1)
+            p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if p is not None and p.param_id == name:
+                return float(p.param_value)
+        raise AssertionError(f"no PARAM_VALUE for {name}")
+    finally:
+        m.close()
+
+
+# ---- 0. the acceptance radius reaches the vehicle -----------------------------------------
+
+
+def test_radius_cut_without_set_params_set_by_default_and_restored(tmp_path):
+    out, planned = plan(tmp_path, laps=1)
+    # 10 Hz track samples lie up to ~0.15 m apart at this speed
+    flown, said = fly(tmp_path, out, planned, upload_args=("--no-set-params",), track="cut.csv")
+    assert "warning: WP_RADIUS is 2" in said and "zig-zag will be cut" in said
+    cut = awg_misses(planned, flown, 0.15)
+    print(json.dumps({"no_set_params_waypoints_missed": len(cut), "of": len(planned.lonlat)}))
+    assert len(cut) > len(planned.lonlat) // 4  # WP_RADIUS 2 m cuts the 1-2 m zig-zag
+
+    lon0, lat0 = planned.home_lonlat
+    csv = tmp_path / "set.csv"
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv)) as s:
+        up = run_cli("upload", str(out), "--connect", s.url, "--start", "--timeout", "60")
+        assert up.returncode == 0, up.stderr
+        assert "WP_RADIUS set from 2 to 0.5 (0.5 m, confirmed)" in up.stdout
+        assert read_param(s.port, "WP_RADIUS") == 0.5
+        _wait_mission_end(s.port, len(uploaded_items(planned)) - 1, timeout_s=30)
+        assert (out / "params-restore.json").exists()
+        back = run_cli("upload", str(out), "--connect", s.url, "--restore-params")
+        assert back.returncode == 0, back.stderr
+        assert "restored WP_RADIUS = 2 (confirmed)" in back.stdout
+        assert read_param(s.port, "WP_RADIUS") == 2.0
+        assert not (out / "params-restore.json").exists()
+    flown = read_sitl_track(csv)
+    assert awg_misses(planned, flown, 0.15) == []  # every zig-zag waypoint flown
+
+
+# ---- 1. right by default ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("vehicle", ["rover", "copter"])
+def test_out_of_the_box_replay_matches_the_flight(tmp_path, vehicle):
+    out, planned = plan(tmp_path, vehicle, laps=1)
+    flown, _ = fly(tmp_path, out, planned)
+    err = error(planned, flown)
+    print(json.dumps({f"out_of_the_box_{vehicle}": {"p95_m": err.p95_m, "median_m": err.median_m}}))
+    assert err.p95_m <= 2 * planned.geo.params.acceptance_radius_m, str(err)
+
+
+# ---- 3./4. disturbances and the time-keeper ---------------------------------------------
+
+
+@pytest.mark.parametrize("vehicle,disturbance", [
+    ("rover", ("--speed-factor", "0.9")),
+    ("copter", ("--wind", "4,270,1.5", "--seed", "1")),
+])
+def test_keep_time_holds_a_disturbed_vehicle(tmp_path, vehicle, disturbance):
+    out, planned = plan(tmp_path, vehicle, laps=2)
+    lap_s = Replay(planned).duration_s / 2
+    flown, _ = fly(tmp_path, out, planned, sitl_args=disturbance, track="free.csv")
+    without = error(planned, flown, from_s=lap_s)
+    flown, said = fly(tmp_path, out, planned, sitl_args=disturbance,
+                      upload_args=("--keep-time",), track="kept.csv")
+    summary = json.loads(said.strip().splitlines()[-1])["summary"]
+    kept = error(planned, flown, from_s=lap_s)
+    print(json.dumps({f"{vehicle} {' '.join(disturbance)}": {
+        "p95_without_m": round(without.p95_m, 2), "p95_with_m": round(kept.p95_m, 2),
+        "keeper": summary}}))
+    radius = planned.geo.params.acceptance_radius_m
+    assert summary["finished"] and summary["commands_acknowledged"] > 0
+    assert without.p95_m > 2 * radius  # the disturbance matters
+    assert kept.p95_m <= 2 * radius, str(kept)
+
+
+class DropProxy(threading.Thread):
+    """A UDP relay between a ground station and protean-sitl that drops every datagram,
+    both ways, during [start_s, start_s + length_s) of wall time after its first one."""
+
+    def __init__(self, sitl_port: int, start_s: float, length_s: float):
+        super().__init__(daemon=True)
+        self.port = free_udp_port()
+        self.gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.gcs.bind(("127.0.0.1", self.port))
+        self.up = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.up.connect(("127.0.0.1", sitl_port))
+        self.start_s, self.length_s = start_s, length_s
+        self.t0 = None
+        self.dropped = 0
+        self.halt = threading.Event()
+        self.peer = None
+
+    def _dropping(self) -> bool:
+        if self.t0 is None:
+            self.t0 = time.monotonic()
+        dt = time.monotonic() - self.t0
+        return self.start_s <= dt < self.start_s + self.length_s
+
+    def run(self):
+        import select
+
+        while not self.halt.is_set():
+            ready, _, _ = select.select([self.gcs, self.up], [], [], 0.05)
+            for s in ready:
+                if s is self.gcs:
+                    data, self.peer = s.recvfrom(65536)
+                    if self._dropping():
+                        self.dropped += 1
+                    else:
+                        self.up.send(data)
+                else:
+                    data = s.recv(65536)
+                    if self.peer is None or self._dropping():
+                        self.dropped += 1
+                    else:
+                        self.gcs.sendto(data, self.peer)
+
+    def stop(self):
+        self.halt.set()
+        self.join(timeout=5)
+        self.gcs.close()
+        self.up.close()
+
+
+def test_keep_time_survives_a_10_s_link_drop(tmp_path):
+    """10 s of mission time without a packet either way, 60 s into the first lap; keep-time
+    must carry on and have the vehicle on time over the second lap."""
+    out, planned = plan(tmp_path, "rover", laps=2)
+    lap_s = Replay(planned).duration_s / 2
+    lon0, lat0 = planned.home_lonlat
+    csv = tmp_path / "drop.csv"
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv),
+              "--speed-factor", "0.9") as sitl:
+        proxy = DropProxy(sitl.port, start_s=1.0 + 60.0 / SPEEDUP, length_s=10.0 / SPEEDUP)
+        proxy.start()
+        try:
+            up = run_cli("upload", str(out), "--connect", f"udpout:127.0.0.1:{proxy.port}",
+                         "--start", "--keep-time", "--timeout", "60", timeout_s=90)
+        finally:
+            proxy.stop()
+    assert up.returncode == 0, up.stderr
+    summary = json.loads(up.stdout.strip().splitlines()[-1])["summary"]
+    flown = read_sitl_track(csv)
+    kept = error(planned, flown, from_s=lap_s)
+    print(json.dumps({"link_drop": {"dropped": proxy.dropped, "p95_lap2_m": kept.p95_m,
+                                    "keeper": summary}}))
+    assert proxy.dropped > 0 and summary["link_losses"] >= 1 and summary["finished"]
+    assert kept.p95_m <= 2 * planned.geo.params.acceptance_radius_m, str(kept)
+
+
+# ---- bad input ----------------------------------------------------------------------------
+
+
+def _one_line_error(proc, *words):
+    lines = stderr_lines(proc)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert len(lines) == 1 and all(w in lines[0] for w in words), proc.stderr
+
+
+def test_keep_time_refuses_a_key_for_another_mission(tmp_path):
+    out, planned = plan(tmp_path, laps=1)
+    other, _ = plan(tmp_path, laps=1, name="other")  # same patrol, another key
+    lon0, lat0 = planned.home_lonlat
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP)) as sitl:
+        up = run_cli("upload", str(out), "--connect", sitl.url)
+        assert up.returncode == 0, up.stderr
+        proc = run_cli("keep-time", "--connect", sitl.url, "--key", str(other / "patrol.key"),
+                       "--start", "2026-12-13T10:00:00Z", "--timeout", "10")
+    _one_line_error(proc, "another mission")
+
+
+def test_keep_time_without_a_heartbeat(tmp_path):
+    out, _ = plan(tmp_path, laps=1)
+    proc = run_cli("keep-time", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--key",
+                   str(out / "patrol.key"), "--start", "2026-12-13T10:00:00Z", "--timeout", "1")
+    _one_line_error(proc, "heartbeat")
+
+
+def test_keep_time_with_a_vehicle_that_refuses_the_speed_command(tmp_path):
+    out, _ = plan(tmp_path, laps=1)
+    with ScriptedVehicle("deny_speed", autopilot=3) as v:
+        up = run_cli("upload", str(out), "--connect", v.url, "--no-set-params")
+        assert up.returncode == 0, up.stderr
+        start = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(time.time() - 30))
+        proc = run_cli("keep-time", "--connect", v.url, "--key", str(out / "patrol.key"),
+                       "--start", start, "--timeout", "10", "--duration", "20")
+    _one_line_error(proc, "DO_CHANGE_SPEED", "denied")
+
+
+def test_help_carries_examples():
+    proc = subprocess.run([sys.executable, "-m", "protean_mav", "keep-time", "--help"],
+                          capture_output=True, text=True, cwd=REPO)
+    assert "Examples:" in proc.stdout and "--keep-time" in proc.stdout
