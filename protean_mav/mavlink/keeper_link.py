@@ -30,7 +30,7 @@ SPEED_TYPE_GROUND = 1.0
 _REFUSALS = {2: "denied", 3: "does not support", 4: "failed"}
 ACK_RESEND_S = 0.25  # wall seconds between re-sends of an unacknowledged command
 ACK_TRIES = 6
-LINK_LOST_S = 1.5  # wall seconds of silence that mean the link is lost
+LINK_LOST_S = 3.0  # seconds of vehicle time without a message: the link is lost
 
 
 def vehicle_clock_rate(link, vehicle) -> float:
@@ -70,6 +70,7 @@ class KeeperRun:
             cruise_mps=replay.planned.plan.speed_mps,
             max_speed_mps=p.max_speed_mps or replay.planned.plan.speed_mps / 0.85))
         self.rate = clock_rate
+        self.link_lost_wall_s = max(0.2, LINK_LOST_S / clock_rate)
         self.stream = stream if stream is not None else sys.stdout
         self.tty = tty if tty is not None else bool(getattr(self.stream, "isatty", None)
                                                     and self.stream.isatty())
@@ -168,7 +169,7 @@ class KeeperRun:
             if now >= next_hb:
                 self.link.mav.heartbeat_send(6, 8, 0, 0, 0)
                 next_hb = now + 1.0
-            if not self.lost and now - self.last_rx > LINK_LOST_S:
+            if not self.lost and now - self.last_rx > self.link_lost_wall_s:
                 self.lost = True
                 self.link_losses += 1
                 self.pending = None
