@@ -72,6 +72,10 @@ def test_watch_follows_started_mission_and_sends_ghost(planned, tmp_path):
     with_fix = [r for r in rows if "error_m" in r]
     # The SITL flies the uploaded mission; ally replay from the key alone predicts it.
     assert max(r["error_m"] for r in with_fix) < 5.0, with_fix
+    # beside the error in metres, the schedule error in seconds (issue 9); a vehicle within
+    # 5 m of the prediction at ~1 m/s is within a few seconds of its timetable
+    assert all(abs(r["behind_s"]) < 6.0 for r in with_fix), with_fix
+    assert summary["max_abs_behind_s"] is not None
     assert all(r["t_s"] > 0 for r in rows)
     ghost_pos = [m for m in ghost.msgs if m.get_type() == "GLOBAL_POSITION_INT"]
     ghost_hb = [m for m in ghost.msgs if m.get_type() == "HEARTBEAT"]

@@ -20,7 +20,8 @@ Examples:
 \b
 The start time comes from --start, from the start.json that `upload --start` wrote
 (--start-file OUTDIR or FILE), or else from the key. On a terminal the view is redrawn;
-otherwise one JSON line per tick is printed (t_utc, t_s, predicted, actual, error_m) and
+otherwise one JSON line per tick is printed (t_utc, t_s, predicted, actual, error_m,
+behind_s: seconds behind the key's timetable, negative ahead) and
 a final {"summary": ...} line. --ghost sends the prediction as a second MAVLink vehicle
 (system id 241 unless --ghost-sysid; HEARTBEAT + GLOBAL_POSITION_INT) for QGroundControl
 or MAVProxy. Ctrl-C stops.""",

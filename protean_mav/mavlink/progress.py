@@ -80,6 +80,7 @@ class MissionWatch:
         self._geod = Geod(ellps="WGS84")
         self.fix = None  # (lat, lon, alt_amsl_m, rel_alt_m, received_unix_s)
         self.errors_m: list[float] = []
+        self.lags_s: list[float] = []
         self.ticks = 0
         self._drawn_lines = 0
 
@@ -135,8 +136,12 @@ class MissionWatch:
             row["actual"] = {"lat": round(lat, 7), "lon": round(lon, 7),
                              "rel_alt_m": round(rel, 2), "age_s": round(age, 2)}
             row["error_m"] = round(err, 2)
+            # the same error in time: seconds behind the key's timetable (negative: ahead)
+            lag = self.replay.schedule_lag_s(lat, lon, t_s - age)
+            row["behind_s"] = round(lag, 2)
             if age < 2.0:
                 self.errors_m.append(err)
+                self.lags_s.append(lag)
         if self.ghost is not None:
             self.ghost.send_position(plat, plon, (home_amsl or 0.0) + palt, palt)
         self.ticks += 1
@@ -161,6 +166,8 @@ class MissionWatch:
             s = self.summary()
             lines.append(f"  error      {err:8.2f} m   (mean {s['mean_error_m']:.2f} m, "
                          f"max {s['max_error_m']:.2f} m over {s['fixes']} fixes)")
+            lag = row["behind_s"]
+            lines.append(f"  schedule   {abs(lag):8.2f} s {'behind' if lag >= 0 else 'ahead'}")
         else:
             lines.append("  actual     (no GLOBAL_POSITION_INT yet)")
         if self.ghost is not None:
@@ -180,4 +187,6 @@ class MissionWatch:
         e = self.errors_m
         return {"ticks": self.ticks, "fixes": len(e),
                 "mean_error_m": round(sum(e) / len(e), 3) if e else None,
-                "max_error_m": round(max(e), 3) if e else None}
+                "max_error_m": round(max(e), 3) if e else None,
+                "max_abs_behind_s": round(max(abs(v) for v in self.lags_s), 3)
+                if self.lags_s else None}
