@@ -16,7 +16,9 @@ fights a wind needs. The command is clamped to [floor, ceiling]: at most the veh
 its turns and loses more time than it gains: seen in protean_mav.sim, copter in wind); the
 integral stops growing while the command is clamped (anti-windup). The gains were chosen by
 flying the 60 x 40 m test patrol offline (tests/test_timekeeper.py) with fixes every 0.1 to
-0.8 s: a faster catch-up (2 s) with one command a second oscillated, a slower one (10 s)
+0.8 s: catch-up 2 s with up to two commands a second did best (the copter in wind: p95
+0.8 m, against 1.0 m with 3 s and one a second); 2 s with one command a second once ran
+away (the lag then taken from the nearest pass of the path), and a slower catch-up (10 s)
 left the copter several metres off in wind. It never moves a waypoint: allies
 compute positions from the key alone.
 
@@ -35,11 +37,11 @@ class KeeperLimits:
     cruise_mps: float  # the plan's cruise speed (what the mission's DO_CHANGE_SPEED set)
     max_speed_mps: float  # the vehicle's top speed
     min_speed_mps: float = 0.0  # 0: a third of the cruise speed
-    catch_up_s: float = 3.0
+    catch_up_s: float = 2.0
     integral_s: float = 10.0
     max_boost: float = 0.6  # never more than (1 + max_boost) x cruise
     deadband_mps: float = 0.02  # smaller changes are not sent
-    min_interval_s: float = 1.0  # mission seconds between two commands
+    min_interval_s: float = 0.5  # mission seconds between two commands
     link_timeout_s: float = 3.0
 
     def __post_init__(self):

@@ -210,6 +210,13 @@ class KeeperRun:
             out.update(lag_median_s=round(float(np.median(a)), 3),
                        lag_p95_s=round(float(np.percentile(a, 95)), 3),
                        lag_max_s=round(float(a.max()), 3))
+            lap_s = self.replay.duration_s / self.replay.planned.plan.laps
+            later = np.abs([lag for t, lag in self.lags if lap_s < t <= self.replay.duration_s])
+            if later.size:
+                out["after_first_lap"] = {
+                    "fixes": int(later.size), "lag_median_s": round(float(np.median(later)), 3),
+                    "lag_p95_s": round(float(np.percentile(later, 95)), 3),
+                    "lag_max_s": round(float(later.max()), 3)}
         return out
 
 
