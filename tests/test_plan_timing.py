@@ -70,14 +70,14 @@ def test_constant_speed_only_when_asked(tmp_path):
 
 def test_a_plan_without_speed_reserve_is_refused_with_the_numbers(tmp_path):
     out = tmp_path / "o"
-    proc = run_cli("plan", _patrol(tmp_path, max_speed_mps=1.4), "-o", out)
+    proc = run_cli("plan", _patrol(tmp_path, max_speed_mps=1.5), "-o", out)
     assert proc.returncode != 0
     line = proc.stderr.strip()
     assert "\n" not in line and "Traceback" not in proc.stderr
-    assert "speed reserve is 15 %" in line and "1.4 m/s" in line and "cruise at most 1.190 m/s" in line
+    assert "speed reserve is 15 %" in line and "1.5 m/s" in line and "cruise at most 1.275 m/s" in line
     assert snapshot(out) == {}
-    ok = plan_json(_patrol(tmp_path, max_speed_mps=1.4), out, "--speed-reserve", "0")
-    assert ok["required_speed_mps"] <= 1.4
+    ok = plan_json(_patrol(tmp_path, max_speed_mps=1.5), out, "--speed-reserve", "0")
+    assert ok["required_speed_mps"] <= 1.5
     proc = run_cli("plan", _patrol(tmp_path), "-o", tmp_path / "b", "--speed-reserve", "95")
     assert proc.returncode != 0 and "speed_reserve_pct" in proc.stderr
 

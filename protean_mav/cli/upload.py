@@ -62,8 +62,9 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             no_set_params, restore, keep_time, key_path):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
+    from ..formats.mission_file import load_mission_source
     from ..mavlink.progress import TransferProgress
-    from ..mavlink.transfer import load_mission_source, run_upload
+    from ..mavlink.upload import run_upload
 
     src = load_mission_source(source)
     key = None
@@ -77,7 +78,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                            target_system=target_system)
     else:
-        from ..mavlink.transfer import PymavlinkBackend
+        from ..mavlink.upload import PymavlinkBackend
 
         be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                               target_system=target_system)
@@ -144,7 +145,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 def _check_key_matches(replay, src) -> None:
     """The key must be the one this mission was planned with (allies replay from it)."""
     from ..errors import KeyFileError
-    from ..mavlink.transfer import compare_items
+    from ..items import compare_items
     from ..pipeline import mission_items
 
     items, _ = mission_items(replay.planned)

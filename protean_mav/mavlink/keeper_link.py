@@ -49,9 +49,10 @@ def vehicle_clock_rate(link, vehicle) -> float:
 def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
     """The vehicle must hold the key's mission; KeyFileError when it holds another."""
     from ..errors import KeyFileError
+    from ..items import compare_items
     from ..pipeline import mission_items, uploaded_items
-    from .items import MAV_MISSION_TYPE_MISSION
-    from .transfer import MissionClient, compare_items
+    from .mission_client import MissionClient
+    from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 
     planned = replay.planned
     expected = uploaded_items(planned) if vehicle.home_is_item0 else mission_items(planned)[0]
