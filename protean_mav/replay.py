@@ -145,6 +145,28 @@ class Replay:
         return lag if lag is not None else self.schedule_lag_s(lat, lon, t_s, window_s=15.0)
 
 
+def replay_for_flight(key_path, start_utc: str | None = None, start_file=None) -> Replay:
+    """The replay of a flying mission, for `watch` and `keep-time`: the key, and the start
+    time from ``start_utc`` (ISO-8601), from ``start_file`` (start.json or the folder
+    holding it) or else from the key; MissionInputError when there is none."""
+    from pathlib import Path
+
+    from .errors import MissionInputError
+
+    if start_utc and start_file:
+        raise MissionInputError("give --start or --start-file, not both")
+    if start_file is not None:
+        start_file = Path(start_file)
+        start_utc = read_start_file(start_file / "start.json" if start_file.is_dir()
+                                    else start_file)
+    replay = Replay.from_key_file(key_path, start_utc)
+    if replay.start is None:
+        raise MissionInputError(
+            "no mission start time: give --start, or --start-file with the start.json "
+            "written by `upload --start` (the key holds none)")
+    return replay
+
+
 def read_start_file(path: str | os.PathLike) -> str:
     """The start time (ISO-8601) from the start.json that `upload --start` writes."""
     import json

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import click
+
+from ._options import flight_options
 
 
 @click.command(
@@ -26,14 +27,7 @@ a final {"summary": ...} line. --ghost sends the prediction as a second MAVLink 
 (system id 241 unless --ghost-sysid; HEARTBEAT + GLOBAL_POSITION_INT) for QGroundControl
 or MAVProxy. Ctrl-C stops.""",
 )
-@click.option("--connect", "url", required=True, metavar="URL",
-              help="Vehicle link (pymavlink syntax), e.g. udpin:0.0.0.0:14550.")
-@click.option("--baud", type=int, default=None, help="Serial baud rate (serial links only).")
-@click.option("--key", "key_path", required=True,
-              type=click.Path(dir_okay=False, path_type=Path), help="The mission key.")
-@click.option("--start", "start_utc", default=None, help="Mission start, ISO-8601 UTC.")
-@click.option("--start-file", type=click.Path(path_type=Path), default=None,
-              help="start.json from `upload --start` (or the folder holding it).")
+@flight_options
 @click.option("--ghost", "ghost_url", default=None, metavar="URL",
               help="Also send the prediction as a ghost vehicle to this URL.")
 @click.option("--ghost-sysid", type=click.IntRange(1, 254), default=None,
@@ -42,10 +36,6 @@ or MAVProxy. Ctrl-C stops.""",
               help="Stop after this many seconds (default: until Ctrl-C).")
 @click.option("--rate", "rate_hz", type=click.FloatRange(min=0.1, max=50.0), default=2.0,
               show_default=True, help="Updates per second.")
-@click.option("--signing-key", type=click.Path(dir_okay=False, path_type=Path),
-              help="MAVLink 2 signing key file for the vehicle link.")
-@click.option("--target-system", type=click.IntRange(1, 255), default=None,
-              help="System id of the vehicle, when several are on the link.")
 @click.option("--timeout", "timeout_s", type=click.FloatRange(min=1.0), default=15.0,
               show_default=True, help="How long to wait for the vehicle's heartbeat, s.")
 def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, duration_s,
@@ -54,24 +44,12 @@ def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, 
     import json
     import sys
 
-    from ..errors import MissionInputError
     from ..mavlink.autopilot import DEFAULT_GHOST_SYSTEM_ID, find_autopilot
     from ..mavlink.link import GhostVehicle, open_link
     from ..mavlink.progress import MissionWatch
-    from ..replay import Replay
+    from ..replay import replay_for_flight
 
-    if start_utc and start_file:
-        raise MissionInputError("give --start or --start-file, not both")
-    if start_file is not None:
-        from ..replay import read_start_file
-
-        p = start_file / "start.json" if start_file.is_dir() else start_file
-        start_utc = read_start_file(p)
-    replay = Replay.from_key_file(key_path, start_utc)
-    if replay.start is None:
-        raise MissionInputError(
-            "no mission start time: give --start, or --start-file with the start.json "
-            "written by `upload --start` (the key holds none)")
+    replay = replay_for_flight(key_path, start_utc, start_file)
     key = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key

@@ -100,8 +100,9 @@ class KeeperRun:
             return
         kind = msg.get_type()
         self.last_rx = time.monotonic()
-        if self.lost:
+        if self.lost:  # the link is back; the item it knew may be long past
             self.lost = False
+            self.seq = None
         if kind == "MISSION_CURRENT":
             self.seq = int(msg.seq)
         elif kind == "MISSION_ITEM_REACHED":

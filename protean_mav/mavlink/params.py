@@ -55,25 +55,36 @@ class ParamClient:
         self.step_timeout_s = step_timeout_s
         self.retries = retries
 
-    def _await_value(self, name: str, until: float) -> ParamValue | None:
+    def _await_value(self, name: str, until: float) -> tuple[ParamValue | None, bool]:
+        """(the PARAM_VALUE for ``name`` before ``until`` or None, whether anything else
+        was heard from the vehicle meanwhile)."""
+        heard = False
         while True:
             msg = self.link.recv(until)
             if msg is None:
-                return None
-            if (msg.get_type() == "PARAM_VALUE" and msg.get_srcSystem() == self.vehicle.system_id
-                    and _name(msg.param_id) == name):
-                return ParamValue(name, float(msg.param_value), int(msg.param_type))
+                return None, heard
+            if msg.get_srcSystem() != self.vehicle.system_id:
+                continue
+            if msg.get_type() == "PARAM_VALUE" and _name(msg.param_id) == name:
+                return ParamValue(name, float(msg.param_value), int(msg.param_type)), heard
+            heard = True
 
     def _exchange(self, name: str, send, what: str) -> ParamValue:
-        for _ in range(self.retries + 1):
-            if time.monotonic() >= self.deadline:
-                break
+        """Send until the PARAM_VALUE comes: ``retries`` + 1 tries, four times as many while
+        the vehicle is still heard (a lossy radio, not a lost link: the same rule as the
+        mission client's)."""
+        tries, budget = 0, self.retries + 1
+        while tries < budget and time.monotonic() < self.deadline:
             send()
-            got = self._await_value(name, min(self.deadline, time.monotonic() + self.step_timeout_s))
+            tries += 1
+            got, heard = self._await_value(
+                name, min(self.deadline, time.monotonic() + self.step_timeout_s))
             if got is not None:
                 return got
+            if heard:
+                budget = 4 * (self.retries + 1)
         raise LinkError(f"{what}: no PARAM_VALUE for {name} from {self.vehicle.describe()} "
-                        f"after {self.retries + 1} tries")
+                        f"after {tries} tries")
 
     def read(self, name: str, *, what: str | None = None) -> ParamValue:
         """PARAM_REQUEST_READ by name; LinkError when the vehicle never answers (also what
