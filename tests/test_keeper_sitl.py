@@ -134,6 +134,21 @@ def test_out_of_the_box_replay_matches_the_flight(tmp_path, vehicle):
     assert err.p95_m <= 2 * planned.geo.params.acceptance_radius_m, str(err)
 
 
+def test_out_of_the_box_bundled_campus_patrol_as_a_copter(tmp_path):
+    """The bundled campus patrol (its rover flight is tests/test_e2e_flight.py) planned for
+    a copter with nothing but --vehicle copter --laps 1."""
+    out = tmp_path / "campus"
+    proc = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o", str(out),
+                   "--vehicle", "copter", "--laps", "1", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["timing"] == "kinematic"
+    planned = planned_from_key(load_key(out / "patrol.key"))
+    flown, _ = fly(tmp_path, out, planned)
+    err = error(planned, flown)
+    print(json.dumps({"out_of_the_box_campus_copter": {"p95_m": err.p95_m}}))
+    assert err.p95_m <= 2 * planned.geo.params.acceptance_radius_m, str(err)
+
+
 # ---- 3./4. disturbances and the time-keeper ---------------------------------------------
 
 

@@ -88,6 +88,8 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         raise MissionInputError("--keep-time needs --start (it holds a started mission)")
     if restore and (start or verify or keep_time):
         raise MissionInputError("--restore-params uploads nothing: use it alone")
+    if keep_time and backend != "pymavlink":
+        raise MissionInputError("--keep-time needs --backend pymavlink")
     if restore and backend != "pymavlink":
         raise MissionInputError("--restore-params needs --backend pymavlink")
     replay = None
