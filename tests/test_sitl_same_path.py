@@ -74,3 +74,40 @@ def test_event_times_are_vehicle_time_after_waiting_disarmed():
         assert abs(v.follower.t_s - v.sim_t) < 1e-6
     finally:
         v.close()
+
+
+def test_wind_and_speed_factor_are_deterministic_under_a_seed():
+    """protean-sitl --wind/--speed-factor: the same seed flies the same mission identically,
+    another seed (other gusts) does not, and the offline flight with the same disturbance
+    is the SITL's flight."""
+    from protean_mav.sim.disturbance import Disturbance
+
+    items = zigzag_mission(30, copter=True, spacing_m=5.0, speed_mps=4.0)
+
+    def fly(seed):
+        d = Disturbance(wind_mps=4.0, wind_from_deg=270.0, gust_mps=1.5, speed_factor=0.9,
+                        seed=seed)
+        v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", vehicle=COPTER, speedup=0,
+                                   disturbance=d))
+        v.open()
+        try:
+            v._replace_plan(0, items)
+            v.armed = True
+            v._set_mode(v.modes["AUTO"])
+            v.run(sim_seconds=300.0)
+            return [(e.seq, e.t_s) for e in v.reached], v.mover.limits, v.acceptance_radius_m
+        finally:
+            v.close()
+
+    a, limits, radius = fly(3)
+    b, _, _ = fly(3)
+    c, _, _ = fly(4)
+    assert a == b and a != c
+    calm, _, _ = _fly_in_sitl(COPTER, items, 300.0)[:3]
+    assert a != [(e.seq, e.t_s) for e in calm]  # the wind mattered
+    tr = simulate_items(items, limits, 0.02, frame=LocalFrame(HOME[1], HOME[0]),
+                        home_alt_m=HOME[2], acceptance_radius_m=radius, cruise_speed_mps=4.0,
+                        item_radius=False,
+                        disturbance=Disturbance(wind_mps=4.0, wind_from_deg=270.0,
+                                                gust_mps=1.5, speed_factor=0.9, seed=3))
+    assert a == [(e.seq, e.t_s) for e in tr.events]
