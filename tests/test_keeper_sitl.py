@@ -32,11 +32,19 @@ SPEEDUP = 40.0
 pytestmark = pytest.mark.slow
 
 
-def plan(tmp_path, vehicle="rover", laps=2, name="o"):
+def plan(tmp_path, vehicle="rover", laps=2, name="o", state="0.4,0.644"):
+    """Plan the yard patrol with a key of cat-map state ``state`` (fixed, so every run flies
+    the same zig-zag; None: a new random key)."""
     src = tmp_path / f"yard_{vehicle}.geojson"
     src.write_text(json.dumps(yard_mission(vehicle, laps)))
     out = tmp_path / name
-    proc = run_cli("plan", str(src), "-o", str(out), "--json")
+    extra = []
+    if state:
+        out.mkdir()
+        key = out / "patrol.key"  # where upload --keep-time looks for it
+        assert run_cli("keygen", str(key), "--state", state).returncode == 0
+        extra = ["--key", str(key)]
+    proc = run_cli("plan", str(src), "-o", str(out), "--json", *extra)
     assert proc.returncode == 0, proc.stderr
     planned = planned_from_key(load_key(out / "patrol.key"))
     return out, planned
@@ -260,7 +268,7 @@ def _one_line_error(proc, *words):
 
 def test_keep_time_refuses_a_key_for_another_mission(tmp_path):
     out, planned = plan(tmp_path, laps=1)
-    other, _ = plan(tmp_path, laps=1, name="other")  # same patrol, another key
+    other, _ = plan(tmp_path, laps=1, name="other", state=None)  # same patrol, another key
     lon0, lat0 = planned.home_lonlat
     with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP)) as sitl:
         up = run_cli("upload", str(out), "--connect", sitl.url)
