@@ -13,8 +13,9 @@ from protean_mav.sim import COPTER, ROVER, simulate_items  # noqa: E402
 from sitl import SitlConfig, SitlVehicle  # noqa: E402
 
 
-def _fly_in_sitl(kind, items, sim_seconds):
-    v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", vehicle=kind, speedup=0))
+def _fly_in_sitl(kind, items, sim_seconds, disturbance=None):
+    v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", vehicle=kind, speedup=0,
+                               disturbance=disturbance))
     v.open()
     try:
         v._replace_plan(0, items)  # as a completed upload would
@@ -87,23 +88,14 @@ def test_wind_and_speed_factor_are_deterministic_under_a_seed():
     def fly(seed):
         d = Disturbance(wind_mps=4.0, wind_from_deg=270.0, gust_mps=1.5, speed_factor=0.9,
                         seed=seed)
-        v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", vehicle=COPTER, speedup=0,
-                                   disturbance=d))
-        v.open()
-        try:
-            v._replace_plan(0, items)
-            v.armed = True
-            v._set_mode(v.modes["AUTO"])
-            v.run(sim_seconds=300.0)
-            return [(e.seq, e.t_s) for e in v.reached], v.mover.limits, v.acceptance_radius_m
-        finally:
-            v.close()
+        reached, limits, radius, _ = _fly_in_sitl(COPTER, items, 300.0, d)
+        return [(e.seq, e.t_s) for e in reached], limits, radius
 
     a, limits, radius = fly(3)
     b, _, _ = fly(3)
     c, _, _ = fly(4)
     assert a == b and a != c
-    calm, _, _ = _fly_in_sitl(COPTER, items, 300.0)[:3]
+    calm = _fly_in_sitl(COPTER, items, 300.0)[0]
     assert a != [(e.seq, e.t_s) for e in calm]  # the wind mattered
     tr = simulate_items(items, limits, 0.02, frame=LocalFrame(HOME[1], HOME[0]),
                         home_alt_m=HOME[2], acceptance_radius_m=radius, cruise_speed_mps=4.0,
