@@ -177,3 +177,27 @@ def test_disturbances_are_deterministic_under_a_seed():
     assert wa == wb and wa != wc
     e, n = Disturbance(wind_mps=4, wind_from_deg=270).wind_enu()  # from the west: blows east
     assert abs(e - 4.0) < 1e-12 and abs(n) < 1e-12
+
+
+def test_status_line_on_a_terminal_and_json_off_one():
+    import io
+
+    from protean_mav.mavlink.autopilot import Vehicle
+    from protean_mav.mavlink.keeper_link import KeeperRun
+
+    planned = plan_new_mission(parse_mission(yard_mission("rover", 1), source="test"), 0.4, 0.644)
+    replay = Replay(planned, "2026-12-13T10:00:00Z")
+    tty, pipe = io.StringIO(), io.StringIO()
+    for stream, is_tty in ((tty, True), (pipe, False)):
+        run = KeeperRun(None, Vehicle(1, 1, 3, 10), replay, stream=stream, tty=is_tty)
+        run.lags.append((42.0, 1.25))
+        run._status()
+        run.lost = True
+        run._status(final=True)
+    lines = tty.getvalue().split("\r")[1:]
+    assert len(lines) == 2 and "1.25 s behind" in lines[0] and "m/s" in lines[0]
+    assert "LINK LOST" in lines[1] and lines[1].endswith("\n")
+    rows = [json.loads(ln) for ln in pipe.getvalue().splitlines()]
+    assert rows[0] == {"t_s": 42.0, "behind_s": 1.25, "speed_mps": round(
+        planned.plan.speed_mps, 3), "link": "ok", "commands": 0}
+    assert rows[1]["link"] == "lost"
