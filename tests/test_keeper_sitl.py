@@ -182,6 +182,27 @@ def test_keep_time_holds_a_disturbed_vehicle(tmp_path, vehicle, disturbance):
     assert kept.p95_m <= 2 * radius, str(kept)
 
 
+def test_keep_time_on_its_own_after_upload_start(tmp_path):
+    """keep-time as a separate process (a ground station joining a started mission): the
+    clock comes from start.json and the vehicle's SIM_SPEEDUP; the vehicle is on time over
+    the second lap."""
+    out, planned = plan(tmp_path, "rover", laps=2)
+    lon0, lat0 = planned.home_lonlat
+    csv = tmp_path / "own.csv"
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv),
+              "--speed-factor", "0.9") as sitl:
+        up = run_cli("upload", str(out), "--connect", sitl.url, "--start")
+        assert up.returncode == 0, up.stderr
+        kt = run_cli("keep-time", "--connect", sitl.url, "--key", str(out / "patrol.key"),
+                     "--start-file", str(out), timeout_s=90)
+    assert kt.returncode == 0, kt.stderr
+    summary = json.loads(kt.stdout.strip().splitlines()[-1])["summary"]
+    kept = error(planned, read_sitl_track(csv), from_s=Replay(planned).duration_s / 2)
+    print(json.dumps({"keep_time_alone": {"p95_lap2_m": kept.p95_m, "keeper": summary}}))
+    assert summary["finished"] and summary["commands_acknowledged"] > 0
+    assert kept.p95_m <= 2 * planned.geo.params.acceptance_radius_m, str(kept)
+
+
 class DropProxy(threading.Thread):
     """A UDP relay between a ground station and protean-sitl that drops every datagram,
     both ways, during [start_s, start_s + length_s) of wall time after its first one."""
