@@ -131,9 +131,10 @@ def test_vehicle_kinematics_through_the_shared_follower(name, kind):
     the rover (2 m/s^2, 90 deg/s) and copter (3 m/s^2) models capped at the paper's 1 m/s:
     told the braking, it stops in time instead of skidding into an obstacle."""
     world = scene(name)
-    base = VehicleLimits.default(kind)
-    lim = VehicleLimits(kind=kind, max_speed_mps=1.0, max_accel_mps2=base.max_accel_mps2,
-                        max_yaw_rate_dps=base.max_yaw_rate_dps)
+    # the limits this test was written for (the SITL's defaults before they became
+    # ArduPilot's 1 m/s^2 / 120 deg/s / 2.5 m/s^2): braking must fit the 0.5 m sensor at 1 m/s
+    lim = VehicleLimits(kind=kind, max_speed_mps=1.0,
+                        max_accel_mps2=3.0 if kind == "copter" else 2.0, max_yaw_rate_dps=90.0)
     nav = TangentBug(RangeSensor(world), max_accel_mps2=lim.max_accel_mps2)
     assert nav.safe_speed_mps(0.05) > 1.0
     track = simulate_items(ROUTE, lim, 0.05, navigator=nav, acceptance_radius_m=0.2,
