@@ -47,9 +47,11 @@ def vehicle_clock_rate(link, vehicle) -> float:
 
 
 def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
-    """The vehicle must hold the key's mission; KeyFileError when it holds another."""
+    """The vehicle must hold the key's mission; KeyFileError when it holds another. The
+    items are compared by command and int32 position only: an autopilot may report another
+    frame than it was given (ArduPilot reports frame 6 back as 3), while another key or
+    mission moves the zig-zag's waypoints."""
     from ..errors import KeyFileError
-    from ..items import compare_items
     from ..pipeline import mission_items, uploaded_items
     from .mission_client import MissionClient
     from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
@@ -57,9 +59,15 @@ def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
     planned = replay.planned
     expected = uploaded_items(planned) if vehicle.home_is_item0 else mission_items(planned)[0]
     stored = MissionClient(link, vehicle, deadline=deadline).download(MAV_MISSION_TYPE_MISSION)
-    diff = compare_items(list(expected), stored, skip_first=vehicle.home_is_item0)
-    if diff:
-        raise KeyFileError(f"the vehicle flies another mission than this key's ({diff})")
+    skip = 1 if vehicle.home_is_item0 else 0
+    want = [(it.command, it.x, it.y) for it in expected[skip:]]
+    have = [(it.command, it.x, it.y) for it in stored[skip:]]
+    if want != have:
+        where = next((k + skip for k, (a, b) in enumerate(zip(want, have)) if a != b),
+                     min(len(want), len(have)) + skip)
+        raise KeyFileError(f"the vehicle flies another mission than this key's (it holds "
+                           f"{len(stored)} items, the key's has {len(expected)}; first "
+                           f"difference at item {where})")
 
 
 class KeeperRun:
