@@ -299,6 +299,16 @@ def test_keep_time_refuses_a_key_for_another_mission(tmp_path):
     _one_line_error(proc, "another mission")
 
 
+def test_upload_keep_time_refuses_another_missions_key_before_connecting(tmp_path):
+    out, _ = plan(tmp_path, laps=1)
+    other, _ = plan(tmp_path, laps=1, name="other", state=None)
+    proc = run_cli("upload", str(out), "--connect", f"udpout:127.0.0.1:{free_udp_port()}",
+                   "--start", "--keep-time", "--key", str(other / "patrol.key"))
+    _one_line_error(proc, "another mission")
+    proc = run_cli("upload", str(out), "--connect", "udpout:127.0.0.1:9", "--keep-time")
+    _one_line_error(proc, "--keep-time needs --start")
+
+
 def test_keep_time_without_a_heartbeat(tmp_path):
     out, _ = plan(tmp_path, laps=1)
     proc = run_cli("keep-time", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--key",

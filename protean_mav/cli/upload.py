@@ -62,27 +62,12 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             no_set_params, restore, keep_time, key_path):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
+    from ..errors import MissionInputError
     from ..formats.mission_file import load_mission_source
     from ..mavlink.progress import TransferProgress
     from ..mavlink.upload import run_upload
 
     src = load_mission_source(source)
-    key = None
-    if signing_key is not None:
-        from ..mavlink.signing import load_signing_key
-
-        key = load_signing_key(signing_key)
-    if backend == "mavsdk":
-        from ..mavlink.mavsdk_backend import MavsdkBackend
-
-        be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=deadline,
-                           target_system=target_system)
-    else:
-        from ..mavlink.upload import PymavlinkBackend
-
-        be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
-                              target_system=target_system)
-    from ..errors import MissionInputError
 
     if keep_time and not start:
         raise MissionInputError("--keep-time needs --start (it holds a started mission)")
@@ -98,6 +83,21 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 
         replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key")
         _check_key_matches(replay, src)
+    key = None
+    if signing_key is not None:
+        from ..mavlink.signing import load_signing_key
+
+        key = load_signing_key(signing_key)
+    if backend == "mavsdk":
+        from ..mavlink.mavsdk_backend import MavsdkBackend
+
+        be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=deadline,
+                           target_system=target_system)
+    else:
+        from ..mavlink.upload import PymavlinkBackend
+
+        be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
+                              target_system=target_system)
     say = lambda text: click.echo(f"protean-mav: {text}")  # noqa: E731
     try:
         if restore:
