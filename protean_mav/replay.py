@@ -19,14 +19,15 @@ from datetime import datetime
 
 import numpy as np
 
-from .key import MissionKey, load_key, parse_start
+from .key import MissionKey, load_key
 from .pipeline import PlannedMission, planned_from_key
+from .start_time import parse_utc
 
 
 class Replay:
     def __init__(self, planned: PlannedMission, start_utc: str | None = None):
         self.planned = planned
-        self.start: datetime | None = parse_start(start_utc) if start_utc else None
+        self.start: datetime | None = parse_utc(start_utc) if start_utc else None
         plan = planned.plan
         self._t_wp = None  # waypoint due times, computed on first use
         if planned.track is None:
@@ -149,16 +150,13 @@ def replay_for_flight(key_path, start_utc: str | None = None, start_file=None) -
     """The replay of a flying mission, for `watch` and `keep-time`: the key, and the start
     time from ``start_utc`` (ISO-8601), from ``start_file`` (start.json or the folder
     holding it) or else from the key; MissionInputError when there is none."""
-    from pathlib import Path
-
     from .errors import MissionInputError
+    from .start_time import read_start_file
 
     if start_utc and start_file:
         raise MissionInputError("give --start or --start-file, not both")
     if start_file is not None:
-        start_file = Path(start_file)
-        start_utc = read_start_file(start_file / "start.json" if start_file.is_dir()
-                                    else start_file)
+        start_utc, _ = read_start_file(start_file)
     replay = Replay.from_key_file(key_path, start_utc)
     if replay.start is None:
         raise MissionInputError(
@@ -166,17 +164,3 @@ def replay_for_flight(key_path, start_utc: str | None = None, start_file=None) -
             "written by `upload --start` (the key holds none)")
     return replay
 
-
-def read_start_file(path: str | os.PathLike) -> str:
-    """The start time (ISO-8601) from the start.json that `upload --start` writes."""
-    import json
-
-    from .errors import ProteanError
-
-    try:
-        doc = json.loads(open(path, encoding="utf-8").read())
-        start = doc["start_utc"]
-        parse_start(start)
-    except (OSError, ValueError, KeyError, TypeError):
-        raise ProteanError(f"{path} is not a start file (expected JSON with start_utc)") from None
-    return start

@@ -9,6 +9,9 @@ an ally holding one of these keys must see exactly the same files and positions 
 One deliberate exception: campus_kin's path.geojson, whose per-waypoint t_s were the
 constant-speed times although its replay is kinematic; they are now the kinematic schedule's
 (pinned below as 292b660b96650671, was b9e60da9bb371ffc). Its replay is unchanged.
+mission.plan and mission.waypoints are pinned as issue 12 re-encoded them (frame 3 instead of
+6, QGC's altitude keys, yaw 0: tests/test_golden.py says why); the waypoints they carry, the
+replay and the fingerprints are those of a591de8.
 """
 
 from __future__ import annotations
@@ -27,13 +30,13 @@ from protean_mav.replay import Replay
 DATA = Path(__file__).parent / "data" / "v1_keys"
 
 PINNED = {
-    "campus_patrol": {"mission.plan": "72e1c4900f27821f", "mission.waypoints": "ce5d7c3c1edbae4d",
+    "campus_patrol": {"mission.plan": "029b8b3ad1542dbd", "mission.waypoints": "0afa90af2c61e88a",
                       "path.geojson": "4590efd0c1834ee2", "replay": "6b27251d7b3fd092",
                       "fingerprint": "a91f-8495-f1bc"},
-    "case2_square": {"mission.plan": "215f538be6edc28e", "mission.waypoints": "908eb0015b17b9d0",
+    "case2_square": {"mission.plan": "609c32f481a813d6", "mission.waypoints": "8500da215f36f5b6",
                      "path.geojson": "34da8831ef7fd7ce", "replay": "b0f5b75ca5c5cf33",
                      "fingerprint": "5b71-e862-4a3a"},
-    "campus_kin": {"mission.plan": "a9bf3f2e4fe7c7de", "mission.waypoints": "ac313bac933d3e0c",
+    "campus_kin": {"mission.plan": "723429d34e9556b8", "mission.waypoints": "d1fbb9cfb5076f63",
                    "path.geojson": "292b660b96650671", "replay": "0db52493beb2cd22",
                    "fingerprint": "3a65-d86c-481f"},
 }

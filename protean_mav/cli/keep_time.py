@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ._options import flight_options
+from .options import flight_options
 
 
 @click.command(

@@ -65,7 +65,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
     from ..errors import MissionInputError
     from ..formats.mission_file import load_mission_source
     from ..mavlink.progress import TransferProgress
-    from ..mavlink.upload import run_upload
+    from ..mavlink.upload import UploadBackend, run_upload
 
     src = load_mission_source(source)
 
@@ -88,6 +88,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         from ..mavlink.signing import load_signing_key
 
         key = load_signing_key(signing_key)
+    be: UploadBackend
     if backend == "mavsdk":
         from ..mavlink.mavsdk_backend import MavsdkBackend
 

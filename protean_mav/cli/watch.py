@@ -6,7 +6,7 @@ import time
 
 import click
 
-from ._options import flight_options
+from .options import flight_options
 
 
 @click.command(

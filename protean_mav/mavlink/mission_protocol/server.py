@@ -199,6 +199,7 @@ class MissionServer:
     # -- uploads --------------------------------------------------------------------------------
     def _request_next(self, now: float) -> list:
         u = self.upload
+        assert u is not None  # only called while an upload runs
         u.sent_at = now
         u.deadline = now + self.timer.rto_s
         if u.retries:

@@ -1,0 +1,61 @@
+"""Click options shared by several commands (defined once, as rasterio's rio/options.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+#: The mission parameters a command line may set, as (flag, parameter name, type, help).
+MISSION_PARAMETERS = (
+    ("--alpha", "alpha_m", float, "AWG spread alpha, metres (default: chosen below alpha_max)."),
+    ("--tmax", "tmax_s", float, "Time per lap of the reference route, s (eq. 9)."),
+    ("--speed", "speed_mps", float, "Instead of --tmax: v of eq. (9), m/s."),
+    ("--laps", "laps", int, "Number of laps."),
+    ("--tau", "tau_s", float, "tau of eq. (10), s (default 1)."),
+    ("--vehicle", "vehicle", click.Choice(["rover", "copter"]), "Vehicle kind."),
+    ("--max-speed", "max_speed_mps", float, "The vehicle's top speed, m/s."),
+    ("--altitude", "altitude_m", float, "Altitude above home, m."),
+    ("--acceptance-radius", "acceptance_radius_m", float, "Waypoint acceptance radius, m."),
+    ("--safety-buffer", "safety_buffer_m", float, "Obstacle safety buffer, m."),
+    ("--max-accel", "max_accel_mps2", float,
+     "The vehicle's acceleration limit, m/s^2 (default: the autopilot's, ArduPilot Rover "
+     "ATC_ACCEL_MAX 1.0, Copter WPNAV_ACCEL 2.5)."),
+    ("--max-yaw-rate", "max_yaw_rate_dps", float,
+     "The rover's yaw-rate limit, deg/s (default: ATC_STR_RAT_MAX 120)."),
+    ("--timing", "timing", click.Choice(["kinematic", "constant-speed"]),
+     "Schedule: the vehicle's kinematics flying the mission (default), or the plan's "
+     "constant speed."),
+    ("--speed-reserve", "speed_reserve_pct", float,
+     "Share of the top speed the cruise speed leaves free, percent (default 15): what a "
+     "late vehicle can use to catch up."),
+)
+
+
+def mission_parameter_options(func):
+    """Add one option per mission parameter; each arrives as a keyword (None when absent)."""
+    for flag, name, kind, help_text in reversed(MISSION_PARAMETERS):
+        func = click.option(flag, name, type=kind, help=help_text)(func)
+    return func
+
+
+def flight_options(f):
+    """--connect, --baud, --key, --start, --start-file, --signing-key, --target-system."""
+    opts = [
+        click.option("--connect", "url", required=True, metavar="URL",
+                     help="Vehicle link (pymavlink syntax), e.g. udpin:0.0.0.0:14550."),
+        click.option("--baud", type=int, default=None,
+                     help="Serial baud rate (serial links only)."),
+        click.option("--key", "key_path", required=True,
+                     type=click.Path(dir_okay=False, path_type=Path), help="The mission key."),
+        click.option("--start", "start_utc", default=None, help="Mission start, ISO-8601 UTC."),
+        click.option("--start-file", type=click.Path(path_type=Path), default=None,
+                     help="start.json from `upload --start` (or the folder holding it)."),
+        click.option("--signing-key", type=click.Path(dir_okay=False, path_type=Path),
+                     help="MAVLink 2 signing key file for the vehicle link."),
+        click.option("--target-system", type=click.IntRange(1, 255), default=None,
+                     help="System id of the vehicle, when several are on the link."),
+    ]
+    for opt in reversed(opts):
+        f = opt(f)
+    return f
