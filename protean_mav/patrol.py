@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+#: The roles a mission file's features play (GeoJSON `role` property, a GIS layer or field).
+ROLES = ("patrol", "danger", "obstacle", "boundary")
+
 VEHICLES = ("rover", "copter")
 #: How the schedule (waypoint k due at t_k) is computed: the plan's constant speed, or the
 #: vehicle's kinematics (protean_mav.sim) flying the mission as uploaded.
