@@ -19,9 +19,11 @@ from datetime import datetime
 
 import numpy as np
 
+from .errors import MissionInputError, ProteanError
+from .frame import LocalFrame
 from .key import MissionKey, load_key
 from .pipeline import PlannedMission, planned_from_key
-from .start_time import parse_utc
+from .start_time import parse_utc, read_start_file
 
 
 class Replay:
@@ -35,7 +37,6 @@ class Replay:
             self._t, self._x, self._y = plan.t_s, plan.path[:, 0], plan.path[:, 1]
             self._z = np.full(len(self._t), planned.altitude_m)
         else:
-            from .frame import LocalFrame
 
             tr = planned.track
             self._frame = LocalFrame(*planned.home_lonlat)
@@ -55,7 +56,6 @@ class Replay:
 
     def seconds_since_start(self, when: datetime) -> float:
         if self.start is None:
-            from .errors import ProteanError
 
             raise ProteanError(
                 "no mission start time: give --start (ISO-8601) or the start.json written by "
@@ -150,9 +150,6 @@ def replay_for_flight(key_path, start_utc: str | None = None, start_file=None) -
     """The replay of a flying mission, for `watch` and `keep-time`: the key, and the start
     time from ``start_utc`` (ISO-8601), from ``start_file`` (start.json or the folder
     holding it) or else from the key; MissionInputError when there is none."""
-    from .errors import MissionInputError
-    from .start_time import read_start_file
-
     if start_utc and start_file:
         raise MissionInputError("give --start or --start-file, not both")
     if start_file is not None:

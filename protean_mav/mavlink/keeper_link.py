@@ -21,9 +21,16 @@ import json
 import math
 import sys
 import time
+from datetime import UTC, datetime
 
-from ..errors import LinkError
+import numpy as np
+
+from ..errors import KeyFileError, LinkError
+from ..pipeline import mission_items, uploaded_items
 from ..timekeeper import KeeperLimits, TimeKeeper
+from .mission_client import MissionClient
+from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
+from .params import ParamClient
 
 MAV_CMD_DO_CHANGE_SPEED = 178
 SPEED_TYPE_GROUND = 1.0
@@ -35,8 +42,6 @@ LINK_LOST_S = 3.0  # seconds of vehicle time without a message: the link is lost
 
 def vehicle_clock_rate(link, vehicle) -> float:
     """Vehicle seconds per wall second: SIM_SPEEDUP when the vehicle has it, else 1."""
-    from .params import ParamClient
-
     client = ParamClient(link, vehicle, deadline=time.monotonic() + 1.5, step_timeout_s=0.5,
                          retries=2)
     try:
@@ -51,11 +56,6 @@ def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
     items are compared by command and int32 position only: an autopilot may report another
     frame than it was given (ArduPilot reports frame 6 back as 3), while another key or
     mission moves the zig-zag's waypoints."""
-    from ..errors import KeyFileError
-    from ..pipeline import mission_items, uploaded_items
-    from .mission_client import MissionClient
-    from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
-
     planned = replay.planned
     expected = uploaded_items(planned) if vehicle.home_is_item0 else mission_items(planned)[0]
     stored = MissionClient(link, vehicle, deadline=deadline).download(MAV_MISSION_TYPE_MISSION)
@@ -210,8 +210,6 @@ class KeeperRun:
         self.stream.flush()
 
     def summary(self) -> dict:
-        import numpy as np
-
         lags = np.array([lag for _, lag in self.lags]) if self.lags else np.zeros(0)
         out = {"fixes": self.fixes, "commands_acknowledged": self.acked,
                "link_losses": self.link_losses, "finished": self.finished}
@@ -231,8 +229,6 @@ class KeeperRun:
 
 
 def _utc_now():
-    from datetime import UTC, datetime
-
     return datetime.now(tz=UTC)
 
 

@@ -15,11 +15,14 @@ only for Plane) and use ``WP_RADIUS`` (m, libraries/AR_WPNav/AR_WPNav.cpp) and
 
 from __future__ import annotations
 
+import json
 import struct
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..errors import LinkError
+from ..fileio import write_atomic
 from .autopilot import Vehicle
 from .link import Link
 
@@ -155,11 +158,6 @@ def apply_acceptance_radius(client: ParamClient, radius_m: float, restore_dir, *
     larger, set it (confirmed by PARAM_VALUE) and record the old value in
     ``restore_dir/params-restore.json`` for ``restore_params``. Returns the sentence to show;
     with ``set_params`` False nothing is set and the sentence is a warning."""
-    import json
-    from pathlib import Path
-
-    from ..fileio import write_atomic
-
     vehicle = client.vehicle
     rp = radius_param(vehicle)
     if rp is None:
@@ -195,9 +193,6 @@ def apply_acceptance_radius(client: ParamClient, radius_m: float, restore_dir, *
 
 def restore_params(client: ParamClient, restore_dir) -> str:
     """Set back every parameter recorded by ``apply_acceptance_radius``; remove the record."""
-    import json
-    from pathlib import Path
-
     path = Path(restore_dir) / RESTORE_FILE_NAME
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))

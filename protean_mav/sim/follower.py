@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -97,8 +97,6 @@ def without_item_radius(targets: Sequence[Target]) -> list[Target]:
     """The targets as ArduPilot Rover and Copter fly them: NAV_WAYPOINT's param2 (acceptance
     radius) is not kept (libraries/AP_Mission/AP_Mission.cpp stores it only in Plane builds),
     so every waypoint is reached within the vehicle's WP_RADIUS / WPNAV_RADIUS."""
-    from dataclasses import replace
-
     return [replace(t, radius_m=0.0) if t.command == MAV_CMD_NAV_WAYPOINT else t
             for t in targets]
 
