@@ -44,6 +44,9 @@ class MissionParams:
     # Share of max_speed_mps the planned cruise speed must leave free, percent, so that a
     # vehicle that lost time can make it up (the time-keeper). None: no reserve (old keys).
     speed_reserve_pct: float | None = None
+    # The entropy source a new key for this mission gets ("catmap" or "keyed", see
+    # protean_mav.chaos); None: the default. An existing key's own source must match it.
+    source: str | None = None
 
     def merged(self, overrides: dict[str, Any]) -> MissionParams:
         """A copy with every non-None value of ``overrides`` applied (CLI over file)."""

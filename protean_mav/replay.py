@@ -31,7 +31,7 @@ class Replay:
         self.planned = planned
         self.start: datetime | None = parse_utc(start_utc) if start_utc else None
         plan = planned.plan
-        self._t_wp = None  # waypoint due times, computed on first use
+        self._t_wp: np.ndarray | None = None  # waypoint due times, computed on first use
         if planned.track is None:
             self._frame = planned.frame
             self._t, self._x, self._y = plan.t_s, plan.path[:, 0], plan.path[:, 1]

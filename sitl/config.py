@@ -46,6 +46,7 @@ class SitlConfig:
     seed: int = 0
     navigator: Navigator | None = None
     disturbance: object | None = None  # protean_mav.sim.disturbance.Disturbance
+    ftp: bool = True  # serve @MISSION/@FENCE/@RALLY over MAVLink FTP (--no-ftp: False)
 
     def validate(self) -> None:
         if self.vehicle not in (ROVER, COPTER):

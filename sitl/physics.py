@@ -49,6 +49,7 @@ class PhysicsRoom:
                 self._physics_step()
                 self._telemetry()
             self._mission_poll(now)
+            self._ftp_poll(now)
             if self.cfg.signing_key is not None:
                 self.mav.signing.timestamp = max(self.mav.signing.timestamp, self._signing_now())
                 self._report_rejects()
@@ -64,6 +65,9 @@ class PhysicsRoom:
                 md = self.missions.next_due()
                 if md is not None:
                     wake.append(md)
+                fd = self._ftp_next_due()
+                if fd is not None:
+                    wake.append(fd)
                 timeout = max(0.0, min(wake) - time.monotonic())
                 if timeout > 0:
                     try:

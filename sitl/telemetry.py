@@ -15,8 +15,9 @@ from protean_mav.mavlink.mission_protocol import codec
 from protean_mav.mavlink.mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 from protean_mav.sim.kinematics import COPTER
 
-#: Capabilities actually implemented (AUTOPILOT_VERSION). No MAVLink FTP: it is answered
-#: with a NAK so ground stations fall back to the mission protocol.
+#: Capabilities actually implemented (AUTOPILOT_VERSION). MAVLink FTP (the three virtual
+#: mission files, sitl/ftp.py) is added unless --no-ftp; without it FTP requests are
+#: answered with a NAK so ground stations fall back to the mission protocol.
 CAPABILITIES = (
     M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
     | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
@@ -160,7 +161,8 @@ class TelemetryRoom:
                              alt, s.vz)
         elif msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             uid = 0x5052_4F54_0000_0000 | self.cfg.sysid  # "PROT" + sysid
-            mav.autopilot_version_send(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0,
+            caps = CAPABILITIES | (M.MAV_PROTOCOL_CAPABILITY_FTP if self.ftp else 0)
+            mav.autopilot_version_send(caps, FLIGHT_SW_VERSION, 0, 0, 0,
                                        b"protean\0", [0] * 8, [0] * 8, 0, 0, uid)
         else:
             return False

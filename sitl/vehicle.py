@@ -21,6 +21,7 @@ The vehicle is assembled from rooms, one module each, all sharing this one objec
 ``modes``              flight modes, arming, the current mission item
 ``params``             the parameter table and its protocol
 ``mission_server``     the mission protocol (a driver of mission_protocol.server)
+``ftp``                MAVLink FTP: the @MISSION/@FENCE/@RALLY files (mavlink.ftp.server)
 ``track``              the ``--track`` CSV writer
 ``link``               UDP with simulated faults (loss, latency, duplicates, baud)
 =====================  ===========================================================
@@ -32,7 +33,6 @@ dispatching datagrams, and the counters tests read (``stats``).
 from __future__ import annotations
 
 import os
-import struct
 import threading
 import time
 from collections.abc import Callable
@@ -48,6 +48,7 @@ from protean_mav.sim.kinematics import COPTER, ROVER  # noqa: E402
 
 from .commands import CommandsRoom  # noqa: E402
 from .config import COPTER_MODES, ROVER_MODES, SitlConfig  # noqa: E402
+from .ftp import FtpRoom  # noqa: E402
 from .link import Endpoint, LinkFaults, UdpLink  # noqa: E402
 from .mission_server import MissionRoom  # noqa: E402
 from .modes import ModesRoom  # noqa: E402
@@ -74,7 +75,8 @@ class _Writer:
 
 
 
-class SitlVehicle(PhysicsRoom, TelemetryRoom, CommandsRoom, ModesRoom, ParamsRoom, MissionRoom):
+class SitlVehicle(PhysicsRoom, TelemetryRoom, CommandsRoom, ModesRoom, ParamsRoom, MissionRoom,
+                  FtpRoom):
     def __init__(self, config: SitlConfig, on_reached: Callable[[ReachedEvent], None] | None = None):
         config.validate()
         self.cfg = c = config
@@ -118,6 +120,7 @@ class SitlVehicle(PhysicsRoom, TelemetryRoom, CommandsRoom, ModesRoom, ParamsRoo
         self._next_reject_report = 0.0
         self._init_streams()
         self._init_missions()
+        self._init_ftp()
 
     # ---- lifecycle ---------------------------------------------------------------------
     def open(self) -> None:
@@ -242,22 +245,6 @@ class SitlVehicle(PhysicsRoom, TelemetryRoom, CommandsRoom, ModesRoom, ParamsRoo
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, comp_field, 0)
         return ts in (0, self.cfg.sysid) and tc in (0, self.cfg.compid)
-
-    # ---- FTP: not implemented, say so ---------------------------------------------------
-    def _h_file_transfer_protocol(self, msg) -> None:
-        if msg.target_system not in (0, self.cfg.sysid):
-            return
-        req = bytes(msg.payload)
-        seq = struct.unpack_from("<H", req, 0)[0] if len(req) >= 2 else 0
-        session = req[2] if len(req) > 2 else 0
-        opcode = req[3] if len(req) > 3 else 0
-        # header: seq, session, opcode=NAK(129), size=1, req_opcode, burst_complete, padding,
-        # offset; data[0] = FTP error code UnknownCommand (7)
-        nak = struct.pack("<HBBBBBBI", (seq + 1) & 0xFFFF, session, 129, 1, opcode, 0, 0, 0)
-        payload = list(nak + bytes([7])) + [0] * (251 - len(nak) - 1)
-        self.counters["ftp_naks"] += 1
-        self.mav.file_transfer_protocol_send(0, msg.get_srcSystem(), msg.get_srcComponent(),
-                                             payload)
 
     def _h_request_data_stream(self, msg) -> None:
         """Legacy stream requests (MAVProxy sends them): honoured as "all streams on/off"."""

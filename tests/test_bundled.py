@@ -35,7 +35,7 @@ def test_every_bundled_mission_plans_for_50_fresh_keys_in_a_row(name):
     for _ in range(50):
         planned, key = plan_new_key(geo)
         assert planned.plan.speed_mps <= (geo.params.max_speed_mps or float("inf"))
-        fingerprints.add((key.x0, key.y0))
+        fingerprints.add(key.fingerprint())  # the secret, of whichever source
     assert len(fingerprints) == 50
 
 
@@ -49,7 +49,7 @@ def test_a_key_that_does_not_fit_case1_says_which_alpha_would():
     for _ in range(2000):
         k = new_key()
         try:
-            plan_geo_mission(geo, k.x0, k.y0)
+            plan_geo_mission(geo, source=k.entropy())
         except KeyDoesNotFitError as exc:
             msg = str(exc)
             break
@@ -60,4 +60,4 @@ def test_a_key_that_does_not_fit_case1_says_which_alpha_would():
     from dataclasses import replace
 
     lower = replace(geo, params=replace(geo.params, alpha_m=fits))
-    assert plan_geo_mission(lower, k.x0, k.y0).plan.speed_mps <= 1.0
+    assert plan_geo_mission(lower, source=k.entropy()).plan.speed_mps <= 1.0

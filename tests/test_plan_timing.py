@@ -8,9 +8,10 @@ import json
 
 import pytest
 from cli_helpers import MISSIONS, paper_key, plan_json, run_cli, snapshot
+from test_golden import KEYED_SECRET
 
 from protean_mav.geo import load_mission
-from protean_mav.key import load_key
+from protean_mav.key import MissionKey, load_key, save_key
 from protean_mav.pipeline import planned_from_key, resolve_new_mission
 from protean_mav.sim.kinematics import VehicleLimits
 
@@ -31,7 +32,13 @@ def _patrol(tmp_path, **props) -> str:
 
 
 def test_out_of_the_box_the_schedule_is_kinematic_with_the_autopilot_defaults(tmp_path):
-    info = plan_json(_patrol(tmp_path), tmp_path / "o")
+    # A fixed keyed key (the golden vectors' secret): with new keys keyed (issue 8), a random
+    # key's flown and constant-speed durations can all but cancel (turns cost time, the
+    # acceptance radius saves some; one draw gave 0.04 s), so the check below runs on a key
+    # where they do not, every run (this one flies 202.44 s of a 200 s schedule).
+    save_key(MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET),
+             tmp_path / "fixed.key")
+    info = plan_json(_patrol(tmp_path), tmp_path / "o", "--key", tmp_path / "fixed.key")
     rover = VehicleLimits.default("rover")
     assert info["timing"] == "kinematic"
     assert (info["max_accel_mps2"], info["max_yaw_rate_dps"]) == (1.0, 120.0)
@@ -40,11 +47,11 @@ def test_out_of_the_box_the_schedule_is_kinematic_with_the_autopilot_defaults(tm
     # the flown schedule is not the constant-speed one (turns cost time, the acceptance
     # radius saves some)
     assert abs(info["flown_duration_s"] - info["duration_s"]) > 1.0
-    props = load_key(tmp_path / "o" / "patrol.key").mission["features"][0]["properties"]
+    props = load_key(tmp_path / "fixed.key").mission["features"][0]["properties"]
     assert props["timing"] == "kinematic" and props["max_accel_mps2"] == 1.0
     assert props["max_yaw_rate_dps"] == 120.0 and props["speed_reserve_pct"] == 15.0
     # and replay from the key uses exactly that schedule
-    planned = planned_from_key(load_key(tmp_path / "o" / "patrol.key"))
+    planned = planned_from_key(load_key(tmp_path / "fixed.key"))
     assert planned.track is not None
     assert round(float(planned.track.t_s[-1]), 3) == info["flown_duration_s"]
 

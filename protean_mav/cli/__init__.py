@@ -27,12 +27,16 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("replay", "Predict the vehicle's position at a time, from the mission key alone."),
     "metrics": ("metrics", "Unpredictability metrics (MAE, ANDC, MAA, RA) of a planned mission."),
     "upload": ("upload", "Upload a planned mission (and fence) to an autopilot over MAVLink."),
+    "download": ("download", "Download the vehicle's mission, fence and rally points to a file."),
     "watch": ("watch", "Live view of a vehicle's actual position against the key's prediction."),
     "keep-time": ("keep_time", "Hold a flying vehicle to the key's timetable (speed commands)."),
     "simulate": ("simulate", "Fly a mission offline with the simulated vehicle and write its track."),
     "evaluate": ("evaluate", "Reproduce the paper's case studies and write a results table."),
     "figures": ("figures", "Draw the paper's figures (PNG) from our implementation."),
     "plot": ("plot", "Draw a plan or a flown track as a PNG."),
+    "assess": ("assess", "Hit probability of an adversary against a mission's paths."),
+    "preview": ("preview", "Draw a plan on a map in one self-contained HTML file (offline)."),
+    "serve": ("serve", "Live map of several vehicles beside where their keys say they are."),
 }
 
 

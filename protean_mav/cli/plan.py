@@ -18,6 +18,7 @@ Examples:
   protean-mav plan missions/campus_patrol.geojson -o out/campus
   protean-mav plan missions/case1_octagon.geojson -o out/oct --laps 12 --json
   protean-mav keygen team.key && protean-mav plan area.geojson -o out/a --key team.key
+  protean-mav plan missions/case1_octagon.geojson -o out/paper --source catmap
   protean-mav plan field/area.gpkg -o out/field      # GeoPackage, Shapefile, KML: gis extra
   protean-mav plan area.geojson -o out/a --max-accel 1.5 --max-yaw-rate 60 --speed-reserve 20
 
@@ -38,15 +39,18 @@ limits used are recorded in the key and shown by --json.""",
 @mission_parameter_options
 @click.option("--max-items", type=int, help="Autopilot mission capacity: reduce laps to fit.")
 @click.option("--start", "start_utc", help="Planned start time (ISO-8601), stored in a new key.")
+@click.option("--source", type=click.Choice(["keyed", "catmap"]),
+              help="Entropy source of a new key: keyed (HMAC-SHA256, the default) or the "
+                   "paper's catmap (falls to a state-recovery attack, docs/adversary.md).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
-def command(mission, outdir, key_path, max_items, start_utc, as_json, **overrides):
+def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **overrides):
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
 
     from ..bundled import resolve
     from ..errors import MissionInputError
     from ..geo import load_mission, validate_params
-    from ..key import load_key, parse_start, save_key
+    from ..key import DEFAULT_SOURCE, load_key, parse_start, save_key
     from ..pipeline import (
         bind_key,
         fit_capacity,
@@ -68,15 +72,21 @@ def command(mission, outdir, key_path, max_items, start_utc, as_json, **override
 
     key_path = key_path or outdir / "patrol.key"
     creating = not key_path.exists()
+    wanted = source or geo.params.source  # the command line over the file
     if creating:  # a fresh key, drawn again if its laps need more speed than the vehicle has
         if start_utc:
             parse_start(start_utc)
-        planned, key = plan_new_key(geo, start_utc or None)
+        planned, key = plan_new_key(geo, start_utc or None, source=wanted or DEFAULT_SOURCE)
     else:
         key = load_key(key_path)
         if start_utc and key.start_utc != start_utc:
             raise MissionInputError("--start can only be set when the key is created")
-        planned = plan_new_mission(geo, key.x0, key.y0)
+        if wanted and wanted != key.source:
+            raise MissionInputError(
+                f"{key_path} is a {key.source} key but source {wanted} was asked for; "
+                "make a new key or drop --source"
+            )
+        planned = plan_new_mission(geo, source=key.entropy())
     if max_items is not None:
         planned, note = fit_capacity(planned, key, max_items)
         if note:
@@ -108,6 +118,7 @@ def _print_human(info: dict, out) -> None:
         f"timing         {info['timing']}" + (
             f" (flown in {info['flown_duration_s']:.1f} s)" if info["flown_duration_s"] else ""),
         f"alpha          {info['alpha_m']:g} m" + (" (chosen)" if info["alpha_selected"] else ""),
+        f"source         {info['source']}",
         f"metrics        MAE {m['mae_m']:.4f} m, MAA {m['maa_rad']:.4f} rad, ANDC {m['andc_per_s']:.4f}/s, RA {m['ra']}",
         f"key            fingerprint {info['key_fingerprint']}",
     ]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -18,12 +19,16 @@ Examples:
   protean-mav upload mission.waypoints --connect udpin:0.0.0.0:14550 --backend mavsdk
   protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --start --keep-time
   protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --restore-params
+  protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --via ftp --verify
 
 \b
 SOURCE is a folder written by `protean-mav plan` (its mission.plan is used), a .plan
 (mission and fence) or a .waypoints file. CONNECT uses pymavlink's syntax: udpin:HOST:PORT,
 udpout:HOST:PORT, tcp:HOST:PORT, or a serial device with --baud. On ArduPilot the plan's
 home goes in as item 0; PX4 and generic autopilots get the items as they are.
+--via auto (the default) sends the mission as ArduPilot's @MISSION file over MAVLink FTP
+when the vehicle offers it (many items per packet; --verify reads it back in a burst),
+else by the mission protocol; the first status line names the path taken.
 --start switches to AUTO, arms and starts the mission (each step confirmed by COMMAND_ACK)
 and writes the acknowledged start time to OUTDIR/start.json for `watch` and ally replay.
 ArduPilot Rover and Copter ignore the acceptance radius in the items and use WP_RADIUS /
@@ -50,6 +55,9 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
               show_default=True, help="Mission-protocol client to use.")
 @click.option("--target-system", type=click.IntRange(1, 255), default=None,
               help="System id of the vehicle, when several are on the link.")
+@click.option("--via", type=click.Choice(["auto", "ftp", "mission"]), default="auto",
+              show_default=True,
+              help="MAVLink FTP (@MISSION file) when the vehicle has it, or insist on one path.")
 @click.option("--no-set-params", "no_set_params", is_flag=True,
               help="Leave the vehicle's acceptance-radius parameter alone (warns).")
 @click.option("--restore-params", "restore", is_flag=True,
@@ -59,7 +67,7 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
 @click.option("--key", "key_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Mission key for --keep-time (default: OUTDIR/patrol.key).")
 def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system,
-            no_set_params, restore, keep_time, key_path):
+            via, no_set_params, restore, keep_time, key_path):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
     from ..errors import MissionInputError
@@ -100,12 +108,19 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                               target_system=target_system)
     say = lambda text: click.echo(f"protean-mav: {text}")  # noqa: E731
+    from ..mavlink.upload_path import ChosenPath
+
+    # the parameter protocol and keep-time talk on the mission-protocol backend's own link;
+    # the mission itself goes the way --via chooses. Its ``link`` is used only with the
+    # pymavlink backend (--restore-params and --keep-time refuse another above).
+    link_be: Any = be
+    be = ChosenPath(link_be, via, log=say)
     try:
         if restore:
             from ..mavlink.params import ParamClient, restore_params
 
-            vehicle = be.connect(min(10.0, timeout_s))
-            say(restore_params(ParamClient(be.link, vehicle, deadline=deadline), src.outdir))
+            vehicle = link_be.connect(min(10.0, timeout_s))
+            say(restore_params(ParamClient(link_be.link, vehicle, deadline=deadline), src.outdir))
             return
         report = run_upload(
             src, be, verify=verify, start=False,
@@ -121,7 +136,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 
             radius_m = mission_radius_m(report.uploaded_items)
             if radius_m is not None:
-                client = ParamClient(be.link, report.vehicle, deadline=deadline)
+                client = ParamClient(link_be.link, report.vehicle, deadline=deadline)
                 say(apply_acceptance_radius(client, radius_m, src.outdir,
                                             set_params=not no_set_params))
         started = None
@@ -139,8 +154,9 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             from ..mavlink.keeper_link import run_keeper
             from ..replay import Replay
 
+            assert replay is not None and started is not None  # --keep-time needs --start
             replay = Replay(replay.planned, started.started_iso)
-            run_keeper(be.link, report.vehicle, replay)
+            run_keeper(link_be.link, report.vehicle, replay)
     finally:
         be.close()
 

@@ -22,6 +22,7 @@ import math
 import sys
 import time
 from datetime import UTC, datetime
+from typing import Any
 
 import numpy as np
 
@@ -85,7 +86,7 @@ class KeeperRun:
                                                     and self.stream.isatty())
         self.boot_start_s: float | None = None
         self.seq: int | None = None
-        self.pending = None  # [speed, confirmation, next send wall, tries]
+        self.pending: list[float] | None = None  # [speed, confirmation, next send wall, tries]
         self.fixes = 0
         self.acked = 0
         self.lags: list[tuple[float, float]] = []  # (mission t, lag)
@@ -211,7 +212,7 @@ class KeeperRun:
 
     def summary(self) -> dict:
         lags = np.array([lag for _, lag in self.lags]) if self.lags else np.zeros(0)
-        out = {"fixes": self.fixes, "commands_acknowledged": self.acked,
+        out: dict[str, Any] = {"fixes": self.fixes, "commands_acknowledged": self.acked,
                "link_losses": self.link_losses, "finished": self.finished}
         if lags.size:
             a = np.abs(lags)

@@ -20,6 +20,7 @@ import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..errors import LinkError
 from ..fileio import write_atomic
@@ -104,7 +105,7 @@ class ParamClient:
         vehicle keeps another value (it refused) or never answers."""
         v = self.vehicle
         want = _f32(value)
-        got = None
+        got: ParamValue | None = None
         for _ in range(self.retries + 1):
             got = self._exchange(
                 name,
@@ -113,6 +114,7 @@ class ParamClient:
                 f"setting {name}")
             if _f32(got.value) == want:
                 return got
+        assert got is not None  # the loop ran at least once and _exchange returns or raises
         raise LinkError(f"setting {name} to {value:g}: {v.describe()} kept {got.value:g}")
 
 
@@ -177,8 +179,8 @@ def apply_acceptance_radius(client: ParamClient, radius_m: float, restore_dir, *
         return (f"warning: {rp.name} is {old.value:g} ({old_m:g} m) and this autopilot ignores "
                 f"the items' {radius_m:g} m: the zig-zag will be cut (--no-set-params)")
     path = Path(restore_dir) / RESTORE_FILE_NAME
-    doc = {"format": RESTORE_FILE_FORMAT, "version": 1, "system_id": vehicle.system_id,
-           "params": {}}
+    doc: dict[str, Any] = {"format": RESTORE_FILE_FORMAT, "version": 1,
+                           "system_id": vehicle.system_id, "params": {}}
     if path.exists():  # a second upload keeps the value from before the first
         try:
             doc = json.loads(path.read_text(encoding="utf-8"))

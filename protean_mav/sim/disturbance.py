@@ -36,7 +36,7 @@ class Disturbance:
     speed_factor: float = 1.0
     seed: int = 0
     _gust: float = field(default=0.0, init=False)
-    _rng: random.Random = field(default=None, init=False, repr=False)
+    _rng: random.Random = field(default_factory=random.Random, init=False, repr=False)
 
     def __post_init__(self):
         for name in ("wind_mps", "gust_mps"):

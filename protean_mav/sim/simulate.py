@@ -21,6 +21,7 @@ import numpy as np
 
 from ..frame import LocalFrame
 from ..items import MissionItem
+from .disturbance import Disturbance
 from .follower import (
     MissionFollower,
     Mover,
@@ -70,7 +71,7 @@ def simulate_items(
     tmax_s: float = 86_400.0,
     record_every: int = 1,
     on_step: Callable[[MissionFollower], None] | None = None,
-    disturbance=None,
+    disturbance: Disturbance | None = None,
     item_radius: bool = True,
 ) -> Track:
     """Fly ``items`` and return the track.

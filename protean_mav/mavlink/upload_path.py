@@ -1,0 +1,119 @@
+"""Which way a mission travels: MAVLink FTP (ArduPilot's @MISSION file) or the mission
+protocol, chosen per vehicle (``--via auto|ftp|mission``) and reported.
+
+``ChosenPath`` wraps a mission-protocol backend (``upload.PymavlinkBackend`` or the
+MAVSDK one) with the same interface ``upload.run_upload`` uses. With FTP chosen, the
+mission is written as one file and every plan is read back as a file (a burst read, not
+one round trip per item); the fence still goes up by the mission protocol, because
+ArduPilot applies an uploaded file to the mission whatever its name (see sitl/ftp.py).
+
+``auto`` takes FTP when the vehicle advertises MAV_PROTOCOL_CAPABILITY_FTP in
+AUTOPILOT_VERSION *and* ``@MISSION/mission.dat`` opens (PX4 advertises FTP but has no such
+file); otherwise the mission protocol. ``ftp`` insists (a one-line error if either check
+fails), ``mission`` never asks.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ..errors import LinkError
+from .ftp import mission_file as mf
+from .ftp.client import FtpError
+from .ftp_transfer import FtpLink, NoSpaceError, advertises_ftp, read_plan, write_mission
+from .mission_client import UploadResult
+from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
+
+VIA_CHOICES = ("auto", "ftp", "mission")
+
+
+class ChosenPath:
+    def __init__(self, backend, via: str = "auto", log=None):
+        if via not in VIA_CHOICES:
+            raise ValueError(f"via must be one of {VIA_CHOICES}")
+        self.backend = backend
+        self.via = via
+        self.log = log or (lambda _text: None)
+        self.name = backend.name
+        self.path = "mission"  # decided in connect()
+        self.ftp: FtpLink | None = None
+
+    def connect(self, heartbeat_timeout_s: float):
+        vehicle = self.backend.connect(heartbeat_timeout_s)
+        self.vehicle = vehicle
+        self.path, self.why = self._choose(vehicle)
+        self._told = False
+        return vehicle
+
+    def _tell(self) -> None:
+        """Say once, before the first transfer, which path this run takes."""
+        if self._told:
+            return
+        self._told = True
+        if self.path == "ftp":
+            self.log("path: MAVLink FTP (ArduPilot's @MISSION/@FENCE/@RALLY files)")
+        else:
+            self.log(f"path: mission protocol ({self.why})")
+
+    def _choose(self, vehicle) -> tuple[str, str]:
+        if self.via == "mission":
+            return "mission", "--via mission"
+        link = getattr(self.backend, "link", None)
+        if link is None:
+            return self._no_ftp(f"the {self.backend.name} backend has no MAVLink FTP client")
+        deadline = self.backend.deadline
+        rtt: list[float] = []
+        if not advertises_ftp(link, vehicle, deadline=deadline, rtt=rtt):
+            return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
+        ftp = FtpLink(link, vehicle, deadline=deadline)
+        for sample in rtt:  # the FTP timer starts from this link's round trip, not 1 s
+            ftp.client.timer.sample(sample)
+        path = mf.PATHS[MAV_MISSION_TYPE_MISSION]
+        try:
+            if not ftp.has_file(path):
+                return self._no_ftp(f"{vehicle.describe()} serves FTP but has no {path}")
+        except (FtpError, LinkError) as exc:
+            return self._no_ftp(f"FTP probe of {path} failed: {exc}")
+        self.ftp = ftp
+        return "ftp", ""
+
+    def _no_ftp(self, why: str) -> tuple[str, str]:
+        if self.via == "ftp":
+            raise LinkError(f"--via ftp: {why}")
+        return "mission", why
+
+    def upload(self, items, mission_type, progress=None) -> UploadResult:
+        self._tell()
+        if self.path != "ftp" or mission_type != MAV_MISSION_TYPE_MISSION:
+            if self.path == "ftp":
+                self.log("fence: by the mission protocol (ArduPilot applies an FTP upload "
+                         "to the mission only)")
+            return self.backend.upload(items, mission_type, progress)
+        ftp = self.ftp
+        assert ftp is not None  # path "ftp" is chosen only with a link
+        t0 = time.monotonic()
+        r0 = ftp.client.retransmissions
+        try:
+            write_mission(ftp, items, progress)
+        except NoSpaceError:
+            # FTP cannot say how many items fit; the mission protocol's NO_SPACE answer and
+            # capacity probe can, so the user learns by how much to shorten the mission
+            self.log("mission: no room for the file; asking by the mission protocol")
+            return self.backend.upload(items, mission_type, progress)
+        if progress is not None:
+            progress(len(items), len(items))
+        return UploadResult(len(items), time.monotonic() - t0,
+                            ftp.client.retransmissions - r0)
+
+    def download(self, mission_type, progress=None):
+        self._tell()
+        if self.path != "ftp":
+            return self.backend.download(mission_type, progress)
+        assert self.ftp is not None
+        return read_plan(self.ftp, mission_type, progress)
+
+    def start(self, items, log=None):
+        return self.backend.start(items, log=log)
+
+    def close(self) -> None:
+        self.backend.close()
