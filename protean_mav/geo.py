@@ -51,7 +51,7 @@ from .chaos import SOURCES
 from .errors import MissionInputError
 from .frame import LocalFrame
 from .gis import gis_document, is_gis_path
-from .patrol import ROLES, VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
+from .patrol import ROLES, TIMINGS, VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
 
 #: Consecutive vertices closer than this (degrees, ~0.1 mm) are one vertex.
 DUPLICATE_TOL_DEG = 1e-9
@@ -514,6 +514,7 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
         "max_speed_mps": {}, "acceptance_radius_m": {},
         "safety_buffer_m": {"positive": False, "minimum": 0.0},
         "max_accel_mps2": {}, "max_yaw_rate_dps": {},
+        "speed_reserve_pct": {"positive": False, "minimum": 0.0, "maximum": 90.0},
     }
     for key, opts in checks.items():
         val = _num(props, key, where, what=what, **opts)
@@ -540,6 +541,13 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
                 f"{vehicle!r}"
             )
         kw["vehicle"] = vehicle
+    if "timing" in props and props["timing"] is not None:
+        timing = props["timing"]
+        if timing not in TIMINGS:
+            raise MissionInputError(
+                f"{where}: {what} 'timing' must be one of {', '.join(TIMINGS)}, got {timing!r}"
+            )
+        kw["timing"] = timing
     if "source" in props and props["source"] is not None:
 
         if props["source"] not in SOURCES:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -54,6 +55,20 @@ class PlannedMission:
     @property
     def home_lonlat(self) -> tuple[float, float]:
         return self.geo.home_lonlat or self.geo.patrol_lonlat[0]
+
+    @property
+    def waypoint_t_s(self) -> np.ndarray:
+        """When each waypoint of ``plan.path`` is due on the key's schedule: the plan's
+        constant-speed times, or when the kinematic track reaches it."""
+        if self.track is None:
+            return self.plan.t_s
+        first = 3 if self.geo.params.vehicle == "copter" else 2  # home, (takeoff), speed
+        reached = {e.seq: e.t_s for e in self.track.events if e.how == "reached"}
+        t, last = [], 0.0
+        for k in range(len(self.plan.path)):
+            last = reached.get(first + k, last)
+            t.append(last)
+        return np.array(t)
 
 
 def resolve_tmax(local: LocalMission) -> float:
@@ -114,12 +129,15 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
             f"t_max {tmax_s:g} s is too short for this vehicle: the reference route alone "
             f"needs {v_mps:.3f} m/s, its maximum is {p.max_speed_mps:g} m/s"
         )
+    # The cruise speed may use only what the speed reserve leaves of the vehicle's maximum.
+    cruise_max = cruise_limit_mps(p)
     danger = local.danger if local.danger else None
 
     def alpha_max() -> float:
-        assert p.max_speed_mps is not None  # called only when the vehicle's speed is known
+        # called only when the vehicle's speed (so the cruise limit) is known
+        assert p.max_speed_mps is not None and cruise_max is not None
         return estimate_alpha_max(
-            route, tmax_s, None, None, p.max_speed_mps, tau_s=p.tau_s,
+            route, tmax_s, None, None, cruise_max, tau_s=p.tau_s,
             closed=local.closed, danger=danger, sim_laps=max(20, p.laps), source=source,
         )
 
@@ -135,7 +153,7 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
                 "allow more time per lap"
             )
         plan = _plan(local, tmax_s, source, alpha_m)
-        while p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
+        while cruise_max is not None and plan.speed_mps > cruise_max:
             alpha_m = round(alpha_m * 0.95, 2)  # the long-path estimate was optimistic
             plan = _plan(local, tmax_s, source, alpha_m)
         selected = True
@@ -144,7 +162,10 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
         if not alpha_m > 0:
             raise MissionInputError(f"alpha must be positive, got {alpha_m!r}")
         plan = _plan(local, tmax_s, source, alpha_m)
-        if p.max_speed_mps is not None and plan.speed_mps > p.max_speed_mps:
+        if cruise_max is not None and plan.speed_mps > cruise_max:
+            assert p.max_speed_mps is not None  # cruise_max is set only with it
+            if plan.speed_mps <= p.max_speed_mps:
+                raise InfeasibleMissionError(_reserve_message(plan, p, tmax_s))
             _alpha_does_not_fit(local, tmax_s, source, alpha_m, plan.speed_mps, alpha_max())
         selected = False
 
@@ -162,9 +183,97 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
         alpha_selected=selected,
         alpha_max_m=alpha_max_m,
     )
-    if resolved.max_accel_mps2 is not None:
+    if schedule_timing(resolved) == "kinematic":
         planned = replace(planned, track=kinematic_track(planned))
     return planned
+
+
+def cruise_limit_mps(params: MissionParams) -> float | None:
+    """The fastest cruise speed a plan may ask for: max_speed_mps less the speed reserve."""
+    if params.max_speed_mps is None:
+        return None
+    return params.max_speed_mps * (1.0 - (params.speed_reserve_pct or 0.0) / 100.0)
+
+
+def _reserve_message(plan: Plan, p: MissionParams, tmax_s: float) -> str:
+    cruise_max = cruise_limit_mps(p)
+    assert p.max_speed_mps is not None and cruise_max is not None  # a reserve needs a top speed
+    left_pct = 100.0 * (1.0 - plan.speed_mps / p.max_speed_mps)
+    need_tmax_s = tmax_s * plan.speed_mps / cruise_max
+    return (
+        f"no speed reserve: the plan cruises at {plan.speed_mps:.3f} m/s, leaving "
+        f"{left_pct:.1f} % of the vehicle's {p.max_speed_mps:g} m/s free, and the speed "
+        f"reserve is {p.speed_reserve_pct:g} % (cruise at most {cruise_limit_mps(p):.3f} m/s); "
+        f"allow about {need_tmax_s:.0f} s per lap, a smaller alpha, or a lower --speed-reserve"
+    )
+
+
+def schedule_timing(params: MissionParams) -> str:
+    """Which schedule a mission's parameters ask for. A mission without ``timing`` (every
+    key made before it was recorded) keeps the old rule: kinematic exactly when the
+    vehicle's acceleration limit is given."""
+    if params.timing is not None:
+        return params.timing
+    return "kinematic" if params.max_accel_mps2 is not None else "constant-speed"
+
+
+#: Share of the vehicle's top speed a new plan keeps in reserve unless told otherwise.
+DEFAULT_SPEED_RESERVE_PCT = 15.0
+
+
+def resolve_new_mission(geo: GeoMission) -> GeoMission:
+    """What `plan` does to a mission before planning it: every choice the schedule depends
+    on is made here and recorded in the parameters (so in the key). Right by default: with
+    no timing asked for, the schedule is kinematic, and limits not given are the vehicle
+    type's defaults (``VehicleLimits.default``: ArduPilot's own parameter defaults, the
+    ones protean-sitl starts with)."""
+    p = geo.params
+    base = VehicleLimits.default(p.vehicle)
+    fill: dict[str, Any] = {
+        "timing": p.timing or "kinematic",
+        "speed_reserve_pct": (DEFAULT_SPEED_RESERVE_PCT if p.speed_reserve_pct is None
+                              else p.speed_reserve_pct),
+        "max_speed_mps": p.max_speed_mps or base.max_speed_mps,
+    }
+    if fill["timing"] == "kinematic":
+        fill["max_accel_mps2"] = p.max_accel_mps2 or base.max_accel_mps2
+        if p.vehicle == "rover":
+            fill["max_yaw_rate_dps"] = p.max_yaw_rate_dps or base.max_yaw_rate_dps
+    return replace(geo, params=replace(p, **fill))
+
+
+def plan_new_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
+                     source=None) -> PlannedMission:
+    """Plan a mission read from a file (what `plan` runs): defaults resolved and recorded
+    (``resolve_new_mission``), then the checks that only a new plan makes. The entropy is
+    the cat-map state (x0, y0) or a ``source`` as for ``plan_geo_mission``."""
+    planned = plan_geo_mission(resolve_new_mission(geo), x0, y0, source=source)
+    check_acceptance_radius(planned)
+    return planned
+
+
+def check_acceptance_radius(planned: PlannedMission) -> None:
+    """A waypoint is reached anywhere inside the acceptance radius; when that radius is not
+    small against the spacing of the zig-zag's waypoints, the vehicle turns for the next one
+    before it has flown the last: the zig-zag is cut and the replay is wrong. Refuse a
+    radius above half the median spacing of consecutive AWG waypoints."""
+    plan = planned.plan
+    awg = plan.is_awg
+    pair = awg[1:] | awg[:-1]
+    if not pair.any():
+        return
+    gaps = np.hypot(*np.diff(plan.path, axis=0).T)[pair]
+    median_m = float(np.median(gaps))
+    radius_m = planned.geo.params.acceptance_radius_m
+    if radius_m > 0.5 * median_m:
+        # KeyDoesNotFitError (an InfeasibleMissionError): the spacing is the key's, so on a
+        # mission near the limit another fresh key can fit (plan_new_key draws again)
+        raise KeyDoesNotFitError(
+            f"acceptance radius {radius_m:g} m is too large for this zig-zag: its waypoints "
+            f"are a median {median_m:.2f} m apart (10th percentile "
+            f"{float(np.percentile(gaps, 10)):.2f} m), so the vehicle would cut it; use at "
+            f"most {0.5 * median_m:.2f} m (half the median spacing), or a larger alpha or tau"
+        )
 
 
 def _alpha_does_not_fit(local: LocalMission, tmax_s: float, source,
@@ -200,7 +309,9 @@ def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 
     (``key.new_key``), drawing again while
     the key does not fit (KeyDoesNotFitError: the mission's alpha is below Sec. 4's alpha_max
     but this key's laps need more speed than the vehicle has; about 1 key in 30 for case
-    study 1's one lap at alpha 1.7 m). Rejecting such keys tells an adversary only that the
+    study 1's one lap at alpha 1.7 m), or whose zig-zag's median waypoint spacing is under
+    twice the acceptance radius (``check_acceptance_radius``; about 1 keyed key in 40 on the
+    bundled campus patrol at 0.8 m). Rejecting such keys tells an adversary only that the
     vehicle can fly its mission, which its top speed and t_max already say. ``attempts``
     bounds the draws (a miss has probability about 1/30 per draw on case study 1)."""
     if attempts < 1:
@@ -208,7 +319,7 @@ def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 
     for k in range(attempts):
         key = new_key(source).with_start(start_utc)
         try:
-            return plan_geo_mission(geo, source=key.entropy()), key
+            return plan_new_mission(geo, source=key.entropy()), key
         except KeyDoesNotFitError:
             if k == attempts - 1:
                 raise
@@ -220,15 +331,14 @@ KINEMATIC_DT_S = 0.02
 
 
 def vehicle_limits(params: MissionParams):
-    """The sim's VehicleLimits for a mission's measured limits (None: constant speed)."""
-    if params.max_accel_mps2 is None:
-        return None
+    """The sim's VehicleLimits for a mission's limits; ones not given are the vehicle
+    type's defaults."""
 
     base = VehicleLimits.default(params.vehicle)
     return replace(
         base,
         max_speed_mps=params.max_speed_mps or base.max_speed_mps,
-        max_accel_mps2=params.max_accel_mps2,
+        max_accel_mps2=params.max_accel_mps2 or base.max_accel_mps2,
         max_yaw_rate_dps=params.max_yaw_rate_dps or base.max_yaw_rate_dps,
     )
 
@@ -386,6 +496,10 @@ def summary(planned: PlannedMission, key: MissionKey) -> dict:
         "tmax_s": plan.tmax_s,
         "duration_s": round(plan.duration_s, 3),
         "timing": "constant-speed" if planned.track is None else "kinematic",
+        "speed_reserve_pct": planned.geo.params.speed_reserve_pct,
+        "max_accel_mps2": planned.geo.params.max_accel_mps2,
+        "max_yaw_rate_dps": planned.geo.params.max_yaw_rate_dps,
+        "acceptance_radius_m": planned.geo.params.acceptance_radius_m,
         "flown_duration_s": round(float(planned.track.t_s[-1]), 3) if planned.track is not None else None,
         "source": plan.source,
         "alpha_m": plan.alpha_m,

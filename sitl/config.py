@@ -45,6 +45,7 @@ class SitlConfig:
     baud: int = 0
     seed: int = 0
     navigator: Navigator | None = None
+    disturbance: object | None = None  # protean_mav.sim.disturbance.Disturbance
     ftp: bool = True  # serve @MISSION/@FENCE/@RALLY over MAVLink FTP (--no-ftp: False)
 
     def validate(self) -> None:

@@ -13,7 +13,12 @@ from protean_mav.mavlink.mission_protocol.constants import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_MISSION_TYPE_MISSION,
 )
-from protean_mav.sim.follower import MissionFollower, Target, targets_from_items
+from protean_mav.sim.follower import (
+    MissionFollower,
+    Target,
+    targets_from_items,
+    without_item_radius,
+)
 
 
 class ModesRoom:
@@ -65,7 +70,8 @@ class ModesRoom:
 
     def _start_follower(self, start_seq: int) -> None:
         plan = self.store.plans[MAV_MISSION_TYPE_MISSION]
-        targets = targets_from_items(plan, self.frame, self.home_alt)
+        # ArduPilot Rover/Copter ignore NAV_WAYPOINT's param2: WP_RADIUS / WPNAV_RADIUS rules
+        targets = without_item_radius(targets_from_items(plan, self.frame, self.home_alt))
         self.follower = MissionFollower(
             targets, self.mover, acceptance_radius_m=self.acceptance_radius_m,
             cruise_speed_mps=self.cruise_mps, navigator=self.cfg.navigator,

@@ -90,7 +90,7 @@ class SitlVehicle(PhysicsRoom, TelemetryRoom, CommandsRoom, ModesRoom, ParamsRoo
                                  + COMMON_PARAMS)
         self.params.set("SYSID_THISMAV", float(c.sysid), force=True)
         self.params.set("SIM_SPEEDUP", float(c.speedup), force=True)
-        self.mover = Mover(self._limits())
+        self.mover = Mover(self._limits(), disturbance=c.disturbance)
         if c.navigator is not None and getattr(c.navigator, "max_accel_mps2", False) is None:
             # an obstacle-avoiding navigator (--world) must brake within its sensor range
             c.navigator.max_accel_mps2 = self.mover.limits.max_accel_mps2

@@ -14,10 +14,26 @@ ArduPilot never stores for NAV_WAYPOINT / NAV_TAKEOFF (docs/formats.md). The key
 file hashes were regenerated for the same reason when issue 12 met issue 8; their
 path_sha256, path.geojson and fingerprints did not move.
 
+The vectors are of what `protean-mav plan` makes (``plan_new_mission``). Fingerprints changed
+when `plan` began to record the schedule's timing ("kinematic" by default), the vehicle's
+default limits and the speed reserve in the mission bound into the key (issue 9): the
+mission files' bytes did not change, the key's mission document did. case1_octagon.geojson
+gained "speed_reserve_pct": 0 (the paper's vehicle has no reserve), which changed its key
+too. path.geojson changed because its per-waypoint t_s is now the key's schedule (the
+kinematic one: when the flown track reaches each waypoint), not the constant-speed times.
+issue 9 left mission.plan and mission.waypoints unchanged. Keys made before keep replaying
+bit-identically: tests/test_key_compat.py.
+
 The keyed vectors pin the waypoint array itself (``path_sha256``: SHA-256 of the plan's
 path as little-endian float64) apart from the files, so that a change of how files encode
 the same waypoints (frame, speed item) moves only the file hashes. To regenerate after such
 a change, print ``keyed_vectors(name)`` for each mission and paste it in.
+
+When issue 9 met issue 8, the keyed vectors were regenerated with ``keyed_vectors`` because
+they too are now of what `plan` makes (``plan_new_mission``: the kinematic default timing,
+the default limits and the speed reserve recorded in the key's mission). Only their
+path.geojson (its t_s is the kinematic schedule) and fingerprints (the key's mission
+document) moved; mission.plan, mission.waypoints and path_sha256 stayed bit-identical.
 """
 
 import hashlib
@@ -29,26 +45,26 @@ from cli_helpers import MISSIONS
 from protean_mav.geo import load_mission
 from protean_mav.key import VERSION, MissionKey
 from protean_mav.paper import PAPER_STATE
-from protean_mav.pipeline import bind_key, mission_items, plan_geo_mission, render_outputs
+from protean_mav.pipeline import bind_key, mission_items, plan_new_mission, render_outputs
 
 GOLDEN = {
     "case1_octagon": {
         "mission.plan": "611bb58ed994e092",
         "mission.waypoints": "9aae0ec69001bacf",
-        "path.geojson": "947ae7e63289bb24",
-        "fingerprint": "8b13-da50-59da",
+        "path.geojson": "123698effe3b7a92",
+        "fingerprint": "219c-1c45-90af",
     },
     "case2_square": {
         "mission.plan": "609c32f481a813d6",
         "mission.waypoints": "8500da215f36f5b6",
-        "path.geojson": "34da8831ef7fd7ce",
-        "fingerprint": "5b71-e862-4a3a",
+        "path.geojson": "d4622cf65ddb88cb",
+        "fingerprint": "2cf8-9e8b-e0e3",
     },
     "campus_patrol": {
         "mission.plan": "029b8b3ad1542dbd",
         "mission.waypoints": "0afa90af2c61e88a",
-        "path.geojson": "4590efd0c1834ee2",
-        "fingerprint": "a91f-8495-f1bc",
+        "path.geojson": "d20e6745a578bb8b",
+        "fingerprint": "2508-d9a7-133f",
     },
 }
 
@@ -60,23 +76,23 @@ GOLDEN_KEYED = {
     "campus_patrol": {
         "mission.plan": "c52b74e804ac0038",
         "mission.waypoints": "2a338dfc96d68fa1",
-        "path.geojson": "6eb1926e7ede4701",
+        "path.geojson": "618eb8593b9befe1",
         "path_sha256": "e2ccb1862c54aec5",
-        "fingerprint": "f638-d0a9-51f2",
+        "fingerprint": "16e5-d370-bf52",
     },
     "case1_octagon": {
         "mission.plan": "e622369aa7a54e12",
         "mission.waypoints": "d93b65c5c0b00da1",
-        "path.geojson": "795e1cc8471e1384",
+        "path.geojson": "b6961c990ee2fc7c",
         "path_sha256": "8cc227dd314f3623",
-        "fingerprint": "710a-83d0-2c3e",
+        "fingerprint": "e52e-8950-e437",
     },
     "case2_square": {
         "mission.plan": "0bbb7610214134db",
         "mission.waypoints": "2132c736fd7fcf1f",
-        "path.geojson": "126d011e7dee8048",
+        "path.geojson": "6032d3582196e68a",
         "path_sha256": "498553db08f467ed",
-        "fingerprint": "1808-8000-4dcc",
+        "fingerprint": "8d24-47d0-00a0",
     },
 }
 
@@ -84,7 +100,7 @@ GOLDEN_KEYED = {
 def keyed_vectors(name: str) -> dict:
     """The pinned quantities of the keyed source on one bundled mission."""
     key = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET)
-    planned = plan_geo_mission(load_mission(MISSIONS / f"{name}.geojson"), source=key.entropy())
+    planned = plan_new_mission(load_mission(MISSIONS / f"{name}.geojson"), source=key.entropy())
     got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
     path = np.ascontiguousarray(planned.plan.path, dtype="<f8").tobytes()
     got["path_sha256"] = hashlib.sha256(path).hexdigest()[:16]
@@ -108,7 +124,7 @@ def test_keyed_outputs_are_pinned(name):
 @pytest.mark.parametrize("name", sorted(GOLDEN))
 def test_outputs_are_pinned(name):
     geo = load_mission(MISSIONS / f"{name}.geojson")
-    planned = plan_geo_mission(geo, *PAPER_STATE)
+    planned = plan_new_mission(geo, *PAPER_STATE)
     got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
     key, _ = bind_key(MissionKey(*PAPER_STATE), planned)
     got["fingerprint"] = key.fingerprint()
@@ -116,7 +132,7 @@ def test_outputs_are_pinned(name):
 
 
 def test_first_waypoints_of_case1_in_plain_numbers():
-    planned = plan_geo_mission(load_mission(MISSIONS / "case1_octagon.geojson"), *PAPER_STATE)
+    planned = plan_new_mission(load_mission(MISSIONS / "case1_octagon.geojson"), *PAPER_STATE)
     items, fence = mission_items(planned)
     assert items[0].command == 178  # DO_CHANGE_SPEED with the required speed
     assert [(it.x, it.y) for it in items[1:5]] == [

@@ -16,7 +16,12 @@ from test_golden import GOLDEN, KEYED_SECRET, PAPER_STATE
 from protean_mav.chaos import KeyedSource, keyed_point, keyed_points
 from protean_mav.geo import load_mission
 from protean_mav.key import MissionKey, load_key, new_key, save_key
-from protean_mav.pipeline import plan_geo_mission, planned_from_key, render_outputs
+from protean_mav.pipeline import (
+    plan_geo_mission,
+    plan_new_mission,
+    planned_from_key,
+    render_outputs,
+)
 
 OCT = MISSIONS / "case1_octagon.geojson"
 CAMPUS = MISSIONS / "campus_patrol.geojson"
@@ -64,7 +69,9 @@ def test_a_version_1_key_loads_as_catmap_and_plans_the_golden_files(tmp_path):
     path.chmod(0o600)
     key = load_key(path)
     assert key.source == "catmap" and (key.x0, key.y0) == PAPER_STATE
-    planned = plan_geo_mission(load_mission(OCT), source=key.entropy())
+    # GOLDEN is of what `plan` makes (plan_new_mission: issue 9's kinematic default timing
+    # gives path.geojson the kinematic schedule), so the key plans through it here too.
+    planned = plan_new_mission(load_mission(OCT), source=key.entropy())
     got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
     assert got == {k: v for k, v in GOLDEN["case1_octagon"].items() if k != "fingerprint"}
     # Saved again it is still a version 1 file, byte for byte as written by earlier releases.

@@ -20,13 +20,16 @@ Examples:
   protean-mav keygen team.key && protean-mav plan area.geojson -o out/a --key team.key
   protean-mav plan missions/case1_octagon.geojson -o out/paper --source catmap
   protean-mav plan field/area.gpkg -o out/field      # GeoPackage, Shapefile, KML: gis extra
+  protean-mav plan area.geojson -o out/a --max-accel 1.5 --max-yaw-rate 60 --speed-reserve 20
 
 MISSION is GeoJSON, or (with `pip install 'protean-mav[gis]'`) a GeoPackage, Shapefile
 or KML file whose features carry a `role` attribute or sit in one layer per role.
 Writes OUTDIR/mission.plan (QGroundControl), OUTDIR/mission.waypoints (QGC WPL 110,
 Mission Planner / MAVProxy), OUTDIR/path.geojson (any GIS), and the secret key
 (OUTDIR/patrol.key unless --key names one; mode 0600). Same key + same mission gives
-byte-identical files.""",
+byte-identical files. The schedule allies replay is, by default, the vehicle's
+kinematics (its limits, or the autopilot's defaults) flying the mission; the timing and
+limits used are recorded in the key and shown by --json.""",
 )
 @click.argument("mission", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False, path_type=Path),
@@ -51,8 +54,8 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     from ..pipeline import (
         bind_key,
         fit_capacity,
-        plan_geo_mission,
         plan_new_key,
+        plan_new_mission,
         render_outputs,
         summary,
     )
@@ -83,7 +86,7 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
                 f"{key_path} is a {key.source} key but source {wanted} was asked for; "
                 "make a new key or drop --source"
             )
-        planned = plan_geo_mission(geo, source=key.entropy())
+        planned = plan_new_mission(geo, source=key.entropy())
     if max_items is not None:
         planned, note = fit_capacity(planned, key, max_items)
         if note:
@@ -112,6 +115,8 @@ def _print_human(info: dict, out) -> None:
         f"waypoints      {info['waypoints']} ({info['additional_waypoints']} AWG)",
         f"length         reference {info['reference_length_m']:.1f} m, altered {info['altered_length_m']:.1f} m",
         f"speed          v (eq. 9) {info['v_mps']:.4f} m/s, required {info['required_speed_mps']:.4f} m/s",
+        f"timing         {info['timing']}" + (
+            f" (flown in {info['flown_duration_s']:.1f} s)" if info["flown_duration_s"] else ""),
         f"alpha          {info['alpha_m']:g} m" + (" (chosen)" if info["alpha_selected"] else ""),
         f"source         {info['source']}",
         f"metrics        MAE {m['mae_m']:.4f} m, MAA {m['maa_rad']:.4f} rad, ANDC {m['andc_per_s']:.4f}/s, RA {m['ra']}",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -16,6 +17,8 @@ Examples:
   protean-mav upload out/campus/mission.plan --connect /dev/ttyUSB0 --baud 57600 \\
       --signing-key team.sig --verify --start
   protean-mav upload mission.waypoints --connect udpin:0.0.0.0:14550 --backend mavsdk
+  protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --start --keep-time
+  protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --restore-params
   protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --via ftp --verify
 
 \b
@@ -28,6 +31,12 @@ when the vehicle offers it (many items per packet; --verify reads it back in a b
 else by the mission protocol; the first status line names the path taken.
 --start switches to AUTO, arms and starts the mission (each step confirmed by COMMAND_ACK)
 and writes the acknowledged start time to OUTDIR/start.json for `watch` and ally replay.
+ArduPilot Rover and Copter ignore the acceptance radius in the items and use WP_RADIUS /
+WPNAV_RADIUS: when that is larger than the mission's radius, upload sets it (PARAM_SET
+confirmed by PARAM_VALUE) and records the old value in OUTDIR/params-restore.json;
+--restore-params puts it back (and uploads nothing); --no-set-params leaves it. PX4 honours
+the items' radius. --keep-time (with --start) then runs `protean-mav keep-time` on this
+link with OUTDIR/patrol.key until the mission ends.
 Status goes to stdout, a failure to stderr as one line (exit code 3 for link problems).""",
 )
 @click.argument("source", type=click.Path(path_type=Path))
@@ -49,15 +58,39 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
 @click.option("--via", type=click.Choice(["auto", "ftp", "mission"]), default="auto",
               show_default=True,
               help="MAVLink FTP (@MISSION file) when the vehicle has it, or insist on one path.")
+@click.option("--no-set-params", "no_set_params", is_flag=True,
+              help="Leave the vehicle's acceptance-radius parameter alone (warns).")
+@click.option("--restore-params", "restore", is_flag=True,
+              help="Put back the parameters an earlier upload changed; upload nothing.")
+@click.option("--keep-time", "keep_time", is_flag=True,
+              help="After --start, hold the vehicle to the key's timetable (keep-time).")
+@click.option("--key", "key_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Mission key for --keep-time (default: OUTDIR/patrol.key).")
 def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system,
-            via):
+            via, no_set_params, restore, keep_time, key_path):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
+    from ..errors import MissionInputError
     from ..formats.mission_file import load_mission_source
     from ..mavlink.progress import TransferProgress
     from ..mavlink.upload import UploadBackend, run_upload
 
     src = load_mission_source(source)
+
+    if keep_time and not start:
+        raise MissionInputError("--keep-time needs --start (it holds a started mission)")
+    if restore and (start or verify or keep_time):
+        raise MissionInputError("--restore-params uploads nothing: use it alone")
+    if keep_time and backend != "pymavlink":
+        raise MissionInputError("--keep-time needs --backend pymavlink")
+    if restore and backend != "pymavlink":
+        raise MissionInputError("--restore-params needs --backend pymavlink")
+    replay = None
+    if keep_time:
+        from ..replay import Replay
+
+        replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key")
+        _check_key_matches(replay, src)
     key = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key
@@ -74,19 +107,66 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 
         be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                               target_system=target_system)
+    say = lambda text: click.echo(f"protean-mav: {text}")  # noqa: E731
     from ..mavlink.upload_path import ChosenPath
 
-    be = ChosenPath(be, via, log=lambda text: click.echo(f"protean-mav: {text}"))
+    # the parameter protocol and keep-time talk on the mission-protocol backend's own link;
+    # the mission itself goes the way --via chooses. Its ``link`` is used only with the
+    # pymavlink backend (--restore-params and --keep-time refuse another above).
+    link_be: Any = be
+    be = ChosenPath(link_be, via, log=say)
     try:
+        if restore:
+            from ..mavlink.params import ParamClient, restore_params
+
+            vehicle = link_be.connect(min(10.0, timeout_s))
+            say(restore_params(ParamClient(link_be.link, vehicle, deadline=deadline), src.outdir))
+            return
         report = run_upload(
-            src, be, verify=verify, start=start,
+            src, be, verify=verify, start=False,
             heartbeat_timeout_s=min(10.0, timeout_s),
             progress_factory=TransferProgress,
-            log=lambda text: click.echo(f"protean-mav: {text}"),
+            log=say,
         )
+        if backend != "pymavlink":
+            say("warning: the mavsdk backend does not check the vehicle's acceptance-radius "
+                "parameter; use --backend pymavlink to have it set")
+        else:
+            from ..mavlink.params import ParamClient, apply_acceptance_radius, mission_radius_m
+
+            radius_m = mission_radius_m(report.uploaded_items)
+            if radius_m is not None:
+                client = ParamClient(link_be.link, report.vehicle, deadline=deadline)
+                say(apply_acceptance_radius(client, radius_m, src.outdir,
+                                            set_params=not no_set_params))
+        started = None
+        if start:
+            from ..mavlink.control import write_start_file
+
+            started = be.start(report.uploaded_items, log=say)
+            start_file = write_start_file(src, report.vehicle, started, len(report.uploaded_items))
+            say(f"mission started at {started.started_iso} (recorded in {start_file})")
+        click.echo(f"protean-mav: done: {report.mission.count} mission items"
+                   + (f", {report.fence.count} fence items" if report.fence else "")
+                   + (", verified" if report.verified else "")
+                   + (f", started {started.started_iso}" if started else ""))
+        if keep_time:
+            from ..mavlink.keeper_link import run_keeper
+            from ..replay import Replay
+
+            assert replay is not None and started is not None  # --keep-time needs --start
+            replay = Replay(replay.planned, started.started_iso)
+            run_keeper(link_be.link, report.vehicle, replay)
     finally:
         be.close()
-    click.echo(f"protean-mav: done: {report.mission.count} mission items"
-               + (f", {report.fence.count} fence items" if report.fence else "")
-               + (", verified" if report.verified else "")
-               + (f", started {report.started.started_iso}" if report.started else ""))
+
+
+def _check_key_matches(replay, src) -> None:
+    """The key must be the one this mission was planned with (allies replay from it)."""
+    from ..errors import KeyFileError
+    from ..items import compare_items
+    from ..pipeline import mission_items
+
+    items, _ = mission_items(replay.planned)
+    if compare_items(list(items), list(src.items)):
+        raise KeyFileError("the key belongs to another mission than the one uploaded")

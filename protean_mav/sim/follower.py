@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -93,6 +93,14 @@ def targets_from_items(items: Sequence[MissionItem], frame,
     return out
 
 
+def without_item_radius(targets: Sequence[Target]) -> list[Target]:
+    """The targets as ArduPilot Rover and Copter fly them: NAV_WAYPOINT's param2 (acceptance
+    radius) is not kept (libraries/AP_Mission/AP_Mission.cpp stores it only in Plane builds),
+    so every waypoint is reached within the vehicle's WP_RADIUS / WPNAV_RADIUS."""
+    return [replace(t, radius_m=0.0) if t.command == MAV_CMD_NAV_WAYPOINT else t
+            for t in targets]
+
+
 def targets_from_xy(waypoints, z_m: float = 0.0) -> list[Target]:
     """Plain ENU waypoints (N, 2) or (N, 3) as NAV_WAYPOINT targets, seq 0..N-1."""
     w = np.asarray(waypoints, dtype=float)
@@ -108,9 +116,11 @@ def targets_from_xy(waypoints, z_m: float = 0.0) -> list[Target]:
 class Mover:
     """The vehicle body: state + limits, moved towards an aim point each step."""
 
-    def __init__(self, limits: VehicleLimits, state: VehicleState | None = None):
+    def __init__(self, limits: VehicleLimits, state: VehicleState | None = None,
+                 disturbance=None):
         self.limits = limits
         self.state = state if state is not None else VehicleState()
+        self.disturbance = disturbance  # sim.disturbance.Disturbance: wind, speed factor
 
     @property
     def is_copter(self) -> bool:
@@ -122,8 +132,17 @@ class Mover:
         at no more than ``end_speed_mps``."""
         lim = self.limits
         want = approach_speed(dist_m, end_speed_mps, cruise_mps, lim.max_accel_mps2)
+        d = self.disturbance
+        if d is not None:
+            d.advance(dt_s)
+            want = d.rover_speed(want, self.state.yaw_rad) if not self.is_copter \
+                else want * d.speed_factor
         if self.is_copter:
             step_copter(self.state, lim, aim_x, aim_y, want, aim_z, dt_s)
+            if d is not None:  # carried by the air
+                wx, wy = d.copter_drift_enu(self.state.speed_mps)
+                self.state.x += wx * dt_s
+                self.state.y += wy * dt_s
         else:
             step_rover(self.state, lim, aim_x, aim_y, want, dt_s)
 

@@ -21,7 +21,15 @@ import numpy as np
 
 from ..frame import LocalFrame
 from ..items import MissionItem
-from .follower import MissionFollower, Mover, ReachedEvent, targets_from_items, targets_from_xy
+from .disturbance import Disturbance
+from .follower import (
+    MissionFollower,
+    Mover,
+    ReachedEvent,
+    targets_from_items,
+    targets_from_xy,
+    without_item_radius,
+)
 from .kinematics import VehicleLimits, VehicleState
 from .navigation import Navigator
 
@@ -63,6 +71,8 @@ def simulate_items(
     tmax_s: float = 86_400.0,
     record_every: int = 1,
     on_step: Callable[[MissionFollower], None] | None = None,
+    disturbance: Disturbance | None = None,
+    item_radius: bool = True,
 ) -> Track:
     """Fly ``items`` and return the track.
 
@@ -75,7 +85,9 @@ def simulate_items(
     ``record_every`` keeps one physics step in that many (the last one is always kept).
     ``on_step(follower)`` is called after every step (e.g. to apply the paper's "skip an
     additional waypoint not reached in 2x its obstacle-free time" rule with
-    ``follower.skip_current()``). The run stops when the mission is finished or at ``tmax_s``.
+    ``follower.skip_current()``). ``disturbance`` (sim.disturbance.Disturbance) adds wind
+    and a speed factor. ``item_radius=False`` flies as ArduPilot Rover/Copter do: NAV_WAYPOINT's
+    param2 is ignored and every waypoint uses ``acceptance_radius_m``. The run stops when the mission is finished or at ``tmax_s``.
     """
     if not (math.isfinite(dt_s) and dt_s > 0):
         raise ValueError("dt_s must be a positive number of seconds")
@@ -86,8 +98,11 @@ def simulate_items(
         if frame is None:
             raise ValueError("simulate_items needs the LocalFrame around home for mission items")
         targets = targets_from_items(list(items), frame, home_alt_m)
+        if not item_radius:
+            targets = without_item_radius(targets)
         first = 1 if start_seq is None else start_seq
-    mover = Mover(limits, start_state.copy() if start_state is not None else VehicleState())
+    mover = Mover(limits, start_state.copy() if start_state is not None else VehicleState(),
+                  disturbance)
     follower = MissionFollower(
         targets, mover, acceptance_radius_m=acceptance_radius_m,
         cruise_speed_mps=cruise_speed_mps, navigator=navigator, start_seq=first,
