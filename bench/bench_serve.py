@@ -33,6 +33,8 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+from bench import write_section
+
 os.environ["MAVLINK20"] = "1"
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -302,12 +304,6 @@ def section(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def write_section(text: str) -> None:
-    from bench import write_section as write
-
-    write(BEGIN, END, text)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, default=10)
@@ -349,7 +345,7 @@ def main(argv=None) -> int:
     text = section(results)
     print(text)
     if a.write:
-        write_section(text)
+        write_section(BEGIN, END, text)
     return 0
 
 

@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from upload_helpers import Sitl, free_udp_port, sample_items  # noqa: E402
 
+from bench import write_section  # noqa: E402
 from protean_mav.mavlink.autopilot import find_autopilot  # noqa: E402
 from protean_mav.mavlink.link import open_link  # noqa: E402
 from protean_mav.mavlink.mission_client import MissionClient  # noqa: E402
@@ -200,12 +201,6 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown CPU"
 
 
-def write_section(text: str) -> None:
-    from bench import write_section as write
-
-    write(BEGIN, END, text)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--items", type=int, default=2000)
@@ -224,7 +219,7 @@ def main(argv=None) -> int:
     text = render(loop, radio)
     print(text)
     if a.write:
-        write_section(text)
+        write_section(BEGIN, END, text)
     return 0
 
 
