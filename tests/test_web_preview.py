@@ -3,6 +3,7 @@ blocked, draws the mission, and moves the predicted marker with the time slider.
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import pytest
@@ -102,6 +103,43 @@ def test_preview_draws_unknown_obstacles(tmp_path):
         assert k >= 1
         count, _ = colour_pixels(P.page.screenshot(), blend(COLOURS["unknown"], ALPHA["unknown"]))
         assert count > 20
+    assert P.console_errors == [] and P.blocked == []
+
+
+def _with_hole_in_danger_zone(src, dst, keep=0.2):
+    """The mission at ``src`` with a hole cut in its danger zone, leaving a frame of
+    ``keep`` of the zone's width and height on each side (a hole of 0.6 x 0.6 of it)."""
+    mission = json.loads(src.read_text())
+    (zone,) = [f for f in mission["features"] if f["properties"]["role"] == "danger"]
+    ring = zone["geometry"]["coordinates"][0]
+    lons, lats = [p[0] for p in ring], [p[1] for p in ring]
+    x0, x1, y0, y1 = min(lons), max(lons), min(lats), max(lats)
+    a, b = x0 + keep * (x1 - x0), x1 - keep * (x1 - x0)
+    c, d = y0 + keep * (y1 - y0), y1 - keep * (y1 - y0)
+    zone["geometry"]["coordinates"].append([[a, c], [a, d], [b, d], [b, c], [a, c]])
+    dst.write_text(json.dumps(mission))
+    return dst
+
+
+@needs_chromium
+def test_preview_draws_a_hole_in_a_danger_zone_open(campus, tmp_path):
+    holed = _with_hole_in_danger_zone(MISSIONS / "campus_patrol.geojson",
+                                      tmp_path / "holed.geojson")
+    run_cli("plan", holed, "-o", tmp_path / "h", check=True)
+    run_cli("preview", tmp_path / "h", "-o", tmp_path / "h.html", check=True)
+    fill = blend(COLOURS["danger"], ALPHA["danger"])
+    counts = {}
+    with browser_page() as P:
+        for what, html in (("full", campus / "campus.html"), ("holed", tmp_path / "h.html")):
+            P.page.goto(html.as_uri())
+            P.page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0")
+            P.page.wait_for_timeout(500)
+            rings = P.page.evaluate("() => Bokeh.documents[0].get_model_by_name('danger')"
+                                    ".data.xs[0][0].length")
+            assert rings == (2 if what == "holed" else 1)
+            counts[what], _ = colour_pixels(P.page.screenshot(), fill)
+    # The hole is 36 % of the zone: its fill is gone there (routes drawn over both).
+    assert 0.45 * counts["full"] < counts["holed"] < 0.8 * counts["full"], counts
     assert P.console_errors == [] and P.blocked == []
 
 

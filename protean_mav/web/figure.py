@@ -61,21 +61,21 @@ def draw_mission(fig, layers, *, show_path: bool = True, suffix: str = "",
 
     c = COLOURS
     if areas and len(layers.boundary):
-        fig.patches("xs", "ys", source=src(layers.boundary.columns(), "boundary"),
+        fig.multi_polygons("xs", "ys", source=src(layers.boundary.columns(), "boundary"),
                     fill_alpha=0.0, line_color=c["boundary"], line_width=2, line_dash="dashed",
                     legend_label="boundary", name=f"boundary{suffix}_layer")
     if areas and len(layers.danger):
-        fig.patches("xs", "ys", source=src(layers.danger.columns(), "danger"),
+        fig.multi_polygons("xs", "ys", source=src(layers.danger.columns(), "danger"),
                     fill_color=c["danger"], fill_alpha=ALPHA["danger"],
                     line_color=c["danger"], line_width=1.5, legend_label="danger zone",
                     name=f"danger{suffix}_layer")
     if areas and len(layers.obstacles_known):
-        fig.patches("xs", "ys", source=src(layers.obstacles_known.columns(), "obstacles"),
+        fig.multi_polygons("xs", "ys", source=src(layers.obstacles_known.columns(), "obstacles"),
                     fill_color=c["obstacle"], fill_alpha=ALPHA["obstacle"],
                     line_color=c["obstacle"], legend_label="obstacle (known)",
                     name=f"obstacles{suffix}_layer")
     if areas and len(layers.obstacles_unknown):
-        fig.patches("xs", "ys", source=src(layers.obstacles_unknown.columns(), "unknown"),
+        fig.multi_polygons("xs", "ys", source=src(layers.obstacles_unknown.columns(), "unknown"),
                     fill_color=c["unknown"], fill_alpha=ALPHA["unknown"],
                     line_color=c["unknown"], line_dash="dotted",
                     legend_label="obstacle (unknown to the planner)", name=f"unknown{suffix}_layer")

@@ -1,8 +1,9 @@
 """A planned mission as map layers: columns of Web Mercator metres that Bokeh draws.
 
 Web Mercator (EPSG:3857) because that is what Bokeh's mercator axes and every tile
-provider use; pyproj does the projection. Areas are drawn by their outer ring (a hole in
-a danger zone or an obstacle is not drawn; the planner uses the full polygon).
+provider use; pyproj does the projection. Areas keep their holes: a danger zone or an
+obstacle with a hole is drawn with it open, as the planner reads it (shapely's polygon with
+its interior rings), so the map never shows danger where the planner sees none.
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ def to_mercator(lon_deg, lat_deg) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class Areas:
-    """Polygons as Bokeh ``patches`` columns: one list of x and of y per polygon."""
+    """Polygons as Bokeh ``multi_polygons`` columns: per polygon one list holding one list
+    of rings (the exterior, then each hole), each ring a list of x (or y)."""
 
     xs: list
     ys: list
@@ -45,10 +47,14 @@ class Areas:
 def _areas(polys) -> Areas:
     xs, ys, names = [], [], []
     for p in polys:
-        lon, lat = np.asarray(p.geometry.exterior.coords).T
-        x, y = to_mercator(lon, lat)
-        xs.append(x.tolist())
-        ys.append(y.tolist())
+        rx, ry = [], []
+        for ring in (p.geometry.exterior, *p.geometry.interiors):
+            lon, lat = np.asarray(ring.coords).T
+            x, y = to_mercator(lon, lat)
+            rx.append(x.tolist())
+            ry.append(y.tolist())
+        xs.append([rx])
+        ys.append([ry])
         names.append(p.name)
     return Areas(xs, ys, names)
 
@@ -68,7 +74,9 @@ class MapLayers:
 
     def areas_signature(self) -> tuple:
         """Equal for missions with the same zones, obstacles and boundary."""
-        return tuple((tuple(map(tuple, a.xs)), tuple(map(tuple, a.ys))) for a in (
+        def rings(polys):
+            return tuple(tuple(map(tuple, poly[0])) for poly in polys)
+        return tuple((rings(a.xs), rings(a.ys)) for a in (
             self.danger, self.obstacles_known, self.obstacles_unknown, self.boundary))
 
     def bounds(self) -> tuple[float, float, float, float]:
@@ -76,8 +84,8 @@ class MapLayers:
         ys = [*self.path["y"], *self.reference["y"], *self.home["y"]]
         for a in (self.danger, self.obstacles_known, self.obstacles_unknown, self.boundary):
             for x, y in zip(a.xs, a.ys):
-                xs.extend(x)
-                ys.extend(y)
+                xs.extend(x[0][0])  # the exterior ring bounds its holes
+                ys.extend(y[0][0])
         return min(xs), max(xs), min(ys), max(ys)
 
 
