@@ -8,58 +8,17 @@ from __future__ import annotations
 import json
 import shutil
 import socket
-import subprocess
-import sys
 import time
-import urllib.request
 
 import numpy as np
 import pytest
 from upload_helpers import REPO, Sitl, run_cli
-from web_helpers import browser_page, needs_chromium, one_line_error, secrets_of
+from web_helpers import Serve, browser_page, needs_chromium, one_line_error, secrets_of
 
 from protean_mav.formats.qgc_plan import read_plan
 from protean_mav.formats.track_csv import read_sitl_track
 
 TELEMETRY_PERIOD_S = 0.1  # protean-sitl's default --telemetry-hz 10
-
-
-class Serve:
-    """`protean-mav serve ... --port 0` as a subprocess; ``url`` from its first line."""
-
-    def __init__(self, *args: str, startup_timeout_s: float = 60.0):
-        import select
-
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "protean_mav", "serve", "--port", "0", *args], cwd=REPO,
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        ready, _, _ = select.select([self.proc.stdout], [], [], startup_timeout_s)
-        self.banner = self.proc.stdout.readline() if ready else ""
-        if not self.banner.startswith("serving "):
-            err = self.close()
-            raise RuntimeError(f"serve did not start: {self.banner!r} {err}")
-        self.url = self.banner.split()[1]
-
-    def get(self, path: str) -> str:
-        with urllib.request.urlopen(self.url + path.lstrip("/"), timeout=10) as r:
-            return r.read().decode("utf-8")
-
-    def close(self) -> str:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        try:
-            _, err = self.proc.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            _, err = self.proc.communicate()
-        self.returncode = self.proc.returncode
-        return err
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.stderr = self.close()
 
 
 @pytest.fixture(scope="module")

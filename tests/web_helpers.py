@@ -9,10 +9,14 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
+import urllib.request
 from contextlib import contextmanager
 from urllib.parse import urlparse
 
 import pytest
+from upload_helpers import REPO
 
 CHROMIUM = "/usr/bin/chromium"
 # The flags that keep chromium from calling home on a machine with no network
@@ -33,12 +37,14 @@ class Page:
         self.console_errors: list[str] = []
         self.blocked: list[str] = []
         self.websocket_frames: list[str] = []
+        self.websocket_urls: list[str] = []
         page.on("console", lambda m: m.type == "error" and self.console_errors.append(m.text))
         page.on("pageerror", lambda e: self.console_errors.append(str(e)))
         page.on("websocket", self._on_ws)
         page.route("**/*", self._route)
 
     def _on_ws(self, ws):
+        self.websocket_urls.append(ws.url)
         ws.on("framereceived", lambda payload: self.websocket_frames.append(
             payload if isinstance(payload, str) else payload.decode("utf-8", "replace")))
 
@@ -53,13 +59,14 @@ class Page:
 
 
 @contextmanager
-def browser_page(width: int = 1200, height: int = 900):
+def browser_page(width: int = 1200, height: int = 900, ignore_https_errors: bool = False):
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
-            page = browser.new_page(viewport={"width": width, "height": height})
+            page = browser.new_page(viewport={"width": width, "height": height},
+                                    ignore_https_errors=ignore_https_errors)
             yield Page(page)
         finally:
             browser.close()
@@ -108,3 +115,42 @@ def one_line_error(proc, *words):
     assert "Traceback" not in proc.stderr
     for w in words:
         assert w in lines[0], lines[0]
+
+
+class Serve:
+    """`protean-mav serve ... --port 0` as a subprocess; ``url`` from its first line."""
+
+    def __init__(self, *args: str, startup_timeout_s: float = 60.0):
+        import select
+
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "protean_mav", "serve", "--port", "0", *args], cwd=REPO,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        ready, _, _ = select.select([self.proc.stdout], [], [], startup_timeout_s)
+        self.banner = self.proc.stdout.readline() if ready else ""
+        if not self.banner.startswith("serving "):
+            err = self.close()
+            raise RuntimeError(f"serve did not start: {self.banner!r} {err}")
+        self.url = self.banner.split()[1]
+
+    def get(self, path: str, headers: dict | None = None, context=None) -> str:
+        req = urllib.request.Request(self.url + path.lstrip("/"), headers=headers or {})
+        with urllib.request.urlopen(req, timeout=10, context=context) as r:
+            return r.read().decode("utf-8")
+
+    def close(self) -> str:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            _, err = self.proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        self.returncode = self.proc.returncode
+        return err
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stderr = self.close()

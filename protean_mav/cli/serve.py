@@ -28,6 +28,9 @@ Examples:
   protean-mav serve --connect udpout:127.0.0.1:14560 --connect udpout:127.0.0.1:14570 \\
       --key 1=out/alpha/patrol.key --key 2=out/bravo/patrol.key --port 8765
   curl -s http://127.0.0.1:8765/api/state
+  protean-mav serve --connect udpin:0.0.0.0:14550 --key out/campus --host 0.0.0.0 \
+      --access-token-file ~/.protean/post.token --tls-cert post.crt --tls-key post.key
+  curl -s -H "Authorization: Bearer $(cat ~/.protean/post.token)" https://post:8765/api/state
 
 \b
 Each --key is an output folder of `plan`, a key file, or SYSID=FILE. A key is matched to
@@ -40,8 +43,10 @@ WebSocket at the telemetry rate. GET /api/state returns the same as JSON:
 {"vehicles": [{"sysid", "actual": {"lat", "lon", "alt_m"} | null, "predicted": {"lat",
 "lon"} | null, "error_m", "schedule_s", "current_item", "link_ok"}], "t_utc"}.
 Keys stay on this server: the page gets positions, never a secret, and not the future
-path. serve binds to 127.0.0.1 unless --host says otherwise (then anyone who can reach
-the port sees the positions). Ctrl-C stops.""",
+path. serve binds to 127.0.0.1 unless --host says otherwise. Off loopback it needs
+--access-token-file (the token, created with mode 0600 when absent and never printed, is
+asked for once on /login; scripts send it as a bearer header) or --no-login (anyone who
+can reach the port sees the positions); --tls-cert/--tls-key make it HTTPS. Ctrl-C stops.""",
 )
 @click.option("--connect", "urls", required=True, multiple=True, metavar="URL",
               help="Vehicle link (pymavlink syntax); repeat for several links.")
@@ -53,6 +58,17 @@ the port sees the positions). Ctrl-C stops.""",
               help="Port to listen on (0: any free port, printed).")
 @click.option("--allow-origin", "origins", multiple=True, metavar="HOST:PORT",
               help="Extra browser origin allowed on the WebSocket (with a non-loopback --host).")
+@click.option("--access-token-file", "token_file",
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Ask for the access token in this file on a login page (a new random "
+                   "token is written there, mode 0600, if it does not exist).")
+@click.option("--no-login", is_flag=True,
+              help="With a non-loopback --host: serve without login (anyone who can reach "
+                   "the port sees the vehicles).")
+@click.option("--tls-cert", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="PEM certificate (chain): serve HTTPS and WSS.")
+@click.option("--tls-key", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="PEM private key of --tls-cert (default: in the same file).")
 @click.option("--tiles", is_flag=True, help="Background map tiles (the browser fetches them).")
 @click.option("--telemetry-hz", type=click.FloatRange(min=0.5, max=50.0), default=10.0,
               show_default=True, help="GLOBAL_POSITION_INT rate to ask each vehicle for.")
@@ -60,7 +76,8 @@ the port sees the positions). Ctrl-C stops.""",
               help="MAVLink 2 signing key file for the vehicle links.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
               help="Stop after this many seconds (default: until Ctrl-C).")
-def command(urls, keys, host, port, origins, tiles, telemetry_hz, signing_key, duration_s):
+def command(urls, keys, host, port, origins, token_file, no_login, tls_cert, tls_key, tiles,
+            telemetry_hz, signing_key, duration_s):
     """Live map of several vehicles beside where their keys say they are."""
     import signal
     import sys
@@ -72,12 +89,23 @@ def command(urls, keys, host, port, origins, tiles, telemetry_hz, signing_key, d
     from tornado.ioloop import IOLoop
 
     from ..mavlink.link import open_link, parse_url
+    from ..web.access import TokenAuth, load_or_create_token, tls_context
     from ..web.fleet import Fleet, FleetReader, assign_keys
-    from ..web.server import CommandPost
+    from ..web.server import LOOPBACK, CommandPost
     from ..web.sources import load_mission
 
     for u in urls:
         parse_url(u)  # a bad URL is one line before anything is loaded
+    loopback = host in LOOPBACK
+    if token_file is None and not loopback and not no_login:
+        raise MissionInputError(
+            f"--host {host} would show the vehicles to anyone who can reach it: give "
+            "--access-token-file FILE (a login page; FILE is created if absent) or --no-login")
+    if token_file is not None and no_login:
+        raise MissionInputError("--access-token-file and --no-login exclude each other")
+    if tls_key is not None and tls_cert is None:
+        raise MissionInputError("--tls-key needs --tls-cert")
+    ssl_context = None if tls_cert is None else tls_context(tls_cert, tls_key)
     sign = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key
@@ -99,7 +127,12 @@ def command(urls, keys, host, port, origins, tiles, telemetry_hz, signing_key, d
         explicit[sysid] = m
     missions, spare = assign_keys(implicit, explicit)
     fleet = Fleet(missions, spare)
-    post = CommandPost(fleet, host=host, port=port, tiles=tiles, allow_origins=origins)
+    auth, created = None, False
+    if token_file is not None:
+        token, created = load_or_create_token(token_file)
+        auth = TokenAuth(token)
+    post = CommandPost(fleet, host=host, port=port, tiles=tiles, allow_origins=origins,
+                       auth=auth, ssl_context=ssl_context)
     loop = IOLoop.current()
     post.start()  # binds first: a port in use is one line, before any link is opened
     links = []
@@ -124,8 +157,15 @@ def command(urls, keys, host, port, origins, tiles, telemetry_hz, signing_key, d
     fleet.on_new_vehicle = on_new
     scope = ("loopback only, this machine; --host 0.0.0.0 to serve others"
              if post.loopback else f"reachable by anyone who can reach {host}:{post.port}")
+    if auth is not None:
+        scope += f"; login with the access token in {token_file}"
     click.echo(f"serving {post.url} ({scope})")
     sys.stdout.flush()
+    if created:
+        say(f"wrote a new access token to {token_file} (mode 0600); give it to the operators")
+    if not loopback and ssl_context is None:
+        say("plain HTTP: the positions" + (" and the access token" if auth else "") +
+            " cross the network unencrypted; --tls-cert/--tls-key to encrypt them")
     for s, m in sorted(missions.items()):
         say(f"system {s}: {m.key_path}" + ("" if m.replay.start else
                                            " (no start time: prediction off)"))

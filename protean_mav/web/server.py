@@ -13,6 +13,10 @@ data source, goes to each session that has no update still waiting
 (``Document.add_next_tick_callback``). So a session gets every fix of a 10 Hz vehicle
 while the server keeps up, and the newest state when it does not.
 
+Off loopback the page asks for an access token first (``access.TokenAuth``: Bokeh's
+authentication hooks, a login page and a signed cookie; ``/api/state`` takes the token as a
+bearer header), and with a certificate the server speaks HTTPS and WSS.
+
 The page receives positions only: the reference route and the areas of each mission, the
 actual and predicted position of each vehicle and the numbers of the state. Neither the
 key's secret nor the future altered path is sent.
@@ -32,6 +36,7 @@ from bokeh.models import ColumnDataSource, HoverTool
 from bokeh.models.annotations.labels import LabelSet
 from bokeh.models.widgets.markups import Div
 from bokeh.models.widgets.tables import DataTable, TableColumn
+from bokeh.server.auth_provider import NullAuth
 from bokeh.server.server import BaseServer
 from bokeh.server.tornado import BokehTornado
 from bokeh.server.util import bind_sockets
@@ -40,6 +45,7 @@ from tornado.ioloop import IOLoop, PeriodicCallback
 from tornado.web import RequestHandler
 
 from ..errors import ProteanError
+from .access import COOKIE
 from .figure import COLOURS, draw_mission, map_figure
 from .fleet import iso_utc
 from .mapdata import layers_from_planned, to_mercator
@@ -52,7 +58,7 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 class CommandPost:
     def __init__(self, fleet, *, host: str = "127.0.0.1", port: int = 8765,
                  tiles: bool = False, allow_origins=(), refresh_s: float = 1.0,
-                 min_push_s: float = 0.02):
+                 min_push_s: float = 0.02, auth=None, ssl_context=None):
         self.fleet = fleet
         self.host = host
         self.port = port
@@ -60,6 +66,8 @@ class CommandPost:
         self.allow_origins = list(allow_origins)
         self.refresh_s = refresh_s
         self.min_push_s = min_push_s
+        self.auth = auth  # access.TokenAuth, or None: no login
+        self.ssl_context = ssl_context  # ssl.SSLContext, or None: plain HTTP
         self._loop: IOLoop | None = None
         self._flush_scheduled = False
         self._last_flush = 0.0
@@ -78,7 +86,8 @@ class CommandPost:
     @property
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        scheme = "https" if self.ssl_context is not None else "http"
+        return f"{scheme}://{host}:{self.port}/"
 
     @property
     def loopback(self) -> bool:
@@ -99,10 +108,14 @@ class CommandPost:
         else:
             origins = [f"{self.host}:{self.port}"] + self.allow_origins
         app = Application(FunctionHandler(self._make_doc))
+        login = {} if self.auth is None else {
+            "auth_provider": self.auth, "cookie_secret": self.auth.cookie_secret,
+            "secret_key": self.auth.session_secret, "sign_sessions": True,
+            "exclude_cookies": [COOKIE]}  # Bokeh copies cookies into its session token
         tornado_app = BokehTornado(
             {"/": app}, extra_websocket_origins=origins,
-            extra_patterns=[(r"/api/state", _StateHandler, {"fleet": self.fleet})])
-        http = HTTPServer(tornado_app)
+            extra_patterns=[(r"/api/state", _StateHandler, {"fleet": self.fleet})], **login)
+        http = HTTPServer(tornado_app, ssl_options=self.ssl_context)
         http.add_sockets(sockets)
         loop = self._loop = IOLoop.current()
         self.server = server = BaseServer(loop, tornado_app, http)
@@ -268,6 +281,14 @@ class _StateHandler(RequestHandler):
         self.fleet = fleet
 
     def get(self) -> None:
+        auth = self.application.auth_provider  # type: ignore[attr-defined]
+        if not isinstance(auth, NullAuth) and auth.get_user(self) is None:
+            self.set_status(401)
+            self.set_header("WWW-Authenticate", 'Bearer realm="protean-mav"')
+            self.set_header("Content-Type", "application/json")
+            self.write(json.dumps({"error": "send the access token: "
+                                            "Authorization: Bearer TOKEN"}))
+            return
         self.fleet.refresh()
         self.set_header("Content-Type", "application/json")
         self.set_header("Cache-Control", "no-store")
