@@ -18,7 +18,8 @@
 5. The server's CPU share = this process's CPU time over the window / the window.
 
 Usage: ``python -m bench.bench_serve [--vehicles 10] [--hz 10] [--sessions 5,1]
-[--seconds 30] [--repeat 2] [--write]``; ``--write`` replaces this section of BENCHMARKS.md.
+[--nice 19,0,pin] [--seconds 30] [--repeat 2] [--write]``; ``--write`` replaces this section of
+BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -96,14 +97,64 @@ LISTEN_JS = """() => {
 }"""
 
 
+def _descendants(pid: int) -> list[int]:
+    """Every live process below ``pid`` (read from /proc: the bench needs nothing more)."""
+    parent: dict[int, int] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        parent[int(stat.parent.name)] = int(fields[1])
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        kids = [c for c, pp in parent.items() if pp == p]
+        out += kids
+        todo += kids
+    return out
+
+
+def lower_autogroups(nice: int) -> list[str]:
+    """Give every scheduling autogroup below this process the niceness ``nice``.
+
+    chromium calls setsid() at start, so it and all its renderers form their own autogroup
+    (``/proc/sys/kernel/sched_autogroup_enabled`` is 1 here), and the kernel shares the
+    CPU between autogroups first: plain ``nice`` on the launching process is then
+    meaningless to the server, and chromium even raises its browser and GPU processes to
+    nice -8 inside its group. A group's own niceness (sched(7), "The autogroup feature")
+    is what lowers the browsers below the server. Returns the groups changed."""
+    mine = Path("/proc/self/autogroup").read_text().split()[0]
+    done: list[str] = []
+    for pid in _descendants(os.getpid()):
+        try:
+            f = Path(f"/proc/{pid}/autogroup")
+            group = f.read_text().split()[0]
+            if group != mine and group not in done:
+                f.write_text(str(nice))
+                done.append(group)
+        except OSError:
+            continue
+    return done
+
+
 def browsers(url: str, n: int, seconds: float, out_path: str,
-             viewport: str = "1200x900") -> None:
-    """``n`` pages (n Bokeh sessions) in Debian's chromium, network limited to loopback."""
+             viewport: str = "1200x900", nice: int = 19, cpu: int | None = None) -> None:
+    """``n`` pages (n Bokeh sessions) in Debian's chromium, network limited to loopback;
+    with ``cpu``, chromium and playwright run on that CPU only (chromium keeps the
+    affinity it inherits)."""
     from playwright.sync_api import sync_playwright
     from web_helpers import CHROMIUM, CHROMIUM_ARGS
 
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        if Path("/proc/self/autogroup").exists():
+            groups = lower_autogroups(nice)
+            print(f"browsers: autogroup niceness {nice} for {len(groups)} group(s)",
+                  file=sys.stderr, flush=True)
         pages = []
         for _ in range(n):
             w, h = (int(v) for v in viewport.split("x"))
@@ -157,7 +208,8 @@ class _Instrumented:
 
 
 def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
-        browser_nice: int = 19, min_push_s: float = 0.02, viewport: str = "1200x900") -> dict:
+        browser_nice: int = 19, min_push_s: float = 0.02, viewport: str = "1200x900",
+        pin: bool = False) -> dict:
     """serve's library objects in this process (what ``protean-mav serve`` runs: Fleet,
     FleetReader, CommandPost); emitter and clients in their own processes."""
     import numpy as np
@@ -183,6 +235,12 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
             "vehicle": {"system_id": i + 1}}))
         keys.append(str(out / "patrol.key"))
     missions = {i + 1: load_mission(k) for i, k in enumerate(keys)}
+    # pin: the browsers on the last CPU, the server (and the emitter it starts) on the
+    # others: the closest a one-machine bench comes to browsers on their own machines
+    all_cpus = os.sched_getaffinity(0)
+    browser_cpu = max(all_cpus) if pin else None
+    if pin:
+        os.sched_setaffinity(0, all_cpus - {browser_cpu})
     port = free_udp_port()
     fleet = Fleet(missions)
     post = _Instrumented.make(CommandPost)(fleet, port=0, min_push_s=min_push_s)
@@ -200,13 +258,16 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
     marks: dict = {}
 
     # Operators' browsers run on their own machines; here they share the two cores with
-    # the server, so they run at the lowest priority (--nice 0 to give them equal share).
+    # the server, so they run at the lowest priority (--nice 0 to give them equal share):
+    # this ``nice`` covers playwright's driver, lower_autogroups chromium.
     nice = ["nice", "-n", str(browser_nice - os.nice(0))] if browser_nice else []
 
     def start_clients():
         clients.append(subprocess.Popen([*nice, *me, "--client", post.url, "--sessions",
                                          str(n_sessions), "--seconds", str(seconds + 5.0),
-                                         "--out", str(out), "--viewport", viewport],
+                                         "--out", str(out), "--viewport", viewport,
+                                         "--nice", str(browser_nice),
+                                         *(["--cpu", str(browser_cpu)] if pin else [])],
                                         cwd=ROOT))
 
     def wait_sessions():
@@ -242,6 +303,7 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
     em.wait(timeout=15)
     reader.stop()
     post.stop()
+    os.sched_setaffinity(0, all_cpus)
     a = np.array(post.sent_ms)
     split = np.array(post.split_ms)
     docs = json.loads(out.read_text())
@@ -257,7 +319,7 @@ def run(n_vehicles: int, hz: float, n_sessions: int, seconds: float, work: Path,
             "browser_p50_ms": float(np.percentile(cl, 50)),
             "browser_p95_ms": float(np.percentile(cl, 95)),
             "cpu_share": (marks["c1"] - marks["c0"]) / window, "load": marks["load"],
-            "nice": browser_nice, "min_push_ms": min_push_s * 1000.0,
+            "nice": browser_nice, "pinned": pin, "min_push_ms": min_push_s * 1000.0,
             "server_nice": os.nice(0),
             "queue_p95_ms": float(np.percentile(split[:, 0], 95)),
             "push_p50_ms": float(np.percentile(split[:, 1], 50)),
@@ -271,30 +333,39 @@ def section(results: list[dict]) -> str:
              "",
              f"Machine: {platform.machine()} ({cpu}), {os.cpu_count()} cores, Python "
              f"{platform.python_version()}, Bokeh 3.9, Debian chromium, "
-             "`python -m bench.bench_serve` (30 s per run). Ten vehicles are one emitter "
-             "process speaking MAVLink 2 over one UDP link (HEARTBEAT and MISSION_CURRENT at "
-             "1 Hz, GLOBAL_POSITION_INT at 10 Hz each, at each key's predicted position); "
-             "the server is serve's own objects (Fleet, FleetReader, CommandPost) in the "
-             "bench process; the five sessions are five pages in one headless chromium "
-             "(playwright), run at nice 19 because operators' browsers are on other machines "
-             "while here they share the two cores with the server. **sent**: from serve's "
-             "receive stamp of a GLOBAL_POSITION_INT to the end of the push that put it on "
-             "a session's WebSocket (Bokeh has serialised it and Tornado has written it), "
-             "per session and fix; **of all**: such deliveries over vehicles × Hz × seconds "
-             "× sessions (fixes superseded before a push are not sent; pushes at most every "
-             "20 ms). **browser**: the same stamp to the moment BokehJS in the page has "
-             "applied the change (same clock). CPU: the server process's CPU seconds per "
-             "wall second (100 % = one core). The load average is the machine's (shared "
-             "with other engineers' test suites) at the start of the window. **queue**: from a "
-             "flush to the start of a session's push on the server's loop; **push**: the "
-             "push itself (set the source's data, Bokeh serialises and writes).", "",
-             "| vehicles × Hz | sessions | s | fixes sent | of all | sent p50 ms | sent p95 "
-             "ms | sent p99 ms | sent max ms | browser p50 ms | browser p95 ms | server CPU "
-             "| queue p95 ms | push p50 / max ms | load avg |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "`python -m bench.bench_serve --sessions 5,1 --nice 19,0,pin --repeat 2` (30 s "
+             "per run). Ten "
+             "vehicles are one emitter process speaking MAVLink 2 over one UDP link (HEARTBEAT "
+             "and MISSION_CURRENT at 1 Hz, GLOBAL_POSITION_INT at 10 Hz each, at each key's "
+             "predicted position); the server is serve's own objects (Fleet, FleetReader, "
+             "CommandPost) in the bench process; the sessions are pages in one headless "
+             "chromium (playwright). Operators' browsers run on their own machines; here they "
+             "share the two cores with the server, so the browsers' scheduling group is given "
+             "the niceness in the **browsers** column (19: the server first; 0: an equal "
+             "share with the server; own CPU: nice 0, but the browsers on CPU 1 and the "
+             "server and emitter on CPU 0, the closest this machine comes to browsers on "
+             "machines of their own). It is "
+             "the group's niceness (`/proc/PID/autogroup`) because chromium calls setsid() "
+             "and so forms an autogroup of its own, which plain `nice` does not reach. "
+             "**sent**: from serve's receive stamp of a GLOBAL_POSITION_INT to the end of the "
+             "push that put it on a session's WebSocket (Bokeh has serialised it and Tornado "
+             "has written it), per session and fix; **of all**: such deliveries over vehicles "
+             "× Hz × seconds × sessions (fixes superseded before a push are not sent; pushes "
+             "at most every 20 ms). **browser**: the same stamp to the moment BokehJS in the "
+             "page has applied the change (same clock). CPU: the server process's CPU seconds "
+             "per wall second (100 % = one core). The load average is the machine's at the "
+             "start of the window. **queue**: from a flush to the start of a session's push on "
+             "the server's loop; **push**: the push itself (set the source's data, Bokeh "
+             "serialises and writes).", "",
+             "| vehicles × Hz | sessions | browsers | s | fixes sent | of all | sent p50 ms | "
+             "sent p95 ms | sent p99 ms | sent max ms | browser p50 ms | browser p95 ms | "
+             "server CPU | queue p95 ms | push p50 / max ms | load avg |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         lines.append(
-            f"| {r['vehicles']} × {r['hz']:g} | {r['sessions']} | {r['seconds']:.0f} | "
+            f"| {r['vehicles']} × {r['hz']:g} | {r['sessions']} | nice {r['nice']}"
+            f"{', own CPU' if r.get('pinned') else ''} | "
+            f"{r['seconds']:.0f} | "
             f"{r['sent']:,} | {100 * r['sent_share']:.0f} % | {r['p50_ms']:.1f} | "
             f"{r['p95_ms']:.1f} | {r['p99_ms']:.1f} | {r['max_ms']:.1f} | "
             f"{r['browser_p50_ms']:.1f} | {r['browser_p95_ms']:.1f} | "
@@ -312,7 +383,11 @@ def main(argv=None) -> int:
                     help="browser sessions; a list such as 5,1 runs each in turn")
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--repeat", type=int, default=1)
-    ap.add_argument("--nice", type=int, default=19, help="niceness of the browsers")
+    ap.add_argument("--nice", default="19",
+                    help="niceness of the browsers' scheduling group; a list such as 19,0 "
+                         "runs each in turn; 'pin' is nice 0 with the browsers on a CPU of "
+                         "their own (the last) and the server on the others")
+    ap.add_argument("--cpu", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--viewport", default="1200x900", help="each page's size, WxH")
     ap.add_argument("--server-nice", type=int, default=0,
                     help="niceness of the server (negative: before others; needs root)")
@@ -328,7 +403,7 @@ def main(argv=None) -> int:
         emit(a.emit, a.keys, a.hz, a.seconds)
         return 0
     if a.client:
-        browsers(a.client, int(a.sessions), a.seconds, a.out, a.viewport)
+        browsers(a.client, int(a.sessions), a.seconds, a.out, a.viewport, int(a.nice), a.cpu)
         return 0
     import tempfile
 
@@ -336,12 +411,14 @@ def main(argv=None) -> int:
         os.nice(a.server_nice)
     with tempfile.TemporaryDirectory(prefix="bench_serve.", dir=os.environ.get("BENCH_TMP")) as tmp:
         results = []
-        for n in (int(x) for x in str(a.sessions).split(",")):
-            for _ in range(a.repeat):
-                r = run(a.vehicles, a.hz, n, a.seconds, Path(tmp), a.nice,
-                        a.min_push_ms / 1000.0, a.viewport)
-                print(json.dumps(r), flush=True)
-                results.append(r)
+        for nice in str(a.nice).split(","):
+            for n in (int(x) for x in str(a.sessions).split(",")):
+                for _ in range(a.repeat):
+                    r = run(a.vehicles, a.hz, n, a.seconds, Path(tmp),
+                            0 if nice == "pin" else int(nice), a.min_push_ms / 1000.0,
+                            a.viewport, pin=nice == "pin")
+                    print(json.dumps(r), flush=True)
+                    results.append(r)
     text = section(results)
     print(text)
     if a.write:
