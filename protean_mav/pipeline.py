@@ -165,7 +165,7 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
         if cruise_max is not None and plan.speed_mps > cruise_max:
             assert p.max_speed_mps is not None  # cruise_max is set only with it
             if plan.speed_mps <= p.max_speed_mps:
-                raise InfeasibleMissionError(_reserve_message(plan, p, tmax_s))
+                _reserve_does_not_fit(plan, p, tmax_s, alpha_m, alpha_max())
             _alpha_does_not_fit(local, tmax_s, source, alpha_m, plan.speed_mps, alpha_max())
         selected = False
 
@@ -206,6 +206,22 @@ def _reserve_message(plan: Plan, p: MissionParams, tmax_s: float) -> str:
         f"reserve is {p.speed_reserve_pct:g} % (cruise at most {cruise_limit_mps(p):.3f} m/s); "
         f"allow about {need_tmax_s:.0f} s per lap, a smaller alpha, or a lower --speed-reserve"
     )
+
+
+def _reserve_does_not_fit(plan: Plan, p: MissionParams, tmax_s: float, alpha_m: float,
+                          alpha_max_m: float) -> None:
+    """Raise the error for a plan that flies within the vehicle's top speed but not within
+    the speed reserve. As in ``_alpha_does_not_fit``: when alpha_m is below Sec. 4's
+    long-run alpha_max at the cruise limit, this key's path is merely longer than average
+    and another key fits (KeyDoesNotFitError; about 1 fresh key in 500 on case study 2's
+    one lap at alpha 1.3 m)."""
+    msg = _reserve_message(plan, p, tmax_s)
+    if alpha_m < alpha_max_m:
+        raise KeyDoesNotFitError(
+            f"{msg}; the {max(20, p.laps)}-lap estimate of Sec. 4 allows alpha "
+            f"{alpha_max_m:.2f} m within the reserve (this key's path is longer than "
+            "average): use another key (plan without --key draws one that fits)")
+    raise InfeasibleMissionError(msg)
 
 
 def schedule_timing(params: MissionParams) -> str:
@@ -308,8 +324,9 @@ def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 
     """Plan ``geo`` with a fresh key of entropy ``source`` from the CSPRNG
     (``key.new_key``), drawing again while
     the key does not fit (KeyDoesNotFitError: the mission's alpha is below Sec. 4's alpha_max
-    but this key's laps need more speed than the vehicle has; about 1 key in 30 for case
-    study 1's one lap at alpha 1.7 m), or whose zig-zag's median waypoint spacing is under
+    but this key's laps need more speed than the vehicle has, or than its speed reserve
+    leaves; about 1 key in 30 for case study 1's one lap at alpha 1.7 m, 1 in 500 for case
+    study 2's at 1.3 m), or whose zig-zag's median waypoint spacing is under
     twice the acceptance radius (``check_acceptance_radius``; about 1 keyed key in 40 on the
     bundled campus patrol at 0.8 m). Rejecting such keys tells an adversary only that the
     vehicle can fly its mission, which its top speed and t_max already say. ``attempts``

@@ -61,3 +61,54 @@ def test_a_key_that_does_not_fit_case1_says_which_alpha_would():
 
     lower = replace(geo, params=replace(geo.params, alpha_m=fits))
     assert plan_geo_mission(lower, source=k.entropy()).plan.speed_mps <= 1.0
+
+
+def _fixed_keys(n: int):
+    """``n`` keyed keys from fixed secrets: the same keys every run."""
+    import hashlib
+
+    from protean_mav.key import MissionKey
+
+    return [MissionKey(None, None, source="keyed",
+                       keyed_secret=hashlib.sha256(f"reserve test {i}".encode()).digest())
+            for i in range(n)]
+
+
+def test_a_key_whose_path_eats_the_speed_reserve_is_drawn_again():
+    """Case study 2 has one lap, so a key's path length varies much: at its alpha 1.3 m
+    about 1 fresh key in 500 needs more than the 85 % of top speed the default reserve
+    leaves (CI met one, in the 50-key test above). Such a key is refused as one that does
+    not fit, which plan_new_key draws again; above Sec. 4's alpha_max within the reserve,
+    the refusal stays a plain InfeasibleMissionError. alpha 1.49 m (near alpha_max) makes
+    such keys common enough to test on fixed keys."""
+    from dataclasses import replace
+
+    from protean_mav.errors import InfeasibleMissionError
+    from protean_mav.pipeline import cruise_limit_mps, plan_new_mission, resolve_new_mission
+
+    geo = load_mission(MISSIONS / "case2_square.geojson")
+    limit = cruise_limit_mps(resolve_new_mission(geo).params)
+    assert limit is not None and limit < geo.params.max_speed_mps
+
+    def outcomes(alpha_m):
+        g = replace(geo, params=replace(geo.params, alpha_m=alpha_m))
+        out = []
+        for k in _fixed_keys(30):
+            try:
+                out.append(plan_new_mission(g, source=k.entropy()).plan.speed_mps)
+            except InfeasibleMissionError as exc:
+                out.append(exc)
+        return g, out
+
+    near, got = outcomes(1.49)
+    misfits = [e for e in got if isinstance(e, KeyDoesNotFitError)]
+    assert misfits and all("speed reserve" in str(e) and "another key" in str(e)
+                           for e in misfits)
+    assert all(v <= limit for v in got if isinstance(v, float))
+    assert all(isinstance(e, KeyDoesNotFitError) for e in got if isinstance(e, Exception))
+    planned, _ = plan_new_key(replace(geo, params=replace(geo.params, alpha_m=1.44)))
+    assert planned.plan.speed_mps <= limit
+    _, above = outcomes(1.7)
+    refused = [e for e in above if isinstance(e, Exception)]
+    assert refused and not any(isinstance(e, KeyDoesNotFitError) for e in refused)
+    assert all("speed reserve" in str(e) or "maximum" in str(e) for e in refused)
