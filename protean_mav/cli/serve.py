@@ -28,7 +28,7 @@ Examples:
   protean-mav serve --connect udpout:127.0.0.1:14560 --connect udpout:127.0.0.1:14570 \\
       --key 1=out/alpha/patrol.key --key 2=out/bravo/patrol.key --port 8765
   curl -s http://127.0.0.1:8765/api/state
-  protean-mav serve --connect udpin:0.0.0.0:14550 --key out/campus --host 0.0.0.0 \
+  protean-mav serve --connect udpin:0.0.0.0:14550 --key out/campus --host 0.0.0.0 \\
       --access-token-file ~/.protean/post.token --tls-cert post.crt --tls-key post.key
   curl -s -H "Authorization: Bearer $(cat ~/.protean/post.token)" https://post:8765/api/state
 
