@@ -30,7 +30,8 @@ Examples:
   curl -s http://127.0.0.1:8765/api/state
   protean-mav serve --connect udpin:0.0.0.0:14550 --key out/campus --host 0.0.0.0 \\
       --access-token-file ~/.protean/post.token --tls-cert post.crt --tls-key post.key
-  curl -s -H "Authorization: Bearer $(cat ~/.protean/post.token)" https://post:8765/api/state
+  curl -s --cacert post.crt -H "Authorization: Bearer $(cat ~/.protean/post.token)" \\
+      https://post:8765/api/state
 
 \b
 Each --key is an output folder of `plan`, a key file, or SYSID=FILE. A key is matched to
