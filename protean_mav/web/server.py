@@ -13,9 +13,10 @@ data source, goes to each session that has no update still waiting
 (``Document.add_next_tick_callback``). So a session gets every fix of a 10 Hz vehicle
 while the server keeps up, and the newest state when it does not.
 
-Off loopback the page asks for an access token first (``access.TokenAuth``: Bokeh's
-authentication hooks, a login page and a signed cookie; ``/api/state`` takes the token as a
-bearer header), and with a certificate the server speaks HTTPS and WSS.
+Given an access token (``serve`` requires one off loopback, unless told ``--no-login``),
+the page asks for it first (``access.TokenAuth``: Bokeh's authentication hooks, a login
+page and a signed cookie; ``/api/state`` takes the token as a bearer header); with a
+certificate the server speaks HTTPS and WSS.
 
 The page receives positions only: the reference route and the areas of each mission, the
 actual and predicted position of each vehicle and the numbers of the state. Neither the
