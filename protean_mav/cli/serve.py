@@ -92,12 +92,12 @@ def command(urls, keys, host, port, origins, token_file, no_login, tls_cert, tls
     from ..mavlink.link import open_link, parse_url
     from ..web.access import TokenAuth, load_or_create_token, tls_context
     from ..web.fleet import Fleet, FleetReader, assign_keys
-    from ..web.server import LOOPBACK, CommandPost
+    from ..web.server import CommandPost, is_loopback
     from ..web.sources import load_mission
 
     for u in urls:
         parse_url(u)  # a bad URL is one line before anything is loaded
-    loopback = host in LOOPBACK
+    loopback = is_loopback(host)
     if token_file is None and not loopback and not no_login:
         raise MissionInputError(
             f"--host {host} would show the vehicles to anyone who can reach it: give "

@@ -37,13 +37,12 @@ from bokeh.models import ColumnDataSource, HoverTool
 from bokeh.models.annotations.labels import LabelSet
 from bokeh.models.widgets.markups import Div
 from bokeh.models.widgets.tables import DataTable, TableColumn
-from bokeh.server.auth_provider import NullAuth
 from bokeh.server.server import BaseServer
 from bokeh.server.tornado import BokehTornado
 from bokeh.server.util import bind_sockets
+from bokeh.server.views.auth_request_handler import AuthRequestHandler
 from tornado.httpserver import HTTPServer
 from tornado.ioloop import IOLoop, PeriodicCallback
-from tornado.web import RequestHandler
 
 from ..errors import ProteanError
 from .access import COOKIE
@@ -51,9 +50,14 @@ from .figure import COLOURS, draw_mission, map_figure
 from .fleet import iso_utc
 from .mapdata import layers_from_planned, to_mercator
 
-__all__ = ["CommandPost"]
+__all__ = ["CommandPost", "is_loopback"]
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def is_loopback(host: str) -> bool:
+    """True for an address only this machine can reach."""
+    return host in LOOPBACK
 
 
 class CommandPost:
@@ -92,7 +96,7 @@ class CommandPost:
 
     @property
     def loopback(self) -> bool:
-        return self.host in LOOPBACK
+        return is_loopback(self.host)
 
     # -- start / stop ---------------------------------------------------------------------
     def start(self) -> None:
@@ -277,13 +281,15 @@ class CommandPost:
             h.text = text
 
 
-class _StateHandler(RequestHandler):
+class _StateHandler(AuthRequestHandler):
+    """Bokeh's own request handler with its auth hooks: ``current_user`` is None exactly
+    when a login is asked for and this request has neither cookie nor bearer token."""
+
     def initialize(self, fleet) -> None:
         self.fleet = fleet
 
     def get(self) -> None:
-        auth = self.application.auth_provider  # type: ignore[attr-defined]
-        if not isinstance(auth, NullAuth) and auth.get_user(self) is None:
+        if self.current_user is None:
             self.set_status(401)
             self.set_header("WWW-Authenticate", 'Bearer realm="protean-mav"')
             self.set_header("Content-Type", "application/json")
