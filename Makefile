@@ -20,11 +20,11 @@ example: $(STAMP)
 
 ## The whole loop: SITL up, plan, upload --verify --start, a minute of flight, replay error.
 demo: $(STAMP)
-	$(BIN)/python -m sitl.demo --out out/demo
+	$(BIN)/python -m protean_mav.sitl.demo --out out/demo
 
 ## The same flight at real time with the command post in a browser: prints its URL.
 demo-web: $(STAMP)
-	$(BIN)/python -m sitl.demo --out out/demo-web --speedup 1 --seconds 600 --serve
+	$(BIN)/python -m protean_mav.sitl.demo --out out/demo-web --speedup 1 --seconds 600 --serve
 
 ## The whole test suite (what .ci/run calls).
 test: $(STAMP)

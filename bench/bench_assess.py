@@ -44,7 +44,7 @@ def core_sources(repeats: int = 5) -> list[tuple[str, int, float]]:
 
     sys.path.insert(0, str(ROOT))
     from protean_mav.chaos import CatMapSource, KeyedSource
-    from protean_mav.planner import plan_local
+    from protean_mav.planning.planner import plan_local
 
     square = np.array([(0, 0), (0, 5000), (5000, 5000), (5000, 0), (0, 0)], dtype=float)
     out = []

@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from protean_mav.evaluate import METHODS, evaluate, fly, load_planned  # noqa: E402
+from protean_mav.paper.evaluate import METHODS, evaluate, fly, load_planned  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from protean_mav import figures as F  # noqa: E402
+from protean_mav.paper import figures as F  # noqa: E402
 
 
 def timed(fn, repeat: int) -> tuple[float, float, int]:
@@ -49,9 +49,11 @@ def main(argv=None) -> int:
         rows.append((name, text, best, med, size))
         print(f"{name}: best {best * 1000:.0f} ms", file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        from protean_mav.geo import load_mission
-        from protean_mav.key import new_key, save_key
-        from protean_mav.pipeline import bind_key, plan_geo_mission, write_outputs
+        from protean_mav.mission.geojson import load_mission
+        from protean_mav.planning.key import new_key, save_key
+        from protean_mav.planning.key_binding import bind_key
+        from protean_mav.planning.outputs import write_outputs
+        from protean_mav.planning.plan_mission import plan_geo_mission
 
         key = new_key()
         planned = plan_geo_mission(load_mission(ROOT / "missions" / "campus_patrol.geojson"),

@@ -25,8 +25,8 @@ sys.path.insert(0, str(ROOT))
 from protean_mav.formats.geojson_out import path_geojson  # noqa: E402
 from protean_mav.formats.qgc_plan import plan_json, read_plan  # noqa: E402
 from protean_mav.formats.wpl import read_waypoints, waypoints_text  # noqa: E402
-from protean_mav.geo import load_mission, localize  # noqa: E402
-from protean_mav.item_builder import build_fence_items, build_mission_items  # noqa: E402
+from protean_mav.mission.geojson import load_mission, localize  # noqa: E402
+from protean_mav.mission.item_builder import build_fence_items, build_mission_items  # noqa: E402
 
 HOME = (8.545594, 47.397742, 0.0)
 

@@ -32,17 +32,15 @@ def cpu_per_message(n_laps: int = 2) -> dict:
     from pymavlink.dialects.v20 import ardupilotmega as mav2
     from test_timekeeper import yard_mission
 
-    from protean_mav.frame import LocalFrame
-    from protean_mav.geo import parse_mission
     from protean_mav.mavlink.autopilot import Vehicle
     from protean_mav.mavlink.keeper_link import KeeperRun
-    from protean_mav.pipeline import (
-        KINEMATIC_DT_S,
-        plan_new_mission,
-        uploaded_items,
-        vehicle_limits,
-    )
-    from protean_mav.replay import Replay
+    from protean_mav.mission.frame import LocalFrame
+    from protean_mav.mission.geojson import parse_mission
+    from protean_mav.planning.parameters import vehicle_limits
+    from protean_mav.planning.plan_mission import plan_new_mission
+    from protean_mav.planning.planned import uploaded_items
+    from protean_mav.planning.replay import Replay
+    from protean_mav.planning.schedule import KINEMATIC_DT_S
     from protean_mav.sim.disturbance import Disturbance
     from protean_mav.sim.simulate import simulate_items
 
@@ -90,11 +88,11 @@ def sitl_flight(vehicle: str, disturbance: list[str], laps: int, speedup: float)
     from upload_helpers import Sitl
 
     from protean_mav.formats.track_csv import read_sitl_track
-    from protean_mav.frame import LocalFrame
-    from protean_mav.key import load_key
-    from protean_mav.pipeline import planned_from_key
-    from protean_mav.replay import Replay
-    from protean_mav.trackcheck import replay_error
+    from protean_mav.mission.frame import LocalFrame
+    from protean_mav.planning.key import load_key
+    from protean_mav.planning.key_binding import planned_from_key
+    from protean_mav.planning.replay import Replay
+    from protean_mav.planning.track_vs_plan import replay_error
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -23,7 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from protean_mav.planner import plan_local  # noqa: E402
+from protean_mav.planning.planner import plan_local  # noqa: E402
 
 OCTAGON = np.array([(5, 0), (0, 5), (0, 10), (5, 15), (10, 15), (15, 10), (15, 5), (10, 0), (5, 0)],
                    dtype=float)

@@ -47,9 +47,9 @@ END = "<!-- end section: serve -->"
 # -- the emitter: ten vehicles on one link --------------------------------------------------
 
 def emit(port: int, keys: list[str], hz: float, seconds: float) -> None:
-    from protean_mav.items import deg_to_e7
     from protean_mav.mavlink.link import mavutil
-    from protean_mav.replay import Replay
+    from protean_mav.mission.items import deg_to_e7
+    from protean_mav.planning.replay import Replay
 
     replays = [Replay.from_key_file(k, json.loads((Path(k).parent / "start.json")
                                                   .read_text())["start_utc"]) for k in keys]

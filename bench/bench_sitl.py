@@ -21,9 +21,9 @@ os.environ.setdefault("MAVLINK20", "1")
 
 
 def run(sim_seconds: float = 600.0, vehicle: str = "copter") -> dict:
-    from protean_mav.frame import LocalFrame
-    from protean_mav.items import MissionItem, deg_to_e7
-    from sitl import SitlConfig, SitlVehicle
+    from protean_mav.mission.frame import LocalFrame
+    from protean_mav.mission.items import MissionItem, deg_to_e7
+    from protean_mav.sitl import SitlConfig, SitlVehicle
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", 0))

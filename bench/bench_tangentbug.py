@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from protean_mav.planner import plan_local  # noqa: E402
+from protean_mav.planning.planner import plan_local  # noqa: E402
 from protean_mav.sim.fto import FtoNavigator  # noqa: E402
 from protean_mav.sim.offline import run_offline  # noqa: E402
 from protean_mav.sim.sensor import RangeSensor  # noqa: E402

@@ -1,4 +1,4 @@
-"""``protean-sitl`` / ``python -m sitl``: run one simulated vehicle on a MAVLink 2 endpoint."""
+"""``protean-sitl`` / ``python -m protean_mav.sitl``: run one simulated vehicle on a MAVLink 2 endpoint."""
 
 from __future__ import annotations
 
@@ -108,7 +108,7 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
         key = load_signing_key(signing_key) if signing_key else None
         navigator = None
         if world_path:
-            from protean_mav.frame import LocalFrame
+            from protean_mav.mission.frame import LocalFrame
 
             from .config import world_navigator
 

@@ -9,8 +9,8 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from protean_mav.items import MissionItem, deg_to_e7
-from protean_mav.mavlink.mission_protocol.constants import (
+from protean_mav.mission.items import MissionItem, deg_to_e7
+from protean_mav.mission.mavlink_enums import (
     GLOBAL_FRAMES,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,

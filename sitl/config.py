@@ -13,8 +13,8 @@ import numpy as np
 import shapely
 
 from protean_mav.errors import MissionInputError
-from protean_mav.frame import LocalFrame
-from protean_mav.geo import load_mission
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.mission.geojson import load_mission
 from protean_mav.sim.kinematics import COPTER, ROVER
 from protean_mav.sim.navigation import Navigator
 from protean_mav.sim.sensor import RangeSensor

@@ -4,8 +4,8 @@ SITL up (ephemeral loopback port, 20x time) -> `protean-mav plan` (campus patrol
 the SITL rover's limits) -> `protean-mav upload --verify --start` -> about a minute of
 flight -> the flown track against ally replay from the key alone, printed.
 
-    python -m sitl.demo [--out out/demo] [--speedup 20] [--seconds 60]
-    python -m sitl.demo --serve --speedup 1 --seconds 600   # `make demo-web`
+    python -m protean_mav.sitl.demo [--out out/demo] [--speedup 20] [--seconds 60]
+    python -m protean_mav.sitl.demo --serve --speedup 1 --seconds 600   # `make demo-web`
 
 With --serve, `protean-mav serve` shows the flight in a browser meanwhile: its URL is
 printed; Ctrl-C ends the flight early (the report is still printed). The prediction runs
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from protean_mav.bundled import mission_path
+from protean_mav.mission.bundled import mission_path
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
@@ -53,11 +53,11 @@ def main(argv: list[str] | None = None) -> int:
          "--key", str(out / "patrol.key"), "--laps", "1")
 
     from protean_mav.formats.track_csv import read_sitl_track
-    from protean_mav.frame import LocalFrame
-    from protean_mav.key import load_key
-    from protean_mav.pipeline import planned_from_key
-    from protean_mav.replay import Replay
-    from protean_mav.trackcheck import reference_misses, replay_error
+    from protean_mav.mission.frame import LocalFrame
+    from protean_mav.planning.key import load_key
+    from protean_mav.planning.key_binding import planned_from_key
+    from protean_mav.planning.replay import Replay
+    from protean_mav.planning.track_vs_plan import reference_misses, replay_error
 
     planned = planned_from_key(load_key(out / "patrol.key"))
     lon0, lat0 = planned.home_lonlat

@@ -33,13 +33,11 @@ import errno
 import struct
 from dataclasses import replace
 
-from protean_mav.mavlink.ftp import mission_file as mf
+from protean_mav.mavlink.ftp import mission_dat as mf
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer
-from protean_mav.mavlink.mission_protocol.constants import (
-    MAV_MISSION_ACCEPTED,
-    MAV_MISSION_TYPE_MISSION,
-)
+from protean_mav.mavlink.mission_protocol.constants import MAV_MISSION_ACCEPTED
+from protean_mav.mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 
 from .mission_server import check_item
 

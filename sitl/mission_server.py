@@ -14,22 +14,24 @@ lost-final-ACK repeats) is the shared state machine; this room adds what is this
 
 from __future__ import annotations
 
-from protean_mav.items import MissionItem
 from protean_mav.mavlink.mission_protocol.constants import (
+    MAV_MISSION_ACCEPTED,
+    MAV_MISSION_INVALID,
+    MAV_MISSION_UNSUPPORTED,
+    MAV_MISSION_UNSUPPORTED_FRAME,
+)
+from protean_mav.mavlink.mission_protocol.server import MissionServer
+from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer
+from protean_mav.mission.items import MissionItem
+from protean_mav.mission.mavlink_enums import (
     FENCE_COMMANDS,
     GLOBAL_FRAMES,
     MAV_CMD_NAV_RALLY_POINT,
     MAV_FRAME_MISSION,
-    MAV_MISSION_ACCEPTED,
-    MAV_MISSION_INVALID,
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
-    MAV_MISSION_UNSUPPORTED,
-    MAV_MISSION_UNSUPPORTED_FRAME,
     xy_is_latlon,
 )
-from protean_mav.mavlink.mission_protocol.server import MissionServer
-from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer
 
 UPLOAD_RETRY_MIN_S = 0.1
 UPLOAD_RETRY_MAX_S = 0.4

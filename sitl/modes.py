@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from protean_mav.mavlink.mission_protocol.constants import (
+from protean_mav.mission.mavlink_enums import (
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_MISSION_TYPE_MISSION,

@@ -11,7 +11,7 @@ from __future__ import annotations
 import select
 import time
 
-from protean_mav.mavlink.mission_protocol.constants import MAV_MISSION_TYPE_MISSION
+from protean_mav.mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from protean_mav.sim.follower import ReachedEvent
 from protean_mav.sim.kinematics import COPTER, ROVER, VehicleLimits
 

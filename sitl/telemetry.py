@@ -10,9 +10,9 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from protean_mav.items import deg_to_e7
 from protean_mav.mavlink.mission_protocol import codec
-from protean_mav.mavlink.mission_protocol.constants import MAV_MISSION_TYPE_MISSION
+from protean_mav.mission.items import deg_to_e7
+from protean_mav.mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from protean_mav.sim.kinematics import COPTER
 
 #: Capabilities actually implemented (AUTOPILOT_VERSION). MAVLink FTP (the three virtual

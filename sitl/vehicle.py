@@ -42,7 +42,7 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: MAVLink
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
 from protean_mav.errors import LinkError  # noqa: E402
-from protean_mav.frame import LocalFrame  # noqa: E402
+from protean_mav.mission.frame import LocalFrame  # noqa: E402
 from protean_mav.sim.follower import MissionFollower, Mover, ReachedEvent  # noqa: E402
 from protean_mav.sim.kinematics import COPTER, ROVER  # noqa: E402
 

@@ -18,10 +18,11 @@ if not mavutil.mavlink.__name__.startswith("pymavlink.dialects.v20."):
 
 from dataclasses import replace  # noqa: E402
 
-from protean_mav.frame import LocalFrame  # noqa: E402
-from protean_mav.items import MissionItem, deg_to_e7  # noqa: E402
 from protean_mav.mavlink.mission_protocol.client import Download, Upload  # noqa: E402
-from protean_mav.mavlink.mission_protocol.constants import (  # noqa: E402
+from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer  # noqa: E402
+from protean_mav.mission.frame import LocalFrame  # noqa: E402
+from protean_mav.mission.items import MissionItem, deg_to_e7  # noqa: E402
+from protean_mav.mission.mavlink_enums import (  # noqa: E402
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
@@ -29,7 +30,6 @@ from protean_mav.mavlink.mission_protocol.constants import (  # noqa: E402
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MAV_FRAME_MISSION,
 )
-from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
 
@@ -62,7 +62,7 @@ def zigzag_mission(n_items: int, *, copter: bool, spacing_m: float = 4.0,
 
 @contextmanager
 def sitl_process(*args: str, timeout_s: float = 15.0):
-    """Run ``python -m sitl --connect udpin:127.0.0.1:0 ...``; yield (proc, port).
+    """Run ``python -m protean_mav.sitl --connect udpin:127.0.0.1:0 ...``; yield (proc, port).
 
     The one SITL launcher of the tests is upload_helpers.Sitl; this keeps the
     (proc, port) form the SITL's own tests use."""

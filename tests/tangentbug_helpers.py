@@ -51,6 +51,6 @@ def paper_plan():
     t_max = 100 s gives v = 0.4 m/s by eq. (9) (the paper's ANDC = 0.4024 direction changes
     per second); the cat-map state is the paper's Sec. 5.1 one, (0.4, 0.644).
     """
-    from protean_mav.planner import plan_local
+    from protean_mav.planning.planner import plan_local
 
     return plan_local(ROUTE, 100.0, 0.4, 0.644, 1.3)

@@ -1,10 +1,13 @@
-"""The shape of the package: no import cycle between its modules, imports at module top in
-the library (lazy only in protean_mav/cli/, for start-up time), and no module over about
-400 lines unless its docstring says why (explicit, short allow-lists)."""
+"""The shape of the package: no import cycle between its modules nor between its packages
+(the model below the transport: protean_mav.mission imports nothing of protean_mav.mavlink),
+imports at module top in the library (lazy only in the command-line programs, for start-up
+time), nothing imports the SITL as a top-level ``sitl``, and no module over about 400 lines
+unless its docstring says why (explicit, short allow-lists)."""
 
 from __future__ import annotations
 
 import ast
+import os
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -17,18 +20,27 @@ KNOWN_CYCLES: dict[frozenset, str] = {}
 LINE_LIMIT = 400
 #: Modules allowed over LINE_LIMIT; each docstring carries the sentence saying why.
 LONG_MODULES = {
-    "protean_mav/figures.py",
-    "protean_mav/geo.py",
     "protean_mav/mavlink/mission_protocol/client.py",
-    "protean_mav/pipeline.py",
+    "protean_mav/mission/geojson.py",
+    "protean_mav/paper/figures.py",
     "protean_mav/sim/tangentbug.py",
 }
 WHY = "longer than 400 lines because"
 
 
+def _package_files() -> list[Path]:
+    """Every .py file of the package, through its symlinks (protean_mav/sitl is the
+    repository's sitl/ folder), named by its path inside the package."""
+    out = []
+    for folder, dirs, files in os.walk(PACKAGE, followlinks=True):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        out += [Path(folder) / f for f in sorted(files) if f.endswith(".py")]
+    return out
+
+
 def _modules() -> dict[str, Path]:
     out = {}
-    for p in sorted(PACKAGE.rglob("*.py")):
+    for p in _package_files():
         parts = list(p.relative_to(ROOT).with_suffix("").parts)
         if parts[-1] == "__init__":
             parts = parts[:-1]
@@ -108,9 +120,10 @@ def test_the_cycle_finder_finds_a_cycle():
 
 def test_the_graph_sees_relative_and_lazy_imports():
     g = import_graph()
-    assert "protean_mav.planner" in g["protean_mav.pipeline"]  # from .planner import ...
+    assert "protean_mav.planning.planner" in g["protean_mav.planning.plan_mission"]  # from .planner
     assert "protean_mav.sim.fto" in g["protean_mav.sim.offline"]  # inside a function
-    assert "protean_mav.evaluate" in g["protean_mav.cli.evaluate"]  # from ..evaluate
+    assert "protean_mav.paper.evaluate" in g["protean_mav.cli.evaluate"]  # from ..paper.evaluate
+    assert "protean_mav.sim.follower" in g["protean_mav.sitl.vehicle"]  # the symlinked SITL
 
 
 def test_no_import_cycle_between_modules():
@@ -118,6 +131,92 @@ def test_no_import_cycle_between_modules():
     assert found == set(KNOWN_CYCLES), (
         f"new cycles: {[sorted(c) for c in found - set(KNOWN_CYCLES)]}; "
         f"gone (drop them from KNOWN_CYCLES): {[sorted(c) for c in set(KNOWN_CYCLES) - found]}")
+
+
+def package_of(module: str, rooms: bool = False) -> str:
+    """The package a module belongs to: the package it sits in (with ``rooms``, the
+    first-level package under protean_mav: protean_mav.mavlink for
+    protean_mav.mavlink.ftp.server). A module directly in protean_mav (errors, fileio) is
+    its own node: they import nothing of the package."""
+    parts = module.split(".")
+    if len(parts) <= 2:
+        return module
+    if rooms:
+        return ".".join(parts[:2])
+    return module if module in _packages() else ".".join(parts[:-1])
+
+
+def _packages() -> set[str]:
+    return {name for name, path in _modules().items() if path.name == "__init__.py"}
+
+
+def package_graph(graph: dict[str, set[str]], of) -> dict[str, set[str]]:
+    """The module graph folded onto packages (``of(module)``): package -> the packages its
+    modules import, itself left out."""
+    out: dict[str, set[str]] = {}
+    for mod, deps in graph.items():
+        p = of(mod)
+        out.setdefault(p, set())
+        for d in deps:
+            q = of(d)
+            out.setdefault(q, set())
+            if q != p:
+                out[p].add(q)
+    return out
+
+
+def test_the_package_fold_finds_a_cycle_no_module_cycle_shows():
+    """The cycle issue 18 found: the model (items) imported a mavlink constants module while
+    the mavlink modules import items. No two *modules* import each other, so the module
+    check is silent; folded onto packages the cycle appears."""
+    modules = {
+        "protean_mav.mission.items": {"protean_mav.mavlink.mission_protocol.constants"},
+        "protean_mav.mavlink.mission_protocol.constants": set(),
+        "protean_mav.mavlink.mission_protocol.codec": {"protean_mav.mission.items"},
+        "protean_mav.mavlink.upload": {"protean_mav.mavlink.mission_protocol.codec"},
+        "protean_mav.errors": set(),
+    }
+    assert cycles(modules) == []
+    rooms = package_graph(modules, lambda m: package_of(m, rooms=True))
+    assert cycles(rooms) == [frozenset({"protean_mav.mission", "protean_mav.mavlink"})]
+    nested = package_graph(modules, lambda m: ".".join(m.split(".")[:-1])
+                           if len(m.split(".")) > 2 else m)
+    assert cycles(nested) == [frozenset({"protean_mav.mission",
+                                         "protean_mav.mavlink.mission_protocol"})]
+    modules["protean_mav.mission.items"] = set()  # the model owns its numbers: no cycle
+    assert cycles(package_graph(modules, lambda m: package_of(m, rooms=True))) == []
+
+
+def test_no_import_cycle_between_packages():
+    graph = import_graph()
+    for rooms in (False, True):
+        found = cycles(package_graph(graph, lambda m, r=rooms: package_of(m, rooms=r)))
+        assert found == [], f"package cycles ({'first level' if rooms else 'every package'}): " \
+            f"{[sorted(c) for c in found]}"
+
+
+def test_the_model_imports_nothing_of_the_transport():
+    graph = import_graph()
+    bad = sorted((m, d) for m, deps in graph.items() if m.startswith("protean_mav.mission")
+                 for d in deps if d.startswith("protean_mav.mavlink"))
+    assert bad == []
+
+
+def test_nothing_imports_the_sitl_as_a_top_level_package():
+    """It is protean_mav.sitl; ``import sitl`` (the checkout's folder on sys.path) would load
+    a second copy of every SITL module beside it."""
+    found = []
+    for path in _package_files() + sorted((ROOT / "tests").glob("*.py")) \
+            + sorted((ROOT / "bench").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level:
+                names = [node.module or ""]
+            found += [f"{path.relative_to(ROOT)}:{node.lineno}" for n in names
+                      if n == "sitl" or n.startswith("sitl.")]
+    assert found == []
 
 
 def test_no_long_module_without_a_reason():
@@ -156,14 +255,18 @@ def _nested_imports(node: ast.AST, in_func: bool = False, in_try: bool = False):
         yield from _nested_imports(child, f, t)
 
 
+#: The command-line programs, where imports are lazy on purpose (start-up time of --help).
+PROGRAMS = ("protean_mav/cli/", "protean_mav/sitl/__main__.py", "protean_mav/sitl/demo.py")
+
+
 def function_level_imports() -> list[tuple[str, str, int]]:
     """(module path, imported module, line) of every import inside a function of a library
-    module outside protean_mav/cli/ (where imports are lazy on purpose: start-up time) and
-    outside try blocks (optional dependencies)."""
+    module outside the command-line programs (``PROGRAMS``) and outside try blocks
+    (optional dependencies)."""
     out = []
     for path in _modules().values():
         rel = path.relative_to(ROOT).as_posix()
-        if not rel.startswith("protean_mav/cli/"):
+        if not rel.startswith(PROGRAMS):
             tree = ast.parse(path.read_text(encoding="utf-8"))
             out += [(rel, mod, line) for mod, line in _nested_imports(tree)]
     return out

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from protean_mav.awg import awg, leg_angle
 from protean_mav.chaos import cat_map_orbit
+from protean_mav.planning.awg import awg, leg_angle
 
 
 def _eq7(p, q, M, x0, y0, v, a):

@@ -4,10 +4,10 @@ fresh keys in a row, and a key that does not fit gets a message that agrees with
 import pytest
 from cli_helpers import MISSIONS
 
-from protean_mav import bundled
 from protean_mav.errors import KeyDoesNotFitError
-from protean_mav.geo import load_mission
-from protean_mav.pipeline import plan_geo_mission, plan_new_key
+from protean_mav.mission import bundled
+from protean_mav.mission.geojson import load_mission
+from protean_mav.planning.plan_mission import plan_geo_mission, plan_new_key
 
 NAMES = sorted(p.stem for p in MISSIONS.glob("*.geojson"))
 
@@ -44,7 +44,7 @@ def test_a_key_that_does_not_fit_case1_says_which_alpha_would():
     rover's 1 m/s on one lap for about 1 key in 30. Such a key is refused with an alpha that
     really fits it, and plan_new_key never returns one."""
     geo = load_mission(MISSIONS / "case1_octagon.geojson")
-    from protean_mav.key import new_key
+    from protean_mav.planning.key import new_key
 
     for _ in range(2000):
         k = new_key()
@@ -67,7 +67,7 @@ def _fixed_keys(n: int):
     """``n`` keyed keys from fixed secrets: the same keys every run."""
     import hashlib
 
-    from protean_mav.key import MissionKey
+    from protean_mav.planning.key import MissionKey
 
     return [MissionKey(None, None, source="keyed",
                        keyed_secret=hashlib.sha256(f"reserve test {i}".encode()).digest())
@@ -84,7 +84,8 @@ def test_a_key_whose_path_eats_the_speed_reserve_is_drawn_again():
     from dataclasses import replace
 
     from protean_mav.errors import InfeasibleMissionError
-    from protean_mav.pipeline import cruise_limit_mps, plan_new_mission, resolve_new_mission
+    from protean_mav.planning.parameters import cruise_limit_mps, resolve_new_mission
+    from protean_mav.planning.plan_mission import plan_new_mission
 
     geo = load_mission(MISSIONS / "case2_square.geojson")
     limit = cruise_limit_mps(resolve_new_mission(geo).params)

@@ -59,7 +59,7 @@ def test_replay_returns_waypoints_at_their_times(tmp_path, timing):
     """path.geojson's t_s is the key's schedule. At constant speed the replay is exactly at
     each waypoint at its time; on the kinematic schedule the waypoint is reached when the
     vehicle enters its acceptance radius (0.2 m in this mission)."""
-    from protean_mav.frame import LocalFrame
+    from protean_mav.mission.frame import LocalFrame
 
     out = tmp_path / "o"
     key = paper_key(tmp_path)
@@ -99,9 +99,9 @@ def test_metrics_command(tmp_path):
     proc = run_cli("metrics", key, "--json", check=True)
     m = json.loads(proc.stdout)
     # the command reports plan_metrics of the key's 12-lap plan (README: MAE 1.0602)
-    from protean_mav.key import load_key
-    from protean_mav.metrics import plan_metrics
-    from protean_mav.pipeline import planned_from_key
+    from protean_mav.planning.key import load_key
+    from protean_mav.planning.key_binding import planned_from_key
+    from protean_mav.planning.metrics import plan_metrics
 
     want = plan_metrics(planned_from_key(load_key(key)).plan)
     assert m["L"] == want.L == 1440 and m["mae_m"] == want.mae_m and round(m["mae_m"], 4) == 1.0602
@@ -205,7 +205,7 @@ def test_help_has_examples():
 
 
 def test_replay_matches_library_positions(tmp_path):
-    from protean_mav.replay import Replay
+    from protean_mav.planning.replay import Replay
 
     key = paper_key(tmp_path)
     plan_json(OCT, tmp_path / "o", "--key", key)

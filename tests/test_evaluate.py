@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from protean_mav.evaluate import PAPER, atan2_path
-from protean_mav.results import results_markdown
+from protean_mav.paper.evaluate import PAPER, atan2_path
+from protean_mav.paper.report import results_markdown
 from tests.cli_helpers import ROOT, run_cli
 
 
@@ -73,8 +73,8 @@ def test_atan2_reading_is_awg_with_atan2_in_eq3(monkeypatch):
 
     import numpy as np
 
-    from protean_mav import awg as awg_module
-    from protean_mav.planner import plan_local
+    from protean_mav.planning import awg as awg_module
+    from protean_mav.planning.planner import plan_local
 
     octagon = np.array([(5, 0), (0, 5), (0, 10), (5, 15), (10, 15), (15, 10), (15, 5), (10, 0),
                         (5, 0)], dtype=float)

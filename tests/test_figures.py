@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from cli_helpers import run_cli
 
-from protean_mav import figures as F
+from protean_mav.paper import figures as F
 from protean_mav.sim.offline import REACH_RADIUS_M
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

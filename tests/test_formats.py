@@ -20,10 +20,10 @@ from protean_mav.formats import e7_text
 from protean_mav.formats.geojson_out import path_geojson
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints, waypoints_text
-from protean_mav.item_builder import build_fence_items, build_mission_items
-from protean_mav.items import MissionItem, deg_to_e7, home_item
-from protean_mav.mavlink.mission_protocol import constants as mi
-from protean_mav.patrol import NamedPolygon
+from protean_mav.mission import mavlink_enums as mi
+from protean_mav.mission.item_builder import build_fence_items, build_mission_items
+from protean_mav.mission.items import MissionItem, deg_to_e7, home_item
+from protean_mav.mission.spec import NamedPolygon
 
 HOME = (8.545594, 47.397742, 0.0)
 

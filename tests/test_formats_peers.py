@@ -25,8 +25,8 @@ import pytest
 
 from protean_mav.formats.qgc_plan import plan_json
 from protean_mav.formats.wpl import waypoints_text
-from protean_mav.item_builder import build_fence_items, build_mission_items
-from protean_mav.items import MissionItem, home_item
+from protean_mav.mission.item_builder import build_fence_items, build_mission_items
+from protean_mav.mission.items import MissionItem, home_item
 
 REPO = Path(__file__).resolve().parents[1]
 HOME = (8.545594, 47.397742, 0.0)

@@ -11,14 +11,8 @@ from shapely.geometry import LineString, Point
 from tangentbug_helpers import ROUTE, assert_never_inside, paper_plan, scene
 
 from protean_mav.errors import MissionInputError
-from protean_mav.key import MissionKey
-from protean_mav.sim.fto import (
-    FtoDraw,
-    FtoNavigator,
-    FtoParams,
-    fto_schedule,
-    place_fto,
-)
+from protean_mav.planning.key import MissionKey
+from protean_mav.sim.fto import FtoDraw, FtoNavigator, FtoParams, fto_schedule, place_fto
 from protean_mav.sim.offline import run_offline
 from protean_mav.sim.sensor import RangeSensor
 from protean_mav.sim.tangentbug import TangentBug

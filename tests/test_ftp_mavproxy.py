@@ -18,7 +18,7 @@ from upload_helpers import run_cli, sample_items
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints
-from sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 pytestmark = pytest.mark.slow
 

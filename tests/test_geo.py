@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from protean_mav.errors import MissionInputError
-from protean_mav.frame import LocalFrame
-from protean_mav.geo import (
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.mission.geojson import (
     DUPLICATE_TOL_DEG,
     load_mission,
     localize,
@@ -18,7 +18,7 @@ from protean_mav.geo import (
     parse_mission,
     validate_params,
 )
-from protean_mav.patrol import MissionParams
+from protean_mav.mission.spec import MissionParams
 
 LON0, LAT0 = 8.545594, 47.397742
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString
 
-from protean_mav.frame import LocalFrame
-from protean_mav.geo import load_mission, localize
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.mission.geojson import load_mission, localize
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "missions"
@@ -88,8 +88,7 @@ def test_examples_plan_as_they_are(name, tmp_path):
 @pytest.mark.parametrize("name", ["case1_octagon", "case2_square", "campus_patrol"])
 def test_mission_document_in_a_key_parses_back_to_the_same_mission(name):
     """Allies re-plan from the GeoJSON a key stores: parse_mission must reproduce it exactly."""
-    from protean_mav.geo import parse_mission
-    from protean_mav.pipeline import mission_document
+    from protean_mav.mission.geojson import mission_document, parse_mission
 
     geo = load_mission(MISSIONS / f"{name}.geojson")
     doc = json.loads(json.dumps(mission_document(geo)))

@@ -147,7 +147,7 @@ def test_several_parts_are_one_clear_error(tmp_path):
 
 def test_boundary_of_several_parts_is_refused(tmp_path):
     from protean_mav.errors import MissionInputError
-    from protean_mav.geo import parse_mission
+    from protean_mav.mission.geojson import parse_mission
 
     doc = json.loads(CAMPUS.read_text())
     ring = doc["features"][-1]["geometry"]["coordinates"]
@@ -159,7 +159,7 @@ def test_boundary_of_several_parts_is_refused(tmp_path):
 
 def test_a_layer_without_role_is_named_in_the_error(tmp_path):
     from protean_mav.errors import MissionInputError
-    from protean_mav.geo import load_mission
+    from protean_mav.mission.geojson import load_mission
 
     path = tmp_path / "areas.gpkg"
     write_layer(path, "GPKG", "areas", _features()[1:], drop=("role",))
@@ -172,7 +172,7 @@ def test_projected_geopackage_is_reprojected(tmp_path):
     """A layer in Swiss LV95 (EPSG:2056) reads back to the WGS84 coordinates within 1 cm."""
     from pyproj import Transformer
 
-    from protean_mav.geo import load_mission
+    from protean_mav.mission.geojson import load_mission
 
     t = Transformer.from_crs("EPSG:4326", "EPSG:2056", always_xy=True)
 

@@ -42,10 +42,13 @@ import numpy as np
 import pytest
 from cli_helpers import MISSIONS
 
-from protean_mav.geo import load_mission
-from protean_mav.key import VERSION, MissionKey
-from protean_mav.paper import PAPER_STATE
-from protean_mav.pipeline import bind_key, mission_items, plan_new_mission, render_outputs
+from protean_mav.mission.geojson import load_mission
+from protean_mav.paper.published import PAPER_STATE
+from protean_mav.planning.key import VERSION, MissionKey
+from protean_mav.planning.key_binding import bind_key
+from protean_mav.planning.outputs import render_outputs
+from protean_mav.planning.plan_mission import plan_new_mission
+from protean_mav.planning.planned import mission_items
 
 GOLDEN = {
     "case1_octagon": {

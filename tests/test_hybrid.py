@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from shapely.geometry import box
 
-from protean_mav.evaluate import fly, load_planned
+from protean_mav.paper.evaluate import fly, load_planned
 from protean_mav.sim.hybrid import HYBRID_PARAMS, HybridNavigator, hybrid_factory
 from protean_mav.sim.offline import run_offline
 from protean_mav.sim.sensor import RangeSensor

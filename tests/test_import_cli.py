@@ -18,7 +18,7 @@ from cli_helpers import run_cli
 from pyproj import Geod
 
 from protean_mav.cli import main
-from protean_mav.geo import load_mission
+from protean_mav.mission.geojson import load_mission
 
 GEOD = Geod(ellps="WGS84")
 # Drawn by "clicking": a closed loop of plain waypoints (lon, lat), full doubles as QGC writes

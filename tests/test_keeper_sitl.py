@@ -22,11 +22,12 @@ from test_timekeeper import yard_mission
 from upload_helpers import REPO, ScriptedVehicle, Sitl, free_udp_port, run_cli, stderr_lines
 
 from protean_mav.formats.track_csv import read_sitl_track
-from protean_mav.frame import LocalFrame
-from protean_mav.key import load_key
-from protean_mav.pipeline import planned_from_key, uploaded_items
-from protean_mav.replay import Replay
-from protean_mav.trackcheck import replay_error
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.planning.key import load_key
+from protean_mav.planning.key_binding import planned_from_key
+from protean_mav.planning.planned import uploaded_items
+from protean_mav.planning.replay import Replay
+from protean_mav.planning.track_vs_plan import replay_error
 
 SPEEDUP = 40.0
 pytestmark = pytest.mark.slow

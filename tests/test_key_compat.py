@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protean_mav.key import load_key
-from protean_mav.pipeline import planned_from_key, render_outputs
-from protean_mav.replay import Replay
+from protean_mav.planning.key import load_key
+from protean_mav.planning.key_binding import planned_from_key
+from protean_mav.planning.outputs import render_outputs
+from protean_mav.planning.replay import Replay
 
 DATA = Path(__file__).parent / "data" / "v1_keys"
 

@@ -14,14 +14,11 @@ from cli_helpers import MISSIONS, plan_json, run_cli, snapshot
 from test_golden import GOLDEN, KEYED_SECRET, PAPER_STATE
 
 from protean_mav.chaos import KeyedSource, keyed_point, keyed_points
-from protean_mav.geo import load_mission
-from protean_mav.key import MissionKey, load_key, new_key, save_key
-from protean_mav.pipeline import (
-    plan_geo_mission,
-    plan_new_mission,
-    planned_from_key,
-    render_outputs,
-)
+from protean_mav.mission.geojson import load_mission
+from protean_mav.planning.key import MissionKey, load_key, new_key, save_key
+from protean_mav.planning.key_binding import planned_from_key
+from protean_mav.planning.outputs import render_outputs
+from protean_mav.planning.plan_mission import plan_geo_mission, plan_new_mission
 
 OCT = MISSIONS / "case1_octagon.geojson"
 CAMPUS = MISSIONS / "campus_patrol.geojson"

@@ -29,8 +29,9 @@ from dataclasses import replace
 import pytest
 from cli_helpers import MISSIONS
 
-from protean_mav.geo import load_mission
-from protean_mav.pipeline import plan_geo_mission, render_outputs
+from protean_mav.mission.geojson import load_mission
+from protean_mav.planning.outputs import render_outputs
+from protean_mav.planning.plan_mission import plan_geo_mission
 
 STATE = (0.4, 0.644)
 BUNDLED = sorted(p.stem for p in MISSIONS.glob("*.geojson"))
@@ -377,8 +378,10 @@ def test_frame3_and_yaw0_fly_bit_identically_to_the_old_frame6_and_nan(vehicle):
     issue 12 changed (frame 6 -> 3, yaw NaN -> 0) must not move it by one bit."""
     import numpy as np
 
-    from protean_mav import pipeline
-    from protean_mav.frame import LocalFrame
+    from protean_mav.mission.frame import LocalFrame
+    from protean_mav.planning.parameters import vehicle_limits
+    from protean_mav.planning.planned import uploaded_items
+    from protean_mav.planning.schedule import KINEMATIC_DT_S
     from protean_mav.sim.simulate import simulate_items
 
     geo = load_mission(MISSIONS / "campus_patrol.geojson")
@@ -386,14 +389,14 @@ def test_frame3_and_yaw0_fly_bit_identically_to_the_old_frame6_and_nan(vehicle):
                      max_yaw_rate_dps=60.0 if vehicle == "rover" else None,
                      altitude_m=COPTER_ALT_M if vehicle == "copter" else None)
     planned = plan_geo_mission(replace(geo, params=params), *STATE)
-    items = pipeline.uploaded_items(planned)
+    items = uploaded_items(planned)
     old = [replace(it, frame=6, param4=math.nan) if it.frame == 3 else it for it in items]
     assert sum(it.frame == 6 for it in old) >= len(planned.lonlat)
     kw = dict(frame=LocalFrame(*planned.home_lonlat), acceptance_radius_m=0.8,
               cruise_speed_mps=planned.plan.speed_mps, tmax_s=2000.0)
-    limits = pipeline.vehicle_limits(params)
-    new_track = simulate_items(items, limits, pipeline.KINEMATIC_DT_S, **kw)
-    old_track = simulate_items(old, limits, pipeline.KINEMATIC_DT_S, **kw)
+    limits = vehicle_limits(params)
+    new_track = simulate_items(items, limits, KINEMATIC_DT_S, **kw)
+    old_track = simulate_items(old, limits, KINEMATIC_DT_S, **kw)
     assert new_track.finished
     for field in ("t_s", "x", "y", "z", "speed_mps", "current_seq"):
         assert np.array_equal(getattr(new_track, field), getattr(old_track, field)), field

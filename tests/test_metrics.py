@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from protean_mav.metrics import (
+from protean_mav.planning.metrics import (
     andc,
     angle_range,
     describe_range,

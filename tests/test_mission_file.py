@@ -9,8 +9,8 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from protean_mav.items import MissionItem
-from protean_mav.mavlink.ftp import mission_file as mf
+from protean_mav.mavlink.ftp import mission_dat as mf
+from protean_mav.mission.items import MissionItem
 
 
 def _items(n, seed=0, mission_type=0):

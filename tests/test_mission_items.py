@@ -9,9 +9,13 @@ import pytest
 from shapely.geometry import Polygon
 
 from protean_mav.errors import InfeasibleMissionError, MissionInputError
-from protean_mav.item_builder import MAX_MISSION_ITEMS, build_fence_items, build_mission_items
-from protean_mav.items import deg_to_e7, home_item
-from protean_mav.mavlink.mission_protocol import constants as mi
+from protean_mav.mission import mavlink_enums as mi
+from protean_mav.mission.item_builder import (
+    MAX_MISSION_ITEMS,
+    build_fence_items,
+    build_mission_items,
+)
+from protean_mav.mission.items import deg_to_e7, home_item
 
 HOME = (8.545594, 47.397742)
 WPS = np.array([[8.5456, 47.39775], [8.54561, 47.39776], [8.545621, 47.397771]])
@@ -133,7 +137,7 @@ def test_vectorised_degE7_matches_deg_to_e7_bit_for_bit():
     from hypothesis import given, settings
     from hypothesis import strategies as st
 
-    from protean_mav.item_builder import _deg_to_e7_array
+    from protean_mav.mission.item_builder import _deg_to_e7_array
 
     @settings(max_examples=300, deadline=None)
     @given(st.lists(st.floats(-180.0, 180.0), min_size=1, max_size=50))

@@ -18,20 +18,21 @@ import random
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from protean_mav.items import MissionItem, deg_to_e7
 from protean_mav.mavlink.mission_protocol import codec
 from protean_mav.mavlink.mission_protocol import constants as C
 from protean_mav.mavlink.mission_protocol.client import Clear, Download, Upload
 from protean_mav.mavlink.mission_protocol.server import MissionServer
 from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer
+from protean_mav.mission import mavlink_enums as E
+from protean_mav.mission.items import MissionItem, deg_to_e7
 
 GCS = (255, 190)
 VEHICLE = (1, 1)
 LATENCY_S = 0.01
 
 
-def items(n: int, mission_type: int = C.MAV_MISSION_TYPE_MISSION) -> list[MissionItem]:
-    return [MissionItem(i, C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, C.MAV_CMD_NAV_WAYPOINT,
+def items(n: int, mission_type: int = E.MAV_MISSION_TYPE_MISSION) -> list[MissionItem]:
+    return [MissionItem(i, E.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, E.MAV_CMD_NAV_WAYPOINT,
                         param2=0.5, param4=math.nan, x=473977000 + i, y=85456000 - i, z=2.0,
                         mission_type=mission_type) for i in range(n)]
 
@@ -119,7 +120,7 @@ def server(capacity: int = 100, **kw) -> MissionServer:
     return MissionServer(VEHICLE, capacity=capacity, timer=timer, **kw)
 
 
-def client_kw(mission_type=C.MAV_MISSION_TYPE_MISSION, deadline=60.0, **kw):
+def client_kw(mission_type=E.MAV_MISSION_TYPE_MISSION, deadline=60.0, **kw):
     timer = RoundTripTimer(floor_s=0.02, ceiling_s=1.5, initial_s=1.0)
     return dict(own=GCS, target=VEHICLE, mission_type=mission_type, timer=timer,
                 deadline=deadline, last_heard=0.0, **kw)
@@ -225,7 +226,7 @@ def test_client_upload_ignores_request_outside_the_mission():
 def test_client_upload_ignores_other_mission_type_and_other_vehicle():
     up = Upload(items(3), **client_kw())
     up.start(0.0)
-    fence_req = codec.request_message(GCS, 0, C.MAV_MISSION_TYPE_FENCE)
+    fence_req = codec.request_message(GCS, 0, E.MAV_MISSION_TYPE_FENCE)
     assert up.feed(on_wire(Side(VEHICLE), fence_req), 0.01) == []
     assert up.feed(on_wire(Side((7, 1)), codec.request_message(GCS, 0, 0)), 0.01) == []
     assert up.feed(on_wire(Side(VEHICLE), codec.request_message((9, 9), 0, 0)), 0.01) == []
@@ -390,9 +391,9 @@ def test_client_download_of_unsupported_type_is_rejected():
 
 def test_client_clear_with_lost_ack():
     srv = server()
-    srv.store.replace(1, items(4, C.MAV_MISSION_TYPE_FENCE))
+    srv.store.replace(1, items(4, E.MAV_MISSION_TYPE_FENCE))
     wire = Wire(srv, drop_first("MISSION_ACK", "down"))
-    cl = wire.run(Clear(**client_kw(C.MAV_MISSION_TYPE_FENCE)))
+    cl = wire.run(Clear(**client_kw(E.MAV_MISSION_TYPE_FENCE)))
     assert cl.error is None and cl.result is True and srv.store.plans[1] == []
 
 
@@ -486,8 +487,8 @@ def test_server_ignores_messages_for_another_vehicle():
 
 def test_server_download_out_of_range_and_legacy_request():
     srv = server()
-    srv.store.replace(0, [MissionItem(0, C.MAV_FRAME_GLOBAL, 16, x=473977420, y=85455940, z=3),
-                          MissionItem(1, C.MAV_FRAME_MISSION, C.MAV_CMD_DO_CHANGE_SPEED,
+    srv.store.replace(0, [MissionItem(0, E.MAV_FRAME_GLOBAL, 16, x=473977420, y=85455940, z=3),
+                          MissionItem(1, E.MAV_FRAME_MISSION, E.MAV_CMD_DO_CHANGE_SPEED,
                                       param2=2.0, x=5, y=6)])
     bad = srv.feed(gcs_msg(codec.request_message(VEHICLE, 2, 0)), 0.0)
     assert bad[0].type == C.MAV_MISSION_INVALID_SEQUENCE
@@ -501,7 +502,7 @@ def test_server_clear_all_types():
     srv = server()
     srv.store.replace(0, items(2))
     srv.store.replace(1, items(3, 1))
-    out = srv.feed(gcs_msg(codec.clear_all_message(VEHICLE, C.MAV_MISSION_TYPE_ALL)), 0.0)
+    out = srv.feed(gcs_msg(codec.clear_all_message(VEHICLE, E.MAV_MISSION_TYPE_ALL)), 0.0)
     assert out[0].type == C.MAV_MISSION_ACCEPTED
     assert srv.store.plans == {0: [], 1: [], 2: []}
 
@@ -527,10 +528,10 @@ def test_server_legacy_items_upload_and_requests_switch_to_mission_request():
 
 
 def test_codec_legacy_item_converts_x_y_only_where_they_are_a_location():
-    wp = MissionItem(0, C.MAV_FRAME_GLOBAL_RELATIVE_ALT, C.MAV_CMD_NAV_WAYPOINT,
+    wp = MissionItem(0, E.MAV_FRAME_GLOBAL_RELATIVE_ALT, E.MAV_CMD_NAV_WAYPOINT,
                      x=deg_to_e7(47.5), y=deg_to_e7(8.25))
-    speed = MissionItem(1, C.MAV_FRAME_MISSION, C.MAV_CMD_DO_CHANGE_SPEED, x=3, y=4)
-    speed_global = MissionItem(2, C.MAV_FRAME_GLOBAL_RELATIVE_ALT, C.MAV_CMD_DO_CHANGE_SPEED,
+    speed = MissionItem(1, E.MAV_FRAME_MISSION, E.MAV_CMD_DO_CHANGE_SPEED, x=3, y=4)
+    speed_global = MissionItem(2, E.MAV_FRAME_GLOBAL_RELATIVE_ALT, E.MAV_CMD_DO_CHANGE_SPEED,
                                x=3, y=4)
     for it in (wp, speed, speed_global):
         back = codec.item_from_message(gcs_msg(codec.item_message(it, VEHICLE, legacy=True)))
@@ -540,11 +541,11 @@ def test_codec_legacy_item_converts_x_y_only_where_they_are_a_location():
 
 
 def test_frame_rule():
-    assert C.xy_is_latlon(C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, C.MAV_CMD_NAV_WAYPOINT)
-    assert C.xy_is_latlon(C.MAV_FRAME_GLOBAL, C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION)
-    assert not C.xy_is_latlon(C.MAV_FRAME_MISSION, C.MAV_CMD_NAV_WAYPOINT)
-    assert not C.xy_is_latlon(C.MAV_FRAME_GLOBAL_RELATIVE_ALT, C.MAV_CMD_DO_CHANGE_SPEED)
-    assert not C.xy_is_latlon(C.MAV_FRAME_GLOBAL, C.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    assert E.xy_is_latlon(E.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, E.MAV_CMD_NAV_WAYPOINT)
+    assert E.xy_is_latlon(E.MAV_FRAME_GLOBAL, E.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION)
+    assert not E.xy_is_latlon(E.MAV_FRAME_MISSION, E.MAV_CMD_NAV_WAYPOINT)
+    assert not E.xy_is_latlon(E.MAV_FRAME_GLOBAL_RELATIVE_ALT, E.MAV_CMD_DO_CHANGE_SPEED)
+    assert not E.xy_is_latlon(E.MAV_FRAME_GLOBAL, E.MAV_CMD_NAV_RETURN_TO_LAUNCH)
 
 
 def test_timer_first_sample_is_three_round_trips_then_backs_off_after_two():

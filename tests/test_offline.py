@@ -10,13 +10,7 @@ from shapely.geometry import Point, box
 from tangentbug_helpers import assert_never_inside
 
 from protean_mav.sim import StraightLine, VehicleLimits
-from protean_mav.sim.offline import (
-    INSIDE_KNOWN,
-    TIMEOUT,
-    Dropped,
-    run_offline,
-    tangentbug_factory,
-)
+from protean_mav.sim.offline import INSIDE_KNOWN, TIMEOUT, Dropped, run_offline, tangentbug_factory
 from protean_mav.sim.world import Obstacle, World
 
 DT = 0.05

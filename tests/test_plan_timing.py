@@ -10,9 +10,10 @@ import pytest
 from cli_helpers import MISSIONS, paper_key, plan_json, run_cli, snapshot
 from test_golden import KEYED_SECRET
 
-from protean_mav.geo import load_mission
-from protean_mav.key import MissionKey, load_key, save_key
-from protean_mav.pipeline import planned_from_key, resolve_new_mission
+from protean_mav.mission.geojson import load_mission
+from protean_mav.planning.key import MissionKey, load_key, save_key
+from protean_mav.planning.key_binding import planned_from_key
+from protean_mav.planning.parameters import resolve_new_mission
 from protean_mav.sim.kinematics import VehicleLimits
 
 CAMPUS = MISSIONS / "campus_patrol.geojson"

@@ -8,13 +8,8 @@ import pytest
 from shapely.geometry import LineString, Point, Polygon, box
 
 from protean_mav.errors import InfeasibleMissionError, MissionInputError
-from protean_mav.metrics import plan_metrics
-from protean_mav.planner import (
-    ADDITIONAL,
-    CROSSING,
-    estimate_alpha_max,
-    plan_local,
-)
+from protean_mav.planning.metrics import plan_metrics
+from protean_mav.planning.planner import ADDITIONAL, CROSSING, estimate_alpha_max, plan_local
 
 OCTAGON = np.array([(5, 0), (0, 5), (0, 10), (5, 15), (10, 15), (15, 10), (15, 5), (10, 0), (5, 0)],
                    dtype=float)
@@ -177,7 +172,7 @@ def test_alpha_max_refuses_too_short_tmax():
 def test_planner_equals_awg_applied_leg_after_leg():
     """The batched planner must give the same bits as the stable awg() API, leg by leg,
     with the cat-map state carried (Sec. 4 pseudocode, lines 6-13)."""
-    from protean_mav.awg import awg
+    from protean_mav.planning.awg import awg
 
     plan = plan_local(OCTAGON, 120.0, 0.4, 0.644, 1.7, laps=3)
     x, y = 0.4, 0.644

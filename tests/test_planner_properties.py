@@ -5,7 +5,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, box
 
-from protean_mav.planner import ADDITIONAL, plan_local
+from protean_mav.planning.planner import ADDITIONAL, plan_local
 
 coord = st.floats(-60, 60, allow_nan=False, allow_infinity=False)
 

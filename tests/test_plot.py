@@ -12,7 +12,7 @@ from cli_helpers import MISSIONS, run_cli
 from sitl_helpers import gcs, recv, wait_heartbeat
 from upload_helpers import Sitl
 
-from protean_mav.scene import load_scene, read_track_xy, track_over_plan
+from protean_mav.plot.scene import load_scene, read_track_xy, track_over_plan
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -101,7 +101,7 @@ def test_plot_sitl_track_alone_and_over_its_plan(octagon_flown, tmp_path):
 
 
 def test_plot_xy_track_of_the_offline_robot(tmp_path):
-    from protean_mav.figures import fly_awg
+    from protean_mav.paper.figures import fly_awg
 
     run = fly_awg()
     csv = tmp_path / "sim.csv"

@@ -6,12 +6,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, box
 
-from protean_mav.frame import LocalFrame
-from protean_mav.geo import parse_mission
-from protean_mav.key import MissionKey
-from protean_mav.pipeline import bind_key, plan_geo_mission
-from protean_mav.planner import ADDITIONAL
-from protean_mav.replay import Replay
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.mission.geojson import parse_mission
+from protean_mav.planning.key import MissionKey
+from protean_mav.planning.key_binding import bind_key
+from protean_mav.planning.plan_mission import plan_geo_mission
+from protean_mav.planning.planner import ADDITIONAL
+from protean_mav.planning.replay import Replay
 
 coord = st.floats(-80, 80, allow_nan=False, allow_infinity=False)
 

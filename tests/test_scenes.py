@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import shapely
 
-from protean_mav.evaluate import SCENES, fly, load_planned
+from protean_mav.paper.evaluate import SCENES, fly, load_planned
 from tests.cli_helpers import MISSIONS
 
 

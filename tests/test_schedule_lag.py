@@ -3,9 +3,9 @@
 import pytest
 from cli_helpers import MISSIONS
 
-from protean_mav.geo import load_mission
-from protean_mav.pipeline import plan_geo_mission
-from protean_mav.replay import Replay
+from protean_mav.mission.geojson import load_mission
+from protean_mav.planning.plan_mission import plan_geo_mission
+from protean_mav.planning.replay import Replay
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 
 from protean_mav.errors import MissionInputError
-from protean_mav.patrol import LocalMission, MissionParams, NamedPolygon
+from protean_mav.mission.spec import LocalMission, MissionParams, NamedPolygon
 from protean_mav.sim.sensor import EdgeSet, RangeSensor
 from protean_mav.sim.world import Obstacle, World
 

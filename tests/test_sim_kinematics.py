@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protean_mav.frame import LocalFrame
-from protean_mav.items import MissionItem, deg_to_e7
-from protean_mav.mavlink.mission_protocol.constants import (
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.mission.items import MissionItem, deg_to_e7
+from protean_mav.mission.mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,

@@ -8,13 +8,13 @@ import json
 import numpy as np
 import shapely
 
-from protean_mav.evaluate import load_planned
+from protean_mav.paper.evaluate import load_planned
 from tests.cli_helpers import MISSIONS, paper_key, run_cli
 
 
 def test_help_has_examples():
     from protean_mav.cli.simulate import METHODS as CLI_METHODS
-    from protean_mav.evaluate import METHODS
+    from protean_mav.paper.evaluate import METHODS
 
     p = run_cli("simulate", "--help", check=True)
     assert "Examples:" in p.stdout and "--method" in p.stdout

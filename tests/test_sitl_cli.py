@@ -42,7 +42,7 @@ def test_signal_stops_cleanly_and_completes_track(tmp_path, sig):
 def test_udpout_sends_to_a_listening_ground_station():
     g = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255)
     port = g.port.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "sitl", "--connect",
+    proc = subprocess.Popen([sys.executable, "-m", "protean_mav.sitl", "--connect",
                              f"udpout:127.0.0.1:{port}", "--vehicle", "copter"],
                             stdout=subprocess.PIPE, text=True)
     try:
@@ -59,7 +59,7 @@ def test_udpout_sends_to_a_listening_ground_station():
 
 
 def test_help_and_one_line_errors():
-    r = subprocess.run([sys.executable, "-m", "sitl", "--help"], capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "protean_mav.sitl", "--help"], capture_output=True,
                        text=True, timeout=30)
     assert r.returncode == 0 and "Examples:" in r.stdout and "--connect" in r.stdout
     for args, code, text in [
@@ -68,7 +68,7 @@ def test_help_and_one_line_errors():
         (["--connect", "udpin:127.0.0.1:0", "--home", "95,0,0"], 2, "--home"),
         (["--connect", "udpin:127.0.0.1:0", "--capacity", "0"], 2, "--capacity"),
     ]:
-        r = subprocess.run([sys.executable, "-m", "sitl", *args], capture_output=True,
+        r = subprocess.run([sys.executable, "-m", "protean_mav.sitl", *args], capture_output=True,
                            text=True, timeout=30)
         assert r.returncode == code, (args, r.stderr)
         assert r.stderr.count("\n") == 1 and text in r.stderr and "Traceback" not in r.stderr

@@ -13,14 +13,14 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as ML
 from sitl_helpers import download, gcs, recv, upload, wait_heartbeat, zigzag_mission
 
-from protean_mav.item_builder import fence_items_e7
 from protean_mav.mavlink.autopilot import find_autopilot
-from protean_mav.mavlink.ftp import mission_file as mf
+from protean_mav.mavlink.ftp import mission_dat as mf
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp.client import FtpError
 from protean_mav.mavlink.ftp_transfer import FtpLink, advertises_ftp, read_plan, write_mission
 from protean_mav.mavlink.link import open_link
-from sitl import SitlConfig, SitlVehicle
+from protean_mav.mission.item_builder import fence_items_e7
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 
 def _vehicle(**kw):
@@ -207,7 +207,7 @@ def test_vehicle_keeps_downloading_over_the_mission_protocol_after_ftp():
 def test_sitl_on_disk_nothing_is_served(tmp_path):
     """The virtual file system has no notion of the host's files: even the SITL's own
     source file, by absolute path, is FileNotFound."""
-    import sitl.ftp as module
+    import protean_mav.sitl.ftp as module
 
     with _vehicle() as v:
         m = gcs(v.port)

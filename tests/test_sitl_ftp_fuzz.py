@@ -16,7 +16,7 @@ from protean_mav.mavlink.autopilot import find_autopilot
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp_transfer import FtpLink, read_plan, write_mission
 from protean_mav.mavlink.link import open_link
-from sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 pytestmark = pytest.mark.slow
 

@@ -14,7 +14,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 from sitl_helpers import download, gcs, upload, wait_heartbeat, zigzag_mission
 
-from sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 pytestmark = pytest.mark.slow
 

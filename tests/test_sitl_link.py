@@ -10,7 +10,7 @@ from pymavlink import mavutil
 from sitl_helpers import command, gcs, wait_heartbeat
 
 from protean_mav.errors import LinkError
-from sitl.link import Endpoint, LinkFaults, UdpLink
+from protean_mav.sitl.link import Endpoint, LinkFaults, UdpLink
 
 ML = mavutil.mavlink
 
@@ -91,7 +91,7 @@ def test_latency_and_baud_cap():
 
 def test_vehicle_over_a_slow_radio():
     """End to end: a 57600-baud, 100 ms link still serves commands, more slowly."""
-    from sitl import SitlConfig, SitlVehicle
+    from protean_mav.sitl import SitlConfig, SitlVehicle
 
     cfg = SitlConfig(connect="udpin:127.0.0.1:0", speedup=1, latency_ms=100, baud=57600)
     with SitlVehicle(cfg) as v:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 pytestmark = pytest.mark.slow
 

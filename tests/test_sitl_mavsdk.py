@@ -18,7 +18,7 @@ from mavsdk.plugins.mission_raw.mission_raw import (
 )
 from sitl_helpers import sitl_process, zigzag_mission
 
-from sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 pytestmark = pytest.mark.slow
 
@@ -29,7 +29,7 @@ def _raw(it):
 
 
 def _key(r):
-    from protean_mav.items import MissionItem
+    from protean_mav.mission.items import MissionItem
 
     return MissionItem(r.seq, r.frame, r.command, r.current, r.autocontinue, r.param1,
                        r.param2, r.param3, r.param4, r.x, r.y, r.z, r.mission_type).key()

@@ -9,14 +9,14 @@ import pytest
 from pymavlink import mavutil
 from sitl_helpers import command, download, gcs, recv, upload, wait_heartbeat, zigzag_mission
 
-from protean_mav.items import MissionItem, deg_to_e7
-from protean_mav.mavlink.mission_protocol.constants import (
+from protean_mav.mission.items import MissionItem, deg_to_e7
+from protean_mav.mission.mavlink_enums import (
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_CMD_NAV_RALLY_POINT,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_INT,
 )
-from sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 ML = mavutil.mavlink
 

@@ -8,9 +8,9 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from sitl_helpers import HOME, zigzag_mission  # noqa: E402
 
-from protean_mav.frame import LocalFrame  # noqa: E402
+from protean_mav.mission.frame import LocalFrame  # noqa: E402
 from protean_mav.sim import COPTER, ROVER, simulate_items  # noqa: E402
-from sitl import SitlConfig, SitlVehicle  # noqa: E402
+from protean_mav.sitl import SitlConfig, SitlVehicle  # noqa: E402
 
 
 def _fly_in_sitl(kind, items, sim_seconds, disturbance=None):

@@ -12,7 +12,7 @@ from pymavlink import mavutil
 from sitl_helpers import command, download, gcs, recv, upload, zigzag_mission
 
 from protean_mav.mavlink.signing import create_signing_key
-from sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 ML = mavutil.mavlink
 
@@ -113,7 +113,7 @@ def test_cli_refuses_a_world_readable_key(tmp_path):
     key = tmp_path / "k.key"
     create_signing_key(key)
     os.chmod(key, 0o644)
-    r = subprocess.run([sys.executable, "-m", "sitl", "--connect", "udpin:127.0.0.1:0",
+    r = subprocess.run([sys.executable, "-m", "protean_mav.sitl", "--connect", "udpin:127.0.0.1:0",
                         "--signing-key", str(key)], capture_output=True, text=True, timeout=30)
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "chmod 600" in r.stderr

@@ -14,11 +14,12 @@ import shapely
 from upload_helpers import REPO, Sitl, run_cli
 
 from protean_mav.formats.track_csv import read_sitl_track, sitl_header
-from protean_mav.frame import LocalFrame
-from protean_mav.geo import load_mission
-from protean_mav.key import load_key
-from protean_mav.pipeline import planned_from_key, uploaded_items
-from protean_mav.trackcheck import reference_misses
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.mission.geojson import load_mission
+from protean_mav.planning.key import load_key
+from protean_mav.planning.key_binding import planned_from_key
+from protean_mav.planning.planned import uploaded_items
+from protean_mav.planning.track_vs_plan import reference_misses
 from tests.test_e2e_flight import _wait_mission_end
 
 SPEEDUP = 20.0
@@ -71,14 +72,14 @@ def test_world_without_obstacles_is_one_line_error(tmp_path):
     import subprocess
     import sys
 
-    p = subprocess.run([sys.executable, "-m", "sitl", "--connect", "udpin:127.0.0.1:0",
+    p = subprocess.run([sys.executable, "-m", "protean_mav.sitl", "--connect", "udpin:127.0.0.1:0",
                         "--world", str(REPO / "missions" / "case2_square.geojson")],
                        capture_output=True, text=True, timeout=30, cwd=REPO)
     assert p.returncode != 0
     assert p.stderr.strip().splitlines() == [
         f"protean-sitl: --world {REPO / 'missions' / 'case2_square.geojson'}: "
         "the mission has no obstacle"]
-    p = subprocess.run([sys.executable, "-m", "sitl", "--connect", "udpin:127.0.0.1:0",
+    p = subprocess.run([sys.executable, "-m", "protean_mav.sitl", "--connect", "udpin:127.0.0.1:0",
                         "--world", str(SCENE), "--sensor-range-m", "0.1"],
                        capture_output=True, text=True, timeout=30, cwd=REPO)
     assert p.returncode != 0 and "Traceback" not in p.stderr
@@ -95,8 +96,8 @@ def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
     from shapely.geometry import box, mapping
     from sitl_helpers import HOME, zigzag_mission
 
-    from sitl import SitlConfig, SitlVehicle
-    from sitl.config import world_navigator
+    from protean_mav.sitl import SitlConfig, SitlVehicle
+    from protean_mav.sitl.config import world_navigator
 
     items = zigzag_mission(9, copter=False, spacing_m=5.0, speed_mps=1.0)
     frame = LocalFrame(HOME[1], HOME[0])

@@ -8,8 +8,8 @@ from datetime import UTC, datetime
 import pytest
 
 from protean_mav.errors import MissionInputError
-from protean_mav.key import parse_start
-from protean_mav.start_time import START_FILE_FORMAT, parse_utc, read_start_file
+from protean_mav.mission.start_time import START_FILE_FORMAT, parse_utc, read_start_file
+from protean_mav.planning.key import parse_start
 
 
 def test_parse_utc_reads_z_and_offsets_as_the_same_instant():

@@ -13,13 +13,16 @@ import json
 import numpy as np
 import pytest
 
-from protean_mav.frame import LocalFrame
-from protean_mav.geo import parse_mission
-from protean_mav.pipeline import KINEMATIC_DT_S, plan_new_mission, uploaded_items, vehicle_limits
-from protean_mav.replay import Replay
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.mission.geojson import parse_mission
+from protean_mav.planning.parameters import vehicle_limits
+from protean_mav.planning.plan_mission import plan_new_mission
+from protean_mav.planning.planned import uploaded_items
+from protean_mav.planning.replay import Replay
+from protean_mav.planning.schedule import KINEMATIC_DT_S
+from protean_mav.planning.timekeeper import KeeperLimits, TimeKeeper
 from protean_mav.sim.disturbance import Disturbance
 from protean_mav.sim.simulate import simulate_items
-from protean_mav.timekeeper import KeeperLimits, TimeKeeper
 
 
 def yard_mission(vehicle: str = "rover", laps: int = 2) -> dict:

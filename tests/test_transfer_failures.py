@@ -143,7 +143,7 @@ def test_ghost_and_gcs_heartbeats_are_not_the_vehicle():
 def test_verify_names_first_differing_item_and_field():
     from dataclasses import replace
 
-    from protean_mav.items import compare_items
+    from protean_mav.mission.items import compare_items
 
     a = sample_items(5)
     b = list(a)

@@ -19,7 +19,7 @@ from upload_helpers import Sitl, run_cli, sample_items, stderr_lines
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints
-from protean_mav.item_builder import fence_items_e7
+from protean_mav.mission.item_builder import fence_items_e7
 
 SITL_HOME = (8.545594, 47.397742, 488.0)
 
@@ -99,7 +99,7 @@ def test_download_refuses_other_suffixes_before_connecting(tmp_path):
 def test_ftp_path_reports_progress_in_items():
     from protean_mav.mavlink.upload import PymavlinkBackend
     from protean_mav.mavlink.upload_path import ChosenPath
-    from sitl import SitlConfig, SitlVehicle
+    from protean_mav.sitl import SitlConfig, SitlVehicle
 
     items = sample_items(300)
     with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10)) as v:
@@ -108,7 +108,7 @@ def test_ftp_path_reports_progress_in_items():
                                          deadline=time.monotonic() + 60), "auto", said.append)
         try:
             be.connect(10)
-            from protean_mav.items import renumber
+            from protean_mav.mission.items import renumber
 
             items = renumber(items, 0)
             up, down = [], []

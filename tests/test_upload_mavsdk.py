@@ -13,7 +13,7 @@ from upload_helpers import as_key, mavsdk_autopilot, run_cli, sample_items, stde
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints, waypoints_text
-from protean_mav.item_builder import fence_items_e7
+from protean_mav.mission.item_builder import fence_items_e7
 
 HOME = (8.5456, 47.3977, 408.0)
 
@@ -106,14 +106,10 @@ def test_help_has_examples():
 def test_start_json_format_roundtrip(tmp_path):
     from datetime import UTC, datetime
 
-    from protean_mav.formats.mission_file import MissionSource
+    from protean_mav.formats.mission_source import MissionSource
     from protean_mav.mavlink.autopilot import Vehicle
-    from protean_mav.mavlink.control import (
-        CommandAck,
-        StartRecord,
-        write_start_file,
-    )
-    from protean_mav.start_time import read_start_file
+    from protean_mav.mavlink.control import CommandAck, StartRecord, write_start_file
+    from protean_mav.mission.start_time import read_start_file
 
     t = 1_800_000_000.123456
     ack = CommandAck(300, 0, t)
@@ -131,10 +127,10 @@ def test_start_json_is_read_by_replay(tmp_path):
     """The lead's ally replay reads the start file that upload --start writes."""
     from datetime import UTC, datetime
 
-    from protean_mav.formats.mission_file import MissionSource
+    from protean_mav.formats.mission_source import MissionSource
     from protean_mav.mavlink.autopilot import Vehicle
     from protean_mav.mavlink.control import CommandAck, StartRecord, write_start_file
-    from protean_mav.start_time import read_start_file
+    from protean_mav.mission.start_time import read_start_file
 
     t = 1_800_000_123.5
     ack = CommandAck(300, 0, t)

@@ -138,7 +138,7 @@ def test_upload_listening_udpin_while_vehicle_sends(tmp_path):
 
     outdir, items = _plan(tmp_path, n=25)
     port = free_udp_port()
-    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--connect",
+    sitl = subprocess.Popen([sys.executable, "-m", "protean_mav.sitl", "--connect",
                              f"udpout:127.0.0.1:{port}"], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from protean_mav.evaluate import evaluate
-from protean_mav.results import results_markdown
+from protean_mav.paper.evaluate import evaluate
+from protean_mav.paper.report import results_markdown
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = ("pyproject.toml", "README.md", "protean_mav", "sitl", "missions")

@@ -21,15 +21,15 @@ from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 
-from protean_mav.items import MissionItem, deg_to_e7  # noqa: E402
-from protean_mav.mavlink.mission_protocol.constants import (  # noqa: E402
+from protean_mav.mavlink.mission_protocol.constants import MAV_MISSION_ACCEPTED  # noqa: E402
+from protean_mav.mavlink.mission_protocol.server import ACK_REPEATS, MissionServer  # noqa: E402
+from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer  # noqa: E402
+from protean_mav.mission.items import MissionItem, deg_to_e7  # noqa: E402
+from protean_mav.mission.mavlink_enums import (  # noqa: E402
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    MAV_MISSION_ACCEPTED,  # noqa: E402
 )
-from protean_mav.mavlink.mission_protocol.server import ACK_REPEATS, MissionServer  # noqa: E402
-from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -280,7 +280,7 @@ class Sitl:
 
         e = dict(os.environ)
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sitl", "--connect", "udpin:127.0.0.1:0", *args],
+            [sys.executable, "-m", "protean_mav.sitl", "--connect", "udpin:127.0.0.1:0", *args],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=e,
         )
         deadline = time.monotonic() + startup_timeout_s

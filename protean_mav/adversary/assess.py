@@ -20,9 +20,9 @@ import numpy as np
 import shapely
 
 from ..chaos import CatMapSource, KeyedSource
-from ..executor import LocalExecutor
-from ..pipeline import plan_geo_mission, vehicle_limits
-from ..planner import ADDITIONAL
+from ..planning.parameters import vehicle_limits
+from ..planning.plan_mission import plan_geo_mission
+from ..planning.planner import ADDITIONAL
 from ..sim.fto import FtoNavigator
 from ..sim.hybrid import HybridNavigator
 from ..sim.kinematics import VehicleLimits, VehicleState
@@ -30,6 +30,7 @@ from ..sim.sensor import RangeSensor
 from ..sim.simulate import simulate_items
 from ..sim.tangentbug import TangentBug
 from ..sim.world import World
+from .parallel import LocalExecutor
 from .predictors import ConstantTurnRate, ConstantVelocity, Kalman, KnowsMethod, KnowsRoute
 from .recovery import flown_legs
 from .shots import Observer, Shooter, Target, draw_shots, wilson_interval

@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from urllib.parse import urlsplit
 
-from .errors import ProteanError
+from ..errors import ProteanError
 
 _SHARED = None
 

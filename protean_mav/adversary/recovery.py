@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..awg import leg_constants
-from ..planner import ADDITIONAL, lap_forward
+from ..planning.awg import leg_constants
+from ..planning.planner import ADDITIONAL, lap_forward
 
 A = np.array([[1.0, 1.0], [1.0, 2.0]])  # eq. (1) as a matrix
 #: Integer wraps of A s for s in [0, 1)^2 (with a noise margin): A s - (A s mod 1).

@@ -7,8 +7,8 @@ import io
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..executor import LocalExecutor
-from ..pipeline import bind_key, plan_geo_mission
+from ..planning.key_binding import bind_key
+from ..planning.plan_mission import plan_geo_mission
 from .assess import (
     PATHS,
     PREDICTORS,
@@ -18,6 +18,7 @@ from .assess import (
     run_task,
     shot_tasks,
 )
+from .parallel import LocalExecutor
 from .recovery import next_waypoint_experiment
 from .shots import Observer, Shooter, wilson_interval
 

@@ -89,7 +89,7 @@ def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s
 
         geo = replace(geo, params=replace(geo.params, laps=laps))
     paths = _paths(sources, methods)
-    from ..executor import make_executor
+    from ..adversary.parallel import make_executor
 
     executor = make_executor(scheduler, workers)  # an unreachable scheduler fails here
     show = not quiet and sys.stderr.isatty()
@@ -125,8 +125,8 @@ def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s
 
 def _mission_and_key(target: Path, key_path: Path | None):
     from ..errors import MissionInputError
-    from ..geo import load_mission
-    from ..key import load_key
+    from ..mission.geojson import load_mission
+    from ..planning.key import load_key
 
     if target.is_dir():
         key_path = key_path or target / "patrol.key"
@@ -134,7 +134,7 @@ def _mission_and_key(target: Path, key_path: Path | None):
             raise MissionInputError(f"{target} is a folder without patrol.key; give --key or a "
                                     "mission file")
         key = load_key(key_path)
-        from ..geo import parse_mission
+        from ..mission.geojson import parse_mission
 
         if key.mission is None:
             raise MissionInputError(f"{key_path} is not bound to a mission; give the mission file")

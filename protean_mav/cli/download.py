@@ -41,7 +41,7 @@ def command(url, output, via, baud, signing_key, timeout_s, target_system):
     deadline = time.monotonic() + timeout_s
     from ..fileio import write_atomic
     from ..mavlink.download import check_output, file_text, run_download
-    from ..mavlink.progress import TransferProgress
+    from ..mavlink.transfer_progress import TransferProgress
     from ..mavlink.upload import PymavlinkBackend
     from ..mavlink.upload_path import ChosenPath
 

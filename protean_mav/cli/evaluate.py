@@ -30,8 +30,8 @@ reference waypoint or entered an obstacle (the tables are still written).""",
 def command(outdir: Path, quick: bool, quiet: bool):
     """Reproduce the paper's case studies and write the results table."""
     from ..errors import InfeasibleMissionError, MissionInputError
-    from ..evaluate import evaluate
-    from ..results import write_results
+    from ..paper.evaluate import evaluate
+    from ..paper.report import write_results
 
     if outdir.exists() and not outdir.is_dir():
         raise MissionInputError(f"{outdir} exists and is not a folder")

@@ -29,7 +29,7 @@ Files are written atomically, one PNG per figure (DIR/fig<N>.png, 100 dpi).""",
 def command(outdir: Path | None, only: str | None, list_only: bool, quiet: bool):
     """Draw the paper's figures (Figs. 3, 5-13) as PNG files."""
     from ..errors import MissionInputError
-    from ..figures import FIGURES, draw_figures, parse_only
+    from ..paper.figures import FIGURES, draw_figures, parse_only
 
     if list_only:
         for name, (_, text) in FIGURES.items():

@@ -41,7 +41,7 @@ def command(url, baud, key_path, start_utc, start_file, duration_s, signing_key,
     from ..mavlink.autopilot import find_autopilot
     from ..mavlink.keeper_link import check_vehicle_mission, run_keeper
     from ..mavlink.link import open_link
-    from ..replay import replay_for_flight
+    from ..planning.replay import replay_for_flight
 
     replay = replay_for_flight(key_path, start_utc, start_file)
     sig = None

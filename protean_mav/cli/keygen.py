@@ -35,7 +35,7 @@ def command(path: Path, force: bool, start_utc: str | None, state: str | None,
     """Create a new secret mission key (mode 0600)."""
     from ..chaos import check_initial_state
     from ..errors import ProteanError
-    from ..key import DEFAULT_SOURCE, MissionKey, new_key, parse_start, save_key
+    from ..planning.key import DEFAULT_SOURCE, MissionKey, new_key, parse_start, save_key
 
     if path.exists() and not force:
         raise ProteanError(f"{path} exists; pass --force to replace it (the old key is lost)")

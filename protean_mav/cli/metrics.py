@@ -25,9 +25,9 @@ the range of signed heading changes; ANDC counts direction changes per second.""
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def command(key_path: Path, points_per_lap: int, as_json: bool):
     """Unpredictability metrics of the mission a key describes."""
-    from ..key import load_key
-    from ..metrics import plan_metrics
-    from ..pipeline import planned_from_key
+    from ..planning.key import load_key
+    from ..planning.key_binding import planned_from_key
+    from ..planning.metrics import plan_metrics
 
     if key_path.is_dir():
         key_path = key_path / "patrol.key"

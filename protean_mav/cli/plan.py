@@ -47,18 +47,14 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
 
-    from ..bundled import resolve
     from ..errors import MissionInputError
-    from ..geo import load_mission, validate_params
-    from ..key import DEFAULT_SOURCE, load_key, parse_start, save_key
-    from ..pipeline import (
-        bind_key,
-        fit_capacity,
-        plan_new_key,
-        plan_new_mission,
-        render_outputs,
-        summary,
-    )
+    from ..mission.bundled import resolve
+    from ..mission.geojson import load_mission, validate_params
+    from ..planning.capacity import fit_capacity
+    from ..planning.key import DEFAULT_SOURCE, load_key, parse_start, save_key
+    from ..planning.key_binding import bind_key
+    from ..planning.outputs import render_outputs, summary
+    from ..planning.plan_mission import plan_new_key, plan_new_mission
 
     geo = load_mission(resolve(mission))  # missions/NAME.geojson: also the bundled copy
     if overrides.get("tmax_s") is not None and overrides.get("speed_mps") is not None:

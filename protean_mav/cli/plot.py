@@ -33,8 +33,8 @@ taken to be in it already.""",
 def command(source: Path, out: Path, plan_path: Path | None):
     """Draw a plan or a flown track as a PNG."""
     from ..errors import MissionInputError
-    from ..figures import plot_scene, save_png
-    from ..scene import load_scene, track_over_plan
+    from ..plot.draw import plot_scene, save_png
+    from ..plot.scene import load_scene, track_over_plan
 
     if out.suffix.lower() != ".png":
         raise MissionInputError(f"the output must be a .png file, got {out}")

@@ -32,8 +32,8 @@ t_s, lat, lon, alt_m (altitude above home).""",
 def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
     """Predict the vehicle's position from the mission key alone."""
     from ..errors import ProteanError
-    from ..replay import Replay
-    from ..start_time import read_start_file
+    from ..mission.start_time import read_start_file
+    from ..planning.replay import Replay
 
     if start_file is not None:
         start_utc, _ = read_start_file(start_file)
@@ -49,7 +49,7 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
         try:
             return float(text)
         except ValueError:
-            from ..start_time import parse_utc
+            from ..mission.start_time import parse_utc
 
             return replay.seconds_since_start(parse_utc(text, source="time"))
 

@@ -50,14 +50,14 @@ def command(mission: Path, key_path: Path | None, method: str, laps: int | None,
             track_path: Path | None, sensor_range_m: float, speed_mps: float | None,
             reach_radius_m: float, as_json: bool, quiet: bool):
     """Fly a mission offline with obstacle avoidance and write the flown track."""
-    from ..bundled import resolve
     from ..errors import InfeasibleMissionError, MissionInputError
-    from ..evaluate import flight_row, fly, load_planned, simulate_track_csv
-    from ..paper import PAPER_STATE
+    from ..mission.bundled import resolve
+    from ..paper.evaluate import flight_row, fly, load_planned, simulate_track_csv
+    from ..paper.published import PAPER_STATE
 
     state, fto_params = PAPER_STATE, None
     if key_path is not None:
-        from ..key import load_key
+        from ..planning.key import load_key
         from ..sim.fto import FtoParams
 
         key = load_key(key_path)

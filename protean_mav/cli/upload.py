@@ -71,8 +71,8 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
     from ..errors import MissionInputError
-    from ..formats.mission_file import load_mission_source
-    from ..mavlink.progress import TransferProgress
+    from ..formats.mission_source import load_mission_source
+    from ..mavlink.transfer_progress import TransferProgress
     from ..mavlink.upload import UploadBackend, run_upload
 
     src = load_mission_source(source)
@@ -87,7 +87,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         raise MissionInputError("--restore-params needs --backend pymavlink")
     replay = None
     if keep_time:
-        from ..replay import Replay
+        from ..planning.replay import Replay
 
         replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key")
         _check_key_matches(replay, src)
@@ -152,7 +152,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
                    + (f", started {started.started_iso}" if started else ""))
         if keep_time:
             from ..mavlink.keeper_link import run_keeper
-            from ..replay import Replay
+            from ..planning.replay import Replay
 
             assert replay is not None and started is not None  # --keep-time needs --start
             replay = Replay(replay.planned, started.started_iso)
@@ -164,8 +164,8 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 def _check_key_matches(replay, src) -> None:
     """The key must be the one this mission was planned with (allies replay from it)."""
     from ..errors import KeyFileError
-    from ..items import compare_items
-    from ..pipeline import mission_items
+    from ..mission.items import compare_items
+    from ..planning.planned import mission_items
 
     items, _ = mission_items(replay.planned)
     if compare_items(list(items), list(src.items)):

@@ -46,8 +46,8 @@ def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, 
 
     from ..mavlink.autopilot import DEFAULT_GHOST_SYSTEM_ID, find_autopilot
     from ..mavlink.link import GhostVehicle, open_link
-    from ..mavlink.progress import MissionWatch
-    from ..replay import replay_for_flight
+    from ..mavlink.watch import MissionWatch
+    from ..planning.replay import replay_for_flight
 
     replay = replay_for_flight(key_path, start_utc, start_file)
     key = None

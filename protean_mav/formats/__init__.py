@@ -13,7 +13,7 @@ exactly with 9 decimals (e.g. degE7 473977420 is written 47.397742025). A reader
 
 from __future__ import annotations
 
-from ..items import deg_to_e7
+from ..mission.items import deg_to_e7
 
 
 def e7_text(v: int) -> str:

@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MissionInputError
-from ..geo import loads_json, parse_mission
-from ..items import MissionItem
-from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
+from ..mission.geojson import loads_json, parse_mission
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import MissionInputError
-from ..items import MissionItem
+from ..mission.items import MissionItem
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
 

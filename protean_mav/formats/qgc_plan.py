@@ -29,10 +29,10 @@ import math
 from collections.abc import Sequence
 
 from ..errors import MissionInputError
-from ..geo import loads_json
-from ..item_builder import fence_items_e7
-from ..items import MissionItem, deg_to_e7
-from ..mavlink.mission_protocol.constants import (
+from ..mission.geojson import loads_json
+from ..mission.item_builder import fence_items_e7
+from ..mission.items import MissionItem, deg_to_e7
+from ..mission.mavlink_enums import (
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_FRAME_GLOBAL,

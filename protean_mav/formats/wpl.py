@@ -20,8 +20,8 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 from ..errors import MissionInputError
-from ..items import MissionItem, deg_to_e7, home_item
-from ..mavlink.mission_protocol.constants import (
+from ..mission.items import MissionItem, deg_to_e7, home_item
+from ..mission.mavlink_enums import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_INT,

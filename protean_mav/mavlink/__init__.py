@@ -1,1 +1,3 @@
-"""MAVLink side of protean-mav: mission items, the mission-protocol client, links, signing."""
+"""MAVLink side of protean-mav: links and signing, the mission protocol and FTP (sans-IO
+state machines and their drivers), upload and download, parameters, the time-keeper on a
+link, and ``watch``."""

@@ -18,9 +18,9 @@ from pathlib import Path
 
 from ..errors import LinkError
 from ..fileio import write_atomic
-from ..items import MissionItem
-from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
-from ..start_time import START_FILE_FORMAT, START_FILE_NAME
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
+from ..mission.start_time import START_FILE_FORMAT, START_FILE_NAME
 from .autopilot import Vehicle
 from .link import Link
 

@@ -9,13 +9,13 @@ from pathlib import Path
 from ..errors import MissionInputError
 from ..formats.qgc_plan import plan_json
 from ..formats.wpl import waypoints_text
-from ..items import MissionItem
-from .autopilot import Vehicle
-from .mission_protocol.constants import (
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import (
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
     MAV_MISSION_TYPE_RALLY,
 )
+from .autopilot import Vehicle
 
 SUFFIXES = (".waypoints", ".plan")
 

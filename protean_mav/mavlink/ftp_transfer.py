@@ -13,13 +13,13 @@ import time
 from dataclasses import replace
 
 from ..errors import LinkError
-from ..items import MissionItem
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from .autopilot import Vehicle
-from .ftp import mission_file as mf
+from .ftp import mission_dat as mf
 from .ftp.client import FtpClient, FtpError
 from .ftp.protocol import ERR_FILE_NOT_FOUND
 from .link import Link
-from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 
 MAV_PROTOCOL_CAPABILITY_FTP = 32  # common.xml MAV_PROTOCOL_CAPABILITY
 MAVLINK_MSG_ID_AUTOPILOT_VERSION = 148

@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import KeyFileError, LinkError
-from ..pipeline import mission_items, uploaded_items
-from ..timekeeper import KeeperLimits, TimeKeeper
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
+from ..planning.planned import mission_items, uploaded_items
+from ..planning.timekeeper import KeeperLimits, TimeKeeper
 from .mission_client import MissionClient
-from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 from .params import ParamClient
 
 MAV_CMD_DO_CHANGE_SPEED = 178

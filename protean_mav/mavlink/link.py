@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass
 
 from ..errors import LinkError
-from ..items import deg_to_e7
+from ..mission.items import deg_to_e7
 
 # Must be set before pymavlink.mavutil is imported anywhere in this process.
 os.environ["MAVLINK20"] = "1"

@@ -26,7 +26,8 @@ from mavsdk.plugins.mission_raw.mission_raw import MissionItem as MI
 from mavsdk.plugins.mission_raw.mission_raw import MissionPlan, MissionRaw, MissionRawResult
 
 from ..errors import LinkError
-from ..items import MissionItem, compare_items
+from ..mission.items import MissionItem, compare_items
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_FENCE, TYPE_NAMES
 from .autopilot import (
     GHOST_SYSTEM_IDS,
     MAV_AUTOPILOT_ARDUPILOTMEGA,
@@ -37,7 +38,6 @@ from .autopilot import (
 from .control import CommandAck, StartRecord, check_startable
 from .link import parse_url
 from .mission_protocol.client import Progress, UploadResult
-from .mission_protocol.constants import MAV_MISSION_TYPE_FENCE, TYPE_NAMES
 
 
 class _MavsdkTimeout(Exception):

@@ -13,11 +13,11 @@ import time
 from collections.abc import Sequence
 
 from ..errors import LinkError
-from ..items import MissionItem
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from .autopilot import Vehicle
 from .link import Link
 from .mission_protocol.client import Clear, Download, Progress, Upload, UploadResult
-from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 from .mission_protocol.timer import RoundTripTimer
 
 __all__ = ["MissionClient", "UploadResult"]

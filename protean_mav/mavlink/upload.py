@@ -14,13 +14,13 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from ..errors import LinkError
-from ..items import MissionItem, compare_items, home_item, renumber, with_home_item
+from ..mission.items import MissionItem, compare_items, home_item, renumber, with_home_item
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION
 from .autopilot import Vehicle, find_autopilot
 from .control import StartRecord, start_mission, write_start_file
 from .link import open_link
 from .mission_client import MissionClient, UploadResult
 from .mission_protocol.client import Progress
-from .mission_protocol.constants import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION
 
 
 def with_home(

@@ -18,11 +18,11 @@ from __future__ import annotations
 import time
 
 from ..errors import LinkError
-from .ftp import mission_file as mf
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
+from .ftp import mission_dat as mf
 from .ftp.client import FtpError
 from .ftp_transfer import FtpLink, NoSpaceError, advertises_ftp, read_plan, write_mission
 from .mission_client import UploadResult
-from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 
 VIA_CHOICES = ("auto", "ftp", "mission")
 

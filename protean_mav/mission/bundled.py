@@ -13,7 +13,7 @@ import os
 from importlib.resources import files
 from pathlib import Path
 
-from .errors import MissionInputError
+from ..errors import MissionInputError
 
 DIR_NAME = "missions"
 

@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 from pyproj import CRS, Transformer
 
-from .errors import MissionInputError
+from ..errors import MissionInputError
 
 #: Largest distance from the origin a local frame accepts. Beyond it a flat frame stops being
 #: honest about distances (and a patrol that large is not one vehicle's beat).

@@ -1,4 +1,6 @@
-"""GeoJSON mission input (RFC 7946, WGS84) and its projection to the local ENU plane.
+"""The mission GeoJSON (RFC 7946, WGS84): read, projected to the local ENU plane, and written
+back normalised (``mission_document``: what a key stores; ``parse_mission`` reads it back to
+the same GeoMission).
 
 A mission file is a FeatureCollection; every feature says what it is in ``properties.role``:
 
@@ -29,8 +31,9 @@ Everything a user can get wrong raises ``MissionInputError`` with one line namin
 feature and the problem.
 
 This module is longer than 400 lines because reading, the checks of every role and
-parameter, and localisation of the one mission format stay together, so that every message
-names file, feature and problem the same way.
+parameter, localisation and the writer of the one mission format stay together, so that
+every message names file, feature and problem the same way and what is written is what is
+read.
 """
 
 from __future__ import annotations
@@ -47,11 +50,19 @@ import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 from shapely.validation import explain_validity
 
-from .chaos import SOURCES
-from .errors import MissionInputError
+from ..chaos import SOURCES
+from ..errors import MissionInputError
 from .frame import LocalFrame
 from .gis import gis_document, is_gis_path
-from .patrol import ROLES, TIMINGS, VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
+from .spec import (
+    ROLES,
+    TIMINGS,
+    VEHICLES,
+    GeoMission,
+    LocalMission,
+    MissionParams,
+    NamedPolygon,
+)
 
 #: Consecutive vertices closer than this (degrees, ~0.1 mm) are one vertex.
 DUPLICATE_TOL_DEG = 1e-9
@@ -691,3 +702,39 @@ def localize(geo: GeoMission) -> tuple[LocalMission, LocalFrame]:
         home_xy=home_xy,  # type: ignore[arg-type]
     )
     return local, frame
+
+
+def mission_document(geo: GeoMission) -> dict:
+    """A normalised GeoJSON FeatureCollection of the mission; ``parse_mission`` reads it
+    back to the same GeoMission. This is what a key stores."""
+
+    params = {k: v for k, v in asdict(geo.params).items() if v is not None}
+    patrol = [list(c) for c in geo.patrol_lonlat]
+    if geo.closed and patrol[0] != patrol[-1]:
+        patrol.append(list(patrol[0]))
+    props = {"role": "patrol", "name": geo.name, **params}
+    if geo.frame_origin_lonlat is not None:
+        props["frame_origin"] = list(geo.frame_origin_lonlat)
+    if geo.home_lonlat is not None:
+        props["home"] = list(geo.home_lonlat)
+    features = [_feature({"type": "LineString", "coordinates": patrol}, props)]
+    for z in geo.danger:
+        features.append(_feature(_polygon(z.geometry), {"role": "danger", "name": z.name}))
+    for ob in geo.obstacles:
+        features.append(
+            _feature(_polygon(ob.geometry), {"role": "obstacle", "name": ob.name, "known": ob.known})
+        )
+    if geo.boundary is not None:
+        features.append(
+            _feature(_polygon(geo.boundary.geometry), {"role": "boundary", "name": geo.boundary.name})
+        )
+    return {"type": "FeatureCollection", "features": features}
+
+
+def _feature(geometry: dict, props: dict) -> dict:
+    return {"type": "Feature", "geometry": geometry, "properties": props}
+
+
+def _polygon(poly) -> dict:
+    rings = [poly.exterior] + list(poly.interiors)
+    return {"type": "Polygon", "coordinates": [[list(c) for c in r.coords] for r in rings]}

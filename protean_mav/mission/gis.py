@@ -34,8 +34,8 @@ from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 from shapely.geometry import mapping
 
-from .errors import MissionInputError
-from .patrol import ROLES
+from ..errors import MissionInputError
+from .spec import ROLES
 
 __all__ = ["GIS_SUFFIXES", "is_gis_path", "gis_document"]
 

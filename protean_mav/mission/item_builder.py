@@ -26,9 +26,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import InfeasibleMissionError, MissionInputError
+from ..errors import InfeasibleMissionError, MissionInputError
 from .items import MissionItem, deg_to_e7, lon_to_e7
-from .mavlink.mission_protocol.constants import (
+from .mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
@@ -40,7 +40,7 @@ from .mavlink.mission_protocol.constants import (
     MAV_FRAME_MISSION,
     MAV_MISSION_TYPE_FENCE,
 )
-from .patrol import VEHICLES
+from .spec import VEHICLES
 
 #: MAVLink mission sequence numbers are uint16; ArduPilot also keeps item 0 for home.
 MAX_MISSION_ITEMS = 65535

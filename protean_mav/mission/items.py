@@ -13,12 +13,8 @@ import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from .errors import MissionInputError
-from .mavlink.mission_protocol.constants import (
-    MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
-    MAV_MISSION_TYPE_MISSION,
-)
+from ..errors import MissionInputError
+from .mavlink_enums import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_MISSION_TYPE_MISSION
 
 
 def deg_to_e7(deg: float) -> int:

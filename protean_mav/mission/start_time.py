@@ -13,7 +13,7 @@ import os
 from datetime import UTC, datetime
 from pathlib import Path
 
-from .errors import MissionInputError
+from ..errors import MissionInputError
 
 START_FILE_NAME = "start.json"
 START_FILE_FORMAT = "protean-mav start"

@@ -30,11 +30,11 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString
 
-from . import bundled
-from .awg import awg
-from .formats.track_csv import offline_track_csv
-from .geo import load_mission
-from .metrics import (
+from ..formats.track_csv import offline_track_csv
+from ..mission import bundled
+from ..mission.geojson import load_mission
+from ..planning.awg import awg
+from ..planning.metrics import (
     angle_range,
     describe_range,
     direction_changes,
@@ -43,13 +43,13 @@ from .metrics import (
     plan_metrics,
     segment_angles,
 )
-from .paper import PAPER, PAPER_STATE, case2_obstacles
-from .pipeline import plan_geo_mission
-from .planner import lap_sequence, polyline_length
-from .sim.fto import FtoParams
-from .sim.hybrid import HYBRID_PARAMS
-from .sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, OfflineRun, fly_plan
-from .sim.world import Obstacle, World
+from ..planning.plan_mission import plan_geo_mission
+from ..planning.planner import lap_sequence, polyline_length
+from ..sim.fto import FtoParams
+from ..sim.hybrid import HYBRID_PARAMS
+from ..sim.offline import METHODS, REACH_RADIUS_M, SENSOR_RANGE_M, OfflineRun, fly_plan
+from ..sim.world import Obstacle, World
+from .published import PAPER, PAPER_STATE, case2_obstacles
 
 POINTS_PER_LAP = 120
 TRACK_SAMPLE_S = 1.0  # tau of the paper

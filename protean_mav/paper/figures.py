@@ -1,46 +1,49 @@
 """The seed paper's figures (Curiac et al., Entropy 2018, Figs. 3, 5-13) drawn from OUR
-implementation, and the scene drawing behind ``protean-mav plot`` (its inputs are read by
-``protean_mav.scene``).
+implementation.
 
 Pure plotting: every ``figN_*`` function computes its data with the project's own code
-(chaos, awg, planner, metrics, pipeline, sim) and returns a matplotlib ``Figure``; nothing
-is hand-drawn. matplotlib is imported inside the functions and only its object API is used
-(``matplotlib.figure.Figure`` rendered by the Agg canvas), so no display, no pyplot state.
+(``planning``, ``sim``) and returns a matplotlib ``Figure``; nothing is hand-drawn. The look
+(figure size, styles, polygons, PNG bytes) is ``plot.draw``'s, shared with the scene behind
+``protean-mav plot``: only matplotlib's object API, so no display, no pyplot state.
 
 ``FIGURES`` lists them by name; ``draw_figures(outdir, only=...)`` renders them to PNG files
-atomically (``fileio.write_atomic``).
+atomically (``plot.draw.save_png``).
 
 This module is longer than 400 lines because it holds one function per figure of the paper
-(ten) beside the drawing helpers and styles they share; each figure is short, and a module
-per figure would scatter one consistent look over ten files.
+(ten) beside the case studies' settings they share; each figure is short, and a module per
+figure would scatter one reproduction over ten files.
 """
 
 from __future__ import annotations
 
-import io
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import PathPatch
-from matplotlib.path import Path as MPath
 
-from .awg import awg
-from .bundled import mission_path
-from .chaos import cat_map_orbit
-from .errors import MissionInputError
-from .fileio import write_atomic
-from .geo import load_mission
-from .metrics import mae, plan_metrics
-from .paper import PAPER_STATE, case2_obstacles
-from .pipeline import plan_geo_mission
-from .planner import additional_count, estimate_alpha_max, plan_local
-from .sim.offline import SENSOR_RANGE_M, fly_plan
-from .sim.world import Obstacle, World
+from ..chaos import cat_map_orbit
+from ..errors import MissionInputError
+from ..mission.bundled import mission_path
+from ..mission.geojson import load_mission
+from ..planning.awg import awg
+from ..planning.metrics import mae, plan_metrics
+from ..planning.plan_mission import plan_geo_mission
+from ..planning.planner import additional_count, estimate_alpha_max, plan_local
+from ..plot.draw import (
+    ALT_COLOR,
+    FTO_COLOR,
+    REF_STYLE,
+    draw_scene,
+    metres_axes,
+    new_figure,
+    poly_patch,
+    save_png,
+)
+from ..sim.offline import SENSOR_RANGE_M, fly_plan
+from ..sim.world import Obstacle, World
+from .published import PAPER_STATE, case2_obstacles
 
 #: Case study 1 (Sec. 5.1): the octagon P1..P9 in metres, t_max 120 s, robot limit 1 m/s.
 OCTAGON = np.array([(5, 0), (0, 5), (0, 10), (5, 15), (10, 15), (15, 10), (15, 5), (10, 0),
@@ -54,59 +57,6 @@ CASE2_ALPHA_M = 1.3
 CASE2_V_MPS = 0.4024  # the paper's ANDC = 0.4024 changes/s = v of eq. (9) with tau = 1 s
 CASE2_TMAX_S = 40.0 / CASE2_V_MPS
 CASE2_ROBOT_SPEED_MPS = 1.0  # "moving with a constant speed of 1 m/s"
-
-DPI = 100
-REF_STYLE = {"color": "0.35", "lw": 1.6, "ls": "--"}
-ALT_COLOR = "tab:blue"
-FTO_COLOR = "tab:red"
-
-
-# ---- helpers ---------------------------------------------------------------------------
-
-def _figure(width_in: float = 6.4, height_in: float = 5.2):
-
-    return Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
-
-
-def _metres(ax, title: str, equal: bool = True) -> None:
-    ax.set_title(title, fontsize=10)
-    ax.set_xlabel("x (east) [m]")
-    ax.set_ylabel("y (north) [m]")
-    if equal:  # fixed limits (autoscale off) keep them and shape the box instead
-        ax.set_aspect("equal", adjustable="datalim" if ax.get_autoscale_on() else "box")
-    ax.grid(True, lw=0.4, alpha=0.5)
-
-
-def _poly_patch(ax, geom, **style) -> None:
-    """Fill a shapely (Multi)Polygon in local metres."""
-
-    geom = getattr(geom, "geometry", geom)
-    parts = getattr(geom, "geoms", [geom])
-    for i, part in enumerate(parts):
-        rings = [np.asarray(part.exterior.coords)] + [np.asarray(r.coords)
-                                                     for r in part.interiors]
-        verts = np.vstack(rings)
-        codes = np.concatenate([[MPath.MOVETO] + [MPath.LINETO] * (len(r) - 2)
-                                + [MPath.CLOSEPOLY] for r in rings])
-        kw = dict(style)
-        if i:
-            kw.pop("label", None)
-        ax.add_patch(PathPatch(MPath(verts, codes), **kw))
-
-
-def to_png(fig) -> bytes:
-    """The PNG bytes of a Figure (Agg canvas, DPI dpi)."""
-
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
-    return buf.getvalue()
-
-
-def save_png(fig, path: str | Path) -> Path:
-    """Write a Figure as PNG atomically (temp file + rename)."""
-
-    return write_atomic(path, to_png(fig))
 
 
 # ---- Fig. 3: compound motion, eq. (2) --------------------------------------------------
@@ -123,7 +73,7 @@ def compound_motion(x0: float, y0: float, v: float, steps: int) -> np.ndarray:
 
 
 def fig3_compound_motion(speeds=(0.0, 0.25, 0.5), steps: int = 100, state: tuple[float, float] = PAPER_STATE):
-    fig = _figure(6.4, 6.0)
+    fig = new_figure(6.4, 6.0)
     axes = fig.subplots(len(speeds), 1)
     for ax, v in zip(np.atleast_1d(axes), speeds):
         xy = compound_motion(*state, v, steps)
@@ -148,7 +98,7 @@ def fig5_one_leg(p_i=(1.0, 4.0), p_next=(5.0, 1.0), alpha_m: float = 2.0, v: flo
     L = float(np.hypot(*(p_next - p_i)))
     M = additional_count(L, v, 1.0)  # eq. (10) with tau = 1
     Q, _, _ = awg(p_i, p_next, M, *state, v, alpha_m)
-    fig = _figure(6.4, 5.2)
+    fig = new_figure(6.4, 5.2)
     ax = fig.subplots()
     u = (p_next - p_i) / L
     n = np.array([-u[1], u[0]]) * alpha_m / 2.0
@@ -176,7 +126,7 @@ def fig5_one_leg(p_i=(1.0, 4.0), p_next=(5.0, 1.0), alpha_m: float = 2.0, v: flo
     ax.annotate("P_i(1, 4)", p_i, textcoords="offset points", xytext=(-10, 8), fontsize=8)
     ax.annotate("P_i+1(5, 1)", p_next, textcoords="offset points", xytext=(-10, -14),
                 fontsize=8)
-    _metres(ax, f"Fig. 5 - AWG on one leg: alpha = {alpha_m:g} m, v = {v:g} m per step, "
+    metres_axes(ax, f"Fig. 5 - AWG on one leg: alpha = {alpha_m:g} m, v = {v:g} m per step, "
                 f"state {state}")
     ax.legend(fontsize=8, loc="upper right")
     return fig
@@ -201,7 +151,7 @@ def fig6_speed_vs_alpha(alphas=None, laps: int = 20, state: tuple[float, float] 
     a_max = estimate_alpha_max(OCTAGON, CASE1_TMAX_S, *state, ROBOT_MAX_SPEED_MPS,
                                sim_laps=laps, tol_m=1e-3)
     v1 = case1_plan(CASE1_ALPHA_M, laps, state=state).speed_mps
-    fig = _figure(6.4, 4.6)
+    fig = new_figure(6.4, 4.6)
     ax = fig.subplots()
     ax.plot(alphas, speeds, "o-", color=ALT_COLOR, ms=3.5, lw=1.2,
             label=f"required speed, {laps} laps")
@@ -223,13 +173,13 @@ def fig7_altered_path(state: tuple[float, float] = PAPER_STATE):
 
     plan = case1_plan(state=state)
     m = plan_metrics(plan)
-    fig = _figure(6.0, 6.0)
+    fig = new_figure(6.0, 6.0)
     ax = fig.subplots()
     ax.plot(*plan.reference_xy.T, **REF_STYLE, label="reference path")
     ax.plot(*plan.path.T, "-", color=ALT_COLOR, lw=1.1, label="altered path")
     ax.plot(*plan.path[plan.is_awg].T, ".", color=ALT_COLOR, ms=4)
     ax.plot(*plan.reference_xy.T, "ks", ms=5, label="P_1..P_9")
-    _metres(ax, f"Fig. 7 - altered vs reference, case study 1, one lap\nalpha = "
+    metres_axes(ax, f"Fig. 7 - altered vs reference, case study 1, one lap\nalpha = "
                 f"{plan.alpha_m:g} m, v = {plan.v_mps:.4f} m/s (eq. 9), needed "
                 f"{plan.speed_mps:.4f} m/s\nMAE = {m.mae_m:.4f} m (L = {m.L}), "
                 f"MAA = {m.maa_rad:.4f} rad, {int(plan.is_awg.sum())} additional waypoints")
@@ -250,7 +200,7 @@ def fig8_danger_zones(state: tuple[float, float] = PAPER_STATE, zoom_half_m: flo
     ref = plan.reference_xy
     cross = ref[[not any(np.array_equal(r, q) for q in route) for r in ref]]
     lap1 = plan.lap == 0
-    fig = _figure(11.0, 5.6)
+    fig = new_figure(11.0, 5.6)
     axes = fig.subplots(1, 2)
     for k, ax in enumerate(axes):
         draw_scene(ax, reference_xy=route, altered_xy=plan.path[lap1],
@@ -264,9 +214,9 @@ def fig8_danger_zones(state: tuple[float, float] = PAPER_STATE, zoom_half_m: flo
             c = cross[0]
             ax.set_xlim(c[0] - zoom_half_m, c[0] + zoom_half_m)
             ax.set_ylim(c[1] - zoom_half_m, c[1] + zoom_half_m)
-            _metres(ax, f"zoom where the route crosses the zone border ({2 * zoom_half_m:g} m wide)")
+            metres_axes(ax, f"zoom where the route crosses the zone border ({2 * zoom_half_m:g} m wide)")
         else:
-            _metres(ax, f"{local.name}, lap 1 of {plan.laps}, alpha = {plan.alpha_m:g} m")
+            metres_axes(ax, f"{local.name}, lap 1 of {plan.laps}, alpha = {plan.alpha_m:g} m")
     axes[0].legend(fontsize=7, loc="lower right")
     fig.suptitle("Fig. 8 - path in danger and safety zones: AWG only on the legs inside the "
                  "danger zone (missions/campus_patrol.geojson, local metres)", fontsize=10)
@@ -275,7 +225,7 @@ def fig8_danger_zones(state: tuple[float, float] = PAPER_STATE, zoom_half_m: flo
 
 def fig9_three_laps(state: tuple[float, float] = PAPER_STATE):
     plan = case1_plan(laps=3, state=state)
-    fig = _figure(6.0, 6.0)
+    fig = new_figure(6.0, 6.0)
     ax = fig.subplots()
     ax.plot(*plan.reference_xy.T, **REF_STYLE, label="reference path")
     for lap, color in zip(range(3), ("tab:blue", "tab:orange", "tab:green")):
@@ -291,7 +241,7 @@ def fig9_three_laps(state: tuple[float, float] = PAPER_STATE):
     gaps = [np.hypot(*(laps[a][:n] - laps[b][:n]).T) for a in range(3) for b in range(a + 1, 3)]
     mean_gap = min(float(g.mean()) for g in gaps)
     min_gap = min(float(g.min()) for g in gaps)
-    _metres(ax, "Fig. 9 - three consecutive laps, case study 1 (alpha 1.7 m)\n"
+    metres_axes(ax, "Fig. 9 - three consecutive laps, case study 1 (alpha 1.7 m)\n"
                 f"j-th waypoints of two laps: {mean_gap:.2f} m apart on average, "
                 f"closest {min_gap:.3f} m")
     ax.legend(fontsize=8, loc="center")
@@ -311,7 +261,7 @@ def fig10_mae_vs_alpha(alphas=None, laps: int = 12, state: tuple[float, float] =
     k, c = np.polyfit(alphas, maes, 1)
     r = np.corrcoef(alphas, maes)[0, 1]
     m17 = mae_vs_alpha([CASE1_ALPHA_M], laps, 120, state)[0]
-    fig = _figure(6.4, 4.6)
+    fig = new_figure(6.4, 4.6)
     ax = fig.subplots()
     ax.plot(alphas, maes, "o", color=ALT_COLOR, ms=4, label=f"MAE, L = {120 * laps}")
     ax.plot(alphas, k * alphas + c, "-", color="0.4", lw=0.9,
@@ -377,10 +327,10 @@ def _track_mae(xy: np.ndarray) -> float:
 
 def _draw_run(ax, run: FlownRun, color: str, obstacles, show_wp: bool = True) -> None:
     for k, (_, g) in enumerate(obstacles):
-        _poly_patch(ax, g, facecolor="0.55", edgecolor="k", lw=0.6,
+        poly_patch(ax, g, facecolor="0.55", edgecolor="k", lw=0.6,
                     label="obstacle (unknown to the robot)" if k == 0 else None)
     for k, (poly, onset_s) in enumerate(run.fictive):
-        _poly_patch(ax, poly, facecolor="none", edgecolor=FTO_COLOR, lw=0.8, hatch="////",
+        poly_patch(ax, poly, facecolor="none", edgecolor=FTO_COLOR, lw=0.8, hatch="////",
                     label="fictive obstacle (while active)" if k == 0 else None)
         c = poly.centroid
         ax.annotate(f"{onset_s:.0f} s", (c.x, c.y), textcoords="offset points", xytext=(5, 5),
@@ -402,11 +352,11 @@ def fig11_obstacles(state: tuple[float, float] = PAPER_STATE):
     obstacles = case2_obstacles()
     run = fly_awg(obstacles, state)
     free = fly_awg((), state)
-    fig = _figure(6.2, 6.4)
+    fig = new_figure(6.2, 6.4)
     ax = fig.subplots()
     ax.plot(*free.xy.T, "-", color="0.75", lw=0.8, label="same plan, no obstacles")
     _draw_run(ax, run, ALT_COLOR, obstacles)
-    _metres(ax, "Fig. 11 - AWG among fixed obstacles (case study 2, alpha 1.3 m)\n"
+    metres_axes(ax, "Fig. 11 - AWG among fixed obstacles (case study 2, alpha 1.3 m)\n"
                 f"TangentBug, {SENSOR_RANGE_M:g} m sensor, {CASE2_ROBOT_SPEED_MPS:g} m/s; "
                 f"{len(run.dropped)} of {int(run.is_awg.sum())} additional waypoints dropped")
     ax.legend(fontsize=7, loc="center")
@@ -416,11 +366,11 @@ def fig11_obstacles(state: tuple[float, float] = PAPER_STATE):
 def _fig_compare(obstacles, title: str, state: tuple[float, float] = PAPER_STATE):
     awg_run = fly_awg(obstacles, state)
     fto_run = fly_fto(obstacles)
-    fig = _figure(10.0, 5.4)
+    fig = new_figure(10.0, 5.4)
     axes = fig.subplots(1, 2)
     for ax, run, color in zip(axes, (awg_run, fto_run), (ALT_COLOR, FTO_COLOR)):
         _draw_run(ax, run, color, obstacles)
-        _metres(ax, f"{run.label}: track MAE {_track_mae(run.xy):.3f} m (L = 120)"
+        metres_axes(ax, f"{run.label}: track MAE {_track_mae(run.xy):.3f} m (L = 120)"
                     + ("" if run.ok else "  [a reference waypoint was NOT reached]"))
         ax.legend(fontsize=7, loc="center")
     fig.suptitle(title, fontsize=10)
@@ -493,44 +443,3 @@ def draw_figures(outdir: str | Path, names: Iterable[str] | None = None,
     return written
 
 
-# ---- the scene plot behind `protean-mav plot` -----------------------------------------
-
-def draw_scene(ax, *, reference_xy=None, altered_xy=None, track_xy=None, danger=(),
-               obstacles=(), boundary=None, awg_xy=None) -> None:
-    """Draw a mission scene in local metres on ``ax``: boundary, danger zones, obstacles,
-    reference route, altered path (and its additional waypoints), flown track."""
-    if boundary is not None:
-        _poly_patch(ax, boundary, facecolor="none", edgecolor="tab:green", lw=1.2,
-                    label="boundary")
-    for k, z in enumerate(danger):
-        _poly_patch(ax, z, facecolor="tab:red", alpha=0.12, edgecolor="tab:red", lw=0.8,
-                    label="danger zone" if k == 0 else None)
-    for k, o in enumerate(obstacles):
-        _poly_patch(ax, o, facecolor="0.55", edgecolor="k", lw=0.6,
-                    label="obstacle" if k == 0 else None)
-    if reference_xy is not None and len(reference_xy):
-        ax.plot(*np.asarray(reference_xy).T, **REF_STYLE, label="reference route", zorder=3)
-    if altered_xy is not None and len(altered_xy):
-        ax.plot(*np.asarray(altered_xy).T, "-", color=ALT_COLOR, lw=1.0, label="altered path")
-    if awg_xy is not None and len(awg_xy):
-        ax.plot(*np.asarray(awg_xy).T, ".", color=ALT_COLOR, ms=3, label="additional waypoints")
-    if track_xy is not None and len(track_xy):
-        ax.plot(*np.asarray(track_xy).T, "-", color="tab:orange", lw=1.0, label="flown track")
-    if reference_xy is not None and len(reference_xy):
-        ax.plot(*np.asarray(reference_xy).T, "ks", ms=4)
-
-
-def scene_figure(title: str, **scene):
-    """A Figure with one scene (see ``draw_scene``), axes in metres, legend."""
-    fig = _figure(6.6, 6.2)
-    ax = fig.subplots()
-    draw_scene(ax, **scene)
-    _metres(ax, title)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, loc="best")
-    return fig
-
-
-def plot_scene(scene):
-    """The Figure of a ``scene.Scene`` (``protean-mav plot``)."""
-    return scene_figure(scene.title, **scene.kwargs())

@@ -9,9 +9,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .fileio import write_many_atomic
-from .paper import PAPER
-from .sim.fto import FtoParams
+from ..fileio import write_many_atomic
+from ..sim.fto import FtoParams
+from .published import PAPER
 
 
 def _f(v, nd: int = 4) -> str:

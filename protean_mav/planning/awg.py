@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .chaos import cat_map_orbit
+from ..chaos import cat_map_orbit
 
 
 def leg_angle(dx: float, dy: float) -> float:

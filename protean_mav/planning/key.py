@@ -36,7 +36,7 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 
-from .chaos import (
+from ..chaos import (
     KEYED_SECRET_BYTES,
     MIN_DYADIC_DEPTH,
     SOURCES,
@@ -45,9 +45,9 @@ from .chaos import (
     check_initial_state,
     dyadic_depth,
 )
-from .errors import KeyFileError, ProteanError
-from .fileio import check_secret_mode, write_atomic
-from .start_time import parse_utc
+from ..errors import KeyFileError, ProteanError
+from ..fileio import check_secret_mode, write_atomic
+from ..mission.start_time import parse_utc
 
 FORMAT = "protean-mav-key"
 VERSION = 2  # the newest format this release reads and writes (keyed keys)

@@ -1,97 +1,41 @@
-"""From a GeoMission (or a key) to a planned mission and its files - the library behind
-``protean-mav plan`` and ``replay``.
+"""Plan a GeoMission (or a key's mission): the library behind ``protean-mav plan``.
 
-    GeoMission --localize--> LocalMission --plan_local--> Plan --back-project--> lon/lat
-        --> mission items (+ fence) --> mission.plan / mission.waypoints / path.geojson
-
-Parameter resolution lives here (CLI over file, t_max from a speed, alpha selection) so
-that the key records *resolved* parameters and replay never has to guess.
-
-This module is longer than 400 lines because it is that one path, from a mission to its
-files and key, with the parameter resolution and key binding the key depends on.
+``plan_geo_mission`` localises the mission, resolves t_max, selects alpha (Sec. 4) or checks
+the one given against the vehicle's top speed and speed reserve, plans it and, for a
+kinematic mission, flies its schedule. ``plan_new_mission`` adds what only a new plan checks
+(the acceptance radius against the zig-zag's spacing); ``plan_new_key`` draws fresh keys
+until one fits. A key that cannot fly a mission another key could is a
+``KeyDoesNotFitError``; a mission no key can fly is an ``InfeasibleMissionError``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
-from pathlib import Path
-from typing import Any
+from dataclasses import replace
 
 import numpy as np
 
-from .chaos import CatMapSource
-from .errors import InfeasibleMissionError, KeyDoesNotFitError, KeyFileError, MissionInputError
-from .fileio import write_many_atomic
-from .formats.geojson_out import path_geojson
-from .formats.qgc_plan import plan_json
-from .formats.wpl import waypoints_text
-from .frame import LocalFrame
-from .geo import localize, parse_mission
-from .item_builder import build_fence_items, build_mission_items
-from .items import home_item, with_home_item
-from .key import DEFAULT_SOURCE, MissionKey, mission_digest, new_key
-from .metrics import plan_metrics
-from .patrol import GeoMission, LocalMission, MissionParams
+from ..chaos import CatMapSource
+from ..errors import InfeasibleMissionError, KeyDoesNotFitError, MissionInputError
+from ..mission.geojson import localize
+from ..mission.spec import GeoMission, LocalMission, MissionParams
+from .key import DEFAULT_SOURCE, MissionKey, new_key
+from .parameters import (
+    closed_route,
+    cruise_limit_mps,
+    resolve_new_mission,
+    resolve_tmax,
+    schedule_timing,
+)
+from .planned import PlannedMission
 from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
-from .sim.kinematics import VehicleLimits
-from .sim.simulate import Track, simulate_items
-
-OUTPUT_FILES = ("mission.plan", "mission.waypoints", "path.geojson")
-
-
-@dataclass(frozen=True)
-class PlannedMission:
-    geo: GeoMission  # with resolved parameters
-    local: LocalMission
-    frame: LocalFrame
-    plan: Plan
-    lonlat: np.ndarray  # (K, 2) lon/lat of plan.path
-    altitude_m: float
-    alpha_selected: bool  # alpha was chosen by the planner (Sec. 4), not given
-    alpha_max_m: float | None  # estimate, when the vehicle's max speed is known
-    track: Track | None = None  # the mission flown with the vehicle's limits
-
-    @property
-    def home_lonlat(self) -> tuple[float, float]:
-        return self.geo.home_lonlat or self.geo.patrol_lonlat[0]
-
-    @property
-    def waypoint_t_s(self) -> np.ndarray:
-        """When each waypoint of ``plan.path`` is due on the key's schedule: the plan's
-        constant-speed times, or when the kinematic track reaches it."""
-        if self.track is None:
-            return self.plan.t_s
-        first = 3 if self.geo.params.vehicle == "copter" else 2  # home, (takeoff), speed
-        reached = {e.seq: e.t_s for e in self.track.events if e.how == "reached"}
-        t, last = [], 0.0
-        for k in range(len(self.plan.path)):
-            last = reached.get(first + k, last)
-            t.append(last)
-        return np.array(t)
-
-
-def resolve_tmax(local: LocalMission) -> float:
-    p = local.params
-    route = _closed_route(local)
-    if p.tmax_s is not None:
-        return float(p.tmax_s)
-    if p.speed_mps is not None:
-        return polyline_length(route) / float(p.speed_mps)  # eq. (9) solved for t_max
-    raise MissionInputError("give the mission's tmax_s (time per lap) or speed_mps")
-
-
-def _closed_route(local: LocalMission) -> np.ndarray:
-    r = np.asarray(local.route_xy, dtype=float)
-    if local.closed and not np.array_equal(r[0], r[-1]):
-        r = np.vstack([r, r[:1]])
-    return r
+from .schedule import kinematic_track
 
 
 def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
     p = local.params
     return plan_local(
-        _closed_route(local),
+        closed_route(local),
         tmax_s,
         None,
         None,
@@ -122,7 +66,7 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
     local = replace(local, route_xy=np.round(np.asarray(local.route_xy, dtype=float), 6) + 0.0)
     p = local.params
     tmax_s = resolve_tmax(local)
-    route = _closed_route(local)
+    route = closed_route(local)
     v_mps = polyline_length(route) / tmax_s
     if p.max_speed_mps is not None and v_mps >= p.max_speed_mps:
         raise InfeasibleMissionError(
@@ -188,13 +132,6 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
     return planned
 
 
-def cruise_limit_mps(params: MissionParams) -> float | None:
-    """The fastest cruise speed a plan may ask for: max_speed_mps less the speed reserve."""
-    if params.max_speed_mps is None:
-        return None
-    return params.max_speed_mps * (1.0 - (params.speed_reserve_pct or 0.0) / 100.0)
-
-
 def _reserve_message(plan: Plan, p: MissionParams, tmax_s: float) -> str:
     cruise_max = cruise_limit_mps(p)
     assert p.max_speed_mps is not None and cruise_max is not None  # a reserve needs a top speed
@@ -222,40 +159,6 @@ def _reserve_does_not_fit(plan: Plan, p: MissionParams, tmax_s: float, alpha_m: 
             f"{alpha_max_m:.2f} m within the reserve (this key's path is longer than "
             "average): use another key (plan without --key draws one that fits)")
     raise InfeasibleMissionError(msg)
-
-
-def schedule_timing(params: MissionParams) -> str:
-    """Which schedule a mission's parameters ask for. A mission without ``timing`` (every
-    key made before it was recorded) keeps the old rule: kinematic exactly when the
-    vehicle's acceleration limit is given."""
-    if params.timing is not None:
-        return params.timing
-    return "kinematic" if params.max_accel_mps2 is not None else "constant-speed"
-
-
-#: Share of the vehicle's top speed a new plan keeps in reserve unless told otherwise.
-DEFAULT_SPEED_RESERVE_PCT = 15.0
-
-
-def resolve_new_mission(geo: GeoMission) -> GeoMission:
-    """What `plan` does to a mission before planning it: every choice the schedule depends
-    on is made here and recorded in the parameters (so in the key). Right by default: with
-    no timing asked for, the schedule is kinematic, and limits not given are the vehicle
-    type's defaults (``VehicleLimits.default``: ArduPilot's own parameter defaults, the
-    ones protean-sitl starts with)."""
-    p = geo.params
-    base = VehicleLimits.default(p.vehicle)
-    fill: dict[str, Any] = {
-        "timing": p.timing or "kinematic",
-        "speed_reserve_pct": (DEFAULT_SPEED_RESERVE_PCT if p.speed_reserve_pct is None
-                              else p.speed_reserve_pct),
-        "max_speed_mps": p.max_speed_mps or base.max_speed_mps,
-    }
-    if fill["timing"] == "kinematic":
-        fill["max_accel_mps2"] = p.max_accel_mps2 or base.max_accel_mps2
-        if p.vehicle == "rover":
-            fill["max_yaw_rate_dps"] = p.max_yaw_rate_dps or base.max_yaw_rate_dps
-    return replace(geo, params=replace(p, **fill))
 
 
 def plan_new_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
@@ -341,228 +244,3 @@ def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 
             if k == attempts - 1:
                 raise
     raise AssertionError("unreachable")
-
-
-#: Physics step of the kinematic schedule; the SITL runs the same step.
-KINEMATIC_DT_S = 0.02
-
-
-def vehicle_limits(params: MissionParams):
-    """The sim's VehicleLimits for a mission's limits; ones not given are the vehicle
-    type's defaults."""
-
-    base = VehicleLimits.default(params.vehicle)
-    return replace(
-        base,
-        max_speed_mps=params.max_speed_mps or base.max_speed_mps,
-        max_accel_mps2=params.max_accel_mps2 or base.max_accel_mps2,
-        max_yaw_rate_dps=params.max_yaw_rate_dps or base.max_yaw_rate_dps,
-    )
-
-
-def uploaded_items(planned: PlannedMission) -> list:
-    """The mission as an ArduPilot-flavour autopilot stores it: home as item 0."""
-
-    items, _ = mission_items(planned)
-    return with_home_item(items, home_item(planned.home_lonlat, 0.0))
-
-
-def kinematic_track(planned: PlannedMission):
-    """Fly the mission as uploaded with protean_mav.sim (the SITL's own code path), from
-    rest at home: the schedule a real vehicle with these limits keeps."""
-    p = planned.geo.params
-    limits = vehicle_limits(p)
-    track = simulate_items(
-        uploaded_items(planned),
-        limits,
-        KINEMATIC_DT_S,
-        frame=LocalFrame(*planned.home_lonlat),
-        acceptance_radius_m=p.acceptance_radius_m,
-        cruise_speed_mps=planned.plan.speed_mps,
-        tmax_s=20.0 * planned.plan.duration_s + 600.0,
-    )
-    if not track.finished:
-        raise InfeasibleMissionError(
-            "the simulated vehicle did not finish the mission with the given limits; "
-            "check max_accel_mps2 / max_yaw_rate_dps"
-        )
-    return track
-
-
-def mission_document(geo: GeoMission) -> dict:
-    """A normalised GeoJSON FeatureCollection of the mission; ``geo.parse_mission`` reads it
-    back to the same GeoMission. This is what a key stores."""
-
-    params = {k: v for k, v in asdict(geo.params).items() if v is not None}
-    patrol = [list(c) for c in geo.patrol_lonlat]
-    if geo.closed and patrol[0] != patrol[-1]:
-        patrol.append(list(patrol[0]))
-    props = {"role": "patrol", "name": geo.name, **params}
-    if geo.frame_origin_lonlat is not None:
-        props["frame_origin"] = list(geo.frame_origin_lonlat)
-    if geo.home_lonlat is not None:
-        props["home"] = list(geo.home_lonlat)
-    features = [_feature({"type": "LineString", "coordinates": patrol}, props)]
-    for z in geo.danger:
-        features.append(_feature(_polygon(z.geometry), {"role": "danger", "name": z.name}))
-    for ob in geo.obstacles:
-        features.append(
-            _feature(_polygon(ob.geometry), {"role": "obstacle", "name": ob.name, "known": ob.known})
-        )
-    if geo.boundary is not None:
-        features.append(
-            _feature(_polygon(geo.boundary.geometry), {"role": "boundary", "name": geo.boundary.name})
-        )
-    return {"type": "FeatureCollection", "features": features}
-
-
-def _feature(geometry: dict, props: dict) -> dict:
-    return {"type": "Feature", "geometry": geometry, "properties": props}
-
-
-def _polygon(poly) -> dict:
-    rings = [poly.exterior] + list(poly.interiors)
-    return {"type": "Polygon", "coordinates": [[list(c) for c in r.coords] for r in rings]}
-
-
-def bind_key(key: MissionKey, planned: PlannedMission) -> tuple[MissionKey, bool]:
-    """The key bound to this mission; (key, changed). A key bound to another mission is a
-    KeyFileError: one key, one mission."""
-    doc = mission_document(planned.geo)
-    if key.mission is None:
-        return key.bound_to(doc), True
-    if mission_digest(key.mission) != mission_digest(doc):
-        name = (key.mission.get("features") or [{}])[0].get("properties", {}).get("name", "?")
-        raise KeyFileError(
-            f"this key belongs to another mission ({name!r}, or other parameters); "
-            "make a new one with `protean-mav keygen` or plan without --key"
-        )
-    return key, False
-
-
-def planned_from_key(key: MissionKey) -> PlannedMission:
-    """Recompute the mission from the key alone (what an ally does)."""
-
-    if key.mission is None:
-        raise KeyFileError("this key is not bound to a mission yet; run `protean-mav plan --key`")
-    try:
-        geo = parse_mission(key.mission, source="key")
-    except MissionInputError as exc:
-        raise KeyFileError(f"the key's mission is damaged: {exc}") from None
-    return plan_geo_mission(geo, source=key.entropy())
-
-
-def render_outputs(planned: PlannedMission) -> dict[str, str]:
-    """The mission files' contents, by file name (deterministic bytes)."""
-
-    items, fence = mission_items(planned)
-    home = (*planned.home_lonlat, 0.0)
-    p = planned.geo.params
-    return {
-        "mission.plan": plan_json(items, fence, home, p.vehicle),
-        "mission.waypoints": waypoints_text(items, home),
-        "path.geojson": path_geojson(planned),
-    }
-
-
-def mission_items(planned: PlannedMission):
-    """(mission items, fence items) of a planned mission."""
-
-    p = planned.geo.params
-    items = build_mission_items(
-        planned.lonlat,
-        altitude_m=planned.altitude_m,
-        vehicle=p.vehicle,
-        speed_mps=planned.plan.speed_mps,
-        acceptance_radius_m=p.acceptance_radius_m,
-        home_lonlat=planned.home_lonlat,
-    )
-    boundary = None
-    if planned.geo.boundary is not None:
-        boundary = list(planned.geo.boundary.geometry.exterior.coords)
-    obstacles = [list(ob.geometry.exterior.coords) for ob in planned.geo.obstacles if ob.known]
-    fence = build_fence_items(boundary, obstacles)
-    return items, fence
-
-
-def write_outputs(planned: PlannedMission, outdir: str | Path) -> list[Path]:
-    """Write every mission file into ``outdir`` atomically (all or none)."""
-
-    out = Path(outdir)
-    files = {out / name: text for name, text in render_outputs(planned).items()}
-    return write_many_atomic(files)
-
-
-def summary(planned: PlannedMission, key: MissionKey) -> dict:
-    """What `plan --json` prints: counts, lengths, speeds, alpha, metrics. No secret."""
-
-    plan = planned.plan
-    m = plan_metrics(plan)
-    return {
-        "mission": planned.geo.name,
-        "key_fingerprint": key.fingerprint(),
-        "vehicle": planned.geo.params.vehicle,
-        "waypoints": int(len(plan.path)),
-        "additional_waypoints": int(plan.is_awg.sum()),
-        "laps": plan.laps,
-        "reference_length_m": round(plan.reference_length_m, 3),
-        "altered_length_m": round(plan.length_m, 3),
-        "v_mps": round(plan.v_mps, 6),
-        "required_speed_mps": round(plan.speed_mps, 6),
-        "max_speed_mps": planned.geo.params.max_speed_mps,
-        "tmax_s": plan.tmax_s,
-        "duration_s": round(plan.duration_s, 3),
-        "timing": "constant-speed" if planned.track is None else "kinematic",
-        "speed_reserve_pct": planned.geo.params.speed_reserve_pct,
-        "max_accel_mps2": planned.geo.params.max_accel_mps2,
-        "max_yaw_rate_dps": planned.geo.params.max_yaw_rate_dps,
-        "acceptance_radius_m": planned.geo.params.acceptance_radius_m,
-        "flown_duration_s": round(float(planned.track.t_s[-1]), 3) if planned.track is not None else None,
-        "source": plan.source,
-        "alpha_m": plan.alpha_m,
-        "alpha_selected": planned.alpha_selected,
-        "alpha_max_m": None if planned.alpha_max_m is None else round(planned.alpha_max_m, 3),
-        "tau_s": plan.tau_s,
-        "M_i": [int(v) for v in plan.M_i],
-        "dropped_for_obstacles": plan.dropped_obstacle,
-        "dropped_for_boundary": plan.dropped_boundary,
-        "metrics": {k: (round(v, 6) if isinstance(v, float) else v) for k, v in m.as_dict().items()},
-    }
-
-
-def item_count(planned: PlannedMission, home_item: bool = True) -> int:
-    """Mission items the autopilot must store (ArduPilot also stores home as item 0)."""
-    return len(mission_items(planned)[0]) + (1 if home_item else 0)
-
-
-def fit_capacity(planned: PlannedMission, key: MissionKey, max_items: int):
-    """Reduce laps until the mission fits ``max_items`` (home included). Returns
-    (planned, note) with a sentence saying what was reduced, or None."""
-    if max_items < 2:
-        raise MissionInputError(f"--max-items must be at least 2, got {max_items}")
-    n = item_count(planned)
-    if n <= max_items:
-        return planned, None
-    laps0 = planned.geo.params.laps
-    laps = laps0
-    while n > max_items and laps > 1:
-        # Items grow about linearly with laps: jump close, then step.
-        laps = max(1, min(laps - 1, int(laps * max_items / n)))
-        geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps))
-        planned = plan_geo_mission(geo, source=key.entropy())
-        n = item_count(planned)
-    while n <= max_items and laps < laps0:  # step back up to the most laps that fit
-        geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps + 1))
-        trial = plan_geo_mission(geo, source=key.entropy())
-        if item_count(trial) > max_items:
-            break
-        planned, laps, n = trial, laps + 1, item_count(trial)
-    if n > max_items:
-        raise InfeasibleMissionError(
-            f"even one lap needs {n} mission items and the autopilot holds {max_items}; "
-            "use a larger tau or alpha, a shorter route, or split the patrol"
-        )
-    return planned, (
-        f"reduced laps from {laps0} to {laps} so the mission fits {max_items} items "
-        f"({n} used, home included)"
-    )

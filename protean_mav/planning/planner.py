@@ -23,9 +23,9 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Point
 
+from ..chaos import CatMapSource
+from ..errors import InfeasibleMissionError, MissionInputError
 from .awg import awg_legs_from_points
-from .chaos import CatMapSource
-from .errors import InfeasibleMissionError, MissionInputError
 from .safety import SafetyFilter
 
 # Point kinds in a plan.

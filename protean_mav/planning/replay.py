@@ -19,11 +19,12 @@ from datetime import datetime
 
 import numpy as np
 
-from .errors import MissionInputError, ProteanError
-from .frame import LocalFrame
+from ..errors import MissionInputError, ProteanError
+from ..mission.frame import LocalFrame
+from ..mission.start_time import parse_utc, read_start_file
 from .key import MissionKey, load_key
-from .pipeline import PlannedMission, planned_from_key
-from .start_time import parse_utc, read_start_file
+from .key_binding import planned_from_key
+from .planned import PlannedMission
 
 
 class Replay:

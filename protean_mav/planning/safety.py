@@ -18,7 +18,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString
 
-from .errors import InfeasibleMissionError
+from ..errors import InfeasibleMissionError
 
 
 @dataclass(frozen=True)

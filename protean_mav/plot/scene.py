@@ -13,11 +13,11 @@ import numpy as np
 import shapely
 from shapely.geometry import shape
 
-from .errors import MissionInputError
-from .formats.track_csv import header_has_positions, read_track
-from .frame import LocalFrame
-from .key import load_key
-from .pipeline import planned_from_key
+from ..errors import MissionInputError
+from ..formats.track_csv import header_has_positions, read_track
+from ..mission.frame import LocalFrame
+from ..planning.key import load_key
+from ..planning.key_binding import planned_from_key
 
 
 @dataclass

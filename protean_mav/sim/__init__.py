@@ -6,7 +6,7 @@
 - ``navigation``: the ``Navigator`` seam for obstacle avoidance (``StraightLine`` default);
 - ``simulate``: ``simulate_items``, the offline flight the ally replay reuses.
 
-The live SITL stand-in (package ``sitl``) runs the very same follower.
+The live SITL stand-in (``protean_mav.sitl``) runs the very same follower.
 """
 
 from .follower import (

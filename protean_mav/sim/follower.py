@@ -1,7 +1,7 @@
 """Fly a MAVLink mission with the kinematic vehicle, step by step (no network, no clock).
 
 ``MissionFollower`` is the AUTO mode of the simulated vehicle, shared by the live SITL
-(``sitl``) and the offline ``simulate_items``: the same code path decides when a waypoint
+(``protean_mav.sitl``) and the offline ``simulate_items``: the same code path decides when a waypoint
 is reached, so what the ally replay predicts is what the SITL flies.
 
 Supported items (the rest are "ignored": marked reached at once, like an autopilot skipping
@@ -28,8 +28,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..items import MissionItem
-from ..mavlink.mission_protocol.constants import (
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import (
     AMSL_FRAMES,
     GLOBAL_FRAMES,
     MAV_CMD_DO_CHANGE_SPEED,
@@ -234,6 +234,7 @@ class MissionFollower:
             self.t_s += dt_s
             return
         tgt = self.targets[self._i]
+        assert self._goal is not None  # set by _begin for every target; None once finished
         gx, gy, gz = self._goal
         if self._phase == "hold":
             self.mover.brake(dt_s, gz if self.mover.is_copter else None)

@@ -107,7 +107,7 @@ def fto_schedule(params: FtoParams, until_s: float | None = None, count: int | N
     """The FTO draws in onset order, up to ``until_s`` (onset) or ``count`` of them."""
     if until_s is None and count is None:
         raise ValueError("give until_s or count")
-    out = []
+    out: list[FtoDraw] = []
     gen = FtoGenerator(params)
     while True:
         d = gen.next()

@@ -33,12 +33,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..planner import Plan
 from .follower import MissionFollower, Mover, targets_from_xy
 from .fto import FtoNavigator, FtoParams
 from .hybrid import HybridNavigator
@@ -295,6 +294,20 @@ def tangentbug_factory(radius_m: float = SENSOR_RANGE_M, n_rays: int = 180, **kw
     return make
 
 
+class PlanPaths(Protocol):
+    """What ``fly_plan`` reads of a ``planning.planner.Plan``; a Protocol, so that sim/ stays
+    below planning/ (planning's kinematic schedule flies with sim)."""
+
+    @property
+    def path(self) -> np.ndarray: ...  # (K, 2) the altered path, metres
+
+    @property
+    def is_awg(self) -> np.ndarray: ...  # (K,) bool: an additional (AWG) waypoint
+
+    @property
+    def reference_path(self) -> np.ndarray: ...  # the reference route over all laps
+
+
 @dataclass(frozen=True)
 class FlownPlan:
     """What ``fly_plan`` flew: the run, the waypoints given to the robot, and (fto,
@@ -327,7 +340,7 @@ def method_navigator(method: str, sensor_range_m: float = SENSOR_RANGE_M,
     return make
 
 
-def fly_plan(plan: Plan, method: str, world: World, speed_mps: float, *,
+def fly_plan(plan: PlanPaths, method: str, world: World, speed_mps: float, *,
              sensor_range_m: float = SENSOR_RANGE_M, reach_radius_m: float = REACH_RADIUS_M,
              fto_params: FtoParams | None = None,
              progress: Callable[[float, int, int], None] | None = None) -> FlownPlan:

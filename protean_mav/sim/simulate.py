@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frame import LocalFrame
-from ..items import MissionItem
+from ..mission.frame import LocalFrame
+from ..mission.items import MissionItem
 from .disturbance import Disturbance
 from .follower import (
     MissionFollower,

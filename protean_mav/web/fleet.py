@@ -35,7 +35,7 @@ from ..errors import LinkError, MissionInputError
 from ..mavlink.autopilot import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, is_autopilot_heartbeat
 
 if TYPE_CHECKING:
-    from ..replay import Replay
+    from ..planning.replay import Replay
     from .sources import LoadedMission
 
 __all__ = ["Fleet", "FleetReader", "VehicleEntry", "assign_keys"]

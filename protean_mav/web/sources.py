@@ -13,10 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import KeyFileError, MissionInputError
-from ..key import load_key
-from ..pipeline import PlannedMission, planned_from_key, render_outputs
-from ..replay import Replay
-from ..start_time import read_start_file
+from ..mission.start_time import read_start_file
+from ..planning.key import load_key
+from ..planning.key_binding import planned_from_key
+from ..planning.outputs import render_outputs
+from ..planning.planned import PlannedMission
+from ..planning.replay import Replay
 
 __all__ = ["LoadedMission", "load_mission"]
 

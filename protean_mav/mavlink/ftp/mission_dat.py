@@ -20,13 +20,13 @@ from dataclasses import dataclass
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as _mav  # noqa: E402
 
-from ...items import MissionItem  # noqa: E402
-from ..mission_protocol.codec import item_from_message, item_message  # noqa: E402
-from ..mission_protocol.constants import (  # noqa: E402
+from ...mission.items import MissionItem  # noqa: E402
+from ...mission.mavlink_enums import (  # noqa: E402
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
     MAV_MISSION_TYPE_RALLY,
 )
+from ..mission_protocol.codec import item_from_message, item_message  # noqa: E402
 
 MAGIC = 0x763D
 HEADER = struct.Struct("<HHHHH")

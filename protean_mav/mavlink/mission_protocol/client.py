@@ -34,14 +34,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from ...items import MissionItem, compare_items
+from ...mission.items import MissionItem, compare_items
+from ...mission.mavlink_enums import TYPE_NAMES
 from . import codec
 from .constants import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_INVALID_SEQUENCE,
     MAV_MISSION_NO_SPACE,
     MAV_MISSION_OPERATION_CANCELLED,
-    TYPE_NAMES,
     ack_sentence,
 )
 from .timer import RoundTripTimer

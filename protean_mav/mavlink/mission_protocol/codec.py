@@ -15,8 +15,8 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as _mavlink
 
-from ...items import MissionItem, deg_to_e7
-from .constants import MAV_MISSION_TYPE_MISSION, xy_is_latlon
+from ...mission.items import MissionItem, deg_to_e7
+from ...mission.mavlink_enums import MAV_MISSION_TYPE_MISSION, xy_is_latlon
 
 _ENCODER = _mavlink.MAVLink(None)  # encode only: ``*_encode`` builds, never sends
 

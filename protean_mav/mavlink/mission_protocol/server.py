@@ -23,7 +23,8 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ...items import MissionItem
+from ...mission.items import MissionItem
+from ...mission.mavlink_enums import MAV_MISSION_TYPE_ALL, MAV_MISSION_TYPE_MISSION, MISSION_TYPES
 from . import codec
 from .constants import (
     MAV_MISSION_ACCEPTED,
@@ -32,10 +33,7 @@ from .constants import (
     MAV_MISSION_INVALID_SEQUENCE,
     MAV_MISSION_NO_SPACE,
     MAV_MISSION_OPERATION_CANCELLED,
-    MAV_MISSION_TYPE_ALL,
-    MAV_MISSION_TYPE_MISSION,
     MAV_MISSION_UNSUPPORTED,
-    MISSION_TYPES,
 )
 from .timer import RoundTripTimer
 
