@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from cli_helpers import MISSIONS
-from test_golden import KEYED_SECRET, PAPER_STATE
+from conftest import KEYED_SECRET
 
 from protean_mav.adversary.assess import PREDICTORS, aggregate, build_scenario, run_task, shot_tasks
 from protean_mav.adversary.parallel import LocalExecutor
@@ -17,6 +17,7 @@ from protean_mav.adversary.recovery import next_waypoint_experiment, uniform_gue
 from protean_mav.adversary.shots import wilson_interval
 from protean_mav.chaos import CatMapSource, KeyedSource
 from protean_mav.mission.geojson import load_mission
+from protean_mav.paper.published import PAPER_STATE
 from protean_mav.planning.plan_mission import plan_geo_mission
 
 Z99 = 2.5758293035489004

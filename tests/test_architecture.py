@@ -278,3 +278,21 @@ def test_library_imports_sit_at_module_top():
                        for r, m in LAZY_IMPORTS)]
     assert lazy == [], "imports inside library functions (move them to the top): " + ", ".join(
         f"{rel}:{line} {mod}" for rel, mod, line in lazy)
+
+
+def test_no_test_module_imports_another():
+    """What test modules share lives in tests/conftest.py or a helper module, imported one
+    way (``from conftest import ...``, ``from upload_helpers import ...``), never from
+    another test module nor as ``tests.x``."""
+    tests = ROOT / "tests"
+    found = []
+    for path in sorted(tests.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level:
+                names = [node.module or ""]
+            found += [f"{path.name}:{node.lineno} {n}" for n in names
+                      if n.startswith(("test_", "tests.", "tests"))]
+    assert found == []

@@ -1,13 +1,27 @@
-"""The bundled missions: the package finds them (importlib.resources), each plans for 50
-fresh keys in a row, and a key that does not fit gets a message that agrees with itself."""
+"""The bundled missions: the package finds them (importlib.resources), each plans for any
+key, and a key that does not fit gets a message that agrees with itself.
+
+Deterministic: the keys are a fixed list (``_fixed_keys``) or drawn by Hypothesis from a
+fixed seed, and ``plan_new_key`` is handed them in place of the CSPRNG's draws
+(``_drawing_from``), so every run plans the same keys.
+"""
+
+import hashlib
+from contextlib import contextmanager
+from dataclasses import replace
 
 import pytest
 from cli_helpers import MISSIONS
+from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import strategies as st
 
-from protean_mav.errors import KeyDoesNotFitError
+from protean_mav.errors import InfeasibleMissionError, KeyDoesNotFitError
 from protean_mav.mission import bundled
 from protean_mav.mission.geojson import load_mission
-from protean_mav.planning.plan_mission import plan_geo_mission, plan_new_key
+from protean_mav.planning import plan_mission
+from protean_mav.planning.key import MissionKey
+from protean_mav.planning.parameters import cruise_limit_mps, resolve_new_mission
+from protean_mav.planning.plan_mission import plan_geo_mission, plan_new_key, plan_new_mission
 
 NAMES = sorted(p.stem for p in MISSIONS.glob("*.geojson"))
 
@@ -28,15 +42,46 @@ def test_resolve_maps_the_readme_paths_only_when_they_are_absent(tmp_path, monke
     assert bundled.resolve("missions/case1_octagon.geojson").resolve() == own
 
 
+def _keyed(secret: bytes) -> MissionKey:
+    return MissionKey(None, None, source="keyed", keyed_secret=secret)
+
+
+def _fixed_keys(n: int, tag: str = "reserve test"):
+    """``n`` keyed keys from fixed secrets: the same keys every run."""
+    return [_keyed(hashlib.sha256(f"{tag} {i}".encode()).digest()) for i in range(n)]
+
+
+@contextmanager
+def _drawing_from(keys):
+    """``plan_new_key`` draws its fresh keys from ``keys`` (in order) instead of the CSPRNG."""
+    stream = iter(keys)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(plan_mission, "new_key", lambda source: next(stream))
+        yield
+
+
+_GEO = {name: load_mission(bundled.mission_path(name)) for name in NAMES}
+
+
 @pytest.mark.parametrize("name", NAMES)
-def test_every_bundled_mission_plans_for_50_fresh_keys_in_a_row(name):
-    geo = load_mission(bundled.mission_path(name))
-    fingerprints = set()
-    for _ in range(50):
+@seed(2018)  # Curiac et al., Entropy 2018: the same 50 key streams on every run
+@settings(max_examples=50, database=None, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(secrets=st.lists(st.binary(min_size=32, max_size=32), min_size=8, max_size=8,
+                        unique=True))
+def test_every_bundled_mission_plans_whatever_keys_are_drawn(name, secrets):
+    """Whatever 256-bit secrets the CSPRNG yields, ``plan_new_key`` returns a plan the
+    vehicle can fly (drawing again past a key that does not fit) from the first of them
+    that fits."""
+    geo = _GEO[name]
+    keys = [_keyed(s) for s in secrets]
+    with _drawing_from(keys):
         planned, key = plan_new_key(geo)
-        assert planned.plan.speed_mps <= (geo.params.max_speed_mps or float("inf"))
-        fingerprints.add(key.fingerprint())  # the secret, of whichever source
-    assert len(fingerprints) == 50
+    assert planned.plan.speed_mps <= (geo.params.max_speed_mps or float("inf"))
+    k = keys.index(key)
+    for before in keys[:k]:  # every key it passed over was one that does not fit
+        with pytest.raises(KeyDoesNotFitError):
+            plan_new_mission(geo, source=before.entropy())
 
 
 def test_a_key_that_does_not_fit_case1_says_which_alpha_would():
@@ -44,34 +89,23 @@ def test_a_key_that_does_not_fit_case1_says_which_alpha_would():
     rover's 1 m/s on one lap for about 1 key in 30. Such a key is refused with an alpha that
     really fits it, and plan_new_key never returns one."""
     geo = load_mission(MISSIONS / "case1_octagon.geojson")
-    from protean_mav.planning.key import new_key
-
-    for _ in range(2000):
-        k = new_key()
+    for k in _fixed_keys(2000, "case1 misfit"):
         try:
             plan_geo_mission(geo, source=k.entropy())
         except KeyDoesNotFitError as exc:
             msg = str(exc)
             break
     else:
-        pytest.fail("no key in 2000 failed to fit: the test lost its subject")
+        pytest.fail("no key of the 2000 failed to fit: the test lost its subject")
     fits = float(msg.split("fits alpha up to ")[1].split(" m")[0])
     assert 0 < fits < 1.7 and "another key" in msg
-    from dataclasses import replace
-
     lower = replace(geo, params=replace(geo.params, alpha_m=fits))
     assert plan_geo_mission(lower, source=k.entropy()).plan.speed_mps <= 1.0
-
-
-def _fixed_keys(n: int):
-    """``n`` keyed keys from fixed secrets: the same keys every run."""
-    import hashlib
-
-    from protean_mav.planning.key import MissionKey
-
-    return [MissionKey(None, None, source="keyed",
-                       keyed_secret=hashlib.sha256(f"reserve test {i}".encode()).digest())
-            for i in range(n)]
+    # plan_new_key draws again past it, to the next key of the list
+    nxt = _fixed_keys(1, "case1 fits")[0]
+    with _drawing_from([k, nxt]):
+        planned, key = plan_new_key(geo)
+    assert key == nxt and planned.plan.speed_mps <= 1.0
 
 
 def test_a_key_whose_path_eats_the_speed_reserve_is_drawn_again():
@@ -81,12 +115,6 @@ def test_a_key_whose_path_eats_the_speed_reserve_is_drawn_again():
     not fit, which plan_new_key draws again; above Sec. 4's alpha_max within the reserve,
     the refusal stays a plain InfeasibleMissionError. alpha 1.49 m (near alpha_max) makes
     such keys common enough to test on fixed keys."""
-    from dataclasses import replace
-
-    from protean_mav.errors import InfeasibleMissionError
-    from protean_mav.planning.parameters import cruise_limit_mps, resolve_new_mission
-    from protean_mav.planning.plan_mission import plan_new_mission
-
     geo = load_mission(MISSIONS / "case2_square.geojson")
     limit = cruise_limit_mps(resolve_new_mission(geo).params)
     assert limit is not None and limit < geo.params.max_speed_mps
@@ -107,7 +135,8 @@ def test_a_key_whose_path_eats_the_speed_reserve_is_drawn_again():
                            for e in misfits)
     assert all(v <= limit for v in got if isinstance(v, float))
     assert all(isinstance(e, KeyDoesNotFitError) for e in got if isinstance(e, Exception))
-    planned, _ = plan_new_key(replace(geo, params=replace(geo.params, alpha_m=1.44)))
+    with _drawing_from(_fixed_keys(8, "reserve draw")):
+        planned, _ = plan_new_key(replace(geo, params=replace(geo.params, alpha_m=1.44)))
     assert planned.plan.speed_mps <= limit
     _, above = outcomes(1.7)
     refused = [e for e in above if isinstance(e, Exception)]

@@ -9,10 +9,10 @@ protean-sitl starts with); the key's schedule is the kinematic one.
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
+from conftest import wait_mission_end
 from upload_helpers import REPO, Sitl, run_cli
 
 from protean_mav.formats.track_csv import read_sitl_track
@@ -24,29 +24,6 @@ from protean_mav.planning.replay import Replay
 from protean_mav.planning.track_vs_plan import reference_misses, replay_error
 
 SPEEDUP = 40.0
-
-
-def _wait_mission_end(url_port: int, last_seq: int, timeout_s: float) -> None:
-    """A pymavlink GCS that waits for MISSION_ITEM_REACHED of the last item."""
-    import os
-
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
-
-    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{url_port}", source_system=250)
-    try:
-        deadline = time.monotonic() + timeout_s
-        next_hb = 0.0
-        while time.monotonic() < deadline:
-            if time.monotonic() >= next_hb:
-                conn.mav.heartbeat_send(6, 8, 0, 0, 0)  # GCS heartbeat: "I am here"
-                next_hb = time.monotonic() + 0.5
-            m = conn.recv_match(type="MISSION_ITEM_REACHED", blocking=True, timeout=0.5)
-            if m is not None and m.seq >= last_seq:
-                return
-        raise AssertionError(f"mission did not reach item {last_seq} within {timeout_s} s")
-    finally:
-        conn.close()
 
 
 @pytest.mark.slow
@@ -66,7 +43,7 @@ def test_fly_campus_patrol_and_replay_predicts_the_track(tmp_path):
         up = run_cli("upload", str(out), "--connect", sitl.url, "--verify", "--start",
                      "--timeout", "30")
         assert up.returncode == 0, up.stderr
-        _wait_mission_end(sitl.port, len(items) - 1,
+        wait_mission_end(sitl.port, len(items) - 1,
                           timeout_s=info["flown_duration_s"] / SPEEDUP * 3 + 30)
     # leaving the block sends SIGTERM: the SITL completes the track file
     flown = read_sitl_track(track_csv)

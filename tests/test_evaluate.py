@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import json
 
+from cli_helpers import ROOT, run_cli
+
 from protean_mav.paper.evaluate import PAPER, atan2_path
 from protean_mav.paper.report import results_markdown
-from tests.cli_helpers import ROOT, run_cli
 
 
 def test_quick_run_writes_both_tables(tmp_path):

@@ -13,7 +13,7 @@ import subprocess
 import sys
 
 import pytest
-from test_sitl_mavproxy import _mavproxy, stop
+from conftest import mavproxy_path, stop
 from upload_helpers import run_cli, sample_items
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
@@ -35,7 +35,7 @@ WPL = """QGC WPL 110
 
 
 def _run_mavproxy(v, tmp_path, command: str, until, timeout_s=60.0) -> str:
-    cmd = [sys.executable, _mavproxy(), f"--master=udpout:127.0.0.1:{v.port}",
+    cmd = [sys.executable, mavproxy_path(), f"--master=udpout:127.0.0.1:{v.port}",
            "--target-system=1", "--target-component=1", "--daemon", "--non-interactive",
            f"--cmd=module load ftp; {command}"]
     log_path = tmp_path / "mavproxy.out"

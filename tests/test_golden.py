@@ -37,14 +37,16 @@ document) moved; mission.plan, mission.waypoints and path_sha256 stayed bit-iden
 """
 
 import hashlib
+import json
 
 import numpy as np
 import pytest
 from cli_helpers import MISSIONS
+from conftest import KEYED_SECRET, V1_KEY
 
 from protean_mav.mission.geojson import load_mission
 from protean_mav.paper.published import PAPER_STATE
-from protean_mav.planning.key import VERSION, MissionKey
+from protean_mav.planning.key import VERSION, MissionKey, load_key, save_key
 from protean_mav.planning.key_binding import bind_key
 from protean_mav.planning.outputs import render_outputs
 from protean_mav.planning.plan_mission import plan_new_mission
@@ -71,9 +73,6 @@ GOLDEN = {
     },
 }
 
-
-#: A fixed 256-bit keyed secret for the vectors (never a real patrol's).
-KEYED_SECRET = bytes.fromhex("5f0e3b2a9c4d71e8a6b5c4d3e2f10987" "1a2b3c4d5e6f708192a3b4c5d6e7f801")
 
 GOLDEN_KEYED = {
     "campus_patrol": {
@@ -157,3 +156,19 @@ def test_no_golden_vector_is_written_twice():
             keys = [k.value for k in node.keys if isinstance(k, ast.Constant)]
             assert len(keys) == len(set(keys)), f"line {node.lineno}: a key repeats: {keys}"
     assert all(len(v) == 4 for v in GOLDEN.values())
+
+
+def test_a_version_1_key_loads_as_catmap_and_plans_the_golden_files(tmp_path):
+    path = tmp_path / "old.key"
+    path.write_text(json.dumps(V1_KEY))
+    path.chmod(0o600)
+    key = load_key(path)
+    assert key.source == "catmap" and (key.x0, key.y0) == PAPER_STATE
+    # GOLDEN is of what `plan` makes (plan_new_mission: issue 9's kinematic default timing
+    # gives path.geojson the kinematic schedule), so the key plans through it here too.
+    planned = plan_new_mission(load_mission(MISSIONS / "case1_octagon.geojson"), source=key.entropy())
+    got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
+    assert got == {k: v for k, v in GOLDEN["case1_octagon"].items() if k != "fingerprint"}
+    # Saved again it is still a version 1 file, byte for byte as written by earlier releases.
+    save_key(key, tmp_path / "again.key")
+    assert json.loads((tmp_path / "again.key").read_text())["version"] == 1

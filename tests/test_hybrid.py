@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from cli_helpers import MISSIONS
 from shapely.geometry import box
 
 from protean_mav.paper.evaluate import fly, load_planned
@@ -11,7 +12,6 @@ from protean_mav.sim.offline import run_offline
 from protean_mav.sim.sensor import RangeSensor
 from protean_mav.sim.tangentbug import BOUNDARY_FOLLOWING, TangentBug
 from protean_mav.sim.world import World
-from tests.cli_helpers import MISSIONS
 
 
 class Recording(HybridNavigator):

@@ -17,8 +17,7 @@ import time
 
 import numpy as np
 import pytest
-from test_e2e_flight import _wait_mission_end
-from test_timekeeper import yard_mission
+from conftest import plan_yard, wait_mission_end
 from upload_helpers import REPO, ScriptedVehicle, Sitl, free_udp_port, run_cli, stderr_lines
 
 from protean_mav.formats.track_csv import read_sitl_track
@@ -33,24 +32,6 @@ SPEEDUP = 40.0
 pytestmark = pytest.mark.slow
 
 
-def plan(tmp_path, vehicle="rover", laps=2, name="o", state="0.4,0.644"):
-    """Plan the yard patrol with a key of cat-map state ``state`` (fixed, so every run flies
-    the same zig-zag; None: a new random key)."""
-    src = tmp_path / f"yard_{vehicle}.geojson"
-    src.write_text(json.dumps(yard_mission(vehicle, laps)))
-    out = tmp_path / name
-    extra = []
-    if state:
-        out.mkdir()
-        key = out / "patrol.key"  # where upload --keep-time looks for it
-        assert run_cli("keygen", str(key), "--state", state).returncode == 0
-        extra = ["--key", str(key)]
-    proc = run_cli("plan", str(src), "-o", str(out), "--json", *extra)
-    assert proc.returncode == 0, proc.stderr
-    planned = planned_from_key(load_key(out / "patrol.key"))
-    return out, planned
-
-
 def fly(tmp_path, out, planned, sitl_args=(), upload_args=(), track="track.csv"):
     """Upload --start on a fresh SITL and fly to the end; (track, upload's stdout)."""
     lon0, lat0 = planned.home_lonlat
@@ -61,7 +42,7 @@ def fly(tmp_path, out, planned, sitl_args=(), upload_args=(), track="track.csv")
                      *upload_args, timeout_s=90)
         assert up.returncode == 0, up.stderr
         if "--keep-time" not in upload_args:
-            _wait_mission_end(sitl.port, len(uploaded_items(planned)) - 1,
+            wait_mission_end(sitl.port, len(uploaded_items(planned)) - 1,
                               timeout_s=Replay(planned).duration_s / SPEEDUP * 3 + 20)
     return read_sitl_track(csv), up.stdout
 
@@ -105,7 +86,7 @@ def read_param(port: int, name: str) -> float:
 
 
 def test_radius_cut_without_set_params_set_by_default_and_restored(tmp_path):
-    out, planned = plan(tmp_path, laps=1)
+    out, planned = plan_yard(tmp_path, laps=1)
     # 10 Hz track samples lie up to ~0.15 m apart at this speed
     flown, said = fly(tmp_path, out, planned, upload_args=("--no-set-params",), track="cut.csv")
     assert "warning: WP_RADIUS is 2" in said and "zig-zag will be cut" in said
@@ -120,7 +101,7 @@ def test_radius_cut_without_set_params_set_by_default_and_restored(tmp_path):
         assert up.returncode == 0, up.stderr
         assert "WP_RADIUS set from 2 to 0.5 (0.5 m, confirmed)" in up.stdout
         assert read_param(s.port, "WP_RADIUS") == 0.5
-        _wait_mission_end(s.port, len(uploaded_items(planned)) - 1, timeout_s=30)
+        wait_mission_end(s.port, len(uploaded_items(planned)) - 1, timeout_s=30)
         assert (out / "params-restore.json").exists()
         back = run_cli("upload", str(out), "--connect", s.url, "--restore-params")
         assert back.returncode == 0, back.stderr
@@ -136,7 +117,7 @@ def test_radius_cut_without_set_params_set_by_default_and_restored(tmp_path):
 
 @pytest.mark.parametrize("vehicle", ["rover", "copter"])
 def test_out_of_the_box_replay_matches_the_flight(tmp_path, vehicle):
-    out, planned = plan(tmp_path, vehicle, laps=1)
+    out, planned = plan_yard(tmp_path, vehicle, laps=1)
     flown, _ = fly(tmp_path, out, planned)
     err = error(planned, flown)
     print(json.dumps({f"out_of_the_box_{vehicle}": {"p95_m": err.p95_m, "median_m": err.median_m}}))
@@ -166,7 +147,7 @@ def test_out_of_the_box_bundled_campus_patrol_as_a_copter(tmp_path):
     ("copter", ("--wind", "4,270,1.5", "--seed", "1")),
 ])
 def test_keep_time_holds_a_disturbed_vehicle(tmp_path, vehicle, disturbance):
-    out, planned = plan(tmp_path, vehicle, laps=2)
+    out, planned = plan_yard(tmp_path, vehicle, laps=2)
     lap_s = Replay(planned).duration_s / 2
     flown, _ = fly(tmp_path, out, planned, sitl_args=disturbance, track="free.csv")
     without = error(planned, flown, from_s=lap_s)
@@ -187,7 +168,7 @@ def test_keep_time_on_its_own_after_upload_start(tmp_path):
     """keep-time as a separate process (a ground station joining a started mission): the
     clock comes from start.json and the vehicle's SIM_SPEEDUP; the vehicle is on time over
     the second lap."""
-    out, planned = plan(tmp_path, "rover", laps=2)
+    out, planned = plan_yard(tmp_path, "rover", laps=2)
     lon0, lat0 = planned.home_lonlat
     csv = tmp_path / "own.csv"
     with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv),
@@ -256,7 +237,7 @@ class DropProxy(threading.Thread):
 def test_keep_time_survives_a_10_s_link_drop(tmp_path):
     """10 s of mission time without a packet either way, 60 s into the first lap; keep-time
     must carry on and have the vehicle on time over the second lap."""
-    out, planned = plan(tmp_path, "rover", laps=2)
+    out, planned = plan_yard(tmp_path, "rover", laps=2)
     lap_s = Replay(planned).duration_s / 2
     lon0, lat0 = planned.home_lonlat
     csv = tmp_path / "drop.csv"
@@ -289,8 +270,8 @@ def _one_line_error(proc, *words):
 
 
 def test_keep_time_refuses_a_key_for_another_mission(tmp_path):
-    out, planned = plan(tmp_path, laps=1)
-    other, _ = plan(tmp_path, laps=1, name="other", state=None)  # same patrol, another key
+    out, planned = plan_yard(tmp_path, laps=1)
+    other, _ = plan_yard(tmp_path, laps=1, name="other", state=None)  # same patrol, another key
     lon0, lat0 = planned.home_lonlat
     with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP)) as sitl:
         up = run_cli("upload", str(out), "--connect", sitl.url)
@@ -301,8 +282,8 @@ def test_keep_time_refuses_a_key_for_another_mission(tmp_path):
 
 
 def test_upload_keep_time_refuses_another_missions_key_before_connecting(tmp_path):
-    out, _ = plan(tmp_path, laps=1)
-    other, _ = plan(tmp_path, laps=1, name="other", state=None)
+    out, _ = plan_yard(tmp_path, laps=1)
+    other, _ = plan_yard(tmp_path, laps=1, name="other", state=None)
     proc = run_cli("upload", str(out), "--connect", f"udpout:127.0.0.1:{free_udp_port()}",
                    "--start", "--keep-time", "--key", str(other / "patrol.key"))
     _one_line_error(proc, "another mission")
@@ -311,14 +292,14 @@ def test_upload_keep_time_refuses_another_missions_key_before_connecting(tmp_pat
 
 
 def test_keep_time_without_a_heartbeat(tmp_path):
-    out, _ = plan(tmp_path, laps=1)
+    out, _ = plan_yard(tmp_path, laps=1)
     proc = run_cli("keep-time", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--key",
                    str(out / "patrol.key"), "--start", "2026-12-13T10:00:00Z", "--timeout", "1")
     _one_line_error(proc, "heartbeat")
 
 
 def test_keep_time_with_a_vehicle_that_refuses_the_speed_command(tmp_path):
-    out, _ = plan(tmp_path, laps=1)
+    out, _ = plan_yard(tmp_path, laps=1)
     with ScriptedVehicle("deny_speed", autopilot=3) as v:
         up = run_cli("upload", str(out), "--connect", v.url, "--no-set-params")
         assert up.returncode == 0, up.stderr

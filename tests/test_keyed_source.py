@@ -11,14 +11,15 @@ import struct
 import numpy as np
 import pytest
 from cli_helpers import MISSIONS, plan_json, run_cli, snapshot
-from test_golden import GOLDEN, KEYED_SECRET, PAPER_STATE
+from conftest import KEYED_SECRET, V1_KEY
 
 from protean_mav.chaos import KeyedSource, keyed_point, keyed_points
 from protean_mav.mission.geojson import load_mission
+from protean_mav.paper.published import PAPER_STATE
 from protean_mav.planning.key import MissionKey, load_key, new_key, save_key
 from protean_mav.planning.key_binding import planned_from_key
 from protean_mav.planning.outputs import render_outputs
-from protean_mav.planning.plan_mission import plan_geo_mission, plan_new_mission
+from protean_mav.planning.plan_mission import plan_geo_mission
 
 OCT = MISSIONS / "case1_octagon.geojson"
 CAMPUS = MISSIONS / "campus_patrol.geojson"
@@ -54,26 +55,6 @@ def test_keyed_plans_are_deterministic_and_depend_on_the_secret():
     sel0 = (p.lap == 0) & (p.index > 0)
     sel1 = (p.lap == 1) & (p.index > 0)
     assert not np.array_equal(p.path[sel0][:5], p.path[sel1][:5])
-
-
-V1_KEY = {"format": "protean-mav-key", "version": 1,
-          "secret": {"x0": (0.4).hex(), "y0": (0.644).hex()}, "mission": None, "start_utc": None}
-
-
-def test_a_version_1_key_loads_as_catmap_and_plans_the_golden_files(tmp_path):
-    path = tmp_path / "old.key"
-    path.write_text(json.dumps(V1_KEY))
-    path.chmod(0o600)
-    key = load_key(path)
-    assert key.source == "catmap" and (key.x0, key.y0) == PAPER_STATE
-    # GOLDEN is of what `plan` makes (plan_new_mission: issue 9's kinematic default timing
-    # gives path.geojson the kinematic schedule), so the key plans through it here too.
-    planned = plan_new_mission(load_mission(OCT), source=key.entropy())
-    got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
-    assert got == {k: v for k, v in GOLDEN["case1_octagon"].items() if k != "fingerprint"}
-    # Saved again it is still a version 1 file, byte for byte as written by earlier releases.
-    save_key(key, tmp_path / "again.key")
-    assert json.loads((tmp_path / "again.key").read_text())["version"] == 1
 
 
 def test_keyed_key_round_trip_never_shows_the_secret(tmp_path):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 
 import pytest
+from conftest import plan_yard
 from upload_helpers import ScriptedVehicle, Sitl, run_cli
 
 from protean_mav.errors import LinkError
@@ -72,9 +73,7 @@ def test_radius_policy_sets_records_and_restores(tmp_path):
 
 
 def test_px4_honours_param2_and_nothing_is_set(tmp_path):
-    from test_keeper_sitl import plan
-
-    out, _ = plan(tmp_path, laps=1)
+    out, _ = plan_yard(tmp_path, laps=1)
     with ScriptedVehicle("normal", autopilot=12) as v:  # PX4
         up = run_cli("upload", str(out), "--connect", v.url)
     assert up.returncode == 0, up.stderr

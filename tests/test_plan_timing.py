@@ -8,7 +8,7 @@ import json
 
 import pytest
 from cli_helpers import MISSIONS, paper_key, plan_json, run_cli, snapshot
-from test_golden import KEYED_SECRET
+from conftest import KEYED_SECRET
 
 from protean_mav.mission.geojson import load_mission
 from protean_mav.planning.key import MissionKey, load_key, save_key

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
+from cli_helpers import MISSIONS
 
 from protean_mav.paper.evaluate import SCENES, fly, load_planned
-from tests.cli_helpers import MISSIONS
 
 
 @pytest.fixture(scope="module", params=SCENES)

@@ -7,9 +7,9 @@ import json
 
 import numpy as np
 import shapely
+from cli_helpers import MISSIONS, paper_key, run_cli
 
 from protean_mav.paper.evaluate import load_planned
-from tests.cli_helpers import MISSIONS, paper_key, run_cli
 
 
 def test_help_has_examples():

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from conftest import mavproxy_path, stop
 
 from protean_mav.sitl import SitlConfig, SitlVehicle
 
@@ -22,26 +21,6 @@ WPL = """QGC WPL 110
 """
 
 
-def _mavproxy() -> str:
-    exe = Path(sys.executable).with_name("mavproxy.py")
-    if exe.exists():
-        return str(exe)
-    found = shutil.which("mavproxy.py")
-    if not found:
-        pytest.skip("mavproxy.py is not installed")
-    return found
-
-
-def stop(proc) -> None:
-    """End a MAVProxy we started (terminate, then kill if it lingers)."""
-    proc.terminate()
-    try:
-        proc.wait(10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-
-
 def test_mavproxy_wp_load_headless(tmp_path):
     wpfile = tmp_path / "patrol.waypoints"
     wpfile.write_text(WPL)
@@ -49,7 +28,7 @@ def test_mavproxy_wp_load_headless(tmp_path):
     with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=1)) as v:
         # --target-system: without it MAVProxy loads the file for system 0 and then, once
         # it has seen the vehicle, answers the vehicle's requests from an empty list.
-        cmd = [sys.executable, _mavproxy(), f"--master=udpout:127.0.0.1:{v.port}",
+        cmd = [sys.executable, mavproxy_path(), f"--master=udpout:127.0.0.1:{v.port}",
                "--target-system=1", "--target-component=1", "--daemon", "--non-interactive",
                f"--cmd=wp load {wpfile}"]
         with open(tmp_path / "mavproxy.out", "w") as out:

@@ -11,6 +11,7 @@ import json
 import numpy as np
 import pytest
 import shapely
+from conftest import wait_mission_end
 from upload_helpers import REPO, Sitl, run_cli
 
 from protean_mav.formats.track_csv import read_sitl_track, sitl_header
@@ -20,7 +21,6 @@ from protean_mav.planning.key import load_key
 from protean_mav.planning.key_binding import planned_from_key
 from protean_mav.planning.planned import uploaded_items
 from protean_mav.planning.track_vs_plan import reference_misses
-from tests.test_e2e_flight import _wait_mission_end
 
 SPEEDUP = 20.0
 SCENE = REPO / "missions" / "scene_unknown.geojson"
@@ -50,7 +50,7 @@ def test_world_unknown_wall_never_entered(tmp_path):
               str(track_csv), "--world", str(SCENE)) as sitl:
         up = run_cli("upload", str(out), "--connect", sitl.url, "--start", "--timeout", "30")
         assert up.returncode == 0, up.stderr
-        _wait_mission_end(sitl.port, len(items) - 1,
+        wait_mission_end(sitl.port, len(items) - 1,
                           timeout_s=info["duration_s"] * 4 / SPEEDUP + 30)
     rows = list(csv.DictReader(track_csv.open()))
     lat = np.array([float(r["lat_deg"]) for r in rows])

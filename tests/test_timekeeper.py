@@ -12,6 +12,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import yard_mission
 
 from protean_mav.mission.frame import LocalFrame
 from protean_mav.mission.geojson import parse_mission
@@ -23,18 +24,6 @@ from protean_mav.planning.schedule import KINEMATIC_DT_S
 from protean_mav.planning.timekeeper import KeeperLimits, TimeKeeper
 from protean_mav.sim.disturbance import Disturbance
 from protean_mav.sim.simulate import simulate_items
-
-
-def yard_mission(vehicle: str = "rover", laps: int = 2) -> dict:
-    """The issue's new-user patrol: a 60 x 40 m rectangle, t_max 200 s, alpha 2 m."""
-    lon0, lat0, dlon, dlat = 8.5456, 47.3977, 60 / 75_300.0, 40 / 111_200.0
-    ring = [[lon0, lat0], [lon0 + dlon, lat0], [lon0 + dlon, lat0 + dlat], [lon0, lat0 + dlat],
-            [lon0, lat0]]
-    props = {"role": "patrol", "name": "yard", "tmax_s": 200, "alpha_m": 2.0, "laps": laps,
-             "vehicle": vehicle}
-    return {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": props,
-            "geometry": {"type": "LineString", "coordinates": ring}}]}
-
 
 # ---- the law alone ------------------------------------------------------------------------
 

@@ -14,8 +14,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from test_upload_sitl import twenty_lossy_runs
-from upload_helpers import Sitl, run_cli, sample_items, stderr_lines
+from upload_helpers import Sitl, run_cli, sample_items, stderr_lines, twenty_lossy_runs
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints

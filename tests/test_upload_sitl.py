@@ -14,9 +14,15 @@ import json
 from datetime import UTC, datetime, timedelta
 
 import pytest
-from upload_helpers import Sitl, run_cli, sample_items, stderr_lines
+from upload_helpers import (
+    Sitl,
+    run_cli,
+    sample_items,
+    stderr_lines,
+    stored_mission,
+    twenty_lossy_runs,
+)
 
-from protean_mav.cli import main as cli_main
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 
 SITL_HOME = (8.545594, 47.397742, 488.0)  # protean-sitl's default home (lon, lat, alt)
@@ -29,38 +35,6 @@ def _plan(tmp_path, n=N_ITEMS, vehicle="rover"):
     text = plan_json(sample_items(n, copter=vehicle == "copter"), [], SITL_HOME, vehicle)
     (out / "mission.plan").write_text(text)
     return out, read_plan(text)[0]
-
-
-def _stored_mission(url):
-    """Read the vehicle's mission back with a fresh client (independent of the upload)."""
-    import time
-
-    from protean_mav.mavlink.autopilot import find_autopilot
-    from protean_mav.mavlink.link import open_link
-    from protean_mav.mavlink.mission_client import MissionClient
-
-    with open_link(url) as link:
-        v = find_autopilot(link, timeout_s=10)
-        return MissionClient(link, v, deadline=time.monotonic() + 60).download()
-
-
-def twenty_lossy_runs(capsys, outdir, items, *, seed: int, via: str, said: str):
-    """20 consecutive `upload --verify --via VIA` on one SITL losing 20 % each way; each
-    must print ``said`` and verify; then the stored mission, read by a fresh client, must
-    be the plan bit for bit (item 0 is home on the ArduPilot flavour). Returns it."""
-    with Sitl("--loss", "0.2", "--seed", str(seed)) as sitl:
-        for run in range(20):
-            rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
-                           "--timeout", "90", "--via", via])
-            out, err = capsys.readouterr()
-            assert rc == 0, f"run {run}: {err}"
-            assert said in out
-            assert f"verified: the vehicle holds exactly the planned {len(items) + 1} items" \
-                in out
-        stored = _stored_mission(sitl.url)
-    assert len(stored) == len(items) + 1
-    assert [s.key()[1:] for s in stored[1:]] == [i.key()[1:] for i in items]
-    return stored
 
 
 @pytest.mark.slow
@@ -113,7 +87,7 @@ def test_mavsdk_backend_verify_and_start_on_ardupilot_flavour(tmp_path):
         proc = run_cli("upload", str(outdir), "--connect", sitl.url, "--backend", "mavsdk",
                        "--verify", "--start", "--timeout", "30")
         assert proc.returncode == 0, proc.stderr
-        stored = _stored_mission(sitl.url)
+        stored = stored_mission(sitl.url)
     assert "found ArduPilot rover" in proc.stdout and "home goes in item 0" in proc.stdout
     assert [s.key()[1:] for s in stored[1:]] == [i.key()[1:] for i in items]
     assert json.loads((outdir / "start.json").read_text())["first_item"] == 1

@@ -21,6 +21,7 @@ from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 
+from protean_mav.cli import main as cli_main  # noqa: E402
 from protean_mav.mavlink.mission_protocol.constants import MAV_MISSION_ACCEPTED  # noqa: E402
 from protean_mav.mavlink.mission_protocol.server import ACK_REPEATS, MissionServer  # noqa: E402
 from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer  # noqa: E402
@@ -325,3 +326,35 @@ class Sitl:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def stored_mission(url):
+    """Read the vehicle's mission back with a fresh client (independent of the upload)."""
+    import time
+
+    from protean_mav.mavlink.autopilot import find_autopilot
+    from protean_mav.mavlink.link import open_link
+    from protean_mav.mavlink.mission_client import MissionClient
+
+    with open_link(url) as link:
+        v = find_autopilot(link, timeout_s=10)
+        return MissionClient(link, v, deadline=time.monotonic() + 60).download()
+
+
+def twenty_lossy_runs(capsys, outdir, items, *, seed: int, via: str, said: str):
+    """20 consecutive `upload --verify --via VIA` on one SITL losing 20 % each way; each
+    must print ``said`` and verify; then the stored mission, read by a fresh client, must
+    be the plan bit for bit (item 0 is home on the ArduPilot flavour). Returns it."""
+    with Sitl("--loss", "0.2", "--seed", str(seed)) as sitl:
+        for run in range(20):
+            rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
+                           "--timeout", "90", "--via", via])
+            out, err = capsys.readouterr()
+            assert rc == 0, f"run {run}: {err}"
+            assert said in out
+            assert f"verified: the vehicle holds exactly the planned {len(items) + 1} items" \
+                in out
+        stored = stored_mission(sitl.url)
+    assert len(stored) == len(items) + 1
+    assert [s.key()[1:] for s in stored[1:]] == [i.key()[1:] for i in items]
+    return stored

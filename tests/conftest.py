@@ -1,0 +1,102 @@
+"""Helpers shared by several test modules; pytest loads this file before them.
+
+A test module never imports another test module (tests/test_architecture.py checks): what
+two of them share lives here (``from conftest import ...``: tests/ is on sys.path, pytest's
+default rootdir-relative import) or, for one topic, in its helper module (cli_helpers,
+sitl_helpers, upload_helpers, web_helpers, tangentbug_helpers).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from upload_helpers import run_cli
+
+from protean_mav.planning.key import load_key
+from protean_mav.planning.key_binding import planned_from_key
+
+#: A fixed 256-bit keyed secret for the vectors (never a real patrol's).
+KEYED_SECRET = bytes.fromhex("5f0e3b2a9c4d71e8a6b5c4d3e2f10987" "1a2b3c4d5e6f708192a3b4c5d6e7f801")
+
+
+#: A version 1 key file (cat map, the paper's state, no mission): what earlier releases wrote.
+V1_KEY = {"format": "protean-mav-key", "version": 1,
+          "secret": {"x0": (0.4).hex(), "y0": (0.644).hex()}, "mission": None, "start_utc": None}
+
+
+def yard_mission(vehicle: str = "rover", laps: int = 2) -> dict:
+    """The issue's new-user patrol: a 60 x 40 m rectangle, t_max 200 s, alpha 2 m."""
+    lon0, lat0, dlon, dlat = 8.5456, 47.3977, 60 / 75_300.0, 40 / 111_200.0
+    ring = [[lon0, lat0], [lon0 + dlon, lat0], [lon0 + dlon, lat0 + dlat], [lon0, lat0 + dlat],
+            [lon0, lat0]]
+    props = {"role": "patrol", "name": "yard", "tmax_s": 200, "alpha_m": 2.0, "laps": laps,
+             "vehicle": vehicle}
+    return {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": props,
+            "geometry": {"type": "LineString", "coordinates": ring}}]}
+
+
+def plan_yard(tmp_path, vehicle="rover", laps=2, name="o", state="0.4,0.644"):
+    """Plan the yard patrol with a key of cat-map state ``state`` (fixed, so every run flies
+    the same zig-zag; None: a new random key)."""
+    src = tmp_path / f"yard_{vehicle}.geojson"
+    src.write_text(json.dumps(yard_mission(vehicle, laps)))
+    out = tmp_path / name
+    extra = []
+    if state:
+        out.mkdir()
+        key = out / "patrol.key"  # where upload --keep-time looks for it
+        assert run_cli("keygen", str(key), "--state", state).returncode == 0
+        extra = ["--key", str(key)]
+    proc = run_cli("plan", str(src), "-o", str(out), "--json", *extra)
+    assert proc.returncode == 0, proc.stderr
+    planned = planned_from_key(load_key(out / "patrol.key"))
+    return out, planned
+
+
+def wait_mission_end(url_port: int, last_seq: int, timeout_s: float) -> None:
+    """A pymavlink GCS that waits for MISSION_ITEM_REACHED of the last item."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil  # after MAVLINK20 is set (protean_mav.mavlink.link)
+
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{url_port}", source_system=250)
+    try:
+        deadline = time.monotonic() + timeout_s
+        next_hb = 0.0
+        while time.monotonic() < deadline:
+            if time.monotonic() >= next_hb:
+                conn.mav.heartbeat_send(6, 8, 0, 0, 0)  # GCS heartbeat: "I am here"
+                next_hb = time.monotonic() + 0.5
+            m = conn.recv_match(type="MISSION_ITEM_REACHED", blocking=True, timeout=0.5)
+            if m is not None and m.seq >= last_seq:
+                return
+        raise AssertionError(f"mission did not reach item {last_seq} within {timeout_s} s")
+    finally:
+        conn.close()
+
+
+def mavproxy_path() -> str:
+    """mavproxy.py of this venv (or on PATH); the test is skipped without it."""
+    exe = Path(sys.executable).with_name("mavproxy.py")
+    if exe.exists():
+        return str(exe)
+    found = shutil.which("mavproxy.py")
+    if not found:
+        pytest.skip("mavproxy.py is not installed")
+    return found
+
+
+def stop(proc) -> None:
+    """End a MAVProxy we started (terminate, then kill if it lingers)."""
+    proc.terminate()
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
