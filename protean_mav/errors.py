@@ -23,7 +23,7 @@ class KeyDoesNotFitError(InfeasibleMissionError):
     """The mission's alpha satisfies eq. (8) for the long-run alpha_max of Sec. 4, but this
     key's own laps happen to be longer than average and need more speed than the vehicle
     has, or its zig-zag's waypoints lie too close for the acceptance radius: another key
-    fits (``pipeline.plan_new_key`` draws one)."""
+    fits (``planning.plan_mission.plan_new_key`` draws one)."""
 
 
 class KeyFileError(ProteanError):

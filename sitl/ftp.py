@@ -2,7 +2,7 @@
 
 ``@MISSION/mission.dat``, ``@FENCE/fence.dat`` and ``@RALLY/rally.dat`` are served as
 ArduPilot's ``libraries/AP_Filesystem/AP_Filesystem_Mission.cpp`` serves them (the file
-layout is ``protean_mav.mavlink.ftp.mission_file``); the FTP protocol itself is
+layout is ``protean_mav.mavlink.ftp.mission_dat``); the FTP protocol itself is
 ``protean_mav.mavlink.ftp.server`` (ArduPilot's ``GCS_FTP.cpp``). There is no real file
 system behind it: every other path is NAK FileNotFound, so nothing on the host's disk can
 be reached. The replies travel on the vehicle's link, so its faults (loss, latency, baud,

@@ -1,7 +1,7 @@
 """Golden vectors: same key + same mission = byte-identical outputs, on every machine.
 
 GOLDEN pins cat-map keys, which are still written as key-format version 1; GOLDEN_KEYED pins
-keyed keys (version 2, protean_mav.key.VERSION). If a change alters them, it changed what
+keyed keys (version 2, protean_mav.planning.key.VERSION). If a change alters them, it changed what
 allies recompute from a key: that is a breaking change of the key format - bump VERSION
 and update the vectors in the same commit, saying why.
 

@@ -1,4 +1,4 @@
-"""The time-keeper's control law (protean_mav.timekeeper), alone and flying offline.
+"""The time-keeper's control law (protean_mav.planning.timekeeper), alone and flying offline.
 
 The offline flights run protean_mav.sim (the SITL's own follower and kinematics) with the
 disturbances of protean_mav.sim.disturbance, feeding the keeper one fix every 0.8 s of

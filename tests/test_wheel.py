@@ -64,7 +64,7 @@ def _env(bin_: Path) -> dict:
 
 def test_the_wheel_carries_the_bundled_missions(installed):
     bin_, work = installed
-    out = _run([bin_ / "python", "-c", "import protean_mav, protean_mav.bundled as b; "
+    out = _run([bin_ / "python", "-c", "import protean_mav, protean_mav.mission.bundled as b; "
                 "print(protean_mav.__file__); print(','.join(b.names()))"], work,
                env=_env(bin_)).stdout.splitlines()
     assert "site-packages" in out[0] and not out[0].startswith(str(ROOT))
@@ -91,3 +91,24 @@ def test_figures_from_the_wheel(installed):
     _run([bin_ / "protean-mav", "figures", "-q", "-o", "figs", "--only", "fig7,fig8"], work,
          env=_env(bin_))
     assert sorted(p.name for p in (work / "figs").iterdir()) == ["fig7.png", "fig8.png"]
+
+
+def test_the_sitl_installs_inside_our_namespace(installed):
+    """PyPI has a package named `sitl`: ours is protean_mav.sitl, and nothing named sitl
+    lands at the top of site-packages. protean-sitl and `python -m protean_mav.sitl` run."""
+    bin_, work = installed
+    out = _run([bin_ / "python", "-c", "import sysconfig, protean_mav.sitl as s; "
+                "print(sysconfig.get_paths()['purelib']); print(s.__file__)"], work,
+               env=_env(bin_)).stdout.splitlines()
+    site = Path(out[0])
+    assert Path(out[1]) == site / "protean_mav" / "sitl" / "__init__.py"
+    assert not (site / "sitl").exists() and not (site / "sitl.py").exists()
+    tops = {p.name for p in site.iterdir()}
+    assert "protean_mav" in tops and not any(n.split("-")[0] == "sitl" for n in tops)
+    record = next(site.glob("protean_mav-*.dist-info")) / "RECORD"
+    files = [line.split(",")[0] for line in record.read_text().splitlines()]
+    assert "protean_mav/sitl/vehicle.py" in files
+    assert not [f for f in files if f.startswith("sitl/")]
+    for cmd in ([bin_ / "protean-sitl", "--help"],
+                [bin_ / "python", "-m", "protean_mav.sitl", "--help"]):
+        assert "Usage: protean-sitl" in _run(cmd, work, env=_env(bin_)).stdout

@@ -1,4 +1,4 @@
-"""One interface for running many independent tasks: ``executor.map(fn, shared, tasks)``.
+"""One interface for running many independent tasks: ``executor.map(fn, shared, tasks)`` (``LocalExecutor``, ``DaskExecutor``).
 
 ``fn(shared, task)`` must be a pure function (a task's random numbers come from the task,
 never from the worker), so every executor returns the same list, in task order:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-#: = protean_mav.evaluate.METHODS, spelled out so that --help does not import numpy
+#: = protean_mav.paper.evaluate.METHODS, spelled out so that --help does not import numpy
 METHODS = ("none", "awg", "fto", "hybrid")
 
 

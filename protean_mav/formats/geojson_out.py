@@ -92,7 +92,7 @@ def path_length_m(lonlat) -> float:
 
 def path_geojson(planned=None, /, **kwargs) -> str:
     """GeoJSON text of a planned mission: ``path_geojson(**arrays)`` (see ``path_geojson_arrays``)
-    or ``path_geojson(planned)`` for a ``pipeline.PlannedMission``."""
+    or ``path_geojson(planned)`` for a ``planning.planned.PlannedMission``."""
     if planned is None:
         return path_geojson_arrays(**kwargs)
     if kwargs:
@@ -103,7 +103,7 @@ def path_geojson(planned=None, /, **kwargs) -> str:
 def planned_arrays(planned) -> dict:
     """The plain arguments of ``path_geojson_arrays`` taken from a PlannedMission.
 
-    The only place this module reads the pipeline's objects (duck-typed: ``geo``, ``plan``,
+    The only place this module reads planning's objects (duck-typed: ``geo``, ``plan``,
     ``lonlat``); laps are converted from the planner's 0-based to 1-based for GIS users.
     """
     geo, plan = planned.geo, planned.plan

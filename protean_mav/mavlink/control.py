@@ -4,7 +4,7 @@ Commands follow mavlink.io "Command Protocol": COMMAND_LONG is re-sent with an i
 ``confirmation`` field until a COMMAND_ACK for that command arrives; MAV_RESULT_IN_PROGRESS
 extends the wait, TEMPORARILY_REJECTED is retried a few times, DENIED / UNSUPPORTED /
 FAILED end with a sentence. The moment the vehicle acknowledges MISSION_START is the
-mission's start time that ally replay (``protean_mav.replay``) needs.
+mission's start time that ally replay (``protean_mav.planning.replay``) needs.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 From GLOBAL_POSITION_INT (position and the vehicle's own clock, ``time_boot_ms``) and
 MISSION_CURRENT (the waypoint being flown) it computes the lag behind the key's timetable
-(``Replay.timetable_lag_s``), feeds ``protean_mav.timekeeper.TimeKeeper`` and sends the speed
+(``Replay.timetable_lag_s``), feeds ``protean_mav.planning.timekeeper.TimeKeeper`` and sends the speed
 it asks for as MAV_CMD_DO_CHANGE_SPEED, re-sent until a COMMAND_ACK arrives. Nothing here
 blocks on an acknowledgement: telemetry keeps flowing into the law while a command is in
 flight. A refusal (DENIED, UNSUPPORTED, FAILED) ends the run with a LinkError; silence is a

@@ -136,7 +136,7 @@ def run_upload(
 ) -> UploadReport:
     """Find the vehicle, upload mission (+ fence), optionally verify and start it.
 
-    ``source`` is a ``formats.mission_file.MissionSource`` (items, fence, home, outdir);
+    ``source`` is a ``formats.mission_source.MissionSource`` (items, fence, home, outdir);
     the mavlink package does not import formats, so the dependency runs one way.
 
     ``progress_factory(label)`` returns a ``Progress`` callable (or None); ``log(text)``

@@ -17,7 +17,7 @@ from pyproj import Geod
 class MissionWatch:
     """Compare a vehicle's GLOBAL_POSITION_INT with ally replay, live.
 
-    ``replay`` is a ``protean_mav.replay.Replay`` with its start time set. Each tick
+    ``replay`` is a ``protean_mav.planning.replay.Replay`` with its start time set. Each tick
     (``rate_hz``) computes the predicted position for the current UTC time, the horizontal
     error in metres (WGS84 geodesic, pyproj) to the latest fix, optionally sends the
     prediction as a ghost vehicle, and draws: a redrawn block on a terminal, else one

@@ -84,7 +84,7 @@ _WGS84_CRS_NAMES = {
 
 def load_mission(path: str | os.PathLike) -> GeoMission:
     """Read and validate a mission file: GeoJSON, or GeoPackage / Shapefile / KML
-    (``protean_mav.gis``, the optional ``gis`` extra)."""
+    (``protean_mav.mission.gis``, the optional ``gis`` extra)."""
 
     if is_gis_path(path):
         return parse_mission(gis_document(path), str(path), default_name=Path(path).stem)

@@ -1,7 +1,7 @@
 """Mission input from GIS files: GeoPackage, Shapefile and KML, read through pyogrio (GDAL).
 
 Field teams keep their areas in these formats; QGroundControl itself imports KML and SHP
-polygons. A file is read into the same GeoJSON-like FeatureCollection ``geo.parse_mission``
+polygons. A file is read into the same GeoJSON-like FeatureCollection ``mission.geojson.parse_mission``
 validates, so every rule and every message of the GeoJSON input holds here too:
 
 * the role of a feature is its ``role`` attribute, or else the name of its layer

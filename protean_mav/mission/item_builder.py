@@ -12,7 +12,7 @@ asks for another altitude reference. MISSION_ITEM_INT carries x/y of every globa
 int32 degE7, frame 3 included; frame 3 is also the frame QGroundControl and Mission Planner
 edit as "relative" (frame 6 is shown raw or blank), and ArduPilot reports frame 6 back as 3
 anyway (docs/formats.md). Commands without a position use MAV_FRAME_MISSION. The home item
-(ArduPilot's item 0) is separate: ``protean_mav.items.home_item``.
+(ArduPilot's item 0) is separate: ``protean_mav.mission.items.home_item``.
 
 Yaw (param4 of NAV_WAYPOINT / NAV_TAKEOFF) is 0, not NaN: ArduPilot's AP_Mission keeps only
 param1 of these commands on Rover and Copter, so the value never reaches the vehicle, and a

@@ -1,7 +1,7 @@
 """What a patrol mission is, before planning: geometry plus parameters.
 
 ``GeoMission`` is what a GeoJSON file says (WGS84 lon/lat); ``LocalMission`` is the same
-mission projected to the local ENU plane (metres) by ``protean_mav.geo``. Both are plain,
+mission projected to the local ENU plane (metres) by ``protean_mav.mission.geojson``. Both are plain,
 immutable data; the planner consumes ``LocalMission``.
 """
 

@@ -1,7 +1,7 @@
 """Reproduce the seed paper's Sec. 5 end to end: fly missions offline with the four methods
 and put our numbers beside the paper's.
 
-- ``fly(planned, method, ...)`` flies one mission (a ``pipeline.PlannedMission``) with the
+- ``fly(planned, method, ...)`` flies one mission (a ``planning.planned.PlannedMission``) with the
   offline robot (``sim.offline.run_offline``), TangentBug and the range sensor against
   *every* obstacle of the mission (known and unknown) -- method ``none`` (the reference
   route), ``awg`` (the planned protean path), ``fto`` (the reference route with fictive
@@ -9,7 +9,7 @@ and put our numbers beside the paper's.
   robot follows an obstacle boundary, docs/hybrid.md).
 - ``track_metrics`` and ``near_obstacle_metrics`` measure a flown track;
 - ``evaluate(quick=...)`` runs case studies 1 and 2 and the obstacle scenes of missions/
-  and returns the results rows; ``results.results_markdown`` renders them with the paper's
+  and returns the results rows; ``paper.report.results_markdown`` renders them with the paper's
   numbers.
 
 Flown-track metrics (our definitions, docs/results.md): MAE is eq. (11) against the

@@ -188,7 +188,7 @@ def fig7_altered_path(state: tuple[float, float] = PAPER_STATE):
 
 
 def campus_planned(state: tuple[float, float] = PAPER_STATE):
-    """missions/campus_patrol.geojson planned with the paper's state (pipeline)."""
+    """missions/campus_patrol.geojson planned with the paper's state (``plan_geo_mission``)."""
 
     return plan_geo_mission(load_mission(mission_path("campus_patrol")), *state)
 

@@ -97,7 +97,7 @@ def results_markdown(result: dict) -> str:
         f"{s['sensor_range_m']:g} m range sensor, waypoint reached within "
         f"{s['reach_radius_m']:g} m, every obstacle unknown to it unless the mission maps it.",
         "",
-        "Metrics. Planned paths: `protean_mav.metrics` on the waypoints (MAE eq. 11 with "
+        "Metrics. Planned paths: `protean_mav.planning.metrics` on the waypoints (MAE eq. 11 with "
         f"L = {s['points_per_lap']} points per lap; MAA eq. 12 on line orientations; RA of "
         "signed heading changes). Flown tracks: MAE against the reference route the same way; "
         f"MAA, RA and ANDC on the track sampled every {s['track_sample_s']:g} s (tau).",

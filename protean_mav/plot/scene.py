@@ -1,6 +1,6 @@
 """What ``protean-mav plot`` draws, read from its inputs: a plan folder, a patrol.key, a
 path.geojson or a track CSV (``formats.track_csv``), as a ``Scene`` in local metres.
-Drawing it is ``figures.plot_scene``'s job; this module only reads and projects.
+Drawing it is ``plot.draw.plot_scene``'s job; this module only reads and projects.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ class Scene:
 
 
 def scene_from_planned(planned) -> Scene:
-    """A PlannedMission (pipeline) as a Scene in its own local frame."""
+    """A PlannedMission (``planning.planned``) as a Scene in its own local frame."""
     local, plan = planned.local, planned.plan
     return Scene(
         title=(f"{local.name}\n{len(plan.path)} waypoints, {plan.laps} lap(s), "

@@ -69,7 +69,7 @@ class FtoParams:
 
     @classmethod
     def from_key(cls, key, **overrides) -> FtoParams:
-        """Seed the FTO cat map from a ``protean_mav.key.MissionKey`` (or any object with
+        """Seed the FTO cat map from a ``protean_mav.planning.key.MissionKey`` (or any object with
         float ``x0``/``y0``), domain-separated so the FTO stream differs from the AWG one
         while every ally holding the key can recompute it."""
         if getattr(key, "source", "catmap") == "keyed":  # HMAC of the 256-bit secret
