@@ -202,20 +202,22 @@ def test_the_model_imports_nothing_of_the_transport():
     assert bad == []
 
 
+def absolute_imports(path: Path):
+    """(line, module) of every absolute import in a file, anywhere in its code."""
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            yield from ((node.lineno, a.name) for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            yield node.lineno, node.module or ""
+
+
 def test_nothing_imports_the_sitl_as_a_top_level_package():
     """It is protean_mav.sitl; ``import sitl`` (the checkout's folder on sys.path) would load
     a second copy of every SITL module beside it."""
-    found = []
-    for path in _package_files() + sorted((ROOT / "tests").glob("*.py")) \
-            + sorted((ROOT / "bench").glob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and not node.level:
-                names = [node.module or ""]
-            found += [f"{path.relative_to(ROOT)}:{node.lineno}" for n in names
-                      if n == "sitl" or n.startswith("sitl.")]
+    found = [f"{path.relative_to(ROOT)}:{line}"
+             for path in _package_files() + sorted((ROOT / "tests").glob("*.py"))
+             + sorted((ROOT / "bench").glob("*.py"))
+             for line, name in absolute_imports(path) if name == "sitl" or name.startswith("sitl.")]
     assert found == []
 
 
@@ -284,15 +286,6 @@ def test_no_test_module_imports_another():
     """What test modules share lives in tests/conftest.py or a helper module, imported one
     way (``from conftest import ...``, ``from upload_helpers import ...``), never from
     another test module nor as ``tests.x``."""
-    tests = ROOT / "tests"
-    found = []
-    for path in sorted(tests.glob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and not node.level:
-                names = [node.module or ""]
-            found += [f"{path.name}:{node.lineno} {n}" for n in names
-                      if n.startswith(("test_", "tests.", "tests"))]
+    found = [f"{path.name}:{line} {name}" for path in sorted((ROOT / "tests").glob("*.py"))
+             for line, name in absolute_imports(path) if name.startswith(("test_", "tests"))]
     assert found == []
