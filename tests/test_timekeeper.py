@@ -1,4 +1,4 @@
-"""The time-keeper's control law (protean_mav.timekeeper), alone and flying offline.
+"""The time-keeper's control law (protean_mav.planning.timekeeper), alone and flying offline.
 
 The offline flights run protean_mav.sim (the SITL's own follower and kinematics) with the
 disturbances of protean_mav.sim.disturbance, feeding the keeper one fix every 0.8 s of
@@ -12,26 +12,18 @@ import json
 
 import numpy as np
 import pytest
+from conftest import yard_mission
 
-from protean_mav.frame import LocalFrame
-from protean_mav.geo import parse_mission
-from protean_mav.pipeline import KINEMATIC_DT_S, plan_new_mission, uploaded_items, vehicle_limits
-from protean_mav.replay import Replay
+from protean_mav.mission.frame import LocalFrame
+from protean_mav.mission.geojson import parse_mission
+from protean_mav.planning.parameters import vehicle_limits
+from protean_mav.planning.plan_mission import plan_new_mission
+from protean_mav.planning.planned import uploaded_items
+from protean_mav.planning.replay import Replay
+from protean_mav.planning.schedule import KINEMATIC_DT_S
+from protean_mav.planning.timekeeper import KeeperLimits, TimeKeeper
 from protean_mav.sim.disturbance import Disturbance
 from protean_mav.sim.simulate import simulate_items
-from protean_mav.timekeeper import KeeperLimits, TimeKeeper
-
-
-def yard_mission(vehicle: str = "rover", laps: int = 2) -> dict:
-    """The issue's new-user patrol: a 60 x 40 m rectangle, t_max 200 s, alpha 2 m."""
-    lon0, lat0, dlon, dlat = 8.5456, 47.3977, 60 / 75_300.0, 40 / 111_200.0
-    ring = [[lon0, lat0], [lon0 + dlon, lat0], [lon0 + dlon, lat0 + dlat], [lon0, lat0 + dlat],
-            [lon0, lat0]]
-    props = {"role": "patrol", "name": "yard", "tmax_s": 200, "alpha_m": 2.0, "laps": laps,
-             "vehicle": vehicle}
-    return {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": props,
-            "geometry": {"type": "LineString", "coordinates": ring}}]}
-
 
 # ---- the law alone ------------------------------------------------------------------------
 

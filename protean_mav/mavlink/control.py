@@ -4,7 +4,7 @@ Commands follow mavlink.io "Command Protocol": COMMAND_LONG is re-sent with an i
 ``confirmation`` field until a COMMAND_ACK for that command arrives; MAV_RESULT_IN_PROGRESS
 extends the wait, TEMPORARILY_REJECTED is retried a few times, DENIED / UNSUPPORTED /
 FAILED end with a sentence. The moment the vehicle acknowledges MISSION_START is the
-mission's start time that ally replay (``protean_mav.replay``) needs.
+mission's start time that ally replay (``protean_mav.planning.replay``) needs.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from pathlib import Path
 
 from ..errors import LinkError
 from ..fileio import write_atomic
-from ..items import MissionItem
-from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
-from ..start_time import START_FILE_FORMAT, START_FILE_NAME
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
+from ..mission.start_time import START_FILE_FORMAT, START_FILE_NAME
 from .autopilot import Vehicle
 from .link import Link
 
