@@ -14,6 +14,7 @@ digits (0.5, 0.25, 0.375 ...) give short, visibly periodic orbits and are refuse
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 import math
 import struct
@@ -75,14 +76,29 @@ def cat_map_orbit(x0: float, y0: float, n: int) -> tuple[list[float], list[float
 # two waypoints and predicts every later one (protean_mav.adversary.recovery). The keyed
 # source replaces it with a standard pseudo-random function, so that observing any number of
 # points reveals nothing about the next ones, while the key holder recomputes them exactly.
+#
+# Two recipes, chosen by the key-format version of the key (protean_mav.planning.key):
+# version 2 keys draw one HMAC-SHA256 per point (``keyed_point``), version 3 keys one
+# SHAKE256 output stream per (lap, leg) (``keyed_stream``), about 5x faster. Both are kept:
+# a key keeps planning what it planned when it was made.
 
 SOURCES = ("catmap", "keyed")
+
+#: The newest key-format version (protean_mav.planning.key.VERSION); an entropy source made
+#: without a key follows its recipe.
+NEWEST_KEY_VERSION = 3
 
 #: Bytes of secret of a keyed source (256 bits from the OS CSPRNG).
 KEYED_SECRET_BYTES = 32
 
 _KEYED_DOMAIN = b"protean-mav keyed v1\0"
 _TWO_53 = float(1 << 53)
+
+#: SHAKE256's rate (bytes per Keccak-f[1600] block, FIPS 202): the keyed stream's prefix
+#: (domain and secret) fills exactly one block, as KMAC's bytepad does with its key.
+_SHAKE256_RATE = 136
+_KEYED_STREAM_DOMAIN = b"protean-mav keyed v3\0"
+_LAP_LEG = struct.Struct(">II")
 
 
 def keyed_point(secret: bytes, lap: int, leg: int, index: int) -> tuple[float, float]:
@@ -103,35 +119,91 @@ def keyed_point(secret: bytes, lap: int, leg: int, index: int) -> tuple[float, f
 
 def keyed_points(secret: bytes, laps, legs, M):
     """``keyed_point`` for every index j = 1..M[k] of every flown leg k (lap laps[k], leg
-    legs[k]), in flying order: the keyed counterpart of ``cat_map_orbit``. Returns two
-    float64 arrays, bit-identical to ``keyed_point``: the digests are joined and read as
-    big-endian uint64 by numpy (a value below 2^53 converts to float64 exactly)."""
+    legs[k]), in flying order: the version-2 keyed counterpart of ``cat_map_orbit``. Returns
+    two float64 arrays, bit-identical to ``keyed_point``: the digests' first 16 bytes are
+    joined and read as big-endian uint64 by numpy. One HMAC per point (about 0.5 M points/s);
+    version 3 keys use ``keyed_stream_points``."""
 
-
-    if len(secret) != KEYED_SECRET_BYTES:
-        raise MissionInputError(f"a keyed source needs a {KEYED_SECRET_BYTES}-byte secret")
+    _check_secret(secret)
     pack = struct.Struct(">III").pack
     digest = hmac.digest
     blob = b"".join(
-        digest(secret, _KEYED_DOMAIN + pack(int(lap), int(leg), j), "sha256")
+        digest(secret, _KEYED_DOMAIN + pack(int(lap), int(leg), j), "sha256")[:16]
         for lap, leg, m in zip(laps, legs, M) for j in range(1, int(m) + 1)
     )
-    words = np.frombuffer(blob, dtype=">u8").reshape(-1, 4)
+    return _unit_pairs(blob)
+
+
+def _check_secret(secret: bytes) -> None:
+    if not isinstance(secret, bytes) or len(secret) != KEYED_SECRET_BYTES:
+        raise MissionInputError(f"a keyed source needs a {KEYED_SECRET_BYTES}-byte secret")
+
+
+def _stream_prefix(secret: bytes) -> bytes:
+    """One SHAKE256 rate block: the domain, the secret, zero padding."""
+    return (_KEYED_STREAM_DOMAIN + secret).ljust(_SHAKE256_RATE, b"\0")
+
+
+def keyed_stream(secret: bytes, lap: int, leg: int, M: int) -> bytes:
+    """The 16 * M bytes of the version-3 keyed source for lap ``lap`` and leg ``leg`` (of
+    the split route), 0 <= lap, leg < 2^32: SHAKE256 (FIPS 202; Python's standard
+    ``hashlib``) of one 136-byte block ``b"protean-mav keyed v3\\0" + secret`` padded with
+    zero bytes, followed by ``struct.pack(">II", lap, leg)``, read to 16 * M bytes. Point j
+    (1..M) is bytes 16(j-1) .. 16j: two big-endian unsigned 64-bit integers whose top 53 bits,
+    divided by 2^53, give x and y in [0, 1), as for ``keyed_point``.
+
+    The secret is a prefix of a sponge whose output is read, not a hash's input to a MAC
+    construction: Keccak has no length extension, and a keyed sponge with a 256-bit key is a
+    pseudo-random function (Bertoni et al., "On the security of the keyed sponge
+    construction", 2011) - the construction of KMAC (NIST SP 800-185), which the standard
+    library does not offer (cSHAKE's padding differs from SHAKE's). A point depends on
+    (lap, leg, j) only: a longer stream starts with the shorter one."""
+    _check_secret(secret)
+    return hashlib.shake_256(_stream_prefix(secret) + _LAP_LEG.pack(lap, leg)).digest(16 * M)
+
+
+def _unit_pairs(blob: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """Consecutive big-endian uint64 pairs -> (x, y): their top 53 bits over 2^53 (exact:
+    a value below 2^53 converts to float64 without rounding)."""
+    words = np.frombuffer(blob, dtype=">u8").reshape(-1, 2)
     xs = (words[:, 0] >> np.uint64(11)).astype(np.float64) / _TWO_53
     ys = (words[:, 1] >> np.uint64(11)).astype(np.float64) / _TWO_53
     return xs, ys
 
 
+def keyed_stream_points(secret: bytes, laps, legs, M) -> tuple[np.ndarray, np.ndarray]:
+    """The version-3 keyed points j = 1..M[k] of every flown leg k (lap laps[k], leg
+    legs[k]), in flying order: one ``keyed_stream`` call per leg, the streams joined and read
+    by numpy. O(total points)."""
+    _check_secret(secret)
+    prefix = _stream_prefix(secret)
+    pack = _LAP_LEG.pack
+    shake = hashlib.shake_256
+    blob = b"".join(shake(prefix + pack(int(lap), int(leg))).digest(16 * int(m))
+                    for lap, leg, m in zip(laps, legs, M) if m > 0)
+    return _unit_pairs(blob)
+
+
+def _check_key_version(key_version: int, allowed: tuple[int, ...]) -> int:
+    if key_version not in allowed or isinstance(key_version, bool):
+        raise MissionInputError(f"no such key-format version {key_version!r} for this source")
+    return int(key_version)
+
+
 class CatMapSource:
     """The paper's source: one cat-map orbit from (x0, y0), carried leg to leg and lap to
-    lap (Sec. 4, lines 6-13)."""
+    lap (Sec. 4, lines 6-13). Every key-format version draws the same points;
+    ``key_version`` (that of the key the state comes from) tells the planner which schedule
+    recipe the key was made with."""
 
     name = "catmap"
 
-    def __init__(self, x0: float | None, y0: float | None):
+    def __init__(self, x0: float | None, y0: float | None,
+                 key_version: int = NEWEST_KEY_VERSION):
         check_initial_state(x0, y0)
         assert x0 is not None and y0 is not None  # checked above
         self.x0, self.y0 = float(x0), float(y0)
+        self.key_version = _check_key_version(key_version, (1, 2, 3))
 
     def __repr__(self) -> str:  # never show the secret
         return "CatMapSource(...)"
@@ -146,18 +218,20 @@ class CatMapSource:
 
 
 class KeyedSource:
-    """HMAC-SHA256 of a 256-bit secret: each point depends on (lap, leg, index) only."""
+    """A pseudo-random function of a 256-bit secret: each point depends on (lap, leg, index)
+    only. ``key_version`` 3 (new keys): ``keyed_stream_points``; 2: ``keyed_points``."""
 
     name = "keyed"
 
-    def __init__(self, secret: bytes):
-        if not isinstance(secret, bytes) or len(secret) != KEYED_SECRET_BYTES:
-            raise MissionInputError(f"a keyed source needs a {KEYED_SECRET_BYTES}-byte secret")
+    def __init__(self, secret: bytes, key_version: int = NEWEST_KEY_VERSION):
+        _check_secret(secret)
         self.secret = secret
+        self.key_version = _check_key_version(key_version, (2, 3))
 
     def __repr__(self) -> str:  # never show the secret
         return "KeyedSource(...)"
 
     def unit_points(self, laps, legs, M):
-        xs, ys = keyed_points(self.secret, laps, legs, M)
+        draw = keyed_points if self.key_version == 2 else keyed_stream_points
+        xs, ys = draw(self.secret, laps, legs, M)
         return xs, ys, (float("nan"), float("nan"))

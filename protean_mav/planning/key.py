@@ -5,24 +5,36 @@ A versioned JSON document, self-contained: the secret of the entropy source plus
 mission is bound to it, the whole mission (geometry as a normalised GeoJSON
 FeatureCollection and every resolved parameter), so that ``replay`` needs nothing else.
 
-Version 2 names the source (protean_mav.chaos.SOURCES) and carries its secret:
+Versions 2 and 3 name the source (protean_mav.chaos.SOURCES) and carry its secret:
 
-    {"format": "protean-mav-key", "version": 2, "source": "keyed",
+    {"format": "protean-mav-key", "version": 3, "source": "keyed",
      "secret": {"keyed": "<64 hex digits: 256 bits from the OS CSPRNG>"},
      "mission": {...FeatureCollection...} | null,
      "start_utc": "2026-12-13T10:00:00Z" | null}
 
-    {"format": "protean-mav-key", "version": 2, "source": "catmap",
+    {"format": "protean-mav-key", "version": 3, "source": "catmap",
      "secret": {"x0": "0x1.99...p-2", "y0": "0x1.49...p-1"}, ...}   # exact float64, hex
 
-Version 1 (no "source") is the cat-map key of the first releases and still loads as
-``catmap``. A cat-map key is *written* as version 1, byte for byte as before: its file, its
-fingerprint and its waypoints stay what they were (tests/test_golden.py), and older
-protean-mav releases keep reading it. Keyed keys are written as version 2.
+The version is the recipe that turns the key's contents into waypoints and a schedule, so
+a key keeps planning exactly what it planned when it was made (tests/test_golden.py,
+tests/test_key_compat.py):
+
+- version 1 (no "source"): the cat-map keys of the first releases; the kinematic schedule
+  is the mission follower stepped at 50 Hz (protean_mav.sim.simulate_items).
+- version 2: adds the keyed source, one HMAC-SHA256 per point (chaos.keyed_points);
+  schedule as version 1.
+- version 3 (every new key): the keyed source draws one SHAKE256 stream per (lap, leg)
+  (chaos.keyed_stream_points); the kinematic schedule is the same discrete follower solved
+  per segment in closed form (protean_mav.sim.closed_form), for both sources. The cat map
+  is the same in every version.
+
+A key is saved in the version it was read in (a version 1 key byte for byte as before, so
+that older protean-mav releases keep reading it); new keys are version 3.
 
 The file is created with mode 0600 and its contents are never printed or logged; the
 *fingerprint* (a short hash of the whole key) is what two people compare aloud.
-Changing how a key's contents turn into waypoints is a breaking change: bump VERSION.
+Changing how a key's contents turn into waypoints or a schedule is a breaking change: bump
+VERSION.
 """
 
 from __future__ import annotations
@@ -39,6 +51,7 @@ from pathlib import Path
 from ..chaos import (
     KEYED_SECRET_BYTES,
     MIN_DYADIC_DEPTH,
+    NEWEST_KEY_VERSION,
     SOURCES,
     CatMapSource,
     KeyedSource,
@@ -50,8 +63,8 @@ from ..fileio import check_secret_mode, write_atomic
 from ..mission.start_time import parse_utc
 
 FORMAT = "protean-mav-key"
-VERSION = 2  # the newest format this release reads and writes (keyed keys)
-READABLE_VERSIONS = (1, 2)
+VERSION = NEWEST_KEY_VERSION  # the newest format; this release writes new keys in it
+READABLE_VERSIONS = (1, 2, 3)
 
 #: The source of keys made without an explicit choice (keygen, plan without --key).
 #: Keyed, because the cat map falls to the state-recovery attack: docs/adversary.md.
@@ -66,10 +79,15 @@ class MissionKey:
     start_utc: str | None = None
     source: str = "catmap"
     keyed_secret: bytes | None = field(default=None, repr=False)  # 32 bytes (source "keyed")
+    version: int = VERSION  # key-format version: the recipe (module docstring)
 
     def __post_init__(self):
         if self.source not in SOURCES:
             raise ProteanError(f"unknown entropy source {self.source!r}")
+        if self.version not in READABLE_VERSIONS:
+            raise ProteanError(f"no key-format version {self.version!r}")
+        if self.version == 1 and self.source != "catmap":
+            raise ProteanError("a version 1 key is a cat-map key")
 
     def __repr__(self) -> str:  # never show the secret
         return (f"MissionKey(source={self.source!r}, fingerprint={self.fingerprint()!r}, "
@@ -80,8 +98,8 @@ class MissionKey:
     def entropy(self):
         """The entropy source this key's secret drives (protean_mav.chaos)."""
         if self.source == "keyed":
-            return KeyedSource(self._keyed_secret())
-        return CatMapSource(self.x0, self.y0)
+            return KeyedSource(self._keyed_secret(), key_version=self.version)
+        return CatMapSource(self.x0, self.y0, key_version=self.version)
 
     def _keyed_secret(self) -> bytes:
         if self.keyed_secret is None:
@@ -90,24 +108,15 @@ class MissionKey:
 
     def to_json(self) -> str:
         if self.source == "keyed":
-            doc = {
-                "format": FORMAT,
-                "version": 2,
-                "source": "keyed",
-                "secret": {"keyed": self._keyed_secret().hex()},
-                "mission": self.mission,
-                "start_utc": self.start_utc,
-            }
-        else:  # version 1, exactly as the first releases wrote it
+            secret = {"keyed": self._keyed_secret().hex()}
+        else:
             if self.x0 is None or self.y0 is None:
                 raise ProteanError("a cat-map key without its state")
-            doc = {
-                "format": FORMAT,
-                "version": 1,
-                "secret": {"x0": float(self.x0).hex(), "y0": float(self.y0).hex()},
-                "mission": self.mission,
-                "start_utc": self.start_utc,
-            }
+            secret = {"x0": float(self.x0).hex(), "y0": float(self.y0).hex()}
+        doc = {"format": FORMAT, "version": self.version, "secret": secret,
+               "mission": self.mission, "start_utc": self.start_utc}
+        if self.version > 1:  # version 1 exactly as the first releases wrote it: no source
+            doc["source"] = self.source
         return json.dumps(doc, sort_keys=True, indent=1, allow_nan=False) + "\n"
 
     def fingerprint(self) -> str:
@@ -212,7 +221,7 @@ def load_key(path: str | os.PathLike) -> MissionKey:
     if not check_secret_mode(p):
         raise KeyFileError(f"key {p} is readable by others; run: chmod 600 {p}")
     return MissionKey(x0=x0, y0=y0, mission=mission, start_utc=start, source=source,
-                      keyed_secret=keyed_secret)
+                      keyed_secret=keyed_secret, version=version)
 
 
 def _reject_constant(name: str):

@@ -157,68 +157,15 @@ def plan_local(
     for name, val in (("t_max", tmax_s), ("alpha", alpha_m), ("tau", tau_s)):
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
             raise MissionInputError(f"{name} must be a positive number, got {val!r}")
-    if not isinstance(laps, int) or isinstance(laps, bool) or laps < 1:
-        raise MissionInputError(f"laps must be a whole number >= 1, got {laps!r}")
     if source is None:
         source = CatMapSource(x0, y0)  # checks the state
-    if closed is None:
-        closed = bool(np.array_equal(pts[0], pts[-1]))
-    if closed and not np.array_equal(pts[0], pts[-1]):
-        pts = np.vstack([pts, pts[:1]])
-
-    v_mps = speed_from_tmax(pts, tmax_s)  # eq. (9), on the user's route
-    ref, in_danger = split_at_danger(pts, danger)
-
-
+    legs = _Legs.build(pts, tmax_s, laps, tau_s, closed, danger)
     safety = SafetyFilter.build(obstacles, boundary, safety_buffer_m)
-    safety.check_reference(ref)
-
-    seg_len = np.hypot(*np.diff(ref, axis=0).T)
-    M_i = np.array(
-        [additional_count(L, v_mps, tau_s) if d else 0 for L, d in zip(seg_len, in_danger)],
-        dtype=np.int64,
-    )
-
-    ref_kind = np.array([REFERENCE if _is_user_vertex(q, pts) else CROSSING for q in ref],
-                        dtype=np.int8)
-    # Every leg flown, in order: lap after lap (an open route alternates direction).
-    n_legs = len(ref) - 1
-    fwd_legs = np.arange(n_legs)
-    leg_seq, lap_seq, end_seq = [], [], []
-    for lap_no in range(laps):
-        forward = lap_forward(lap_no, closed)
-        legs = fwd_legs if forward else fwd_legs[::-1]
-        leg_seq.append(legs)
-        lap_seq.append(np.full(n_legs, lap_no, dtype=np.int32))
-        end_seq.append(legs + 1 if forward else legs)
-    leg_all = np.concatenate(leg_seq)
-    lap_all = np.concatenate(lap_seq)
-    end_all = np.concatenate(end_seq)
-    start_all = np.where(end_all == leg_all + 1, leg_all, leg_all + 1)
-    M_all = M_i[leg_all]
-    xs, ys, (x, y) = source.unit_points(lap_all, leg_all, M_all)
-    Q = awg_legs_from_points(ref[start_all], ref[end_all], M_all, xs, ys, v_mps * tau_s, alpha_m)
-
-    # Assemble: start vertex, then per leg its M additional waypoints and its end vertex.
-    block = M_all + 1
-    K = 1 + int(block.sum())
-    block_start = 1 + np.cumsum(block) - block
-    end_pos = block_start + M_all
-    is_end = np.zeros(K, dtype=bool)
-    is_end[end_pos] = True
-    is_end[0] = True
-    path = np.empty((K, 2))
-    path[0] = ref[start_all[0]]
-    path[end_pos] = ref[end_all]
-    path[~is_end] = Q
-    kind = np.full(K, ADDITIONAL, dtype=np.int8)
-    kind[0] = ref_kind[start_all[0]]
-    kind[end_pos] = ref_kind[end_all]
-    lap = np.repeat(lap_all, block)
-    lap = np.concatenate([[0], lap]).astype(np.int32)
-    leg = np.concatenate([[0], np.repeat(leg_all, block)]).astype(np.int32)
-    index = np.zeros(K, dtype=np.int32)
-    index[~is_end] = np.arange(int(M_all.sum())) - np.repeat(np.cumsum(M_all) - M_all, M_all) + 1
+    safety.check_reference(legs.ref)
+    xs, ys, (x, y) = source.unit_points(legs.lap_all, legs.leg_all, legs.M_all)
+    path = legs.path(xs, ys, alpha_m)
+    kind, lap, leg, index = legs.kind, legs.lap, legs.leg, legs.index
+    v_mps, ref, in_danger, M_i, closed = legs.v_mps, legs.ref, legs.in_danger, legs.M_i, legs.closed
 
     keep, n_obst, n_bound = safety.filter(path, kind == ADDITIONAL)
     path, kind, lap, leg, index = path[keep], kind[keep], lap[keep], leg[keep], index[keep]
@@ -251,6 +198,91 @@ def plan_local(
         source=source.name,
         index=index,
     )
+
+
+@dataclass(frozen=True)
+class _Legs:
+    """Every leg flown, in order (lap after lap; an open route alternates direction), and
+    where each planned point goes: what a plan is before its AWG points are drawn. The
+    path is the start vertex, then per leg its M additional waypoints and its end vertex.
+    O(N laps + K) for N reference vertices and K points."""
+
+    ref: np.ndarray  # (N, 2) the route split at danger-zone borders
+    in_danger: np.ndarray  # (N-1,) bool
+    M_i: np.ndarray  # (N-1,) eq. (10)
+    v_mps: float  # eq. (9)
+    tau_s: float
+    closed: bool
+    lap_all: np.ndarray  # per flown leg: lap, leg of the split route, start/end vertex, M
+    leg_all: np.ndarray
+    start_all: np.ndarray
+    end_all: np.ndarray
+    M_all: np.ndarray
+    end_pos: np.ndarray  # index in the path of each flown leg's end vertex
+    kind: np.ndarray  # (K,) per point, as in Plan
+    lap: np.ndarray
+    leg: np.ndarray
+    index: np.ndarray
+
+    @classmethod
+    def build(cls, pts: np.ndarray, tmax_s: float, laps: int, tau_s: float,
+              closed: bool | None, danger) -> _Legs:
+        if not isinstance(laps, int) or isinstance(laps, bool) or laps < 1:
+            raise MissionInputError(f"laps must be a whole number >= 1, got {laps!r}")
+        if closed is None:
+            closed = bool(np.array_equal(pts[0], pts[-1]))
+        if closed and not np.array_equal(pts[0], pts[-1]):
+            pts = np.vstack([pts, pts[:1]])
+        v_mps = speed_from_tmax(pts, tmax_s)  # eq. (9), on the user's route
+        ref, in_danger = split_at_danger(pts, danger)
+        seg_len = np.hypot(*np.diff(ref, axis=0).T)
+        M_i = np.array(
+            [additional_count(L, v_mps, tau_s) if d else 0 for L, d in zip(seg_len, in_danger)],
+            dtype=np.int64,
+        )
+        ref_kind = np.array([REFERENCE if _is_user_vertex(q, pts) else CROSSING for q in ref],
+                            dtype=np.int8)
+        n_legs = len(ref) - 1
+        fwd_legs = np.arange(n_legs)
+        leg_seq, lap_seq, end_seq = [], [], []
+        for lap_no in range(laps):
+            forward = lap_forward(lap_no, closed)
+            legs = fwd_legs if forward else fwd_legs[::-1]
+            leg_seq.append(legs)
+            lap_seq.append(np.full(n_legs, lap_no, dtype=np.int32))
+            end_seq.append(legs + 1 if forward else legs)
+        leg_all = np.concatenate(leg_seq)
+        lap_all = np.concatenate(lap_seq)
+        end_all = np.concatenate(end_seq)
+        start_all = np.where(end_all == leg_all + 1, leg_all, leg_all + 1)
+        M_all = M_i[leg_all]
+        block = M_all + 1
+        K = 1 + int(block.sum())
+        end_pos = np.cumsum(block)
+        is_end = np.zeros(K, dtype=bool)
+        is_end[end_pos] = True
+        is_end[0] = True
+        kind = np.full(K, ADDITIONAL, dtype=np.int8)
+        kind[0] = ref_kind[start_all[0]]
+        kind[end_pos] = ref_kind[end_all]
+        lap = np.concatenate([[0], np.repeat(lap_all, block)]).astype(np.int32)
+        leg = np.concatenate([[0], np.repeat(leg_all, block)]).astype(np.int32)
+        index = np.zeros(K, dtype=np.int32)
+        index[~is_end] = (np.arange(int(M_all.sum()))
+                          - np.repeat(np.cumsum(M_all) - M_all, M_all) + 1)
+        return cls(ref, in_danger, M_i, v_mps, float(tau_s), bool(closed), lap_all, leg_all,
+                   start_all, end_all, M_all, end_pos, kind, lap, leg, index)
+
+    def path(self, xs, ys, alpha_m: float) -> np.ndarray:
+        """(K, 2): the reference vertices and the AWG points of eq. (7) for unit-square
+        points (xs, ys) in flying order (from any entropy source)."""
+        Q = awg_legs_from_points(self.ref[self.start_all], self.ref[self.end_all], self.M_all,
+                                 xs, ys, self.v_mps * self.tau_s, alpha_m)
+        path = np.empty((len(self.kind), 2))
+        path[0] = self.ref[self.start_all[0]]
+        path[self.end_pos] = self.ref[self.end_all]
+        path[self.kind == ADDITIONAL] = Q
+        return path
 
 
 def _is_user_vertex(p: np.ndarray, pts: np.ndarray) -> bool:
@@ -291,6 +323,33 @@ def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
     return ref, np.asarray(inside, dtype=bool)
 
 
+class RequiredSpeed:
+    """The speed an altered path needs for a candidate alpha (Sec. 4, Fig. 6), from its
+    geometry: the unit-square points are drawn once, and every point of eq. (7) is
+    ``D + alpha * U`` (U the rotated unit-square point with the -alpha/2 offset, D the leg's
+    start plus the drag v j), so the path of any alpha is one multiply-add and its length
+    one vectorised ``hypot`` - no re-plan, no entropy drawn again. Obstacle-free (as the
+    estimate always was); ``speed(alpha)`` equals ``plan_local(...).speed_mps`` up to the
+    rounding of the multiply-add (tests/test_planner.py). O(K) per alpha, K points."""
+
+    def __init__(self, points_xy, tmax_s: float, laps: int, *, tau_s: float = 1.0,
+                 closed: bool | None = None, danger=None, source=None,
+                 x0: float | None = None, y0: float | None = None):
+        pts = _validate_route(points_xy)
+        if source is None:
+            source = CatMapSource(x0, y0)
+        legs = _Legs.build(pts, tmax_s, laps, tau_s, closed, danger)
+        xs, ys, _ = source.unit_points(legs.lap_all, legs.leg_all, legs.M_all)
+        base = legs.path(xs, ys, 0.0)  # D: alpha 0 (the drag only)
+        self._dB = np.diff(base, axis=0)
+        self._dC = np.diff(legs.path(xs, ys, 1.0) - base, axis=0)  # U
+        self._time_s = laps * float(tmax_s)
+
+    def __call__(self, alpha_m: float) -> float:
+        d = self._dB + alpha_m * self._dC
+        return float(np.hypot(d[:, 0], d[:, 1]).sum()) / self._time_s
+
+
 def estimate_alpha_max(
     points_xy,
     tmax_s: float,
@@ -308,8 +367,11 @@ def estimate_alpha_max(
     """Largest alpha whose altered path needs no more than ``max_speed_mps`` (Sec. 4, Fig. 6).
 
     Simulates a long altered path (``sim_laps`` laps, obstacle-free, from the mission's own
-    cat-map state) for each trial alpha and bisects on the required speed, which grows with
-    alpha. Raises InfeasibleMissionError when even the reference route is too fast.
+    entropy source) and bisects on the required speed, which grows with alpha: the same
+    bisection, to ``tol_m``, as when every trial alpha was a full re-plan, but each trial is
+    ``RequiredSpeed``'s one multiply-add and sum over the path (points drawn once).
+    O(K log(alpha_max / tol)) for K points of the long path.
+    Raises InfeasibleMissionError when even the reference route is too fast.
     """
     pts = _validate_route(points_xy)
     v = speed_from_tmax(pts if closed is not True else np.vstack([pts, pts[:1]]), tmax_s)
@@ -318,17 +380,21 @@ def estimate_alpha_max(
             f"t_max {tmax_s:g} s is too short: the reference route alone needs "
             f"{v:.3f} m/s and the vehicle's maximum is {max_speed_mps:g} m/s"
         )
+    speed = RequiredSpeed(pts, tmax_s, sim_laps, tau_s=tau_s, closed=closed, danger=danger,
+                          source=source, x0=x0, y0=y0)
+    return bisect_alpha(speed, max_speed_mps, tol_m)
 
-    def speed(alpha: float) -> float:
-        p = plan_local(pts, tmax_s, x0, y0, alpha, sim_laps, tau_s, closed=closed, danger=danger,
-                       source=source)
-        return p.speed_mps
 
-    lo, hi = 0.0, 1.0
-    while speed(hi) <= max_speed_mps:
-        lo, hi = hi, hi * 2.0
-        if hi > 1e6:
-            return hi
+def bisect_alpha(speed, max_speed_mps: float, tol_m: float = 1e-3,
+                 lo: float = 0.0, hi: float = 1.0, grow: bool = True) -> float:
+    """Largest alpha in [lo, ...) (to ``tol_m``) with ``speed(alpha) <= max_speed_mps``, for
+    a required speed that grows with alpha: ``hi`` doubles while it still fits (``grow``),
+    then the bracket is halved."""
+    if grow:
+        while speed(hi) <= max_speed_mps:
+            lo, hi = hi, hi * 2.0
+            if hi > 1e6:
+                return hi
     while hi - lo > tol_m:
         mid = 0.5 * (lo + hi)
         if speed(mid) <= max_speed_mps:

@@ -1,0 +1,367 @@
+"""The rover's mission follower as a discrete-time system solved per segment: the kinematic
+schedule of key-format version 3 without stepping every 20 ms physics step in Python.
+
+``MissionFollower`` (sim/follower.py) with ``step_rover`` (sim/kinematics.py), at the SITL's
+fixed step dt, is a discrete system. Between two waypoints (a *segment*) it passes through a
+few *phases*, and in most of them the step-to-step recurrence has a closed form:
+
+- **aligned** (the heading error is within one step's turn): the first step turns the rover
+  onto the bearing of the goal, and from then on it drives the straight line to the goal, so
+  the system is one-dimensional: distance d_j, speed v_j. Its speed is then, by ArduPilot's
+  rule as the follower has it, ``min(v + a dt, want)`` or ``max(v - a dt, want)`` with
+  ``want = min(cruise, sqrt(e^2 + 2 a d))`` (``approach_speed``). While the speed rises by
+  exactly a dt per step (*accelerating*), stays at the cruise speed (*cruising*) or falls by
+  exactly a dt (*braking above the braking curve*: the discrete braking curve lies below the
+  continuous one, so a rover that joins it keeps braking at a dt per step), v_j and
+  d_j = d_0 - dt (j v_0 + dv j (j + 1) / 2) are closed forms, the step at which the phase
+  ends is the root of a quadratic (checked on the integers next to it), and so is the step at
+  which the acceptance circle is entered (|d_j| <= r).
+- every other step (turning at the yaw-rate limit, tracking the braking curve, the step
+  that changes regime) is taken exactly as ``step_rover`` takes it, in plain floats.
+
+Not the continuous-time motion: the discrete one, so a waypoint is reached at the same step
+as the stepped follower reaches it (a continuous closed form would be off by up to a step
+per waypoint, seconds over a lap of thousands). Positions differ from the stepped ones only
+by float rounding (tests/test_closed_form.py bounds them); the step counts, so the reach
+times, are the same.
+
+Supported missions are what the planner makes for a rover: DO_CHANGE_SPEED and plain
+NAV_WAYPOINTs (no hold). ``schedule_rover`` returns None for anything else; the caller flies
+the stepped follower then.
+
+Cost: O(steps not in a closed-form phase + phases) per mission; for the zig-zag of a 12 km
+perimeter about a third of the steps (the turns) are taken one by one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
+from .follower import ReachedEvent, Target
+from .kinematics import ROVER, VehicleLimits
+
+_TWO_PI = 2.0 * math.pi
+
+#: Piece kinds of a PiecewiseTrack.
+_POINTS = 0  # positions taken step by step, stored
+_LINE = 1  # straight line, speed v0 + j dv: p0 + u dt (j v0 + dv j (j + 1) / 2)
+
+
+@dataclass(frozen=True)
+class PiecewiseTrack:
+    """A flown track stored as pieces: where the vehicle is after every physics step,
+    without one row per step. Compatible with ``Track`` where the schedule is read:
+    ``events``, ``finished``, ``duration_s``, ``enu_at(t)`` (linear between steps, as
+    ``np.interp`` over a stepped track) and ``knots(lo, hi)``."""
+
+    dt_s: float
+    n_steps: int
+    events: tuple[ReachedEvent, ...]
+    finished: bool
+    piece_k0: np.ndarray  # (P,) first step index of each piece (state after k0 steps)
+    piece_kind: np.ndarray  # (P,) _POINTS or _LINE
+    piece_i: np.ndarray  # (P,) _POINTS: index of step k0 in px/py; _LINE: row of line
+    px: np.ndarray  # positions of the stepped steps
+    py: np.ndarray
+    line: np.ndarray  # (L, 6): x0, y0, ux, uy, v0, dv
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_steps * self.dt_s
+
+    def xy_at_step(self, k) -> tuple[np.ndarray, np.ndarray]:
+        """Positions after ``k`` steps (an integer array, clipped to the track)."""
+        k = np.clip(np.asarray(k, dtype=np.int64), 0, self.n_steps)
+        p = np.searchsorted(self.piece_k0, k, side="right") - 1
+        j = k - self.piece_k0[p]
+        x = np.empty(k.shape)
+        y = np.empty(k.shape)
+        pts = self.piece_kind[p] == _POINTS
+        if pts.any():
+            idx = self.piece_i[p[pts]] + j[pts]
+            x[pts], y[pts] = self.px[idx], self.py[idx]
+        ln = ~pts
+        if ln.any():
+            row = self.line[self.piece_i[p[ln]]]
+            jj = j[ln].astype(np.float64)
+            s = self.dt_s * (jj * row[:, 4] + row[:, 5] * jj * (jj + 1.0) * 0.5)
+            x[ln] = row[:, 0] + row[:, 2] * s
+            y[ln] = row[:, 1] + row[:, 3] * s
+        return x, y
+
+    def enu_at(self, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y, z) at times ``t_s`` (s since the start), linear between physics steps; the
+        start before 0, the end after the last step."""
+        t = np.asarray(t_s, dtype=float)
+        u = np.clip(t / self.dt_s, 0.0, float(self.n_steps))
+        k = np.floor(u).astype(np.int64)
+        f = u - k
+        x0, y0 = self.xy_at_step(k)
+        x1, y1 = self.xy_at_step(k + 1)
+        return x0 + f * (x1 - x0), y0 + f * (y1 - y0), np.zeros(t.shape)
+
+    def knots(self, lo_s: float, hi_s: float) -> np.ndarray:
+        """The step times strictly between ``lo_s`` and ``hi_s``."""
+        k0 = max(0, math.floor(lo_s / self.dt_s) + 1)
+        k1 = min(self.n_steps, math.ceil(hi_s / self.dt_s) - 1)
+        if k1 < k0:
+            return np.empty(0)
+        return np.arange(k0, k1 + 1) * self.dt_s
+
+
+def _wrap_pi(a: float) -> float:
+    """Angle to [-pi, pi), as sim.kinematics does it."""
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+def schedule_rover(targets: Sequence[Target], limits: VehicleLimits, dt_s: float, *,
+                   acceptance_radius_m: float, cruise_speed_mps: float | None,
+                   max_steps: int, start_seq: int = 1) -> PiecewiseTrack | None:
+    """The track ``simulate_items`` flies for a rover mission of DO_CHANGE_SPEED and plain
+    NAV_WAYPOINT targets, from rest at the origin, per segment in closed form where the
+    discrete system has one. None when the mission or vehicle is not of that kind."""
+    if limits.kind != ROVER:
+        return None
+    flight = _RoverFlight(limits, dt_s, acceptance_radius_m, cruise_speed_mps, max_steps)
+    return flight.fly(list(targets), start_seq)
+
+
+class _RoverFlight:
+    def __init__(self, lim: VehicleLimits, dt_s: float, radius_m: float,
+                 cruise_speed_mps: float | None, max_steps: int):
+        self.dt = float(dt_s)
+        self.a = lim.max_accel_mps2
+        self.dv = lim.max_accel_mps2 * dt_s
+        self.mt = math.radians(lim.max_yaw_rate_dps) * dt_s
+        self.vmax = lim.max_speed_mps
+        self.radius = float(radius_m)
+        self.cruise = min(self.vmax, cruise_speed_mps or self.vmax)
+        self.max_steps = max_steps
+        # state: position, course, speed; steps taken
+        self.x = self.y = self.yaw = self.v = 0.0
+        self.k = 0
+        # pieces
+        self.piece_k0: list[int] = []
+        self.piece_kind: list[int] = []
+        self.piece_i: list[int] = []
+        self.px: list[float] = []
+        self.py: list[float] = []
+        self.lines: list[tuple[float, ...]] = []
+        self._open_points = False
+
+    # ---- pieces ----------------------------------------------------------------------
+    def _record_step(self) -> None:
+        """The state after step self.k was taken one by one."""
+        if not self._open_points:
+            self.piece_k0.append(self.k)
+            self.piece_kind.append(_POINTS)
+            self.piece_i.append(len(self.px))
+            self._open_points = True
+        self.px.append(self.x)
+        self.py.append(self.y)
+
+    def _record_line(self, ux: float, uy: float, v0: float, dv: float) -> None:
+        """A line piece starting at the current state (step self.k)."""
+        self.piece_k0.append(self.k)
+        self.piece_kind.append(_LINE)
+        self.piece_i.append(len(self.lines))
+        self.lines.append((self.x, self.y, ux, uy, v0, dv))
+        self._open_points = False
+
+    # ---- mission ---------------------------------------------------------------------
+    def fly(self, targets: list[Target], start_seq: int) -> PiecewiseTrack | None:
+        events: list[ReachedEvent] = []
+        self._record_step()  # the start
+        finished = True
+        i = min(start_seq, len(targets))
+        while i < len(targets):
+            tgt = targets[i]
+            if tgt.command == MAV_CMD_DO_CHANGE_SPEED:
+                if tgt.speed_mps > 0 and math.isfinite(tgt.speed_mps):
+                    self.cruise = min(float(tgt.speed_mps), self.vmax)
+                events.append(ReachedEvent(tgt.seq, self.k * self.dt, "reached"))
+                i += 1
+                continue
+            if tgt.command != MAV_CMD_NAV_WAYPOINT or not tgt.has_xy or tgt.hold_s > 0.0:
+                return None
+            r = tgt.radius_m if tgt.radius_m > 0 else self.radius
+            e = self._corner_speed(targets, i)
+            if not self._segment(tgt.x, tgt.y, r, e):
+                finished = False
+                break
+            events.append(ReachedEvent(tgt.seq, self.k * self.dt, "reached"))
+            i += 1
+        return PiecewiseTrack(
+            dt_s=self.dt, n_steps=self.k, events=tuple(events), finished=finished,
+            piece_k0=np.array(self.piece_k0, dtype=np.int64),
+            piece_kind=np.array(self.piece_kind, dtype=np.int8),
+            piece_i=np.array(self.piece_i, dtype=np.int64),
+            px=np.array(self.px), py=np.array(self.py),
+            line=np.array(self.lines, dtype=np.float64).reshape(-1, 6),
+        )
+
+    def _corner_speed(self, targets: list[Target], i: int) -> float:
+        """MissionFollower._corner_speed for a plain waypoint: cruise * cos(turn) to the next
+        waypoint (DO_CHANGE_SPEED items skipped), 0 at the end or before any other item."""
+        tgt = targets[i]
+        j = i + 1
+        while j < len(targets) and targets[j].command == MAV_CMD_DO_CHANGE_SPEED:
+            j += 1
+        if j >= len(targets):
+            return 0.0
+        nxt = targets[j]
+        if nxt.command != MAV_CMD_NAV_WAYPOINT or not nxt.has_xy:
+            return 0.0
+        ax, ay = tgt.x - self.x, tgt.y - self.y
+        bx, by = nxt.x - tgt.x, nxt.y - tgt.y
+        na, nb = math.hypot(ax, ay), math.hypot(bx, by)
+        if na < 1e-9 or nb < 1e-9:
+            return 0.0
+        c = (ax * bx + ay * by) / (na * nb)
+        return self.cruise * c if c > 0.0 else 0.0
+
+    # ---- one segment -----------------------------------------------------------------
+    def _segment(self, gx: float, gy: float, r: float, e: float) -> bool:
+        """Fly to (gx, gy) until inside radius r; False if max_steps ran out first."""
+        r2 = r * r
+        while self.k < self.max_steps:
+            dx, dy = gx - self.x, gy - self.y
+            if (dx != 0.0 or dy != 0.0) and abs(_wrap_pi(math.atan2(dy, dx) - self.yaw)) < 1e-9:
+                run = self._aligned(gx, gy, r, e)
+                if run is not None:
+                    if run:
+                        return True
+                    continue
+            self._step(gx, gy, e)
+            dx, dy = gx - self.x, gy - self.y
+            if dx * dx + dy * dy <= r2:
+                return True
+        return False
+
+    def _step(self, gx: float, gy: float, e: float) -> None:
+        """One physics step exactly as MissionFollower.step + step_rover take it (the speed
+        carried, not recomputed from its components)."""
+        x, y, yaw, v = self.x, self.y, self.yaw, self.v
+        dist = math.hypot(gx - x, gy - y)
+        want = min(self.cruise, math.sqrt(e * e + 2.0 * self.a * dist))  # approach_speed
+        dx, dy = gx - x, gy - y
+        if dx != 0.0 or dy != 0.0:
+            err = _wrap_pi(math.atan2(dy, dx) - yaw)
+            mt = self.mt
+            turn = -mt if err < -mt else (mt if err > mt else err)
+            yaw = _wrap_pi(yaw + turn)
+            c = math.cos(err - turn)
+            want = max(0.0, min(want, self.vmax)) * (c if c > 0.0 else 0.0)
+        else:
+            want = 0.0
+        dv = self.dv
+        v = min(v + dv, want) if want >= v else max(v - dv, want)
+        self.x = x + v * math.cos(yaw) * self.dt
+        self.y = y + v * math.sin(yaw) * self.dt
+        self.yaw, self.v = yaw, v
+        self.k += 1
+        self._record_step()
+
+    def _aligned(self, gx: float, gy: float, r: float, e: float) -> bool | None:
+        """Heading on the bearing of the goal: take the longest run of steps whose speed
+        rule has a closed form (accelerating, cruising, braking at a dt per step), ending
+        at the acceptance circle if it comes first. True when the circle was entered, False
+        when the run ended before it, None when no such run starts here (the caller takes
+        one step)."""
+        d0 = math.hypot(gx - self.x, gy - self.y)
+        if d0 <= r:
+            return None
+        v0, dv, dt, a, cruise = self.v, self.dv, self.dt, self.a, self.cruise
+        A0 = min(cruise, math.sqrt(e * e + 2.0 * a * d0))
+        if v0 + dv <= A0:
+            inc = dv  # accelerating
+        elif v0 == cruise and A0 == cruise:
+            inc = 0.0  # cruising
+        elif v0 - dv >= A0 and v0 <= cruise:
+            inc = -dv  # braking above the braking curve
+        else:
+            return None
+
+        def s(j: int) -> float:  # distance covered in j steps
+            return dt * (j * v0 + inc * j * (j + 1) * 0.5)
+
+        def holds(j: int) -> bool:  # step j (taken from state j-1) keeps the rule
+            vj = v0 + j * inc
+            want = min(cruise, math.sqrt(e * e + 2.0 * a * max(d0 - s(j - 1), 0.0)))
+            if inc > 0:
+                return vj <= want
+            if inc == 0:
+                return want >= cruise
+            return vj >= want  # then f(j) of the module docstring grows: true from here on
+
+        # the circle: the first j with s(j) >= d0 - r, if the speed gets there
+        if inc < 0:
+            stop = int(v0 / dv)  # the speed would reach zero
+            reach = s(stop) >= d0 - r
+            cap = stop
+        else:
+            reach, cap = True, max(1, int(self._steps_for(v0, inc, d0 - r)))
+        if reach:
+            cap = self._first_true(lambda j: s(j) >= d0 - r, max(1, cap))
+        n = self._last_true(holds, cap)
+        if n < 1:
+            return None
+        steps = min(n, self.max_steps - self.k)
+        if steps < 1:
+            return None
+        inside = reach and steps == cap and abs(d0 - s(steps)) <= r
+        ux, uy = (gx - self.x) / d0, (gy - self.y) / d0
+        self._record_line(ux, uy, v0, inc)
+        dist = s(steps)
+        self.x += ux * dist
+        self.y += uy * dist
+        self.yaw = math.atan2(uy, ux)
+        self.v = v0 + steps * inc
+        self.k += steps
+        return inside
+
+    def _steps_for(self, v0: float, inc: float, dist: float) -> float:
+        """Real j with dt (j v0 + inc j (j + 1) / 2) = dist (a first guess)."""
+        if dist <= 0:
+            return 1.0
+        if inc == 0:
+            return dist / (self.dt * v0)
+        # inc/2 j^2 + (v0 + inc/2) j - dist/dt = 0
+        qa, qb, qc = 0.5 * inc, v0 + 0.5 * inc, -dist / self.dt
+        return (-qb + math.sqrt(qb * qb - 4.0 * qa * qc)) / (2.0 * qa)
+
+    @staticmethod
+    def _first_true(pred, guess: int) -> int:
+        """Smallest j >= 1 with pred(j), for a predicate false then true that is true at
+        some j (guess: near it)."""
+        lo, hi = 0, max(1, guess)  # pred(lo) false (lo = 0 stands for "before")
+        while not pred(hi):
+            lo, hi = hi, hi * 2
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if pred(mid):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    @staticmethod
+    def _last_true(holds, cap: int) -> int:
+        """Largest n in 0..cap with holds(1..n) all true, for a predicate true then false."""
+        if cap < 1 or not holds(1):
+            return 0
+        if holds(cap):
+            return cap
+        lo, hi = 1, cap
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if holds(mid):
+                lo = mid
+            else:
+                hi = mid
+        return lo
