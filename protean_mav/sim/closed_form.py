@@ -35,6 +35,7 @@ perimeter about a third of the steps (the turns) are taken one by one.
 
 from __future__ import annotations
 
+import cmath
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -50,6 +51,16 @@ _TWO_PI = 2.0 * math.pi
 #: Piece kinds of a PiecewiseTrack.
 _POINTS = 0  # positions taken step by step, stored
 _LINE = 1  # straight line, speed v0 + j dv: p0 + u dt (j v0 + dv j (j + 1) / 2)
+_ARC = 2  # turning at the yaw-rate limit, speed v0 + j dv: p0 + dt w0 (v0 S1(j) + dv S2(j))
+
+
+def _arc_sums(z, j):
+    """S1 = sum_{i=1..j} z^i and S2 = sum_{i=1..j} i z^i (complex z != 1, j >= 0): the
+    course after i steps of a constant-rate turn is yaw0 + i * turn, so the position is a
+    geometric and an arithmetico-geometric sum of z = exp(1j * turn)."""
+    zj = z ** j
+    q = 1.0 - z
+    return z * (1.0 - zj) / q, z * (1.0 - (j + 1) * zj + j * zj * z) / (q * q)
 
 
 @dataclass(frozen=True)
@@ -64,11 +75,12 @@ class PiecewiseTrack:
     events: tuple[ReachedEvent, ...]
     finished: bool
     piece_k0: np.ndarray  # (P,) first step index of each piece (state after k0 steps)
-    piece_kind: np.ndarray  # (P,) _POINTS or _LINE
-    piece_i: np.ndarray  # (P,) _POINTS: index of step k0 in px/py; _LINE: row of line
+    piece_kind: np.ndarray  # (P,) _POINTS, _LINE or _ARC
+    piece_i: np.ndarray  # (P,) _POINTS: index of step k0 in px/py; else row of line / arc
     px: np.ndarray  # positions of the stepped steps
     py: np.ndarray
     line: np.ndarray  # (L, 6): x0, y0, ux, uy, v0, dv
+    arc: np.ndarray  # (A, 7): x0, y0, yaw0, v0, dv, turn per step (signed), unused
 
     @property
     def duration_s(self) -> float:
@@ -85,7 +97,15 @@ class PiecewiseTrack:
         if pts.any():
             idx = self.piece_i[p[pts]] + j[pts]
             x[pts], y[pts] = self.px[idx], self.py[idx]
-        ln = ~pts
+        arc = self.piece_kind[p] == _ARC
+        if arc.any():
+            row = self.arc[self.piece_i[p[arc]]]
+            z = np.exp(1j * row[:, 5])
+            S1, S2 = _arc_sums(z, j[arc].astype(np.float64))
+            q = self.dt_s * np.exp(1j * row[:, 2]) * (row[:, 3] * S1 + row[:, 4] * S2)
+            x[arc] = row[:, 0] + q.real
+            y[arc] = row[:, 1] + q.imag
+        ln = self.piece_kind[p] == _LINE
         if ln.any():
             row = self.line[self.piece_i[p[ln]]]
             jj = j[ln].astype(np.float64)
@@ -152,7 +172,9 @@ class _RoverFlight:
         self.px: list[float] = []
         self.py: list[float] = []
         self.lines: list[tuple[float, ...]] = []
+        self.arcs: list[tuple[float, ...]] = []
         self._open_points = False
+        self._z = {1.0: cmath.exp(1j * self.mt), -1.0: cmath.exp(-1j * self.mt)}
 
     # ---- pieces ----------------------------------------------------------------------
     def _record_step(self) -> None:
@@ -171,6 +193,13 @@ class _RoverFlight:
         self.piece_kind.append(_LINE)
         self.piece_i.append(len(self.lines))
         self.lines.append((self.x, self.y, ux, uy, v0, dv))
+        self._open_points = False
+
+    def _record_arc(self, turn: float, v0: float, dv: float) -> None:
+        self.piece_k0.append(self.k)
+        self.piece_kind.append(_ARC)
+        self.piece_i.append(len(self.arcs))
+        self.arcs.append((self.x, self.y, self.yaw, v0, dv, turn, 0.0))
         self._open_points = False
 
     # ---- mission ---------------------------------------------------------------------
@@ -203,6 +232,7 @@ class _RoverFlight:
             piece_i=np.array(self.piece_i, dtype=np.int64),
             px=np.array(self.px), py=np.array(self.py),
             line=np.array(self.lines, dtype=np.float64).reshape(-1, 6),
+            arc=np.array(self.arcs, dtype=np.float64).reshape(-1, 7),
         )
 
     def _corner_speed(self, targets: list[Target], i: int) -> float:
@@ -231,8 +261,13 @@ class _RoverFlight:
         r2 = r * r
         while self.k < self.max_steps:
             dx, dy = gx - self.x, gy - self.y
-            if (dx != 0.0 or dy != 0.0) and abs(_wrap_pi(math.atan2(dy, dx) - self.yaw)) < 1e-9:
-                run = self._aligned(gx, gy, r, e)
+            if dx != 0.0 or dy != 0.0:
+                err = abs(_wrap_pi(math.atan2(dy, dx) - self.yaw))
+                run = None
+                if err < 1e-9:
+                    run = self._aligned(gx, gy, r, e)
+                elif err > self.mt:
+                    run = self._turning(gx, gy, r, e)
                 if run is not None:
                     if run:
                         return True
@@ -365,3 +400,88 @@ class _RoverFlight:
             else:
                 hi = mid
         return lo
+
+    def _turning(self, gx: float, gy: float, r: float, e: float) -> bool | None:
+        """Turning at the yaw-rate limit (heading error beyond one step's turn) while the
+        speed rises or falls by a dt per step, or pivots at rest: the course is
+        yaw0 + j turn and the position after j steps a closed form (``_arc_sums``), stored
+        as one ARC piece. Where the run ends depends on the bearing of the goal, which has
+        no closed form, so the run's rule is checked at every step - in plain floats, the
+        course turned by one complex multiplication, without the follower's objects (about
+        a fifth of a stepped follower step). (Conservative advancement - bounds on how fast
+        the bearing, the wanted speed and the distance can change, to jump several steps at
+        a time - was measured slower: the runs are about 16 steps long.) True / False /
+        None as for ``_aligned``."""
+        mt, dv, dt, a, cruise, vmax = self.mt, self.dv, self.dt, self.a, self.cruise, self.vmax
+        x, y, yaw0, v0 = self.x, self.y, self.yaw, self.v
+        ee2, a2 = e * e, 2.0 * a
+        r2 = r * r
+        dx, dy = gx - x, gy - y
+        err = _wrap_pi(math.atan2(dy, dx) - yaw0)
+        sign = 1.0 if err > 0 else -1.0
+        turn = sign * mt
+        dist = math.hypot(dx, dy)
+        want = min(cruise, math.sqrt(ee2 + a2 * dist))
+        c = math.cos(err - turn)
+        want = max(0.0, min(want, vmax)) * (c if c > 0.0 else 0.0)
+        if v0 + dv <= want:
+            inc = dv
+        elif v0 - dv >= want:
+            inc = -dv
+        elif v0 == 0.0 and want == 0.0:
+            inc = 0.0  # pivoting at rest
+        else:
+            return None
+        z = self._z[sign]
+        w = complex(math.cos(yaw0), math.sin(yaw0))
+        v = v0
+        n = 0
+        left = self.max_steps - self.k
+        inside = False
+        half_pi = 0.5 * math.pi
+        pi, two_pi = math.pi, _TWO_PI
+        atan2, sqrt, hypot, cos = math.atan2, math.sqrt, math.hypot, math.cos
+        wr, wi = w.real, w.imag
+        zr, zi = z.real, z.imag
+        yaw = yaw0
+        while n < left:
+            # the step from state n (its rule holds), then the state after it
+            n += 1
+            v += inc
+            wr, wi = wr * zr - wi * zi, wr * zi + wi * zr
+            x += v * wr * dt
+            y += v * wi * dt
+            dx, dy = gx - x, gy - y
+            if dx * dx + dy * dy <= r2:
+                inside = True
+                break
+            yaw += turn
+            serr = sign * ((atan2(dy, dx) - yaw + pi) % two_pi - pi)
+            if serr <= mt:
+                break
+            rem = serr - mt
+            if rem >= half_pi:
+                want = 0.0
+            else:
+                want = sqrt(ee2 + a2 * hypot(dx, dy))
+                if want > cruise:
+                    want = cruise
+                want *= cos(rem)
+            if inc > 0:
+                if v + dv > want:
+                    break
+            elif inc < 0:
+                if v - dv < want:
+                    break
+            elif want != 0.0:
+                break
+        if n == 0:
+            return None
+        self._record_arc(turn, v0, inc)
+        S1, S2 = _arc_sums(z, n)
+        q = dt * complex(math.cos(yaw0), math.sin(yaw0)) * (v0 * S1 + inc * S2)
+        self.x, self.y = self.x + q.real, self.y + q.imag
+        self.yaw = _wrap_pi(yaw0 + n * turn)
+        self.v = v0 + n * inc
+        self.k += n
+        return inside
