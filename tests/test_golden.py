@@ -1,9 +1,10 @@
 """Golden vectors: same key + same mission = byte-identical outputs, on every machine.
 
-GOLDEN pins cat-map keys, which are still written as key-format version 1; GOLDEN_KEYED pins
-keyed keys (version 2, protean_mav.planning.key.VERSION). If a change alters them, it changed what
-allies recompute from a key: that is a breaking change of the key format - bump VERSION
-and update the vectors in the same commit, saying why.
+GOLDEN pins cat-map keys of key-format version 1; GOLDEN_KEYED pins keyed keys of version 2;
+GOLDEN_V3_* pin both sources in version 3 (protean_mav.planning.key.VERSION, what new keys
+are). If a change alters them, it changed what allies recompute from a key: that is a
+breaking change of the key format - bump VERSION and add vectors for the new version in the
+same commit, saying why; the old versions' vectors must not move.
 
 The mission.plan / mission.waypoints vectors changed once without a key-format change (issue
 12): the planned waypoints, path.geojson and the fingerprints stayed bit-identical; only how
@@ -99,9 +100,35 @@ GOLDEN_KEYED = {
 }
 
 
-def keyed_vectors(name: str) -> dict:
+# Version 3 (issue 23): the same cat-map waypoints (mission.plan, mission.waypoints as in
+# GOLDEN); path.geojson differs from GOLDEN's only in "duration_s", which the closed-form
+# schedule writes as steps x 0.02 s (130.98) where the stepped one summed 0.02 s per step
+# (130.9799999999932): every waypoint's reach step is the same. The keyed waypoints are new
+# (SHAKE256 streams). Fingerprints: the version in the key.
+GOLDEN_V3_CATMAP = {
+    "campus_patrol": {"mission.plan": "029b8b3ad1542dbd", "mission.waypoints": "0afa90af2c61e88a",
+                      "path.geojson": "d69154d3c93b3854", "fingerprint": "810a-9458-a686"},
+    "case1_octagon": {"mission.plan": "611bb58ed994e092", "mission.waypoints": "9aae0ec69001bacf",
+                      "path.geojson": "59e3102ff0f6a48d", "fingerprint": "e5b6-ca03-87e9"},
+    "case2_square": {"mission.plan": "609c32f481a813d6", "mission.waypoints": "8500da215f36f5b6",
+                     "path.geojson": "396c5d8eafcbc6e3", "fingerprint": "9f79-ed20-22f1"},
+}
+GOLDEN_V3_KEYED = {
+    "campus_patrol": {"mission.plan": "b519b022215b8402", "mission.waypoints": "222fd58976364101",
+                      "path.geojson": "bed503c4f6ab1e73", "path_sha256": "af2bc6f8f8cbac3d",
+                      "fingerprint": "f85c-5b37-b37b"},
+    "case1_octagon": {"mission.plan": "f6a136f4fa92ab00", "mission.waypoints": "5144bde946490cad",
+                      "path.geojson": "e992a9662afbab78", "path_sha256": "4f44379685737808",
+                      "fingerprint": "3ba6-c918-1bfa"},
+    "case2_square": {"mission.plan": "2a45c47071fba18c", "mission.waypoints": "50c5fc95b6a97f9c",
+                     "path.geojson": "3e82fe59ed7c379e", "path_sha256": "8a8343d6e89c1e99",
+                     "fingerprint": "c360-423f-ff21"},
+}
+
+
+def keyed_vectors(name: str, version: int = 2) -> dict:
     """The pinned quantities of the keyed source on one bundled mission."""
-    key = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET)
+    key = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET, version=version)
     planned = plan_new_mission(load_mission(MISSIONS / f"{name}.geojson"), source=key.entropy())
     got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
     path = np.ascontiguousarray(planned.plan.path, dtype="<f8").tobytes()
@@ -111,11 +138,15 @@ def keyed_vectors(name: str) -> dict:
 
 
 def test_key_format_version_is_the_one_pinned():
-    # Version 2 added the keyed source; cat-map keys are still written as version 1 so
-    # that their files, fingerprints and the vectors below stay what they were.
-    assert VERSION == 2
-    assert '"version": 1' in MissionKey(*PAPER_STATE).to_json()
-    assert '"version": 2' in MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET).to_json()
+    # Version 2 added the keyed source, version 3 its SHAKE256 streams and the closed-form
+    # schedule; a key is written in its own version, so that the files, fingerprints and
+    # vectors of version 1 and 2 keys stay what they were. New keys are version 3.
+    assert VERSION == 3
+    assert '"version": 1' in MissionKey(*PAPER_STATE, version=1).to_json()
+    assert '"version": 2' in MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET,
+                                        version=2).to_json()
+    assert '"version": 3' in MissionKey(*PAPER_STATE).to_json()
+    assert MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET).version == 3
 
 
 @pytest.mark.parametrize("name", sorted(GOLDEN))
@@ -123,14 +154,24 @@ def test_keyed_outputs_are_pinned(name):
     assert keyed_vectors(name) == GOLDEN_KEYED[name]
 
 
+def catmap_vectors(name: str, version: int = 1) -> dict:
+    """The pinned quantities of a cat-map key with the paper's state on one bundled mission."""
+    key = MissionKey(*PAPER_STATE, version=version)
+    planned = plan_new_mission(load_mission(MISSIONS / f"{name}.geojson"), source=key.entropy())
+    got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
+    got["fingerprint"] = bind_key(key, planned)[0].fingerprint()
+    return got
+
+
 @pytest.mark.parametrize("name", sorted(GOLDEN))
 def test_outputs_are_pinned(name):
-    geo = load_mission(MISSIONS / f"{name}.geojson")
-    planned = plan_new_mission(geo, *PAPER_STATE)
-    got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
-    key, _ = bind_key(MissionKey(*PAPER_STATE), planned)
-    got["fingerprint"] = key.fingerprint()
-    assert got == GOLDEN[name]
+    assert catmap_vectors(name) == GOLDEN[name]
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN))
+def test_version_3_outputs_are_pinned(name):
+    assert catmap_vectors(name, 3) == GOLDEN_V3_CATMAP[name]
+    assert keyed_vectors(name, 3) == GOLDEN_V3_KEYED[name]
 
 
 def test_first_waypoints_of_case1_in_plain_numbers():

@@ -1,4 +1,4 @@
-"""The keyed entropy source and key format version 2, beside the paper's cat map."""
+"""The keyed entropy source (key format versions 2 and 3), beside the paper's cat map."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 from cli_helpers import MISSIONS, plan_json, run_cli, snapshot
 from conftest import KEYED_SECRET, V1_KEY
 
-from protean_mav.chaos import KeyedSource, keyed_point, keyed_points
+from protean_mav.chaos import KeyedSource, keyed_point, keyed_points, keyed_stream, keyed_stream_points
 from protean_mav.mission.geojson import load_mission
 from protean_mav.paper.published import PAPER_STATE
 from protean_mav.planning.key import MissionKey, load_key, new_key, save_key
@@ -42,6 +42,28 @@ def test_keyed_point_is_the_documented_hmac_in_plain_numbers():
     assert [keyed_point(KEYED_SECRET, 2, 7, j) for j in range(1, 32)] == list(zip(xs, ys))
 
 
+def test_keyed_stream_is_the_documented_shake256_in_plain_numbers():
+    # Version 3: one SHAKE256 stream per (lap, leg); the documented recipe spelled out.
+    block = (b"protean-mav keyed v3\0" + KEYED_SECRET).ljust(136, b"\0")
+    d = hashlib.shake_256(block + struct.pack(">II", 2, 7)).digest(16 * 31)
+    assert keyed_stream(KEYED_SECRET, 2, 7, 31) == d
+    x = (int.from_bytes(d[16 * 30:16 * 30 + 8], "big") >> 11) / 2.0 ** 53
+    y = (int.from_bytes(d[16 * 30 + 8:16 * 31], "big") >> 11) / 2.0 ** 53
+    xs, ys = keyed_stream_points(KEYED_SECRET, [0, 2], [3, 7], [5, 31])
+    assert len(xs) == 36 and (xs[-1], ys[-1]) == (x, y)
+    assert [xs[0].hex(), ys[0].hex()] == ["0x1.9085e34c028e0p-4", "0x1.7b7a88f670656p-1"]
+    # a point depends on (lap, leg, j) only: a shorter stream is a prefix of a longer one
+    assert keyed_stream(KEYED_SECRET, 2, 7, 3) == d[:48]
+    assert all(0.0 <= v < 1.0 for v in list(xs) + list(ys))
+    # the two recipes differ, and each key version keeps its own
+    assert (xs[0], ys[0]) != keyed_point(KEYED_SECRET, 0, 3, 1)
+    laps, legs, M = [0, 1], [0, 4], [3, 2]
+    assert np.array_equal(KeyedSource(KEYED_SECRET, key_version=2).unit_points(laps, legs, M)[0],
+                          keyed_points(KEYED_SECRET, laps, legs, M)[0])
+    assert np.array_equal(KeyedSource(KEYED_SECRET).unit_points(laps, legs, M)[1],
+                          keyed_stream_points(KEYED_SECRET, laps, legs, M)[1])
+
+
 def test_keyed_plans_are_deterministic_and_depend_on_the_secret():
     geo = load_mission(CAMPUS)
     a = plan_geo_mission(geo, source=KeyedSource(KEYED_SECRET))
@@ -64,7 +86,7 @@ def test_keyed_key_round_trip_never_shows_the_secret(tmp_path):
     path = save_key(key, tmp_path / "k.key")
     assert stat.S_IMODE(path.stat().st_mode) == 0o600
     doc = json.loads(path.read_text())
-    assert doc["version"] == 2 and doc["source"] == "keyed"
+    assert doc["version"] == 3 and doc["source"] == "keyed"
     back = load_key(path)
     assert back == key
     bound = back.bound_to({"type": "FeatureCollection", "features": []})
@@ -75,9 +97,10 @@ def test_keyed_key_round_trip_never_shows_the_secret(tmp_path):
     ({**V1_KEY, "version": 2, "source": "chacha"}, "unknown entropy source"),
     ({**V1_KEY, "version": 2, "source": "keyed", "secret": {"keyed": "00" * 16}}, "32 bytes"),
     ({**V1_KEY, "version": 2, "source": "keyed", "secret": {"keyed": "zz"}}, "damaged"),
-    ({**V1_KEY, "version": 3}, "version 3"),
+    ({**V1_KEY, "version": 4}, "version 4"),
+    ({**V1_KEY, "version": 3, "source": "keyed", "secret": {"keyed": "00" * 16}}, "32 bytes"),
 ])
-def test_damaged_version_2_keys_are_one_sentence(tmp_path, doc, msg):
+def test_damaged_version_2_and_3_keys_are_one_sentence(tmp_path, doc, msg):
     path = tmp_path / "bad.key"
     path.write_text(json.dumps(doc))
     path.chmod(0o600)
@@ -90,10 +113,10 @@ def test_cli_default_key_is_keyed_state_key_is_catmap_and_sources_must_agree(tmp
     run_cli("keygen", tmp_path / "k.key", check=True)
     assert json.loads((tmp_path / "k.key").read_text())["source"] == "keyed"
     run_cli("keygen", tmp_path / "p.key", "--state", "0.4,0.644", check=True)
-    assert json.loads((tmp_path / "p.key").read_text())["version"] == 1
+    assert json.loads((tmp_path / "p.key").read_text())["version"] == 3
     info = plan_json(OCT, tmp_path / "o", "--source", "catmap")
     assert info["source"] == "catmap"
-    assert json.loads((tmp_path / "o/patrol.key").read_text())["version"] == 1
+    assert json.loads((tmp_path / "o/patrol.key").read_text())["version"] == 3
     # A keyed key asked to plan as catmap: one line, nothing written.
     before = snapshot(tmp_path)
     proc = run_cli("plan", OCT, "-o", tmp_path / "x", "--key", tmp_path / "k.key",

@@ -54,7 +54,7 @@ def test_out_of_the_box_the_schedule_is_kinematic_with_the_autopilot_defaults(tm
     # and replay from the key uses exactly that schedule
     planned = planned_from_key(load_key(tmp_path / "fixed.key"))
     assert planned.track is not None
-    assert round(float(planned.track.t_s[-1]), 3) == info["flown_duration_s"]
+    assert round(planned.track.duration_s, 3) == info["flown_duration_s"]
 
 
 def test_copter_defaults_are_wpnav_accel_and_speed():

@@ -62,7 +62,8 @@ def summary(planned: PlannedMission, key: MissionKey) -> dict:
         "max_accel_mps2": planned.geo.params.max_accel_mps2,
         "max_yaw_rate_dps": planned.geo.params.max_yaw_rate_dps,
         "acceptance_radius_m": planned.geo.params.acceptance_radius_m,
-        "flown_duration_s": round(float(planned.track.t_s[-1]), 3) if planned.track is not None else None,
+        "flown_duration_s": (round(planned.track.duration_s, 3) if planned.track is not None
+                             else None),
         "source": plan.source,
         "alpha_m": plan.alpha_m,
         "alpha_selected": planned.alpha_selected,

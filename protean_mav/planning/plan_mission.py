@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..chaos import CatMapSource
+from ..chaos import NEWEST_KEY_VERSION, CatMapSource
 from ..errors import InfeasibleMissionError, KeyDoesNotFitError, MissionInputError
 from ..mission.geojson import localize
 from ..mission.spec import GeoMission, LocalMission, MissionParams
@@ -54,7 +54,9 @@ def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
 def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
                      source=None) -> PlannedMission:
     """Plan a GeoMission with the cat-map state (x0, y0), or with an entropy ``source`` of
-    protean_mav.chaos (what ``MissionKey.entropy()`` returns)."""
+    protean_mav.chaos (what ``MissionKey.entropy()`` returns). The source's
+    ``key_version`` (that of its key; the newest for a bare state) picks the recipe of the
+    points and of the kinematic schedule (protean_mav.planning.key)."""
 
     if source is None:
         source = CatMapSource(x0, y0)
@@ -128,7 +130,8 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
         alpha_max_m=alpha_max_m,
     )
     if schedule_timing(resolved) == "kinematic":
-        planned = replace(planned, track=kinematic_track(planned))
+        version = getattr(source, "key_version", NEWEST_KEY_VERSION)
+        planned = replace(planned, track=kinematic_track(planned, version))
     return planned
 
 

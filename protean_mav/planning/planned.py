@@ -15,6 +15,7 @@ from ..mission.frame import LocalFrame
 from ..mission.item_builder import build_fence_items, build_mission_items
 from ..mission.items import home_item, with_home_item
 from ..mission.spec import GeoMission, LocalMission
+from ..sim.closed_form import PiecewiseTrack
 from ..sim.simulate import Track
 from .planner import Plan
 
@@ -29,7 +30,8 @@ class PlannedMission:
     altitude_m: float
     alpha_selected: bool  # alpha was chosen by the planner (Sec. 4), not given
     alpha_max_m: float | None  # estimate, when the vehicle's max speed is known
-    track: Track | None = None  # the mission flown with the vehicle's limits
+    # the mission flown with the vehicle's limits (stepped, or per segment: key version 3)
+    track: Track | PiecewiseTrack | None = None
 
     @property
     def home_lonlat(self) -> tuple[float, float]:

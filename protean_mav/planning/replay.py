@@ -22,9 +22,30 @@ import numpy as np
 from ..errors import MissionInputError, ProteanError
 from ..mission.frame import LocalFrame
 from ..mission.start_time import parse_utc, read_start_file
+from ..sim.closed_form import PiecewiseTrack
 from .key import MissionKey, load_key
 from .key_binding import planned_from_key
 from .planned import PlannedMission
+
+
+class _Polyline:
+    """A timed polyline (the constant-speed plan or a stepped track): positions linear in
+    time between its samples, the first before them, the last after."""
+
+    def __init__(self, t_s: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray):
+        self.t_s, self.x, self.y, self.z = t_s, x, y, z
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1])
+
+    def enu_at(self, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(t_s, dtype=float)
+        return (np.interp(t, self.t_s, self.x), np.interp(t, self.t_s, self.y),
+                np.interp(t, self.t_s, self.z))
+
+    def knots(self, lo_s: float, hi_s: float) -> np.ndarray:
+        return self.t_s[(self.t_s > lo_s) & (self.t_s < hi_s)]
 
 
 class Replay:
@@ -33,15 +54,16 @@ class Replay:
         self.start: datetime | None = parse_utc(start_utc) if start_utc else None
         plan = planned.plan
         self._t_wp: np.ndarray | None = None  # waypoint due times, computed on first use
+        self._track: _Polyline | PiecewiseTrack
         if planned.track is None:
             self._frame = planned.frame
-            self._t, self._x, self._y = plan.t_s, plan.path[:, 0], plan.path[:, 1]
-            self._z = np.full(len(self._t), planned.altitude_m)
+            self._track = _Polyline(plan.t_s, plan.path[:, 0], plan.path[:, 1],
+                                    np.full(len(plan.t_s), planned.altitude_m))
         else:
-
             tr = planned.track
             self._frame = LocalFrame(*planned.home_lonlat)
-            self._t, self._x, self._y, self._z = tr.t_s, tr.x, tr.y, tr.z
+            self._track = (tr if isinstance(tr, PiecewiseTrack)
+                           else _Polyline(tr.t_s, tr.x, tr.y, tr.z))
 
     @classmethod
     def from_key(cls, key: MissionKey, start_utc: str | None = None) -> Replay:
@@ -53,7 +75,7 @@ class Replay:
 
     @property
     def duration_s(self) -> float:
-        return float(self._t[-1])
+        return self._track.duration_s
 
     def seconds_since_start(self, when: datetime) -> float:
         if self.start is None:
@@ -65,15 +87,14 @@ class Replay:
         return (when - self.start).total_seconds()
 
     def enu_at(self, t_s) -> tuple[np.ndarray, np.ndarray]:
-        t = np.asarray(t_s, dtype=float)
-        return np.interp(t, self._t, self._x), np.interp(t, self._t, self._y)
+        x, y, _ = self._track.enu_at(t_s)
+        return x, y
 
     def positions(self, t_s) -> np.ndarray:
         """(n, 3) lat, lon, alt for an array of times."""
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        e, n = self.enu_at(t)
+        e, n, alt = self._track.enu_at(t)
         lon, lat = self._frame.to_lonlat(e, n)
-        alt = np.interp(t, self._t, self._z)
         return np.column_stack([lat, lon, alt])
 
     def position_at(self, t_s: float) -> tuple[float, float, float]:
@@ -91,9 +112,9 @@ class Replay:
         e, n = self._frame.to_enu(np.array([lon]), np.array([lat]))
         p = np.array([float(e[0]), float(n[0])])
         lo, hi = t_s - window_s, t_s + window_s
-        inside = self._t[(self._t > lo) & (self._t < hi)]
+        inside = self._track.knots(lo, hi)
         knots = np.unique(np.clip(np.concatenate([[lo], inside, [hi]]),
-                                  self._t[0], self._t[-1]))
+                                  0.0, self._track.duration_s))
         if knots.size == 1:
             return float(t_s - knots[0])
         xa, ya = self.enu_at(knots)

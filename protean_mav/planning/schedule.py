@@ -1,15 +1,28 @@
 """The kinematic schedule: when each waypoint is due for a vehicle with the mission's limits.
 
-The mission is flown as uploaded with ``protean_mav.sim`` (the SITL's own follower and
-kinematics, at the SITL's physics step) from rest at home; the times it reaches the
-waypoints are the key's timetable (``PlannedMission.waypoint_t_s``).
+The mission as uploaded is flown from rest at home by the SITL's own follower and
+kinematics (protean_mav.sim) at the SITL's physics step; the times it reaches the waypoints
+are the key's timetable (``PlannedMission.waypoint_t_s``). How it is computed is part of
+the key's recipe (protean_mav.planning.key):
+
+- key-format versions 1 and 2: the follower stepped 50 times a simulated second
+  (``sim.simulate_items``), as those keys always were: O(steps), about 1,000x real time;
+- version 3: a rover's schedule is the same discrete system solved per segment
+  (``sim.closed_form.schedule_rover``: straight runs in closed form, turns as arcs), the same
+  reach steps as the stepped follower, O(phases + turning steps); a copter's (and any
+  mission the closed form does not cover) is still stepped.
 """
 
 from __future__ import annotations
 
+import math
+
+from ..chaos import NEWEST_KEY_VERSION
 from ..errors import InfeasibleMissionError
 from ..mission.frame import LocalFrame
-from ..sim.simulate import simulate_items
+from ..sim.closed_form import PiecewiseTrack, schedule_rover
+from ..sim.follower import targets_from_items
+from ..sim.simulate import Track, simulate_items
 from .parameters import vehicle_limits
 from .planned import PlannedMission, uploaded_items
 
@@ -17,20 +30,32 @@ from .planned import PlannedMission, uploaded_items
 KINEMATIC_DT_S = 0.02
 
 
-def kinematic_track(planned: PlannedMission):
-    """Fly the mission as uploaded with protean_mav.sim (the SITL's own code path), from
-    rest at home: the schedule a real vehicle with these limits keeps."""
+def kinematic_track(planned: PlannedMission,
+                    key_version: int = NEWEST_KEY_VERSION) -> Track | PiecewiseTrack:
+    """Fly the mission as uploaded from rest at home, by the recipe of ``key_version``:
+    the schedule a real vehicle with these limits keeps."""
     p = planned.geo.params
     limits = vehicle_limits(p)
-    track = simulate_items(
-        uploaded_items(planned),
-        limits,
-        KINEMATIC_DT_S,
-        frame=LocalFrame(*planned.home_lonlat),
-        acceptance_radius_m=p.acceptance_radius_m,
-        cruise_speed_mps=planned.plan.speed_mps,
-        tmax_s=20.0 * planned.plan.duration_s + 600.0,
-    )
+    items = uploaded_items(planned)
+    frame = LocalFrame(*planned.home_lonlat)
+    tmax_s = 20.0 * planned.plan.duration_s + 600.0
+    track: Track | PiecewiseTrack | None = None
+    if key_version >= 3:
+        track = schedule_rover(
+            targets_from_items(items, frame), limits, KINEMATIC_DT_S,
+            acceptance_radius_m=p.acceptance_radius_m, cruise_speed_mps=planned.plan.speed_mps,
+            max_steps=int(math.ceil(tmax_s / KINEMATIC_DT_S)),
+        )
+    if track is None:
+        track = simulate_items(
+            items,
+            limits,
+            KINEMATIC_DT_S,
+            frame=frame,
+            acceptance_radius_m=p.acceptance_radius_m,
+            cruise_speed_mps=planned.plan.speed_mps,
+            tmax_s=tmax_s,
+        )
     if not track.finished:
         raise InfeasibleMissionError(
             "the simulated vehicle did not finish the mission with the given limits; "

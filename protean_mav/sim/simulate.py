@@ -55,6 +55,11 @@ class Track:
     def __len__(self) -> int:
         return len(self.t_s)
 
+    @property
+    def duration_s(self) -> float:
+        """Time of the last recorded step (the mission's end if ``finished``)."""
+        return float(self.t_s[-1])
+
 
 def simulate_items(
     items: Sequence[MissionItem] | np.ndarray,
