@@ -21,7 +21,10 @@ fingerprint and its waypoints stay what they were (tests/test_golden.py), and ol
 protean-mav releases keep reading it. Keyed keys are written as version 2.
 
 The file is created with mode 0600 and its contents are never printed or logged; the
-*fingerprint* (a short hash of the whole key) is what two people compare aloud.
+*fingerprint* (a short hash of the whole key) is what two people compare aloud. The file may
+also be this JSON sealed with age, under a passphrase or to allies' public keys
+(protean_mav.encryption): ``load_key`` opens it in memory, and the fingerprint is the
+key's, not the ciphertext's.
 Changing how a key's contents turn into waypoints is a breaking change: bump VERSION.
 """
 
@@ -45,6 +48,7 @@ from .chaos import (
     check_initial_state,
     dyadic_depth,
 )
+from .encryption import Envelope, Protection, Unlock, is_sealed, open_sealed
 from .errors import KeyFileError, ProteanError
 from .fileio import check_secret_mode, write_atomic
 from .start_time import parse_utc
@@ -148,8 +152,26 @@ def new_key(source: str = DEFAULT_SOURCE) -> MissionKey:
     return MissionKey(x0=_random_unit(), y0=_random_unit())
 
 
-def save_key(key: MissionKey, path: str | os.PathLike) -> Path:
-    return write_atomic(path, key.to_json(), secret=True)
+def save_key(key: MissionKey, path: str | os.PathLike,
+             protection: Protection | None = None) -> Path:
+    """Write ``key`` (mode 0600, atomically): its JSON, or that JSON sealed by
+    ``protection``; the plaintext of a sealed key never reaches the disk."""
+    data = key.to_json().encode("utf-8")
+    return write_atomic(path, data if protection is None else protection.seal(data), secret=True)
+
+
+@dataclass(frozen=True)
+class KeyFile:
+    """A key as read from its file, with how that file was protected."""
+
+    path: Path
+    key: MissionKey
+    envelope: Envelope | None  # None: a plaintext key
+    protection: Protection | None  # seals it again as it was; None for plaintext or recipients
+
+    @property
+    def sealed(self) -> bool:
+        return self.envelope is not None
 
 
 def parse_start(value: str) -> datetime:
@@ -157,13 +179,29 @@ def parse_start(value: str) -> datetime:
     return parse_utc(value)
 
 
-def load_key(path: str | os.PathLike) -> MissionKey:
-    """Read and validate a key file; every problem is one KeyFileError sentence."""
+def load_key(path: str | os.PathLike, unlock: Unlock | None = None) -> MissionKey:
+    """Read and validate a key file, plaintext or sealed with age (opened with ``unlock``);
+    every problem is one KeyFileError sentence."""
+    return open_key(path, unlock).key
+
+
+def open_key(path: str | os.PathLike, unlock: Unlock | None = None) -> KeyFile:
+    """The one way every command reads a key: the file, opened when sealed, validated."""
     p = Path(path)
     try:
         raw = p.read_bytes()
     except OSError as exc:
         raise KeyFileError(f"cannot read key {p}: {exc.strerror or exc.__class__.__name__}") from None
+    if not is_sealed(raw):
+        if not check_secret_mode(p):  # a sealed key is made to travel; a plaintext one is not
+            raise KeyFileError(f"key {p} is readable by others; run: chmod 600 {p}")
+        return KeyFile(p, parse_key(raw, p), None, None)
+    plain, envelope, protection = open_sealed(raw, str(p), unlock)
+    return KeyFile(p, parse_key(plain, p), envelope, protection)
+
+
+def parse_key(raw: bytes, p: Path) -> MissionKey:
+    """A key from its JSON bytes (``p`` names it in messages)."""
     try:
         doc = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
     except (UnicodeDecodeError, ValueError):
@@ -209,8 +247,6 @@ def load_key(path: str | os.PathLike) -> MissionKey:
             parse_start(start)
         except ProteanError:
             raise KeyFileError(f"{p}: start_utc is not an ISO-8601 time") from None
-    if not check_secret_mode(p):
-        raise KeyFileError(f"key {p} is readable by others; run: chmod 600 {p}")
     return MissionKey(x0=x0, y0=y0, mission=mission, start_utc=start, source=source,
                       keyed_secret=keyed_secret)
 

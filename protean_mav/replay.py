@@ -19,6 +19,7 @@ from datetime import datetime
 
 import numpy as np
 
+from .encryption import Unlock
 from .errors import MissionInputError, ProteanError
 from .frame import LocalFrame
 from .key import MissionKey, load_key
@@ -47,8 +48,9 @@ class Replay:
         return cls(planned_from_key(key), start_utc or key.start_utc)
 
     @classmethod
-    def from_key_file(cls, path: str | os.PathLike, start_utc: str | None = None) -> Replay:
-        return cls.from_key(load_key(path), start_utc)
+    def from_key_file(cls, path: str | os.PathLike, start_utc: str | None = None,
+                      unlock: Unlock | None = None) -> Replay:
+        return cls.from_key(load_key(path, unlock), start_utc)
 
     @property
     def duration_s(self) -> float:
@@ -146,7 +148,8 @@ class Replay:
         return lag if lag is not None else self.schedule_lag_s(lat, lon, t_s, window_s=15.0)
 
 
-def replay_for_flight(key_path, start_utc: str | None = None, start_file=None) -> Replay:
+def replay_for_flight(key_path, start_utc: str | None = None, start_file=None,
+                      unlock: Unlock | None = None) -> Replay:
     """The replay of a flying mission, for `watch` and `keep-time`: the key, and the start
     time from ``start_utc`` (ISO-8601), from ``start_file`` (start.json or the folder
     holding it) or else from the key; MissionInputError when there is none."""
@@ -154,7 +157,7 @@ def replay_for_flight(key_path, start_utc: str | None = None, start_file=None) -
         raise MissionInputError("give --start or --start-file, not both")
     if start_file is not None:
         start_utc, _ = read_start_file(start_file)
-    replay = Replay.from_key_file(key_path, start_utc)
+    replay = Replay.from_key_file(key_path, start_utc, unlock)
     if replay.start is None:
         raise MissionInputError(
             "no mission start time: give --start, or --start-file with the start.json "

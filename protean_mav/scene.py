@@ -13,6 +13,7 @@ import numpy as np
 import shapely
 from shapely.geometry import shape
 
+from .encryption import Unlock, is_sealed
 from .errors import MissionInputError
 from .formats.track_csv import header_has_positions, read_track
 from .frame import LocalFrame
@@ -56,9 +57,9 @@ def scene_from_planned(planned) -> Scene:
     )
 
 
-def scene_from_key(path: str | Path) -> Scene:
+def scene_from_key(path: str | Path, unlock: Unlock | None = None) -> Scene:
     """Re-plan the mission a key holds (what an ally does) and draw it."""
-    return scene_from_planned(planned_from_key(load_key(path)))
+    return scene_from_planned(planned_from_key(load_key(path, unlock)))
 
 
 def _project_geom(geom, frame):
@@ -155,6 +156,8 @@ def _sniff(path: Path) -> str:
             head = fh.read(4096)
     except OSError as exc:
         raise MissionInputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if is_sealed(head):
+        return "key"  # a key encrypted with age
     text = head.decode("utf-8", errors="replace").lstrip("\ufeff \t\r\n")
     if b"\0" in head or not text:
         raise MissionInputError(f"{path} is {'empty' if not text else 'binary'}: want a plan "
@@ -167,19 +170,20 @@ def _sniff(path: Path) -> str:
                             "path.geojson or a track CSV with a header line")
 
 
-def load_scene(path: str | Path) -> Scene:
-    """The Scene of a plan folder, a key, a path.geojson or a track CSV."""
+def load_scene(path: str | Path, unlock: Unlock | None = None) -> Scene:
+    """The Scene of a plan folder, a key (opened with ``unlock`` when encrypted), a
+    path.geojson or a track CSV."""
     p = Path(path)
     kind = _sniff(p)
     if kind == "plan-dir":
         if (p / "patrol.key").is_file():
-            return scene_from_key(p / "patrol.key")
+            return scene_from_key(p / "patrol.key", unlock)
         if (p / "path.geojson").is_file():
             return scene_from_path_geojson(p / "path.geojson")
         raise MissionInputError(f"{p} holds neither patrol.key nor path.geojson: not an "
                                 "output folder of `protean-mav plan`")
     if kind == "key":
-        return scene_from_key(p)
+        return scene_from_key(p, unlock)
     if kind == "geojson":
         return scene_from_path_geojson(p)
     t, xy, frame = read_track_xy(p)
@@ -193,10 +197,11 @@ def _track_title(p: Path, t, xy) -> str:
     return f"track {p.name}: {len(xy)} samples, {length:.1f} m{dur}"
 
 
-def track_over_plan(track_path: str | Path, plan_path: str | Path) -> Scene:
+def track_over_plan(track_path: str | Path, plan_path: str | Path,
+                    unlock: Unlock | None = None) -> Scene:
     """A flown track drawn over the plan it flew: lat/lon tracks are projected into the
     plan's frame; x/y tracks are taken to be in that frame already."""
-    scene = load_scene(plan_path)
+    scene = load_scene(plan_path, unlock)
     if scene.track_xy is not None:
         raise MissionInputError(f"{plan_path} is a track, not a plan")
     p = Path(track_path)

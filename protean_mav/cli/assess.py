@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
+
 
 @click.command(
     "assess",
@@ -62,9 +64,10 @@ See docs/adversary.md.""",
               help="Also draw the hit rates as a PNG.")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON on stdout.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+@key_access_options
 def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s, radius_m,
             sigma_m, rate_hz, history_s, exposure, laps, planned_only, workers, scheduler,
-            plot_path, as_json, quiet):
+            plot_path, as_json, quiet, unlock):
     """Hit probability of an adversary against a mission's paths."""
     from ..adversary.report import assess_mission, text_table
     from ..errors import MissionInputError
@@ -79,7 +82,7 @@ def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s
                           flight_times_s=tuple(flight_times) or FLIGHT_TIMES_S)
     except ValueError as exc:
         raise MissionInputError(str(exc)) from None
-    geo, key = _mission_and_key(target, key_path)
+    geo, key = _mission_and_key(target, key_path, unlock)
     if laps is not None:
         if laps < 1:
             raise MissionInputError(f"--laps must be at least 1, got {laps}")
@@ -123,7 +126,7 @@ def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s
         click.echo(text_table(result))
 
 
-def _mission_and_key(target: Path, key_path: Path | None):
+def _mission_and_key(target: Path, key_path: Path | None, unlock):
     from ..errors import MissionInputError
     from ..geo import load_mission
     from ..key import load_key
@@ -133,13 +136,13 @@ def _mission_and_key(target: Path, key_path: Path | None):
         if not key_path.exists():
             raise MissionInputError(f"{target} is a folder without patrol.key; give --key or a "
                                     "mission file")
-        key = load_key(key_path)
+        key = load_key(key_path, unlock)
         from ..geo import parse_mission
 
         if key.mission is None:
             raise MissionInputError(f"{key_path} is not bound to a mission; give the mission file")
         return parse_mission(key.mission, source=str(key_path)), key
-    return load_mission(target), (load_key(key_path) if key_path is not None else None)
+    return load_mission(target), (load_key(key_path, unlock) if key_path is not None else None)
 
 
 def _paths(sources, methods) -> tuple[str, ...]:

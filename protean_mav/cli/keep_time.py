@@ -34,7 +34,7 @@ mission and refuses a key made for another. On a terminal: one status line per s
 @click.option("--timeout", "timeout_s", type=click.FloatRange(min=1.0), default=15.0,
               show_default=True, help="How long to wait for the vehicle's heartbeat, s.")
 def command(url, baud, key_path, start_utc, start_file, duration_s, signing_key,
-            target_system, timeout_s):
+            target_system, timeout_s, unlock):
     """Hold a flying vehicle to the key's timetable (speed commands only)."""
     import time
 
@@ -43,7 +43,7 @@ def command(url, baud, key_path, start_utc, start_file, duration_s, signing_key,
     from ..mavlink.link import open_link
     from ..replay import replay_for_flight
 
-    replay = replay_for_flight(key_path, start_utc, start_file)
+    replay = replay_for_flight(key_path, start_utc, start_file, unlock)
     sig = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key

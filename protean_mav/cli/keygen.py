@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import passphrase_file_option
+
 
 @click.command(
     "keygen",
@@ -15,10 +17,14 @@ Examples:
   protean-mav plan area.geojson -o out/area --key team.key
   protean-mav keygen paper.key --state 0.4,0.644   # the paper's case-study state
   protean-mav keygen old.key --source catmap       # a random cat-map key (version 1)
+  protean-mav keygen team.key --passphrase         # encrypted (age scrypt): age -d opens it
 
 The key holds a secret drawn from the operating system's CSPRNG (256 bits for the keyed
 source, the default; a cat-map state for --source catmap or --state); it is
-written with mode 0600 and never printed. Its fingerprint is safe to read aloud. `plan`
+written with mode 0600 and never printed; with --passphrase it is written encrypted
+(age's scrypt recipient, so `age -d` with the passphrase gives back the same JSON) and every
+command that reads it asks for the passphrase (or reads --passphrase-file /
+$PROTEAN_MAV_PASSPHRASE). Its fingerprint is safe to read aloud. `plan`
 binds the key to the mission it plans; share the bound key with allies for `replay`.""",
 )
 @click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
@@ -30,8 +36,12 @@ binds the key to the mission it plans; share the bound key with allies for `repl
 @click.option("--source", type=click.Choice(["keyed", "catmap"]),
               help="Entropy source: keyed (HMAC-SHA256 of a 256-bit secret, the default) or "
                    "the paper's catmap (implied by --state).")
+@click.option("--passphrase", is_flag=True,
+              help="Write the key encrypted under a passphrase (asked twice on the terminal, "
+                   "or --passphrase-file / $PROTEAN_MAV_PASSPHRASE).")
+@passphrase_file_option
 def command(path: Path, force: bool, start_utc: str | None, state: str | None,
-            source: str | None):
+            source: str | None, passphrase: bool, unlock):
     """Create a new secret mission key (mode 0600)."""
     from ..chaos import check_initial_state
     from ..errors import ProteanError
@@ -53,5 +63,11 @@ def command(path: Path, force: bool, start_utc: str | None, state: str | None,
     if start_utc:
         parse_start(start_utc)
         key = key.with_start(start_utc)
-    save_key(key, path)
-    click.echo(f"wrote {path} (mode 0600), fingerprint {key.fingerprint()}")
+    seal = None
+    if passphrase:
+        from ..encryption import Protection
+
+        seal = Protection(passphrase=unlock.new_passphrase(path))
+    save_key(key, path, seal)
+    click.echo(f"wrote {path} (mode 0600{', encrypted under a passphrase' if seal else ''}), "
+               f"fingerprint {key.fingerprint()}")

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
+
 
 @click.command(
     "metrics",
@@ -23,7 +25,8 @@ the range of signed heading changes; ANDC counts direction changes per second.""
 @click.option("--points-per-lap", default=120, show_default=True, type=click.IntRange(1),
               help="MAE sample points per lap (the paper: 120).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
-def command(key_path: Path, points_per_lap: int, as_json: bool):
+@key_access_options
+def command(key_path: Path, points_per_lap: int, as_json: bool, unlock):
     """Unpredictability metrics of the mission a key describes."""
     from ..key import load_key
     from ..metrics import plan_metrics
@@ -31,7 +34,7 @@ def command(key_path: Path, points_per_lap: int, as_json: bool):
 
     if key_path.is_dir():
         key_path = key_path / "patrol.key"
-    planned = planned_from_key(load_key(key_path))
+    planned = planned_from_key(load_key(key_path, unlock))
     m = plan_metrics(planned.plan, points_per_lap).as_dict()
     m["v_mps"] = planned.plan.v_mps
     m["required_speed_mps"] = planned.plan.speed_mps

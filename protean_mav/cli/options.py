@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
+
 #: The mission parameters a command line may set, as (flag, parameter name, type, help).
 MISSION_PARAMETERS = (
     ("--alpha", "alpha_m", float, "AWG spread alpha, metres (default: chosen below alpha_max)."),
@@ -40,7 +42,8 @@ def mission_parameter_options(func):
 
 
 def flight_options(f):
-    """--connect, --baud, --key, --start, --start-file, --signing-key, --target-system."""
+    """--connect, --baud, --key, --start, --start-file, --signing-key, --target-system, and
+    the key's --passphrase-file / --identity (arriving as ``unlock``)."""
     opts = [
         click.option("--connect", "url", required=True, metavar="URL",
                      help="Vehicle link (pymavlink syntax), e.g. udpin:0.0.0.0:14550."),
@@ -58,4 +61,4 @@ def flight_options(f):
     ]
     for opt in reversed(opts):
         f = opt(f)
-    return f
+    return key_access_options(f)

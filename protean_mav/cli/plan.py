@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
 from .options import mission_parameter_options
 
 
@@ -21,6 +22,7 @@ Examples:
   protean-mav plan missions/case1_octagon.geojson -o out/paper --source catmap
   protean-mav plan field/area.gpkg -o out/field      # GeoPackage, Shapefile, KML: gis extra
   protean-mav plan area.geojson -o out/a --max-accel 1.5 --max-yaw-rate 60 --speed-reserve 20
+  protean-mav plan area.geojson -o out/a --passphrase   # the key encrypted (age scrypt)
 
 MISSION is GeoJSON, or (with `pip install 'protean-mav[gis]'`) a GeoPackage, Shapefile
 or KML file whose features carry a `role` attribute or sit in one layer per role.
@@ -29,7 +31,10 @@ Mission Planner / MAVProxy), OUTDIR/path.geojson (any GIS), and the secret key
 (OUTDIR/patrol.key unless --key names one; mode 0600). Same key + same mission gives
 byte-identical files. The schedule allies replay is, by default, the vehicle's
 kinematics (its limits, or the autopilot's defaults) flying the mission; the timing and
-limits used are recorded in the key and shown by --json.""",
+limits used are recorded in the key and shown by --json. With --passphrase the key is
+written encrypted (age -d reads it back with the passphrase); an encrypted --key is read
+with its passphrase (or --identity) and, when plan binds the mission to it, written back
+encrypted the same way: the plaintext never reaches the disk.""",
 )
 @click.argument("mission", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False, path_type=Path),
@@ -42,15 +47,21 @@ limits used are recorded in the key and shown by --json.""",
 @click.option("--source", type=click.Choice(["keyed", "catmap"]),
               help="Entropy source of a new key: keyed (HMAC-SHA256, the default) or the "
                    "paper's catmap (falls to a state-recovery attack, docs/adversary.md).")
+@click.option("--passphrase", is_flag=True,
+              help="Write the key encrypted under a passphrase (asked twice on the terminal, "
+                   "or --passphrase-file / $PROTEAN_MAV_PASSPHRASE).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
-def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **overrides):
+@key_access_options
+def command(mission, outdir, key_path, max_items, start_utc, source, passphrase, as_json, unlock,
+            **overrides):
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
 
     from ..bundled import resolve
-    from ..errors import MissionInputError
+    from ..encryption import Protection
+    from ..errors import KeyFileError, MissionInputError
     from ..geo import load_mission, validate_params
-    from ..key import DEFAULT_SOURCE, load_key, parse_start, save_key
+    from ..key import DEFAULT_SOURCE, open_key, parse_start, save_key
     from ..pipeline import (
         bind_key,
         fit_capacity,
@@ -73,12 +84,21 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     key_path = key_path or outdir / "patrol.key"
     creating = not key_path.exists()
     wanted = source or geo.params.source  # the command line over the file
+    seal: Protection | None = None  # how the key file is written: plaintext, or sealed
+    sealed_to_recipients = encrypting = False
     if creating:  # a fresh key, drawn again if its laps need more speed than the vehicle has
         if start_utc:
             parse_start(start_utc)
+        if passphrase:  # asked before the planning, not after
+            seal = Protection(passphrase=unlock.new_passphrase(key_path))
         planned, key = plan_new_key(geo, start_utc or None, source=wanted or DEFAULT_SOURCE)
     else:
-        key = load_key(key_path)
+        kf = open_key(key_path, unlock)
+        key, seal = kf.key, kf.protection  # a passphrase key is sealed again with its own
+        sealed_to_recipients = kf.sealed and seal is None
+        encrypting = passphrase and not kf.sealed  # --passphrase on a plaintext key
+        if encrypting:
+            seal = Protection(passphrase=unlock.new_passphrase(key_path))
         if start_utc and key.start_utc != start_utc:
             raise MissionInputError("--start can only be set when the key is created")
         if wanted and wanted != key.source:
@@ -92,15 +112,22 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
         if note:
             click.echo(f"protean-mav: {note}", err=True)
     key, changed = bind_key(key, planned)
+    rewrite = creating or changed or encrypting
+    if sealed_to_recipients and (changed or passphrase):
+        raise KeyFileError(
+            f"{key_path} is encrypted to recipients, and planning this mission would rewrite "
+            "it, which only their public keys can seal again: plan with your own key "
+            "(plaintext or --passphrase), then `protean-mav key share` it; nothing written")
     outputs = render_outputs(planned)
 
     from ..fileio import write_many_atomic
 
     write_many_atomic({outdir / name: text for name, text in outputs.items()})
-    if creating or changed:
-        save_key(key, key_path)
+    if rewrite:
+        save_key(key, key_path, seal)
 
     info = summary(planned, key)
+    info["key_encrypted"] = seal is not None or sealed_to_recipients
     info["files"] = [str(outdir / n) for n in outputs] + [str(key_path)]
     if as_json:
         click.echo(json.dumps(info, indent=2, sort_keys=True))
@@ -120,7 +147,8 @@ def _print_human(info: dict, out) -> None:
         f"alpha          {info['alpha_m']:g} m" + (" (chosen)" if info["alpha_selected"] else ""),
         f"source         {info['source']}",
         f"metrics        MAE {m['mae_m']:.4f} m, MAA {m['maa_rad']:.4f} rad, ANDC {m['andc_per_s']:.4f}/s, RA {m['ra']}",
-        f"key            fingerprint {info['key_fingerprint']}",
+        f"key            fingerprint {info['key_fingerprint']}"
+        + (" (encrypted)" if info["key_encrypted"] else ""),
     ]
     lines += [f"wrote          {f}" for f in info["files"]]
     out.write("\n".join(lines) + "\n")

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
+
 
 @click.command(
     "plot",
@@ -30,7 +32,8 @@ taken to be in it already.""",
               help="PNG file to write (atomically).")
 @click.option("--plan", "plan_path", type=click.Path(path_type=Path),
               help="Draw the track over this plan (folder, patrol.key or path.geojson).")
-def command(source: Path, out: Path, plan_path: Path | None):
+@key_access_options
+def command(source: Path, out: Path, plan_path: Path | None, unlock):
     """Draw a plan or a flown track as a PNG."""
     from ..errors import MissionInputError
     from ..figures import plot_scene, save_png
@@ -40,7 +43,8 @@ def command(source: Path, out: Path, plan_path: Path | None):
         raise MissionInputError(f"the output must be a .png file, got {out}")
     if out.is_dir():
         raise MissionInputError(f"{out} is a folder; give a file name ending in .png")
-    scene = track_over_plan(source, plan_path) if plan_path else load_scene(source)
+    scene = (track_over_plan(source, plan_path, unlock) if plan_path
+             else load_scene(source, unlock))
     try:
         save_png(plot_scene(scene), out)
     except OSError as exc:

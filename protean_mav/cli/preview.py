@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
+
 
 @click.command(
     "preview",
@@ -29,7 +31,8 @@ The page shows the whole future path: share it only with those who may hold the 
 @click.option("-o", "--output", "out", required=True, type=click.Path(path_type=Path),
               help="HTML file to write (atomically).")
 @click.option("--tiles", is_flag=True, help="Background map tiles (needs a network when viewed).")
-def command(source: Path, out: Path, tiles: bool):
+@key_access_options
+def command(source: Path, out: Path, tiles: bool, unlock):
     """Draw a plan on a map in one self-contained HTML file."""
     from ..errors import MissionInputError
     from ..fileio import write_atomic
@@ -43,7 +46,7 @@ def command(source: Path, out: Path, tiles: bool):
     from ..web.preview import preview_html
     from ..web.sources import load_mission
 
-    m = load_mission(source)
+    m = load_mission(source, unlock)
     page = preview_html(m.planned, m.replay, tiles=tiles)
     try:
         write_atomic(out, page)

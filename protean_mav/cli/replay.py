@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
+
 
 @click.command(
     "replay",
@@ -16,6 +18,7 @@ Examples:
   protean-mav replay out/campus/patrol.key --at 42.5
   protean-mav replay out/campus/patrol.key --at 2026-12-13T10:15:00Z --start-file out/campus/start.json
   protean-mav replay out/campus/patrol.key --from 0 --to 600 --step 1 > predicted.jsonl
+  protean-mav replay ally.key.age --identity ~/.ssh/id_ed25519 --at 42.5
 
 T is seconds since mission start, or an ISO-8601 time when a start time is known (from
 the key, --start, or the start.json that `upload --start` writes). Output: JSON lines with
@@ -29,7 +32,8 @@ t_s, lat, lon, alt_m (altitude above home).""",
 @click.option("--start", "start_utc", help="Mission start time (ISO-8601).")
 @click.option("--start-file", type=click.Path(dir_okay=False, path_type=Path),
               help="start.json written by `upload --start`.")
-def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
+@key_access_options
+def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, unlock):
     """Predict the vehicle's position from the mission key alone."""
     from ..errors import ProteanError
     from ..replay import Replay
@@ -43,7 +47,7 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
         raise ProteanError("a series needs both --from and --to")
     if not (step_s > 0):
         raise ProteanError("--step must be positive")
-    replay = Replay.from_key_file(key_path, start_utc)
+    replay = Replay.from_key_file(key_path, start_utc, unlock)
 
     def seconds(text: str) -> float:
         try:

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
+
 
 def _parse_key(value: str):
     """``FILE`` or ``SYSID=FILE`` -> (sysid or None, path)."""
@@ -77,8 +79,9 @@ can reach the port sees the positions); --tls-cert/--tls-key make it HTTPS. Ctrl
               help="MAVLink 2 signing key file for the vehicle links.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
               help="Stop after this many seconds (default: until Ctrl-C).")
+@key_access_options
 def command(urls, keys, host, port, origins, token_file, no_login, tls_cert, tls_key, tiles,
-            telemetry_hz, signing_key, duration_s):
+            telemetry_hz, signing_key, duration_s, unlock):
     """Live map of several vehicles beside where their keys say they are."""
     import signal
     import sys
@@ -115,7 +118,7 @@ def command(urls, keys, host, port, origins, token_file, no_login, tls_cert, tls
     explicit, implicit = {}, []
     for value in keys:
         sysid, path = _parse_key(value)
-        m = load_mission(path)
+        m = load_mission(path, unlock)
         if sysid is None:
             implicit.append(m)
             continue

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
+
 #: = protean_mav.evaluate.METHODS, spelled out so that --help does not import numpy
 METHODS = ("none", "awg", "fto", "hybrid")
 
@@ -46,9 +48,10 @@ non-zero when a reference waypoint was not reached or the track entered an obsta
               show_default=True, help="A waypoint counts as reached within this distance.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines on stderr.")
+@key_access_options
 def command(mission: Path, key_path: Path | None, method: str, laps: int | None,
             track_path: Path | None, sensor_range_m: float, speed_mps: float | None,
-            reach_radius_m: float, as_json: bool, quiet: bool):
+            reach_radius_m: float, as_json: bool, quiet: bool, unlock):
     """Fly a mission offline with obstacle avoidance and write the flown track."""
     from ..bundled import resolve
     from ..errors import InfeasibleMissionError, MissionInputError
@@ -60,7 +63,7 @@ def command(mission: Path, key_path: Path | None, method: str, laps: int | None,
         from ..key import load_key
         from ..sim.fto import FtoParams
 
-        key = load_key(key_path)
+        key = load_key(key_path, unlock)
         state = key.entropy()
         fto_params = FtoParams.from_key(key)
         if method == "hybrid":

@@ -8,6 +8,8 @@ from typing import Any
 
 import click
 
+from .key_access import key_access_options
+
 
 @click.command(
     "upload",
@@ -66,8 +68,9 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
               help="After --start, hold the vehicle to the key's timetable (keep-time).")
 @click.option("--key", "key_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Mission key for --keep-time (default: OUTDIR/patrol.key).")
+@key_access_options
 def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system,
-            via, no_set_params, restore, keep_time, key_path):
+            via, no_set_params, restore, keep_time, key_path, unlock):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
     from ..errors import MissionInputError
@@ -89,7 +92,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
     if keep_time:
         from ..replay import Replay
 
-        replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key")
+        replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key", None, unlock)
         _check_key_matches(replay, src)
     key = None
     if signing_key is not None:

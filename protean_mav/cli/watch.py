@@ -39,7 +39,7 @@ or MAVProxy. Ctrl-C stops.""",
 @click.option("--timeout", "timeout_s", type=click.FloatRange(min=1.0), default=15.0,
               show_default=True, help="How long to wait for the vehicle's heartbeat, s.")
 def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, duration_s,
-            rate_hz, signing_key, target_system, timeout_s):
+            rate_hz, signing_key, target_system, timeout_s, unlock):
     """Live view of a vehicle's actual position against the key's prediction."""
     import json
     import sys
@@ -49,7 +49,7 @@ def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, 
     from ..mavlink.progress import MissionWatch
     from ..replay import replay_for_flight
 
-    replay = replay_for_flight(key_path, start_utc, start_file)
+    replay = replay_for_flight(key_path, start_utc, start_file, unlock)
     key = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key

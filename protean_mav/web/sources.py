@@ -12,6 +12,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
 from ..key import load_key
 from ..pipeline import PlannedMission, planned_from_key, render_outputs
@@ -29,8 +30,9 @@ class LoadedMission:
     system_id: int | None  # the vehicle start.json names, if any
 
 
-def load_mission(path: str | Path) -> LoadedMission:
-    """The mission of an output folder of ``plan`` or of a key file."""
+def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMission:
+    """The mission of an output folder of ``plan`` or of a key file (opened with ``unlock``
+    when encrypted)."""
 
     p = Path(path)
     if p.is_dir():
@@ -42,7 +44,7 @@ def load_mission(path: str | Path) -> LoadedMission:
         key_path = p
     else:
         raise MissionInputError(f"{p}: no such output folder or key file")
-    key = load_key(key_path)
+    key = load_key(key_path, unlock)
     planned = planned_from_key(key)
     folder = key_path.parent
     plan_file = folder / "mission.plan"
