@@ -37,7 +37,7 @@ ARMOR_BEGIN = b"-----BEGIN AGE ENCRYPTED FILE-----"
 ARMOR_END = b"-----END AGE ENCRYPTED FILE-----"
 SSH_KINDS = ("ssh-ed25519", "ssh-rsa")
 #: How `key info` names each stanza type of the age spec (plugins keep their own name).
-STANZA_NAMES = {"scrypt": "passphrase (scrypt)", "X25519": "age X25519 recipient",
+STANZA_NAMES = {"scrypt": "passphrase (scrypt)", "X25519": "age X25519 key",
                 "ssh-ed25519": "SSH ed25519 key", "ssh-rsa": "SSH RSA key"}
 
 
@@ -74,8 +74,8 @@ class Envelope:
         if self.passphrase:
             return "a passphrase (age scrypt)"
         n = len(self.stanzas)
-        return f"{n} recipient{'s' if n != 1 else ''}: " + ", ".join(
-            s.describe() for s in self.stanzas)
+        return f"{n} recipient{'s' if n != 1 else ''} (" + ", ".join(
+            s.describe() for s in self.stanzas) + ")"
 
 
 def read_envelope(data: bytes, name: str) -> Envelope:

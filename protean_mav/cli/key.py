@@ -190,17 +190,21 @@ def decrypt(path: Path, out: Path | None, force: bool, unlock):
 
 
 def _open(path: Path, unlock, want_sealed: bool):
+    from ..encryption import is_sealed
     from ..errors import KeyFileError
     from ..key import open_key
 
-    kf = open_key(path, unlock)
-    if want_sealed and not kf.sealed:
+    try:
+        sealed = is_sealed(path.read_bytes())
+    except OSError:
+        sealed = want_sealed  # open_key says what is wrong with the file
+    if want_sealed and not sealed:
         raise KeyFileError(f"{path} is not encrypted (plaintext JSON): use "
                            "`protean-mav key encrypt`")
-    if not want_sealed and kf.sealed:
+    if not want_sealed and sealed:
         raise KeyFileError(f"{path} is already encrypted: use `protean-mav key rewrap` to "
                            "change how")
-    return kf
+    return open_key(path, unlock)
 
 
 def _write(path: Path, target: Path, seal, unlock, force: bool, same_ok: bool,

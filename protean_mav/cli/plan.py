@@ -59,7 +59,7 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
 
     from ..bundled import resolve
     from ..encryption import Protection
-    from ..errors import KeyFileError, MissionInputError
+    from ..errors import MissionInputError
     from ..geo import load_mission, validate_params
     from ..key import DEFAULT_SOURCE, open_key, parse_start, save_key
     from ..pipeline import (
@@ -96,6 +96,8 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
         kf = open_key(key_path, unlock)
         key, seal = kf.key, kf.protection  # a passphrase key is sealed again with its own
         sealed_to_recipients = kf.sealed and seal is None
+        if sealed_to_recipients and (key.mission is None or passphrase):
+            _refuse_rewrite(key_path)  # binding it would rewrite it
         encrypting = passphrase and not kf.sealed  # --passphrase on a plaintext key
         if encrypting:
             seal = Protection(passphrase=unlock.new_passphrase(key_path))
@@ -113,11 +115,8 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
             click.echo(f"protean-mav: {note}", err=True)
     key, changed = bind_key(key, planned)
     rewrite = creating or changed or encrypting
-    if sealed_to_recipients and (changed or passphrase):
-        raise KeyFileError(
-            f"{key_path} is encrypted to recipients, and planning this mission would rewrite "
-            "it, which only their public keys can seal again: plan with your own key "
-            "(plaintext or --passphrase), then `protean-mav key share` it; nothing written")
+    if sealed_to_recipients and changed:
+        _refuse_rewrite(key_path)
     outputs = render_outputs(planned)
 
     from ..fileio import write_many_atomic
@@ -133,6 +132,15 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
         click.echo(json.dumps(info, indent=2, sort_keys=True))
     else:
         _print_human(info, sys.stdout)
+
+
+def _refuse_rewrite(key_path) -> None:
+    from ..errors import KeyFileError
+
+    raise KeyFileError(
+        f"{key_path} is encrypted to recipients, and planning this mission would rewrite it, "
+        "which only their public keys can seal again: plan with your own key (plaintext or "
+        "--passphrase), then `protean-mav key share` it; nothing written")
 
 
 def _print_human(info: dict, out) -> None:
