@@ -19,7 +19,7 @@ from __future__ import annotations
 import base64
 import binascii
 import hashlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -191,9 +191,11 @@ def read_recipients_file(path: str | Path) -> list[Recipient]:
 # ---- identities (private keys to open with) ------------------------------------------------
 
 
-def read_identities(path: str | Path) -> list[Any]:
+def read_identities(path: str | Path,
+                    ask_passphrase: Callable[[str], str] | None = None) -> list[Any]:
     """The identities in an age identity file (``AGE-SECRET-KEY-1...`` lines, '#' comments,
-    as ``age-keygen`` writes) or an unencrypted SSH private key (ed25519 or RSA)."""
+    as ``age-keygen`` writes) or an SSH private key (ed25519 or RSA); the passphrase of a
+    protected SSH key comes from ``ask_passphrase(prompt)``, as age asks for it."""
     p = Path(path)
     try:
         data = p.read_bytes()
@@ -206,13 +208,14 @@ def read_identities(path: str | Path) -> list[Any]:
         try:
             return [age_ssh.Identity.from_buffer(data)]
         except pyrage.IdentityError as exc:
-            if "decrypted first" in str(exc):
-                raise KeyFileError(
-                    f"identity {p} is a passphrase-protected SSH key, which this release "
-                    "cannot unlock; use an age identity (age-keygen) or an SSH key "
-                    "without a passphrase") from None
-            raise KeyFileError(f"identity {p} is not an SSH ed25519 or RSA private key "
-                               "age can use") from None
+            if "decrypted first" not in str(exc):
+                raise KeyFileError(f"identity {p} is not an SSH ed25519 or RSA private key "
+                                   "age can use") from None
+        if ask_passphrase is None:
+            raise KeyFileError(f"identity {p} is a passphrase-protected SSH key and nothing "
+                               "here can ask for its passphrase")
+        return [age_ssh.Identity.from_buffer(
+            _unlocked_ssh_key(data, ask_passphrase(f"Passphrase for SSH key {p}: "), p))]
     if is_sealed(data):
         raise KeyFileError(f"identity {p} is itself encrypted; this release reads plain "
                            "age identity files and SSH keys")
@@ -228,6 +231,22 @@ def read_identities(path: str | Path) -> list[Any]:
     if not out:
         raise KeyFileError(f"identity {p} holds no identity")
     return out
+
+
+def _unlocked_ssh_key(data: bytes, passphrase: str, p: Path) -> bytes:
+    """A passphrase-protected OpenSSH private key, unlocked in memory for pyrage (which reads
+    only unprotected ones): cryptography decrypts it (bcrypt-pbkdf, the OpenSSH format) and
+    writes it back unprotected, to a bytes object, never to a file."""
+    from cryptography.hazmat.primitives import serialization as ser
+
+    try:
+        key = ser.load_ssh_private_key(data, passphrase.encode("utf-8"))
+    except ValueError:
+        raise KeyFileError(f"wrong passphrase for SSH key {p} (or not an OpenSSH key)") from None
+    except ImportError:  # pragma: no cover - bcrypt is a dependency
+        raise KeyFileError("unlocking an SSH key needs the bcrypt package") from None
+    return key.private_bytes(ser.Encoding.PEM, ser.PrivateFormat.OpenSSH,
+                             ser.NoEncryption())
 
 
 # ---- sealing and opening -------------------------------------------------------------------

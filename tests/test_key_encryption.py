@@ -566,3 +566,26 @@ def test_plan_binds_a_passphrase_keygen_key_and_keeps_it_sealed(tmp_path):
 
     hx = open_key(before, KeyAccess(pw)).key.keyed_secret.hex()
     assert not files_holding([tmp_path], hx, 0)
+
+
+@needs_age
+def test_a_passphrase_protected_ssh_identity_is_asked_for_as_age_asks(planned, tmp_path):
+    """--identity ~/.ssh/id_ed25519 with a passphrase: asked on the terminal, without echo,
+    and the key age encrypted to its public half opens."""
+    out, _, _ = planned
+    ssh_key = tmp_path / "id_ed25519"
+    subprocess.run(["ssh-keygen", "-q", "-t", "ed25519", "-N", "ssh key words", "-f", ssh_key],
+                   check=True)
+    sealed = tmp_path / "to_ssh.age"
+    subprocess.run([AGE, "-R", str(ssh_key) + ".pub", "-o", sealed, out / "patrol.key"],
+                   check=True, timeout=60)
+    argv = [*PROTEAN, "replay", sealed, "--from", "0", "--to", "120", "--step", "7.5",
+            "--identity", ssh_key]
+    rc, shown = pty_run(argv, [("Passphrase for SSH key", "ssh key words")], env=cli_env())
+    assert rc == 0, shown
+    assert "ssh key words" not in shown
+    assert ([ln for ln in shown.replace("\r", "").splitlines() if ln.startswith("{")]
+            == replay_lines(out / "patrol.key"))
+    rc, shown = pty_run(argv, [("Passphrase for SSH key", "not the words")], env=cli_env())
+    assert rc != 0 and "wrong passphrase for SSH key" in shown and '"t_s"' not in shown
+    one_line_error(run_cli(*argv[3:]), "SSH key", "no terminal")

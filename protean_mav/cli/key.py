@@ -7,13 +7,18 @@ from pathlib import Path
 
 import click
 
-from .key_access import key_access_options, recipient_options, seal_options
+from .key_access import (
+    key_access_options,
+    passphrase_file_option,
+    recipient_options,
+    seal_options,
+)
 
 EPILOG = """\b
 Examples:
   protean-mav key info out/campus/patrol.key
-  protean-mav key share out/campus/patrol.key --to age1ql3z7hjy54pw3hyww5ayyfg7zqgvc7w3j2elw8zmrj2kg5sfn9aqmcac8p \\
-      -R ally_tablet.pub -o ally.key.age
+  protean-mav key share out/campus/patrol.key -R ally_tablet.pub -o ally.key.age \\
+      --to age1ql3z7hjy54pw3hyww5ayyfg7zqgvc7w3j2elw8zmrj2kg5sfn9aqmcac8p
   age -d -i ~/.ssh/id_ed25519 -o patrol.json ally.key.age     # the ally, with the standard tool
   protean-mav replay ally.key.age --identity ~/.ssh/id_ed25519 --at 42.5
   protean-mav key encrypt out/campus/patrol.key --passphrase
@@ -127,15 +132,20 @@ def share(path: Path, to, recipients_files, out: Path, armor: bool, force: bool,
     _write(path, out, seal, unlock, force, same_ok=False)
 
 
+def _output_options(f):
+    """-o/--output (default: replace PATH atomically) and --force."""
+    f = click.option("--force", is_flag=True, help="Overwrite an existing --output file.")(f)
+    return click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
+                        help="Write here (mode 0600) instead of replacing PATH.")(f)
+
+
 @command.command("rewrap", epilog=EPILOG)
 @click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
 @seal_options
 @click.option("--new-passphrase-file", type=click.Path(dir_okay=False, path_type=Path),
               help="File whose first line is the new passphrase (else asked twice on the "
                    "terminal).")
-@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write here instead of replacing PATH.")
-@click.option("--force", is_flag=True, help="Overwrite an existing --output file.")
+@_output_options
 @key_access_options
 def rewrap(path: Path, passphrase: bool, to, recipients_files, armor: bool,
            new_passphrase_file: Path | None, out: Path | None, force: bool, unlock):
@@ -156,19 +166,14 @@ def rewrap(path: Path, passphrase: bool, to, recipients_files, armor: bool,
 @command.command("encrypt", epilog=EPILOG)
 @click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
 @seal_options
-@click.option("--passphrase-file", type=click.Path(dir_okay=False, path_type=Path),
-              help="File whose first line is the passphrase for --passphrase (else "
-                   "$PROTEAN_MAV_PASSPHRASE, else asked twice on the terminal).")
-@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write here instead of replacing PATH.")
-@click.option("--force", is_flag=True, help="Overwrite an existing --output file.")
+@_output_options
+@passphrase_file_option
 def encrypt(path: Path, passphrase: bool, to, recipients_files, armor: bool,
-            passphrase_file: Path | None, out: Path | None, force: bool):
+            out: Path | None, force: bool, unlock):
     """Encrypt a plaintext key (in place, or to --output)."""
     from ..errors import KeyFileError
-    from .key_access import KeyAccess, protection
+    from .key_access import protection
 
-    unlock = KeyAccess(passphrase_file)
     if not (passphrase or to or recipients_files):
         raise KeyFileError("say how to encrypt it: --passphrase, --to or --recipients-file")
     kf = _open(path, unlock, want_sealed=False)
@@ -178,9 +183,7 @@ def encrypt(path: Path, passphrase: bool, to, recipients_files, armor: bool,
 
 @command.command("decrypt", epilog=EPILOG)
 @click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the plaintext key here (mode 0600) instead of replacing PATH.")
-@click.option("--force", is_flag=True, help="Overwrite an existing --output file.")
+@_output_options
 @key_access_options
 def decrypt(path: Path, out: Path | None, force: bool, unlock):
     """Write an encrypted key back as plaintext JSON (mode 0600): the one command that puts

@@ -42,7 +42,7 @@ class KeyAccess:
             yield given
             return
         yield from list(self._accepted)  # serve: one passphrase for several keys, asked once
-        yield ask_hidden(f"Passphrase for {name}: ", name)
+        yield ask_hidden(f"Passphrase for {name}: ", _no_terminal(name))
 
     def accepted(self, passphrase: str) -> None:
         if passphrase not in self._accepted:
@@ -52,7 +52,12 @@ class KeyAccess:
         if self._identities is None:
             from ..encryption import read_identities
 
-            self._identities = [i for f in self.identity_files for i in read_identities(f)]
+            def ask(prompt: str) -> str:  # a protected SSH key's passphrase, as age asks it
+                return ask_hidden(prompt, "no terminal to ask the SSH key's passphrase on: "
+                                          "use an age identity or an unprotected SSH key")
+
+            self._identities = [i for f in self.identity_files
+                                for i in read_identities(f, ask)]
         return self._identities
 
     def identity_names(self) -> str:
@@ -77,12 +82,12 @@ class KeyAccess:
             return read_passphrase_file(from_file)
         if reuse_given and self.given_passphrase() is not None:
             return self.given_passphrase()  # type: ignore[return-value]
-        first = ask_hidden(f"New passphrase for {target}: ", str(target))
+        first = ask_hidden(f"New passphrase for {target}: ", _no_terminal(target))
         if not first:
             from ..errors import KeyFileError
 
             raise KeyFileError("an empty passphrase protects nothing; nothing written")
-        if ask_hidden("Repeat the passphrase: ", str(target)) != first:
+        if ask_hidden("Repeat the passphrase: ", _no_terminal(target)) != first:
             from ..errors import KeyFileError
 
             raise KeyFileError("the two passphrases differ; nothing written")
@@ -99,15 +104,19 @@ def has_terminal() -> bool:
     return True
 
 
-def ask_hidden(prompt: str, name: str) -> str:
-    """Ask on the controlling terminal with echo off (getpass); a clear error without one,
-    rather than getpass's fallback to an echoing stdin."""
+def ask_hidden(prompt: str, without_terminal: str) -> str:
+    """Ask on the controlling terminal with echo off (getpass); without one, the error
+    ``without_terminal`` rather than getpass's fallback to an echoing stdin."""
     if not has_terminal():
         from ..errors import KeyFileError
 
-        raise KeyFileError(f"{name} needs a passphrase and there is no terminal to ask it "
-                           f"on: give --passphrase-file FILE or set {PASSPHRASE_ENV}")
+        raise KeyFileError(without_terminal)
     return getpass.getpass(prompt)
+
+
+def _no_terminal(name) -> str:
+    return (f"{name} needs a passphrase and there is no terminal to ask it on: give "
+            f"--passphrase-file FILE or set {PASSPHRASE_ENV}")
 
 
 def read_passphrase_file(path: Path) -> str:
