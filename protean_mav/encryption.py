@@ -237,7 +237,7 @@ def _unlocked_ssh_key(data: bytes, passphrase: str, p: Path) -> bytes:
     """A passphrase-protected OpenSSH private key, unlocked in memory for pyrage (which reads
     only unprotected ones): cryptography decrypts it (bcrypt-pbkdf, the OpenSSH format) and
     writes it back unprotected, to a bytes object, never to a file."""
-    from cryptography.hazmat.primitives import serialization as ser
+    from cryptography.hazmat.primitives import serialization as ser  # 110 ms: only here
 
     try:
         key = ser.load_ssh_private_key(data, passphrase.encode("utf-8"))

@@ -139,6 +139,9 @@ def test_no_long_module_without_a_reason():
 LAZY_IMPORTS: dict[tuple[str, str], str] = {
     ("protean_mav/mavlink/link.py", "pymavlink"):
         "MAVLINK20=1 must be in the environment before pymavlink is first imported",
+    ("protean_mav/encryption.py", "cryptography"):
+        "110 ms to import, for every command that reads a key; needed only to unlock a "
+        "passphrase-protected SSH identity",
 }
 
 
