@@ -52,12 +52,14 @@ class KeyAccess:
         if self._identities is None:
             from ..encryption import read_identities
 
-            def ask(prompt: str) -> str:  # a protected SSH key's passphrase, as age asks it
-                return ask_hidden(prompt, "no terminal to ask the SSH key's passphrase on: "
-                                          "use an age identity or an unprotected SSH key")
+            def asker(f: Path):  # a protected SSH key's passphrase, asked as age asks it
+                return lambda prompt: ask_hidden(
+                    prompt, f"identity {f} is a passphrase-protected SSH key and there is no "
+                            "terminal to ask its passphrase on: use an age identity or an "
+                            "unprotected SSH key")
 
             self._identities = [i for f in self.identity_files
-                                for i in read_identities(f, ask)]
+                                for i in read_identities(f, asker(f))]
         return self._identities
 
     def identity_names(self) -> str:
