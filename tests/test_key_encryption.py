@@ -9,112 +9,29 @@ read from a --passphrase-file, never given on a command line.
 from __future__ import annotations
 
 import json
-import os
-import pty
-import select
 import shutil
-import signal
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import pytest
-from cli_helpers import MISSIONS, ROOT
+from cli_helpers import MISSIONS
+from key_helpers import (
+    AGE,
+    PROTEAN,
+    cli_env,
+    files_holding,
+    listing,
+    needs_age,
+    one_line_error,
+    pty_run,
+    run_cli,
+    secret_file,
+)
 
-AGE = shutil.which("age")
-#: Skipped on a developer's machine without age; in CI (.ci/run installs it) a missing age
-#: fails instead, so a green CI cannot hide the judge's absence.
-needs_age = pytest.mark.skipif(AGE is None and not os.environ.get("CI"),
-                               reason="age absent (apt-get install age)")
 PASSPHRASE = "correct horse battery staple"
 MISSION = MISSIONS / "case1_octagon.geojson"
-
-
-def pty_run(argv, answers=(), *, cwd=None, env=None, timeout_s=90.0, at_prompt=None):
-    """Run ``argv`` with a new pseudo-terminal as its controlling terminal (what a person's
-    shell gives it). For each (prompt, text) of ``answers``: wait until ``prompt`` appears in
-    the output, then type ``text`` and Enter. ``at_prompt(pid)`` is called once, while the
-    program waits at its first prompt. -> (exit code, everything the terminal showed)."""
-    pid, fd = pty.fork()
-    if pid == 0:  # the child
-        try:
-            if cwd is not None:
-                os.chdir(cwd)
-            os.execvpe(argv[0], [str(a) for a in argv], dict(os.environ if env is None else env))
-        finally:
-            os._exit(127)
-    out, pos, pending = b"", 0, list(answers)
-    deadline = time.monotonic() + timeout_s
-    finished = False
-    try:
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise AssertionError(f"{argv[:3]} timed out; the terminal showed {out!r}")
-            ready, _, _ = select.select([fd], [], [], left)
-            if not ready:
-                continue
-            try:
-                chunk = os.read(fd, 4096)
-            except OSError:  # EIO: the child has closed the terminal
-                break
-            if not chunk:
-                break
-            out += chunk
-            while pending:
-                at = out.find(pending[0][0].encode(), pos)
-                if at < 0:
-                    break
-                pos = at + len(pending[0][0])
-                if at_prompt is not None:
-                    at_prompt(pid)
-                    at_prompt = None
-                os.write(fd, pending.pop(0)[1].encode() + b"\n")
-        finished = True
-    finally:
-        if not finished:  # timed out or failed: it must not outlive the test
-            os.kill(pid, signal.SIGKILL)
-        _, status = os.waitpid(pid, 0)  # after EOF on its terminal the child is exiting
-        os.close(fd)
-    return os.waitstatus_to_exitcode(status), out.decode("utf-8", "replace")
-
-
-PROTEAN = [sys.executable, "-m", "protean_mav"]
-
-
-def cli_env(**extra) -> dict:
-    env = dict(os.environ, MPLBACKEND="Agg", **extra)
-    if "PROTEAN_MAV_PASSPHRASE" not in extra:
-        env.pop("PROTEAN_MAV_PASSPHRASE", None)
-    return env
-
-
-def run_cli(*args, check=False, timeout=120, env=None) -> subprocess.CompletedProcess:
-    """protean-mav in a session of its own: no controlling terminal, so nothing can prompt
-    (as under CI or a service manager); passphrases come from files here."""
-    proc = subprocess.run([*PROTEAN, *map(str, args)], capture_output=True, text=True,
-                          env=env or cli_env(), timeout=timeout, cwd=ROOT,
-                          stdin=subprocess.DEVNULL, start_new_session=True)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"protean-mav {' '.join(map(str, args))} failed:\n{proc.stderr}")
-    return proc
-
-
-def secret_file(path: Path, text: str) -> Path:
-    path.write_text(text)
-    path.chmod(0o600)
-    return path
-
-
-def one_line_error(proc, *words) -> str:
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert proc.returncode != 0 and len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
-    for w in words:
-        assert w in lines[0], lines[0]
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -150,28 +67,6 @@ def replay_lines(key: Path, *extra: str) -> list[str]:
     proc = run_cli("replay", key, "--from", "0", "--to", "120", "--step", "7.5", *extra)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout.splitlines()
-
-
-def listing(folder: Path) -> dict:
-    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
-            for p in sorted(folder.rglob("*")) if p.is_file()}
-
-
-def files_holding(roots, needle: str, since_ns: int) -> list[str]:
-    """Files under ``roots`` modified since ``since_ns`` whose bytes contain ``needle``
-    (in any case), however they were written."""
-    hits = []
-    for root in roots:
-        for p in Path(root).rglob("*"):
-            try:
-                if not p.is_file() or p.stat().st_mtime_ns < since_ns:
-                    continue
-                data = p.read_bytes().lower()
-            except OSError:
-                continue  # another user's file, or gone meanwhile
-            if needle.lower().encode() in data:
-                hits.append(str(p))
-    return hits
 
 
 # ---- 1. interoperability with the real age CLI, both ways ----------------------------------

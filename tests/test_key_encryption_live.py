@@ -8,7 +8,7 @@ import json
 import time
 
 import pytest
-from test_key_encryption import files_holding, one_line_error, run_cli, secret_file
+from key_helpers import files_holding, one_line_error, run_cli, secret_file
 from test_timekeeper import yard_mission
 from upload_helpers import Sitl
 from web_helpers import Serve
