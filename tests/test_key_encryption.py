@@ -484,3 +484,20 @@ def test_a_passphrase_protected_ssh_identity_is_asked_for_as_age_asks(planned, t
     rc, shown = pty_run(argv, [("Passphrase for SSH key", "not the words")], env=cli_env())
     assert rc != 0 and "wrong passphrase for SSH key" in shown and '"t_s"' not in shown
     one_line_error(run_cli(*argv[3:]), "SSH key", "no terminal")
+
+
+def test_plan_passphrase_on_a_plaintext_key_encrypts_it_in_place(planned, tmp_path):
+    out, raw, hx = planned
+    key = tmp_path / "k.key"
+    key.write_bytes(raw)
+    key.chmod(0o600)
+    pw = secret_file(tmp_path / "pw", PASSPHRASE)
+    proc = run_cli("plan", MISSION, "-o", tmp_path / "o", "--key", key, "--passphrase",
+                   "--passphrase-file", pw, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert key.read_bytes().startswith(b"age-encryption.org/v1\n-> scrypt ")
+    assert hx.encode() not in key.read_bytes()
+    assert json.loads(proc.stdout)["key_fingerprint"] == json.loads(
+        run_cli("key", "info", out / "patrol.key", "--json", check=True).stdout)["fingerprint"]
+    for f in ("mission.plan", "mission.waypoints", "path.geojson"):
+        assert (tmp_path / "o" / f).read_bytes() == (out / f).read_bytes()
