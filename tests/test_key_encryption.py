@@ -457,7 +457,7 @@ def test_plan_binds_a_passphrase_keygen_key_and_keeps_it_sealed(tmp_path):
                               check=True).stdout)
     assert info["mission"] and info["fingerprint"] == json.loads(proc.stdout)["key_fingerprint"]
     from protean_mav.cli.key_access import KeyAccess
-    from protean_mav.key import open_key
+    from protean_mav.planning.key import open_key
 
     hx = open_key(before, KeyAccess(pw)).key.keyed_secret.hex()
     assert not files_holding([tmp_path], hx, 0)

@@ -8,8 +8,8 @@ import json
 import time
 
 import pytest
+from conftest import yard_mission
 from key_helpers import files_holding, one_line_error, run_cli, secret_file
-from test_timekeeper import yard_mission
 from upload_helpers import Sitl
 from web_helpers import Serve
 
@@ -59,7 +59,7 @@ def test_command_post_and_time_keeper_run_from_an_encrypted_key(tmp_path):
         one_line_error(run_cli("serve", "--connect", sitl.url, "--key", out, "--port", "0",
                                "--passphrase-file", bad), "wrong passphrase")
     from protean_mav.cli.key_access import KeyAccess
-    from protean_mav.key import open_key
+    from protean_mav.planning.key import open_key
 
     hx = open_key(key, KeyAccess(pw)).key.keyed_secret.hex()
     assert files_holding([tmp_path], hx, 0) == []

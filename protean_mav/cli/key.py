@@ -51,7 +51,7 @@ def info(path: Path, as_json: bool, unlock):
     An encrypted key is opened as every command opens one; a key encrypted to recipients is
     described from its header alone when no --identity is given."""
     from ..encryption import is_sealed, read_envelope
-    from ..key import open_key
+    from ..planning.key import open_key
     from .key_access import has_terminal
 
     try:
@@ -100,13 +100,13 @@ def info(path: Path, as_json: bool, unlock):
 
 def _contents(key) -> dict:
     """The key's public facts (no secret)."""
-    from ..key import FORMAT
+    from ..planning.key import FORMAT
 
     out = {"format": FORMAT, "version": 2 if key.source == "keyed" else 1,
            "source": key.source, "fingerprint": key.fingerprint(),
            "start_utc": key.start_utc, "mission": None, "vehicle": None, "laps": None}
     if key.mission is not None:
-        from ..geo import parse_mission
+        from ..mission.geojson import parse_mission
 
         geo = parse_mission(key.mission, source="key")
         out.update(mission=geo.name, vehicle=geo.params.vehicle, laps=geo.params.laps)
@@ -195,7 +195,7 @@ def decrypt(path: Path, out: Path | None, force: bool, unlock):
 def _open(path: Path, unlock, want_sealed: bool):
     from ..encryption import is_sealed
     from ..errors import KeyFileError
-    from ..key import open_key
+    from ..planning.key import open_key
 
     try:
         sealed = is_sealed(path.read_bytes())
@@ -215,7 +215,7 @@ def _write(path: Path, target: Path, seal, unlock, force: bool, same_ok: bool,
     """Open ``path`` (unless ``opened``), write its key to ``target`` sealed by ``seal``
     (None: plaintext), say what was written."""
     from ..errors import KeyFileError
-    from ..key import open_key, save_key
+    from ..planning.key import open_key, save_key
 
     same = target.resolve() == path.resolve() if target.exists() else False
     if same and not same_ok:

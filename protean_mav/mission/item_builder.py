@@ -12,7 +12,7 @@ asks for another altitude reference. MISSION_ITEM_INT carries x/y of every globa
 int32 degE7, frame 3 included; frame 3 is also the frame QGroundControl and Mission Planner
 edit as "relative" (frame 6 is shown raw or blank), and ArduPilot reports frame 6 back as 3
 anyway (docs/formats.md). Commands without a position use MAV_FRAME_MISSION. The home item
-(ArduPilot's item 0) is separate: ``protean_mav.items.home_item``.
+(ArduPilot's item 0) is separate: ``protean_mav.mission.items.home_item``.
 
 Yaw (param4 of NAV_WAYPOINT / NAV_TAKEOFF) is 0, not NaN: ArduPilot's AP_Mission keeps only
 param1 of these commands on Rover and Copter, so the value never reaches the vehicle, and a
@@ -26,9 +26,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import InfeasibleMissionError, MissionInputError
+from ..errors import InfeasibleMissionError, MissionInputError
 from .items import MissionItem, deg_to_e7, lon_to_e7
-from .mavlink.mission_protocol.constants import (
+from .mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
@@ -40,7 +40,7 @@ from .mavlink.mission_protocol.constants import (
     MAV_FRAME_MISSION,
     MAV_MISSION_TYPE_FENCE,
 )
-from .patrol import VEHICLES
+from .spec import VEHICLES
 
 #: MAVLink mission sequence numbers are uint16; ArduPilot also keeps item 0 for home.
 MAX_MISSION_ITEMS = 65535
