@@ -307,12 +307,16 @@ class _RoverFlight:
         rule has a closed form (accelerating, cruising, braking at a dt per step), ending
         at the acceptance circle if it comes first. True when the circle was entered, False
         when the run ended before it, None when no such run starts here (the caller takes
-        one step)."""
+        one step). Every run end is the root of a linear or quadratic equation in the step
+        number, checked on the integers next to it."""
         d0 = math.hypot(gx - self.x, gy - self.y)
         if d0 <= r:
             return None
         v0, dv, dt, a, cruise = self.v, self.dv, self.dt, self.a, self.cruise
-        A0 = min(cruise, math.sqrt(e * e + 2.0 * a * d0))
+        e2 = e * e
+        A0 = math.sqrt(e2 + 2.0 * a * d0)
+        if A0 > cruise:
+            A0 = cruise
         if v0 + dv <= A0:
             inc = dv  # accelerating
         elif v0 == cruise and A0 == cruise:
@@ -321,35 +325,49 @@ class _RoverFlight:
             inc = -dv  # braking above the braking curve
         else:
             return None
+        half = 0.5 * inc
 
         def s(j: int) -> float:  # distance covered in j steps
-            return dt * (j * v0 + inc * j * (j + 1) * 0.5)
+            return dt * (j * v0 + half * j * (j + 1))
 
-        def holds(j: int) -> bool:  # step j (taken from state j-1) keeps the rule
-            vj = v0 + j * inc
-            want = min(cruise, math.sqrt(e * e + 2.0 * a * max(d0 - s(j - 1), 0.0)))
-            if inc > 0:
-                return vj <= want
-            if inc == 0:
-                return want >= cruise
-            return vj >= want  # then f(j) of the module docstring grows: true from here on
+        # the run's rule: the last step n that keeps it (unbounded while braking: f(j) of
+        # the module docstring grows, so a rover above the braking curve stays above it)
+        if inc > 0:
+            # v0 + j dv <= cruise, and (v0 + j dv)^2 <= e^2 + 2 a (d0 - s(j - 1))
+            def holds(j: int) -> bool:
+                vj = v0 + j * inc
+                return vj <= cruise and vj * vj <= e2 + 2.0 * a * (d0 - s(j - 1))
 
-        # the circle: the first j with s(j) >= d0 - r, if the speed gets there
-        if inc < 0:
-            stop = int(v0 / dv)  # the speed would reach zero
-            reach = s(stop) >= d0 - r
-            cap = stop
+            qa = dv * dv + a * dt * dv
+            qb = 2.0 * v0 * dv + 2.0 * a * dt * v0 - a * dt * dv
+            qc = v0 * v0 - e2 - 2.0 * a * d0 - 2.0 * a * dt * v0
+            root = (-qb + math.sqrt(max(0.0, qb * qb - 4.0 * qa * qc))) / (2.0 * qa)
+            guess = min((cruise - v0) / dv, root)
+            n = self._last_on_integers(holds, guess)
+        elif inc == 0:
+            def holds(j: int) -> bool:
+                return e2 + 2.0 * a * (d0 - (j - 1) * cruise * dt) >= cruise * cruise
+
+            n = self._last_on_integers(
+                holds, 1.0 + (d0 - (cruise * cruise - e2) / (2.0 * a)) / (cruise * dt))
         else:
-            reach, cap = True, max(1, int(self._steps_for(v0, inc, d0 - r)))
-        if reach:
-            cap = self._first_true(lambda j: s(j) >= d0 - r, max(1, cap))
-        n = self._last_true(holds, cap)
+            n = 1 << 62
         if n < 1:
             return None
-        steps = min(n, self.max_steps - self.k)
+        # the circle: the first j with s(j) >= d0 - r (braking always gets there: its speed
+        # stays above sqrt(2 a r) > 0 outside the circle)
+        target = d0 - r
+        if inc == 0:
+            jc = target / (dt * v0)
+        else:
+            qb = v0 + half
+            disc = qb * qb + 2.0 * inc * target / dt
+            jc = (-qb + math.sqrt(max(0.0, disc))) / inc if disc >= 0 else 1e18
+        jc = self._first_on_integers(lambda j: s(j) >= target, jc)
+        steps = min(n, jc, self.max_steps - self.k)
         if steps < 1:
             return None
-        inside = reach and steps == cap and abs(d0 - s(steps)) <= r
+        inside = steps == jc and d0 - s(steps) >= -r
         ux, uy = (gx - self.x) / d0, (gy - self.y) / d0
         self._record_line(ux, uy, v0, inc)
         dist = s(steps)
@@ -360,46 +378,26 @@ class _RoverFlight:
         self.k += steps
         return inside
 
-    def _steps_for(self, v0: float, inc: float, dist: float) -> float:
-        """Real j with dt (j v0 + inc j (j + 1) / 2) = dist (a first guess)."""
-        if dist <= 0:
-            return 1.0
-        if inc == 0:
-            return dist / (self.dt * v0)
-        # inc/2 j^2 + (v0 + inc/2) j - dist/dt = 0
-        qa, qb, qc = 0.5 * inc, v0 + 0.5 * inc, -dist / self.dt
-        return (-qb + math.sqrt(qb * qb - 4.0 * qa * qc)) / (2.0 * qa)
+    @staticmethod
+    def _last_on_integers(holds, guess: float) -> int:
+        """Largest n >= 0 with holds(n) (holds true up to some n, false after), from a
+        real-valued guess of it: the integers next to the guess are checked and moved."""
+        n = max(0, min(int(guess), 1 << 40))
+        while n > 0 and not holds(n):
+            n -= 1
+        while holds(n + 1):
+            n += 1
+        return n
 
     @staticmethod
-    def _first_true(pred, guess: int) -> int:
-        """Smallest j >= 1 with pred(j), for a predicate false then true that is true at
-        some j (guess: near it)."""
-        lo, hi = 0, max(1, guess)  # pred(lo) false (lo = 0 stands for "before")
-        while not pred(hi):
-            lo, hi = hi, hi * 2
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if pred(mid):
-                hi = mid
-            else:
-                lo = mid
-        return hi
-
-    @staticmethod
-    def _last_true(holds, cap: int) -> int:
-        """Largest n in 0..cap with holds(1..n) all true, for a predicate true then false."""
-        if cap < 1 or not holds(1):
-            return 0
-        if holds(cap):
-            return cap
-        lo, hi = 1, cap
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if holds(mid):
-                lo = mid
-            else:
-                hi = mid
-        return lo
+    def _first_on_integers(pred, guess: float) -> int:
+        """Smallest j >= 1 with pred(j) (false below some j, true from it on)."""
+        j = max(1, min(int(math.ceil(guess)) if guess < 1e18 else 1 << 40, 1 << 40))
+        while j > 1 and pred(j - 1):
+            j -= 1
+        while not pred(j):
+            j += 1
+        return j
 
     def _turning(self, gx: float, gy: float, r: float, e: float) -> bool | None:
         """Turning at the yaw-rate limit (heading error beyond one step's turn) while the
@@ -438,12 +436,15 @@ class _RoverFlight:
         n = 0
         left = self.max_steps - self.k
         inside = False
-        half_pi = 0.5 * math.pi
-        pi, two_pi = math.pi, _TWO_PI
-        atan2, sqrt, hypot, cos = math.atan2, math.sqrt, math.hypot, math.cos
+        # The heading error and its cosine after the turn without atan2 or cos: with the
+        # course as the unit vector w and the goal at (dx, dy), w x (dx, dy) = D sin(err)
+        # and w . (dx, dy) = D cos(err), so rotating that pair by -turn gives
+        # D sin(err - turn) and D cos(err - turn): the same quantities the follower
+        # computes with atan2 and cos, to rounding.
+        cm, sm = math.cos(mt), math.sin(mt)
+        sqrt = math.sqrt
         wr, wi = w.real, w.imag
         zr, zi = z.real, z.imag
-        yaw = yaw0
         while n < left:
             # the step from state n (its rule holds), then the state after it
             n += 1
@@ -452,21 +453,23 @@ class _RoverFlight:
             x += v * wr * dt
             y += v * wi * dt
             dx, dy = gx - x, gy - y
-            if dx * dx + dy * dy <= r2:
+            d2 = dx * dx + dy * dy
+            if d2 <= r2:
                 inside = True
                 break
-            yaw += turn
-            serr = sign * ((atan2(dy, dx) - yaw + pi) % two_pi - pi)
-            if serr <= mt:
-                break
-            rem = serr - mt
-            if rem >= half_pi:
+            cr = sign * (wr * dy - wi * dx)  # D sin(sign err)
+            dp = wr * dx + wi * dy  # D cos(err)
+            if cr < 0.0 or cr * cm - dp * sm <= 0.0:
+                break  # sign err <= mt: the turn is no longer at the rate limit
+            rc = dp * cm + cr * sm  # D cos(err - turn)
+            if rc <= 0.0:
                 want = 0.0
             else:
-                want = sqrt(ee2 + a2 * hypot(dx, dy))
+                dist = sqrt(d2)
+                want = sqrt(ee2 + a2 * dist)
                 if want > cruise:
                     want = cruise
-                want *= cos(rem)
+                want *= rc / dist
             if inc > 0:
                 if v + dv > want:
                     break
