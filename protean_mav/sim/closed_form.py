@@ -432,44 +432,47 @@ class _RoverFlight:
             return None
         z = self._z[sign]
         w = complex(math.cos(yaw0), math.sin(yaw0))
-        v = v0
         n = 0
         left = self.max_steps - self.k
         inside = False
-        # The heading error and its cosine after the turn without atan2 or cos: with the
-        # course as the unit vector w and the goal at (dx, dy), w x (dx, dy) = D sin(err)
-        # and w . (dx, dy) = D cos(err), so rotating that pair by -turn gives
-        # D sin(err - turn) and D cos(err - turn): the same quantities the follower
-        # computes with atan2 and cos, to rounding.
-        cm, sm = math.cos(mt), math.sin(mt)
+        # The heading error after this step's turn without atan2 or cos: that turned course
+        # is the next step's, w' = w z, and with the goal at (dx, dy),
+        # w' x (dx, dy) = D sin(err - turn), w' . (dx, dy) = D cos(err - turn), the
+        # quantities the follower computes with atan2 and cos, to rounding. The turn stays
+        # at the rate limit while sign (err - turn) lies in (0, pi - mt] (sign err in
+        # (mt, pi]: beyond pi the error wraps to the other side).
         sqrt = math.sqrt
-        wr, wi = w.real, w.imag
+        wr, wi = w.real * z.real - w.imag * z.imag, w.real * z.imag + w.imag * z.real
         zr, zi = z.real, z.imag
+        vdt, idt = v0 * dt, inc * dt
         while n < left:
-            # the step from state n (its rule holds), then the state after it
+            # the step from state n (its rule holds) along w, then the state after it
             n += 1
-            v += inc
-            wr, wi = wr * zr - wi * zi, wr * zi + wi * zr
-            x += v * wr * dt
-            y += v * wi * dt
+            vdt += idt
+            x += vdt * wr
+            y += vdt * wi
             dx, dy = gx - x, gy - y
             d2 = dx * dx + dy * dy
             if d2 <= r2:
                 inside = True
                 break
-            cr = sign * (wr * dy - wi * dx)  # D sin(sign err)
-            dp = wr * dx + wi * dy  # D cos(err)
-            if cr < 0.0 or cr * cm - dp * sm <= 0.0:
+            pr, pi_ = wr, wi  # this step's course, then the next one's
+            wr, wi = pr * zr - pi_ * zi, pr * zi + pi_ * zr
+            sn = sign * (wr * dy - wi * dx)  # D sin(sign (err - turn))
+            cs = wr * dx + wi * dy  # D cos(err - turn)
+            if sn <= 0.0:
                 break  # sign err <= mt: the turn is no longer at the rate limit
-            rc = dp * cm + cr * sm  # D cos(err - turn)
-            if rc <= 0.0:
+            if cs <= 0.0:
+                if sign * (pr * dy - pi_ * dx) < 0.0:
+                    break  # sign err beyond pi: it wrapped to the other side
                 want = 0.0
             else:
                 dist = sqrt(d2)
                 want = sqrt(ee2 + a2 * dist)
                 if want > cruise:
                     want = cruise
-                want *= rc / dist
+                want *= cs / dist
+            v = v0 + n * inc
             if inc > 0:
                 if v + dv > want:
                     break
