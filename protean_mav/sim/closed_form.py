@@ -432,55 +432,8 @@ class _RoverFlight:
             return None
         z = self._z[sign]
         w = complex(math.cos(yaw0), math.sin(yaw0))
-        n = 0
-        left = self.max_steps - self.k
-        inside = False
-        # The heading error after this step's turn without atan2 or cos: that turned course
-        # is the next step's, w' = w z, and with the goal at (dx, dy),
-        # w' x (dx, dy) = D sin(err - turn), w' . (dx, dy) = D cos(err - turn), the
-        # quantities the follower computes with atan2 and cos, to rounding. The turn stays
-        # at the rate limit while sign (err - turn) lies in (0, pi - mt] (sign err in
-        # (mt, pi]: beyond pi the error wraps to the other side).
-        sqrt = math.sqrt
-        wr, wi = w.real * z.real - w.imag * z.imag, w.real * z.imag + w.imag * z.real
-        zr, zi = z.real, z.imag
-        vdt, idt = v0 * dt, inc * dt
-        while n < left:
-            # the step from state n (its rule holds) along w, then the state after it
-            n += 1
-            vdt += idt
-            x += vdt * wr
-            y += vdt * wi
-            dx, dy = gx - x, gy - y
-            d2 = dx * dx + dy * dy
-            if d2 <= r2:
-                inside = True
-                break
-            pr, pi_ = wr, wi  # this step's course, then the next one's
-            wr, wi = pr * zr - pi_ * zi, pr * zi + pi_ * zr
-            sn = sign * (wr * dy - wi * dx)  # D sin(sign (err - turn))
-            cs = wr * dx + wi * dy  # D cos(err - turn)
-            if sn <= 0.0:
-                break  # sign err <= mt: the turn is no longer at the rate limit
-            if cs <= 0.0:
-                if sign * (pr * dy - pi_ * dx) < 0.0:
-                    break  # sign err beyond pi: it wrapped to the other side
-                want = 0.0
-            else:
-                dist = sqrt(d2)
-                want = sqrt(ee2 + a2 * dist)
-                if want > cruise:
-                    want = cruise
-                want *= cs / dist
-            v = v0 + n * inc
-            if inc > 0:
-                if v + dv > want:
-                    break
-            elif inc < 0:
-                if v - dv < want:
-                    break
-            elif want != 0.0:
-                break
+        n, inside = _turn_run(sign, w, z, x, y, gx, gy, v0, inc, dv, dt, ee2, a2, r2, cruise,
+                              self.max_steps - self.k)
         if n == 0:
             return None
         self._record_arc(turn, v0, inc)
@@ -491,3 +444,92 @@ class _RoverFlight:
         self.v = v0 + n * inc
         self.k += n
         return inside
+
+
+def _turn_run(sign: float, w: complex, z: complex, x: float, y: float, gx: float, gy: float,
+              v0: float, inc: float, dv: float, dt: float, ee2: float, a2: float, r2: float,
+              cruise: float, left: int) -> tuple[int, bool]:
+    """The steps of a turning run (course w z^j, speed v0 + j inc) and whether it ends
+    inside the circle, the run's rule checked at every step in plain floats.
+
+    The heading error after a step's turn without atan2 or cos: that turned course is the
+    next step's, w' = w z, and with the goal at (dx, dy), w' x (dx, dy) = D sin(err - turn),
+    w' . (dx, dy) = D cos(err - turn), the quantities the follower computes with atan2 and
+    cos, to rounding. The turn stays at the rate limit while sign (err - turn) lies in
+    (0, pi - mt] (sign err in (mt, pi]: beyond pi the error wraps to the other side).
+    A right turn (sign -1) is solved as the left turn of the mirror image (y -> -y, exact
+    in floats: every product below only changes sign), so the loop has one sense; it has
+    one speed rule too (accelerating, braking; pivoting at rest in the general loop), the
+    rule's test folded into the loop (this is the hot loop of a zig-zag's schedule)."""
+    if sign < 0:
+        y, gy, w, z = -y, -gy, w.conjugate(), z.conjugate()
+    sqrt = math.sqrt
+    zr, zi = z.real, z.imag
+    wr, wi = w.real * zr - w.imag * zi, w.real * zi + w.imag * zr
+    vdt, idt = v0 * dt, inc * dt
+    n = 0
+    if inc > 0:
+        vd = v0 + dv  # v_n + dv, as v0 + n inc + dv
+        while n < left:
+            n += 1
+            vdt += idt
+            x += vdt * wr
+            y += vdt * wi
+            dx, dy = gx - x, gy - y
+            d2 = dx * dx + dy * dy
+            if d2 <= r2:
+                return n, True
+            pr, pi_ = wr, wi  # this step's course, then the next one's
+            wr, wi = pr * zr - pi_ * zi, pr * zi + pi_ * zr
+            if wr * dy - wi * dx <= 0.0:
+                return n, False  # err <= mt: the turn is no longer at the rate limit
+            cs = wr * dx + wi * dy  # D cos(err - turn)
+            if cs <= 0.0:
+                return n, False  # wraps (pr x d < 0), or want = 0 < v + dv
+            dist = sqrt(d2)
+            want = sqrt(ee2 + a2 * dist)
+            if want > cruise:
+                want = cruise
+            if v0 + n * inc + dv > want * (cs / dist):
+                return n, False
+        return n, False
+    if inc < 0:
+        while n < left:
+            n += 1
+            vdt += idt
+            x += vdt * wr
+            y += vdt * wi
+            dx, dy = gx - x, gy - y
+            d2 = dx * dx + dy * dy
+            if d2 <= r2:
+                return n, True
+            pr, pi_ = wr, wi
+            wr, wi = pr * zr - pi_ * zi, pr * zi + pi_ * zr
+            if wr * dy - wi * dx <= 0.0:
+                return n, False
+            cs = wr * dx + wi * dy
+            if cs <= 0.0:
+                if pr * dy - pi_ * dx < 0.0:
+                    return n, False  # err beyond pi: it wrapped to the other side
+                if v0 + n * inc - dv < 0.0:
+                    return n, False  # want = 0
+                continue
+            dist = sqrt(d2)
+            want = sqrt(ee2 + a2 * dist)
+            if want > cruise:
+                want = cruise
+            if v0 + n * inc - dv < want * (cs / dist):
+                return n, False
+        return n, False
+    while n < left:  # pivoting at rest: the position stays, the rule is want == 0
+        n += 1
+        pr, pi_ = wr, wi
+        wr, wi = pr * zr - pi_ * zi, pr * zi + pi_ * zr
+        dx, dy = gx - x, gy - y
+        if dx * dx + dy * dy <= r2:
+            return n, True
+        if wr * dy - wi * dx <= 0.0:
+            return n, False
+        if wr * dx + wi * dy > 0.0 or pr * dy - pi_ * dx < 0.0:
+            return n, False  # want > 0, or wrapped
+    return n, False
