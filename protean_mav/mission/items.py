@@ -104,8 +104,12 @@ def home_item(home_lonlat: Sequence[float], alt_m: float | None) -> MissionItem:
 
 def renumber(items: Sequence[MissionItem], mission_type: int = MAV_MISSION_TYPE_MISSION,
              first_seq: int = 0) -> list[MissionItem]:
-    """``items`` as one plan of ``mission_type``, numbered from ``first_seq``."""
-    return [replace(it, seq=first_seq + i, mission_type=mission_type)
+    """``items`` as one plan of ``mission_type``, numbered from ``first_seq``. (Built field
+    by field: ``dataclasses.replace`` costs several times more, and a lap of a 12 km
+    perimeter has 6,000 items.)"""
+    return [MissionItem(first_seq + i, it.frame, it.command, it.current, it.autocontinue,
+                        it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z,
+                        mission_type)
             for i, it in enumerate(items)]
 
 

@@ -52,11 +52,12 @@ def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
 
 
 def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
-                     source=None) -> PlannedMission:
+                     source=None, check=None) -> PlannedMission:
     """Plan a GeoMission with the cat-map state (x0, y0), or with an entropy ``source`` of
     protean_mav.chaos (what ``MissionKey.entropy()`` returns). The source's
     ``key_version`` (that of its key; the newest for a bare state) picks the recipe of the
-    points and of the kinematic schedule (protean_mav.planning.key)."""
+    points and of the kinematic schedule (protean_mav.planning.key). ``check(planned)``, if
+    given, runs before the schedule is flown (a check that may refuse the key)."""
 
     if source is None:
         source = CatMapSource(x0, y0)
@@ -129,6 +130,8 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
         alpha_selected=selected,
         alpha_max_m=alpha_max_m,
     )
+    if check is not None:
+        check(planned)
     if schedule_timing(resolved) == "kinematic":
         version = getattr(source, "key_version", NEWEST_KEY_VERSION)
         planned = replace(planned, track=kinematic_track(planned, version))
@@ -169,9 +172,8 @@ def plan_new_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
     """Plan a mission read from a file (what `plan` runs): defaults resolved and recorded
     (``resolve_new_mission``), then the checks that only a new plan makes. The entropy is
     the cat-map state (x0, y0) or a ``source`` as for ``plan_geo_mission``."""
-    planned = plan_geo_mission(resolve_new_mission(geo), x0, y0, source=source)
-    check_acceptance_radius(planned)
-    return planned
+    return plan_geo_mission(resolve_new_mission(geo), x0, y0, source=source,
+                            check=check_acceptance_radius)
 
 
 def check_acceptance_radius(planned: PlannedMission) -> None:
