@@ -23,13 +23,17 @@ from .errors import MissionInputError, ProteanError
 from .frame import LocalFrame
 from .key import MissionKey, load_key
 from .pipeline import PlannedMission, planned_from_key
-from .start_time import parse_utc, read_start_file
+from .start_time import MissionStart, parse_utc, read_start
 
 
 class Replay:
-    def __init__(self, planned: PlannedMission, start_utc: str | None = None):
+    def __init__(self, planned: PlannedMission, start_utc: str | MissionStart | None = None):
         self.planned = planned
-        self.start: datetime | None = parse_utc(start_utc) if start_utc else None
+        #: the start with the clock it was taken on (start.json), or a UTC start, or None
+        self.start_record: MissionStart | None = (
+            start_utc if isinstance(start_utc, MissionStart)
+            else MissionStart(parse_utc(start_utc)) if start_utc else None)
+        self.start: datetime | None = self.start_record.utc if self.start_record else None
         plan = planned.plan
         self._t_wp: np.ndarray | None = None  # waypoint due times, computed on first use
         if planned.track is None:
@@ -43,11 +47,12 @@ class Replay:
             self._t, self._x, self._y, self._z = tr.t_s, tr.x, tr.y, tr.z
 
     @classmethod
-    def from_key(cls, key: MissionKey, start_utc: str | None = None) -> Replay:
+    def from_key(cls, key: MissionKey, start_utc: str | MissionStart | None = None) -> Replay:
         return cls(planned_from_key(key), start_utc or key.start_utc)
 
     @classmethod
-    def from_key_file(cls, path: str | os.PathLike, start_utc: str | None = None) -> Replay:
+    def from_key_file(cls, path: str | os.PathLike,
+                      start_utc: str | MissionStart | None = None) -> Replay:
         return cls.from_key(load_key(path), start_utc)
 
     @property
@@ -84,17 +89,21 @@ class Replay:
         """How far behind the key's timetable a vehicle seen at (lat, lon) at mission time
         ``t_s`` is, in seconds (negative: ahead). It is ``t_s - tau``, where ``tau`` is the
         time in [t_s - window_s, t_s + window_s] at which the predicted path passes closest
-        to the vehicle. The prediction is linear in time between its knots, so each piece
-        has one closest point in closed form; the window keeps a path that crosses itself
-        from matching a pass of another lap."""
+        to the vehicle; the window keeps a path that crosses itself from matching a pass of
+        another lap."""
+        return float(t_s - self._closest_time(lat, lon, t_s - window_s, t_s + window_s))
+
+    def _closest_time(self, lat: float, lon: float, lo: float, hi: float) -> float:
+        """The time in [lo, hi] at which the predicted path passes closest to (lat, lon).
+        The prediction is linear in time between its knots, so each piece has one closest
+        point in closed form."""
         e, n = self._frame.to_enu(np.array([lon]), np.array([lat]))
         p = np.array([float(e[0]), float(n[0])])
-        lo, hi = t_s - window_s, t_s + window_s
         inside = self._t[(self._t > lo) & (self._t < hi)]
         knots = np.unique(np.clip(np.concatenate([[lo], inside, [hi]]),
                                   self._t[0], self._t[-1]))
         if knots.size == 1:
-            return float(t_s - knots[0])
+            return float(knots[0])
         xa, ya = self.enu_at(knots)
         a = np.column_stack([xa[:-1], ya[:-1]])
         d = np.column_stack([np.diff(xa), np.diff(ya)])
@@ -104,9 +113,7 @@ class Replay:
         u = np.clip(u, 0.0, 1.0)
         dist = np.hypot(*(a + u[:, None] * d - p).T)
         k = int(np.argmin(dist))
-        tau = knots[k] + u[k] * (knots[k + 1] - knots[k])
-        return float(t_s - tau)
-
+        return float(knots[k] + u[k] * (knots[k + 1] - knots[k]))
 
     def waypoint_index(self, seq: int, home_is_item0: bool = True) -> int:
         """Index into the planned path of the NAV_WAYPOINT a vehicle reports as mission item
@@ -118,25 +125,22 @@ class Replay:
 
     def item_lag_s(self, lat: float, lon: float, t_s: float, index: int) -> float | None:
         """Seconds behind the timetable (negative: ahead) of a vehicle at (lat, lon) at
-        mission time ``t_s`` flying towards waypoint ``index`` of the path: its progress
-        along the leg from waypoint ``index - 1`` is turned into the schedule time of that
-        progress. Unlike ``schedule_lag_s`` it cannot match a pass of another zig-zag leg
-        (the current item says which leg); None when ``index`` is not a waypoint after the
-        first."""
+        mission time ``t_s`` flying towards waypoint ``index`` of the path: ``t_s - tau``,
+        where ``tau`` is when the prediction, while it too flies towards that waypoint
+        (between the due times of waypoints ``index - 1`` and ``index``), passes closest to
+        the vehicle. Unlike ``schedule_lag_s`` it cannot match a pass of another zig-zag
+        leg (the current item says which leg). On the kinematic schedule the prediction
+        brakes into each turn and is "at" a waypoint when within the acceptance radius, as
+        the vehicle is; taking progress along the straight leg at a constant rate instead
+        read a vehicle on time as 0.3 s behind (issue 24, copter in wind). None when
+        ``index`` is not a waypoint after the first."""
         if not 1 <= index < len(self.planned.plan.path):
             return None  # before the first waypoint there is no leg of the path to measure
         if self._t_wp is None:
             self._t_wp = self.planned.waypoint_t_s
         t_wp = self._t_wp
-        e, n = self._frame.to_enu(np.array([lon]), np.array([lat]))
-        lon_w, lat_w = self.planned.lonlat[index - 1:index + 1].T
-        xs, ys = self._frame.to_enu(lon_w, lat_w)
-        d = np.array([xs[1] - xs[0], ys[1] - ys[0]])
-        dd = float(d @ d)
-        u = 0.0 if dd == 0 else float(np.clip(((e[0] - xs[0]) * d[0] + (n[0] - ys[0]) * d[1]) / dd,
-                                              0.0, 1.0))
-        tau = t_wp[index - 1] + u * (t_wp[index] - t_wp[index - 1])
-        return float(t_s - tau)
+        return float(t_s - self._closest_time(lat, lon, float(t_wp[index - 1]),
+                                              float(t_wp[index])))
 
     def timetable_lag_s(self, lat: float, lon: float, t_s: float,
                         index: int | None = None) -> float:
@@ -149,12 +153,14 @@ class Replay:
 def replay_for_flight(key_path, start_utc: str | None = None, start_file=None) -> Replay:
     """The replay of a flying mission, for `watch` and `keep-time`: the key, and the start
     time from ``start_utc`` (ISO-8601), from ``start_file`` (start.json or the folder
-    holding it) or else from the key; MissionInputError when there is none."""
+    holding it, with the vehicle's clock it records) or else from the key;
+    MissionInputError when there is none."""
     if start_utc and start_file:
         raise MissionInputError("give --start or --start-file, not both")
+    start: str | MissionStart | None = start_utc
     if start_file is not None:
-        start_utc, _ = read_start_file(start_file)
-    replay = Replay.from_key_file(key_path, start_utc)
+        start = read_start(start_file)
+    replay = Replay.from_key_file(key_path, start)
     if replay.start is None:
         raise MissionInputError(
             "no mission start time: give --start, or --start-file with the start.json "
