@@ -55,7 +55,11 @@ class ModesRoom:
                         start = 1
                     self._start_follower(start)
             if self.follower is not None and self.armed and self.mission_state != 5:
-                self.mission_state = 3
+                if self.mission_state != 3:
+                    self.mission_state = 3
+                    # say at once that it runs: this is the moment the mission starts (the
+                    # ground station records it from the stamps around this message)
+                    self._send_mission_current()
         else:
             if self.mission_state == 3:
                 self.mission_state = 4  # paused

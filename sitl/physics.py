@@ -30,6 +30,8 @@ class PhysicsRoom:
             self.open()
         speedup = self.cfg.speedup
         wall0 = time.monotonic()
+        if self.utc_at_boot_s is None:  # GPS time counts from here (telemetry.gps_utc_s)
+            self.utc_at_boot_s = time.time() - self.sim_t
         step0 = self.steps
         self._started.set()
         end_step = None if sim_seconds is None else self.steps + int(round(sim_seconds / self.dt_s))

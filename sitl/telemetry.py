@@ -56,7 +56,7 @@ class TelemetryRoom:
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: [1.0, 0.0],
             M.MAVLINK_MSG_ID_MISSION_CURRENT: [1.0, 0.0],
             M.MAVLINK_MSG_ID_HOME_POSITION: [5.0, 0.0],
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: [5.0, 0.0],
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: [1.0, 0.0],
             M.MAVLINK_MSG_ID_GPS_RAW_INT: [tel, 0.0],
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: [tel, 0.0],
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: [tel, 0.0],
@@ -82,6 +82,11 @@ class TelemetryRoom:
             lat, lon, alt = self._position()
             cur = self.mission_current if self.mission_state == 3 else -1
             self._track.row(self.sim_t, lat, lon, alt, self.mover.state.speed_mps, cur)
+
+    def gps_utc_s(self) -> float:
+        """The simulated GPS time (UNIX s): UTC when the simulation began plus simulated
+        time since boot (ArduPilot's SIM_GPS.cpp ``simulation_timeval``)."""
+        return self.utc_at_boot_s + self.sim_t
 
     def _position(self):
         if self._pos_cache is None:
@@ -133,7 +138,9 @@ class TelemetryRoom:
                                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
                                    int(self.sim_t * 1e6))
         elif msg_id == M.MAVLINK_MSG_ID_SYSTEM_TIME:
-            mav.system_time_send(0, tb_ms)  # 0: no GPS wall clock (simulated time only)
+            # as ArduPilot: the GPS time its RTC keeps, which under SITL is the host's UTC at
+            # boot plus simulated time since boot (so it runs `speedup` times as fast)
+            mav.system_time_send(int(round(self.gps_utc_s() * 1e6)), tb_ms)
         elif msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
             lat, lon, alt = self._position()
             cog = int(round(math.degrees(s.heading_rad) * 100)) % 36000

@@ -98,6 +98,7 @@ class SitlVehicle(PhysicsRoom, TelemetryRoom, CommandsRoom, ModesRoom, ParamsRoo
         self.dt_s = 1.0 / c.physics_hz
         self.sim_t = 0.0
         self.steps = 0
+        self.utc_at_boot_s: float | None = None  # set when the loop starts
         self.armed = False
         self.custom_mode = self.modes["HOLD" if self.kind == ROVER else "STABILIZE"]
         self.mission_current = 0

@@ -145,7 +145,8 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 
             started = be.start(report.uploaded_items, log=say)
             start_file = write_start_file(src, report.vehicle, started, len(report.uploaded_items))
-            say(f"mission started at {started.started_iso} (recorded in {start_file})")
+            say(f"mission started at {started.started_iso} ({started.start.clock_name}; "
+                f"recorded in {start_file})")
         click.echo(f"protean-mav: done: {report.mission.count} mission items"
                    + (f", {report.fence.count} fence items" if report.fence else "")
                    + (", verified" if report.verified else "")
@@ -155,7 +156,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             from ..replay import Replay
 
             assert replay is not None and started is not None  # --keep-time needs --start
-            replay = Replay(replay.planned, started.started_iso)
+            replay = Replay(replay.planned, started.start)
             run_keeper(link_be.link, report.vehicle, replay)
     finally:
         be.close()

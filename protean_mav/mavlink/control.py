@@ -4,7 +4,13 @@ Commands follow mavlink.io "Command Protocol": COMMAND_LONG is re-sent with an i
 ``confirmation`` field until a COMMAND_ACK for that command arrives; MAV_RESULT_IN_PROGRESS
 extends the wait, TEMPORARILY_REJECTED is retried a few times, DENIED / UNSUPPORTED /
 FAILED end with a sentence. The moment the vehicle acknowledges MISSION_START is the
-mission's start time that ally replay (``protean_mav.replay``) needs.
+mission's start time that ally replay (``protean_mav.replay``) needs; a vehicle that
+starts its mission when armed in AUTO (ArduPilot Rover, protean-sitl) says so with
+MISSION_CURRENT a command earlier (``clock_feed.StartStamps``). The start is taken on the
+vehicle's clock (``vehicle_clock.vehicle_start``: its stamps just before and after that
+moment, and its GPS time from SYSTEM_TIME), so that a command round trip on a busy ground
+station, multiplied by a simulator's speed-up, cannot shift the timetable; the ground
+station's clock at the acknowledgement is recorded beside it.
 """
 
 from __future__ import annotations
@@ -20,8 +26,18 @@ from ..errors import LinkError
 from ..fileio import write_atomic
 from ..items import MissionItem
 from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
-from ..start_time import START_FILE_FORMAT, START_FILE_NAME
+from ..start_time import (
+    START_FILE_FORMAT,
+    START_FILE_NAME,
+    START_UTC,
+    START_VEHICLE_BOOT,
+    START_VEHICLE_GPS,
+    MissionStart,
+    iso_utc,
+)
+from ..vehicle_clock import vehicle_start
 from .autopilot import Vehicle
+from .clock_feed import MAV_CMD_REQUEST_MESSAGE, MSG_SYSTEM_TIME, StartStamps
 from .link import Link
 
 MAV_CMD_DO_SET_MODE = 176
@@ -61,8 +77,12 @@ def command_long(
     deadline: float,
     step_timeout_s: float = 1.0,
     retries: int = 5,
+    stamped: bool = False,
 ) -> CommandAck:
-    """Send COMMAND_LONG until acknowledged; LinkError with a sentence unless ACCEPTED."""
+    """Send COMMAND_LONG until acknowledged; LinkError with a sentence unless ACCEPTED.
+    ``stamped``: each send is framed by two requests for SYSTEM_TIME, so that the vehicle
+    stamps its clock right before and right after it handles the command (it answers in
+    order; ``clock_feed.StartStamps`` reads the two stamps)."""
     p = list(params) + [0.0] * (7 - len(params))
     confirmation = 0
     rejected = 0
@@ -72,8 +92,12 @@ def command_long(
                             f"{retries + 1} tries")
         if time.monotonic() >= deadline:
             raise LinkError(f"{what}: timed out waiting for the vehicle's COMMAND_ACK")
+        if stamped:
+            _request_system_time(link, vehicle)
         link.mav.command_long_send(vehicle.system_id, vehicle.component_id, command,
                                    confirmation, *p)
+        if stamped:
+            _request_system_time(link, vehicle)
         step_deadline = min(deadline, time.monotonic() + step_timeout_s)
         ack = None
         while ack is None:
@@ -103,23 +127,31 @@ def command_long(
         raise LinkError(f"{what}: {vehicle.describe()} {words}")
 
 
+def _request_system_time(link: Link, vehicle: Vehicle) -> None:
+    """MAV_CMD_REQUEST_MESSAGE(SYSTEM_TIME), not awaited (its COMMAND_ACK is ignored)."""
+    link.mav.command_long_send(vehicle.system_id, vehicle.component_id,
+                               MAV_CMD_REQUEST_MESSAGE, 0, MSG_SYSTEM_TIME, 0, 0, 0, 0, 0, 0)
+
+
 def set_mode_auto(link: Link, vehicle: Vehicle, *, deadline: float) -> CommandAck:
     base, main, sub = vehicle.auto_mode()
     return command_long(link, vehicle, MAV_CMD_DO_SET_MODE, [base, main, sub],
                         what="switching to AUTO mode", deadline=deadline)
 
 
-def arm(link: Link, vehicle: Vehicle, *, deadline: float) -> CommandAck:
+def arm(link: Link, vehicle: Vehicle, *, deadline: float, stamped: bool = False
+        ) -> CommandAck:
     return command_long(link, vehicle, MAV_CMD_COMPONENT_ARM_DISARM, [1.0],
-                        what="arming", deadline=deadline)
+                        what="arming", deadline=deadline, stamped=stamped)
 
 
 def mission_start(
-    link: Link, vehicle: Vehicle, *, first_item: int, last_item: int, deadline: float
+    link: Link, vehicle: Vehicle, *, first_item: int, last_item: int, deadline: float,
+    stamped: bool = False,
 ) -> CommandAck:
     return command_long(link, vehicle, MAV_CMD_MISSION_START,
                         [float(first_item), float(last_item)],
-                        what="starting the mission", deadline=deadline)
+                        what="starting the mission", deadline=deadline, stamped=stamped)
 
 
 def takeoff(link: Link, vehicle: Vehicle, *, altitude_m: float, deadline: float) -> CommandAck:
@@ -144,39 +176,68 @@ def check_startable(items: Sequence[MissionItem], vehicle: Vehicle) -> None:
             )
 
 
+STAMP_WAIT_S = 2.0  # how long to wait after the start for the vehicle's next stamps
+
+
 @dataclass(frozen=True)
 class StartRecord:
-    started_utc: datetime
+    started_utc: datetime  # the ground station's clock when MISSION_START was acknowledged
     mode_ack: CommandAck
     arm_ack: CommandAck
     start_ack: CommandAck
+    vehicle_start: MissionStart | None = None  # the same moment on the vehicle's clock
+
+    @property
+    def start(self) -> MissionStart:
+        """The start on the vehicle's clock when known, else the ground station's UTC."""
+        return self.vehicle_start or MissionStart(self.started_utc, START_UTC)
 
     @property
     def started_iso(self) -> str:
-        return self.started_utc.isoformat(timespec="microseconds").replace("+00:00", "Z")
+        return self.start.iso
 
 
 def start_mission(
     link: Link, vehicle: Vehicle, items: Sequence[MissionItem], *, deadline: float,
     log=None,
 ) -> StartRecord:
-    """AUTO → arm → MISSION_START; the start time is when MISSION_START was acknowledged."""
+    """AUTO → arm → MISSION_START; the start time is when MISSION_START was acknowledged,
+    on the vehicle's clock when it stamps its telemetry (``StartRecord.vehicle_start``)."""
     check_startable(items, vehicle)
     first = 1 if vehicle.home_is_item0 else 0
-    mode_ack = set_mode_auto(link, vehicle, deadline=deadline)
-    if log:
-        log("mode AUTO acknowledged")
-    arm_ack = arm(link, vehicle, deadline=deadline)
-    if log:
-        log("armed")
-    start_ack = mission_start(link, vehicle, first_item=first, last_item=len(items) - 1,
-                              deadline=deadline)
+    stamps = StartStamps(vehicle.system_id)
+    link.listeners.append(stamps)
+    try:
+        # arming (in AUTO) or MISSION_START starts the mission: both are stamped
+        mode_ack = set_mode_auto(link, vehicle, deadline=deadline)
+        if log:
+            log("mode AUTO acknowledged")
+        arm_ack = arm(link, vehicle, deadline=deadline, stamped=True)
+        if log:
+            log("armed")
+        start_ack = mission_start(link, vehicle, first_item=first, last_item=len(items) - 1,
+                                  deadline=deadline, stamped=True)
+        until = min(deadline, time.monotonic() + STAMP_WAIT_S)
+        while not (stamps.done and stamps.heard_time) and link.recv(until) is not None:
+            pass
+    finally:
+        link.listeners.remove(stamps)
+    started = datetime.fromtimestamp(start_ack.at_unix_s, tz=UTC)
+    on_vehicle = vehicle_start(stamps.before_ms, stamps.after_ms, stamps.gps_offset_ms, started)
     return StartRecord(
-        started_utc=datetime.fromtimestamp(start_ack.at_unix_s, tz=UTC),
-        mode_ack=mode_ack, arm_ack=arm_ack, start_ack=start_ack,
+        started_utc=started, mode_ack=mode_ack, arm_ack=arm_ack, start_ack=start_ack,
+        vehicle_start=on_vehicle if on_vehicle.clock != START_UTC else None,
     )
 
 
+
+
+_CLOCK_WORDS = {
+    START_UTC: "ground station UTC",
+    START_VEHICLE_GPS: "the vehicle's GPS time (SYSTEM_TIME; its boot clock in start_time_boot_ms)",
+    START_VEHICLE_BOOT: "the vehicle's boot clock (start_time_boot_ms; start_utc is the ground "
+                    "station's UTC)",
+}
 
 
 def write_start_file(source, vehicle: Vehicle, record: StartRecord, n_items: int):
@@ -186,12 +247,17 @@ def write_start_file(source, vehicle: Vehicle, record: StartRecord, n_items: int
     """
 
 
+    start = record.start
     doc = {
         "format": START_FILE_FORMAT,
-        "version": 1,
-        "start_utc": record.started_iso,
-        "start_unix_s": round(record.start_ack.at_unix_s, 6),
-        "clock": "ground station UTC when the vehicle acknowledged MAV_CMD_MISSION_START",
+        "version": 2,
+        "start_utc": start.iso,
+        "start_unix_s": round(start.unix_s, 6),
+        "start_clock": start.clock,
+        "clock": _CLOCK_WORDS[start.clock] + " when the vehicle acknowledged "
+                 "MAV_CMD_MISSION_START",
+        **({} if start.boot_ms is None else {"start_time_boot_ms": start.boot_ms}),
+        "ground_station_utc": iso_utc(record.started_utc),
         "mission_file": Path(source.path).name,
         "mission_items": n_items,
         "first_item": 1 if vehicle.home_is_item0 else 0,

@@ -9,29 +9,32 @@ flight. A refusal (DENIED, UNSUPPORTED, FAILED) ends the run with a LinkError; s
 lost link: nothing is commanded, the vehicle keeps its last speed, and the law resumes when
 fixes return.
 
-Mission time is the vehicle's clock since the start: the first fix maps the ground
-station's start time (start.json) to ``time_boot_ms``, with the vehicle's clock rate read
-from its ``SIM_SPEEDUP`` parameter when it has one (a simulator running faster than real
-time: protean-sitl and ArduPilot's SITL both have it), else 1.
+Mission time is the vehicle's clock since the start, by the one rule of the live views
+(``protean_mav.vehicle_clock``, fed by ``clock_feed.ClockFeed``): its GPS time, or its boot
+clock since the start start.json recorded on it, or (a UTC start and no GPS time) its boot
+clock anchored once through the ground station's clock and ``SIM_SPEEDUP``. Before that
+(issue 24) the first fix anchored the ground station's start time to ``time_boot_ms`` times
+the rate: on a busy 2-core machine a 40x SITL that was some 20 ms behind its own schedule
+when it acknowledged the start put the whole timetable 0.6 to 1.2 s off, for good.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
-from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 
 from ..errors import KeyFileError, LinkError
 from ..pipeline import mission_items, uploaded_items
+from ..start_time import MissionStart
 from ..timekeeper import KeeperLimits, TimeKeeper
+from ..vehicle_clock import VehicleClock
+from .clock_feed import ClockFeed
 from .mission_client import MissionClient
 from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
-from .params import ParamClient
 
 MAV_CMD_DO_CHANGE_SPEED = 178
 SPEED_TYPE_GROUND = 1.0
@@ -39,17 +42,6 @@ _REFUSALS = {2: "denied", 3: "does not support", 4: "failed"}
 ACK_RESEND_S = 0.25  # wall seconds between re-sends of an unacknowledged command
 ACK_TRIES = 6
 LINK_LOST_S = 3.0  # seconds of vehicle time without a message: the link is lost
-
-
-def vehicle_clock_rate(link, vehicle) -> float:
-    """Vehicle seconds per wall second: SIM_SPEEDUP when the vehicle has it, else 1."""
-    client = ParamClient(link, vehicle, deadline=time.monotonic() + 1.5, step_timeout_s=0.5,
-                         retries=2)
-    try:
-        v = client.read("SIM_SPEEDUP").value
-    except LinkError:
-        return 1.0
-    return v if math.isfinite(v) and v > 0 else 1.0
 
 
 def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
@@ -72,20 +64,24 @@ def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
 
 
 class KeeperRun:
-    def __init__(self, link, vehicle, replay, *, clock_rate: float = 1.0, stream=None,
-                 tty: bool | None = None, limits: KeeperLimits | None = None):
+    def __init__(self, link, vehicle, replay, *, clock_rate: float | None = None, stream=None,
+                 tty: bool | None = None, limits: KeeperLimits | None = None,
+                 ground_clock=time.time):
         p = replay.planned.geo.params
         self.link, self.vehicle, self.replay = link, vehicle, replay
         self.keeper = TimeKeeper(limits or KeeperLimits(
             cruise_mps=replay.planned.plan.speed_mps,
             max_speed_mps=p.max_speed_mps or replay.planned.plan.speed_mps / 0.85))
-        self.rate = clock_rate
-        self.link_lost_wall_s = max(0.2, LINK_LOST_S / clock_rate)
+        start = replay.start_record
+        assert isinstance(start, MissionStart)  # replay_for_flight / upload --start set it
+        self.clock = VehicleClock(start, rate=clock_rate)
+        self.feed = ClockFeed(getattr(link, "mav", None), vehicle.system_id, vehicle.component_id, self.clock,
+                              ground_clock=ground_clock, on_note=self._note)
         self.stream = stream if stream is not None else sys.stdout
         self.tty = tty if tty is not None else bool(getattr(self.stream, "isatty", None)
                                                     and self.stream.isatty())
-        self.boot_start_s: float | None = None
         self.seq: int | None = None
+        self.clock_source: str | None = None  # which rule of vehicle_clock placed the fixes
         self.pending: list[float] | None = None  # [speed, confirmation, next send wall, tries]
         self.fixes = 0
         self.acked = 0
@@ -96,17 +92,20 @@ class KeeperRun:
         self.finished = False
         self.last_seq = len(replay.planned.plan.path) - 1
 
-    # ---- messages ----------------------------------------------------------------------
-    def _mission_t(self, msg) -> float:
-        boot_s = msg.time_boot_ms / 1000.0
-        if self.boot_start_s is None:
-            since = self.replay.seconds_since_start(_utc_now()) * self.rate
-            self.boot_start_s = boot_s - since
-        return boot_s - self.boot_start_s
+    @property
+    def link_lost_wall_s(self) -> float:
+        """Wall seconds without a message that are LINK_LOST_S of the vehicle's time."""
+        return max(0.2, LINK_LOST_S / (self.clock.rate or 1.0))
 
+    def _note(self, line: str) -> None:
+        sys.stderr.write(f"protean-mav keep-time: {line}\n")
+        sys.stderr.flush()
+
+    # ---- messages ----------------------------------------------------------------------
     def handle(self, msg) -> None:
         if msg.get_srcSystem() != self.vehicle.system_id:
             return
+        self.feed.feed(msg)
         kind = msg.get_type()
         self.last_rx = time.monotonic()
         if self.lost:  # the link is back; the item it knew may be long past
@@ -124,7 +123,10 @@ class KeeperRun:
             self._ack(msg)
 
     def _fix(self, msg) -> None:
-        t = self._mission_t(msg)
+        reading = self.clock.at(msg.time_boot_ms)
+        if reading is None:
+            return  # the vehicle's clock is not placed on the timetable yet
+        t, self.clock_source = reading.t_s, reading.source
         lat, lon = msg.lat / 1e7, msg.lon / 1e7
         idx = None if self.seq is None else self.replay.waypoint_index(
             self.seq, self.vehicle.home_is_item0)
@@ -187,6 +189,7 @@ class KeeperRun:
             if now >= next_status:
                 self._status()
                 next_status = now + 1.0
+            self.feed.poll()
             self._send_pending()
             msg = self.link.recv(min(next_hb, next_status, now + 0.05))
             while msg is not None:
@@ -213,7 +216,8 @@ class KeeperRun:
     def summary(self) -> dict:
         lags = np.array([lag for _, lag in self.lags]) if self.lags else np.zeros(0)
         out: dict[str, Any] = {"fixes": self.fixes, "commands_acknowledged": self.acked,
-               "link_losses": self.link_losses, "finished": self.finished}
+               "link_losses": self.link_losses, "finished": self.finished,
+               "clock": self.clock_source}
         if lags.size:
             a = np.abs(lags)
             out.update(lag_median_s=round(float(np.median(a)), 3),
@@ -229,15 +233,10 @@ class KeeperRun:
         return out
 
 
-def _utc_now():
-    return datetime.now(tz=UTC)
-
-
 def run_keeper(link, vehicle, replay, *, stream=None, duration_s: float | None = None,
                clock_rate: float | None = None) -> dict:
     """Hold ``vehicle`` to ``replay``'s timetable until its mission ends; the summary."""
-    rate = vehicle_clock_rate(link, vehicle) if clock_rate is None else clock_rate
-    run = KeeperRun(link, vehicle, replay, clock_rate=rate, stream=stream)
+    run = KeeperRun(link, vehicle, replay, clock_rate=clock_rate, stream=stream)
     summary = run.run(duration_s=duration_s)
     out = stream if stream is not None else sys.stdout
     if not run.tty:

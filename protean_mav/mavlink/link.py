@@ -14,7 +14,9 @@ MAVLink 2 is forced (``MAVLINK20=1`` before ``mavutil`` is first imported): sign
 
 ``Link`` wraps the pymavlink connection with what the mission client needs: a receive with
 a deadline that never busy-waits, our own system/component id, and a signing setup that
-rejects unsigned packets from the vehicle when a key is given.
+rejects unsigned packets from the vehicle when a key is given. Its ``listeners`` see every
+message in the order it arrived, whoever reads it (the vehicle's clock is followed so, see
+``clock_feed``).
 """
 
 from __future__ import annotations
@@ -159,6 +161,8 @@ class Link:
             self._setup_signing(signing_key, link_id)
         self._fd = getattr(self.conn, "fd", None)
         self._pending: list = []
+        #: called with every message parsed, in arrival order, before any reader gets it
+        self.listeners: list = []
         self._poller: select.poll | None = None
 
     # -- signing -------------------------------------------------------------------------
@@ -228,6 +232,8 @@ class Link:
             while m is not None:
                 if m.get_type() != "BAD_DATA":
                     self._pending.append(m)
+                    for f in self.listeners:
+                        f(m)
                 if mav.buf_len() == 0:
                     break  # nothing left buffered: skip pymavlink's empty re-parse
                 m = mav.parse_char(b"")
