@@ -161,10 +161,10 @@ class VehicleClock:
         if abs(self.skew_s) <= SKEW_REPORT_S:
             return None
         word = "behind" if self.skew_s < 0 else "ahead of"
-        sim = (f" (SIM_SPEEDUP {self.rate:g}: a simulator's clock runs {self.rate:g} times "
-               "as fast)" if abs(self.rate - 1.0) > 1e-6 else "")
+        sim = (f"; SIM_SPEEDUP {self.rate:g}: a simulator's clock runs {self.rate:g} times "
+               "as fast" if abs(self.rate - 1.0) > 1e-6 else "")
         return (f"the ground station's clock is {abs(self.skew_s):.1f} s {word} the vehicle's "
-                f"GPS time (SYSTEM_TIME){sim}; mission time is taken from the vehicle's clock")
+                f"GPS time (SYSTEM_TIME{sim}); mission time is taken from the vehicle's clock")
 
 
 def vehicle_start(before_boot_ms: int | None, after_boot_ms: int | None,

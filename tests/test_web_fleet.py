@@ -44,7 +44,10 @@ def mission(tmp_path_factory):
     m = load_mission(d)
     from datetime import UTC, datetime
 
-    m.replay.start = datetime.fromtimestamp(START_UNIX, tz=UTC)
+    from protean_mav.replay import Replay
+    from protean_mav.start_time import MissionStart
+
+    m.replay = Replay(m.planned, MissionStart(datetime.fromtimestamp(START_UNIX, tz=UTC)))
     return m
 
 
@@ -69,8 +72,9 @@ def test_only_autopilots_count_and_state_has_the_exact_shape(mission):
     assert [v["sysid"] for v in st["vehicles"]] == [1]
     v = st["vehicles"][0]
     assert set(v) == {"sysid", "actual", "predicted", "error_m", "schedule_s",
-                      "current_item", "link_ok"}
+                      "current_item", "link_ok", "clock"}
     assert v["link_ok"] is True and v["actual"]["alt_m"] == 488.0
+    assert v["clock"] == "ground station clock"  # no stamp of the vehicle's to go by
     assert v["error_m"] < 0.05 and abs(v["schedule_s"]) < 0.1  # it is where its key says
 
 

@@ -39,10 +39,12 @@ its vehicle by SYSID= or by the system id in the start.json that `upload --start
 beside it (which also gives the start time); a key with neither goes to the first
 vehicle heard that has none. The page (http://HOST:PORT/) shows each vehicle's actual
 position from telemetry, its predicted position from its key, the error in metres, how
-far behind schedule it is in seconds, its mission item and link state, pushed over a
-WebSocket at the telemetry rate. GET /api/state returns the same as JSON:
-{"vehicles": [{"sysid", "actual": {"lat", "lon", "alt_m"} | null, "predicted": {"lat",
-"lon"} | null, "error_m", "schedule_s", "current_item", "link_ok"}], "t_utc"}.
+far behind schedule it is in seconds, its mission item, link state and the clock its
+timetable is read on (the vehicle's GPS time or boot clock; this machine's clock only as
+a last resort), pushed over a WebSocket at the telemetry rate. GET /api/state returns the
+same as JSON: {"vehicles": [{"sysid", "actual": {"lat", "lon", "alt_m"} | null,
+"predicted": {"lat", "lon"} | null, "error_m", "schedule_s", "current_item", "link_ok",
+"clock"}], "t_utc"}. A clock here more than 1 s off a vehicle's GPS time is reported once.
 Keys stay on this server: the page gets positions, never a secret, and not the future
 path. serve binds to 127.0.0.1 unless --host says otherwise. Off loopback it needs
 --access-token-file (the token, created with mode 0600 when absent and never printed, is
@@ -156,6 +158,7 @@ def command(urls, keys, host, port, origins, token_file, no_login, tls_cert, tls
                           (f", given {m.key_path}" if m else " (no key for it)"))
 
     fleet.on_new_vehicle = on_new
+    fleet.on_note = lambda sysid, line: loop.add_callback(say, f"system {sysid}: {line}")
     scope = ("loopback only, this machine; --host 0.0.0.0 to serve others"
              if post.loopback else f"reachable by anyone who can reach {host}:{post.port}")
     if auth is not None:

@@ -10,14 +10,17 @@ several system ids at once.
 State of one vehicle (the exact shape of ``GET /api/state``)::
 
     {"sysid", "actual": {"lat", "lon", "alt_m"} | null, "predicted": {"lat", "lon"} | null,
-     "error_m", "schedule_s", "current_item", "link_ok"}
+     "error_m", "schedule_s", "current_item", "link_ok", "clock"}
 
 ``alt_m`` is GLOBAL_POSITION_INT's altitude (AMSL, as the SITL's track CSV records it).
-While a vehicle's fix is fresh (heard within ``link_timeout_s``) everything is evaluated
-at the moment that fix was received, so the error compares positions of one instant;
-otherwise the prediction is for now and the error is null. ``link_ok``: a heartbeat from
-that system within ``link_timeout_s`` (3 s, the mission client's "link lost").
-Nothing of the key but these positions ever leaves this module.
+Mission time is read on each vehicle's own clock (``protean_mav.vehicle_clock``, the rule
+``watch`` uses; ``clock`` names the rule that applied, "ground station clock" when only
+this machine's clock was left). While a vehicle's fix is fresh (heard within
+``link_timeout_s``) everything is evaluated at that fix's own instant (its time_boot_ms),
+so the error compares positions of one instant; otherwise the prediction is for now and
+the error is null. ``link_ok``: a heartbeat from that system within ``link_timeout_s``
+(3 s, the mission client's "link lost"). Nothing of the key but these positions ever
+leaves this module.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ from pyproj import Geod
 
 from ..errors import LinkError, MissionInputError
 from ..mavlink.autopilot import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, is_autopilot_heartbeat
+from ..mavlink.clock_feed import ClockFeed
+from ..vehicle_clock import VehicleClock
 
 if TYPE_CHECKING:
     from ..replay import Replay
@@ -56,10 +61,12 @@ class VehicleEntry:
     sysid: int
     replay: Replay | None = None  # with its start set, or None (no key for it)
     fix: tuple[float, float, float, float] | None = None  # lat, lon, alt_amsl_m, rx unix s
+    fix_boot_ms: int = 0  # the fix's time_boot_ms
     current_item: int | None = None
     heartbeat_unix_s: float | None = None
     fixes: int = 0
     state: dict = field(default_factory=dict)
+    feed: ClockFeed | None = None  # its clock (when it has a key with a start)
 
 
 def assign_keys(missions: list[LoadedMission], explicit: dict[int, LoadedMission]
@@ -99,12 +106,26 @@ class Fleet:
         self.missions = dict(missions)
         self.spare = list(spare)  # missions waiting for a vehicle
         self.vehicles: dict[int, VehicleEntry] = {
-            s: VehicleEntry(s, m.replay) for s, m in sorted(self.missions.items())}
+            s: self._new_entry(s, m.replay) for s, m in sorted(self.missions.items())}
         self.listeners: list = []
         # f(sysid, mission or None), called once per new system id
         self.on_new_vehicle: Callable[[int, LoadedMission | None], None] | None = None
+        # f(sysid, line): a vehicle's one line about this machine's clock (skew)
+        self.on_note: Callable[[int, str], None] | None = None
         for v in self.vehicles.values():
             v.state = self._evaluate(v, clock())
+
+    def _new_entry(self, sysid: int, replay: Replay | None) -> VehicleEntry:
+        v = VehicleEntry(sysid, replay)
+        if replay is not None and replay.start_record is not None:
+            v.feed = ClockFeed(None, sysid, 1, VehicleClock(replay.start_record),
+                               ground_clock=self.clock,
+                               on_note=lambda line, s=sysid: self._note(s, line))
+        return v
+
+    def _note(self, sysid: int, line: str) -> None:
+        if self.on_note is not None:
+            self.on_note(sysid, line)
 
     # -- input: one MAVLink message -----------------------------------------------------
     def handle(self, msg, now_unix: float | None = None) -> None:
@@ -112,6 +133,10 @@ class Fleet:
         now = self.clock() if now_unix is None else now_unix
         t = msg.get_type()
         sysid = msg.get_srcSystem()
+        known = self.vehicles.get(sysid)
+        if known is not None and known.feed is not None:
+            with self._lock:
+                known.feed.feed(msg)
         if t == "HEARTBEAT":
             if not is_autopilot_heartbeat(msg):
                 return
@@ -132,6 +157,7 @@ class Fleet:
                 v.state = self._evaluate(v, now)
                 return
             v.fix = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, now)
+            v.fix_boot_ms = int(msg.time_boot_ms)
             v.fixes += 1
             v.state = self._evaluate(v, now)
             listeners = list(self.listeners)
@@ -144,7 +170,7 @@ class Fleet:
             m = self.spare.pop(0) if self.spare else None
             if m is not None:
                 self.missions[sysid] = m
-            v = self.vehicles[sysid] = VehicleEntry(sysid, m.replay if m else None)
+            v = self.vehicles[sysid] = self._new_entry(sysid, m.replay if m else None)
             if self.on_new_vehicle is not None:
                 self.on_new_vehicle(sysid, m)
         return v
@@ -158,12 +184,16 @@ class Fleet:
         predicted: dict | None = None
         err: float | None = None
         sched: float | None = None
+        source: str | None = None
         if fix is not None:
             lat, lon, alt, _ = fix
             actual = {"lat": round(lat, 7), "lon": round(lon, 7), "alt_m": round(alt, 3)}
         r = v.replay
-        if r is not None and r.start is not None:
-            t_s = r.seconds_since_start(datetime.fromtimestamp(at, tz=UTC))
+        if r is not None and v.feed is not None:
+            clock = v.feed.clock
+            reading = (clock.at(v.fix_boot_ms) if fix is not None and fresh else None) \
+                or clock.now(at)
+            t_s, source = reading.t_s, reading.source
             plat, plon, _ = r.position_at(t_s)
             predicted = {"lat": round(plat, 7), "lon": round(plon, 7)}
             if fix is not None and fresh:
@@ -173,11 +203,25 @@ class Fleet:
                 sched = round(r.schedule_lag_s(lat, lon, t_s), 2)
         return {"sysid": v.sysid, "actual": actual, "predicted": predicted, "error_m": err,
                 "schedule_s": sched, "current_item": v.current_item,
-                "link_ok": self._link_ok(v, now)}
+                "link_ok": self._link_ok(v, now), "clock": source}
 
     def _link_ok(self, v: VehicleEntry, now: float) -> bool:
         return v.heartbeat_unix_s is not None and now - v.heartbeat_unix_s <= \
             self.link_timeout_s
+
+    def clock_link(self, sysid: int, mav, component_id: int) -> None:
+        """The link (its pymavlink ``mav``) on which to ask ``sysid`` for its clock."""
+        with self._lock:
+            v = self.vehicles.get(sysid)
+            if v is not None and v.feed is not None and v.feed.mav is None:
+                v.feed.mav, v.feed.component_id = mav, component_id
+
+    def poll_clock(self, sysid: int) -> None:
+        """Send the clock requests due to ``sysid`` (from its reader thread)."""
+        with self._lock:
+            v = self.vehicles.get(sysid)
+            if v is not None and v.feed is not None:
+                v.feed.poll()
 
     def refresh(self) -> None:
         """Re-evaluate vehicles whose fix went stale or that have none (prediction moves
@@ -241,6 +285,8 @@ class FleetReader:
                         link.mav.command_long_send(0, 0, MAV_CMD_REQUEST_MESSAGE, 0,
                                                    0, 0, 0, 0, 0, 0, 0)
                     next_hb = now + 1.0
+                for s in asked:
+                    self.fleet.poll_clock(s)
                 msg = link.recv(min(next_hb, now + 0.2))
                 while msg is not None:
                     self.fleet.handle(msg)
@@ -251,6 +297,7 @@ class FleetReader:
                         link.mav.command_long_send(
                             s, msg.get_srcComponent(), MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                             MSG_GLOBAL_POSITION_INT, interval_us, 0, 0, 0, 0, 0)
+                        self.fleet.clock_link(s, link.mav, msg.get_srcComponent())
                     msg = link.recv(0.0)
         except LinkError as exc:
             self.error = exc

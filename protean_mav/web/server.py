@@ -171,6 +171,7 @@ class CommandPost:
                              TableColumn(field="error", title="error (m)"),
                              TableColumn(field="schedule", title="behind schedule (s)"),
                              TableColumn(field="item", title="mission item"),
+                             TableColumn(field="clock", title="clock"),
                              TableColumn(field="lat", title="lat"),
                              TableColumn(field="lon", title="lon")])
         doc.add_root(column(head, fig, grid, sizing_mode="stretch_width"))
@@ -220,6 +221,7 @@ class CommandPost:
             "error": [fmt(st["error_m"], ".2f") for st, _ in snap],
             "schedule": [fmt(st["schedule_s"], "+.1f") for st, _ in snap],
             "item": [fmt(st["current_item"], "d") for st, _ in snap],
+            "clock": [st["clock"] or "" for st, _ in snap],
             "lat": ["" if v != v else f"{v:.7f}" for v in lat],
             "lon": ["" if v != v else f"{v:.7f}" for v in lon],
         }
