@@ -1,7 +1,9 @@
 """`protean-mav serve` against two protean-sitl vehicles flying missions started by
 `upload --start`: the page in Debian's chromium (network blocked but for 127.0.0.1)
 shows both vehicles' actual and predicted markers moving, /api/state agrees with the
-SITLs' own track CSVs, and nothing the browser receives holds a key's secret."""
+SITLs' own track CSVs, and nothing the browser receives holds a key's secret. At speed-up
+5 the page's error column stays under 1 m (issue 24: the timetable is read on each
+vehicle's clock)."""
 
 from __future__ import annotations
 
@@ -106,11 +108,12 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
         assert [v["sysid"] for v in st["vehicles"]] == [1, 2]
         for v in st["vehicles"]:
             assert set(v) == {"sysid", "actual", "predicted", "error_m", "schedule_s",
-                              "current_item", "link_ok"}
+                              "current_item", "link_ok", "clock"}
             assert set(v["actual"]) == {"lat", "lon", "alt_m"}
             assert set(v["predicted"]) == {"lat", "lon"}
             assert v["link_ok"] is True and v["current_item"] >= 1
-            assert v["error_m"] < 5.0 and abs(v["schedule_s"]) < 5.0
+            assert v["error_m"] < 1.0 and abs(v["schedule_s"]) < 0.5
+            assert v["clock"] in ("vehicle GPS time", "vehicle boot clock")
     from pyproj import Geod
 
     geod = Geod(ellps="WGS84")
@@ -131,6 +134,37 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
               f"{max(misses):.3f} m, staleness spread {staleness.max():.3f} s")
         # one telemetry period, plus 50 ms for the HTTP round trip on a loaded machine
         assert staleness.max() <= TELEMETRY_PERIOD_S + 0.05, staleness.round(3).tolist()
+
+
+@needs_chromium
+@pytest.mark.slow
+def test_serve_page_error_column_at_speedup_5(planned_pair, tmp_path):
+    """The issue's new-user run: a vehicle on its timetable in a SITL at 5x; the page's
+    table (as the browser renders it) shows an error under 1 m and the vehicle's clock."""
+    out = tmp_path / "alpha"
+    shutil.copytree(planned_pair / "alpha", out)
+    _i, _f, (lon, lat, alt) = read_plan((out / "mission.plan").read_text())
+    with Sitl("--home", f"{lat},{lon},{alt}", "--speedup", "5") as sitl:
+        up = run_cli("upload", str(out), "--connect", sitl.url, "--start", "--timeout", "30")
+        assert up.returncode == 0, up.stderr
+        with Serve("--connect", sitl.url, "--key", str(out)) as srv, browser_page() as P:
+            P.page.goto(srv.url)
+            P.page.wait_for_function(
+                """() => { if (!window.Bokeh || Bokeh.documents.length == 0) return false;
+                   const d = Bokeh.documents[0].get_model_by_name('vehicles').data;
+                   return d.error.length == 1 && d.error[0] !== ''; }""", timeout=30000)
+            rows = []
+            for _ in range(10):  # the cells of the table's columns, as shown
+                cells = P.page.locator(".slick-row .slick-cell")
+                rows.append(cells.all_inner_texts())
+                time.sleep(0.3)
+    assert P.console_errors == [] and P.blocked == []
+    # columns: system, link, error (m), behind schedule (s), mission item, clock, lat, lon
+    errors = [float(r[2]) for r in rows if len(r) == 8 and r[2]]
+    print(f"page at 5x: error column {errors}")
+    assert len(errors) >= 8 and max(errors) < 1.0, rows
+    assert all(abs(float(r[3])) < 0.5 for r in rows if len(r) == 8 and r[3]), rows
+    assert {r[5] for r in rows if len(r) == 8} <= {"vehicle GPS time", "vehicle boot clock"}
 
 
 def free_tcp_port_in_use():

@@ -16,7 +16,7 @@ from ..errors import KeyFileError, MissionInputError
 from ..key import load_key
 from ..pipeline import PlannedMission, planned_from_key, render_outputs
 from ..replay import Replay
-from ..start_time import read_start_file
+from ..start_time import MissionStart, read_start
 
 __all__ = ["LoadedMission", "load_mission"]
 
@@ -54,10 +54,11 @@ def load_mission(path: str | Path) -> LoadedMission:
         if on_disk != render_outputs(planned)["mission.plan"]:
             raise KeyFileError(f"{key_path} is the key of another mission than {plan_file}; "
                                "re-plan, or give the right key")
-    start, system_id = None, None
+    start: MissionStart | None = None
+    system_id = None
     start_file = folder / "start.json"
     if start_file.is_file():
-        start, _ = read_start_file(start_file)
+        start = read_start(start_file)
         try:
             system_id = int(json.loads(start_file.read_text())["vehicle"]["system_id"])
         except (KeyError, TypeError, ValueError):
