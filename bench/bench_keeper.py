@@ -45,6 +45,7 @@ def cpu_per_message(n_laps: int = 2) -> dict:
     from protean_mav.replay import Replay
     from protean_mav.sim.disturbance import Disturbance
     from protean_mav.sim.simulate import simulate_items
+    from protean_mav.start_time import START_VEHICLE_BOOT, MissionStart, parse_utc
 
     planned = plan_new_mission(parse_mission(yard_mission("rover", n_laps), source="bench"),
                                0.4, 0.644)
@@ -73,9 +74,10 @@ def cpu_per_message(n_laps: int = 2) -> dict:
     class NullLink:
         mav = mav2.MAVLink(Sink(), srcSystem=255, srcComponent=190)
 
-    run = KeeperRun(NullLink(), Vehicle(1, 1, 3, 10), Replay(planned, "2026-01-01T00:00:00Z"),
+    # the start on the vehicle's boot clock at 0 ms, as upload --start records it
+    start = MissionStart(parse_utc("2026-01-01T00:00:00Z"), START_VEHICLE_BOOT, boot_ms=0)
+    run = KeeperRun(NullLink(), Vehicle(1, 1, 3, 10), Replay(planned, start),
                     stream=open(os.devnull, "w"), tty=False)
-    run.boot_start_s = 0.0
     t0 = time.process_time()
     for m in msgs:
         run.handle(m)

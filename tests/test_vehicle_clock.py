@@ -151,7 +151,7 @@ def mission_current(state, sysid=1):
 
 
 def test_start_stamps_take_the_mission_becoming_active_in_arrival_order():
-    """protean-sitl and ArduPilot Rover start the mission when armed in AUTO and say so
+    """protean-sitl starts the mission when armed in AUTO and says so
     with MISSION_CURRENT (state active) a command before MISSION_START."""
     st = StartStamps(1)
     for m in (system_time(5_000, int(BOOT_UTC * 1e6) + 5_000_000), ack(176),

@@ -90,9 +90,9 @@ class StartStamps:
     messages after they were parsed, so this is decided here, not by the reader).
 
     That moment is the first of: a MISSION_CURRENT saying the mission is active (after the
-    AUTO mode was acknowledged; ArduPilot Rover, and protean-sitl, start a mission when
-    armed in AUTO, a command before MISSION_START, and say so), or the acceptance of
-    MISSION_START (a vehicle that waits for it, as ArduPilot Copter on the ground does)."""
+    AUTO mode was acknowledged: protean-sitl starts a mission when armed in AUTO, a command
+    before MISSION_START, and says so), or the acceptance of MISSION_START (a vehicle that
+    waits for it, as ArduPilot Copter does: ArduCopter/GCS_Mavlink.cpp, MAV_CMD_MISSION_START)."""
 
     def __init__(self, system_id: int):
         self.system_id = system_id

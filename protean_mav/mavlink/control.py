@@ -5,7 +5,7 @@ Commands follow mavlink.io "Command Protocol": COMMAND_LONG is re-sent with an i
 extends the wait, TEMPORARILY_REJECTED is retried a few times, DENIED / UNSUPPORTED /
 FAILED end with a sentence. The moment the vehicle acknowledges MISSION_START is the
 mission's start time that ally replay (``protean_mav.replay``) needs; a vehicle that
-starts its mission when armed in AUTO (ArduPilot Rover, protean-sitl) says so with
+starts its mission when armed in AUTO (protean-sitl does) says so with
 MISSION_CURRENT a command earlier (``clock_feed.StartStamps``). The start is taken on the
 vehicle's clock (``vehicle_clock.vehicle_start``: its stamps just before and after that
 moment, and its GPS time from SYSTEM_TIME), so that a command round trip on a busy ground

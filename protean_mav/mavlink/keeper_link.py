@@ -130,8 +130,13 @@ class KeeperRun:
         lat, lon = msg.lat / 1e7, msg.lon / 1e7
         idx = None if self.seq is None else self.replay.waypoint_index(
             self.seq, self.vehicle.home_is_item0)
-        lag = self.replay.timetable_lag_s(lat, lon, t, idx)
         self.fixes += 1
+        if idx is not None and not 0 <= idx <= self.last_seq:
+            # taking off or landing: the vehicle climbs where the path says it waits, so
+            # there is no leg to keep time on (a copter's take-off read as seconds "behind"
+            # wound the law up before the first waypoint)
+            return
+        lag = self.replay.timetable_lag_s(lat, lon, t, idx)
         self.lags.append((t, lag))
         if t > self.replay.duration_s:
             if t > self.replay.duration_s + 30.0:
