@@ -184,12 +184,15 @@ def test_keep_time_holds_a_disturbed_vehicle(tmp_path, vehicle, disturbance):
 
 def test_keep_time_on_its_own_after_upload_start(tmp_path):
     """keep-time as a separate process (a ground station joining a started mission): the
-    clock comes from start.json and the vehicle's SIM_SPEEDUP; the vehicle is on time over
-    the second lap."""
+    clock comes from start.json (the start on the vehicle's clock); the vehicle is on time
+    over the second lap. At 20x: the new process takes seconds to start (imports, the
+    re-plan from the key, the mission download), and at 40x on a loaded 2-core machine
+    that was most of the first lap (seen: joined 190 s into a 200 s lap, then 8-14 s
+    behind for good, on main as on this branch)."""
     out, planned = plan(tmp_path, "rover", laps=2)
     lon0, lat0 = planned.home_lonlat
     csv = tmp_path / "own.csv"
-    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv),
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", "20", "--track", str(csv),
               "--speed-factor", "0.9") as sitl:
         up = run_cli("upload", str(out), "--connect", sitl.url, "--start")
         assert up.returncode == 0, up.stderr
