@@ -20,7 +20,7 @@ import time
 import numpy as np
 import pytest
 from pyproj import Geod
-from upload_helpers import REPO, Sitl, run_cli
+from upload_helpers import REPO, Sitl, plan_campus, run_cli
 from web_helpers import Serve
 
 from protean_mav.formats.qgc_plan import read_plan
@@ -38,10 +38,7 @@ VEHICLE_CLOCK = {GPS, BOOT}
 
 @pytest.fixture(scope="module")
 def campus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("campus") / "campus"
-    proc = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o", str(out))
-    assert proc.returncode == 0, proc.stderr
-    return out
+    return plan_campus(tmp_path_factory.mktemp("campus") / "campus")
 
 
 def started_sitl(campus, tmp_path, speedup: float):

@@ -69,6 +69,14 @@ def run_cli(*args: str, timeout_s: float = 60.0, env: dict | None = None):
     )
 
 
+def plan_campus(out: Path, *args: str) -> Path:
+    """`protean-mav plan` of the bundled campus patrol into ``out`` (a new key)."""
+    proc = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o", str(out),
+                   *args)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
 def stderr_lines(proc) -> list[str]:
     return [ln for ln in proc.stderr.splitlines() if ln.strip()]
 
