@@ -254,8 +254,10 @@ def write_start_file(source, vehicle: Vehicle, record: StartRecord, n_items: int
         "start_utc": start.iso,
         "start_unix_s": round(start.unix_s, 6),
         "start_clock": start.clock,
-        "clock": _CLOCK_WORDS[start.clock] + " when the vehicle acknowledged "
-                 "MAV_CMD_MISSION_START",
+        "clock": _CLOCK_WORDS[start.clock] + (
+            " when the vehicle acknowledged MAV_CMD_MISSION_START" if start.clock == START_UTC
+            else " when the mission started (the vehicle said it active or acknowledged "
+                 "MAV_CMD_MISSION_START)"),
         **({} if start.boot_ms is None else {"start_time_boot_ms": start.boot_ms}),
         "ground_station_utc": iso_utc(record.started_utc),
         "mission_file": Path(source.path).name,
