@@ -171,8 +171,12 @@ class MissionWatch:
             if age < 2.0:
                 self.errors_m.append(err)
                 self.lags_s.append(lag)
-        if self.ghost is not None:  # where the key says the vehicle is now
-            glat, glon, galt = self.replay.position_at(self.vclock.now(now).t_s)
+        if self.ghost is not None:
+            # where the key says the vehicle is at the instant of the fix a ground station
+            # shows beside it; without a fresh fix, where it says the vehicle is now
+            fresh = fix is not None and now - fix[5] < 2.0
+            glat, glon, galt = (plat, plon, palt) if fresh else \
+                self.replay.position_at(self.vclock.now(now).t_s)
             self.ghost.send_position(glat, glon, (home_amsl or 0.0) + galt, galt)
         self.ticks += 1
         self._draw(row, t_s, err)
