@@ -185,11 +185,12 @@ def test_keep_time_holds_a_disturbed_vehicle(tmp_path, vehicle, disturbance):
 def test_keep_time_on_its_own_after_upload_start(tmp_path):
     """keep-time as a separate process (a ground station joining a started mission): the
     clock comes from start.json (the start on the vehicle's clock); the vehicle is on time
-    over the second lap. At 20x: the new process takes seconds to start (imports, the
-    re-plan from the key, the mission download), and at 40x on a loaded 2-core machine
-    that was most of the first lap (seen: joined 190 s into a 200 s lap, then 8-14 s
-    behind for good, on main as on this branch)."""
-    out, planned = plan(tmp_path, "rover", laps=2)
+    over the last of three laps. The new process takes seconds to start (imports, the
+    re-plan from the key, the mission download): at 40x on a loaded 2-core machine that
+    was most of the first lap (seen: joined 190 s into a 200 s lap, 8-14 s behind, on main
+    as on this branch), and at 20x with two laps the catching up still ran into the second
+    (p95 3.1 m over it in one full-suite run). At 20x, judged on lap 3."""
+    out, planned = plan(tmp_path, "rover", laps=3)
     lon0, lat0 = planned.home_lonlat
     csv = tmp_path / "own.csv"
     with Sitl("--home", f"{lat0},{lon0},0", "--speedup", "20", "--track", str(csv),
@@ -197,11 +198,11 @@ def test_keep_time_on_its_own_after_upload_start(tmp_path):
         up = run_cli("upload", str(out), "--connect", sitl.url, "--start")
         assert up.returncode == 0, up.stderr
         kt = run_cli("keep-time", "--connect", sitl.url, "--key", str(out / "patrol.key"),
-                     "--start-file", str(out), timeout_s=90)
+                     "--start-file", str(out), timeout_s=120)
     assert kt.returncode == 0, kt.stderr
     summary = json.loads(kt.stdout.strip().splitlines()[-1])["summary"]
-    kept = error(planned, read_sitl_track(csv), from_s=Replay(planned).duration_s / 2)
-    print(json.dumps({"keep_time_alone": {"p95_lap2_m": kept.p95_m, "keeper": summary}}))
+    kept = error(planned, read_sitl_track(csv), from_s=Replay(planned).duration_s * 2 / 3)
+    print(json.dumps({"keep_time_alone": {"p95_lap3_m": kept.p95_m, "keeper": summary}}))
     assert summary["finished"] and summary["commands_acknowledged"] > 0
     assert kept.p95_m <= 2 * planned.geo.params.acceptance_radius_m, str(kept)
 
