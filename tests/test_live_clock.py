@@ -25,7 +25,7 @@ from web_helpers import Serve
 
 from protean_mav.formats.qgc_plan import read_plan
 from protean_mav.formats.track_csv import read_sitl_track
-from protean_mav.vehicle_clock import BOOT, GPS
+from protean_mav.planning.vehicle_clock import BOOT, GPS
 
 pytestmark = pytest.mark.slow
 
@@ -138,8 +138,8 @@ def test_a_wrong_ground_station_clock_changes_nothing_but_is_said(campus, tmp_pa
 
     from protean_mav.mavlink.autopilot import find_autopilot
     from protean_mav.mavlink.link import open_link
-    from protean_mav.mavlink.progress import MissionWatch
-    from protean_mav.replay import replay_for_flight
+    from protean_mav.mavlink.watch import MissionWatch
+    from protean_mav.planning.replay import replay_for_flight
     from protean_mav.web.fleet import Fleet, FleetReader
     from protean_mav.web.sources import load_mission
 

@@ -1,4 +1,4 @@
-"""The one clock rule of the live views (protean_mav.vehicle_clock), fed by hand, and the
+"""The one clock rule of the live views (protean_mav.planning.vehicle_clock), fed by hand, and the
 start on the vehicle's clock that upload --start takes (clock_feed.StartStamps) from real
 MAVLink 2 frames packed and parsed by pymavlink."""
 
@@ -14,13 +14,13 @@ import pytest  # noqa: E402
 
 from protean_mav.mavlink.clock_feed import ClockFeed, StartStamps  # noqa: E402
 from protean_mav.mavlink.link import mavutil  # noqa: E402
-from protean_mav.start_time import (  # noqa: E402
+from protean_mav.mission.start_time import (  # noqa: E402
     START_UTC,
     START_VEHICLE_BOOT,
     START_VEHICLE_GPS,
     MissionStart,
 )
-from protean_mav.vehicle_clock import (  # noqa: E402
+from protean_mav.planning.vehicle_clock import (  # noqa: E402
     ANCHOR_FIXES,
     ANCHORED,
     BOOT,

@@ -44,8 +44,8 @@ def mission(tmp_path_factory):
     m = load_mission(d)
     from datetime import UTC, datetime
 
-    from protean_mav.replay import Replay
-    from protean_mav.start_time import MissionStart
+    from protean_mav.mission.start_time import MissionStart
+    from protean_mav.planning.replay import Replay
 
     m.replay = Replay(m.planned, MissionStart(datetime.fromtimestamp(START_UNIX, tz=UTC)))
     return m

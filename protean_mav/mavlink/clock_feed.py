@@ -1,4 +1,4 @@
-"""The vehicle's clock on a link: what feeds ``protean_mav.vehicle_clock.VehicleClock``.
+"""The vehicle's clock on a link: what feeds ``protean_mav.planning.vehicle_clock.VehicleClock``.
 
 Every message of the vehicle that carries ``time_boot_ms`` (and SYSTEM_TIME's GPS time) goes
 to the clock with the ground station's receive time. Without waiting for anything it asks
@@ -15,7 +15,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from ..vehicle_clock import VehicleClock
+from ..planning.vehicle_clock import VehicleClock
 
 MAV_CMD_REQUEST_MESSAGE = 512
 MSG_SYSTEM_TIME = 2

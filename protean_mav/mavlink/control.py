@@ -4,7 +4,7 @@ Commands follow mavlink.io "Command Protocol": COMMAND_LONG is re-sent with an i
 ``confirmation`` field until a COMMAND_ACK for that command arrives; MAV_RESULT_IN_PROGRESS
 extends the wait, TEMPORARILY_REJECTED is retried a few times, DENIED / UNSUPPORTED /
 FAILED end with a sentence. The moment the vehicle acknowledges MISSION_START is the
-mission's start time that ally replay (``protean_mav.replay``) needs; a vehicle that
+mission's start time that ally replay (``protean_mav.planning.replay``) needs; a vehicle that
 starts its mission when armed in AUTO (protean-sitl does) says so with
 MISSION_CURRENT a command earlier (``clock_feed.StartStamps``). The start is taken on the
 vehicle's clock (``vehicle_clock.vehicle_start``: its stamps just before and after that
@@ -24,9 +24,9 @@ from pathlib import Path
 
 from ..errors import LinkError
 from ..fileio import write_atomic
-from ..items import MissionItem
-from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
-from ..start_time import (
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import MAV_CMD_NAV_TAKEOFF, NAV_COMMANDS_WITH_POSITION
+from ..mission.start_time import (
     START_FILE_FORMAT,
     START_FILE_NAME,
     START_UTC,
@@ -35,7 +35,7 @@ from ..start_time import (
     MissionStart,
     iso_utc,
 )
-from ..vehicle_clock import vehicle_start
+from ..planning.vehicle_clock import vehicle_start
 from .autopilot import Vehicle
 from .clock_feed import MAV_CMD_REQUEST_MESSAGE, MSG_SYSTEM_TIME, StartStamps
 from .link import Link

@@ -2,7 +2,7 @@
 
 From GLOBAL_POSITION_INT (position and the vehicle's own clock, ``time_boot_ms``) and
 MISSION_CURRENT (the waypoint being flown) it computes the lag behind the key's timetable
-(``Replay.timetable_lag_s``), feeds ``protean_mav.timekeeper.TimeKeeper`` and sends the speed
+(``Replay.timetable_lag_s``), feeds ``protean_mav.planning.timekeeper.TimeKeeper`` and sends the speed
 it asks for as MAV_CMD_DO_CHANGE_SPEED, re-sent until a COMMAND_ACK arrives. Nothing here
 blocks on an acknowledgement: telemetry keeps flowing into the law while a command is in
 flight. A refusal (DENIED, UNSUPPORTED, FAILED) ends the run with a LinkError; silence is a
@@ -10,7 +10,7 @@ lost link: nothing is commanded, the vehicle keeps its last speed, and the law r
 fixes return.
 
 Mission time is the vehicle's clock since the start, by the one rule of the live views
-(``protean_mav.vehicle_clock``, fed by ``clock_feed.ClockFeed``): its GPS time, or its boot
+(``protean_mav.planning.vehicle_clock``, fed by ``clock_feed.ClockFeed``): its GPS time, or its boot
 clock since the start start.json recorded on it, or (a UTC start and no GPS time) its boot
 clock anchored once through the ground station's clock and ``SIM_SPEEDUP``. Before that
 (issue 24) the first fix anchored the ground station's start time to ``time_boot_ms`` times
@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 
 from ..errors import KeyFileError, LinkError
-from ..pipeline import mission_items, uploaded_items
-from ..start_time import MissionStart
-from ..timekeeper import KeeperLimits, TimeKeeper
-from ..vehicle_clock import VehicleClock
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
+from ..mission.start_time import MissionStart
+from ..planning.planned import mission_items, uploaded_items
+from ..planning.timekeeper import KeeperLimits, TimeKeeper
+from ..planning.vehicle_clock import VehicleClock
 from .clock_feed import ClockFeed
 from .mission_client import MissionClient
-from .mission_protocol.constants import MAV_MISSION_TYPE_MISSION
 
 MAV_CMD_DO_CHANGE_SPEED = 178
 SPEED_TYPE_GROUND = 1.0

@@ -13,7 +13,7 @@ State of one vehicle (the exact shape of ``GET /api/state``)::
      "error_m", "schedule_s", "current_item", "link_ok", "clock"}
 
 ``alt_m`` is GLOBAL_POSITION_INT's altitude (AMSL, as the SITL's track CSV records it).
-Mission time is read on each vehicle's own clock (``protean_mav.vehicle_clock``, the rule
+Mission time is read on each vehicle's own clock (``protean_mav.planning.vehicle_clock``, the rule
 ``watch`` uses; ``clock`` names the rule that applied, "ground station clock" when only
 this machine's clock was left). While a vehicle's fix is fresh (heard within
 ``link_timeout_s``) everything is evaluated at that fix's own instant (its time_boot_ms),
@@ -37,10 +37,10 @@ from pyproj import Geod
 from ..errors import LinkError, MissionInputError
 from ..mavlink.autopilot import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, is_autopilot_heartbeat
 from ..mavlink.clock_feed import ClockFeed
-from ..vehicle_clock import VehicleClock
+from ..planning.vehicle_clock import VehicleClock
 
 if TYPE_CHECKING:
-    from ..replay import Replay
+    from ..planning.replay import Replay
     from .sources import LoadedMission
 
 __all__ = ["Fleet", "FleetReader", "VehicleEntry", "assign_keys"]

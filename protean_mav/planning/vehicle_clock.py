@@ -42,7 +42,7 @@ import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
-from .start_time import START_UTC, START_VEHICLE_BOOT, START_VEHICLE_GPS, MissionStart
+from ..mission.start_time import START_UTC, START_VEHICLE_BOOT, START_VEHICLE_GPS, MissionStart
 
 __all__ = ["ANCHORED", "BOOT", "GPS", "GROUND_STATION", "ClockReading", "VehicleClock",
            "vehicle_start"]

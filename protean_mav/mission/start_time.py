@@ -9,7 +9,7 @@ are refused, because allies in other zones would read them differently.
 ``--start``, a version-1 start.json) is plain UTC; ``upload --start`` (version 2) records
 the vehicle's own clock at the acknowledgement of MISSION_START, its boot clock
 (``time_boot_ms``) and, when the vehicle sends SYSTEM_TIME, its GPS time, which is then
-``start_utc`` (``protean_mav.vehicle_clock`` turns this into mission time).
+``start_utc`` (``protean_mav.planning.vehicle_clock`` turns this into mission time).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
-from .errors import MissionInputError
+from ..errors import MissionInputError
 
 START_FILE_NAME = "start.json"
 START_FILE_FORMAT = "protean-mav start"
