@@ -25,6 +25,7 @@ from web_helpers import Serve
 
 from protean_mav.formats.qgc_plan import read_plan
 from protean_mav.formats.track_csv import read_sitl_track
+from protean_mav.mission.frame import LocalFrame
 from protean_mav.planning.vehicle_clock import BOOT, GPS
 
 pytestmark = pytest.mark.slow
@@ -69,11 +70,17 @@ def check_against_track(samples, out, track_csv):
     time on the vehicle's clock. -> worst (fix miss, prediction miss) in metres."""
     tr = read_sitl_track(track_csv)
     boot0_s = json.loads((out / "start.json").read_text())["start_time_boot_ms"] / 1000.0
+    frame = LocalFrame(float(tr.lon_deg[0]), float(tr.lat_deg[0]))
+    x, y = frame.to_enu(tr.lon_deg, tr.lat_deg)
+    a = np.column_stack([x[:-1], y[:-1]])
+    d = np.column_stack([np.diff(x), np.diff(y)])
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
     fix_miss = pred_miss = 0.0
     for t_s, (plat, plon), (alat, alon) in samples:
-        d = GEOD.inv(np.full(len(tr.t_s), alon), np.full(len(tr.t_s), alat), tr.lon_deg,
-                     tr.lat_deg)[2]
-        fix_miss = max(fix_miss, float(d.min()))
+        # distance from the fix to the track's polyline (a fix can fall between samples)
+        q = np.array(frame.to_enu(np.array([alon]), np.array([alat]))).ravel()
+        u = np.clip(np.einsum("ij,ij->i", q - a, d) / dd, 0.0, 1.0)
+        fix_miss = max(fix_miss, float(np.hypot(*(a + u[:, None] * d - q).T).min()))
         t = boot0_s + t_s
         tlat = float(np.interp(t, tr.t_s, tr.lat_deg))
         tlon = float(np.interp(t, tr.t_s, tr.lon_deg))
@@ -127,7 +134,7 @@ def test_watch_and_serve_on_the_vehicle_clock(campus, tmp_path, speedup):
     fix_miss, pred_miss = check_against_track(samples, out, track)
     print(json.dumps({f"track at {speedup:g}x": {"fix_miss_m": round(fix_miss, 3),
                                                   "prediction_miss_m": round(pred_miss, 3)}}))
-    assert fix_miss < 0.05  # a fix is a track sample (1e-7 degree rounding)
+    assert fix_miss < 0.03  # a fix lies on the SITL's own track (1e-7 degree rounding)
     assert pred_miss <= ERROR_P95_M  # the key's prediction is where the vehicle was then
 
 
@@ -194,4 +201,4 @@ def test_a_wrong_ground_station_clock_changes_nothing_but_is_said(campus, tmp_pa
     samples = [(r["t_s"], (r["predicted"]["lat"], r["predicted"]["lon"]),
                 (r["actual"]["lat"], r["actual"]["lon"])) for r in seen]
     fix_miss, pred_miss = check_against_track(samples, out, track)
-    assert fix_miss < 0.05 and pred_miss <= ERROR_P95_M, (fix_miss, pred_miss)
+    assert fix_miss < 0.03 and pred_miss <= ERROR_P95_M, (fix_miss, pred_miss)
