@@ -36,6 +36,7 @@ def cpu_per_message(n_laps: int = 2) -> dict:
     from protean_mav.mavlink.keeper_link import KeeperRun
     from protean_mav.mission.frame import LocalFrame
     from protean_mav.mission.geojson import parse_mission
+    from protean_mav.mission.start_time import START_VEHICLE_BOOT, MissionStart, parse_utc
     from protean_mav.planning.parameters import vehicle_limits
     from protean_mav.planning.plan_mission import plan_new_mission
     from protean_mav.planning.planned import uploaded_items
@@ -71,9 +72,10 @@ def cpu_per_message(n_laps: int = 2) -> dict:
     class NullLink:
         mav = mav2.MAVLink(Sink(), srcSystem=255, srcComponent=190)
 
-    run = KeeperRun(NullLink(), Vehicle(1, 1, 3, 10), Replay(planned, "2026-01-01T00:00:00Z"),
+    # the start on the vehicle's boot clock at 0 ms, as upload --start records it
+    start = MissionStart(parse_utc("2026-01-01T00:00:00Z"), START_VEHICLE_BOOT, boot_ms=0)
+    run = KeeperRun(NullLink(), Vehicle(1, 1, 3, 10), Replay(planned, start),
                     stream=open(os.devnull, "w"), tty=False)
-    run.boot_start_s = 0.0
     t0 = time.process_time()
     for m in msgs:
         run.handle(m)

@@ -13,7 +13,13 @@ import pytest
 from cli_helpers import MISSIONS, plan_json, run_cli, snapshot
 from conftest import KEYED_SECRET, V1_KEY
 
-from protean_mav.chaos import KeyedSource, keyed_point, keyed_points, keyed_stream, keyed_stream_points
+from protean_mav.chaos import (
+    KeyedSource,
+    keyed_point,
+    keyed_points,
+    keyed_stream,
+    keyed_stream_points,
+)
 from protean_mav.mission.geojson import load_mission
 from protean_mav.paper.published import PAPER_STATE
 from protean_mav.planning.key import MissionKey, load_key, new_key, save_key

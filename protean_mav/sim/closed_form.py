@@ -469,7 +469,6 @@ def _turn_run(sign: float, w: complex, z: complex, x: float, y: float, gx: float
     vdt, idt = v0 * dt, inc * dt
     n = 0
     if inc > 0:
-        vd = v0 + dv  # v_n + dv, as v0 + n inc + dv
         while n < left:
             n += 1
             vdt += idt

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
-from ..mission.start_time import read_start_file
+from ..mission.start_time import MissionStart, read_start
 from ..planning.key import load_key
 from ..planning.key_binding import planned_from_key
 from ..planning.outputs import render_outputs
@@ -58,10 +58,11 @@ def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMissio
         if on_disk != render_outputs(planned)["mission.plan"]:
             raise KeyFileError(f"{key_path} is the key of another mission than {plan_file}; "
                                "re-plan, or give the right key")
-    start, system_id = None, None
+    start: MissionStart | None = None
+    system_id = None
     start_file = folder / "start.json"
     if start_file.is_file():
-        start, _ = read_start_file(start_file)
+        start = read_start(start_file)
         try:
             system_id = int(json.loads(start_file.read_text())["vehicle"]["system_id"])
         except (KeyError, TypeError, ValueError):
