@@ -240,8 +240,7 @@ class _Legs:
             [additional_count(L, v_mps, tau_s) if d else 0 for L, d in zip(seg_len, in_danger)],
             dtype=np.int64,
         )
-        ref_kind = np.array([REFERENCE if _is_user_vertex(q, pts) else CROSSING for q in ref],
-                            dtype=np.int8)
+        ref_kind = reference_kinds(ref, pts)
         n_legs = len(ref) - 1
         fwd_legs = np.arange(n_legs)
         leg_seq, lap_seq, end_seq = [], [], []
@@ -285,8 +284,16 @@ class _Legs:
         return path
 
 
-def _is_user_vertex(p: np.ndarray, pts: np.ndarray) -> bool:
-    return bool(np.any(np.all(pts == p, axis=1)))
+def reference_kinds(ref: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """REFERENCE for each point of the split route ``ref`` that is a vertex of the user's
+    route ``pts`` (exactly), CROSSING for one the danger-zone split inserted. One hash set:
+    O(N), where comparing every point with every vertex was O(N^2) (10^4 vertices took
+    6 s). The same exact float equality, so the same kinds as before. (As issue 22's
+    branch has it.)"""
+    user = set(map(tuple, np.asarray(pts, dtype=float).tolist()))
+    return np.fromiter((REFERENCE if q in user else CROSSING
+                        for q in map(tuple, np.asarray(ref, dtype=float).tolist())),
+                       dtype=np.int8, count=len(ref))
 
 
 def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
