@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point, Polygon, box
 
+from protean_mav.chaos import CatMapSource
 from protean_mav.errors import InfeasibleMissionError, MissionInputError
 from protean_mav.planning.metrics import plan_metrics
 from protean_mav.planning.planner import ADDITIONAL, CROSSING, estimate_alpha_max, plan_local
@@ -162,6 +163,40 @@ def test_alpha_max_estimate_brackets_the_vehicle_speed():
     below = plan_local(OCTAGON, 120.0, 0.4, 0.644, amax * 0.98, laps=20)
     above = plan_local(OCTAGON, 120.0, 0.4, 0.644, amax * 1.02, laps=20)
     assert below.speed_mps <= 1.0 < above.speed_mps
+
+
+@pytest.mark.parametrize("source, closed, danger", [
+    ("catmap", None, None),
+    ("keyed-v2", None, [Polygon([(-1, -1), (16, -1), (16, 8), (-1, 8)])]),
+    ("keyed-v3", False, None),
+])
+def test_alpha_max_from_the_path_geometry_is_the_old_search_over_full_replans(
+        source, closed, danger):
+    """Item 2 of issue 23: the required speed of a candidate alpha from the path's
+    geometry (points drawn once) is a full re-plan's speed to rounding, and the bisection
+    on it chooses the same alpha_max as the bisection over full re-plans did."""
+    from conftest import KEYED_SECRET
+
+    from protean_mav.chaos import KeyedSource
+    from protean_mav.planning.planner import RequiredSpeed, bisect_alpha
+
+    src = {"catmap": CatMapSource(0.4, 0.644),
+           "keyed-v2": KeyedSource(KEYED_SECRET, key_version=2),
+           "keyed-v3": KeyedSource(KEYED_SECRET)}[source]
+    kw = dict(tau_s=1.0, closed=closed, danger=danger, source=src)
+    speed = RequiredSpeed(OCTAGON, 120.0, 20, **kw)
+
+    def replan(alpha: float) -> float:  # what every trial alpha was before
+        return plan_local(OCTAGON, 120.0, None, None, alpha, 20, **kw).speed_mps
+
+    for alpha in (0.01, 0.37, 1.7, 2.5, 11.0):
+        assert speed(alpha) == pytest.approx(replan(alpha), rel=1e-13, abs=0.0)
+    old = bisect_alpha(replan, 1.0)
+    draws = []
+    unit_points = src.unit_points
+    src.unit_points = lambda *a: draws.append(1) or unit_points(*a)  # type: ignore[method-assign]
+    assert estimate_alpha_max(OCTAGON, 120.0, None, None, 1.0, sim_laps=20, **kw) == old
+    assert len(draws) == 1  # the points of the 20 laps drawn once, not once per trial alpha
 
 
 def test_alpha_max_refuses_too_short_tmax():
