@@ -259,34 +259,36 @@ class _RoverFlight:
     def _segment(self, gx: float, gy: float, r: float, e: float) -> bool:
         """Fly to (gx, gy) until inside radius r; False if max_steps ran out first."""
         r2 = r * r
+        mt, atan2, pi, two_pi = self.mt, math.atan2, math.pi, _TWO_PI
         while self.k < self.max_steps:
             dx, dy = gx - self.x, gy - self.y
+            err = 0.0
             if dx != 0.0 or dy != 0.0:
-                err = abs(_wrap_pi(math.atan2(dy, dx) - self.yaw))
+                err = (atan2(dy, dx) - self.yaw + pi) % two_pi - pi  # _wrap_pi, inlined
                 run = None
-                if err < 1e-9:
+                if -1e-9 < err < 1e-9:
                     run = self._aligned(gx, gy, r, e)
-                elif err > self.mt:
-                    run = self._turning(gx, gy, r, e)
+                elif err > mt or err < -mt:
+                    run = self._turning(gx, gy, r, e, err, dx, dy)
                 if run is not None:
                     if run:
                         return True
                     continue
-            self._step(gx, gy, e)
+            self._step(gx, gy, e, err, dx, dy)
             dx, dy = gx - self.x, gy - self.y
             if dx * dx + dy * dy <= r2:
                 return True
         return False
 
-    def _step(self, gx: float, gy: float, e: float) -> None:
+    def _step(self, gx: float, gy: float, e: float, err: float, dx: float,
+              dy: float) -> None:
         """One physics step exactly as MissionFollower.step + step_rover take it (the speed
-        carried, not recomputed from its components)."""
+        carried, not recomputed from its components); (dx, dy) is the goal from the
+        current position and ``err`` the heading error to it, as ``_segment`` has them."""
         x, y, yaw, v = self.x, self.y, self.yaw, self.v
-        dist = math.hypot(gx - x, gy - y)
+        dist = math.hypot(dx, dy)
         want = min(self.cruise, math.sqrt(e * e + 2.0 * self.a * dist))  # approach_speed
-        dx, dy = gx - x, gy - y
         if dx != 0.0 or dy != 0.0:
-            err = _wrap_pi(math.atan2(dy, dx) - yaw)
             mt = self.mt
             turn = -mt if err < -mt else (mt if err > mt else err)
             yaw = _wrap_pi(yaw + turn)
@@ -399,7 +401,8 @@ class _RoverFlight:
             j += 1
         return j
 
-    def _turning(self, gx: float, gy: float, r: float, e: float) -> bool | None:
+    def _turning(self, gx: float, gy: float, r: float, e: float, err: float, dx: float,
+                 dy: float) -> bool | None:
         """Turning at the yaw-rate limit (heading error beyond one step's turn) while the
         speed rises or falls by a dt per step, or pivots at rest: the course is
         yaw0 + j turn and the position after j steps a closed form (``_arc_sums``), stored
@@ -409,13 +412,11 @@ class _RoverFlight:
         a fifth of a stepped follower step). (Conservative advancement - bounds on how fast
         the bearing, the wanted speed and the distance can change, to jump several steps at
         a time - was measured slower: the runs are about 16 steps long.) True / False /
-        None as for ``_aligned``."""
+        None as for ``_aligned``; (dx, dy) and ``err`` as for ``_step``."""
         mt, dv, dt, a, cruise, vmax = self.mt, self.dv, self.dt, self.a, self.cruise, self.vmax
         x, y, yaw0, v0 = self.x, self.y, self.yaw, self.v
         ee2, a2 = e * e, 2.0 * a
         r2 = r * r
-        dx, dy = gx - x, gy - y
-        err = _wrap_pi(math.atan2(dy, dx) - yaw0)
         sign = 1.0 if err > 0 else -1.0
         turn = sign * mt
         dist = math.hypot(dx, dy)
@@ -438,7 +439,7 @@ class _RoverFlight:
             return None
         self._record_arc(turn, v0, inc)
         S1, S2 = _arc_sums(z, n)
-        q = dt * complex(math.cos(yaw0), math.sin(yaw0)) * (v0 * S1 + inc * S2)
+        q = dt * w * (v0 * S1 + inc * S2)
         self.x, self.y = self.x + q.real, self.y + q.imag
         self.yaw = _wrap_pi(yaw0 + n * turn)
         self.v = v0 + n * inc
