@@ -89,6 +89,26 @@ PROBE = textwrap.dedent('''
     from protean_mav.planning.schedule import kinematic_track
     from protean_mav.chaos import CatMapSource, KeyedSource
     what, mission = sys.argv[1], sys.argv[2]
+
+    def best_of(fn, n):
+        """(best seconds, last result) of n calls of fn()."""
+        best = 1e9
+        for _ in range(n):
+            t0 = time.perf_counter()
+            result = fn()
+            best = min(best, time.perf_counter() - t0)
+        return best, result
+
+    def field_route(mission):
+        """The field route in local metres (closed) and t_max at 2 m/s."""
+        geo = resolve_new_mission(load_mission(mission))
+        local = __import__("protean_mav.mission.geojson", fromlist=["localize"]).localize(
+            replace(geo, params=replace(geo.params, speed_mps=2.0)))[0]
+        route = np.asarray(local.route_xy, float)
+        if not np.array_equal(route[0], route[-1]):
+            route = np.vstack([route, route[:1]])
+        return route, float(np.hypot(*np.diff(route, axis=0).T).sum()) / 2.0
+
     out = {"tree": protean_mav.__file__}
     if what == "schedule":
         geo = resolve_new_mission(load_mission(mission))
@@ -105,20 +125,12 @@ PROBE = textwrap.dedent('''
     elif what == "sources":
         square = np.array([(0, 0), (0, 5000), (5000, 5000), (5000, 0), (0, 0)], dtype=float)
         for src in (CatMapSource(0.4, 0.644), KeyedSource(bytes(range(32)))):
-            best = 1e9
-            for _ in range(5):
-                t0 = time.perf_counter()
-                plan = plan_local(square, 20000 / 0.4, 0.4, 0.644, 1.7, laps=5, source=src)
-                best = min(best, time.perf_counter() - t0)
-            out[src.name] = {"points": int(plan.is_awg.sum()), "best_s": best}
+            best, plan = best_of(lambda: plan_local(square, 20000 / 0.4, 0.4, 0.644, 1.7, laps=5,
+                                                    source=src), 5)
             laps_, legs_ = np.repeat(np.arange(5), 4), np.tile(np.arange(4), 5)
-            alone = 1e9
-            for _ in range(5):
-                t0 = time.perf_counter()
-                src.unit_points(laps_, legs_, np.full(20, 12500))
-                alone = min(alone, time.perf_counter() - t0)
-            out[src.name]["alone_best_s"] = alone
-            out[src.name]["alone_points"] = 250000
+            alone, _ = best_of(lambda: src.unit_points(laps_, legs_, np.full(20, 12500)), 5)
+            out[src.name] = {"points": int(plan.is_awg.sum()), "best_s": best,
+                             "alone_best_s": alone, "alone_points": 250000}
     elif what == "scaling":
         # plan_local's cost against route vertices N (a ring, M_i ~ 2 per leg) and against
         # the points K of the field route (laps 1, 4, 16), this tree only
@@ -128,45 +140,24 @@ PROBE = textwrap.dedent('''
             ring = np.column_stack([np.cos(ang), np.sin(ang)]) * (n * 3.0 / (2.0 * np.pi))
             ring[-1] = ring[0]
             L = float(np.hypot(*np.diff(ring, axis=0).T).sum())
-            best = 1e9
-            for _ in range(3):
-                t0 = time.perf_counter()
-                plan = plan_local(ring, L / 1.0, 0.4, 0.644, 0.5, laps=1)
-                best = min(best, time.perf_counter() - t0)
+            best, plan = best_of(lambda: plan_local(ring, L, 0.4, 0.644, 0.5, laps=1), 3)
             rows.append({"vertices": n, "points": len(plan.path), "best_s": best})
         out["vertices"] = rows
-        geo = resolve_new_mission(load_mission(mission))
-        local = __import__("protean_mav.mission.geojson", fromlist=["localize"]).localize(
-            replace(geo, params=replace(geo.params, speed_mps=2.0)))[0]
-        route = np.asarray(local.route_xy, float)
-        route = np.vstack([route, route[:1]]) if not np.array_equal(route[0], route[-1]) else route
-        tmax = float(np.hypot(*np.diff(route, axis=0).T).sum()) / 2.0
+        route, tmax = field_route(mission)
         rows = []
         for laps in (1, 4, 16):
-            best = 1e9
-            for _ in range(3):
-                t0 = time.perf_counter()
-                plan = plan_local(route, tmax, 0.4, 0.644, 6.0, laps=laps)
-                best = min(best, time.perf_counter() - t0)
+            best, plan = best_of(lambda: plan_local(route, tmax, 0.4, 0.644, 6.0, laps=laps), 3)
             rows.append({"laps": laps, "points": len(plan.path), "best_s": best})
         out["points"] = rows
     elif what == "alpha":
-        geo = resolve_new_mission(load_mission(mission))
-        local = __import__("protean_mav.mission.geojson", fromlist=["localize"]).localize(
-            replace(geo, params=replace(geo.params, speed_mps=2.0)))[0]
-        route = np.asarray(local.route_xy, float)
-        route = np.vstack([route, route[:1]]) if not np.array_equal(route[0], route[-1]) else route
-        tmax = float(np.hypot(*np.diff(route, axis=0).T).sum()) / 2.0
+        route, tmax = field_route(mission)
         try:  # version 2's keyed points, which both revisions draw
             keyed = KeyedSource(bytes(range(32)), key_version=2)
         except TypeError:
             keyed = KeyedSource(bytes(range(32)))
         for name, src in (("catmap", CatMapSource(0.4, 0.644)), ("keyed", keyed)):
-            best = 1e9
-            for _ in range(3):
-                t0 = time.perf_counter()
-                a = estimate_alpha_max(route, tmax, None, None, 4.25, source=src, sim_laps=20)
-                best = min(best, time.perf_counter() - t0)
+            best, a = best_of(lambda: estimate_alpha_max(route, tmax, None, None, 4.25, source=src,
+                                                         sim_laps=20), 3)
             out[name] = {"alpha_max_m": a, "best_s": best}
     print(json.dumps(out))
 ''')
@@ -326,17 +317,14 @@ def report(rows: dict, args, load0, load1, started: str) -> str:
     steps_differ = sum(1 for a, b in zip(same, mine) if round(a / 0.02) != round(b / 0.02))
     lines.append(f"| waypoints reached at another physics step than today's stepped follower "
                  f"| - | {steps_differ + abs(len(same) - len(mine))} of {len(mine):,} | 0 |")
-    for name in ("catmap", "keyed"):
-        t, n = today["sources"][name], new["sources"][name]
-        lines.append(f"| `plan_local` AWG points/s, {name} (5 km square, 5 laps) | "
-                     f"{t['points'] / t['best_s']:,.0f} | {n['points'] / n['best_s']:,.0f} | "
-                     f"{'>= 2,000,000' if name == 'keyed' else 'unchanged'} |")
-    for name in ("catmap", "keyed"):
-        t, n = today["sources"][name], new["sources"][name]
-        lines.append(f"| the source alone (`unit_points`, 250,000 points) points/s, {name} | "
-                     f"{t['alone_points'] / t['alone_best_s']:,.0f} | "
-                     f"{n['alone_points'] / n['alone_best_s']:,.0f} | "
-                     f"{'>= 2,000,000' if name == 'keyed' else 'unchanged'} |")
+    for what, pts, best in (("`plan_local` AWG points/s (5 km square, 5 laps)", "points",
+                             "best_s"),
+                            ("the source alone (`unit_points`, 250,000 points) points/s",
+                             "alone_points", "alone_best_s")):
+        for name in ("catmap", "keyed"):
+            t, n = today["sources"][name], new["sources"][name]
+            lines.append(f"| {what}, {name} | {t[pts] / t[best]:,.0f} | {n[pts] / n[best]:,.0f} "
+                         f"| {'>= 2,000,000' if name == 'keyed' else 'unchanged'} |")
     for name in ("catmap", "keyed"):
         ta, na = today["alpha"][name], new["alpha"][name]
         lines.append(f"| alpha_max, field route, 20 laps, 4.25 m/s, {name} (v2 points): best s "

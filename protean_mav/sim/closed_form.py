@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
-from .follower import ReachedEvent, Target
+from .follower import ReachedEvent, Target, corner_speed
 from .kinematics import ROVER, VehicleLimits
 
 _TWO_PI = 2.0 * math.pi
@@ -236,24 +236,8 @@ class _RoverFlight:
         )
 
     def _corner_speed(self, targets: list[Target], i: int) -> float:
-        """MissionFollower._corner_speed for a plain waypoint: cruise * cos(turn) to the next
-        waypoint (DO_CHANGE_SPEED items skipped), 0 at the end or before any other item."""
-        tgt = targets[i]
-        j = i + 1
-        while j < len(targets) and targets[j].command == MAV_CMD_DO_CHANGE_SPEED:
-            j += 1
-        if j >= len(targets):
-            return 0.0
-        nxt = targets[j]
-        if nxt.command != MAV_CMD_NAV_WAYPOINT or not nxt.has_xy:
-            return 0.0
-        ax, ay = tgt.x - self.x, tgt.y - self.y
-        bx, by = nxt.x - tgt.x, nxt.y - tgt.y
-        na, nb = math.hypot(ax, ay), math.hypot(bx, by)
-        if na < 1e-9 or nb < 1e-9:
-            return 0.0
-        c = (ax * bx + ay * by) / (na * nb)
-        return self.cruise * c if c > 0.0 else 0.0
+        """MissionFollower._corner_speed for a plain waypoint (no hold)."""
+        return corner_speed(targets, i, self.x, self.y, self.cruise)
 
     # ---- one segment -----------------------------------------------------------------
     def _segment(self, gx: float, gy: float, r: float, e: float) -> bool:

@@ -101,6 +101,29 @@ def without_item_radius(targets: Sequence[Target]) -> list[Target]:
             for t in targets]
 
 
+def corner_speed(targets: Sequence[Target], i: int, x: float, y: float,
+                 cruise_mps: float) -> float:
+    """The speed allowed when passing waypoint ``i`` (reached from (x, y)) on the way to the
+    next one (DO_CHANGE_SPEED items skipped): ``cruise_mps`` times the cosine of the turn,
+    0 for a turn of 90 degrees or more, at the end, or before any other item."""
+    tgt = targets[i]
+    j = i + 1
+    while j < len(targets) and targets[j].command == MAV_CMD_DO_CHANGE_SPEED:
+        j += 1
+    if j >= len(targets):
+        return 0.0
+    nxt = targets[j]
+    if nxt.command != MAV_CMD_NAV_WAYPOINT or not nxt.has_xy:
+        return 0.0
+    ax, ay = tgt.x - x, tgt.y - y
+    bx, by = nxt.x - tgt.x, nxt.y - tgt.y
+    na, nb = math.hypot(ax, ay), math.hypot(bx, by)
+    if na < 1e-9 or nb < 1e-9:
+        return 0.0
+    c = (ax * bx + ay * by) / (na * nb)
+    return cruise_mps * c if c > 0.0 else 0.0
+
+
 def targets_from_xy(waypoints, z_m: float = 0.0) -> list[Target]:
     """Plain ENU waypoints (N, 2) or (N, 3) as NAV_WAYPOINT targets, seq 0..N-1."""
     w = np.asarray(waypoints, dtype=float)
@@ -337,19 +360,5 @@ class MissionFollower:
         tgt = self.targets[i]
         if self._phase != "goto" or tgt.hold_s > 0.0 or not tgt.has_xy:
             return 0.0
-        j = i + 1
-        while j < len(self.targets) and self.targets[j].command == MAV_CMD_DO_CHANGE_SPEED:
-            j += 1
-        if j >= len(self.targets):
-            return 0.0
-        nxt = self.targets[j]
-        if nxt.command != MAV_CMD_NAV_WAYPOINT or not nxt.has_xy:
-            return 0.0
         s = self.mover.state
-        ax, ay = tgt.x - s.x, tgt.y - s.y
-        bx, by = nxt.x - tgt.x, nxt.y - tgt.y
-        na, nb = math.hypot(ax, ay), math.hypot(bx, by)
-        if na < 1e-9 or nb < 1e-9:
-            return 0.0
-        c = (ax * bx + ay * by) / (na * nb)
-        return self.cruise_mps * c if c > 0.0 else 0.0
+        return corner_speed(self.targets, i, s.x, s.y, self.cruise_mps)
