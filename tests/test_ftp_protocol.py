@@ -323,6 +323,37 @@ def test_write_lost_write_answer_is_sent_again_same_seq():
     assert len(sends) == 2 and sends[0] == sends[1]
 
 
+def test_write_one_block_whose_answers_keep_getting_lost_is_not_a_dead_link():
+    """15 answers in a row to one block lost (more than the 12 retries) while the vehicle
+    answers the other writes in flight: the upload goes on and completes. A silence is a
+    timeout with no answer to anything; CI saw 20 % loss end an upload this way."""
+    data = _file(239 * 400)
+    fs = MemFs()
+    c, w = _write(fs, data, path="f", window=8,
+                  fault=_drop("down", lambda p: p.req_opcode == P.OP_WRITE_FILE
+                              and p.offset == 0, times=15))
+    assert c.error is None and fs.files["f"] == data
+    sends = [p for d, p in w.log if d == "up" and p.opcode == P.OP_WRITE_FILE and p.offset == 0]
+    assert len(sends) == 16 and len({p.seq for p in sends}) == 1
+
+
+def test_dead_link_during_windowed_writes_ends_within_the_retry_budget():
+    data = _file(239 * 50)
+    created = [False]
+
+    def fault(d, n, raw):  # the link dies once the file is created
+        p = P.Payload.unpack(raw)
+        if d == "down" and p.req_opcode == P.OP_CREATE_FILE:
+            created[0] = True
+            return [raw]
+        return [] if created[0] and d == "down" else [raw]
+    c = FtpClient(retries=5, max_timeout_s=0.5, window=8)
+    w = Wire(c, FtpServer(MemFs()), fault=fault)
+    w.run(c.write("f", data, 0.0), limit_s=30)
+    assert c.done and "FTP writing f: no answer from the vehicle after 6 tries" in str(c.error)
+    assert w.now < 10
+
+
 def test_write_lost_write_request():
     data = _file(239 * 10)
     fs = MemFs()

@@ -14,8 +14,10 @@ and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
 * each operation uses a fresh session id (ArduPilot keeps the client's id), and the
   client's first operation starts with ResetSessions, closing what an earlier run left;
 * on silence the request is sent again unchanged (same seq), so a server that lost only
-  its answer re-sends that answer; a bounded number of consecutive silences per step
-  (``retries``) ends the operation with an error, as does a NAK;
+  its answer re-sends that answer; a bounded number of consecutive silences of the vehicle
+  (``retries`` timeouts in a row with no answer to any request in flight) ends the
+  operation with an error, as does a NAK. With several writes in flight, one whose answers
+  keep getting lost while the others are answered is not a silence: the vehicle is there;
 * reads: OpenFileRO, then BurstReadFile; data is placed by offset, so duplicates and
   late packets of an earlier burst do no harm; gaps left by loss are filled with
   ReadFile; the end of file is a short packet, or NAK EndOfFile to a ReadFile (the size
@@ -68,6 +70,7 @@ class FtpClient:
         self.error: FtpError | None = None
         self._op: str | None = None
         self._pending: dict[int, _Pending] = {}  # seq -> request waiting for its answer
+        self._silences = 0  # timeouts in a row with no answer from the vehicle
 
     # -- starting an operation -------------------------------------------------------------
     def read(self, path: str, now: float) -> list[bytes]:
@@ -116,6 +119,7 @@ class FtpClient:
         self._op, self.path = op, path
         self.done, self.result, self.error = False, None, None
         self._pending.clear()
+        self._silences = 0  # timeouts in a row with no answer from the vehicle
         self.session = self._session_next
         self._session_next = (self._session_next + 1) & 0xFF
         self._step = ""
@@ -216,12 +220,16 @@ class FtpClient:
         for p in self._pending.values():
             if now >= p.sent_at + rto:
                 p.tries += 1
-                if p.tries > self.retries:
-                    return self._silence()
                 self.retransmissions += 1
                 p.sent_at = now
                 out.append(p.payload.pack())
         if out:
+            # One timeout of a request in flight: a silence of the vehicle, unless something
+            # else it had in flight was answered since the last one (``feed`` resets the
+            # count). For one request at a time that is its own tries.
+            self._silences += 1
+            if self._silences > self.retries:
+                return self._silence()
             self.timer.backoff()  # two silences at the same timeout, then doubling
         return out
 
@@ -256,6 +264,7 @@ class FtpClient:
             self.timer.sample(now - p.sent_at)
         else:
             self.timer.new_step()  # answered: the back-off does not carry over
+        self._silences = 0
         del self._pending[(r.seq - 1) & 0xFFFF]
         return self._answer(p, r, now)
 
