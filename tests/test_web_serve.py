@@ -81,7 +81,7 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
                 while time.monotonic() < t_end:
                     w0 = time.time()
                     doc = srv.get("/api/state")
-                    samples.append(((w0 + time.time()) / 2, doc))
+                    samples.append(((w0, time.time()), doc))
                     time.sleep(0.1)
                 later = markers(page)
                 page_html = page.content()
@@ -101,7 +101,7 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
             assert not any(secret in r for r in received), secret
     # /api/state: the exact shape, and each fix is a sample of that SITL's own track,
     # at most one telemetry period older than the freshest one seen.
-    states = [(w, json.loads(d)) for w, d in samples]
+    states = [(w, json.loads(d)) for w, d in samples]  # w: (request sent, answer read)
     assert len(states) >= 10
     for _w, st in states:
         assert set(st) == {"vehicles", "t_utc"}
@@ -119,21 +119,32 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
     geod = Geod(ellps="WGS84")
     for s in (1, 2):
         tr = read_sitl_track(tracks[s])
-        offsets, misses = [], []
-        for w, st in states:
+        lo, hi, misses = [], [], []
+        for (w0, w1), st in states:
             a = st["vehicles"][s - 1]["actual"]
             _, _, d = geod.inv(np.full(len(tr.t_s), a["lon"]), np.full(len(tr.t_s), a["lat"]),
                                tr.lon_deg, tr.lat_deg)
             k = int(np.argmin(d))
             misses.append(float(d[k]))
             assert abs(tr.alt_m[k] - a["alt_m"]) < 0.01
-            offsets.append(w - tr.t_s[k])  # wall clock minus the fix's simulated time
+            # wall clock minus the fix's simulated time, when the request left and when its
+            # answer was read: the server answered somewhere in between
+            lo.append(w0 - tr.t_s[k])
+            hi.append(w1 - tr.t_s[k])
         assert max(misses) < 0.05, misses  # the fix is a track sample (1e-7 deg rounding)
-        staleness = np.array(offsets) - min(offsets)
+        lo_a, hi_a = np.array(lo), np.array(hi)
+        # How much older a fix was than the freshest fix seen, bounded from above: its latest
+        # possible age minus the freshest's earliest. The bound exceeds the true spread by at
+        # most the two requests' round trips, so those are allowed and nothing else: one
+        # telemetry period, plus 50 ms for the vehicle's own send jitter on a loaded machine.
+        j = int(np.argmin(lo_a))
+        spread_s = hi_a - lo_a[j]
+        allowed_s = TELEMETRY_PERIOD_S + 0.05 + (hi_a - lo_a) + (hi_a[j] - lo_a[j])
         print(f"system {s}: {len(states)} states, fix misses the track by <= "
-              f"{max(misses):.3f} m, staleness spread {staleness.max():.3f} s")
-        # one telemetry period, plus 50 ms for the HTTP round trip on a loaded machine
-        assert staleness.max() <= TELEMETRY_PERIOD_S + 0.05, staleness.round(3).tolist()
+              f"{max(misses):.3f} m, staleness spread <= {spread_s.max():.3f} s, request "
+              f"round trips {np.median(hi_a - lo_a):.3f} s median")
+        assert np.all(spread_s <= allowed_s), (spread_s.round(3).tolist(),
+                                               allowed_s.round(3).tolist())
 
 
 @needs_chromium
