@@ -241,18 +241,36 @@ def main(argv: list[str] | None = None) -> int:
                 rows[label]["info"] = json.loads(stdout)
                 rows[label]["key"] = out / "patrol.key"
                 print(f"plan {label}: {wall:.2f} s", file=sys.stderr, flush=True)
-        for label, tree in trees.items():
+        for label in trees:
             flown = rows[label]["info"]["flown_duration_s"]
-            for where, t in (("start", 10.0), ("middle", 0.5 * flown), ("end", flown - 10.0)):
-                runs = [cli(tree, "replay", str(rows[label]["key"]), "--at", f"{t:.1f}")
-                        for _ in range(args.repeats)]
-                rows[label]["replay"][where] = [r[0] for r in runs]
-                rows[label]["replay_cpu"][where] = [r[2] for r in runs]
+            rows[label]["at"] = {"start": 10.0, "middle": 0.5 * flown, "end": flown - 10.0}
+            for where in rows[label]["at"]:
+                rows[label]["replay"][where] = []
+                rows[label]["replay_cpu"][where] = []
+        for where in ("start", "middle", "end"):
+            for _ in range(args.repeats):
+                for label, tree in trees.items():
+                    r = cli(tree, "replay", str(rows[label]["key"]), "--at",
+                            f"{rows[label]['at'][where]:.1f}")
+                    rows[label]["replay"][where].append(r[0])
+                    rows[label]["replay_cpu"][where].append(r[2])
+        for label in trees:
             print(f"replay {label}: {rows[label]['replay']}", file=sys.stderr, flush=True)
+        # the probes alternate between the trees, each repeated: the best of the runs is
+        # the least disturbed by whatever else the machine is doing
+        for label in trees:
+            rows[label].update(schedule=[], sources=[])
+        for _ in range(args.repeats):
+            for label, tree in trees.items():
+                rows[label]["schedule"].append(run_probe(tree, "schedule", mission, probe))
+                rows[label]["sources"].append(run_probe(tree, "sources", mission, probe))
         for label, tree in trees.items():
-            runs = [run_probe(tree, "schedule", mission, probe) for _ in range(args.repeats)]
-            rows[label]["schedule"] = runs
-            rows[label]["sources"] = run_probe(tree, "sources", mission, probe)
+            rows[label]["sources"] = {
+                name: {"points": runs[0][name]["points"],
+                       "alone_points": runs[0][name]["alone_points"],
+                       "best_s": min(r[name]["best_s"] for r in runs),
+                       "alone_best_s": min(r[name]["alone_best_s"] for r in runs)}
+                for runs in [rows[label]["sources"]] for name in ("catmap", "keyed")}
             rows[label]["alpha"] = run_probe(tree, "alpha", mission, probe)
             if label == "this tree":
                 rows[label]["scaling"] = run_probe(tree, "scaling", mission, probe)
