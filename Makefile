@@ -28,7 +28,7 @@ demo-web: $(STAMP)
 
 ## The whole test suite (what .ci/run calls).
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --durations=10 tests
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup --durations=10 tests
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

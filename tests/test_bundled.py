@@ -7,6 +7,7 @@ fixed seed, and ``plan_new_key`` is handed them in place of the CSPRNG's draws
 """
 
 import hashlib
+import os
 from contextlib import contextmanager
 from dataclasses import replace
 
@@ -61,11 +62,14 @@ def _drawing_from(keys):
 
 
 _GEO = {name: load_mission(bundled.mission_path(name)) for name in NAMES}
+# 8 key streams per bundled mission in the suite (each is a plan_new_key: up to 8 plans);
+# bench/bench_bundled_keys.py runs the same property over 50 and more
+KEY_STREAMS = int(os.environ.get("PROTEAN_MAV_KEY_STREAMS", "8"))
 
 
 @pytest.mark.parametrize("name", NAMES)
-@seed(2018)  # Curiac et al., Entropy 2018: the same 50 key streams on every run
-@settings(max_examples=50, database=None, deadline=None,
+@seed(2018)  # Curiac et al., Entropy 2018: the same key streams on every run
+@settings(max_examples=KEY_STREAMS, database=None, deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(secrets=st.lists(st.binary(min_size=32, max_size=32), min_size=8, max_size=8,
                         unique=True))
@@ -111,7 +115,7 @@ def test_a_key_that_does_not_fit_case1_says_which_alpha_would():
 def test_a_key_whose_path_eats_the_speed_reserve_is_drawn_again():
     """Case study 2 has one lap, so a key's path length varies much: at its alpha 1.3 m
     about 1 fresh key in 500 needs more than the 85 % of top speed the default reserve
-    leaves (CI met one, in the 50-key test above). Such a key is refused as one that does
+    leaves (CI met one when the test above drew 50 streams). Such a key is refused as one that does
     not fit, which plan_new_key draws again; above Sec. 4's alpha_max within the reserve,
     the refusal stays a plain InfeasibleMissionError. alpha 1.49 m (near alpha_max) makes
     such keys common enough to test on fixed keys."""

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from cli_helpers import MISSIONS, paper_key, plan_json, run_cli, snapshot
 
+from protean_mav.planning.replay import Replay
+
 CAMPUS = MISSIONS / "campus_patrol.geojson"
 OCT = MISSIONS / "case1_octagon.geojson"
 
@@ -67,11 +69,17 @@ def test_replay_returns_waypoints_at_their_times(tmp_path, timing):
     assert info["timing"] == timing
     gj = json.loads((out / "path.geojson").read_text())
     pts = [f for f in gj["features"] if f["geometry"]["type"] == "Point" and "t_s" in f["properties"]]
-    assert pts
-    for f in pts[:: max(1, len(pts) // 15)]:
+    assert len(pts) > 10
+    # every waypoint through the library the command runs, and the first, a middle and the
+    # last one through the command itself (each run re-plans the key: ~2 s)
+    at = Replay.from_key_file(key).positions([f["properties"]["t_s"] for f in pts])
+    by_cli = {0, len(pts) // 2, len(pts) - 1}
+    for i, f in enumerate(pts):
         t = f["properties"]["t_s"]
-        proc = run_cli("replay", key, "--at", t, check=True)
-        got = json.loads(proc.stdout)
+        if i in by_cli:
+            got = json.loads(run_cli("replay", key, "--at", t, check=True).stdout)
+        else:
+            got = {"lat": at[i, 0], "lon": at[i, 1]}
         lon, lat = f["geometry"]["coordinates"][:2]
         if timing == "constant-speed":
             assert abs(got["lat"] - lat) < 1e-7 and abs(got["lon"] - lon) < 1e-7

@@ -3,8 +3,8 @@
 * 20 consecutive `upload --verify --via mission` runs over a link losing 20 % of datagrams
   each way (the same through MAVLink FTP: tests/test_upload_ftp.py),
   each mission bit-identical to the plan (checked by --verify, and independently by a
-  pymavlink download of our own afterwards). Mission size is kept modest (100 items +
-  home) so the runs stay within the suite's time budget.
+  pymavlink download of our own afterwards). Mission size is kept modest (50 items +
+  home) so the runs stay within the suite's time budget; the FTP test uploads 200.
 * `upload --start`: AUTO, arm, MISSION_START acknowledged, OUTDIR/start.json written.
 """
 
@@ -27,6 +27,7 @@ from protean_mav.formats.qgc_plan import plan_json, read_plan
 
 SITL_HOME = (8.545594, 47.397742, 488.0)  # protean-sitl's default home (lon, lat, alt)
 N_ITEMS = 100
+LOSSY_ITEMS = 50  # 20 runs x upload + verify at 20 % loss: about 3 s a run
 
 
 def _plan(tmp_path, n=N_ITEMS, vehicle="rover"):
@@ -39,7 +40,7 @@ def _plan(tmp_path, n=N_ITEMS, vehicle="rover"):
 
 @pytest.mark.slow
 def test_twenty_consecutive_lossy_verified_uploads(tmp_path, capsys):
-    outdir, items = _plan(tmp_path)
+    outdir, items = _plan(tmp_path, n=LOSSY_ITEMS)
     stored = twenty_lossy_runs(capsys, outdir, items, seed=11, via="mission",
                                said="path: mission protocol (--via mission)")
     assert (stored[0].x, stored[0].y) == (473977420, 85455940)

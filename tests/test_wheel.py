@@ -20,7 +20,8 @@ from protean_mav.paper.report import results_markdown
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = ("pyproject.toml", "README.md", "protean_mav", "sitl", "missions")
 
-pytestmark = pytest.mark.slow
+# one worker builds the venv for every test here (xdist --dist loadgroup, see Makefile)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("wheel")]
 
 
 def _run(args, cwd, timeout=600, env=None) -> subprocess.CompletedProcess:
@@ -49,8 +50,10 @@ def installed(tmp_path_factory):
     venv = tmp / "venv"
     _run([sys.executable, "-m", "venv", venv], tmp)
     bin_ = venv / "bin"
+    # --no-compile: byte-compiling every dependency is most of an install from the cache,
+    # and the tests import little of it
     _run([bin_ / "python", "-m", "pip", "install", "-q", "--disable-pip-version-check",
-          wheel], tmp)
+          "--no-compile", wheel], tmp)
     work = tmp / "user"
     work.mkdir()
     return bin_, work
