@@ -197,6 +197,16 @@ def unpack(rev: str, dest: Path) -> Path:
     return dest
 
 
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
 def fmt(xs: list[float]) -> str:
     return f"{min(xs):.2f} / {statistics.median(xs):.2f}"
 
@@ -291,9 +301,10 @@ def report(rows: dict, args, load0, load1, started: str) -> str:
     lines = [BEGIN, "",
              f"### Field scale: a 12.3 km perimeter, today's code and this tree ({date.today()})",
              "",
-             f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+             f"Machine: {platform.machine()}, {cpu_model()}, {os.cpu_count()} cores, Python "
              f"{platform.python_version()}; `python -m bench.bench_field --baseline "
-             f"{args.baseline} --repeats {args.repeats}` (started {started}); load average "
+             f"{args.baseline}{' --revision ' + args.revision if args.revision else ''} "
+             f"--repeats {args.repeats}` (started {started}); load average "
              f"{load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f} at the start, "
              f"{load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f} at the end (the machine is "
              "shared with other engineers' work). Today = `" + args.baseline + "`, run from "
