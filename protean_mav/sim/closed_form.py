@@ -312,30 +312,38 @@ class _RoverFlight:
         else:
             return None
         half = 0.5 * inc
-
-        def s(j: int) -> float:  # distance covered in j steps
-            return dt * (j * v0 + half * j * (j + 1))
-
+        # s(j) = dt (j v0 + half j (j + 1)): the distance covered in j steps (written out
+        # below, not as a closure: this runs ~13,000 times on a 12 km lap)
         # the run's rule: the last step n that keeps it (unbounded while braking: f(j) of
         # the module docstring grows, so a rover above the braking curve stays above it)
         if inc > 0:
             # v0 + j dv <= cruise, and (v0 + j dv)^2 <= e^2 + 2 a (d0 - s(j - 1))
-            def holds(j: int) -> bool:
-                vj = v0 + j * inc
-                return vj <= cruise and vj * vj <= e2 + 2.0 * a * (d0 - s(j - 1))
-
             qa = dv * dv + a * dt * dv
             qb = 2.0 * v0 * dv + 2.0 * a * dt * v0 - a * dt * dv
             qc = v0 * v0 - e2 - 2.0 * a * d0 - 2.0 * a * dt * v0
             root = (-qb + math.sqrt(max(0.0, qb * qb - 4.0 * qa * qc))) / (2.0 * qa)
             guess = min((cruise - v0) / dv, root)
-            n = self._last_on_integers(holds, guess)
+            n = max(0, min(int(guess), 1 << 40))  # then checked on the integers next to it
+            while n > 0:
+                vj = v0 + n * inc
+                jm = n - 1
+                if vj <= cruise and vj * vj <= e2 + 2.0 * a * (
+                        d0 - dt * (jm * v0 + half * jm * (jm + 1))):
+                    break
+                n -= 1
+            while True:
+                vj = v0 + (n + 1) * inc
+                if not (vj <= cruise and vj * vj <= e2 + 2.0 * a * (
+                        d0 - dt * (n * v0 + half * n * (n + 1)))):
+                    break
+                n += 1
         elif inc == 0:
-            def holds(j: int) -> bool:
-                return e2 + 2.0 * a * (d0 - (j - 1) * cruise * dt) >= cruise * cruise
-
-            n = self._last_on_integers(
-                holds, 1.0 + (d0 - (cruise * cruise - e2) / (2.0 * a)) / (cruise * dt))
+            c2 = cruise * cruise
+            n = max(0, min(int(1.0 + (d0 - (c2 - e2) / (2.0 * a)) / (cruise * dt)), 1 << 40))
+            while n > 0 and not e2 + 2.0 * a * (d0 - (n - 1) * cruise * dt) >= c2:
+                n -= 1
+            while e2 + 2.0 * a * (d0 - n * cruise * dt) >= c2:
+                n += 1
         else:
             n = 1 << 62
         if n < 1:
@@ -349,41 +357,25 @@ class _RoverFlight:
             qb = v0 + half
             disc = qb * qb + 2.0 * inc * target / dt
             jc = (-qb + math.sqrt(max(0.0, disc))) / inc if disc >= 0 else 1e18
-        jc = self._first_on_integers(lambda j: s(j) >= target, jc)
+        j = max(1, min(int(math.ceil(jc)) if jc < 1e18 else 1 << 40, 1 << 40))
+        while j > 1 and dt * ((j - 1) * v0 + half * (j - 1) * j) >= target:
+            j -= 1
+        while not dt * (j * v0 + half * j * (j + 1)) >= target:
+            j += 1
+        jc = j
         steps = min(n, jc, self.max_steps - self.k)
         if steps < 1:
             return None
-        inside = steps == jc and d0 - s(steps) >= -r
+        dist = dt * (steps * v0 + half * steps * (steps + 1))
+        inside = steps == jc and d0 - dist >= -r
         ux, uy = (gx - self.x) / d0, (gy - self.y) / d0
         self._record_line(ux, uy, v0, inc)
-        dist = s(steps)
         self.x += ux * dist
         self.y += uy * dist
         self.yaw = math.atan2(uy, ux)
         self.v = v0 + steps * inc
         self.k += steps
         return inside
-
-    @staticmethod
-    def _last_on_integers(holds, guess: float) -> int:
-        """Largest n >= 0 with holds(n) (holds true up to some n, false after), from a
-        real-valued guess of it: the integers next to the guess are checked and moved."""
-        n = max(0, min(int(guess), 1 << 40))
-        while n > 0 and not holds(n):
-            n -= 1
-        while holds(n + 1):
-            n += 1
-        return n
-
-    @staticmethod
-    def _first_on_integers(pred, guess: float) -> int:
-        """Smallest j >= 1 with pred(j) (false below some j, true from it on)."""
-        j = max(1, min(int(math.ceil(guess)) if guess < 1e18 else 1 << 40, 1 << 40))
-        while j > 1 and pred(j - 1):
-            j -= 1
-        while not pred(j):
-            j += 1
-        return j
 
     def _turning(self, gx: float, gy: float, r: float, e: float, err: float, dx: float,
                  dy: float) -> bool | None:
