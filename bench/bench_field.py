@@ -194,7 +194,17 @@ def unpack(rev: str, dest: Path) -> Path:
                              capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
     # the package reaches missions/ and sitl/ through symlinks, which git archive keeps
+    compile_bytecode(dest)
     return dest
+
+
+def compile_bytecode(tree: Path) -> None:
+    """Byte-compile the tree's package, as `pip install` leaves an installed one: a cold
+    run then reads bytecode instead of compiling ~80 modules (about 0.2 s here), which a
+    user's machine does once, not per command (PYTHONDONTWRITEBYTECODE, set on some
+    machines, would otherwise make every run compile)."""
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "protean_mav")],
+                   check=True, capture_output=True)
 
 
 def cpu_model() -> str:
@@ -227,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
         base_dir = tmp / "baseline"
         base_dir.mkdir()
         new_tree = ROOT
+        if not args.revision:
+            compile_bytecode(ROOT)
         if args.revision:
             new_tree = tmp / "revision"
             new_tree.mkdir()
