@@ -36,7 +36,6 @@ taken to be in it already.""",
 def command(source: Path, out: Path, plan_path: Path | None, unlock):
     """Draw a plan or a flown track as a PNG."""
     from ..errors import MissionInputError
-    from ..plot.draw import plot_scene, save_png
     from ..plot.scene import load_scene, track_over_plan
 
     if out.suffix.lower() != ".png":
@@ -45,6 +44,8 @@ def command(source: Path, out: Path, plan_path: Path | None, unlock):
         raise MissionInputError(f"{out} is a folder; give a file name ending in .png")
     scene = (track_over_plan(source, plan_path, unlock) if plan_path
              else load_scene(source, unlock))
+    from ..plot.draw import plot_scene, save_png  # matplotlib: only once there is a scene
+
     try:
         save_png(plot_scene(scene), out)
     except OSError as exc:
