@@ -26,6 +26,11 @@ and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
   TerminateSession, whose answer is the verdict (ArduPilot parses a mission there);
 * a NAK Fail to a *repeated* open or create means the first one arrived and the file is
   open (ArduPilot re-executes a request when its one-deep reply cache moved on).
+
+The module is longer than 400 lines because it is one state machine: every operation's
+steps share the table of requests in flight, the round-trip timer and the silence count,
+as the mission protocol's client does; split, one protocol's transitions would be read
+across files.
 """
 
 from __future__ import annotations
