@@ -17,3 +17,17 @@ def write_section(begin: str, end: str, text: str) -> None:
     else:
         doc = doc.rstrip("\n") + "\n\n" + text + "\n"
     write_atomic(path, doc)
+
+
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), for the machine line of a result."""
+    import platform
+    from pathlib import Path
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"

@@ -38,6 +38,8 @@ import time
 from datetime import date
 from pathlib import Path
 
+from bench import cpu_model
+
 ROOT = Path(__file__).resolve().parent.parent
 BEGIN = "<!-- section: field (bench/bench_field.py, planning/, sim/closed_form.py, chaos.py) -->"
 END = "<!-- end section: field -->"
@@ -205,16 +207,6 @@ def compile_bytecode(tree: Path) -> None:
     machines, would otherwise make every run compile)."""
     subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "protean_mav")],
                    check=True, capture_output=True)
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def fmt(xs: list[float]) -> str:

@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from upload_helpers import Sitl, free_udp_port, sample_items  # noqa: E402
 
-from bench import write_section  # noqa: E402
+from bench import cpu_model, write_section  # noqa: E402
 from protean_mav.mavlink.autopilot import find_autopilot  # noqa: E402
 from protean_mav.mavlink.link import open_link  # noqa: E402
 from protean_mav.mavlink.mission_client import MissionClient  # noqa: E402
@@ -133,7 +133,7 @@ def render(loop: dict, radio: dict | None) -> str:
     lines = [
         BEGIN, "",
         f"### Mission upload (ground-station side) ({datetime.now(UTC):%Y-%m-%d})", "",
-        f"Machine: {platform.machine()} ({_cpu_model()}), {os.cpu_count()} cores, Python "
+        f"Machine: {platform.machine()} ({cpu_model()}), {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, {_mavsdk_version()}; "
         f"`python -m bench.bench_upload`; load average {load:.1f} at the end "
         f"(the machine is shared).", "",
@@ -189,16 +189,6 @@ def _mavsdk_version() -> str:
         except PackageNotFoundError:
             out.append(f"{name} absent")
     return ", ".join(out)
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def main(argv=None) -> int:
