@@ -23,7 +23,7 @@ os.environ.setdefault("MAVLINK20", "1")
 def run(sim_seconds: float = 600.0, vehicle: str = "copter") -> dict:
     from protean_mav.mission.frame import LocalFrame
     from protean_mav.mission.items import MissionItem, deg_to_e7
-    from protean_mav.sitl import SitlConfig, SitlVehicle
+    from protean_mav.sitl import SitlConfig, Vehicle
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", 0))
@@ -31,7 +31,7 @@ def run(sim_seconds: float = 600.0, vehicle: str = "copter") -> dict:
     home = (47.397742, 8.545594, 488.0)
     cfg = SitlConfig(connect=f"udpout:127.0.0.1:{port}", home=home, vehicle=vehicle,
                      speedup=0, physics_hz=50, telemetry_hz=10, capacity=1000)
-    v = SitlVehicle(cfg)
+    v = Vehicle(cfg)
     v.open()
     frame = LocalFrame(home[1], home[0])
     items = [MissionItem(0, 5, 16, x=deg_to_e7(home[0]), y=deg_to_e7(home[1]), z=home[2])]
@@ -41,9 +41,9 @@ def run(sim_seconds: float = 600.0, vehicle: str = "copter") -> dict:
         lon, lat = frame.to_lonlat(60 * math.cos(a) + k * 0.5, 60 * math.sin(a))
         items.append(MissionItem(k, 6, 16, param2=1.0, x=deg_to_e7(float(lat)),
                                  y=deg_to_e7(float(lon)), z=10.0))
-    v._replace_plan(0, items)
-    v.armed = True
-    v._set_mode(v.modes["AUTO"])
+    v.mission.replace_plan(0, items)
+    v.flight.arm()
+    v.flight.set_mode(v.setup.modes["AUTO"])
     t0 = time.perf_counter()
     v.run(sim_seconds=sim_seconds)
     wall = time.perf_counter() - t0

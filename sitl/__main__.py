@@ -103,7 +103,7 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
     try:
         from protean_mav.mavlink.signing import fingerprint, load_signing_key
 
-        from .vehicle import SitlConfig, SitlVehicle
+        from .vehicle import SitlConfig, Vehicle
 
         key = load_signing_key(signing_key) if signing_key else None
         navigator = None
@@ -119,7 +119,7 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
                          track_path=track_path, signing_key=key, loss=loss,
                          latency_ms=latency_ms, duplicate=duplicate, baud=baud, seed=seed,
                          navigator=navigator, disturbance=disturbance, ftp=not no_ftp)
-        v = SitlVehicle(cfg)
+        v = Vehicle(cfg)
         v.open()
     except ProteanError as exc:
         click.echo(f"protean-sitl: {exc}", err=True)
@@ -130,7 +130,7 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
-    ep = v._link.endpoint
+    ep = v.endpoint
     if ep.mode == "udpin":
         click.echo(f"listening on {v.address}")
     else:

@@ -31,15 +31,21 @@ from __future__ import annotations
 
 import errno
 import struct
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as M
 
 from protean_mav.mavlink.ftp import mission_dat as mf
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer
 from protean_mav.mavlink.mission_protocol.constants import MAV_MISSION_ACCEPTED
+from protean_mav.mission.items import MissionItem
 from protean_mav.mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 
-from .mission_server import check_item
+from .mission import MissionService, check_item
+from .outbox import SEVERITY_INFO, ForMe, Now, Send, say
 
 STAT_SIZE = 1024 * 1024  # what AP_Filesystem_Mission::stat reports for every file
 FRAME_BYTES = 12 + P.PAYLOAD_LEN  # a MAVLink 2 FILE_TRANSFER_PROTOCOL frame, unsigned
@@ -53,10 +59,11 @@ class _Upload:
 
 
 class MissionFiles(FileSystem):
-    """The three virtual files over the vehicle's PlanStore."""
+    """The three virtual files over the mission service's plans."""
 
-    def __init__(self, vehicle):
-        self.vehicle = vehicle
+    def __init__(self, mission: MissionService, send: Send):
+        self.mission = mission
+        self._send = send
         self.writing: _Upload | None = None
 
     def _type(self, path: str) -> int:
@@ -71,7 +78,7 @@ class MissionFiles(FileSystem):
 
     def open_read(self, path: str) -> bytes:
         t = self._type(path)
-        return mf.encode(self.vehicle.store.plans[t], t)
+        return mf.encode(self.mission.plans[t], t)
 
     def open_write(self, path: str, create: bool) -> object:
         t = self._type(path)
@@ -83,7 +90,8 @@ class MissionFiles(FileSystem):
         return self.writing
 
     def write(self, handle: object, offset: int, data: bytes) -> None:
-        limit = mf.HEADER.size + self.vehicle.store.capacity * mf.ITEM_LEN
+        assert isinstance(handle, _Upload)  # what open_write handed out
+        limit = mf.HEADER.size + self.mission.store.capacity * mf.ITEM_LEN
         if offset + len(data) > limit:
             raise FsError(P.ERR_FAIL_ERRNO, errno.ENOSPC)
         buf = handle.buf
@@ -92,14 +100,15 @@ class MissionFiles(FileSystem):
         buf[offset:offset + len(data)] = data
 
     def close_write(self, handle: object) -> None:
+        assert isinstance(handle, _Upload)
         handle.closed = True
         items = self._parse(bytes(handle.buf))
         if items is None:
             raise FsError(P.ERR_FAIL_ERRNO, errno.EINVAL)
-        self.vehicle._replace_plan(handle.mission_type, items)
-        self.vehicle._statustext(6, f"Received {len(items)} mission items by FTP")
+        self.mission.replace_plan(handle.mission_type, items)
+        say(self._send, SEVERITY_INFO, f"Received {len(items)} mission items by FTP")
 
-    def _parse(self, raw: bytes):
+    def _parse(self, raw: bytes) -> list[MissionItem] | None:
         """The mission after this upload, or None to refuse it (finish_upload's checks)."""
         if len(raw) < mf.HEADER.size:
             return None
@@ -112,7 +121,7 @@ class MissionFiles(FileSystem):
         if any(not any(c) for c in chunks):
             return None  # the client did not fill the whole file
         new = [mf.decode_item(c) for c in chunks]
-        plan = [] if not options & mf.OPTION_NO_CLEAR else list(self.vehicle.store.plans[0])
+        plan = [] if not options & mf.OPTION_NO_CLEAR else list(self.mission.mission)
         for i, it in enumerate(new):
             idx = start + i
             if idx > len(plan):
@@ -124,49 +133,53 @@ class MissionFiles(FileSystem):
                 plan.append(it)
             else:
                 plan[idx] = it
-        if len(plan) > self.vehicle.store.capacity:
+        if len(plan) > self.mission.store.capacity:
             return None
         return plan
 
 
-class FtpRoom:
-    """Owns ``ftp`` (the FtpServer over MissionFiles; None with ``--no-ftp``).
+class FtpService:
+    """MAVLink FTP on the vehicle's link: the FtpServer over ``MissionFiles`` (``server`` is
+    None with ``--no-ftp``: every request is then NAK UnknownCommand)."""
 
-    One part of ``SitlVehicle`` (sitl/vehicle.py assembles the rooms).
-    """
-
-    def _init_ftp(self) -> None:
-        baud = self.cfg.baud
+    def __init__(self, mission: MissionService, *, enabled: bool, baud: int, send: Send,
+                 for_me: ForMe, now: Now):
+        self._send = send
+        self._for_me = for_me
+        self._now = now
         interval = 3.0 * FRAME_BYTES * 10.0 / baud if baud else 0.0
-        self.ftp = FtpServer(MissionFiles(self), burst_interval_s=interval) if self.cfg.ftp \
-            else None
+        self.server = FtpServer(MissionFiles(mission, send), burst_interval_s=interval) \
+            if enabled else None
+        self.counters = {"ftp_naks": 0}
+
+    def handlers(self) -> dict[str, Callable[[Any], None]]:
+        return {"FILE_TRANSFER_PROTOCOL": self._h_file_transfer_protocol}
 
     def _h_file_transfer_protocol(self, msg) -> None:
         if not self._for_me(msg):
             return
-        if self.ftp is None:
-            self._ftp_unknown_command(msg)
+        if self.server is None:
+            self._unknown_command(msg)
             return
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        self._ftp_send(self.ftp.feed(bytes(msg.payload), peer, self._wall))
+        self._reply(self.server.feed(bytes(msg.payload), peer, self._now()))
 
-    def _ftp_poll(self, now: float) -> None:
-        if self.ftp is not None and self.ftp.busy:
-            self._ftp_send(self.ftp.poll(now))
+    def poll(self, now: float) -> None:
+        if self.server is not None and self.server.busy:
+            self._reply(self.server.poll(now))
 
-    def _ftp_next_due(self) -> float | None:
-        b = self.ftp._burst if self.ftp is not None else None
-        return b.next_at if b is not None else None
+    def next_due(self) -> float | None:
+        return self.server.next_due() if self.server is not None else None
 
-    def _ftp_send(self, replies) -> None:
+    def _reply(self, replies) -> None:
         for (sysid, compid), raw in replies:
-            self.mav.file_transfer_protocol_send(0, sysid, compid, list(raw))
+            self._send(M.MAVLink_file_transfer_protocol_message(0, sysid, compid, list(raw)))
 
-    def _ftp_unknown_command(self, msg) -> None:
+    def _unknown_command(self, msg) -> None:
         """--no-ftp: every request is NAK UnknownCommand, so clients fall back quickly."""
         req = bytes(msg.payload)
         seq, session, opcode = struct.unpack_from("<HBB", req + bytes(4))
         nak = P.Payload((seq + 1) & 0xFFFF, session, P.OP_NAK, 1, opcode, 0, 0,
                         bytes([P.ERR_UNKNOWN_COMMAND]))
         self.counters["ftp_naks"] += 1
-        self._ftp_send([((msg.get_srcSystem(), msg.get_srcComponent()), nak.pack())])
+        self._reply([((msg.get_srcSystem(), msg.get_srcComponent()), nak.pack())])

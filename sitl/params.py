@@ -8,16 +8,20 @@ Rover speaks metres, Copter's WPNAV_* speak centimetres.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
-from protean_mav.sim.kinematics import VehicleLimits
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from protean_mav.sim.kinematics import COPTER, ROVER, VehicleLimits
+
+from .outbox import SEVERITY_WARNING, ForMe, Send, say
 
 # The limits' defaults are ArduPilot's (VehicleLimits.default cites the sources), the same
 # the planner assumes for a mission that gives none.
 _ROVER = VehicleLimits.default("rover")
 _COPTER = VehicleLimits.default("copter")
-
-MAV_PARAM_TYPE_REAL32 = 9
 
 
 @dataclass(frozen=True)
@@ -55,10 +59,15 @@ COMMON_PARAMS = (
 )
 
 
+def param_table(kind: str) -> ParamTable:
+    """A vehicle's parameters, with their defaults."""
+    return ParamTable((COPTER_PARAMS if kind == COPTER else ROVER_PARAMS) + COMMON_PARAMS)
+
+
 class ParamTable:
     """Ordered name -> value, with bounds; ``set`` returns whether the value was taken."""
 
-    def __init__(self, specs):
+    def __init__(self, specs) -> None:
         self.specs = list(specs)
         self._index = {s.name: i for i, s in enumerate(self.specs)}
         self.values = {s.name: float(s.default) for s in self.specs}
@@ -95,41 +104,87 @@ def _param_name(raw) -> str:
     return str(raw).split("\0", 1)[0]
 
 
-class ParamsRoom:
+class ParamService:
     """The parameter protocol (PARAM_REQUEST_LIST / _READ, PARAM_SET -> PARAM_VALUE) over
-    ``self.params``; a change takes effect at once. One part of ``SitlVehicle``."""
+    its ``table``. A value a ground station sets takes effect at once: ``on_changed`` (flight
+    control's) is called after every accepted PARAM_SET."""
+
+    def __init__(self, table: ParamTable, *, send: Send, for_me: ForMe,
+                 on_changed: Callable[[], None] | None = None):
+        self.table = table
+        self._send = send
+        self._for_me = for_me
+        self.on_changed = on_changed
+
+    def handlers(self) -> dict[str, Callable[[Any], None]]:
+        return {"PARAM_REQUEST_LIST": self._request_list,
+                "PARAM_REQUEST_READ": self._request_read,
+                "PARAM_SET": self._set}
 
     def _send_param(self, name: str) -> None:
-        self.mav.param_value_send(name.encode("ascii"), self.params[name],
-                                  MAV_PARAM_TYPE_REAL32, len(self.params),
-                                  self.params.index(name))
+        t = self.table
+        self._send(M.MAVLink_param_value_message(name.encode("ascii"), t[name],
+                                                 M.MAV_PARAM_TYPE_REAL32, len(t),
+                                                 t.index(name)))
 
-    def _h_param_request_list(self, msg) -> None:
+    def _request_list(self, msg) -> None:
         if self._for_me(msg):
-            for spec in self.params.specs:
+            for spec in self.table.specs:
                 self._send_param(spec.name)
 
-    def _h_param_request_read(self, msg) -> None:
+    def _request_read(self, msg) -> None:
         if not self._for_me(msg):
             return
+        name: str | None
         if msg.param_index >= 0:
-            name = self.params.name_at(msg.param_index)
+            name = self.table.name_at(msg.param_index)
         else:
             name = _param_name(msg.param_id)
-        if name is not None and name in self.params:
+        if name is not None and name in self.table:
             self._send_param(name)
 
-    def _h_param_set(self, msg) -> None:
+    def _set(self, msg) -> None:
         if not self._for_me(msg):
             return
         name = _param_name(msg.param_id)
-        if name not in self.params:
-            self._statustext(4, f"Unknown parameter {name[:30]}")
+        if name not in self.table:
+            say(self._send, SEVERITY_WARNING, f"Unknown parameter {name[:30]}")
             return
-        if self.params.set(name, float(msg.param_value)):
-            self.mover.limits = self._limits()
-            for f in (self.follower, self.mode_follower):
-                if f is not None:
-                    f.acceptance_radius_m = self.acceptance_radius_m
-                    f.set_speed(self.cruise_mps)
+        if self.table.set(name, float(msg.param_value)) and self.on_changed is not None:
+            self.on_changed()
         self._send_param(name)  # the value now in force (unchanged if refused)
+
+
+# -- what the parameters mean for the flight (read by flight control and the mission) --------
+def vehicle_limits(table: ParamTable, kind: str) -> VehicleLimits:
+    """The body's limits from the parameters now in force."""
+    p = table
+    if kind == COPTER:
+        return VehicleLimits(
+            kind=COPTER, max_speed_mps=p["SIM_SPEED_MAX"],
+            max_accel_mps2=p["WPNAV_ACCEL"] / 100.0,
+            max_climb_mps=p["WPNAV_SPEED_UP"] / 100.0,
+            max_descent_mps=p["WPNAV_SPEED_DN"] / 100.0,
+            max_vert_accel_mps2=p["WPNAV_ACCEL_Z"] / 100.0,
+        )
+    return VehicleLimits(kind=ROVER, max_speed_mps=p["SIM_SPEED_MAX"],
+                         max_accel_mps2=p["ATC_ACCEL_MAX"],
+                         max_yaw_rate_dps=p["ATC_STR_RAT_MAX"])
+
+
+def acceptance_radius_m(table: ParamTable, kind: str) -> float:
+    """WPNAV_RADIUS (cm) on a copter, WP_RADIUS (m) on a rover."""
+    return table["WPNAV_RADIUS"] / 100.0 if kind == COPTER else table["WP_RADIUS"]
+
+
+def cruise_mps(table: ParamTable, kind: str) -> float:
+    """WPNAV_SPEED (cm/s) on a copter, WP_SPEED (m/s) on a rover."""
+    return table["WPNAV_SPEED"] / 100.0 if kind == COPTER else table["WP_SPEED"]
+
+
+def set_cruise(table: ParamTable, kind: str, speed_mps: float) -> None:
+    """MAV_CMD_DO_CHANGE_SPEED: the cruise parameter follows the commanded speed."""
+    if kind == COPTER:
+        table.set("WPNAV_SPEED", min(5000.0, speed_mps * 100.0))
+    else:
+        table.set("WP_SPEED", min(50.0, speed_mps))

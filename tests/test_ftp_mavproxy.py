@@ -18,7 +18,7 @@ from upload_helpers import run_cli, sample_items
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints
-from protean_mav.sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, Vehicle
 
 pytestmark = pytest.mark.slow
 
@@ -57,12 +57,12 @@ def test_protean_ftp_upload_then_mavproxy_wp_ftp(tmp_path):
     text = plan_json(sample_items(60), [], SITL_HOME, "rover")
     (outdir / "mission.plan").write_text(text)
     planned, _fence, _home = read_plan(text)
-    with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=1)) as v:
+    with Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=1)) as v:
         proc = run_cli("upload", str(outdir), "--connect", f"udpout:127.0.0.1:{v.port}",
                        "--via", "ftp", "--verify", "--timeout", "60")
         assert proc.returncode == 0, proc.stderr
         assert "path: MAVLink FTP" in proc.stdout
-        assert v.ftp.counters["requests"] > 0
+        assert v.ftp.server.counters["requests"] > 0
         log = _run_mavproxy(v, tmp_path, "wp ftp",
                             lambda s, text: "Saved 61 waypoints" in text)
     # the items MAVProxy printed ("command frame lat lon alt p1=.. p2=.. ...")
@@ -89,9 +89,9 @@ def test_mavproxy_wp_ftpload_then_protean_download(tmp_path):
     wpfile = tmp_path / "patrol.waypoints"
     wpfile.write_text(WPL)
     _home, want = read_waypoints(WPL)
-    with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=1)) as v:
+    with Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=1)) as v:
         log = _run_mavproxy(v, tmp_path, f"wp ftpload {wpfile}",
-                            lambda s, text: len(s.store.plans[0]) == 6)
+                            lambda s, text: len(s.mission.plans[0]) == 6)
         assert "Sent waypoint of length 6" in log
         out = tmp_path / "onboard.waypoints"
         proc = run_cli("download", "--connect", f"udpout:127.0.0.1:{v.port}", "-o", str(out),

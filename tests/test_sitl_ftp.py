@@ -20,11 +20,11 @@ from protean_mav.mavlink.ftp.client import FtpError
 from protean_mav.mavlink.ftp_transfer import FtpLink, advertises_ftp, read_plan, write_mission
 from protean_mav.mavlink.link import open_link
 from protean_mav.mission.item_builder import fence_items_e7
-from protean_mav.sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, Vehicle
 
 
 def _vehicle(**kw):
-    return SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10, **kw))
+    return Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10, **kw))
 
 
 def _ftp(v):
@@ -63,7 +63,7 @@ def test_ftp_write_leaves_the_vehicle_as_a_mission_protocol_upload_does():
         m = gcs(by_ftp.port)
         wait_heartbeat(m)
         assert upload(m, zigzag_mission(30, copter=False)) == ML.MAV_MISSION_ACCEPTED
-        by_ftp._set_mission_current(7)
+        by_ftp.mission.set_current(7)
         m.close()
         link, _veh, ftp = _ftp(by_ftp)
         try:
@@ -72,11 +72,11 @@ def test_ftp_write_leaves_the_vehicle_as_a_mission_protocol_upload_does():
         finally:
             link.close()
         a, b = by_protocol, by_ftp
-        assert [it.key() for it in b.store.plans[0]] == [it.key() for it in a.store.plans[0]]
+        assert [it.key() for it in b.mission.plans[0]] == [it.key() for it in a.mission.plans[0]]
         assert [it.key() for it in back] == [it.key() for it in items]
-        assert b.store.plans[0] == a.store.plans[0]  # current/autocontinue flags too
-        assert b.store.ids[0] == a.store.ids[0]
-        assert (b.mission_current, b.mission_state) == (a.mission_current, a.mission_state) \
+        assert b.mission.plans[0] == a.mission.plans[0]  # current/autocontinue flags too
+        assert b.mission.store.ids[0] == a.mission.store.ids[0]
+        assert (b.state.mission_current, b.state.mission_state) == (a.state.mission_current, a.state.mission_state) \
             == (0, 2)
         assert b.stats()["mission_items"] == 120
 
@@ -125,14 +125,14 @@ def test_a_refused_file_is_a_nak_and_leaves_the_mission_untouched(damage, why):
         wait_heartbeat(m)
         assert upload(m, items) == ML.MAV_MISSION_ACCEPTED
         m.close()
-        before = list(v.store.plans[0])
+        before = list(v.mission.plans[0])
         link, _veh, ftp = _ftp(v)
         try:
             with pytest.raises(FtpError, match="when it was closed.*errno 22"):
                 ftp.write(mf.PATHS[0], damage(mf.encode(zigzag_mission(8, copter=False))))
         finally:
             link.close()
-        assert v.store.plans[0] == before, why
+        assert v.mission.plans[0] == before, why
 
 
 def test_an_item_the_mission_protocol_refuses_is_refused_in_a_file_too():
@@ -145,7 +145,7 @@ def test_an_item_the_mission_protocol_refuses_is_refused_in_a_file_too():
         try:
             with pytest.raises(Exception, match="when it was closed"):
                 write_mission(ftp, bad)
-            assert v.store.plans[0] == []
+            assert v.mission.plans[0] == []
         finally:
             link.close()
 
@@ -167,7 +167,7 @@ def test_fence_and_rally_files_read_back_and_refuse_writes():
                 ftp.write(mf.PATHS[1], mf.encode(fence, 1))
         finally:
             link.close()
-        assert len(v.store.plans[1]) == len(fence)
+        assert len(v.mission.plans[1]) == len(fence)
 
 
 def test_ftp_obeys_the_link_faults():
@@ -228,4 +228,4 @@ def test_a_file_larger_than_the_vehicle_holds_is_no_space():
                 write_mission(ftp, zigzag_mission(41, copter=False))
         finally:
             link.close()
-        assert v.store.plans[0] == []
+        assert v.mission.plans[0] == []

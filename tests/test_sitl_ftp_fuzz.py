@@ -16,7 +16,7 @@ from protean_mav.mavlink.autopilot import find_autopilot
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp_transfer import FtpLink, read_plan, write_mission
 from protean_mav.mavlink.link import open_link
-from protean_mav.sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, Vehicle
 
 pytestmark = pytest.mark.slow
 
@@ -66,7 +66,7 @@ def test_fifty_thousand_random_ftp_payloads():
     fuzzer.file_transfer_protocol_send(0, 1, 1, list(P.request(0, 0, P.OP_RESET_SESSIONS)
                                                      .pack()))  # a polite goodbye
     items = zigzag_mission(150, copter=False)
-    with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10)) as v:
+    with Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10)) as v:
         m = gcs(v.port)
         wait_heartbeat(m)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -82,7 +82,7 @@ def test_fifty_thousand_random_ftp_payloads():
         sock.close()
         st = v.stats()
         assert st["error"] is None and v._thread.is_alive()
-        c = v.ftp.counters
+        c = v.ftp.server.counters
         # every payload addressed to this vehicle reached the FTP server, no other did
         assert c["requests"] == for_us and c["naks"] > 1000 and c["bad"] > 100
         assert wait_heartbeat(m, 5) is not None

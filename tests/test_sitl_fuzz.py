@@ -14,7 +14,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 from sitl_helpers import download, gcs, upload, wait_heartbeat, zigzag_mission
 
-from protean_mav.sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, Vehicle
 
 pytestmark = pytest.mark.slow
 
@@ -102,7 +102,7 @@ def test_hostile_datagrams_do_not_stop_the_vehicle():
     rng = random.Random(2024)
     pool = _valid_frames(rng)
     cfg = SitlConfig(connect="udpin:127.0.0.1:0", speedup=10, capacity=200)
-    with SitlVehicle(cfg) as v:
+    with Vehicle(cfg) as v:
         m = gcs(v.port)
         wait_heartbeat(m)
         beats = []

@@ -91,10 +91,10 @@ def test_latency_and_baud_cap():
 
 def test_vehicle_over_a_slow_radio():
     """End to end: a 57600-baud, 100 ms link still serves commands, more slowly."""
-    from protean_mav.sitl import SitlConfig, SitlVehicle
+    from protean_mav.sitl import SitlConfig, Vehicle
 
     cfg = SitlConfig(connect="udpin:127.0.0.1:0", speedup=1, latency_ms=100, baud=57600)
-    with SitlVehicle(cfg) as v:
+    with Vehicle(cfg) as v:
         m = gcs(v.port)
         wait_heartbeat(m, 10.0)
         t0 = time.monotonic()

@@ -8,7 +8,7 @@ import sys
 import pytest
 from conftest import mavproxy_path, stop
 
-from protean_mav.sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, Vehicle
 
 pytestmark = pytest.mark.slow
 
@@ -25,7 +25,7 @@ def test_mavproxy_wp_load_headless(tmp_path):
     wpfile = tmp_path / "patrol.waypoints"
     wpfile.write_text(WPL)
     rows = [ln.split("\t") for ln in WPL.splitlines()[1:]]
-    with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=1)) as v:
+    with Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=1)) as v:
         # --target-system: without it MAVProxy loads the file for system 0 and then, once
         # it has seen the vehicle, answers the vehicle's requests from an empty list.
         cmd = [sys.executable, mavproxy_path(), f"--master=udpout:127.0.0.1:{v.port}",
@@ -35,13 +35,13 @@ def test_mavproxy_wp_load_headless(tmp_path):
             proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=out, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL)
             try:
-                ok = v.wait_for(lambda s: len(s.store.plans[0]) == 5, 60.0)
+                ok = v.wait_for(lambda s: len(s.mission.plans[0]) == 5, 60.0)
             finally:
                 stop(proc)
         log = (tmp_path / "mavproxy.out").read_text(errors="replace")
-        assert ok, f"SITL holds {len(v.store.plans[0])} items; MAVProxy said:\n{log[-2000:]}"
+        assert ok, f"SITL holds {len(v.mission.plans[0])} items; MAVProxy said:\n{log[-2000:]}"
         assert "MISSION_ACK: TYPE_MISSION: ACCEPTED" in log
-        stored = v.store.plans[0]
+        stored = v.mission.plans[0]
     for r, got in zip(rows, stored, strict=True):
         assert (got.seq, got.frame, got.command) == (int(r[0]), int(r[2]), int(r[3]))
         assert got.param2 == pytest.approx(float(r[5]))

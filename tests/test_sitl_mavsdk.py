@@ -18,7 +18,7 @@ from mavsdk.plugins.mission_raw.mission_raw import (
 )
 from sitl_helpers import sitl_process, zigzag_mission
 
-from protean_mav.sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, Vehicle
 
 pytestmark = pytest.mark.slow
 
@@ -108,7 +108,7 @@ def test_mavsdk_upload_survives_20_percent_loss():
     operator, the test allows one more attempt; the vehicle's re-requests must carry it."""
     items = zigzag_mission(60, copter=False)
     cfg = SitlConfig(connect="udpin:127.0.0.1:0", loss=0.2, seed=3, speedup=5)
-    with SitlVehicle(cfg) as v, _ground_station(v.port) as (system, plugins):
+    with Vehicle(cfg) as v, _ground_station(v.port) as (system, plugins):
         mission = MissionRaw(system)
         plugins.append(mission)
         t0 = time.monotonic()
@@ -121,7 +121,7 @@ def test_mavsdk_upload_survives_20_percent_loss():
                     raise
         print(f"60 items uploaded through 20% loss in {time.monotonic() - t0:.1f} s, "
               f"attempt {attempt}, {v.stats()['mission_rerequests']} re-requests")
-        assert [it.key() for it in v.store.plans[0]] == [it.key() for it in items]
+        assert [it.key() for it in v.mission.plans[0]] == [it.key() for it in items]
         st = v.stats()
         assert st["rx_lost"] > 5 and st["tx_lost"] > 5  # the faults really were there
         assert st["mission_rerequests"] > 5  # and the vehicle's re-requests recovered them

@@ -16,14 +16,14 @@ from protean_mav.mission.mavlink_enums import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_INT,
 )
-from protean_mav.sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, Vehicle
 
 ML = mavutil.mavlink
 
 
 @pytest.fixture
 def vehicle():
-    v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=40, capacity=600)).start()
+    v = Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=40, capacity=600)).start()
     m = gcs(v.port)
     wait_heartbeat(m)
     yield v, m
@@ -140,7 +140,7 @@ def test_parameters(vehicle):
     assert sorted(p.param_index for p in got.values()) == list(range(len(got)))
     m.mav.param_set_send(1, 1, b"WP_RADIUS", 3.5, 9)
     p = recv(m, "PARAM_VALUE", 3.0, lambda x: x.param_id == "WP_RADIUS")
-    assert p.param_value == 3.5 and v.acceptance_radius_m == 3.5
+    assert p.param_value == 3.5 and v.flight.acceptance_radius_m == 3.5
     m.mav.param_set_send(1, 1, b"WP_RADIUS", -1.0, 9)  # out of range: refused, value kept
     p = recv(m, "PARAM_VALUE", 3.0, lambda x: x.param_id == "WP_RADIUS")
     assert p.param_value == 3.5
@@ -194,7 +194,7 @@ def test_mission_protocol_errors_and_plans_apart(vehicle):
     req = recv(m, "MISSION_REQUEST_INT", 3.0)
     assert req is not None and req.seq == 0
     m.mav.mission_ack_send(1, 1, ML.MAV_MISSION_OPERATION_CANCELLED, 0)
-    assert [it.key() for it in v.store.plans[0]] == [it.key() for it in mission]
+    assert [it.key() for it in v.mission.plans[0]] == [it.key() for it in mission]
     # download of a seq that does not exist
     m.mav.mission_request_int_send(1, 1, 99, 0)
     ack = recv(m, "MISSION_ACK", 3.0)
@@ -208,15 +208,15 @@ def test_mission_protocol_errors_and_plans_apart(vehicle):
     mc = recv(m, "MISSION_CURRENT", 3.0, lambda c: c.seq == 2)
     assert mc is not None
     assert command(m, ML.MAV_CMD_DO_SET_MISSION_CURRENT, 3) == ML.MAV_RESULT_ACCEPTED
-    assert v.mission_current == 3
+    assert v.state.mission_current == 3
     assert command(m, ML.MAV_CMD_DO_SET_MISSION_CURRENT, 42) == ML.MAV_RESULT_DENIED
     # clear the fence only, then everything
     m.mav.mission_clear_all_send(1, 1, 1)
     assert recv(m, "MISSION_ACK", 3.0).type == ML.MAV_MISSION_ACCEPTED
-    assert v.store.plans[1] == [] and len(v.store.plans[0]) == 5
+    assert v.mission.plans[1] == [] and len(v.mission.plans[0]) == 5
     m.mav.mission_clear_all_send(1, 1, 255)
     assert recv(m, "MISSION_ACK", 3.0).type == ML.MAV_MISSION_ACCEPTED
-    assert all(p == [] for p in v.store.plans.values())
+    assert all(p == [] for p in v.mission.plans.values())
 
 
 def test_legacy_mission_item_upload(vehicle):
@@ -237,7 +237,7 @@ def test_legacy_mission_item_upload(vehicle):
                                 0, 0, 0, 0, lat, lon, 0.0, 0)
     assert kinds == ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_REQUEST"]
     f32 = [tuple(deg_to_e7(float(np.float32(d))) for d in p) for p in pts]  # wire precision
-    assert [(it.x, it.y) for it in v.store.plans[0]] == f32
+    assert [(it.x, it.y) for it in v.mission.plans[0]] == f32
 
 
 def test_ftp_is_answered_with_nak(vehicle):
@@ -252,7 +252,7 @@ def test_ftp_is_answered_with_nak(vehicle):
 
 def test_copter_guided_takeoff_rtl_lands_and_disarms():
     cfg = SitlConfig(connect="udpin:127.0.0.1:0", vehicle="copter", speedup=20)
-    with SitlVehicle(cfg) as v:
+    with Vehicle(cfg) as v:
         m = gcs(v.port)
         hb = wait_heartbeat(m)
         assert hb.type == ML.MAV_TYPE_QUADROTOR and hb.custom_mode == 0  # STABILIZE
@@ -275,13 +275,13 @@ def test_copter_guided_takeoff_rtl_lands_and_disarms():
         hb = recv(m, "HEARTBEAT", 60.0, lambda h: h.get_srcComponent() == 1 and not
                   h.base_mode & ML.MAV_MODE_FLAG_SAFETY_ARMED)
         assert hb is not None and hb.custom_mode == 6  # disarmed after landing in RTL
-        s = v.mover.state
+        s = v.state.body.state
         assert s.z == 0.0 and abs(s.x) < 2.1 and abs(s.y) < 2.1
         m.close()
 
 
 def test_sysid_and_targeting():
-    with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", sysid=7, speedup=5)) as v:
+    with Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", sysid=7, speedup=5)) as v:
         m = gcs(v.port)
         hb = wait_heartbeat(m)
         assert hb.get_srcSystem() == 7
@@ -337,5 +337,5 @@ def test_two_ground_stations_and_the_final_ack_repeat(vehicle):
     while recv(m, "MISSION_ACK", 1.0, lambda a: a.target_system == 255) is not None:
         late += 1
     assert late <= 1
-    assert [it.key() for it in v.store.plans[0]] == [it.key() for it in items]
+    assert [it.key() for it in v.mission.plans[0]] == [it.key() for it in items]
     other.close()

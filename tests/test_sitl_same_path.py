@@ -10,19 +10,19 @@ from sitl_helpers import HOME, zigzag_mission  # noqa: E402
 
 from protean_mav.mission.frame import LocalFrame  # noqa: E402
 from protean_mav.sim import COPTER, ROVER, simulate_items  # noqa: E402
-from protean_mav.sitl import SitlConfig, SitlVehicle  # noqa: E402
+from protean_mav.sitl import SitlConfig, Vehicle  # noqa: E402
 
 
 def _fly_in_sitl(kind, items, sim_seconds, disturbance=None):
-    v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", vehicle=kind, speedup=0,
-                               disturbance=disturbance))
+    v = Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", vehicle=kind, speedup=0,
+                           disturbance=disturbance))
     v.open()
     try:
-        v._replace_plan(0, items)  # as a completed upload would
-        v.armed = True
-        v._set_mode(v.modes["AUTO"])
+        v.mission.replace_plan(0, items)  # as a completed upload would
+        v.flight.arm()
+        v.flight.set_mode(v.setup.modes["AUTO"])
         v.run(sim_seconds=sim_seconds)  # unpaced: as fast as the CPU goes
-        return v.reached, v.mover.limits, v.acceptance_radius_m, v.cruise_mps
+        return v.mission.reached, v.state.body.limits, v.flight.acceptance_radius_m, v.flight.cruise_mps
     finally:
         v.close()
 
@@ -60,19 +60,18 @@ def test_sitl_ignores_the_items_radius_as_ardupilot_does():
 
 def test_event_times_are_vehicle_time_after_waiting_disarmed():
     items = zigzag_mission(10, copter=False, spacing_m=5.0)
-    v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=0))
+    v = Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=0))
     v.open()
     try:
-        v._replace_plan(0, items)
-        v._set_mode(v.modes["AUTO"])  # in AUTO but disarmed: nothing moves for 10 s
+        v.mission.replace_plan(0, items)
+        v.flight.set_mode(v.setup.modes["AUTO"])  # in AUTO but disarmed: nothing moves for 10 s
         v.run(sim_seconds=10.0)
-        assert v.reached == [] and v.mover.state.speed_mps == 0.0
-        v.armed = True
-        v._enter_mode(v.custom_mode)
+        assert v.mission.reached == [] and v.state.body.state.speed_mps == 0.0
+        v.flight.arm()
         v.run(sim_seconds=120.0)
-        assert [e.seq for e in v.reached] == list(range(1, 10))
-        assert 10.0 <= v.reached[0].t_s and v.reached[-1].t_s <= v.sim_t + 1e-9
-        assert abs(v.follower.t_s - v.sim_t) < 1e-6
+        assert [e.seq for e in v.mission.reached] == list(range(1, 10))
+        assert 10.0 <= v.mission.reached[0].t_s and v.mission.reached[-1].t_s <= v.state.sim_t + 1e-9
+        assert abs(v.mission.follower.t_s - v.state.sim_t) < 1e-6
     finally:
         v.close()
 

@@ -12,7 +12,7 @@ from pymavlink import mavutil
 from sitl_helpers import command, download, gcs, recv, upload, zigzag_mission
 
 from protean_mav.mavlink.signing import create_signing_key
-from protean_mav.sitl import SitlConfig, SitlVehicle
+from protean_mav.sitl import SitlConfig, Vehicle
 
 ML = mavutil.mavlink
 
@@ -36,7 +36,7 @@ def _heartbeat(m, timeout_s):
 @pytest.fixture
 def signed_vehicle(tmp_path):
     key = create_signing_key(tmp_path / "link.key")
-    v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10, signing_key=key))
+    v = Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10, signing_key=key))
     v.start()
     yield v, key
     v.stop()
@@ -68,9 +68,9 @@ def test_forged_future_timestamp_does_not_lock_out_the_real_gcs(signed_vehicle):
     forger.mav.signing.timestamp = m.mav.signing.timestamp + 10**9
     forger.mav.command_long_send(1, 1, ML.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
     assert v.wait_for(lambda s: s.mav.signing.badsig_count > 0, 5.0)
-    assert not v.armed
+    assert not v.state.armed
     assert command(m, ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ML.MAV_RESULT_ACCEPTED
-    assert v.armed
+    assert v.state.armed
     m.close()
     forger.close()
 

@@ -96,7 +96,7 @@ def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
     from shapely.geometry import box, mapping
     from sitl_helpers import HOME, zigzag_mission
 
-    from protean_mav.sitl import SitlConfig, SitlVehicle
+    from protean_mav.sitl import SitlConfig, Vehicle
     from protean_mav.sitl.config import world_navigator
 
     items = zigzag_mission(9, copter=False, spacing_m=5.0, speed_mps=1.0)
@@ -115,20 +115,20 @@ def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
     world_file.write_text(json.dumps(doc))
     track_csv = tmp_path / "track.csv"
     nav = world_navigator(world_file, frame)
-    v = SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=0, navigator=nav,
+    v = Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=0, navigator=nav,
                                track_path=str(track_csv)))
-    assert nav.max_accel_mps2 == v.mover.limits.max_accel_mps2  # braking told to TangentBug
+    assert nav.max_accel_mps2 == v.state.body.limits.max_accel_mps2  # braking told to TangentBug
     # ArduPilot (and the SITL) ignore the items' 1 m radius: WP_RADIUS rules, as `upload` sets it
-    assert v.params.set("WP_RADIUS", 1.0)
+    assert v.params.table.set("WP_RADIUS", 1.0)
     v.open()
     try:
-        v._replace_plan(0, items)
-        v.armed = True
-        v._set_mode(v.modes["AUTO"])
+        v.mission.replace_plan(0, items)
+        v.flight.arm()
+        v.flight.set_mode(v.setup.modes["AUTO"])
         v.run(sim_seconds=400.0)
     finally:
         v.close()
-    how = {e.seq: e.how for e in v.reached}
+    how = {e.seq: e.how for e in v.mission.reached}
     assert how[5] == "skipped"
     assert [s for s, h in how.items() if h == "reached"] == [1, 2, 3, 4, 6, 7, 8]
     flown = read_sitl_track(track_csv)  # the SITL writes the track module's vehicle layout

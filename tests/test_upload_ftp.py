@@ -98,10 +98,10 @@ def test_download_refuses_other_suffixes_before_connecting(tmp_path):
 def test_ftp_path_reports_progress_in_items():
     from protean_mav.mavlink.upload import PymavlinkBackend
     from protean_mav.mavlink.upload_path import ChosenPath
-    from protean_mav.sitl import SitlConfig, SitlVehicle
+    from protean_mav.sitl import SitlConfig, Vehicle
 
     items = sample_items(300)
-    with SitlVehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10)) as v:
+    with Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10)) as v:
         said = []
         be = ChosenPath(PymavlinkBackend(f"udpout:127.0.0.1:{v.port}",
                                          deadline=time.monotonic() + 60), "auto", said.append)

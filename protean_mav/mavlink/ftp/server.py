@@ -150,6 +150,10 @@ class FtpServer:
         """A burst is still streaming."""
         return self._burst is not None
 
+    def next_due(self) -> float | None:
+        """When ``poll`` has the next reply of a burst to send (None: nothing pending)."""
+        return self._burst.next_at if self._burst is not None else None
+
     # -- sessions ------------------------------------------------------------------------
     def _session(self, peer, sid: int, now: float) -> _Session | None:
         for s in self.sessions:

@@ -1,0 +1,227 @@
+"""Flight control: the physics step, flight modes (ArduPilot Rover/Copter custom modes),
+arming, and the targets of GUIDED, RTL and LAND.
+
+Owns ``sim_t``, ``steps``, ``armed`` and ``custom_mode`` of the VehicleState, and the body's
+limits. In AUTO it steps the mission service's follower (the mission is the mission
+service's: entering AUTO starts it once armed, leaving AUTO pauses it); in GUIDED, RTL and
+LAND its own follower flies the target (a reposition, a take-off, home, the landing point);
+otherwise, or disarmed, the body brakes where it is. One step is ``dt_s`` of simulated
+time, the same step ``simulate_items`` takes offline.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from protean_mav.mission.items import MissionItem, deg_to_e7
+from protean_mav.mission.mavlink_enums import (
+    GLOBAL_FRAMES,
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+)
+from protean_mav.sim.follower import MissionFollower, Target, targets_from_items
+
+from .mission import MissionService
+from .outbox import SEVERITY_INFO, Send, say
+from .params import ParamTable, acceptance_radius_m, cruise_mps, set_cruise, vehicle_limits
+from .state import VehicleSetup, VehicleState
+
+#: Modes in which flight control's own follower flies (a target, home, the landing point).
+GUIDED_MODES = ("GUIDED", "RTL", "LAND")
+LANDED_Z_M = 0.05
+AIRBORNE_Z_M = 0.5  # a copter above this refuses a disarm without the force code
+FORCE_DISARM = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 that disarms in the air
+
+
+class FlightControl:
+    """Modes, arming and the physics step of one vehicle (see the module docstring)."""
+
+    def __init__(self, state: VehicleState, setup: VehicleSetup, params: ParamTable,
+                 mission: MissionService, *, send: Send, announce: Callable[[int], bool]):
+        self.state = state
+        self.setup = setup
+        self.params = params
+        self.mission = mission
+        self._send = send
+        self._announce = announce  # telemetry: send this message id now
+        self.guided: MissionFollower | None = None  # GUIDED / RTL / LAND
+        state.custom_mode = setup.initial_mode
+
+    @property
+    def mode(self) -> str:
+        return self.setup.mode_name(self.state.custom_mode)
+
+    @property
+    def acceptance_radius_m(self) -> float:
+        return acceptance_radius_m(self.params, self.setup.kind)
+
+    @property
+    def cruise_mps(self) -> float:
+        return cruise_mps(self.params, self.setup.kind)
+
+    @property
+    def airborne(self) -> bool:
+        return self.setup.is_copter and self.state.body.state.z > AIRBORNE_Z_M
+
+    # -- the physics step ------------------------------------------------------------------
+    def step(self) -> None:
+        st, dt = self.state, self.setup.dt_s
+        body = st.body
+        name = self.mode
+        flew_mission = flew_guided = False
+        if not st.armed:
+            body.brake(dt)
+        elif name == "AUTO" and self.mission.flying:
+            flew_mission = True
+            if self.mission.fly(dt):
+                self._mission_complete()
+        elif name in GUIDED_MODES and self.guided is not None:
+            flew_guided = True
+            self.guided.step(dt)
+            if self.guided.finished and self.setup.is_copter and name in ("RTL", "LAND"):
+                if body.state.z <= LANDED_Z_M:
+                    self.disarm("landed")
+        else:
+            body.brake(dt)
+        # a follower not flown this step keeps simulated time (event times, holds)
+        if not flew_mission:
+            self.mission.idle(dt)
+        if not flew_guided and self.guided is not None:
+            self.guided.t_s += dt
+        st.steps += 1
+        st.sim_t = st.steps * dt
+
+    def _mission_complete(self) -> None:
+        """What the vehicle does at the end of its mission: a rover holds, a landed copter
+        disarms."""
+        if not self.setup.is_copter:
+            self.set_mode(self.setup.modes["HOLD"], quiet=True)
+        elif self.state.body.state.z <= LANDED_Z_M and self.state.armed:
+            self.disarm("landed")
+
+    # -- modes and arming --------------------------------------------------------------------
+    def set_mode(self, custom_mode: int, quiet: bool = False) -> bool:
+        if custom_mode not in self.setup.mode_names:
+            return False
+        changed = custom_mode != self.state.custom_mode
+        self.state.custom_mode = custom_mode
+        self._enter_mode()
+        if changed and not quiet:
+            say(self._send, SEVERITY_INFO, f"Mode {self.setup.mode_names[custom_mode]}")
+        if changed:
+            self._announce(M.MAVLINK_MSG_ID_HEARTBEAT)
+        return True
+
+    def _enter_mode(self) -> None:
+        name = self.mode
+        if name == "AUTO":
+            self.mission.enter_auto()
+            return
+        self.mission.leave_auto()
+        if name == "RTL":
+            self._fly_to([Target(0, MAV_CMD_NAV_RETURN_TO_LAUNCH)])
+        elif name == "LAND":
+            self._fly_to([Target(0, MAV_CMD_NAV_LAND)])
+        elif name != "GUIDED":  # GUIDED waits for a target (reposition, take-off, goto)
+            self.guided = None
+
+    def arm(self) -> None:
+        if not self.state.armed:
+            self.state.armed = True
+            say(self._send, SEVERITY_INFO, "Arming motors")
+            self._enter_mode()  # AUTO starts its mission now
+
+    def disarm(self, why: str) -> None:
+        if self.state.armed:
+            self.state.armed = False
+            say(self._send, SEVERITY_INFO, f"Disarming motors ({why})")
+            self._announce(M.MAVLINK_MSG_ID_HEARTBEAT)
+
+    def h_set_mode(self, msg) -> None:
+        """SET_MODE (the legacy message; DO_SET_MODE is a command)."""
+        if msg.target_system == self.setup.config.sysid:
+            self.set_mode(int(msg.custom_mode))
+
+    # -- targets ---------------------------------------------------------------------------
+    def takeoff(self, alt_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF: a copter in GUIDED climbs to ``alt_m`` (10 m if not given)."""
+        if not self.setup.is_copter:
+            return M.MAV_RESULT_UNSUPPORTED
+        if not self.state.armed or self.mode != "GUIDED":
+            return M.MAV_RESULT_DENIED
+        alt = float(alt_m) if math.isfinite(alt_m) and alt_m > 0 else 10.0
+        self._fly_to([Target(0, MAV_CMD_NAV_TAKEOFF, z=alt)])
+        return M.MAV_RESULT_ACCEPTED
+
+    def reposition(self, p: Sequence[float], frame: int | None) -> int:
+        """MAV_CMD_DO_REPOSITION: fly to lat/lon(/alt) in GUIDED."""
+        if not self.state.armed:
+            return M.MAV_RESULT_DENIED
+        if frame is None:  # COMMAND_LONG: degrees as floats
+            lat, lon = p[4], p[5]
+        else:
+            lat, lon = p[4] / 1e7, p[5] / 1e7
+        if not (math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90 and abs(lon) <= 180):
+            return M.MAV_RESULT_DENIED
+        item = MissionItem(0, frame if frame is not None else MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                           MAV_CMD_NAV_WAYPOINT,
+                           x=deg_to_e7(lat), y=deg_to_e7(lon),
+                           z=p[6] if math.isfinite(p[6]) else self.state.body.state.z)
+        self._goto([item])
+        return M.MAV_RESULT_ACCEPTED
+
+    def guided_item(self, item: MissionItem) -> bool:
+        """ArduPilot's "guided mode goto": a MISSION_ITEM(_INT) with current=2, armed only."""
+        ok = self.state.armed and item.frame in GLOBAL_FRAMES
+        if ok:
+            self._goto([item])
+        return ok
+
+    def h_set_position_target_global_int(self, msg) -> None:
+        if not self.state.armed:
+            return
+        if msg.type_mask & 0b111:  # position ignored: velocity/acceleration setpoints unsupported
+            return
+        item = MissionItem(0, msg.coordinate_frame, MAV_CMD_NAV_WAYPOINT, x=msg.lat_int,
+                           y=msg.lon_int, z=msg.alt)
+        if msg.coordinate_frame in GLOBAL_FRAMES:
+            self._goto([item])
+
+    def _goto(self, items: list[MissionItem]) -> None:
+        try:
+            targets = targets_from_items(items, self.setup.frame, self.setup.home_alt)
+        except Exception:  # noqa: BLE001 - off the map: refuse quietly
+            return
+        self.set_mode(self.setup.modes["GUIDED"], quiet=True)
+        self._fly_to(targets)
+
+    def _fly_to(self, targets: Sequence[Target]) -> None:
+        p, kind = self.params, self.setup.kind
+        self.guided = MissionFollower(
+            targets, self.state.body, acceptance_radius_m=acceptance_radius_m(p, kind),
+            cruise_speed_mps=cruise_mps(p, kind), navigator=self.setup.config.navigator,
+            start_seq=0, t_s=self.state.sim_t)
+
+    # -- speed and parameters ----------------------------------------------------------------
+    def set_cruise(self, speed_mps: float) -> None:
+        """MAV_CMD_DO_CHANGE_SPEED: the cruise parameter and every follower."""
+        set_cruise(self.params, self.setup.kind, speed_mps)
+        self.mission.set_speed(speed_mps)
+        if self.guided is not None:
+            self.guided.set_speed(speed_mps)
+
+    def params_changed(self) -> None:
+        """A parameter was set: limits, acceptance radius and cruise speed at once."""
+        p, kind = self.params, self.setup.kind
+        self.state.body.limits = vehicle_limits(p, kind)
+        radius, cruise = acceptance_radius_m(p, kind), cruise_mps(p, kind)
+        self.mission.retune(radius, cruise)
+        if self.guided is not None:
+            self.guided.acceptance_radius_m = radius
+            self.guided.set_speed(cruise)
