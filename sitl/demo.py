@@ -68,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
     web = None
     try:
+        assert proc.stdout is not None  # stdout=PIPE
         banner = proc.stdout.readline().strip()
         print(banner)
         if not banner.startswith("listening on "):
@@ -79,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
             web = subprocess.Popen([mav, "serve", "--connect", f"udpout:127.0.0.1:{port}",
                                     "--key", str(out), "--port", str(a.port)],
                                    stdout=subprocess.PIPE, text=True)
+            assert web.stdout is not None  # stdout=PIPE
             line = web.stdout.readline().strip()
             if not line.startswith("serving "):
                 sys.exit("demo: serve did not start")

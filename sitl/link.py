@@ -123,7 +123,7 @@ class UdpLink:
         if self.endpoint.mode != "udpin":
             return
         if addr not in self._peers and len(self._peers) >= MAX_PEERS:
-            oldest = min(self._peers, key=self._peers.get)
+            oldest = min(self._peers, key=lambda a: self._peers[a])
             del self._peers[oldest]
         self._peers[addr] = now
 

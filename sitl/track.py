@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import TextIO
 
 from protean_mav.formats.track_csv import sitl_header, sitl_row
 
@@ -16,18 +17,21 @@ HEADER = sitl_header()  # the one track CSV module's vehicle layout
 
 
 class TrackWriter:
-    def __init__(self, path: str):
+    def __init__(self, path: str) -> None:
         self.path = path
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, self._tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
                                          dir=target.parent)
-        self._fh = os.fdopen(fd, "w", encoding="utf-8")
-        os.fchmod(self._fh.fileno(), 0o644)
-        self._fh.write(HEADER)
+        fh = os.fdopen(fd, "w", encoding="utf-8")
+        os.fchmod(fh.fileno(), 0o644)
+        fh.write(HEADER)
+        self._fh: TextIO | None = fh
 
     def row(self, t_s: float, lat: float, lon: float, alt: float, speed_mps: float,
             current_item: int) -> None:
+        if self._fh is None:
+            raise ValueError(f"{self.path}: the track is finished")
         self._fh.write(sitl_row(t_s, lat, lon, alt, speed_mps, current_item))
 
     def finish(self) -> None:
