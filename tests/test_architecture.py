@@ -1,8 +1,9 @@
 """The shape of the package: no import cycle between its modules nor between its packages
 (the model below the transport: protean_mav.mission imports nothing of protean_mav.mavlink),
 imports at module top in the library (lazy only in the command-line programs, for start-up
-time), nothing imports the SITL as a top-level ``sitl``, and no module over about 400 lines
-unless its docstring says why (explicit, short allow-lists)."""
+time), nothing imports the SITL as a top-level ``sitl``, each attribute of the SITL's
+VehicleState written by one service only (its declared owner), and no module over about
+400 lines unless its docstring says why (explicit, short allow-lists)."""
 
 from __future__ import annotations
 
@@ -289,3 +290,92 @@ def test_no_test_module_imports_another():
     found = [f"{path.name}:{line} {name}" for path in sorted((ROOT / "tests").glob("*.py"))
              for line, name in absolute_imports(path) if name.startswith(("test_", "tests"))]
     assert found == []
+
+
+# -- the SITL: one owner per attribute of the VehicleState ------------------------------------
+SITL = ROOT / "sitl"
+
+
+def _is_state(node: ast.AST, aliases: set[str]) -> bool:
+    """``state``, ``<anything>.state`` or a local name bound to one of them."""
+    if isinstance(node, ast.Name):
+        return node.id == "state" or node.id in aliases
+    return isinstance(node, ast.Attribute) and node.attr == "state"
+
+
+def _assigned(targets, values, aliases: set[str]):
+    """(target, value) pairs of an assignment, tuples unpacked pairwise."""
+    for t in targets:
+        if isinstance(t, ast.Tuple) and isinstance(values, ast.Tuple) \
+                and len(t.elts) == len(values.elts):
+            yield from zip(t.elts, values.elts)
+        else:
+            yield t, values
+
+
+def state_writes(sources: dict[str, str], attributes: set[str]) -> dict[str, set[str]]:
+    """attribute -> the modules whose code writes it on a VehicleState: ``state.a = ``,
+    ``self.state.a += ``, ``st.a = `` after ``st = self.state`` (in the same function), or
+    ``setattr(state, "a", ...)``."""
+    out: dict[str, set[str]] = {}
+    for module, text in sources.items():
+        for fn in ast.walk(ast.parse(text)):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            aliases: set[str] = set()
+            for node in ast.walk(fn):
+                pairs: list = []
+                if isinstance(node, ast.Assign):
+                    pairs = list(_assigned(node.targets, node.value, aliases))
+                    for t, v in pairs:
+                        if isinstance(t, ast.Name) and _is_state(v, aliases):
+                            aliases.add(t.id)
+                elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
+                    pairs = [(node.target, node.value)]
+                elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                      and node.func.id == "setattr" and len(node.args) >= 2
+                      and isinstance(node.args[1], ast.Constant)):
+                    pairs = [(ast.Attribute(value=node.args[0], attr=node.args[1].value), None)]
+                for t, _v in pairs:
+                    if (isinstance(t, ast.Attribute) and t.attr in attributes
+                            and _is_state(t.value, aliases)):
+                        out.setdefault(t.attr, set()).add(module)
+    return out
+
+
+def ownership_violations(writes: dict[str, set[str]], owners: dict[str, str]) -> list[str]:
+    return [f"VehicleState.{a} is written by {sorted(mods)}; its owner is {owners[a]!r}"
+            for a, mods in sorted(writes.items()) if mods - {owners[a]}]
+
+
+def _sitl_sources() -> dict[str, str]:
+    return {p.stem: p.read_text(encoding="utf-8") for p in sorted(SITL.glob("*.py"))}
+
+
+def test_each_vehicle_state_attribute_is_written_by_its_owner_only():
+    from protean_mav.sitl.state import owners
+
+    own = owners()
+    writes = state_writes(_sitl_sources(), set(own))
+    assert ownership_violations(writes, own) == []
+    # the checker sees the real writers (a check that found nothing would pass vacuously)
+    assert writes["armed"] == {"flight"} and writes["steps"] == {"flight"}
+    assert writes["mission_state"] == {"mission"} and writes["mission_current"] == {"mission"}
+    assert set(own.values()) <= {p.stem for p in SITL.glob("*.py")}  # owners are modules
+
+
+def test_the_ownership_check_catches_a_second_writer():
+    """A synthetic vehicle: telemetry sets ``armed`` beside flight control, once through an
+    alias and once with ``setattr``; both are caught."""
+    flight = "class F:\n    def arm(self):\n        self.state.armed = True\n"
+    telemetry = ("class T:\n    def oops(self):\n        st, dt = self.state, 1\n"
+                 "        st.armed = False\n        st.steps += 1\n")
+    other = "def f(state):\n    setattr(state, 'mission_state', 5)\n"
+    own = {"armed": "flight", "steps": "flight", "mission_state": "mission"}
+    writes = state_writes({"flight": flight, "telemetry": telemetry, "other": other}, set(own))
+    assert writes == {"armed": {"flight", "telemetry"}, "steps": {"telemetry"},
+                      "mission_state": {"other"}}
+    assert ownership_violations(writes, own) == [
+        "VehicleState.armed is written by ['flight', 'telemetry']; its owner is 'flight'",
+        "VehicleState.mission_state is written by ['other']; its owner is 'mission'",
+        "VehicleState.steps is written by ['telemetry']; its owner is 'flight'"]
