@@ -164,9 +164,9 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 def _check_key_matches(replay, src) -> None:
     """The key must be the one this mission was planned with (allies replay from it)."""
     from ..errors import KeyFileError
-    from ..mission.items import compare_items
-    from ..planning.planned import mission_items
+    from ..planning.key_binding import key_mismatch
 
-    items, _ = mission_items(replay.planned)
-    if compare_items(list(items), list(src.items)):
-        raise KeyFileError("the key belongs to another mission than the one uploaded")
+    why = key_mismatch(replay.planned, src.items, layout=src.layout)
+    if why is not None:
+        raise KeyFileError(f"the key belongs to another mission than the one uploaded: "
+                           f"{src.path} has {why}")

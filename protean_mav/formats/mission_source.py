@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..errors import MissionInputError
 from ..mission.items import MissionItem
+from ..mission.layout import MissionLayout
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
 
@@ -24,6 +25,11 @@ class MissionSource:
     items: tuple[MissionItem, ...]
     fence: tuple[MissionItem, ...]
     home_lonlat_alt: tuple[float, float, float] | None
+
+    @property
+    def layout(self) -> MissionLayout:
+        """The files hold no home item (it is a line or a field of its own)."""
+        return MissionLayout.plain(len(self.items), fence_items=len(self.fence))
 
 
 def load_mission_source(path) -> MissionSource:

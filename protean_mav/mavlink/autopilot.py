@@ -16,22 +16,26 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..errors import LinkError
+from ..mission.layout import MissionLayout
 from .link import Link, mavutil
 
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_GENERIC = 0
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_INVALID = 8
-MAV_AUTOPILOT_PX4 = 12
-MAV_CMD_REQUEST_MESSAGE = 512
+MAV_TYPE_GCS = M.MAV_TYPE_GCS
+MAV_AUTOPILOT_GENERIC = M.MAV_AUTOPILOT_GENERIC
+MAV_AUTOPILOT_ARDUPILOTMEGA = M.MAV_AUTOPILOT_ARDUPILOTMEGA
+MAV_AUTOPILOT_INVALID = M.MAV_AUTOPILOT_INVALID
+MAV_AUTOPILOT_PX4 = M.MAV_AUTOPILOT_PX4
 
 #: system ids used by ``watch --ghost`` by default; never taken for the real vehicle.
 GHOST_SYSTEM_IDS = frozenset({241})
 DEFAULT_GHOST_SYSTEM_ID = 241
 
-_COPTER_TYPES = frozenset({2, 3, 4, 13, 14, 15, 29})  # quad, coax, heli, hexa, octa, tri, dodeca
-_ROVER_TYPES = frozenset({10, 11})  # ground rover, surface boat
+_COPTER_TYPES = frozenset({M.MAV_TYPE_QUADROTOR, M.MAV_TYPE_COAXIAL, M.MAV_TYPE_HELICOPTER,
+                           M.MAV_TYPE_HEXAROTOR, M.MAV_TYPE_OCTOROTOR, M.MAV_TYPE_TRICOPTER,
+                           M.MAV_TYPE_DODECAROTOR})
+_ROVER_TYPES = frozenset({M.MAV_TYPE_GROUND_ROVER, M.MAV_TYPE_SURFACE_BOAT})
 
 _FLAVOUR_NAMES = {
     MAV_AUTOPILOT_GENERIC: "generic",
@@ -65,6 +69,10 @@ class Vehicle:
     def home_is_item0(self) -> bool:
         """ArduPilot stores home as mission item 0; PX4 and generic autopilots do not."""
         return self.is_ardupilot
+
+    def layout_of(self, items: int) -> MissionLayout:
+        """Where home is in a mission of ``items`` items as this vehicle stores it."""
+        return MissionLayout.plain(items, home=self.home_is_item0)
 
     @property
     def is_copter(self) -> bool:
@@ -144,10 +152,10 @@ def find_autopilot(
     while True:
         now = time.monotonic()
         if now >= next_hb:
-            link.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            # Ask every component for a heartbeat now (MAV_CMD_REQUEST_MESSAGE, id 0)
-            # rather than waiting up to a second for the next 1 Hz one.
-            link.mav.command_long_send(0, 0, MAV_CMD_REQUEST_MESSAGE, 0, 0, 0, 0, 0, 0, 0, 0)
+            link.gcs_heartbeat()
+            # Ask every component for a heartbeat now rather than waiting up to a second
+            # for the next 1 Hz one.
+            link.request_message(0, 0, M.MAVLINK_MSG_ID_HEARTBEAT)
             next_hb = now + 1.0
         msg = link.recv(min(deadline, next_hb))
         if msg is None:

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..errors import LinkError
 from ..fileio import write_atomic
 from ..mission.items import MissionItem
@@ -24,17 +26,16 @@ from ..mission.start_time import START_FILE_FORMAT, START_FILE_NAME
 from .autopilot import Vehicle
 from .link import Link
 
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_NAV_TAKEOFF_CMD = MAV_CMD_NAV_TAKEOFF
-MAV_CMD_MISSION_START = 300
-MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_DO_SET_MODE = M.MAV_CMD_DO_SET_MODE
+MAV_CMD_MISSION_START = M.MAV_CMD_MISSION_START
+MAV_CMD_COMPONENT_ARM_DISARM = M.MAV_CMD_COMPONENT_ARM_DISARM
 
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_TEMPORARILY_REJECTED = 1
-MAV_RESULT_DENIED = 2
-MAV_RESULT_UNSUPPORTED = 3
-MAV_RESULT_FAILED = 4
-MAV_RESULT_IN_PROGRESS = 5
+MAV_RESULT_ACCEPTED = M.MAV_RESULT_ACCEPTED
+MAV_RESULT_TEMPORARILY_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
+MAV_RESULT_DENIED = M.MAV_RESULT_DENIED
+MAV_RESULT_UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
+MAV_RESULT_FAILED = M.MAV_RESULT_FAILED
+MAV_RESULT_IN_PROGRESS = M.MAV_RESULT_IN_PROGRESS
 
 _RESULT_WORDS = {
     MAV_RESULT_TEMPORARILY_REJECTED: "temporarily rejected it",
@@ -135,7 +136,7 @@ def check_startable(items: Sequence[MissionItem], vehicle: Vehicle) -> None:
     if not items:
         raise LinkError("the mission is empty; nothing to start")
     if vehicle.is_copter:
-        start = 1 if vehicle.home_is_item0 else 0
+        start = vehicle.layout_of(len(items)).first_item
         nav = [it for it in items[start:] if it.command in NAV_COMMANDS_WITH_POSITION]
         if not nav or nav[0].command != MAV_CMD_NAV_TAKEOFF:
             raise LinkError(
@@ -162,15 +163,15 @@ def start_mission(
 ) -> StartRecord:
     """AUTO → arm → MISSION_START; the start time is when MISSION_START was acknowledged."""
     check_startable(items, vehicle)
-    first = 1 if vehicle.home_is_item0 else 0
+    layout = vehicle.layout_of(len(items))
     mode_ack = set_mode_auto(link, vehicle, deadline=deadline)
     if log:
         log("mode AUTO acknowledged")
     arm_ack = arm(link, vehicle, deadline=deadline)
     if log:
         log("armed")
-    start_ack = mission_start(link, vehicle, first_item=first, last_item=len(items) - 1,
-                              deadline=deadline)
+    start_ack = mission_start(link, vehicle, first_item=layout.first_item,
+                              last_item=layout.last_item, deadline=deadline)
     return StartRecord(
         started_utc=datetime.fromtimestamp(start_ack.at_unix_s, tz=UTC),
         mode_ack=mode_ack, arm_ack=arm_ack, start_ack=start_ack,
@@ -194,7 +195,7 @@ def write_start_file(source, vehicle: Vehicle, record: StartRecord, n_items: int
         "clock": "ground station UTC when the vehicle acknowledged MAV_CMD_MISSION_START",
         "mission_file": Path(source.path).name,
         "mission_items": n_items,
-        "first_item": 1 if vehicle.home_is_item0 else 0,
+        "first_item": vehicle.layout_of(n_items).first_item,
         "vehicle": {
             "system_id": vehicle.system_id,
             "component_id": vehicle.component_id,

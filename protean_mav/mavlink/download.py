@@ -53,10 +53,7 @@ def run_download(backend, *, heartbeat_timeout_s: float = 10.0, progress_factory
 def file_text(d: Downloaded, path: Path, log=None) -> str:
     """The output file's text (its format from the suffix)."""
     say = log or (lambda _t: None)
-    items = list(d.mission)
-    home = None
-    if d.vehicle.home_is_item0 and items:
-        home, items = items[0], items[1:]
+    home, items = d.vehicle.layout_of(len(d.mission)).without_home(d.mission)
     if path.suffix == ".waypoints":
         if d.fence or d.rally:
             say(f"{len(d.fence)} fence and {len(d.rally)} rally items not written: a "

@@ -25,17 +25,18 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as M
 
 from ..errors import KeyFileError, LinkError
-from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
-from ..planning.planned import mission_items, uploaded_items
+from ..mission.item_builder import SPEED_TYPE_GROUND
+from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_MISSION_TYPE_MISSION
+from ..planning.key_binding import key_mismatch
 from ..planning.timekeeper import KeeperLimits, TimeKeeper
 from .mission_client import MissionClient
 from .params import ParamClient
 
-MAV_CMD_DO_CHANGE_SPEED = 178
-SPEED_TYPE_GROUND = 1.0
-_REFUSALS = {2: "denied", 3: "does not support", 4: "failed"}
+_REFUSALS = {M.MAV_RESULT_DENIED: "denied", M.MAV_RESULT_UNSUPPORTED: "does not support",
+             M.MAV_RESULT_FAILED: "failed"}
 ACK_RESEND_S = 0.25  # wall seconds between re-sends of an unacknowledged command
 ACK_TRIES = 6
 LINK_LOST_S = 3.0  # seconds of vehicle time without a message: the link is lost
@@ -53,22 +54,13 @@ def vehicle_clock_rate(link, vehicle) -> float:
 
 
 def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
-    """The vehicle must hold the key's mission; KeyFileError when it holds another. The
-    items are compared by command and int32 position only: an autopilot may report another
-    frame than it was given (ArduPilot reports frame 6 back as 3), while another key or
-    mission moves the zig-zag's waypoints."""
-    planned = replay.planned
-    expected = uploaded_items(planned) if vehicle.home_is_item0 else mission_items(planned)[0]
+    """The vehicle must hold the key's mission (``key_mismatch``); KeyFileError when it
+    holds another."""
     stored = MissionClient(link, vehicle, deadline=deadline).download(MAV_MISSION_TYPE_MISSION)
-    skip = 1 if vehicle.home_is_item0 else 0
-    want = [(it.command, it.x, it.y) for it in expected[skip:]]
-    have = [(it.command, it.x, it.y) for it in stored[skip:]]
-    if want != have:
-        where = next((k + skip for k, (a, b) in enumerate(zip(want, have)) if a != b),
-                     min(len(want), len(have)) + skip)
-        raise KeyFileError(f"the vehicle flies another mission than this key's (it holds "
-                           f"{len(stored)} items, the key's has {len(expected)}; first "
-                           f"difference at item {where})")
+    why = key_mismatch(replay.planned, stored, layout=vehicle.layout_of(len(stored)),
+                       exact=False)
+    if why is not None:
+        raise KeyFileError(f"the vehicle flies another mission than this key's: it holds {why}")
 
 
 class KeeperRun:
@@ -158,7 +150,7 @@ class KeeperRun:
         self.pending[3] += 1
 
     def _ack(self, msg) -> None:
-        if msg.result == 0:
+        if msg.result == M.MAV_RESULT_ACCEPTED:
             if self.pending is not None:
                 self.keeper.confirmed(self.pending[0])
                 self.acked += 1
@@ -171,14 +163,13 @@ class KeeperRun:
     # ---- the loop ----------------------------------------------------------------------
     def run(self, *, duration_s: float | None = None) -> dict:
         end = None if duration_s is None else time.monotonic() + duration_s
-        # GLOBAL_POSITION_INT at 10 Hz (MAV_CMD_SET_MESSAGE_INTERVAL, best effort)
-        self.link.mav.command_long_send(self.vehicle.system_id, self.vehicle.component_id,
-                                        511, 0, 33, 100_000, 0, 0, 0, 0, 0)
+        self.link.set_message_interval(self.vehicle.system_id, self.vehicle.component_id,
+                                       M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000)  # 10 Hz
         next_hb = next_status = 0.0
         while not self.finished and (end is None or time.monotonic() < end):
             now = time.monotonic()
             if now >= next_hb:
-                self.link.mav.heartbeat_send(6, 8, 0, 0, 0)
+                self.link.gcs_heartbeat()
                 next_hb = now + 1.0
             if not self.lost and now - self.last_rx > self.link_lost_wall_s:
                 self.lost = True

@@ -25,6 +25,8 @@ import select
 import time
 from dataclasses import dataclass
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..errors import LinkError
 from ..mission.items import deg_to_e7
 
@@ -32,7 +34,7 @@ from ..mission.items import deg_to_e7
 os.environ["MAVLINK20"] = "1"
 
 GCS_SYSTEM_ID = 255
-GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, what ground stations use
+GCS_COMPONENT_ID = M.MAV_COMP_ID_MISSIONPLANNER  # what ground stations use
 
 _NET_SCHEMES = ("udpin", "udpout", "udp", "tcp", "tcpin")
 _NET_RE = re.compile(r"^(?P<scheme>[a-z]+):(?P<host>[^:]*):(?P<port>\d+)$")
@@ -190,6 +192,23 @@ class Link:
             return 0
         return int(getattr(sig, "reject_count", 0))
 
+    # -- what a ground station sends ----------------------------------------------------
+    def gcs_heartbeat(self) -> None:
+        """A ground station's HEARTBEAT (a udpout vehicle learns our address from it)."""
+        self.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def request_message(self, system: int, component: int, msg_id: int) -> None:
+        """MAV_CMD_REQUEST_MESSAGE for message ``msg_id`` (system 0: every vehicle)."""
+        self.mav.command_long_send(system, component, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                   msg_id, 0, 0, 0, 0, 0, 0)
+
+    def set_message_interval(self, system: int, component: int, msg_id: int,
+                             interval_us: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL, best effort: the answer is not awaited (ArduPilot
+        streams positions by default on most links, protean-sitl always does)."""
+        self.mav.command_long_send(system, component, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                   msg_id, interval_us, 0, 0, 0, 0, 0)
+
     # -- I/O -----------------------------------------------------------------------------
     def recv(self, deadline: float):
         """Next parsed message, or None once ``deadline`` (monotonic s) has passed."""
@@ -288,7 +307,7 @@ class GhostVehicle:
         self.link = Link(url, source_system=system_id, source_component=1)
         self.system_id = system_id
         self.vehicle_type = vehicle_type
-        self._autopilot = mavutil().mavlink.MAV_AUTOPILOT_GENERIC  # pymavlink's constant, 0
+        self._autopilot = M.MAV_AUTOPILOT_GENERIC
         self._t0 = time.monotonic()
         self._next_hb = 0.0
         self.sent_positions = 0
@@ -297,9 +316,11 @@ class GhostVehicle:
         """Send the 1 Hz heartbeat when due (call often)."""
         now = time.monotonic()
         if now >= self._next_hb:
-            # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | SAFETY_ARMED so viewers draw it as active;
-            # MAV_STATE_ACTIVE (4).
-            self.link.mav.heartbeat_send(self.vehicle_type, self._autopilot, 1 | 128, 0, 4)
+            # custom mode enabled and armed, so viewers draw it as an active vehicle
+            self.link.mav.heartbeat_send(
+                self.vehicle_type, self._autopilot,
+                M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_SAFETY_ARMED, 0,
+                M.MAV_STATE_ACTIVE)
             self._next_hb = now + 1.0
 
     def send_position(self, lat_deg: float, lon_deg: float, alt_amsl_m: float,

@@ -15,6 +15,7 @@ from typing import Protocol
 
 from ..errors import LinkError
 from ..mission.items import MissionItem, compare_items, home_item, renumber, with_home_item
+from ..mission.layout import MissionLayout
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION
 from .autopilot import Vehicle, find_autopilot
 from .control import StartRecord, start_mission, write_start_file
@@ -51,6 +52,7 @@ class UploadReport:
     started: StartRecord | None
     start_file: str | None
     uploaded_items: tuple[MissionItem, ...]
+    layout: MissionLayout  # of uploaded_items: where home is on this vehicle
 
 
 class UploadBackend(Protocol):
@@ -150,8 +152,9 @@ def run_upload(
         return progress_factory(label) if progress_factory else None
 
     vehicle = backend.connect(heartbeat_timeout_s)
+    layout = source.layout.stored(vehicle.home_is_item0)
     say(f"found {vehicle.describe()}"
-        + (", home goes in item 0" if vehicle.home_is_item0 else ""))
+        + (f", home goes in item {layout.home}" if layout.home is not None else ""))
     items = with_home(source.items, vehicle, source.home_lonlat_alt)
     fence = renumber(source.fence, MAV_MISSION_TYPE_FENCE)
 
@@ -172,7 +175,7 @@ def run_upload(
         p = bar("mission verify")
         stored = backend.download(MAV_MISSION_TYPE_MISSION, p)
         _finish(p)
-        diff = compare_items(items, stored, skip_first=vehicle.home_is_item0)
+        diff = compare_items(items, stored, home=layout.home)
         if diff:
             raise LinkError(f"verify failed: {diff}")
         if fence:
@@ -180,7 +183,8 @@ def run_upload(
             diff = compare_items(fence, stored_f)
             if diff:
                 raise LinkError(f"verify failed (fence): {diff}")
-        skipped = " (item 0, home, is the vehicle's own)" if vehicle.home_is_item0 else ""
+        skipped = (f" (item {layout.home}, home, is the vehicle's own)"
+                   if layout.home is not None else "")
         say(f"verified: the vehicle holds exactly the planned {len(items)} items"
             + (f" and {len(fence)} fence items" if fence else "") + skipped)
 
@@ -190,7 +194,7 @@ def run_upload(
         started = backend.start(items, log=say)
         start_file = str(write_start_file(source, vehicle, started, len(items)))
         say(f"mission started at {started.started_iso} (recorded in {start_file})")
-    return UploadReport(vehicle, res, fres, verify, started, start_file, tuple(items))
+    return UploadReport(vehicle, res, fres, verify, started, start_file, tuple(items), layout)
 
 
 def _finish(p) -> None:

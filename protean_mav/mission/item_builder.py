@@ -28,6 +28,7 @@ import numpy as np
 
 from ..errors import InfeasibleMissionError, MissionInputError
 from .items import MissionItem, deg_to_e7, lon_to_e7
+from .layout import MissionLayout
 from .mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
@@ -67,6 +68,16 @@ def _lonlat_array(points, what: str) -> np.ndarray:
     return arr
 
 
+def patrol_layout(vehicle: str, waypoints: int, fence_items: int = 0) -> MissionLayout:
+    """Where the items ``build_mission_items`` makes sit (no home item: ``stored`` adds it)."""
+    copter = vehicle == "copter"
+    first = 2 if copter else 1  # (NAV_TAKEOFF,) DO_CHANGE_SPEED
+    return MissionLayout(items=first + waypoints + (1 if copter else 0),
+                         takeoff=0 if copter else None, speed=first - 1, first_waypoint=first,
+                         waypoints=waypoints, rtl=first + waypoints if copter else None,
+                         fence_items=fence_items)
+
+
 def build_mission_items(
     waypoints_lonlat,
     *,
@@ -95,8 +106,8 @@ def build_mission_items(
         raise MissionInputError("a copter patrol needs altitude_m > 0 (take-off altitude)")
     (home,) = _lonlat_array([home_lonlat], "home")
 
-    extra = 3 if vehicle == "copter" else 1
-    total = len(wps) + extra + 1  # + the home item the autopilot keeps at 0
+    layout = patrol_layout(vehicle, len(wps))
+    total = layout.stored(home_is_item0=True).items  # with the home item ArduPilot keeps
     if total > MAX_MISSION_ITEMS:
         raise InfeasibleMissionError(
             f"the mission needs {total} items; MAVLink allows at most {MAX_MISSION_ITEMS} - "
@@ -108,7 +119,7 @@ def build_mission_items(
     def add(**kw) -> None:
         items.append(MissionItem(seq=len(items), **kw))
 
-    if vehicle == "copter":
+    if layout.takeoff is not None:
         add(frame=frame, command=MAV_CMD_NAV_TAKEOFF,
             param1=0.0, param2=0.0, param3=0.0, param4=0.0,
             x=deg_to_e7(home[1]), y=lon_to_e7(home[0]), z=alt)
@@ -117,12 +128,13 @@ def build_mission_items(
     lat_e7 = _deg_to_e7_array(wps[:, 1])
     lon_e7 = _deg_to_e7_array(((wps[:, 0] + 180.0) % 360.0) - 180.0)
     first = len(items)
+    assert first == layout.first_waypoint
     items.extend(
         MissionItem(first + k, frame, MAV_CMD_NAV_WAYPOINT, 0, 1,
                     0.0, accept, 0.0, 0.0, x, y, alt)
         for k, (x, y) in enumerate(zip(lat_e7.tolist(), lon_e7.tolist()))
     )
-    if vehicle == "copter":
+    if layout.rtl is not None:
         add(frame=MAV_FRAME_MISSION, command=MAV_CMD_NAV_RETURN_TO_LAUNCH)
     return items
 

@@ -120,13 +120,15 @@ _FIELDS = ("seq", "frame", "command", "autocontinue", "param1", "param2", "param
 
 
 def compare_items(
-    planned: Sequence[MissionItem], stored: Sequence[MissionItem], *, skip_first: bool = False
+    planned: Sequence[MissionItem], stored: Sequence[MissionItem], *, home: int | None = None
 ) -> str | None:
-    """None when identical (MissionItem.key(), float32-exact); else the first difference."""
-    start = 1 if skip_first else 0
+    """None when identical (MissionItem.key(), float32-exact); else the first difference.
+    Item ``home`` (a layout's home index) is not compared: the vehicle sets its own."""
     if len(planned) != len(stored):
         return f"the vehicle holds {len(stored)} items, the plan has {len(planned)}"
-    for a, b in zip(planned[start:], stored[start:]):
+    for i, (a, b) in enumerate(zip(planned, stored)):
+        if i == home:
+            continue
         ka, kb = a.key(), b.key()
         if ka != kb:
             for name, va, vb, fa, fb in zip(_FIELDS, ka, kb, _display(a), _display(b)):

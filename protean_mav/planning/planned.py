@@ -2,18 +2,20 @@
 
     GeoMission --localize--> LocalMission --plan_local--> Plan --back-project--> lon/lat
         --> mission items (+ fence): ``mission_items``; as ArduPilot stores them (home as
-        item 0): ``uploaded_items``
+        item 0): ``uploaded_items``; where each part sits: ``PlannedMission.layout``
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from ..mission.frame import LocalFrame
-from ..mission.item_builder import build_fence_items, build_mission_items
-from ..mission.items import home_item, with_home_item
+from ..mission.item_builder import build_fence_items, build_mission_items, patrol_layout
+from ..mission.items import MissionItem, home_item, with_home_item
+from ..mission.layout import MissionLayout
 from ..mission.spec import GeoMission, LocalMission
 from ..sim.simulate import Track
 from .planner import Plan
@@ -35,23 +37,30 @@ class PlannedMission:
     def home_lonlat(self) -> tuple[float, float]:
         return self.geo.home_lonlat or self.geo.patrol_lonlat[0]
 
+    @cached_property
+    def layout(self) -> MissionLayout:
+        """Where home (when stored), the take-off, the speed item, the patrol waypoints and
+        the closing RTL sit in this mission's items, and how many fence items it has."""
+        return patrol_layout(self.geo.params.vehicle, len(self.plan.path),
+                             fence_items=len(fence_items(self)))
+
     @property
     def waypoint_t_s(self) -> np.ndarray:
         """When each waypoint of ``plan.path`` is due on the key's schedule: the plan's
         constant-speed times, or when the kinematic track reaches it."""
         if self.track is None:
             return self.plan.t_s
-        first = 3 if self.geo.params.vehicle == "copter" else 2  # home, (takeoff), speed
+        uploaded = self.layout.stored(home_is_item0=True)  # as the track flew it
         reached = {e.seq: e.t_s for e in self.track.events if e.how == "reached"}
         t, last = [], 0.0
         for k in range(len(self.plan.path)):
-            last = reached.get(first + k, last)
+            last = reached.get(uploaded.waypoint_seq(k), last)
             t.append(last)
         return np.array(t)
 
 
-def mission_items(planned: PlannedMission):
-    """(mission items, fence items) of a planned mission."""
+def mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[MissionItem]]:
+    """(mission items, fence items) of a planned mission, laid out as ``planned.layout``."""
 
     p = planned.geo.params
     items = build_mission_items(
@@ -62,15 +71,19 @@ def mission_items(planned: PlannedMission):
         acceptance_radius_m=p.acceptance_radius_m,
         home_lonlat=planned.home_lonlat,
     )
+    return items, fence_items(planned)
+
+
+def fence_items(planned: PlannedMission) -> list[MissionItem]:
+    """The geofence: the boundary included, every known obstacle excluded."""
     boundary = None
     if planned.geo.boundary is not None:
         boundary = list(planned.geo.boundary.geometry.exterior.coords)
     obstacles = [list(ob.geometry.exterior.coords) for ob in planned.geo.obstacles if ob.known]
-    fence = build_fence_items(boundary, obstacles)
-    return items, fence
+    return build_fence_items(boundary, obstacles)
 
 
-def uploaded_items(planned: PlannedMission) -> list:
+def uploaded_items(planned: PlannedMission) -> list[MissionItem]:
     """The mission as an ArduPilot-flavour autopilot stores it: home as item 0."""
 
     items, _ = mission_items(planned)
@@ -79,4 +92,4 @@ def uploaded_items(planned: PlannedMission) -> list:
 
 def item_count(planned: PlannedMission, home_item: bool = True) -> int:
     """Mission items the autopilot must store (ArduPilot also stores home as item 0)."""
-    return len(mission_items(planned)[0]) + (1 if home_item else 0)
+    return planned.layout.stored(home_is_item0=home_item).items

@@ -111,11 +111,8 @@ class Replay:
 
     def waypoint_index(self, seq: int, home_is_item0: bool = True) -> int:
         """Index into the planned path of the NAV_WAYPOINT a vehicle reports as mission item
-        ``seq`` (ArduPilot keeps home as item 0; a copter's mission begins with a takeoff;
-        every mission begins with its DO_CHANGE_SPEED)."""
-        first = (1 if home_is_item0 else 0) + (2 if self.planned.geo.params.vehicle == "copter"
-                                                 else 1)
-        return seq - first
+        ``seq`` (the mission's layout as that vehicle stores it)."""
+        return self.planned.layout.stored(home_is_item0).waypoint_index(seq)
 
     def item_lag_s(self, lat: float, lon: float, t_s: float, index: int) -> float | None:
         """Seconds behind the timetable (negative: ahead) of a vehicle at (lat, lon) at

@@ -1,9 +1,9 @@
 """What the pages are drawn from: a key (or the output folder of ``plan`` holding one),
 checked against the mission files and the start.json beside it.
 
-One rule for both commands: a key whose folder holds a mission.plan that the key does not
-produce is the key of another mission (KeyFileError); the start.json that
-``upload --start`` wrote there gives the start time and the vehicle's system id.
+One rule for both commands: a key whose folder holds a mission.plan of another mission
+(``key_mismatch``) is refused (KeyFileError); the start.json that ``upload --start`` wrote
+there gives the start time and the vehicle's system id.
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import KeyFileError, MissionInputError
+from ..formats.mission_source import load_mission_source
 from ..mission.start_time import read_start_file
 from ..planning.key import load_key
-from ..planning.key_binding import planned_from_key
-from ..planning.outputs import render_outputs
+from ..planning.key_binding import key_mismatch, planned_from_key
 from ..planning.planned import PlannedMission
 from ..planning.replay import Replay
 
@@ -49,13 +49,11 @@ def load_mission(path: str | Path) -> LoadedMission:
     folder = key_path.parent
     plan_file = folder / "mission.plan"
     if plan_file.is_file():
-        try:
-            on_disk = plan_file.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise MissionInputError(f"cannot read {plan_file}: {exc}") from None
-        if on_disk != render_outputs(planned)["mission.plan"]:
-            raise KeyFileError(f"{key_path} is the key of another mission than {plan_file}; "
-                               "re-plan, or give the right key")
+        src = load_mission_source(plan_file)
+        why = key_mismatch(planned, src.items, layout=src.layout)
+        if why is not None:
+            raise KeyFileError(f"{key_path} is the key of another mission than {plan_file} "
+                               f"(it has {why}); re-plan, or give the right key")
     start, system_id = None, None
     start_file = folder / "start.json"
     if start_file.is_file():
