@@ -8,6 +8,7 @@ VehicleState written by one service only (its declared owner), and no module ove
 from __future__ import annotations
 
 import ast
+import functools
 import os
 from pathlib import Path
 
@@ -29,16 +30,23 @@ LONG_MODULES = {
 WHY = "longer than 400 lines because"
 
 
-def _package_files() -> list[Path]:
+@functools.cache  # the tree does not change during a run; walking it once is enough
+def _package_files() -> tuple[Path, ...]:
     """Every .py file of the package, through its symlinks (protean_mav/sitl is the
     repository's sitl/ folder), named by its path inside the package."""
     out = []
     for folder, dirs, files in os.walk(PACKAGE, followlinks=True):
         dirs[:] = sorted(d for d in dirs if d != "__pycache__")
         out += [Path(folder) / f for f in sorted(files) if f.endswith(".py")]
-    return out
+    return tuple(out)
 
 
+@functools.cache
+def _tree(path: Path) -> ast.Module:
+    return ast.parse(path.read_text(encoding="utf-8"))
+
+
+@functools.cache
 def _modules() -> dict[str, Path]:
     out = {}
     for p in _package_files():
@@ -49,6 +57,7 @@ def _modules() -> dict[str, Path]:
     return out
 
 
+@functools.cache
 def import_graph() -> dict[str, set[str]]:
     """module -> the package's modules it imports anywhere in its code (module level or in
     a function: a lazy import is a dependency too)."""
@@ -57,7 +66,7 @@ def import_graph() -> dict[str, set[str]]:
     for name, path in mods.items():
         pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
         deps: set[str] = set()
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        for node in ast.walk(_tree(path)):
             targets: list[str] = []
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
@@ -205,7 +214,7 @@ def test_the_model_imports_nothing_of_the_transport():
 
 def absolute_imports(path: Path):
     """(line, module) of every absolute import in a file, anywhere in its code."""
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    for node in ast.walk(_tree(path)):
         if isinstance(node, ast.Import):
             yield from ((node.lineno, a.name) for a in node.names)
         elif isinstance(node, ast.ImportFrom) and not node.level:
@@ -216,7 +225,7 @@ def test_nothing_imports_the_sitl_as_a_top_level_package():
     """It is protean_mav.sitl; ``import sitl`` (the checkout's folder on sys.path) would load
     a second copy of every SITL module beside it."""
     found = [f"{path.relative_to(ROOT)}:{line}"
-             for path in _package_files() + sorted((ROOT / "tests").glob("*.py"))
+             for path in list(_package_files()) + sorted((ROOT / "tests").glob("*.py"))
              + sorted((ROOT / "bench").glob("*.py"))
              for line, name in absolute_imports(path) if name == "sitl" or name.startswith("sitl.")]
     assert found == []
@@ -270,7 +279,7 @@ def function_level_imports() -> list[tuple[str, str, int]]:
     for path in _modules().values():
         rel = path.relative_to(ROOT).as_posix()
         if not rel.startswith(PROGRAMS):
-            tree = ast.parse(path.read_text(encoding="utf-8"))
+            tree = _tree(path)
             out += [(rel, mod, line) for mod, line in _nested_imports(tree)]
     return out
 
@@ -379,3 +388,57 @@ def test_the_ownership_check_catches_a_second_writer():
         "VehicleState.armed is written by ['flight', 'telemetry']; its owner is 'flight'",
         "VehicleState.mission_state is written by ['other']; its owner is 'mission'",
         "VehicleState.steps is written by ['telemetry']; its owner is 'flight'"]
+
+
+# -- MAVLink numbers: from pymavlink's dialect or the one constants module, never typed in ----
+_MAVLINK_NAME = ("MAV_", "MAVLINK_", "_MAV_")
+_COMPARED_FIELDS = {"command", "result", "frame", "mission_type", "autopilot"}
+
+
+def _int_literals(node: ast.AST) -> bool:
+    """An int literal, or a tuple/set/list of them (``x in (0, 5)``)."""
+    if isinstance(node, ast.Constant):
+        return type(node.value) is int
+    return isinstance(node, (ast.Tuple, ast.Set, ast.List)) and bool(node.elts) \
+        and all(_int_literals(e) for e in node.elts)
+
+
+def typed_mavlink_numbers(trees: dict[str, ast.Module]) -> list[str]:
+    """Where a MAVLink number is typed by hand: ``MAV_X = 3``, ``command_long_send(s, c,
+    512, ...)``, ``heartbeat_send(6, 8, ...)``, ``msg.command == 16``, ``msg.result in (0,
+    5)``."""
+    out = []
+    for module, tree in trees.items():
+        for node in ast.walk(tree):
+            bad = None
+            if isinstance(node, ast.Assign) and _int_literals(node.value):
+                bad = next((t.id for t in node.targets if isinstance(t, ast.Name)
+                            and t.id.startswith(_MAVLINK_NAME)), None)
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+                f, args = node.func.attr, node.args
+                if f == "command_long_send" and len(args) > 2 and _int_literals(args[2]):
+                    bad = f
+                elif f == "heartbeat_send" and args and all(map(_int_literals, args[:2])):
+                    bad = f
+            elif isinstance(node, ast.Compare) and isinstance(node.left, ast.Attribute) \
+                    and node.left.attr in _COMPARED_FIELDS \
+                    and any(_int_literals(c) for c in node.comparators):
+                bad = f".{node.left.attr}"
+            if bad is not None:
+                out.append(f"{module}:{node.lineno} {bad}")
+    return out
+
+
+def test_no_mavlink_number_is_typed_by_hand():
+    trees = {p.relative_to(ROOT).as_posix(): _tree(p) for p in _package_files()}
+    assert typed_mavlink_numbers(trees) == []
+
+
+def test_the_number_check_catches_each_way_of_typing_one():
+    text = ("MAV_CMD_REQUEST_MESSAGE = 512\n_MAV_TYPES = frozenset()\n"
+            "def f(link, msg):\n    link.mav.command_long_send(1, 1, 512, 0, 33, 0, 0, 0, 0, 0, 0)\n"
+            "    link.mav.heartbeat_send(6, 8, 0, 0, 0)\n"
+            "    return msg.command == 16 or msg.result not in (0, 5) or msg.seq == 3\n")
+    assert typed_mavlink_numbers({"m.py": ast.parse(text)}) == [
+        "m.py:1 MAV_CMD_REQUEST_MESSAGE", "m.py:4 command_long_send", "m.py:5 heartbeat_send",
+        "m.py:6 .command", "m.py:6 .result"]

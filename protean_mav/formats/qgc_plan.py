@@ -33,6 +33,7 @@ from ..mission.geojson import loads_json
 from ..mission.item_builder import fence_items_e7
 from ..mission.items import MissionItem, deg_to_e7
 from ..mission.mavlink_enums import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_FRAME_GLOBAL,
@@ -40,13 +41,12 @@ from ..mission.mavlink_enums import (
     MAV_FRAME_GLOBAL_TERRAIN_ALT,
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
+    MAV_TYPE_GROUND_ROVER,
+    MAV_TYPE_QUADROTOR,
     xy_is_latlon,
 )
 from . import e7_float
 
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_TYPE_QUADROTOR = 2
-MAV_TYPE_GROUND_ROVER = 10
 VEHICLE_TYPES = {"rover": MAV_TYPE_GROUND_ROVER, "copter": MAV_TYPE_QUADROTOR}
 #: QGC's altitude modes (QGroundControlQmlGlobal::AltMode) as its files number them.
 ALTITUDE_MODE_RELATIVE = 1

@@ -27,6 +27,7 @@ from ..mission.mavlink_enums import (
     MAV_FRAME_GLOBAL_INT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_MISSION_TYPE_MISSION,
     xy_is_latlon,
 )
 from . import e7_text
@@ -71,7 +72,7 @@ def waypoints_text(items: Sequence[MissionItem],
         home = home_item((lon, lat), alt)
     lines = [HEADER, _line(0, 1, home)]
     for i, item in enumerate(items, start=1):
-        if item.mission_type != 0:
+        if item.mission_type != MAV_MISSION_TYPE_MISSION:
             raise ValueError("WPL files hold mission items only (no fence or rally items)")
         lines.append(_line(i, 0, item))
     return "\n".join(lines) + "\n"

@@ -12,6 +12,8 @@ import errno
 import time
 from dataclasses import replace
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..errors import LinkError
 from ..mission.items import MissionItem
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
@@ -20,10 +22,6 @@ from .ftp import mission_dat as mf
 from .ftp.client import FtpClient, FtpError
 from .ftp.protocol import ERR_FILE_NOT_FOUND
 from .link import Link
-
-MAV_PROTOCOL_CAPABILITY_FTP = 32  # common.xml MAV_PROTOCOL_CAPABILITY
-MAVLINK_MSG_ID_AUTOPILOT_VERSION = 148
-MAV_CMD_REQUEST_MESSAGE = 512
 
 
 def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
@@ -42,9 +40,8 @@ def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
         if now >= end:
             return False
         if now >= next_ask:
-            link.mav.command_long_send(vehicle.system_id, vehicle.component_id,
-                                       MAV_CMD_REQUEST_MESSAGE, 0,
-                                       MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+            link.request_message(vehicle.system_id, vehicle.component_id,
+                                 M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
             first_ask = now if first_ask is None else first_ask
             asks += 1
             next_ask = now + 0.25
@@ -55,9 +52,9 @@ def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
         if t == "AUTOPILOT_VERSION":
             if rtt is not None and asks == 1 and first_ask is not None:
                 rtt.append(time.monotonic() - first_ask)
-            return bool(msg.capabilities & MAV_PROTOCOL_CAPABILITY_FTP)
-        if (t == "COMMAND_ACK" and msg.command == MAV_CMD_REQUEST_MESSAGE
-                and msg.result not in (0, 5)  # ACCEPTED, IN_PROGRESS
+            return bool(msg.capabilities & M.MAV_PROTOCOL_CAPABILITY_FTP)
+        if (t == "COMMAND_ACK" and msg.command == M.MAV_CMD_REQUEST_MESSAGE
+                and msg.result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS)
                 and getattr(msg, "target_system", 0) in (0, link.source_system)):
             return False
 

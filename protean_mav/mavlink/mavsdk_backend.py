@@ -35,7 +35,14 @@ from .autopilot import (
     MAV_AUTOPILOT_PX4,
     Vehicle,
 )
-from .control import CommandAck, StartRecord, check_startable
+from .control import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_MISSION_START,
+    MAV_RESULT_ACCEPTED,
+    CommandAck,
+    StartRecord,
+    check_startable,
+)
 from .link import parse_url
 from .mission_protocol.client import Progress, UploadResult
 
@@ -277,13 +284,13 @@ class MavsdkBackend:
         result, _ud = self._wait(action.arm_async, "arming")
         if result != ActionResult.SUCCESS:
             raise LinkError(f"arming: {self._vehicle().describe()} answered {result.name}")
-        arm_ack = CommandAck(400, 0, time.time())
+        arm_ack = CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_ACCEPTED, time.time())
         if log:
             log("armed")
         result, _ud = self._wait(self.mission_raw.start_mission_async, "starting the mission")
         if result != MissionRawResult.SUCCESS:
             raise LinkError(_sentence(result, "starting the mission", self.vehicle, 0))
-        start_ack = CommandAck(300, 0, time.time())
+        start_ack = CommandAck(MAV_CMD_MISSION_START, MAV_RESULT_ACCEPTED, time.time())
         return StartRecord(datetime.fromtimestamp(start_ack.at_unix_s, tz=UTC),
                            mode_ack=start_ack, arm_ack=arm_ack, start_ack=start_ack)
 

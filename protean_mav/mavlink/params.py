@@ -22,12 +22,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..errors import LinkError
 from ..fileio import write_atomic
 from .autopilot import Vehicle
 from .link import Link
 
-MAV_PARAM_TYPE_REAL32 = 9
+MAV_PARAM_TYPE_REAL32 = M.MAV_PARAM_TYPE_REAL32
 
 
 @dataclass(frozen=True)
@@ -150,7 +152,8 @@ RESTORE_FILE_FORMAT = "protean-mav params"
 
 def mission_radius_m(items) -> float | None:
     """The acceptance radius a mission's NAV_WAYPOINT items carry (param2; the smallest)."""
-    radii = [float(it.param2) for it in items if it.command == 16 and it.param2 > 0]
+    radii = [float(it.param2) for it in items if it.command == M.MAV_CMD_NAV_WAYPOINT
+             and it.param2 > 0]
     return min(radii) if radii else None
 
 

@@ -11,6 +11,7 @@ import sys
 import time
 from datetime import UTC, datetime
 
+from pymavlink.dialects.v20 import ardupilotmega as M
 from pyproj import Geod
 
 
@@ -45,10 +46,8 @@ class MissionWatch:
         self._drawn_lines = 0
 
     def _request_position_stream(self) -> None:
-        # MAV_CMD_SET_MESSAGE_INTERVAL(GLOBAL_POSITION_INT=33, 4 Hz); best effort, no ACK
-        # needed (ArduPilot streams it by default on most links, the SITL always does).
-        self.link.mav.command_long_send(self.vehicle.system_id, self.vehicle.component_id,
-                                        511, 0, 33, 250_000, 0, 0, 0, 0, 0)
+        self.link.set_message_interval(self.vehicle.system_id, self.vehicle.component_id,
+                                       M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 250_000)  # 4 Hz
 
     def run(self, *, duration_s: float | None = None) -> dict:
         end = None if duration_s is None else time.monotonic() + duration_s
@@ -58,7 +57,7 @@ class MissionWatch:
         while end is None or time.monotonic() < end:
             now = time.monotonic()
             if now >= next_hb:
-                self.link.mav.heartbeat_send(6, 8, 0, 0, 0)  # GCS heartbeat keeps udpout alive
+                self.link.gcs_heartbeat()  # keeps a udpout vehicle talking to us
                 next_hb = now + 1.0
             if now >= next_tick:
                 self._tick()

@@ -69,6 +69,11 @@ def xy_is_latlon(frame: int, command: int) -> bool:
     return frame in GLOBAL_FRAMES and command in COMMANDS_WITH_LOCATION
 
 
+# -- MAV_AUTOPILOT and MAV_TYPE a .plan names (firmwareType, vehicleType) ------------------
+MAV_AUTOPILOT_ARDUPILOTMEGA = _mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+MAV_TYPE_QUADROTOR = _mavlink.MAV_TYPE_QUADROTOR
+MAV_TYPE_GROUND_ROVER = _mavlink.MAV_TYPE_GROUND_ROVER
+
 # -- MAV_MISSION_TYPE -------------------------------------------------------------------------
 MAV_MISSION_TYPE_MISSION = _mavlink.MAV_MISSION_TYPE_MISSION
 MAV_MISSION_TYPE_FENCE = _mavlink.MAV_MISSION_TYPE_FENCE

@@ -29,10 +29,11 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
+from pymavlink.dialects.v20 import ardupilotmega as M
 from pyproj import Geod
 
 from ..errors import LinkError, MissionInputError
-from ..mavlink.autopilot import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, is_autopilot_heartbeat
+from ..mavlink.autopilot import is_autopilot_heartbeat
 
 if TYPE_CHECKING:
     from ..planning.replay import Replay
@@ -41,9 +42,6 @@ if TYPE_CHECKING:
 __all__ = ["Fleet", "FleetReader", "VehicleEntry", "assign_keys"]
 
 LINK_TIMEOUT_S = 3.0
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
-MSG_GLOBAL_POSITION_INT = 33
 
 
 def iso_utc(unix_s: float) -> str:
@@ -236,10 +234,9 @@ class FleetReader:
             while not self._halt.is_set():
                 now = time.monotonic()
                 if now >= next_hb:
-                    link.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                    if not asked:
-                        link.mav.command_long_send(0, 0, MAV_CMD_REQUEST_MESSAGE, 0,
-                                                   0, 0, 0, 0, 0, 0, 0)
+                    link.gcs_heartbeat()
+                    if not asked:  # every vehicle: a heartbeat now
+                        link.request_message(0, 0, M.MAVLINK_MSG_ID_HEARTBEAT)
                     next_hb = now + 1.0
                 msg = link.recv(min(next_hb, now + 0.2))
                 while msg is not None:
@@ -248,9 +245,9 @@ class FleetReader:
                     if msg.get_type() == "HEARTBEAT" and s not in asked and \
                             s in self.fleet.vehicles:
                         asked.add(s)
-                        link.mav.command_long_send(
-                            s, msg.get_srcComponent(), MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                            MSG_GLOBAL_POSITION_INT, interval_us, 0, 0, 0, 0, 0)
+                        link.set_message_interval(s, msg.get_srcComponent(),
+                                                  M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                                                  interval_us)
                     msg = link.recv(0.0)
         except LinkError as exc:
             self.error = exc

@@ -23,6 +23,8 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from pymavlink.dialects.v20 import ardupilotmega as _mavlink
+
 from ...mission.items import MissionItem
 from ...mission.mavlink_enums import MAV_MISSION_TYPE_ALL, MAV_MISSION_TYPE_MISSION, MISSION_TYPES
 from . import codec
@@ -39,8 +41,8 @@ from .timer import RoundTripTimer
 
 MAX_RETRIES = 20  # re-requests of one item before the upload is abandoned
 ACK_REPEATS = 3  # extra sends of an upload's final MISSION_ACK
-SEVERITY_WARNING = 4  # MAV_SEVERITY
-SEVERITY_INFO = 6
+SEVERITY_WARNING = _mavlink.MAV_SEVERITY_WARNING
+SEVERITY_INFO = _mavlink.MAV_SEVERITY_INFO
 PLAN_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 #: Messages after which a ground station evidently is past the last upload's ACK.
