@@ -188,8 +188,12 @@ class MissionService:
             if st.mission_state == MissionState.COMPLETE:
                 start = 1
             self._start(start)
-        if self.follower is not None and st.armed and st.mission_state != MissionState.COMPLETE:
+        if self.follower is not None and st.armed and st.mission_state not in (
+                MissionState.COMPLETE, MissionState.ACTIVE):
             st.mission_state = MissionState.ACTIVE
+            # say at once that it runs: this is the moment the mission starts (the ground
+            # station records it from the stamps around this message)
+            self.send_current()
 
     def leave_auto(self) -> None:
         if self.state.mission_state == MissionState.ACTIVE:

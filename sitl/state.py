@@ -11,7 +11,7 @@ fails the suite instead of racing the first.
     armed, custom_mode flight      arming state and the ArduPilot custom flight mode
     mission_current    mission     the mission item being flown (MISSION_CURRENT.seq)
     mission_state      mission     MissionState (MISSION_CURRENT.mission_state)
-    utc_at_boot_s      vehicle     host UTC when the loop started (the simulated GPS clock)
+    utc_at_boot_s      clock       host UTC when the loop started (the simulated GPS clock)
 
 The body the physics moves (``body``: a ``protean_mav.sim`` Mover, limits and kinematic
 state) is flight control's; the mission follower steers that same body in AUTO, as the
@@ -58,7 +58,7 @@ class VehicleState:
     armed: bool = _owned("flight", False)
     mission_current: int = _owned("mission", 0)
     mission_state: MissionState = _owned("mission", MissionState.NO_MISSION)
-    utc_at_boot_s: float | None = _owned("vehicle", None)
+    utc_at_boot_s: float | None = _owned("clock", None)
 
 
 def owners() -> dict[str, str]:

@@ -49,12 +49,13 @@ class Telemetry:
 
     def __init__(self, state: VehicleState, setup: VehicleSetup, *, send: Send,
                  plans: Mapping[int, list[MissionItem]], send_mission_current: Callable[[], None],
-                 ftp: bool, track: TrackWriter | None = None):
+                 system_time: Callable[[], Any], ftp: bool, track: TrackWriter | None = None):
         self.state = state
         self.setup = setup
         self._send = send
         self._plans = plans  # the mission service's (the fence's presence in SYS_STATUS)
         self._send_mission_current = send_mission_current  # the mission service's
+        self._system_time = system_time  # the GPS clock's SYSTEM_TIME
         self.ftp = ftp  # the FTP service runs (AUTOPILOT_VERSION advertises it)
         self.track = track
         c = setup.config
@@ -69,7 +70,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: [1.0, 0.0],
             M.MAVLINK_MSG_ID_MISSION_CURRENT: [1.0, 0.0],
             M.MAVLINK_MSG_ID_HOME_POSITION: [5.0, 0.0],
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: [5.0, 0.0],
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: [1.0, 0.0],
             M.MAVLINK_MSG_ID_GPS_RAW_INT: [tel, 0.0],
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: [tel, 0.0],
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: [tel, 0.0],
@@ -161,7 +162,7 @@ class Telemetry:
                 int(round(setup.home_alt * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                 0.0, 0.0, 0.0, int(st.sim_t * 1e6))
         if msg_id == M.MAVLINK_MSG_ID_SYSTEM_TIME:
-            return M.MAVLink_system_time_message(0, tb_ms)  # 0: no GPS wall clock (sim time only)
+            return self._system_time()  # the clock service's
         if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
             lat, lon, alt = self._position()
             cog = int(round(math.degrees(s.heading_rad) * 100)) % 36000

@@ -21,6 +21,7 @@ vehicle itself; each attribute of the state has one owner, the rest read it:
 ``params``             ParamService: the parameter table and its protocol
 ``ftp``                FtpService: the @MISSION/@FENCE/@RALLY files (mavlink.ftp.server)
 ``telemetry``          Telemetry: the streams, messages on request, the track row
+``clock``              GpsClock: the simulated GPS time, SYSTEM_TIME
 ``commands``           CommandService: COMMAND_LONG / COMMAND_INT routed to the above
 =====================  ===========================================================
 
@@ -46,6 +47,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M  # noqa: E402
 from protean_mav.errors import LinkError  # noqa: E402
 from protean_mav.sim.follower import Mover, ReachedEvent  # noqa: E402
 
+from .clock import GpsClock  # noqa: E402
 from .commands import CommandService  # noqa: E402
 from .config import SitlConfig  # noqa: E402
 from .flight import FlightControl  # noqa: E402
@@ -95,8 +97,10 @@ class Vehicle:
         send, for_me = self._send, self._for_me
         self.mission = MissionService(state, setup, table, send=send, for_me=for_me,
                                       on_reached=on_reached)
+        self.clock = GpsClock(state)
         self.telemetry = Telemetry(state, setup, send=send, plans=self.mission.plans,
-                                   send_mission_current=self.mission.send_current, ftp=c.ftp)
+                                   send_mission_current=self.mission.send_current,
+                                   system_time=self.clock.system_time_message, ftp=c.ftp)
         self.flight = FlightControl(state, setup, table, self.mission, send=send,
                                     announce=self.telemetry.send_message)
         self.mission.guided_goto = self.flight.guided_item
@@ -213,6 +217,7 @@ class Vehicle:
         speedup = self.cfg.speedup
         wall0 = time.monotonic()
         step0 = st.steps
+        self.clock.start()
         self._started.set()
         end_step = None if sim_seconds is None else st.steps + int(round(sim_seconds / dt))
         while not self._stop.is_set():
