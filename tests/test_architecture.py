@@ -231,19 +231,33 @@ def test_nothing_imports_the_sitl_as_a_top_level_package():
     assert found == []
 
 
+def long_module_problems(texts: dict[str, str], allowed: set[str]) -> list[str]:
+    """What is wrong with the modules' lengths: one over LINE_LIMIT lines not in ``allowed``,
+    one allowed whose docstring does not say why (WHY), one allowed but no longer long."""
+    long = {rel for rel, text in texts.items() if len(text.splitlines()) > LINE_LIMIT}
+    out = [f"{rel}: over {LINE_LIMIT} lines and not allowed" for rel in sorted(long - allowed)]
+    out += [f"{rel}: allowed but no longer long (drop it)" for rel in sorted(allowed - long)]
+    for rel in sorted(long & allowed):
+        doc = ast.get_docstring(ast.parse(texts[rel])) or ""
+        if WHY not in " ".join(doc.split()):
+            out.append(f"{rel}: its docstring does not say why it is long")
+    return out
+
+
 def test_no_long_module_without_a_reason():
-    too_long = {}
-    for path in _modules().values():
-        rel = path.relative_to(ROOT).as_posix()
-        n = len(path.read_text(encoding="utf-8").splitlines())
-        if n > LINE_LIMIT:
-            too_long[rel] = n
-    assert set(too_long) == LONG_MODULES, (
-        f"over {LINE_LIMIT} lines and not allowed: {sorted(set(too_long) - LONG_MODULES)}; "
-        f"allowed but no longer long (drop them): {sorted(LONG_MODULES - set(too_long))}")
-    for rel in LONG_MODULES:
-        doc = ast.get_docstring(ast.parse((ROOT / rel).read_text(encoding="utf-8"))) or ""
-        assert WHY in " ".join(doc.split()), f"{rel}: its docstring does not say why it is long"
+    texts = {p.relative_to(ROOT).as_posix(): p.read_text(encoding="utf-8")
+             for p in _modules().values()}
+    assert long_module_problems(texts, LONG_MODULES) == []
+
+
+def test_the_length_check_catches_a_long_module():
+    body = "x = 1\n" * LINE_LIMIT
+    texts = {"a.py": '"""Short."""\n' + body, "b.py": f'"""{WHY} it must."""\n' + body,
+             "c.py": body[:60]}
+    assert long_module_problems(texts, {"b.py", "c.py"}) == [
+        "a.py: over 400 lines and not allowed", "c.py: allowed but no longer long (drop it)"]
+    assert long_module_problems(texts, {"a.py", "b.py"}) == [
+        "a.py: its docstring does not say why it is long"]
 
 
 #: Imports that stay inside functions in the library, each with why.

@@ -1,6 +1,7 @@
 """The one clock rule of the live views (protean_mav.planning.vehicle_clock), fed by hand, and the
 start on the vehicle's clock that upload --start takes (clock_feed.StartStamps) from real
-MAVLink 2 frames packed and parsed by pymavlink."""
+MAVLink 2 frames packed and parsed by pymavlink; and the GPS time protean-sitl's clock
+service puts in SYSTEM_TIME (sitl/clock.py)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ from protean_mav.planning.vehicle_clock import (  # noqa: E402
     VehicleClock,
     vehicle_start,
 )
+from protean_mav.sitl.clock import GpsClock  # noqa: E402
+from protean_mav.sitl.state import VehicleState  # noqa: E402
 
 T0 = 1_800_000_000.0  # the mission start, UNIX s
 BOOT_UTC = T0 - 100.0  # the vehicle booted 100 s (of its clock) before the start
@@ -213,3 +216,23 @@ def test_clock_feed_takes_a_vehicle_without_sim_speedup_as_real_time(monkeypatch
         now[0] += cf.RETRY_S
     assert sum(1 for k, _ in mav.sent if k == "param") == cf.TRIES
     assert feed.clock.rate == 1.0
+
+
+def test_the_sitl_gps_time_is_utc_at_boot_plus_simulated_time():
+    """As ArduPilot's SITL (SIM_GPS.cpp simulation_timeval): no GPS time before the loop
+    runs, then the host's UTC at start less the simulated time already flown, plus
+    simulated time; a second start keeps the clock."""
+    st = VehicleState(body=None)  # type: ignore[arg-type]  # the clock never reads the body
+    host = [1_790_000_000.25]
+    clock = GpsClock(st, utc=lambda: host[0])
+    st.sim_t = 2.0
+    m = clock.system_time_message()
+    assert (m.time_unix_usec, m.time_boot_ms) == (0, 2000) and clock.utc_s() is None
+    clock.start()
+    st.sim_t = 12.5  # 10.5 simulated seconds later, however long that took on the host
+    host[0] += 1.0
+    clock.start()
+    m = clock.system_time_message()
+    assert m.time_boot_ms == 12_500
+    assert m.time_unix_usec == round((1_790_000_000.25 - 2.0 + 12.5) * 1e6)
+    assert st.utc_at_boot_s == 1_790_000_000.25 - 2.0
