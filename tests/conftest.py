@@ -31,6 +31,18 @@ V1_KEY = {"format": "protean-mav-key", "version": 1,
           "secret": {"x0": (0.4).hex(), "y0": (0.644).hex()}, "mission": None, "start_utc": None}
 
 
+@pytest.fixture(scope="session")
+def quick_evaluation(tmp_path_factory):
+    """`protean-mav evaluate --quick` run once per worker: (its folder, its stderr). The
+    tests that read it (tests/test_evaluate.py, tests/test_wheel.py) share an xdist group,
+    so the checkout's quick tables are computed once in the suite."""
+    import cli_helpers
+
+    out = tmp_path_factory.mktemp("evaluate_quick")
+    proc = cli_helpers.run_cli("evaluate", "-o", out, "--quick", check=True)
+    return out, proc.stderr
+
+
 def yard_mission(vehicle: str = "rover", laps: int = 2) -> dict:
     """The issue's new-user patrol: a 60 x 40 m rectangle, t_max 200 s, alpha 2 m."""
     lon0, lat0, dlon, dlat = 8.5456, 47.3977, 60 / 75_300.0, 40 / 111_200.0

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from cli_helpers import ROOT, run_cli
 
 from protean_mav.paper.evaluate import PAPER, atan2_path
 from protean_mav.paper.report import results_markdown
 
 
-def test_quick_run_writes_both_tables(tmp_path):
-    p = run_cli("evaluate", "-o", tmp_path, "--quick", check=True)
-    assert "case study 2" in p.stderr  # progress lines
-    md = (tmp_path / "results.md").read_text()
-    res = json.loads((tmp_path / "results.json").read_text())
+@pytest.mark.xdist_group("wheel")  # shares quick_evaluation with tests/test_wheel.py
+def test_quick_run_writes_both_tables(quick_evaluation):
+    out, stderr = quick_evaluation
+    assert "case study 2" in stderr  # progress lines
+    md = (out / "results.md").read_text()
+    res = json.loads((out / "results.json").read_text())
     rows = res["rows"]
     # the paper's numbers beside ours
     for key in PAPER:

@@ -14,9 +14,6 @@ from pathlib import Path
 
 import pytest
 
-from protean_mav.paper.evaluate import evaluate
-from protean_mav.paper.report import results_markdown
-
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = ("pyproject.toml", "README.md", "protean_mav", "sitl", "missions")
 
@@ -82,11 +79,12 @@ def test_readme_plan_example_runs_outside_the_checkout(installed):
     assert info["alpha_m"] == 1.7 and (work / "out" / "case1" / "mission.plan").is_file()
 
 
-def test_evaluate_quick_from_the_wheel_writes_the_checkouts_tables(installed):
+def test_evaluate_quick_from_the_wheel_writes_the_checkouts_tables(installed, quick_evaluation):
     bin_, work = installed
     _run([bin_ / "protean-mav", "evaluate", "--quick", "-q", "-o", "res"], work, env=_env(bin_))
     got = (work / "res" / "results.md").read_text(encoding="utf-8")
-    assert got == results_markdown(evaluate(quick=True))
+    checkout = quick_evaluation[0] / "results.md"  # the checkout's own run of the command
+    assert got == checkout.read_text(encoding="utf-8")
 
 
 def test_figures_from_the_wheel(installed):
