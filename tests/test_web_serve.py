@@ -21,6 +21,7 @@ from protean_mav.formats.qgc_plan import read_plan
 from protean_mav.formats.track_csv import read_sitl_track
 
 TELEMETRY_PERIOD_S = 0.1  # protean-sitl's default --telemetry-hz 10
+LOAD_JITTER_S = 0.25  # scheduling delay on a loaded 2-core machine (see below)
 
 
 @pytest.fixture(scope="module")
@@ -135,11 +136,13 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
         lo_a, hi_a = np.array(lo), np.array(hi)
         # How much older a fix was than the freshest fix seen, bounded from above: its latest
         # possible age minus the freshest's earliest. The bound exceeds the true spread by at
-        # most the two requests' round trips, so those are allowed and nothing else: one
-        # telemetry period, plus 50 ms for the vehicle's own send jitter on a loaded machine.
+        # most the two requests' round trips, so those are allowed, and one telemetry period,
+        # and LOAD_JITTER_S: two SITLs, the server and chromium on two cores fall behind the
+        # wall clock by that much now and then (0.27 s once here at load average 4.6). A
+        # server that answered from a stale snapshot would be seconds behind.
         j = int(np.argmin(lo_a))
         spread_s = hi_a - lo_a[j]
-        allowed_s = TELEMETRY_PERIOD_S + 0.05 + (hi_a - lo_a) + (hi_a[j] - lo_a[j])
+        allowed_s = TELEMETRY_PERIOD_S + LOAD_JITTER_S + (hi_a - lo_a) + (hi_a[j] - lo_a[j])
         print(f"system {s}: {len(states)} states, fix misses the track by <= "
               f"{max(misses):.3f} m, staleness spread <= {spread_s.max():.3f} s, request "
               f"round trips {np.median(hi_a - lo_a):.3f} s median")
