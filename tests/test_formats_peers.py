@@ -28,6 +28,9 @@ from protean_mav.formats.wpl import waypoints_text
 from protean_mav.mission.item_builder import build_fence_items, build_mission_items
 from protean_mav.mission.items import MissionItem, home_item
 
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = pytest.mark.xdist_group("formats_peers")
+
 REPO = Path(__file__).resolve().parents[1]
 HOME = (8.545594, 47.397742, 0.0)
 

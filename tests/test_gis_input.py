@@ -24,7 +24,8 @@ shapely = pytest.importorskip("shapely")
 
 CAMPUS = MISSIONS / "campus_patrol.geojson"
 #: GDAL says so when it cuts a Shapefile field name, which is what these tests want.
-pytestmark = pytest.mark.filterwarnings("ignore:Normalized/laundered field name")
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = [pytest.mark.filterwarnings("ignore:Normalized/laundered field name"), pytest.mark.xdist_group("gis_input")]
 
 
 def _features():

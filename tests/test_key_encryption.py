@@ -30,6 +30,9 @@ from key_helpers import (
     secret_file,
 )
 
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = pytest.mark.xdist_group("key_encryption")
+
 PASSPHRASE = "correct horse battery staple"
 MISSION = MISSIONS / "case1_octagon.geojson"
 

@@ -28,7 +28,8 @@ from protean_mav.formats.track_csv import read_sitl_track
 from protean_mav.mission.frame import LocalFrame
 from protean_mav.planning.vehicle_clock import BOOT, GPS
 
-pytestmark = pytest.mark.slow
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("live_clock")]
 
 FLIGHT_S = 30.0  # simulated seconds of flight judged
 ERROR_P95_M = 0.5

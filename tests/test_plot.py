@@ -14,6 +14,9 @@ from upload_helpers import Sitl
 
 from protean_mav.plot.scene import load_scene, read_track_xy, track_over_plan
 
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = pytest.mark.xdist_group("plot")
+
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

@@ -15,6 +15,9 @@ from protean_mav.mavlink.link import mavutil  # noqa: E402
 from protean_mav.web.fleet import Fleet  # noqa: E402
 from protean_mav.web.sources import load_mission  # noqa: E402
 
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = pytest.mark.xdist_group("web_fleet")
+
 START_UNIX = 1_800_000_000.0
 
 

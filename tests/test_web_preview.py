@@ -19,6 +19,9 @@ from web_helpers import (
 
 from protean_mav.web.figure import ALPHA, COLOURS
 
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = pytest.mark.xdist_group("web_preview")
+
 
 @pytest.fixture(scope="module")
 def campus(tmp_path_factory):

@@ -20,6 +20,9 @@ from web_helpers import Serve, browser_page, needs_chromium, one_line_error, sec
 from protean_mav.formats.qgc_plan import read_plan
 from protean_mav.formats.track_csv import read_sitl_track
 
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = pytest.mark.xdist_group("web_serve")
+
 TELEMETRY_PERIOD_S = 0.1  # protean-sitl's default --telemetry-hz 10
 LOAD_JITTER_S = 0.25  # scheduling delay on a loaded 2-core machine (see below)
 
