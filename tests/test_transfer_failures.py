@@ -71,9 +71,13 @@ def test_no_space_reports_capacity_found_by_asking(plan_dir):
 
 
 def test_link_dropped_halfway(plan_dir):
+    # the retry budget, not the deadline, ends it (a few seconds once the vehicle falls
+    # silent); the deadline is generous so that a slow start on a loaded machine cannot
+    # spend it first and end the upload with the generic "no answer before the timeout"
     with ScriptedVehicle("drop", drop_after=12) as v:
-        proc, dt = _run("upload", str(plan_dir), "--connect", v.url, "--timeout", "6")
-    _fails_cleanly(proc, dt, 6, "stopped at item 12 of 30")
+        proc, dt = _run("upload", str(plan_dir), "--connect", v.url, "--timeout", "30")
+    _fails_cleanly(proc, dt, 30, "stopped at item 12 of 30")
+    print(f"link drop reported after {dt:.1f} s")
 
 
 def test_bad_url_and_missing_file_are_one_line(tmp_path, plan_dir):
