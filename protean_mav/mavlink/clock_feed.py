@@ -15,10 +15,10 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..planning.vehicle_clock import VehicleClock
 
-MAV_CMD_REQUEST_MESSAGE = 512
-MSG_SYSTEM_TIME = 2
 RATE_PARAM = "SIM_SPEEDUP"
 RETRY_S = 0.5  # ground-station seconds between two requests
 TRIES = 3
@@ -52,8 +52,8 @@ class ClockFeed:
         if not self._heard_time and self._time_tries < TRIES:
             self._time_tries += 1
             self.mav.command_long_send(self.system_id, self.component_id,
-                                       MAV_CMD_REQUEST_MESSAGE, 0, MSG_SYSTEM_TIME,
-                                       0, 0, 0, 0, 0, 0)
+                                       M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                       M.MAVLINK_MSG_ID_SYSTEM_TIME, 0, 0, 0, 0, 0, 0)
         self._note()
 
     def feed(self, msg) -> None:
@@ -77,11 +77,6 @@ class ClockFeed:
         line = self.clock.skew_report()
         if line is not None and self.on_note is not None:
             self.on_note(line)
-
-
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_MISSION_START = 300
-MISSION_STATE_ACTIVE = 3
 
 
 class StartStamps:
@@ -116,15 +111,15 @@ class StartStamps:
         if msg.get_srcSystem() != self.system_id:
             return
         kind = msg.get_type()
-        if kind == "COMMAND_ACK" and msg.result == 0:
-            if msg.command == MAV_CMD_DO_SET_MODE:
+        if kind == "COMMAND_ACK" and msg.result == M.MAV_RESULT_ACCEPTED:
+            if msg.command == M.MAV_CMD_DO_SET_MODE:
                 self.mode_acked = True
-            elif msg.command == MAV_CMD_MISSION_START and not self.started:
+            elif msg.command == M.MAV_CMD_MISSION_START and not self.started:
                 self._mark("MISSION_START acknowledged")
             return
         if kind == "MISSION_CURRENT":
             if self.mode_acked and not self.started and \
-                    getattr(msg, "mission_state", 0) == MISSION_STATE_ACTIVE:
+                    getattr(msg, "mission_state", 0) == M.MISSION_STATE_ACTIVE:
                 self._mark("mission active (MISSION_CURRENT)")
             return
         boot_ms = getattr(msg, "time_boot_ms", None)
