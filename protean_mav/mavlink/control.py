@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..errors import LinkError
 from ..fileio import write_atomic
 from ..mission.items import MissionItem
@@ -37,20 +39,19 @@ from ..mission.start_time import (
 )
 from ..planning.vehicle_clock import vehicle_start
 from .autopilot import Vehicle
-from .clock_feed import MAV_CMD_REQUEST_MESSAGE, MSG_SYSTEM_TIME, StartStamps
+from .clock_feed import StartStamps
 from .link import Link
 
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_NAV_TAKEOFF_CMD = MAV_CMD_NAV_TAKEOFF
-MAV_CMD_MISSION_START = 300
-MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_DO_SET_MODE = M.MAV_CMD_DO_SET_MODE
+MAV_CMD_MISSION_START = M.MAV_CMD_MISSION_START
+MAV_CMD_COMPONENT_ARM_DISARM = M.MAV_CMD_COMPONENT_ARM_DISARM
 
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_TEMPORARILY_REJECTED = 1
-MAV_RESULT_DENIED = 2
-MAV_RESULT_UNSUPPORTED = 3
-MAV_RESULT_FAILED = 4
-MAV_RESULT_IN_PROGRESS = 5
+MAV_RESULT_ACCEPTED = M.MAV_RESULT_ACCEPTED
+MAV_RESULT_TEMPORARILY_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
+MAV_RESULT_DENIED = M.MAV_RESULT_DENIED
+MAV_RESULT_UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
+MAV_RESULT_FAILED = M.MAV_RESULT_FAILED
+MAV_RESULT_IN_PROGRESS = M.MAV_RESULT_IN_PROGRESS
 
 _RESULT_WORDS = {
     MAV_RESULT_TEMPORARILY_REJECTED: "temporarily rejected it",
@@ -129,8 +130,7 @@ def command_long(
 
 def _request_system_time(link: Link, vehicle: Vehicle) -> None:
     """MAV_CMD_REQUEST_MESSAGE(SYSTEM_TIME), not awaited (its COMMAND_ACK is ignored)."""
-    link.mav.command_long_send(vehicle.system_id, vehicle.component_id,
-                               MAV_CMD_REQUEST_MESSAGE, 0, MSG_SYSTEM_TIME, 0, 0, 0, 0, 0, 0)
+    link.request_message(vehicle.system_id, vehicle.component_id, M.MAVLINK_MSG_ID_SYSTEM_TIME)
 
 
 def set_mode_auto(link: Link, vehicle: Vehicle, *, deadline: float) -> CommandAck:
@@ -167,7 +167,7 @@ def check_startable(items: Sequence[MissionItem], vehicle: Vehicle) -> None:
     if not items:
         raise LinkError("the mission is empty; nothing to start")
     if vehicle.is_copter:
-        start = 1 if vehicle.home_is_item0 else 0
+        start = vehicle.layout_of(len(items)).first_item
         nav = [it for it in items[start:] if it.command in NAV_COMMANDS_WITH_POSITION]
         if not nav or nav[0].command != MAV_CMD_NAV_TAKEOFF:
             raise LinkError(
@@ -204,7 +204,7 @@ def start_mission(
     """AUTO → arm → MISSION_START; the start time is when MISSION_START was acknowledged,
     on the vehicle's clock when it stamps its telemetry (``StartRecord.vehicle_start``)."""
     check_startable(items, vehicle)
-    first = 1 if vehicle.home_is_item0 else 0
+    layout = vehicle.layout_of(len(items))
     stamps = StartStamps(vehicle.system_id)
     link.listeners.append(stamps)
     try:
@@ -215,8 +215,9 @@ def start_mission(
         arm_ack = arm(link, vehicle, deadline=deadline, stamped=True)
         if log:
             log("armed")
-        start_ack = mission_start(link, vehicle, first_item=first, last_item=len(items) - 1,
-                                  deadline=deadline, stamped=True)
+        start_ack = mission_start(link, vehicle, first_item=layout.first_item,
+                                  last_item=layout.last_item, deadline=deadline,
+                                  stamped=True)
         until = min(deadline, time.monotonic() + STAMP_WAIT_S)
         while not (stamps.done and stamps.heard_time) and link.recv(until) is not None:
             pass
@@ -262,7 +263,7 @@ def write_start_file(source, vehicle: Vehicle, record: StartRecord, n_items: int
         "ground_station_utc": iso_utc(record.started_utc),
         "mission_file": Path(source.path).name,
         "mission_items": n_items,
-        "first_item": 1 if vehicle.home_is_item0 else 0,
+        "first_item": vehicle.layout_of(n_items).first_item,
         "vehicle": {
             "system_id": vehicle.system_id,
             "component_id": vehicle.component_id,
