@@ -26,6 +26,8 @@ LONG_MODULES = {
     "protean_mav/mavlink/mission_protocol/client.py",
     "protean_mav/mission/geojson.py",
     "protean_mav/paper/figures.py",
+    "protean_mav/planning/planner.py",
+    "protean_mav/sim/closed_form.py",
     "protean_mav/sim/tangentbug.py",
 }
 WHY = "longer than 400 lines because"

@@ -2,6 +2,12 @@
 
 Pure computation (numpy, shapely): no files, no network, no clock.
 
+This module is longer than 400 lines because the plan and Sec. 4's alpha_max estimate
+share one description of the legs flown (``_Legs``): the estimate draws the points of the
+same legs once and bisects on their geometry (``RequiredSpeed``), so both must stay beside
+the planner they agree with. (Moving the alpha estimate to a module of its own is a clean
+next step.)
+
 - v by eq. (9): reference length / t_max;
 - M_i by eq. (10): floor(|P_i P_{i+1}| / (v tau) - 1) additional waypoints per leg;
 - AWG (awg.py) on every leg inside a danger zone, the cat-map state carried leg to leg and

@@ -31,6 +31,11 @@ the stepped follower then.
 
 Cost: O(steps not in a closed-form phase + phases) per mission; for the zig-zag of a 12 km
 perimeter about a third of the steps (the turns) are taken one by one.
+
+This module is longer than 400 lines because it is one discrete system: the piecewise track
+it produces, the per-segment phases that must agree step for step with the stepped
+follower, and the turning run's hot loop written out once per speed rule (the schedule's
+CPU is spent there; a shared loop with a branch per step was measured slower).
 """
 
 from __future__ import annotations
