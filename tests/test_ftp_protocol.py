@@ -218,6 +218,28 @@ def test_read_whole_burst_lost_is_asked_again():
     assert c.result == data and c.retransmissions >= 1
 
 
+def test_read_survives_a_vehicle_silent_for_two_seconds_mid_burst():
+    """The vehicle falls silent for 2 s in the middle of a burst (a loaded SITL, a radio
+    fade): the stalled burst is asked again with a backed-off timeout, not every 50 ms
+    until the 13 tries are spent in 0.65 s (CI: "FTP reading ... after 13 tries")."""
+    data = _file(239 * 60)
+    c = FtpClient()
+    w = Wire(c, FtpServer(MemFs({"f": data})), latency_s=0.001)
+    seen = [0]
+
+    def fault(d, n, raw):
+        if d == "down" and P.Payload.unpack(raw).req_opcode == P.OP_BURST_READ_FILE:
+            seen[0] += 1
+            if seen[0] == 20:
+                fault.mute_until = w.now + 2.0
+        return [] if w.now < fault.mute_until else [raw]
+    fault.mute_until = -1.0
+    w.fault = fault
+    w.run(c.read("f", 0.0))
+    assert c.error is None and c.result == data
+    assert w.now > 2.0  # it really went through the silence
+
+
 def test_read_duplicated_packets_each_way():
     data = _file(5000)
     c, _ = _read(MemFs({"f": data}), path="f", fault=lambda d, n, raw: [raw, raw])

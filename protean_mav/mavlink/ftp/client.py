@@ -218,6 +218,7 @@ class FtpClient:
             if p.tries > self.retries:
                 return self._silence()
             self.retransmissions += 1
+            self.timer.backoff()  # a silent vehicle is asked less and less often
             # the stream stopped: ask again from the first missing byte
             return self._next_read(now, stalled=True)
         out = []
@@ -359,6 +360,7 @@ class FtpClient:
             if r.size == 0:
                 return []
             if r.req_opcode == P.OP_BURST_READ_FILE:
+                self.timer.new_step()  # data flows: a back-off from a stall is over
                 gap = now - self._last_burst_packet
                 g = self._burst_gap_s
                 self._burst_gap_s = 0.8 * g + 0.2 * gap if g else gap
