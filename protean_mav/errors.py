@@ -34,3 +34,34 @@ class LinkError(ProteanError):
     """The MAVLink peer did not answer, refused, or the link dropped."""
 
     exit_code = 3
+
+
+class OutputError(ProteanError):
+    """An output file cannot be written (no permission, a file where a folder should be,
+    a full disk); nothing was written."""
+
+
+#: The longest a value quoted in an error message may be (a message stays one sane line).
+CLIP_CHARS = 60
+
+
+def clip(value, limit: int = CLIP_CHARS) -> str:
+    """``repr(value)`` cut to ``limit`` characters (head ... tail), for quoting user input."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    keep = max(8, limit - 20)
+    return f"{text[:keep]}...{text[-12:]} ({len(text)} characters)"
+
+
+#: The longest error line the command line prints.
+MAX_MESSAGE_CHARS = 600
+
+
+def one_line(message: str, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """An error message as one line of at most ``limit`` characters: the safety net behind
+    every message (whatever a library or the input put into it)."""
+    text = " ".join(str(message).split())
+    if len(text) <= limit:
+        return text
+    return text[: limit - 40] + f" ... [{len(text) - limit + 40} more characters]"

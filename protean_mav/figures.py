@@ -103,10 +103,11 @@ def to_png(fig) -> bytes:
     return buf.getvalue()
 
 
-def save_png(fig, path: str | Path) -> Path:
-    """Write a Figure as PNG atomically (temp file + rename)."""
+def save_png(fig, path: str | Path, *, secret: bool = False) -> Path:
+    """Write a Figure as PNG atomically (temp file + rename); mode 0600 when ``secret``
+    (a drawing of a real mission's altered path)."""
 
-    return write_atomic(path, to_png(fig))
+    return write_atomic(path, to_png(fig), secret=secret)
 
 
 # ---- Fig. 3: compound motion, eq. (2) --------------------------------------------------

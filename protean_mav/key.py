@@ -46,7 +46,7 @@ from .chaos import (
     dyadic_depth,
 )
 from .errors import KeyFileError, ProteanError
-from .fileio import check_secret_mode, write_atomic
+from .fileio import secret_file_problem, write_atomic
 from .start_time import parse_utc
 
 FORMAT = "protean-mav-key"
@@ -209,8 +209,9 @@ def load_key(path: str | os.PathLike) -> MissionKey:
             parse_start(start)
         except ProteanError:
             raise KeyFileError(f"{p}: start_utc is not an ISO-8601 time") from None
-    if not check_secret_mode(p):
-        raise KeyFileError(f"key {p} is readable by others; run: chmod 600 {p}")
+    problem = secret_file_problem(p)  # mode, owner, folders (fileio)
+    if problem:
+        raise KeyFileError(f"key {problem}")
     return MissionKey(x0=x0, y0=y0, mission=mission, start_utc=start, source=source,
                       keyed_secret=keyed_secret)
 

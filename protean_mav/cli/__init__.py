@@ -17,7 +17,7 @@ import sys
 import click
 
 from .. import __version__
-from ..errors import ProteanError
+from ..errors import ProteanError, one_line
 
 #: command name -> (module under protean_mav.cli, one-line help shown by --help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cli.main(args=argv, prog_name="protean-mav", standalone_mode=False)
     except ProteanError as exc:
-        click.echo(f"protean-mav: error: {exc}", err=True)
+        click.echo(f"protean-mav: error: {one_line(str(exc))}", err=True)
         return exc.exit_code
     except click.exceptions.Abort:
         click.echo("protean-mav: aborted", err=True)

@@ -116,7 +116,7 @@ def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s
         from ..adversary.report import plot_png
         from ..fileio import write_atomic
 
-        write_atomic(plot_path, plot_png(result))
+        write_atomic(plot_path, plot_png(result), secret=True)  # draws the paths: 0600
     if as_json:
         click.echo(json.dumps(result, indent=1, sort_keys=True))
     else:

@@ -62,5 +62,6 @@ def command(url, output, via, baud, signing_key, timeout_s, target_system):
                            progress_factory=TransferProgress, log=log)
     finally:
         be.close()
-    write_atomic(output, file_text(got, output, log=log))
+    # the vehicle's mission is its future path: mode 0600, like the files `plan` writes
+    write_atomic(output, file_text(got, output, log=log), secret=True)
     log(f"wrote {output}")

@@ -50,7 +50,7 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     from ..bundled import resolve
     from ..errors import MissionInputError
     from ..geo import load_mission, validate_params
-    from ..key import DEFAULT_SOURCE, load_key, parse_start, save_key
+    from ..key import DEFAULT_SOURCE, load_key, parse_start
     from ..pipeline import (
         bind_key,
         fit_capacity,
@@ -96,9 +96,12 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
 
     from ..fileio import write_many_atomic
 
-    write_many_atomic({outdir / name: text for name, text in outputs.items()})
+    # The mission files and the key in one atomic batch: a failure writes none of them
+    # (never a mission without its key). All are secret: the files hold the future path.
+    files = {outdir / name: text for name, text in outputs.items()}
     if creating or changed:
-        save_key(key, key_path)
+        files[key_path] = key.to_json()  # what key.save_key writes
+    write_many_atomic(files, secret=True)
 
     info = summary(planned, key)
     info["files"] = [str(outdir / n) for n in outputs] + [str(key_path)]

@@ -41,8 +41,5 @@ def command(source: Path, out: Path, plan_path: Path | None):
     if out.is_dir():
         raise MissionInputError(f"{out} is a folder; give a file name ending in .png")
     scene = track_over_plan(source, plan_path) if plan_path else load_scene(source)
-    try:
-        save_png(plot_scene(scene), out)
-    except OSError as exc:
-        raise MissionInputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    save_png(plot_scene(scene), out, secret=True)  # the altered path: mode 0600
     click.echo(f"wrote {out}", err=True)

@@ -45,9 +45,6 @@ def command(source: Path, out: Path, tiles: bool):
 
     m = load_mission(source)
     page = preview_html(m.planned, m.replay, tiles=tiles)
-    try:
-        write_atomic(out, page)
-    except OSError as exc:
-        raise MissionInputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    write_atomic(out, page, secret=True)  # the whole future path: mode 0600
     click.echo(f"wrote {out} ({len(page) / 1e6:.1f} MB, works offline"
                f"{'; tiles need a network' if tiles else ''})", err=True)

@@ -15,11 +15,12 @@ import click
 Examples:
   protean-mav replay out/campus/patrol.key --at 42.5
   protean-mav replay out/campus/patrol.key --at 2026-12-13T10:15:00Z --start-file out/campus/start.json
-  protean-mav replay out/campus/patrol.key --from 0 --to 600 --step 1 > predicted.jsonl
+  protean-mav replay out/campus/patrol.key --from 0 --to 600 --step 1 -o predicted.jsonl
 
 T is seconds since mission start, or an ISO-8601 time when a start time is known (from
 the key, --start, or the start.json that `upload --start` writes). Output: JSON lines with
-t_s, lat, lon, alt_m (altitude above home).""",
+t_s, lat, lon, alt_m (altitude above home), on stdout or into -o FILE: a series is the
+future path, so the file is written with mode 0600, like the key.""",
 )
 @click.argument("key_path", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--at", "at", help="One time: seconds since start, or ISO-8601.")
@@ -29,7 +30,9 @@ t_s, lat, lon, alt_m (altitude above home).""",
 @click.option("--start", "start_utc", help="Mission start time (ISO-8601).")
 @click.option("--start-file", type=click.Path(dir_okay=False, path_type=Path),
               help="start.json written by `upload --start`.")
-def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the JSON lines to this file (atomically, mode 0600), not stdout.")
+def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out):
     """Predict the vehicle's position from the mission key alone."""
     from ..errors import ProteanError
     from ..replay import Replay
@@ -66,7 +69,13 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file):
     import numpy as np
 
     pos = replay.positions(np.asarray(times))
-    out = sys.stdout  # click 8.5 deprecates get_text_stream
-    for t, (lat, lon, alt) in zip(times, pos):
-        out.write(json.dumps({"t_s": round(t, 6), "lat": round(float(lat), 9),
-                              "lon": round(float(lon), 9), "alt_m": round(float(alt), 3)}) + "\n")
+    lines = (json.dumps({"t_s": round(t, 6), "lat": round(float(lat), 9),
+                         "lon": round(float(lon), 9), "alt_m": round(float(alt), 3)}) + "\n"
+             for t, (lat, lon, alt) in zip(times, pos))
+    if out is None:
+        sys.stdout.writelines(lines)  # click 8.5 deprecates get_text_stream
+        return
+    from ..fileio import write_atomic
+
+    write_atomic(out, "".join(lines), secret=True)
+    click.echo(f"wrote {out} ({len(times)} positions, mode 0600)", err=True)

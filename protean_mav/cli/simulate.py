@@ -101,11 +101,8 @@ def command(mission: Path, key_path: Path | None, method: str, laps: int | None,
     if track_path is not None:
         from ..fileio import write_atomic
 
-        try:
-            write_atomic(track_path, simulate_track_csv(flight, planned.frame))
-        except OSError as exc:
-            raise MissionInputError(f"cannot write {track_path}: {exc.strerror or exc}"
-                                    ) from None
+        # the simulated flight of the key's mission is its future path: mode 0600
+        write_atomic(track_path, simulate_track_csv(flight, planned.frame), secret=True)
         summary["track"] = str(track_path)
     if as_json:
         click.echo(json.dumps(summary, indent=2, sort_keys=True))

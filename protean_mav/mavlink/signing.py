@@ -12,7 +12,7 @@ import secrets
 from pathlib import Path
 
 from ..errors import KeyFileError
-from ..fileio import check_secret_mode, write_atomic
+from ..fileio import secret_file_problem, write_atomic
 
 KEY_BYTES = 32
 
@@ -40,8 +40,9 @@ def load_signing_key(path: str | os.PathLike) -> bytes:
         raise KeyFileError(f"signing key {p}: not hexadecimal") from None
     if len(key) != KEY_BYTES:
         raise KeyFileError(f"signing key {p}: {len(key)} bytes, expected {KEY_BYTES}")
-    if not check_secret_mode(p):
-        raise KeyFileError(f"signing key {p} is readable by others; run: chmod 600 {p}")
+    problem = secret_file_problem(p)
+    if problem:
+        raise KeyFileError(f"signing key {problem}")
     return key
 
 

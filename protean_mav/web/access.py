@@ -31,7 +31,7 @@ from bokeh.server.auth_provider import AuthProvider
 from tornado.web import RequestHandler
 
 from ..errors import KeyFileError
-from ..fileio import check_secret_mode, write_atomic
+from ..fileio import secret_file_problem, write_atomic
 
 __all__ = ["COOKIE", "TokenAuth", "load_or_create_token", "tls_context"]
 
@@ -59,8 +59,9 @@ def load_or_create_token(path: str | Path) -> tuple[str, bool]:
     if len(lines) != 1 or len(lines[0]) < MIN_TOKEN_CHARS or any(c.isspace() for c in lines[0]):
         raise KeyFileError(f"access token {p}: expected one line of at least "
                            f"{MIN_TOKEN_CHARS} characters without spaces")
-    if not check_secret_mode(p):
-        raise KeyFileError(f"access token {p} is readable by others; run: chmod 600 {p}")
+    problem = secret_file_problem(p)
+    if problem:
+        raise KeyFileError(f"access token {problem}")
     return lines[0], False
 
 
