@@ -48,9 +48,10 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.validation import explain_validity
 
 from .chaos import SOURCES
-from .errors import MissionInputError
+from .errors import MissionInputError, clip
 from .frame import LocalFrame
 from .gis import gis_document, is_gis_path
+from .limits import DEFAULT_LIMITS, Limits
 from .patrol import ROLES, TIMINGS, VEHICLES, GeoMission, LocalMission, MissionParams, NamedPolygon
 
 #: Consecutive vertices closer than this (degrees, ~0.1 mm) are one vertex.
@@ -71,14 +72,16 @@ _WGS84_CRS_NAMES = {
 # reading
 
 
-def load_mission(path: str | os.PathLike) -> GeoMission:
+def load_mission(path: str | os.PathLike, limits: Limits = DEFAULT_LIMITS) -> GeoMission:
     """Read and validate a mission file: GeoJSON, or GeoPackage / Shapefile / KML
-    (``protean_mav.gis``, the optional ``gis`` extra)."""
+    (``protean_mav.gis``, the optional ``gis`` extra), within ``limits``."""
 
     if is_gis_path(path):
-        return parse_mission(gis_document(path), str(path), default_name=Path(path).stem)
+        return parse_mission(gis_document(path, limits), str(path),
+                             default_name=Path(path).stem, limits=limits)
     source = str(path)
     try:
+        check_file_size(path, limits)
         raw = Path(path).read_bytes()
     except FileNotFoundError:
         raise MissionInputError(f"{source}: no such file") from None
@@ -94,7 +97,14 @@ def load_mission(path: str | os.PathLike) -> GeoMission:
         ) from None
     obj = loads_json(text, source)
     name = Path(path).stem
-    return parse_mission(obj, source, default_name=name)
+    return parse_mission(obj, source, default_name=name, limits=limits)
+
+
+def check_file_size(path: str | os.PathLike, limits: Limits) -> None:
+    """Refuse a file larger than ``limits.input_bytes`` before reading it (OSError from
+    stat passes through, for the caller's own "no such file" message)."""
+    size = os.stat(path).st_size
+    limits.check("input_bytes", size, str(path))
 
 
 class _NonFiniteLiteral(ValueError):
@@ -150,8 +160,10 @@ def _locate(text: str, token: str) -> tuple[int, int]:
     return line, col
 
 
-def parse_mission(obj: dict, source: str, *, default_name: str | None = None) -> GeoMission:
-    """Validate a parsed GeoJSON object and turn it into a ``GeoMission``."""
+def parse_mission(obj: dict, source: str, *, default_name: str | None = None,
+                  limits: Limits = DEFAULT_LIMITS) -> GeoMission:
+    """Validate a parsed GeoJSON object and turn it into a ``GeoMission`` (vertex counts
+    within ``limits``, checked before any vertex is read)."""
     src = source
     if not isinstance(obj, dict):
         raise MissionInputError(
@@ -161,7 +173,7 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
     if kind != "FeatureCollection":
         hint = " (wrap the patrol in a FeatureCollection)" if kind in ("Feature",) else ""
         raise MissionInputError(
-            f"{src}: expected a GeoJSON FeatureCollection, got type {kind!r}{hint}"
+            f"{src}: expected a GeoJSON FeatureCollection, got type {clip(kind)}{hint}"
         )
     _check_crs(obj.get("crs"), src)
     features = obj.get("features")
@@ -173,6 +185,7 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
     obstacles: list[NamedPolygon] = []
     boundaries: list[tuple[int, NamedPolygon]] = []
     counts = dict.fromkeys(ROLES, 0)
+    area_vertices = 0
 
     for k, feat in enumerate(features, start=1):
         where = f"{src}: feature #{k}"
@@ -190,7 +203,7 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
             )
         if role not in ROLES:
             raise MissionInputError(
-                f"{where} has unknown role {role!r} (expected one of {', '.join(ROLES)})"
+                f"{where} has unknown role {clip(role)} (expected one of {', '.join(ROLES)})"
             )
         geom = feat.get("geometry")
         if not isinstance(geom, dict) or "type" not in geom:
@@ -199,6 +212,13 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
         counts[role] += 1
         fname = _name(role, props, counts[role])
         where = f"{src}: {_label(role, fname, k)}"
+        n_vertices = _vertex_count(geom.get("coordinates"))
+        if role == "patrol":
+            limits.check("route_vertices", n_vertices, where)
+        else:
+            area_vertices += n_vertices
+            limits.check("area_vertices", area_vertices, where,
+                         "the boundary, obstacles and danger zones together")
         if role in ("patrol", "boundary"):
             geom, gtype = _single_part(geom, role, where)
         if role == "patrol":
@@ -222,7 +242,7 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
                     known = bool(known)  # an integer attribute field used as a flag
                 if not isinstance(known, bool):
                     raise MissionInputError(
-                        f"{where}: properties.known must be true or false, got {known!r}"
+                        f"{where}: properties.known must be true or false, got {clip(known)}"
                     )
             polys = _polygons(geom, where, allow_holes=True)
             for j, poly in enumerate(polys, start=1):
@@ -269,9 +289,36 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None) ->
         frame_origin_lonlat=frame_origin,
         home_lonlat=home,
     )
+    _check_extent(geo, src)
     if boundary is not None:
         _check_inside_boundary_deg(geo, src)
     return geo
+
+
+def _vertex_count(coords: Any, depth: int = 0) -> int:
+    """Positions in a (Multi)LineString / (Multi)Polygon coordinate array, counted without
+    reading them: a list of lists whose first entry is not a list is a list of positions."""
+    if not isinstance(coords, list) or not coords or depth > 3:
+        return 0
+    first = coords[0]
+    if not isinstance(first, list):
+        return 0  # a single position, or not coordinates at all: the reader says which
+    if not first or not isinstance(first[0], list):
+        return len(coords)
+    return sum(_vertex_count(c, depth + 1) for c in coords)
+
+
+def _check_extent(geo: GeoMission, src: str) -> None:
+    """The local frame's reach (``frame.MAX_RADIUS_M``), judged here so that the message
+    names the file (``localize`` checks it again for missions built in code)."""
+    origin = geo.frame_origin_lonlat or mission_bbox_centre(geo)
+    frame = LocalFrame(*origin)
+    lons, lats = _all_lonlat(geo)
+    e, n = frame.to_enu(lons, lats)
+    try:
+        frame.check_extent(e, n, what="the mission")
+    except MissionInputError as exc:
+        raise MissionInputError(f"{src}: {exc}") from None
 
 
 def _jtype(v: Any) -> str:
@@ -290,7 +337,7 @@ def _check_crs(crs: Any, src: str) -> None:
     if isinstance(name, str) and name.strip().lower() in _WGS84_CRS_NAMES:
         return
     raise MissionInputError(
-        f"{src}: coordinates are in CRS {name or crs!r}; export the layer as WGS84 "
+        f"{src}: coordinates are in CRS {clip(name or crs)}; export the layer as WGS84 "
         "(EPSG:4326) longitude/latitude GeoJSON"
     )
 
@@ -326,7 +373,7 @@ def _label(role: str, name: str, k: int) -> str:
     word = {"danger": "danger zone"}.get(role, role)
     if name == role or name.startswith(f"{word} #"):
         return f"{name} (feature #{k})"
-    return f"{word} {name!r} (feature #{k})"
+    return f"{word} {clip(name)} (feature #{k})"
 
 
 def _finite(v: int | float) -> bool:
@@ -338,29 +385,24 @@ def _finite(v: int | float) -> bool:
 
 def _position(p: Any, where: str) -> tuple[float, float]:
     if not isinstance(p, list) or len(p) < 2:
-        raise MissionInputError(f"{where}: a position must be [longitude, latitude], got {p!r}")
+        raise MissionInputError(f"{where}: a position must be [longitude, latitude], got {clip(p)}")
     lon, lat = p[0], p[1]
     for v, axis in ((lon, "longitude"), (lat, "latitude")):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise MissionInputError(f"{where}: {axis} {v!r} is not a number")
+            raise MissionInputError(f"{where}: {axis} {clip(v)} is not a number")
         if not _finite(v):
-            raise MissionInputError(f"{where}: {axis} {_short(v)} is not a finite number")
+            raise MissionInputError(f"{where}: {axis} {clip(v)} is not a finite number")
     if not -180.0 <= lon <= 180.0:
         raise MissionInputError(
-            f"{where}: longitude {lon!r} outside [-180, 180] (are longitude and latitude "
+            f"{where}: longitude {clip(lon)} outside [-180, 180] (are longitude and latitude "
             "swapped, or is the layer not in WGS84?)"
         )
     if not -90.0 <= lat <= 90.0:
         raise MissionInputError(
-            f"{where}: latitude {lat!r} outside [-90, 90] (are longitude and latitude "
+            f"{where}: latitude {clip(lat)} outside [-90, 90] (are longitude and latitude "
             "swapped, or is the layer not in WGS84?)"
         )
     return float(lon), float(lat)
-
-
-def _short(v: Any) -> str:
-    text = repr(v)
-    return text if len(text) <= 40 else text[:20] + "..." + text[-8:]
 
 
 def _same(a: tuple[float, float], b: tuple[float, float]) -> bool:
@@ -477,15 +519,15 @@ def _num(props: dict, key: str, where: str, *, positive: bool = True, minimum: f
         return None
     v = props[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise MissionInputError(f"{where}: {what} '{key}' must be a number, got {v!r}")
+        raise MissionInputError(f"{where}: {what} '{key}' must be a number, got {clip(v)}")
     if not _finite(v):
-        raise MissionInputError(f"{where}: {what} '{key}' must be finite, got {_short(v)}")
+        raise MissionInputError(f"{where}: {what} '{key}' must be finite, got {clip(v)}")
     if positive and v <= 0:
-        raise MissionInputError(f"{where}: {what} '{key}' must be > 0, got {v!r}")
+        raise MissionInputError(f"{where}: {what} '{key}' must be > 0, got {clip(v)}")
     if not positive and v < minimum:
-        raise MissionInputError(f"{where}: {what} '{key}' must be >= {minimum:g}, got {v!r}")
+        raise MissionInputError(f"{where}: {what} '{key}' must be >= {minimum:g}, got {clip(v)}")
     if maximum is not None and v > maximum:
-        raise MissionInputError(f"{where}: {what} '{key}' must be <= {maximum:g}, got {v!r}")
+        raise MissionInputError(f"{where}: {what} '{key}' must be <= {maximum:g}, got {clip(v)}")
     return float(v)
 
 
@@ -530,7 +572,7 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
             laps = int(laps)  # GIS tools often store integers in Real fields
         if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
             raise MissionInputError(
-                f"{where}: {what} 'laps' must be an integer >= 1, got {props['laps']!r}"
+                f"{where}: {what} 'laps' must be an integer >= 1, got {clip(props['laps'])}"
             )
         kw["laps"] = laps
     if "vehicle" in props and props["vehicle"] is not None:
@@ -538,14 +580,14 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
         if vehicle not in VEHICLES:
             raise MissionInputError(
                 f"{where}: {what} 'vehicle' must be one of {', '.join(VEHICLES)}, got "
-                f"{vehicle!r}"
+                f"{clip(vehicle)}"
             )
         kw["vehicle"] = vehicle
     if "timing" in props and props["timing"] is not None:
         timing = props["timing"]
         if timing not in TIMINGS:
             raise MissionInputError(
-                f"{where}: {what} 'timing' must be one of {', '.join(TIMINGS)}, got {timing!r}"
+                f"{where}: {what} 'timing' must be one of {', '.join(TIMINGS)}, got {clip(timing)}"
             )
         kw["timing"] = timing
     if "source" in props and props["source"] is not None:
@@ -553,7 +595,7 @@ def _param_values(props: dict, where: str, what: str = "property") -> dict[str, 
         if props["source"] not in SOURCES:
             raise MissionInputError(
                 f"{where}: {what} 'source' must be one of {', '.join(SOURCES)}, got "
-                f"{props['source']!r}"
+                f"{clip(props['source'])}"
             )
         kw["source"] = props["source"]
     if kw.get("vehicle") == "copter" and kw.get("altitude_m") is not None \
@@ -605,7 +647,7 @@ def _check_inside_boundary_deg(geo: GeoMission, src: str) -> None:
 def _report_outside(route, bpoly, bname: str, src: str, to_lonlat) -> None:
     if bpoly.covers(route):
         return
-    bname = "boundary" if bname == "boundary" else f"boundary {bname!r}"
+    bname = "boundary" if bname == "boundary" else f"boundary {clip(bname)}"
     outside = route.difference(bpoly)
     p = outside.representative_point() if not outside.is_empty else route.coords[0]
     x, y = (p.x, p.y) if hasattr(p, "x") else p
@@ -650,7 +692,7 @@ def localize(geo: GeoMission) -> tuple[LocalMission, LocalFrame]:
 
     lons, lats = _all_lonlat(geo)
     e, n = frame.to_enu(lons, lats)
-    frame.check_extent(e, n, what=f"mission {geo.name!r}")
+    frame.check_extent(e, n, what=f"mission {clip(geo.name)}")
 
     def xy(coords: Sequence) -> np.ndarray:
         arr = np.asarray(list(coords), dtype=float).reshape(-1, 2)

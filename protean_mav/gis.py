@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +36,8 @@ from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 from shapely.geometry import mapping
 
-from .errors import MissionInputError
+from .errors import MissionInputError, clip
+from .limits import DEFAULT_LIMITS, Limits
 from .patrol import ROLES
 
 __all__ = ["GIS_SUFFIXES", "is_gis_path", "gis_document"]
@@ -65,21 +68,26 @@ def _pyogrio(source: str):
     return pyogrio
 
 
-def gis_document(path: str | os.PathLike) -> dict:
-    """The file's features as a GeoJSON FeatureCollection (WGS84 lon/lat, roles resolved)."""
+def gis_document(path: str | os.PathLike, limits: Limits = DEFAULT_LIMITS) -> dict:
+    """The file's features as a GeoJSON FeatureCollection (WGS84 lon/lat, roles resolved).
+
+    Each file read (a Shapefile and its siblings) is at most ``limits.input_bytes``."""
     source = str(path)
     pyogrio = _pyogrio(source)
-    if not Path(path).exists():
+    if not Path(path).is_file():
         raise MissionInputError(f"{source}: no such file")
     layers: list[tuple[str, str]] = []  # (data source, layer)
     for ds in _data_sources(Path(path)):
+        limits.check("input_bytes", _dataset_bytes(Path(ds)), ds)
         try:
-            layers += [(ds, str(row[0])) for row in pyogrio.list_layers(ds)]
+            with _gdal_quiet():
+                layers += [(ds, str(row[0])) for row in pyogrio.list_layers(ds)]
         except Exception as exc:  # pyogrio.errors.DataSourceError and GDAL's own errors
             raise MissionInputError(f"{ds}: cannot read: {_first_line(exc)}") from None
     features: list[dict] = []
     for ds, layer in layers:
-        features.extend(_layer_features(pyogrio, ds, layer, len(layers)))
+        with _gdal_quiet():
+            features.extend(_layer_features(pyogrio, ds, layer, len(layers)))
     if not features:
         raise MissionInputError(f"{source}: no features in any layer")
     return {"type": "FeatureCollection", "features": features}
@@ -94,9 +102,31 @@ def _data_sources(path: Path) -> list[str]:
     return [str(path)] + [str(p) for p in siblings]
 
 
+@contextmanager
+def _gdal_quiet():
+    """GDAL's warnings (pyogrio raises them as RuntimeWarning: "GPKG: bad application_id")
+    are not for the user: a file that cannot be read ends in one error line, one that can
+    be read needs no note."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yield
+
+
+def _dataset_bytes(path: Path) -> int:
+    """Bytes of a data source: the file, and for a Shapefile its .dbf/.shx/... too."""
+    if path.suffix.lower() != ".shp":
+        return path.stat().st_size
+    return sum(p.stat().st_size for p in path.parent.glob(path.stem + ".*") if p.is_file())
+
+
 def _first_line(exc: BaseException) -> str:
+    """GDAL's message, first line, without its advice to name a driver (``CSV:path``),
+    which is no help here."""
     text = str(exc).strip().splitlines()
-    return text[0][:200] if text else type(exc).__name__
+    if not text:
+        return type(exc).__name__
+    line = text[0].split("; It might help to specify the correct driver")[0]
+    return line[:200]
 
 
 def _layer_features(pyogrio, source: str, layer: str, n_layers: int) -> list[dict]:
@@ -104,7 +134,7 @@ def _layer_features(pyogrio, source: str, layer: str, n_layers: int) -> list[dic
     try:
         meta, _fids, wkb, field_data = pyogrio.raw.read(source, layer=layer)
     except Exception as exc:
-        raise MissionInputError(f"{source}: layer {layer!r}: cannot read: "
+        raise MissionInputError(f"{source}: layer {clip(layer)}: cannot read: "
                                 f"{_first_line(exc)}") from None
     fields = [str(f) for f in meta["fields"]]
     is_shapefile = Path(source).suffix.lower() == ".shp"
@@ -122,7 +152,8 @@ def _layer_features(pyogrio, source: str, layer: str, n_layers: int) -> list[dic
             props["known"] = _flag(props["known"])
         if props.get("role") is None:
             if layer_role is None:
-                where = f"layer {layer!r}" if n_layers > 1 else f"layer {layer!r} (the only one)"
+                where = (f"layer {clip(layer)}" if n_layers > 1
+                         else f"layer {clip(layer)} (the only one)")
                 raise MissionInputError(
                     f"{source}: {where}, feature {i + 1} has no 'role' attribute and the "
                     f"layer is not named after a role ({', '.join(ROLES)})"
@@ -176,10 +207,23 @@ def _plain(v: Any) -> Any:
     return v
 
 
+#: How GIS files spell a boolean: GeoPackage stores an integer (0/1, a float 0.0/1.0 when
+#: the column has nulls and is read as float), KML and Shapefile text fields hold words.
+_TRUE = ("true", "1", "yes", "y", "t")
+_FALSE = ("false", "0", "no", "n", "f")
+
+
 def _flag(v: Any) -> Any:
-    """``known`` as KML and Shapefile store it: text or an integer field."""
-    if isinstance(v, str) and v.strip().lower() in ("true", "false", "1", "0", "yes", "no"):
-        return v.strip().lower() in ("true", "1", "yes")
+    """``known`` as GIS files hold it, as a bool; anything else is left for the reader's
+    one-line error."""
+    if isinstance(v, bool):
+        return v
+    if isinstance(v, int | float) and v in (0, 1):
+        return bool(v)
+    if isinstance(v, str):
+        word = v.strip().lower()
+        if word in _TRUE or word in _FALSE:
+            return word in _TRUE
     return v
 
 
@@ -200,7 +244,7 @@ def _transformer(crs: str | None, source: str, layer: str):
     try:
         src = CRS.from_user_input(crs)
     except CRSError:
-        raise MissionInputError(f"{source}: layer {layer!r} has a CRS pyproj cannot read: "
+        raise MissionInputError(f"{source}: layer {clip(layer)} has a CRS pyproj cannot read: "
                                 f"{str(crs)[:80]}") from None
     wgs84 = CRS.from_epsg(4326)
     if src.equals(wgs84, ignore_axis_order=True) or src == CRS.from_user_input("OGC:CRS84"):

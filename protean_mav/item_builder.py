@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .errors import InfeasibleMissionError, MissionInputError
-from .items import MissionItem, deg_to_e7, lon_to_e7
+from .items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, lon_to_e7
 from .mavlink.mission_protocol.constants import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
@@ -43,7 +43,7 @@ from .mavlink.mission_protocol.constants import (
 from .patrol import VEHICLES
 
 #: MAVLink mission sequence numbers are uint16; ArduPilot also keeps item 0 for home.
-MAX_MISSION_ITEMS = 65535
+MAX_MISSION_ITEMS = MAX_PLAN_ITEMS
 
 #: DO_CHANGE_SPEED param1: speed type 1 = ground speed.
 SPEED_TYPE_GROUND = 1.0

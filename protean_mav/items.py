@@ -13,12 +13,17 @@ import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from .errors import MissionInputError
+from .errors import MissionInputError, clip
 from .mavlink.mission_protocol.constants import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAV_MISSION_TYPE_MISSION,
 )
+
+#: MAVLink mission counts and sequence numbers are uint16: at most this many items per plan.
+MAX_PLAN_ITEMS = 65535
+#: The largest finite float32 (params and altitude travel as float32).
+FLOAT32_MAX = 3.4028234663852886e38
 
 
 def deg_to_e7(deg: float) -> int:
@@ -87,6 +92,25 @@ class MissionItem:
             _f32(self.z),
             self.mission_type,
         )
+
+
+def wire_problem(item: MissionItem) -> str | None:
+    """Why ``item`` cannot travel in MISSION_ITEM_INT - a field outside its wire type (uint8
+    frame, uint16 command, int32 x/y, float32 params: NaN means "default", infinity and
+    values beyond float32 have no meaning) - or None. Readers of mission files call this so
+    that a bad file ends in one line, not in an error from packing the message."""
+    for name, v, hi in (("frame", item.frame, 255), ("command", item.command, 65535),
+                        ("current", item.current, 255), ("autoContinue", item.autocontinue, 255)):
+        if not 0 <= v <= hi:
+            return f"{name} {clip(v)} is outside 0..{hi}"
+    for name, v in (("x (param5)", item.x), ("y (param6)", item.y)):
+        if not -(2**31) <= v < 2**31:
+            return f"{name} {clip(v)} does not fit a 32-bit integer"
+    for name, f in (("param1", item.param1), ("param2", item.param2), ("param3", item.param3),
+                    ("param4", item.param4), ("altitude (param7)", item.z)):
+        if math.isinf(f) or abs(f) > FLOAT32_MAX:
+            return f"{name} {clip(f)} is not a number MAVLink's float32 carries"
+    return None
 
 
 def home_item(home_lonlat: Sequence[float], alt_m: float | None) -> MissionItem:

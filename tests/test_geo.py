@@ -18,7 +18,7 @@ from protean_mav.geo import (
     parse_mission,
     validate_params,
 )
-from protean_mav.patrol import MissionParams
+from protean_mav.patrol import GeoMission, MissionParams
 
 LON0, LAT0 = 8.545594, 47.397742
 
@@ -398,16 +398,20 @@ def test_local_polygons_are_metres():
 
 
 def test_too_large_area_refused():
+    """Refused when read, naming the file (issue 22, finding 7); ``localize`` still refuses
+    a mission built in code."""
     coords = [[LON0, LAT0], [LON0 + 0.5, LAT0], [LON0 + 0.5, LAT0 + 0.5]]
-    g = parse_mission(fc(patrol(coords)), "a")
+    with pytest.raises(MissionInputError,
+                       match=r"^a: the mission spans .* km from its centre.*at most 25 km"):
+        parse_mission(fc(patrol(coords)), "a")
+    g = GeoMission(name="big", patrol_lonlat=tuple(map(tuple, coords)), closed=False)
     with pytest.raises(MissionInputError, match=r"spans .* km from its centre.*at most 25 km"):
         localize(g)
 
 
 def test_far_frame_origin_refused():
-    g = parse_mission(fc(patrol(frame_origin=[LON0 + 1.0, LAT0])), "a")
-    with pytest.raises(MissionInputError, match="at most 25 km"):
-        localize(g)
+    with pytest.raises(MissionInputError, match="^a: .*at most 25 km"):
+        parse_mission(fc(patrol(frame_origin=[LON0 + 1.0, LAT0])), "a")
 
 
 def test_localize_matches_local_frame_directly():
@@ -418,7 +422,7 @@ def test_localize_matches_local_frame_directly():
 
 
 def test_integer_too_large_for_a_float():
-    err(fc(patrol([[LON0, LAT0], [10**400, LAT0]])), "longitude 1000.*0 is not a finite number")
+    err(fc(patrol([[LON0, LAT0], [10**400, LAT0]])), "longitude 1000.*is not a finite number")
     err(fc(patrol(tmax_s=10**400)), "property 'tmax_s' must be finite")
 
 
@@ -444,12 +448,12 @@ def test_gis_attribute_conveniences():
     """What QGIS attribute tables produce: nulls, 0/1 flags, coordinates as text."""
     obj = fc(patrol(frame_origin="8.545594, 47.397742", home="[8.545594, 47.397742]",
                     alpha_m=None, laps=None),
-             feature("Polygon", box(0, 0, 0.001, 0.001), role="obstacle", known=None),
-             feature("Polygon", box(0, 0, 0.001, 0.001), role="obstacle", known=0))
+             feature("Polygon", box(LON0, LAT0, LON0 + 0.001, LAT0 + 0.001), role="obstacle", known=None),
+             feature("Polygon", box(LON0, LAT0, LON0 + 0.001, LAT0 + 0.001), role="obstacle", known=0))
     g = parse_mission(obj, "a")
     assert g.frame_origin_lonlat == (LON0, LAT0) and g.home_lonlat == (LON0, LAT0)
     assert g.params.alpha_m is None and g.params.laps == 1
     assert [o.known for o in g.obstacles] == [True, False]
     err(fc(patrol(home="north gate")), r"property 'home' must be \[longitude, latitude\]")
-    err(fc(patrol(), feature("Polygon", box(0, 0, 0.001, 0.001), role="obstacle", known=2)),
+    err(fc(patrol(), feature("Polygon", box(LON0, LAT0, LON0 + 0.001, LAT0 + 0.001), role="obstacle", known=2)),
         "properties.known must be true or false, got 2")

@@ -21,8 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MissionInputError
-from ..geo import loads_json, parse_mission
+from ..geo import check_file_size, loads_json, parse_mission
 from ..items import MissionItem
+from ..limits import DEFAULT_LIMITS, Limits
 from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
@@ -44,15 +45,18 @@ def _err(source: str, msg: str) -> MissionInputError:
 
 
 def import_mission(path: str | Path, params: dict[str, Any] | None = None,
-                   name: str | None = None) -> tuple[dict, list[str]]:
+                   name: str | None = None, limits: Limits = DEFAULT_LIMITS
+                   ) -> tuple[dict, list[str]]:
     """(mission GeoJSON document, notes) for a QGroundControl .plan or a WPL .waypoints file.
 
     ``params`` are mission parameters (``alpha_m``, ``tmax_s``, ``vehicle`` ...) that replace
     what the file implies. Notes are sentences for the user (what was taken from where).
+    The file, the route and the fence are held to ``limits`` (as `plan` will hold them).
     """
     source = str(path)
     p = Path(path)
     try:
+        check_file_size(p, limits)
         text = p.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise _err(source, "no such file") from None
@@ -69,7 +73,7 @@ def import_mission(path: str | Path, params: dict[str, Any] | None = None,
         drawn = _from_waypoints(text, source)
     else:
         raise _err(source, "not a QGroundControl .plan nor a QGC WPL 110 .waypoints file")
-    return _document(drawn, params or {}, name or p.stem, source)
+    return _document(drawn, params or {}, name or p.stem, source, limits)
 
 
 def _from_plan(text: str, source: str) -> dict:
@@ -97,7 +101,7 @@ def _from_plan(text: str, source: str) -> dict:
         vehicle = {**_ROVER_TYPES, **_COPTER_TYPES}.get(vehicle_type)
     if vehicle is None and any(it.command == MAV_CMD_NAV_TAKEOFF for it in items):
         vehicle = "copter"
-    rally = (doc.get("rallyPoints") or {}).get("points") or []
+    rally = (doc.get("rallyPoints") or {}).get("points") or []  # read_plan: a dict
     return {"route": route, "waypoints": wp_items, "polygons": polygons, "home": home,
             "vehicle": vehicle, "ignored_rally": len(rally)}
 
@@ -133,8 +137,8 @@ def _same(a, b) -> bool:
     return abs(a[0] - b[0]) <= _SAME_DEG and abs(a[1] - b[1]) <= _SAME_DEG
 
 
-def _document(drawn: dict, params: dict[str, Any], name: str, source: str
-              ) -> tuple[dict, list[str]]:
+def _document(drawn: dict, params: dict[str, Any], name: str, source: str,
+              limits: Limits) -> tuple[dict, list[str]]:
 
     route = drawn["route"]
     if not route:
@@ -180,7 +184,8 @@ def _document(drawn: dict, params: dict[str, Any], name: str, source: str
         notes.append(f"rally points: {drawn['ignored_rally']} ignored (a patrol has no use "
                      "for them)")
     doc = {"type": "FeatureCollection", "name": name, "features": features}
-    parse_mission(json.loads(json.dumps(doc)), source, default_name=name)  # loads as written
+    parse_mission(json.loads(json.dumps(doc)), source, default_name=name,
+                  limits=limits)  # loads as written
     return doc, notes
 
 

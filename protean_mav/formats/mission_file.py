@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..errors import MissionInputError
 from ..items import MissionItem
+from ..limits import DEFAULT_LIMITS, Limits
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
 
@@ -26,22 +27,25 @@ class MissionSource:
     home_lonlat_alt: tuple[float, float, float] | None
 
 
-def load_mission_source(path) -> MissionSource:
-    """Read a planned mission; MissionInputError (one line) for anything wrong."""
+def load_mission_source(path, limits: Limits = DEFAULT_LIMITS) -> MissionSource:
+    """Read a planned mission; MissionInputError (one line) for anything wrong. Only the
+    file size is held to ``limits``: a plan written with raised limits still uploads (the
+    16-bit counts and the vehicle's capacity are checked by the upload)."""
     p = Path(path)
     if p.is_dir():
         for name in ("mission.plan", "mission.waypoints"):
             if (p / name).is_file():
-                return load_mission_source(p / name)
+                return load_mission_source(p / name, limits)
         found = sorted(q.name for q in p.iterdir() if q.suffix in (".plan", ".waypoints"))
         if len(found) == 1:
-            return load_mission_source(p / found[0])
+            return load_mission_source(p / found[0], limits)
         raise MissionInputError(
             f"{p}: no mission.plan or mission.waypoints in this folder"
             + (f" (found {', '.join(found)}; name one)" if found else
                " (run: protean-mav plan ... -o " + str(p) + ")")
         )
     try:
+        limits.check("input_bytes", p.stat().st_size, str(p))
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise MissionInputError(f"{p}: no such file or folder") from None

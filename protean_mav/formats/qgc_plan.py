@@ -28,10 +28,10 @@ import json
 import math
 from collections.abc import Sequence
 
-from ..errors import MissionInputError
+from ..errors import MissionInputError, clip
 from ..geo import loads_json
 from ..item_builder import fence_items_e7
-from ..items import MissionItem, deg_to_e7
+from ..items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, wire_problem
 from ..mavlink.mission_protocol.constants import (
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
@@ -171,13 +171,26 @@ def _err(source: str, msg: str) -> MissionInputError:
 
 
 def _number(v, source: str, what: str, *, nullable: bool = False) -> float:
+    """A JSON number as a finite float (null -> NaN where ``nullable``: QGC writes NaN,
+    "the autopilot's default", as null); anything else is one line naming ``what``."""
     if type(v) is float or type(v) is int:  # the common case, checked first (speed)
-        return float(v)
+        try:
+            f = float(v)
+        except OverflowError:  # an integer of hundreds of digits
+            raise _err(source, f"{what} {clip(v)} is too large a number") from None
+        if math.isfinite(f):
+            return f
+        raise _err(source, f"{what} must be a finite number, got {clip(v)}")
     if v is None and nullable:
         return math.nan
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise _err(source, f"{what} must be a number, got {v!r}")
-    return float(v)
+    raise _err(source, f"{what} must be a number, got {clip(v)}")
+
+
+def _latlon_e7(lat: float, lon: float, source: str, what: str) -> tuple[int, int]:
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise _err(source, f"{what}: latitude {clip(lat)} / longitude {clip(lon)} outside "
+                           "[-90, 90] / [-180, 180]")
+    return deg_to_e7(lat), deg_to_e7(lon)
 
 
 def read_plan(text: str, *, source: str = "plan file", ignore_rally: bool = False
@@ -191,23 +204,26 @@ def read_plan(text: str, *, source: str = "plan file", ignore_rally: bool = Fals
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise _err(source, "not a QGroundControl plan (fileType is not \"Plan\")")
     if doc.get("version") != 1:
-        raise _err(source, f"unsupported plan version {doc.get('version')!r} (expected 1)")
+        raise _err(source, f"unsupported plan version {clip(doc.get('version'))} (expected 1)")
     mission = doc.get("mission")
     if not isinstance(mission, dict):
         raise _err(source, "plan has no mission object")
     if mission.get("version") != 2:
-        raise _err(source, f"unsupported mission version {mission.get('version')!r} "
+        raise _err(source, f"unsupported mission version {clip(mission.get('version'))} "
                            "(expected 2)")
     raw_items = mission.get("items")
     if not isinstance(raw_items, list) or not raw_items:
         raise _err(source, "mission has no items")
+    if len(raw_items) > MAX_PLAN_ITEMS:
+        raise _err(source, f"the mission has {len(raw_items):,} items; MAVLink counts are "
+                           f"16-bit, at most {MAX_PLAN_ITEMS:,} per plan")
     items: list[MissionItem] = []
     for k, it in enumerate(raw_items, start=1):
         where = f"mission item {k}"
         if not isinstance(it, dict):
             raise _err(source, f"{where} is not an object")
         if it.get("type") != "SimpleItem":
-            raise _err(source, f"{where} is a {it.get('type')!r}; only SimpleItem is supported "
+            raise _err(source, f"{where} is a {clip(it.get('type'))}; only SimpleItem is supported "
                                "(survey/complex items must be converted in QGroundControl)")
         params = it.get("params")
         if not isinstance(params, list) or len(params) != 7:
@@ -219,44 +235,56 @@ def read_plan(text: str, *, source: str = "plan file", ignore_rally: bool = Fals
             raise _err(source, f"{where}: frame must be an integer")
         p = [_number(v, source, f"{where} param{j}", nullable=(j not in (5, 6)))
              for j, v in enumerate(params, start=1)]
-        if xy_is_latlon(frame, command):
-            if not (math.isfinite(p[4]) and math.isfinite(p[5])):
-                raise _err(source, f"{where}: latitude/longitude not finite")
-            x, y = deg_to_e7(p[4]), deg_to_e7(p[5])
+        if 0 <= frame <= 255 and xy_is_latlon(frame, command):
+            x, y = _latlon_e7(p[4], p[5], source, where)
         else:
             x, y = int(round(p[4])), int(round(p[5]))
-        items.append(MissionItem(seq=len(items), frame=frame, command=command,
-                                 autocontinue=int(bool(it.get("autoContinue", True))),
-                                 param1=p[0], param2=p[1], param3=p[2], param4=p[3],
-                                 x=x, y=y, z=p[6]))
+        item = MissionItem(seq=len(items), frame=frame, command=command,
+                           autocontinue=int(bool(it.get("autoContinue", True))),
+                           param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=x, y=y, z=p[6])
+        problem = wire_problem(item)
+        if problem:
+            raise _err(source, f"{where}: {problem}")
+        items.append(item)
 
     home = mission.get("plannedHomePosition")
     if not isinstance(home, list) or len(home) != 3:
         raise _err(source, "mission.plannedHomePosition must be [lat, lon, alt]")
     hlat, hlon = (_number(v, source, "plannedHomePosition") for v in home[:2])
     halt = _number(home[2], source, "plannedHomePosition altitude", nullable=True)
-    home_lonlat_alt = (deg_to_e7(hlon) / 1e7, deg_to_e7(hlat) / 1e7, halt)
+    hlat_e7, hlon_e7 = _latlon_e7(hlat, hlon, source, "mission.plannedHomePosition")
+    home_lonlat_alt = (hlon_e7 / 1e7, hlat_e7 / 1e7, halt)
 
     fence = doc.get("geoFence") or {}
     if not isinstance(fence, dict):
         raise _err(source, "geoFence must be an object")
     if fence.get("circles"):
         raise _err(source, "geoFence circles are not supported by protean-mav; use polygons")
+    polygons = fence.get("polygons") or []
+    if not isinstance(polygons, list):
+        raise _err(source, f"geoFence.polygons must be a list, got {clip(polygons)}")
     polys = []
-    for k, poly in enumerate(fence.get("polygons") or [], start=1):
+    n_fence = 0
+    for k, poly in enumerate(polygons, start=1):
         if not isinstance(poly, dict) or not isinstance(poly.get("polygon"), list):
             raise _err(source, f"geoFence polygon {k} has no vertex list")
+        n_fence += len(poly["polygon"])
+        if n_fence > MAX_PLAN_ITEMS:
+            raise _err(source, f"the geoFence has more than {MAX_PLAN_ITEMS:,} vertices; "
+                               "MAVLink counts are 16-bit")
         verts = []
         for v in poly["polygon"]:
             if not isinstance(v, list) or len(v) != 2:
                 raise _err(source, f"geoFence polygon {k}: a vertex must be [lat, lon]")
             lat, lon = (_number(c, source, f"geoFence polygon {k} vertex") for c in v)
-            verts.append((deg_to_e7(lat), deg_to_e7(lon)))
+            verts.append(_latlon_e7(lat, lon, source, f"geoFence polygon {k} vertex"))
         if len(verts) < 3:
             raise _err(source, f"geoFence polygon {k} does not close: it has {len(verts)} "
                                "vertices, a polygon needs at least 3")
         polys.append((bool(poly.get("inclusion", True)), verts))
     rally = doc.get("rallyPoints") or {}
-    if isinstance(rally, dict) and rally.get("points") and not ignore_rally:
+    if not isinstance(rally, dict):
+        raise _err(source, f"rallyPoints must be an object, got {clip(rally)}")
+    if rally.get("points") and not ignore_rally:
         raise _err(source, "rally points are not supported by protean-mav; remove them")
     return items, fence_items_e7(polys), home_lonlat_alt

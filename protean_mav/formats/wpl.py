@@ -19,8 +19,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import replace
 
-from ..errors import MissionInputError
-from ..items import MissionItem, deg_to_e7, home_item
+from ..errors import MissionInputError, clip
+from ..items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, home_item, wire_problem
 from ..mavlink.mission_protocol.constants import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
@@ -77,13 +77,21 @@ def waypoints_text(items: Sequence[MissionItem],
     return "\n".join(lines) + "\n"
 
 
+def _int(text: str) -> int:
+    """A decimal integer field; ValueError for anything else, a 400-digit one included
+    (Python's own limit on digits raises ValueError too)."""
+    if len(text) > 20:
+        raise ValueError(f"{clip(text, 40)} is not an integer field")
+    return int(text)
+
+
 def read_waypoints(text: str, *, source: str = "waypoints file"
                    ) -> tuple[MissionItem, list[MissionItem]]:
     """Parse WPL 110 text into (home item, mission items with seq from 0)."""
     lines = text.splitlines()
     if not lines or lines[0].strip() != HEADER:
         first = lines[0].strip()[:40] if lines else ""
-        raise MissionInputError(f"{source}: not a {HEADER} file (first line {first!r})")
+        raise MissionInputError(f"{source}: not a {HEADER} file (first line {clip(first)})")
     rows: list[MissionItem] = []
     for lineno, raw in enumerate(lines[1:], start=2):
         line = raw.strip()
@@ -94,28 +102,39 @@ def read_waypoints(text: str, *, source: str = "waypoints file"
             raise MissionInputError(
                 f"{source}: line {lineno} has {len(a)} fields, a WPL 110 item has 12"
             )
+        if len(rows) > MAX_PLAN_ITEMS:  # home + 65,535 items
+            raise MissionInputError(f"{source}: more than {MAX_PLAN_ITEMS:,} items; MAVLink "
+                                    "counts are 16-bit")
         try:
-            index, current, frame, command = (int(a[0]), int(a[1]), int(a[2]), int(a[3]))
+            index, current, frame, command = (_int(a[0]), _int(a[1]), _int(a[2]), _int(a[3]))
             params = [float(v) for v in a[4:8]]
             xf, yf, z = float(a[8]), float(a[9]), float(a[10])
-            autocontinue = int(a[11])
+            autocontinue = _int(a[11])
         except ValueError as exc:
-            raise MissionInputError(f"{source}: line {lineno}: {exc}") from None
+            raise MissionInputError(f"{source}: line {lineno}: {str(exc)[:120]}") from None
         if not (math.isfinite(xf) and math.isfinite(yf)):
             raise MissionInputError(f"{source}: line {lineno}: latitude/longitude not finite")
+        if index != len(rows):
+            raise MissionInputError(
+                f"{source}: line {lineno} has index {clip(index)}, expected {len(rows)}"
+            )
         if command == 0 and not rows and index == 0:
             command = MAV_CMD_NAV_WAYPOINT  # Mission Planner writes its home as command 0
-        if xy_is_latlon(frame, command) or (index == 0 and not rows):
+        if (0 <= frame <= 255 and xy_is_latlon(frame, command)) or (index == 0 and not rows):
+            if not (-90.0 <= xf <= 90.0 and -180.0 <= yf <= 180.0):
+                raise MissionInputError(
+                    f"{source}: line {lineno}: latitude {clip(xf)} / longitude {clip(yf)} "
+                    "outside [-90, 90] / [-180, 180]")
             x, y = deg_to_e7(xf), deg_to_e7(yf)
         else:
             x, y = int(round(xf)), int(round(yf))
-        if index != len(rows):
-            raise MissionInputError(
-                f"{source}: line {lineno} has index {index}, expected {len(rows)}"
-            )
-        rows.append(MissionItem(seq=index - 1, frame=frame, command=command, current=current,
-                                autocontinue=autocontinue, param1=params[0], param2=params[1],
-                                param3=params[2], param4=params[3], x=x, y=y, z=z))
+        item = MissionItem(seq=index - 1, frame=frame, command=command, current=current,
+                           autocontinue=autocontinue, param1=params[0], param2=params[1],
+                           param3=params[2], param4=params[3], x=x, y=y, z=z)
+        problem = wire_problem(item)
+        if problem:
+            raise MissionInputError(f"{source}: line {lineno}: {problem}")
+        rows.append(item)
     if not rows:
         raise MissionInputError(f"{source}: no items (not even the home line)")
     home = replace(rows[0], seq=0)
