@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Point
 
 from .awg import awg_legs_from_points
 from .chaos import CatMapSource
@@ -179,8 +178,7 @@ def plan_local(
         dtype=np.int64,
     )
 
-    ref_kind = np.array([REFERENCE if _is_user_vertex(q, pts) else CROSSING for q in ref],
-                        dtype=np.int8)
+    ref_kind = reference_kinds(ref, pts)
     # Every leg flown, in order: lap after lap (an open route alternates direction).
     n_legs = len(ref) - 1
     fwd_legs = np.arange(n_legs)
@@ -253,8 +251,15 @@ def plan_local(
     )
 
 
-def _is_user_vertex(p: np.ndarray, pts: np.ndarray) -> bool:
-    return bool(np.any(np.all(pts == p, axis=1)))
+def reference_kinds(ref: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """REFERENCE for each point of the split route ``ref`` that is a vertex of the user's
+    route ``pts`` (exactly), CROSSING for one the danger-zone split inserted. One hash set:
+    O(N), where comparing every point with every vertex was O(N^2) (10^4 vertices took
+    6 s). The same exact float equality, so the same kinds as before."""
+    user = set(map(tuple, np.asarray(pts, dtype=float).tolist()))
+    return np.fromiter((REFERENCE if q in user else CROSSING
+                        for q in map(tuple, np.asarray(ref, dtype=float).tolist())),
+                       dtype=np.int8, count=len(ref))
 
 
 def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
@@ -262,6 +267,10 @@ def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
 
     Returns the split route and, per leg, whether it lies inside a zone. With no zones the
     whole route is in danger.
+
+    Every leg is cut against the zones' border with shapely's vectorised functions (GEOS
+    intersection, line_locate_point, length: the operations the per-leg loop used, so the
+    same crossing points to the bit); each leg costs O(border), the route O(N).
     """
     if danger is None:
         return pts, np.ones(len(pts) - 1, dtype=bool)
@@ -271,20 +280,23 @@ def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
         return pts, np.zeros(len(pts) - 1, dtype=bool)
     zone = shapely.union_all(zones)
     border = zone.boundary
+    a_all, b_all = pts[:-1], pts[1:]
+    segs = shapely.linestrings(np.stack([a_all, b_all], axis=1))
+    hits = shapely.intersection(segs, border)
+    coords, leg_of = shapely.get_coordinates(hits, return_index=True)
+    inserted: dict[int, list[np.ndarray]] = {}
+    if len(coords):
+        s_all = shapely.line_locate_point(segs[leg_of], shapely.points(coords))
+        L_all = shapely.length(segs)
+        legs, first = np.unique(leg_of, return_index=True)  # get_coordinates: legs in order
+        for leg, s_leg in zip(legs.tolist(), np.split(s_all, first[1:])):
+            a, b, L = a_all[leg], b_all[leg], float(L_all[leg])
+            inserted[leg] = [a + (b - a) * (s / L) for s in sorted(set(s_leg.tolist()))
+                             if 1e-9 < s < L - 1e-9]
     out = [pts[0]]
-    for a, b in zip(pts[:-1], pts[1:]):
-        seg = LineString([a, b])
-        hits = seg.intersection(border)
-        params = sorted(
-            {seg.project(Point(c)) for g in getattr(hits, "geoms", [hits]) for c in g.coords}
-            if not hits.is_empty
-            else set()
-        )
-        L = seg.length
-        for s in params:
-            if 1e-9 < s < L - 1e-9:
-                out.append(a + (b - a) * (s / L))
-        out.append(b)
+    for leg in range(len(a_all)):
+        out.extend(inserted.get(leg, ()))
+        out.append(b_all[leg])
     ref = np.asarray(out, dtype=float)
     mids = 0.5 * (ref[:-1] + ref[1:])
     inside = shapely.contains_xy(zone, mids[:, 0], mids[:, 1])
