@@ -159,10 +159,17 @@ class ScriptedVehicle(threading.Thread):
       "lose_ack"  never send an upload's final MISSION_ACK (but answer downloads)
       "deny_speed" like "normal", streams GLOBAL_POSITION_INT (parked at 47.3977, 8.5456)
                   and answers MAV_CMD_DO_CHANGE_SPEED with MAV_RESULT_DENIED
+
+    ``drop_type`` makes "drop" count only the requests of that plan type (mid-fence);
+    ``nak=(mission_type, seq, code)`` refuses that item, once, with that MISSION_ACK code;
+    ``ardupilot_mission`` stores mission items as they arrive, as ArduPilot does
+    (``MissionServer(store_as_received=...)``); ``plans`` is what it holds at the start.
     """
 
     def __init__(self, behaviour="normal", *, autopilot=12, vehicle_type=10, capacity=1000,
-                 drop_after=5, sysid=1, seed=0, signing_key: bytes | None = None):
+                 drop_after=5, sysid=1, seed=0, signing_key: bytes | None = None,
+                 drop_type: int | None = None, nak: tuple[int, int, int] | None = None,
+                 ardupilot_mission: bool = False, plans: dict | None = None):
         super().__init__(daemon=True)
         from pymavlink import mavutil
 
@@ -176,6 +183,7 @@ class ScriptedVehicle(threading.Thread):
         self.autopilot = autopilot
         self.vehicle_type = vehicle_type
         self.drop_after = drop_after
+        self.drop_type = drop_type
         rng = random.Random(seed)
 
         def shuffled(n):
@@ -188,7 +196,11 @@ class ScriptedVehicle(threading.Thread):
             timer=RoundTripTimer(floor_s=0.1, ceiling_s=0.4, initial_s=0.1, backoff_after=None),
             request_order=shuffled if behaviour == "shuffle" else None,
             legacy_requests=behaviour == "legacy",
-            ack_repeats=0 if behaviour == "lose_ack" else ACK_REPEATS)
+            ack_repeats=0 if behaviour == "lose_ack" else ACK_REPEATS,
+            check_item=_refusing(nak),
+            **({"store_as_received": frozenset({0})} if ardupilot_mission else {}))
+        for mtype, items in (plans or {}).items():
+            self.server.replace(mtype, list(items))
         self.requests = 0  # requests sent
         self.counts_seen: list[int] = []
         self.commands: list[int] = []
@@ -230,7 +242,8 @@ class ScriptedVehicle(threading.Thread):
             if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                 if self._dropped():
                     continue
-                self.requests += 1
+                if self.drop_type is None or m.mission_type == self.drop_type:
+                    self.requests += 1
             self.conn.mav.send(m)
 
     def run(self):
@@ -267,6 +280,20 @@ class ScriptedVehicle(threading.Thread):
             self.conn.mav.command_ack_send(m.command, result, 0, 0, m.get_srcSystem(),
                                            m.get_srcComponent())
         self._send(self.server.feed(m, now))
+
+
+def _refusing(nak):
+    """A MissionServer ``check_item`` refusing item ``seq`` of ``mission_type`` with
+    ``code`` the first time it arrives (a vehicle's NAK of one item of the new plan; the
+    old plan written back later is accepted), accepting everything else."""
+    pending = [nak]
+
+    def check(item, mission_type):
+        if pending[0] is not None and (mission_type, item.seq) == pending[0][:2]:
+            code, pending[0] = pending[0][2], None
+            return code
+        return 0
+    return check
 
 
 # -- the project's SITL stand-in (protean-sitl) as a subprocess -------------------------------

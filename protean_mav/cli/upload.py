@@ -37,6 +37,12 @@ confirmed by PARAM_VALUE) and records the old value in OUTDIR/params-restore.jso
 --restore-params puts it back (and uploads nothing); --no-set-params leaves it. PX4 honours
 the items' radius. --keep-time (with --start) then runs `protean-mav keep-time` on this
 link with OUTDIR/patrol.key until the mission ends.
+The upload is one transaction: the vehicle's mission and fence are read first, the fence
+goes up before the mission, and a failure puts the old ones back, so the vehicle ends with
+the old mission and fence or the new ones (docs/upload.md says what holds where). A .plan
+replaces the vehicle's fence, an empty one included; a .waypoints file leaves it.
+Without --signing-key a one-line warning says the link is unsigned (MAVLink 2 signing
+authenticates packets, it does not encrypt them).
 Status goes to stdout, a failure to stderr as one line (exit code 3 for link problems).""",
 )
 @click.argument("source", type=click.Path(path_type=Path))
@@ -66,8 +72,10 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
               help="After --start, hold the vehicle to the key's timetable (keep-time).")
 @click.option("--key", "key_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Mission key for --keep-time (default: OUTDIR/patrol.key).")
+@click.option("--no-signing-warning", "quiet_unsigned", is_flag=True,
+              help="Do not warn that the link is unsigned (no --signing-key).")
 def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system,
-            via, no_set_params, restore, keep_time, key_path):
+            via, no_set_params, restore, keep_time, key_path, quiet_unsigned):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
     from ..errors import MissionInputError
@@ -108,6 +116,8 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
         be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
                               target_system=target_system)
     say = lambda text: click.echo(f"protean-mav: {text}")  # noqa: E731
+    if key is None and not quiet_unsigned:
+        say(UNSIGNED_WARNING)
     from ..mavlink.upload_path import ChosenPath
 
     # the parameter protocol and keep-time talk on the mission-protocol backend's own link;
@@ -159,6 +169,13 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             run_keeper(link_be.link, report.vehicle, replay)
     finally:
         be.close()
+
+
+#: Said once per upload without --signing-key (docs/upload.md, "Signing").
+UNSIGNED_WARNING = (
+    "warning: unsigned link: anyone in radio range can send this vehicle a mission or a "
+    "command; --signing-key FILE signs every packet (it does not encrypt: the waypoints "
+    "cross the link in the clear either way); --no-signing-warning hides this")
 
 
 def _check_key_matches(replay, src) -> None:

@@ -25,6 +25,9 @@ class MissionSource:
     items: tuple[MissionItem, ...]
     fence: tuple[MissionItem, ...]
     home_lonlat_alt: tuple[float, float, float] | None
+    # The file says what the fence is, none included (a .plan's geoFence): the upload
+    # makes the vehicle's fence this one. A .waypoints file says nothing about a fence.
+    carries_fence: bool = True
 
 
 def load_mission_source(path, limits: Limits = DEFAULT_LIMITS) -> MissionSource:
@@ -67,4 +70,5 @@ def load_mission_source(path, limits: Limits = DEFAULT_LIMITS) -> MissionSource:
         home_lla = (lon, lat, alt)
     if not items:
         raise MissionInputError(f"{p}: the mission has no items")
-    return MissionSource(str(p), str(p.parent), tuple(items), tuple(fence), home_lla)
+    return MissionSource(str(p), str(p.parent), tuple(items), tuple(fence), home_lla,
+                         carries_fence=p.suffix == ".plan")

@@ -157,7 +157,9 @@ class MavsdkBackend:
         if not done.wait(max(0.0, self.deadline - time.monotonic())):
             if cancel:
                 cancel()
-            raise LinkError(f"{what}: timed out (--timeout) waiting for the vehicle")
+            who = self.vehicle.describe() if self.vehicle else "the vehicle"
+            raise LinkError(f"{what}: no answer from {who} before the timeout (--timeout) — "
+                            "is the vehicle expecting signed MAVLink?")
         return box[0]
 
     @staticmethod

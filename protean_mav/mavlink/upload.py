@@ -13,14 +13,25 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
-from ..errors import LinkError
-from ..items import MissionItem, compare_items, home_item, renumber, with_home_item
+from ..errors import LinkError, MissionInputError
+from ..items import (
+    MAX_PLAN_ITEMS,
+    MissionItem,
+    compare_items,
+    home_item,
+    renumber,
+    with_home_item,
+)
 from .autopilot import Vehicle, find_autopilot
 from .control import StartRecord, start_mission, write_start_file
 from .link import open_link
 from .mission_client import MissionClient, UploadResult
 from .mission_protocol.client import Progress
-from .mission_protocol.constants import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION
+from .mission_protocol.constants import (
+    MAV_MISSION_TYPE_FENCE,
+    MAV_MISSION_TYPE_MISSION,
+    TYPE_NAMES,
+)
 
 
 def with_home(
@@ -134,10 +145,20 @@ def run_upload(
     progress_factory=None,
     log=None,
 ) -> UploadReport:
-    """Find the vehicle, upload mission (+ fence), optionally verify and start it.
+    """Find the vehicle, put mission and fence on it as one transaction, optionally verify
+    and start it.
 
     ``source`` is a ``formats.mission_file.MissionSource`` (items, fence, home, outdir);
     the mavlink package does not import formats, so the dependency runs one way.
+
+    The transaction (docs/upload.md): the 16-bit counts are checked before anything is
+    sent; the vehicle's mission and fence are read first; the fence goes up before the
+    mission (ArduPilot and protean-sitl keep a fence until a new one is complete, while
+    ArduPilot writes mission items as they arrive); if either upload fails, what it may
+    have changed is put back from what was read, so the vehicle ends with the old mission
+    and fence or the new ones. A .plan says what the fence is, an empty one included (as
+    QGroundControl's Upload writes mission, fence and rally points); a .waypoints file
+    leaves the vehicle's fence alone.
 
     ``progress_factory(label)`` returns a ``Progress`` callable (or None); ``log(text)``
     receives one-line status messages. Every failure is a ProteanError.
@@ -149,24 +170,29 @@ def run_upload(
     def bar(label):
         return progress_factory(label) if progress_factory else None
 
+    check_plan_sizes(len(source.items) + 1, len(source.fence))  # before any connection
     vehicle = backend.connect(heartbeat_timeout_s)
     say(f"found {vehicle.describe()}"
         + (", home goes in item 0" if vehicle.home_is_item0 else ""))
     items = with_home(source.items, vehicle, source.home_lonlat_alt)
     fence = renumber(source.fence, MAV_MISSION_TYPE_FENCE)
+    check_fence_fits(fence, vehicle)
 
-    p = bar("mission upload")
-    res = backend.upload(items, MAV_MISSION_TYPE_MISSION, p)
-    _finish(p)
+    tx = _Transaction(backend, vehicle, say, bar)
+    tx.read_backup(with_fence=bool(fence) or getattr(source, "carries_fence", False),
+                   need_fence=bool(fence))
+    fres = None
+    if fence or tx.backup.get(MAV_MISSION_TYPE_FENCE):
+        fres = tx.write(fence, MAV_MISSION_TYPE_FENCE)
+        if fence:
+            say(f"fence: {fres.count} items uploaded in {fres.elapsed_s:.2f} s")
+        else:
+            say(f"fence: cleared the vehicle's {len(tx.backup[MAV_MISSION_TYPE_FENCE])} "
+                "items (the plan has no fence)")
+    res = tx.write(items, MAV_MISSION_TYPE_MISSION)
     note = " (acknowledgement lost; confirmed by reading back)" if res.confirmed_by_readback else ""
     say(f"mission: {res.count} items uploaded in {res.elapsed_s:.2f} s "
         f"({res.items_per_s:.0f} items/s, {res.retransmissions} re-sent){note}")
-    fres = None
-    if fence:
-        p = bar("fence upload")
-        fres = backend.upload(fence, MAV_MISSION_TYPE_FENCE, p)
-        _finish(p)
-        say(f"fence: {fres.count} items uploaded in {fres.elapsed_s:.2f} s")
 
     if verify:
         p = bar("mission verify")
@@ -190,7 +216,108 @@ def run_upload(
         started = backend.start(items, log=say)
         start_file = str(write_start_file(source, vehicle, started, len(items)))
         say(f"mission started at {started.started_iso} (recorded in {start_file})")
-    return UploadReport(vehicle, res, fres, verify, started, start_file, tuple(items))
+    return UploadReport(vehicle, res, fres if fence else None, verify, started, start_file,
+                        tuple(items))
+
+
+def check_plan_sizes(mission_items: int, fence_items: int) -> None:
+    """MAVLink's MISSION_COUNT is 16-bit: refuse a plan over 65,535 items before anything
+    is sent (``mission_items`` counts the home item ArduPilot keeps at 0)."""
+    for name, n in (("mission", mission_items), ("fence", fence_items)):
+        if n > MAX_PLAN_ITEMS:
+            raise MissionInputError(
+                f"the {name} has {n:,} items; MAVLink counts them in 16 bits, at most "
+                f"{MAX_PLAN_ITEMS:,} per plan: nothing was sent"
+                + ("; simplify the boundary and obstacles" if name == "fence" else ""))
+
+
+#: ArduPilot stores a fence polygon's vertex count in a uint8 (MissionItemProtocol_Fence.cpp,
+#: convert_MISSION_ITEM_INT_to_AC_PolyFenceItem: param1 outside 0..255 is INVALID_PARAM1).
+ARDUPILOT_MAX_POLYGON_VERTICES = 255
+
+
+def check_fence_fits(fence: Sequence[MissionItem], vehicle: Vehicle) -> None:
+    """Refuse, before anything is sent, a fence polygon ArduPilot would NAK part-way."""
+    if not vehicle.home_is_item0:  # ArduPilot (what keeps home as item 0)
+        return
+    for it in fence:
+        if it.param1 > ARDUPILOT_MAX_POLYGON_VERTICES:
+            raise MissionInputError(
+                f"fence polygon of {int(it.param1)} vertices (from item {it.seq}): ArduPilot "
+                f"takes at most {ARDUPILOT_MAX_POLYGON_VERTICES} per polygon; simplify the "
+                "boundary or obstacle in the mission file: nothing was sent")
+
+
+class _Transaction:
+    """The vehicle's plans before the upload, the writes done, and putting them back."""
+
+    def __init__(self, backend: UploadBackend, vehicle: Vehicle, say, bar):
+        self.backend = backend
+        self.vehicle = vehicle
+        self.say = say
+        self.bar = bar
+        self.backup: dict[int, list[MissionItem]] = {}
+        self.written: list[int] = []
+
+    def read_backup(self, *, with_fence: bool, need_fence: bool) -> None:
+        """Read what the vehicle holds now. A vehicle that will not give its fence, when
+        the plan has none, keeps it untouched (nothing to put back then)."""
+        kinds = [MAV_MISSION_TYPE_MISSION] + ([MAV_MISSION_TYPE_FENCE] if with_fence else [])
+        for mtype in kinds:
+            try:
+                self.backup[mtype] = list(self.backend.download(mtype))
+            except LinkError as exc:
+                if mtype == MAV_MISSION_TYPE_FENCE and not need_fence:
+                    self.say(f"fence: left as it is (reading it failed: {exc})")
+                    continue
+                raise LinkError(f"{exc} (reading the vehicle's plans before the upload: "
+                                "nothing was sent)") from None
+        held = [f"{len(self.backup[t])} {TYPE_NAMES[t]} items" for t in self.backup]
+        self.say(f"backup: the vehicle holds {' and '.join(held)}; they are put back if "
+                 "this upload fails")
+
+    def write(self, items: Sequence[MissionItem], mtype: int) -> UploadResult:
+        p = self.bar(f"{TYPE_NAMES[mtype]} upload")
+        try:
+            res = self.backend.upload(items, mtype, p)
+        except LinkError as exc:
+            _finish(p)
+            raise LinkError(f"{exc}; {self.roll_back(mtype)}") from None
+        _finish(p)
+        self.written.append(mtype)
+        return res
+
+    def roll_back(self, failed: int) -> str:
+        """Put the vehicle back as it was; a sentence saying what it holds now."""
+        changed = []
+        try:
+            # the failed plan: changed only on a vehicle that stores items as they arrive
+            # (ArduPilot's mission, also after a NO_SPACE capacity probe): read and compare
+            now = self.backend.download(failed)
+            skip = failed == MAV_MISSION_TYPE_MISSION and self.vehicle.home_is_item0
+            if compare_items(self.backup[failed], now, skip_first=skip) is not None:
+                self.backend.upload(self.backup[failed], failed)
+                changed.append(TYPE_NAMES[failed])
+            for mtype in reversed(self.written):  # complete writes: put the old plan back
+                self.backend.upload(self.backup[mtype], mtype)
+                changed.append(TYPE_NAMES[mtype])
+        except LinkError:
+            return self._unknown(failed)
+        if changed:
+            return (f"put back the vehicle's previous {' and '.join(changed)}: it holds its "
+                    "old mission and fence")
+        return "nothing was changed: the vehicle keeps its old mission and fence"
+
+    def _unknown(self, failed: int) -> str:
+        """What the vehicle may hold when it could not be read or written back."""
+        if failed == MAV_MISSION_TYPE_FENCE and not self.written:
+            return ("the vehicle did not answer again; the mission was not touched, and "
+                    "ArduPilot and protean-sitl keep the old fence until a new one is "
+                    "complete (docs/upload.md)")
+        fence = " the new fence with" if MAV_MISSION_TYPE_FENCE in self.written else ""
+        return (f"the vehicle did not answer again to take its old plans back: it may hold"
+                f"{fence} its old mission (protean-sitl) or{fence and ' with'} part of the "
+                "new mission (ArduPilot); upload again when the link is back")
 
 
 def _finish(p) -> None:

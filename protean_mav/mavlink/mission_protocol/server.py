@@ -4,7 +4,12 @@ uploads received item by item, downloads served, plans cleared.
 Follows the MAVLink developer guide's "Mission Protocol": the vehicle requests items one by
 one, re-requests on timeout (``RoundTripTimer``, no back-off), answers with MISSION_ACK
 codes, and replaces the stored plan only once the upload is complete (a broken upload
-leaves the old plan untouched). A lost final ACK fails the whole upload for a ground
+leaves the old plan untouched) - unless told, per plan type, to store items as they
+arrive, as ArduPilot does with its mission (``store_as_received``: the plan is truncated
+to the new count on MISSION_COUNT and each item replaces its slot, so a broken upload
+leaves a mix; ArduPilot's MissionItemProtocol.cpp ``handle_mission_count`` calls
+``truncate``, MissionItemProtocol_Waypoints.cpp ``replace_item`` / ``append_item``
+write each item; its fence is collected apart and written whole, as here). A lost final ACK fails the whole upload for a ground
 station that does not send its last item again (MAVSDK just waits), so the final ACK is
 repeated a few times, until that ground station sends anything mission-related, and a
 repeated last item gets the ACK again.
@@ -128,6 +133,7 @@ class MissionServer:
         legacy_requests: bool = False,
         max_retries: int = MAX_RETRIES,
         ack_repeats: int = ACK_REPEATS,
+        store_as_received: frozenset[int] = frozenset(),
     ):
         self.own = own
         self.store = PlanStore(capacity)
@@ -139,6 +145,7 @@ class MissionServer:
         self.legacy_requests = legacy_requests
         self.max_retries = max_retries
         self.ack_repeats = ack_repeats
+        self.store_as_received = store_as_received
         self.upload: _Upload | None = None
         self.completed: _Completed | None = None
         self.ack_repeat: _AckRepeat | None = None
@@ -226,6 +233,8 @@ class MissionServer:
             return [codec.ack_message(peer, MAV_MISSION_ACCEPTED, mtype)]
         order = (self.request_order(msg.count) if self.request_order is not None
                  else list(range(msg.count)))
+        if mtype in self.store_as_received:  # ArduPilot's mission.truncate(count)
+            self.replace(mtype, self.store.plans[mtype][:msg.count])
         self.upload = _Upload(mtype, msg.count, peer, order)
         self.timer.new_step()
         return self._request_next(now)
@@ -256,6 +265,13 @@ class MissionServer:
                     codec.statustext_message(SEVERITY_WARNING,
                                              f"Mission upload refused: item {msg.seq} (code {code})")]
         u.received[msg.seq] = item
+        if mtype in self.store_as_received:  # replace_item / append_item
+            plan = list(self.store.plans[mtype])
+            if msg.seq < len(plan):
+                plan[msg.seq] = item
+            else:
+                plan.append(item)
+            self.store.replace(mtype, plan)
         if u.retries == 0:  # answered at the first asking: a clean round-trip sample
             self.timer.sample(now - u.sent_at)
         u.retries = 0
