@@ -224,14 +224,14 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None,
         if role == "patrol":
             if gtype not in ("LineString", "Polygon"):
                 raise MissionInputError(
-                    f"{where}: a patrol must be a LineString or Polygon, got {gtype}"
+                    f"{where}: a patrol must be a LineString or Polygon, got {clip(gtype)}"
                 )
             patrols.append((k, geom, props))
         elif role in ("danger", "obstacle"):
             if gtype not in ("Polygon", "MultiPolygon"):
                 raise MissionInputError(
                     f"{where}: {'an obstacle' if role == 'obstacle' else 'a danger'} area must "
-                    f"be a Polygon or MultiPolygon, got {gtype}"
+                    f"be a Polygon or MultiPolygon, got {clip(gtype)}"
                 )
             known: Any = True
             if role == "obstacle":
@@ -252,19 +252,19 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None,
                 )
         else:  # boundary
             if gtype != "Polygon":
-                raise MissionInputError(f"{where}: the boundary must be a Polygon, got {gtype}")
+                raise MissionInputError(f"{where}: the boundary must be a Polygon, got {clip(gtype)}")
             (poly,) = _polygons(geom, where, allow_holes=False)
             boundaries.append((k, NamedPolygon(name=fname, geometry=poly)))
 
     if not patrols:
         raise MissionInputError(f"{src}: no feature with role 'patrol' (exactly one is needed)")
     if len(patrols) > 1:
-        nums = ", ".join(f"#{k}" for k, _, _ in patrols)
+        nums = _numbers(k for k, _, _ in patrols)
         raise MissionInputError(
             f"{src}: {len(patrols)} patrol features ({nums}); exactly one is allowed"
         )
     if len(boundaries) > 1:
-        nums = ", ".join(f"#{k}" for k, _ in boundaries)
+        nums = _numbers(k for k, _ in boundaries)
         raise MissionInputError(f"{src}: {len(boundaries)} boundary features ({nums}); at most one")
     boundary = boundaries[0][1] if boundaries else None
 
@@ -293,6 +293,13 @@ def parse_mission(obj: dict, source: str, *, default_name: str | None = None,
     if boundary is not None:
         _check_inside_boundary_deg(geo, src)
     return geo
+
+
+def _numbers(ks, shown: int = 6) -> str:
+    """Feature numbers as "#1, #3, #4", the first few of a long list and how many more."""
+    ks = list(ks)
+    text = ", ".join(f"#{k}" for k in ks[:shown])
+    return text + (f" and {len(ks) - shown} more" if len(ks) > shown else "")
 
 
 def _vertex_count(coords: Any, depth: int = 0) -> int:

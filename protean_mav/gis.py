@@ -34,6 +34,7 @@ import numpy as np
 import shapely
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
+from shapely.errors import GEOSException
 from shapely.geometry import mapping
 
 from .errors import MissionInputError, clip
@@ -161,11 +162,16 @@ def _layer_features(pyogrio, source: str, layer: str, n_layers: int) -> list[dic
             props["role"] = layer_role
         geom = None
         if wkb[i] is not None:
-            g = shapely.from_wkb(wkb[i])
-            if to_wgs84 is not None:
-                g = shapely.transform(g, to_wgs84, include_z=False)
-            g = shapely.orient_polygons(g, exterior_cw=False)  # RFC 7946's right-hand rule
-            geom = mapping(shapely.force_2d(g))
+            try:
+                g = shapely.from_wkb(wkb[i])
+                if to_wgs84 is not None:
+                    g = shapely.transform(g, to_wgs84, include_z=False)
+                g = shapely.orient_polygons(g, exterior_cw=False)  # RFC 7946's right-hand rule
+                geom = mapping(shapely.force_2d(g))
+            except (GEOSException, ValueError, TypeError) as exc:  # WKB GEOS will not read
+                raise MissionInputError(
+                    f"{source}: layer {clip(layer)}, feature {i + 1}: damaged geometry "
+                    f"({_first_line(exc)})") from None
         out.append({"type": "Feature", "properties": props,
                     "geometry": _lists(geom) if geom is not None else None})
     return out
