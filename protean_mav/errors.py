@@ -38,7 +38,12 @@ class LinkError(ProteanError):
 
 class OutputError(ProteanError):
     """An output file cannot be written (no permission, a file where a folder should be,
-    a full disk); nothing was written."""
+    a full disk); nothing was written. ``path`` and ``reason`` for callers that say it
+    their own way."""
+
+    def __init__(self, path, reason: str):
+        self.path, self.reason = path, reason
+        super().__init__(f"cannot write {path}: {reason}")
 
 
 #: The longest a value quoted in an error message may be (a message stays one sane line).

@@ -84,7 +84,7 @@ def write_many_atomic(files: dict, *, secret: bool = False) -> list[Path]:
                     fh.flush()
                     os.fsync(fh.fileno())
         except OSError as exc:
-            raise OutputError(f"cannot write {target}: {_reason(exc, target)}") from None
+            raise OutputError(target, _reason(exc, target)) from None
         for tmp, target in staged:
             os.replace(tmp, target)
         staged, made = [], []

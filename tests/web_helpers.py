@@ -30,10 +30,14 @@ needs_chromium = pytest.mark.skipif(shutil.which(CHROMIUM) is None,
 
 
 class Page:
-    """A playwright page with its console errors and blocked requests recorded."""
+    """A playwright page with its console errors and blocked requests recorded.
 
-    def __init__(self, page):
+    ``loopback_names`` are host names the browser resolves to 127.0.0.1 (as a DNS
+    rebinding attacker's name would), whose requests are let through."""
+
+    def __init__(self, page, loopback_names=()):
         self.page = page
+        self.loopback_names = set(loopback_names)
         self.console_errors: list[str] = []
         self.blocked: list[str] = []
         self.websocket_frames: list[str] = []
@@ -51,7 +55,8 @@ class Page:
     def _route(self, route):
         url = route.request.url
         u = urlparse(url)
-        if u.scheme in ("file", "data", "blob") or u.hostname == "127.0.0.1":
+        if (u.scheme in ("file", "data", "blob") or u.hostname == "127.0.0.1"
+                or u.hostname in self.loopback_names):
             route.continue_()
         else:
             self.blocked.append(url)
@@ -59,15 +64,20 @@ class Page:
 
 
 @contextmanager
-def browser_page(width: int = 1200, height: int = 900, ignore_https_errors: bool = False):
+def browser_page(width: int = 1200, height: int = 900, ignore_https_errors: bool = False,
+                 loopback_names=()):
     from playwright.sync_api import sync_playwright
 
+    args = list(CHROMIUM_ARGS)
+    if loopback_names:  # Chromium's own resolver rule: these names are 127.0.0.1
+        args.append("--host-resolver-rules=" + ", ".join(
+            f"MAP {name} 127.0.0.1" for name in loopback_names))
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=args)
         try:
             page = browser.new_page(viewport={"width": width, "height": height},
                                     ignore_https_errors=ignore_https_errors)
-            yield Page(page)
+            yield Page(page, loopback_names)
         finally:
             browser.close()
 

@@ -29,7 +29,8 @@ Examples:
       --key 1=out/alpha/patrol.key --key 2=out/bravo/patrol.key --port 8765
   curl -s http://127.0.0.1:8765/api/state
   protean-mav serve --connect udpin:0.0.0.0:14550 --key out/campus --host 0.0.0.0 \\
-      --access-token-file ~/.protean/post.token --tls-cert post.crt --tls-key post.key
+      --access-token-file ~/.protean/post.token --tls-cert post.crt --tls-key post.key \\
+      --allow-host post
   curl -s --cacert post.crt -H "Authorization: Bearer $(cat ~/.protean/post.token)" \\
       https://post:8765/api/state
 
@@ -47,7 +48,11 @@ Keys stay on this server: the page gets positions, never a secret, and not the f
 path. serve binds to 127.0.0.1 unless --host says otherwise. Off loopback it needs
 --access-token-file (the token, created with mode 0600 when absent and never printed, is
 asked for once on /login; scripts send it as a bearer header) or --no-login (anyone who
-can reach the port sees the positions); --tls-cert/--tls-key make it HTTPS. Ctrl-C stops.""",
+can reach the port sees the positions); --tls-cert/--tls-key make it HTTPS. A request
+is answered only when its Host header names this server: the bound address (on loopback
+127.0.0.1, localhost or ::1; with --host 0.0.0.0 any IP address) or a name given with
+--allow-host, so a web page cannot reach the command post through a name it controls
+(DNS rebinding). The pages may not be framed (CSP frame-ancestors 'none'). Ctrl-C stops.""",
 )
 @click.option("--connect", "urls", required=True, multiple=True, metavar="URL",
               help="Vehicle link (pymavlink syntax); repeat for several links.")
@@ -59,6 +64,9 @@ can reach the port sees the positions); --tls-cert/--tls-key make it HTTPS. Ctrl
               help="Port to listen on (0: any free port, printed).")
 @click.option("--allow-origin", "origins", multiple=True, metavar="HOST:PORT",
               help="Extra browser origin allowed on the WebSocket (with a non-loopback --host).")
+@click.option("--allow-host", "hosts", multiple=True, metavar="NAME",
+              help="A host name the pages may be reached by, besides the bound address "
+                   "(every other Host header is refused: DNS rebinding); repeatable.")
 @click.option("--access-token-file", "token_file",
               type=click.Path(dir_okay=False, path_type=Path),
               help="Ask for the access token in this file on a login page (a new random "
@@ -77,8 +85,8 @@ can reach the port sees the positions); --tls-cert/--tls-key make it HTTPS. Ctrl
               help="MAVLink 2 signing key file for the vehicle links.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
               help="Stop after this many seconds (default: until Ctrl-C).")
-def command(urls, keys, host, port, origins, token_file, no_login, tls_cert, tls_key, tiles,
-            telemetry_hz, signing_key, duration_s):
+def command(urls, keys, host, port, origins, hosts, token_file, no_login, tls_cert, tls_key,
+            tiles, telemetry_hz, signing_key, duration_s):
     """Live map of several vehicles beside where their keys say they are."""
     import signal
     import sys
@@ -133,7 +141,7 @@ def command(urls, keys, host, port, origins, token_file, no_login, tls_cert, tls
         token, created = load_or_create_token(token_file)
         auth = TokenAuth(token)
     post = CommandPost(fleet, host=host, port=port, tiles=tiles, allow_origins=origins,
-                       auth=auth, ssl_context=ssl_context)
+                       auth=auth, ssl_context=ssl_context, allow_hosts=hosts)
     loop = IOLoop.current()
     post.start()  # binds first: a port in use is one line, before any link is opened
     links = []

@@ -26,11 +26,12 @@ import html
 import secrets
 import ssl
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from bokeh.server.auth_provider import AuthProvider
 from tornado.web import RequestHandler
 
-from ..errors import KeyFileError
+from ..errors import KeyFileError, OutputError
 from ..fileio import secret_file_problem, write_atomic
 
 __all__ = ["COOKIE", "TokenAuth", "load_or_create_token", "tls_context"]
@@ -47,9 +48,8 @@ def load_or_create_token(path: str | Path) -> tuple[str, bool]:
         token = secrets.token_urlsafe(32)  # 256 bits
         try:
             write_atomic(p, token + "\n", secret=True)
-        except OSError as exc:
-            raise KeyFileError(f"cannot write access token {p}: "
-                               f"{exc.strerror or exc.__class__.__name__}") from None
+        except OutputError as exc:
+            raise KeyFileError(f"cannot write access token {p}: {exc.reason}") from None
         return token, True
     try:
         text = p.read_text(encoding="utf-8")
@@ -142,11 +142,20 @@ names.</p>{message}
 
 
 def _next_path(value: str) -> str:
-    """Only a path on this server (no //host, no scheme): the login cannot send a browser
-    elsewhere."""
-    if value.startswith("/") and not value.startswith("//") and "\\" not in value:
-        return value
-    return "/"
+    """Only a path on this server: the login cannot send a browser elsewhere.
+
+    Browsers drop tabs and newlines from a URL and read a backslash as a slash (the WHATWG
+    URL parser), so "/", TAB, "/evil.example" is ``//evil.example``, another host: a path with
+    any control character, space, backslash or a second leading slash is refused, and
+    what is left must parse as a path with neither scheme nor host."""
+    if (not value.startswith("/") or value.startswith("//")
+            or any(c in value for c in "\\ ") or any(ord(c) < 0x21 or ord(c) == 0x7F
+                                                       for c in value)):
+        return "/"
+    parts = urlsplit(value)
+    if parts.scheme or parts.netloc:
+        return "/"
+    return value
 
 
 class _LoginHandler(RequestHandler):

@@ -13,7 +13,9 @@ data source, goes to each session that has no update still waiting
 (``Document.add_next_tick_callback``). So a session gets every fix of a 10 Hz vehicle
 while the server keeps up, and the newest state when it does not.
 
-Given an access token (``serve`` requires one off loopback, unless told ``--no-login``),
+Every request must name this server in its Host header, and every page comes with a CSP
+that forbids framing (``guard.py``: DNS rebinding, clickjacking). Given an access token
+(``serve`` requires one off loopback, unless told ``--no-login``),
 the page asks for it first (``access.TokenAuth``: Bokeh's authentication hooks, a login
 page and a signed cookie; ``/api/state`` takes the token as a bearer header); with a
 certificate the server speaks HTTPS and WSS.
@@ -48,6 +50,7 @@ from ..errors import ProteanError
 from .access import COOKIE
 from .figure import COLOURS, draw_mission, map_figure
 from .fleet import iso_utc
+from .guard import WILDCARDS, HostGuard, allowed_hosts, header_transform, tile_origins
 from .mapdata import layers_from_planned, to_mercator
 
 __all__ = ["CommandPost", "is_loopback"]
@@ -63,12 +66,13 @@ def is_loopback(host: str) -> bool:
 class CommandPost:
     def __init__(self, fleet, *, host: str = "127.0.0.1", port: int = 8765,
                  tiles: bool = False, allow_origins=(), refresh_s: float = 1.0,
-                 min_push_s: float = 0.02, auth=None, ssl_context=None):
+                 min_push_s: float = 0.02, auth=None, ssl_context=None, allow_hosts=()):
         self.fleet = fleet
         self.host = host
         self.port = port
         self.tiles = tiles
         self.allow_origins = list(allow_origins)
+        self.allow_hosts = [h.strip() for h in allow_hosts if h.strip()]  # web/guard.py
         self.refresh_s = refresh_s
         self.min_push_s = min_push_s
         self.auth = auth  # access.TokenAuth, or None: no login
@@ -112,6 +116,7 @@ class CommandPost:
             origins = [f"{h}:{self.port}" for h in ("127.0.0.1", "localhost")]
         else:
             origins = [f"{self.host}:{self.port}"] + self.allow_origins
+        origins += [f"{h}:{self.port}" for h in self.allow_hosts]  # pages under those names
         app = Application(FunctionHandler(self._make_doc))
         login = {} if self.auth is None else {
             "auth_provider": self.auth, "cookie_secret": self.auth.cookie_secret,
@@ -120,7 +125,10 @@ class CommandPost:
         tornado_app = BokehTornado(
             {"/": app}, extra_websocket_origins=origins,
             extra_patterns=[(r"/api/state", _StateHandler, {"fleet": self.fleet})], **login)
-        http = HTTPServer(tornado_app, ssl_options=self.ssl_context)
+        tornado_app.add_transform(header_transform(tile_origins(self.tiles)))
+        guard = HostGuard(tornado_app, allowed_hosts(self.host, self.allow_hosts), self.port,
+                          any_ip=self.host.strip("[]") in WILDCARDS)
+        http = HTTPServer(guard, ssl_options=self.ssl_context)
         http.add_sockets(sockets)
         loop = self._loop = IOLoop.current()
         self.server = server = BaseServer(loop, tornado_app, http)
