@@ -19,10 +19,10 @@ limit                     default    what it bounds
 ========================  =========  ==============================================
 
 The defaults are far above any mission drawn by hand (the bundled campus patrol has 10
-route vertices, 20 area vertices and 271 items) and keep the worst case a few hundred MB
-and a few seconds; ``items`` is also above what many autopilots store (ArduPilot and PX4
-boards without extra mission storage hold a few hundred to a few thousand), while MAVLink
-itself allows 65,535. Pure: no I/O.
+route vertices, 20 area vertices and about 270 items) and keep the worst case a few hundred MB
+and a few seconds; ``items`` is also above what autopilots store on a flight controller
+(PX4's navigator: 2,000, ``NUM_MISSIONS_SUPPORTED`` in src/modules/navigator/navigation.h),
+while MAVLink itself allows 65,535. Pure: no I/O.
 """
 
 from __future__ import annotations

@@ -127,6 +127,34 @@ def _validate_route(points_xy) -> np.ndarray:
     return pts
 
 
+def path_point_count(points_xy, tmax_s: float, laps: int, tau_s: float = 1.0, *,
+                     closed: bool | None = None, danger=None) -> tuple[int, int]:
+    """(points per lap, points of all ``laps``) that ``plan_local`` would compute for this
+    route, before the safety filter drops any: 1 + laps * (legs + sum of M_i, eq. 10).
+
+    O(N) and exact, in Python integers: ``tau_s`` = 1e-300 asks for ~1e300 points, which
+    no array could hold; the caller compares the count with its limit before planning."""
+    pts = _validate_route(points_xy)
+    if closed is None:
+        closed = bool(np.array_equal(pts[0], pts[-1]))
+    if closed and not np.array_equal(pts[0], pts[-1]):
+        pts = np.vstack([pts, pts[:1]])
+    v_mps = speed_from_tmax(pts, tmax_s)  # eq. (9)
+    if not v_mps * tau_s > 0.0:
+        raise MissionInputError(f"tau {tau_s:g} s at {v_mps:g} m/s spaces the waypoints "
+                                "0 m apart in floating point; use a larger tau")
+    ref, in_danger = split_at_danger(pts, danger)
+    seg_len = np.hypot(*np.diff(ref, axis=0).T).tolist()
+    per_lap = len(seg_len)
+    for L, d in zip(seg_len, in_danger.tolist()):
+        if d:
+            try:
+                per_lap += additional_count(L, v_mps, tau_s)  # eq. (10)
+            except OverflowError:  # |P_i P_i+1| / (v tau) is infinite: more than any limit
+                per_lap += 10**309
+    return per_lap, 1 + int(laps) * per_lap
+
+
 def plan_local(
     points_xy,
     tmax_s: float,

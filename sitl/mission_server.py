@@ -18,10 +18,13 @@ from protean_mav.items import MissionItem
 from protean_mav.mavlink.mission_protocol.constants import (
     FENCE_COMMANDS,
     GLOBAL_FRAMES,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_CMD_NAV_RALLY_POINT,
     MAV_FRAME_MISSION,
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_INVALID,
+    MAV_MISSION_INVALID_PARAM1,
     MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
     MAV_MISSION_UNSUPPORTED,
@@ -33,6 +36,10 @@ from protean_mav.mavlink.mission_protocol.timer import RoundTripTimer
 
 UPLOAD_RETRY_MIN_S = 0.1
 UPLOAD_RETRY_MAX_S = 0.4
+
+#: Fence items whose param1 is their polygon's vertex count.
+POLYGON_VERTEX_COMMANDS = (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                           MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
 
 #: Frames the vehicle flies: the global ones (TERRAIN: flat ground here, so like relative
 #: altitude) and MISSION (no position).
@@ -52,6 +59,11 @@ def check_item(item: MissionItem, mission_type: int) -> int:
         if mission_type == MAV_MISSION_TYPE_FENCE:
             if item.command not in FENCE_COMMANDS:
                 return MAV_MISSION_UNSUPPORTED
+            # ArduPilot keeps a polygon's vertex count in a uint8 and refuses param1 outside
+            # 0..255 (MissionItemProtocol_Fence.cpp, convert_MISSION_ITEM_INT_to_AC_Poly-
+            # FenceItem); the whole fence upload then fails, the old fence stays
+            if item.command in POLYGON_VERTEX_COMMANDS and not 0 <= item.param1 <= 255:
+                return MAV_MISSION_INVALID_PARAM1
         elif item.command != MAV_CMD_NAV_RALLY_POINT:
             return MAV_MISSION_UNSUPPORTED
     if xy_is_latlon(item.frame, item.command) and not (

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import mission_parameter_options
+from .options import limit_options, limits_from, mission_parameter_options
 
 
 @click.command(
@@ -24,19 +24,22 @@ inclusion fence polygon becomes the boundary and its exclusion polygons known ob
 The vehicle (and a copter's altitude) come from the file; the other mission parameters from
 the options here, or add them to the patrol's properties later (missions/README.md).
 Refuses, in one line on stderr, a file that is not a mission, has no waypoints, or has a
-fence polygon that does not close; nothing is written then.""",
+fence polygon that does not close, or is over a --limit-* (the file's size, the route's
+and the fence's vertices, as `plan` will judge them); nothing is written then.""",
 )
 @click.argument("source", metavar="FILE", type=click.Path(path_type=Path))
 @click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Mission GeoJSON to write (replaced atomically).")
 @click.option("--name", help="Mission name (default: the file's name).")
 @mission_parameter_options
+@limit_options
 def command(source, out, name, **params):
     """Turn a ground station's mission (.plan, .waypoints) into a protean-mav mission GeoJSON."""
     from ..fileio import write_atomic
     from ..formats.gcs_import import import_mission, mission_geojson_text
 
-    doc, notes = import_mission(source, params, name=name)
+    limits = limits_from(params)
+    doc, notes = import_mission(source, params, name=name, limits=limits)
     write_atomic(out, mission_geojson_text(doc))
     for note in notes:
         click.echo(f"protean-mav: {note}", err=True)

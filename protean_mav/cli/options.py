@@ -59,3 +59,42 @@ def flight_options(f):
     for opt in reversed(opts):
         f = opt(f)
     return f
+
+
+#: The --limit-* flags (protean_mav.limits), as (flag, Limits field, what it bounds, scale):
+#: the flag's value times scale is the limit.
+LIMIT_OPTIONS = (
+    ("--limit-input-mb", "input_bytes", "size of the mission file read, MiB", 2**20),
+    ("--limit-route-vertices", "route_vertices", "vertices of the patrol route", 1),
+    ("--limit-area-vertices", "area_vertices",
+     "vertices of the boundary, obstacles and danger zones together", 1),
+    ("--limit-path-points", "path_points", "points the planner computes (all laps)", 1),
+    ("--limit-items", "items", "mission items a plan may write (home included)", 1),
+)
+
+
+def limit_options(func):
+    """Add the --limit-* flags; each arrives as a keyword ``limit_<field>`` (None when
+    absent). ``limits_from`` turns them into a ``Limits``."""
+    from ..limits import DEFAULT_LIMITS
+
+    for flag, name, what, scale in reversed(LIMIT_OPTIONS):
+        default = getattr(DEFAULT_LIMITS, name) // scale
+        func = click.option(flag, f"limit_{name}", type=click.IntRange(min=1), default=None,
+                            metavar="N",
+                            help=f"Refuse more than N: {what} (default {default:,}).")(func)
+    return func
+
+
+def limits_from(kw: dict):
+    """The ``Limits`` the --limit-* keywords ask for; the keywords are removed from ``kw``."""
+    from dataclasses import replace
+
+    from ..limits import DEFAULT_LIMITS
+
+    given = {}
+    for _flag, name, _what, scale in LIMIT_OPTIONS:
+        value = kw.pop(f"limit_{name}", None)
+        if value is not None:
+            given[name] = value * scale
+    return replace(DEFAULT_LIMITS, **given)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .options import mission_parameter_options
+from .options import limit_options, limits_from, mission_parameter_options
 
 
 @click.command(
@@ -29,7 +29,12 @@ Mission Planner / MAVProxy), OUTDIR/path.geojson (any GIS), and the secret key
 (OUTDIR/patrol.key unless --key names one; mode 0600). Same key + same mission gives
 byte-identical files. The schedule allies replay is, by default, the vehicle's
 kinematics (its limits, or the autopilot's defaults) flying the mission; the timing and
-limits used are recorded in the key and shown by --json.""",
+limits used are recorded in the key and shown by --json.
+The --limit-* flags bound what one mission file may ask for (a file of 64 MiB, 10,000
+route and 10,000 area vertices, 1,000,000 path points, 10,000 mission items by default):
+a mission over one is refused in one line naming the flag that raises it, before the
+work. All files, the key included, are written together or not at all, with mode 0600:
+they hold the future path.""",
 )
 @click.argument("mission", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False, path_type=Path),
@@ -37,12 +42,14 @@ limits used are recorded in the key and shown by --json.""",
 @click.option("--key", "key_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Mission key to use (created here if missing). Default: OUTDIR/patrol.key.")
 @mission_parameter_options
-@click.option("--max-items", type=int, help="Autopilot mission capacity: reduce laps to fit.")
+@click.option("--max-items", type=int,
+              help="Autopilot mission capacity: reduce laps to fit (also raises --limit-items).")
 @click.option("--start", "start_utc", help="Planned start time (ISO-8601), stored in a new key.")
 @click.option("--source", type=click.Choice(["keyed", "catmap"]),
               help="Entropy source of a new key: keyed (HMAC-SHA256, the default) or the "
                    "paper's catmap (falls to a state-recovery attack, docs/adversary.md).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+@limit_options
 def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **overrides):
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
@@ -54,13 +61,18 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     from ..pipeline import (
         bind_key,
         fit_capacity,
+        item_count,
         plan_new_key,
         plan_new_mission,
         render_outputs,
         summary,
     )
 
-    geo = load_mission(resolve(mission))  # missions/NAME.geojson: also the bundled copy
+    limits = limits_from(overrides)
+    if max_items is not None:  # the vehicle's capacity, as told: a plan up to it is wanted
+        limits = replace(limits, items=max(limits.items, max_items))
+    path = resolve(mission)  # missions/NAME.geojson: also the bundled copy
+    geo = load_mission(path, limits)
     if overrides.get("tmax_s") is not None and overrides.get("speed_mps") is not None:
         raise MissionInputError("give --tmax or --speed, not both")
     params = geo.params
@@ -91,6 +103,8 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
         planned, note = fit_capacity(planned, key, max_items)
         if note:
             click.echo(f"protean-mav: {note}", err=True)
+    limits.check("items", item_count(planned), str(path),
+                 f"{planned.geo.params.laps} lap(s); --max-items N flies fewer laps to fit N")
     key, changed = bind_key(key, planned)
     outputs = render_outputs(planned)
 
