@@ -1,0 +1,308 @@
+"""The hardening review of issue 22, one test (or a few) per numbered finding, each run as
+a user would (the CLI as a subprocess, real files). The upload transaction (finding 3) is
+tests/test_upload_transaction.py, the command post (finding 5) tests/test_web_guard.py,
+the fuzz suite over the readers tests/test_reader_fuzz.py.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import shutil
+import stat
+import subprocess
+import sys
+
+import pytest
+from cli_helpers import MISSIONS, run_cli, snapshot
+
+CAMPUS = MISSIONS / "campus_patrol.geojson"
+OCT = MISSIONS / "case1_octagon.geojson"
+
+
+def one_line(proc, *words) -> str:
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode not in (0, None), proc.stdout
+    assert "Traceback" not in proc.stderr and len(lines) == 1, proc.stderr[-3000:]
+    assert lines[0].startswith("protean-mav: error: "), lines[0]
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+def mission_with(tmp_path, base=OCT, name="m.geojson", **props):
+    doc = json.loads(base.read_text())
+    doc["features"][0]["properties"].update(props)
+    path = tmp_path / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def run_limited(args, *, memory_mib: int, cpu_s: int, cwd=None):
+    """The CLI in a process whose address space and CPU time are capped: a run that needs
+    more ends in MemoryError or SIGXCPU, not a slow machine."""
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (memory_mib * 2**20,) * 2)
+        resource.setrlimit(resource.RLIMIT_CPU, (cpu_s, cpu_s))
+
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "protean_mav", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, env=env, timeout=600,
+                          preexec_fn=limit)
+
+
+# -- finding 4: outputs that reveal the future path are private -------------------------------
+
+
+def _mode(path) -> int:
+    return stat.S_IMODE(path.stat().st_mode)
+
+
+def test_outputs_that_show_the_future_path_are_0600(tmp_path):
+    out = tmp_path / "out"
+    run_cli("plan", CAMPUS, "-o", out, check=True)
+    for name in ("mission.plan", "mission.waypoints", "path.geojson", "patrol.key"):
+        assert _mode(out / name) == 0o600, name
+    series = tmp_path / "series.jsonl"
+    run_cli("replay", out / "patrol.key", "--from", "0", "--to", "5", "-o", series, check=True)
+    assert _mode(series) == 0o600 and len(series.read_text().splitlines()) == 6
+    png = tmp_path / "plan.png"
+    run_cli("plot", out, "-o", png, check=True)
+    assert _mode(png) == 0o600
+    pytest.importorskip("bokeh")
+    page = tmp_path / "preview.html"
+    run_cli("preview", out, "-o", page, check=True)
+    assert _mode(page) == 0o600
+
+
+def test_a_stricter_umask_is_honoured_and_other_files_follow_it(tmp_path):
+    """Under umask 0277 a secret is 0400; a file that reveals nothing (import's mission
+    GeoJSON) gets 0666 less the umask (0640 under 027), not a forced 0644."""
+    def umask(mask):
+        return lambda: os.umask(mask)
+
+    env = dict(os.environ, MPLBACKEND="Agg")
+    out = tmp_path / "strict"
+    subprocess.run([sys.executable, "-m", "protean_mav", "plan", str(CAMPUS), "-o", str(out)],
+                   check=True, capture_output=True, env=env, preexec_fn=umask(0o277))
+    assert _mode(out / "mission.plan") == 0o400 and _mode(out / "patrol.key") == 0o400
+    area = tmp_path / "area.geojson"
+    subprocess.run([sys.executable, "-m", "protean_mav", "import", str(out / "mission.plan"),
+                    "-o", str(area)], check=True, capture_output=True, env=env,
+                   preexec_fn=umask(0o027))
+    assert _mode(area) == 0o640
+
+
+# -- finding 6: an unsigned upload says so --------------------------------------------------
+
+
+def test_unsigned_upload_warns_once_and_the_flag_silences_it(tmp_path):
+    from upload_helpers import ScriptedVehicle, sample_items
+
+    from protean_mav.formats.qgc_plan import plan_json
+
+    out = tmp_path / "m"
+    out.mkdir()
+    (out / "mission.plan").write_text(plan_json(sample_items(8), [], (8.5456, 47.3977, 408.0),
+                                                "rover"))
+    with ScriptedVehicle() as v:
+        loud = run_cli("upload", out, "--connect", v.url, "--via", "mission", "--timeout", "20")
+        quiet = run_cli("upload", out, "--connect", v.url, "--via", "mission", "--timeout",
+                        "20", "--no-signing-warning")
+    assert loud.returncode == 0 and quiet.returncode == 0, loud.stderr + quiet.stderr
+    warned = [ln for ln in (loud.stdout + loud.stderr).splitlines() if "unsigned link" in ln]
+    assert len(warned) == 1, loud.stdout
+    assert "--signing-key" in warned[0] and "does not encrypt" in warned[0]
+    assert "unsigned" not in quiet.stdout + quiet.stderr
+
+
+def test_signed_upload_does_not_warn(tmp_path):
+    from upload_helpers import ScriptedVehicle, sample_items
+
+    from protean_mav.formats.qgc_plan import plan_json
+    from protean_mav.mavlink.signing import create_signing_key, load_signing_key
+
+    key = tmp_path / "link.key"
+    create_signing_key(key)
+    out = tmp_path / "m"
+    out.mkdir()
+    (out / "mission.plan").write_text(plan_json(sample_items(8), [], (8.5456, 47.3977, 408.0),
+                                                "rover"))
+    with ScriptedVehicle(signing_key=load_signing_key(key)) as v:
+        proc = run_cli("upload", out, "--connect", v.url, "--via", "mission", "--timeout",
+                       "20", "--signing-key", key)
+    assert proc.returncode == 0, proc.stderr
+    assert "unsigned" not in proc.stdout + proc.stderr
+
+
+# -- finding 7: a line where a line is promised ---------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def a_plan(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan") / "out"
+    run_cli("plan", CAMPUS, "-o", out, check=True)
+    return json.loads((out / "mission.plan").read_text())
+
+
+def _import_plan(tmp_path, doc, raw=None):
+    src = tmp_path / "bad.plan"
+    src.write_text(raw if raw is not None else json.dumps(doc))
+    out = tmp_path / "area.geojson"
+    proc = run_cli("import", src, "-o", out)
+    assert not out.exists()
+    return proc, str(src)
+
+
+@pytest.mark.parametrize("case, words", [
+    ("400-digit parameter", ("mission item 3 param1", "too large")),
+    ("polygons 5", ("geoFence.polygons must be a list",)),
+    ("home 1e999", ("plannedHomePosition", "finite")),
+    ("1e999 in a non-position command", ("mission item 1 param2", "finite")),
+    ("rallyPoints [1, 2]", ("rallyPoints must be an object",)),
+])
+def test_broken_plan_files_are_one_line(tmp_path, a_plan, case, words):
+    doc = json.loads(json.dumps(a_plan))
+    raw = None  # a JSON token json.dumps cannot write, put in place of "RAW"
+    if case == "400-digit parameter":  # item 3 is a NAV_WAYPOINT
+        doc["mission"]["items"][2]["params"][0], raw = "RAW", "9" * 400
+    elif case == "polygons 5":
+        doc["geoFence"]["polygons"] = 5
+    elif case == "home 1e999":
+        doc["mission"]["plannedHomePosition"][0], raw = "RAW", "1e999"
+    elif case == "1e999 in a non-position command":  # item 1 is DO_CHANGE_SPEED
+        doc["mission"]["items"][0]["params"][1], raw = "RAW", "1e999"
+    else:
+        doc["rallyPoints"] = [1, 2]
+    text = json.dumps(doc).replace('"RAW"', raw) if raw else None
+    proc, src = _import_plan(tmp_path, doc, text)
+    one_line(proc, src, *words)
+
+
+def test_unwritable_outputs_are_one_line_and_write_nothing(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    before = snapshot(tmp_path)
+    one_line(run_cli("plan", CAMPUS, "-o", blocker / "out"), "cannot write", "is a file")
+    one_line(run_cli("keygen", blocker / "k.key"), "cannot write", "is a file")
+    out = tmp_path / "ok"
+    run_cli("plan", CAMPUS, "-o", out, check=True)
+    one_line(run_cli("import", out / "mission.plan", "-o", blocker / "area.geojson",
+                     "--tmax", "600"), "cannot write", "is a file")
+    # plan --key into a folder that cannot exist: no mission without its key, no folder
+    fresh = tmp_path / "fresh"
+    one_line(run_cli("plan", CAMPUS, "-o", fresh, "--key", blocker / "x.key"),
+             "cannot write", "is a file")
+    assert not fresh.exists()
+    assert {k: v for k, v in snapshot(tmp_path).items() if not k.startswith("ok/")} == before
+
+
+def test_a_huge_bad_value_is_quoted_short(tmp_path):
+    path = mission_with(tmp_path, vehicle="x" * 5_000_000)
+    line = one_line(run_cli("plan", path, "-o", tmp_path / "o"), str(path), "'vehicle'")
+    assert len(line) < 400 and "5000002 characters" in line
+
+
+def test_a_fake_geopackage_is_one_line_without_gdal_warnings(tmp_path):
+    pytest.importorskip("pyogrio")
+    import sqlite3
+
+    fake = tmp_path / "area.gpkg"
+    sqlite3.connect(fake).execute("create table t(a)")  # SQLite, but no GeoPackage
+    proc = run_cli("plan", fake, "-o", tmp_path / "o")
+    one_line(proc, str(fake), "cannot read")
+    assert "Warning" not in proc.stderr and "application_id" not in proc.stderr
+
+
+def test_a_route_vertex_at_the_pole_names_the_file(tmp_path):
+    doc = json.loads(OCT.read_text())
+    doc["features"][0]["geometry"]["coordinates"][1] = [8.5456, 90.0]
+    path = tmp_path / "pole.geojson"
+    path.write_text(json.dumps(doc))
+    one_line(run_cli("plan", path, "-o", tmp_path / "o"), f"{path}: the mission spans",
+             "at most 25 km")
+
+
+# -- finding 8: GIS booleans as GIS tools write them ----------------------------------------
+
+
+@pytest.mark.parametrize("suffix, driver", [(".gpkg", "GPKG"), (".kml", "KML")])
+def test_geopandas_round_trip_plans_byte_identically(tmp_path, suffix, driver):
+    """The campus mission saved by geopandas/pyogrio (known: float 1.0/NaN in a column
+    with nulls; KML text) plans exactly what the GeoJSON plans, with the same key."""
+    gpd = pytest.importorskip("geopandas")
+    gdf = gpd.read_file(CAMPUS)
+    assert str(gdf["known"].dtype) == "float64"  # what made it fail: 1.0, not true
+    gis = tmp_path / f"campus{suffix}"
+    gdf.to_file(gis, driver=driver, engine="pyogrio")
+    run_cli("keygen", tmp_path / "a.key", check=True)
+    shutil.copy(tmp_path / "a.key", tmp_path / "b.key")
+    run_cli("plan", CAMPUS, "-o", tmp_path / "a", "--key", tmp_path / "a.key", check=True)
+    proc = run_cli("plan", gis, "-o", tmp_path / "b", "--key", tmp_path / "b.key")
+    assert proc.returncode == 0, proc.stderr
+    for name in ("mission.plan", "mission.waypoints", "path.geojson"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert (tmp_path / "a.key").read_bytes() == (tmp_path / "b.key").read_bytes()
+
+
+def test_gis_boolean_spellings():
+    from protean_mav.gis import _flag
+
+    for v in (True, 1, 1.0, "1", "true", "TRUE", " yes ", "t", "y"):
+        assert _flag(v) is True, v
+    for v in (False, 0, 0.0, "0", "false", "No", "f", "n"):
+        assert _flag(v) is False, v
+    for v in (2, 0.5, "maybe", ""):
+        assert not isinstance(_flag(v), bool), v
+
+
+# -- finding 9: key files: owner and folder ---------------------------------------------------
+
+
+@pytest.fixture
+def bound_key(tmp_path):
+    out = tmp_path / "out"
+    run_cli("plan", OCT, "-o", out, check=True)
+    return out / "patrol.key"
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving a file to another user needs root")
+def test_a_key_owned_by_another_user_is_refused(tmp_path, bound_key):
+    os.chown(bound_key, 65534, 65534)  # nobody
+    one_line(run_cli("replay", bound_key, "--at", "1"), "belongs to another user",
+             "uid 65534")
+    os.chown(bound_key, 0, 0)  # root may own it: root can change any file anyway
+    assert run_cli("replay", bound_key, "--at", "1").returncode == 0
+
+
+def test_a_key_in_a_folder_anyone_may_write_is_refused(tmp_path, bound_key):
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    key = shared / "patrol.key"
+    shutil.copy2(bound_key, key)
+    key.chmod(0o600)
+    shared.chmod(0o777)
+    line = one_line(run_cli("replay", key, "--at", "1"), "anyone may write", "chmod o-w")
+    assert str(shared) in line
+    shared.chmod(0o1777)  # the sticky bit, as /tmp: others cannot rename the key away
+    assert run_cli("replay", key, "--at", "1").returncode == 0
+    shared.chmod(0o700)
+    assert run_cli("replay", key, "--at", "1").returncode == 0
+
+
+def test_the_owner_and_folder_rule(tmp_path):
+    from protean_mav.fileio import secret_file_problem
+
+    f = tmp_path / "s"
+    f.write_text("x")
+    f.chmod(0o600)
+    assert secret_file_problem(f) is None
+    f.chmod(0o640)
+    assert "readable by others" in secret_file_problem(f)
+    f.chmod(0o600)
+    tmp_path.chmod(0o777)
+    try:
+        assert "anyone may write" in secret_file_problem(f)
+    finally:
+        tmp_path.chmod(0o700)
