@@ -1,0 +1,34 @@
+"""The hypothesis fuzz suite over the mission readers (tests/reader_fuzz.py says what is
+fuzzed and what every case must do), run here with a fixed seed: 3,000 cases in four
+processes, each capped at 1.5 GiB of address space and its CPU time, every case at
+5 s of CPU. bench/bench_fuzz.py runs the same with random seeds and many more cases.
+
+A failing case prints hypothesis's falsifying example (and its reproduction blob) on the
+subprocess's stderr, shown by the assertion.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from cli_helpers import ROOT
+
+EXAMPLES = 1000  # per fuzz function, times its group's share (reader_fuzz.GROUPS)
+#: group -> the cases it must have run (its functions' counts at EXAMPLES)
+CASES = {"geojson": 900, "ground-station": 1500, "gis": 300, "cli": 300}
+
+
+@pytest.mark.parametrize("group", list(CASES))
+def test_readers_survive_the_fuzz_suite(group):
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "reader_fuzz.py"), "--examples",
+         str(EXAMPLES), "--groups", group],
+        capture_output=True, text=True, timeout=1200, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-6000:]
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["total_cases"] >= CASES[group], summary
+    assert summary["slowest_case_cpu_s"] <= summary["case_cpu_bound_s"], summary
+    assert summary["peak_rss_mib"] < summary["address_space_bound_mib"], summary
