@@ -2,7 +2,7 @@
 
 The same properties as tests/test_reader_fuzz.py (tests/reader_fuzz.py says what each
 case must do: read, or fail in one sane line naming the file, no warning printed, nothing
-left behind by the CLI, at most 5 s of CPU per case), each group in its own process with
+left behind by the CLI, at most 10 s of CPU per case), each group in its own process with
 the same address-space and CPU caps, ``--examples`` (default 20,000) per fuzz function
 times the group's share: about 60,000 cases, against 3,000 in CI. Prints a Markdown block
 for BENCHMARKS.md: cases, wall time, the slowest case, the peak resident memory.

@@ -11,7 +11,7 @@ work is not) and refuse with one line naming the file, the count, the limit and 
 ========================  =========  ==============================================
 limit                     default    what it bounds
 ========================  =========  ==============================================
-``input_bytes``           64 MiB     a mission file read (GeoJSON, .plan, .waypoints, GIS)
+``input_bytes``           16 MiB     a mission file read (GeoJSON, .plan, .waypoints, GIS)
 ``route_vertices``        10,000     vertices of the patrol route
 ``area_vertices``         10,000     vertices of the boundary, obstacles and danger zones
 ``path_points``           1,000,000  points the planner computes (laps x points per lap)
@@ -52,7 +52,7 @@ MIB = 2**20
 
 @dataclass(frozen=True)
 class Limits:
-    input_bytes: int = 64 * MIB
+    input_bytes: int = 16 * MIB  # a .plan of 65,535 items is 11 MB
     route_vertices: int = 10_000
     area_vertices: int = 10_000
     path_points: int = 1_000_000
@@ -76,6 +76,9 @@ class Limits:
         if name == "input_bytes":
             what = f"is {count / MIB:,.1f} MiB"
             bound = f"{limit / MIB:,.0f} MiB"
+        elif name == "area_vertices":  # counted over the features read so far
+            what = f"brings the {unit} to {count:,}"
+            bound = f"{limit:,}"
         else:
             what = f"{'needs' if name in ('path_points', 'items') else 'has'} {count:,} {unit}"
             bound = f"{limit:,}"

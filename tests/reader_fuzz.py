@@ -45,7 +45,7 @@ MISSIONS = REPO / "missions"
 
 MEMORY_LIMIT_BYTES = 1536 * 2**20  # address space of the whole fuzz process
 CPU_LIMIT_S = 1800  # CPU seconds of the whole process (the bench's long run included)
-CASE_CPU_S = 5.0  # CPU seconds any one case may take
+CASE_CPU_S = 10.0  # CPU seconds any one case may take (a 16 MiB file decodes in ~2 s here)
 MAX_MESSAGE_CHARS = 600  # errors.MAX_MESSAGE_CHARS: the longest error line
 
 

@@ -14,6 +14,7 @@ import stat
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from cli_helpers import MISSIONS, run_cli, snapshot
 
@@ -306,3 +307,120 @@ def test_the_owner_and_folder_rule(tmp_path):
         assert "anyone may write" in secret_file_problem(f)
     finally:
         tmp_path.chmod(0o700)
+
+
+# -- finding 1: a small mission file cannot exhaust the host --------------------------------
+
+
+@pytest.mark.parametrize("props, words", [
+    ({"laps": 1_000_000_000}, ("path points", "1,000,000,000 laps", "--limit-path-points")),
+    ({"tau_s": 1e-9}, ("path points", "--limit-path-points")),
+])
+def test_a_small_file_asking_for_billions_of_points_is_one_line(tmp_path, props, words):
+    """Main reached 8.4 GB for laps 1e9 (1.8 GB for tau 1e-9) and ended in MemoryError
+    under a memory limit: here 1 GiB of address space and 60 s of CPU are plenty to
+    refuse it, and nothing is written."""
+    path = mission_with(tmp_path, **props)
+    proc = run_limited(["plan", path, "-o", tmp_path / "o"], memory_mib=1024, cpu_s=60)
+    one_line(proc, str(path), *words)
+    assert not (tmp_path / "o").exists()
+
+
+def test_laps_on_the_command_line_too(tmp_path):
+    proc = run_limited(["plan", OCT, "-o", tmp_path / "o", "--laps", "1000000000"],
+                       memory_mib=1024, cpu_s=60)
+    one_line(proc, str(OCT), "--limit-path-points")
+
+
+def test_raising_a_limit_lets_a_large_plan_through(tmp_path):
+    path = mission_with(tmp_path, laps=40)  # 40 x 121 points: above a limit of 2,000
+    one_line(run_cli("plan", path, "-o", tmp_path / "o", "--limit-path-points", "2000"),
+             "--limit-path-points")
+    proc = run_cli("plan", path, "-o", tmp_path / "o", "--limit-path-points", "2000000",
+                   "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["laps"] == 40
+
+
+def test_items_over_the_limit_are_refused_with_a_word(tmp_path):
+    path = mission_with(tmp_path, laps=12)
+    line = one_line(run_cli("plan", path, "-o", tmp_path / "o", "--limit-items", "500"),
+                    "mission items", "--limit-items", "--max-items")
+    assert str(path) in line
+    proc = run_cli("plan", path, "-o", tmp_path / "o", "--max-items", "500", "--json")
+    assert proc.returncode == 0 and json.loads(proc.stdout)["laps"] < 12, proc.stderr
+
+
+def test_a_file_over_the_size_limit_is_not_read(tmp_path):
+    path = mission_with(tmp_path, name="padded.geojson", note="x" * (2 * 2**20))
+    one_line(run_cli("plan", path, "-o", tmp_path / "o", "--limit-input-mb", "1"),
+             str(path), "MiB", "--limit-input-mb")
+
+
+# -- finding 2 (and 3's boundary): vertices -----------------------------------------------------
+
+
+def _lawnmower(n: int):
+    """n route vertices 3 m apart around Zurich, as lon/lat."""
+    from protean_mav.frame import LocalFrame
+
+    k = np.arange(n)
+    per_row = 1000
+    x = np.where((k // per_row) % 2 == 0, (k % per_row) * 3.0, (per_row - 1 - k % per_row) * 3.0)
+    lon, lat = LocalFrame(8.5456, 47.3977).to_lonlat(x - 1500.0, (k // per_row) * 20.0)
+    return [[float(a), float(b)] for a, b in zip(lon, lat)]
+
+
+def test_twenty_thousand_route_vertices_plan_within_a_cpu_bound(tmp_path):
+    """Main compared every route vertex with every other (10^4 vertices took 6 s, 2 x 10^4
+    take four times that); the planner is linear now: 20,000 vertices, with a danger zone
+    to split at, plan within 20 s of CPU on a loaded machine (a few seconds here)."""
+    doc = json.loads(OCT.read_text())
+    doc["features"][0]["geometry"]["coordinates"] = _lawnmower(20_000)
+    doc["features"][0]["properties"].update(
+        {"speed_mps": 1.0, "alpha_m": 0.5, "frame_origin": [8.5456, 47.3977],
+         "timing": "constant-speed", "tmax_s": None, "max_speed_mps": 3.0})
+    west = [[8.5, 47.39], [8.5456, 47.39], [8.5456, 47.41], [8.5, 47.41], [8.5, 47.39]]
+    doc["features"].append({"type": "Feature", "properties": {"role": "danger"},
+                            "geometry": {"type": "Polygon", "coordinates": [west]}})
+    path = tmp_path / "long.geojson"
+    path.write_text(json.dumps(doc))
+    # within the default route limit it is refused for its items, with a word (main wrote
+    # a 30,003-item mission silently)
+    one_line(run_limited(["plan", path, "-o", tmp_path / "a", "--limit-route-vertices",
+                          "20000"], memory_mib=2048, cpu_s=60),
+             "mission items", "--limit-items")
+    # limits raised: the library path of `plan` (read, project, plan) within the CPU bound
+    code = ("import sys; from protean_mav.geo import load_mission; "
+            "from protean_mav.pipeline import plan_geo_mission; "
+            "from protean_mav.limits import Limits; "
+            f"L = Limits(route_vertices=20000, items=100000); g = load_mission({str(path)!r}, L); "
+            "p = plan_geo_mission(g, 0.4, 0.644, limits=L); print(len(p.plan.path))")
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_CPU, (20, 20))
+
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=600, preexec_fn=limit)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert int(proc.stdout) > 20_000
+
+
+def test_route_and_area_vertex_limits(tmp_path):
+    doc = json.loads(CAMPUS.read_text())
+    doc["features"][0]["geometry"]["coordinates"] = _lawnmower(10_001)
+    path = tmp_path / "long.geojson"
+    path.write_text(json.dumps(doc))
+    one_line(run_cli("plan", path, "-o", tmp_path / "o"), str(path), "10,001 route vertices",
+             "--limit-route-vertices")
+    # a boundary of a million vertices (main wrote a 119 MB .plan and a 72 MB key)
+    doc = json.loads(CAMPUS.read_text())
+    ring = np.array(doc["features"][4]["geometry"]["coordinates"][0])
+    t = np.linspace(0.0, 1.0, 250_000, endpoint=False)[:, None]
+    dense = np.vstack([a + (b - a) * t for a, b in zip(ring[:-1], ring[1:])] + [ring[:1]])
+    doc["features"][4]["geometry"]["coordinates"] = [dense.tolist()]
+    path = tmp_path / "dense.geojson"
+    path.write_text(json.dumps(doc))
+    one_line(run_limited(["plan", path, "-o", tmp_path / "o"], memory_mib=2048, cpu_s=60),
+             str(path), "area vertices", "--limit-area-vertices")
+    assert not (tmp_path / "o").exists()

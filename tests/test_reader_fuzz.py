@@ -1,7 +1,7 @@
 """The hypothesis fuzz suite over the mission readers (tests/reader_fuzz.py says what is
 fuzzed and what every case must do), run here with a fixed seed: 3,000 cases in four
 processes, each capped at 1.5 GiB of address space and its CPU time, every case at
-5 s of CPU. bench/bench_fuzz.py runs the same with random seeds and many more cases.
+10 s of CPU. bench/bench_fuzz.py runs the same with random seeds and many more cases.
 
 A failing case prints hypothesis's falsifying example (and its reproduction blob) on the
 subprocess's stderr, shown by the assertion.

@@ -30,7 +30,7 @@ Mission Planner / MAVProxy), OUTDIR/path.geojson (any GIS), and the secret key
 byte-identical files. The schedule allies replay is, by default, the vehicle's
 kinematics (its limits, or the autopilot's defaults) flying the mission; the timing and
 limits used are recorded in the key and shown by --json.
-The --limit-* flags bound what one mission file may ask for (a file of 64 MiB, 10,000
+The --limit-* flags bound what one mission file may ask for (a file of 16 MiB, 10,000
 route and 10,000 area vertices, 1,000,000 path points, 10,000 mission items by default):
 a mission over one is refused in one line naming the flag that raises it, before the
 work. All files, the key included, are written together or not at all, with mode 0600:
