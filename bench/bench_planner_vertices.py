@@ -118,8 +118,11 @@ def child(n: int) -> None:
 
 def against(src: Path, n: int, timeout_s: float) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src), PYTHONDONTWRITEBYTECODE="1")
-    code = (f"import sys; sys.path.insert(0, {str(ROOT)!r}); "
-            f"from bench.bench_planner_vertices import child; child({n})")
+    # this file by its path (the other tree has a bench package of its own), protean_mav
+    # from PYTHONPATH: the other version's
+    code = ("import importlib.util as u; "
+            f"s = u.spec_from_file_location('bpv', {str(Path(__file__).resolve())!r}); "
+            f"m = u.module_from_spec(s); s.loader.exec_module(m); m.child({n})")
     t0 = time.perf_counter()
     try:
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,

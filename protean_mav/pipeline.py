@@ -21,7 +21,13 @@ from typing import Any
 import numpy as np
 
 from .chaos import CatMapSource
-from .errors import InfeasibleMissionError, KeyDoesNotFitError, KeyFileError, MissionInputError
+from .errors import (
+    InfeasibleMissionError,
+    KeyDoesNotFitError,
+    KeyFileError,
+    MissionInputError,
+    clip,
+)
 from .fileio import write_many_atomic
 from .formats.geojson_out import path_geojson
 from .formats.qgc_plan import plan_json
@@ -31,9 +37,17 @@ from .geo import localize, parse_mission
 from .item_builder import build_fence_items, build_mission_items
 from .items import home_item, with_home_item
 from .key import DEFAULT_SOURCE, MissionKey, mission_digest, new_key
+from .limits import DEFAULT_LIMITS, Limits
 from .metrics import plan_metrics
 from .patrol import GeoMission, LocalMission, MissionParams
-from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
+from .planner import (
+    Plan,
+    choose_alpha,
+    estimate_alpha_max,
+    path_point_count,
+    plan_local,
+    polyline_length,
+)
 from .sim.kinematics import VehicleLimits
 from .sim.simulate import Track, simulate_items
 
@@ -108,9 +122,13 @@ def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
 
 
 def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
-                     source=None) -> PlannedMission:
+                     source=None, limits: Limits | None = DEFAULT_LIMITS) -> PlannedMission:
     """Plan a GeoMission with the cat-map state (x0, y0), or with an entropy ``source`` of
-    protean_mav.chaos (what ``MissionKey.entropy()`` returns)."""
+    protean_mav.chaos (what ``MissionKey.entropy()`` returns).
+
+    The path points the plan (and Sec. 4's alpha_max estimate, when it runs) would compute
+    are counted first and held to ``limits`` (a LimitError naming the mission); None
+    trusts the mission (a key's, planned within its limits when it was made)."""
 
     if source is None:
         source = CatMapSource(x0, y0)
@@ -132,10 +150,21 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
     # The cruise speed may use only what the speed reserve leaves of the vehicle's maximum.
     cruise_max = cruise_limit_mps(p)
     danger = local.danger if local.danger else None
+    per_lap = 0
+    if limits is not None:  # count before any work: laps 1e9 or tau 1e-9 is a few bytes
+        per_lap, total = path_point_count(route, tmax_s, p.laps, p.tau_s, closed=local.closed,
+                                          danger=danger)
+        limits.check("path_points", total, f"mission {clip(geo.name)}",
+                     f"{per_lap:,} per lap x {p.laps:,} laps")
 
     def alpha_max() -> float:
         # called only when the vehicle's speed (so the cruise limit) is known
         assert p.max_speed_mps is not None and cruise_max is not None
+        if limits is not None:
+            sim_laps = max(20, p.laps)
+            limits.check("path_points", 1 + sim_laps * per_lap, f"mission {clip(geo.name)}",
+                         f"{per_lap:,} per lap x {sim_laps} laps of Sec. 4's alpha_max "
+                         "estimate; give alpha_m to plan without it")
         return estimate_alpha_max(
             route, tmax_s, None, None, cruise_max, tau_s=p.tau_s,
             closed=local.closed, danger=danger, sim_laps=max(20, p.laps), source=source,
@@ -259,11 +288,11 @@ def resolve_new_mission(geo: GeoMission) -> GeoMission:
 
 
 def plan_new_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
-                     source=None) -> PlannedMission:
+                     source=None, limits: Limits = DEFAULT_LIMITS) -> PlannedMission:
     """Plan a mission read from a file (what `plan` runs): defaults resolved and recorded
     (``resolve_new_mission``), then the checks that only a new plan makes. The entropy is
     the cat-map state (x0, y0) or a ``source`` as for ``plan_geo_mission``."""
-    planned = plan_geo_mission(resolve_new_mission(geo), x0, y0, source=source)
+    planned = plan_geo_mission(resolve_new_mission(geo), x0, y0, source=source, limits=limits)
     check_acceptance_radius(planned)
     return planned
 
@@ -320,7 +349,8 @@ def _alpha_does_not_fit(local: LocalMission, tmax_s: float, source,
 
 
 def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 8,
-                 source: str = DEFAULT_SOURCE) -> tuple[PlannedMission, MissionKey]:
+                 source: str = DEFAULT_SOURCE, limits: Limits = DEFAULT_LIMITS
+                 ) -> tuple[PlannedMission, MissionKey]:
     """Plan ``geo`` with a fresh key of entropy ``source`` from the CSPRNG
     (``key.new_key``), drawing again while
     the key does not fit (KeyDoesNotFitError: the mission's alpha is below Sec. 4's alpha_max
@@ -336,7 +366,7 @@ def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 
     for k in range(attempts):
         key = new_key(source).with_start(start_utc)
         try:
-            return plan_new_mission(geo, source=key.entropy()), key
+            return plan_new_mission(geo, source=key.entropy(), limits=limits), key
         except KeyDoesNotFitError:
             if k == attempts - 1:
                 raise
@@ -449,7 +479,7 @@ def planned_from_key(key: MissionKey) -> PlannedMission:
         geo = parse_mission(key.mission, source="key")
     except MissionInputError as exc:
         raise KeyFileError(f"the key's mission is damaged: {exc}") from None
-    return plan_geo_mission(geo, source=key.entropy())
+    return plan_geo_mission(geo, source=key.entropy(), limits=None)
 
 
 def render_outputs(planned: PlannedMission) -> dict[str, str]:
@@ -490,7 +520,7 @@ def write_outputs(planned: PlannedMission, outdir: str | Path) -> list[Path]:
 
     out = Path(outdir)
     files = {out / name: text for name, text in render_outputs(planned).items()}
-    return write_many_atomic(files)
+    return write_many_atomic(files, secret=True)  # the future path: mode 0600
 
 
 def summary(planned: PlannedMission, key: MissionKey) -> dict:
@@ -549,11 +579,11 @@ def fit_capacity(planned: PlannedMission, key: MissionKey, max_items: int):
         # Items grow about linearly with laps: jump close, then step.
         laps = max(1, min(laps - 1, int(laps * max_items / n)))
         geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps))
-        planned = plan_geo_mission(geo, source=key.entropy())
+        planned = plan_geo_mission(geo, source=key.entropy(), limits=None)  # fewer laps
         n = item_count(planned)
     while n <= max_items and laps < laps0:  # step back up to the most laps that fit
         geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps + 1))
-        trial = plan_geo_mission(geo, source=key.entropy())
+        trial = plan_geo_mission(geo, source=key.entropy(), limits=None)  # <= laps asked
         if item_count(trial) > max_items:
             break
         planned, laps, n = trial, laps + 1, item_count(trial)

@@ -237,14 +237,15 @@ def test_geopandas_round_trip_plans_byte_identically(tmp_path, suffix, driver):
     assert str(gdf["known"].dtype) == "float64"  # what made it fail: 1.0, not true
     gis = tmp_path / f"campus{suffix}"
     gdf.to_file(gis, driver=driver, engine="pyogrio")
-    run_cli("keygen", tmp_path / "a.key", check=True)
-    shutil.copy(tmp_path / "a.key", tmp_path / "b.key")
-    run_cli("plan", CAMPUS, "-o", tmp_path / "a", "--key", tmp_path / "a.key", check=True)
+    # a fresh key that fits (plan draws again when one does not), bound to the GeoJSON's
+    # mission; the GIS file's mission must be the same one, or the key would refuse it
+    run_cli("plan", CAMPUS, "-o", tmp_path / "a", check=True)
+    shutil.copy(tmp_path / "a" / "patrol.key", tmp_path / "b.key")
     proc = run_cli("plan", gis, "-o", tmp_path / "b", "--key", tmp_path / "b.key")
     assert proc.returncode == 0, proc.stderr
     for name in ("mission.plan", "mission.waypoints", "path.geojson"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
-    assert (tmp_path / "a.key").read_bytes() == (tmp_path / "b.key").read_bytes()
+    assert (tmp_path / "a" / "patrol.key").read_bytes() == (tmp_path / "b.key").read_bytes()
 
 
 def test_gis_boolean_spellings():
@@ -421,6 +422,7 @@ def test_route_and_area_vertex_limits(tmp_path):
     doc["features"][4]["geometry"]["coordinates"] = [dense.tolist()]
     path = tmp_path / "dense.geojson"
     path.write_text(json.dumps(doc))
-    one_line(run_limited(["plan", path, "-o", tmp_path / "o"], memory_mib=2048, cpu_s=60),
-             str(path), "area vertices", "--limit-area-vertices")
+    one_line(run_limited(["plan", path, "-o", tmp_path / "o", "--limit-input-mb", "64"],
+                         memory_mib=2048, cpu_s=60),
+             str(path), "area vertices to 1,000,016", "--limit-area-vertices")
     assert not (tmp_path / "o").exists()

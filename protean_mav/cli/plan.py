@@ -58,6 +58,7 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     from ..errors import MissionInputError
     from ..geo import load_mission, validate_params
     from ..key import DEFAULT_SOURCE, load_key, parse_start
+    from ..limits import LimitError
     from ..pipeline import (
         bind_key,
         fit_capacity,
@@ -85,20 +86,24 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     key_path = key_path or outdir / "patrol.key"
     creating = not key_path.exists()
     wanted = source or geo.params.source  # the command line over the file
-    if creating:  # a fresh key, drawn again if its laps need more speed than the vehicle has
-        if start_utc:
-            parse_start(start_utc)
-        planned, key = plan_new_key(geo, start_utc or None, source=wanted or DEFAULT_SOURCE)
-    else:
-        key = load_key(key_path)
-        if start_utc and key.start_utc != start_utc:
-            raise MissionInputError("--start can only be set when the key is created")
-        if wanted and wanted != key.source:
-            raise MissionInputError(
-                f"{key_path} is a {key.source} key but source {wanted} was asked for; "
-                "make a new key or drop --source"
-            )
-        planned = plan_new_mission(geo, source=key.entropy())
+    try:
+        if creating:  # a fresh key, drawn again if its laps need more speed than it has
+            if start_utc:
+                parse_start(start_utc)
+            planned, key = plan_new_key(geo, start_utc or None,
+                                        source=wanted or DEFAULT_SOURCE, limits=limits)
+        else:
+            key = load_key(key_path)
+            if start_utc and key.start_utc != start_utc:
+                raise MissionInputError("--start can only be set when the key is created")
+            if wanted and wanted != key.source:
+                raise MissionInputError(
+                    f"{key_path} is a {key.source} key but source {wanted} was asked for; "
+                    "make a new key or drop --source"
+                )
+            planned = plan_new_mission(geo, source=key.entropy(), limits=limits)
+    except LimitError as exc:  # the planner names the mission; the user knows the file
+        raise LimitError(f"{path}: {exc}") from None
     if max_items is not None:
         planned, note = fit_capacity(planned, key, max_items)
         if note:
