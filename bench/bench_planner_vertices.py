@@ -84,7 +84,7 @@ def time_library(n: int, work: Path) -> dict:
         from protean_mav.frame import LocalFrame
         from protean_mav.geo import load_mission
         from protean_mav.pipeline import plan_geo_mission
-    from protean_mav.limits import Limits
+    from protean_mav.mission.limits import Limits
 
     frame = LocalFrame(8.5456, 47.3977)
     pts = route_xy(n)

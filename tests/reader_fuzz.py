@@ -237,8 +237,9 @@ def base_ground_station_files(work: Path) -> tuple[list[str], list[str]]:
     fence, rover and copter."""
     from dataclasses import replace
 
-    from protean_mav.geo import load_mission
-    from protean_mav.pipeline import plan_geo_mission, render_outputs
+    from protean_mav.mission.geojson import load_mission
+    from protean_mav.planning.outputs import render_outputs
+    from protean_mav.planning.plan_mission import plan_geo_mission
 
     plans, wpls = [], []
     for name, vehicle in (("campus_patrol", "rover"), ("case1_octagon", "copter")):
@@ -277,8 +278,8 @@ def run(examples: int, *, derandomize: bool, groups=tuple(GROUPS)) -> dict:
     from hypothesis import HealthCheck, given, settings
 
     from protean_mav.formats.gcs_import import import_mission
-    from protean_mav.formats.mission_file import load_mission_source
-    from protean_mav.geo import load_mission, localize
+    from protean_mav.formats.mission_source import load_mission_source
+    from protean_mav.mission.geojson import load_mission, localize
 
     st, values = strategies()
     work = Path(tempfile.mkdtemp(prefix="reader-fuzz-"))

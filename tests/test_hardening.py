@@ -249,7 +249,7 @@ def test_geopandas_round_trip_plans_byte_identically(tmp_path, suffix, driver):
 
 
 def test_gis_boolean_spellings():
-    from protean_mav.gis import _flag
+    from protean_mav.mission.gis import _flag
 
     for v in (True, 1, 1.0, "1", "true", "TRUE", " yes ", "t", "y"):
         assert _flag(v) is True, v
@@ -363,7 +363,7 @@ def test_a_file_over_the_size_limit_is_not_read(tmp_path):
 
 def _lawnmower(n: int):
     """n route vertices 3 m apart around Zurich, as lon/lat."""
-    from protean_mav.frame import LocalFrame
+    from protean_mav.mission.frame import LocalFrame
 
     k = np.arange(n)
     per_row = 1000
@@ -392,9 +392,9 @@ def test_twenty_thousand_route_vertices_plan_within_a_cpu_bound(tmp_path):
                           "20000"], memory_mib=2048, cpu_s=60),
              "mission items", "--limit-items")
     # limits raised: the library path of `plan` (read, project, plan) within the CPU bound
-    code = ("import sys; from protean_mav.geo import load_mission; "
-            "from protean_mav.pipeline import plan_geo_mission; "
-            "from protean_mav.limits import Limits; "
+    code = ("import sys; from protean_mav.mission.geojson import load_mission; "
+            "from protean_mav.planning.plan_mission import plan_geo_mission; "
+            "from protean_mav.mission.limits import Limits; "
             f"L = Limits(route_vertices=20000, items=100000); g = load_mission({str(path)!r}, L); "
             "p = plan_geo_mission(g, 0.4, 0.644, limits=L); print(len(p.plan.path))")
 

@@ -19,14 +19,13 @@ import pytest
 from upload_helpers import ScriptedVehicle, Sitl, run_cli, sample_items, stderr_lines
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
-from protean_mav.item_builder import fence_items_e7
-from protean_mav.items import deg_to_e7, home_item, with_home_item
 from protean_mav.mavlink.mission_protocol.constants import (
     MAV_MISSION_INVALID,
     MAV_MISSION_INVALID_PARAM1,
-    MAV_MISSION_TYPE_FENCE,
-    MAV_MISSION_TYPE_MISSION,
 )
+from protean_mav.mission.item_builder import fence_items_e7
+from protean_mav.mission.items import deg_to_e7, home_item, with_home_item
+from protean_mav.mission.mavlink_enums import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION
 
 HOME = (8.5456, 47.3977, 408.0)
 MISSION, FENCE = MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE

@@ -61,7 +61,7 @@ def flight_options(f):
     return f
 
 
-#: The --limit-* flags (protean_mav.limits), as (flag, Limits field, what it bounds, scale):
+#: The --limit-* flags (protean_mav.mission.limits), as (flag, Limits field, what it bounds, scale):
 #: the flag's value times scale is the limit.
 LIMIT_OPTIONS = (
     ("--limit-input-mb", "input_bytes", "size of the mission file read, MiB", 2**20),
@@ -76,7 +76,7 @@ LIMIT_OPTIONS = (
 def limit_options(func):
     """Add the --limit-* flags; each arrives as a keyword ``limit_<field>`` (None when
     absent). ``limits_from`` turns them into a ``Limits``."""
-    from ..limits import DEFAULT_LIMITS
+    from ..mission.limits import DEFAULT_LIMITS
 
     for flag, name, what, scale in reversed(LIMIT_OPTIONS):
         default = getattr(DEFAULT_LIMITS, name) // scale
@@ -90,7 +90,7 @@ def limits_from(kw: dict):
     """The ``Limits`` the --limit-* keywords ask for; the keywords are removed from ``kw``."""
     from dataclasses import replace
 
-    from ..limits import DEFAULT_LIMITS
+    from ..mission.limits import DEFAULT_LIMITS
 
     given = {}
     for _flag, name, _what, scale in LIMIT_OPTIONS:

@@ -54,20 +54,16 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
 
-    from ..bundled import resolve
     from ..errors import MissionInputError
-    from ..geo import load_mission, validate_params
-    from ..key import DEFAULT_SOURCE, load_key, parse_start
-    from ..limits import LimitError
-    from ..pipeline import (
-        bind_key,
-        fit_capacity,
-        item_count,
-        plan_new_key,
-        plan_new_mission,
-        render_outputs,
-        summary,
-    )
+    from ..mission.bundled import resolve
+    from ..mission.geojson import load_mission, validate_params
+    from ..mission.limits import LimitError
+    from ..planning.capacity import fit_capacity
+    from ..planning.key import DEFAULT_SOURCE, load_key, parse_start
+    from ..planning.key_binding import bind_key
+    from ..planning.outputs import render_outputs, summary
+    from ..planning.plan_mission import plan_new_key, plan_new_mission
+    from ..planning.planned import item_count
 
     limits = limits_from(overrides)
     if max_items is not None:  # the vehicle's capacity, as told: a plan up to it is wanted

@@ -21,10 +21,10 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MissionInputError
-from ..geo import check_file_size, loads_json, parse_mission
-from ..items import MissionItem
-from ..limits import DEFAULT_LIMITS, Limits
-from ..mavlink.mission_protocol.constants import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
+from ..mission.geojson import check_file_size, loads_json, parse_mission
+from ..mission.items import MissionItem
+from ..mission.limits import DEFAULT_LIMITS, Limits
+from ..mission.mavlink_enums import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
 

@@ -20,8 +20,8 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 from ..errors import MissionInputError, clip
-from ..items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, home_item, wire_problem
-from ..mavlink.mission_protocol.constants import (
+from ..mission.items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, home_item, wire_problem
+from ..mission.mavlink_enums import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_INT,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from ..errors import LinkError, MissionInputError
-from ..items import (
+from ..mission.items import (
     MAX_PLAN_ITEMS,
     MissionItem,
     compare_items,
@@ -22,16 +22,12 @@ from ..items import (
     renumber,
     with_home_item,
 )
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION, TYPE_NAMES
 from .autopilot import Vehicle, find_autopilot
 from .control import StartRecord, start_mission, write_start_file
 from .link import open_link
 from .mission_client import MissionClient, UploadResult
 from .mission_protocol.client import Progress
-from .mission_protocol.constants import (
-    MAV_MISSION_TYPE_FENCE,
-    MAV_MISSION_TYPE_MISSION,
-    TYPE_NAMES,
-)
 
 
 def with_home(
@@ -148,7 +144,7 @@ def run_upload(
     """Find the vehicle, put mission and fence on it as one transaction, optionally verify
     and start it.
 
-    ``source`` is a ``formats.mission_file.MissionSource`` (items, fence, home, outdir);
+    ``source`` is a ``formats.mission_source.MissionSource`` (items, fence, home, outdir);
     the mavlink package does not import formats, so the dependency runs one way.
 
     The transaction (docs/upload.md): the 16-bit counts are checked before anything is

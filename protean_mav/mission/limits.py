@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-from .errors import MissionInputError
+from ..errors import MissionInputError
 
 __all__ = ["DEFAULT_LIMITS", "LimitError", "Limits"]
 

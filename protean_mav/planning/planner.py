@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from ..chaos import CatMapSource
+from ..errors import InfeasibleMissionError, MissionInputError
 from .awg import awg_legs_from_points
-from .chaos import CatMapSource
-from .errors import InfeasibleMissionError, MissionInputError
 from .safety import SafetyFilter
 
 # Point kinds in a plan.

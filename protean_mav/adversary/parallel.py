@@ -1,4 +1,4 @@
-"""One interface for running many independent tasks: ``executor.map(fn, shared, tasks)``.
+"""One interface for running many independent tasks: ``executor.map(fn, shared, tasks)`` (``LocalExecutor``, ``DaskExecutor``).
 
 ``fn(shared, task)`` must be a pure function (a task's random numbers come from the task,
 never from the worker), so every executor returns the same list, in task order:
@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from urllib.parse import urlsplit
 
-from .errors import ProteanError
+from ..errors import ProteanError
 
 _SHARED = None
 

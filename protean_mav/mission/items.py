@@ -13,12 +13,8 @@ import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from .errors import MissionInputError, clip
-from .mavlink.mission_protocol.constants import (
-    MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
-    MAV_MISSION_TYPE_MISSION,
-)
+from ..errors import MissionInputError, clip
+from .mavlink_enums import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_MISSION_TYPE_MISSION
 
 #: MAVLink mission counts and sequence numbers are uint16: at most this many items per plan.
 MAX_PLAN_ITEMS = 65535

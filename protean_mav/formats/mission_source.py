@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import MissionInputError
-from ..items import MissionItem
-from ..limits import DEFAULT_LIMITS, Limits
+from ..mission.items import MissionItem
+from ..mission.limits import DEFAULT_LIMITS, Limits
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
 
