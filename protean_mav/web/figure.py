@@ -26,6 +26,8 @@ COLOURS = {
     "actual": "#0057ff",
 }
 ALPHA = {"danger": 0.25, "obstacle": 0.85, "unknown": 0.35}
+#: The background tiles of ``tiles=True`` (guard.py lets the pages load images from it).
+TILE_PROVIDER = xyz.OpenStreetMap.Mapnik
 
 
 def map_figure(bounds, *, tiles: bool = False, title: str | None = None, height: int = 640):
@@ -44,7 +46,7 @@ def map_figure(bounds, *, tiles: bool = False, title: str | None = None, height:
     fig.yaxis.axis_label = "latitude"
     if tiles:
 
-        fig.add_tile(xyz.OpenStreetMap.Mapnik, retina=False)
+        fig.add_tile(TILE_PROVIDER, retina=False)
     return fig
 
 

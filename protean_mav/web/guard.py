@@ -29,6 +29,8 @@ from urllib.parse import urlsplit
 from tornado import httputil
 from tornado.web import OutputTransform
 
+from .figure import TILE_PROVIDER
+
 __all__ = ["HostGuard", "allowed_hosts", "content_security_policy", "host_allowed",
            "security_headers"]
 
@@ -156,9 +158,7 @@ def tile_origins(tiles: bool) -> tuple[str, ...]:
     """The origin of the background tiles the pages may show (``--tiles``)."""
     if not tiles:
         return ()
-    import xyzservices.providers as xyz
-
-    u = urlsplit(xyz.OpenStreetMap.Mapnik.build_url())
+    u = urlsplit(TILE_PROVIDER.build_url())
     return (f"{u.scheme}://{u.netloc}",)
 
 
