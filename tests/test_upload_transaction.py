@@ -183,6 +183,38 @@ def test_over_65535_fence_items_is_one_line_and_nothing_is_sent(tmp_path):
     assert len(lines) == 1 and "65,535" in lines[0], lines
 
 
+def test_the_16_bit_count_includes_home_only_on_a_vehicle_that_keeps_it():
+    """65,535 mission items fit MAVLink's count on a vehicle that takes the items as they
+    are (it is then the vehicle's room that refuses them); on ArduPilot home goes in as item
+    0, 65,536 items, refused before one MISSION_COUNT is sent. In-process (run_upload over
+    the pymavlink backend): a CLI run would spend seconds parsing an 11 MB .plan."""
+    import time
+
+    from protean_mav.errors import LinkError, MissionInputError
+    from protean_mav.formats.mission_source import MissionSource
+    from protean_mav.mavlink.upload import PymavlinkBackend, run_upload
+
+    full = MissionSource("full.plan", ".", tuple(sample_items(1)) * 65_535, (), HOME)
+
+    def upload_full(v):
+        be = PymavlinkBackend(v.url, deadline=time.monotonic() + 20)
+        try:
+            run_upload(full, be)
+        finally:
+            be.close()
+
+    with ScriptedVehicle("no_space", capacity=100, plans=old_plans()) as v:
+        with pytest.raises(LinkError, match="no room for 65535 items"):
+            upload_full(v)
+        holds_old(v)
+        assert 65_535 in v.counts_seen, v.counts_seen
+    with ScriptedVehicle(autopilot=ARDUPILOT, plans=old_plans(ardupilot=True)) as v:
+        with pytest.raises(MissionInputError, match="65,536 items.*nothing was sent"):
+            upload_full(v)
+        holds_old(v, ardupilot=True)
+        assert v.counts_seen == []
+
+
 @pytest.mark.slow
 def test_protean_sitl_keeps_old_mission_and_fence_when_the_fence_has_no_room(tmp_path):
     old = tmp_path / "old"

@@ -166,12 +166,13 @@ def run_upload(
     def bar(label):
         return progress_factory(label) if progress_factory else None
 
-    check_plan_sizes(len(source.items) + 1, len(source.fence))  # before any connection
+    check_plan_sizes(len(source.items), len(source.fence))  # before any connection
     vehicle = backend.connect(heartbeat_timeout_s)
     say(f"found {vehicle.describe()}"
         + (", home goes in item 0" if vehicle.home_is_item0 else ""))
     items = with_home(source.items, vehicle, source.home_lonlat_alt)
     fence = renumber(source.fence, MAV_MISSION_TYPE_FENCE)
+    check_plan_sizes(len(items), len(fence))  # ArduPilot's home item included
     check_fence_fits(fence, vehicle)
 
     tx = _Transaction(backend, vehicle, say, bar)
@@ -218,7 +219,7 @@ def run_upload(
 
 def check_plan_sizes(mission_items: int, fence_items: int) -> None:
     """MAVLink's MISSION_COUNT is 16-bit: refuse a plan over 65,535 items before anything
-    is sent (``mission_items`` counts the home item ArduPilot keeps at 0)."""
+    is sent (as uploaded: with the home item ArduPilot keeps at 0)."""
     for name, n in (("mission", mission_items), ("fence", fence_items)):
         if n > MAX_PLAN_ITEMS:
             raise MissionInputError(
