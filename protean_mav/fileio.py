@@ -106,18 +106,19 @@ def _reason(exc: OSError, target: Path) -> str:
     return exc.strerror or exc.__class__.__name__
 
 
-def secret_file_problem(path: str | os.PathLike) -> str | None:
+def secret_file_problem(path: str | os.PathLike, *, private: bool = True) -> str | None:
     """Why a secret file (a key, a token) should not be trusted, as a sentence with the fix;
     None when it is fine.
 
-    As OpenSSH judges its private keys: readable by its owner only; owned by the user
-    running us (or by root, who can change any file anyway); and in no folder that another
-    user may write to - one writable by all without the sticky bit (as /tmp has) lets anyone
-    rename the key away and put their own in its place. Every folder up to / is checked.
+    As OpenSSH judges its private keys: readable by its owner only (unless not
+    ``private``: a key sealed with age may be read by others); owned by the user running us
+    (or by root, who can change any file anyway); and in no folder that another user may
+    write to - one writable by all without the sticky bit (as /tmp has) lets anyone rename
+    the key away and put their own in its place. Every folder up to / is checked.
     """
     p = Path(path)
     st = os.stat(p)
-    if st.st_mode & 0o077:
+    if private and st.st_mode & 0o077:
         return f"{p} is readable by others; run: chmod 600 {p}"
     me = os.geteuid()
     if st.st_uid not in (me, 0):

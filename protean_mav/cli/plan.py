@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from .key_access import key_access_options
 from .options import limit_options, limits_from, mission_parameter_options
 
 
@@ -21,6 +22,7 @@ Examples:
   protean-mav plan missions/case1_octagon.geojson -o out/paper --source catmap
   protean-mav plan field/area.gpkg -o out/field      # GeoPackage, Shapefile, KML: gis extra
   protean-mav plan area.geojson -o out/a --max-accel 1.5 --max-yaw-rate 60 --speed-reserve 20
+  protean-mav plan area.geojson -o out/a --passphrase   # the key encrypted (age scrypt)
 
 MISSION is GeoJSON, or (with `pip install 'protean-mav[gis]'`) a GeoPackage, Shapefile
 or KML file whose features carry a `role` attribute or sit in one layer per role.
@@ -29,7 +31,10 @@ Mission Planner / MAVProxy), OUTDIR/path.geojson (any GIS), and the secret key
 (OUTDIR/patrol.key unless --key names one; mode 0600). Same key + same mission gives
 byte-identical files. The schedule allies replay is, by default, the vehicle's
 kinematics (its limits, or the autopilot's defaults) flying the mission; the timing and
-limits used are recorded in the key and shown by --json.
+limits used are recorded in the key and shown by --json. With --passphrase the key is
+written encrypted (age -d reads it back with the passphrase); an encrypted --key is read
+with its passphrase (or --identity) and, when plan binds the mission to it, written back
+encrypted the same way: the plaintext never reaches the disk.
 The --limit-* flags bound what one mission file may ask for (a file of 16 MiB, 10,000
 route and 10,000 area vertices, 1,000,000 path points, 10,000 mission items by default):
 a mission over one is refused in one line naming the flag that raises it, before the
@@ -48,18 +53,24 @@ they hold the future path.""",
 @click.option("--source", type=click.Choice(["keyed", "catmap"]),
               help="Entropy source of a new key: keyed (HMAC-SHA256, the default) or the "
                    "paper's catmap (falls to a state-recovery attack, docs/adversary.md).")
+@click.option("--passphrase", is_flag=True,
+              help="Write the key encrypted under a passphrase (asked twice on the terminal, "
+                   "or --passphrase-file / $PROTEAN_MAV_PASSPHRASE).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @limit_options
-def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **overrides):
+@key_access_options
+def command(mission, outdir, key_path, max_items, start_utc, source, passphrase, as_json, unlock,
+            **overrides):
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
 
+    from ..encryption import Protection
     from ..errors import MissionInputError
     from ..mission.bundled import resolve
     from ..mission.geojson import load_mission, validate_params
     from ..mission.limits import LimitError
     from ..planning.capacity import fit_capacity
-    from ..planning.key import DEFAULT_SOURCE, load_key, parse_start
+    from ..planning.key import DEFAULT_SOURCE, key_file_bytes, open_key, parse_start
     from ..planning.key_binding import bind_key
     from ..planning.outputs import render_outputs, summary
     from ..planning.plan_mission import plan_new_key, plan_new_mission
@@ -82,14 +93,25 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     key_path = key_path or outdir / "patrol.key"
     creating = not key_path.exists()
     wanted = source or geo.params.source  # the command line over the file
+    seal: Protection | None = None  # how the key file is written: plaintext, or sealed
+    sealed_to_recipients = encrypting = False
     try:
         if creating:  # a fresh key, drawn again if its laps need more speed than it has
             if start_utc:
                 parse_start(start_utc)
+            if passphrase:  # asked before the planning, not after
+                seal = Protection(passphrase=unlock.new_passphrase(key_path))
             planned, key = plan_new_key(geo, start_utc or None,
                                         source=wanted or DEFAULT_SOURCE, limits=limits)
         else:
-            key = load_key(key_path)
+            kf = open_key(key_path, unlock)
+            key, seal = kf.key, kf.protection  # a passphrase key is sealed again with its own
+            sealed_to_recipients = kf.sealed and seal is None
+            if sealed_to_recipients and (key.mission is None or passphrase):
+                _refuse_rewrite(key_path)  # binding it would rewrite it
+            encrypting = passphrase and not kf.sealed  # --passphrase on a plaintext key
+            if encrypting:
+                seal = Protection(passphrase=unlock.new_passphrase(key_path))
             if start_utc and key.start_utc != start_utc:
                 raise MissionInputError("--start can only be set when the key is created")
             if wanted and wanted != key.source:
@@ -107,23 +129,36 @@ def command(mission, outdir, key_path, max_items, start_utc, source, as_json, **
     limits.check("items", item_count(planned), str(path),
                  f"{planned.geo.params.laps} lap(s); --max-items N flies fewer laps to fit N")
     key, changed = bind_key(key, planned)
+    rewrite = creating or changed or encrypting
+    if sealed_to_recipients and changed:
+        _refuse_rewrite(key_path)
     outputs = render_outputs(planned)
 
     from ..fileio import write_many_atomic
 
     # The mission files and the key in one atomic batch: a failure writes none of them
     # (never a mission without its key). All are secret: the files hold the future path.
-    files = {outdir / name: text for name, text in outputs.items()}
-    if creating or changed:
-        files[key_path] = key.to_json()  # what key.save_key writes
+    files: dict[Path, str | bytes] = {outdir / name: text for name, text in outputs.items()}
+    if rewrite:
+        files[key_path] = key_file_bytes(key, seal)  # what key.save_key writes
     write_many_atomic(files, secret=True)
 
     info = summary(planned, key)
+    info["key_encrypted"] = seal is not None or sealed_to_recipients
     info["files"] = [str(outdir / n) for n in outputs] + [str(key_path)]
     if as_json:
         click.echo(json.dumps(info, indent=2, sort_keys=True))
     else:
         _print_human(info, sys.stdout)
+
+
+def _refuse_rewrite(key_path) -> None:
+    from ..errors import KeyFileError
+
+    raise KeyFileError(
+        f"{key_path} is encrypted to recipients, and planning this mission would rewrite it, "
+        "which only their public keys can seal again: plan with your own key (plaintext or "
+        "--passphrase), then `protean-mav key share` it; nothing written")
 
 
 def _print_human(info: dict, out) -> None:
@@ -138,7 +173,8 @@ def _print_human(info: dict, out) -> None:
         f"alpha          {info['alpha_m']:g} m" + (" (chosen)" if info["alpha_selected"] else ""),
         f"source         {info['source']}",
         f"metrics        MAE {m['mae_m']:.4f} m, MAA {m['maa_rad']:.4f} rad, ANDC {m['andc_per_s']:.4f}/s, RA {m['ra']}",
-        f"key            fingerprint {info['key_fingerprint']}",
+        f"key            fingerprint {info['key_fingerprint']}"
+        + (" (encrypted)" if info["key_encrypted"] else ""),
     ]
     lines += [f"wrote          {f}" for f in info["files"]]
     out.write("\n".join(lines) + "\n")

@@ -8,6 +8,8 @@ from typing import Any
 
 import click
 
+from .key_access import key_access_options
+
 
 @click.command(
     "upload",
@@ -74,8 +76,9 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
               help="Mission key for --keep-time (default: OUTDIR/patrol.key).")
 @click.option("--no-signing-warning", "quiet_unsigned", is_flag=True,
               help="Do not warn that the link is unsigned (no --signing-key).")
+@key_access_options
 def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system,
-            via, no_set_params, restore, keep_time, key_path, quiet_unsigned):
+            via, no_set_params, restore, keep_time, key_path, quiet_unsigned, unlock):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
     deadline = time.monotonic() + timeout_s
     from ..errors import MissionInputError
@@ -97,7 +100,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
     if keep_time:
         from ..planning.replay import Replay
 
-        replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key")
+        replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key", None, unlock)
         _check_key_matches(replay, src)
     key = None
     if signing_key is not None:
@@ -155,7 +158,8 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
 
             started = be.start(report.uploaded_items, log=say)
             start_file = write_start_file(src, report.vehicle, started, len(report.uploaded_items))
-            say(f"mission started at {started.started_iso} (recorded in {start_file})")
+            say(f"mission started at {started.started_iso} ({started.start.clock_name}; "
+                f"recorded in {start_file})")
         click.echo(f"protean-mav: done: {report.mission.count} mission items"
                    + (f", {report.fence.count} fence items" if report.fence else "")
                    + (", verified" if report.verified else "")
@@ -165,7 +169,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             from ..planning.replay import Replay
 
             assert replay is not None and started is not None  # --keep-time needs --start
-            replay = Replay(replay.planned, started.started_iso)
+            replay = Replay(replay.planned, started.start)
             run_keeper(link_be.link, report.vehicle, replay)
     finally:
         be.close()

@@ -20,10 +20,13 @@ Examples:
 
 \b
 The start time comes from --start, from the start.json that `upload --start` wrote
-(--start-file OUTDIR or FILE), or else from the key. On a terminal the view is redrawn;
-otherwise one JSON line per tick is printed (t_utc, t_s, predicted, actual, error_m,
-behind_s: seconds behind the key's timetable, negative ahead) and
-a final {"summary": ...} line. --ghost sends the prediction as a second MAVLink vehicle
+(--start-file OUTDIR or FILE), or else from the key. Where the vehicle should be is read
+on the vehicle's own clock: its GPS time (SYSTEM_TIME), else its boot clock since the start
+start.json recorded on it; this machine's clock only as a last resort ("clock" says which).
+A clock here more than 1 s off the vehicle's GPS time is reported once on stderr. On a
+terminal the view is redrawn; otherwise one JSON line per tick is printed (t_utc, t_s,
+clock, predicted, actual, error_m, behind_s: seconds behind the key's timetable, negative
+ahead) and a final {"summary": ...} line. --ghost sends the prediction as a second MAVLink vehicle
 (system id 241 unless --ghost-sysid; HEARTBEAT + GLOBAL_POSITION_INT) for QGroundControl
 or MAVProxy. Ctrl-C stops.""",
 )
@@ -39,7 +42,7 @@ or MAVProxy. Ctrl-C stops.""",
 @click.option("--timeout", "timeout_s", type=click.FloatRange(min=1.0), default=15.0,
               show_default=True, help="How long to wait for the vehicle's heartbeat, s.")
 def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, duration_s,
-            rate_hz, signing_key, target_system, timeout_s):
+            rate_hz, signing_key, target_system, timeout_s, unlock):
     """Live view of a vehicle's actual position against the key's prediction."""
     import json
     import sys
@@ -49,7 +52,7 @@ def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, 
     from ..mavlink.watch import MissionWatch
     from ..planning.replay import replay_for_flight
 
-    replay = replay_for_flight(key_path, start_utc, start_file)
+    replay = replay_for_flight(key_path, start_utc, start_file, unlock)
     key = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key

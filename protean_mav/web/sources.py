@@ -12,8 +12,9 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
-from ..mission.start_time import read_start_file
+from ..mission.start_time import MissionStart, read_start
 from ..planning.key import load_key
 from ..planning.key_binding import planned_from_key
 from ..planning.outputs import render_outputs
@@ -31,8 +32,9 @@ class LoadedMission:
     system_id: int | None  # the vehicle start.json names, if any
 
 
-def load_mission(path: str | Path) -> LoadedMission:
-    """The mission of an output folder of ``plan`` or of a key file."""
+def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMission:
+    """The mission of an output folder of ``plan`` or of a key file (opened with ``unlock``
+    when encrypted)."""
 
     p = Path(path)
     if p.is_dir():
@@ -44,7 +46,7 @@ def load_mission(path: str | Path) -> LoadedMission:
         key_path = p
     else:
         raise MissionInputError(f"{p}: no such output folder or key file")
-    key = load_key(key_path)
+    key = load_key(key_path, unlock)
     planned = planned_from_key(key)
     folder = key_path.parent
     plan_file = folder / "mission.plan"
@@ -56,10 +58,11 @@ def load_mission(path: str | Path) -> LoadedMission:
         if on_disk != render_outputs(planned)["mission.plan"]:
             raise KeyFileError(f"{key_path} is the key of another mission than {plan_file}; "
                                "re-plan, or give the right key")
-    start, system_id = None, None
+    start: MissionStart | None = None
+    system_id = None
     start_file = folder / "start.json"
     if start_file.is_file():
-        start, _ = read_start_file(start_file)
+        start = read_start(start_file)
         try:
             system_id = int(json.loads(start_file.read_text())["vehicle"]["system_id"])
         except (KeyError, TypeError, ValueError):
