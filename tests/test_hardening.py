@@ -77,6 +77,17 @@ def test_outputs_that_show_the_future_path_are_0600(tmp_path):
     assert _mode(page) == 0o600
 
 
+def test_the_sitl_track_is_0600(tmp_path):
+    """protean-sitl --track records the path a mission flies: the future path of the real
+    vehicle flying the same mission (main wrote it 0644 whatever the umask)."""
+    from protean_mav.sitl.track import TrackWriter
+
+    w = TrackWriter(str(tmp_path / "flown.csv"))
+    w.row(0.0, 47.3977, 8.5456, 0.0, 1.0, 1)
+    w.finish()
+    assert _mode(tmp_path / "flown.csv") == 0o600
+
+
 def test_a_stricter_umask_is_honoured_and_other_files_follow_it(tmp_path):
     """Under umask 0277 a secret is 0400; a file that reveals nothing (import's mission
     GeoJSON) gets 0666 less the umask (0640 under 027), not a forced 0644."""
@@ -291,6 +302,38 @@ def test_a_key_in_a_folder_anyone_may_write_is_refused(tmp_path, bound_key):
     assert run_cli("replay", key, "--at", "1").returncode == 0
     shared.chmod(0o700)
     assert run_cli("replay", key, "--at", "1").returncode == 0
+
+
+def test_an_encrypted_key_may_be_read_by_others_but_not_swapped(tmp_path, bound_key):
+    """A key sealed with age (issue 20) is made to travel, so its mode is free; but anyone
+    can seal a key of their own to the user's recipient, so it too must not sit in a folder
+    another user may write to; nor may the identity that opens it."""
+    import pyrage
+
+    me = pyrage.x25519.Identity.generate()
+    private = tmp_path / "private"
+    private.mkdir(mode=0o700)
+    ident = private / "me.age-identity"
+    ident.write_text(f"{me}\n")
+    ident.chmod(0o600)
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    key = shared / "patrol.key.age"
+    key.write_bytes(pyrage.encrypt(bound_key.read_bytes(), [me.to_public()]))
+    key.chmod(0o644)
+    assert run_cli("replay", key, "--at", "1", "--identity", ident).returncode == 0
+    shared.chmod(0o777)
+    try:
+        line = one_line(run_cli("replay", key, "--at", "1", "--identity", ident),
+                        "anyone may write", "chmod o-w")
+        assert str(shared) in line and line.startswith(f"protean-mav: error: key {key}")
+        shared.chmod(0o755)
+        private.chmod(0o777)
+        one_line(run_cli("replay", key, "--at", "1", "--identity", ident),
+                 f"identity {ident}", "anyone may write")
+    finally:
+        shared.chmod(0o755)
+        private.chmod(0o700)
 
 
 def test_the_owner_and_folder_rule(tmp_path):
