@@ -10,6 +10,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from protean_mav.fileio import output_mode
 from protean_mav.formats.track_csv import sitl_header, sitl_row
 
 HEADER = sitl_header()  # the one track CSV module's vehicle layout
@@ -23,7 +24,9 @@ class TrackWriter:
         fd, self._tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
                                          dir=target.parent)
         self._fh = os.fdopen(fd, "w", encoding="utf-8")
-        os.fchmod(self._fh.fileno(), 0o644)
+        # the path flown in simulation is the one the vehicle will fly: secret, as the
+        # `simulate` track is (0600, or stricter by the umask)
+        os.fchmod(self._fh.fileno(), output_mode(secret=True))
         self._fh.write(HEADER)
 
     def row(self, t_s: float, lat: float, lon: float, alt: float, speed_mps: float,
