@@ -15,25 +15,22 @@ import subprocess
 import urllib.error
 
 import pytest
-from upload_helpers import REPO, run_cli
-from web_helpers import Serve, browser_page, needs_chromium, one_line_error
+from upload_helpers import run_cli
+from web_helpers import (
+    Serve,
+    browser_page,
+    needs_chromium,
+    one_line_error,
+    planned_campus,
+    serve_args,
+)
 
 from protean_mav.web.access import TokenAuth, load_or_create_token
 
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
-    d = tmp_path_factory.mktemp("access") / "alpha"
-    p = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o", str(d))
-    assert p.returncode == 0, p.stderr
-    return d
-
-
-def serve_args(planned, *extra):
-    # udpout to the discard port: a link that never answers (no vehicle is needed here);
-    # port 0 in case a start that should be refused is not
-    return ("--connect", "udpout:127.0.0.1:9", "--key", str(planned), "--duration", "60",
-            "--port", "0", *extra)
+    return planned_campus(tmp_path_factory, "access")
 
 
 def status_of(srv, path, headers=None, context=None) -> int:

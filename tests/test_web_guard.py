@@ -13,8 +13,7 @@ import json
 from urllib.parse import quote, urlsplit
 
 import pytest
-from upload_helpers import REPO, run_cli
-from web_helpers import Serve, browser_page, needs_chromium
+from web_helpers import Serve, browser_page, needs_chromium, planned_campus, serve_args
 
 from protean_mav.web.access import _next_path
 from protean_mav.web.guard import allowed_hosts, host_allowed
@@ -24,16 +23,7 @@ EVIL = "evil.example"
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
-    d = tmp_path_factory.mktemp("guard") / "alpha"
-    p = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o", str(d))
-    assert p.returncode == 0, p.stderr
-    return d
-
-
-def serve_args(planned, *extra):
-    # udpout to the discard port: a link that never answers (no vehicle is needed here)
-    return ("--connect", "udpout:127.0.0.1:9", "--key", str(planned), "--duration", "60",
-            *extra)
+    return planned_campus(tmp_path_factory, "guard")
 
 
 def raw(srv, path: str, host: str, method: str = "GET", body: str | None = None,

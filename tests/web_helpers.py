@@ -16,7 +16,7 @@ from contextlib import contextmanager
 from urllib.parse import urlparse
 
 import pytest
-from upload_helpers import REPO
+from upload_helpers import REPO, run_cli
 
 CHROMIUM = "/usr/bin/chromium"
 # The flags that keep chromium from calling home on a machine with no network
@@ -164,3 +164,18 @@ class Serve:
 
     def __exit__(self, *exc):
         self.stderr = self.close()
+
+
+def planned_campus(tmp_path_factory, name: str):
+    """The bundled campus patrol planned into a fresh folder (what a served key points at)."""
+    d = tmp_path_factory.mktemp(name) / "alpha"
+    p = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o", str(d))
+    assert p.returncode == 0, p.stderr
+    return d
+
+
+def serve_args(planned, *extra):
+    """`serve` arguments for one key and a link that never answers (udpout to the discard
+    port: no vehicle is needed); port 0 in case a start that should be refused is not."""
+    return ("--connect", "udpout:127.0.0.1:9", "--key", str(planned), "--duration", "60",
+            "--port", "0", *extra)
