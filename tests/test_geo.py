@@ -204,9 +204,9 @@ def test_unknown_role_is_named():
 
 
 @pytest.mark.parametrize("role,gtype,coords,expected", [
-    ("patrol", "Point", [0, 0], "a patrol must be a LineString or Polygon, got Point"),
+    ("patrol", "Point", [0, 0], "a patrol must be a LineString or Polygon, got 'Point'"),
     ("danger", "LineString", [[0, 0], [1, 1]], "a danger area must be a Polygon or MultiPolygon"),
-    ("obstacle", "Point", [0, 0], "an obstacle area must be a Polygon or MultiPolygon, got Point"),
+    ("obstacle", "Point", [0, 0], "an obstacle area must be a Polygon or MultiPolygon, got 'Point'"),
     # a single-part MultiPolygon is read as its part (QGIS exports so); two parts are not one
     ("boundary", "MultiPolygon", [box(0, 0, 1, 1), box(2, 0, 3, 1)],
      "MultiPolygon has 2 parts; the boundary must be one Polygon"),
