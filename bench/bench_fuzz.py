@@ -4,7 +4,8 @@ The same properties as tests/test_reader_fuzz.py (tests/reader_fuzz.py says what
 case must do: read, or fail in one sane line naming the file, no warning printed, nothing
 left behind by the CLI, at most 10 s of CPU per case), each group in its own process with
 the same address-space and CPU caps, ``--examples`` (default 20,000) per fuzz function
-times the group's share: about 60,000 cases, against 3,000 in CI. Prints a Markdown block
+times the group's share: about 60,000 cases, against 3,000 in CI, and lists grown to 10^5
+entries as well (``--huge``; CI grows them to 12,000). Prints a Markdown block
 for BENCHMARKS.md: cases, wall time, the slowest case, the peak resident memory.
 
     python -m bench.bench_fuzz [--examples 20000]
@@ -36,7 +37,8 @@ def main(argv=None) -> int:
         t0 = time.monotonic()
         proc = subprocess.run([sys.executable, str(ROOT / "tests" / "reader_fuzz.py"),
                                "--examples", str(args.examples), "--groups", group,
-                               "--random"], capture_output=True, text=True, cwd=ROOT)
+                               "--random", "--huge"], capture_output=True, text=True,
+                              cwd=ROOT)
         wall = time.monotonic() - t0
         if proc.returncode:
             failed.append(group)
@@ -47,7 +49,8 @@ def main(argv=None) -> int:
     lines = [f"### Fuzz suite over the mission readers ({date.today().isoformat()})", "",
              f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
              f"{platform.python_version()}; `python -m bench.bench_fuzz --examples "
-             f"{args.examples}` (random seeds); load average {load:.1f} at the start, "
+             f"{args.examples}` (random seeds, lists grown to 10^5); load average "
+             f"{load:.1f} at the start, "
              f"{os.getloadavg()[0]:.1f} at the end.", "",
              "| readers | cases | wall s | slowest case, CPU s (bound) | peak RSS MiB "
              "(address-space cap) |", "|---|---|---|---|---|"]

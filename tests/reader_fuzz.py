@@ -5,7 +5,8 @@ Readers: GeoJSON missions (``geo.load_mission``, then ``localize``), ground-stat
 ``mission_file.load_mission_source`` as `upload` does), and GIS files (GeoPackage and KML
 through ``gis``). Inputs are the bundled missions and files planned from them, mutated:
 values replaced by hostile ones (400-digit and 1e999 numbers, NaN, wrong types, 100 kB
-strings), members deleted, lists grown to 10^5 entries, bytes flipped, text cut.
+strings), members deleted, lists grown to 12,000 entries (10^5 with ``--huge``, as the
+bench runs it), bytes flipped, text cut.
 
 Every case must either read, or fail with a ``ProteanError`` whose message is one line of
 at most ``MAX_MESSAGE_CHARS`` characters naming the file. Anything else - a traceback, a
@@ -47,6 +48,11 @@ MEMORY_LIMIT_BYTES = 1536 * 2**20  # address space of the whole fuzz process
 CPU_LIMIT_S = 1800  # CPU seconds of the whole process (the bench's long run included)
 CASE_CPU_S = 10.0  # CPU seconds any one case may take (a 16 MiB file decodes in ~2 s here)
 MAX_MESSAGE_CHARS = 600  # errors.MAX_MESSAGE_CHARS: the longest error line
+#: The lengths a list of a JSON document grows to. 12,000 is over every default vertex limit
+#: (10,000), so CI reaches each refusal; --huge (the bench) grows them to 10^5 as well:
+#: with those, 300 GeoJSON examples took 7.6 s of CPU here, 5.6 s without.
+GROW_SIZES = [2, 300, 12_000]
+HUGE_GROW_SIZES = [2, 300, 20_000, 100_000]
 
 
 def set_limits() -> None:
@@ -80,20 +86,17 @@ BIG = "x" * 100_000
 
 def dump(obj) -> str:
     """JSON text of ``obj`` with ``Raw`` tokens as they are and NaN/inf as Python writes
-    them (json's C encoder, then the raw tokens put in place of their markers)."""
+    them (json's C encoder, meeting a ``Raw`` only through ``default``, then the raw tokens
+    put in place of their markers)."""
     raws: list[str] = []
 
     def mark(o):
         if isinstance(o, Raw):
             raws.append(o.text)
             return f"\u0001raw{len(raws) - 1}\u0001"
-        if isinstance(o, dict):
-            return {str(k): mark(v) for k, v in o.items()}
-        if isinstance(o, list | tuple):
-            return [mark(v) for v in o]
-        return o
+        raise TypeError(f"{type(o).__name__} is not JSON")
 
-    text = json.dumps(mark(obj))
+    text = json.dumps(obj, default=mark)
     for i, raw in enumerate(raws):
         text = text.replace(f'"\\u0001raw{i}\\u0001"', raw, 1)
     return text
@@ -114,32 +117,38 @@ def strategies():
     return st, values
 
 
-def _slots(obj, out=None):
-    """Every (container, key) of a JSON tree: where a mutation may land."""
-    if out is None:
-        out = []
-    if isinstance(obj, dict):
-        for k in list(obj):
-            out.append((obj, k))
-            _slots(obj[k], out)
-    elif isinstance(obj, list):
-        for i in range(len(obj)):
-            out.append((obj, i))
-            _slots(obj[i], out)
-    return out
+def _slot(draw, st, doc):
+    """A (container, key) of a JSON tree where a mutation lands, found by a walk from the
+    root (a few draws, whatever the size of the tree): at each level a child at random, the
+    walk going on into a container child 7 times in 10, so deep values (coordinates, item
+    params) are reached as well as top-level members. None for an empty tree."""
+    node = doc
+    while True:
+        n = len(node)
+        if not n:
+            return None
+        i = draw(st.integers(0, n - 1))
+        key = list(node)[i] if isinstance(node, dict) else i
+        child = node[key]
+        if isinstance(child, dict | list) and child and draw(st.integers(0, 9)) >= 3:
+            node = child
+            continue
+        return node, key
 
 
 def mutated(st, values, bases):
     """A base document with 1-4 mutations: replace, delete, grow, duplicate, wrap."""
 
+    texts = [json.dumps(b) for b in bases]  # json.loads copies them in C, deepcopy does not
+
     @st.composite
     def build(draw):
-        doc = copy.deepcopy(draw(st.sampled_from(bases)))
+        doc = json.loads(draw(st.sampled_from(texts)))
         for _ in range(draw(st.integers(1, 4))):
-            slots = _slots(doc)
-            if not slots:
+            slot = _slot(draw, st, doc)
+            if slot is None:
                 break
-            container, key = slots[draw(st.integers(0, len(slots) - 1))]
+            container, key = slot
             op = draw(st.sampled_from(["replace", "replace", "replace", "delete", "grow",
                                        "dup", "wrap"]))
             if op == "replace":
@@ -147,7 +156,7 @@ def mutated(st, values, bases):
             elif op == "delete":
                 del container[key]
             elif op == "grow" and isinstance(container[key], list) and container[key]:
-                n = draw(st.sampled_from([2, 300, 20_000, 100_000]))
+                n = draw(st.sampled_from(GROW_SIZES))
                 container[key] = (container[key] * (n // len(container[key]) + 1))[:n]
             elif op == "dup" and isinstance(container, list):
                 container.insert(key, copy.deepcopy(container[key]))
@@ -354,7 +363,9 @@ def run(examples: int, *, derandomize: bool, groups=tuple(GROUPS)) -> dict:
                 rows[r].append(draw(st.sampled_from(RAW_NUMBERS)))
             if not rows:
                 rows = [[""]]
-        return "\n".join("\t".join(r) for r in rows) + "\n"
+        lines: dict[int, str] = {}  # a grown row is one list repeated: joined once
+        return "\n".join(lines.get(id(r)) or lines.setdefault(id(r), "\t".join(r))
+                         for r in rows) + "\n"
 
     @conf(n("ground-station"))
     @given(wpl_texts())
@@ -495,7 +506,11 @@ def main(argv=None) -> int:
     ap.add_argument("--random", action="store_true", help="a random seed (default: fixed)")
     ap.add_argument("--groups", default=",".join(GROUPS),
                     help=f"comma-separated, of {', '.join(GROUPS)} (default: all)")
+    ap.add_argument("--huge", action="store_true",
+                    help="grow lists to 10^5 entries too (HUGE_GROW_SIZES; the bench)")
     args = ap.parse_args(argv)
+    if args.huge:
+        GROW_SIZES[:] = HUGE_GROW_SIZES
     set_limits()
     os.environ.setdefault("MPLBACKEND", "Agg")
     warnings.filterwarnings("ignore", module="hypothesis")  # its notes on large reprs
