@@ -53,6 +53,14 @@ def run_limited(args, *, memory_mib: int, cpu_s: int, cwd=None):
                           preexec_fn=limit)
 
 
+@pytest.fixture(scope="module")
+def campus_out(tmp_path_factory):
+    """The campus patrol planned once for the tests that only read its files."""
+    out = tmp_path_factory.mktemp("campus") / "out"
+    run_cli("plan", CAMPUS, "-o", out, check=True)
+    return out
+
+
 # -- finding 4: outputs that reveal the future path are private -------------------------------
 
 
@@ -60,9 +68,8 @@ def _mode(path) -> int:
     return stat.S_IMODE(path.stat().st_mode)
 
 
-def test_outputs_that_show_the_future_path_are_0600(tmp_path):
-    out = tmp_path / "out"
-    run_cli("plan", CAMPUS, "-o", out, check=True)
+def test_outputs_that_show_the_future_path_are_0600(tmp_path, campus_out):
+    out = campus_out
     for name in ("mission.plan", "mission.waypoints", "path.geojson", "patrol.key"):
         assert _mode(out / name) == 0o600, name
     series = tmp_path / "series.jsonl"
@@ -152,10 +159,8 @@ def test_signed_upload_does_not_warn(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def a_plan(tmp_path_factory):
-    out = tmp_path_factory.mktemp("plan") / "out"
-    run_cli("plan", CAMPUS, "-o", out, check=True)
-    return json.loads((out / "mission.plan").read_text())
+def a_plan(campus_out):
+    return json.loads((campus_out / "mission.plan").read_text())
 
 
 def _import_plan(tmp_path, doc, raw=None):
@@ -192,22 +197,20 @@ def test_broken_plan_files_are_one_line(tmp_path, a_plan, case, words):
     one_line(proc, src, *words)
 
 
-def test_unwritable_outputs_are_one_line_and_write_nothing(tmp_path):
+def test_unwritable_outputs_are_one_line_and_write_nothing(tmp_path, campus_out):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     before = snapshot(tmp_path)
     one_line(run_cli("plan", CAMPUS, "-o", blocker / "out"), "cannot write", "is a file")
     one_line(run_cli("keygen", blocker / "k.key"), "cannot write", "is a file")
-    out = tmp_path / "ok"
-    run_cli("plan", CAMPUS, "-o", out, check=True)
-    one_line(run_cli("import", out / "mission.plan", "-o", blocker / "area.geojson",
+    one_line(run_cli("import", campus_out / "mission.plan", "-o", blocker / "area.geojson",
                      "--tmax", "600"), "cannot write", "is a file")
     # plan --key into a folder that cannot exist: no mission without its key, no folder
     fresh = tmp_path / "fresh"
     one_line(run_cli("plan", CAMPUS, "-o", fresh, "--key", blocker / "x.key"),
              "cannot write", "is a file")
     assert not fresh.exists()
-    assert {k: v for k, v in snapshot(tmp_path).items() if not k.startswith("ok/")} == before
+    assert snapshot(tmp_path) == before
 
 
 def test_a_huge_bad_value_is_quoted_short(tmp_path):
@@ -240,7 +243,7 @@ def test_a_route_vertex_at_the_pole_names_the_file(tmp_path):
 
 
 @pytest.mark.parametrize("suffix, driver", [(".gpkg", "GPKG"), (".kml", "KML")])
-def test_geopandas_round_trip_plans_byte_identically(tmp_path, suffix, driver):
+def test_geopandas_round_trip_plans_byte_identically(tmp_path, campus_out, suffix, driver):
     """The campus mission saved by geopandas/pyogrio (known: float 1.0/NaN in a column
     with nulls; KML text) plans exactly what the GeoJSON plans, with the same key."""
     gpd = pytest.importorskip("geopandas")
@@ -248,15 +251,15 @@ def test_geopandas_round_trip_plans_byte_identically(tmp_path, suffix, driver):
     assert str(gdf["known"].dtype) == "float64"  # what made it fail: 1.0, not true
     gis = tmp_path / f"campus{suffix}"
     gdf.to_file(gis, driver=driver, engine="pyogrio")
-    # a fresh key that fits (plan draws again when one does not), bound to the GeoJSON's
-    # mission; the GIS file's mission must be the same one, or the key would refuse it
-    run_cli("plan", CAMPUS, "-o", tmp_path / "a", check=True)
-    shutil.copy(tmp_path / "a" / "patrol.key", tmp_path / "b.key")
+    # the key `plan` drew for the GeoJSON (one that fits), bound to its mission; the GIS
+    # file's mission must be the same one, or the key would refuse it
+    a = campus_out
+    shutil.copy(a / "patrol.key", tmp_path / "b.key")
     proc = run_cli("plan", gis, "-o", tmp_path / "b", "--key", tmp_path / "b.key")
     assert proc.returncode == 0, proc.stderr
     for name in ("mission.plan", "mission.waypoints", "path.geojson"):
-        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
-    assert (tmp_path / "a" / "patrol.key").read_bytes() == (tmp_path / "b.key").read_bytes()
+        assert (a / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert (a / "patrol.key").read_bytes() == (tmp_path / "b.key").read_bytes()
 
 
 def test_gis_boolean_spellings():
@@ -273,9 +276,9 @@ def test_gis_boolean_spellings():
 # -- finding 9: key files: owner and folder ---------------------------------------------------
 
 
-@pytest.fixture
-def bound_key(tmp_path):
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def bound_key(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bound") / "out"
     run_cli("plan", OCT, "-o", out, check=True)
     return out / "patrol.key"
 
@@ -283,9 +286,11 @@ def bound_key(tmp_path):
 @pytest.mark.skipif(os.geteuid() != 0, reason="giving a file to another user needs root")
 def test_a_key_owned_by_another_user_is_refused(tmp_path, bound_key):
     os.chown(bound_key, 65534, 65534)  # nobody
-    one_line(run_cli("replay", bound_key, "--at", "1"), "belongs to another user",
-             "uid 65534")
-    os.chown(bound_key, 0, 0)  # root may own it: root can change any file anyway
+    try:
+        one_line(run_cli("replay", bound_key, "--at", "1"), "belongs to another user",
+                 "uid 65534")
+    finally:
+        os.chown(bound_key, 0, 0)  # root may own it: root can change any file anyway
     assert run_cli("replay", bound_key, "--at", "1").returncode == 0
 
 
@@ -380,8 +385,9 @@ def test_raising_a_limit_lets_a_large_plan_through(tmp_path):
     path = mission_with(tmp_path, laps=40)  # 40 x 121 points: above a limit of 2,000
     one_line(run_cli("plan", path, "-o", tmp_path / "o", "--limit-path-points", "2000"),
              "--limit-path-points")
+    # constant-speed timing: the limit is the point, not 40 laps of kinematic schedule
     proc = run_cli("plan", path, "-o", tmp_path / "o", "--limit-path-points", "2000000",
-                   "--json")
+                   "--json", "--timing", "constant-speed")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["laps"] == 40
 
@@ -391,7 +397,8 @@ def test_items_over_the_limit_are_refused_with_a_word(tmp_path):
     line = one_line(run_cli("plan", path, "-o", tmp_path / "o", "--limit-items", "500"),
                     "mission items", "--limit-items", "--max-items")
     assert str(path) in line
-    proc = run_cli("plan", path, "-o", tmp_path / "o", "--max-items", "500", "--json")
+    proc = run_cli("plan", path, "-o", tmp_path / "o", "--max-items", "500", "--json",
+                   "--timing", "constant-speed")
     assert proc.returncode == 0 and json.loads(proc.stdout)["laps"] < 12, proc.stderr
 
 
