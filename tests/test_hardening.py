@@ -408,6 +408,29 @@ def test_a_file_over_the_size_limit_is_not_read(tmp_path):
              str(path), "MiB", "--limit-input-mb")
 
 
+def test_a_waypoints_file_holds_at_most_65535_items_counted_before_parsing(tmp_path):
+    """Home and 65,535 items pass the count; one more is one line, counted before any row
+    is parsed (a 70,000-row file was parsed to its 65,537th row first). Every row but home
+    is damaged, so reading stops at the first one when the count lets the file through."""
+    from protean_mav.errors import MissionInputError
+    from protean_mav.formats.wpl import read_waypoints
+
+    home = "0\t1\t0\t16\t0\t0\t0\t0\t47.3977\t8.5456\t408\t1"
+    row = "\t0\t3\t16\t0\t0.5\t0\t0\t47.3978\t8.5457\t0\t1"
+
+    def text(n_items):
+        return "\n".join(["QGC WPL 110", home, *(f"{k}{row}" for k in range(1, n_items + 1))])
+
+    def damaged(n_items):
+        return text(n_items).replace("\t0.5\t", "\tbad\t")
+
+    with pytest.raises(MissionInputError, match=r"^full.waypoints: line 3: "):
+        read_waypoints(damaged(65_535), source="full.waypoints")
+    with pytest.raises(MissionInputError, match=r"^big.waypoints: more than 65,535 items"):
+        read_waypoints(damaged(65_536), source="big.waypoints")
+    assert len(read_waypoints(text(3), source="small.waypoints")[1]) == 3
+
+
 # -- finding 2 (and 3's boundary): vertices -----------------------------------------------------
 
 

@@ -92,6 +92,11 @@ def read_waypoints(text: str, *, source: str = "waypoints file"
     if not lines or lines[0].strip() != HEADER:
         first = lines[0].strip()[:40] if lines else ""
         raise MissionInputError(f"{source}: not a {HEADER} file (first line {clip(first)})")
+    if len(lines) > MAX_PLAN_ITEMS + 2:  # counted before any row is parsed
+        n_rows = sum(1 for ln in lines[1:] if (t := ln.strip()) and not t.startswith("#"))
+        if n_rows > MAX_PLAN_ITEMS + 1:  # home + 65,535 items
+            raise MissionInputError(f"{source}: more than {MAX_PLAN_ITEMS:,} items; MAVLink "
+                                    "counts are 16-bit")
     rows: list[MissionItem] = []
     for lineno, raw in enumerate(lines[1:], start=2):
         line = raw.strip()
@@ -102,9 +107,6 @@ def read_waypoints(text: str, *, source: str = "waypoints file"
             raise MissionInputError(
                 f"{source}: line {lineno} has {len(a)} fields, a WPL 110 item has 12"
             )
-        if len(rows) > MAX_PLAN_ITEMS:  # home + 65,535 items
-            raise MissionInputError(f"{source}: more than {MAX_PLAN_ITEMS:,} items; MAVLink "
-                                    "counts are 16-bit")
         try:
             index, current, frame, command = (_int(a[0]), _int(a[1]), _int(a[2]), _int(a[3]))
             params = [float(v) for v in a[4:8]]
