@@ -4,7 +4,7 @@ The same properties as tests/test_reader_fuzz.py (tests/reader_fuzz.py says what
 case must do: read, or fail in one sane line naming the file, no warning printed, nothing
 left behind by the CLI, at most 10 s of CPU per case), each group in its own process with
 the same address-space and CPU caps, ``--examples`` (default 20,000) per fuzz function
-times the group's share: about 60,000 cases, against 1,500 in CI, and lists grown to 10^5
+times the group's share: about 60,000 cases, against 1,047 in CI, and lists grown to 10^5
 entries as well (``--huge``; CI grows them to 12,000). Prints a Markdown block
 for BENCHMARKS.md: cases, wall time, the slowest case, the peak resident memory.
 

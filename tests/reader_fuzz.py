@@ -18,7 +18,7 @@ Bounds: the whole run is in a process whose address space is capped (``RLIMIT_AS
 ``MEMORY_LIMIT_BYTES``), so a case that tries to allocate more ends in MemoryError and
 fails the suite, and whose CPU time is capped (``RLIMIT_CPU``, ``CPU_LIMIT_S``).
 
-    python tests/reader_fuzz.py --examples 500            # what CI runs, 1,500 cases
+    python tests/reader_fuzz.py --examples 350            # what CI runs, 1,047 cases
     python -m bench.bench_fuzz                            # many more, random seed
 
 The last line printed is a JSON summary: cases per reader, seconds, the slowest case's CPU
@@ -501,7 +501,7 @@ def run(examples: int, *, derandomize: bool, groups=tuple(GROUPS)) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--examples", type=int, default=500,
+    ap.add_argument("--examples", type=int, default=350,
                     help="cases per fuzz function, times its group's share (GROUPS)")
     ap.add_argument("--random", action="store_true", help="a random seed (default: fixed)")
     ap.add_argument("--groups", default=",".join(GROUPS),

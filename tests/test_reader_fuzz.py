@@ -1,5 +1,5 @@
 """The hypothesis fuzz suite over the mission readers (tests/reader_fuzz.py says what is
-fuzzed and what every case must do), run here with a fixed seed: 1,500 cases in four
+fuzzed and what every case must do), run here with a fixed seed: 1,047 cases in four
 processes, each capped at 1.5 GiB of address space and its CPU time, every case at
 10 s of CPU. bench/bench_fuzz.py runs the same with random seeds and many more cases.
 
@@ -16,11 +16,12 @@ import sys
 import pytest
 from cli_helpers import ROOT
 
-EXAMPLES = 500  # per fuzz function, times its group's share (reader_fuzz.GROUPS)
-#: group -> the cases it must have run (its functions' counts at EXAMPLES). 1,500 in all:
-#: 3,000 took 112 s with -n 2 on this 2-core machine at load 3 (ground-station 58 s,
-#: geojson 44 s, gis 35 s, cli 32 s), over the CI budget's ~60 s for this suite.
-CASES = {"geojson": 450, "ground-station": 750, "gis": 150, "cli": 150}
+EXAMPLES = 350  # per fuzz function, times its group's share (reader_fuzz.GROUPS)
+#: group -> the cases it must have run (its functions' counts at EXAMPLES). 1,047 in all:
+#: with -n 2 on this 2-core machine, 3,000 took 112 s at load 3, 1,500 took 65 s at load 2
+#: (ground-station 37 s, cli 23 s, geojson 20 s, gis 16 s): over the ~60 s this suite may
+#: take of the CI budget.
+CASES = {"geojson": 315, "ground-station": 524, "gis": 104, "cli": 104}
 
 
 @pytest.mark.parametrize("group", list(CASES))
