@@ -30,6 +30,9 @@ from key_helpers import (
     secret_file,
 )
 
+# one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
+pytestmark = pytest.mark.xdist_group("key_encryption")
+
 PASSPHRASE = "correct horse battery staple"
 MISSION = MISSIONS / "case1_octagon.geojson"
 
@@ -377,7 +380,7 @@ def test_key_info_tells_everything_but_the_secret(planned, sealed_keys, identiti
     pw = secret_file(tmp_path / "pw", PASSPHRASE)
     plain = json.loads(run_cli("key", "info", out / "patrol.key", "--json", check=True).stdout)
     assert plain["encrypted"] is None and plain["source"] == "keyed"
-    assert plain["mission"] and plain["laps"] >= 1 and plain["version"] == 2
+    assert plain["mission"] and plain["laps"] >= 1 and plain["version"] == 3
     p = run_cli("key", "info", sealed_keys / "p.key", "--passphrase-file", pw, "--json",
                 check=True).stdout
     info = json.loads(p)

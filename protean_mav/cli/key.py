@@ -102,7 +102,7 @@ def _contents(key) -> dict:
     """The key's public facts (no secret)."""
     from ..planning.key import FORMAT
 
-    out = {"format": FORMAT, "version": 2 if key.source == "keyed" else 1,
+    out = {"format": FORMAT, "version": key.version,
            "source": key.source, "fingerprint": key.fingerprint(),
            "start_utc": key.start_utc, "mission": None, "vehicle": None, "laps": None}
     if key.mission is not None:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..errors import MissionInputError
 from ..mission.items import MissionItem
+from ..mission.layout import MissionLayout
 from ..mission.limits import DEFAULT_LIMITS, Limits
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
@@ -28,6 +29,11 @@ class MissionSource:
     # The file says what the fence is, none included (a .plan's geoFence): the upload
     # makes the vehicle's fence this one. A .waypoints file says nothing about a fence.
     carries_fence: bool = True
+
+    @property
+    def layout(self) -> MissionLayout:
+        """The files hold no home item (it is a line or a field of its own)."""
+        return MissionLayout.plain(len(self.items), fence_items=len(self.fence))
 
 
 def load_mission_source(path, limits: Limits = DEFAULT_LIMITS) -> MissionSource:

@@ -22,6 +22,7 @@ from ..mission.items import (
     renumber,
     with_home_item,
 )
+from ..mission.layout import MissionLayout
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION, TYPE_NAMES
 from .autopilot import Vehicle, find_autopilot
 from .control import StartRecord, start_mission, write_start_file
@@ -58,6 +59,7 @@ class UploadReport:
     started: StartRecord | None
     start_file: str | None
     uploaded_items: tuple[MissionItem, ...]
+    layout: MissionLayout  # of uploaded_items: where home is on this vehicle
 
 
 class UploadBackend(Protocol):
@@ -166,16 +168,17 @@ def run_upload(
     def bar(label):
         return progress_factory(label) if progress_factory else None
 
-    check_plan_sizes(len(source.items), len(source.fence))  # before any connection
+    check_plan_sizes(source.layout.items, source.layout.fence_items)  # before connecting
     vehicle = backend.connect(heartbeat_timeout_s)
+    layout = source.layout.stored(vehicle.home_is_item0)
     say(f"found {vehicle.describe()}"
-        + (", home goes in item 0" if vehicle.home_is_item0 else ""))
+        + (f", home goes in item {layout.home}" if layout.home is not None else ""))
     items = with_home(source.items, vehicle, source.home_lonlat_alt)
     fence = renumber(source.fence, MAV_MISSION_TYPE_FENCE)
-    check_plan_sizes(len(items), len(fence))  # ArduPilot's home item included
+    check_plan_sizes(layout.items, layout.fence_items)  # ArduPilot's home item included
     check_fence_fits(fence, vehicle)
 
-    tx = _Transaction(backend, vehicle, say, bar)
+    tx = _Transaction(backend, layout, say, bar)
     tx.read_backup(with_fence=bool(fence) or getattr(source, "carries_fence", False),
                    need_fence=bool(fence))
     fres = None
@@ -195,7 +198,7 @@ def run_upload(
         p = bar("mission verify")
         stored = backend.download(MAV_MISSION_TYPE_MISSION, p)
         _finish(p)
-        diff = compare_items(items, stored, skip_first=vehicle.home_is_item0)
+        diff = compare_items(items, stored, home=layout.home)
         if diff:
             raise LinkError(f"verify failed: {diff}")
         if fence:
@@ -203,7 +206,8 @@ def run_upload(
             diff = compare_items(fence, stored_f)
             if diff:
                 raise LinkError(f"verify failed (fence): {diff}")
-        skipped = " (item 0, home, is the vehicle's own)" if vehicle.home_is_item0 else ""
+        skipped = (f" (item {layout.home}, home, is the vehicle's own)"
+                   if layout.home is not None else "")
         say(f"verified: the vehicle holds exactly the planned {len(items)} items"
             + (f" and {len(fence)} fence items" if fence else "") + skipped)
 
@@ -214,7 +218,7 @@ def run_upload(
         start_file = str(write_start_file(source, vehicle, started, len(items)))
         say(f"mission started at {started.started_iso} (recorded in {start_file})")
     return UploadReport(vehicle, res, fres if fence else None, verify, started, start_file,
-                        tuple(items))
+                        tuple(items), layout)
 
 
 def check_plan_sizes(mission_items: int, fence_items: int) -> None:
@@ -248,9 +252,9 @@ def check_fence_fits(fence: Sequence[MissionItem], vehicle: Vehicle) -> None:
 class _Transaction:
     """The vehicle's plans before the upload, the writes done, and putting them back."""
 
-    def __init__(self, backend: UploadBackend, vehicle: Vehicle, say, bar):
+    def __init__(self, backend: UploadBackend, layout: MissionLayout, say, bar):
         self.backend = backend
-        self.vehicle = vehicle
+        self.layout = layout  # the mission as the vehicle stores it
         self.say = say
         self.bar = bar
         self.backup: dict[int, list[MissionItem]] = {}
@@ -291,8 +295,8 @@ class _Transaction:
             # the failed plan: changed only on a vehicle that stores items as they arrive
             # (ArduPilot's mission, also after a NO_SPACE capacity probe): read and compare
             now = self.backend.download(failed)
-            skip = failed == MAV_MISSION_TYPE_MISSION and self.vehicle.home_is_item0
-            if compare_items(self.backup[failed], now, skip_first=skip) is not None:
+            home = self.layout.home if failed == MAV_MISSION_TYPE_MISSION else None
+            if compare_items(self.backup[failed], now, home=home) is not None:
                 self.backend.upload(self.backup[failed], failed)
                 changed.append(TYPE_NAMES[failed])
             for mtype in reversed(self.written):  # complete writes: put the old plan back

@@ -128,8 +128,12 @@ def home_item(home_lonlat: Sequence[float], alt_m: float | None) -> MissionItem:
 
 def renumber(items: Sequence[MissionItem], mission_type: int = MAV_MISSION_TYPE_MISSION,
              first_seq: int = 0) -> list[MissionItem]:
-    """``items`` as one plan of ``mission_type``, numbered from ``first_seq``."""
-    return [replace(it, seq=first_seq + i, mission_type=mission_type)
+    """``items`` as one plan of ``mission_type``, numbered from ``first_seq``. (Built field
+    by field: ``dataclasses.replace`` costs several times more, and a lap of a 12 km
+    perimeter has 6,000 items.)"""
+    return [MissionItem(first_seq + i, it.frame, it.command, it.current, it.autocontinue,
+                        it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z,
+                        mission_type)
             for i, it in enumerate(items)]
 
 
@@ -144,13 +148,15 @@ _FIELDS = ("seq", "frame", "command", "autocontinue", "param1", "param2", "param
 
 
 def compare_items(
-    planned: Sequence[MissionItem], stored: Sequence[MissionItem], *, skip_first: bool = False
+    planned: Sequence[MissionItem], stored: Sequence[MissionItem], *, home: int | None = None
 ) -> str | None:
-    """None when identical (MissionItem.key(), float32-exact); else the first difference."""
-    start = 1 if skip_first else 0
+    """None when identical (MissionItem.key(), float32-exact); else the first difference.
+    Item ``home`` (a layout's home index) is not compared: the vehicle sets its own."""
     if len(planned) != len(stored):
         return f"the vehicle holds {len(stored)} items, the plan has {len(planned)}"
-    for a, b in zip(planned[start:], stored[start:]):
+    for i, (a, b) in enumerate(zip(planned, stored)):
+        if i == home:
+            continue
         ka, kb = a.key(), b.key()
         if ka != kb:
             for name, va, vb, fa, fb in zip(_FIELDS, ka, kb, _display(a), _display(b)):
