@@ -20,7 +20,8 @@ EXAMPLES = 350  # per fuzz function, times its group's share (reader_fuzz.GROUPS
 #: group -> the cases it must have run (its functions' counts at EXAMPLES). 1,047 in all:
 #: with -n 2 on this 2-core machine, 3,000 took 112 s at load 3, 1,500 took 65 s at load 2
 #: (ground-station 37 s, cli 23 s, geojson 20 s, gis 16 s): over the ~60 s this suite may
-#: take of the CI budget.
+#: take of the CI budget. These 1,047, one group at a time at load 0.8: geojson 9.5 s,
+#: ground-station 15.1 s, gis 9.8 s, cli 5.4 s (40 s in all, about 20-25 s with -n 2).
 CASES = {"geojson": 315, "ground-station": 524, "gis": 104, "cli": 104}
 
 
