@@ -30,7 +30,7 @@ from pyrage import ssh as age_ssh
 from pyrage import x25519 as age_x25519
 
 from .errors import KeyFileError
-from .fileio import check_secret_mode
+from .fileio import secret_file_problem
 
 AGE_MAGIC = b"age-encryption.org/v1"
 ARMOR_BEGIN = b"-----BEGIN AGE ENCRYPTED FILE-----"
@@ -199,11 +199,11 @@ def read_identities(path: str | Path,
     p = Path(path)
     try:
         data = p.read_bytes()
-        private = check_secret_mode(p)
+        problem = secret_file_problem(p)  # mode, owner, folders
     except OSError as exc:
         raise KeyFileError(f"cannot read identity {p}: {exc.strerror or exc}") from None
-    if not private:
-        raise KeyFileError(f"identity {p} is readable by others; run: chmod 600 {p}")
+    if problem:
+        raise KeyFileError(f"identity {problem}")
     if b"PRIVATE KEY-----" in data:
         try:
             return [age_ssh.Identity.from_buffer(data)]

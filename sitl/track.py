@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 from typing import TextIO
 
+from protean_mav.fileio import output_mode
 from protean_mav.formats.track_csv import sitl_header, sitl_row
 
 HEADER = sitl_header()  # the one track CSV module's vehicle layout
@@ -24,7 +25,9 @@ class TrackWriter:
         fd, self._tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
                                          dir=target.parent)
         fh = os.fdopen(fd, "w", encoding="utf-8")
-        os.fchmod(fh.fileno(), 0o644)
+        # the path flown in simulation is the one the vehicle will fly: secret, as the
+        # `simulate` track is (0600, or stricter by the umask)
+        os.fchmod(fh.fileno(), output_mode(secret=True))
         fh.write(HEADER)
         self._fh: TextIO | None = fh
 

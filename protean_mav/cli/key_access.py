@@ -125,12 +125,12 @@ def read_passphrase_file(path: Path) -> str:
     """The first line of ``path`` (without its line end); refused when a regular file that
     others can read, as a key is."""
     from ..errors import KeyFileError
-    from ..fileio import check_secret_mode
+    from ..fileio import secret_file_problem
 
     try:
-        if path.is_file() and not check_secret_mode(path):
-            raise KeyFileError(f"passphrase file {path} is readable by others; "
-                               f"run: chmod 600 {path}")
+        problem = secret_file_problem(path) if path.is_file() else None
+        if problem:  # mode, owner, folders, as for a key
+            raise KeyFileError(f"passphrase file {problem}")
         with open(path, encoding="utf-8") as fh:  # also /dev/fd/N of a shell's <(...)
             line = fh.readline()
     except (OSError, UnicodeDecodeError) as exc:

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from .key_access import key_access_options
-from .options import mission_parameter_options
+from .options import limit_options, limits_from, mission_parameter_options
 
 
 @click.command(
@@ -34,7 +34,12 @@ kinematics (its limits, or the autopilot's defaults) flying the mission; the tim
 limits used are recorded in the key and shown by --json. With --passphrase the key is
 written encrypted (age -d reads it back with the passphrase); an encrypted --key is read
 with its passphrase (or --identity) and, when plan binds the mission to it, written back
-encrypted the same way: the plaintext never reaches the disk.""",
+encrypted the same way: the plaintext never reaches the disk.
+The --limit-* flags bound what one mission file may ask for (a file of 16 MiB, 10,000
+route and 10,000 area vertices, 1,000,000 path points, 10,000 mission items by default):
+a mission over one is refused in one line naming the flag that raises it, before the
+work. All files, the key included, are written together or not at all, with mode 0600:
+they hold the future path.""",
 )
 @click.argument("mission", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False, path_type=Path),
@@ -42,7 +47,8 @@ encrypted the same way: the plaintext never reaches the disk.""",
 @click.option("--key", "key_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Mission key to use (created here if missing). Default: OUTDIR/patrol.key.")
 @mission_parameter_options
-@click.option("--max-items", type=int, help="Autopilot mission capacity: reduce laps to fit.")
+@click.option("--max-items", type=int,
+              help="Autopilot mission capacity: reduce laps to fit (also raises --limit-items).")
 @click.option("--start", "start_utc", help="Planned start time (ISO-8601), stored in a new key.")
 @click.option("--source", type=click.Choice(["keyed", "catmap"]),
               help="Entropy source of a new key: keyed (HMAC-SHA256, the default) or the "
@@ -51,6 +57,7 @@ encrypted the same way: the plaintext never reaches the disk.""",
               help="Write the key encrypted under a passphrase (asked twice on the terminal, "
                    "or --passphrase-file / $PROTEAN_MAV_PASSPHRASE).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+@limit_options
 @key_access_options
 def command(mission, outdir, key_path, max_items, start_utc, source, passphrase, as_json, unlock,
             **overrides):
@@ -61,13 +68,19 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
     from ..errors import MissionInputError
     from ..mission.bundled import resolve
     from ..mission.geojson import load_mission, validate_params
+    from ..mission.limits import LimitError
     from ..planning.capacity import fit_capacity
-    from ..planning.key import DEFAULT_SOURCE, open_key, parse_start, save_key
+    from ..planning.key import DEFAULT_SOURCE, key_file_bytes, open_key, parse_start
     from ..planning.key_binding import bind_key
     from ..planning.outputs import render_outputs, summary
     from ..planning.plan_mission import plan_new_key, plan_new_mission
+    from ..planning.planned import item_count
 
-    geo = load_mission(resolve(mission))  # missions/NAME.geojson: also the bundled copy
+    limits = limits_from(overrides)
+    if max_items is not None:  # the vehicle's capacity, as told: a plan up to it is wanted
+        limits = replace(limits, items=max(limits.items, max_items))
+    path = resolve(mission)  # missions/NAME.geojson: also the bundled copy
+    geo = load_mission(path, limits)
     if overrides.get("tmax_s") is not None and overrides.get("speed_mps") is not None:
         raise MissionInputError("give --tmax or --speed, not both")
     params = geo.params
@@ -82,33 +95,39 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
     wanted = source or geo.params.source  # the command line over the file
     seal: Protection | None = None  # how the key file is written: plaintext, or sealed
     sealed_to_recipients = encrypting = False
-    if creating:  # a fresh key, drawn again if its laps need more speed than the vehicle has
-        if start_utc:
-            parse_start(start_utc)
-        if passphrase:  # asked before the planning, not after
-            seal = Protection(passphrase=unlock.new_passphrase(key_path))
-        planned, key = plan_new_key(geo, start_utc or None, source=wanted or DEFAULT_SOURCE)
-    else:
-        kf = open_key(key_path, unlock)
-        key, seal = kf.key, kf.protection  # a passphrase key is sealed again with its own
-        sealed_to_recipients = kf.sealed and seal is None
-        if sealed_to_recipients and (key.mission is None or passphrase):
-            _refuse_rewrite(key_path)  # binding it would rewrite it
-        encrypting = passphrase and not kf.sealed  # --passphrase on a plaintext key
-        if encrypting:
-            seal = Protection(passphrase=unlock.new_passphrase(key_path))
-        if start_utc and key.start_utc != start_utc:
-            raise MissionInputError("--start can only be set when the key is created")
-        if wanted and wanted != key.source:
-            raise MissionInputError(
-                f"{key_path} is a {key.source} key but source {wanted} was asked for; "
-                "make a new key or drop --source"
-            )
-        planned = plan_new_mission(geo, source=key.entropy())
+    try:
+        if creating:  # a fresh key, drawn again if its laps need more speed than it has
+            if start_utc:
+                parse_start(start_utc)
+            if passphrase:  # asked before the planning, not after
+                seal = Protection(passphrase=unlock.new_passphrase(key_path))
+            planned, key = plan_new_key(geo, start_utc or None,
+                                        source=wanted or DEFAULT_SOURCE, limits=limits)
+        else:
+            kf = open_key(key_path, unlock)
+            key, seal = kf.key, kf.protection  # a passphrase key is sealed again with its own
+            sealed_to_recipients = kf.sealed and seal is None
+            if sealed_to_recipients and (key.mission is None or passphrase):
+                _refuse_rewrite(key_path)  # binding it would rewrite it
+            encrypting = passphrase and not kf.sealed  # --passphrase on a plaintext key
+            if encrypting:
+                seal = Protection(passphrase=unlock.new_passphrase(key_path))
+            if start_utc and key.start_utc != start_utc:
+                raise MissionInputError("--start can only be set when the key is created")
+            if wanted and wanted != key.source:
+                raise MissionInputError(
+                    f"{key_path} is a {key.source} key but source {wanted} was asked for; "
+                    "make a new key or drop --source"
+                )
+            planned = plan_new_mission(geo, source=key.entropy(), limits=limits)
+    except LimitError as exc:  # the planner names the mission; the user knows the file
+        raise LimitError(f"{path}: {exc}") from None
     if max_items is not None:
         planned, note = fit_capacity(planned, key, max_items)
         if note:
             click.echo(f"protean-mav: {note}", err=True)
+    limits.check("items", item_count(planned), str(path),
+                 f"{planned.geo.params.laps} lap(s); --max-items N flies fewer laps to fit N")
     key, changed = bind_key(key, planned)
     rewrite = creating or changed or encrypting
     if sealed_to_recipients and changed:
@@ -117,9 +136,12 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
 
     from ..fileio import write_many_atomic
 
-    write_many_atomic({outdir / name: text for name, text in outputs.items()})
+    # The mission files and the key in one atomic batch: a failure writes none of them
+    # (never a mission without its key). All are secret: the files hold the future path.
+    files: dict[Path, str | bytes] = {outdir / name: text for name, text in outputs.items()}
     if rewrite:
-        save_key(key, key_path, seal)
+        files[key_path] = key_file_bytes(key, seal)  # what key.save_key writes
+    write_many_atomic(files, secret=True)
 
     info = summary(planned, key)
     info["key_encrypted"] = seal is not None or sealed_to_recipients

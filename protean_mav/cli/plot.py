@@ -46,8 +46,5 @@ def command(source: Path, out: Path, plan_path: Path | None, unlock):
              else load_scene(source, unlock))
     from ..plot.draw import plot_scene, save_png  # matplotlib: only once there is a scene
 
-    try:
-        save_png(plot_scene(scene), out)
-    except OSError as exc:
-        raise MissionInputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    save_png(plot_scene(scene), out, secret=True)  # the altered path: mode 0600
     click.echo(f"wrote {out}", err=True)

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import InfeasibleMissionError, MissionInputError
-from .items import MissionItem, deg_to_e7, lon_to_e7
+from .items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, lon_to_e7
 from .layout import MissionLayout
 from .mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
@@ -44,7 +44,7 @@ from .mavlink_enums import (
 from .spec import VEHICLES
 
 #: MAVLink mission sequence numbers are uint16; ArduPilot also keeps item 0 for home.
-MAX_MISSION_ITEMS = 65535
+MAX_MISSION_ITEMS = MAX_PLAN_ITEMS
 
 #: DO_CHANGE_SPEED param1: speed type 1 = ground speed.
 SPEED_TYPE_GROUND = 1.0

@@ -26,11 +26,11 @@ def fit_capacity(planned: PlannedMission, key: MissionKey, max_items: int):
         # Items grow about linearly with laps: jump close, then step.
         laps = max(1, min(laps - 1, int(laps * max_items / n)))
         geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps))
-        planned = plan_geo_mission(geo, source=key.entropy())
+        planned = plan_geo_mission(geo, source=key.entropy(), limits=None)  # fewer laps
         n = item_count(planned)
     while n <= max_items and laps < laps0:  # step back up to the most laps that fit
         geo = replace(planned.geo, params=replace(planned.geo.params, laps=laps + 1))
-        trial = plan_geo_mission(geo, source=key.entropy())
+        trial = plan_geo_mission(geo, source=key.entropy(), limits=None)  # <= laps asked
         if item_count(trial) > max_items:
             break
         planned, laps, n = trial, laps + 1, item_count(trial)

@@ -63,7 +63,7 @@ from ..chaos import (
 )
 from ..encryption import Envelope, Protection, Unlock, is_sealed, open_sealed
 from ..errors import KeyFileError, ProteanError
-from ..fileio import check_secret_mode, write_atomic
+from ..fileio import secret_file_problem, write_atomic
 from ..mission.start_time import parse_utc
 
 FORMAT = "protean-mav-key"
@@ -165,8 +165,14 @@ def save_key(key: MissionKey, path: str | os.PathLike,
              protection: Protection | None = None) -> Path:
     """Write ``key`` (mode 0600, atomically): its JSON, or that JSON sealed by
     ``protection``; the plaintext of a sealed key never reaches the disk."""
+    return write_atomic(path, key_file_bytes(key, protection), secret=True)
+
+
+def key_file_bytes(key: MissionKey, protection: Protection | None = None) -> bytes:
+    """What a key file holds: the key's JSON, or that JSON sealed by ``protection`` (for a
+    caller writing the key in one batch with other files, as ``plan`` does)."""
     data = key.to_json().encode("utf-8")
-    return write_atomic(path, data if protection is None else protection.seal(data), secret=True)
+    return data if protection is None else protection.seal(data)
 
 
 @dataclass(frozen=True)
@@ -201,9 +207,14 @@ def open_key(path: str | os.PathLike, unlock: Unlock | None = None) -> KeyFile:
         raw = p.read_bytes()
     except OSError as exc:
         raise KeyFileError(f"cannot read key {p}: {exc.strerror or exc.__class__.__name__}") from None
-    if not is_sealed(raw):
-        if not check_secret_mode(p):  # a sealed key is made to travel; a plaintext one is not
-            raise KeyFileError(f"key {p} is readable by others; run: chmod 600 {p}")
+    sealed = is_sealed(raw)
+    # A sealed key is made to travel (others may read it); a plaintext one is not. Either
+    # must be the user's own file in a folder no one else can swap it in (fileio): anyone
+    # can seal a key of their own to the user's recipient.
+    problem = secret_file_problem(p, private=not sealed)
+    if problem:
+        raise KeyFileError(f"key {problem}")
+    if not sealed:
         return KeyFile(p, parse_key(raw, p), None, None)
     plain, envelope, protection = open_sealed(raw, str(p), unlock)
     return KeyFile(p, parse_key(plain, p), envelope, protection)

@@ -81,4 +81,4 @@ def planned_from_key(key: MissionKey) -> PlannedMission:
         geo = parse_mission(key.mission, source="key")
     except MissionInputError as exc:
         raise KeyFileError(f"the key's mission is damaged: {exc}") from None
-    return plan_geo_mission(geo, source=key.entropy())
+    return plan_geo_mission(geo, source=key.entropy(), limits=None)  # planned within them

@@ -35,7 +35,7 @@ def write_outputs(planned: PlannedMission, outdir: str | Path) -> list[Path]:
 
     out = Path(outdir)
     files = {out / name: text for name, text in render_outputs(planned).items()}
-    return write_many_atomic(files)
+    return write_many_atomic(files, secret=True)  # the future path: mode 0600
 
 
 def summary(planned: PlannedMission, key: MissionKey) -> dict:

@@ -16,8 +16,9 @@ from dataclasses import replace
 import numpy as np
 
 from ..chaos import NEWEST_KEY_VERSION, CatMapSource
-from ..errors import InfeasibleMissionError, KeyDoesNotFitError, MissionInputError
+from ..errors import InfeasibleMissionError, KeyDoesNotFitError, MissionInputError, clip
 from ..mission.geojson import localize
+from ..mission.limits import DEFAULT_LIMITS, Limits
 from ..mission.spec import GeoMission, LocalMission, MissionParams
 from .key import DEFAULT_SOURCE, MissionKey, new_key
 from .parameters import (
@@ -28,7 +29,14 @@ from .parameters import (
     schedule_timing,
 )
 from .planned import PlannedMission
-from .planner import Plan, choose_alpha, estimate_alpha_max, plan_local, polyline_length
+from .planner import (
+    Plan,
+    choose_alpha,
+    estimate_alpha_max,
+    path_point_count,
+    plan_local,
+    polyline_length,
+)
 from .schedule import kinematic_track
 
 
@@ -52,12 +60,17 @@ def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
 
 
 def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
-                     source=None, check=None) -> PlannedMission:
+                     source=None, check=None,
+                     limits: Limits | None = DEFAULT_LIMITS) -> PlannedMission:
     """Plan a GeoMission with the cat-map state (x0, y0), or with an entropy ``source`` of
     protean_mav.chaos (what ``MissionKey.entropy()`` returns). The source's
     ``key_version`` (that of its key; the newest for a bare state) picks the recipe of the
     points and of the kinematic schedule (protean_mav.planning.key). ``check(planned)``, if
-    given, runs before the schedule is flown (a check that may refuse the key)."""
+    given, runs before the schedule is flown (a check that may refuse the key).
+
+    The path points the plan (and Sec. 4's alpha_max estimate, when it runs) would compute
+    are counted first and held to ``limits`` (a LimitError naming the mission); None
+    trusts the mission (a key's, planned within its limits when it was made)."""
 
     if source is None:
         source = CatMapSource(x0, y0)
@@ -79,10 +92,21 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
     # The cruise speed may use only what the speed reserve leaves of the vehicle's maximum.
     cruise_max = cruise_limit_mps(p)
     danger = local.danger if local.danger else None
+    per_lap = 0
+    if limits is not None:  # count before any work: laps 1e9 or tau 1e-9 is a few bytes
+        per_lap, total = path_point_count(route, tmax_s, p.laps, p.tau_s, closed=local.closed,
+                                          danger=danger)
+        limits.check("path_points", total, f"mission {clip(geo.name)}",
+                     f"{per_lap:,} per lap x {p.laps:,} laps")
 
     def alpha_max() -> float:
         # called only when the vehicle's speed (so the cruise limit) is known
         assert p.max_speed_mps is not None and cruise_max is not None
+        if limits is not None:
+            sim_laps = max(20, p.laps)
+            limits.check("path_points", 1 + sim_laps * per_lap, f"mission {clip(geo.name)}",
+                         f"{per_lap:,} per lap x {sim_laps} laps of Sec. 4's alpha_max "
+                         "estimate; give alpha_m to plan without it")
         return estimate_alpha_max(
             route, tmax_s, None, None, cruise_max, tau_s=p.tau_s,
             closed=local.closed, danger=danger, sim_laps=max(20, p.laps), source=source,
@@ -168,12 +192,12 @@ def _reserve_does_not_fit(plan: Plan, p: MissionParams, tmax_s: float, alpha_m: 
 
 
 def plan_new_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
-                     source=None) -> PlannedMission:
+                     source=None, limits: Limits = DEFAULT_LIMITS) -> PlannedMission:
     """Plan a mission read from a file (what `plan` runs): defaults resolved and recorded
     (``resolve_new_mission``), then the checks that only a new plan makes. The entropy is
     the cat-map state (x0, y0) or a ``source`` as for ``plan_geo_mission``."""
     return plan_geo_mission(resolve_new_mission(geo), x0, y0, source=source,
-                            check=check_acceptance_radius)
+                            check=check_acceptance_radius, limits=limits)
 
 
 def check_acceptance_radius(planned: PlannedMission) -> None:
@@ -228,7 +252,8 @@ def _alpha_does_not_fit(local: LocalMission, tmax_s: float, source,
 
 
 def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 8,
-                 source: str = DEFAULT_SOURCE) -> tuple[PlannedMission, MissionKey]:
+                 source: str = DEFAULT_SOURCE, limits: Limits = DEFAULT_LIMITS
+                 ) -> tuple[PlannedMission, MissionKey]:
     """Plan ``geo`` with a fresh key of entropy ``source`` from the CSPRNG
     (``key.new_key``), drawing again while
     the key does not fit (KeyDoesNotFitError: the mission's alpha is below Sec. 4's alpha_max
@@ -244,7 +269,7 @@ def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 
     for k in range(attempts):
         key = new_key(source).with_start(start_utc)
         try:
-            return plan_new_mission(geo, source=key.entropy()), key
+            return plan_new_mission(geo, source=key.entropy(), limits=limits), key
         except KeyDoesNotFitError:
             if k == attempts - 1:
                 raise

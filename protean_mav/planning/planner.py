@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Point
 
 from ..chaos import CatMapSource
 from ..errors import InfeasibleMissionError, MissionInputError
@@ -132,6 +131,34 @@ def _validate_route(points_xy) -> np.ndarray:
         k = int(np.argmax(seg == 0.0))
         raise MissionInputError(f"route vertices {k + 1} and {k + 2} coincide")
     return pts
+
+
+def path_point_count(points_xy, tmax_s: float, laps: int, tau_s: float = 1.0, *,
+                     closed: bool | None = None, danger=None) -> tuple[int, int]:
+    """(points per lap, points of all ``laps``) that ``plan_local`` would compute for this
+    route, before the safety filter drops any: 1 + laps * (legs + sum of M_i, eq. 10).
+
+    O(N) and exact, in Python integers: ``tau_s`` = 1e-300 asks for ~1e300 points, which
+    no array could hold; the caller compares the count with its limit before planning."""
+    pts = _validate_route(points_xy)
+    if closed is None:
+        closed = bool(np.array_equal(pts[0], pts[-1]))
+    if closed and not np.array_equal(pts[0], pts[-1]):
+        pts = np.vstack([pts, pts[:1]])
+    v_mps = speed_from_tmax(pts, tmax_s)  # eq. (9)
+    if not v_mps * tau_s > 0.0:
+        raise MissionInputError(f"tau {tau_s:g} s at {v_mps:g} m/s spaces the waypoints "
+                                "0 m apart in floating point; use a larger tau")
+    ref, in_danger = split_at_danger(pts, danger)
+    seg_len = np.hypot(*np.diff(ref, axis=0).T).tolist()
+    per_lap = len(seg_len)
+    for L, d in zip(seg_len, in_danger.tolist()):
+        if d:
+            try:
+                per_lap += additional_count(L, v_mps, tau_s)  # eq. (10)
+            except OverflowError:  # |P_i P_i+1| / (v tau) is infinite: more than any limit
+                per_lap += 10**309
+    return per_lap, 1 + int(laps) * per_lap
 
 
 def plan_local(
@@ -294,8 +321,7 @@ def reference_kinds(ref: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """REFERENCE for each point of the split route ``ref`` that is a vertex of the user's
     route ``pts`` (exactly), CROSSING for one the danger-zone split inserted. One hash set:
     O(N), where comparing every point with every vertex was O(N^2) (10^4 vertices took
-    6 s). The same exact float equality, so the same kinds as before. (As issue 22's
-    branch has it.)"""
+    6 s). The same exact float equality, so the same kinds as before."""
     user = set(map(tuple, np.asarray(pts, dtype=float).tolist()))
     return np.fromiter((REFERENCE if q in user else CROSSING
                         for q in map(tuple, np.asarray(ref, dtype=float).tolist())),
@@ -307,6 +333,10 @@ def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
 
     Returns the split route and, per leg, whether it lies inside a zone. With no zones the
     whole route is in danger.
+
+    Every leg is cut against the zones' border with shapely's vectorised functions (GEOS
+    intersection, line_locate_point, length: the operations the per-leg loop used, so the
+    same crossing points to the bit); each leg costs O(border), the route O(N).
     """
     if danger is None:
         return pts, np.ones(len(pts) - 1, dtype=bool)
@@ -316,20 +346,23 @@ def split_at_danger(pts: np.ndarray, danger) -> tuple[np.ndarray, np.ndarray]:
         return pts, np.zeros(len(pts) - 1, dtype=bool)
     zone = shapely.union_all(zones)
     border = zone.boundary
+    a_all, b_all = pts[:-1], pts[1:]
+    segs = shapely.linestrings(np.stack([a_all, b_all], axis=1))
+    hits = shapely.intersection(segs, border)
+    coords, leg_of = shapely.get_coordinates(hits, return_index=True)
+    inserted: dict[int, list[np.ndarray]] = {}
+    if len(coords):
+        s_all = shapely.line_locate_point(segs[leg_of], shapely.points(coords))
+        L_all = shapely.length(segs)
+        legs, first = np.unique(leg_of, return_index=True)  # get_coordinates: legs in order
+        for leg, s_leg in zip(legs.tolist(), np.split(s_all, first[1:])):
+            a, b, L = a_all[leg], b_all[leg], float(L_all[leg])
+            inserted[leg] = [a + (b - a) * (s / L) for s in sorted(set(s_leg.tolist()))
+                             if 1e-9 < s < L - 1e-9]
     out = [pts[0]]
-    for a, b in zip(pts[:-1], pts[1:]):
-        seg = LineString([a, b])
-        hits = seg.intersection(border)
-        params = sorted(
-            {seg.project(Point(c)) for g in getattr(hits, "geoms", [hits]) for c in g.coords}
-            if not hits.is_empty
-            else set()
-        )
-        L = seg.length
-        for s in params:
-            if 1e-9 < s < L - 1e-9:
-                out.append(a + (b - a) * (s / L))
-        out.append(b)
+    for leg in range(len(a_all)):
+        out.extend(inserted.get(leg, ()))
+        out.append(b_all[leg])
     ref = np.asarray(out, dtype=float)
     mids = 0.5 * (ref[:-1] + ref[1:])
     inside = shapely.contains_xy(zone, mids[:, 0], mids[:, 1])

@@ -26,12 +26,13 @@ import html
 import secrets
 import ssl
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from bokeh.server.auth_provider import AuthProvider
 from tornado.web import RequestHandler
 
-from ..errors import KeyFileError
-from ..fileio import check_secret_mode, write_atomic
+from ..errors import KeyFileError, OutputError
+from ..fileio import secret_file_problem, write_atomic
 
 __all__ = ["COOKIE", "TokenAuth", "load_or_create_token", "tls_context"]
 
@@ -47,9 +48,8 @@ def load_or_create_token(path: str | Path) -> tuple[str, bool]:
         token = secrets.token_urlsafe(32)  # 256 bits
         try:
             write_atomic(p, token + "\n", secret=True)
-        except OSError as exc:
-            raise KeyFileError(f"cannot write access token {p}: "
-                               f"{exc.strerror or exc.__class__.__name__}") from None
+        except OutputError as exc:
+            raise KeyFileError(f"cannot write access token {p}: {exc.reason}") from None
         return token, True
     try:
         text = p.read_text(encoding="utf-8")
@@ -59,8 +59,9 @@ def load_or_create_token(path: str | Path) -> tuple[str, bool]:
     if len(lines) != 1 or len(lines[0]) < MIN_TOKEN_CHARS or any(c.isspace() for c in lines[0]):
         raise KeyFileError(f"access token {p}: expected one line of at least "
                            f"{MIN_TOKEN_CHARS} characters without spaces")
-    if not check_secret_mode(p):
-        raise KeyFileError(f"access token {p} is readable by others; run: chmod 600 {p}")
+    problem = secret_file_problem(p)
+    if problem:
+        raise KeyFileError(f"access token {problem}")
     return lines[0], False
 
 
@@ -141,11 +142,20 @@ names.</p>{message}
 
 
 def _next_path(value: str) -> str:
-    """Only a path on this server (no //host, no scheme): the login cannot send a browser
-    elsewhere."""
-    if value.startswith("/") and not value.startswith("//") and "\\" not in value:
-        return value
-    return "/"
+    """Only a path on this server: the login cannot send a browser elsewhere.
+
+    Browsers drop tabs and newlines from a URL and read a backslash as a slash (the WHATWG
+    URL parser), so "/", TAB, "/evil.example" is ``//evil.example``, another host: a path with
+    any control character, space, backslash or a second leading slash is refused, and
+    what is left must parse as a path with neither scheme nor host."""
+    if (not value.startswith("/") or value.startswith("//")
+            or any(c in value for c in "\\ ") or any(ord(c) < 0x21 or ord(c) == 0x7F
+                                                       for c in value)):
+        return "/"
+    parts = urlsplit(value)
+    if parts.scheme or parts.netloc:
+        return "/"
+    return value
 
 
 class _LoginHandler(RequestHandler):
