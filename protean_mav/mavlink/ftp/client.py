@@ -356,6 +356,8 @@ class FtpClient:
         # a burst's answers count on from the request's seq + 1, one per packet
         span = BURST_PACKETS if self._step == "burst" else 1
         current = p is not None and (r.seq - 1 - p.payload.seq) & 0xFFFF < span
+        if current:
+            self._silences = 0  # the vehicle answered: the silences in a row end here
         if r.opcode == P.OP_ACK:
             if r.size == 0:
                 return []
