@@ -303,10 +303,10 @@ def test_keep_time_without_a_heartbeat(tmp_path):
 
 
 def test_keep_time_with_a_vehicle_that_refuses_the_speed_command(tmp_path):
-    out, _ = plan_yard(tmp_path, laps=1)
-    with ScriptedVehicle("deny_speed", autopilot=3) as v:
-        up = run_cli("upload", str(out), "--connect", v.url, "--no-set-params")
-        assert up.returncode == 0, up.stderr
+    out, planned = plan_yard(tmp_path, laps=1)
+    # the vehicle holds the mission from the start (an upload to it waited 20 s for the
+    # WP_RADIUS it never reports: ParamClient's rule for a vehicle that is heard)
+    with ScriptedVehicle("deny_speed", autopilot=3, plans={0: uploaded_items(planned)}) as v:
         start = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(time.time() - 30))
         proc = run_cli("keep-time", "--connect", v.url, "--key", str(out / "patrol.key"),
                        "--start", start, "--timeout", "10", "--duration", "20")

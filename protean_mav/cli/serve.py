@@ -97,17 +97,13 @@ def command(urls, keys, host, port, origins, hosts, token_file, no_login, tls_ce
     import sys
 
     from ..errors import MissionInputError
-    from ..web import require_bokeh
-
-    require_bokeh()
-    from tornado.ioloop import IOLoop
-
     from ..mavlink.link import open_link, parse_url
-    from ..web.access import TokenAuth, load_or_create_token, tls_context
+    from ..web import is_loopback, require_bokeh
     from ..web.fleet import Fleet, FleetReader, assign_keys
-    from ..web.server import CommandPost, is_loopback
     from ..web.sources import load_mission
 
+    # The arguments and keys are checked before Bokeh and tornado are imported (1-2 s): a
+    # mistyped argument is one line at once.
     for u in urls:
         parse_url(u)  # a bad URL is one line before anything is loaded
     loopback = is_loopback(host)
@@ -119,7 +115,6 @@ def command(urls, keys, host, port, origins, hosts, token_file, no_login, tls_ce
         raise MissionInputError("--access-token-file and --no-login exclude each other")
     if tls_key is not None and tls_cert is None:
         raise MissionInputError("--tls-key needs --tls-cert")
-    ssl_context = None if tls_cert is None else tls_context(tls_cert, tls_key)
     sign = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key
@@ -140,6 +135,13 @@ def command(urls, keys, host, port, origins, hosts, token_file, no_login, tls_ce
             raise MissionInputError(f"two keys for system {sysid}")
         explicit[sysid] = m
     missions, spare = assign_keys(implicit, explicit)
+    require_bokeh()
+    from tornado.ioloop import IOLoop
+
+    from ..web.access import TokenAuth, load_or_create_token, tls_context
+    from ..web.server import CommandPost
+
+    ssl_context = None if tls_cert is None else tls_context(tls_cert, tls_key)
     fleet = Fleet(missions, spare)
     auth, created = None, False
     if token_file is not None:

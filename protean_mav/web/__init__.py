@@ -16,6 +16,15 @@ from __future__ import annotations
 
 from ..errors import ProteanError
 
+#: The host names only this machine can reach (here, not in server.py, so that serve checks
+#: its arguments before it imports Bokeh).
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def is_loopback(host: str) -> bool:
+    """True for an address only this machine can reach."""
+    return host in LOOPBACK
+
 
 def require_bokeh() -> None:
     """One clear line when the ``web`` extra is not installed."""

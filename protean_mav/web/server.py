@@ -47,6 +47,7 @@ from tornado.httpserver import HTTPServer
 from tornado.ioloop import IOLoop, PeriodicCallback
 
 from ..errors import ProteanError
+from . import is_loopback
 from .access import COOKIE
 from .figure import COLOURS, draw_mission, map_figure
 from .fleet import iso_utc
@@ -54,13 +55,6 @@ from .guard import WILDCARDS, HostGuard, allowed_hosts, header_transform, tile_o
 from .mapdata import layers_from_planned, to_mercator
 
 __all__ = ["CommandPost", "is_loopback"]
-
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
-
-
-def is_loopback(host: str) -> bool:
-    """True for an address only this machine can reach."""
-    return host in LOOPBACK
 
 
 class CommandPost:
