@@ -31,6 +31,14 @@ V1_KEY = {"format": "protean-mav-key", "version": 1,
           "secret": {"x0": (0.4).hex(), "y0": (0.644).hex()}, "mission": None, "start_utc": None}
 
 
+def pytest_collection_modifyitems(config, items):
+    """The long tests (marked ``slow``: flights, lossy uploads, installs, mypy) first. Under
+    ``--dist loadgroup`` (Makefile) xdist hands out the xdist groups largest first and then
+    the other tests in this order, so a long test started last no longer sets the suite's
+    end while the other workers idle. A stable sort: the order is otherwise pytest's."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 @pytest.fixture(scope="session")
 def quick_evaluation(tmp_path_factory):
     """`protean-mav evaluate --quick` run once per worker: (its folder, its stderr). The

@@ -5,9 +5,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow  # ~35 s of one core from a clean cache: started first (tests/conftest.py)
 def test_mypy_passes(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "mypy", "--cache-dir", str(tmp_path / "c")],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
