@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from .flight import FORCE_DISARM, FlightControl
 from .mission import MissionService
 from .outbox import ForMe, Send
+from .state import MissionState
 from .telemetry import Telemetry
 
 
@@ -73,8 +74,16 @@ class CommandService:
             n = len(self.mission.mission)
             if n < 2:
                 return D
+            # A mission already running goes on where it is: ArduPilot restarts none
+            # (ArduCopter/GCS_Mavlink.cpp, handle_MAV_CMD_MISSION_START, start_or_resume only
+            # when the mission is not MISSION_RUNNING; Rover's set_mode to the mode it is in
+            # does nothing). A rover armed in AUTO is running before upload --start's
+            # MISSION_START arrives; moving it back to the first item made it fly that gap
+            # twice (at 40x a 0.1 s wall gap: flown 209 s of a 199 s timetable, median 10 m).
+            running = (flight.mode == "AUTO" and flight.state.armed
+                       and flight.state.mission_state == MissionState.ACTIVE)
             first = int(p[0]) if p[0] >= 1 else 0
-            if 1 <= first < n:
+            if not running and 1 <= first < n:
                 self.mission.set_current(first)
             flight.set_mode(modes["AUTO"])
             return A
