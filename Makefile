@@ -26,12 +26,12 @@ demo: $(STAMP)
 demo-web: $(STAMP)
 	$(BIN)/python -m protean_mav.sitl.demo --out out/demo-web --speedup 1 --seconds 600 --serve
 
-## The whole test suite (what .ci/run calls). Four workers on two cores: a quarter of the
-## suite's time is tests waiting on the real clock (flights at 0.5-1x, lossy links, a
-## browser), which use little CPU, so they overlap the CPU-bound tests instead of idling a
-## core; the xdist groups keep each expensive module fixture on one worker.
+## The whole test suite (what .ci/run calls). Two workers: with four (2026-12-17) the
+## time-keeper flights at 40x and the live-clock and two-SITL checks failed under the load
+## the suite itself made (6 of 924); the xdist groups keep each expensive module fixture on
+## one worker.
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n 4 --dist loadgroup --durations=10 tests
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup --durations=10 tests
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -176,6 +176,9 @@ def planned_campus(tmp_path_factory, name: str):
 
 def serve_args(planned, *extra):
     """`serve` arguments for one key and a link that never answers (udpout to the discard
-    port: no vehicle is needed); port 0 in case a start that should be refused is not."""
-    return ("--connect", "udpout:127.0.0.1:9", "--key", str(planned), "--duration", "60",
+    port: no vehicle is needed); port 0 in case a start that should be refused is not.
+    ``Serve`` stops the server when the test is done; --duration only ends one a killed
+    test leaves behind. It was 60 s, which a browser test at load 5 could outlast: the
+    server stopped under it ("connection refused" in the login test)."""
+    return ("--connect", "udpout:127.0.0.1:9", "--key", str(planned), "--duration", "600",
             "--port", "0", *extra)

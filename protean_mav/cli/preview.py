@@ -42,11 +42,12 @@ def command(source: Path, out: Path, tiles: bool, unlock):
         raise MissionInputError(f"the output must be an .html file, got {out}")
     if out.is_dir():
         raise MissionInputError(f"{out} is a folder; give a file name ending in .html")
-    require_bokeh()
-    from ..web.preview import preview_html
     from ..web.sources import load_mission
 
-    m = load_mission(source, unlock)
+    m = load_mission(source, unlock)  # a bad key is one line before Bokeh is imported
+    require_bokeh()
+    from ..web.preview import preview_html
+
     page = preview_html(m.planned, m.replay, tiles=tiles)
     write_atomic(out, page, secret=True)  # the whole future path: mode 0600
     click.echo(f"wrote {out} ({len(page) / 1e6:.1f} MB, works offline"
