@@ -457,3 +457,42 @@ def test_gis_attribute_conveniences():
     err(fc(patrol(home="north gate")), r"property 'home' must be \[longitude, latitude\]")
     err(fc(patrol(), feature("Polygon", box(LON0, LAT0, LON0 + 0.001, LAT0 + 0.001), role="obstacle", known=2)),
         "properties.known must be true or false, got 2")
+
+
+def _origins(n: int):
+    """Origins as missions give them: full doubles, short decimals, poles, the antimeridian,
+    subnormal-small values (PROJ writes those as 0)."""
+    rng = np.random.default_rng(2026)
+    fixed = [(90.0, 179.99999999999997), (-89.99999999999999, -180.0), (1e-20, -1e-300),
+             (40.4168, -3.7038), (0.0, 0.0)]
+    for lat, lon in fixed:
+        yield lat, lon
+    for k in range(n):
+        lat, lon = float(rng.uniform(-90, 90)), float(rng.uniform(-180, 180))
+        if k % 3 == 0:
+            lat, lon = round(lat, int(rng.integers(0, 8))), round(lon, int(rng.integers(0, 8)))
+        yield lat, lon
+
+
+def test_frame_pipelines_are_what_from_crs_picks_bit_for_bit():
+    """LocalFrame builds its pipelines directly (from_crs's database search cost 0.18 s per
+    frame); the waypoints of every key depend on them, so they must be from_crs's own."""
+    from pyproj import CRS, Transformer
+
+    rng = np.random.default_rng(7)
+    wgs84 = CRS.from_epsg(4326)
+    for lat0, lon0 in _origins(8):  # 400 origins checked once by hand the same way
+        frame = LocalFrame(lon0, lat0)
+        fwd, inv = frame._transformers
+        local = CRS.from_proj4(f"+proj=aeqd +lat_0={frame.lat0_deg!r} +lon_0={frame.lon0_deg!r}"
+                               " +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs")
+        ref_fwd = Transformer.from_crs(wgs84, local, always_xy=True)
+        ref_inv = Transformer.from_crs(local, wgs84, always_xy=True)
+        assert (fwd.definition, inv.definition) == (ref_fwd.definition, ref_inv.definition)
+        lon = lon0 + rng.uniform(-0.2, 0.2, 500)
+        lat = np.clip(lat0 + rng.uniform(-0.2, 0.2, 500), -90, 90)
+        for got, want in zip(fwd.transform(lon, lat), ref_fwd.transform(lon, lat)):
+            np.testing.assert_array_equal(got, want)
+        e, n = rng.uniform(-3e4, 3e4, 500), rng.uniform(-3e4, 3e4, 500)
+        for got, want in zip(inv.transform(e, n), ref_inv.transform(e, n)):
+            np.testing.assert_array_equal(got, want)

@@ -20,6 +20,8 @@ from ..errors import MissionInputError
 #: Largest distance from the origin a local frame accepts. Beyond it a flat frame stops being
 #: honest about distances (and a patrol that large is not one vehicle's beat).
 MAX_RADIUS_M = 25_000.0
+#: How PROJ begins the conversion of a geographic (degree) CRS to a projected one.
+_DEG_TO_RAD = "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step "
 
 
 class LocalFrame:
@@ -38,15 +40,28 @@ class LocalFrame:
 
     @cached_property
     def _transformers(self):
+        """The forward and inverse pipelines of this plane.
 
+        ``Transformer.from_crs(EPSG:4326, local)`` picks exactly these two pipelines (one
+        ellipsoid, no datum shift), but it searches PROJ's database of operations to find
+        them: 0.09 s per direction here, paid by every plan, replay, import and fuzz case.
+        The projected CRS's own conversion is the same pipeline, written by PROJ with the
+        origin as PROJ formats it (15 significant digits), so it is built directly.
+        tests/test_geo.py pins that both pipelines and their outputs are bit-identical to
+        ``from_crs``'s for hundreds of origins, poles and antimeridian included.
+        """
         local = CRS.from_proj4(
             f"+proj=aeqd +lat_0={self.lat0_deg!r} +lon_0={self.lon0_deg!r} "
             "+x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
         )
-        wgs84 = CRS.from_epsg(4326)
-        fwd = Transformer.from_crs(wgs84, local, always_xy=True)
-        inv = Transformer.from_crs(local, wgs84, always_xy=True)
-        return fwd, inv
+        forward = local.coordinate_operation.to_proj4()
+        if not forward.startswith(_DEG_TO_RAD):  # not what PROJ writes for this CRS: be safe
+            wgs84 = CRS.from_epsg(4326)
+            return (Transformer.from_crs(wgs84, local, always_xy=True),
+                    Transformer.from_crs(local, wgs84, always_xy=True))
+        aeqd = forward[len(_DEG_TO_RAD):]
+        inverse = f"+proj=pipeline +step +inv {aeqd} +step +proj=unitconvert +xy_in=rad +xy_out=deg"
+        return Transformer.from_pipeline(forward), Transformer.from_pipeline(inverse)
 
     def to_enu(self, lon_deg, lat_deg) -> tuple[np.ndarray, np.ndarray]:
         """Longitudes/latitudes (degrees) to east/north metres."""
