@@ -35,6 +35,7 @@ same code.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -97,6 +98,10 @@ def check_item(item: MissionItem, mission_type: int) -> int:
         if mission_type == MAV_MISSION_TYPE_FENCE:
             if item.command not in FENCE_COMMANDS:
                 return MAV_MISSION_UNSUPPORTED
+            # a vertex count or radius that is not a finite number: refused before the
+            # command is looked at (MissionItemProtocol_Fence.cpp, the same function)
+            if not math.isfinite(item.param1):
+                return MAV_MISSION_INVALID_PARAM1
             # ArduPilot keeps a polygon's vertex count in a uint8 and refuses param1 outside
             # 0..255 (MissionItemProtocol_Fence.cpp, convert_MISSION_ITEM_INT_to_AC_Poly-
             # FenceItem); the whole fence upload then fails, the old fence stays

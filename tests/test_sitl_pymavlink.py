@@ -339,3 +339,31 @@ def test_two_ground_stations_and_the_final_ack_repeat(vehicle):
     assert late <= 1
     assert [it.key() for it in v.mission.plans[0]] == [it.key() for it in items]
     other.close()
+
+
+def test_fence_vertex_counts_as_ardupilot_checks_them(vehicle):
+    """ArduPilot keeps a polygon's vertex count in a uint8 and refuses a fence item whose
+    param1 is outside 0..255 or not finite (MissionItemProtocol_Fence.cpp,
+    convert_MISSION_ITEM_INT_to_AC_PolyFenceItem): the whole fence upload fails with
+    INVALID_PARAM1 and the stored fence stays as it was."""
+    v, m = vehicle
+
+    def fence(param1, n=4):
+        return [MissionItem(i, MAV_FRAME_GLOBAL_INT, MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                            param1=param1, x=473977420 + 1000 * (i % 2),
+                            y=85455940 + 1000 * (i // 2), z=0.0, mission_type=1)
+                for i in range(n)]
+
+    good = fence(4.0)
+    assert upload(m, good, mission_type=1) == ML.MAV_MISSION_ACCEPTED
+    for bad in (256.0, -1.0, float("nan"), float("inf")):
+        assert upload(m, fence(bad), mission_type=1) == ML.MAV_MISSION_INVALID_PARAM1, bad
+        assert [it.key() for it in download(m, 1)] == [it.key() for it in good]
+    # the edge of the range is accepted (a 255-vertex count on a short polygon is the
+    # fence's own business, not the protocol's)
+    assert upload(m, fence(255.0), mission_type=1) == ML.MAV_MISSION_ACCEPTED
+    # a circle's radius that is not finite is refused the same way
+    circle = MissionItem(0, MAV_FRAME_GLOBAL_INT, ML.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+                         param1=float("nan"), x=473977420, y=85455940, z=0.0, mission_type=1)
+    assert upload(m, [circle], mission_type=1) == ML.MAV_MISSION_INVALID_PARAM1
+    assert len(download(m, 1)) == 4
