@@ -54,7 +54,8 @@ class LocalFrame:
             f"+proj=aeqd +lat_0={self.lat0_deg!r} +lon_0={self.lon0_deg!r} "
             "+x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
         )
-        forward = local.coordinate_operation.to_proj4()
+        conversion = local.coordinate_operation
+        forward = conversion.to_proj4() if conversion is not None else ""
         if not forward.startswith(_DEG_TO_RAD):  # not what PROJ writes for this CRS: be safe
             wgs84 = CRS.from_epsg(4326)
             return (Transformer.from_crs(wgs84, local, always_xy=True),
