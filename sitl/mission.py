@@ -21,16 +21,15 @@ Owns ``mission_current`` and ``mission_state`` of the VehicleState, the follower
 items reached. Reads the flight's ``armed`` and ``custom_mode``; it never changes them:
 ``fly`` says when the mission completed and flight control decides what the vehicle does.
 
-Where the endless patrol (issue 17) plugs in. Every change to the stored mission reaches
-the flown mission through ``_plan_changed`` (a whole upload, a clear, an FTP write).
-MISSION_WRITE_PARTIAL_LIST (ArduPilot's ``MissionItemProtocol::
-handle_mission_write_partial_list``: items ``start..end`` replaced in place, one past the
-end appended) would arrive there too, with the range written; ArduPilot's
-``AP_Mission::replace_cmd`` rule - replacing the active command has no effect until it is
-restarted, and the preloaded next nav command stays as loaded - then means rebuilding the
-follower's targets after those two instead of restarting. DO_JUMP and its repeat counts
-belong to ``protean_mav.sim.follower``, so the SITL and ``simulate_items`` keep flying the
-same code.
+The endless patrol (issue 17). A whole upload, a clear or an FTP write reaches the flown
+mission through ``_plan_changed`` (a restart). A partial write (MISSION_WRITE_PARTIAL_LIST,
+ArduPilot's ``MissionItemProtocol::handle_mission_write_partial_list``: items
+``start..end`` replaced in place, one past the end appended, the shared server) does not:
+each item stored reaches ``_item_written``, which hands the follower the new targets
+(``MissionFollower.replace_targets``: ArduPilot's ``AP_Mission::replace_cmd`` - the item
+flown and the next navigation item already loaded stay as loaded). DO_JUMP and its repeat
+counts are ``protean_mav.sim.follower``'s, so the SITL and ``simulate_items`` fly the same
+code.
 """
 
 from __future__ import annotations
@@ -134,7 +133,7 @@ class MissionService:
         self.server = MissionServer(
             (c.sysid, c.compid), capacity=c.capacity, timer=retry_timer(c.latency_ms, c.baud),
             check_item=check_item, on_replaced=self._plan_changed,
-            on_guided_item=self._guided_item)
+            on_written=self._item_written, on_guided_item=self._guided_item)
         #: ArduPilot's "guided goto" (a MISSION_ITEM with current=2) is flight control's:
         #: the vehicle wires its handler here; True when the vehicle flies to the item.
         self.guided_goto: Callable[[MissionItem], bool] | None = None
@@ -186,6 +185,23 @@ class MissionService:
         if self.setup.mode_name(st.custom_mode) == "AUTO":
             self.enter_auto()
         self.send_current()
+
+    def _item_written(self, mission_type: int, items: list[MissionItem], seq: int) -> None:
+        """One item of a partial write stored (slot ``seq`` replaced, or appended): the
+        flown mission goes on with it, the item flown and the next navigation item the
+        follower loaded kept as they were (ArduPilot's ``replace_cmd``); not a restart."""
+        if mission_type != MAV_MISSION_TYPE_MISSION:
+            return
+        st = self.state
+        if self.follower is not None:
+            self.follower.replace_targets(self._targets())
+        elif st.mission_state == MissionState.NO_MISSION and len(items) > 1:
+            st.mission_state = MissionState.NOT_STARTED
+
+    def _targets(self):
+        # ArduPilot Rover/Copter ignore NAV_WAYPOINT's param2: WP_RADIUS / WPNAV_RADIUS rules
+        return without_item_radius(targets_from_items(self.mission, self.setup.frame,
+                                                      self.setup.home_alt))
 
     def _guided_item(self, item: MissionItem) -> bool:
         return self.guided_goto is not None and self.guided_goto(item)
@@ -242,11 +258,8 @@ class MissionService:
 
     def _start(self, start_seq: int) -> None:
         p, kind = self.params, self.setup.kind
-        # ArduPilot Rover/Copter ignore NAV_WAYPOINT's param2: WP_RADIUS / WPNAV_RADIUS rules
-        targets = without_item_radius(targets_from_items(self.mission, self.setup.frame,
-                                                         self.setup.home_alt))
         self.follower = MissionFollower(
-            targets, self.state.body, acceptance_radius_m=acceptance_radius_m(p, kind),
+            self._targets(), self.state.body, acceptance_radius_m=acceptance_radius_m(p, kind),
             cruise_speed_mps=cruise_mps(p, kind), navigator=self.setup.config.navigator,
             on_reached=self._on_follower_reached, start_seq=start_seq, t_s=self.state.sim_t)
         self.state.mission_state = MissionState.NOT_STARTED  # until armed in AUTO

@@ -17,10 +17,25 @@ from ..mission.items import MissionItem
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from .autopilot import Vehicle
 from .link import Link
-from .mission_protocol.client import Clear, Download, Progress, Upload, UploadResult
+from .mission_protocol.client import (
+    Clear,
+    Download,
+    PartialWrite,
+    PartialWriteResult,
+    Progress,
+    Upload,
+    UploadResult,
+)
 from .mission_protocol.timer import RoundTripTimer
 
-__all__ = ["MissionClient", "UploadResult"]
+__all__ = ["MissionClient", "PartialWriteResult", "PartialWriteUnsupported", "UploadResult",
+           "write_partial"]
+
+
+class PartialWriteUnsupported(LinkError):
+    """The vehicle has no partial mission writes (MISSION_WRITE_PARTIAL_LIST answered
+    MAV_MISSION_UNSUPPORTED, or ignored while its heartbeat came): a LinkError a caller can
+    tell apart from a lost link or a refused write."""
 
 
 class MissionClient:
@@ -84,6 +99,8 @@ class MissionClient:
             self.retransmissions += machine.retransmissions
             self._last_heard = machine.last_heard
         if machine.error is not None:
+            if machine.error.kind == "unsupported":
+                raise PartialWriteUnsupported(machine.error.text)
             raise LinkError(self._sentence(machine.error))
         return machine.result
 
@@ -102,6 +119,15 @@ class MissionClient:
         """Upload ``items`` (numbered 0..n-1 by the caller); LinkError on any failure."""
         return self._run(Upload(items, **self._kw(mission_type, progress)))
 
+    def write_partial(self, items: Sequence[MissionItem], start_seq: int,
+                      mission_type: int = MAV_MISSION_TYPE_MISSION,
+                      progress: Progress | None = None) -> PartialWriteResult:
+        """Replace slots ``start_seq..start_seq+len(items)-1`` of the stored plan with
+        ``items`` (renumbered to those slots), the other slots untouched; one past the end
+        appends. PartialWriteUnsupported when the vehicle has no partial writes, LinkError
+        on any other failure (MAV_MISSION_* code in the sentence)."""
+        return self._run(PartialWrite(items, start_seq, **self._kw(mission_type, progress)))
+
     def download(self, mission_type: int = MAV_MISSION_TYPE_MISSION,
                  progress: Progress | None = None) -> list[MissionItem]:
         """Read what the vehicle stores; LinkError on failure."""
@@ -109,3 +135,14 @@ class MissionClient:
 
     def clear(self, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
         self._run(Clear(**self._kw(mission_type, None)))
+
+
+def write_partial(link: Link, items: Sequence[MissionItem], start_seq: int, *,
+                  vehicle: Vehicle, mission_type: int = MAV_MISSION_TYPE_MISSION,
+                  progress: Progress | None = None, **client_kw) -> PartialWriteResult:
+    """One partial write over ``link`` to ``vehicle`` (see ``MissionClient.write_partial``;
+    ``client_kw`` are MissionClient's: deadline, step_timeout_s, retries, ...). A caller
+    writing again and again (the patrol) keeps one MissionClient instead, so the measured
+    round trip carries over from one write to the next."""
+    client = MissionClient(link, vehicle, **client_kw)
+    return client.write_partial(items, start_seq, mission_type, progress)

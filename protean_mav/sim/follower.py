@@ -13,6 +13,18 @@ a command it does not implement):
 - ``NAV_TAKEOFF`` (22), copter: climb at the current position to z. A rover skips it.
 - ``NAV_LAND`` (21), copter: fly to x/y if given (at the current height), then descend.
 - ``NAV_RETURN_TO_LAUNCH`` (20): fly to home; a copter then lands.
+- ``DO_JUMP`` (177): go on at item param1, param2 times (-1: forever), as ArduPilot's
+  ``AP_Mission::get_next_cmd``: a jump is followed when the next item is looked for, its
+  count kept per jump item; once it has run its count the mission goes on after it; a
+  target of 0 or beyond the mission ends the mission there, and so do 64 jumps in a row
+  with no other item between them. A jump is not "reached" (ArduPilot reports none).
+
+``replace_targets`` is a partial write while flying (ArduPilot's ``AP_Mission::replace_cmd``:
+"replacing the current active command will have no effect until the command is
+restarted"): the item being flown keeps the target it started with, and so does the next
+navigation item, which the autopilot loaded when the current one started (Rover's
+``ModeAuto::do_nav_wp`` hands it to the path planner with ``get_next_nav_cmd``); every
+item after those is flown as now stored.
 
 With the ArduPilot convention item 0 is home and flying starts at item 1 (``start_seq``).
 Every item reached (or ignored, or skipped) is reported once, in order, as a
@@ -33,7 +45,9 @@ from ..mission.mavlink_enums import (
     AMSL_FRAMES,
     GLOBAL_FRAMES,
     MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_DO_JUMP,
     MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_LAST,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
@@ -43,6 +57,8 @@ from .kinematics import COPTER, VehicleLimits, VehicleState, approach_speed, ste
 from .navigation import Navigator, StraightLine
 
 LANDED_Z_M = 0.05
+JUMP_REPEAT_FOREVER = -1  # AP_MISSION_JUMP_REPEAT_FOREVER
+MAX_JUMPS_IN_A_ROW = 64  # AP_Mission::get_next_cmd's max_loops
 
 
 @dataclass(frozen=True)
@@ -57,6 +73,8 @@ class Target:
     radius_m: float = 0.0  # 0: follower default
     hold_s: float = 0.0
     speed_mps: float = 0.0  # DO_CHANGE_SPEED only
+    jump_seq: int = 0  # DO_JUMP only: the item to go on at (0: invalid, ends the mission)
+    repeat: int = 0  # DO_JUMP only: how many times (-1 forever)
 
     @property
     def has_xy(self) -> bool:
@@ -84,12 +102,16 @@ def targets_from_items(items: Sequence[MissionItem], frame,
         if it.frame in GLOBAL_FRAMES and math.isfinite(it.z):
             z = float(it.z) - home_alt_m if it.frame in AMSL_FRAMES else float(it.z)
         radius = hold = speed = 0.0
-        if it.command == MAV_CMD_NAV_WAYPOINT:
+        jump = repeat = 0
+        if it.command == MAV_CMD_DO_JUMP:  # param1 target, param2 repeat count (int16)
+            jump = int(it.param1) if math.isfinite(it.param1) else 0
+            repeat = int(it.param2) if math.isfinite(it.param2) else 0
+        elif it.command == MAV_CMD_NAV_WAYPOINT:
             hold = max(0.0, float(it.param1)) if math.isfinite(it.param1) else 0.0
             radius = max(0.0, float(it.param2)) if math.isfinite(it.param2) else 0.0
         elif it.command == MAV_CMD_DO_CHANGE_SPEED:
             speed = float(it.param2) if math.isfinite(it.param2) else 0.0
-        out.append(Target(it.seq, it.command, x, y, z, radius, hold, speed))
+        out.append(Target(it.seq, it.command, x, y, z, radius, hold, speed, jump, repeat))
     return out
 
 
@@ -106,14 +128,16 @@ def corner_speed(targets: Sequence[Target], i: int, x: float, y: float,
     """The speed allowed when passing waypoint ``i`` (reached from (x, y)) on the way to the
     next one (DO_CHANGE_SPEED items skipped): ``cruise_mps`` times the cosine of the turn,
     0 for a turn of 90 degrees or more, at the end, or before any other item."""
-    tgt = targets[i]
     j = i + 1
     while j < len(targets) and targets[j].command == MAV_CMD_DO_CHANGE_SPEED:
         j += 1
-    if j >= len(targets):
-        return 0.0
-    nxt = targets[j]
-    if nxt.command != MAV_CMD_NAV_WAYPOINT or not nxt.has_xy:
+    return turn_speed(targets[i], targets[j] if j < len(targets) else None, x, y, cruise_mps)
+
+
+def turn_speed(tgt: Target, nxt: Target | None, x: float, y: float, cruise_mps: float) -> float:
+    """``corner_speed`` with the next item given: passing ``tgt`` (reached from (x, y)) on
+    the way to ``nxt`` (None: the end)."""
+    if nxt is None or nxt.command != MAV_CMD_NAV_WAYPOINT or not nxt.has_xy:
         return 0.0
     ax, ay = tgt.x - x, tgt.y - y
     bx, by = nxt.x - tgt.x, nxt.y - tgt.y
@@ -212,6 +236,9 @@ class MissionFollower:
         self.t_s = float(t_s)
         self.events: list[ReachedEvent] = []
         self._index = {t.seq: i for i, t in enumerate(self.targets)}
+        self._jumps: dict[int, int] = {}  # DO_JUMP seq -> times it has run
+        self._active: Target | None = None  # the item flown, as it was when it started
+        self._loaded: Target | None = None  # the next navigation item, as loaded then
         self._i = -1
         self._goal: tuple[float, float, float] | None = None
         self._phase = ""
@@ -227,7 +254,7 @@ class MissionFollower:
     # ---- public ------------------------------------------------------------------------
     @property
     def current_seq(self) -> int:
-        return -1 if self.finished else self.targets[self._i].seq
+        return -1 if self.finished or self._active is None else self._active.seq
 
     @property
     def time_on_item_s(self) -> float:
@@ -239,6 +266,21 @@ class MissionFollower:
             raise IndexError(f"no mission item {seq}")
         self.finished = False
         self._begin(self._index[seq])
+
+    def replace_targets(self, targets: Sequence[Target]) -> None:
+        """The stored mission changed under the flight (a partial write): go on with
+        ``targets``, the item flown and the next navigation item kept as loaded (see the
+        module's note); a DO_JUMP's count of runs is kept."""
+        self.targets = list(targets)
+        self._index = {t.seq: i for i, t in enumerate(self.targets)}
+        if not self.finished and self._active is not None:
+            self._i = self._index.get(self._active.seq, self._i)
+
+    @property
+    def next_loaded_seq(self) -> int:
+        """The navigation item the vehicle goes on to (loaded when the current one began);
+        -1 if none."""
+        return -1 if self.finished or self._loaded is None else self._loaded.seq
 
     def skip_current(self) -> None:
         """Give up the current item (reported as "skipped") and go on with the next."""
@@ -256,8 +298,8 @@ class MissionFollower:
             self.mover.brake(dt_s)
             self.t_s += dt_s
             return
-        tgt = self.targets[self._i]
-        assert self._goal is not None  # set by _begin for every target; None once finished
+        tgt = self._active
+        assert self._goal is not None and tgt is not None  # set by _begin; None once finished
         gx, gy, gz = self._goal
         if self._phase == "hold":
             self.mover.brake(dt_s, gz if self.mover.is_copter else None)
@@ -304,24 +346,79 @@ class MissionFollower:
             self.on_reached(ev)
 
     def _complete(self, how: str) -> None:
-        self._report(self.targets[self._i].seq, how)
+        assert self._active is not None  # only while an item is flown
+        self._report(self._active.seq, how)
         self._advance()
 
     def _advance(self) -> None:
-        if self._i + 1 >= len(self.targets):
-            self.finished = True
-            self._goal = None
-            return
-        self._begin(self._i + 1)
+        self._begin(self._i + 1, self._loaded)
 
-    def _begin(self, i: int) -> None:
-        """Make target ``i`` current; items that need no flying complete at once."""
+    def _finish(self) -> None:
+        self.finished = True
+        self._goal = None
+        self._active = self._loaded = None
+
+    def _follow_jump(self, i: int, count: bool) -> int | None:
+        """Where the DO_JUMP at index ``i`` leads (an index; None: the mission ends there);
+        ``count``: this pass runs the jump (``get_next_cmd``'s increment_jump_num_times)."""
+        tgt = self.targets[i]
+        if tgt.jump_seq == 0 or tgt.jump_seq not in self._index:
+            return None  # an invalid target: ArduPilot finds no next command
+        if tgt.repeat == JUMP_REPEAT_FOREVER:
+            return self._index[tgt.jump_seq]
+        run = self._jumps.get(tgt.seq, 0)
+        if run < tgt.repeat:
+            if count:
+                self._jumps[tgt.seq] = run + 1
+            return self._index[tgt.jump_seq]
+        return i + 1  # run its count: on with the item after it
+
+    def _next_nav(self, i: int) -> Target | None:
+        """The navigation item after index ``i``, jumps followed but not counted
+        (``AP_Mission::get_next_nav_cmd``); None if there is none."""
+        i += 1
+        jumps = 0
+        while i < len(self.targets):
+            tgt = self.targets[i]
+            if tgt.command == MAV_CMD_DO_JUMP:
+                jumps += 1
+                j = self._follow_jump(i, count=False)
+                if j is None or jumps > MAX_JUMPS_IN_A_ROW:
+                    return None
+                i = j
+            elif tgt.command <= MAV_CMD_NAV_LAST:
+                return tgt
+            else:
+                i += 1
+        return None
+
+    def _begin(self, i: int, loaded: Target | None = None) -> None:
+        """Make target ``i`` current (after following jumps); items that need no flying
+        complete at once. ``loaded``: the next navigation item as loaded earlier, flown in
+        place of what is stored now."""
         s = self.mover.state
+        jumps = 0
         while True:
-            self._i = i
-            self.item_started_s = self.t_s
+            if i >= len(self.targets):
+                self._finish()
+                return
             tgt = self.targets[i]
             cmd = tgt.command
+            if cmd == MAV_CMD_DO_JUMP:
+                jumps += 1
+                j = self._follow_jump(i, count=True)
+                if j is None or jumps > MAX_JUMPS_IN_A_ROW:
+                    self._finish()
+                    return
+                i = j
+                continue
+            if loaded is not None and cmd <= MAV_CMD_NAV_LAST:
+                if loaded.seq == tgt.seq:
+                    tgt, cmd = loaded, loaded.command
+                loaded = None
+            self._i = i
+            self._active = tgt
+            self.item_started_s = self.t_s
             copter = self.mover.is_copter
             self._radius = tgt.radius_m if tgt.radius_m > 0 else self.acceptance_radius_m
             here_z = s.z if copter else 0.0
@@ -344,21 +441,26 @@ class MissionFollower:
                 else:
                     how = "ignored"
                 self._report(tgt.seq, how)
-                if i + 1 >= len(self.targets):
-                    self.finished = True
-                    self._goal = None
-                    return
                 i += 1
                 continue
             break
+        self._loaded = self._next_nav(i)
         self._end_speed = self._corner_speed(i)
         self.navigator.reset(np.array((s.x, s.y)), np.array(self._goal[:2]))
 
     def _corner_speed(self, i: int) -> float:
         """Speed allowed when passing target ``i``: slower the sharper the turn to the next
         waypoint, zero if the vehicle has to stop there (hold, land, end of mission)."""
-        tgt = self.targets[i]
+        tgt = self._active
+        assert tgt is not None  # called by _begin once the item is chosen
         if self._phase != "goto" or tgt.hold_s > 0.0 or not tgt.has_xy:
             return 0.0
         s = self.mover.state
-        return corner_speed(self.targets, i, s.x, s.y, self.cruise_mps)
+        j = i + 1
+        while j < len(self.targets) and self.targets[j].command == MAV_CMD_DO_CHANGE_SPEED:
+            j += 1
+        if j < len(self.targets) and self.targets[j].command == MAV_CMD_DO_JUMP:
+            nxt = self._loaded  # through the jump: where it leads
+        else:
+            nxt = self.targets[j] if j < len(self.targets) else None
+        return turn_speed(tgt, nxt, s.x, s.y, self.cruise_mps)

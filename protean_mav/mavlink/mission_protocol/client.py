@@ -39,9 +39,11 @@ from ...mission.mavlink_enums import TYPE_NAMES
 from . import codec
 from .constants import (
     MAV_MISSION_ACCEPTED,
+    MAV_MISSION_ERROR,
     MAV_MISSION_INVALID_SEQUENCE,
     MAV_MISSION_NO_SPACE,
     MAV_MISSION_OPERATION_CANCELLED,
+    MAV_MISSION_UNSUPPORTED,
     ack_sentence,
 )
 from .timer import RoundTripTimer
@@ -53,7 +55,8 @@ Progress = Callable[[int, int], None]  # (items done, items total)
 class TransferError:
     """Why a transfer failed. ``kind``: "no_answer" (nothing came back: the driver may add
     a hint about signing), "stopped" (the vehicle went quiet halfway), "rejected" (a
-    MISSION_ACK error; ``result`` is its code), "no_space", "protocol", "cancelled"."""
+    MISSION_ACK error; ``result`` is its code), "no_space", "protocol", "cancelled",
+    "unsupported" (a ``PartialWrite`` to a vehicle without partial writes)."""
 
     kind: str
     text: str
@@ -266,12 +269,13 @@ class Upload(_Transfer):
     ``UploadResult``."""
 
     verb = "upload"
+    first = 0  # seq of items[0] (a PartialWrite starts elsewhere)
 
     def __init__(self, items: Sequence[MissionItem], **kw):
         super().__init__(**kw)
         self.items = list(items)
         for i, it in enumerate(self.items):
-            if it.seq != i or it.mission_type != self.mission_type:
+            if it.seq != self.first + i or it.mission_type != self.mission_type:
                 raise ValueError(f"item {i} has seq {it.seq}, mission_type {it.mission_type}")
         # Messages built once (packing, sequence number and signature happen per send).
         # Both request kinds are answered with MISSION_ITEM_INT: MISSION_ITEM would carry
@@ -295,7 +299,11 @@ class Upload(_Transfer):
         self.fresh = True  # the pending send is not a retransmission (Karn's rule)
         self.silent = 0
         self.step_deadline = now + self.timer.rto_s
-        return [codec.count_message(self.target, self.n, self.mission_type)]
+        return [self._announce()]
+
+    def _announce(self):
+        """What opens the transfer (and is re-sent until the vehicle asks for an item)."""
+        return codec.count_message(self.target, self.n, self.mission_type)
 
     def next_due(self) -> float:
         inner = self.sub or self.probe
@@ -317,8 +325,8 @@ class Upload(_Transfer):
         if t not in codec.REQUEST_TYPES:
             return []
         seq = msg.seq
-        if not 0 <= seq < self.n:
-            return []  # a request outside the mission: ignore, keep waiting
+        if not self.first <= seq < self.first + self.n:
+            return []  # a request outside what we write: ignore, keep waiting
         if self.fresh and seq not in self.requested:
             self.timer.sample(now - self.sent_at)  # also restarts the step's timeout
         elif self.silent or not self.fresh:
@@ -332,7 +340,7 @@ class Upload(_Transfer):
         self.step_deadline = now + self.timer.rto_s
         if self.progress:
             self.progress(len(self.requested), self.n)
-        return [self.encoded[seq]]
+        return [self.encoded[seq - self.first]]
 
     def _ack(self, result: int, now: float) -> list:
         n = self.n
@@ -345,7 +353,9 @@ class Upload(_Transfer):
                     f"of {n} items (protocol error); upload again"))
             if self.progress:
                 self.progress(n, n)
-            return self._finish(UploadResult(n, now - self.t0, self.retransmissions))
+            return self._finish(self._result(now, False))
+        if self.last_seq is None and self._refused(result):
+            return []
         if result == MAV_MISSION_NO_SPACE:
             name = TYPE_NAMES.get(self.mission_type, "mission")
             if self.requested:
@@ -392,8 +402,8 @@ class Upload(_Transfer):
         self.sent_at = now
         self.step_deadline = now + self.timer.rto_s
         if self.last_seq is None:
-            return [codec.count_message(self.target, self.n, self.mission_type)]
-        return [self.encoded[self.last_seq]]
+            return [self._announce()]
+        return [self.encoded[self.last_seq - self.first]]
 
     # -- the final ACK was lost: read back and compare ----------------------------------------
     def _start_readback(self, now: float) -> list:
@@ -422,14 +432,100 @@ class Upload(_Transfer):
                 f"it back failed ({sub.error.text})"))
             return
         assert sub.result is not None  # a download that did not fail has its items
-        diff = compare_items(self.items, sub.result)
+        diff = compare_items(self.items, sub.result[self.first:self.first + self.n]
+                             if self.first else sub.result)
         if diff:
             self._fail("protocol", (
                 f"{self.what}: the vehicle never acknowledged and holds a different "
                 f"{TYPE_NAMES.get(self.mission_type, 'mission')}: {diff}"))
             return
-        self._finish(UploadResult(self.n, now - self.t0, self.retransmissions,
-                                  confirmed_by_readback=True))
+        self._finish(self._result(now, True))
+
+    def _result(self, now: float, readback: bool) -> UploadResult:
+        return UploadResult(self.n, now - self.t0, self.retransmissions,
+                            confirmed_by_readback=readback)
+
+    def _refused(self, result: int) -> bool:
+        """An error ACK before any item was asked for; True if it ended the transfer."""
+        return False
+
+
+@dataclass(frozen=True)
+class PartialWriteResult(UploadResult):
+    """A ``PartialWrite`` accepted: ``count`` items written at ``start_seq``.."""
+
+    start_seq: int = 0
+
+    @property
+    def end_seq(self) -> int:
+        return self.start_seq + self.count - 1
+
+
+class PartialWrite(Upload):
+    """Write ``items`` into slots ``start_seq..start_seq+len(items)-1`` of the stored plan,
+    the rest untouched: MISSION_WRITE_PARTIAL_LIST(start, end), then the vehicle asks for
+    each item as in an upload and ends with MISSION_ACK. ``result`` is a
+    ``PartialWriteResult``; the items are renumbered to their slots.
+
+    Everything else is the ``Upload``'s: requests answered in any order and as often as
+    they come, re-sends on silence, the give-up rules, the read-back (of the whole plan,
+    the written slots compared) when the final ACK is lost. What differs is how a vehicle
+    refuses: ArduPilot answers MAV_MISSION_ERROR to a start or end beyond its item count
+    (``MissionItemProtocol::handle_mission_write_partial_list``: one past the end appends;
+    more is refused), and a vehicle without partial writes either answers
+    MAV_MISSION_UNSUPPORTED or ignores the message while its heartbeat still comes. Both
+    end in a ``TransferError`` of kind "unsupported", so a caller can tell "this vehicle
+    cannot do it" from a lost link ("no_answer": nothing heard from it at all).
+    """
+
+    verb = "partial write"
+
+    def __init__(self, items: Sequence[MissionItem], start_seq: int, **kw):
+        if start_seq < 0:
+            raise ValueError(f"start_seq must be >= 0, not {start_seq}")
+        if not items:
+            raise ValueError("a partial write needs at least one item")
+        self.first = int(start_seq)
+        super().__init__([it.with_seq(self.first + i) for i, it in enumerate(items)], **kw)
+        name = TYPE_NAMES.get(self.mission_type, "mission")
+        self.what = f"{name} partial write of items {self.first}..{self.first + self.n - 1}"
+
+    def _announce(self):
+        return codec.write_partial_list_message(self.target, self.first, self.first + self.n - 1,
+                                                self.mission_type)
+
+    def _result(self, now: float, readback: bool) -> UploadResult:
+        return PartialWriteResult(self.n, now - self.t0, self.retransmissions,
+                                  confirmed_by_readback=readback, start_seq=self.first)
+
+    def _refused(self, result: int) -> bool:
+        if result == MAV_MISSION_UNSUPPORTED:
+            self._unsupported("answered MAV_MISSION_UNSUPPORTED")
+            return True
+        if result == MAV_MISSION_ERROR:
+            self._fail("rejected", (
+                f"{self.what} refused (MAV_MISSION_ERROR): on ArduPilot this means the start "
+                f"or end lies beyond the items it holds (it appends at most one past the end)"),
+                result)
+            return True
+        if result == MAV_MISSION_NO_SPACE:
+            self._fail("no_space", f"{self.what} failed: the vehicle has no room for them",
+                       result)
+            return True
+        return False
+
+    def _unsupported(self, how: str) -> list:
+        return self._fail("unsupported", (
+            f"{self.what}: {self.peer_name} does not support partial mission writes "
+            f"(MISSION_WRITE_PARTIAL_LIST {how})"), MAV_MISSION_UNSUPPORTED)
+
+    def _silence(self, k: int, n: int, step: str, now: float) -> list:
+        heard = self.last_heard is not None and now - self.last_heard <= self.link_lost_s
+        if step == "count" and heard:
+            # its heartbeat still comes, but never a request: the message is not understood
+            return self._unsupported(f"never answered in {self.retries + 1} tries while its "
+                                     f"heartbeat still came")
+        return super()._silence(k, n, step, now)
 
 
 class _CapacityProbe:
@@ -503,4 +599,5 @@ class _CapacityProbe:
         return up._fail("no_space", text, MAV_MISSION_NO_SPACE)
 
 
-__all__ = ["Clear", "Download", "TransferError", "Upload", "UploadResult"]
+__all__ = ["Clear", "Download", "PartialWrite", "PartialWriteResult", "TransferError",
+           "Upload", "UploadResult"]

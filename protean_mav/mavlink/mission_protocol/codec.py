@@ -75,6 +75,12 @@ def ack_message(target: Target, result: int, mission_type: int):
     return _ENCODER.mission_ack_encode(target[0], target[1], result, mission_type)
 
 
+def write_partial_list_message(target: Target, start: int, end: int, mission_type: int):
+    """MISSION_WRITE_PARTIAL_LIST: the vehicle is to ask for items ``start..end`` (inclusive)."""
+    return _ENCODER.mission_write_partial_list_encode(target[0], target[1], start, end,
+                                                      mission_type)
+
+
 def request_list_message(target: Target, mission_type: int):
     return _ENCODER.mission_request_list_encode(target[0], target[1], mission_type)
 

@@ -9,7 +9,14 @@ arrive, as ArduPilot does with its mission (``store_as_received``: the plan is t
 to the new count on MISSION_COUNT and each item replaces its slot, so a broken upload
 leaves a mix; ArduPilot's MissionItemProtocol.cpp ``handle_mission_count`` calls
 ``truncate``, MissionItemProtocol_Waypoints.cpp ``replace_item`` / ``append_item``
-write each item; its fence is collected apart and written whole, as here). A lost final ACK fails the whole upload for a ground
+write each item; its fence is collected apart and written whole, as here).
+MISSION_WRITE_PARTIAL_LIST(start, end) is ArduPilot's ``handle_mission_write_partial_list``:
+a start or end beyond the item count (one past the end appends one item) or an end before
+the start is refused with MAV_MISSION_ERROR and "Flight plan update rejected"; otherwise
+items start..end are asked for as in an upload and each replaces its slot (or is appended)
+with the rest of the plan kept; a plan stored as received takes each at once
+(``on_written``), and so does the mission (ArduPilot's ``replace_cmd`` writes its storage at
+once); another plan is changed when the write completes. A lost final ACK fails the whole upload for a ground
 station that does not send its last item again (MAVSDK just waits), so the final ACK is
 repeated a few times, until that ground station sends anything mission-related, and a
 repeated last item gets the ACK again.
@@ -17,7 +24,8 @@ repeated last item gets the ACK again.
 ``MissionServer.feed(message, now)`` / ``poll(now)`` return the messages to send (mission
 messages and the STATUSTEXT notices a vehicle gives, in order); ``next_due()`` says when
 ``poll`` has work. What is vehicle-specific comes in as hooks: ``check_item`` (which items
-this vehicle flies), ``on_replaced`` (a plan changed), ``on_guided_item`` (ArduPilot's
+this vehicle flies), ``on_replaced`` (a plan changed), ``on_written`` (one item of a
+partial write stored into a plan stored as received), ``on_guided_item`` (ArduPilot's
 "guided goto", a MISSION_ITEM with current=2). Faults for tests come in the same way:
 ``request_order`` (ask in another order, some items twice) and ``legacy_requests``.
 """
@@ -85,6 +93,7 @@ class _Upload:
     peer: codec.Target
     order: list[int]  # the seqs to ask for, in this order (normally 0..count-1)
     legacy: bool = False  # the GCS answers with MISSION_ITEM: request with MISSION_REQUEST
+    partial: bool = False  # MISSION_WRITE_PARTIAL_LIST: the rest of the plan stays
     pos: int = 0  # index into order of the item asked for now
     received: dict[int, MissionItem] = field(default_factory=dict)
     deadline: float = 0.0
@@ -129,6 +138,7 @@ class MissionServer:
         check_item: Callable[[MissionItem, int], int] = accept_all,
         on_replaced: Callable[[int, list[MissionItem]], None] | None = None,
         on_guided_item: Callable[[MissionItem], bool] | None = None,
+        on_written: Callable[[int, list[MissionItem], int], None] | None = None,
         request_order: Callable[[int], list[int]] | None = None,
         legacy_requests: bool = False,
         max_retries: int = MAX_RETRIES,
@@ -141,6 +151,7 @@ class MissionServer:
         self.check_item = check_item
         self.on_replaced = on_replaced
         self.on_guided_item = on_guided_item
+        self.on_written = on_written
         self.request_order = request_order
         self.legacy_requests = legacy_requests
         self.max_retries = max_retries
@@ -152,6 +163,7 @@ class MissionServer:
         self.rerequests = 0
         self._handlers = {
             "MISSION_COUNT": self._count,
+            "MISSION_WRITE_PARTIAL_LIST": self._write_partial,
             "MISSION_ITEM_INT": self._item,
             "MISSION_ITEM": self._item,
             "MISSION_ACK": self._ack,
@@ -239,6 +251,24 @@ class MissionServer:
         self.timer.new_step()
         return self._request_next(now)
 
+    def _write_partial(self, msg, now: float) -> list:
+        peer = codec.sender(msg)
+        mtype = getattr(msg, "mission_type", 0)
+        if mtype not in MISSION_TYPES:
+            return [codec.ack_message(peer, MAV_MISSION_UNSUPPORTED, mtype)]
+        if self.upload is not None and self.upload.peer != peer:
+            return [codec.ack_message(peer, MAV_MISSION_DENIED, mtype)]
+        n = len(self.store.plans[mtype])
+        start, end = msg.start_index, msg.end_index
+        if not (0 <= start <= n and 0 <= end <= n and start <= end):  # unsigned compare
+            self.upload = None
+            return [codec.ack_message(peer, MAV_MISSION_ERROR, mtype),
+                    codec.statustext_message(SEVERITY_WARNING, "Flight plan update rejected")]
+        self.upload = _Upload(mtype, end - start + 1, peer, list(range(start, end + 1)),
+                              partial=True)
+        self.timer.new_step()
+        return self._request_next(now)
+
     def _item(self, msg, now: float) -> list:
         peer = codec.sender(msg)
         mtype = getattr(msg, "mission_type", 0)
@@ -259,19 +289,23 @@ class MissionServer:
         u.legacy = legacy
         item = codec.item_from_message(msg)
         code = self.check_item(item, mtype)
+        if u.partial and msg.seq >= self.store.capacity:
+            code = MAV_MISSION_ERROR  # ArduPilot's append_item: add_cmd finds storage full
         if code != MAV_MISSION_ACCEPTED:
             self.upload = None
             return [codec.ack_message(peer, code, mtype),
                     codec.statustext_message(SEVERITY_WARNING,
                                              f"Mission upload refused: item {msg.seq} (code {code})")]
         u.received[msg.seq] = item
-        if mtype in self.store_as_received:  # replace_item / append_item
+        if self._at_once(u):  # replace_item / append_item
             plan = list(self.store.plans[mtype])
             if msg.seq < len(plan):
                 plan[msg.seq] = item
             else:
                 plan.append(item)
             self.store.replace(mtype, plan)
+            if u.partial and self.on_written is not None:
+                self.on_written(mtype, self.store.plans[mtype], msg.seq)
         if u.retries == 0:  # answered at the first asking: a clean round-trip sample
             self.timer.sample(now - u.sent_at)
         u.retries = 0
@@ -279,13 +313,30 @@ class MissionServer:
         if u.pos < len(u.order):
             return self._request_next(now)
         self.upload = None
-        self.replace(mtype, [u.received[i] for i in range(u.count)])
+        if not u.partial:
+            self.replace(mtype, [u.received[i] for i in range(u.count)])
+        elif not self._at_once(u):  # collected, written whole now
+            plan = list(self.store.plans[mtype])
+            for seq in u.order:
+                if seq < len(plan):
+                    plan[seq] = u.received[seq]
+                else:
+                    plan.append(u.received[seq])
+            self.replace(mtype, plan)
         self.completed = _Completed(mtype, u.order[-1], peer)
         if self.ack_repeats > 0:
             self.ack_repeat = _AckRepeat(peer, mtype, self.ack_repeats, now + self.timer.rto_s)
         return [codec.ack_message(peer, MAV_MISSION_ACCEPTED, mtype),
-                codec.statustext_message(SEVERITY_INFO,
-                                         f"Received {u.count} {PLAN_NAMES[mtype]} items")]
+                codec.statustext_message(SEVERITY_INFO, (
+                    f"Updated {PLAN_NAMES[mtype]} items {u.order[0]}..{u.order[-1]}"
+                    if u.partial else f"Received {u.count} {PLAN_NAMES[mtype]} items"))]
+
+    def _at_once(self, u: _Upload) -> bool:
+        """Whether each item is stored as it arrives: plans stored as received, and the
+        mission in a partial write (ArduPilot's ``replace_cmd`` writes its storage at once;
+        its fence collects a partial write and stores it whole, as an upload)."""
+        return u.mission_type in self.store_as_received or (
+            u.partial and u.mission_type == MAV_MISSION_TYPE_MISSION)
 
     def _guided(self, msg, peer) -> list:
         ok = self.on_guided_item is not None and self.on_guided_item(
