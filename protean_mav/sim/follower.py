@@ -277,6 +277,11 @@ class MissionFollower:
             self._i = self._index.get(self._active.seq, self._i)
 
     @property
+    def active_target(self) -> Target | None:
+        """The item flown, as it was loaded when it began (None once finished)."""
+        return None if self.finished else self._active
+
+    @property
     def next_loaded_seq(self) -> int:
         """The navigation item the vehicle goes on to (loaded when the current one began);
         -1 if none."""
