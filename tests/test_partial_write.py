@@ -211,7 +211,14 @@ def run_with_heartbeats(pw, heartbeat_every_s: float | None):
 def test_partial_write_ignored_while_the_heartbeat_comes_is_unsupported():
     pw, sent, now = run_with_heartbeats(PartialWrite(fresh(1, 3), 3, **client_kw()), 1.0)
     assert pw.error.kind == "unsupported" and "heartbeat still came" in pw.error.text
-    assert types_of(sent) == ["MISSION_WRITE_PARTIAL_LIST"] * 9  # 1 + retries (8)
+    assert types_of(sent) == ["MISSION_WRITE_PARTIAL_LIST"] * 17  # 1 + 2 x retries (8)
+
+
+def test_partial_write_known_supported_takes_silence_for_loss():
+    pw = PartialWrite(fresh(1, 3), 3, known_supported=True, **client_kw())
+    pw, sent, _ = run_with_heartbeats(pw, 1.0)
+    assert pw.error.kind == "no_answer"
+    assert types_of(sent) == ["MISSION_WRITE_PARTIAL_LIST"] * 33  # 1 + 4 x retries
 
 
 def test_partial_write_to_a_silent_vehicle_is_no_answer_not_unsupported():

@@ -66,6 +66,7 @@ class MissionClient:
         self.timer = RoundTripTimer(floor_s=min_step_timeout_s, ceiling_s=step_timeout_s,
                                     initial_s=min(1.0, step_timeout_s))
         self.retransmissions = 0
+        self.partial_writes_seen = False  # the vehicle has taken a partial write
         self._last_heard = time.monotonic()
 
     def _kw(self, mission_type: int, progress: Progress | None) -> dict:
@@ -126,7 +127,11 @@ class MissionClient:
         ``items`` (renumbered to those slots), the other slots untouched; one past the end
         appends. PartialWriteUnsupported when the vehicle has no partial writes, LinkError
         on any other failure (MAV_MISSION_* code in the sentence)."""
-        return self._run(PartialWrite(items, start_seq, **self._kw(mission_type, progress)))
+        # once this vehicle has taken a partial write, silence is loss, never "unsupported"
+        result = self._run(PartialWrite(items, start_seq, known_supported=self.partial_writes_seen,
+                                        **self._kw(mission_type, progress)))
+        self.partial_writes_seen = True
+        return result
 
     def download(self, mission_type: int = MAV_MISSION_TYPE_MISSION,
                  progress: Progress | None = None) -> list[MissionItem]:

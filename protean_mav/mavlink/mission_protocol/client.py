@@ -476,17 +476,25 @@ class PartialWrite(Upload):
     MAV_MISSION_UNSUPPORTED or ignores the message while its heartbeat still comes. Both
     end in a ``TransferError`` of kind "unsupported", so a caller can tell "this vehicle
     cannot do it" from a lost link ("no_answer": nothing heard from it at all).
+
+    Silence while the vehicle is heard is also what loss looks like, so it takes twice
+    ``retries`` silences in a row (at 20 % loss each way, 36 % per exchange, 17 in a row
+    happen about once in 30 million writes) to conclude "unsupported"; a caller that has
+    seen this vehicle take a partial write passes ``known_supported``, and then only the
+    link's give-up rules apply (4 x ``retries`` while it is heard).
     """
 
     verb = "partial write"
 
-    def __init__(self, items: Sequence[MissionItem], start_seq: int, **kw):
+    def __init__(self, items: Sequence[MissionItem], start_seq: int, *,
+                 known_supported: bool = False, **kw):
         if start_seq < 0:
             raise ValueError(f"start_seq must be >= 0, not {start_seq}")
         if not items:
             raise ValueError("a partial write needs at least one item")
         self.first = int(start_seq)
         super().__init__([it.with_seq(self.first + i) for i, it in enumerate(items)], **kw)
+        self.unsupported_after = None if known_supported else 2 * self.retries
         name = TYPE_NAMES.get(self.mission_type, "mission")
         self.what = f"{name} partial write of items {self.first}..{self.first + self.n - 1}"
 
@@ -519,12 +527,25 @@ class PartialWrite(Upload):
             f"{self.what}: {self.peer_name} does not support partial mission writes "
             f"(MISSION_WRITE_PARTIAL_LIST {how})"), MAV_MISSION_UNSUPPORTED)
 
+    def _heard_lately(self, now: float) -> bool:
+        return self.last_heard is not None and now - self.last_heard <= self.link_lost_s
+
+    def _give_up(self, silent: int, now: float, *, answered: bool) -> bool:
+        if answered or not self._heard_lately(now):
+            return super()._give_up(silent, now, answered=answered)
+        limit = self.unsupported_after
+        return silent > (limit if limit is not None else 4 * self.retries)
+
     def _silence(self, k: int, n: int, step: str, now: float) -> list:
-        heard = self.last_heard is not None and now - self.last_heard <= self.link_lost_s
-        if step == "count" and heard:
+        if (step == "count" and self.unsupported_after is not None and now < self.deadline
+                and self._heard_lately(now)):
             # its heartbeat still comes, but never a request: the message is not understood
-            return self._unsupported(f"never answered in {self.retries + 1} tries while its "
+            return self._unsupported(f"never answered in {self.silent} tries while its "
                                      f"heartbeat still came")
+        if step == "count" and now < self.deadline and self._heard_lately(now):
+            return self._fail("no_answer", (
+                f"{self.what}: {self.peer_name} is heard but answered none of {self.silent} "
+                f"tries (a link this lossy cannot carry the write)"))
         return super()._silence(k, n, step, now)
 
 
