@@ -6,7 +6,7 @@
 - ``codec``: MISSION_ITEM / MISSION_ITEM_INT messages <-> ``protean_mav.mission.items.MissionItem``
   and the other mission messages.
 - ``timer``: the one round-trip timer both sides use to decide when to ask again.
-- ``client``: the ground station's state machines (upload, download, clear).
+- ``client``: the ground station's state machines (upload, partial write, download, clear).
 - ``server``: the vehicle's state machine (receive uploads, serve downloads, clear).
 
 Every state machine is driven the same way: ``feed(message, now)`` and ``poll(now)`` return

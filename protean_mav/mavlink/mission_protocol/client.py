@@ -1,4 +1,5 @@
-"""The ground station's side of the mission protocol, sans-IO: upload, download, clear.
+"""The ground station's side of the mission protocol, sans-IO: upload, partial write,
+download, clear.
 
 The protocol (mavlink.io, "Mission Protocol") is driven by the vehicle: we announce
 MISSION_COUNT, the vehicle asks for each item with MISSION_REQUEST_INT (or the deprecated
