@@ -226,13 +226,22 @@ class MissionServer:
         return [codec.request_message(u.peer, u.next_seq, u.mission_type,
                                       legacy=u.legacy or self.legacy_requests)]
 
-    def _count(self, msg, now: float) -> list:
+    def _opening(self, msg) -> tuple[codec.Target, int, list]:
+        """Who opens a write (MISSION_COUNT, MISSION_WRITE_PARTIAL_LIST), of which plan, and
+        the refusal to send if it may not (an unknown plan type; another ground station's
+        upload under way)."""
         peer = codec.sender(msg)
         mtype = getattr(msg, "mission_type", 0)
         if mtype not in MISSION_TYPES:
-            return [codec.ack_message(peer, MAV_MISSION_UNSUPPORTED, mtype)]
+            return peer, mtype, [codec.ack_message(peer, MAV_MISSION_UNSUPPORTED, mtype)]
         if self.upload is not None and self.upload.peer != peer:
-            return [codec.ack_message(peer, MAV_MISSION_DENIED, mtype)]
+            return peer, mtype, [codec.ack_message(peer, MAV_MISSION_DENIED, mtype)]
+        return peer, mtype, []
+
+    def _count(self, msg, now: float) -> list:
+        peer, mtype, refused = self._opening(msg)
+        if refused:
+            return refused
         if msg.count > self.store.capacity:
             self.upload = None
             return [codec.ack_message(peer, MAV_MISSION_NO_SPACE, mtype),
@@ -252,12 +261,9 @@ class MissionServer:
         return self._request_next(now)
 
     def _write_partial(self, msg, now: float) -> list:
-        peer = codec.sender(msg)
-        mtype = getattr(msg, "mission_type", 0)
-        if mtype not in MISSION_TYPES:
-            return [codec.ack_message(peer, MAV_MISSION_UNSUPPORTED, mtype)]
-        if self.upload is not None and self.upload.peer != peer:
-            return [codec.ack_message(peer, MAV_MISSION_DENIED, mtype)]
+        peer, mtype, refused = self._opening(msg)
+        if refused:
+            return refused
         n = len(self.store.plans[mtype])
         start, end = msg.start_index, msg.end_index
         if not (0 <= start <= n and 0 <= end <= n and start <= end):  # unsigned compare
