@@ -25,7 +25,8 @@ from protean_mav.mission.mavlink_enums import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
 )
-from protean_mav.sim.follower import MissionFollower, Target, targets_from_items
+from protean_mav.sim.follower import MissionFollower
+from protean_mav.sim.targets import Target, targets_from_items
 
 from .mission import MissionService
 from .outbox import SEVERITY_INFO, Send, say

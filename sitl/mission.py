@@ -61,12 +61,8 @@ from protean_mav.mission.mavlink_enums import (
     MAV_MISSION_TYPE_MISSION,
     xy_is_latlon,
 )
-from protean_mav.sim.follower import (
-    MissionFollower,
-    ReachedEvent,
-    targets_from_items,
-    without_item_radius,
-)
+from protean_mav.sim.follower import MissionFollower, ReachedEvent
+from protean_mav.sim.targets import targets_from_items, without_item_radius
 
 from .outbox import SEVERITY_INFO, SEVERITY_WARNING, ForMe, Send, say
 from .params import ParamTable, acceptance_radius_m, cruise_mps

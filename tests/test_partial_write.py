@@ -9,7 +9,7 @@ from __future__ import annotations
 import random
 
 import pytest
-from test_mission_protocol import (
+from mission_wire import (
     GCS,
     VEHICLE,
     Side,

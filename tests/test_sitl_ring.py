@@ -30,8 +30,9 @@ from protean_mav.mission.mavlink_enums import (
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MAV_FRAME_MISSION,
 )
-from protean_mav.sim.follower import MissionFollower, Mover, Target, targets_from_xy
+from protean_mav.sim.follower import MissionFollower, Mover
 from protean_mav.sim.kinematics import VehicleLimits
+from protean_mav.sim.targets import Target, targets_from_xy
 from protean_mav.sitl import SitlConfig, Vehicle
 from protean_mav.sitl.state import MissionState
 

@@ -21,8 +21,8 @@ from ..chaos import NEWEST_KEY_VERSION
 from ..errors import InfeasibleMissionError
 from ..mission.frame import LocalFrame
 from ..sim.closed_form import PiecewiseTrack, schedule_rover
-from ..sim.follower import targets_from_items
 from ..sim.simulate import Track, simulate_items
+from ..sim.targets import targets_from_items
 from .parameters import vehicle_limits
 from .planned import PlannedMission, uploaded_items
 

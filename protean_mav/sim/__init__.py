@@ -9,17 +9,11 @@
 The live SITL stand-in (``protean_mav.sitl``) runs the very same follower.
 """
 
-from .follower import (
-    MissionFollower,
-    Mover,
-    ReachedEvent,
-    Target,
-    targets_from_items,
-    targets_from_xy,
-)
+from .follower import MissionFollower, Mover, ReachedEvent
 from .kinematics import COPTER, ROVER, VehicleLimits, VehicleState
 from .navigation import Navigator, StraightLine
 from .simulate import Track, simulate_items
+from .targets import Target, targets_from_items, targets_from_xy
 
 __all__ = [
     "COPTER", "ROVER", "MissionFollower", "Mover", "Navigator", "ReachedEvent", "StraightLine",

@@ -48,8 +48,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
-from .follower import ReachedEvent, Target, corner_speed
+from .follower import ReachedEvent
 from .kinematics import ROVER, VehicleLimits
+from .targets import Target, corner_speed
 
 _TWO_PI = 2.0 * math.pi
 

@@ -38,7 +38,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .follower import MissionFollower, Mover, targets_from_xy
+from .follower import MissionFollower, Mover
 from .fto import FtoNavigator, FtoParams
 from .hybrid import HybridNavigator
 from .kinematics import VehicleLimits, VehicleState
@@ -46,6 +46,7 @@ from .navigation import Navigator
 from .sensor import RangeSensor
 from .simulate import fly_follower
 from .tangentbug import TangentBug
+from .targets import targets_from_xy
 from .world import TrackViolation, World
 
 METHODS = ("none", "awg", "fto", "hybrid")

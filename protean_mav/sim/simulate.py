@@ -22,16 +22,10 @@ import numpy as np
 from ..mission.frame import LocalFrame
 from ..mission.items import MissionItem
 from .disturbance import Disturbance
-from .follower import (
-    MissionFollower,
-    Mover,
-    ReachedEvent,
-    targets_from_items,
-    targets_from_xy,
-    without_item_radius,
-)
+from .follower import MissionFollower, Mover, ReachedEvent
 from .kinematics import VehicleLimits, VehicleState
 from .navigation import Navigator
+from .targets import targets_from_items, targets_from_xy, without_item_radius
 
 
 @dataclass(frozen=True)
