@@ -515,3 +515,19 @@ def test_client_upload_out_of_sequence_nak_with_no_request_after_it_fails_in_a_s
     up.poll(up.next_due() + 1e-6)
     assert up.done and up.error is not None and up.error.kind == "rejected"
     assert "out of sequence" in up.error.text
+
+
+def test_client_download_heard_vehicle_gets_twice_the_budget_before_its_first_answer():
+    """A vehicle still heard (heartbeats: here ``link_lost_s`` so long it always is) whose
+    first 12 MISSION_COUNT answers are lost: the old rule gave up after 9 tries before any
+    answer ("mission download: no answer ... after 9 tries", seen in CI at 20 % loss), now a
+    heard vehicle gets 17; one that never answers at all still ends, after 17 tries."""
+    srv = server()
+    srv.store.replace(0, items(4))
+    lost = lambda d, m, k: [] if d == "down" and m.get_type() == "MISSION_COUNT" and k < 12 else [0.0]  # noqa: E731
+    dl, wire = download(srv, lost, link_lost_s=1e9)
+    assert dl.error is None and keys(dl.result) == keys(items(4))
+    assert wire.sent["up"].count("MISSION_REQUEST_LIST") == 13
+    silent = lambda d, m, k: [] if d == "down" else [0.0]  # noqa: E731
+    dl, _ = download(srv, silent, link_lost_s=1e9)
+    assert dl.error.kind == "no_answer" and "after 17 tries" in dl.error.text, dl.error.text

@@ -134,24 +134,26 @@ class _Transfer:
     def _give_up(self, silent: int, now: float, *, answered: bool) -> bool:
         """Whether a run of ``silent`` unanswered sends means the link is gone.
 
-        Before the vehicle has answered anything in this transfer, ``retries`` silences
-        are enough. Once it has, a step is abandoned after ``retries`` silences only if
-        nothing at all (heartbeat, telemetry) has come from the vehicle for
-        ``link_lost_s``; while it is still heard, random loss gets four times the budget:
-        at 20 % loss each way (36 % per exchange) nine losses in a row happen about once
-        in 10,000 exchanges, a real risk over many uploads, 33 in a row practically never.
+        ``retries`` silences are enough when nothing at all (heartbeat, telemetry) has
+        come from the vehicle for ``link_lost_s``. While it is still heard, random loss
+        gets more: at 20 % loss each way (36 % per exchange) nine losses in a row happen
+        about once in 10,000 exchanges, a real risk over many transfers (CI saw a verifying
+        download end "no answer after 9 tries" at the 11th of 20 lossy uploads). A vehicle
+        heard but that has not answered this transfer yet gets twice the budget (17 in a
+        row: about once in 30 million), one that has answered four times (33 in a row:
+        practically never); ``deadline`` still bounds the whole transfer.
         """
         if silent <= self.retries:
             return False
         heard = self.last_heard if self.last_heard is not None else -float("inf")
-        if not answered or now - heard > self.link_lost_s:
+        if now - heard > self.link_lost_s:
             return True
-        return silent > 4 * self.retries
+        return silent > (4 if answered else 2) * self.retries
 
     def _silence(self, k: int, n: int, step: str, now: float) -> list:
         if step == "count":
             when = ("before the timeout" if now >= self.deadline
-                    else f"after {self.retries + 1} tries")
+                    else f"after {self.silent} tries")
             return self._fail("no_answer", f"{self.what}: no answer from {self.peer_name} {when}")
         return self._fail(
             "stopped", f"{self.what} stopped at item {k} of {n}: the vehicle stopped answering "
