@@ -95,6 +95,7 @@ class _Transfer:
         self.peer_name = peer_name
         self.progress = progress
         self.retransmissions = 0
+        self.silent = 0  # sends in a row with no answer (the step's give-up count)
         self.done = False
         self.result = None
         self.error: TransferError | None = None
