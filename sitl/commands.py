@@ -18,7 +18,6 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from .flight import FORCE_DISARM, FlightControl
 from .mission import MissionService
 from .outbox import ForMe, Send
-from .state import MissionState
 from .telemetry import Telemetry
 
 
@@ -72,19 +71,17 @@ class CommandService:
             return A if flight.set_mode(int(p[1])) else D
         if cmd == M.MAV_CMD_MISSION_START:
             n = len(self.mission.mission)
-            if n < 2:
+            # ArduPilot refuses a first or last item (GCS_MAVLink_Copter/Rover/Plane.cpp:
+            # "first-item/last item not supported"; NaN is not zero either)
+            if not (p[0] == 0.0 and p[1] == 0.0) or n < 2:
                 return D
-            # A mission already running goes on where it is: ArduPilot restarts none
+            # AUTO starts the mission from its current item (item 1 after an upload) and a
+            # mission already running goes on where it is: ArduPilot restarts none
             # (ArduCopter/GCS_Mavlink.cpp, handle_MAV_CMD_MISSION_START, start_or_resume only
             # when the mission is not MISSION_RUNNING; Rover's set_mode to the mode it is in
             # does nothing). A rover armed in AUTO is running before upload --start's
             # MISSION_START arrives; moving it back to the first item made it fly that gap
             # twice (at 40x a 0.1 s wall gap: flown 209 s of a 199 s timetable, median 10 m).
-            running = (flight.mode == "AUTO" and flight.state.armed
-                       and flight.state.mission_state == MissionState.ACTIVE)
-            first = int(p[0]) if p[0] >= 1 else 0
-            if not running and 1 <= first < n:
-                self.mission.set_current(first)
             flight.set_mode(modes["AUTO"])
             return A
         if cmd == M.MAV_CMD_NAV_TAKEOFF:

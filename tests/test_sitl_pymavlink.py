@@ -367,3 +367,17 @@ def test_fence_vertex_counts_as_ardupilot_checks_them(vehicle):
                          param1=float("nan"), x=473977420, y=85455940, z=0.0, mission_type=1)
     assert upload(m, [circle], mission_type=1) == ML.MAV_MISSION_INVALID_PARAM1
     assert len(download(m, 1)) == 4
+
+
+def test_mission_start_takes_no_first_or_last_item_as_ardupilot(vehicle):
+    """ArduPilot Copter, Rover and Plane deny MAV_CMD_MISSION_START with a first or last
+    item other than 0 ("first-item/last item not supported", GCS_MAVLink_*.cpp; NaN is
+    not zero) and start from the current item: protean-sitl does the same, so a ground
+    station that sends (1, N) fails here as it would on the vehicle."""
+    v, m = vehicle
+    assert upload(m, zigzag_mission(6, copter=False)) == ML.MAV_MISSION_ACCEPTED
+    for first, last in ((1, 6), (0, 6), (1, 0), (float("nan"), 0)):
+        assert command(m, ML.MAV_CMD_MISSION_START, first, last) == ML.MAV_RESULT_DENIED
+    assert v.flight.mode != "AUTO"
+    assert command(m, ML.MAV_CMD_MISSION_START, 0, 0) == ML.MAV_RESULT_ACCEPTED
+    assert recv(m, "HEARTBEAT", 3.0, lambda h: h.custom_mode == 10) is not None  # AUTO

@@ -215,9 +215,14 @@ def start_mission(
         arm_ack = arm(link, vehicle, deadline=deadline, stamped=True)
         if log:
             log("armed")
-        start_ack = mission_start(link, vehicle, first_item=layout.first_item,
-                                  last_item=layout.last_item, deadline=deadline,
-                                  stamped=True)
+        # ArduPilot (Copter, Rover, Plane: GCS_MAVLink_*.cpp, MAV_CMD_MISSION_START) refuses
+        # any first or last item but 0 ("first-item/last item not supported") and starts
+        # the mission from its current item, which an upload leaves at the first one; PX4
+        # takes the first item to fly (Commander.cpp, VEHICLE_CMD_MISSION_START)
+        first, last = ((0, 0) if vehicle.is_ardupilot
+                       else (layout.first_item, layout.last_item))
+        start_ack = mission_start(link, vehicle, first_item=first, last_item=last,
+                                  deadline=deadline, stamped=True)
         until = min(deadline, time.monotonic() + STAMP_WAIT_S)
         while not (stamps.done and stamps.heard_time) and link.recv(until) is not None:
             pass
