@@ -127,7 +127,7 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
     # the mission itself goes the way --via chooses. Its ``link`` is used only with the
     # pymavlink backend (--restore-params and --keep-time refuse another above).
     link_be: Any = be
-    be = ChosenPath(link_be, via, log=say)
+    be = ChosenPath(link_be, via, log=say, read_mission_first=True)  # the backup read
     try:
         if restore:
             from ..mavlink.params import ParamClient, restore_params

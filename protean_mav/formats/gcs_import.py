@@ -21,10 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MissionInputError
-from ..mission.geojson import check_file_size, loads_json, parse_mission
+from ..mission.geojson import check_file_size, parse_mission
 from ..mission.items import MissionItem
 from ..mission.limits import DEFAULT_LIMITS, Limits
 from ..mission.mavlink_enums import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
+from ..mission.strict_json import loads_json
 from .qgc_plan import read_plan
 from .wpl import read_waypoints
 

@@ -29,7 +29,6 @@ import math
 from collections.abc import Sequence
 
 from ..errors import MissionInputError, clip
-from ..mission.geojson import loads_json
 from ..mission.item_builder import fence_items_e7
 from ..mission.items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, wire_problem
 from ..mission.mavlink_enums import (
@@ -45,6 +44,7 @@ from ..mission.mavlink_enums import (
     MAV_TYPE_QUADROTOR,
     xy_is_latlon,
 )
+from ..mission.strict_json import loads_json
 from . import e7_float
 
 VEHICLE_TYPES = {"rover": MAV_TYPE_GROUND_ROVER, "copter": MAV_TYPE_QUADROTOR}

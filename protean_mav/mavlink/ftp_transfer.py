@@ -24,39 +24,85 @@ from .ftp.protocol import ERR_FILE_NOT_FOUND
 from .link import Link
 
 
-def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
-                   timeout_s: float = 3.0, rtt: list | None = None) -> bool:
-    """Ask for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE, again every 0.25 s: a lossy
-    radio loses some asks and answers) and read its MAV_PROTOCOL_CAPABILITY_FTP bit.
-    False when the answer lacks the bit, when the vehicle refuses the request
-    (COMMAND_ACK not accepted) or nothing comes within ``timeout_s``. An answer to the
-    first ask is a round-trip sample (Karn's rule), appended to ``rtt`` if given."""
-    end = min(deadline, time.monotonic() + timeout_s)
-    next_ask = 0.0
-    first_ask: float | None = None
-    asks = 0
-    while True:
+class FtpAdvert:
+    """Does the vehicle advertise MAVLink FTP? MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION
+    (asked again every 0.25 s: a lossy radio loses some asks and answers) and its
+    MAV_PROTOCOL_CAPABILITY_FTP bit, driven beside other traffic on the same link
+    (``poll``/``feed``), so the question costs no round trip of its own.
+
+    ``verdict`` is None while unknown, then True or False: False when the answer lacks the
+    bit or the vehicle refuses the request (COMMAND_ACK not accepted); ``expired`` once
+    ``timeout_s`` passed without an answer. An answer to the first ask is a round-trip
+    sample (Karn's rule), kept in ``rtt``."""
+
+    def __init__(self, link: Link, vehicle: Vehicle, now: float, *, timeout_s: float = 3.0,
+                 timer=None):
+        self.link, self.vehicle = link, vehicle
+        self.timer = timer  # a RoundTripTimer that takes the round-trip sample too
+        self.end = now + timeout_s
+        self.verdict: bool | None = None
+        self.rtt: list[float] = []
+        self._next_ask = now
+        self._first_ask: float | None = None
+        self._asks = 0
+
+    def expired(self, now: float) -> bool:
+        return self.verdict is None and now >= self.end
+
+    def stop(self, heard_ftp: bool, now: float) -> bool:
+        """Give up an FTP request made meanwhile? Yes when no FTP answer came and the
+        vehicle said it has no FTP, or said nothing in ``timeout_s``."""
+        return not heard_ftp and (self.verdict is False or self.expired(now))
+
+    def wait(self, deadline: float) -> bool | None:
+        """Ask until the verdict, ``timeout_s`` or ``deadline``; the verdict (None: none)."""
         now = time.monotonic()
-        if now >= end:
-            return False
-        if now >= next_ask:
-            link.request_message(vehicle.system_id, vehicle.component_id,
-                                 M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            first_ask = now if first_ask is None else first_ask
-            asks += 1
-            next_ask = now + 0.25
-        msg = link.recv(min(end, next_ask))
-        if msg is None or msg.get_srcSystem() != vehicle.system_id:
-            continue
+        while self.verdict is None and not self.expired(now) and now < deadline:
+            self.poll(now)
+            due = self.next_due
+            msg = self.link.recv(min(deadline, due if due is not None else now))
+            now = time.monotonic()
+            if msg is not None:
+                self.feed(msg, now)
+        return self.verdict
+
+    @property
+    def next_due(self) -> float | None:
+        return None if self.verdict is not None else min(self._next_ask, self.end)
+
+    def poll(self, now: float) -> None:
+        if self.verdict is None and self._next_ask <= now < self.end:
+            self.link.request_message(self.vehicle.system_id, self.vehicle.component_id,
+                                      M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            self._first_ask = now if self._first_ask is None else self._first_ask
+            self._asks += 1
+            self._next_ask = now + 0.25
+
+    def feed(self, msg, now: float) -> None:
+        if self.verdict is not None or msg.get_srcSystem() != self.vehicle.system_id:
+            return
         t = msg.get_type()
         if t == "AUTOPILOT_VERSION":
-            if rtt is not None and asks == 1 and first_ask is not None:
-                rtt.append(time.monotonic() - first_ask)
-            return bool(msg.capabilities & M.MAV_PROTOCOL_CAPABILITY_FTP)
-        if (t == "COMMAND_ACK" and msg.command == M.MAV_CMD_REQUEST_MESSAGE
+            if self._asks == 1 and self._first_ask is not None:
+                self.rtt.append(now - self._first_ask)
+                if self.timer is not None:
+                    self.timer.sample(now - self._first_ask)
+            self.verdict = bool(msg.capabilities & M.MAV_PROTOCOL_CAPABILITY_FTP)
+        elif (t == "COMMAND_ACK" and msg.command == M.MAV_CMD_REQUEST_MESSAGE
                 and msg.result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS)
-                and getattr(msg, "target_system", 0) in (0, link.source_system)):
-            return False
+                and getattr(msg, "target_system", 0) in (0, self.link.source_system)):
+            self.verdict = False
+
+
+def advertises_ftp(link: Link, vehicle: Vehicle, *, deadline: float,
+                   timeout_s: float = 3.0, rtt: list | None = None) -> bool:
+    """``FtpAdvert`` on its own: True/False, False also when nothing comes within
+    ``timeout_s``; the first ask's round trip is appended to ``rtt`` if given."""
+    adv = FtpAdvert(link, vehicle, time.monotonic(), timeout_s=timeout_s)
+    verdict = adv.wait(deadline)
+    if rtt is not None:
+        rtt.extend(adv.rtt)
+    return bool(verdict)
 
 
 class FtpLink:
@@ -79,22 +125,38 @@ class FtpLink:
                 and msg.target_system in (0, self.link.source_system)
                 and msg.target_component in (0, self.link.source_component))
 
-    def run(self, first, progress=None):
-        """Drive the started operation to its end; its result, or LinkError."""
+    def run(self, first, progress=None, beside=None):
+        """Drive the started operation to its end; its result, or LinkError.
+
+        ``beside`` (optional) is driven on the same link meanwhile: every other message goes
+        to its ``feed(msg, now)``, its ``poll(now)`` is called and its ``next_due`` kept;
+        when its ``stop(heard, now)`` (``heard``: any FTP answer came) is true the operation
+        is abandoned and None returned."""
         c = self.client
+        heard = False
         self._send(first)
         while not c.done:
             now = time.monotonic()
             if now >= self.deadline:
                 raise LinkError(f"FTP {c.path or 'reset'}: no result before the timeout")
+            if beside is not None:
+                if beside.stop(heard, now):
+                    return None
+                beside.poll(now)
             nt = c.next_timeout
             wait_until = min(self.deadline, nt if nt is not None else now + 0.1)
+            if beside is not None and beside.next_due is not None:
+                wait_until = min(wait_until, beside.next_due)
             msg = self.link.recv(wait_until)
             now = time.monotonic()
-            if msg is not None and self._for_us(msg):
-                self._send(c.feed(bytes(msg.payload), now))
-                if progress is not None:
-                    progress(*c.progress)
+            if msg is not None:
+                if self._for_us(msg):
+                    heard = True
+                    self._send(c.feed(bytes(msg.payload), now))
+                    if progress is not None:
+                        progress(*c.progress)
+                elif beside is not None:
+                    beside.feed(msg, now)
             self._send(c.poll(now))
         if c.error is not None:
             raise c.error
@@ -135,11 +197,18 @@ def read_plan(ftp: FtpLink, mission_type: int, progress=None) -> list[MissionIte
     path = mf.PATHS[mission_type]
     try:
         raw = ftp.read(path, _read_progress(ftp, progress))
-        f = mf.decode(raw, expect_type=mission_type)
     except FtpError as exc:
         raise LinkError(str(exc)) from None
+    return decode_plan(raw, mission_type, progress)
+
+
+def decode_plan(raw: bytes, mission_type: int, progress=None) -> list[MissionItem]:
+    """The items of a mission (fence, rally) file read from the vehicle; LinkError if the
+    file is not one."""
+    try:
+        f = mf.decode(raw, expect_type=mission_type)
     except mf.MissionFileError as exc:
-        raise LinkError(f"{path} from the vehicle: {exc}") from None
+        raise LinkError(f"{mf.PATHS[mission_type]} from the vehicle: {exc}") from None
     items = [replace(it, mission_type=mission_type) for it in f.items]
     if progress is not None:
         progress(len(items), len(items))

@@ -43,8 +43,13 @@ _NET_RE = re.compile(r"^(?P<scheme>[a-z]+):(?P<host>[^:]*):(?P<port>\d+)$")
 
 
 def mavutil():
-    """The pymavlink ``mavutil`` module, imported with MAVLink 2 in force."""
+    """The pymavlink ``mavutil`` module, imported with MAVLink 2 in force.
+
+    Its dialect is ardupilotmega (common + ArduPilot's messages, every one this tool reads)
+    unless MAVLINK_DIALECT says otherwise: mavutil's default, "all", loads seven more
+    dialect modules, about 0.2 s of a command's start and more of its exit."""
     os.environ["MAVLINK20"] = "1"
+    os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
     from pymavlink import mavutil as _mavutil
 
     if not _mavutil.mavlink.WIRE_PROTOCOL_VERSION.startswith("2"):

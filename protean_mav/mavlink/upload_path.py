@@ -21,18 +21,24 @@ from ..errors import LinkError
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from .ftp import mission_dat as mf
 from .ftp.client import FtpError
-from .ftp_transfer import FtpLink, NoSpaceError, advertises_ftp, read_plan, write_mission
+from .ftp.protocol import ERR_FILE_NOT_FOUND
+from .ftp_transfer import FtpAdvert, FtpLink, NoSpaceError, decode_plan, read_plan, write_mission
 from .mission_client import UploadResult
 
 VIA_CHOICES = ("auto", "ftp", "mission")
 
 
 class ChosenPath:
-    def __init__(self, backend, via: str = "auto", log=None):
+    def __init__(self, backend, via: str = "auto", log=None, *,
+                 read_mission_first: bool = False):
         if via not in VIA_CHOICES:
             raise ValueError(f"via must be one of {VIA_CHOICES}")
         self.backend = backend
         self.via = via
+        # upload reads the vehicle's mission first (its backup): with FTP, that read is
+        # the probe of @MISSION, and the first download(mission) returns it
+        self.read_mission_first = read_mission_first
+        self._read_first: bytes | None = None
         self.log = log or (lambda _text: None)
         self.name = backend.name
         self.path = "mission"  # decided in connect()
@@ -62,18 +68,28 @@ class ChosenPath:
         if link is None:
             return self._no_ftp(f"the {self.backend.name} backend has no MAVLink FTP client")
         deadline = self.backend.deadline
-        rtt: list[float] = []
-        if not advertises_ftp(link, vehicle, deadline=deadline, rtt=rtt):
-            return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
         ftp = FtpLink(link, vehicle, deadline=deadline)
-        for sample in rtt:  # the FTP timer starts from this link's round trip, not 1 s
-            ftp.client.timer.sample(sample)
+        # The advertisement and the file are asked for at once (one round trip, not two,
+        # and no 3 s wait for a vehicle that never answers AUTOPILOT_VERSION but serves
+        # the file); the file that opens decides, the advertisement says why when not.
+        now = time.monotonic()
+        adv = FtpAdvert(link, vehicle, now, timer=ftp.client.timer,
+                        timeout_s=min(3.0, max(0.0, deadline - now)))
         path = mf.PATHS[MAV_MISSION_TYPE_MISSION]
+        start = (ftp.client.read(path, now) if self.read_mission_first
+                 else ftp.client.probe(path, now))
         try:
-            if not ftp.has_file(path):
-                return self._no_ftp(f"{vehicle.describe()} serves FTP but has no {path}")
+            got = ftp.run(start, beside=adv)
         except (FtpError, LinkError) as exc:
+            if adv.wait(deadline) is not True:
+                return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
+            if isinstance(exc, FtpError) and exc.nak == ERR_FILE_NOT_FOUND:
+                return self._no_ftp(f"{vehicle.describe()} serves FTP but has no {path}")
             return self._no_ftp(f"FTP probe of {path} failed: {exc}")
+        if got is None:  # abandoned: no FTP answer, and no FTP advertised (or no answer)
+            return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
+        if self.read_mission_first:
+            self._read_first = got
         self.ftp = ftp
         return "ftp", ""
 
@@ -91,6 +107,7 @@ class ChosenPath:
             return self.backend.upload(items, mission_type, progress)
         ftp = self.ftp
         assert ftp is not None  # path "ftp" is chosen only with a link
+        self._read_first = None  # what was read before is no longer what the vehicle holds
         t0 = time.monotonic()
         r0 = ftp.client.retransmissions
         try:
@@ -110,6 +127,9 @@ class ChosenPath:
         if self.path != "ftp":
             return self.backend.download(mission_type, progress)
         assert self.ftp is not None
+        if mission_type == MAV_MISSION_TYPE_MISSION and self._read_first is not None:
+            raw, self._read_first = self._read_first, None
+            return decode_plan(raw, mission_type, progress)
         return read_plan(self.ftp, mission_type, progress)
 
     def start(self, items, log=None):

@@ -64,6 +64,7 @@ from .spec import (
     MissionParams,
     NamedPolygon,
 )
+from .strict_json import loads_json, reject_constant
 
 #: Consecutive vertices closer than this (degrees, ~0.1 mm) are one vertex.
 DUPLICATE_TOL_DEG = 1e-9
@@ -116,59 +117,6 @@ def check_file_size(path: str | os.PathLike, limits: Limits) -> None:
     stat passes through, for the caller's own "no such file" message)."""
     size = os.stat(path).st_size
     limits.check("input_bytes", size, str(path))
-
-
-class _NonFiniteLiteral(ValueError):
-    """NaN / Infinity / -Infinity met while parsing JSON."""
-
-
-def _reject_constant(token: str):
-    raise _NonFiniteLiteral(token)
-
-
-def loads_json(text: str, source: str) -> Any:
-    """``json.loads`` that rejects NaN/Infinity (Python accepts them, JSON does not)."""
-    try:
-        return json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as exc:
-        raise MissionInputError(
-            f"{source}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
-        ) from None
-    except _NonFiniteLiteral as exc:
-        line, col = _locate(text, str(exc))
-        raise MissionInputError(
-            f"{source}: not valid JSON: {exc} is not a JSON number (line {line}, column {col})"
-        ) from None
-    except ValueError as exc:  # e.g. an integer literal with thousands of digits
-        raise MissionInputError(f"{source}: not valid JSON: {str(exc)[:120]}") from None
-    except RecursionError:
-        raise MissionInputError(f"{source}: not valid JSON: nested too deeply") from None
-
-
-def _locate(text: str, token: str) -> tuple[int, int]:
-    """Line/column (1-based) of the first bare ``token`` (outside strings) in ``text``."""
-    in_string = escaped = False
-    line, col = 1, 1
-    i = 0
-    while i < len(text):
-        ch = text[i]
-        if in_string:
-            if escaped:
-                escaped = False
-            elif ch == "\\":
-                escaped = True
-            elif ch == '"':
-                in_string = False
-        elif ch == '"':
-            in_string = True
-        elif text.startswith(token, i):
-            return line, col
-        if ch == "\n":
-            line, col = line + 1, 1
-        else:
-            col += 1
-        i += 1
-    return line, col
 
 
 def parse_mission(obj: dict, source: str, *, default_name: str | None = None,
@@ -557,7 +505,7 @@ def _lonlat_prop(props: dict, key: str, where: str) -> tuple[float, float] | Non
         text = v.strip()
         try:
             v = json.loads(text if text.startswith("[") else f"[{text}]",
-                           parse_constant=_reject_constant)
+                           parse_constant=reject_constant)
         except ValueError:
             v = None
     if not isinstance(v, list) or len(v) != 2:
