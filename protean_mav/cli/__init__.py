@@ -11,6 +11,7 @@ exit code, never a traceback.
 
 from __future__ import annotations
 
+import gc
 import importlib
 import sys
 
@@ -78,7 +79,22 @@ def cli():
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console-script entry: run the group, turning ProteanError into one line on stderr."""
+    """Console-script entry: run the group, turning ProteanError into one line on stderr.
+
+    Run as the process's entry (``argv`` None), the collector's objects are frozen on the
+    way out: the interpreter's last collection at exit then skips them (every module of
+    pymavlink's generated dialect, numpy, ...), which took 0.3 s of a 5 s FTP upload at
+    load 7 (0.03 s frozen). Objects are still freed by reference counting; open files
+    are closed by the commands themselves. Not in-process (tests call ``main(argv)``),
+    where frozen cycles would never be collected."""
+    try:
+        return _run(argv)
+    finally:
+        if argv is None:
+            gc.freeze()
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         cli.main(args=argv, prog_name="protean-mav", standalone_mode=False)
     except ProteanError as exc:

@@ -62,10 +62,23 @@ class MissionClient:
                     progress=progress)
 
     def _run(self, machine):
+        for m in machine.start(time.monotonic()):
+            self.link.mav.send(m)
+        return self.finish(machine)
+
+    def start_download(self, mission_type: int) -> Download:
+        """Ask for the vehicle's ``mission_type`` plan and return the running download: the
+        caller feeds it while it drives the link for something else (``feed``/``poll``,
+        sending what they return), then ``finish`` drives it to its end."""
+        machine = Download(**self._kw(mission_type, None))
+        for m in machine.start(time.monotonic()):
+            self.link.mav.send(m)
+        return machine
+
+    def finish(self, machine):
+        """Drive a started state machine to its end: its result, or LinkError."""
         send = self.link.mav.send
         try:
-            for m in machine.start(time.monotonic()):
-                send(m)
             while not machine.done:
                 msg = self.link.recv(machine.next_due())
                 now = time.monotonic()

@@ -18,12 +18,12 @@ from __future__ import annotations
 import time
 
 from ..errors import LinkError
-from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION
 from .ftp import mission_dat as mf
 from .ftp.client import FtpError
 from .ftp.protocol import ERR_FILE_NOT_FOUND
 from .ftp_transfer import FtpAdvert, FtpLink, NoSpaceError, decode_plan, read_plan, write_mission
-from .mission_client import UploadResult
+from .mission_client import MissionClient, UploadResult
 
 VIA_CHOICES = ("auto", "ftp", "mission")
 
@@ -39,6 +39,7 @@ class ChosenPath:
         # the probe of @MISSION, and the first download(mission) returns it
         self.read_mission_first = read_mission_first
         self._read_first: bytes | None = None
+        self._fence_read = None  # a mission-protocol Download of the fence, running
         self.log = log or (lambda _text: None)
         self.name = backend.name
         self.path = "mission"  # decided in connect()
@@ -78,9 +79,14 @@ class ChosenPath:
         path = mf.PATHS[MAV_MISSION_TYPE_MISSION]
         start = (ftp.client.read(path, now) if self.read_mission_first
                  else ftp.client.probe(path, now))
+        client = getattr(self.backend, "client", None)
+        if self.read_mission_first and isinstance(client, MissionClient):
+            # the fence's backup meanwhile, by the mission protocol (one FTP file at a time)
+            self._fence_read = client.start_download(MAV_MISSION_TYPE_FENCE)
         try:
-            got = ftp.run(start, beside=adv)
+            got = ftp.run(start, beside=_Beside(link, adv, self._fence_read))
         except (FtpError, LinkError) as exc:
+            self._fence_read = None  # its answers may be missed from here: asked again
             if adv.wait(deadline) is not True:
                 return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
             if isinstance(exc, FtpError) and exc.nak == ERR_FILE_NOT_FOUND:
@@ -100,6 +106,7 @@ class ChosenPath:
 
     def upload(self, items, mission_type, progress=None) -> UploadResult:
         self._tell()
+        self._read_first = self._fence_read = None  # no longer what the vehicle holds
         if self.path != "ftp" or mission_type != MAV_MISSION_TYPE_MISSION:
             if self.path == "ftp":
                 self.log("fence: by the mission protocol (ArduPilot applies an FTP upload "
@@ -107,7 +114,6 @@ class ChosenPath:
             return self.backend.upload(items, mission_type, progress)
         ftp = self.ftp
         assert ftp is not None  # path "ftp" is chosen only with a link
-        self._read_first = None  # what was read before is no longer what the vehicle holds
         t0 = time.monotonic()
         r0 = ftp.client.retransmissions
         try:
@@ -124,6 +130,12 @@ class ChosenPath:
 
     def download(self, mission_type, progress=None):
         self._tell()
+        if mission_type == MAV_MISSION_TYPE_FENCE and self._fence_read is not None:
+            machine, self._fence_read = self._fence_read, None
+            items = self.backend.client.finish(machine)
+            if progress is not None:
+                progress(len(items), len(items))
+            return items
         if self.path != "ftp":
             return self.backend.download(mission_type, progress)
         assert self.ftp is not None
@@ -137,3 +149,36 @@ class ChosenPath:
 
     def close(self) -> None:
         self.backend.close()
+
+
+class _Beside:
+    """What runs beside the FTP probe on the same link: the advertisement question, and
+    (for an upload) the mission-protocol download of the fence, whose messages are
+    sent and fed here until ``MissionClient.finish`` takes it over."""
+
+    def __init__(self, link, adv: FtpAdvert, machine=None):
+        self.link, self.adv, self.machine = link, adv, machine
+
+    def _send(self, out) -> None:
+        for m in out:
+            self.link.mav.send(m)
+
+    def stop(self, heard_ftp: bool, now: float) -> bool:
+        return self.adv.stop(heard_ftp, now)
+
+    def poll(self, now: float) -> None:
+        self.adv.poll(now)
+        if self.machine is not None and not self.machine.done:
+            self._send(self.machine.poll(now))
+
+    def feed(self, msg, now: float) -> None:
+        self.adv.feed(msg, now)
+        if self.machine is not None and not self.machine.done:
+            self._send(self.machine.feed(msg, now))
+
+    @property
+    def next_due(self) -> float | None:
+        due = [d for d in (self.adv.next_due,
+                           self.machine.next_due() if self.machine is not None
+                           and not self.machine.done else None) if d is not None]
+        return min(due) if due else None

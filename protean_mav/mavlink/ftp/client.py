@@ -42,6 +42,7 @@ from . import protocol as P
 from .protocol import FtpError
 
 BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's transfer_size)
+READ_WINDOW = 5  # ReadFile requests in flight filling gaps (ArduPilot queues 5 FTP requests)
 NO_SESSION_WAIT_S = 3.0  # after NAK NoSessionsAvailable (ArduPilot frees idle sessions at 3 s)
 _DOING = {"reset": "ResetSessions", "open": "opening", "create": "creating", "burst": "reading",
           "read": "reading", "write": "writing", "terminate": "closing", "truncate": "truncating"}
@@ -83,7 +84,7 @@ class FtpClient:
         self._begin("read", path, now)
         self._chunks: dict[int, bytes] = {}
         self._end: int | None = None
-        self._burst_eof = False
+        self._burst_got = 0  # data packets of the current burst
         self._last_burst_packet = now
         self._burst_gap_s = 0.0
         return self._first(now)
@@ -185,12 +186,11 @@ class FtpClient:
         self._seq = (self._seq + 1) & 0xFFFF
         sid = 0 if opcode == P.OP_RESET_SESSIONS else self.session
         req = P.request(seq, sid, opcode, offset=offset, data=data, size=size)
-        if step != "write":
+        if step not in ("write", "read"):
             self._pending.clear()
         self._pending[seq] = _Pending(req, now)
         if step == "burst":
             self._last_burst_packet = now
-            self._burst_eof = False
             # leave the burst's answer numbers behind, so that late packets of this burst
             # never pass for answers to a later request
             self._seq = (seq + BURST_PACKETS + 1) & 0xFFFF
@@ -303,7 +303,7 @@ class FtpClient:
                 self._size = int.from_bytes(r.data[:4], "little") if r.size >= 4 and not nak else 0
                 return self._request("terminate", P.OP_TERMINATE_SESSION, now)
             if step == "open":
-                return self._next_read(now)
+                return self._burst(now, 0)
             return self._send_writes(now)
         if step == "write":
             if nak:
@@ -350,69 +350,116 @@ class FtpClient:
         return b"".join(self._chunks[o] for o in sorted(self._chunks))[: self._end]
 
     def _read_answer(self, r: P.Payload, now: float) -> list[bytes]:
+        if r.req_opcode == P.OP_READ_FILE:
+            return self._readfile_answer(r, now)
+        if r.opcode == P.OP_ACK and r.size:
+            self._chunks.setdefault(r.offset, r.data)  # placed by offset: late ones too
+            if r.size < self.burst_size:  # a short packet is the file's end
+                self._end = r.offset + r.size if self._end is None else min(
+                    self._end, r.offset + r.size)
         p = next(iter(self._pending.values()), None)
-        if p is None:
-            return []  # nothing asked: a late packet of a finished step
+        if self._step != "burst" or p is None:
+            return []  # a late packet of a burst already given up: its data is kept
         # a burst's answers count on from the request's seq + 1, one per packet
-        span = BURST_PACKETS if self._step == "burst" else 1
-        current = p is not None and (r.seq - 1 - p.payload.seq) & 0xFFFF < span
-        if current:
-            self._silences = 0  # the vehicle answered: the silences in a row end here
+        if (r.seq - 1 - p.payload.seq) & 0xFFFF >= BURST_PACKETS:
+            return []
+        self._silences = 0  # the vehicle answered: the silences in a row end here
         if r.opcode == P.OP_ACK:
             if r.size == 0:
                 return []
-            if r.req_opcode == P.OP_BURST_READ_FILE:
-                self.timer.new_step()  # data flows: a back-off from a stall is over
-                gap = now - self._last_burst_packet
-                g = self._burst_gap_s
-                self._burst_gap_s = 0.8 * g + 0.2 * gap if g else gap
-                self._last_burst_packet = now
-                asked = self.burst_size
-            else:
-                asked = p.payload.size if current else P.DATA_LEN
-            self._chunks.setdefault(r.offset, r.data)
-            if r.size < asked and (current or r.req_opcode == P.OP_BURST_READ_FILE):
-                self._end = r.offset + r.size if self._end is None else min(
-                    self._end, r.offset + r.size)
-            if self._step == "burst" and not r.burst_complete:
+            self.timer.new_step()  # data flows: a back-off from a stall is over
+            gap = now - self._last_burst_packet
+            g = self._burst_gap_s
+            self._burst_gap_s = 0.8 * g + 0.2 * gap if g else gap
+            self._last_burst_packet = now
+            self._burst_got += 1
+            if not r.burst_complete:
                 return []
-            if self._step == "read" and not current:
-                return []
-            if current and p.tries == 0 and self._step == "read":
-                self.timer.sample(now - p.sent_at)
             return self._next_read(now)
-        # NAK
-        if not current:
-            return []
         if r.nak_code == P.ERR_EOF:
-            if r.req_opcode == P.OP_READ_FILE:
-                self._end = p.payload.offset if self._end is None else min(
-                    self._end, p.payload.offset)
-            else:
-                self._burst_eof = True
-            return self._next_read(now)
+            return self._next_read(now)  # the burst reached the end (found by ReadFile)
         return self._fail(f"the vehicle stopped the read of {self.path}: {self._nak_text(r)}",
                           r.nak_code)
 
-    def _next_read(self, now: float, stalled: bool = False) -> list[bytes]:
-        """Ask for the first missing bytes: a gap with ReadFile, the rest with a burst."""
-        tries = 0
-        old = next(iter(self._pending.values()), None)
-        have = self._contiguous()
-        if stalled and old is not None and have <= getattr(self, "_have_asked", -1):
-            tries = old.tries  # a stall without progress counts against the budget
-        self._have_asked = have
-        if self._end is not None and have >= self._end:
-            return self._request("terminate", P.OP_TERMINATE_SESSION, now)
-        later = [o for o in self._chunks if o > have]
-        if later:
-            size = min(P.DATA_LEN, min(later) - have)
-            out = self._request("read", P.OP_READ_FILE, now, offset=have, size=size)
-        elif self._burst_eof and not stalled:
-            out = self._request("read", P.OP_READ_FILE, now, offset=have, size=P.DATA_LEN)
+    def _readfile_answer(self, r: P.Payload, now: float) -> list[bytes]:
+        key = (r.seq - 1) & 0xFFFF
+        p = self._pending.get(key)
+        if self._step != "read" or p is None or p.payload.opcode != P.OP_READ_FILE:
+            if r.opcode == P.OP_ACK and r.size:
+                self._chunks.setdefault(r.offset, r.data)  # a late answer: data is data
+            return []
+        del self._pending[key]
+        self._silences = 0
+        if p.tries == 0:
+            self.timer.sample(now - p.sent_at)
         else:
-            out = self._request("burst", P.OP_BURST_READ_FILE, now, offset=have,
-                                size=self.burst_size)
-        if stalled:
-            next(iter(self._pending.values())).tries = tries
+            self.timer.new_step()
+        off = p.payload.offset
+        if r.opcode == P.OP_ACK:
+            if r.size:
+                self._chunks.setdefault(off, r.data)
+            if r.size < p.payload.size:
+                self._end = off + r.size if self._end is None else min(self._end, off + r.size)
+        elif r.nak_code == P.ERR_EOF:
+            self._end = off if self._end is None else min(self._end, off)
+        else:
+            return self._fail(f"the vehicle stopped the read of {self.path}: "
+                              f"{self._nak_text(r)}", r.nak_code)
+        return self._fill(now)
+
+    def _burst(self, now: float, offset: int) -> list[bytes]:
+        self._burst_got = 0  # data packets of this burst so far
+        return self._request("burst", P.OP_BURST_READ_FILE, now, offset=offset,
+                             size=self.burst_size)
+
+    def _next_read(self, now: float, stalled: bool = False) -> list[bytes]:
+        """The burst ended (its last packet) or stalled (silence). A burst that brought
+        nothing is asked again; otherwise what is missing - the gaps left by loss, and the
+        rest of the file while its end is unknown - is asked for with several ReadFile in
+        flight at once, each re-sent on its own timeout (a lossy link pays about one round
+        trip per round of losses, not one per lost packet)."""
+        old = next(iter(self._pending.values()), None)
+        if stalled and old is not None and self._burst_got == 0:
+            out = self._burst(now, self._contiguous())
+            next(iter(self._pending.values())).tries = old.tries  # counts against the budget
+            return out
+        self._pending.clear()
+        self._step = "read"
+        return self._fill(now)
+
+    def _missing(self) -> list[tuple[int, int]]:
+        """(offset, size) of ReadFile requests for the bytes not held: every gap below the
+        highest byte held (or the end), in blocks, then the next block after it while the
+        end is unknown."""
+        out = []
+        pos = 0
+        for off in sorted(self._chunks):
+            if self._end is not None and pos >= self._end:
+                break
+            while pos < off:
+                size = min(P.DATA_LEN, off - pos)
+                out.append((pos, size))
+                pos += size
+            pos = max(pos, off + len(self._chunks[off]))
+        if self._end is None:
+            out.append((pos, P.DATA_LEN))
+        else:
+            while pos < self._end:
+                size = min(P.DATA_LEN, self._end - pos)
+                out.append((pos, size))
+                pos += size
+        return out
+
+    def _fill(self, now: float) -> list[bytes]:
+        missing = self._missing()
+        if not missing:
+            self._pending.clear()
+            return self._request("terminate", P.OP_TERMINATE_SESSION, now)
+        asked = {p.payload.offset for p in self._pending.values()}
+        out = []
+        for off, size in missing:
+            if len(self._pending) >= READ_WINDOW:
+                break
+            if off not in asked:
+                out += self._request("read", P.OP_READ_FILE, now, offset=off, size=size)
         return out
