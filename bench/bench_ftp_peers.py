@@ -7,7 +7,10 @@
      (default ``main``, unpacked with ``git archive`` and byte-compiled), to its exit;
      also this tree with ``--no-set-params`` (without the WP_RADIUS read and set);
    * MAVProxy ``--cmd "module load ftp; wp ftpload FILE.waypoints"`` until it prints
-     "Sent waypoint of length 331" (the vehicle's answer to its TerminateSession).
+     "Sent waypoint of length 331": MAVProxy prints it when the last block is acknowledged,
+     before its TerminateSession (the vehicle's verdict on the file) is answered
+     (``mavproxy_ftp.py``: ``send_more_writes`` -> ``put_finished``); ours ends after
+     that verdict, and after the WP_RADIUS check (read, set) unless ``--no-set-params``.
    Contestants alternate within each repeat. Target: ours <= MAVProxy.
 2. Read-back: the vehicle holds 300 items; ``FtpLink.read`` + decode of @MISSION, timed
    alone (in a process of each tree: link, heartbeat, then the read), at 0 % and 10 % loss

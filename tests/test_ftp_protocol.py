@@ -203,12 +203,38 @@ def test_read_lost_burst_packets_in_the_middle_are_filled_with_readfile():
     assert {239 * 3, 239 * 4, 239 * 11} <= set(reads)
 
 
+def test_read_gaps_are_refilled_together_not_one_round_trip_each():
+    """Five packets of a burst lost: their ReadFile requests go out at the same moment
+    (up to READ_WINDOW in flight), and a burst that brought data is not asked again."""
+    data = _file(239 * 30 + 5)
+    lost = {239 * k for k in (2, 7, 8, 15, 22)}
+    sent: list[tuple[float, int]] = []
+    drop = _drop("down", lambda p: p.req_opcode == P.OP_BURST_READ_FILE and p.offset in lost,
+                 times=len(lost))
+
+    def fault(d, n, raw):
+        p = P.Payload.unpack(raw)
+        if d == "up" and p.opcode == P.OP_READ_FILE:
+            sent.append((w.now, p.offset))
+        return drop(d, n, raw)
+    c = FtpClient()
+    w = Wire(c, FtpServer(MemFs({"f": data})), fault=fault)
+    w.run(c.read("f", 0.0))
+    assert c.result == data
+    assert {o for _t, o in sent} == lost and len(sent) == len(lost)
+    assert len({t for t, _o in sent}) == 1  # one round of requests, all in flight at once
+    bursts = [p for d, p in w.log if d == "up" and p.opcode == P.OP_BURST_READ_FILE]
+    assert len(bursts) == 1
+
+
 def test_read_lost_last_burst_packet_and_eof_nak():
     data = _file(239 * 6 + 100)
-    c, _ = _read(MemFs({"f": data}), path="f",
+    c, w = _read(MemFs({"f": data}), path="f",
                  fault=_drop("down", lambda p: p.req_opcode == P.OP_BURST_READ_FILE
                              and (p.offset >= 239 * 6 or p.opcode == P.OP_NAK), times=2))
     assert c.result == data
+    # the stalled burst had brought data: the rest is asked by ReadFile, not a new burst
+    assert sum(p.opcode == P.OP_BURST_READ_FILE for d, p in w.log if d == "up") == 1
 
 
 def test_read_whole_burst_lost_is_asked_again():

@@ -132,3 +132,40 @@ def test_via_ftp_with_the_mavsdk_backend_is_a_one_line_error(tmp_path):
     assert proc.returncode == 3
     assert stderr_lines(proc) == ["protean-mav: error: --via ftp: the mavsdk backend has no "
                                   "MAVLink FTP client"]
+
+
+def test_a_vehicle_silent_on_autopilot_version_still_gets_ftp_and_the_read_is_the_backup():
+    """The advertisement and @MISSION are asked for at once: a vehicle that never answers
+    AUTOPILOT_VERSION but serves the file takes FTP (it used to cost the 3 s timeout and
+    then fell back to the mission protocol), and upload's backup read is that same read
+    (no second FTP read of @MISSION); the fence backup came by the mission protocol."""
+    from protean_mav.mavlink.upload import PymavlinkBackend
+    from protean_mav.mavlink.upload_path import ChosenPath
+    from protean_mav.mission.items import renumber
+    from protean_mav.sitl import SitlConfig, Vehicle
+
+    items = renumber(sample_items(40), 0)
+    fence = fence_items_e7([(True, [(473950000, 85420000), (473950000, 85490000),
+                                    (474000000, 85490000)])])
+    with Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10)) as v:
+        v.mission.replace_plan(0, items)
+        v.mission.replace_plan(1, renumber(fence, 1))
+        answer = v.telemetry.send_requested
+        v.telemetry.send_requested = lambda mid: True if mid == 148 else answer(mid)
+        said = []
+        be = ChosenPath(PymavlinkBackend(f"udpout:127.0.0.1:{v.port}",
+                                         deadline=time.monotonic() + 60), "auto", said.append,
+                        read_mission_first=True)
+        try:
+            be.connect(10)
+            requests = v.ftp.server.counters["requests"]
+            got = be.download(0)
+            got_fence = be.download(1)
+            assert v.ftp.server.counters["requests"] == requests  # no FTP request more
+            be.upload(items[:5], 0)  # the prefetched copy is dropped by a write
+            assert [b.key() for b in be.download(0)] == [i.key() for i in items[:5]]
+        finally:
+            be.close()
+    assert be.path == "ftp" and said[0].startswith("path: MAVLink FTP")
+    assert [b.key() for b in got] == [i.key() for i in items]
+    assert [b.key() for b in got_fence] == [f.key() for f in renumber(fence, 1)]

@@ -24,6 +24,7 @@ from .ftp.client import FtpError
 from .ftp.protocol import ERR_FILE_NOT_FOUND
 from .ftp_transfer import FtpAdvert, FtpLink, NoSpaceError, decode_plan, read_plan, write_mission
 from .mission_client import MissionClient, UploadResult
+from .mission_protocol.client import Download
 
 VIA_CHOICES = ("auto", "ftp", "mission")
 
@@ -39,7 +40,7 @@ class ChosenPath:
         # the probe of @MISSION, and the first download(mission) returns it
         self.read_mission_first = read_mission_first
         self._read_first: bytes | None = None
-        self._fence_read = None  # a mission-protocol Download of the fence, running
+        self._fence_read: Download | None = None  # a mission-protocol fence read, running
         self.log = log or (lambda _text: None)
         self.name = backend.name
         self.path = "mission"  # decided in connect()
