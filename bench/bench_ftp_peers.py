@@ -39,6 +39,7 @@ os.environ["MAVLINK20"] = "1"
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
+from conftest import stop  # noqa: E402
 from upload_helpers import Sitl, sample_items  # noqa: E402
 
 from bench import cpu_model, write_section  # noqa: E402
@@ -109,12 +110,7 @@ def time_mavproxy(wpfile: Path, url: str, workdir: Path) -> float:
             break
         if "Failed to send" in line or time.perf_counter() - t0 > 120:
             break
-    proc.terminate()
-    try:
-        proc.wait(10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+    stop(proc)
     if took is None:
         raise SystemExit("MAVProxy wp ftpload did not finish:\n" + "".join(log[-30:]))
     return took
