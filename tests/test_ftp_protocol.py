@@ -161,8 +161,7 @@ def test_read_clean_link_one_burst():
     c, w = _read(MemFs({"@MISSION/mission.dat": data}))
     assert c.error is None and c.result == data
     ops = [p.opcode for d, p in w.log if d == "up"]
-    assert ops == [P.OP_RESET_SESSIONS, P.OP_OPEN_FILE_RO, P.OP_BURST_READ_FILE,
-                   P.OP_TERMINATE_SESSION]
+    assert ops == [P.OP_OPEN_FILE_RO, P.OP_BURST_READ_FILE, P.OP_TERMINATE_SESSION]
     assert c.retransmissions == 0
 
 
@@ -319,6 +318,23 @@ def test_no_sessions_available_waits_and_asks_again():
     assert naks and w.now > 3.0
 
 
+def test_a_session_an_earlier_run_left_open_is_reset_on_demand():
+    """An earlier run of ours died with its session open: the first open is refused as
+    busy, ResetSessions closes it, the open is asked again - at once, without waiting
+    for the server's 3 s idle timeout, and without a reset on a vehicle that is free."""
+    data = _file(900)
+    s = FtpServer(MemFs({"f": data}), max_sessions=1)
+    s.feed(P.request(0, 200, P.OP_OPEN_FILE_RO, data=b"f").pack(), PEER, 0.0)
+    c = FtpClient()
+    w = Wire(c, s)
+    w.run(c.read("f", 0.0))
+    assert c.error is None and c.result == data and w.now < 1.0
+    ops = [p.opcode for d, p in w.log if d == "up"]
+    assert ops[:3] == [P.OP_OPEN_FILE_RO, P.OP_RESET_SESSIONS, P.OP_OPEN_FILE_RO]
+    w.run(c.read("f", w.now))  # the next operation: no reset
+    assert [p.opcode for d, p in w.log if d == "up"].count(P.OP_RESET_SESSIONS) == 1
+
+
 def test_dead_link_ends_in_an_error_within_the_retry_budget():
     c = FtpClient(retries=5, max_timeout_s=0.5)
     w = Wire(c, FtpServer(MemFs({"f": b"x"})), fault=lambda d, n, raw: [])
@@ -342,7 +358,7 @@ def test_write_clean_windowed():
     c, w = _write(fs, data, path="f", window=8)
     assert c.error is None and fs.files["f"] == data and fs.closed_writes == 1
     ups = [p for d, p in w.log if d == "up"]
-    assert [p.opcode for p in ups[:2]] == [P.OP_RESET_SESSIONS, P.OP_CREATE_FILE]
+    assert ups[0].opcode == P.OP_CREATE_FILE  # no ResetSessions while nothing is busy
     assert ups[-1].opcode == P.OP_TERMINATE_SESSION
     assert sorted(p.offset for p in ups if p.opcode == P.OP_WRITE_FILE) == list(
         range(0, len(data), 239))
@@ -354,7 +370,7 @@ def test_write_over_an_existing_file_with_open_file_wo():
     w = Wire(c, FtpServer(fs))
     w.run(c.write("f", b"abc", 0.0, create=False))
     assert c.error is None and fs.files["f"] == b"abc3456789"
-    assert [p.opcode for d, p in w.log if d == "up"][1] == P.OP_OPEN_FILE_WO
+    assert [p.opcode for d, p in w.log if d == "up"][0] == P.OP_OPEN_FILE_WO
     w.run(c.write("nope", b"abc", w.now, create=False))
     assert c.error.nak == P.ERR_FILE_NOT_FOUND
 

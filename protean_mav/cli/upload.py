@@ -135,21 +135,37 @@ def command(source, url, baud, verify, start, signing_key, timeout_s, backend, t
             vehicle = link_be.connect(min(10.0, timeout_s))
             say(restore_params(ParamClient(link_be.link, vehicle, deadline=deadline), src.outdir))
             return
+        from ..mavlink.params import (
+            ParamClient,
+            apply_acceptance_radius,
+            mission_radius_m,
+            radius_param,
+        )
+
+        params: dict[str, ParamClient] = {}
+
+        def ask_radius_early(vehicle) -> None:
+            # the radius parameter is read while the mission goes up (one round trip less)
+            rp = radius_param(vehicle)
+            if backend == "pymavlink" and rp is not None and mission_radius_m(src.items):
+                params["client"] = ParamClient(link_be.link, vehicle, deadline=deadline)
+                params["client"].ask_early(rp.name)
+
         report = run_upload(
             src, be, verify=verify, start=False,
             heartbeat_timeout_s=min(10.0, timeout_s),
             progress_factory=TransferProgress,
             log=say,
+            on_connected=ask_radius_early,
         )
         if backend != "pymavlink":
             say("warning: the mavsdk backend does not check the vehicle's acceptance-radius "
                 "parameter; use --backend pymavlink to have it set")
         else:
-            from ..mavlink.params import ParamClient, apply_acceptance_radius, mission_radius_m
-
             radius_m = mission_radius_m(report.uploaded_items)
             if radius_m is not None:
-                client = ParamClient(link_be.link, report.vehicle, deadline=deadline)
+                client = params.get("client") or ParamClient(link_be.link, report.vehicle,
+                                                             deadline=deadline)
                 say(apply_acceptance_radius(client, radius_m, src.outdir,
                                             set_params=not no_set_params))
         started = None

@@ -60,6 +60,25 @@ class ParamClient:
         self.deadline = deadline
         self.step_timeout_s = step_timeout_s
         self.retries = retries
+        self._early: dict[str, ParamValue] = {}  # answers to ask_early, by name
+        self._keepers: dict = {}  # name -> the link listener that keeps its answer
+
+    def ask_early(self, name: str) -> None:
+        """PARAM_REQUEST_READ now, while the link is busy with something else (an upload):
+        a link listener keeps the answer whenever it arrives, whoever reads the link, so
+        the ``read`` that follows costs no round trip when it came (and asks as usual when
+        it was lost)."""
+        vid = self.vehicle.system_id
+
+        def keep(msg) -> None:
+            if (msg.get_type() == "PARAM_VALUE" and msg.get_srcSystem() == vid
+                    and _name(msg.param_id) == name):
+                self._early[name] = ParamValue(name, float(msg.param_value),
+                                               int(msg.param_type))
+        self._keepers[name] = keep
+        self.link.listeners.append(keep)
+        self.link.mav.param_request_read_send(vid, self.vehicle.component_id,
+                                              name.encode("ascii"), -1)
 
     def _await_value(self, name: str, until: float) -> tuple[ParamValue | None, bool]:
         """(the PARAM_VALUE for ``name`` before ``until`` or None, whether anything else
@@ -95,6 +114,12 @@ class ParamClient:
     def read(self, name: str, *, what: str | None = None) -> ParamValue:
         """PARAM_REQUEST_READ by name; LinkError when the vehicle never answers (also what
         an unknown parameter looks like: the protocol has no negative answer)."""
+        keep = self._keepers.pop(name, None)
+        if keep is not None:
+            self.link.listeners.remove(keep)
+        early = self._early.pop(name, None)
+        if early is not None:
+            return early
         v = self.vehicle
         return self._exchange(
             name,

@@ -142,6 +142,7 @@ def run_upload(
     heartbeat_timeout_s: float = 10.0,
     progress_factory=None,
     log=None,
+    on_connected=None,
 ) -> UploadReport:
     """Find the vehicle, put mission and fence on it as one transaction, optionally verify
     and start it.
@@ -159,7 +160,9 @@ def run_upload(
     leaves the vehicle's fence alone.
 
     ``progress_factory(label)`` returns a ``Progress`` callable (or None); ``log(text)``
-    receives one-line status messages. Every failure is a ProteanError.
+    receives one-line status messages; ``on_connected(vehicle)``, if given, is called once
+    the vehicle is found, before the backup is read (to ask for what is needed after the
+    upload while it runs). Every failure is a ProteanError.
     """
     def say(text):
         if log:
@@ -170,6 +173,8 @@ def run_upload(
 
     check_plan_sizes(source.layout.items, source.layout.fence_items)  # before connecting
     vehicle = backend.connect(heartbeat_timeout_s)
+    if on_connected is not None:
+        on_connected(vehicle)
     layout = source.layout.stored(vehicle.home_is_item0)
     say(f"found {vehicle.describe()}"
         + (f", home goes in item {layout.home}" if layout.home is not None else ""))

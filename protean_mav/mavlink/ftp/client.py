@@ -11,8 +11,10 @@ and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
 
 * every request has a new seq number; an answer must carry that seq + 1 and name the
   request's opcode (``req_opcode``), else it is stale and ignored;
-* each operation uses a fresh session id (ArduPilot keeps the client's id), and the
-  client's first operation starts with ResetSessions, closing what an earlier run left;
+* each operation uses a fresh session id (ArduPilot keeps the client's id); when the
+  client's first open or create is refused as busy at its first try (NAK Fail or
+  NoSessionsAvailable: a session an earlier run left open), ResetSessions closes it and
+  the step is asked again (one round trip on demand, not before every run);
 * on silence the request is sent again unchanged (same seq), so a server that lost only
   its answer re-sends that answer; a bounded number of consecutive silences of the vehicle
   (``retries`` timeouts in a row with no answer to any request in flight) ends the
@@ -69,7 +71,10 @@ class FtpClient:
         # a first try are samples), one rule for both protocols
         self.timer = RoundTripTimer(floor_s=min_timeout_s, ceiling_s=max_timeout_s,
                                     initial_s=initial_timeout_s)
-        self._reset_pending = reset_first
+        # ResetSessions on demand: when the client's first open or create is refused as
+        # busy (a session an earlier run left open), not as a round trip before every run
+        self._may_reset = reset_first
+        self._reset_pending = False
         self.retransmissions = 0
         self.done = True
         self.result: bytes | None = None
@@ -135,6 +140,16 @@ class FtpClient:
             self._reset_pending = False
             return self._request("reset", P.OP_RESET_SESSIONS, now)
         return self._after_reset(now)
+
+    def _busy_reset(self, p: _Pending, r: P.Payload, now: float) -> list[bytes] | None:
+        """The first open/create of this client refused at its first try as busy (Fail,
+        NoSessionsAvailable: ArduPilot's one session is held, by an earlier run that never
+        closed it): ResetSessions, then the same step again. None when not that case."""
+        if not (self._may_reset and p.tries == 0 and r.nak_code in (
+                P.ERR_FAIL, P.ERR_NO_SESSIONS_AVAILABLE)):
+            return None
+        self._may_reset = False
+        return self._request("reset", P.OP_RESET_SESSIONS, now)
 
     def _after_reset(self, now: float) -> list[bytes]:
         if self._op == "reset":
@@ -284,6 +299,13 @@ class FtpClient:
     def _answer(self, p: _Pending, r: P.Payload, now: float) -> list[bytes]:
         nak = r.opcode == P.OP_NAK
         step = self._step
+        if step in ("open", "create"):
+            if nak:
+                again = self._busy_reset(p, r, now)
+                if again is not None:
+                    return again
+            else:
+                self._may_reset = False  # the vehicle had room: no reset from here on
         if nak and r.nak_code == P.ERR_NO_SESSIONS_AVAILABLE and p.tries < self.retries:
             # another client holds every session: ask again later (MAVSDK waits 3 s too)
             p.tries += 1
