@@ -26,7 +26,10 @@ demo: $(STAMP)
 demo-web: $(STAMP)
 	$(BIN)/python -m protean_mav.sitl.demo --out out/demo-web --speedup 1 --seconds 600 --serve
 
-## The whole test suite (what .ci/run calls).
+## The whole test suite (what .ci/run calls). Two workers: with four (2026-12-17) the
+## time-keeper flights at 40x and the live-clock and two-SITL checks failed under the load
+## the suite itself made (6 of 924); the xdist groups keep each expensive module fixture on
+## one worker.
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup --durations=10 tests
 
