@@ -18,21 +18,29 @@ from __future__ import annotations
 import time
 
 from ..errors import LinkError
-from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION
 from .ftp import mission_dat as mf
 from .ftp.client import FtpError
-from .ftp_transfer import FtpLink, NoSpaceError, advertises_ftp, read_plan, write_mission
-from .mission_client import UploadResult
+from .ftp.protocol import ERR_FILE_NOT_FOUND
+from .ftp_transfer import FtpAdvert, FtpLink, NoSpaceError, decode_plan, read_plan, write_mission
+from .mission_client import MissionClient, UploadResult
+from .mission_protocol.client import Download
 
 VIA_CHOICES = ("auto", "ftp", "mission")
 
 
 class ChosenPath:
-    def __init__(self, backend, via: str = "auto", log=None):
+    def __init__(self, backend, via: str = "auto", log=None, *,
+                 read_mission_first: bool = False):
         if via not in VIA_CHOICES:
             raise ValueError(f"via must be one of {VIA_CHOICES}")
         self.backend = backend
         self.via = via
+        # upload reads the vehicle's mission first (its backup): with FTP, that read is
+        # the probe of @MISSION, and the first download(mission) returns it
+        self.read_mission_first = read_mission_first
+        self._read_first: bytes | None = None
+        self._fence_read: Download | None = None  # a mission-protocol fence read, running
         self.log = log or (lambda _text: None)
         self.name = backend.name
         self.path = "mission"  # decided in connect()
@@ -62,18 +70,33 @@ class ChosenPath:
         if link is None:
             return self._no_ftp(f"the {self.backend.name} backend has no MAVLink FTP client")
         deadline = self.backend.deadline
-        rtt: list[float] = []
-        if not advertises_ftp(link, vehicle, deadline=deadline, rtt=rtt):
-            return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
         ftp = FtpLink(link, vehicle, deadline=deadline)
-        for sample in rtt:  # the FTP timer starts from this link's round trip, not 1 s
-            ftp.client.timer.sample(sample)
+        # The advertisement and the file are asked for at once (one round trip, not two,
+        # and no 3 s wait for a vehicle that never answers AUTOPILOT_VERSION but serves
+        # the file); the file that opens decides, the advertisement says why when not.
+        now = time.monotonic()
+        adv = FtpAdvert(link, vehicle, now, timer=ftp.client.timer,
+                        timeout_s=min(3.0, max(0.0, deadline - now)))
         path = mf.PATHS[MAV_MISSION_TYPE_MISSION]
+        start = (ftp.client.read(path, now) if self.read_mission_first
+                 else ftp.client.probe(path, now))
+        client = getattr(self.backend, "client", None)
+        if self.read_mission_first and isinstance(client, MissionClient):
+            # the fence's backup meanwhile, by the mission protocol (one FTP file at a time)
+            self._fence_read = client.start_download(MAV_MISSION_TYPE_FENCE)
         try:
-            if not ftp.has_file(path):
-                return self._no_ftp(f"{vehicle.describe()} serves FTP but has no {path}")
+            got = ftp.run(start, beside=_Beside(link, adv, self._fence_read))
         except (FtpError, LinkError) as exc:
+            self._fence_read = None  # its answers may be missed from here: asked again
+            if adv.wait(deadline) is not True:
+                return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
+            if isinstance(exc, FtpError) and exc.nak == ERR_FILE_NOT_FOUND:
+                return self._no_ftp(f"{vehicle.describe()} serves FTP but has no {path}")
             return self._no_ftp(f"FTP probe of {path} failed: {exc}")
+        if got is None:  # abandoned: no FTP answer, and no FTP advertised (or no answer)
+            return self._no_ftp(f"{vehicle.describe()} does not advertise MAVLink FTP")
+        if self.read_mission_first:
+            self._read_first = got
         self.ftp = ftp
         return "ftp", ""
 
@@ -84,6 +107,7 @@ class ChosenPath:
 
     def upload(self, items, mission_type, progress=None) -> UploadResult:
         self._tell()
+        self._read_first = self._fence_read = None  # no longer what the vehicle holds
         if self.path != "ftp" or mission_type != MAV_MISSION_TYPE_MISSION:
             if self.path == "ftp":
                 self.log("fence: by the mission protocol (ArduPilot applies an FTP upload "
@@ -107,9 +131,18 @@ class ChosenPath:
 
     def download(self, mission_type, progress=None):
         self._tell()
+        if mission_type == MAV_MISSION_TYPE_FENCE and self._fence_read is not None:
+            machine, self._fence_read = self._fence_read, None
+            items = self.backend.client.finish(machine)
+            if progress is not None:
+                progress(len(items), len(items))
+            return items
         if self.path != "ftp":
             return self.backend.download(mission_type, progress)
         assert self.ftp is not None
+        if mission_type == MAV_MISSION_TYPE_MISSION and self._read_first is not None:
+            raw, self._read_first = self._read_first, None
+            return decode_plan(raw, mission_type, progress)
         return read_plan(self.ftp, mission_type, progress)
 
     def start(self, items, log=None):
@@ -117,3 +150,36 @@ class ChosenPath:
 
     def close(self) -> None:
         self.backend.close()
+
+
+class _Beside:
+    """What runs beside the FTP probe on the same link: the advertisement question, and
+    (for an upload) the mission-protocol download of the fence, whose messages are
+    sent and fed here until ``MissionClient.finish`` takes it over."""
+
+    def __init__(self, link, adv: FtpAdvert, machine=None):
+        self.link, self.adv, self.machine = link, adv, machine
+
+    def _send(self, out) -> None:
+        for m in out:
+            self.link.mav.send(m)
+
+    def stop(self, heard_ftp: bool, now: float) -> bool:
+        return self.adv.stop(heard_ftp, now)
+
+    def poll(self, now: float) -> None:
+        self.adv.poll(now)
+        if self.machine is not None and not self.machine.done:
+            self._send(self.machine.poll(now))
+
+    def feed(self, msg, now: float) -> None:
+        self.adv.feed(msg, now)
+        if self.machine is not None and not self.machine.done:
+            self._send(self.machine.feed(msg, now))
+
+    @property
+    def next_due(self) -> float | None:
+        due = [d for d in (self.adv.next_due,
+                           self.machine.next_due() if self.machine is not None
+                           and not self.machine.done else None) if d is not None]
+        return min(due) if due else None
