@@ -18,7 +18,7 @@ Bounds: the whole run is in a process whose address space is capped (``RLIMIT_AS
 ``MEMORY_LIMIT_BYTES``), so a case that tries to allocate more ends in MemoryError and
 fails the suite, and whose CPU time is capped (``RLIMIT_CPU``, ``CPU_LIMIT_S``).
 
-    python tests/reader_fuzz.py --examples 350            # what CI runs, 1,047 cases
+    python tests/reader_fuzz.py --examples 700            # what CI runs, 2,100 cases
     python -m bench.bench_fuzz                            # many more, random seed
 
 The last line printed is a JSON summary: cases per reader, seconds, the slowest case's CPU

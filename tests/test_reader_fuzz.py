@@ -1,5 +1,5 @@
 """The hypothesis fuzz suite over the mission readers (tests/reader_fuzz.py says what is
-fuzzed and what every case must do), run here with a fixed seed: 1,047 cases in four
+fuzzed and what every case must do), run here with a fixed seed: 2,100 cases in four
 processes, each capped at 1.5 GiB of address space and its CPU time, every case at
 10 s of CPU. bench/bench_fuzz.py runs the same with random seeds and many more cases.
 
@@ -16,13 +16,14 @@ import sys
 import pytest
 from cli_helpers import ROOT
 
-EXAMPLES = 350  # per fuzz function, times its group's share (reader_fuzz.GROUPS)
-#: group -> the cases it must have run (its functions' counts at EXAMPLES). 1,047 in all:
-#: with -n 2 on this 2-core machine, 3,000 took 112 s at load 3, 1,500 took 65 s at load 2
-#: (ground-station 37 s, cli 23 s, geojson 20 s, gis 16 s): over the ~60 s this suite may
-#: take of the CI budget. These 1,047, one group at a time at load 0.8: geojson 9.5 s,
-#: ground-station 15.1 s, gis 9.8 s, cli 5.4 s (40 s in all, about 20-25 s with -n 2).
-CASES = {"geojson": 315, "ground-station": 524, "gis": 104, "cli": 104}
+EXAMPLES = 700  # per fuzz function, times its group's share (reader_fuzz.GROUPS)
+#: group -> the cases it must have run (its functions' counts at EXAMPLES). 2,100 in all
+#: (issue 22 asks for thousands in CI). One group at a time on this 2-core machine at load
+#: ~3 (2026-12-17, after local frames stopped searching PROJ's database per frame): geojson
+#: 630 in 13.1 s (7.1 s CPU), ground-station 1,050 in 37.3 s (21.6 s CPU), gis 210 in 14.3 s
+#: (8.3 s CPU), cli 210 in 11.2 s (6.6 s CPU): 44 s of CPU in all, against 34 s for the
+#: 1,047 cases of 350 examples before (most of a group's time is its start-up).
+CASES = {"geojson": 630, "ground-station": 1050, "gis": 210, "cli": 210}
 
 
 @pytest.mark.parametrize("group", list(CASES))
