@@ -226,7 +226,8 @@ class KeyedSource:
     def __init__(self, secret: bytes, key_version: int = NEWEST_KEY_VERSION):
         _check_secret(secret)
         self.secret = secret
-        self.key_version = _check_key_version(key_version, (2, 3))
+        # 4: an endless patrol's key (planning.key), drawing version 3's points
+        self.key_version = _check_key_version(key_version, (2, 3, 4))
 
     def __repr__(self) -> str:  # never show the secret
         return "KeyedSource(...)"

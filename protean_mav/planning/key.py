@@ -28,6 +28,14 @@ tests/test_key_compat.py):
   per segment in closed form (protean_mav.sim.closed_form), for both sources. The cat map
   is the same in every version.
 
+- version 4: an *endless* patrol (``"patrol": "endless"``, ``MissionKey.endless``): the
+  points are version 3's (one SHAKE256 stream per (lap, leg): lap N is addressable), the
+  timetable is protean_mav.planning.endless's (every lap lasts t_max, flown at its own
+  speed). Only endless keys are written as version 4, so that an older release, which
+  would ignore the "patrol" field and replay the mission as ``laps`` bounded laps at one
+  speed (a wrong position, silently), refuses the key instead. A bounded key's version and
+  waypoints do not change.
+
 A key is saved in the version it was read in (a version 1 key byte for byte as before, so
 that older protean-mav releases keep reading it); new keys are version 3.
 
@@ -68,7 +76,10 @@ from ..mission.start_time import parse_utc
 
 FORMAT = "protean-mav-key"
 VERSION = NEWEST_KEY_VERSION  # the newest format; this release writes new keys in it
-READABLE_VERSIONS = (1, 2, 3)
+READABLE_VERSIONS = (1, 2, 3, 4)
+
+#: The key-format version of an endless patrol's key (see the module docstring).
+ENDLESS_VERSION = 4
 
 #: The source of keys made without an explicit choice (keygen, plan without --key).
 #: Keyed, because the cat map falls to the state-recovery attack: docs/adversary.md.
@@ -84,6 +95,7 @@ class MissionKey:
     source: str = "catmap"
     keyed_secret: bytes | None = field(default=None, repr=False)  # 32 bytes (source "keyed")
     version: int = VERSION  # key-format version: the recipe (module docstring)
+    endless: bool = False  # an endless patrol (version 4): laps without end, one per t_max
 
     def __post_init__(self):
         if self.source not in SOURCES:
@@ -92,6 +104,11 @@ class MissionKey:
             raise ProteanError(f"no key-format version {self.version!r}")
         if self.version == 1 and self.source != "catmap":
             raise ProteanError("a version 1 key is a cat-map key")
+        if self.endless != (self.version == ENDLESS_VERSION):
+            raise ProteanError(f"an endless patrol's key is version {ENDLESS_VERSION}, "
+                               "and only it")
+        if self.endless and self.source != "keyed":
+            raise ProteanError(endless_refusal(self))
 
     def __repr__(self) -> str:  # never show the secret
         return (f"MissionKey(source={self.source!r}, fingerprint={self.fingerprint()!r}, "
@@ -121,6 +138,8 @@ class MissionKey:
                "mission": self.mission, "start_utc": self.start_utc}
         if self.version > 1:  # version 1 exactly as the first releases wrote it: no source
             doc["source"] = self.source
+        if self.endless:
+            doc["patrol"] = "endless"
         return json.dumps(doc, sort_keys=True, indent=1, allow_nan=False) + "\n"
 
     def fingerprint(self) -> str:
@@ -136,6 +155,27 @@ class MissionKey:
 
     def with_start(self, start_utc: str | None) -> MissionKey:
         return replace(self, start_utc=start_utc)
+
+    def as_endless(self) -> MissionKey:
+        """This key for an endless patrol (version 4): the same waypoints for every
+        (lap, leg, index), laps without end. Only a keyed key of version 3 or later can be
+        endless (``endless_refusal`` says why another cannot)."""
+        why = endless_refusal(self)
+        if why is not None:
+            raise KeyFileError(why)
+        return replace(self, endless=True, version=ENDLESS_VERSION)
+
+
+def endless_refusal(key: MissionKey) -> str | None:
+    """Why ``key`` cannot drive an endless patrol, one sentence; None when it can."""
+    if key.source != "keyed":
+        return ("a cat-map key carries its state from lap to lap, so lap N cannot be "
+                "computed without every lap before it; an endless patrol needs a keyed key "
+                "(`protean-mav plan --endless` without --key draws one)")
+    if key.version < 3:
+        return (f"a version {key.version} keyed key draws one HMAC per point and has no "
+                "endless timetable; plan the patrol with a new key")
+    return None
 
 
 def mission_digest(mission: dict) -> str:
@@ -267,8 +307,15 @@ def parse_key(raw: bytes, p: Path) -> MissionKey:
             parse_start(start)
         except ProteanError:
             raise KeyFileError(f"{p}: start_utc is not an ISO-8601 time") from None
+    patrol = doc.get("patrol", "bounded" if version < ENDLESS_VERSION else None)
+    if (patrol == "endless") != (version == ENDLESS_VERSION) or patrol not in ("bounded",
+                                                                              "endless"):
+        raise KeyFileError(f"{p}: the patrol kind {patrol!r} does not fit a version "
+                           f"{version} key")
+    if patrol == "endless" and source != "keyed":
+        raise KeyFileError(f"{p}: an endless patrol's key must be keyed")
     return MissionKey(x0=x0, y0=y0, mission=mission, start_utc=start, source=source,
-                      keyed_secret=keyed_secret, version=version)
+                      keyed_secret=keyed_secret, version=version, endless=patrol == "endless")
 
 
 def _reject_constant(name: str):

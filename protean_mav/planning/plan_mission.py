@@ -40,7 +40,9 @@ from .planner import (
 from .schedule import kinematic_track
 
 
-def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
+def plan_local_mission(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
+    """``plan_local`` of a localised mission with its own parameters (laps, tau, zones,
+    obstacles, boundary, safety buffer), the entropy ``source`` and ``alpha_m``."""
     p = local.params
     return plan_local(
         closed_route(local),
@@ -59,6 +61,19 @@ def _plan(local: LocalMission, tmax_s: float, source, alpha_m: float) -> Plan:
     )
 
 
+_plan = plan_local_mission
+
+
+def localized_for_plan(geo: GeoMission):
+    """(LocalMission, frame) of ``geo`` as the planner takes it: projected, the route
+    quantised to 1 micrometre. The projection round trip leaves ~1e-10 m of noise, and
+    eq. (3)'s theta = atan(dy/dx) jumps from +pi/2 to -pi/2 with the sign of a vertical
+    leg's dx: a leg drawn due north must stay exactly due north."""
+    local, frame = localize(geo)
+    local = replace(local, route_xy=np.round(np.asarray(local.route_xy, dtype=float), 6) + 0.0)
+    return local, frame
+
+
 def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None = None, *,
                      source=None, check=None,
                      limits: Limits | None = DEFAULT_LIMITS) -> PlannedMission:
@@ -75,11 +90,7 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
     if source is None:
         source = CatMapSource(x0, y0)
 
-    local, frame = localize(geo)
-    # Quantise the route to 1 micrometre. The projection round trip leaves ~1e-10 m of noise,
-    # and eq. (3)'s theta = atan(dy/dx) jumps from +pi/2 to -pi/2 with the sign of a
-    # vertical leg's dx: a leg drawn due north must stay exactly due north.
-    local = replace(local, route_xy=np.round(np.asarray(local.route_xy, dtype=float), 6) + 0.0)
+    local, frame = localized_for_plan(geo)
     p = local.params
     tmax_s = resolve_tmax(local)
     route = closed_route(local)

@@ -1,0 +1,351 @@
+"""The endless patrol's timetable: lap N's path and schedule from the key and N alone.
+
+A bounded mission is planned in one go (every lap, one cruise speed, one kinematic flight
+from rest at home). An endless patrol cannot be: answering "where is the vehicle at 23:54"
+must not plan 24 hours of laps. Two properties make a lap addressable:
+
+- **Points.** The keyed source draws the unit-square points of lap L, leg i from one
+  SHAKE256 stream per (L, i) (protean_mav.chaos.keyed_stream): lap L's AWG waypoints are
+  planned alone by shifting the lap numbers the planner asks the source for
+  (``_LapShift``), with exactly the bits a plan of all laps would give them. The safety
+  filter drops additional waypoints only; a lap starts and ends at a reference vertex, so
+  a lap filtered alone keeps what it keeps in a long plan. A cat-map key carries its state
+  from lap to lap and is refused (``planning.key.endless_refusal``).
+- **Time.** Every lap lasts t_max (``period_s``): lap L is flown from mission time L t_max
+  to (L+1) t_max, at its own cruise speed (a DO_CHANGE_SPEED in front of its waypoints)
+  chosen so that the vehicle's kinematics (the schedule of key version 3,
+  protean_mav.sim.closed_form) fly it in t_max to within one physics step
+  (``_solve_speed``: secant on 1/speed, the speed rounded to float32 as MAVLink carries
+  it). No lap's start depends on the laps before it.
+
+The kinematic flight of lap L >= 1 starts with the vehicle arriving at its first vertex
+from lap L-1: it flies from rest at home to the start of lap L-1's last leg, that leg at
+the nominal speed, then lap L; lap L's times are counted from the moment it reaches lap
+L's first vertex. The entry state (speed, course) so obtained is the one a vehicle coming
+from lap L-1 has, up to the phase of the physics step; each lap is within one step
+(20 ms) of t_max. The differences are millimetres of position and at most a physics step
+of time per lap, which the time-keeper (``keep-time``, ``patrol``) takes out.
+
+Lap 0 is flown from rest at home at mission time 0, like every mission.
+
+Pure: no files, no network, no clock. O(one lap) per lap asked, a small LRU of laps.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import InfeasibleMissionError, KeyFileError, MissionInputError
+from ..mission.frame import LocalFrame
+from ..mission.geojson import parse_mission
+from ..mission.item_builder import build_mission_items
+from ..mission.items import MissionItem, home_item
+from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED
+from ..sim.closed_form import schedule_rover
+from ..sim.follower import Target, targets_from_items
+from ..sim.simulate import simulate_items
+from .key import MissionKey, endless_refusal
+from .parameters import cruise_limit_mps, resolve_tmax, schedule_timing, vehicle_limits
+from .plan_mission import localized_for_plan, plan_local_mission
+from .planner import ADDITIONAL, lap_forward
+from .schedule import KINEMATIC_DT_S
+
+#: Laps a patrol keeps planned (the current one, the next, and a few a replay asked for).
+LAP_CACHE = 8
+#: Secant steps of the per-lap speed; each is one kinematic flight of a lap.
+SPEED_ITERATIONS = 8
+
+
+class _LapShift:
+    """An entropy source that draws the points of laps ``base``, ``base + 1``, ... when a
+    plan of laps 0, 1, ... asks for them: lap ``base + k`` planned without the laps before
+    it (the keyed source is addressable by (lap, leg, index))."""
+
+    def __init__(self, source, base: int):
+        self.source, self.base = source, int(base)
+        self.name = source.name
+        self.key_version = source.key_version
+
+    def unit_points(self, laps, legs, M):
+        return self.source.unit_points(np.asarray(laps, dtype=np.int64) + self.base, legs, M)
+
+
+def f32(v: float) -> float:
+    """``v`` as MAVLink carries a float parameter (IEEE single), back as a Python float."""
+    return float(np.float32(v))
+
+
+@dataclass(frozen=True)
+class Lap:
+    """Lap ``lap`` of an endless patrol: its own points (lap 0 starts with the first
+    vertex; lap L >= 1 starts after it, where lap L-1 ended), each due at ``t_s`` (mission
+    seconds), flown at ``speed_mps``."""
+
+    lap: int
+    xy: np.ndarray  # (K, 2) ENU metres in the mission's frame
+    lonlat: np.ndarray  # (K, 2)
+    kind: np.ndarray  # (K,) planner.REFERENCE / CROSSING / ADDITIONAL
+    leg: np.ndarray  # (K,) leg of the split route
+    index: np.ndarray  # (K,) j = 1..M_i of an additional waypoint, 0 on a vertex
+    t_s: np.ndarray  # (K,) mission time each point is reached (due)
+    speed_mps: float  # the lap's cruise speed (float32-exact)
+    start_s: float  # mission time the lap starts (L * period)
+    end_s: float  # when its last point is due (start of the next lap, within a step)
+    track: object = None  # kinematic flight (PiecewiseTrack / Track) or None
+    track_offset_s: float = 0.0  # mission time = track time + offset
+
+    @property
+    def items(self) -> int:
+        """Mission items of the lap in the ring: its DO_CHANGE_SPEED and its waypoints."""
+        return 1 + len(self.xy)
+
+
+class EndlessPatrol:
+    """The timetable of an endless patrol key: ``lap(L)``, ``lap_at(t)``, ``enu_at(t)``."""
+
+    def __init__(self, key: MissionKey):
+        why = endless_refusal(key)
+        if why is not None:
+            raise KeyFileError(why)
+        if key.mission is None:
+            raise KeyFileError("this key is not bound to a mission yet; run "
+                               "`protean-mav plan --endless`")
+        try:
+            geo = parse_mission(key.mission, source="key")
+        except MissionInputError as exc:
+            raise KeyFileError(f"the key's mission is damaged: {exc}") from None
+        self.key = key
+        self.geo = geo
+        self.params = geo.params
+        if self.params.alpha_m is None:
+            raise KeyFileError("the key's mission has no resolved alpha")
+        self.local, self.frame = localized_for_plan(geo)
+        self.local = replace(self.local, params=replace(self.local.params, laps=1))
+        self.period_s = float(resolve_tmax(self.local))
+        self.source = key.entropy()
+        self.timing = schedule_timing(self.params)
+        self.home_lonlat = geo.home_lonlat or geo.patrol_lonlat[0]
+        self.home_frame = LocalFrame(*self.home_lonlat)
+        self.limits = vehicle_limits(self.params)
+        self.cruise_max_mps = cruise_limit_mps(self.params) or self.limits.max_speed_mps
+        self._laps: OrderedDict[int, Lap] = OrderedDict()
+
+    # ---- laps ------------------------------------------------------------------------
+    def lap_number(self, t_s: float) -> int:
+        """The lap flown at mission time ``t_s`` (0 before the start)."""
+        return max(0, int(math.floor(float(t_s) / self.period_s)))
+
+    def lap(self, L: int) -> Lap:
+        if not isinstance(L, (int, np.integer)) or L < 0 or L >= 2**32:
+            raise MissionInputError(f"no lap {L!r} (laps count from 0)")
+        L = int(L)
+        lap = self._laps.get(L)
+        if lap is None:
+            lap = self._plan_lap(L)
+            self._laps[L] = lap
+            while len(self._laps) > LAP_CACHE:
+                self._laps.popitem(last=False)
+        else:
+            self._laps.move_to_end(L)
+        return lap
+
+    def _points(self, L: int):
+        """The plan of the laps from ``base`` to L (one lap, or two for the warm-up leg;
+        an open route's direction is that of the absolute lap number) and ``base``."""
+        closed = self.local.closed
+        base = max(0, L - 1)
+        if not closed and base % 2:
+            base -= 1  # lap_forward of the plan's own lap 0 must be that of lap `base`
+        local = replace(self.local, params=replace(self.local.params, laps=L - base + 1))
+        plan = plan_local_mission(local, self.period_s, _LapShift(self.source, base),
+                                  float(self.params.alpha_m))
+        assert lap_forward(base, closed) and all(
+            lap_forward(k, closed) == lap_forward(base + k, closed) for k in range(L - base + 1))
+        return plan, base
+
+    def _plan_lap(self, L: int) -> Lap:
+        plan, base = self._points(L)
+        r = L - base
+        own = plan.lap == r
+        if r > 0:
+            own[0] = False  # the plan's first vertex belongs to its lap 0
+        own_idx = np.flatnonzero(own)
+        xy = plan.path[own_idx]
+        lon, lat = self.frame.to_lonlat(xy[:, 0], xy[:, 1])
+        lonlat = np.column_stack([lon, lat])
+        warm_lonlat = None
+        if r > 0:
+            prev = np.flatnonzero(plan.lap == r - 1)
+            prev_last = prev[-1]
+            last_leg = plan.leg[prev_last]
+            first = prev_last
+            while first - 1 >= 0 and plan.leg[first - 1] == last_leg and plan.lap[first - 1] == r - 1 \
+                    and plan.kind[first - 1] == ADDITIONAL:
+                first -= 1
+            warm = plan.path[max(0, first - 1):prev_last + 1]  # the leg's start vertex on
+            wlon, wlat = self.frame.to_lonlat(warm[:, 0], warm[:, 1])
+            warm_lonlat = np.column_stack([wlon, wlat])
+        start_s = L * self.period_s
+        # the lap's path from its first vertex (lap L-1's last point) to its last
+        lap_path = plan.path[own_idx[0] - 1:own_idx[-1] + 1] if r > 0 else xy
+        seg = np.hypot(*np.diff(lap_path, axis=0).T)
+        nominal = f32(float(seg.sum()) / self.period_s)
+        index = _index(plan)[own_idx]
+        if self.timing != "kinematic":  # the plan's constant speed: each lap takes t_max
+            t = start_s + np.cumsum(seg) / nominal
+            t_s = np.concatenate([[start_s], t]) if r == 0 else t
+            self._check_speed(L, nominal)
+            return Lap(L, xy, lonlat, plan.kind[own_idx], plan.leg[own_idx], index, t_s,
+                       nominal, start_s, float(t_s[-1]))
+        flight = _LapFlight(self, lonlat, warm_lonlat, nominal)
+        speed, track, t0, t_due = flight.solve(self.period_s)
+        self._check_speed(L, speed)
+        offset = start_s - t0
+        return Lap(L, xy, lonlat, plan.kind[own_idx], plan.leg[own_idx], index,
+                   t_due + offset, speed, start_s, float(t_due[-1] + offset), track, offset)
+
+    def _check_speed(self, L: int, speed: float) -> None:
+        if speed > self.cruise_max_mps * (1.0 + 1e-6):
+            raise InfeasibleMissionError(
+                f"lap {L} of this endless patrol needs {speed:.3f} m/s to take t_max "
+                f"{self.period_s:g} s; the vehicle may cruise at {self.cruise_max_mps:.3f} m/s: "
+                "allow more time per lap (a new plan)")
+
+    def lap_items(self, L: int) -> list[MissionItem]:
+        """Lap L's mission items as the ring carries them: DO_CHANGE_SPEED (the lap's speed),
+        then its waypoints (seq 0.., renumbered by the ring)."""
+        lap = self.lap(L)
+        return _items(self, lap.lonlat, lap.speed_mps)
+
+    # ---- the timetable ---------------------------------------------------------------
+    def enu_at(self, t_s) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted east/north (metres around home) at mission times ``t_s``."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        x, y = np.empty(t.shape), np.empty(t.shape)
+        laps = np.maximum(0, np.floor(t / self.period_s)).astype(np.int64)
+        for L in np.unique(laps).tolist():
+            sel = laps == L
+            lap = self.lap(int(L))
+            tt = np.minimum(t[sel], lap.end_s)
+            x[sel], y[sel] = self._lap_enu(lap, tt)
+        return x, y
+
+    def _lap_enu(self, lap: Lap, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if lap.track is not None:
+            e, n, _ = lap.track.enu_at(t - lap.track_offset_s)
+            return e, n
+        e, n = self.home_frame.to_enu(lap.lonlat[:, 0], lap.lonlat[:, 1])
+        if lap.lap > 0:  # from the previous lap's last point, due at the lap's start
+            prev = self.lap(lap.lap - 1)
+            pe, pn = self.home_frame.to_enu(prev.lonlat[-1:, 0], prev.lonlat[-1:, 1])
+            e, n = np.concatenate([pe, e]), np.concatenate([pn, n])
+            tk = np.concatenate([[lap.start_s], lap.t_s])
+        else:
+            tk = lap.t_s
+        return np.interp(t, tk, e), np.interp(t, tk, n)
+
+    def knots(self, lo_s: float, hi_s: float) -> np.ndarray:
+        """Times strictly between lo and hi at which the prediction may bend."""
+        out = []
+        for L in range(self.lap_number(lo_s), self.lap_number(hi_s) + 1):
+            lap = self.lap(L)
+            if lap.track is not None:
+                k = lap.track.knots(lo_s - lap.track_offset_s, hi_s - lap.track_offset_s)
+                out.append(k + lap.track_offset_s)
+            else:
+                out.append(lap.t_s)
+            out.append(np.array([lap.start_s, lap.end_s]))
+        k = np.concatenate(out) if out else np.empty(0)
+        return np.unique(k[(k > lo_s) & (k < hi_s)])
+
+
+def _index(plan) -> np.ndarray:
+    return plan.index if plan.index is not None else np.zeros(len(plan.path), dtype=np.int32)
+
+
+def _items(patrol: EndlessPatrol, lonlat: np.ndarray, speed_mps: float) -> list[MissionItem]:
+    """DO_CHANGE_SPEED at ``speed_mps`` then one NAV_WAYPOINT per point (a rover's patrol
+    items, as ``build_mission_items`` makes them)."""
+    p = patrol.params
+    items = build_mission_items(lonlat, altitude_m=p.altitude_or_default_m, vehicle="rover",
+                                speed_mps=speed_mps, acceptance_radius_m=p.acceptance_radius_m,
+                                home_lonlat=patrol.home_lonlat)
+    return items
+
+
+class _LapFlight:
+    """Lap L's kinematic flight at a trial speed: from rest at home, (lap L-1's last leg,
+    at the nominal speed,) the lap's DO_CHANGE_SPEED and its waypoints."""
+
+    def __init__(self, patrol: EndlessPatrol, lonlat: np.ndarray, warm_lonlat, nominal: float):
+        self.patrol = patrol
+        items: list[MissionItem] = [home_item(patrol.home_lonlat, 0.0)]
+        if warm_lonlat is not None:
+            items += _items(patrol, warm_lonlat, nominal)
+        self.first_own = len(items) + 1  # item of the lap's first waypoint
+        items += _items(patrol, lonlat, nominal)
+        items = [replace(it, seq=k) for k, it in enumerate(items)]
+        self.items = items
+        self.targets = targets_from_items(items, patrol.home_frame)
+        self.speed_item = self.first_own - 1
+        self.warm_end = self.speed_item - 1 if warm_lonlat is not None else None
+        self.n_own = len(lonlat)
+
+    def fly(self, speed: float):
+        tg = list(self.targets)
+        tg[self.speed_item] = replace(tg[self.speed_item], speed_mps=speed)
+        p = self.patrol
+        nominal = tg[1].speed_mps if tg[1].command == MAV_CMD_DO_CHANGE_SPEED else speed
+        horizon_s = 20.0 * p.period_s + 600.0
+        track = schedule_rover(tg, p.limits, KINEMATIC_DT_S,
+                               acceptance_radius_m=p.params.acceptance_radius_m,
+                               cruise_speed_mps=nominal,
+                               max_steps=int(math.ceil(horizon_s / KINEMATIC_DT_S)))
+        if track is None:
+            items = [replace(it, param2=speed) if k == self.speed_item else it
+                     for k, it in enumerate(self.items)]
+            track = simulate_items(items, p.limits, KINEMATIC_DT_S, frame=p.home_frame,
+                                   acceptance_radius_m=p.params.acceptance_radius_m,
+                                   cruise_speed_mps=nominal, tmax_s=horizon_s)
+        if not track.finished:
+            raise InfeasibleMissionError(
+                "the simulated vehicle did not finish a lap with the given limits; check "
+                "max_accel_mps2 / max_yaw_rate_dps")
+        reached = {e.seq: e.t_s for e in track.events if e.how == "reached"}
+        t0 = reached[self.warm_end] if self.warm_end is not None else 0.0
+        due = np.array([reached[self.first_own + k] for k in range(self.n_own)])
+        return track, t0, due
+
+    def solve(self, period_s: float):
+        """The float32 speed whose flight takes ``period_s`` from t0 to the last waypoint,
+        to within a physics step: (speed, track, t0, due times)."""
+        lim = self.patrol.limits.max_speed_mps
+        speed = f32(self.targets[self.speed_item].speed_mps)
+        best = None
+        prev = None
+        for _ in range(SPEED_ITERATIONS):
+            track, t0, due = self.fly(speed)
+            d = float(due[-1] - t0)
+            err = d - period_s
+            if best is None or abs(err) < abs(best[0]):
+                best = (err, speed, track, t0, due)
+            if abs(err) <= 0.5 * KINEMATIC_DT_S:
+                break
+            u = 1.0 / speed
+            if prev is not None and prev[1] != d:
+                # secant on u = 1/speed: the flight's time is nearly affine in it
+                u_new = u + (period_s - d) * (u - prev[0]) / (d - prev[1])
+            else:
+                u_new = u * period_s / d
+            prev = (u, d)
+            nxt = f32(min(lim, max(1e-3, 1.0 / u_new)))
+            if nxt == speed:
+                break
+            speed = nxt
+        assert best is not None
+        _, speed, track, t0, due = best
+        return speed, track, t0, due
