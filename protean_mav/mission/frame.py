@@ -10,7 +10,9 @@ Greenwich. The forward/inverse pair round-trips to well under a millimetre.
 from __future__ import annotations
 
 import math
-from functools import cached_property
+import threading
+import warnings
+from collections import OrderedDict
 
 import numpy as np
 from pyproj import CRS, Transformer
@@ -36,27 +38,22 @@ class LocalFrame:
         self.lon0_deg = lon0
         self.lat0_deg = float(lat0_deg)
 
-    @cached_property
-    def _transformers(self):
-
-        local = CRS.from_proj4(
-            f"+proj=aeqd +lat_0={self.lat0_deg!r} +lon_0={self.lon0_deg!r} "
-            "+x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
-        )
-        wgs84 = CRS.from_epsg(4326)
-        fwd = Transformer.from_crs(wgs84, local, always_xy=True)
-        inv = Transformer.from_crs(local, wgs84, always_xy=True)
-        return fwd, inv
+    def _transformer(self, inverse: bool) -> Transformer:
+        """The forward (lon/lat -> metres) or inverse transformer of this origin: built on
+        first use, one direction at a time, and shared by every frame of the same origin in
+        this thread (``_transformer_for``): building one costs PROJ about 50 ms, and a
+        mission's reader, planner and replay each make a frame of the same origin."""
+        return _transformer_for(self.lat0_deg, self.lon0_deg, inverse)
 
     def to_enu(self, lon_deg, lat_deg) -> tuple[np.ndarray, np.ndarray]:
         """Longitudes/latitudes (degrees) to east/north metres."""
-        fwd, _ = self._transformers
+        fwd = self._transformer(False)
         e, n = fwd.transform(np.asarray(lon_deg, dtype=float), np.asarray(lat_deg, dtype=float))
         return np.asarray(e, dtype=float), np.asarray(n, dtype=float)
 
     def to_lonlat(self, e_m, n_m) -> tuple[np.ndarray, np.ndarray]:
         """East/north metres to longitudes/latitudes (degrees, lon in [-180, 180))."""
-        _, inv = self._transformers
+        inv = self._transformer(True)
         lon, lat = inv.transform(np.asarray(e_m, dtype=float), np.asarray(n_m, dtype=float))
         lon = ((np.asarray(lon, dtype=float) + 180.0) % 360.0) - 180.0
         return lon, np.asarray(lat, dtype=float)
@@ -73,3 +70,42 @@ class LocalFrame:
 
     def __repr__(self) -> str:
         return f"LocalFrame(lon0={self.lon0_deg!r}, lat0={self.lat0_deg!r})"
+
+
+def aeqd_pipeline(lat0_deg: float, lon0_deg: float, inverse: bool) -> str:
+    """The PROJ pipeline ``Transformer.from_crs(EPSG:4326, +proj=aeqd ..., always_xy=True)``
+    chooses (and its inverse), written out: degrees to radians, then the azimuthal
+    equidistant projection on WGS84. Built from this string the transformer is the same
+    operation, bit for bit (tests/test_endless.py compares the two on random points), in
+    6 ms instead of the 50-150 ms PROJ spends searching its database for it."""
+    # The CRS PROJ builds from our definition carries the origin as PROJ rounds it (15
+    # significant digits, its own way): take the numbers from there (5 ms, no search).
+    crs = CRS.from_proj4(f"+proj=aeqd +lat_0={lat0_deg!r} +lon_0={lon0_deg!r} "
+                         "+x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "You will likely lose important projection
+        proj4 = crs.to_proj4()  # information": not for aeqd on an ellipsoid
+    opts = dict(t.lstrip("+").split("=", 1) for t in proj4.split() if "=" in t)
+    aeqd = f"proj=aeqd lat_0={opts['lat_0']} lon_0={opts['lon_0']} x_0=0 y_0=0 ellps=WGS84"
+    if inverse:
+        return f"proj=pipeline step inv {aeqd} step proj=unitconvert xy_in=rad xy_out=deg"
+    return f"proj=pipeline step proj=unitconvert xy_in=deg xy_out=rad step {aeqd}"
+
+
+#: Per thread (a PROJ transformer is not to be shared between threads): (lat0, lon0,
+#: inverse) -> Transformer; a small bounded cache, the oldest dropped first.
+_LOCAL = threading.local()
+_CACHE_SIZE = 16
+
+
+def _transformer_for(lat0_deg: float, lon0_deg: float, inverse: bool) -> Transformer:
+    cache = getattr(_LOCAL, "cache", None)
+    if cache is None:
+        cache = _LOCAL.cache = OrderedDict()
+    k = (lat0_deg, lon0_deg, inverse)
+    tr = cache.get(k)
+    if tr is None:
+        tr = cache[k] = Transformer.from_pipeline(aeqd_pipeline(lat0_deg, lon0_deg, inverse))
+        while len(cache) > _CACHE_SIZE:
+            cache.popitem(last=False)
+    return tr

@@ -14,8 +14,11 @@ Before 0 the position is the start; after the end, the last point.
 
 from __future__ import annotations
 
+import math
 import os
+from dataclasses import replace
 from datetime import datetime
+from functools import cached_property
 
 import numpy as np
 
@@ -52,11 +55,7 @@ class _Polyline:
 class Replay:
     def __init__(self, planned: PlannedMission, start_utc: str | MissionStart | None = None):
         self.planned = planned
-        #: the start with the clock it was taken on (start.json), or a UTC start, or None
-        self.start_record: MissionStart | None = (
-            start_utc if isinstance(start_utc, MissionStart)
-            else MissionStart(parse_utc(start_utc)) if start_utc else None)
-        self.start: datetime | None = self.start_record.utc if self.start_record else None
+        self._set_start(start_utc)
         plan = planned.plan
         self._t_wp: np.ndarray | None = None  # waypoint due times, computed on first use
         self._track: _Polyline | PiecewiseTrack
@@ -70,8 +69,19 @@ class Replay:
             self._track = (tr if isinstance(tr, PiecewiseTrack)
                            else _Polyline(tr.t_s, tr.x, tr.y, tr.z))
 
+    def _set_start(self, start_utc: str | MissionStart | None) -> None:
+        #: the start with the clock it was taken on (start.json), or a UTC start, or None
+        self.start_record: MissionStart | None = (
+            start_utc if isinstance(start_utc, MissionStart)
+            else MissionStart(parse_utc(start_utc)) if start_utc else None)
+        self.start: datetime | None = self.start_record.utc if self.start_record else None
+
     @classmethod
     def from_key(cls, key: MissionKey, start_utc: str | MissionStart | None = None) -> Replay:
+        """The replay of ``key``: its bounded mission, or an endless patrol's timetable
+        (``EndlessReplay``: laps planned one at a time, as they are asked for)."""
+        if key.endless:
+            return EndlessReplay(key, start_utc or key.start_utc)
         return cls(planned_from_key(key), start_utc or key.start_utc)
 
     @classmethod
@@ -169,6 +179,56 @@ class Replay:
         waypoint it flies to, else ``schedule_lag_s`` over a 15 s window."""
         lag = None if index is None else self.item_lag_s(lat, lon, t_s, index)
         return lag if lag is not None else self.schedule_lag_s(lat, lon, t_s, window_s=15.0)
+
+
+class _EndlessTrack:
+    """An endless patrol's timetable as the track interface ``Replay`` reads: positions
+    from ``EndlessPatrol`` around home, no end."""
+
+    duration_s = math.inf
+
+    def __init__(self, patrol):
+        self.patrol = patrol
+
+    def enu_at(self, t_s):
+        x, y = self.patrol.enu_at(t_s)
+        t = np.asarray(t_s, dtype=float)
+        alt = np.full(t.shape, self.patrol.params.altitude_or_default_m)
+        return x.reshape(t.shape), y.reshape(t.shape), alt
+
+    def knots(self, lo_s: float, hi_s: float) -> np.ndarray:
+        return self.patrol.knots(lo_s, hi_s)
+
+
+class EndlessReplay(Replay):
+    """The replay of an endless patrol (protean_mav.planning.endless): any time of any
+    lap, planning only the lap(s) asked for. ``duration_s`` is infinite; ``planned`` (the
+    key's mission as a bounded plan, for what draws its route and zones) is planned on
+    first use only. A ring's slot is no fixed waypoint, so ``waypoint_index`` knows none:
+    the lag is taken from the nearest pass of the path (``schedule_lag_s``)."""
+
+    #: how much of the timetable a preview (the command post's time slider) shows
+    preview_s = 3600.0
+
+    def __init__(self, key: MissionKey, start_utc: str | MissionStart | None = None):
+        from .endless import EndlessPatrol
+
+        self.key = key
+        self.patrol = EndlessPatrol(key)
+        self._set_start(start_utc)
+        self._t_wp = None
+        self._frame = self.patrol.home_frame
+        self._track = _EndlessTrack(self.patrol)
+
+    @cached_property
+    def planned(self) -> PlannedMission:  # type: ignore[override]
+        return planned_from_key(replace(self.key, endless=False, version=3))
+
+    def waypoint_index(self, seq: int, home_is_item0: bool = True) -> int:
+        return -1
+
+    def item_lag_s(self, lat: float, lon: float, t_s: float, index: int) -> float | None:
+        return None
 
 
 def replay_for_flight(key_path, start_utc: str | None = None, start_file=None,
