@@ -91,7 +91,9 @@ def info(path: Path, as_json: bool, unlock):
             f"format        {doc['format']} version {doc['version']}",
             f"source        {doc['source']}",
             f"mission       {doc['mission'] or '(none: not bound yet; plan binds it)'}"
-            + (f" ({doc['vehicle']}, {doc['laps']} lap(s))" if doc["mission"] else ""),
+            + ((f" ({doc['vehicle']}, endless)" if doc["laps"] == "endless" else
+                f" ({doc['vehicle']}, {doc['laps']} lap(s))") if doc["mission"] else ""),
+            f"patrol        {doc['patrol']}",
             f"fingerprint   {doc['fingerprint']}",
             f"start         {doc['start_utc'] or '(not set)'}",
         ]
@@ -104,12 +106,14 @@ def _contents(key) -> dict:
 
     out = {"format": FORMAT, "version": key.version,
            "source": key.source, "fingerprint": key.fingerprint(),
-           "start_utc": key.start_utc, "mission": None, "vehicle": None, "laps": None}
+           "start_utc": key.start_utc, "mission": None, "vehicle": None, "laps": None,
+           "patrol": "endless (laps of t_max without end)" if key.endless else "bounded"}
     if key.mission is not None:
         from ..mission.geojson import parse_mission
 
         geo = parse_mission(key.mission, source="key")
-        out.update(mission=geo.name, vehicle=geo.params.vehicle, laps=geo.params.laps)
+        out.update(mission=geo.name, vehicle=geo.params.vehicle,
+                   laps="endless" if key.endless else geo.params.laps)
     return out
 
 

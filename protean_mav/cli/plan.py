@@ -56,11 +56,15 @@ they hold the future path.""",
 @click.option("--passphrase", is_flag=True,
               help="Write the key encrypted under a passphrase (asked twice on the terminal, "
                    "or --passphrase-file / $PROTEAN_MAV_PASSPHRASE).")
+@click.option("--endless", is_flag=True,
+              help="An endless patrol (flown with `protean-mav patrol`): the key records it, "
+                   "every lap lasts t_max, laps without end; writes the key and "
+                   "path.geojson (the first laps), no mission file.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @limit_options
 @key_access_options
-def command(mission, outdir, key_path, max_items, start_utc, source, passphrase, as_json, unlock,
-            **overrides):
+def command(mission, outdir, key_path, max_items, start_utc, source, passphrase, endless,
+            as_json, unlock, **overrides):
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
 
@@ -93,6 +97,13 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
     key_path = key_path or outdir / "patrol.key"
     creating = not key_path.exists()
     wanted = source or geo.params.source  # the command line over the file
+    if endless and max_items is not None:
+        raise MissionInputError("--max-items does not apply to --endless: `patrol` fits its "
+                                "ring to the vehicle's capacity (or --slots)")
+    if endless and wanted == "catmap":
+        from ..planning.key import endless_refusal, new_key
+
+        raise MissionInputError(str(endless_refusal(new_key("catmap"))))
     seal: Protection | None = None  # how the key file is written: plaintext, or sealed
     sealed_to_recipients = encrypting = False
     try:
@@ -128,11 +139,23 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
             click.echo(f"protean-mav: {note}", err=True)
     limits.check("items", item_count(planned), str(path),
                  f"{planned.geo.params.laps} lap(s); --max-items N flies fewer laps to fit N")
+    if key.endless:  # bound as the bounded mission it extends
+        from dataclasses import replace as _replace
+
+        key = _replace(key, endless=False, version=3)
+        endless = True
     key, changed = bind_key(key, planned)
+    if endless:
+        from ..planning.key import ENDLESS_VERSION
+
+        changed = changed or key.version != ENDLESS_VERSION
+        key = key.as_endless()
     rewrite = creating or changed or encrypting
     if sealed_to_recipients and changed:
         _refuse_rewrite(key_path)
     outputs = render_outputs(planned)
+    if endless:  # the vehicle gets its items from `patrol`, lap by lap, never a file
+        outputs = {n: t for n, t in outputs.items() if n == "path.geojson"}
 
     from ..fileio import write_many_atomic
 

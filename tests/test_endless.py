@@ -1,0 +1,166 @@
+"""The endless patrol's timetable (protean_mav.planning.endless): lap N from the key and N
+alone, the same waypoints as a plan of every lap, continuous across laps, and the key that
+says so (version 4; bounded keys unchanged: tests/test_golden.py)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import KEYED_SECRET
+from pyproj import CRS, Transformer
+
+from protean_mav.cli import cli
+from protean_mav.errors import KeyFileError
+from protean_mav.mission.bundled import resolve
+from protean_mav.mission.frame import aeqd_pipeline
+from protean_mav.mission.geojson import load_mission, mission_document
+from protean_mav.mission.items import home_item
+from protean_mav.planning.endless import EndlessPatrol
+from protean_mav.planning.key import MissionKey, load_key, parse_key, save_key
+from protean_mav.planning.plan_mission import (
+    localized_for_plan,
+    plan_local_mission,
+    plan_new_mission,
+)
+from protean_mav.planning.replay import EndlessReplay, Replay
+from protean_mav.sim.closed_form import schedule_rover
+from protean_mav.sim.follower import targets_from_items
+
+
+@pytest.fixture(scope="module")
+def campus_key() -> MissionKey:
+    """The bundled campus patrol bound to the fixed test secret, endless."""
+    geo = load_mission(resolve("missions/campus_patrol.geojson"))
+    key = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET)
+    planned = plan_new_mission(geo, source=key.entropy())
+    return key.bound_to(mission_document(planned.geo)).as_endless()
+
+
+@pytest.fixture(scope="module")
+def patrol(campus_key) -> EndlessPatrol:
+    return EndlessPatrol(campus_key)
+
+
+def test_pipeline_transformer_is_the_one_from_crs_chooses():
+    rng = np.random.default_rng(7)
+    wgs84 = CRS.from_epsg(4326)
+    for lat0, lon0 in [(47.398256712345678, 8.546543219876543), (-69.11441252312805,
+                       72.70110664498093), (0.0, -179.9), (89.5, 12.25)]:
+        local = CRS.from_proj4(f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} +x_0=0 +y_0=0 "
+                               "+ellps=WGS84 +units=m +no_defs")
+        for inverse, (src, dst) in ((False, (wgs84, local)), (True, (local, wgs84))):
+            ref = Transformer.from_crs(src, dst, always_xy=True)
+            ours = Transformer.from_pipeline(aeqd_pipeline(lat0, lon0, inverse))
+            assert ours.definition == ref.definition
+            a = rng.uniform(-0.05, 0.05, (2, 500))
+            xy = (lon0 + a[0], np.clip(lat0 + a[1], -90, 90)) if not inverse else a * 1e4
+            assert np.array_equal(np.array(ours.transform(*xy)), np.array(ref.transform(*xy)))
+
+
+def test_lap_alone_has_the_waypoints_of_a_plan_of_every_lap(patrol):
+    """Lap 3 planned alone = lap 3 of a 5-lap plan, bit for bit: the keyed source is
+    addressable by (lap, leg, index) and the safety filter keeps the same points."""
+    local, _ = localized_for_plan(patrol.geo)
+    local = replace(local, params=replace(local.params, laps=5))
+    full = plan_local_mission(local, patrol.period_s, patrol.source,
+                              float(patrol.params.alpha_m))
+    for L in (0, 3):
+        own = full.lap == L
+        if L > 0:
+            own[0] = False
+        lap = patrol.lap(L)
+        assert np.array_equal(lap.xy, full.path[own])
+        assert np.array_equal(lap.index, full.index[own])
+
+
+def test_every_lap_lasts_tmax_within_a_step(patrol):
+    for L in (0, 1, 2, 171):
+        lap = patrol.lap(L)
+        assert lap.start_s == L * patrol.period_s
+        assert abs(lap.end_s - (L + 1) * patrol.period_s) <= 0.02 + 1e-9
+        assert np.all(np.diff(lap.t_s) > 0) and lap.t_s[0] >= lap.start_s
+        assert lap.speed_mps == float(np.float32(lap.speed_mps))  # as MAVLink carries it
+        assert 0 < lap.speed_mps <= patrol.cruise_max_mps
+
+
+def test_stitched_timetable_is_the_continuous_flight(patrol):
+    """Four laps flown as one mission (each lap's DO_CHANGE_SPEED then its waypoints, as
+    the ring carries them) by the SITL's kinematics, from rest at home: the lap-by-lap
+    timetable stays within a few centimetres of it and does not drift lap to lap."""
+    items = [home_item(patrol.home_lonlat, 0.0)]
+    for L in range(4):
+        items += patrol.lap_items(L)
+    items = [replace(it, seq=k) for k, it in enumerate(items)]
+    track = schedule_rover(targets_from_items(items, patrol.home_frame), patrol.limits, 0.02,
+                           acceptance_radius_m=patrol.params.acceptance_radius_m,
+                           cruise_speed_mps=None, max_steps=10**7)
+    t = np.arange(0.0, 4 * patrol.period_s, 0.25)
+    x, y, _ = track.enu_at(t)
+    px, py = patrol.enu_at(t)
+    err = np.hypot(x - px, y - py)
+    assert err.max() < 0.1, err.max()
+    per_lap = [err[(t >= L * patrol.period_s) & (t < (L + 1) * patrol.period_s)].max()
+               for L in range(4)]
+    assert per_lap[3] < 0.1 and per_lap[1] < 0.1
+
+
+def test_endless_replay_answers_any_hour(patrol, campus_key):
+    replay = Replay.from_key(campus_key, "2026-12-17T20:00:00Z")
+    assert isinstance(replay, EndlessReplay)
+    t = np.array([60.0, 3600.0, 23.9 * 3600])
+    pos = replay.positions(t)
+    assert pos.shape == (3, 3) and np.all(np.isfinite(pos))
+    # the same point as the timetable, back-projected
+    x, y = patrol.enu_at(t)
+    lon, lat = patrol.home_frame.to_lonlat(x, y)
+    assert np.allclose(pos[:, 0], lat) and np.allclose(pos[:, 1], lon)
+    # a vehicle exactly where the key says is on time
+    lat1, lon1, _ = replay.position_at(7200.0)
+    assert abs(replay.timetable_lag_s(lat1, lon1, 7200.0)) < 0.05
+    assert replay.duration_s == float("inf") and replay.waypoint_index(5) == -1
+
+
+def test_key_records_an_endless_patrol(tmp_path, campus_key):
+    assert campus_key.version == 4 and campus_key.endless
+    doc = json.loads(campus_key.to_json())
+    assert doc["patrol"] == "endless" and doc["version"] == 4
+    path = save_key(campus_key, tmp_path / "patrol.key")
+    back = load_key(path)
+    assert back == campus_key and back.fingerprint() == campus_key.fingerprint()
+    # a bounded key of the same secret keeps version 3 and no "patrol" field
+    bounded = replace(campus_key, endless=False, version=3)
+    assert "patrol" not in json.loads(bounded.to_json())
+    # damaged combinations are refused in one line
+    for bad in ({**doc, "version": 3}, {**doc, "patrol": "bounded"}, {**doc, "patrol": 7}):
+        with pytest.raises(KeyFileError, match="patrol kind"):
+            parse_key(json.dumps(bad).encode(), tmp_path / "k")
+
+
+def test_catmap_and_old_keyed_keys_cannot_be_endless():
+    cat = MissionKey(x0=0.4 + 2**-45, y0=0.644 + 2**-47)
+    with pytest.raises(KeyFileError, match="carries its state from lap to lap"):
+        cat.as_endless()
+    v2 = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET, version=2)
+    with pytest.raises(KeyFileError, match="version 2 keyed key"):
+        v2.as_endless()
+
+
+def test_plan_endless_cli(tmp_path):
+    runner = CliRunner()
+    out = tmp_path / "o"
+    res = runner.invoke(cli, ["plan", "missions/campus_patrol.geojson", "-o", str(out), "--endless"])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in out.iterdir()) == ["path.geojson", "patrol.key"]
+    assert load_key(out / "patrol.key").endless
+    res = runner.invoke(cli, ["replay", str(out / "patrol.key"), "--at", str(23.9 * 3600)])
+    assert res.exit_code == 0, res.output
+    row = json.loads(res.output)
+    assert row["t_s"] == 86040.0 and 47.39 < row["lat"] < 47.40
+    res = runner.invoke(cli, ["plan", "missions/campus_patrol.geojson", "-o", str(tmp_path / "c"),
+                              "--endless", "--source", "catmap"])
+    assert res.exit_code != 0 and "carries its state from lap to lap" in str(res.exception)
+    assert not (tmp_path / "c" / "patrol.key").exists()
