@@ -45,13 +45,14 @@ from ..mission.geojson import parse_mission
 from ..mission.item_builder import build_mission_items
 from ..mission.items import MissionItem, home_item
 from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED
-from ..sim.closed_form import schedule_rover
+from ..sim.closed_form import PiecewiseTrack, schedule_rover
 from ..sim.follower import targets_from_items
-from ..sim.simulate import simulate_items
+from ..sim.simulate import Track, simulate_items
 from .key import MissionKey, endless_refusal
 from .parameters import cruise_limit_mps, resolve_tmax, schedule_timing, vehicle_limits
 from .plan_mission import localized_for_plan, plan_local_mission
 from .planner import ADDITIONAL, lap_forward
+from .replay import _Polyline
 from .schedule import KINEMATIC_DT_S
 
 #: Laps a patrol keeps planned (the current one, the next, and a few a replay asked for).
@@ -95,7 +96,7 @@ class Lap:
     speed_mps: float  # the lap's cruise speed (float32-exact)
     start_s: float  # mission time the lap starts (L * period)
     end_s: float  # when its last point is due (start of the next lap, within a step)
-    track: object = None  # kinematic flight (PiecewiseTrack / Track) or None
+    track: PiecewiseTrack | _Polyline | None = None  # the kinematic flight, or None
     track_offset_s: float = 0.0  # mission time = track time + offset
 
     @property
@@ -123,6 +124,7 @@ class EndlessPatrol:
         self.params = geo.params
         if self.params.alpha_m is None:
             raise KeyFileError("the key's mission has no resolved alpha")
+        self.alpha_m = float(self.params.alpha_m)
         self.local, self.frame = localized_for_plan(geo)
         self.local = replace(self.local, params=replace(self.local.params, laps=1))
         self.period_s = float(resolve_tmax(self.local))
@@ -162,7 +164,7 @@ class EndlessPatrol:
             base -= 1  # lap_forward of the plan's own lap 0 must be that of lap `base`
         local = replace(self.local, params=replace(self.local.params, laps=L - base + 1))
         plan = plan_local_mission(local, self.period_s, _LapShift(self.source, base),
-                                  float(self.params.alpha_m))
+                                  self.alpha_m)
         assert lap_forward(base, closed) and all(
             lap_forward(k, closed) == lap_forward(base + k, closed) for k in range(L - base + 1))
         return plan, base
@@ -301,7 +303,7 @@ class _LapFlight:
         p = self.patrol
         nominal = tg[1].speed_mps if tg[1].command == MAV_CMD_DO_CHANGE_SPEED else speed
         horizon_s = 20.0 * p.period_s + 600.0
-        track = schedule_rover(tg, p.limits, KINEMATIC_DT_S,
+        track: PiecewiseTrack | Track | None = schedule_rover(tg, p.limits, KINEMATIC_DT_S,
                                acceptance_radius_m=p.params.acceptance_radius_m,
                                cruise_speed_mps=nominal,
                                max_steps=int(math.ceil(horizon_s / KINEMATIC_DT_S)))
@@ -311,6 +313,7 @@ class _LapFlight:
             track = simulate_items(items, p.limits, KINEMATIC_DT_S, frame=p.home_frame,
                                    acceptance_radius_m=p.params.acceptance_radius_m,
                                    cruise_speed_mps=nominal, tmax_s=horizon_s)
+        assert track is not None
         if not track.finished:
             raise InfeasibleMissionError(
                 "the simulated vehicle did not finish a lap with the given limits; check "
@@ -318,7 +321,9 @@ class _LapFlight:
         reached = {e.seq: e.t_s for e in track.events if e.how == "reached"}
         t0 = reached[self.warm_end] if self.warm_end is not None else 0.0
         due = np.array([reached[self.first_own + k] for k in range(self.n_own)])
-        return track, t0, due
+        flown = track if isinstance(track, PiecewiseTrack) else _Polyline(
+            track.t_s, track.x, track.y, track.z)
+        return flown, t0, due
 
     def solve(self, period_s: float):
         """The float32 speed whose flight takes ``period_s`` from t0 to the last waypoint,

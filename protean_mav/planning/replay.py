@@ -58,7 +58,7 @@ class Replay:
         self._set_start(start_utc)
         plan = planned.plan
         self._t_wp: np.ndarray | None = None  # waypoint due times, computed on first use
-        self._track: _Polyline | PiecewiseTrack
+        self._track: _Polyline | PiecewiseTrack | _EndlessTrack
         if planned.track is None:
             self._frame = planned.frame
             self._track = _Polyline(plan.t_s, plan.path[:, 0], plan.path[:, 1],
