@@ -1,0 +1,116 @@
+"""The endless patrol's item stream and sentinel: what the ring (patrol/ring.py) carries.
+
+The stream is the key's endless sequence of mission items, lap after lap: lap L's
+DO_CHANGE_SPEED (its cruise speed, planning/endless.py) then its waypoints. Position n of
+the stream is (lap, k) counted from an *origin*: a new patrol starts at lap 0, item 0; a
+resumed one at the item the vehicle flies (found from the key's timetable). Laps are
+planned as the stream reaches them (EndlessPatrol keeps a few). Pure.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import (
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_MISSION,
+)
+from ..planning.endless import EndlessPatrol
+
+#: MAV_CMD_NAV_LOITER_UNLIM: loiter (a rover: hold) at x/y until the mission is changed.
+MAV_CMD_NAV_LOITER_UNLIM = 17
+
+#: What the vehicle does when the fresh path runs out (``patrol --on-exhausted``).
+ON_EXHAUSTED = ("rtl", "hold", "loiter")
+
+
+@dataclass(frozen=True)
+class StreamPos:
+    lap: int
+    k: int  # 0: the lap's DO_CHANGE_SPEED; 1..: its waypoints
+
+
+class KeyStream:
+    """Items of the key's endless patrol by stream position n >= ``origin``."""
+
+    def __init__(self, patrol: EndlessPatrol, origin: int = 0,
+                 at: StreamPos = StreamPos(0, 0)):
+        self.patrol = patrol
+        self.origin = origin
+        self.at = at
+        self._lap_items: dict[int, list[MissionItem]] = {}
+        self._lap_first: dict[int, int] = {at.lap: origin - at.k}  # n of a lap's item 0
+
+    def lap_items(self, L: int) -> list[MissionItem]:
+        items = self._lap_items.get(L)
+        if items is None:
+            items = self.patrol.lap_items(L)
+            self._lap_items[L] = items
+            for old in [k for k in self._lap_items if k < L - 2]:
+                del self._lap_items[old]
+        return items
+
+    def pos(self, n: int) -> StreamPos:
+        """(lap, k) of stream position n."""
+        if n < self.origin:
+            raise IndexError(f"stream position {n} is before the origin {self.origin}")
+        L = max(k for k, first in self._lap_first.items() if first <= n)
+        while True:
+            first = self._lap_first[L]
+            size = len(self.lap_items(L))
+            if n < first + size:
+                return StreamPos(L, n - first)
+            self._lap_first[L + 1] = first + size
+            L += 1
+
+    def item(self, n: int) -> MissionItem:
+        p = self.pos(n)
+        return self.lap_items(p.lap)[p.k]
+
+    def is_nav(self, n: int) -> bool:
+        return self.item(n).command != MAV_CMD_DO_CHANGE_SPEED
+
+    def due_s(self, n: int) -> float:
+        """Mission time the item is due: a waypoint's on the timetable; a lap's speed item
+        at the lap's start."""
+        p = self.pos(n)
+        lap = self.patrol.lap(p.lap)
+        return lap.start_s if p.k == 0 else float(lap.t_s[p.k - 1])
+
+    def waypoint_lonlat(self, n: int) -> tuple[float, float]:
+        it = self.item(n)
+        return it.y / 1e7, it.x / 1e7
+
+
+def sentinel_factory(stream: KeyStream, action: str, home_item: MissionItem):
+    """``sentinel(b)``: the two items behind fresh item b - 1. ``rtl``: return to launch,
+    then loiter (a rover holds) at home for ever; ``hold`` / ``loiter``: loiter for ever at
+    the last fresh waypoint (ArduPilot Rover holds its position there; a copter loiters).
+    The last item never completes, so the vehicle can never run on into slots written
+    after it (AP_Mission carries on with the next item when an RTL completes)."""
+    if action not in ON_EXHAUSTED:
+        raise ValueError(f"on-exhausted must be one of {', '.join(ON_EXHAUSTED)}")
+    alt = float(stream.patrol.params.altitude_or_default_m)
+
+    def loiter_at(x: int, y: int, radius_m: float) -> MissionItem:
+        return MissionItem(seq=0, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                           command=MAV_CMD_NAV_LOITER_UNLIM, param3=radius_m, x=x, y=y, z=alt)
+
+    def sentinel(b: int) -> Sequence[MissionItem]:
+        if action == "rtl":
+            return (MissionItem(seq=0, frame=MAV_FRAME_MISSION,
+                                command=MAV_CMD_NAV_RETURN_TO_LAUNCH),
+                    loiter_at(home_item.x, home_item.y, 0.0))
+        m = b - 1
+        while m > stream.origin and not stream.is_nav(m):
+            m -= 1
+        last = stream.item(max(m, stream.origin))
+        radius = 0.0 if action == "hold" else 2.0 * stream.patrol.params.acceptance_radius_m
+        here = loiter_at(last.x, last.y, radius)
+        return (here, replace(here))
+
+    return sentinel
