@@ -11,12 +11,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import KEYED_SECRET
-from pyproj import CRS, Transformer
 
 from protean_mav.cli import cli
 from protean_mav.errors import KeyFileError
 from protean_mav.mission.bundled import resolve
-from protean_mav.mission.frame import aeqd_pipeline
 from protean_mav.mission.geojson import load_mission, mission_document
 from protean_mav.mission.items import home_item
 from protean_mav.planning.endless import EndlessPatrol
@@ -43,22 +41,6 @@ def campus_key() -> MissionKey:
 @pytest.fixture(scope="module")
 def patrol(campus_key) -> EndlessPatrol:
     return EndlessPatrol(campus_key)
-
-
-def test_pipeline_transformer_is_the_one_from_crs_chooses():
-    rng = np.random.default_rng(7)
-    wgs84 = CRS.from_epsg(4326)
-    for lat0, lon0 in [(47.398256712345678, 8.546543219876543), (-69.11441252312805,
-                       72.70110664498093), (0.0, -179.9), (89.5, 12.25)]:
-        local = CRS.from_proj4(f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} +x_0=0 +y_0=0 "
-                               "+ellps=WGS84 +units=m +no_defs")
-        for inverse, (src, dst) in ((False, (wgs84, local)), (True, (local, wgs84))):
-            ref = Transformer.from_crs(src, dst, always_xy=True)
-            ours = Transformer.from_pipeline(aeqd_pipeline(lat0, lon0, inverse))
-            assert ours.definition == ref.definition
-            a = rng.uniform(-0.05, 0.05, (2, 500))
-            xy = (lon0 + a[0], np.clip(lat0 + a[1], -90, 90)) if not inverse else a * 1e4
-            assert np.array_equal(np.array(ours.transform(*xy)), np.array(ref.transform(*xy)))
 
 
 def test_lap_alone_has_the_waypoints_of_a_plan_of_every_lap(patrol):

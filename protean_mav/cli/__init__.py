@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "download": ("download", "Download the vehicle's mission, fence and rally points to a file."),
     "watch": ("watch", "Live view of a vehicle's actual position against the key's prediction."),
     "keep-time": ("keep_time", "Hold a flying vehicle to the key's timetable (speed commands)."),
+    "patrol": ("patrol", "Fly an endless patrol: refill a ring of the vehicle's mission slots."),
     "simulate": ("simulate", "Fly a mission offline with the simulated vehicle and write its track."),
     "evaluate": ("evaluate", "Reproduce the paper's case studies and write a results table."),
     "figures": ("figures", "Draw the paper's figures (PNG) from our implementation."),

@@ -1,0 +1,444 @@
+"""The endless patrol on a MAVLink link: the ring (protean_mav.patrol.ring) written into the
+vehicle, refilled as it flies, while the time-keeper holds it to the key's timetable.
+
+One loop, as ``keep-time``'s (``keeper_link.KeeperRun``, whose law, link handling and
+vehicle clock this reuses): every message the link delivers goes to the time-keeper and to
+the partial write in flight (a sans-IO ``PartialWrite`` of mission_protocol.client:
+MISSION_WRITE_PARTIAL_LIST, then MISSION_ITEM_INT for each MISSION_REQUEST_INT, until
+MISSION_ACK), so telemetry keeps flowing into the law while slots are written.
+MISSION_CURRENT moves the ring on; the ring says what to write next.
+
+Start: the vehicle's capacity (``--slots``, or asked of it: the upload's NO_SPACE
+bisection), the ring uploaded whole (home, fresh items, sentinel, DO_JUMP), AUTO, arm,
+MISSION_START, start.json written as `upload --start` does. Resume: the mission read back
+and MISSION_CURRENT; the item flown is found in the key's timetable near the vehicle's
+mission time, and the ring (``ring.resume``) must match the key from there: anything else
+ends the run in one line, nothing written. See docs/patrol.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from ..errors import LinkError, ProteanError
+from ..mission.items import MissionItem, home_item
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
+from ..patrol.ring import Ring, RingError, RingLayout, Write, resume
+from ..patrol.stream import KeyStream, StreamPos, sentinel_factory
+from .keeper_link import KeeperRun
+from .mission_client import MissionClient
+
+#: Slots a ring is sized for when neither --slots nor the vehicle says less (the upload's
+#: NO_SPACE answer bisects down to what it accepts).
+DEFAULT_CAPACITY = 700
+#: The least fresh path (seconds) a ring must hold to be worth flying.
+MIN_LEAD_S = 30.0
+
+
+def same_item(a: MissionItem, b: MissionItem) -> bool:
+    """What every autopilot keeps exactly (as ``key_binding.key_mismatch(exact=False)``):
+    the command and the int32 position; a speed item's speed as float32."""
+    if a.command != b.command:
+        return False
+    return (a.x, a.y) == (b.x, b.y) and abs(a.param2 - b.param2) <= 1e-6 * max(1.0, abs(b.param2))
+
+
+@dataclass
+class PatrolOptions:
+    slots: int | None = None
+    on_exhausted: str = "rtl"
+    hours: float | None = None
+    laps: int | None = None
+    batch: int | None = None
+
+
+class _SourceFile:
+    """What ``control.write_start_file`` names as the mission file."""
+
+    def __init__(self, outdir: Path):
+        self.path = outdir / "patrol.key"
+        self.outdir = outdir
+
+
+def _partial_write_cls() -> Any:
+    """mission_protocol.client.PartialWrite: the sans-IO partial write (start_seq ..)."""
+    from .mission_protocol import client
+
+    cls = getattr(client, "PartialWrite", None)
+    if cls is None:
+        raise LinkError("this protean-mav has no partial mission write "
+                        "(MISSION_WRITE_PARTIAL_LIST) yet")
+    return cls
+
+
+def home_of(replay) -> MissionItem:
+    return home_item(replay.patrol.home_lonlat, 0.0)
+
+
+def ring_layout(vehicle, capacity: int) -> RingLayout:
+    """The largest ring in ``capacity`` items after home (ArduPilot's item 0)."""
+    first = 1 if vehicle.home_is_item0 else 0
+    return RingLayout.for_capacity(capacity, first)
+
+
+def check_lead(ring: Ring) -> None:
+    """A ring that holds less than MIN_LEAD_S of fresh path cannot keep ahead of the vehicle
+    (one leg's lookahead and the refill's round trips)."""
+    lead = ring.lead_s(0.0)
+    if lead < MIN_LEAD_S:
+        raise RingError(
+            f"a ring of {ring.layout.slots} slots holds {lead:.0f} s of path; the patrol "
+            f"needs at least {MIN_LEAD_S:.0f} s ahead of the vehicle: give more --slots "
+            "(or a vehicle with more mission storage)")
+
+
+class PatrolRun(KeeperRun):
+    """The patrol's loop: the time-keeper's, plus the ring's writes."""
+
+    def __init__(self, link, vehicle, replay, ring: Ring, client: MissionClient, *,
+                 options: PatrolOptions, stream=None, clock_rate=None):
+        super().__init__(link, vehicle, replay, clock_rate=clock_rate, stream=stream)
+        self.ring, self.client, self.options = ring, client, options
+        self.writer: Any = None  # the PartialWrite in flight
+        self.write: Write | None = None
+        self.write_failures = 0
+        self.stop_requested = False
+        self.min_lead_s = math.inf
+        self.t_s = 0.0
+        self.error: str | None = None
+        self._cruise_lap = -1
+
+    # messages: MISSION_CURRENT feeds the ring, not the keeper's waypoint index (a slot of
+    # a ring is no fixed waypoint: the lag is taken from the path's nearest pass)
+    def handle(self, msg) -> None:
+        if self.writer is not None:
+            for m in self.writer.feed(msg, time.monotonic()):
+                self.link.mav.send(m)
+            self._write_done()
+        if msg.get_srcSystem() != self.vehicle.system_id:
+            return
+        if msg.get_type() == "MISSION_CURRENT":
+            self.ring.observe(int(msg.seq))
+            self.feed.feed(msg)
+            self.last_rx = time.monotonic()
+            return
+        if msg.get_type() == "MISSION_ITEM_REACHED":
+            self.feed.feed(msg)
+            self.last_rx = time.monotonic()
+            return
+        super().handle(msg)
+        if msg.get_type() == "GLOBAL_POSITION_INT" and self.lags:
+            self.t_s = self.lags[-1][0]
+            self._lap_speed()
+
+    def _lap_speed(self) -> None:
+        """The law's cruise speed is that of the lap flown (each lap has its own)."""
+        L = self.replay.patrol.lap_number(self.t_s)
+        if L != self._cruise_lap:
+            lap = self.replay.patrol.lap(L)
+            self.keeper.limits = replace(self.keeper.limits, cruise_mps=lap.speed_mps,
+                                         max_speed_mps=max(self.keeper.limits.max_speed_mps,
+                                                           lap.speed_mps))
+            self._cruise_lap = L
+
+    def _write_done(self) -> None:
+        w, machine = self.write, self.writer
+        if machine is None or not machine.done:
+            return
+        assert w is not None
+        self.writer = self.write = None
+        if machine.error is None:
+            self.ring.acknowledged(w)
+        else:
+            self.ring.failed(w)
+            self.write_failures += 1
+
+    def _next_write(self) -> None:
+        if self.writer is not None or self.lost:
+            return
+        seq = self.ring.unsure_slot()
+        if seq is not None:
+            return  # the next MISSION_CURRENT tells (a read-back: docs/patrol.md)
+        w = self.ring.next_write(self.t_s)
+        if w is None:
+            return
+        cls = _partial_write_cls()
+        items = [replace(it, seq=w.start_seq + k) for k, it in enumerate(w.items)]
+        self.writer = cls(items, w.start_seq, **self.client._kw(MAV_MISSION_TYPE_MISSION, None))
+        self.write = w
+        for m in self.writer.start(time.monotonic()):
+            self.link.mav.send(m)
+
+    def _done(self) -> bool:
+        o = self.options
+        if self.stop_requested or self.ring.exhausted:
+            return True
+        if o.hours is not None and self.t_s >= o.hours * 3600.0:
+            return True
+        if o.laps is not None and self.t_s >= o.laps * self.replay.patrol.period_s:
+            return True
+        return False
+
+    def run(self, *, duration_s: float | None = None) -> dict:
+        from pymavlink.dialects.v20 import ardupilotmega as M
+
+        self.link.set_message_interval(self.vehicle.system_id, self.vehicle.component_id,
+                                       M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000)
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGTERM,)}
+        next_hb = next_status = 0.0
+        try:
+            while not self._done():
+                now = time.monotonic()
+                if now >= next_hb:
+                    self.link.gcs_heartbeat()
+                    next_hb = now + 1.0
+                if not self.lost and now - self.last_rx > self.link_lost_wall_s:
+                    self.lost = True
+                    self.link_losses += 1
+                    self.pending = None
+                if now >= next_status:
+                    self._status()
+                    next_status = now + 1.0
+                self.feed.poll()
+                self._send_pending()
+                self._next_write()
+                due = min(next_hb, next_status, now + 0.05)
+                if self.writer is not None:
+                    for m in self.writer.poll(now):
+                        self.link.mav.send(m)
+                    self._write_done()
+                    if self.writer is not None:
+                        due = min(due, self.writer.next_due())
+                msg = self.link.recv(due)
+                while msg is not None:
+                    self.handle(msg)
+                    msg = self.link.recv(0.0)
+        except KeyboardInterrupt:
+            self.stop_requested = True
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+            if self.writer is not None:  # a half-done write is safe (ring.py); say so to it
+                for m in self.writer.cancel(time.monotonic()):
+                    self.link.mav.send(m)
+        self._status(final=True)
+        return self.summary()
+
+    def _on_signal(self, signum, frame) -> None:
+        self.stop_requested = True
+
+    def _status(self, final: bool = False) -> None:
+        r = self.ring
+        lead = r.lead_s(self.t_s)
+        if self.t_s > 0:
+            self.min_lead_s = min(self.min_lead_s, lead)
+        lag = self.lags[-1][1] if self.lags else 0.0
+        pos = r.stream.pos(max(r.flying, r.stream.origin))  # type: ignore[attr-defined]
+        row = {"t_s": round(self.t_s, 1), "lap": pos.lap,
+               "slot": r.layout.seq_of(r.flying), "items_written": r.items_written,
+               "lead_s": round(lead, 1), "lag_s": round(lag, 2),
+               "speed_mps": round(self.keeper.commanded_mps, 3),
+               "link": "lost" if self.lost else "ok",
+               **({"exhausted": True} if r.exhausted else {})}
+        if self.tty:
+            self.stream.write(
+                f"\rt {self.t_s:8.1f} s  lap {pos.lap:4d}  slot {row['slot']:4d}  written "
+                f"{r.items_written:6d}  lead {lead:6.1f} s  lag {lag:6.2f} s"
+                + ("  LINK LOST" if self.lost else "")
+                + ("  EXHAUSTED: on-exhausted action" if r.exhausted else "") + "\x1b[K"
+                + ("\n" if final else ""))
+        else:
+            self.stream.write(json.dumps(row, separators=(",", ":")) + "\n")
+        self.stream.flush()
+
+    def summary(self) -> dict:
+        out = super().summary()
+        out.update(items_written=self.ring.items_written, write_failures=self.write_failures,
+                   exhausted=self.ring.exhausted,
+                   min_lead_s=None if math.isinf(self.min_lead_s) else round(self.min_lead_s, 1),
+                   stopped="signal" if self.stop_requested else None)
+        return out
+
+
+def find_origin(replay, item: MissionItem, t_s: float) -> StreamPos:
+    """Where in the key's stream (lap, k) the vehicle's current item is, searched in the laps
+    around mission time ``t_s``; RingError when it is none of the key's items there."""
+    patrol = replay.patrol
+    L = patrol.lap_number(t_s)
+    for lap in (L, L - 1, L + 1, L - 2, L + 2):
+        if lap < 0:
+            continue
+        for k, it in enumerate(patrol.lap_items(lap)):
+            if same_item(item, it):
+                return StreamPos(lap, k)
+    raise RingError(f"the vehicle flies item {item.seq}, which is not one of this key's items "
+                    f"around t = {t_s:.0f} s: another mission, or another key's patrol")
+
+
+def stream_at(replay, origin_n: int, pos: StreamPos) -> KeyStream:
+    return KeyStream(replay.patrol, origin=origin_n, at=pos)
+
+
+def say(text: str) -> None:
+    sys.stderr.write(f"protean-mav patrol: {text}\n")
+    sys.stderr.flush()
+
+
+def new_ring(replay, vehicle, capacity: int, options: PatrolOptions) -> tuple[Ring, list]:
+    layout = ring_layout(vehicle, capacity)
+    stream = KeyStream(replay.patrol)
+    ring, items = Ring.start(layout, stream, sentinel_factory(stream, options.on_exhausted,
+                                                               home_of(replay)),
+                             batch=options.batch)
+    check_lead(ring)
+    home = [home_of(replay)] if vehicle.home_is_item0 else []
+    return ring, home + items
+
+
+def upload_ring(client: MissionClient, replay, vehicle, options: PatrolOptions) -> Ring:
+    """Upload the first ring, sized to --slots or to what the vehicle accepts."""
+    from .mission_protocol.client import Upload
+
+    capacity = options.slots + (2 if vehicle.home_is_item0 else 1) if options.slots else \
+        DEFAULT_CAPACITY
+    ring, items = new_ring(replay, vehicle, capacity, options)
+    machine = Upload(items, **client._kw(MAV_MISSION_TYPE_MISSION, None))
+    try:
+        client._run(machine)
+    except LinkError:
+        if options.slots or not machine.capacity:
+            raise
+        say(f"the vehicle stores at most {machine.capacity} mission items: ring of "
+            f"{machine.capacity - 2} slots")
+        ring, items = new_ring(replay, vehicle, machine.capacity, options)
+        client.upload(items)
+    return ring
+
+
+def resume_ring(client: MissionClient, link, vehicle, replay, options: PatrolOptions,
+                clock, deadline: float) -> Ring:
+    """The ring of a vehicle already patrolling: read back, checked against the key."""
+    stored = client.download(MAV_MISSION_TYPE_MISSION)
+    current = None
+    t_s = None
+    while (current is None or t_s is None) and time.monotonic() < deadline:
+        msg = link.recv(min(deadline, time.monotonic() + 0.5))
+        if msg is None or msg.get_srcSystem() != vehicle.system_id:
+            continue
+        if msg.get_type() == "MISSION_CURRENT":
+            current = int(msg.seq)
+        elif msg.get_type() == "GLOBAL_POSITION_INT":
+            reading = clock.at(msg.time_boot_ms)
+            t_s = None if reading is None else reading.t_s
+    if current is None or t_s is None:
+        raise LinkError(f"{vehicle.describe()} did not report its current item and clock")
+    if not 0 <= current < len(stored):
+        raise RingError(f"the vehicle's current item {current} is not in its mission")
+    pos = find_origin(replay, stored[current], t_s)
+    first = 1 if vehicle.home_is_item0 else 0
+    layout = RingLayout(first, len(stored) - first - 1)
+    n0 = current - first  # a stream position in the current slot
+    stream = stream_at(replay, n0, pos)
+    ring = resume(layout, stream, sentinel_factory(stream, options.on_exhausted,
+                                                   home_of(replay)),
+                  current, stored, same_item, batch=options.batch)
+    return ring
+
+
+def check_options(options: PatrolOptions) -> None:
+    if options.hours is not None and not options.hours > 0:
+        raise ProteanError("--hours must be more than 0")
+    if options.laps is not None and options.laps < 1:
+        raise ProteanError("--laps must be 1 or more")
+
+
+def probe_partial_write(client: MissionClient, stored: list[MissionItem]) -> None:
+    """Does the vehicle accept MISSION_WRITE_PARTIAL_LIST? Its last item written again with
+    the content it already has (nothing changes); LinkError naming why not."""
+    if not stored:
+        raise LinkError("the vehicle holds no mission item to probe a partial write with")
+    cls = _partial_write_cls()
+    last = stored[-1]
+    machine = cls([last], last.seq, **client._kw(MAV_MISSION_TYPE_MISSION, None))
+    try:
+        client._run(machine)
+    except LinkError as exc:
+        raise LinkError(f"{client.vehicle.describe()} does not accept a partial mission write "
+                        f"(MISSION_WRITE_PARTIAL_LIST: {exc}); an endless patrol needs one "
+                        "(ArduPilot has it; MAVSDK's MissionRawServer does not)") from None
+
+
+def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, resume=False,
+               signing_key=None, target_system=None, timeout_s: float = 15.0, unlock=None,
+               stream=None, clock_rate: float | None = None) -> dict:
+    """`protean-mav patrol`: the whole run; its summary."""
+    from ..errors import KeyFileError
+    from ..mission.start_time import read_start
+    from ..planning.key import open_key
+    from ..planning.replay import EndlessReplay
+    from ..planning.vehicle_clock import VehicleClock
+    from .autopilot import find_autopilot
+    from .control import start_mission, write_start_file
+    from .link import open_link
+
+    check_options(options)
+    key_path = Path(outdir) / "patrol.key"
+    key = open_key(key_path, unlock).key
+    if not key.endless:
+        raise KeyFileError(f"{key_path} is a bounded mission's key; plan an endless patrol "
+                           "with `protean-mav plan MISSION -o OUTDIR --endless`")
+    if key.mission is not None and (key.mission.get("features") or [{}])[0].get(
+            "properties", {}).get("vehicle") == "copter":
+        raise ProteanError("the endless patrol flies rovers in this release (a copter's ring "
+                           "after its take-off is not written yet)")
+    start = read_start(outdir) if resume else None
+    replay = EndlessReplay(key, start)
+    sig = None
+    if signing_key is not None:
+        from .signing import load_signing_key
+
+        sig = load_signing_key(signing_key)
+    link = open_link(url, baud=baud, signing_key=sig)
+    try:
+        vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)
+        client = MissionClient(link, vehicle, deadline=time.monotonic() + 3600.0 * 24 * 365)
+        stored = client.download(MAV_MISSION_TYPE_MISSION)
+        if resume:
+            assert replay.start_record is not None
+            clock = VehicleClock(replay.start_record, rate=clock_rate)
+            ring = resume_ring(client, link, vehicle, replay, options, clock,
+                               time.monotonic() + timeout_s)
+            say(f"resumed: the vehicle flies slot {ring.layout.seq_of(ring.flying)} "
+                f"(lap {ring.stream.pos(ring.flying).lap}), {ring.written - ring.flying} "  # type: ignore[attr-defined]
+                "fresh items ahead")
+        else:
+            probe_partial_write(client, stored)
+            ring = upload_ring(client, replay, vehicle, options)
+            items = [home_of(replay)] + [ring._item(n) for n in range(ring.written)]
+            record = start_mission(link, vehicle, items, deadline=time.monotonic() + 30.0,
+                                   log=say)
+            path = write_start_file(_SourceFile(Path(outdir)), vehicle, record,
+                                    ring.layout.count)
+            replay = EndlessReplay(key, record.start)
+            say(f"patrol started at {record.started_iso}: ring of {ring.layout.slots} slots "
+                f"(recorded in {path})")
+        run = PatrolRun(link, vehicle, replay, ring, client, options=options, stream=stream,
+                        clock_rate=clock_rate)
+        summary = run.run()
+        out = stream if stream is not None else sys.stdout
+        if not run.tty:
+            out.write(json.dumps({"summary": summary}) + "\n")
+            out.flush()
+        if ring.exhausted:
+            say(f"the vehicle ran out of fresh path and flies its on-exhausted action "
+                f"({options.on_exhausted}); plan and start a new patrol")
+        return summary
+    finally:
+        link.close()
