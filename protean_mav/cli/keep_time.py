@@ -39,17 +39,11 @@ def command(url, baud, key_path, start_utc, start_file, duration_s, signing_key,
     import time
 
     from ..mavlink.autopilot import find_autopilot
-    from ..mavlink.keeper_link import check_vehicle_mission, run_keeper
-    from ..mavlink.link import open_link
+    from ..mavlink.keeper_link import check_vehicle_mission, open_vehicle_link, run_keeper
     from ..planning.replay import replay_for_flight
 
     replay = replay_for_flight(key_path, start_utc, start_file, unlock)
-    sig = None
-    if signing_key is not None:
-        from ..mavlink.signing import load_signing_key
-
-        sig = load_signing_key(signing_key)
-    link = open_link(url, baud=baud, signing_key=sig)
+    link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
     try:
         vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)
         check_vehicle_mission(link, vehicle, replay, time.monotonic() + 30.0)

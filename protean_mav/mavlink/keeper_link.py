@@ -83,6 +83,7 @@ class KeeperRun:
         self.lost = False
         self.finished = False
         self.last_seq = len(replay.planned.plan.path) - 1
+        self._next_hb = self._next_status = 0.0  # wall times of the loop's 1 Hz duties
 
     @property
     def link_lost_wall_s(self) -> float:
@@ -172,27 +173,32 @@ class KeeperRun:
         end = None if duration_s is None else time.monotonic() + duration_s
         self.link.set_message_interval(self.vehicle.system_id, self.vehicle.component_id,
                                        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000)  # 10 Hz
-        next_hb = next_status = 0.0
+        self._next_hb = self._next_status = 0.0
         while not self.finished and (end is None or time.monotonic() < end):
-            now = time.monotonic()
-            if now >= next_hb:
-                self.link.gcs_heartbeat()
-                next_hb = now + 1.0
-            if not self.lost and now - self.last_rx > self.link_lost_wall_s:
-                self.lost = True
-                self.link_losses += 1
-                self.pending = None
-            if now >= next_status:
-                self._status()
-                next_status = now + 1.0
-            self.feed.poll()
-            self._send_pending()
-            msg = self.link.recv(min(next_hb, next_status, now + 0.05))
+            msg = self.link.recv(self.housekeeping(time.monotonic()))
             while msg is not None:
                 self.handle(msg)
                 msg = self.link.recv(0.0)
         self._status(final=True)
         return self.summary()
+
+    def housekeeping(self, now: float) -> float:
+        """One turn of the loop's duties at wall time ``now``: the ground station's heartbeat
+        (1 Hz), link-loss detection, the status line (1 Hz), the clock feed, a command's
+        re-send. Returns when the next one is due (at most 50 ms on)."""
+        if now >= self._next_hb:
+            self.link.gcs_heartbeat()
+            self._next_hb = now + 1.0
+        if not self.lost and now - self.last_rx > self.link_lost_wall_s:
+            self.lost = True
+            self.link_losses += 1
+            self.pending = None
+        if now >= self._next_status:
+            self._status()
+            self._next_status = now + 1.0
+        self.feed.poll()
+        self._send_pending()
+        return min(self._next_hb, self._next_status, now + 0.05)
 
     def _status(self, final: bool = False) -> None:
         t, lag = self.lags[-1] if self.lags else (0.0, 0.0)
@@ -227,6 +233,19 @@ class KeeperRun:
                     "lag_p95_s": round(float(np.percentile(later, 95)), 3),
                     "lag_max_s": round(float(later.max()), 3)}
         return out
+
+
+def open_vehicle_link(url: str, *, baud: int | None = None, signing_key=None):
+    """The ground station's link to a vehicle, signed when ``signing_key`` (a key file) is
+    given."""
+    from .link import open_link
+
+    sig = None
+    if signing_key is not None:
+        from .signing import load_signing_key
+
+        sig = load_signing_key(signing_key)
+    return open_link(url, baud=baud, signing_key=sig)
 
 
 def run_keeper(link, vehicle, replay, *, stream=None, duration_s: float | None = None,

@@ -32,7 +32,7 @@ from ..mission.items import MissionItem, home_item
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from ..patrol.ring import Ring, RingError, RingLayout, Write, resume
 from ..patrol.stream import KeyStream, StreamPos, sentinel_factory
-from .keeper_link import KeeperRun
+from .keeper_link import KeeperRun, open_vehicle_link
 from .mission_client import MissionClient
 
 #: Slots a ring is sized for when neither --slots nor the vehicle says less (the upload's
@@ -192,24 +192,11 @@ class PatrolRun(KeeperRun):
         self.link.set_message_interval(self.vehicle.system_id, self.vehicle.component_id,
                                        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000)
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGTERM,)}
-        next_hb = next_status = 0.0
         try:
             while not self._done():
                 now = time.monotonic()
-                if now >= next_hb:
-                    self.link.gcs_heartbeat()
-                    next_hb = now + 1.0
-                if not self.lost and now - self.last_rx > self.link_lost_wall_s:
-                    self.lost = True
-                    self.link_losses += 1
-                    self.pending = None
-                if now >= next_status:
-                    self._status()
-                    next_status = now + 1.0
-                self.feed.poll()
-                self._send_pending()
+                due = self.housekeeping(now)
                 self._next_write()
-                due = min(next_hb, next_status, now + 0.05)
                 if self.writer is not None:
                     for m in self.writer.poll(now):
                         self.link.mav.send(m)
@@ -386,7 +373,6 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
     from ..planning.vehicle_clock import VehicleClock
     from .autopilot import find_autopilot
     from .control import start_mission, write_start_file
-    from .link import open_link
 
     check_options(options)
     key_path = Path(outdir) / "patrol.key"
@@ -400,12 +386,7 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
                            "after its take-off is not written yet)")
     start = read_start(outdir) if resume else None
     replay = EndlessReplay(key, start)
-    sig = None
-    if signing_key is not None:
-        from .signing import load_signing_key
-
-        sig = load_signing_key(signing_key)
-    link = open_link(url, baud=baud, signing_key=sig)
+    link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
     try:
         vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)
         client = MissionClient(link, vehicle, deadline=time.monotonic() + 3600.0 * 24 * 365)
