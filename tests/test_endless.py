@@ -146,3 +146,45 @@ def test_plan_endless_cli(tmp_path):
                               "--endless", "--source", "catmap"])
     assert res.exit_code != 0 and "carries its state from lap to lap" in str(res.exception)
     assert not (tmp_path / "c" / "patrol.key").exists()
+
+
+def test_key_stream_walks_the_laps_and_finds_an_item_again(patrol, campus_key):
+    """The ring's stream (protean_mav.patrol.stream): lap after lap, each lap's speed item
+    then its waypoints, due on the timetable; an item read back from a vehicle is found in
+    the key's laps around its mission time (a resume's origin)."""
+    from protean_mav.mavlink.ring_writer import find_origin, same_item
+    from protean_mav.mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED
+    from protean_mav.patrol.ring import RingError
+    from protean_mav.patrol.stream import KeyStream, StreamPos, sentinel_factory
+
+    s = KeyStream(patrol)
+    n1 = len(patrol.lap_items(0))  # lap 1's speed item
+    assert s.pos(n1) == StreamPos(1, 0) and not s.is_nav(n1)
+    assert s.item(n1).command == MAV_CMD_DO_CHANGE_SPEED
+    assert s.item(n1).param2 == pytest.approx(patrol.lap(1).speed_mps)
+    assert s.due_s(n1) == patrol.period_s and s.due_s(n1 + 1) == patrol.lap(1).t_s[0]
+    replay = EndlessReplay(campus_key)
+    it = s.item(n1 + 5)
+    assert find_origin(replay, it, s.due_s(n1 + 5) + 3.0) == StreamPos(1, 5)
+    # resumed from there, the stream carries on with the same items
+    again = KeyStream(patrol, origin=17, at=StreamPos(1, 5))
+    assert all(same_item(again.item(17 + k), s.item(n1 + 5 + k)) for k in range(200))
+    with pytest.raises(RingError, match="not one of this key's items"):
+        find_origin(replay, replace(it, x=it.x + 100), s.due_s(n1 + 5))
+    for action in ("rtl", "hold", "loiter"):
+        block = sentinel_factory(s, action, home_item(patrol.home_lonlat, 0.0))(n1 + 9)
+        assert len(block) == 2 and block[-1].command == 17  # NAV_LOITER_UNLIM ends it
+
+
+def test_patrol_cli_refuses_bad_input_in_one_line(tmp_path, campus_key):
+    """Before any link is opened: --hours 0, a bounded mission's key."""
+    runner = CliRunner()
+    out = tmp_path / "p"
+    out.mkdir(mode=0o700)
+    save_key(campus_key, out / "patrol.key")
+    res = runner.invoke(cli, ["patrol", str(out), "--connect", "udpout:127.0.0.1:9",
+                              "--hours", "0"])
+    assert res.exit_code != 0 and "--hours must be more than 0" in str(res.exception)
+    save_key(replace(campus_key, endless=False, version=3), out / "patrol.key")
+    res = runner.invoke(cli, ["patrol", str(out), "--connect", "udpout:127.0.0.1:9"])
+    assert res.exit_code != 0 and "bounded mission's key" in str(res.exception)
