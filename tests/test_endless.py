@@ -188,3 +188,29 @@ def test_patrol_cli_refuses_bad_input_in_one_line(tmp_path, campus_key):
     save_key(replace(campus_key, endless=False, version=3), out / "patrol.key")
     res = runner.invoke(cli, ["patrol", str(out), "--connect", "udpout:127.0.0.1:9"])
     assert res.exit_code != 0 and "bounded mission's key" in str(res.exception)
+
+
+def test_keep_time_recognises_the_patrols_ring(patrol, campus_key):
+    """keep-time on an endless key checks the vehicle holds a ring of the key's items."""
+    from datetime import UTC, datetime, timedelta
+    from types import SimpleNamespace
+
+    from protean_mav.mavlink.ring_writer import ring_mismatch
+    from protean_mav.patrol.ring import Ring, RingLayout
+    from protean_mav.patrol.stream import KeyStream, sentinel_factory
+
+    start = datetime(2026, 12, 17, 20, 0, tzinfo=UTC)
+    replay = EndlessReplay(campus_key, start.isoformat().replace("+00:00", "Z"))
+    stream = KeyStream(patrol)
+    home = home_item(patrol.home_lonlat, 0.0)
+    _, items = Ring.start(RingLayout.for_capacity(60, 1), stream,
+                          sentinel_factory(stream, "rtl", home))
+    stored = [home] + items
+    vehicle = SimpleNamespace(home_is_item0=True)
+    later = start + timedelta(seconds=120)
+    assert ring_mismatch(replay, stored, vehicle, later) is None
+    moved = list(stored)
+    moved[7] = replace(moved[7], x=moved[7].x + 50)
+    assert "item 7 is not one of this key's waypoints" in ring_mismatch(replay, moved, vehicle,
+                                                                        later)
+    assert "no ring" in ring_mismatch(replay, stored[:-1], vehicle, later)

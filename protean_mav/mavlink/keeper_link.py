@@ -49,6 +49,13 @@ def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
     """The vehicle must hold the key's mission (``key_mismatch``); KeyFileError when it
     holds another."""
     stored = MissionClient(link, vehicle, deadline=deadline).download(MAV_MISSION_TYPE_MISSION)
+    if getattr(replay, "patrol", None) is not None:  # an endless patrol's ring
+        from .ring_writer import ring_mismatch
+
+        why = ring_mismatch(replay, stored, vehicle)
+        if why is not None:
+            raise KeyFileError(f"the vehicle flies another mission than this key's: {why}")
+        return
     why = key_mismatch(replay.planned, stored, layout=vehicle.layout_of(len(stored)),
                        exact=False)
     if why is not None:

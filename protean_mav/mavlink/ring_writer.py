@@ -269,6 +269,33 @@ def find_origin(replay, item: MissionItem, t_s: float) -> StreamPos:
                     f"around t = {t_s:.0f} s: another mission, or another key's patrol")
 
 
+def ring_mismatch(replay, stored: list[MissionItem], vehicle, now_utc=None) -> str | None:
+    """None when ``stored`` (a vehicle's mission) is a ring of this endless key's items
+    around the current time (what `keep-time` checks before keeping time on a patrol); else
+    why not, one sentence."""
+    from datetime import UTC, datetime
+
+    from ..mission.mavlink_enums import MAV_CMD_NAV_WAYPOINT
+    from ..patrol.ring import MAV_CMD_DO_JUMP
+
+    first = 1 if vehicle.home_is_item0 else 0
+    if len(stored) < first + 2 or stored[-1].command != MAV_CMD_DO_JUMP or \
+            int(stored[-1].param1) != first:
+        return "no ring closed by a DO_JUMP back to its first slot"
+    patrol = replay.patrol
+    t_s = replay.seconds_since_start(now_utc or datetime.now(UTC))
+    L = patrol.lap_number(t_s)
+    per_lap = max(1, len(patrol.lap_items(L)))
+    back = len(stored) // per_lap + 2
+    known = {(it.x, it.y) for lap in range(max(0, L - back), L + 2)
+             for it in patrol.lap_items(lap) if it.command == MAV_CMD_NAV_WAYPOINT}
+    for it in stored[first:-1]:
+        if it.command == MAV_CMD_NAV_WAYPOINT and (it.x, it.y) not in known:
+            return (f"its item {it.seq} is not one of this key's waypoints of laps "
+                    f"{max(0, L - back)}-{L + 1}")
+    return None
+
+
 def stream_at(replay, origin_n: int, pos: StreamPos) -> KeyStream:
     return KeyStream(replay.patrol, origin=origin_n, at=pos)
 

@@ -7,6 +7,7 @@ prints how far the vehicle is from where the key says it should be.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
@@ -143,8 +144,10 @@ class MissionWatch:
             self.stream.flush()
             return
         p = row["predicted"]
+        of = (f"{self.replay.duration_s:.1f} s" if math.isfinite(self.replay.duration_s)
+              else "an endless patrol")
         lines = [
-            f"{self.vehicle.describe()}   t = {t_s:8.1f} s of {self.replay.duration_s:.1f} s"
+            f"{self.vehicle.describe()}   t = {t_s:8.1f} s of {of}"
             f"   ({row['clock']})",
             f"  predicted  {p['lat']:11.7f} {p['lon']:12.7f}  {p['rel_alt_m']:6.1f} m",
         ]

@@ -122,8 +122,11 @@ def layers_from_planned(planned, replay=None) -> MapLayers:
 def predicted_samples(replay, max_samples: int = 5000) -> dict:
     """The key's predicted position from 0 to the end of the mission, for the time slider:
     t_s, x, y at a step of at least 1 s (at most ``max_samples`` samples)."""
-    n = int(min(max_samples, max(2, np.ceil(replay.duration_s) + 1)))
-    t = np.linspace(0.0, replay.duration_s, n)
+    end_s = replay.duration_s
+    if not np.isfinite(end_s):  # an endless patrol: its first hour (EndlessReplay.preview_s)
+        end_s = replay.preview_s
+    n = int(min(max_samples, max(2, np.ceil(end_s) + 1)))
+    t = np.linspace(0.0, end_s, n)
     pos = replay.positions(t)
     x, y = to_mercator(pos[:, 1], pos[:, 0])
     return {"t_s": np.round(t, 3).tolist(), "x": np.round(x, 3).tolist(),

@@ -47,7 +47,8 @@ def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMissio
     else:
         raise MissionInputError(f"{p}: no such output folder or key file")
     key = load_key(key_path, unlock)
-    planned = planned_from_key(key)
+    endless = Replay.from_key(key) if key.endless else None  # its route: the bounded plan
+    planned = endless.planned if endless is not None else planned_from_key(key)
     folder = key_path.parent
     plan_file = folder / "mission.plan"
     if plan_file.is_file():
@@ -65,4 +66,7 @@ def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMissio
             system_id = int(json.loads(start_file.read_text())["vehicle"]["system_id"])
         except (KeyError, TypeError, ValueError):
             system_id = None
+    if endless is not None:  # the endless timetable (planning/endless.py), lap by lap
+        endless._set_start(start or key.start_utc)
+        return LoadedMission(key_path, planned, endless, system_id)
     return LoadedMission(key_path, planned, Replay(planned, start or key.start_utc), system_id)
