@@ -114,6 +114,20 @@ class PatrolRun(KeeperRun):
         self.t_s = 0.0
         self.error: str | None = None
         self._cruise_lap = -1
+        replay.leg_window = self._leg_window
+
+    def _leg_window(self) -> tuple[float, float] | None:
+        """When the waypoint the vehicle flies to and the one before it are due."""
+        r, st = self.ring, self.ring.stream
+        n = r.flying
+        if n >= r.fresh_end or not st.is_nav(n):
+            return None
+        m = n - 1
+        while m >= st.origin and not st.is_nav(m):  # type: ignore[attr-defined]
+            m -= 1
+        if m < st.origin:  # type: ignore[attr-defined]
+            return None
+        return st.due_s(m), st.due_s(n)
 
     # messages: MISSION_CURRENT feeds the ring, not the keeper's waypoint index (a slot of
     # a ring is no fixed waypoint: the lag is taken from the path's nearest pass)
@@ -373,13 +387,13 @@ def check_options(options: PatrolOptions) -> None:
         raise ProteanError("--laps must be 1 or more")
 
 
-def probe_partial_write(client: MissionClient, stored: list[MissionItem]) -> None:
+def probe_partial_write(client: MissionClient, stored: list[MissionItem],
+                        home: MissionItem) -> None:
     """Does the vehicle accept MISSION_WRITE_PARTIAL_LIST? Its last item written again with
-    the content it already has (nothing changes); LinkError naming why not."""
-    if not stored:
-        raise LinkError("the vehicle holds no mission item to probe a partial write with")
+    the content it already has (nothing changes); on an empty mission, home appended as
+    item 0 (what the ring's upload writes there anyway). LinkError naming why not."""
     cls = _partial_write_cls()
-    last = stored[-1]
+    last = stored[-1] if stored else replace(home, seq=0)
     machine = cls([last], last.seq, **client._kw(MAV_MISSION_TYPE_MISSION, None))
     try:
         client._run(machine)
@@ -427,8 +441,16 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
                 f"(lap {ring.stream.pos(ring.flying).lap}), {ring.written - ring.flying} "  # type: ignore[attr-defined]
                 "fresh items ahead")
         else:
-            probe_partial_write(client, stored)
+            probe_partial_write(client, stored, home_of(replay))
             ring = upload_ring(client, replay, vehicle, options)
+            # the vehicle's own waypoint radius (ArduPilot Rover keeps no per-item one), as
+            # `upload` sets it: the timetable's zig-zag is flown with the mission's radius
+            from .params import ParamClient, apply_acceptance_radius
+
+            say(apply_acceptance_radius(ParamClient(link, vehicle,
+                                                    deadline=time.monotonic() + 30.0),
+                                        replay.patrol.params.acceptance_radius_m,
+                                        Path(outdir)))
             items = [home_of(replay)] + [ring._item(n) for n in range(ring.written)]
             record = start_mission(link, vehicle, items, deadline=time.monotonic() + 30.0,
                                    log=say)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from dataclasses import replace
 from datetime import datetime
 from functools import cached_property
@@ -224,8 +225,21 @@ class EndlessReplay(Replay):
     def planned(self) -> PlannedMission:  # type: ignore[override]
         return planned_from_key(replace(self.key, endless=False, version=3))
 
+    #: Set by whoever knows which waypoint the vehicle flies to (the patrol's ring): the
+    #: times it and the one before are due, (lo, hi), or None.
+    leg_window: Callable[[], tuple[float, float] | None] | None = None
+
     def waypoint_index(self, seq: int, home_is_item0: bool = True) -> int:
         return -1
+
+    def timetable_lag_s(self, lat: float, lon: float, t_s: float,
+                        index: int | None = None) -> float:
+        """As ``Replay.timetable_lag_s``: on the leg the vehicle flies (``leg_window``, the
+        ring's current item), else the nearest pass within 15 s."""
+        window = self.leg_window() if self.leg_window is not None else None
+        if window is None:
+            return self.schedule_lag_s(lat, lon, t_s, window_s=15.0)
+        return float(t_s - self._closest_time(lat, lon, *window))
 
     def item_lag_s(self, lat: float, lon: float, t_s: float, index: int) -> float | None:
         return None
