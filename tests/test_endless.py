@@ -195,9 +195,8 @@ def test_keep_time_recognises_the_patrols_ring(patrol, campus_key):
     from datetime import UTC, datetime, timedelta
     from types import SimpleNamespace
 
-    from protean_mav.mavlink.ring_writer import ring_mismatch
     from protean_mav.patrol.ring import Ring, RingLayout
-    from protean_mav.patrol.stream import KeyStream, sentinel_factory
+    from protean_mav.patrol.stream import KeyStream, ring_mismatch, sentinel_factory
 
     start = datetime(2026, 12, 17, 20, 0, tzinfo=UTC)
     replay = EndlessReplay(campus_key, start.isoformat().replace("+00:00", "Z"))

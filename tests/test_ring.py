@@ -25,7 +25,8 @@ from protean_mav.mission.mavlink_enums import (
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_MISSION,
 )
-from protean_mav.patrol.ring import MAV_CMD_DO_JUMP, Ring, RingError, RingLayout, Write, resume
+from protean_mav.patrol.resume import resume
+from protean_mav.patrol.ring import MAV_CMD_DO_JUMP, Ring, RingError, RingLayout, Write
 
 LOITER = 17
 FIRST = 1  # ArduPilot: home is item 0

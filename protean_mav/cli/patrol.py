@@ -57,7 +57,8 @@ docs/patrol.md.""",
 def command(outdir, url, baud, hours, laps, slots, on_exhausted, resume_, signing_key,
             target_system, timeout_s, unlock):
     """Fly an endless patrol: refill a ring of mission slots as the vehicle flies."""
-    from ..mavlink.ring_writer import PatrolOptions, check_options, run_patrol
+    from ..mavlink.patrol_session import run_patrol
+    from ..mavlink.ring_writer import PatrolOptions, check_options
 
     options = PatrolOptions(slots=slots, on_exhausted=on_exhausted, hours=hours, laps=laps)
     check_options(options)

@@ -32,11 +32,14 @@ from ..errors import KeyFileError, LinkError
 from ..mission.item_builder import SPEED_TYPE_GROUND
 from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_MISSION_TYPE_MISSION
 from ..mission.start_time import MissionStart
+from ..patrol.stream import ring_mismatch
 from ..planning.key_binding import key_mismatch
 from ..planning.timekeeper import KeeperLimits, TimeKeeper
 from ..planning.vehicle_clock import VehicleClock
 from .clock_feed import ClockFeed
+from .link import open_link
 from .mission_client import MissionClient
+from .signing import load_signing_key
 
 _REFUSALS = {M.MAV_RESULT_DENIED: "denied", M.MAV_RESULT_UNSUPPORTED: "does not support",
              M.MAV_RESULT_FAILED: "failed"}
@@ -50,8 +53,6 @@ def check_vehicle_mission(link, vehicle, replay, deadline: float) -> None:
     holds another."""
     stored = MissionClient(link, vehicle, deadline=deadline).download(MAV_MISSION_TYPE_MISSION)
     if getattr(replay, "patrol", None) is not None:  # an endless patrol's ring
-        from .ring_writer import ring_mismatch
-
         why = ring_mismatch(replay, stored, vehicle)
         if why is not None:
             raise KeyFileError(f"the vehicle flies another mission than this key's: {why}")
@@ -245,13 +246,7 @@ class KeeperRun:
 def open_vehicle_link(url: str, *, baud: int | None = None, signing_key=None):
     """The ground station's link to a vehicle, signed when ``signing_key`` (a key file) is
     given."""
-    from .link import open_link
-
-    sig = None
-    if signing_key is not None:
-        from .signing import load_signing_key
-
-        sig = load_signing_key(signing_key)
+    sig = None if signing_key is None else load_signing_key(signing_key)
     return open_link(url, baud=baud, signing_key=sig)
 
 

@@ -27,13 +27,17 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..errors import LinkError, ProteanError
 from ..mission.items import MissionItem, home_item
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
-from ..patrol.ring import Ring, RingError, RingLayout, Write, resume
+from ..patrol.resume import resume
+from ..patrol.ring import Ring, RingError, RingLayout, Write
 from ..patrol.stream import KeyStream, StreamPos, sentinel_factory
-from .keeper_link import KeeperRun, open_vehicle_link
+from .keeper_link import KeeperRun
 from .mission_client import MissionClient
+from .mission_protocol.client import PartialWrite, Upload
 
 #: Slots a ring is sized for when neither --slots nor the vehicle says less (the upload's
 #: NO_SPACE answer bisects down to what it accepts).
@@ -69,13 +73,7 @@ class _SourceFile:
 
 def _partial_write_cls() -> Any:
     """mission_protocol.client.PartialWrite: the sans-IO partial write (start_seq ..)."""
-    from .mission_protocol import client
-
-    cls = getattr(client, "PartialWrite", None)
-    if cls is None:
-        raise LinkError("this protean-mav has no partial mission write "
-                        "(MISSION_WRITE_PARTIAL_LIST) yet")
-    return cls
+    return PartialWrite
 
 
 def home_of(replay) -> MissionItem:
@@ -201,8 +199,6 @@ class PatrolRun(KeeperRun):
         return False
 
     def run(self, *, duration_s: float | None = None) -> dict:
-        from pymavlink.dialects.v20 import ardupilotmega as M
-
         self.link.set_message_interval(self.vehicle.system_id, self.vehicle.component_id,
                                        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000)
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGTERM,)}
@@ -283,33 +279,6 @@ def find_origin(replay, item: MissionItem, t_s: float) -> StreamPos:
                     f"around t = {t_s:.0f} s: another mission, or another key's patrol")
 
 
-def ring_mismatch(replay, stored: list[MissionItem], vehicle, now_utc=None) -> str | None:
-    """None when ``stored`` (a vehicle's mission) is a ring of this endless key's items
-    around the current time (what `keep-time` checks before keeping time on a patrol); else
-    why not, one sentence."""
-    from datetime import UTC, datetime
-
-    from ..mission.mavlink_enums import MAV_CMD_NAV_WAYPOINT
-    from ..patrol.ring import MAV_CMD_DO_JUMP
-
-    first = 1 if vehicle.home_is_item0 else 0
-    if len(stored) < first + 2 or stored[-1].command != MAV_CMD_DO_JUMP or \
-            int(stored[-1].param1) != first:
-        return "no ring closed by a DO_JUMP back to its first slot"
-    patrol = replay.patrol
-    t_s = replay.seconds_since_start(now_utc or datetime.now(UTC))
-    L = patrol.lap_number(t_s)
-    per_lap = max(1, len(patrol.lap_items(L)))
-    back = len(stored) // per_lap + 2
-    known = {(it.x, it.y) for lap in range(max(0, L - back), L + 2)
-             for it in patrol.lap_items(lap) if it.command == MAV_CMD_NAV_WAYPOINT}
-    for it in stored[first:-1]:
-        if it.command == MAV_CMD_NAV_WAYPOINT and (it.x, it.y) not in known:
-            return (f"its item {it.seq} is not one of this key's waypoints of laps "
-                    f"{max(0, L - back)}-{L + 1}")
-    return None
-
-
 def stream_at(replay, origin_n: int, pos: StreamPos) -> KeyStream:
     return KeyStream(replay.patrol, origin=origin_n, at=pos)
 
@@ -332,8 +301,6 @@ def new_ring(replay, vehicle, capacity: int, options: PatrolOptions) -> tuple[Ri
 
 def upload_ring(client: MissionClient, replay, vehicle, options: PatrolOptions) -> Ring:
     """Upload the first ring, sized to --slots or to what the vehicle accepts."""
-    from .mission_protocol.client import Upload
-
     capacity = options.slots + (2 if vehicle.home_is_item0 else 1) if options.slots else \
         DEFAULT_CAPACITY
     ring, items = new_ring(replay, vehicle, capacity, options)
@@ -385,90 +352,3 @@ def check_options(options: PatrolOptions) -> None:
         raise ProteanError("--hours must be more than 0")
     if options.laps is not None and options.laps < 1:
         raise ProteanError("--laps must be 1 or more")
-
-
-def probe_partial_write(client: MissionClient, stored: list[MissionItem],
-                        home: MissionItem) -> None:
-    """Does the vehicle accept MISSION_WRITE_PARTIAL_LIST? Its last item written again with
-    the content it already has (nothing changes); on an empty mission, home appended as
-    item 0 (what the ring's upload writes there anyway). LinkError naming why not."""
-    cls = _partial_write_cls()
-    last = stored[-1] if stored else replace(home, seq=0)
-    machine = cls([last], last.seq, **client._kw(MAV_MISSION_TYPE_MISSION, None))
-    try:
-        client._run(machine)
-    except LinkError as exc:
-        raise LinkError(f"{client.vehicle.describe()} does not accept a partial mission write "
-                        f"(MISSION_WRITE_PARTIAL_LIST: {exc}); an endless patrol needs one "
-                        "(ArduPilot has it; MAVSDK's MissionRawServer does not)") from None
-
-
-def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, resume=False,
-               signing_key=None, target_system=None, timeout_s: float = 15.0, unlock=None,
-               stream=None, clock_rate: float | None = None) -> dict:
-    """`protean-mav patrol`: the whole run; its summary."""
-    from ..errors import KeyFileError
-    from ..mission.start_time import read_start
-    from ..planning.key import open_key
-    from ..planning.replay import EndlessReplay
-    from ..planning.vehicle_clock import VehicleClock
-    from .autopilot import find_autopilot
-    from .control import start_mission, write_start_file
-
-    check_options(options)
-    key_path = Path(outdir) / "patrol.key"
-    key = open_key(key_path, unlock).key
-    if not key.endless:
-        raise KeyFileError(f"{key_path} is a bounded mission's key; plan an endless patrol "
-                           "with `protean-mav plan MISSION -o OUTDIR --endless`")
-    if key.mission is not None and (key.mission.get("features") or [{}])[0].get(
-            "properties", {}).get("vehicle") == "copter":
-        raise ProteanError("the endless patrol flies rovers in this release (a copter's ring "
-                           "after its take-off is not written yet)")
-    start = read_start(outdir) if resume else None
-    replay = EndlessReplay(key, start)
-    link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
-    try:
-        vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)
-        client = MissionClient(link, vehicle, deadline=time.monotonic() + 3600.0 * 24 * 365)
-        stored = client.download(MAV_MISSION_TYPE_MISSION)
-        if resume:
-            assert replay.start_record is not None
-            clock = VehicleClock(replay.start_record, rate=clock_rate)
-            ring = resume_ring(client, link, vehicle, replay, options, clock,
-                               time.monotonic() + timeout_s)
-            say(f"resumed: the vehicle flies slot {ring.layout.seq_of(ring.flying)} "
-                f"(lap {ring.stream.pos(ring.flying).lap}), {ring.written - ring.flying} "  # type: ignore[attr-defined]
-                "fresh items ahead")
-        else:
-            probe_partial_write(client, stored, home_of(replay))
-            ring = upload_ring(client, replay, vehicle, options)
-            # the vehicle's own waypoint radius (ArduPilot Rover keeps no per-item one), as
-            # `upload` sets it: the timetable's zig-zag is flown with the mission's radius
-            from .params import ParamClient, apply_acceptance_radius
-
-            say(apply_acceptance_radius(ParamClient(link, vehicle,
-                                                    deadline=time.monotonic() + 30.0),
-                                        replay.patrol.params.acceptance_radius_m,
-                                        Path(outdir)))
-            items = [home_of(replay)] + [ring._item(n) for n in range(ring.written)]
-            record = start_mission(link, vehicle, items, deadline=time.monotonic() + 30.0,
-                                   log=say)
-            path = write_start_file(_SourceFile(Path(outdir)), vehicle, record,
-                                    ring.layout.count)
-            replay = EndlessReplay(key, record.start)
-            say(f"patrol started at {record.started_iso}: ring of {ring.layout.slots} slots "
-                f"(recorded in {path})")
-        run = PatrolRun(link, vehicle, replay, ring, client, options=options, stream=stream,
-                        clock_rate=clock_rate)
-        summary = run.run()
-        out = stream if stream is not None else sys.stdout
-        if not run.tty:
-            out.write(json.dumps({"summary": summary}) + "\n")
-            out.flush()
-        if ring.exhausted:
-            say(f"the vehicle ran out of fresh path and flies its on-exhausted action "
-                f"({options.on_exhausted}); plan and start a new patrol")
-        return summary
-    finally:
-        link.close()

@@ -11,18 +11,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from datetime import UTC, datetime
 
 from ..mission.items import MissionItem
 from ..mission.mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_DO_JUMP,
+    MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_MISSION,
 )
 from ..planning.endless import EndlessPatrol
-
-#: MAV_CMD_NAV_LOITER_UNLIM: loiter (a rover: hold) at x/y until the mission is changed.
-MAV_CMD_NAV_LOITER_UNLIM = 17
 
 #: What the vehicle does when the fresh path runs out (``patrol --on-exhausted``).
 ON_EXHAUSTED = ("rtl", "hold", "loiter")
@@ -114,3 +115,25 @@ def sentinel_factory(stream: KeyStream, action: str, home_item: MissionItem):
         return (here, replace(here))
 
     return sentinel
+
+
+def ring_mismatch(replay, stored: Sequence[MissionItem], vehicle, now_utc=None) -> str | None:
+    """None when ``stored`` (a vehicle's mission) is a ring of this endless key's items
+    around the current time (what `keep-time` checks before keeping time on a patrol); else
+    why not, one sentence."""
+    first = 1 if vehicle.home_is_item0 else 0
+    if len(stored) < first + 2 or stored[-1].command != MAV_CMD_DO_JUMP or \
+            int(stored[-1].param1) != first:
+        return "no ring closed by a DO_JUMP back to its first slot"
+    patrol = replay.patrol
+    t_s = replay.seconds_since_start(now_utc or datetime.now(UTC))
+    L = patrol.lap_number(t_s)
+    per_lap = max(1, len(patrol.lap_items(L)))
+    back = len(stored) // per_lap + 2
+    known = {(it.x, it.y) for lap in range(max(0, L - back), L + 2)
+             for it in patrol.lap_items(lap) if it.command == MAV_CMD_NAV_WAYPOINT}
+    for it in stored[first:-1]:
+        if it.command == MAV_CMD_NAV_WAYPOINT and (it.x, it.y) not in known:
+            return (f"its item {it.seq} is not one of this key's waypoints of laps "
+                    f"{max(0, L - back)}-{L + 1}")
+    return None

@@ -52,7 +52,7 @@ from .key import MissionKey, endless_refusal
 from .parameters import cruise_limit_mps, resolve_tmax, schedule_timing, vehicle_limits
 from .plan_mission import localized_for_plan, plan_local_mission
 from .planner import ADDITIONAL, lap_forward
-from .replay import _Polyline
+from .polyline import Polyline as _Polyline
 from .schedule import KINEMATIC_DT_S
 
 #: Laps a patrol keeps planned (the current one, the next, and a few a replay asked for).

@@ -28,29 +28,11 @@ from ..errors import MissionInputError, ProteanError
 from ..mission.frame import LocalFrame
 from ..mission.start_time import MissionStart, parse_utc, read_start
 from ..sim.closed_form import PiecewiseTrack
+from .endless import EndlessPatrol
 from .key import MissionKey, load_key
 from .key_binding import planned_from_key
 from .planned import PlannedMission
-
-
-class _Polyline:
-    """A timed polyline (the constant-speed plan or a stepped track): positions linear in
-    time between its samples, the first before them, the last after."""
-
-    def __init__(self, t_s: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray):
-        self.t_s, self.x, self.y, self.z = t_s, x, y, z
-
-    @property
-    def duration_s(self) -> float:
-        return float(self.t_s[-1])
-
-    def enu_at(self, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.asarray(t_s, dtype=float)
-        return (np.interp(t, self.t_s, self.x), np.interp(t, self.t_s, self.y),
-                np.interp(t, self.t_s, self.z))
-
-    def knots(self, lo_s: float, hi_s: float) -> np.ndarray:
-        return self.t_s[(self.t_s > lo_s) & (self.t_s < hi_s)]
+from .polyline import Polyline as _Polyline
 
 
 class Replay:
@@ -212,8 +194,6 @@ class EndlessReplay(Replay):
     preview_s = 3600.0
 
     def __init__(self, key: MissionKey, start_utc: str | MissionStart | None = None):
-        from .endless import EndlessPatrol
-
         self.key = key
         self.patrol = EndlessPatrol(key)
         self._set_start(start_utc)

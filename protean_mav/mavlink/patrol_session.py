@@ -1,0 +1,111 @@
+"""`protean-mav patrol` from start to end: the key, the link, a new ring (probe, upload,
+waypoint radius, start) or a resumed one, then ``ring_writer.PatrolRun``."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from ..errors import KeyFileError, LinkError, ProteanError
+from ..mission.items import MissionItem
+from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
+from ..mission.start_time import read_start
+from ..planning.key import open_key
+from ..planning.replay import EndlessReplay
+from ..planning.vehicle_clock import VehicleClock
+from .autopilot import find_autopilot
+from .control import start_mission, write_start_file
+from .keeper_link import open_vehicle_link
+from .mission_client import MissionClient
+from .params import ParamClient, apply_acceptance_radius
+from .ring_writer import (
+    PatrolOptions,
+    PatrolRun,
+    _partial_write_cls,
+    _SourceFile,
+    check_options,
+    home_of,
+    resume_ring,
+    say,
+    upload_ring,
+)
+
+
+def probe_partial_write(client: MissionClient, stored: list[MissionItem],
+                        home: MissionItem) -> None:
+    """Does the vehicle accept MISSION_WRITE_PARTIAL_LIST? Its last item written again with
+    the content it already has (nothing changes); on an empty mission, home appended as
+    item 0 (what the ring's upload writes there anyway). LinkError naming why not."""
+    cls = _partial_write_cls()
+    last = stored[-1] if stored else replace(home, seq=0)
+    machine = cls([last], last.seq, **client._kw(MAV_MISSION_TYPE_MISSION, None))
+    try:
+        client._run(machine)
+    except LinkError as exc:
+        raise LinkError(f"{client.vehicle.describe()} does not accept a partial mission write "
+                        f"(MISSION_WRITE_PARTIAL_LIST: {exc}); an endless patrol needs one "
+                        "(ArduPilot has it; MAVSDK's MissionRawServer does not)") from None
+
+
+def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, resume=False,
+               signing_key=None, target_system=None, timeout_s: float = 15.0, unlock=None,
+               stream=None, clock_rate: float | None = None) -> dict:
+    """`protean-mav patrol`: the whole run; its summary."""
+    check_options(options)
+    key_path = Path(outdir) / "patrol.key"
+    key = open_key(key_path, unlock).key
+    if not key.endless:
+        raise KeyFileError(f"{key_path} is a bounded mission's key; plan an endless patrol "
+                           "with `protean-mav plan MISSION -o OUTDIR --endless`")
+    if key.mission is not None and (key.mission.get("features") or [{}])[0].get(
+            "properties", {}).get("vehicle") == "copter":
+        raise ProteanError("the endless patrol flies rovers in this release (a copter's ring "
+                           "after its take-off is not written yet)")
+    start = read_start(outdir) if resume else None
+    replay = EndlessReplay(key, start)
+    link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
+    try:
+        vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)
+        client = MissionClient(link, vehicle, deadline=time.monotonic() + 3600.0 * 24 * 365)
+        stored = client.download(MAV_MISSION_TYPE_MISSION)
+        if resume:
+            assert replay.start_record is not None
+            clock = VehicleClock(replay.start_record, rate=clock_rate)
+            ring = resume_ring(client, link, vehicle, replay, options, clock,
+                               time.monotonic() + timeout_s)
+            say(f"resumed: the vehicle flies slot {ring.layout.seq_of(ring.flying)} "
+                f"(lap {ring.stream.pos(ring.flying).lap}), {ring.written - ring.flying} "  # type: ignore[attr-defined]
+                "fresh items ahead")
+        else:
+            probe_partial_write(client, stored, home_of(replay))
+            ring = upload_ring(client, replay, vehicle, options)
+            # the vehicle's own waypoint radius (ArduPilot Rover keeps no per-item one), as
+            # `upload` sets it: the timetable's zig-zag is flown with the mission's radius
+            say(apply_acceptance_radius(ParamClient(link, vehicle,
+                                                    deadline=time.monotonic() + 30.0),
+                                        replay.patrol.params.acceptance_radius_m,
+                                        Path(outdir)))
+            items = [home_of(replay)] + [ring._item(n) for n in range(ring.written)]
+            record = start_mission(link, vehicle, items, deadline=time.monotonic() + 30.0,
+                                   log=say)
+            path = write_start_file(_SourceFile(Path(outdir)), vehicle, record,
+                                    ring.layout.count)
+            replay = EndlessReplay(key, record.start)
+            say(f"patrol started at {record.started_iso}: ring of {ring.layout.slots} slots "
+                f"(recorded in {path})")
+        run = PatrolRun(link, vehicle, replay, ring, client, options=options, stream=stream,
+                        clock_rate=clock_rate)
+        summary = run.run()
+        out = stream if stream is not None else sys.stdout
+        if not run.tty:
+            out.write(json.dumps({"summary": summary}) + "\n")
+            out.flush()
+        if ring.exhausted:
+            say(f"the vehicle ran out of fresh path and flies its on-exhausted action "
+                f"({options.on_exhausted}); plan and start a new patrol")
+        return summary
+    finally:
+        link.close()
