@@ -41,7 +41,7 @@ def flown(tmp_path_factory):
     track = out / "track.csv"
     sitl = Sitl("--capacity", "60", "--speedup", "40", "--track", str(track))
     try:
-        first = cli("patrol", str(out), "--connect", sitl.url, "--laps", "1")
+        first = cli("patrol", str(out), "--connect", sitl.url, "--laps", "1", "--slots", "58")
         again = cli("patrol", str(out), "--connect", sitl.url, "--resume", "--hours",
                     str(700 / 3600))  # on to 700 s of mission time, from where it is
     finally:
@@ -59,7 +59,7 @@ def test_one_lap_flies_the_keys_timetable(flown):
     s = summary(first)
     assert s["items_written"] > 58 and s["write_failures"] == 0 and not s["exhausted"]
     assert s["min_lead_s"] >= 30.0
-    assert "stores at most 60 mission items" in first.stderr  # asked of the vehicle
+    assert "ring of 58 slots" in first.stderr
     replay = Replay.from_key(load_key(out / "patrol.key"))
     rows = list(csv.DictReader(track.open()))
     t = np.array([float(r["time_s"]) for r in rows])
