@@ -26,7 +26,7 @@ from protean_mav.planning.plan_mission import (
 )
 from protean_mav.planning.replay import EndlessReplay, Replay
 from protean_mav.sim.closed_form import schedule_rover
-from protean_mav.sim.follower import targets_from_items
+from protean_mav.sim.targets import targets_from_items
 
 
 @pytest.fixture(scope="module")

@@ -43,7 +43,7 @@ def flown(tmp_path_factory):
     try:
         first = cli("patrol", str(out), "--connect", sitl.url, "--laps", "1", "--slots", "58")
         again = cli("patrol", str(out), "--connect", sitl.url, "--resume", "--hours",
-                    str(700 / 3600))  # on to 700 s of mission time, from where it is
+                    str(900 / 3600))  # on to 900 s of mission time, from where it is
     finally:
         sitl.close()
     return out, track, first, again

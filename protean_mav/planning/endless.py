@@ -46,8 +46,8 @@ from ..mission.item_builder import build_mission_items
 from ..mission.items import MissionItem, home_item
 from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED
 from ..sim.closed_form import PiecewiseTrack, schedule_rover
-from ..sim.follower import targets_from_items
 from ..sim.simulate import Track, simulate_items
+from ..sim.targets import targets_from_items
 from .key import MissionKey, endless_refusal
 from .parameters import cruise_limit_mps, resolve_tmax, schedule_timing, vehicle_limits
 from .plan_mission import localized_for_plan, plan_local_mission
