@@ -57,7 +57,7 @@ def test_one_lap_flies_the_keys_timetable(flown):
     out, track, first, _ = flown
     assert first.returncode == 0, first.stderr
     s = summary(first)
-    assert s["items_written"] > 58 and s["write_failures"] == 0 and not s["exhausted"]
+    assert s["items_written"] > 58 and s["write_failures"] == 0 and not s["exhausted"], s
     assert s["min_lead_s"] >= 30.0
     assert "ring of 58 slots" in first.stderr
     replay = Replay.from_key(load_key(out / "patrol.key"))
@@ -80,4 +80,4 @@ def test_resume_carries_on_without_a_new_upload(flown):
     assert "resumed: the vehicle flies slot" in again.stderr
     assert "patrol started at" not in again.stderr  # no upload, no new start
     s = summary(again)
-    assert s["items_written"] > 0 and s["write_failures"] == 0 and not s["exhausted"]
+    assert s["items_written"] > 0 and s["write_failures"] == 0 and not s["exhausted"], s

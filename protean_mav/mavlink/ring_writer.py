@@ -107,6 +107,7 @@ class PatrolRun(KeeperRun):
         self.writer: Any = None  # the PartialWrite in flight
         self.write: Write | None = None
         self.write_failures = 0
+        self.failure_texts: list[str] = []  # the last few, for the summary (no secrets)
         self.stop_requested = False
         self.min_lead_s = math.inf
         self.t_s = 0.0
@@ -169,8 +170,9 @@ class PatrolRun(KeeperRun):
         if machine.error is None:
             self.ring.acknowledged(w)
         else:
-            self.ring.failed(w)
+            self.ring.failed(w)  # the ring writes those slots again (docs/patrol.md)
             self.write_failures += 1
+            self.failure_texts = [*self.failure_texts[-4:], machine.error.text]
 
     def _next_write(self) -> None:
         if self.writer is not None or self.lost:
@@ -258,6 +260,7 @@ class PatrolRun(KeeperRun):
     def summary(self) -> dict:
         out = super().summary()
         out.update(items_written=self.ring.items_written, write_failures=self.write_failures,
+                   write_failure_texts=self.failure_texts,
                    exhausted=self.ring.exhausted,
                    min_lead_s=None if math.isinf(self.min_lead_s) else round(self.min_lead_s, 1),
                    stopped="signal" if self.stop_requested else None)
