@@ -25,6 +25,7 @@ from protean_mav.mission.frame import LocalFrame
 from protean_mav.mission.items import MissionItem, deg_to_e7
 from protean_mav.mission.mavlink_enums import (
     MAV_CMD_DO_JUMP,
+    MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_INT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -54,6 +55,22 @@ def fly(targets, limit_s: float = 400.0, stop_after: int | None = None):
 def square(n: int = 4, side_m: float = 10.0):
     pts = [(0.0, 0.0), (side_m, 0.0), (side_m, side_m), (0.0, side_m)][:n]
     return targets_from_xy([(0.0, 0.0), *pts])  # seq 0 home, 1..n
+
+
+def test_follower_loiter_unlimited_holds_for_ever_as_the_patrol_sentinel_needs():
+    """NAV_LOITER_UNLIM never completes (ArduPilot ModeAuto::verify_loiter_unlimited returns
+    false; Rover first drives there with verify_nav_wp, which reports it reached): the ring's
+    sentinel relies on it, so nothing after it is ever flown."""
+    loiter = Target(5, MAV_CMD_NAV_LOITER_UNLIM, 5.0, 5.0, 0.0)
+    here = Target(6, MAV_CMD_NAV_LOITER_UNLIM)  # no position: where the vehicle is
+    after = Target(7, MAV_CMD_NAV_WAYPOINT, 30.0, 30.0, 0.0)
+    f, seqs = fly(square(4) + [loiter, after], limit_s=300.0)
+    s = f.mover.state
+    assert not f.finished and seqs == [1, 2, 3, 4, 5] and f.current_seq == 5
+    assert math.hypot(s.x - 5.0, s.y - 5.0) <= 1.0 and s.speed_mps < 1e-6
+    f, seqs = fly(square(2) + [here, after], limit_s=300.0)
+    assert not f.finished and seqs == [1, 2, 6] and f.current_seq == 6
+    assert math.hypot(f.mover.state.x - 10.0, f.mover.state.y) <= 1.5
 
 
 def test_follower_do_jump_repeat_count_then_goes_on():

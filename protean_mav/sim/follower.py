@@ -13,6 +13,10 @@ a command it does not implement):
 - ``NAV_TAKEOFF`` (22), copter: climb at the current position to z. A rover skips it.
 - ``NAV_LAND`` (21), copter: fly to x/y if given (at the current height), then descend.
 - ``NAV_RETURN_TO_LAUNCH`` (20): fly to home; a copter then lands.
+- ``NAV_LOITER_UNLIM`` (17): fly to x/y (none given: here) and stay there for ever, as
+  ArduPilot's ``ModeAuto::verify_loiter_unlimited`` never completes (Rover drives to the
+  point with ``verify_nav_wp`` first, which reports it reached; Copter loiters there): the
+  mission goes no further, the item stays current.
 - ``DO_JUMP`` (177): go on at item param1, param2 times (-1: forever), as ArduPilot's
   ``AP_Mission::get_next_cmd``: a jump is followed when the next item is looked for, its
   count kept per jump item; once it has run its count the mission goes on after it; a
@@ -45,6 +49,7 @@ from ..mission.mavlink_enums import (
     MAV_CMD_DO_JUMP,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_LAST,
+    MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
@@ -211,6 +216,10 @@ class MissionFollower:
         tgt = self._active
         assert self._goal is not None and tgt is not None  # set by _begin; None once finished
         gx, gy, gz = self._goal
+        if self._phase == "loiter":  # NAV_LOITER_UNLIM reached: here for ever
+            self.mover.brake(dt_s, gz if self.mover.is_copter else None)
+            self.t_s += dt_s
+            return
         if self._phase == "hold":
             self.mover.brake(dt_s, gz if self.mover.is_copter else None)
             self.t_s += dt_s
@@ -241,6 +250,9 @@ class MissionFollower:
                 self._phase = "descend"
             elif self._phase == "rtl" and self.mover.is_copter:
                 self._phase = "descend"
+            elif self._phase == "loiter_approach":
+                self._report(tgt.seq, "reached")
+                self._phase = "loiter"
             elif tgt.hold_s > 0.0:
                 self._report(tgt.seq, "reached")
                 self._phase = "hold"
@@ -342,6 +354,9 @@ class MissionFollower:
             elif cmd == MAV_CMD_NAV_LAND and copter:
                 gx, gy = (tgt.x, tgt.y) if tgt.has_xy else (s.x, s.y)
                 self._goal, self._phase = (gx, gy, here_z), "land_approach"
+            elif cmd == MAV_CMD_NAV_LOITER_UNLIM:
+                gx, gy = (tgt.x, tgt.y) if tgt.has_xy else (s.x, s.y)
+                self._goal, self._phase = (gx, gy, z), "loiter_approach"
             elif cmd == MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 self._goal, self._phase = (*self.home_xy, here_z), "rtl"
             else:
