@@ -24,7 +24,6 @@ from .params import ParamClient, apply_acceptance_radius
 from .ring_writer import (
     PatrolOptions,
     PatrolRun,
-    _partial_write_cls,
     _SourceFile,
     check_options,
     home_of,
@@ -39,11 +38,9 @@ def probe_partial_write(client: MissionClient, stored: list[MissionItem],
     """Does the vehicle accept MISSION_WRITE_PARTIAL_LIST? Its last item written again with
     the content it already has (nothing changes); on an empty mission, home appended as
     item 0 (what the ring's upload writes there anyway). LinkError naming why not."""
-    cls = _partial_write_cls()
     last = stored[-1] if stored else replace(home, seq=0)
-    machine = cls([last], last.seq, **client._kw(MAV_MISSION_TYPE_MISSION, None))
     try:
-        client._run(machine)
+        client.write_partial([last], last.seq)
     except LinkError as exc:
         raise LinkError(f"{client.vehicle.describe()} does not accept a partial mission write "
                         f"(MISSION_WRITE_PARTIAL_LIST: {exc}); an endless patrol needs one "

@@ -71,11 +71,6 @@ class _SourceFile:
         self.outdir = outdir
 
 
-def _partial_write_cls() -> Any:
-    """mission_protocol.client.PartialWrite: the sans-IO partial write (start_seq ..)."""
-    return PartialWrite
-
-
 def home_of(replay) -> MissionItem:
     return home_item(replay.patrol.home_lonlat, 0.0)
 
@@ -183,9 +178,11 @@ class PatrolRun(KeeperRun):
         w = self.ring.next_write(self.t_s)
         if w is None:
             return
-        cls = _partial_write_cls()
         items = [replace(it, seq=w.start_seq + k) for k, it in enumerate(w.items)]
-        self.writer = cls(items, w.start_seq, **self.client._kw(MAV_MISSION_TYPE_MISSION, None))
+        # the probe (or an earlier write) showed partial writes work: silence is loss here
+        self.writer = PartialWrite(items, w.start_seq,
+                                   known_supported=self.client.partial_writes_seen,
+                                   **self.client._kw(MAV_MISSION_TYPE_MISSION, None))
         self.write = w
         for m in self.writer.start(time.monotonic()):
             self.link.mav.send(m)
