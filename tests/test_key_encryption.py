@@ -452,7 +452,9 @@ def test_plan_binds_a_passphrase_keygen_key_and_keeps_it_sealed(tmp_path):
     run_cli("keygen", tmp_path / "team.key", "--passphrase", "--passphrase-file", pw,
             check=True)
     before = tmp_path / "team.key"
-    proc = run_cli("plan", MISSION, "-o", tmp_path / "o", "--key", before,
+    # alpha below what any key fits on this mission (up to ~1.66-1.86 m by key): a fresh
+    # random key whose path is longer than average must not fail this test
+    proc = run_cli("plan", MISSION, "-o", tmp_path / "o", "--key", before, "--alpha", "1.0",
                    "--passphrase-file", pw, "--json")
     assert proc.returncode == 0, proc.stderr
     assert before.read_bytes().startswith(b"age-encryption.org/v1\n-> scrypt ")
