@@ -41,16 +41,25 @@ def mission_parameter_options(func):
     return func
 
 
-def flight_options(f):
+def flight_options(f=None, *, fleet: bool = False):
     """--connect, --baud, --key, --start, --start-file, --signing-key, --target-system, and
-    the key's --passphrase-file / --identity (arriving as ``unlock``)."""
+    the key's --passphrase-file / --identity (arriving as ``unlock``). With ``fleet``:
+    --fleet FLEET_FILE too, --connect may be repeated (a tuple) and --key is optional (the
+    fleet key then, default fleet.key beside the fleet file)."""
+    if f is None:
+        return lambda g: flight_options(g, fleet=fleet)
     opts = [
-        click.option("--connect", "url", required=True, metavar="URL",
-                     help="Vehicle link (pymavlink syntax), e.g. udpin:0.0.0.0:14550."),
+        click.option("--connect", "url", required=True, metavar="URL", multiple=fleet,
+                     help="Vehicle link (pymavlink syntax), e.g. udpin:0.0.0.0:14550."
+                          + (" With --fleet: once (every vehicle on it, by system id), once "
+                             "per vehicle (slot order), or SYSIDS=URL." if fleet else "")),
         click.option("--baud", type=int, default=None,
                      help="Serial baud rate (serial links only)."),
-        click.option("--key", "key_path", required=True,
-                     type=click.Path(dir_okay=False, path_type=Path), help="The mission key."),
+        click.option("--key", "key_path", required=not fleet,
+                     type=click.Path(dir_okay=False, path_type=Path),
+                     help="The mission key" + (" (with --fleet: the fleet key, default "
+                                               "fleet.key beside the fleet file)." if fleet
+                                               else ".")),
         click.option("--start", "start_utc", default=None, help="Mission start, ISO-8601 UTC."),
         click.option("--start-file", type=click.Path(path_type=Path), default=None,
                      help="start.json from `upload --start` (or the folder holding it)."),
@@ -59,6 +68,10 @@ def flight_options(f):
         click.option("--target-system", type=click.IntRange(1, 255), default=None,
                      help="System id of the vehicle, when several are on the link."),
     ]
+    if fleet:
+        opts.append(click.option(
+            "--fleet", "fleet_file", type=click.Path(dir_okay=False, path_type=Path),
+            default=None, help="A fleet file (plan --vehicles N): every vehicle of it."))
     for opt in reversed(opts):
         f = opt(f)
     return key_access_options(f)

@@ -8,6 +8,7 @@ from typing import Any
 
 import click
 
+from ..errors import ProteanError
 from .key_access import key_access_options
 
 
@@ -22,6 +23,9 @@ Examples:
   protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --start --keep-time
   protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --restore-params
   protean-mav upload out/campus --connect udpout:127.0.0.1:14560 --via ftp --verify
+  protean-mav upload out/fleet/fleet.json --connect udpin:0.0.0.0:14550 --start --keep-time
+  protean-mav upload out/fleet/fleet.json --connect 11=udpout:10.0.0.11:14550 \
+      --connect 12,13=udpout:10.0.0.12:14550 --verify --start
 
 \b
 SOURCE is a folder written by `protean-mav plan` (its mission.plan is used), a .plan
@@ -45,11 +49,22 @@ the old mission and fence or the new ones (docs/upload.md says what holds where)
 replaces the vehicle's fence, an empty one included; a .waypoints file leaves it.
 Without --signing-key a one-line warning says the link is unsigned (MAVLink 2 signing
 authenticates packets, it does not encrypt them).
-Status goes to stdout, a failure to stderr as one line (exit code 3 for link problems).""",
+Status goes to stdout, a failure to stderr as one line (exit code 3 for link problems).
+
+\b
+SOURCE may be a fleet file (plan --vehicles N; its folder's fleet.key checks it first):
+every vehicle gets its own folder's mission, addressed by its system id (target_system),
+over --connect given once (all vehicles on one link), once per vehicle (slot order) or as
+SYSIDS=URL; --only SYSIDS takes some, in the order given. Each vehicle's upload is its own
+transaction: one failing leaves its old mission and fence, the others keep what they
+had before or were given, nothing is started, and the one line says which failed. With
+--start the vehicles are started one after another once all are up; --keep-time then
+holds them all to the fleet's one timetable (keep-time --fleet).""",
 )
 @click.argument("source", type=click.Path(path_type=Path))
-@click.option("--connect", "url", required=True, metavar="URL",
-              help="Vehicle link, e.g. udpout:127.0.0.1:14550 or /dev/ttyUSB0.")
+@click.option("--connect", "urls", required=True, metavar="URL", multiple=True,
+              help="Vehicle link, e.g. udpout:127.0.0.1:14550 or /dev/ttyUSB0 (with a fleet "
+                   "file: once, once per vehicle, or SYSIDS=URL).")
 @click.option("--baud", type=int, default=None, help="Serial baud rate (serial links only).")
 @click.option("--verify", is_flag=True,
               help="Download the stored mission and compare it item by item, bit for bit.")
@@ -76,119 +91,339 @@ Status goes to stdout, a failure to stderr as one line (exit code 3 for link pro
               help="Mission key for --keep-time (default: OUTDIR/patrol.key).")
 @click.option("--no-signing-warning", "quiet_unsigned", is_flag=True,
               help="Do not warn that the link is unsigned (no --signing-key).")
+@click.option("--only", "only", default=None, metavar="SYSIDS",
+              help="With a fleet file: these vehicles only, in this order (e.g. 13,11).")
+@click.option("--drop-after", "drop_after_s", type=click.FloatRange(min=1.0), default=20.0,
+              show_default=True, help="With a fleet file and --keep-time: drop a vehicle "
+                                      "whose link is lost this long (its time, s).")
 @key_access_options
-def command(source, url, baud, verify, start, signing_key, timeout_s, backend, target_system,
-            via, no_set_params, restore, keep_time, key_path, quiet_unsigned, unlock):
+def command(source, urls, baud, verify, start, signing_key, timeout_s, backend, target_system,
+            via, no_set_params, restore, keep_time, key_path, quiet_unsigned, unlock, only,
+            drop_after_s):
     """Upload a planned mission (and fence) to an autopilot over MAVLink."""
-    deadline = time.monotonic() + timeout_s
     from ..errors import MissionInputError
     from ..formats.mission_source import load_mission_source
-    from ..mavlink.transfer_progress import TransferProgress
-    from ..mavlink.upload import UploadBackend, run_upload
 
+    opts = dict(baud=baud, verify=verify, signing_key=signing_key, timeout_s=timeout_s,
+                backend=backend, via=via, no_set_params=no_set_params,
+                quiet_unsigned=quiet_unsigned)
+    fleet_file = _fleet_file(source)
+    if fleet_file is not None:
+        if restore or target_system or key_path:
+            raise MissionInputError("with a fleet file, --restore-params, --target-system "
+                                    "and --key do not apply (each vehicle's come from it)")
+        _upload_fleet(fleet_file, urls, only, start=start, keep_time=keep_time,
+                      unlock=unlock, drop_after_s=drop_after_s, **opts)
+        return
+    if only:
+        raise MissionInputError("--only picks vehicles of a fleet file")
+    if len(urls) != 1:
+        raise MissionInputError("--connect is given once (several only with a fleet file)")
     src = load_mission_source(source)
 
     if keep_time and not start:
         raise MissionInputError("--keep-time needs --start (it holds a started mission)")
-    if restore and (start or verify or keep_time):
-        raise MissionInputError("--restore-params uploads nothing: use it alone")
-    if keep_time and backend != "pymavlink":
-        raise MissionInputError("--keep-time needs --backend pymavlink")
-    if restore and backend != "pymavlink":
-        raise MissionInputError("--restore-params needs --backend pymavlink")
+    _check_flags(restore, start, verify, keep_time, backend)
     replay = None
     if keep_time:
         from ..planning.replay import Replay
 
         replay = Replay.from_key_file(key_path or Path(src.outdir) / "patrol.key", None, unlock)
         _check_key_matches(replay, src)
-    key = None
-    if signing_key is not None:
-        from ..mavlink.signing import load_signing_key
-
-        key = load_signing_key(signing_key)
-    be: UploadBackend
-    if backend == "mavsdk":
-        from ..mavlink.mavsdk_backend import MavsdkBackend
-
-        be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=deadline,
-                           target_system=target_system)
-    else:
-        from ..mavlink.upload import PymavlinkBackend
-
-        be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=deadline,
-                              target_system=target_system)
-    say = lambda text: click.echo(f"protean-mav: {text}")  # noqa: E731
-    if key is None and not quiet_unsigned:
-        say(UNSIGNED_WARNING)
-    from ..mavlink.upload_path import ChosenPath
-
-    # the parameter protocol and keep-time talk on the mission-protocol backend's own link;
-    # the mission itself goes the way --via chooses. Its ``link`` is used only with the
-    # pymavlink backend (--restore-params and --keep-time refuse another above).
-    link_be: Any = be
-    be = ChosenPath(link_be, via, log=say, read_mission_first=True)  # the backup read
+    up = _Upload(src, urls[0], target_system, **opts)
     try:
         if restore:
-            from ..mavlink.params import ParamClient, restore_params
-
-            vehicle = link_be.connect(min(10.0, timeout_s))
-            say(restore_params(ParamClient(link_be.link, vehicle, deadline=deadline), src.outdir))
+            up.restore()
             return
+        up.send()
+        started = up.start() if start else None
+        up.done(started)
+        if keep_time:
+            from ..mavlink.keeper_link import run_keeper
+            from ..planning.replay import Replay
+
+            assert replay is not None and started is not None  # --keep-time needs --start
+            run_keeper(up.link_be.link, up.report.vehicle, Replay(replay.planned, started.start))
+    finally:
+        up.close()
+
+
+def _check_flags(restore, start, verify, keep_time, backend) -> None:
+    from ..errors import MissionInputError
+
+    if restore and (start or verify or keep_time):
+        raise MissionInputError("--restore-params uploads nothing: use it alone")
+    if keep_time and backend != "pymavlink":
+        raise MissionInputError("--keep-time needs --backend pymavlink")
+    if restore and backend != "pymavlink":
+        raise MissionInputError("--restore-params needs --backend pymavlink")
+
+
+class _Upload:
+    """One vehicle's upload on its own link: ``send`` (the transaction, then the
+    acceptance-radius parameter), ``start``, ``done`` (the status line), ``close``."""
+
+    def __init__(self, src, url, target_system, *, baud, verify, signing_key, timeout_s,
+                 backend, via, no_set_params, quiet_unsigned, label: str = ""):
+        from ..mavlink.upload import UploadBackend
+        from ..mavlink.upload_path import ChosenPath
+
+        self.src, self.verify, self.backend = src, verify, backend
+        self.no_set_params, self.timeout_s = no_set_params, timeout_s
+        self.deadline = time.monotonic() + timeout_s
+        self.say = lambda text: click.echo(f"protean-mav: {label}{text}")
+        key = None
+        if signing_key is not None:
+            from ..mavlink.signing import load_signing_key
+
+            key = load_signing_key(signing_key)
+        be: UploadBackend
+        if backend == "mavsdk":
+            from ..mavlink.mavsdk_backend import MavsdkBackend
+
+            be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=self.deadline,
+                               target_system=target_system)
+        else:
+            from ..mavlink.upload import PymavlinkBackend
+
+            be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=self.deadline,
+                                  target_system=target_system)
+        if key is None and not quiet_unsigned:
+            self.say(UNSIGNED_WARNING)
+        # the parameter protocol and keep-time talk on the mission-protocol backend's own
+        # link; the mission itself goes the way --via chooses. Its ``link`` is used only
+        # with the pymavlink backend (--restore-params and --keep-time refuse another).
+        self.link_be: Any = be
+        self.be = ChosenPath(be, via, log=self.say, read_mission_first=True)  # backup read
+        self.report: Any = None
+
+    def restore(self) -> None:
+        from ..mavlink.params import ParamClient, restore_params
+
+        vehicle = self.link_be.connect(min(10.0, self.timeout_s))
+        self.say(restore_params(ParamClient(self.link_be.link, vehicle, deadline=self.deadline),
+                                self.src.outdir))
+
+    def send(self) -> None:
         from ..mavlink.params import (
             ParamClient,
             apply_acceptance_radius,
             mission_radius_m,
             radius_param,
         )
+        from ..mavlink.transfer_progress import TransferProgress
+        from ..mavlink.upload import run_upload
 
+        src, link_be = self.src, self.link_be
         params: dict[str, ParamClient] = {}
 
         def ask_radius_early(vehicle) -> None:
             # the radius parameter is read while the mission goes up (one round trip less)
             rp = radius_param(vehicle)
-            if backend == "pymavlink" and rp is not None and mission_radius_m(src.items):
-                params["client"] = ParamClient(link_be.link, vehicle, deadline=deadline)
+            if self.backend == "pymavlink" and rp is not None and mission_radius_m(src.items):
+                params["client"] = ParamClient(link_be.link, vehicle, deadline=self.deadline)
                 params["client"].ask_early(rp.name)
 
-        report = run_upload(
-            src, be, verify=verify, start=False,
-            heartbeat_timeout_s=min(10.0, timeout_s),
+        self.report = report = run_upload(
+            src, self.be, verify=self.verify, start=False,
+            heartbeat_timeout_s=min(10.0, self.timeout_s),
             progress_factory=TransferProgress,
-            log=say,
+            log=self.say,
             on_connected=ask_radius_early,
         )
-        if backend != "pymavlink":
-            say("warning: the mavsdk backend does not check the vehicle's acceptance-radius "
-                "parameter; use --backend pymavlink to have it set")
-        else:
-            radius_m = mission_radius_m(report.uploaded_items)
-            if radius_m is not None:
-                client = params.get("client") or ParamClient(link_be.link, report.vehicle,
-                                                             deadline=deadline)
-                say(apply_acceptance_radius(client, radius_m, src.outdir,
-                                            set_params=not no_set_params))
-        started = None
-        if start:
-            from ..mavlink.control import write_start_file
+        if self.backend != "pymavlink":
+            self.say("warning: the mavsdk backend does not check the vehicle's "
+                     "acceptance-radius parameter; use --backend pymavlink to have it set")
+            return
+        radius_m = mission_radius_m(report.uploaded_items)
+        if radius_m is not None:
+            client = params.get("client") or ParamClient(link_be.link, report.vehicle,
+                                                         deadline=self.deadline)
+            self.say(apply_acceptance_radius(client, radius_m, src.outdir,
+                                             set_params=not self.no_set_params))
 
-            started = be.start(report.uploaded_items, log=say)
-            start_file = write_start_file(src, report.vehicle, started, len(report.uploaded_items))
-            say(f"mission started at {started.started_iso} ({started.start.clock_name}; "
-                f"recorded in {start_file})")
-        click.echo(f"protean-mav: done: {report.mission.count} mission items"
-                   + (f", {report.fence.count} fence items" if report.fence else "")
-                   + (", verified" if report.verified else "")
-                   + (f", started {started.started_iso}" if started else ""))
-        if keep_time:
-            from ..mavlink.keeper_link import run_keeper
-            from ..planning.replay import Replay
+    def start(self):
+        from ..mavlink.control import write_start_file
 
-            assert replay is not None and started is not None  # --keep-time needs --start
-            replay = Replay(replay.planned, started.start)
-            run_keeper(link_be.link, report.vehicle, replay)
+        report = self.report
+        started = self.be.start(report.uploaded_items, log=self.say)
+        start_file = write_start_file(self.src, report.vehicle, started,
+                                      len(report.uploaded_items))
+        self.say(f"mission started at {started.started_iso} ({started.start.clock_name}; "
+                 f"recorded in {start_file})")
+        return started
+
+    def done(self, started) -> None:
+        report = self.report
+        self.say(f"done: {report.mission.count} mission items"
+                 + (f", {report.fence.count} fence items" if report.fence else "")
+                 + (", verified" if report.verified else "")
+                 + (f", started {started.started_iso}" if started else ""))
+
+    def close(self) -> None:
+        self.be.close()
+
+
+class FleetUploadError(ProteanError):
+    """One vehicle of a fleet failed; the message says which and what the others hold."""
+
+    def __init__(self, text: str, exit_code: int):
+        super().__init__(text)
+        self.exit_code = exit_code
+
+
+def _fleet_file(source: Path) -> Path | None:
+    """SOURCE as a fleet file: FILE.json of format protean-mav-fleet, or a folder holding
+    fleet.json (and no mission.plan of its own)."""
+    p = Path(source)
+    if p.is_dir() and (p / "fleet.json").is_file() and not (p / "mission.plan").exists():
+        return p / "fleet.json"
+    if p.suffix == ".json" and p.is_file():
+        from ..fleet.document import FORMAT
+
+        try:
+            head = p.read_bytes()[:4096]
+        except OSError:
+            return None
+        if FORMAT.encode() in head:
+            return p
+    return None
+
+
+def _upload_fleet(fleet_file: Path, urls, only, *, start, keep_time, unlock, drop_after_s,
+                  **opts) -> None:
+    """Every vehicle of the fleet (or --only's, in that order): all uploaded, then (with
+    --start) all started one after another; a failing one stops the run before any start,
+    naming it. Then --keep-time holds them all to the fleet's timetable."""
+    from ..errors import MissionInputError
+    from ..fleet.checks import check_fleet_folder, system_ids
+    from ..fleet.records import connect_map
+    from ..formats.mission_source import load_mission_source
+
+    if keep_time and not start:
+        raise MissionInputError("--keep-time needs --start (it holds a started mission)")
+    _check_flags(False, start, opts["verify"], keep_time, opts["backend"])
+    doc, _ = check_fleet_folder(fleet_file, fleet_file.parent / "fleet.key", unlock)
+    ids = system_ids(doc)
+    links = connect_map(urls, ids)
+    order = ids if not only else _only(only, ids)
+    by_id = {v["system_id"]: v for v in doc["vehicles"]}
+    base = fleet_file.parent
+    ups: list[tuple[int, _Upload]] = []
+    done: list[int] = []
+    try:
+        for sid in order:
+            src = load_mission_source(base / by_id[sid]["folder"])
+            up = _Upload(src, links[sid], sid, label=f"vehicle {sid}: ", **opts)
+            ups.append((sid, up))
+            try:
+                up.send()
+            except ProteanError as exc:
+                rest = [s for s in order if s != sid]
+                held = (f"vehicle(s) {', '.join(map(str, done))} hold their new missions, "
+                        if done else "")
+                untouched = [s for s in rest if s not in done]
+                raise FleetUploadError(
+                    f"vehicle {sid}: {exc} (it keeps its old mission and fence; "
+                    + held + (f"{', '.join(map(str, untouched))} untouched, " if untouched
+                              else "")
+                    + "none started)", exc.exit_code) from None
+            done.append(sid)
+        members = _fleet_members(doc, base, ups, unlock) if keep_time else None
+        begun: list[int] = []
+        for sid, up in ups:
+            try:
+                if start and opts["backend"] == "pymavlink":
+                    up.link_be.link.discard_backlog()  # unread since its upload
+                started = up.start() if start else None
+            except ProteanError as exc:
+                raise FleetUploadError(
+                    f"vehicle {sid}: not started: {exc} (every vehicle holds its new "
+                    f"mission; started: {', '.join(map(str, begun)) or 'none'})",
+                    exc.exit_code) from None
+            up.done(started)
+            begun.append(sid)
+            if members is not None:
+                members[sid].start(started)
+        click.echo(f"protean-mav: fleet: {len(ups)} vehicle(s) uploaded"
+                   + (", started" if start else ""))
+        if members is not None:
+            from ..fleet.checks import load_fleet_key
+            from ..mavlink.fleet_flight import open_fleet_links
+            from ..mavlink.fleet_keeper import FleetKeeper
+            from ..mission.start_time import parse_utc
+
+            fkey = load_fleet_key(fleet_file.parent / "fleet.key", unlock)
+            first = parse_utc(fkey.start_utc, source="fleet key").timestamp() \
+                if fkey.start_utc else None
+            # the time-keeper reads each link once: the vehicles sharing one are told
+            # apart by system id (each upload had its own socket)
+            for _, up in ups:
+                up.close()
+            shared = open_fleet_links({s: links[s] for s, _ in ups}, baud=opts["baud"],
+                                      signing_key=opts["signing_key"])
+            try:
+                FleetKeeper(fleet_file.parent, fkey,
+                            [m.member_on(shared[links[sid]]) for sid, m in members.items()],
+                            float(doc["lap_s"]), start_unix_s=first,
+                            drop_after_s=drop_after_s).run()
+            finally:
+                for link in shared.values():
+                    link.close()
     finally:
-        be.close()
+        for _, up in ups:
+            up.close()
+
+
+class _Member:
+    """A vehicle the time-keeper will hold once it is started: its key's schedule is
+    computed before any vehicle starts (seconds of re-planning each), so the keeper runs
+    from the first start on."""
+
+    def __init__(self, slot, up, replay):
+        self.slot, self.up, self.replay = slot, up, replay
+        self.started = None
+
+    def start(self, started) -> None:
+        self.started = started
+
+    def member_on(self, link):
+        """Its FleetMember on ``link`` (the one link of its URL)."""
+        from ..mavlink.fleet_keeper import FleetMember
+        from ..mavlink.keeper_link import KeeperRun
+        from ..planning.replay import Replay
+
+        vehicle = self.up.report.vehicle
+        run = KeeperRun(link, vehicle, Replay(self.replay.planned, self.started.start))
+        return FleetMember(self.slot, vehicle.system_id, link, run,
+                           self.started.started_utc.timestamp())
+
+
+def _fleet_members(doc, base: Path, ups, unlock) -> dict:
+    from ..planning.replay import Replay
+
+    by_id = {v["system_id"]: v for v in doc["vehicles"]}
+    out = {}
+    for sid, up in ups:
+        v = by_id[sid]
+        replay = Replay.from_key_file(base / v["key"], None, unlock)
+        _check_key_matches(replay, up.src)
+        out[sid] = _Member(v["slot"], up, replay)
+    return out
+
+
+def _only(text: str, ids: list[int]) -> list[int]:
+    from ..errors import MissionInputError
+
+    try:
+        out = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise MissionInputError(f"--only takes system ids, e.g. 13,11, got {text!r}") from None
+    bad = [s for s in out if s not in ids]
+    if bad or len(set(out)) != len(out):
+        raise MissionInputError(f"--only {text}: not each a vehicle of this fleet once "
+                                f"({', '.join(map(str, ids))})")
+    return out
 
 
 #: Said once per upload without --signing-key (docs/upload.md, "Signing").

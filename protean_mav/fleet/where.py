@@ -8,10 +8,10 @@ from __future__ import annotations
 from ..errors import MissionInputError
 from ..planning.parameters import vehicle_limits
 from ..planning.replay import Replay
-from .drop import respace
+from .drop import Respacing, respace
 from .plan import FleetPlan
 
-__all__ = ["fleet_positions", "parse_drop"]
+__all__ = ["fleet_positions", "fleet_respacing", "parse_drop"]
 
 
 def parse_drop(text: str, system_ids: list[int]) -> tuple[int, float]:
@@ -27,6 +27,15 @@ def parse_drop(text: str, system_ids: list[int]) -> tuple[int, float]:
     return system_ids.index(sysid), at
 
 
+def fleet_respacing(planned: list, lap_s: float, slot: int, drop_s: float) -> Respacing:
+    """The fleet's re-spacing after ``slot`` drops at mission time ``drop_s``: the rule of
+    protean_mav.fleet.drop with the fleet's speed reserve (its least top speed over cruise
+    speed), what the time-keeper flies and allies replay alike. ``planned``: every
+    vehicle's PlannedMission in slot order."""
+    ratio = min(vehicle_limits(p.geo.params).max_speed_mps / p.plan.speed_mps for p in planned)
+    return respace(len(planned), slot, drop_s, lap_s, ratio)
+
+
 def fleet_positions(fleet: FleetPlan, t_s: float,
                     dropped: tuple[int, float] | None = None) -> list[dict]:
     """Per vehicle of ``fleet`` (re-planned from its fleet key: ``fleet.checks``): system
@@ -34,10 +43,7 @@ def fleet_positions(fleet: FleetPlan, t_s: float,
     or the re-spaced time after a drop)."""
     rule = None
     if dropped is not None:
-        slot, drop_s = dropped
-        ratio = min(vehicle_limits(v.planned.geo.params).max_speed_mps / v.planned.plan.speed_mps
-                    for v in fleet.vehicles)
-        rule = respace(len(fleet.vehicles), slot, drop_s, fleet.lap_s, ratio)
+        rule = fleet_respacing([v.planned for v in fleet.vehicles], fleet.lap_s, *dropped)
     rows: list[dict] = []
     for v in fleet.vehicles:
         if rule is not None and v.slot == rule.dropped_slot and t_s >= rule.drop_s:

@@ -24,6 +24,8 @@ import json
 import sys
 import time
 from array import array
+from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -92,6 +94,15 @@ class KeeperRun:
         self.lost = False
         self.finished = False
         self.last_seq = len(replay.planned.plan.path) - 1
+        # a fleet's member (mavlink/fleet_keeper.py): its own mission time plus this offset
+        # is the fleet's (None: not known yet, e.g. before the clock rate is), and the
+        # fleet's mission time maps to a time on its own timetable and the rate that
+        # timetable runs at (a re-spacing after a drop: protean_mav.fleet.drop)
+        self.mission_offset_s: Callable[[], float | None] = lambda: 0.0
+        self.timetable: Callable[[float], tuple[float, float]] = lambda t: (t, 1.0)
+        self.label: int | None = None  # the system id on status lines (a fleet's)
+        self._base_limits = self.keeper.limits
+        self._rate = 1.0
         self._next_hb = self._next_status = 0.0  # wall times of the loop's 1 Hz duties
 
     @property
@@ -128,7 +139,16 @@ class KeeperRun:
         reading = self.clock.at(msg.time_boot_ms)
         if reading is None:
             return  # the vehicle's clock is not placed on the timetable yet
-        t, self.clock_source = reading.t_s, reading.source
+        offset = self.mission_offset_s()
+        if offset is None:
+            return
+        t, self.clock_source = reading.t_s + offset, reading.source
+        t_sched, rate = self.timetable(t)
+        if rate != self._rate:  # re-spacing: its whole timetable runs at ``rate``
+            self._rate = rate
+            base = self._base_limits
+            self.keeper.limits = replace(
+                base, cruise_mps=min(base.max_speed_mps, base.cruise_mps * rate))
         lat, lon = msg.lat / 1e7, msg.lon / 1e7
         idx = None if self.seq is None else self.replay.waypoint_index(
             self.seq, self.vehicle.home_is_item0)
@@ -138,10 +158,10 @@ class KeeperRun:
             # there is no leg to keep time on (a copter's take-off read as seconds "behind"
             # wound the law up before the first waypoint)
             return
-        lag = self.replay.timetable_lag_s(lat, lon, t, idx)
+        lag = self.replay.timetable_lag_s(lat, lon, t_sched, idx) / rate
         self.lags.append((t, lag))
-        if t > self.replay.duration_s:
-            if t > self.replay.duration_s + 30.0:
+        if t_sched > self.replay.duration_s:
+            if t_sched > self.replay.duration_s + 30.0:
                 self.finished = True  # the end was not reported; the timetable is over
             return  # past the timetable: nothing left to keep
         u = self.keeper.update(t, lag)
@@ -214,10 +234,13 @@ class KeeperRun:
         row = {"t_s": round(t, 2), "behind_s": round(lag, 2),
                "speed_mps": round(self.keeper.commanded_mps, 3),
                "link": "lost" if self.lost else "ok", "commands": self.acked}
+        if self.label is not None:
+            row = {"system_id": self.label, **row}
         if self.tty:
             word = "behind" if lag >= 0 else "ahead"
             state = "  LINK LOST: vehicle holds its last speed" if self.lost else ""
-            self.stream.write(f"\rt {t:8.1f} s  {abs(lag):6.2f} s {word:6}  speed "
+            who = "" if self.label is None else f"vehicle {self.label}: "
+            self.stream.write(f"\r{who}t {t:8.1f} s  {abs(lag):6.2f} s {word:6}  speed "
                               f"{self.keeper.commanded_mps:5.2f} m/s{state}\x1b[K"
                               + ("\n" if final else ""))
         else:

@@ -262,6 +262,32 @@ class Link:
                     break  # nothing left buffered: skip pymavlink's empty re-parse
                 m = mav.parse_char(b"")
 
+    def discard_backlog(self) -> int:
+        """Drop what has arrived unread (bytes): a link left unread while other vehicles
+        were served holds seconds of stale telemetry, which would delay the next answer
+        (and at a simulator's speed-up, tens of seconds of its time). Reads raw, without
+        parsing; a frame cut in half is dropped by the parser's robust mode."""
+        self._pending.clear()
+        n = 0
+        if self._fd is None:
+            return n
+        poller = select.poll()
+        poller.register(self._fd, select.POLLIN)
+        while poller.poll(0):
+            try:
+                data = self.conn.recv(65535)
+            except OSError:
+                break
+            if not data:
+                break
+            n += len(data)
+        return n
+
+    def fileno(self) -> int | None:
+        """The socket's file descriptor, to wait on several links at once (None: a serial
+        port without one)."""
+        return self._fd
+
     def _wait_readable(self, timeout_s: float) -> None:
         if self._fd is not None:
             try:

@@ -1,0 +1,61 @@
+"""The fleet on MAVLink without a vehicle: which link reaches which vehicle, and the drop
+record (``fleet drop``) that keep-time --fleet applies and allies replay from."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from fleet_helpers import SQUARE, mission
+
+from protean_mav.cli import main
+from protean_mav.errors import MissionInputError
+from protean_mav.fleet.document import FleetFileError
+from protean_mav.fleet.keys import new_fleet_key
+from protean_mav.fleet.records import connect_map, drop_document, read_drop
+
+
+def test_connect_map():
+    ids = [11, 12, 13]
+    assert connect_map(["udpin:0.0.0.0:14550"], ids) == dict.fromkeys(ids, "udpin:0.0.0.0:14550")
+    assert connect_map(["a:1", "b:2", "c:3"], ids) == {11: "a:1", 12: "b:2", 13: "c:3"}
+    assert connect_map(["11=a:1", "12,13=b:2"], ids) == {11: "a:1", 12: "b:2", 13: "b:2"}
+    for specs, words in [(["a:1", "b:2"], "given 2 times for 3"),
+                         (["11=a:1", "b:2"], "every link as SYSIDS=URL, or none"),
+                         (["11=a:1", "12=b:2"], "no link for vehicle 13"),
+                         (["11,12=a:1", "12,13=b:2"], "vehicle 12 is given two links"),
+                         (["14=a:1"], "no vehicle 14 in this fleet"), ([], "needs --connect")]:
+        with pytest.raises(MissionInputError, match=words):
+            connect_map(specs, ids)
+
+
+def test_drop_record_is_authenticated_by_the_fleet_key():
+    k = new_fleet_key()
+    raw = drop_document(k, 12, 1, 700.25, "test")
+    assert read_drop(raw, "drop.json", k)["drop_s"] == 700.25
+    with pytest.raises(FleetFileError, match="not written with this fleet key"):
+        read_drop(raw, "drop.json", new_fleet_key())
+    doc = json.loads(raw)
+    doc["drop_s"] = 100.0  # edited by hand
+    with pytest.raises(FleetFileError, match="MAC does not match"):
+        read_drop(json.dumps(doc).encode(), "drop.json", k)
+
+
+def test_fleet_drop_then_where(tmp_path, capsys):
+    src = mission(tmp_path, "sq", SQUARE)
+    out = tmp_path / "f"
+    assert main(["plan", src, "-o", str(out), "--vehicles", "3", "--system-ids", "4,5,6"]) == 0
+    fleet = str(out / "fleet.json")
+    capsys.readouterr()
+    assert main(["fleet", "drop", fleet, "5"]) == 2  # no --at and nothing flying
+    assert "fleet-start.json is missing" in capsys.readouterr().err
+    assert main(["fleet", "drop", fleet, "5", "--at", "30"]) == 0
+    assert "vehicle 5 dropped at 30.0 s" in capsys.readouterr().out
+    assert main(["fleet", "drop", fleet, "6", "--at", "40"]) == 2
+    assert "one drop per fleet" in capsys.readouterr().err
+    # `fleet where` reads the recorded drop as --drop 5@30 says it
+    assert main(["fleet", "where", fleet, "--at", "100", "--json"]) == 0
+    recorded = json.loads(capsys.readouterr().out)
+    assert main(["fleet", "where", fleet, "--at", "100", "--drop", "5@30", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == recorded
+    assert [r["lat"] is None for r in recorded] == [False, True, False]
