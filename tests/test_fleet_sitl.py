@@ -28,6 +28,7 @@ from fleet_flight import (
 from fleet_helpers import mission
 from upload_helpers import Sitl, free_udp_port, run_cli, stored_mission
 
+from protean_mav.cli import main
 from protean_mav.planning.planned import uploaded_items
 
 # one flight for the module: every test of it on one xdist worker
@@ -80,9 +81,6 @@ def test_flown_fleet_measures(flown):
     ids = [v.system_id for v in flown.fleet.vehicles]
     assert flown.drop is not None and flown.drop["system_id"] == 12, flown.drop
     drop = respacing(flown)
-    # stopped at DROP_AT_LAPS; its last fix is the drop time, noticed DROP_AFTER_S later
-    assert DROP_AT_LAPS * lap - 5 <= drop.drop_s <= DROP_AT_LAPS * lap + 5, flown.drop
-    assert flown.keeper["fleet"]["12"]["dropped"] and flown.keeper["drop"]["slot"] == 1
     held = (lap, drop.drop_s)  # lap 2 to the drop
     end = flown.fleet.vehicles[0].planned.track.duration_s - lap / 10  # the last turn home
     after = (drop.drop_s + drop.duration_s, end)
@@ -102,17 +100,21 @@ def test_flown_fleet_measures(flown):
                    for s in ids},
     }
     print(json.dumps({"fleet_sitl": res}))
+    # its SITL is stopped at the first status line past DROP_AT_LAPS (one a wall second:
+    # 15 s of its time); its last fix is the drop time, noticed DROP_AFTER_S later
+    assert DROP_AT_LAPS * lap <= drop.drop_s <= DROP_AT_LAPS * lap + 25, flown.drop
+    assert flown.keeper["fleet"]["12"]["dropped"] and flown.keeper["drop"]["slot"] == 1
     assert res["min_separation_m"] >= flown.doc["min_separation_m"], res
 
 
-def test_fleet_where_replays_the_recorded_drop(flown):
+def test_fleet_where_replays_the_recorded_drop(flown, capsys):
     """An ally with the fleet key and drop.json: `fleet where` puts the dropped vehicle
     out and the others on their re-spaced timetables."""
     drop = respacing(flown)
     t = drop.drop_s + drop.duration_s + 5.0
-    p = run_cli("fleet", "where", str(flown.out / "fleet.json"), "--at", str(t), "--json")
-    assert p.returncode == 0, p.stderr
-    rows = {r["system_id"]: r for r in json.loads(p.stdout)}
+    capsys.readouterr()
+    assert main(["fleet", "where", str(flown.out / "fleet.json"), "--at", str(t), "--json"]) == 0
+    rows = {r["system_id"]: r for r in json.loads(capsys.readouterr().out)}
     assert rows[12]["lat"] is None
     for v in flown.fleet.vehicles:
         if v.system_id != 12:
@@ -130,7 +132,7 @@ def test_one_vehicle_failing_names_it_and_starts_none(flown):
     with Sitl("--home", f"{lat},{lon},0", "--sysid", "11", "--speedup", "10") as sitl:
         p = run_cli("upload", str(flown.out / "fleet.json"), "--connect", f"11={sitl.url}",
                     "--connect", f"12,13=udpout:127.0.0.1:{free_udp_port()}", "--only", "11,12",
-                    "--start", "--timeout", "3", "--no-signing-warning")
+                    "--start", "--timeout", "2", "--no-signing-warning")
         lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
         assert p.returncode == 3 and len(lines) == 1, p.stderr
         assert lines[0].startswith("protean-mav: error: vehicle 12: ")

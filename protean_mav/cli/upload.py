@@ -382,7 +382,7 @@ class _Member:
 
     def __init__(self, slot, up, replay):
         self.slot, self.up, self.replay = slot, up, replay
-        self.started = None
+        self.started: Any = None
 
     def start(self, started) -> None:
         self.started = started
@@ -393,10 +393,11 @@ class _Member:
         from ..mavlink.keeper_link import KeeperRun
         from ..planning.replay import Replay
 
-        vehicle = self.up.report.vehicle
-        run = KeeperRun(link, vehicle, Replay(self.replay.planned, self.started.start))
+        vehicle, started = self.up.report.vehicle, self.started
+        assert started is not None  # every member was started before the keeper runs
+        run = KeeperRun(link, vehicle, Replay(self.replay.planned, started.start))
         return FleetMember(self.slot, vehicle.system_id, link, run,
-                           self.started.started_utc.timestamp())
+                           started.started_utc.timestamp())
 
 
 def _fleet_members(doc, base: Path, ups, unlock) -> dict:

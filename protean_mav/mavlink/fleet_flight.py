@@ -18,19 +18,20 @@ from ..planning.replay import replay_for_flight
 from .autopilot import find_autopilot
 from .fleet_keeper import FleetKeeper, FleetMember
 from .keeper_link import KeeperRun, check_vehicle_mission, open_vehicle_link
+from .link import Link
 
 __all__ = ["ground_start_unix_s", "keep_fleet_time", "open_fleet_links"]
 
 
-def open_fleet_links(urls: dict[int, str], *, baud=None, signing_key=None) -> dict[str, object]:
+def open_fleet_links(urls: dict[int, str], *, baud=None, signing_key=None) -> dict[str, Link]:
     """One Link per distinct URL (the vehicles sharing one are told apart by system id)."""
-    links: dict[str, object] = {}
+    links: dict[str, Link] = {}
     try:
         for url in dict.fromkeys(urls.values()):
             links[url] = open_vehicle_link(url, baud=baud, signing_key=signing_key)
     except Exception:
         for link in links.values():
-            link.close()  # type: ignore[attr-defined]
+            link.close()
         raise
     return links
 
@@ -78,4 +79,4 @@ def keep_fleet_time(fleet_file: Path, key_path: Path | None, url_specs, *, baud=
         return keeper.run(duration_s=duration_s)
     finally:
         for link in links.values():
-            link.close()  # type: ignore[attr-defined]
+            link.close()

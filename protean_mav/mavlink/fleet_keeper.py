@@ -33,6 +33,7 @@ from ..fleet.keys import FleetKey
 from ..fleet.records import DROP_FILE, FLEET_START_FILE, drop_document, read_drop, start_document
 from ..fleet.where import fleet_respacing
 from .keeper_link import KeeperRun
+from .link import Link
 
 __all__ = ["FleetMember", "FleetKeeper"]
 
@@ -48,7 +49,7 @@ FIX_INTERVAL_US = 250_000
 class FleetMember:
     slot: int
     system_id: int
-    link: object  # protean_mav.mavlink.link.Link (shared by the members on one link)
+    link: Link  # shared by the members on one link
     run: KeeperRun
     ground_start_unix_s: float  # its start.json's ground_station_utc
     dropped: bool = False
@@ -193,7 +194,7 @@ class FleetKeeper:
                         if (m.link is link and not m.dropped
                                 and msg.get_srcSystem() == m.system_id):
                             m.run.handle(msg)
-        out = {"fleet": {str(m.system_id): {**m.run.summary(), "dropped": m.dropped,
+        out: dict[str, dict] = {"fleet": {str(m.system_id): {**m.run.summary(), "dropped": m.dropped,
                                             "lost": m.gone}
                          for m in self.members}}
         if self.rule is not None:
