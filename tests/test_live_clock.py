@@ -101,8 +101,9 @@ def judge(name, errors, behinds, clocks):
     return figures
 
 
-@pytest.mark.parametrize("speedup", [5.0, 0.5, 1.0])
-def test_watch_and_serve_on_the_vehicle_clock(campus, tmp_path, speedup):
+def fly_watch_and_serve(campus, tmp_path, speedup: float) -> dict:
+    """`watch` (a process) and `serve` against one SITL at ``speedup`` for FLIGHT_S of
+    simulated flight. -> {watch rows, watch's exit, serve's states, outdir, track}."""
     wall_s = FLIGHT_S / speedup
     sitl, out, track = started_sitl(campus, tmp_path, speedup)
     states = []
@@ -119,8 +120,32 @@ def test_watch_and_serve_on_the_vehicle_clock(campus, tmp_path, speedup):
             w_out, w_err = watch.communicate(timeout=30)
     finally:
         sitl.close()
-    assert watch.returncode == 0, w_err
-    rows = [json.loads(ln) for ln in w_out.splitlines()]
+    return dict(returncode=watch.returncode, out=w_out, err=w_err, states=states,
+                outdir=out, track=track, wall_s=wall_s)
+
+
+@pytest.fixture(scope="module")
+def slow_flights(campus, tmp_path_factory):
+    """The 0.5x and 1x flights (60 s and 30 s of wall time, nearly all of it waiting on the
+    simulator's clock) flown side by side, each with its own SITL, serve and watch: the
+    module then waits 60 s, not 90 s. Each is judged on its own SITL's track."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as pool:
+        runs = {s: pool.submit(fly_watch_and_serve, campus, tmp_path_factory.mktemp(f"x{s:g}"),
+                               s) for s in (0.5, 1.0)}
+        return {s: f.result() for s, f in runs.items()}
+
+
+@pytest.mark.parametrize("speedup", [5.0, 0.5, 1.0])
+def test_watch_and_serve_on_the_vehicle_clock(campus, tmp_path, speedup, request):
+    if speedup in (0.5, 1.0):
+        run = request.getfixturevalue("slow_flights")[speedup]
+    else:
+        run = fly_watch_and_serve(campus, tmp_path, speedup)
+    wall_s, out, track, states = run["wall_s"], run["outdir"], run["track"], run["states"]
+    assert run["returncode"] == 0, run["err"]
+    rows = [json.loads(ln) for ln in run["out"].splitlines()]
     summary = rows.pop()["summary"]
     seen = [r for r in rows if "error_m" in r]
     assert summary["clock"] in VEHICLE_CLOCK and len(seen) >= 0.8 * 4 * wall_s
