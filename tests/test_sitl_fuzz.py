@@ -3,6 +3,7 @@ mission afterwards."""
 
 from __future__ import annotations
 
+import os
 import random
 import socket
 import struct
@@ -18,7 +19,9 @@ from protean_mav.sitl import SitlConfig, Vehicle
 
 pytestmark = pytest.mark.slow
 
-N_DATAGRAMS = 100_000
+# 30,000 in the suite (about 25 s); `python -m bench.bench_suite_soaks sitl-fuzz` sends the
+# 100,000 the hardening issue asked for (PROTEAN_MAV_FUZZ_DATAGRAMS)
+N_DATAGRAMS = int(os.environ.get("PROTEAN_MAV_FUZZ_DATAGRAMS", "30000"))
 CHUNK = 500  # fits the socket buffer: every datagram of a chunk reaches the parser
 
 
@@ -140,8 +143,9 @@ def test_hostile_datagrams_do_not_stop_the_vehicle():
         sock.close()
         st = v.stats()
         assert st["error"] is None and v._thread.is_alive()
-        assert st["rx_bad"] > 10_000  # the garbage really reached the parser
-        assert st["rx_unknown"] > 1_000
+        # the garbage really reached the parser (about half the datagrams are bad frames)
+        assert st["rx_bad"] > N_DATAGRAMS // 10
+        assert st["rx_unknown"] > N_DATAGRAMS // 100
         # heartbeats kept coming during the flood (1 Hz simulated = 10 Hz wall at 10x)
         during = [b for b in beats if t0 <= b <= t0 + flood_s]
         assert len(during) >= flood_s * 2, (len(during), flood_s)

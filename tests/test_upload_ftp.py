@@ -1,6 +1,7 @@
 """`protean-mav upload` choosing MAVLink FTP or the mission protocol, through protean-sitl.
 
-* 20 consecutive FTP `upload --verify` runs through `--loss 0.2`, each bit-identical
+* 10 consecutive FTP `upload --verify` runs through `--loss 0.2`, each bit-identical
+  (20 and more in `bench.bench_suite_soaks lossy-uploads`)
   (checked by --verify's FTP read-back, and independently by a mission-protocol download
   afterwards);
 * `protean-sitl --no-ftp`: `upload` falls back to the mission protocol and says so;
@@ -14,7 +15,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from upload_helpers import Sitl, run_cli, sample_items, stderr_lines, twenty_lossy_runs
+from upload_helpers import Sitl, consecutive_lossy_runs, run_cli, sample_items, stderr_lines
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints
@@ -33,9 +34,9 @@ def _plan(tmp_path, n, fence=()):
 
 
 @pytest.mark.slow
-def test_twenty_consecutive_lossy_ftp_uploads_bit_identical(tmp_path, capsys):
+def test_consecutive_lossy_ftp_uploads_bit_identical(tmp_path, capsys):
     outdir, items, _ = _plan(tmp_path, 200)
-    twenty_lossy_runs(capsys, outdir, items, seed=14, via="ftp", said="path: MAVLink FTP")
+    consecutive_lossy_runs(capsys, outdir, items, seed=14, via="ftp", said="path: MAVLink FTP")
 
 
 def test_no_ftp_vehicle_gets_the_mission_protocol_and_the_user_is_told(tmp_path):

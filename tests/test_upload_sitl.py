@@ -1,6 +1,7 @@
 """`protean-mav upload` through the project's SITL stand-in (ArduPilot flavour).
 
-* 20 consecutive `upload --verify --via mission` runs over a link losing 20 % of datagrams
+* 10 consecutive `upload --verify --via mission` runs (20 and more in
+  `bench.bench_suite_soaks lossy-uploads`) over a link losing 20 % of datagrams
   each way (the same through MAVLink FTP: tests/test_upload_ftp.py),
   each mission bit-identical to the plan (checked by --verify, and independently by a
   pymavlink download of our own afterwards). Mission size is kept modest (50 items +
@@ -16,18 +17,18 @@ from datetime import UTC, datetime, timedelta
 import pytest
 from upload_helpers import (
     Sitl,
+    consecutive_lossy_runs,
     run_cli,
     sample_items,
     stderr_lines,
     stored_mission,
-    twenty_lossy_runs,
 )
 
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 
 SITL_HOME = (8.545594, 47.397742, 488.0)  # protean-sitl's default home (lon, lat, alt)
 N_ITEMS = 100
-LOSSY_ITEMS = 50  # 20 runs x upload + verify at 20 % loss: about 3 s a run
+LOSSY_ITEMS = 50  # upload + verify at 20 % loss: about 3-4 s a run
 
 
 def _plan(tmp_path, n=N_ITEMS, vehicle="rover"):
@@ -39,9 +40,9 @@ def _plan(tmp_path, n=N_ITEMS, vehicle="rover"):
 
 
 @pytest.mark.slow
-def test_twenty_consecutive_lossy_verified_uploads(tmp_path, capsys):
+def test_consecutive_lossy_verified_uploads(tmp_path, capsys):
     outdir, items = _plan(tmp_path, n=LOSSY_ITEMS)
-    stored = twenty_lossy_runs(capsys, outdir, items, seed=11, via="mission",
+    stored = consecutive_lossy_runs(capsys, outdir, items, seed=11, via="mission",
                                said="path: mission protocol (--via mission)")
     assert (stored[0].x, stored[0].y) == (473977420, 85455940)
 

@@ -376,12 +376,17 @@ def stored_mission(url):
         return MissionClient(link, v, deadline=time.monotonic() + 60).download()
 
 
-def twenty_lossy_runs(capsys, outdir, items, *, seed: int, via: str, said: str):
-    """20 consecutive `upload --verify --via VIA` on one SITL losing 20 % each way; each
+# consecutive lossy uploads per test: 10 in the suite; `python -m bench.bench_suite_soaks
+# lossy-uploads` runs the 20 (and more) the transfer issues asked for (PROTEAN_MAV_LOSSY_RUNS)
+LOSSY_RUNS = int(os.environ.get("PROTEAN_MAV_LOSSY_RUNS", "10"))
+
+
+def consecutive_lossy_runs(capsys, outdir, items, *, seed: int, via: str, said: str):
+    """LOSSY_RUNS consecutive `upload --verify --via VIA` on one SITL losing 20 % each way; each
     must print ``said`` and verify; then the stored mission, read by a fresh client, must
     be the plan bit for bit (item 0 is home on the ArduPilot flavour). Returns it."""
     with Sitl("--loss", "0.2", "--seed", str(seed)) as sitl:
-        for run in range(20):
+        for run in range(LOSSY_RUNS):
             rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
                            "--timeout", "90", "--via", via])
             out, err = capsys.readouterr()
