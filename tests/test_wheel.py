@@ -1,7 +1,14 @@
-"""The package works outside the checkout: build the wheel, install it with its
-dependencies into a fresh venv (from pip's warm cache; the registry is reachable here and
-in CI), and run the README's plan example, `evaluate --quick` and `figures` from a folder
-that is not the checkout. evaluate's tables must be the checkout's, byte for byte."""
+"""The package works outside the checkout: build the wheel, install it into a fresh venv,
+and run the README's plan example, `evaluate --quick` and `figures` from a folder that is
+not the checkout. evaluate's tables must be the checkout's, byte for byte.
+
+The fresh venv has no pip of its own (the test's pip installs into it) and takes its
+dependencies from the test's own environment: a path line in a .pth file (that
+environment's own .pth files, the checkout's editable install among them, are not
+processed). The wheel is built without an isolated build env and installed without its
+dependencies: those two steps took 35-70 s of the suite, and `make install` on a clean
+clone already installs the dependencies from pyproject.toml. What the wheel asks for is
+checked instead: its Requires-Dist must be pyproject.toml's dependencies."""
 
 from __future__ import annotations
 
@@ -10,9 +17,13 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
+import tomllib
+import zipfile
 from pathlib import Path
 
 import pytest
+from packaging.requirements import Requirement
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = ("pyproject.toml", "README.md", "protean_mav", "sitl", "missions")
@@ -42,18 +53,21 @@ def installed(tmp_path_factory):
         else:
             shutil.copy2(p, src / name)
     dist = tmp / "dist"
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", dist, src], tmp)
+    # the build backend pyproject.toml names is in the test extra: no isolated build env
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+          "--disable-pip-version-check", "-w", dist, src], tmp)
     wheel = next(dist.glob("protean_mav-*.whl"))
     venv = tmp / "venv"
-    _run([sys.executable, "-m", "venv", venv], tmp)
+    _run([sys.executable, "-m", "venv", "--without-pip", venv], tmp)  # this pip installs
     bin_ = venv / "bin"
-    # --no-compile: byte-compiling every dependency is most of an install from the cache,
-    # and the tests import little of it
-    _run([bin_ / "python", "-m", "pip", "install", "-q", "--disable-pip-version-check",
-          "--no-compile", wheel], tmp)
+    fresh_site = Path(_run([bin_ / "python", "-c", "import sysconfig; "
+                            "print(sysconfig.get_paths()['purelib'])"], tmp).stdout.strip())
+    (fresh_site / "_test_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    _run([sys.executable, "-m", "pip", "--python", bin_ / "python", "install", "-q",
+          "--disable-pip-version-check", "--no-compile", "--no-deps", wheel], tmp)
     work = tmp / "user"
     work.mkdir()
-    return bin_, work
+    return bin_, work, wheel
 
 
 def _env(bin_: Path) -> dict:
@@ -63,7 +77,7 @@ def _env(bin_: Path) -> dict:
 
 
 def test_the_wheel_carries_the_bundled_missions(installed):
-    bin_, work = installed
+    bin_, work, _wheel = installed
     out = _run([bin_ / "python", "-c", "import protean_mav, protean_mav.mission.bundled as b; "
                 "print(protean_mav.__file__); print(','.join(b.names()))"], work,
                env=_env(bin_)).stdout.splitlines()
@@ -72,7 +86,7 @@ def test_the_wheel_carries_the_bundled_missions(installed):
 
 
 def test_readme_plan_example_runs_outside_the_checkout(installed):
-    bin_, work = installed
+    bin_, work, _wheel = installed
     p = _run([bin_ / "protean-mav", "plan", "missions/case1_octagon.geojson", "-o", "out/case1",
               "--json"], work, env=_env(bin_))
     info = json.loads(p.stdout)
@@ -80,7 +94,7 @@ def test_readme_plan_example_runs_outside_the_checkout(installed):
 
 
 def test_evaluate_quick_from_the_wheel_writes_the_checkouts_tables(installed, quick_evaluation):
-    bin_, work = installed
+    bin_, work, _wheel = installed
     _run([bin_ / "protean-mav", "evaluate", "--quick", "-q", "-o", "res"], work, env=_env(bin_))
     got = (work / "res" / "results.md").read_text(encoding="utf-8")
     checkout = quick_evaluation[0] / "results.md"  # the checkout's own run of the command
@@ -88,7 +102,7 @@ def test_evaluate_quick_from_the_wheel_writes_the_checkouts_tables(installed, qu
 
 
 def test_figures_from_the_wheel(installed):
-    bin_, work = installed
+    bin_, work, _wheel = installed
     _run([bin_ / "protean-mav", "figures", "-q", "-o", "figs", "--only", "fig7,fig8"], work,
          env=_env(bin_))
     assert sorted(p.name for p in (work / "figs").iterdir()) == ["fig7.png", "fig8.png"]
@@ -97,7 +111,7 @@ def test_figures_from_the_wheel(installed):
 def test_the_sitl_installs_inside_our_namespace(installed):
     """PyPI has a package named `sitl`: ours is protean_mav.sitl, and nothing named sitl
     lands at the top of site-packages. protean-sitl and `python -m protean_mav.sitl` run."""
-    bin_, work = installed
+    bin_, work, _wheel = installed
     out = _run([bin_ / "python", "-c", "import sysconfig, protean_mav.sitl as s; "
                 "print(sysconfig.get_paths()['purelib']); print(s.__file__)"], work,
                env=_env(bin_)).stdout.splitlines()
@@ -113,3 +127,15 @@ def test_the_sitl_installs_inside_our_namespace(installed):
     for cmd in ([bin_ / "protean-sitl", "--help"],
                 [bin_ / "python", "-m", "protean_mav.sitl", "--help"]):
         assert "Usage: protean-sitl" in _run(cmd, work, env=_env(bin_)).stdout
+
+
+def test_the_wheel_asks_for_pyprojects_dependencies(installed):
+    _bin, _work, wheel = installed
+    with zipfile.ZipFile(wheel) as z:
+        meta = next(n for n in z.namelist() if n.endswith(".dist-info/METADATA"))
+        lines = z.read(meta).decode("utf-8").splitlines()
+    required = sorted(str(Requirement(ln.split(":", 1)[1])) for ln in lines
+                      if ln.startswith("Requires-Dist:") and "extra ==" not in ln)
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    assert required == sorted(str(Requirement(r)) for r in project["dependencies"])
+    assert required  # a wheel that asks for nothing would pass the comparison with an empty list
