@@ -31,7 +31,7 @@ demo-web: $(STAMP)
 ## the suite itself made (6 of 924); the xdist groups keep each expensive module fixture on
 ## one worker.
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup --durations=10 tests
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup --durations=30 tests
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
