@@ -34,8 +34,15 @@ def test_plan_writes_all_files_and_a_0600_key(tmp_path):
 
 def test_same_key_same_mission_byte_identical(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
-    run_cli("keygen", tmp_path / "k.key", check=True)
-    plan_json(CAMPUS, a, "--key", tmp_path / "k.key")
+    # about 1 in 30 fresh keys draws a zig-zag too tight for the campus's 0.8 m acceptance
+    # radius, and `plan --key` must refuse it (it cannot draw another as a keyless plan
+    # does); this test is about determinism, so it takes the next key then
+    for _attempt in range(6):
+        run_cli("keygen", tmp_path / "k.key", "--force", check=True)
+        first = run_cli("plan", CAMPUS, "-o", a, "--json", "--key", tmp_path / "k.key")
+        if first.returncode == 0 or "too large for this zig-zag" not in first.stderr:
+            break
+    assert first.returncode == 0, first.stderr
     bound = (tmp_path / "k.key").read_bytes()
     plan_json(CAMPUS, b, "--key", tmp_path / "k.key")
     assert (tmp_path / "k.key").read_bytes() == bound  # not rewritten the second time
