@@ -96,15 +96,22 @@ def _finite(v: float) -> float | None:
     return round(v, 3) if math.isfinite(v) else None
 
 
-def read_fleet_document(raw: bytes, name: str, fleet_key: FleetKey | None) -> dict:
-    """The fleet file's document, checked: its format, and, with the fleet key, its MAC and
-    that the key is the fleet's. One FleetFileError sentence for every problem."""
+def parse_document(raw: bytes, name: str, fmt: str, what: str) -> dict:
+    """The JSON object ``raw`` whose ``format`` is ``fmt``; one FleetFileError sentence
+    (``name`` is not ``what``) otherwise. The fleet's records share it (fleet.records)."""
     try:
         doc = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError):
-        raise FleetFileError(f"{name} is not a protean-mav fleet file (not JSON)") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise FleetFileError(f"{name} is not a protean-mav fleet file")
+        raise FleetFileError(f"{name} is not {what} (not JSON)") from None
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        raise FleetFileError(f"{name} is not {what}")
+    return doc
+
+
+def read_fleet_document(raw: bytes, name: str, fleet_key: FleetKey | None) -> dict:
+    """The fleet file's document, checked: its format, and, with the fleet key, its MAC and
+    that the key is the fleet's. One FleetFileError sentence for every problem."""
+    doc = parse_document(raw, name, FORMAT, "a protean-mav fleet file")
     if doc.get("version") != VERSION:
         raise FleetFileError(f"{name} is a version {doc.get('version')!r} fleet file; this "
                              f"protean-mav reads version {VERSION}")

@@ -26,11 +26,11 @@ import json
 import re
 
 from ..errors import MissionInputError
-from .document import FleetFileError
+from .document import FleetFileError, parse_document
 from .keys import FleetKey
 
 __all__ = ["DROP_FILE", "FLEET_START_FILE", "connect_map", "drop_document", "read_drop",
-           "start_document"]
+           "read_start", "start_document"]
 
 FLEET_START_FILE = "fleet-start.json"
 DROP_FILE = "drop.json"
@@ -84,13 +84,7 @@ def start_document(start_unix_s: float, source: str, vehicles: dict[int, dict]) 
 
 
 def read_start(raw: bytes, name: str) -> dict:
-    try:
-        doc = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError):
-        raise FleetFileError(f"{name} is not a fleet start record (not JSON)") from None
-    if not isinstance(doc, dict) or doc.get("format") != START_FORMAT:
-        raise FleetFileError(f"{name} is not a fleet start record")
-    return doc
+    return parse_document(raw, name, START_FORMAT, "a fleet start record")
 
 
 def _mac_body(doc: dict) -> bytes:
@@ -109,12 +103,7 @@ def drop_document(fkey: FleetKey, system_id: int, slot: int, drop_s: float, reas
 
 def read_drop(raw: bytes, name: str, fkey: FleetKey) -> dict:
     """The drop record, checked against the fleet key; one FleetFileError otherwise."""
-    try:
-        doc = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError):
-        raise FleetFileError(f"{name} is not a fleet drop record (not JSON)") from None
-    if not isinstance(doc, dict) or doc.get("format") != DROP_FORMAT:
-        raise FleetFileError(f"{name} is not a fleet drop record")
+    doc = parse_document(raw, name, DROP_FORMAT, "a fleet drop record")
     want = "hmac-sha256:" + fkey.mac(_mac_body(doc))
     if not isinstance(doc.get("mac"), str) or not hmac.compare_digest(doc["mac"], want):
         raise FleetFileError(f"{name} was not written with this fleet key (its MAC does not "
