@@ -272,7 +272,8 @@ def test_a_fleet_key_serves_one_fleet(square_fleet, capsys):
 
 
 def test_fleet_where_from_the_fleet_key_alone(square_fleet, capsys):
-    """The command post's positions from the fleet key equal each vehicle key's own replay;
+    """The command post's positions from the fleet key equal each vehicle key's own replay
+    at the fleet timetable's time;
     after --drop the dropped one is gone and the others are on the re-spaced timetable."""
     from protean_mav.planning.replay import Replay
 
@@ -281,9 +282,12 @@ def test_fleet_where_from_the_fleet_key_alone(square_fleet, capsys):
     assert rc == 0, e
     rows = json.loads(o)
     assert [r["system_id"] for r in rows] == [4, 5, 6]
-    for r in rows:
+    doc = json.loads((out / "fleet.json").read_text())
+    lo, hi = doc["timetable"]["speed_factor_min"], doc["timetable"]["speed_factor_max"]
+    for r in rows:  # each vehicle key's own replay, at the fleet timetable's time for it
+        assert 50.0 * lo - 1e-6 <= r["schedule_s"] <= 50.0 * hi + 1e-6
         lat, lon, _ = Replay.from_key_file(out / f"vehicle-{r['system_id']}" / "patrol.key"
-                                           ).position_at(50.0)
+                                           ).position_at(r["schedule_s"])
         assert (r["lat"], r["lon"]) == pytest.approx((lat, lon), abs=1e-9)
     rc, o, e = run(capsys, "fleet", "where", out / "fleet.json", "--at", "100", "--drop",
                    "5@40", "--json")
@@ -293,3 +297,38 @@ def test_fleet_where_from_the_fleet_key_alone(square_fleet, capsys):
     assert after[6]["schedule_s"] < 100.0 < after[4]["schedule_s"]  # 6 falls back, 4 closes up
     rc, o, e = run(capsys, "fleet", "where", out / "fleet.json", "--at", "1", "--drop", "9@3")
     assert rc != 0 and "no vehicle 9" in e
+
+
+def test_fleet_timetable_revisits_every_point_at_lap_over_n(tmp_path):
+    """The fleet timetable (spacing.arc_timetable) on a square with a danger zone on one
+    side (the zig-zag there, the reference leg elsewhere: uneven progress): every vehicle
+    within the share of its speed reserve the timetable may use, each knot reached by the
+    vehicles lap / N apart from the second lap on, and no point of the route idle longer
+    than lap / N (the sensor range takes a little off)."""
+    from protean_mav.fleet.coverage import measure
+    from protean_mav.fleet.plan import plan_fleet
+    from protean_mav.mission.geojson import load_mission
+    from protean_mav.planning.parameters import closed_route
+    from protean_mav.planning.plan_mission import localized_for_plan
+
+    geo = load_mission(mission(tmp_path, "sqz", SQUARE, [(5, -10), (55, -10), (55, 10),
+                                                         (5, 10)], laps=3))
+    fleet = plan_fleet(geo, new_fleet_key(), [1, 2, 3])
+    tt, n, lap = fleet.timetable, 3, fleet.lap_s
+    for k in range(n):
+        f = tt.speed_factors(k)
+        assert tt.low - 1e-9 <= f.min() and f.max() <= tt.cap + 1e-9
+    # every vehicle's passes at the route's first vertex (arc 0), 3 laps
+    local, _ = localized_for_plan(geo)
+    route = closed_route(local)
+    t = np.arange(0.0, 3 * lap, 0.1)
+    xy = fleet.xy_at(t)
+    passes = []
+    for k in range(n):
+        near = t[np.hypot(*(xy[k] - route[0]).T) < 1.0]
+        passes += list(near[np.concatenate([[True], np.diff(near) > 5.0])])
+    passes = np.sort([p for p in passes if p > lap])
+    assert np.diff(passes) == pytest.approx(lap / n, abs=0.02 * lap / n), passes
+    end = min(float(k[-1]) for k in tt.knots_t_s)
+    cov = measure([fleet.xy_at], route, 0.0, end, 5.0)
+    assert cov.max_idle_s.max() <= lap / n, cov.max_idle_s.max()

@@ -58,8 +58,7 @@ def compare(fleets: list[FleetPlan], sensor_range_m: float, t_s, *, dt_s: float 
     n = len(f0.vehicles)
     local, _ = localized_for_plan(f0.geo)
     route = closed_route(local)
-    end = min(v.planned.track.duration_s if v.planned.track is not None
-              else v.planned.plan.duration_s for f in fleets for v in f.vehicles)
+    end = min(float(t[-1]) for f in fleets for t in f.timetable.knots_t_s)  # fleet time
     awg = measure([f.xy_at for f in fleets], route, 0.0, end, sensor_range_m, dt_s)
     speed = f0.route_length_m / f0.lap_s
     # at constant speed on the reference route, equal time phases are equal lengths

@@ -6,13 +6,18 @@
      "route_length_m": ..., "min_separation_m": ..., "min_separation_rule": "...",
      "separation": {"closest_m", "bound_m", "t_s", "between": [SYSID, SYSID],
                     "sample_step_s", "v_max_mps"},
+     "timetable": {"rule": "...", "knot_m", "speed_factor_min", "speed_factor_max"},
      "vehicles": [{"slot": 0, "system_id": 1, "folder": "vehicle-1", "phase": 0.0,
                    "offset_m": 0.0, "key": "vehicle-1/patrol.key",
                    "key_fingerprint": "...", "mission_digest": HEX,
                    "files": [...], "tmax_s": ..., "duration_s": ...}, ...],
      "mac": "hmac-sha256:HEX"}
 
-Paths are relative to the fleet file's folder. ``mac`` authenticates everything else
+``timetable`` states the fleet timetable's rule (protean_mav.fleet.spacing.arc_timetable:
+every vehicle at each knot of the route at lap / N intervals) and the range of speed factors
+it asks of the vehicles; the timetable itself is recomputed from the plans (the command
+post and the time-keeper re-plan each vehicle from its key). Paths are relative to the
+fleet file's folder. ``mac`` authenticates everything else
 (HMAC-SHA256 of the canonical JSON without it, under a key derived from the fleet key:
 protean_mav.fleet.keys): the command post, holding the fleet key, knows the file is the one
 planned; a hand edit (another system id, a swapped folder) is refused in one line. What
@@ -85,10 +90,20 @@ def fleet_document(fleet: FleetPlan, files: dict[int, list[str]],
                        "between": [fleet.vehicles[k].system_id for k in a.pair]
                        if len(fleet.vehicles) > 1 else [],
                        "sample_step_s": SAMPLE_STEP_S, "v_max_mps": fleet.v_max_mps},
+        "timetable": _timetable(fleet),
         "vehicles": vehicles,
     }
     doc["mac"] = MAC_PREFIX + fleet.fleet_key.mac(_canonical(doc))
     return (json.dumps(doc, sort_keys=True, indent=1, allow_nan=False) + "\n").encode()
+
+
+def _timetable(fleet: FleetPlan) -> dict:
+    tt = fleet.timetable
+    lo, hi = tt.speed_range()
+    return {"rule": (f"each vehicle at every {tt.knot_m:.2f} m of route at lap / N "
+                     f"intervals, speed factor within [{tt.low:.3f}, {tt.cap:.3f}]"),
+            "knot_m": round(tt.knot_m, 3), "speed_factor_min": round(lo, 4),
+            "speed_factor_max": round(hi, 4)}
 
 
 def _finite(v: float) -> float | None:

@@ -36,11 +36,12 @@ from ..planning.planned import PlannedMission
 from ..planning.replay import Replay
 from .keys import FleetKey
 from .separation import Approach, closest_approach
-from .spacing import equal_phases, route_length_m, time_phases, vehicle_missions
+from .spacing import (Timetable, arc_timetable, equal_phases, route_length_m, time_phases,
+                      vehicle_missions)
 
 __all__ = ["FleetPlan", "FleetVehicle", "SeparationError", "check_system_ids",
-           "default_min_separation_m", "fleet_from_key", "plan_fleet", "route_document",
-           "SAMPLE_STEP_S"]
+           "default_min_separation_m", "fleet_from_key", "fleet_timetable", "plan_fleet",
+           "route_document", "SAMPLE_STEP_S"]
 
 #: Sampling step of the separation check, s (the refinement makes it exact: separation.py).
 SAMPLE_STEP_S = 0.25
@@ -76,10 +77,18 @@ class FleetPlan:
     separation_rule: str
     approach: Approach
     v_max_mps: float
+    timetable: Timetable  # fleet time -> each vehicle's own schedule time (spacing.py)
 
     def xy_at(self, t_s) -> np.ndarray:
-        """(N, T, 2) every vehicle's scheduled position (fleet frame) at times ``t_s``."""
-        return schedules_xy([v.planned for v in self.vehicles], self.frame)(t_s)
+        """(N, T, 2) every vehicle's position on the fleet timetable (fleet frame) at fleet
+        times ``t_s``."""
+        return schedules_xy([v.planned for v in self.vehicles], self.frame,
+                            self.timetable)(t_s)
+
+    def schedule_time(self, slot: int, t_s):
+        """The time on vehicle ``slot``'s own schedule (its key's replay) at fleet time
+        ``t_s``: what the time-keeper holds it to."""
+        return self.timetable.schedule_time(slot, t_s)
 
 
 def default_min_separation_m(acceptance_radius_m: float, alpha_m: float) -> tuple[float, str]:
@@ -105,15 +114,17 @@ def check_system_ids(system_ids) -> tuple[int, ...]:
     return ids
 
 
-def schedules_xy(planned: list[PlannedMission], frame: LocalFrame):
-    """A function t -> (N, T, 2): each mission's replay (what allies predict), in ``frame``."""
+def schedules_xy(planned: list[PlannedMission], frame: LocalFrame,
+                 timetable: Timetable | None = None):
+    """A function t -> (N, T, 2): each mission's replay (what allies predict), in ``frame``,
+    at its own schedule time (``timetable``: at the fleet timetable's)."""
     replays = [Replay(p) for p in planned]
 
     def xy_at(t_s) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         out = np.empty((len(replays), len(t), 2))
         for k, r in enumerate(replays):
-            pos = r.positions(t)
+            pos = r.positions(t if timetable is None else timetable.schedule_time(k, t))
             e, n = frame.to_enu(pos[:, 1], pos[:, 0])
             out[k, :, 0], out[k, :, 1] = e, n
         return out
@@ -167,15 +178,33 @@ def plan_fleet(geo: GeoMission, fleet_key: FleetKey, system_ids, *,
     for st, pl, sysid in zip(starts, planned, ids):
         key, _ = bind_key(fleet_key.vehicle_key(st.slot), pl)
         vehicles.append(FleetVehicle(st.slot, sysid, st.phase, st.offset_m, key, pl))
-    v_max = max(vehicle_limits(pl.geo.params).max_speed_mps for pl in planned)
-    end_s = max(_duration_s(pl) for pl in planned)
-    approach = closest_approach(schedules_xy(planned, frame), 0.0, end_s, v_max, sep,
-                                dt_s=SAMPLE_STEP_S)
+    timetable = fleet_timetable(planned, frame, closed_route(local),
+                                [st.offset_m for st in starts], float(resolved.tmax_s))
+    # on the timetable a vehicle flies its schedule up to ``cap`` times as fast
+    v_max = max(vehicle_limits(pl.geo.params).max_speed_mps for pl in planned) * \
+        max(1.0, timetable.speed_range()[1])
+    end_s = max(float(t[-1]) for t in timetable.knots_t_s)
+    approach = closest_approach(schedules_xy(planned, frame, timetable), 0.0, end_s, v_max,
+                                sep, dt_s=SAMPLE_STEP_S)
     fleet = FleetPlan(geo, fleet_key.bound(doc, n), tuple(vehicles), frame, length_m,
-                      float(resolved.tmax_s), sep, rule, approach, v_max)
+                      float(resolved.tmax_s), sep, rule, approach, v_max, timetable)
     if not approach.keeps(sep):
         raise SeparationError(conflict_message(fleet))
     return fleet
+
+
+def fleet_timetable(planned: list[PlannedMission], frame: LocalFrame, route_xy: np.ndarray,
+                    offsets_m, lap_s: float) -> Timetable:
+    """The fleet timetable of the vehicles' missions ``planned`` (slot order) starting at
+    arc ``offsets_m`` of the closed route ``route_xy`` (spacing.arc_timetable), within the
+    speed reserve of the vehicle that has least of it, each lap ``lap_s``. A pure function of the plans, so the
+    command post, which re-plans each vehicle from its key, gets the planner's."""
+    ratio = min(vehicle_limits(pl.geo.params).max_speed_mps / pl.plan.speed_mps
+                for pl in planned)
+    own = [schedules_xy([pl], frame) for pl in planned]
+    return arc_timetable(route_xy, [lambda u, f=f: f(u)[0] for f in own], offsets_m,
+                         [_duration_s(pl) for pl in planned], planned[0].geo.params.laps,
+                         lap_s, ratio)
 
 
 def _plan_lasting(geo: GeoMission, source, target_s: float, limits: Limits) -> PlannedMission:

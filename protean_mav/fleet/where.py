@@ -30,8 +30,8 @@ def parse_drop(text: str, system_ids: list[int]) -> tuple[int, float]:
 def fleet_positions(fleet: FleetPlan, t_s: float,
                     dropped: tuple[int, float] | None = None) -> list[dict]:
     """Per vehicle of ``fleet`` (re-planned from its fleet key: ``fleet.checks``): system
-    id, lat, lon (None once dropped) and the time on its own timetable it is at (``t_s``,
-    or the re-spaced time after a drop)."""
+    id, lat, lon (None once dropped) and the time on its own schedule it is at (the fleet
+    timetable's at ``t_s``, or at the re-spaced fleet time after a drop)."""
     rule = None
     if dropped is not None:
         slot, drop_s = dropped
@@ -44,8 +44,9 @@ def fleet_positions(fleet: FleetPlan, t_s: float,
             rows.append({"system_id": v.system_id, "lat": None, "lon": None,
                          "schedule_s": None})
             continue
-        at = t_s if rule is None or v.slot == rule.dropped_slot else rule.schedule_time(v.slot,
-                                                                                         t_s)
+        fleet_t = t_s if rule is None or v.slot == rule.dropped_slot else \
+            rule.schedule_time(v.slot, t_s)
+        at = float(fleet.schedule_time(v.slot, fleet_t))
         lat, lon, _ = Replay(v.planned).position_at(at)
         rows.append({"system_id": v.system_id, "lat": lat, "lon": lon, "schedule_s": at})
     return rows
