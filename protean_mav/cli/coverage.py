@@ -91,7 +91,7 @@ def command(source, key_path, vehicles, fleets, laps, sensor_range_m, t_steps, p
             group = []
             for k in range(fleets):
                 click.echo(f"protean-mav: N={n}: fleet {k + 1} of {fleets}", err=True)
-                group.append(plan_fleet(geo, new_fleet_key(), range(1, n + 1)))
+                group.append(_fresh_fleet(plan_fleet, new_fleet_key, geo, n))
             plans.append(group)
     for group in plans:  # per N: 0 .. 1.2 x the lap share, and the summary's fixed t
         f = group[0]
@@ -110,6 +110,24 @@ def command(source, key_path, vehicles, fleets, laps, sensor_range_m, t_steps, p
         sys.stdout.write(markdown_tables(comparisons))
     else:
         sys.stdout.write(text_tables(comparisons))
+
+
+#: Fresh fleet keys tried for one sampled fleet before giving up.
+KEY_TRIES = 20
+
+
+def _fresh_fleet(plan_fleet, new_fleet_key, geo, n):
+    """A fleet of ``n`` from a fresh key; a key whose zig-zag does not fit (the planner's
+    KeyDoesNotFitError: it asks for another key) is replaced, as ``plan`` replaces one."""
+    from ..errors import KeyDoesNotFitError
+
+    for attempt in range(KEY_TRIES):
+        try:
+            return plan_fleet(geo, new_fleet_key(), range(1, n + 1))
+        except KeyDoesNotFitError:
+            if attempt == KEY_TRIES - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 def _as_dict(c) -> dict:

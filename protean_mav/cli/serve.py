@@ -30,6 +30,8 @@ Examples:
   protean-mav serve --connect udpout:127.0.0.1:14560 --connect udpout:127.0.0.1:14570 \\
       --key 1=out/alpha/patrol.key --key 2=out/bravo/patrol.key --port 8765
   curl -s http://127.0.0.1:8765/api/state
+  protean-mav serve --fleet out/fleet/fleet.json --connect udpout:127.0.0.1:14560 \\
+      --connect udpout:127.0.0.1:14570 --connect udpout:127.0.0.1:14580
   protean-mav serve --connect udpin:0.0.0.0:14550 --key out/campus --host 0.0.0.0 \\
       --access-token-file ~/.protean/post.token --tls-cert post.crt --tls-key post.key \\
       --allow-host post
@@ -56,12 +58,30 @@ can reach the port sees the positions); --tls-cert/--tls-key make it HTTPS. A re
 is answered only when its Host header names this server: the bound address (on loopback
 127.0.0.1, localhost or ::1; with --host 0.0.0.0 any IP address) or a name given with
 --allow-host, so a web page cannot reach the command post through a name it controls
-(DNS rebinding). The pages may not be framed (CSP frame-ancestors 'none'). Ctrl-C stops.""",
+(DNS rebinding). The pages may not be framed (CSP frame-ancestors 'none'). Ctrl-C stops.
+
+--fleet FLEET.json (a fleet planned with `plan --vehicles N`; its fleet key is --fleet-key,
+default fleet.key beside it) shows the whole fleet: the file is checked against the fleet
+key (MAC, every vehicle key derived from it), each vehicle's prediction is its key's
+schedule at the fleet timetable's time (docs/fleet.md), the table adds each vehicle's gap
+to the vehicle ahead and behind along the route (metres, and seconds of the timetable),
+and a red x marks the point of the route unvisited longest now (a vehicle within
+--sensor-range visits it; before telemetry the timetable's visits count, then only
+telemetry's). /api/state then adds arc_m and gap_ahead_m/_s, gap_behind_m/_s per vehicle
+and "fleet": {"mission_s", "lap_s", "route_length_m", "sensor_range_m", "idlest": {"lat",
+"lon", "arc_m", "idle_s"}}.""",
 )
 @click.option("--connect", "urls", required=True, multiple=True, metavar="URL",
               help="Vehicle link (pymavlink syntax); repeat for several links.")
-@click.option("--key", "keys", required=True, multiple=True, metavar="[SYSID=]KEY",
+@click.option("--key", "keys", multiple=True, metavar="[SYSID=]KEY",
               help="A mission key (or plan folder); repeat for several vehicles.")
+@click.option("--fleet", "fleet_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="A fleet file (fleet.json of `plan --vehicles N`): the whole fleet.")
+@click.option("--fleet-key", "fleet_key", type=click.Path(dir_okay=False, path_type=Path),
+              help="The fleet key of --fleet (default: fleet.key beside it).")
+@click.option("--sensor-range", "sensor_range_m", type=click.FloatRange(min=0.01),
+              default=5.0, show_default=True,
+              help="With --fleet: a point of the route is visited within this distance, m.")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to listen on (127.0.0.1: this machine only).")
 @click.option("--port", type=click.IntRange(0, 65535), default=8765, show_default=True,
@@ -90,8 +110,9 @@ is answered only when its Host header names this server: the bound address (on l
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0), default=None,
               help="Stop after this many seconds (default: until Ctrl-C).")
 @key_access_options
-def command(urls, keys, host, port, origins, hosts, token_file, no_login, tls_cert, tls_key,
-            tiles, telemetry_hz, signing_key, duration_s, unlock):
+def command(urls, keys, fleet_file, fleet_key, sensor_range_m, host, port, origins, hosts,
+            token_file, no_login, tls_cert, tls_key, tiles, telemetry_hz, signing_key,
+            duration_s, unlock):
     """Live map of several vehicles beside where their keys say they are."""
     import signal
     import sys
@@ -135,6 +156,18 @@ def command(urls, keys, host, port, origins, hosts, token_file, no_login, tls_ce
             raise MissionInputError(f"two keys for system {sysid}")
         explicit[sysid] = m
     missions, spare = assign_keys(implicit, explicit)
+    loaded_fleet = None
+    if fleet_file is not None:
+        if keys:
+            raise MissionInputError("--fleet names every vehicle's key: give it without --key")
+        from ..web.sources import load_fleet
+
+        loaded_fleet = load_fleet(fleet_file, fleet_key, unlock, sensor_range_m)
+        missions = loaded_fleet.missions
+    elif fleet_key is not None:
+        raise MissionInputError("--fleet-key goes with --fleet FLEET.json")
+    elif not keys:
+        raise MissionInputError("give --key KEY (one per vehicle) or --fleet FLEET.json")
     require_bokeh()
     from tornado.ioloop import IOLoop
 
@@ -142,7 +175,9 @@ def command(urls, keys, host, port, origins, hosts, token_file, no_login, tls_ce
     from ..web.server import CommandPost
 
     ssl_context = None if tls_cert is None else tls_context(tls_cert, tls_key)
-    fleet = Fleet(missions, spare)
+    fleet = Fleet(missions, spare) if loaded_fleet is None else \
+        Fleet(missions, watch=loaded_fleet.watch,
+              timetable_xy_at=loaded_fleet.timetable_xy_at)
     auth, created = None, False
     if token_file is not None:
         token, created = load_or_create_token(token_file)

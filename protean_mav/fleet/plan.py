@@ -36,8 +36,14 @@ from ..planning.planned import PlannedMission
 from ..planning.replay import Replay
 from .keys import FleetKey
 from .separation import Approach, closest_approach
-from .spacing import (Timetable, arc_timetable, equal_phases, route_length_m, time_phases,
-                      vehicle_missions)
+from .spacing import (
+    Timetable,
+    arc_timetable,
+    equal_phases,
+    route_length_m,
+    time_phases,
+    vehicle_missions,
+)
 
 __all__ = ["FleetPlan", "FleetVehicle", "SeparationError", "check_system_ids",
            "default_min_separation_m", "fleet_from_key", "fleet_timetable", "plan_fleet",
@@ -179,7 +185,8 @@ def plan_fleet(geo: GeoMission, fleet_key: FleetKey, system_ids, *,
         key, _ = bind_key(fleet_key.vehicle_key(st.slot), pl)
         vehicles.append(FleetVehicle(st.slot, sysid, st.phase, st.offset_m, key, pl))
     timetable = fleet_timetable(planned, frame, closed_route(local),
-                                [st.offset_m for st in starts], float(resolved.tmax_s))
+                                [round(st.offset_m, 3) for st in starts],  # as recorded
+                                float(resolved.tmax_s))
     # on the timetable a vehicle flies its schedule up to ``cap`` times as fast
     v_max = max(vehicle_limits(pl.geo.params).max_speed_mps for pl in planned) * \
         max(1.0, timetable.speed_range()[1])

@@ -21,6 +21,12 @@ so the error compares positions of one instant; otherwise the prediction is for 
 the error is null. ``link_ok``: a heartbeat from that system within ``link_timeout_s``
 (3 s, the mission client's "link lost"). Nothing of the key but these positions ever
 leaves this module.
+
+A fleet (``serve --fleet``): each vehicle's prediction is its schedule at the fleet
+timetable's time (``LoadedMission.schedule_time``), and each state also holds ``arc_m``,
+``gap_ahead_m``, ``gap_behind_m``, ``gap_ahead_s``, ``gap_behind_s``; ``GET /api/state``
+adds ``"fleet": {"mission_s", "lap_s", "route_length_m", "sensor_range_m", "idlest":
+{"lat", "lon", "arc_m", "idle_s"} | null}`` (web/fleet_view.py).
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ from ..planning.vehicle_clock import VehicleClock
 
 if TYPE_CHECKING:
     from ..planning.replay import Replay
+    from .fleet_view import RouteWatch
     from .sources import LoadedMission
 
 __all__ = ["Fleet", "FleetReader", "VehicleEntry", "assign_keys"]
@@ -65,6 +72,7 @@ class VehicleEntry:
     fixes: int = 0
     state: dict = field(default_factory=dict)
     feed: ClockFeed | None = None  # its clock (when it has a key with a start)
+    schedule_time: Callable[[float], float] | None = None  # a fleet's: its timetable
 
 
 def assign_keys(missions: list[LoadedMission], explicit: dict[int, LoadedMission]
@@ -95,7 +103,8 @@ class Fleet:
     """
 
     def __init__(self, missions: dict[int, LoadedMission], spare=(), *, clock=time.time,
-                 link_timeout_s: float = LINK_TIMEOUT_S):
+                 link_timeout_s: float = LINK_TIMEOUT_S, watch: RouteWatch | None = None,
+                 timetable_xy_at=None):
 
         self._geod = Geod(ellps="WGS84")
         self._lock = threading.Lock()
@@ -106,6 +115,10 @@ class Fleet:
         self.vehicles: dict[int, VehicleEntry] = {
             s: self._new_entry(s, m.replay) for s, m in sorted(self.missions.items())}
         self.listeners: list = []
+        # a fleet (serve --fleet): gaps along its route and idleness (web/fleet_view.py);
+        # ``timetable_xy_at(t) -> (N, T, 2)`` seeds the idleness before telemetry
+        self.watch = watch
+        self.timetable_xy_at = timetable_xy_at
         # f(sysid, mission or None), called once per new system id
         self.on_new_vehicle: Callable[[int, LoadedMission | None], None] | None = None
         # f(sysid, line): a vehicle's one line about this machine's clock (skew)
@@ -115,6 +128,8 @@ class Fleet:
 
     def _new_entry(self, sysid: int, replay: Replay | None) -> VehicleEntry:
         v = VehicleEntry(sysid, replay)
+        m = self.missions.get(sysid)
+        v.schedule_time = m.schedule_time if m is not None else None
         if replay is not None and replay.start_record is not None:
             v.feed = ClockFeed(None, sysid, 1, VehicleClock(replay.start_record),
                                ground_clock=self.clock,
@@ -192,16 +207,53 @@ class Fleet:
             reading = (clock.at(v.fix_boot_ms) if fix is not None and fresh else None) \
                 or clock.now(at)
             t_s, source = reading.t_s, reading.source
-            plat, plon, _ = r.position_at(t_s)
+            own_s = t_s if v.schedule_time is None else float(v.schedule_time(t_s))
+            plat, plon, _ = r.position_at(own_s)
             predicted = {"lat": round(plat, 7), "lon": round(plon, 7)}
             if fix is not None and fresh:
                 lat, lon = fix[0], fix[1]
                 _, _, d = self._geod.inv(lon, lat, plon, plat)
                 err = round(float(d), 2)
-                sched = round(r.schedule_lag_s(lat, lon, t_s), 2)
+                sched = round(r.schedule_lag_s(lat, lon, own_s), 2)
+                if self.watch is not None:
+                    self._visit(t_s, lat, lon)
         return {"sysid": v.sysid, "actual": actual, "predicted": predicted, "error_m": err,
                 "schedule_s": sched, "current_item": v.current_item,
                 "link_ok": self._link_ok(v, now), "clock": source}
+
+    def _visit(self, t_s: float, lat: float, lon: float) -> None:
+        w = self.watch
+        assert w is not None
+        if not w.seeded and self.timetable_xy_at is not None:
+            w.seed(self.timetable_xy_at, t_s)
+        w.visit(t_s, lat, lon)
+
+    def _fleet_view(self, states: list[dict]) -> dict | None:
+        """Gaps per vehicle (added to ``states``) and the idlest point, for serve --fleet."""
+        w = self.watch
+        if w is None:
+            return None
+        where = {}
+        for st in states:
+            # the fix while it is fresh (then error_m is known), else the prediction
+            p = st["actual"] if st["error_m"] is not None else (st["predicted"] or st["actual"])
+            if p is not None:
+                where[st["sysid"]] = (p["lat"], p["lon"])
+        gaps = w.gaps(where)
+        for st in states:
+            st.update(gaps.get(st["sysid"], {"arc_m": None, "gap_ahead_m": None,
+                                              "gap_behind_m": None, "gap_ahead_s": None,
+                                              "gap_behind_s": None}))
+        now = self.clock()
+        times = [v.feed.clock.now(now).t_s for v in self.vehicles.values() if v.feed is not None]
+        t_now = max(times) if times else None
+        if t_now is not None and not w.seeded and self.timetable_xy_at is not None \
+                and t_now > 0:
+            w.seed(self.timetable_xy_at, t_now)
+        idlest = w.idlest(t_now) if t_now is not None and t_now > 0 else None
+        return {"mission_s": None if t_now is None else round(t_now, 2),
+                "lap_s": round(w.lap_s, 3), "route_length_m": round(w.length_m, 3),
+                "sensor_range_m": w.sensor_range_m, "idlest": idlest}
 
     def _link_ok(self, v: VehicleEntry, now: float) -> bool:
         return v.heartbeat_unix_s is not None and now - v.heartbeat_unix_s <= \
@@ -234,13 +286,23 @@ class Fleet:
 
     def snapshot(self) -> list[tuple[dict, float | None]]:
         """[(state, fix received unix s or None)] in system-id order."""
+        return self.fleet_snapshot()[0]
+
+    def fleet_snapshot(self) -> tuple[list[tuple[dict, float | None]], dict | None]:
+        """(``snapshot()``, the fleet's view or None: ``_fleet_view``)."""
         with self._lock:
-            return [(dict(v.state), v.fix[3] if v.fix else None)
+            snap = [(dict(v.state), v.fix[3] if v.fix else None)
                     for _, v in sorted(self.vehicles.items())]
+            view = self._fleet_view([st for st, _ in snap])
+        return snap, view
 
     def state(self) -> dict:
-        """The document of ``GET /api/state``."""
-        return {"vehicles": [s for s, _ in self.snapshot()], "t_utc": iso_utc(self.clock())}
+        """The document of ``GET /api/state`` (with ``fleet`` under serve --fleet)."""
+        snap, view = self.fleet_snapshot()
+        doc: dict = {"vehicles": [s for s, _ in snap], "t_utc": iso_utc(self.clock())}
+        if view is not None:
+            doc["fleet"] = view
+        return doc
 
 
 class FleetReader:

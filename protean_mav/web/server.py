@@ -77,6 +77,7 @@ class CommandPost:
         self._docs: dict = {}  # Document -> update pending
         self._docs_lock = threading.Lock()
         self._cache: tuple[int | None, dict] = (None, {})  # (version, columns)
+        self._idlest: dict = {}  # the idleness marker's source (serve --fleet)
         self._version = 0
         self.server: BaseServer | None = None
         self.layers = {}
@@ -165,6 +166,14 @@ class CommandPost:
                                 y_offset=6, text_font_size="12px"))
         fig.add_tools(HoverTool(renderers=[a], tooltips=[
             ("system", "@label"), ("error", "@error m"), ("behind schedule", "@schedule s")]))
+        fleet_mode = self.fleet.watch is not None
+        if fleet_mode:  # serve --fleet: the point of the route unvisited longest
+            idle = ColumnDataSource(self._idlest_columns(), name="idlest")
+            fig.scatter("x", "y", source=idle, size=22, marker="x", line_color="#d62728",
+                        line_width=4, legend_label="longest idle now", name="idlest_marker")
+            fig.add_layout(LabelSet(x="x", y="y", text="label", source=idle, x_offset=12,
+                                    y_offset=-16, text_font_size="12px",
+                                    text_color="#d62728"))
         head = Div(text=self._header(), name="header", sizing_mode="stretch_width")
         grid = DataTable(source=src, name="state_table", height=180,
                          sizing_mode="stretch_width", index_position=None, columns=[
@@ -175,7 +184,10 @@ class CommandPost:
                              TableColumn(field="item", title="mission item"),
                              TableColumn(field="clock", title="clock"),
                              TableColumn(field="lat", title="lat"),
-                             TableColumn(field="lon", title="lon")])
+                             TableColumn(field="lon", title="lon"),
+                             *([TableColumn(field="gap_ahead", title="gap ahead (m / s)"),
+                                TableColumn(field="gap_behind", title="gap behind (m / s)")]
+                               if fleet_mode else [])])
         doc.add_root(column(head, fig, grid, sizing_mode="stretch_width"))
         doc.title = "protean-mav command post"
         with self._docs_lock:
@@ -201,7 +213,7 @@ class CommandPost:
         version = self._version
         if self._cache[0] == version:
             return self._cache[1]
-        snap = self.fleet.snapshot()
+        snap, view = self.fleet.fleet_snapshot()
         nan = float("nan")
         lon = [st["actual"]["lon"] if st["actual"] else nan for st, _ in snap]
         lat = [st["actual"]["lat"] if st["actual"] else nan for st, _ in snap]
@@ -227,8 +239,30 @@ class CommandPost:
             "lat": ["" if v != v else f"{v:.7f}" for v in lat],
             "lon": ["" if v != v else f"{v:.7f}" for v in lon],
         }
+        if view is not None:
+            def gap(st, side):
+                m, t = st.get(f"gap_{side}_m"), st.get(f"gap_{side}_s")
+                return "" if m is None else f"{m:.0f} m / {t:.0f} s"
+
+            cols["gap_ahead"] = [gap(st, "ahead") for st, _ in snap]
+            cols["gap_behind"] = [gap(st, "behind") for st, _ in snap]
+        self._idlest = self._idlest_of(view)
         self._cache = (version, cols)
         return cols
+
+    def _idlest_of(self, view) -> dict:
+        """The idleness marker's one-row source (empty while unknown)."""
+        p = None if view is None else view["idlest"]
+        if p is None:
+            return {"x": [], "y": [], "label": [], "idle_s": [], "arc_m": []}
+        x, y = to_mercator([p["lon"]], [p["lat"]])
+        return {"x": x.tolist(), "y": y.tolist(),
+                "label": [f"idle {p['idle_s']:.0f} s"], "idle_s": [p["idle_s"]],
+                "arc_m": [p["arc_m"]]}
+
+    def _idlest_columns(self) -> dict:
+        self._columns()
+        return self._idlest
 
     # -- pushing --------------------------------------------------------------------------
     def _on_telemetry(self, _sysid, _rx_unix) -> None:
@@ -253,19 +287,23 @@ class CommandPost:
         self._flush_scheduled = False
         self._last_flush = time.monotonic()
         cols = self._columns()
+        idle = self._idlest
         with self._docs_lock:
             docs = [d for d, pending in self._docs.items() if not pending]
             for d in docs:
                 self._docs[d] = True
         for d in docs:
-            d.add_next_tick_callback(partial(self._push, d, cols))
+            d.add_next_tick_callback(partial(self._push, d, cols, idle))
 
-    def _push(self, doc, cols) -> None:
+    def _push(self, doc, cols, idle) -> None:
         with self._docs_lock:
             if doc not in self._docs:
                 return
             self._docs[doc] = False
         doc.get_model_by_name("vehicles").data = {k: list(v) for k, v in cols.items()}
+        marker = doc.get_model_by_name("idlest")
+        if marker is not None:
+            marker.data = {k: list(v) for k, v in idle.items()}
 
     def _tick(self) -> None:
         """Once a second: stale fixes, link state and predictions without telemetry move

@@ -9,6 +9,7 @@ there gives the start time and the vehicle's system id.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,8 +21,9 @@ from ..planning.key import load_key
 from ..planning.key_binding import key_mismatch, planned_from_key
 from ..planning.planned import PlannedMission
 from ..planning.replay import Replay
+from .fleet_view import RouteWatch
 
-__all__ = ["LoadedMission", "load_mission"]
+__all__ = ["LoadedFleet", "LoadedMission", "load_fleet", "load_mission"]
 
 
 @dataclass
@@ -30,6 +32,8 @@ class LoadedMission:
     planned: PlannedMission
     replay: Replay  # start set when known
     system_id: int | None  # the vehicle start.json names, if any
+    # a fleet's vehicle: mission time -> time on its own schedule (the fleet timetable)
+    schedule_time: Callable[[float], float] | None = None
 
 
 def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMission:
@@ -70,3 +74,52 @@ def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMissio
         endless._set_start(start or key.start_utc)
         return LoadedMission(key_path, planned, endless, system_id)
     return LoadedMission(key_path, planned, Replay(planned, start or key.start_utc), system_id)
+
+
+@dataclass
+class LoadedFleet:
+    missions: dict[int, LoadedMission]  # sysid -> its mission, on the fleet timetable
+    watch: RouteWatch  # the route, for gaps and idleness
+    timetable_xy_at: Callable  # fleet time -> (N, T, 2): every vehicle on the timetable
+
+
+def load_fleet(fleet_file: str | Path, key_path: str | Path | None,
+               unlock: Unlock | None = None, sensor_range_m: float | None = None
+               ) -> LoadedFleet:
+    """A planned fleet (``plan --vehicles N``): its fleet file checked against its fleet key
+    (default: fleet.key beside it; protean_mav.fleet.checks), each vehicle's mission from
+    its key (as ``load_mission``), and the fleet timetable recomputed from those plans
+    (protean_mav.fleet.plan.fleet_timetable: the planner's, from the recorded offsets)."""
+    from ..fleet.checks import check_fleet_folder
+    from ..fleet.plan import fleet_timetable, schedules_xy
+    from ..planning.key_binding import key_mission
+    from ..planning.parameters import closed_route
+    from ..planning.plan_mission import localized_for_plan
+    from .fleet_view import SENSOR_RANGE_M, RouteWatch
+
+    fleet_file = Path(fleet_file)
+    doc, fkey = check_fleet_folder(fleet_file, Path(key_path) if key_path is not None
+                                   else fleet_file.parent / "fleet.key", unlock)
+    geo = key_mission(fkey.mission, "fleet key", "this fleet key has planned no fleet")
+    local, frame = localized_for_plan(geo)
+    route = closed_route(local)
+    vehicles = sorted(doc["vehicles"], key=lambda v: v["slot"])
+    loaded = []
+    for v in vehicles:
+        m = load_mission(fleet_file.parent / v["key"], unlock)
+        if m.system_id is not None and m.system_id != v["system_id"]:
+            raise MissionInputError(
+                f"{fleet_file}: vehicle {v['system_id']}'s start.json says its mission was "
+                f"started on system {m.system_id}")
+        m.system_id = int(v["system_id"])
+        loaded.append(m)
+    planned = [m.planned for m in loaded]
+    lap_s = float(doc["lap_s"])
+    timetable = fleet_timetable(planned, frame, route, [v["offset_m"] for v in vehicles],
+                                lap_s)
+    for slot, m in enumerate(loaded):
+        m.schedule_time = lambda t, k=slot: float(timetable.schedule_time(k, t))
+    watch = RouteWatch(route, frame, lap_s, timetable.arc_time_s,
+                       SENSOR_RANGE_M if sensor_range_m is None else sensor_range_m)
+    return LoadedFleet({int(v["system_id"]): m for v, m in zip(vehicles, loaded)}, watch,
+                       schedules_xy(planned, frame, timetable))
