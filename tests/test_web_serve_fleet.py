@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 
 import pytest
 from fleet_helpers import SQUARE, mission
-from upload_helpers import REPO, Sitl
+from upload_helpers import Sitl
 from web_helpers import Serve, browser_page, needs_chromium, secrets_of
 
 from protean_mav.cli import main
@@ -36,15 +34,14 @@ def fleet_of_three(tmp_path_factory):
 
 
 def _upload_all(doc, out, sitls):
-    """`upload --start` of every vehicle to its SITL at once (seconds apart, as an operator
-    starts them)."""
-    procs = [subprocess.Popen(
-        [sys.executable, "-m", "protean_mav", "upload", str(out / v["folder"]), "--connect",
-         sitls[v["system_id"]].url, "--start", "--timeout", "30"], cwd=REPO,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for v in doc["vehicles"]]
-    for p in procs:
-        _, err = p.communicate(timeout=60)
-        assert p.returncode == 0, err
+    """`upload --start` of every vehicle to its SITL at once (seconds apart at most, as an
+    operator starts them), in-process: the CLI's imports are paid once."""
+    def upload(v):
+        return main(["upload", str(out / v["folder"]), "--connect", sitls[v["system_id"]].url,
+                     "--start", "--timeout", "30"])
+
+    with ThreadPoolExecutor(3) as pool:
+        assert list(pool.map(upload, doc["vehicles"])) == [0, 0, 0]
 
 
 def _fly_and_serve(doc, out, homes, stack):
