@@ -7,6 +7,9 @@ checks of speed, reserve, acceptance radius), binds each key to its vehicle's mi
 checks the separation of every pair on their schedules (protean_mav.fleet.separation).
 Vehicle 0 resolves the parameters (alpha chosen below Sec. 4's alpha_max when the mission
 gives none); every other vehicle flies that alpha and t_max, so the fleet is one patrol.
+The fleet timetable (``fleet_timetable``: spacing.arc_timetable) then maps fleet time to
+each vehicle's own schedule time so that every point of the route is passed at t_max / N
+intervals; the separation check, ``FleetPlan.xy_at`` and ``fleet where`` run on it.
 
 The minimum separation defaults to 2 x the acceptance radius + alpha: a vehicle is within
 its acceptance radius of a waypoint when it turns for the next, and the zig-zag's waypoints
