@@ -107,3 +107,52 @@ def test_missions_the_closed_form_does_not_cover_are_left_to_the_stepped_followe
     short = schedule_rover(targets_from_xy([[500.0, 0.0]]), lim, DT, acceptance_radius_m=0.5,
                            cruise_speed_mps=2.0, max_steps=100, start_seq=0)
     assert short is not None and not short.finished and short.n_steps == 100
+
+
+def _python_and_compiled(monkeypatch, targets, lim, **kw):
+    """The flight by the Python closed form and by the compiled kernel."""
+    from protean_mav.sim import closed_form
+
+    assert closed_form._kernel is not None, "the compiled kernel is built by `make install`"
+    compiled = schedule_rover(targets, lim, DT, **kw)
+    with monkeypatch.context() as m:
+        m.setattr(closed_form, "_kernel", None)
+        python = schedule_rover(targets, lim, DT, **kw)
+    return python, compiled
+
+
+def test_the_compiled_kernel_gives_the_python_closed_forms_track_bit_for_bit(monkeypatch):
+    rng = np.random.default_rng(11)
+    cases = [(VehicleLimits(kind=ROVER, max_speed_mps=5.0, max_accel_mps2=accel,
+                            max_yaw_rate_dps=yaw), zigzag(rng, 120, spacing), radius, cruise)
+             for spacing, radius, cruise, accel, yaw in [
+                 (3.0, 0.5, 3.9, 1.0, 120.0), (2.0, 0.3, 2.5, 0.5, 45.0),
+                 (6.0, 2.0, 5.0, 2.0, 90.0), (8.0, 1.0, 4.5, 3.0, 200.0)]]
+    for lim, wps, radius, cruise in cases:
+        targets = targets_from_xy(wps)
+        # speed changes (slower, faster, invalid) and a waypoint with its own radius
+        targets[30:30] = [Target(-1, MAV_CMD_DO_CHANGE_SPEED, speed_mps=1.5)]
+        targets[70:70] = [Target(-1, MAV_CMD_DO_CHANGE_SPEED, speed_mps=9.0),
+                          Target(-1, MAV_CMD_DO_CHANGE_SPEED, speed_mps=-1.0)]
+        targets[90] = Target(90, MAV_CMD_NAV_WAYPOINT, targets[90].x, targets[90].y, 0.0,
+                             radius_m=1.5)
+        targets = [Target(i, t.command, t.x, t.y, t.z, t.radius_m, t.hold_s, t.speed_mps)
+                   for i, t in enumerate(targets)]
+        for max_steps in (10 ** 7, 4321):  # finished, and out of steps mid-segment
+            python, compiled = _python_and_compiled(
+                monkeypatch, targets, lim, acceptance_radius_m=radius, cruise_speed_mps=cruise,
+                max_steps=max_steps, start_seq=0)
+            assert python is not None and compiled is not None
+            assert (compiled.n_steps, compiled.finished) == (python.n_steps, python.finished)
+            assert compiled.events == python.events
+            for name in PiecewiseTrack.ARRAYS:
+                a, b = getattr(python, name), getattr(compiled, name)
+                assert a.dtype == b.dtype and a.shape == b.shape, name
+                assert a.tobytes() == b.tobytes(), name
+    # a mission it does not cover (a hold) is None from both, as soon as the hold is met
+    lim = cases[0][0]
+    held = [*targets_from_xy([[5.0, 0.0]]), Target(1, MAV_CMD_NAV_WAYPOINT, 9.0, 0.0, hold_s=2.0)]
+    for start in (0, 1):
+        assert _python_and_compiled(monkeypatch, held, lim, acceptance_radius_m=0.5,
+                                    cruise_speed_mps=2.0, max_steps=10 ** 5,
+                                    start_seq=start) == (None, None)

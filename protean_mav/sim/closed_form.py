@@ -54,6 +54,13 @@ from .targets import Target, corner_speed
 
 _TWO_PI = 2.0 * math.pi
 
+try:  # the compiled kernel (sim/_rover_kernel.c), built by `pip install`; optional
+    from . import _rover_kernel as _kernel  # type: ignore[attr-defined]
+except ImportError:  # not built (no C compiler): this module's Python, the same numbers
+    _kernel = None
+# the kernel's target codes
+_T_WAYPOINT, _T_SPEED, _T_HOLD, _T_OTHER = 0, 1, 2, 3
+
 
 def _wrap_pi(a: float) -> float:
     """Angle to [-pi, pi), as sim.kinematics does it."""
@@ -68,8 +75,58 @@ def schedule_rover(targets: Sequence[Target], limits: VehicleLimits, dt_s: float
     discrete system has one. None when the mission or vehicle is not of that kind."""
     if limits.kind != ROVER:
         return None
+    targets = list(targets)
+    if _kernel is not None:
+        return _fly_compiled(targets, limits, dt_s, acceptance_radius_m, cruise_speed_mps,
+                             max_steps, start_seq)
     flight = _RoverFlight(limits, dt_s, acceptance_radius_m, cruise_speed_mps, max_steps)
-    return flight.fly(list(targets), start_seq)
+    return flight.fly(targets, start_seq)
+
+
+def _fly_compiled(targets: list[Target], lim: VehicleLimits, dt_s: float, radius_m: float,
+                  cruise_speed_mps: float | None, max_steps: int,
+                  start_seq: int) -> PiecewiseTrack | None:
+    """``_RoverFlight.fly`` by the compiled kernel (sim/_rover_kernel.c): the same track,
+    every float bit for bit (tests/test_closed_form.py)."""
+    n = len(targets)
+    codes = np.empty(n, dtype=np.int8)
+    tx, ty, tr, ts = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    for i, t in enumerate(targets):
+        tx[i], ty[i], tr[i], ts[i] = t.x, t.y, t.radius_m, t.speed_mps
+        if t.command == MAV_CMD_DO_CHANGE_SPEED:
+            codes[i] = _T_SPEED
+        elif t.command == MAV_CMD_NAV_WAYPOINT and t.has_xy:
+            codes[i] = _T_HOLD if t.hold_s > 0.0 else _T_WAYPOINT
+        else:
+            codes[i] = _T_OTHER
+    vmax = lim.max_speed_mps
+    mt = math.radians(lim.max_yaw_rate_dps) * dt_s
+    zl, zr = cmath.exp(1j * mt), cmath.exp(-1j * mt)
+    out = _kernel.fly(codes, tx, ty, tr, ts, float(dt_s), lim.max_accel_mps2, mt, vmax,
+                      float(radius_m), min(vmax, cruise_speed_mps or vmax), int(max_steps),
+                      zl.real, zl.imag, zr.real, zr.imag, int(start_seq), math.hypot,
+                      _arc_offset)
+    if out is None:
+        return None
+    k, finished, ev_i, ev_k, k0, kind, pi, px, py, line, arc = out
+    dt = float(dt_s)
+    events = tuple(ReachedEvent(targets[i].seq, j * dt, "reached")
+                   for i, j in zip(np.frombuffer(ev_i, np.int64).tolist(),
+                                   np.frombuffer(ev_k, np.int64).tolist()))
+    return PiecewiseTrack(
+        dt_s=dt, n_steps=k, events=events, finished=bool(finished),
+        piece_k0=np.frombuffer(k0, np.int64), piece_kind=np.frombuffer(kind, np.int8),
+        piece_i=np.frombuffer(pi, np.int64), px=np.frombuffer(px), py=np.frombuffer(py),
+        line=np.frombuffer(line).reshape(-1, 6), arc=np.frombuffer(arc).reshape(-1, 7))
+
+
+def _arc_offset(zr: float, zi: float, n: int, wr: float, wi: float, v0: float, inc: float,
+                dt: float) -> tuple[float, float]:
+    """Where a turning run of n steps ends, relative to its start: ``_RoverFlight._turning``'s
+    own complex arithmetic, for the compiled kernel (so that it is the same to the bit)."""
+    S1, S2 = arc_sums(complex(zr, zi), n)
+    q = dt * complex(wr, wi) * (v0 * S1 + inc * S2)
+    return q.real, q.imag
 
 
 class _RoverFlight:
