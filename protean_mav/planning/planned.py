@@ -61,9 +61,28 @@ class PlannedMission:
         return np.array(t)
 
 
-def mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[MissionItem]]:
-    """(mission items, fence items) of a planned mission, laid out as ``planned.layout``."""
+#: The last planned mission's items, by what they are made of (``mission_items``).
+_last_items: list = [None, None]
 
+
+def mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[MissionItem]]:
+    """(mission items, fence items) of a planned mission, laid out as ``planned.layout``.
+
+    The kinematic schedule flies these items and the mission files are written from them:
+    the last mission's items are kept (by the identity of the objects they are made of,
+    which ``replace(planned, track=...)`` keeps; items are frozen, the lists are copies),
+    so a 6,000-waypoint lap builds them once per `plan`, not twice."""
+    made_of = (planned.geo, planned.lonlat, planned.altitude_m, planned.plan.speed_mps)
+    last = _last_items[0]
+    if last is not None and all(a is b for a, b in zip(last, made_of)):
+        items, fence = _last_items[1]
+        return list(items), list(fence)
+    items, fence = _mission_items(planned)
+    _last_items[:] = [made_of, (items, fence)]
+    return list(items), list(fence)
+
+
+def _mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[MissionItem]]:
     p = planned.geo.params
     items = build_mission_items(
         planned.lonlat,

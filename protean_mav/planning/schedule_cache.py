@@ -73,7 +73,7 @@ def _walk_sources(folder: str, h) -> None:
         if e.is_dir(follow_symlinks=False):
             if e.name != "__pycache__":
                 _walk_sources(e.path, h)
-        elif e.name.endswith(".py"):
+        elif e.name.endswith((".py", ".c", ".so")):  # the compiled kernel too
             st = e.stat()
             rel = os.path.relpath(e.path, _PACKAGE)
             h.update(f"{rel}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
