@@ -112,7 +112,11 @@ PROBE = textwrap.dedent('''
         return route, float(np.hypot(*np.diff(route, axis=0).T).sum()) / 2.0
 
     out = {"tree": protean_mav.__file__}
-    if what == "schedule":
+    if what in ("schedule", "schedule_py"):
+        from protean_mav.sim import closed_form
+        if what == "schedule_py":  # this tree's Python closed form, the kernel not used
+            closed_form._kernel = None
+        out["kernel"] = getattr(closed_form, "_kernel", None) is not None
         geo = resolve_new_mission(load_mission(mission))
         p = replace(geo.params, speed_mps=2.0, alpha_m=6.0, timing="constant-speed")
         planned = pm.plan_geo_mission(replace(geo, params=p), 0.4, 0.644)
@@ -304,6 +308,8 @@ def main(argv: list[str] | None = None) -> int:
                 for runs in [rows[label]["sources"]] for name in ("catmap", "keyed")}
             rows[label]["alpha"] = run_probe(tree, "alpha", mission, probe)
             if label == "this tree":
+                rows[label]["schedule_py"] = [run_probe(tree, "schedule_py", mission, probe)
+                                              for _ in range(args.repeats)]
                 rows[label]["scaling"] = run_probe(tree, "scaling", mission, probe)
                 rows[label]["stepped"] = run_probe(tree, "stepped", mission, probe)
             print(f"probes {label}: done", file=sys.stderr, flush=True)
@@ -369,11 +375,20 @@ def report(rows: dict, args, load0, load1, started: str) -> str:
                  f"| {tc:.2f} / {tw:.2f} | {nc:.2f} / {nw:.2f} | |")
     lines.append(f"| ... x real time (CPU / wall) | {tf / tc:,.0f}x / {tf / tw:,.0f}x | "
                  f"{nf / nc:,.0f}x / {nf / nw:,.0f}x | >= 20,000x |")
+    pc, pw, pf = sched(new["schedule_py"])
+    lines.append(f"| ... this tree without the compiled kernel (its Python closed form), best "
+                 f"CPU s / wall s, x real time (CPU) | - | {pc:.2f} / {pw:.2f}, {pf / pc:,.0f}x | |")
+    lines.append(f"| ... compiled kernel in use | {'yes' if today['schedule'][0].get('kernel') else 'no'} "
+                 f"| {'yes' if new['schedule'][0].get('kernel') else 'no'} | |")
     same = today["schedule"][0]["reach_s"]
     mine = new["schedule"][0]["reach_s"]
     steps_differ = sum(1 for a, b in zip(same, mine) if round(a / 0.02) != round(b / 0.02))
     lines.append(f"| waypoints reached at another physics step than today's schedule "
                  f"| - | {steps_differ + abs(len(same) - len(mine))} of {len(mine):,} | 0 |")
+    py_reach = new["schedule_py"][0]["reach_s"]
+    lines.append(f"| ... than this tree's Python closed form | - | "
+                 f"{sum(1 for a, b in zip(py_reach, mine) if a != b) + abs(len(py_reach) - len(mine))}"
+                 f" of {len(mine):,} | 0 |")
     stepped = new["stepped"]["reach_s"]
     off = sum(1 for a, b in zip(stepped, mine) if round(a / 0.02) != round(b / 0.02))
     lines.append(f"| ... than the follower stepped at 50 Hz (the SITL's; {new['stepped']['cpu_s']:.1f} "

@@ -30,7 +30,13 @@ NAV_WAYPOINTs (no hold). ``schedule_rover`` returns None for anything else; the 
 the stepped follower then.
 
 Cost: O(steps not in a closed-form phase + phases) per mission; for the zig-zag of a 12 km
-perimeter about a third of the steps (the turns) are taken one by one.
+perimeter about a third of the steps (the turns) are taken one by one. That is about 0.85 s
+of CPU in Python for the lap's 14,000 s of flight, so the same system is also compiled:
+``sim/_rover_kernel.c``, this module's phases and float operations in the same order in C
+(``math.hypot`` and the arc's complex end asked of Python), built by ``pip install`` as an
+optional extension. It returns the very arrays this module computes, bit for bit
+(tests/test_closed_form.py), in about a tenth of the time; where it is not built, this
+module flies the mission with the same results. This module stays the specification.
 
 This module is longer than 400 lines because it is one discrete system: the piecewise track
 it produces, the per-segment phases that must agree step for step with the stepped
