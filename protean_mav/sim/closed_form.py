@@ -49,6 +49,7 @@ from __future__ import annotations
 import cmath
 import math
 from collections.abc import Sequence
+from types import ModuleType
 
 import numpy as np
 
@@ -60,8 +61,9 @@ from .targets import Target, corner_speed
 
 _TWO_PI = 2.0 * math.pi
 
+_kernel: ModuleType | None
 try:  # the compiled kernel (sim/_rover_kernel.c), built by `pip install`; optional
-    from . import _rover_kernel as _kernel  # type: ignore[attr-defined]
+    from . import _rover_kernel as _kernel
 except ImportError:  # not built (no C compiler): this module's Python, the same numbers
     _kernel = None
 # the kernel's target codes
@@ -108,6 +110,7 @@ def _fly_compiled(targets: list[Target], lim: VehicleLimits, dt_s: float, radius
     vmax = lim.max_speed_mps
     mt = math.radians(lim.max_yaw_rate_dps) * dt_s
     zl, zr = cmath.exp(1j * mt), cmath.exp(-1j * mt)
+    assert _kernel is not None  # schedule_rover calls this only with the kernel built
     out = _kernel.fly(codes, tx, ty, tr, ts, float(dt_s), lim.max_accel_mps2, mt, vmax,
                       float(radius_m), min(vmax, cruise_speed_mps or vmax), int(max_steps),
                       zl.real, zl.imag, zr.real, zr.imag, int(start_seq), math.hypot,
