@@ -68,15 +68,16 @@ def cache_dir() -> Path | None:
     return Path(base) / "protean-mav" / "schedules"
 
 
-def _walk_sources(folder: str, h) -> None:
+def _walk_sources(folder: str, rel: str, h) -> None:
+    # ``rel``: the folder's path inside the package (built up, not os.path.relpath: that was
+    # a third of a cached replay's own time)
     for e in sorted(os.scandir(folder), key=lambda e: e.name):
         if e.is_dir(follow_symlinks=False):
             if e.name != "__pycache__":
-                _walk_sources(e.path, h)
+                _walk_sources(e.path, rel + e.name + "/", h)
         elif e.name.endswith((".py", ".c", ".so")):  # the compiled kernel too
             st = e.stat()
-            rel = os.path.relpath(e.path, _PACKAGE)
-            h.update(f"{rel}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+            h.update(f"{rel}{e.name}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
 
 
 def source_digest() -> bytes:
@@ -85,7 +86,7 @@ def source_digest() -> bytes:
     global _source_digest
     if _source_digest is None:
         h = hashlib.sha256()
-        _walk_sources(str(_PACKAGE), h)
+        _walk_sources(str(_PACKAGE), "", h)
         _source_digest = h.digest()
     return _source_digest
 
