@@ -258,7 +258,8 @@ static long long turn_run(double wr0, double wi0, double zr, double zi, double x
     double vdt = v0 * dt, idt = inc * dt;
     long long n = 0;
     *inside = 0;
-    if (inc > 0) {
+    if (inc != 0) { /* accelerating (inc > 0) or braking: one loop, the rule's end apart */
+        const int acc = inc > 0;
         while (n < left) {
             n += 1;
             vdt += idt;
@@ -270,45 +271,23 @@ static long long turn_run(double wr0, double wi0, double zr, double zi, double x
                 *inside = 1;
                 return n;
             }
-            double pr = wr, pi_ = wi;
+            double pr = wr, pi_ = wi; /* this step's course, then the next one's */
             wr = pr * zr - pi_ * zi;
             wi = pr * zi + pi_ * zr;
-            if (wr * dy - wi * dx <= 0.0) return n;
-            double cs = wr * dx + wi * dy;
-            if (cs <= 0.0) return n;
-            double dist = sqrt(d2);
-            double want = sqrt(ee2 + a2 * dist);
-            if (want > cruise) want = cruise;
-            if (v0 + (double)n * inc + dv > want * (cs / dist)) return n;
-        }
-        return n;
-    }
-    if (inc < 0) {
-        while (n < left) {
-            n += 1;
-            vdt += idt;
-            x += vdt * wr;
-            y += vdt * wi;
-            double dx = gx - x, dy = gy - y;
-            double d2 = dx * dx + dy * dy;
-            if (d2 <= r2) {
-                *inside = 1;
-                return n;
-            }
-            double pr = wr, pi_ = wi;
-            wr = pr * zr - pi_ * zi;
-            wi = pr * zi + pi_ * zr;
-            if (wr * dy - wi * dx <= 0.0) return n;
-            double cs = wr * dx + wi * dy;
+            if (wr * dy - wi * dx <= 0.0) return n; /* err <= mt: no longer at the rate limit */
+            double cs = wr * dx + wi * dy;         /* D cos(err - turn) */
             if (cs <= 0.0) {
-                if (pr * dy - pi_ * dx < 0.0) return n;
-                if (v0 + (double)n * inc - dv < 0.0) return n;
+                if (acc) return n; /* wraps, or want = 0 < v + dv */
+                if (pr * dy - pi_ * dx < 0.0) return n; /* err beyond pi: wrapped */
+                if (v0 + (double)n * inc - dv < 0.0) return n; /* want = 0 */
                 continue;
             }
             double dist = sqrt(d2);
             double want = sqrt(ee2 + a2 * dist);
             if (want > cruise) want = cruise;
-            if (v0 + (double)n * inc - dv < want * (cs / dist)) return n;
+            if (acc ? v0 + (double)n * inc + dv > want * (cs / dist)
+                    : v0 + (double)n * inc - dv < want * (cs / dist))
+                return n;
         }
         return n;
     }
