@@ -212,8 +212,29 @@ def unpack(rev: str, dest: Path) -> Path:
                              capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
     # the package reaches missions/ and sitl/ through symlinks, which git archive keeps
+    build_extensions(dest)
     compile_bytecode(dest)
     return dest
+
+
+def build_extensions(tree: Path) -> None:
+    """Build the revision's compiled extensions (the schedule kernel, where it has one) in
+    place, as `pip install` builds them from pyproject.toml's [tool.setuptools.ext-modules]:
+    a `git archive` holds their sources only."""
+    import tomllib
+
+    cfg = tomllib.loads((tree / "pyproject.toml").read_text())
+    mods = cfg.get("tool", {}).get("setuptools", {}).get("ext-modules", [])
+    if not mods:
+        return
+    spec = [(m["name"], [str(tree / f) for f in m["sources"]], m.get("extra-compile-args", []))
+            for m in mods]
+    with tempfile.TemporaryDirectory() as tmp:  # not in the tree: its pyproject is not read
+        code = ("from setuptools import Extension, setup; "
+                f"setup(name='bench-build', ext_modules=[Extension(n, s, extra_compile_args=a) "
+                f"for n, s, a in {spec!r}], script_args=['-q', 'build_ext', '--build-lib', "
+                f"{str(tree)!r}, '--build-temp', {tmp!r}])")
+        subprocess.run([sys.executable, "-c", code], cwd=tmp, check=True, capture_output=True)
 
 
 def compile_bytecode(tree: Path) -> None:
