@@ -20,11 +20,12 @@ import math
 from ..chaos import NEWEST_KEY_VERSION
 from ..errors import InfeasibleMissionError
 from ..mission.frame import LocalFrame
-from ..sim.closed_form import PiecewiseTrack, schedule_rover
+from ..mission.items import home_item
+from ..sim.closed_form import PiecewiseTrack, schedule_rover_fields
 from ..sim.simulate import Track, simulate_items
-from ..sim.targets import targets_from_items
+from ..sim.targets import target_fields
 from .parameters import vehicle_limits
-from .planned import PlannedMission, uploaded_items
+from .planned import PlannedMission, mission_items, uploaded_items
 
 #: Physics step of the kinematic schedule; the SITL runs the same step.
 KINEMATIC_DT_S = 0.02
@@ -36,19 +37,22 @@ def kinematic_track(planned: PlannedMission,
     the schedule a real vehicle with these limits keeps."""
     p = planned.geo.params
     limits = vehicle_limits(p)
-    items = uploaded_items(planned)
     frame = LocalFrame(*planned.home_lonlat)
     tmax_s = 20.0 * planned.plan.duration_s + 600.0
     track: Track | PiecewiseTrack | None = None
     if key_version >= 3:
-        track = schedule_rover(
-            targets_from_items(items, frame), limits, KINEMATIC_DT_S,
+        # the items as uploaded (``uploaded_items``: home as item 0, the rest renumbered
+        # from 1), without building the renumbered copies: seq is the index
+        items, _ = mission_items(planned)
+        track = schedule_rover_fields(
+            target_fields([home_item(planned.home_lonlat, 0.0), *items], frame, renumber=True),
+            limits, KINEMATIC_DT_S,
             acceptance_radius_m=p.acceptance_radius_m, cruise_speed_mps=planned.plan.speed_mps,
             max_steps=int(math.ceil(tmax_s / KINEMATIC_DT_S)),
         )
     if track is None:
         track = simulate_items(
-            items,
+            uploaded_items(planned),
             limits,
             KINEMATIC_DT_S,
             frame=frame,

@@ -85,32 +85,53 @@ def schedule_rover(targets: Sequence[Target], limits: VehicleLimits, dt_s: float
         return None
     targets = list(targets)
     if _kernel is not None:
-        return _fly_compiled(targets, limits, dt_s, acceptance_radius_m, cruise_speed_mps,
+        fields = [(t.seq, t.command, t.x, t.y, t.z, t.radius_m, t.hold_s, t.speed_mps)
+                  for t in targets]
+        return _fly_compiled(fields, limits, dt_s, acceptance_radius_m, cruise_speed_mps,
                              max_steps, start_seq)
     flight = _RoverFlight(limits, dt_s, acceptance_radius_m, cruise_speed_mps, max_steps)
     return flight.fly(targets, start_seq)
 
 
-def _fly_compiled(targets: list[Target], lim: VehicleLimits, dt_s: float, radius_m: float,
+def schedule_rover_fields(fields: Sequence[tuple], limits: VehicleLimits, dt_s: float, *,
+                          acceptance_radius_m: float, cruise_speed_mps: float | None,
+                          max_steps: int, start_seq: int = 1) -> PiecewiseTrack | None:
+    """``schedule_rover`` of the targets whose fields are ``fields`` (``Target``'s order, as
+    ``targets.target_fields`` gives them): the compiled kernel reads them as they are, no
+    Target built (a 12 km lap has 6,000)."""
+    if limits.kind == ROVER and _kernel is not None:
+        return _fly_compiled(fields, limits, dt_s, acceptance_radius_m, cruise_speed_mps,
+                             max_steps, start_seq)
+    return schedule_rover([Target(*f) for f in fields], limits, dt_s,
+                          acceptance_radius_m=acceptance_radius_m,
+                          cruise_speed_mps=cruise_speed_mps, max_steps=max_steps,
+                          start_seq=start_seq)
+
+
+def _fly_compiled(fields: Sequence[tuple], lim: VehicleLimits, dt_s: float, radius_m: float,
                   cruise_speed_mps: float | None, max_steps: int,
                   start_seq: int) -> PiecewiseTrack | None:
     """``_RoverFlight.fly`` by the compiled kernel (sim/_rover_kernel.c): the same track,
-    every float bit for bit (tests/test_closed_form.py)."""
-    n = len(targets)
-    codes = np.empty(n, dtype=np.int8)
-    tx, ty, tr, ts = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    for i, t in enumerate(targets):
-        tx[i], ty[i], tr[i], ts[i] = t.x, t.y, t.radius_m, t.speed_mps
-        if t.command == MAV_CMD_DO_CHANGE_SPEED:
-            codes[i] = _T_SPEED
-        elif t.command == MAV_CMD_NAV_WAYPOINT and t.has_xy:
-            codes[i] = _T_HOLD if t.hold_s > 0.0 else _T_WAYPOINT
-        else:
-            codes[i] = _T_OTHER
+    every float bit for bit (tests/test_closed_form.py). ``fields``: each target's seq,
+    command, x, y, z, radius_m, hold_s, speed_mps (Target's first eight, in order)."""
+    n = len(fields)
+    if n:
+        cols = list(zip(*fields))
+        seq = cols[0]
+        cmd = np.array(cols[1], dtype=np.int64)
+        tx, ty, tr, hold, ts = (np.array(cols[c], dtype=np.float64) for c in (2, 3, 5, 6, 7))
+    else:
+        seq, cmd = (), np.zeros(0, dtype=np.int64)
+        tx = ty = tr = hold = ts = np.zeros(0)
+    # the kernel's code of each target: what _RoverFlight.fly and turn_speed ask of it
+    waypoint = (cmd == MAV_CMD_NAV_WAYPOINT) & ~(np.isnan(tx) | np.isnan(ty))
+    codes = np.full(n, _T_OTHER, dtype=np.int8)
+    codes[waypoint] = np.where(hold[waypoint] > 0.0, _T_HOLD, _T_WAYPOINT)
+    codes[cmd == MAV_CMD_DO_CHANGE_SPEED] = _T_SPEED
     vmax = lim.max_speed_mps
     mt = math.radians(lim.max_yaw_rate_dps) * dt_s
     zl, zr = cmath.exp(1j * mt), cmath.exp(-1j * mt)
-    assert _kernel is not None  # schedule_rover calls this only with the kernel built
+    assert _kernel is not None  # called only with the kernel built
     out = _kernel.fly(codes, tx, ty, tr, ts, float(dt_s), lim.max_accel_mps2, mt, vmax,
                       float(radius_m), min(vmax, cruise_speed_mps or vmax), int(max_steps),
                       zl.real, zl.imag, zr.real, zr.imag, int(start_seq), math.hypot,
@@ -119,7 +140,7 @@ def _fly_compiled(targets: list[Target], lim: VehicleLimits, dt_s: float, radius
         return None
     k, finished, ev_i, ev_k, k0, kind, pi, px, py, line, arc = out
     dt = float(dt_s)
-    events = tuple(ReachedEvent(targets[i].seq, j * dt, "reached")
+    events = tuple(ReachedEvent(seq[i], j * dt, "reached")
                    for i, j in zip(np.frombuffer(ev_i, np.int64).tolist(),
                                    np.frombuffer(ev_k, np.int64).tolist()))
     return PiecewiseTrack(

@@ -47,10 +47,19 @@ class Target:
 def targets_from_items(items: Sequence[MissionItem], frame,
                        home_alt_m: float = 0.0) -> list[Target]:
     """Resolve mission items to ENU targets around ``frame`` (a LocalFrame at home)."""
+    return [Target(*f) for f in target_fields(items, frame, home_alt_m)]
+
+
+def target_fields(items: Sequence[MissionItem], frame, home_alt_m: float = 0.0, *,
+                  renumber: bool = False) -> list[tuple]:
+    """``targets_from_items`` as tuples of the Target fields, in their order, without the
+    objects (building 6,000 frozen dataclasses was most of the conversion of a 12 km lap);
+    ``renumber``: seq is the item's index (the items as ``mission.items.renumber`` numbers
+    them from 0)."""
     lat = np.array([it.x / 1e7 for it in items], dtype=float)
     lon = np.array([it.y / 1e7 for it in items], dtype=float)
     e, n = frame.to_enu(lon, lat) if len(items) else (np.zeros(0), np.zeros(0))
-    out = []
+    out: list[tuple] = []
     for i, it in enumerate(items):
         x = y = z = math.nan
         if xy_is_latlon(it.frame, it.command) and not (it.x == 0 and it.y == 0):
@@ -67,7 +76,8 @@ def targets_from_items(items: Sequence[MissionItem], frame,
             radius = max(0.0, float(it.param2)) if math.isfinite(it.param2) else 0.0
         elif it.command == MAV_CMD_DO_CHANGE_SPEED:
             speed = float(it.param2) if math.isfinite(it.param2) else 0.0
-        out.append(Target(it.seq, it.command, x, y, z, radius, hold, speed, jump, repeat))
+        out.append((i if renumber else it.seq, it.command, x, y, z, radius, hold, speed, jump,
+                    repeat))
     return out
 
 
