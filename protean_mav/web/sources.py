@@ -15,13 +15,17 @@ from pathlib import Path
 
 from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
+from ..fleet.checks import check_fleet_folder
+from ..fleet.plan import fleet_timetable, schedules_xy
 from ..formats.mission_source import load_mission_source
 from ..mission.start_time import MissionStart, read_start
 from ..planning.key import load_key
-from ..planning.key_binding import key_mismatch, planned_from_key
+from ..planning.key_binding import key_mismatch, key_mission, planned_from_key
+from ..planning.parameters import closed_route
+from ..planning.plan_mission import localized_for_plan
 from ..planning.planned import PlannedMission
 from ..planning.replay import Replay
-from .fleet_view import RouteWatch
+from .fleet_view import SENSOR_RANGE_M, RouteWatch
 
 __all__ = ["LoadedFleet", "LoadedMission", "load_fleet", "load_mission"]
 
@@ -90,13 +94,6 @@ def load_fleet(fleet_file: str | Path, key_path: str | Path | None,
     (default: fleet.key beside it; protean_mav.fleet.checks), each vehicle's mission from
     its key (as ``load_mission``), and the fleet timetable recomputed from those plans
     (protean_mav.fleet.plan.fleet_timetable: the planner's, from the recorded offsets)."""
-    from ..fleet.checks import check_fleet_folder
-    from ..fleet.plan import fleet_timetable, schedules_xy
-    from ..planning.key_binding import key_mission
-    from ..planning.parameters import closed_route
-    from ..planning.plan_mission import localized_for_plan
-    from .fleet_view import SENSOR_RANGE_M, RouteWatch
-
     fleet_file = Path(fleet_file)
     doc, fkey = check_fleet_folder(fleet_file, Path(key_path) if key_path is not None
                                    else fleet_file.parent / "fleet.key", unlock)
