@@ -87,6 +87,8 @@ SOURCES = ("catmap", "keyed")
 #: The newest key-format version (protean_mav.planning.key.VERSION); an entropy source made
 #: without a key follows its recipe.
 NEWEST_KEY_VERSION = 3
+#: The key-format version of a keyed key with keyed timing (protean_mav.planning.key).
+KEYED_TIMING_VERSION = 5
 
 #: Bytes of secret of a keyed source (256 bits from the OS CSPRNG).
 KEYED_SECRET_BYTES = 32
@@ -223,11 +225,18 @@ class KeyedSource:
 
     name = "keyed"
 
-    def __init__(self, secret: bytes, key_version: int = NEWEST_KEY_VERSION):
+    def __init__(self, secret: bytes, key_version: int = NEWEST_KEY_VERSION,
+                 timing: tuple[float, int] | None = None):
         _check_secret(secret)
         self.secret = secret
-        # 4: an endless patrol's key (planning.key), drawing version 3's points
-        self.key_version = _check_key_version(key_version, (2, 3, 4))
+        # 4: an endless patrol's key (planning.key), drawing version 3's points;
+        # 5: keyed timing (planning.keyed_timing), version 3's points and schedule recipe
+        self.key_version = _check_key_version(key_version, (2, 3, 4, KEYED_TIMING_VERSION))
+        if (timing is not None) != (self.key_version == KEYED_TIMING_VERSION):
+            raise MissionInputError(f"keyed timing is key-format version {KEYED_TIMING_VERSION}, "
+                                    "and only it")
+        #: (spread, group) of keyed timing, or None: the plan's one speed
+        self.timing = None if timing is None else (float(timing[0]), int(timing[1]))
 
     def __repr__(self) -> str:  # never show the secret
         return "KeyedSource(...)"

@@ -126,15 +126,38 @@ GOLDEN_V3_KEYED = {
 }
 
 
-def keyed_vectors(name: str, version: int = 2) -> dict:
+def keyed_vectors(name: str, version: int = 2, timing=None) -> dict:
     """The pinned quantities of the keyed source on one bundled mission."""
-    key = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET, version=version)
+    key = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET, version=version,
+                     timing=timing)
     planned = plan_new_mission(load_mission(MISSIONS / f"{name}.geojson"), source=key.entropy())
     got = {k: hashlib.sha256(v.encode()).hexdigest()[:16] for k, v in render_outputs(planned).items()}
     path = np.ascontiguousarray(planned.plan.path, dtype="<f8").tobytes()
     got["path_sha256"] = hashlib.sha256(path).hexdigest()[:16]
     got["fingerprint"] = bind_key(key, planned)[0].fingerprint()
+    if planned.segment_speeds_mps is not None:
+        sp = np.ascontiguousarray(planned.segment_speeds_mps, dtype="<f8").tobytes()
+        got["speeds_sha256"] = hashlib.sha256(sp).hexdigest()[:16]
     return got
+
+
+# Version 5 (issue 21): keyed timing (spread 0.4, group 4). The waypoints are version 3's
+# (path_sha256 as in GOLDEN_V3_KEYED); the speeds (speeds_sha256: SHA-256 of the per-segment
+# speeds as little-endian float64), the DO_CHANGE_SPEED items between the waypoints, the
+# schedule and the key's "timing" are new.
+GOLDEN_V5_KEYED = {
+    "campus_patrol": {"mission.plan": "9ce3f6652aa8e63c", "mission.waypoints": "7dde046349b4b712",
+                      "path.geojson": "fe683469b01a3e4a", "path_sha256": "af2bc6f8f8cbac3d",
+                      "fingerprint": "ae15-5d3d-cecd", "speeds_sha256": "1dbe06ebdfef9b5a"},
+    "case2_square": {"mission.plan": "a76932f2bd9c9bbf", "mission.waypoints": "ff311e97212ceecf",
+                     "path.geojson": "450404c38c8d9836", "path_sha256": "8a8343d6e89c1e99",
+                     "fingerprint": "a522-b37c-63a9", "speeds_sha256": "7cf880bc8d19ffb8"},
+}
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN_V5_KEYED))
+def test_version_5_keyed_timing_outputs_are_pinned(name):
+    assert keyed_vectors(name, 5, (0.4, 4)) == GOLDEN_V5_KEYED[name]
 
 
 def test_key_format_version_is_the_one_pinned():

@@ -1,18 +1,26 @@
-"""Keyed timing (planning/keyed_timing.py, issue 21's counter-measure prototype): the lap
-time is unchanged, the speeds come from the key alone and stay within the spread, and a
-flown assessment follows them."""
+"""Keyed timing (planning/keyed_timing.py, issue 21's counter-measure, key-format version
+5): the lap time is unchanged, the speeds come from the key alone and stay within the spread
+and the cruise limit, and a version 5 key plans, writes its speed items and replays from the
+key alone (the golden vectors: tests/test_golden.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from cli_helpers import MISSIONS
+from cli_helpers import MISSIONS, run_cli
 
 from protean_mav.chaos import KeyedSource
 from protean_mav.mission.geojson import load_mission
 from protean_mav.planning import keyed_timing
 from protean_mav.planning.plan_mission import plan_geo_mission
+from protean_mav.mission.item_builder import patrol_layout
+from protean_mav.mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
+from protean_mav.planning.key import TIMING_VERSION, load_key
+from protean_mav.planning.key_binding import key_mismatch, planned_from_key
+from protean_mav.planning.parameters import cruise_limit_mps
+from protean_mav.planning.planned import mission_items
 from protean_mav.planning.planner import ADDITIONAL
+from protean_mav.planning.replay import Replay
 
 SECRET = bytes(range(32))
 
@@ -47,3 +55,63 @@ def test_keyed_speeds_keep_each_lap_time_and_the_safe_legs(plan):
     assert 1.2 < ratio <= 1.25
     with pytest.raises(ValueError):
         keyed_timing.segment_speeds(plan, SECRET, 1.0, 4)
+
+
+def test_the_cap_keeps_every_speed_within_the_cruise_limit_and_the_lap_time(plan):
+    cap = 1.25  # less headroom than spread 0.4 needs: the fast groups are clipped
+    sp = keyed_timing.segment_speeds(plan, SECRET, 0.4, 4, cap)
+    assert sp.max() <= plan.speed_mps * cap * (1 + 1e-12)
+    assert np.count_nonzero(np.isclose(sp, plan.speed_mps * cap)) > 4  # clipped groups
+    timed = keyed_timing.retimed(plan, sp)
+    for L in range(plan.laps):  # never slower than planned, and as fast to 1e-6 s
+        end = np.flatnonzero(plan.lap == L)[-1]
+        assert timed.t_s[end] == pytest.approx(plan.t_s[end], abs=1e-6)
+    with pytest.raises(Exception, match="headroom"):
+        keyed_timing.segment_speeds(plan, SECRET, 0.4, 4, 1.0)
+
+
+def test_speed_items_between_waypoints_keep_the_layout_one_answer():
+    lay = patrol_layout("rover", 6, speed_before=(2, 3, 5))
+    assert lay.items == 1 + 6 + 3
+    seqs = [lay.waypoint_seq(k) for k in range(6)]
+    assert seqs == [1, 2, 4, 6, 7, 9]
+    assert [lay.waypoint_index(s) for s in seqs] == list(range(6))
+    assert lay.waypoint_index(3) == 2 and lay.waypoint_index(8) == 5  # a speed item: the next
+    assert lay.waypoint_index(0) < 0 and lay.waypoint_index(10) >= 6
+    stored = lay.stored(home_is_item0=True)
+    assert [stored.waypoint_seq(k) for k in range(6)] == [s + 1 for s in seqs]
+
+
+def test_a_version_5_key_plans_writes_its_speeds_and_replays_from_the_key(tmp_path):
+    out = tmp_path / "kt"
+    proc = run_cli("plan", MISSIONS / "campus_patrol.geojson", "-o", out, "--laps", "1",
+                   "--keyed-timing", "0.4,4", "--json")
+    assert proc.returncode == 0, proc.stderr
+    key = load_key(out / "patrol.key")
+    assert key.version == TIMING_VERSION and key.timing == (0.4, 4) and key.source == "keyed"
+    planned = planned_from_key(key)  # what an ally recomputes
+    items, _ = mission_items(planned)
+    speeds = [it.param2 for it in items if it.command == MAV_CMD_DO_CHANGE_SPEED]
+    assert speeds[0] == pytest.approx(planned.plan.speed_mps)
+    assert speeds[1:] == [v for _, v in planned.speed_changes]
+    assert max(speeds) <= cruise_limit_mps(planned.geo.params) + 1e-9
+    wps = [i for i, it in enumerate(items) if it.command == MAV_CMD_NAV_WAYPOINT]
+    assert wps == [planned.layout.waypoint_seq(k) for k in range(len(planned.plan.path))]
+    assert 1.15 < len(items) / (len(wps) + 1) <= 1.25  # a quarter more items, at most
+    # the mission file is the key's, item for item (what upload --verify and watch check)
+    from protean_mav.formats.wpl import read_waypoints
+
+    _home, written = read_waypoints((out / "mission.waypoints").read_text())
+    assert key_mismatch(key, written) is None
+    # the schedule flies the speed items: the lap takes as long as the same points at one
+    # speed (version 3) to 1 %, and replay from the key gives the schedule's positions
+    today = plan_geo_mission(planned.geo, source=KeyedSource(key.keyed_secret))
+    assert np.array_equal(today.plan.path, planned.plan.path)
+    assert planned.waypoint_t_s[-1] == pytest.approx(today.waypoint_t_s[-1], rel=0.01)
+    replay = Replay.from_key(key)
+    t = planned.waypoint_t_s[[10, 40, 80]]
+    lat_lon = replay.positions(t)[:, :2]
+    assert np.allclose(lat_lon[:, ::-1], planned.lonlat[[10, 40, 80]], atol=1e-7)
+    again = run_cli("plan", MISSIONS / "campus_patrol.geojson", "-o", out, "--keyed-timing",
+                    "0.4,4")
+    assert again.returncode != 0 and "new keyed key" in again.stderr

@@ -24,9 +24,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import shapely
 
-from ..chaos import CatMapSource, KeyedSource
+from ..chaos import KEYED_TIMING_VERSION, CatMapSource, KeyedSource
 from ..planning import keyed_timing
-from ..planning.parameters import vehicle_limits
+from ..planning.parameters import cruise_limit_mps, vehicle_limits
 from ..planning.plan_mission import plan_geo_mission
 from ..planning.planner import ADDITIONAL
 from ..sim.fto import FtoNavigator
@@ -234,8 +234,10 @@ def _timed(shared, plan):
     _geo, sources, _seed, timing = shared
     if timing is None:
         return plan, None
-    speeds = keyed_timing.segment_speeds(plan, sources["keyed"].secret, *timing)
-    return keyed_timing.retimed(plan, speeds), speeds
+    timed = KeyedSource(sources["keyed"].secret, KEYED_TIMING_VERSION, timing)
+    # the planner option's own code (plan --keyed-timing), capped at the cruise limit
+    params = _planned(shared, "keyed").local.params
+    return keyed_timing.timed_plan(plan, timed, cruise_limit_mps(params))
 
 
 def make_target(shared, job: tuple[str, bool]):

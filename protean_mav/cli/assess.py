@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from .key_access import key_access_options
+from .options import parse_timing
 
 #: ``protean_mav.adversary.learned``'s defaults, repeated so that --help does not import
 #: numpy (tests/test_learned.py checks they agree).
@@ -27,7 +28,7 @@ Examples:
   protean-mav assess missions/campus_patrol.geojson --plot hits.png
   protean-mav assess missions/campus_patrol.geojson --exposure obstacles --method awg --method hybrid
   protean-mav assess missions/campus_patrol.geojson --train-keys 4     # + the learned predictor
-  protean-mav assess missions/campus_patrol.geojson --train-keys 4 --keyed-timing 0.5,2
+  protean-mav assess missions/campus_patrol.geojson --train-keys 4 --keyed-timing 0.4,4
 
 An observer sees the vehicle at --rate Hz with Gaussian noise --sigma over the last
 --history seconds, while it is inside a danger zone; the shooter aims for --aim seconds, then
@@ -72,9 +73,9 @@ See docs/adversary.md.""",
 @click.option("--train-shots", type=int, default=TRAIN_SHOTS, show_default=True,
               help="Training shots per training path.")
 @click.option("--keyed-timing", "timing", metavar="SPREAD,GROUP",
-              help="Fly the keyed AWG path with keyed timing (a counter-measure prototype, "
-                   "docs/adversary.md): speed x (1 +- SPREAD) per GROUP segments, lap time "
-                   "unchanged. Example: 0.5,2.")
+              help="Plan the keyed AWG path with keyed timing (the planner option of `plan "
+                   "--keyed-timing`, key-format version 5, docs/adversary.md): speed x (1 +- "
+                   "SPREAD) per GROUP segments, lap time unchanged. Example: 0.4,4.")
 @click.option("--laps", type=int, help="Override the mission's number of laps.")
 @click.option("--planned-only", is_flag=True, help="Skip the flown tracks (faster).")
 @click.option("--workers", type=int, help="Local worker processes (default: the CPUs).")
@@ -97,15 +98,7 @@ def command(target, key_path, sources, methods, shots, seed, flight_times, aim_s
     if train_keys < 0 or train_shots <= 0:
         raise MissionInputError(f"--train-keys must be >= 0 and --train-shots positive, got "
                                 f"{train_keys} and {train_shots}")
-    if timing is not None:
-        try:
-            spread_s, group_s = timing.split(",")
-            timing = (float(spread_s), int(group_s))
-        except ValueError:
-            raise MissionInputError(f"--keyed-timing must be SPREAD,GROUP like 0.5,2, got "
-                                    f"{timing!r}") from None
-        if not (0.0 <= timing[0] < 1.0 and timing[1] >= 1):
-            raise MissionInputError("--keyed-timing needs 0 <= SPREAD < 1 and GROUP >= 1")
+    timing = parse_timing(timing)  # the planner option's own check (plan --keyed-timing)
     if train_keys:
         from ..adversary.learned import require_sklearn
 

@@ -101,3 +101,20 @@ def limits_from(kw: dict):
         if value is not None:
             given[name] = value * scale
     return replace(DEFAULT_LIMITS, **given)
+
+
+def parse_timing(value: str | None) -> tuple[float, int] | None:
+    """``--keyed-timing SPREAD,GROUP`` as (spread, group); None when not given."""
+    if value is None:
+        return None
+    from ..errors import MissionInputError, ProteanError
+    from ..planning.key import check_timing
+
+    try:
+        a, b = value.split(",")
+        spread, group = float(a), int(b)
+        check_timing(spread, group)
+    except (ValueError, ProteanError):
+        raise MissionInputError(f"--keyed-timing must be SPREAD,GROUP with 0 < SPREAD < 1 and "
+                                f"a whole GROUP >= 1, like 0.4,4; got {value!r}") from None
+    return spread, group

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from .key_access import key_access_options
-from .options import limit_options, limits_from, mission_parameter_options
+from .options import limit_options, limits_from, mission_parameter_options, parse_timing
 from .plan_fleet import fleet_options, plan_fleet_files, take_fleet_options
 
 
@@ -25,6 +25,7 @@ Examples:
   protean-mav plan area.geojson -o out/a --max-accel 1.5 --max-yaw-rate 60 --speed-reserve 20
   protean-mav plan area.geojson -o out/a --passphrase   # the key encrypted (age scrypt)
   protean-mav plan missions/campus_patrol.geojson -o out/fleet --vehicles 3  # docs/fleet.md
+  protean-mav plan missions/campus_patrol.geojson -o out/kt --keyed-timing 0.4,4
 
 MISSION is GeoJSON, or (with `pip install 'protean-mav[gis]'`) a GeoPackage, Shapefile
 or KML file whose features carry a `role` attribute or sit in one layer per role.
@@ -62,12 +63,16 @@ they hold the future path.""",
               help="An endless patrol (flown with `protean-mav patrol`): the key records it, "
                    "every lap lasts t_max, laps without end; writes the key and "
                    "path.geojson (the first laps), no mission file.")
+@click.option("--keyed-timing", "keyed_timing_text", metavar="SPREAD,GROUP",
+              help="A new key with keyed timing (key-format version 5, docs/adversary.md): "
+                   "the zig-zag's speed drawn from the key too, one factor in 1 +- SPREAD "
+                   "per GROUP segments, each lap's time unchanged; e.g. 0.4,4.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @fleet_options
 @limit_options
 @key_access_options
 def command(mission, outdir, key_path, max_items, start_utc, source, passphrase, endless,
-            as_json, unlock, **overrides):
+            keyed_timing_text, as_json, unlock, **overrides):
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
     from dataclasses import replace
 
@@ -84,6 +89,7 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
     from ..planning.planned import item_count
 
     fleet = take_fleet_options(overrides)  # --vehicles, --system-ids, --min-separation
+    keyed_timing = parse_timing(keyed_timing_text)
     limits = limits_from(overrides)
     if max_items is not None:  # the vehicle's capacity, as told: a plan up to it is wanted
         limits = replace(limits, items=max(limits.items, max_items))
@@ -97,6 +103,9 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
     if overrides.get("speed_mps") is not None:
         params = replace(params, tmax_s=None)
     geo = replace(geo, params=validate_params(params.merged(overrides), "command line"))
+    if keyed_timing is not None and (fleet.wanted(geo) or endless):
+        raise MissionInputError("--keyed-timing is for one bounded patrol (not yet a fleet "
+                                "or --endless)")
     if fleet.wanted(geo):  # a fleet: protean_mav.cli.plan_fleet writes its files
         return plan_fleet_files(geo, path, outdir, key_path, fleet, start_utc=start_utc,
                                 source=source, passphrase=passphrase, endless=endless,
@@ -106,6 +115,9 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
     key_path = key_path or outdir / "patrol.key"
     creating = not key_path.exists()
     wanted = source or geo.params.source  # the command line over the file
+    if keyed_timing is not None and (not creating or wanted == "catmap"):
+        raise MissionInputError("--keyed-timing makes a new keyed key; an existing key keeps "
+                                "its own timing (drop --key, or --source catmap)")
     if endless and max_items is not None:
         raise MissionInputError("--max-items does not apply to --endless: `patrol` fits its "
                                 "ring to the vehicle's capacity (or --slots)")
@@ -122,7 +134,8 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
             if passphrase:  # asked before the planning, not after
                 seal = Protection(passphrase=unlock.new_passphrase(key_path))
             planned, key = plan_new_key(geo, start_utc or None,
-                                        source=wanted or DEFAULT_SOURCE, limits=limits)
+                                        source=wanted or DEFAULT_SOURCE, limits=limits,
+                                        timing=keyed_timing)
         else:
             kf = open_key(key_path, unlock)
             key, seal = kf.key, kf.protection  # a passphrase key is sealed again with its own
@@ -216,3 +229,4 @@ def _print_human(info: dict, out) -> None:
     ]
     lines += [f"wrote          {f}" for f in info["files"]]
     out.write("\n".join(lines) + "\n")
+

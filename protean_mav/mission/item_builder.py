@@ -4,6 +4,9 @@ The list built here is exactly what the autopilot should store, and the mission 
 (.plan, .waypoints) are written from it. Item shapes:
 
 * rover:  DO_CHANGE_SPEED, then one NAV_WAYPOINT per planned position;
+* with keyed timing (key-format version 5) a DO_CHANGE_SPEED also stands right before each
+  waypoint whose segment (from the waypoint before it) is flown at another speed than the
+  segment before: the follower runs it when it reaches it, between the two waypoints;
 * copter: NAV_TAKEOFF (at home, to the patrol altitude), DO_CHANGE_SPEED, the waypoints,
   NAV_RETURN_TO_LAUNCH.
 
@@ -68,14 +71,17 @@ def _lonlat_array(points, what: str) -> np.ndarray:
     return arr
 
 
-def patrol_layout(vehicle: str, waypoints: int, fence_items: int = 0) -> MissionLayout:
-    """Where the items ``build_mission_items`` makes sit (no home item: ``stored`` adds it)."""
+def patrol_layout(vehicle: str, waypoints: int, fence_items: int = 0,
+                  speed_before: Sequence[int] = ()) -> MissionLayout:
+    """Where the items ``build_mission_items`` makes sit (no home item: ``stored`` adds it);
+    ``speed_before``: the waypoints with a speed change right before them (keyed timing)."""
     copter = vehicle == "copter"
     first = 2 if copter else 1  # (NAV_TAKEOFF,) DO_CHANGE_SPEED
-    return MissionLayout(items=first + waypoints + (1 if copter else 0),
+    n = first + waypoints + len(speed_before)
+    return MissionLayout(items=n + (1 if copter else 0),
                          takeoff=0 if copter else None, speed=first - 1, first_waypoint=first,
-                         waypoints=waypoints, rtl=first + waypoints if copter else None,
-                         fence_items=fence_items)
+                         waypoints=waypoints, rtl=n if copter else None,
+                         fence_items=fence_items, speed_before=tuple(int(k) for k in speed_before))
 
 
 def build_mission_items(
@@ -87,11 +93,13 @@ def build_mission_items(
     acceptance_radius_m: float,
     home_lonlat: Sequence[float],
     frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    speed_changes: Sequence[tuple[int, float]] = (),
 ) -> list[MissionItem]:
     """Mission items (no home item) for the planned positions, sequence numbers from 0.
 
     ``frame`` is the altitude reference of every positioned item (relative to home unless a
-    mission asks for another)."""
+    mission asks for another). ``speed_changes``: (waypoint index k > 0, speed m/s), k
+    ascending: a DO_CHANGE_SPEED right before waypoint k (keyed timing)."""
     if vehicle not in VEHICLES:
         raise MissionInputError(f"vehicle must be one of {', '.join(VEHICLES)}, got {vehicle!r}")
     wps = _lonlat_array(waypoints_lonlat, "waypoints")
@@ -106,7 +114,11 @@ def build_mission_items(
         raise MissionInputError("a copter patrol needs altitude_m > 0 (take-off altitude)")
     (home,) = _lonlat_array([home_lonlat], "home")
 
-    layout = patrol_layout(vehicle, len(wps))
+    changes = [(int(k), _finite_pos("a keyed speed", v)) for k, v in speed_changes]
+    before = [k for k, _ in changes]
+    if before != sorted(set(before)) or any(not 0 < k < len(wps) for k in before):
+        raise ValueError("speed changes must stand before distinct waypoints 1..K-1, ascending")
+    layout = patrol_layout(vehicle, len(wps), speed_before=before)
     total = layout.stored(home_is_item0=True).items  # with the home item ArduPilot keeps
     if total > MAX_MISSION_ITEMS:
         raise InfeasibleMissionError(
@@ -129,11 +141,21 @@ def build_mission_items(
     lon_e7 = _deg_to_e7_array(((wps[:, 0] + 180.0) % 360.0) - 180.0)
     first = len(items)
     assert first == layout.first_waypoint
-    items.extend(
-        MissionItem(first + k, frame, MAV_CMD_NAV_WAYPOINT, 0, 1,
-                    0.0, accept, 0.0, 0.0, x, y, alt)
-        for k, (x, y) in enumerate(zip(lat_e7.tolist(), lon_e7.tolist()))
-    )
+    if not changes:
+        items.extend(
+            MissionItem(first + k, frame, MAV_CMD_NAV_WAYPOINT, 0, 1,
+                        0.0, accept, 0.0, 0.0, x, y, alt)
+            for k, (x, y) in enumerate(zip(lat_e7.tolist(), lon_e7.tolist()))
+        )
+    else:  # keyed timing: the waypoints with their speed items between them
+        speed_at = dict(changes)
+        for k, (x, y) in enumerate(zip(lat_e7.tolist(), lon_e7.tolist())):
+            if k in speed_at:
+                add(frame=MAV_FRAME_MISSION, command=MAV_CMD_DO_CHANGE_SPEED,
+                    param1=SPEED_TYPE_GROUND, param2=speed_at[k], param3=-1.0, param4=0.0)
+            items.append(MissionItem(len(items), frame, MAV_CMD_NAV_WAYPOINT, 0, 1,
+                                     0.0, accept, 0.0, 0.0, x, y, alt))
+        assert len(items) == first + len(wps) + len(changes)
     if layout.rtl is not None:
         add(frame=MAV_FRAME_MISSION, command=MAV_CMD_NAV_RETURN_TO_LAUNCH)
     return items

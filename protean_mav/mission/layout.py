@@ -16,6 +16,7 @@ asks the layout instead of working the rule out again:
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TypeVar
@@ -33,6 +34,9 @@ class MissionLayout:
     speed: int | None = None  # the DO_CHANGE_SPEED that sets the patrol speed
     first_waypoint: int | None = None  # the first patrol waypoint (None: not planned here)
     waypoints: int = 0  # patrol waypoints, one after the other from first_waypoint
+    # keyed timing (key-format version 5): the patrol waypoints (0-based, ascending) that
+    # have a DO_CHANGE_SPEED item right before them; empty for every other mission
+    speed_before: tuple[int, ...] = ()
     rtl: int | None = None  # a copter's closing NAV_RETURN_TO_LAUNCH
     fence_items: int = 0  # items of the fence plan (mission type FENCE, stored apart)
 
@@ -65,13 +69,25 @@ class MissionLayout:
         return self.items - 1
 
     def waypoint_index(self, seq: int) -> int:
-        """The patrol waypoint (0-based index into the planned path) that item ``seq`` is;
-        negative before the first one, ``waypoints`` or more after the last."""
-        return seq - self._first_waypoint()
+        """The patrol waypoint (0-based index into the planned path) that item ``seq`` is
+        (a speed item between waypoints counts as the waypoint after it); negative before
+        the first one, ``waypoints`` or more after the last."""
+        off = seq - self._first_waypoint()
+        if not self.speed_before or off < 0:
+            return off
+        # the first waypoint at or after item seq (waypoint_seq is strictly increasing)
+        lo, hi = max(0, off - len(self.speed_before)), off
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if self.waypoint_seq(mid) >= seq:
+                hi = mid
+            else:
+                lo = mid + 1
+        return lo
 
     def waypoint_seq(self, index: int) -> int:
         """The item that is patrol waypoint ``index`` (0-based)."""
-        return self._first_waypoint() + index
+        return self._first_waypoint() + index + bisect_right(self.speed_before, index)
 
     def _first_waypoint(self) -> int:
         if self.first_waypoint is None:

@@ -36,6 +36,13 @@ tests/test_key_compat.py):
   speed (a wrong position, silently), refuses the key instead. A bounded key's version and
   waypoints do not change.
 
+- version 5: *keyed timing* (``"timing": {"kind": "keyed", "spread": S, "group": G}``,
+  ``MissionKey.timing``): version 3's points and schedule recipe, and the zig-zag's speed
+  drawn from the key too, one factor per group of G segments within 1 +- S
+  (protean_mav.planning.keyed_timing), flown as one DO_CHANGE_SPEED item per change. Only
+  such keys are version 5, so that an older release refuses one instead of replaying it at
+  one speed (a wrong position, silently).
+
 A key is saved in the version it was read in (a version 1 key byte for byte as before, so
 that older protean-mav releases keep reading it); new keys are version 3.
 
@@ -61,6 +68,7 @@ from pathlib import Path
 
 from ..chaos import (
     KEYED_SECRET_BYTES,
+    KEYED_TIMING_VERSION,
     MIN_DYADIC_DEPTH,
     NEWEST_KEY_VERSION,
     SOURCES,
@@ -76,7 +84,10 @@ from ..mission.start_time import parse_utc
 
 FORMAT = "protean-mav-key"
 VERSION = NEWEST_KEY_VERSION  # the newest format; this release writes new keys in it
-READABLE_VERSIONS = (1, 2, 3, 4)
+READABLE_VERSIONS = (1, 2, 3, 4, KEYED_TIMING_VERSION)
+
+#: The key-format version of keyed timing (see the module docstring).
+TIMING_VERSION = KEYED_TIMING_VERSION
 
 #: The key-format version of an endless patrol's key (see the module docstring).
 ENDLESS_VERSION = 4
@@ -96,6 +107,7 @@ class MissionKey:
     keyed_secret: bytes | None = field(default=None, repr=False)  # 32 bytes (source "keyed")
     version: int = VERSION  # key-format version: the recipe (module docstring)
     endless: bool = False  # an endless patrol (version 4): laps without end, one per t_max
+    timing: tuple[float, int] | None = None  # keyed timing (spread, group): version 5 only
 
     def __post_init__(self):
         if self.source not in SOURCES:
@@ -109,6 +121,12 @@ class MissionKey:
                                "and only it")
         if self.endless and self.source != "keyed":
             raise ProteanError(endless_refusal(self))
+        if (self.timing is not None) != (self.version == TIMING_VERSION):
+            raise ProteanError(f"keyed timing is key-format version {TIMING_VERSION}, and only it")
+        if self.timing is not None:
+            if self.source != "keyed":
+                raise ProteanError("keyed timing needs a keyed key")
+            check_timing(*self.timing)
 
     def __repr__(self) -> str:  # never show the secret
         return (f"MissionKey(source={self.source!r}, fingerprint={self.fingerprint()!r}, "
@@ -119,7 +137,8 @@ class MissionKey:
     def entropy(self):
         """The entropy source this key's secret drives (protean_mav.chaos)."""
         if self.source == "keyed":
-            return KeyedSource(self._keyed_secret(), key_version=self.version)
+            return KeyedSource(self._keyed_secret(), key_version=self.version,
+                               timing=self.timing)
         return CatMapSource(self.x0, self.y0, key_version=self.version)
 
     def _keyed_secret(self) -> bytes:
@@ -140,6 +159,9 @@ class MissionKey:
             doc["source"] = self.source
         if self.endless:
             doc["patrol"] = "endless"
+        if self.timing is not None:
+            doc["timing"] = {"kind": "keyed", "spread": float(self.timing[0]),
+                             "group": int(self.timing[1])}
         return json.dumps(doc, sort_keys=True, indent=1, allow_nan=False) + "\n"
 
     def fingerprint(self) -> str:
@@ -175,7 +197,20 @@ def endless_refusal(key: MissionKey) -> str | None:
     if key.version < 3:
         return (f"a version {key.version} keyed key draws one HMAC per point and has no "
                 "endless timetable; plan the patrol with a new key")
+    if key.timing is not None:
+        return ("an endless patrol has no keyed timing yet (its laps are flown at one speed "
+                "each); plan it with a key made without --keyed-timing")
     return None
+
+
+def check_timing(spread: float, group: int) -> None:
+    """Keyed timing's parameters: 0 < spread < 1 (the speed factor's half-width) and a
+    whole group >= 1 of zig-zag segments per factor; a ProteanError otherwise."""
+    if isinstance(spread, bool) or not isinstance(spread, (int, float)) or \
+            not (0.0 < float(spread) < 1.0):
+        raise ProteanError(f"keyed timing needs 0 < spread < 1, got {spread!r}")
+    if isinstance(group, bool) or not isinstance(group, int) or group < 1:
+        raise ProteanError(f"keyed timing needs a whole group >= 1, got {group!r}")
 
 
 def mission_digest(mission: dict) -> str:
@@ -191,11 +226,17 @@ def _random_unit() -> float:
             return v
 
 
-def new_key(source: str = DEFAULT_SOURCE) -> MissionKey:
-    """A fresh unbound key of ``source`` from the operating system's CSPRNG."""
+def new_key(source: str = DEFAULT_SOURCE,
+            timing: tuple[float, int] | None = None) -> MissionKey:
+    """A fresh unbound key of ``source`` from the operating system's CSPRNG; ``timing``
+    (spread, group): keyed timing, a version 5 key (keyed only)."""
+    if timing is not None and source != "keyed":
+        raise ProteanError("keyed timing needs the keyed source")
     if source == "keyed":
         return MissionKey(x0=None, y0=None, source="keyed",
-                          keyed_secret=secrets.token_bytes(KEYED_SECRET_BYTES))
+                          keyed_secret=secrets.token_bytes(KEYED_SECRET_BYTES),
+                          timing=None if timing is None else (float(timing[0]), int(timing[1])),
+                          version=TIMING_VERSION if timing is not None else VERSION)
     if source != "catmap":
         raise ProteanError(f"unknown entropy source {source!r}; choose {' or '.join(SOURCES)}")
     return MissionKey(x0=_random_unit(), y0=_random_unit())
@@ -308,15 +349,34 @@ def parse_key(raw: bytes, p: Path) -> MissionKey:
         except ProteanError:
             raise KeyFileError(f"{p}: the secret is not a usable cat-map state") from None
     mission, start = mission_and_start(doc, p)
-    patrol = doc.get("patrol", "bounded" if version < ENDLESS_VERSION else None)
+    patrol = doc.get("patrol", "bounded" if version != ENDLESS_VERSION else None)
     if (patrol == "endless") != (version == ENDLESS_VERSION) or patrol not in ("bounded",
                                                                               "endless"):
         raise KeyFileError(f"{p}: the patrol kind {patrol!r} does not fit a version "
                            f"{version} key")
     if patrol == "endless" and source != "keyed":
         raise KeyFileError(f"{p}: an endless patrol's key must be keyed")
+    timing = _timing_of(doc, version, source, p)
     return MissionKey(x0=x0, y0=y0, mission=mission, start_utc=start, source=source,
-                      keyed_secret=keyed_secret, version=version, endless=patrol == "endless")
+                      keyed_secret=keyed_secret, version=version, endless=patrol == "endless",
+                      timing=timing)
+
+
+def _timing_of(doc: dict, version: int, source: str, p: Path) -> tuple[float, int] | None:
+    """A key document's keyed timing (version 5), checked; None for the other versions."""
+    t = doc.get("timing")
+    if version != TIMING_VERSION:
+        if t is not None:
+            raise KeyFileError(f"{p}: a version {version} key has no keyed timing")
+        return None
+    if source != "keyed" or not isinstance(t, dict) or t.get("kind") != "keyed":
+        raise KeyFileError(f"{p}: a version {TIMING_VERSION} key needs its keyed timing")
+    spread, group = t.get("spread"), t.get("group")
+    try:
+        check_timing(spread, group)  # type: ignore[arg-type]
+    except ProteanError as exc:
+        raise KeyFileError(f"{p}: {exc}") from None
+    return float(spread), int(group)  # type: ignore[arg-type]
 
 
 def mission_and_start(doc: dict, p: Path) -> tuple[dict | None, str | None]:

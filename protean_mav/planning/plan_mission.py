@@ -20,6 +20,7 @@ from ..errors import InfeasibleMissionError, KeyDoesNotFitError, MissionInputErr
 from ..mission.geojson import localize
 from ..mission.limits import DEFAULT_LIMITS, Limits
 from ..mission.spec import GeoMission, LocalMission, MissionParams
+from . import keyed_timing
 from .key import DEFAULT_SOURCE, MissionKey, new_key
 from .parameters import (
     closed_route,
@@ -151,6 +152,9 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
             _alpha_does_not_fit(local, tmax_s, source, alpha_m, plan.speed_mps, alpha_max())
         selected = False
 
+    speeds = None
+    if getattr(source, "timing", None) is not None:  # key-format version 5: keyed timing
+        plan, speeds = keyed_timing.timed_plan(plan, source, cruise_max)
     resolved = replace(p, alpha_m=alpha_m, tmax_s=tmax_s, speed_mps=None)
     geo = replace(geo, params=resolved)
     local = replace(local, params=resolved)
@@ -164,6 +168,7 @@ def plan_geo_mission(geo: GeoMission, x0: float | None = None, y0: float | None 
         altitude_m=resolved.altitude_or_default_m,
         alpha_selected=selected,
         alpha_max_m=alpha_max_m,
+        segment_speeds_mps=speeds,
     )
     if check is not None:
         check(planned)
@@ -263,7 +268,8 @@ def _alpha_does_not_fit(local: LocalMission, tmax_s: float, source,
 
 
 def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 8,
-                 source: str = DEFAULT_SOURCE, limits: Limits = DEFAULT_LIMITS
+                 source: str = DEFAULT_SOURCE, limits: Limits = DEFAULT_LIMITS,
+                 timing: tuple[float, int] | None = None
                  ) -> tuple[PlannedMission, MissionKey]:
     """Plan ``geo`` with a fresh key of entropy ``source`` from the CSPRNG
     (``key.new_key``), drawing again while
@@ -274,11 +280,12 @@ def plan_new_key(geo: GeoMission, start_utc: str | None = None, attempts: int = 
     twice the acceptance radius (``check_acceptance_radius``; about 1 keyed key in 40 on the
     bundled campus patrol at 0.8 m). Rejecting such keys tells an adversary only that the
     vehicle can fly its mission, which its top speed and t_max already say. ``attempts``
-    bounds the draws (a miss has probability about 1/30 per draw on case study 1)."""
+    bounds the draws (a miss has probability about 1/30 per draw on case study 1).
+    ``timing`` (spread, group): keyed timing, a version 5 key (``keyed_timing``)."""
     if attempts < 1:
         raise ValueError("attempts must be >= 1")
     for k in range(attempts):
-        key = new_key(source).with_start(start_utc)
+        key = new_key(source, timing).with_start(start_utc)
         try:
             return plan_new_mission(geo, source=key.entropy(), limits=limits), key
         except KeyDoesNotFitError:

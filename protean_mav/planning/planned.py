@@ -34,6 +34,19 @@ class PlannedMission:
     alpha_max_m: float | None  # estimate, when the vehicle's max speed is known
     # the mission flown with the vehicle's limits (stepped, or per segment: key version 3)
     track: Track | PiecewiseTrack | None = None
+    # keyed timing (key-format version 5): the speed of every segment of plan.path, whose
+    # t_s it gives; None: the whole patrol at plan.speed_mps
+    segment_speeds_mps: np.ndarray | None = None
+
+    @property
+    def speed_changes(self) -> list[tuple[int, float]]:
+        """(waypoint k, speed m/s) of every DO_CHANGE_SPEED between waypoints: where the
+        segment into waypoint k has another speed than the one before (keyed timing)."""
+        sp = self.segment_speeds_mps
+        if sp is None:
+            return []
+        prev = np.concatenate([[self.plan.speed_mps], sp[:-1]])
+        return [(k + 1, float(sp[k])) for k in np.flatnonzero(sp != prev).tolist()]
 
     @property
     def home_lonlat(self) -> tuple[float, float]:
@@ -44,7 +57,8 @@ class PlannedMission:
         """Where home (when stored), the take-off, the speed item, the patrol waypoints and
         the closing RTL sit in this mission's items, and how many fence items it has."""
         return patrol_layout(self.geo.params.vehicle, len(self.plan.path),
-                             fence_items=len(fence_items(self)))
+                             fence_items=len(fence_items(self)),
+                             speed_before=[k for k, _ in self.speed_changes])
 
     @property
     def waypoint_t_s(self) -> np.ndarray:
@@ -72,6 +86,7 @@ def mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[Miss
         speed_mps=planned.plan.speed_mps,
         acceptance_radius_m=p.acceptance_radius_m,
         home_lonlat=planned.home_lonlat,
+        speed_changes=planned.speed_changes,
     )
     return items, fence_items(planned)
 
