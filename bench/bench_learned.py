@@ -3,17 +3,20 @@
 1. Training + 10,000 shots per path: `protean-mav assess MISSION --train-keys 4 --shots 10000
    --flight-time 1` on every path (whole command, cold start; wall time, CPU and the peak
    RSS of the command and its worker processes).
-2. Keyed timing (the counter-measure prototype of planning/keyed_timing.py): the keyed AWG
-   path, planned and flown, with the learned predictor, for each (spread, group) option:
-   the best of all six predictors, "knows the route" and the learned one, the required
-   speed (the fastest keyed segment) against the cruise limit (top speed less the reserve),
-   items per lap and MAE / MAA (the path is the same for every option; only its timing
-   changes). On the campus patrol (shots in the danger zone), the large-obstacle scene
-   (shots near the obstacles) and case 2's square (sharp 90-degree corners).
+2. Keyed timing (the planner option of planning/keyed_timing.py, key-format version 5): the
+   keyed AWG path, planned and flown, with the learned predictor, for each (spread, group)
+   option: the best of all six predictors, "knows the route" and the learned one, the
+   required speed (the fastest keyed segment, capped at the cruise limit: top speed less
+   the reserve), items per lap (every DO_CHANGE_SPEED the option's mission carries) and
+   MAE / MAA (the path is the same for every option; only its timing changes). On the
+   campus patrol (shots in the danger zone), the large-obstacle scene (shots near the
+   obstacles) and case 2's square (sharp 90-degree corners, shots everywhere).
 
 Run: `flock /work/heavy.lock python -m bench.bench_learned [--quick] [--part training|options]`
 (prints Markdown for BENCHMARKS.md and docs/adversary.md; the raw JSON goes to
-docs/adversary_learned_PART.json). The hit rates do not depend on the machine's load (same
+docs/adversary_learned_PART.json). `--part plot` draws docs/figures/adversary_pareto.png
+from docs/adversary_learned_options.json and docs/adversary_replay_sitl.json (matplotlib;
+no assessment runs). The hit rates do not depend on the machine's load (same
 seed, same numbers); the times and memory do.
 """
 
@@ -32,11 +35,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"
 #: (scene, exposure, keyed timing options (spread, group)): group 4 adds a DO_CHANGE_SPEED
-#: per 4 zig-zag segments, 1.25x today's items; 0.4 is about the most the campus patrol's
-#: speed headroom allows (cruise limit / speed = 1.51); the two scenes have 1.10.
-SCENES = (("campus_patrol", ["--exposure", "danger"], (None, (0.2, 4), (0.4, 4), (0.4, 1))),
-          ("scene_large", ["--exposure", "obstacles"], (None, (0.1, 4))),
-          ("case2_square", ["--exposure", "everywhere"], (None, (0.1, 4))))
+#: per 4 zig-zag segments, at most 1.25x today's items; the campus patrol's speed headroom
+#: (cruise limit / speed) is 1.51, the two scenes' 1.10: above it the speeds are capped.
+SCENES = (("campus_patrol", ["--exposure", "danger"], (None, (0.4, 4), (0.6, 4))),
+          ("scene_large", ["--exposure", "obstacles"], (None, (0.4, 4))),
+          ("case2_square", ["--exposure", "everywhere"], (None, (0.4, 4))))
 
 
 def assess(mission: str, extra: list[str]) -> tuple[dict, float, float, float]:
@@ -56,28 +59,24 @@ def timing_figures(mission: str, option) -> tuple[float, float, float, float, fl
     """(required speed, cruise limit, items per lap, MAE, MAA) of the keyed AWG plan of
     ``mission`` with the seed-0 key of assess, under keyed timing ``option``."""
     sys.path.insert(0, str(ROOT))
-    import numpy as np
-
     from protean_mav.adversary.assess import derived_sources
+    from protean_mav.chaos import KEYED_TIMING_VERSION, KeyedSource
     from protean_mav.mission.geojson import load_mission
-    from protean_mav.planning import keyed_timing
     from protean_mav.planning.metrics import plan_metrics
-    from protean_mav.planning.parameters import DEFAULT_SPEED_RESERVE_PCT
+    from protean_mav.planning.parameters import cruise_limit_mps, resolve_new_mission
     from protean_mav.planning.plan_mission import plan_geo_mission
 
-    geo = load_mission(MISSIONS / f"{mission}.geojson")
+    geo = resolve_new_mission(load_mission(MISSIONS / f"{mission}.geojson"))
     _cat, keyed = derived_sources(0)
+    if option is not None:  # the planner option itself: the version 5 recipe
+        keyed = KeyedSource(keyed.secret, KEYED_TIMING_VERSION, option)
     planned = plan_geo_mission(geo, source=keyed)
     plan = planned.plan
-    if option is None:
-        speed, items = plan.speed_mps, keyed_timing.items_per_lap(plan, 0)
-    else:
-        speed = float(np.max(keyed_timing.segment_speeds(plan, keyed.secret, *option)))
-        items = keyed_timing.items_per_lap(plan, option[1])
+    sp = planned.segment_speeds_mps
+    speed = plan.speed_mps if sp is None else float(sp.max())
+    items = (len(plan.path) + len(planned.speed_changes)) / plan.laps  # waypoints + speeds
     m = plan_metrics(plan)
-    p = planned.local.params
-    reserve = DEFAULT_SPEED_RESERVE_PCT if p.speed_reserve_pct is None else p.speed_reserve_pct
-    limit = (p.max_speed_mps or float("nan")) * (1.0 - reserve / 100.0)
+    limit = cruise_limit_mps(planned.local.params) or float("nan")
     return speed, limit, items, float(m.mae_m), float(m.maa_rad)
 
 
@@ -96,6 +95,8 @@ def main() -> int:
     parts = ("training", "options")
     if "--part" in sys.argv:
         parts = (sys.argv[sys.argv.index("--part") + 1],)
+    if parts == ("plot",):
+        return plot()
     shots = "2000" if quick else "10000"
     out: dict = {"date": date.today().isoformat(), "shots": int(shots), "runs": []}
     lines = [f"### The learned adversary and keyed timing ({date.today().isoformat()})", "",
@@ -162,6 +163,51 @@ def options(shots: str, out: dict) -> list[str]:
                 f"{mae:.3f} | {maa:.3f} | {wall:.0f} |")
             print(lines[-1], file=sys.stderr, flush=True)
     return lines
+
+
+def plot() -> int:
+    """docs/figures/adversary_pareto.png: the best flown hit rate (99 % interval) of each
+    keyed timing option against its items per lap (relative to the scene's plan without it)
+    and its required speed against the cruise limit, one colour per scene."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = json.loads((ROOT / "docs" / "adversary_learned_options.json").read_text())["runs"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
+    colours = {"campus_patrol": "tab:blue", "scene_large": "tab:red", "case2_square": "tab:green"}
+    base = {r["mission"]: r["items_per_lap"] for r in runs if "--keyed-timing" not in r["args"]}
+    for r in runs:
+        rows = [x for x in r["result"]["rows"] if x["path"] == "awg-keyed"]
+        top, _ = best(rows, "flown")
+        opt = (r["args"][r["args"].index("--keyed-timing") + 1]
+               if "--keyed-timing" in r["args"] else "none")
+        y, lo, hi = (100 * top["rate"], 100 * top["ci99"][0], 100 * top["ci99"][1])
+        xs = (r["items_per_lap"] / base[r["mission"]],
+              r["required_speed_mps"] / r["cruise_limit_mps"])
+        for ax, x in zip(axes, xs):
+            ax.errorbar([x], [y], yerr=[[y - lo], [hi - y]], fmt="o", capsize=3,
+                        color=colours[r["mission"]])
+            ax.annotate(opt, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    for ax in axes:
+        ax.axhline(20.0, ls="--", color="grey", lw=1)
+        ax.grid(alpha=0.3)
+    axes[0].axvline(1.25, ls=":", color="grey", lw=1)
+    axes[0].set_xlabel("items per lap / without keyed timing (bound 1.25)")
+    axes[1].set_xlabel("fastest segment / cruise limit (bound 1)")
+    axes[0].set_ylabel("best of six predictors, flown, T_f = 1 s (%)")
+    for name, c in colours.items():
+        axes[1].plot([], [], "o", color=c, label=name)
+    axes[1].legend(fontsize=8, loc="lower left")
+    axes[1].set_xlim(right=1.06)
+    fig.suptitle("Keyed timing (spread, group): hit rate against its cost; dashed: the 20 % "
+                 "target", fontsize=10)
+    fig.tight_layout()
+    out = ROOT / "docs" / "figures" / "adversary_pareto.png"
+    fig.savefig(out, dpi=110)
+    print(out)
+    return 0
 
 
 if __name__ == "__main__":
