@@ -96,6 +96,7 @@ def main() -> int:
     if "--part" in sys.argv:
         parts = (sys.argv[sys.argv.index("--part") + 1],)
     if parts == ("plot",):
+        print(pareto_table())
         return plot()
     shots = "2000" if quick else "10000"
     out: dict = {"date": date.today().isoformat(), "shots": int(shots), "runs": []}
@@ -163,6 +164,36 @@ def options(shots: str, out: dict) -> list[str]:
                 f"{mae:.3f} | {maa:.3f} | {wall:.0f} |")
             print(lines[-1], file=sys.stderr, flush=True)
     return lines
+
+
+def pareto_table() -> str:
+    """docs/adversary.md's Pareto table from the two raw JSON files: per scene and option the
+    best of six flown and planned, the cost (speed, items) and the SITL replay p95."""
+    runs = json.loads((ROOT / "docs" / "adversary_learned_options.json").read_text())["runs"]
+    sitl_file = ROOT / "docs" / "adversary_replay_sitl.json"
+    sitl = json.loads(sitl_file.read_text())["rows"] if sitl_file.exists() else []
+    base = {r["mission"]: r["items_per_lap"] for r in runs if "--keyed-timing" not in r["args"]}
+    lines = ["| scene | keyed timing (spread, group) | best flown | best planned | required "
+             "speed / limit (m/s) | items per lap (x without) | replay p95 on the SITL (m) | "
+             "MAE (m) / MAA (rad) |", "|---|---|---|---|---:|---:|---:|---:|"]
+    for r in runs:
+        opt = (r["args"][r["args"].index("--keyed-timing") + 1]
+               if "--keyed-timing" in r["args"] else None)
+        rows = [x for x in r["result"]["rows"] if x["path"] == "awg-keyed"]
+        bf, _ = best(rows, "flown")
+        bp, _ = best(rows, "planned")
+        want = None if opt is None else [float(v) for v in opt.split(",")]
+        fl = [x for x in sitl if x["mission"] == r["mission"] and
+              (x["option"] is None if want is None else
+               x["option"] is not None and [float(v) for v in x["option"]] == want)]
+        p95 = f"{fl[0]['p95_m']:.3f}" if fl else "not flown"
+        lines.append(
+            f"| {r['mission']} | {'none (today)' if opt is None else opt.replace(',', ', ')} | "
+            f"{bf['predictor']} {pct(bf)} | {bp['predictor']} {pct(bp)} | "
+            f"{r['required_speed_mps']:.3f} / {r['cruise_limit_mps']:.3f} | "
+            f"{r['items_per_lap']:.1f} ({r['items_per_lap'] / base[r['mission']]:.2f}x) | "
+            f"{p95} | {r['mae_m']:.3f} / {r['maa_rad']:.3f} |")
+    return "\n".join(lines)
 
 
 def plot() -> int:

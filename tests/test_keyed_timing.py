@@ -11,13 +11,13 @@ from cli_helpers import MISSIONS, run_cli
 
 from protean_mav.chaos import KeyedSource
 from protean_mav.mission.geojson import load_mission
-from protean_mav.planning import keyed_timing
-from protean_mav.planning.plan_mission import plan_geo_mission
 from protean_mav.mission.item_builder import patrol_layout
 from protean_mav.mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
+from protean_mav.planning import keyed_timing
 from protean_mav.planning.key import TIMING_VERSION, load_key
 from protean_mav.planning.key_binding import key_mismatch, planned_from_key
 from protean_mav.planning.parameters import cruise_limit_mps
+from protean_mav.planning.plan_mission import plan_geo_mission
 from protean_mav.planning.planned import mission_items
 from protean_mav.planning.planner import ADDITIONAL
 from protean_mav.planning.replay import Replay
