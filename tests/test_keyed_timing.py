@@ -5,11 +5,15 @@ key alone (the golden vectors: tests/test_golden.py)."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
-from cli_helpers import MISSIONS, run_cli
+from cli_helpers import MISSIONS
+from click.testing import CliRunner
 
 from protean_mav.chaos import KeyedSource
+from protean_mav.cli import cli
 from protean_mav.mission.geojson import load_mission
 from protean_mav.mission.item_builder import patrol_layout
 from protean_mav.mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
@@ -84,9 +88,10 @@ def test_speed_items_between_waypoints_keep_the_layout_one_answer():
 
 def test_a_version_5_key_plans_writes_its_speeds_and_replays_from_the_key(tmp_path):
     out = tmp_path / "kt"
-    proc = run_cli("plan", MISSIONS / "campus_patrol.geojson", "-o", out, "--laps", "1",
-                   "--keyed-timing", "0.4,4", "--json")
-    assert proc.returncode == 0, proc.stderr
+    runner = CliRunner()  # in-process: the CLI as a user runs it, without a start-up
+    res = runner.invoke(cli, ["plan", str(MISSIONS / "campus_patrol.geojson"), "-o", str(out),
+                              "--laps", "1", "--keyed-timing", "0.4,4", "--json"])
+    assert res.exit_code == 0, res.output
     key = load_key(out / "patrol.key")
     assert key.version == TIMING_VERSION and key.timing == (0.4, 4) and key.source == "keyed"
     planned = planned_from_key(key)  # what an ally recomputes
@@ -112,6 +117,25 @@ def test_a_version_5_key_plans_writes_its_speeds_and_replays_from_the_key(tmp_pa
     t = planned.waypoint_t_s[[10, 40, 80]]
     lat_lon = replay.positions(t)[:, :2]
     assert np.allclose(lat_lon[:, ::-1], planned.lonlat[[10, 40, 80]], atol=1e-7)
-    again = run_cli("plan", MISSIONS / "campus_patrol.geojson", "-o", out, "--keyed-timing",
-                    "0.4,4")
-    assert again.returncode != 0 and "new keyed key" in again.stderr
+    again = runner.invoke(cli, ["plan", str(MISSIONS / "campus_patrol.geojson"), "-o",
+                                str(out), "--keyed-timing", "0.4,4"])
+    assert again.exit_code != 0 and "new keyed key" in str(again.exception)
+
+
+@pytest.mark.parametrize("doc, msg", [
+    ({"version": 5}, "needs its keyed timing"),
+    ({"version": 3, "timing": {"kind": "keyed", "spread": 0.4, "group": 4}},
+     "has no keyed timing"),
+    ({"version": 5, "timing": {"kind": "keyed", "spread": 1.0, "group": 4}}, "0 < spread < 1"),
+    ({"version": 5, "timing": {"kind": "keyed", "spread": 0.4, "group": 0.5}}, "group >= 1"),
+])
+def test_a_damaged_keyed_timing_is_one_key_file_error(doc, msg):
+    from pathlib import Path
+
+    from protean_mav.errors import KeyFileError
+    from protean_mav.planning.key import parse_key
+
+    full = {"format": "protean-mav-key", "source": "keyed", "secret": {"keyed": "00" * 32},
+            "mission": None, "start_utc": None, **doc}
+    with pytest.raises(KeyFileError, match=msg):
+        parse_key(json.dumps(full).encode(), Path("bad.key"))

@@ -116,8 +116,9 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
     creating = not key_path.exists()
     wanted = source or geo.params.source  # the command line over the file
     if keyed_timing is not None and (not creating or wanted == "catmap"):
-        raise MissionInputError("--keyed-timing makes a new keyed key; an existing key keeps "
-                                "its own timing (drop --key, or --source catmap)")
+        raise MissionInputError("--keyed-timing makes a new keyed key (an existing key keeps "
+                                "its own timing; a cat-map key has none): plan into a new "
+                                "folder without --key and --source catmap")
     if endless and max_items is not None:
         raise MissionInputError("--max-items does not apply to --endless: `patrol` fits its "
                                 "ring to the vehicle's capacity (or --slots)")
