@@ -34,6 +34,19 @@ class PlannedMission:
     alpha_max_m: float | None  # estimate, when the vehicle's max speed is known
     # the mission flown with the vehicle's limits (stepped, or per segment: key version 3)
     track: Track | PiecewiseTrack | None = None
+    # keyed timing (key-format version 5): the speed of every segment of plan.path, whose
+    # t_s it gives; None: the whole patrol at plan.speed_mps
+    segment_speeds_mps: np.ndarray | None = None
+
+    @property
+    def speed_changes(self) -> list[tuple[int, float]]:
+        """(waypoint k, speed m/s) of every DO_CHANGE_SPEED between waypoints: where the
+        segment into waypoint k has another speed than the one before (keyed timing)."""
+        sp = self.segment_speeds_mps
+        if sp is None:
+            return []
+        prev = np.concatenate([[self.plan.speed_mps], sp[:-1]])
+        return [(k + 1, float(sp[k])) for k in np.flatnonzero(sp != prev).tolist()]
 
     @property
     def home_lonlat(self) -> tuple[float, float]:
@@ -44,7 +57,8 @@ class PlannedMission:
         """Where home (when stored), the take-off, the speed item, the patrol waypoints and
         the closing RTL sit in this mission's items, and how many fence items it has."""
         return patrol_layout(self.geo.params.vehicle, len(self.plan.path),
-                             fence_items=len(fence_items(self)))
+                             fence_items=len(fence_items(self)),
+                             speed_before=[k for k, _ in self.speed_changes])
 
     @property
     def waypoint_t_s(self) -> np.ndarray:
@@ -61,9 +75,28 @@ class PlannedMission:
         return np.array(t)
 
 
-def mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[MissionItem]]:
-    """(mission items, fence items) of a planned mission, laid out as ``planned.layout``."""
+#: The last planned mission's items, by what they are made of (``mission_items``).
+_last_items: list = [None, None]
 
+
+def mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[MissionItem]]:
+    """(mission items, fence items) of a planned mission, laid out as ``planned.layout``.
+
+    The kinematic schedule flies these items and the mission files are written from them:
+    the last mission's items are kept (by the identity of the objects they are made of,
+    which ``replace(planned, track=...)`` keeps; items are frozen, the lists are copies),
+    so a 6,000-waypoint lap builds them once per `plan`, not twice."""
+    made_of = (planned.geo, planned.lonlat, planned.altitude_m, planned.plan.speed_mps)
+    last = _last_items[0]
+    if last is not None and all(a is b for a, b in zip(last, made_of)):
+        items, fence = _last_items[1]
+        return list(items), list(fence)
+    items, fence = _mission_items(planned)
+    _last_items[:] = [made_of, (items, fence)]
+    return list(items), list(fence)
+
+
+def _mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[MissionItem]]:
     p = planned.geo.params
     items = build_mission_items(
         planned.lonlat,
@@ -72,6 +105,7 @@ def mission_items(planned: PlannedMission) -> tuple[list[MissionItem], list[Miss
         speed_mps=planned.plan.speed_mps,
         acceptance_radius_m=p.acceptance_radius_m,
         home_lonlat=planned.home_lonlat,
+        speed_changes=planned.speed_changes,
     )
     return items, fence_items(planned)
 
