@@ -118,8 +118,9 @@ def test_fleet_where_replays_the_recorded_drop(flown, capsys):
     assert rows[12]["lat"] is None
     for v in flown.fleet.vehicles:
         if v.system_id != 12:
+            # the fleet timetable (fleet.plan.schedule_time) at the re-spaced fleet time
             assert rows[v.system_id]["schedule_s"] == pytest.approx(
-                drop.schedule_time(v.slot, t))
+                float(flown.fleet.schedule_time(v.slot, drop.schedule_time(v.slot, t))))
 
 
 
