@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 import pytest
+from copter_yard import ALT_M, yard_mission
 from patrol_track import key_replay, read_track, replay_error, start_s, waypoint_order
 from upload_helpers import REPO, Sitl, stored_mission
 
@@ -37,23 +38,8 @@ pytestmark = [pytest.mark.xdist_group("patrol_sitl"),
               pytest.mark.xfail(strict=False, reason="a fresh key's copter lap flight did "
                                 "not finish once (cause not established, issue 17)")]
 
-HOME = (8.545594, 47.397742)  # the SITL's default home (lon, lat)
 SLOTS = 40
-ALT_M = 10.0
 PATROL_S = 40.0
-
-
-def yard_mission() -> dict:
-    dlon, dlat = 50.0 / (111320.0 * np.cos(np.radians(HOME[1]))), 30.0 / 111320.0
-    lon, lat = HOME
-    route = [[lon, lat], [lon + dlon, lat], [lon + dlon, lat + dlat], [lon, lat + dlat],
-             [lon, lat]]
-    props = {"role": "patrol", "name": "yard loop", "vehicle": "copter", "altitude_m": ALT_M,
-             "max_speed_mps": 4.0, "tmax_s": 150, "laps": 1, "alpha_m": 3.0,
-             "acceptance_radius_m": 0.8}
-    return {"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": props,
-         "geometry": {"type": "LineString", "coordinates": route}}]}
 
 
 def cli(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:

@@ -61,6 +61,13 @@ from .schedule import KINEMATIC_DT_S
 LAP_CACHE = 8
 #: Secant steps of the per-lap speed; each is one kinematic flight of a lap.
 SPEED_ITERATIONS = 8
+#: Further steps once a too-slow and a too-fast flight bracket the lap's speed (bisection).
+BRACKET_ITERATIONS = 12
+#: The slowest trial speed is the nominal one (path length / t_max) over this: a vehicle
+#: that cuts every corner by its acceptance radius flies a shorter path than the polyline,
+#: so a lap may need less than the nominal speed, never a quarter of it; and its flight
+#: stays well inside the horizon of ``_LapFlight.fly`` (20 t_max + 600 s).
+MIN_SPEED_FACTOR_INV = 4.0
 
 
 class _LapShift:
@@ -266,12 +273,28 @@ class _LapFlight:
 
     def solve(self, period_s: float):
         """The float32 speed whose flight takes ``period_s`` from t0 to the last waypoint,
-        to within a physics step: (speed, track, t0, due times)."""
+        to within a physics step where one exists: (speed, track, t0, due times).
+
+        A secant on u = 1/speed (a rover's lap time is nearly affine in it), kept inside
+        the speeds that can do: never below the nominal speed (path length / t_max: no
+        faster flight exists) nor above the vehicle's top speed, always in the direction
+        the last flight's error asks, and, once one flight was too slow and another too
+        fast, inside that bracket (bisected in u when the secant leaves it). A copter's
+        lap time is not even monotonic in its speed: a waypoint entered within the
+        acceptance radius together with the next one at one speed is overshot and flown
+        back to at a slightly higher one (seconds of a lap), and an unguarded secant
+        through two such flights went to the 1e-3 m/s floor, whose flight could not
+        finish (the copter patrol's "did not finish a lap", issue 17)."""
         lim = self.patrol.limits.max_speed_mps
-        speed = f32(self.targets[self.speed_item].speed_mps)
+        nominal = f32(self.targets[self.speed_item].speed_mps)
+        lo_u = MIN_SPEED_FACTOR_INV / min(lim, nominal)  # u = 1/speed: the slowest flown
+        hi_u = 1.0 / lim
+        speed = nominal
         best = None
         prev = None
-        for _ in range(SPEED_ITERATIONS):
+        slow: float | None = None  # u of the latest flight too slow (err > 0)
+        fast: float | None = None  # u of the latest flight too fast (err < 0)
+        for k in range(SPEED_ITERATIONS + BRACKET_ITERATIONS):
             track, t0, due = self.fly(speed)
             d = float(due[-1] - t0)
             err = d - period_s
@@ -280,13 +303,29 @@ class _LapFlight:
             if abs(err) <= 0.5 * KINEMATIC_DT_S:
                 break
             u = 1.0 / speed
+            if err > 0:
+                slow = u
+            else:
+                fast = u
+            bracket = slow is not None and fast is not None
+            if k + 1 >= SPEED_ITERATIONS and not bracket:
+                break  # the secant's budget, as it always was: no flight of the key was
+                # both too fast and too slow to bracket another flight in
             if prev is not None and prev[1] != d:
                 # secant on u = 1/speed: the flight's time is nearly affine in it
                 u_new = u + (period_s - d) * (u - prev[0]) / (d - prev[1])
             else:
                 u_new = u * period_s / d
             prev = (u, d)
-            nxt = f32(min(lim, max(1e-3, 1.0 / u_new)))
+            if (u_new < u) != (err > 0):  # the secant turned back: the proportional step
+                u_new = u * period_s / d
+            u_new = min(lo_u, max(hi_u, u_new))
+            if bracket:
+                assert slow is not None and fast is not None
+                a, b = min(slow, fast), max(slow, fast)
+                if not a < u_new < b:
+                    u_new = 0.5 * (a + b)
+            nxt = f32(1.0 / u_new)
             if nxt == speed:
                 break
             speed = nxt
