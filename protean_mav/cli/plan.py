@@ -148,6 +148,12 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
             click.echo(f"protean-mav: {note}", err=True)
     limits.check("items", item_count(planned), str(path),
                  f"{planned.geo.params.laps} lap(s); --max-items N flies fewer laps to fit N")
+    if endless:  # the radius the patrol flies, recorded in the key (planning.endless)
+        from ..planning.endless import with_patrol_radius
+
+        planned, note = with_patrol_radius(planned, key.mission)
+        if note:
+            click.echo(f"protean-mav: {note}", err=True)
     if key.endless:  # bound as the bounded mission it extends
         from dataclasses import replace as _replace
 

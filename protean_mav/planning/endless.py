@@ -70,6 +70,59 @@ BRACKET_ITERATIONS = 12
 MIN_SPEED_FACTOR_INV = 4.0
 
 
+#: The endless patrol's waypoint radius is at least this many times the vehicle's turning
+#: radius at the plan's cruise speed (a rover: speed / yaw rate; a copter: speed^2 / accel).
+TURN_RADIUS_MARGIN = 1.1
+
+
+def patrol_radius_m(params, cruise_mps: float) -> float:
+    """The acceptance radius an endless patrol flies: the mission's, or, when the vehicle can
+    turn inside a tighter circle at ``cruise_mps``, TURN_RADIUS_MARGIN times its turning
+    radius there, rounded up to a centimetre.
+
+    A rover or copter turns for the next waypoint as soon as it is within the radius (WP_RADIUS
+    / WPNAV_RADIUS on ArduPilot, which keep no per-item radius), so a radius that is large
+    against the zig-zag's spacing cuts the protean path short of its waypoints: on the campus
+    patrol's 0.8 m, 3-5 % of the zig-zag waypoints are passed more than 0.6 m away, by the
+    key's own timetable. A radius below the turning radius is no better: the vehicle that
+    cannot turn inside it overshoots and comes back (or, a rover whose turn keeps the waypoint
+    inside its circle, orbits it; tests/test_sim_kinematics.py)."""
+    radius_m = float(params.acceptance_radius_m)
+    lim = vehicle_limits(params)
+    v = min(float(cruise_mps), lim.max_speed_mps)
+    if not (math.isfinite(v) and v > 0):
+        return radius_m
+    if lim.kind == "copter":
+        turn_m = v * v / lim.max_accel_mps2
+    else:
+        turn_m = v / math.radians(lim.max_yaw_rate_dps)
+    tight_m = math.ceil(TURN_RADIUS_MARGIN * turn_m * 100.0 - 1e-9) / 100.0
+    return min(radius_m, tight_m)
+
+
+def with_patrol_radius(planned, bound_mission: dict | None):
+    """``planned`` with the acceptance radius an endless patrol flies (``patrol_radius_m``)
+    recorded in its mission's parameters, so the key carries it (its timetable and the
+    WP_RADIUS `patrol` sets are flown with it), and the sentence that says so (None when
+    the mission's radius stands). A key bound before this rule existed keeps the radius it
+    recorded (its timetable does not change): ``bound_mission``, the key's mission, says
+    which."""
+    p = planned.geo.params
+    mission_m = float(p.acceptance_radius_m)
+    radius_m = patrol_radius_m(p, planned.plan.speed_mps)
+    if bound_mission is not None:
+        recorded = key_mission(bound_mission, "key", "").params.acceptance_radius_m
+        if float(recorded) == mission_m:
+            return planned, None
+    if radius_m >= mission_m:
+        return planned, None
+    geo = replace(planned.geo, params=replace(p, acceptance_radius_m=radius_m))
+    return replace(planned, geo=geo), (
+        f"the endless patrol flies its waypoints within {radius_m:g} m (the mission's "
+        f"acceptance radius is {mission_m:g} m; the vehicle turns inside {radius_m:g} m at "
+        f"{planned.plan.speed_mps:.2f} m/s, and a wider radius cuts the zig-zag)")
+
+
 class _LapShift:
     """An entropy source that draws the points of laps ``base``, ``base + 1``, ... when a
     plan of laps 0, 1, ... asks for them: lap ``base + k`` planned without the laps before
