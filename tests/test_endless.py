@@ -17,7 +17,7 @@ from protean_mav.errors import KeyFileError
 from protean_mav.mission.bundled import resolve
 from protean_mav.mission.geojson import load_mission, mission_document
 from protean_mav.mission.items import home_item
-from protean_mav.planning.endless import EndlessPatrol
+from protean_mav.planning.endless import EndlessPatrol, patrol_radius_m
 from protean_mav.planning.key import MissionKey, load_key, parse_key, save_key
 from protean_mav.planning.plan_mission import (
     localized_for_plan,
@@ -137,7 +137,17 @@ def test_plan_endless_cli(tmp_path):
     res = runner.invoke(cli, ["plan", "missions/campus_patrol.geojson", "-o", str(out), "--endless"])
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in out.iterdir()) == ["path.geojson", "patrol.key"]
-    assert load_key(out / "patrol.key").endless
+    key = load_key(out / "patrol.key")
+    assert key.endless
+    # the campus rover turns inside 0.6 m at its ~1.1 m/s: the key records the radius flown
+    # (the mission's 0.8 m cut 3-5 % of the zig-zag's waypoints by more than 0.6 m)
+    radius_m = EndlessPatrol(key).params.acceptance_radius_m
+    assert 0.55 <= radius_m <= 0.6
+    assert f"flies its waypoints within {radius_m:g} m" in res.stderr
+    res = runner.invoke(cli, ["plan", "missions/campus_patrol.geojson", "-o", str(out),
+                              "--endless"])  # planned again with its key: the same radius
+    assert res.exit_code == 0, res.output
+    assert load_key(out / "patrol.key") == key
     res = runner.invoke(cli, ["replay", str(out / "patrol.key"), "--at", str(23.9 * 3600)])
     assert res.exit_code == 0, res.output
     row = json.loads(res.output)
@@ -146,6 +156,16 @@ def test_plan_endless_cli(tmp_path):
                               "--endless", "--source", "catmap"])
     assert res.exit_code != 0 and "carries its state from lap to lap" in str(res.exception)
     assert not (tmp_path / "c" / "patrol.key").exists()
+
+
+def test_patrol_radius_is_the_missions_unless_the_vehicle_turns_inside_a_tighter_one(
+        campus_key):
+    p = EndlessPatrol(campus_key).params  # bound as a plan of the file: 0.8 m, 2 m/s rover
+    assert patrol_radius_m(p, 1.12) == 0.59  # 1.1 x 1.12 m/s / 120 deg/s = 0.588 m
+    assert patrol_radius_m(p, 1.6) == 0.8  # turns in 0.76 m: the mission's radius stands
+    copter = replace(p, vehicle="copter", max_accel_mps2=2.5)
+    assert patrol_radius_m(copter, 1.9) == 0.8  # a copter at 1.9 m/s turns in 1.44 m
+    assert patrol_radius_m(copter, 1.0) == 0.44  # 1.1 x 1 m/s squared / 2.5 m/s^2
 
 
 def test_key_stream_walks_the_laps_and_finds_an_item_again(patrol, campus_key):

@@ -2,7 +2,7 @@
 and when the patrol stops the sentinel of ``--on-exhausted loiter``: the copter loiters in
 the air at its last fresh waypoint, in AUTO, never flying a slot again.
 
-A small yard loop (50 m x 30 m, t_max 150 s: about one zig-zag item a second, so a 40-slot
+A small yard loop (tests/copter_yard.py: 50 m x 30 m, t_max 150 s: about one zig-zag item a second, so a 40-slot
 ring is refilled every few seconds) on protean-sitl's copter at 4x, 40 s of patrol (the
 ring's items stay in lap 0: a copter's lap is planned by stepping its kinematics, seconds
 of CPU), one flight shared by the assertions; judged from the SITL's own track and from a
@@ -26,17 +26,13 @@ from protean_mav.mavlink.autopilot import find_autopilot
 from protean_mav.mavlink.link import open_link
 from protean_mav.mission.mavlink_enums import MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_TAKEOFF
 
-# Not strict: in a clean-clone run of the whole suite (2026-12-17) `patrol` ended both tests
-# with "the simulated vehicle did not finish a lap with the given limits" (a copter lap's
-# kinematic flight, planning/endless.py _LapFlight.fly), for the fresh key that run drew;
-# the same error ended 4 of 6 later runs of this module alone (each a fresh key: 3 of 5 on main,
-# the first on the branch that brought copter patrols): not a merge's doing. The key is
-# random (keygen has no fixed keyed secret) and no failing lap was kept: the cause is not
-# established (the rover's known orbiting bug, pinned in test_sim_kinematics, is one
-# suspect). Issue 17 stays open on it.
-pytestmark = [pytest.mark.xdist_group("patrol_sitl"),
-              pytest.mark.xfail(strict=False, reason="a fresh key's copter lap flight did "
-                                "not finish once (cause not established, issue 17)")]
+# Once xfail (not strict): `patrol` ended 4 of 6 runs of this module, each with a fresh key,
+# with "the simulated vehicle did not finish a lap with the given limits". The cause: a
+# copter's lap time is not monotonic in its cruise speed, and the per-lap speed search (a
+# secant on 1/speed, planning/endless.py _LapFlight.solve) went through two such flights to
+# a 1e-3 m/s trial whose flight could not finish (6 of 12 seeded yard keys; without sockets:
+# tests/test_lap_speed.py). Fixed; 5 of 5 fresh-key runs of this module passed (2026-12-17).
+pytestmark = pytest.mark.xdist_group("patrol_sitl")
 
 SLOTS = 40
 PATROL_S = 40.0

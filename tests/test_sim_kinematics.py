@@ -47,8 +47,16 @@ def test_bit_identical_runs():
 @pytest.mark.xfail(strict=True, reason="known bug, found by hypothesis: a fast rover with a "
                    "slow turn rate circles a waypoint close to it off its heading instead of "
                    "slowing to turn inside the acceptance radius (2 m ahead-left at 10 m/s, "
-                   "20 deg/s: 44 s to reach it). Fixing the follower changes every kinematic "
-                   "schedule, so it needs a key-format decision of its own")
+                   "20 deg/s: 44 s to reach it). ArduPilot Rover cannot orbit: a waypoint is "
+                   "reached within WP_RADIUS or once past the line through it square to the "
+                   "leg (libraries/AR_WPNav/AR_WPNav.cpp, advance_wp_target_along_track: "
+                   "past_interval_finish_line). Adding that rule changes the kinematic "
+                   "schedule wherever a rover now crosses that line outside the radius and "
+                   "turns back, so it needs a key-format decision of its own. Not the copter "
+                   "patrol's lap failure (issue 17: tests/test_lap_speed.py); the endless "
+                   "patrol's radius is at least its turning radius (planning/endless.py "
+                   "patrol_radius_m): a rover circling at its turn rate passes within its "
+                   "turning radius of every point inside its circle")
 def test_rover_reaches_a_close_waypoint_off_its_heading():
     lim = VehicleLimits(kind=ROVER, max_speed_mps=10.0, max_accel_mps2=3.0,
                         max_yaw_rate_dps=20.0)

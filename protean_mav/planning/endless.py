@@ -84,9 +84,12 @@ def patrol_radius_m(params, cruise_mps: float) -> float:
     / WPNAV_RADIUS on ArduPilot, which keep no per-item radius), so a radius that is large
     against the zig-zag's spacing cuts the protean path short of its waypoints: on the campus
     patrol's 0.8 m, 3-5 % of the zig-zag waypoints are passed more than 0.6 m away, by the
-    key's own timetable. A radius below the turning radius is no better: the vehicle that
-    cannot turn inside it overshoots and comes back (or, a rover whose turn keeps the waypoint
-    inside its circle, orbits it; tests/test_sim_kinematics.py)."""
+    key's own timetable (100 % within 0.6 m at the 0.6 m this gives there). Not below the
+    turning radius: a vehicle circling at its turn rate passes within its turning radius of
+    every point inside its circle, so a radius at least that wide is always entered, while
+    a narrower one can be circled for ever (the rover's known orbit, pinned in
+    tests/test_sim_kinematics.py). Margin 1.1: the laps' own speeds differ from the plan's
+    by a few per cent."""
     radius_m = float(params.acceptance_radius_m)
     lim = vehicle_limits(params)
     v = min(float(cruise_mps), lim.max_speed_mps)
