@@ -89,7 +89,8 @@ def patrol_radius_m(params, cruise_mps: float) -> float:
     every point inside its circle, so a radius at least that wide is always entered, while
     a narrower one can be circled for ever (the rover's known orbit, pinned in
     tests/test_sim_kinematics.py). Margin 1.1: the laps' own speeds differ from the plan's
-    by a few per cent."""
+    by a few per cent. The price (campus, 44 laps): 7 laps end up to 1.1 s off t_max, their
+    flight time jumping between adjacent float32 speeds (at 0.8 m: within 0.06 s)."""
     radius_m = float(params.acceptance_radius_m)
     lim = vehicle_limits(params)
     v = min(float(cruise_mps), lim.max_speed_mps)
