@@ -14,16 +14,17 @@ must not plan 24 hours of laps. Two properties make a lap addressable:
 - **Time.** Every lap lasts t_max (``period_s``): lap L is flown from mission time L t_max
   to (L+1) t_max, at its own cruise speed (a DO_CHANGE_SPEED in front of its waypoints)
   chosen so that the vehicle's kinematics (the schedule of key version 3,
-  protean_mav.sim.closed_form) fly it in t_max to within one physics step
-  (``_solve_speed``: secant on 1/speed, the speed rounded to float32 as MAVLink carries
-  it). No lap's start depends on the laps before it.
+  protean_mav.sim.closed_form) fly it in t_max to within one physics step where such a
+  speed exists (``_LapFlight.solve``: a guarded secant on 1/speed, the speed rounded to
+  float32 as MAVLink carries it; a lap whose flight time jumps past t_max between two
+  float32 speeds, or that no speed flies in t_max, ends off it: docs/patrol.md). No lap's
+  start depends on the laps before it.
 
 The kinematic flight of lap L >= 1 starts with the vehicle arriving at its first vertex
 from lap L-1: it flies from rest at home to the start of lap L-1's last leg, that leg at
 the nominal speed, then lap L; lap L's times are counted from the moment it reaches lap
 L's first vertex. The entry state (speed, course) so obtained is the one a vehicle coming
-from lap L-1 has, up to the phase of the physics step; each lap is within one step
-(20 ms) of t_max. The differences are millimetres of position and at most a physics step
+from lap L-1 has, up to the phase of the physics step. The differences are millimetres of position and at most a physics step
 of time per lap, which the time-keeper (``keep-time``, ``patrol``) takes out.
 
 Lap 0 is flown from rest at home at mission time 0, like every mission.
