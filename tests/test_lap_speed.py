@@ -44,21 +44,22 @@ class _Flight(_LapFlight):
 def test_a_lap_time_that_turns_back_keeps_the_search_inside_the_vehicles_speeds():
     # The first flights of the yard key that failed (seed "0", lap 0): 1.815 m/s takes
     # 155.96 s, 1.887 m/s 152.24 s, 1.933 m/s 154.92 s (slower at a higher speed); the lap
-    # takes 150 s only above 2.3 m/s. The old secant went on to 1.85, 3.73, 1.34 m/s, then
-    # to the 1e-3 m/s floor.
+    # takes 150 s only above 2.3 m/s; there the old secant went on to 1.85, 3.73, 1.34 m/s,
+    # then to the 1e-3 m/s floor. This smoother stand-in (which the old secant solved too)
+    # pins the search's bounds and its convergence past a jump.
     def duration(s: float) -> float:  # 150 s at 2.36 m/s; slower from 1.9 to 2.3 m/s
         return 310.0 / s + 18.6 + (3.0 if 1.9 < s < 2.3 else 0.0) + 6.0 * max(0.0, s - 2.6)
 
     f = _Flight(f32(1.8149), 4.0, duration)
     speed, _, _, due = f.solve(150.0)
-    assert min(f.tried) >= f32(1.8149) / endless.MIN_SPEED_FACTOR_INV and max(f.tried) <= 4.0
+    assert min(f.tried) >= f32(1.8149) / 4 and max(f.tried) <= 4.0  # never a 1e-3 m/s trial
     assert abs(due[-1] - 150.0) <= 0.5 * endless.KINEMATIC_DT_S
     assert speed == pytest.approx(310.0 / (150.0 - 18.6), abs=1e-3)
 
 
 def test_a_lap_no_speed_flies_in_tmax_is_flown_as_fast_as_it_goes():
-    # a lap longer than t_max at every speed up to the top speed: the fastest lap, found
-    # without trying a speed the vehicle does not have
+    # the minimal case: a lap longer than t_max at every speed up to the top speed, its time
+    # turning back above 2.5 m/s; the old secant tried 2.0, 2.21, then 1e-3 m/s
     f = _Flight(2.0, 4.0, lambda s: 165.0 + abs(s - 2.5))
     speed, _, _, due = f.solve(150.0)
     assert max(f.tried) <= 4.0 and min(f.tried) >= 0.5
@@ -66,16 +67,17 @@ def test_a_lap_no_speed_flies_in_tmax_is_flown_as_fast_as_it_goes():
 
 
 def test_the_copter_yard_key_that_failed_plans_its_lap(tmp_path):
-    """Seed "0" of the reproduction (sha256 of b"0" as the keyed secret): lap 0's flight
-    did not finish on the old code (a 1e-3 m/s trial speed); it plans now, at a speed the
-    copter has, the lap within 0.1 s of t_max (its time jumps by 2.8 s between two float32
-    speeds 4e-4 m/s apart next to t_max: no flight lands within a physics step)."""
+    """Seed "8" of the reproduction (sha256 of b"8" as the keyed secret): lap 0's flight
+    did not finish on the old code (its secant asked for 1.82, 1.93, 4.0, then 1e-3 m/s);
+    it plans now, at a speed the copter has. No speed flies this lap in t_max (a scan from
+    1.8 to 4 m/s: 156.2 s at best; the copter stops at each sharp turn of the zig-zag), so
+    the lap overruns t_max, as the timetable says (docs/patrol.md)."""
     path = tmp_path / "yard.geojson"
     path.write_text(json.dumps(yard_mission()))
     geo = load_mission(path)
-    key = MissionKey(None, None, source="keyed", keyed_secret=hashlib.sha256(b"0").digest())
+    key = MissionKey(None, None, source="keyed", keyed_secret=hashlib.sha256(b"8").digest())
     planned = plan_new_mission(geo, source=key.entropy())
     patrol = EndlessPatrol(key.bound_to(mission_document(planned.geo)).as_endless())
     lap = patrol.lap(0)
-    assert lap.speed_mps <= 4.0
-    assert abs(lap.end_s - patrol.period_s) < 0.1
+    assert 1.8 < lap.speed_mps <= 4.0
+    assert patrol.period_s < lap.end_s < patrol.period_s + 10.0
