@@ -64,6 +64,8 @@ LAP_CACHE = 8
 SPEED_ITERATIONS = 8
 #: Further steps once a too-slow and a too-fast flight bracket the lap's speed (bisection).
 BRACKET_ITERATIONS = 12
+#: Flights of the scan that follows the secant when all its flights fell on one side.
+SCAN_FLIGHTS = 6
 #: The slowest trial speed is the nominal one (path length / t_max) over this: a vehicle
 #: that cuts every corner by its acceptance radius flies a shorter path than the polyline,
 #: so a lap may need less than the nominal speed, never a quarter of it; and its flight
@@ -352,6 +354,8 @@ class _LapFlight:
         prev = None
         slow: float | None = None  # u of the latest flight too slow (err > 0)
         fast: float | None = None  # u of the latest flight too fast (err < 0)
+        scan: list[float] | None = None
+        tried = {speed}
         for k in range(SPEED_ITERATIONS + BRACKET_ITERATIONS):
             track, t0, due = self.fly(speed)
             d = float(due[-1] - t0)
@@ -366,9 +370,15 @@ class _LapFlight:
             else:
                 fast = u
             bracket = slow is not None and fast is not None
-            if k + 1 >= SPEED_ITERATIONS and not bracket:
-                break  # the secant's budget, as it always was: no flight of the key was
-                # both too fast and too slow to bracket another flight in
+            if not bracket and (scan is not None or k + 1 >= SPEED_ITERATIONS):
+                if scan is None:
+                    scan = self._scan(1.0 / nominal, hi_u if err > 0 else lo_u, tried)
+                scan = [v for v in scan if v not in tried]
+                if not scan:
+                    break
+                speed = scan.pop(0)
+                tried.add(speed)
+                continue
             if prev is not None and prev[1] != d:
                 # secant on u = 1/speed: the flight's time is nearly affine in it
                 u_new = u + (period_s - d) * (u - prev[0]) / (d - prev[1])
@@ -384,9 +394,24 @@ class _LapFlight:
                 if not a < u_new < b:
                     u_new = 0.5 * (a + b)
             nxt = f32(1.0 / u_new)
-            if nxt == speed:
+            if nxt == speed and bracket:
                 break
+            if not bracket and nxt in tried:  # no step left on this side: the scan
+                scan = self._scan(1.0 / nominal, hi_u if err > 0 else lo_u, tried)
+                if not scan:
+                    break
+                nxt = scan.pop(0)
             speed = nxt
+            tried.add(speed)
         assert best is not None
         _, speed, track, t0, due = best
         return speed, track, t0, due
+
+    @staticmethod
+    def _scan(u0: float, far: float, tried: set) -> list[float]:
+        """When every flight so far fell on one side of t_max (a copter's lap time can turn
+        back as its speed rises) and the secant has no step left: SCAN_FLIGHTS speeds evenly
+        in u from the nominal one to the end of that side, for a flight on the other side
+        (then bisected) or, failing that, the lap nearest t_max."""
+        grid = [f32(1.0 / (u0 + (far - u0) * (j + 1) / SCAN_FLIGHTS)) for j in range(SCAN_FLIGHTS)]
+        return [v for v in grid if v not in tried]
