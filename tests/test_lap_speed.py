@@ -71,7 +71,7 @@ def test_the_copter_yard_key_that_failed_plans_its_lap(tmp_path):
     did not finish on the old code (its secant asked for 1.82, 1.93, 4.0, then 1e-3 m/s);
     it plans now, at a speed the copter has. No speed flies this lap in t_max (a scan from
     1.8 to 4 m/s: 156.2 s at best; the copter stops at each sharp turn of the zig-zag), so
-    the lap overruns t_max, as the timetable says (docs/patrol.md)."""
+    the lap overruns t_max (by 5.5 s after the scan), as the timetable says (docs/patrol.md)."""
     path = tmp_path / "yard.geojson"
     path.write_text(json.dumps(yard_mission()))
     geo = load_mission(path)
