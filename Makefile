@@ -6,7 +6,8 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: install example demo demo-web test lint bench clean
 
-$(STAMP): pyproject.toml
+# the compiled schedule kernel is built by the install: a changed source builds it again
+$(STAMP): pyproject.toml protean_mav/sim/_rover_kernel.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
@@ -31,7 +32,7 @@ demo-web: $(STAMP)
 ## the suite itself made (6 of 924); the xdist groups keep each expensive module fixture on
 ## one worker.
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup --durations=10 tests
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup --durations=30 tests
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
