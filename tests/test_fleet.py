@@ -5,7 +5,9 @@ nothing written, the fleet file authenticated. In-process through ``cli.main``."
 
 from __future__ import annotations
 
+import io
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -337,3 +339,54 @@ def test_fleet_timetable_revisits_every_point_at_lap_over_n(tmp_path):
     end = min(float(k[-1]) for k in tt.knots_t_s)
     cov = measure([fleet.xy_at], route, 0.0, end, 5.0)
     assert cov.max_idle_s.max() <= lap / n, cov.max_idle_s.max()
+
+
+def test_the_time_keeper_and_allies_share_the_fleet_clock(square_fleet, capsys):
+    """keep-time --fleet holds each vehicle to ``fleet_clock`` of the timetable recomputed
+    from the fleet file (fleet.plan.document_timetable), and `fleet where` (what allies and
+    the command post replay) answers from the same function: before and after a drop, the
+    own-schedule times agree, and the rate the keeper flies is the timetable's slope."""
+    from protean_mav.fleet.checks import check_fleet_folder
+    from protean_mav.fleet.plan import document_timetable
+    from protean_mav.fleet.where import fleet_clock, fleet_respacing
+    from protean_mav.mavlink.fleet_keeper import FleetKeeper, FleetMember
+    from protean_mav.planning.replay import Replay
+
+    _, out = square_fleet
+    doc, fkey = check_fleet_folder(out / "fleet.json", out / "fleet.key", None)
+    vehicles = sorted(doc["vehicles"], key=lambda v: v["slot"])
+    planned = [Replay.from_key_file(out / v["key"]).planned for v in vehicles]
+    timetable = document_timetable(doc, fkey, planned)[0]
+    # the keeper's wiring, with stand-ins for the links and the single-vehicle law (only
+    # the attributes FleetKeeper sets and reads before it flies)
+    runs = [SimpleNamespace(label=None, tty=True, mission_offset_s=None, timetable=None,
+                            replay=SimpleNamespace(planned=p), clock=SimpleNamespace(rate=1.0))
+            for p in planned]
+    keeper = FleetKeeper(out, fkey, [FleetMember(v["slot"], v["system_id"], object(), r, 0.0)
+                                     for v, r in zip(vehicles, runs)],
+                         float(doc["lap_s"]), timetable, stream=io.StringIO())
+    for v, r in zip(vehicles, runs):
+        assert r.timetable(50.0) == fleet_clock(timetable, v["slot"])(50.0)
+    keeper.drop(keeper.members[1], 40.0, "test", write=False)
+    for at, drop in ((50.0, None), (100.0, (5, 40.0))):
+        args = ["--drop", f"{drop[0]}@{drop[1]:g}"] if drop else []
+        rc, o, e = run(capsys, "fleet", "where", out / "fleet.json", "--at", f"{at:g}",
+                       "--json", *args)
+        assert rc == 0, e
+        rows = {r["system_id"]: r for r in json.loads(o)}
+        rule = None
+        if drop:
+            slot = next(v["slot"] for v in vehicles if v["system_id"] == drop[0])
+            rule = fleet_respacing(planned, float(doc["lap_s"]), slot, drop[1])
+        for v in vehicles:
+            if drop and v["system_id"] == drop[0]:
+                continue
+            u, rate = fleet_clock(timetable, v["slot"], rule)(at)
+            if drop:  # the keeper, after its drop of vehicle 5 at 40 s
+                assert runs[v["slot"]].timetable(at) == (u, rate)
+            assert rows[v["system_id"]]["schedule_s"] == pytest.approx(u, abs=1e-9)
+            # the rate is the slope of the keeper's own-schedule time, within a knot
+            h = 1e-3
+            slope = (fleet_clock(timetable, v["slot"], rule)(at + h)[0]
+                     - fleet_clock(timetable, v["slot"], rule)(at - h)[0]) / (2 * h)
+            assert rate == pytest.approx(slope, rel=1e-3)

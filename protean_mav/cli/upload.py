@@ -349,6 +349,7 @@ def _upload_fleet(fleet_file: Path, urls, only, *, start, keep_time, unlock, dro
                    + (", started" if start else ""))
         if members is not None:
             from ..fleet.checks import load_fleet_key
+            from ..fleet.plan import document_timetable
             from ..mavlink.fleet_flight import open_fleet_links
             from ..mavlink.fleet_keeper import FleetKeeper
             from ..mission.start_time import parse_utc
@@ -363,9 +364,12 @@ def _upload_fleet(fleet_file: Path, urls, only, *, start, keep_time, unlock, dro
             shared = open_fleet_links({s: links[s] for s, _ in ups}, baud=opts["baud"],
                                       signing_key=opts["signing_key"])
             try:
-                FleetKeeper(fleet_file.parent, fkey,
-                            [m.member_on(shared[links[sid]]) for sid, m in members.items()],
-                            float(doc["lap_s"]), start_unix_s=first,
+                kept = sorted((m.member_on(shared[links[sid]]) for sid, m in members.items()),
+                              key=lambda m: m.slot)
+                timetable = document_timetable(doc, fkey,
+                                               [m.run.replay.planned for m in kept])[0]
+                FleetKeeper(fleet_file.parent, fkey, kept, float(doc["lap_s"]), timetable,
+                            start_unix_s=first,
                             drop_after_s=drop_after_s).run()
             finally:
                 for link in shared.values():

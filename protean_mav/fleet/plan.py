@@ -217,6 +217,19 @@ def fleet_timetable(planned: list[PlannedMission], frame: LocalFrame, route_xy: 
                          lap_s, ratio)
 
 
+def document_timetable(doc: dict, fleet_key: FleetKey, planned: list[PlannedMission]
+                       ) -> tuple[Timetable, LocalFrame, np.ndarray]:
+    """(timetable, frame, closed route) of a fleet file ``doc`` (checked against
+    ``fleet_key``) whose vehicles' missions are ``planned`` (slot order): the planner's
+    timetable, recomputed from the plans and the recorded offsets, for the time-keeper
+    and the command post alike."""
+    geo = key_mission(fleet_key.mission, "fleet key", "this fleet key has planned no fleet")
+    local, frame = localized_for_plan(geo)
+    route = closed_route(local)
+    offsets = [v["offset_m"] for v in sorted(doc["vehicles"], key=lambda v: v["slot"])]
+    return fleet_timetable(planned, frame, route, offsets, float(doc["lap_s"])), frame, route
+
+
 def _plan_lasting(geo: GeoMission, source, target_s: float, limits: Limits) -> PlannedMission:
     """``geo`` planned with its t_max adjusted so that its schedule lasts ``target_s``
     (vehicle 0's), to within DURATION_TOLERANCE_S where the kinematics allow.

@@ -170,6 +170,15 @@ class Timetable:
         u = np.where(t > kt[-1], ku[-1] + (t - kt[-1]), u)
         return float(u) if u.ndim == 0 else u
 
+    def rate(self, slot: int, t_s: float) -> float:
+        """d(own schedule time)/d(fleet time) of ``slot`` at fleet time ``t_s``: the speed
+        factor the time-keeper flies there (1 before the first knot and past the last)."""
+        kt, ku = self.knots_t_s[slot], self.knots_u_s[slot]
+        i = int(np.searchsorted(kt, t_s, side="right"))
+        if i <= 0 or i >= len(kt) or kt[i] <= kt[i - 1]:
+            return 1.0
+        return float((ku[i] - ku[i - 1]) / (kt[i] - kt[i - 1]))
+
     def speed_factors(self, slot: int) -> np.ndarray:
         kt, ku = self.knots_t_s[slot], self.knots_u_s[slot]
         dt = np.diff(kt)

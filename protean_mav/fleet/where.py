@@ -5,11 +5,14 @@ Pure: keys in, positions out.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from ..errors import MissionInputError
 from ..planning.parameters import vehicle_limits
 from ..planning.replay import Replay
 from .drop import Respacing, respace
 from .plan import FleetPlan
+from .spacing import Timetable
 
 __all__ = ["fleet_positions", "fleet_respacing", "parse_drop"]
 
@@ -36,6 +39,23 @@ def fleet_respacing(planned: list, lap_s: float, slot: int, drop_s: float) -> Re
     return respace(len(planned), slot, drop_s, lap_s, ratio)
 
 
+def fleet_clock(timetable: Timetable, slot: int, rule: Respacing | None = None
+                ) -> Callable[[float], tuple[float, float]]:
+    """Fleet mission time -> (time on vehicle ``slot``'s own schedule, the rate that
+    schedule runs at there): the fleet timetable, after a drop on the re-spaced fleet time
+    (``rule``). What the time-keeper holds the vehicle to and what allies replay: one
+    function for both."""
+    def at(t_s: float) -> tuple[float, float]:
+        fleet_t, rate = float(t_s), 1.0
+        if rule is not None and slot != rule.dropped_slot:
+            fleet_t = rule.schedule_time(slot, t_s)
+            if rule.drop_s <= t_s < rule.drop_s + rule.duration_s:
+                rate = rule.speed_factor(slot)
+        return (float(timetable.schedule_time(slot, fleet_t)),
+                rate * timetable.rate(slot, fleet_t))
+    return at
+
+
 def fleet_positions(fleet: FleetPlan, t_s: float,
                     dropped: tuple[int, float] | None = None) -> list[dict]:
     """Per vehicle of ``fleet`` (re-planned from its fleet key: ``fleet.checks``): system
@@ -50,9 +70,7 @@ def fleet_positions(fleet: FleetPlan, t_s: float,
             rows.append({"system_id": v.system_id, "lat": None, "lon": None,
                          "schedule_s": None})
             continue
-        fleet_t = t_s if rule is None or v.slot == rule.dropped_slot else \
-            rule.schedule_time(v.slot, t_s)
-        at = float(fleet.schedule_time(v.slot, fleet_t))
+        at = fleet_clock(fleet.timetable, v.slot, rule)(t_s)[0]
         lat, lon, _ = Replay(v.planned).position_at(at)
         rows.append({"system_id": v.system_id, "lat": lat, "lon": lon, "schedule_s": at})
     return rows

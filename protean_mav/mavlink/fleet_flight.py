@@ -12,6 +12,7 @@ from pathlib import Path
 
 from ..errors import MissionInputError
 from ..fleet.checks import check_fleet_folder, system_ids
+from ..fleet.plan import document_timetable
 from ..fleet.records import connect_map
 from ..mission.start_time import START_FILE_NAME, parse_utc
 from ..planning.replay import replay_for_flight
@@ -74,7 +75,9 @@ def keep_fleet_time(fleet_file: Path, key_path: Path | None, url_specs, *, baud=
                                        ground_start_unix_s(folder)))
         start = parse_utc(fkey.start_utc, source="fleet key").timestamp() \
             if fkey.start_utc else None
-        keeper = FleetKeeper(base, fkey, members, float(doc["lap_s"]), start_unix_s=start,
+        timetable = document_timetable(doc, fkey, [m.run.replay.planned for m in members])[0]
+        keeper = FleetKeeper(base, fkey, members, float(doc["lap_s"]), timetable,
+                             start_unix_s=start,
                              drop_after_s=drop_after_s, stream=stream)
         return keeper.run(duration_s=duration_s)
     finally:

@@ -31,7 +31,8 @@ from ..fleet.document import FleetFileError
 from ..fleet.drop import Respacing
 from ..fleet.keys import FleetKey
 from ..fleet.records import DROP_FILE, FLEET_START_FILE, drop_document, read_drop, start_document
-from ..fleet.where import fleet_respacing
+from ..fleet.spacing import Timetable
+from ..fleet.where import fleet_clock, fleet_respacing
 from .keeper_link import KeeperRun
 from .link import Link
 
@@ -58,7 +59,7 @@ class FleetMember:
 
 class FleetKeeper:
     def __init__(self, fleet_dir: Path, fkey: FleetKey, members: list[FleetMember],
-                 lap_s: float, *, start_unix_s: float | None = None,
+                 lap_s: float, timetable: Timetable, *, start_unix_s: float | None = None,
                  drop_after_s: float = 20.0, stream=None):
         self.dir, self.fkey, self.lap_s = Path(fleet_dir), fkey, lap_s
         self.members = sorted(members, key=lambda m: m.slot)
@@ -67,12 +68,14 @@ class FleetKeeper:
         self.start_unix_s = (start_unix_s if start_unix_s is not None
                              else min(m.ground_start_unix_s for m in self.members))
         self.rule: Respacing | None = None
+        self.timetable = timetable  # the fleet's (fleet.plan.document_timetable)
         self._start_written = False
         self._next_drop_poll = 0.0
         for m in members:
             m.run.label = m.system_id
             m.run.tty = False
             m.run.mission_offset_s = self._offset_of(m)
+            m.run.timetable = fleet_clock(timetable, m.slot)
         self.links = list({id(m.link): m.link for m in members}.values())
 
     def _offset_of(self, m: FleetMember):
@@ -114,19 +117,11 @@ class FleetKeeper:
                          drop_document(self.fkey, m.system_id, m.slot, drop_s, reason))
         for other in self.members:
             if other is not m:
-                other.run.timetable = self._respaced(rule, other.slot)
+                other.run.timetable = fleet_clock(self.timetable, other.slot, rule)
         self._say({"drop": {"system_id": m.system_id, "drop_s": round(drop_s, 2),
                             "reason": reason, "respacing_s": rule.duration_s,
                             "shifts": {str(x.system_id): round(rule.shifts[x.slot], 4)
                                        for x in self.members if x is not m}}})
-
-    @staticmethod
-    def _respaced(rule: Respacing, slot: int):
-        def timetable(t: float) -> tuple[float, float]:
-            rate = (rule.speed_factor(slot) if rule.drop_s <= t < rule.drop_s + rule.duration_s
-                    else 1.0)
-            return rule.schedule_time(slot, t), rate
-        return timetable
 
     def _poll_drop_file(self, now: float) -> None:
         if self.rule is not None or now < self._next_drop_poll:

@@ -16,13 +16,11 @@ from pathlib import Path
 from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
 from ..fleet.checks import check_fleet_folder
-from ..fleet.plan import fleet_timetable, schedules_xy
+from ..fleet.plan import document_timetable, schedules_xy
 from ..formats.mission_source import load_mission_source
 from ..mission.start_time import MissionStart, read_start
 from ..planning.key import load_key
-from ..planning.key_binding import key_mismatch, key_mission, planned_from_key
-from ..planning.parameters import closed_route
-from ..planning.plan_mission import localized_for_plan
+from ..planning.key_binding import key_mismatch, planned_from_key
 from ..planning.planned import PlannedMission
 from ..planning.replay import Replay
 from .fleet_view import SENSOR_RANGE_M, RouteWatch
@@ -93,13 +91,10 @@ def load_fleet(fleet_file: str | Path, key_path: str | Path | None,
     """A planned fleet (``plan --vehicles N``): its fleet file checked against its fleet key
     (default: fleet.key beside it; protean_mav.fleet.checks), each vehicle's mission from
     its key (as ``load_mission``), and the fleet timetable recomputed from those plans
-    (protean_mav.fleet.plan.fleet_timetable: the planner's, from the recorded offsets)."""
+    (protean_mav.fleet.plan.document_timetable: the planner's, from the recorded offsets)."""
     fleet_file = Path(fleet_file)
     doc, fkey = check_fleet_folder(fleet_file, Path(key_path) if key_path is not None
                                    else fleet_file.parent / "fleet.key", unlock)
-    geo = key_mission(fkey.mission, "fleet key", "this fleet key has planned no fleet")
-    local, frame = localized_for_plan(geo)
-    route = closed_route(local)
     vehicles = sorted(doc["vehicles"], key=lambda v: v["slot"])
     loaded = []
     for v in vehicles:
@@ -112,8 +107,7 @@ def load_fleet(fleet_file: str | Path, key_path: str | Path | None,
         loaded.append(m)
     planned = [m.planned for m in loaded]
     lap_s = float(doc["lap_s"])
-    timetable = fleet_timetable(planned, frame, route, [v["offset_m"] for v in vehicles],
-                                lap_s)
+    timetable, frame, route = document_timetable(doc, fkey, planned)
     for slot, m in enumerate(loaded):
         m.schedule_time = lambda t, k=slot: float(timetable.schedule_time(k, t))
     watch = RouteWatch(route, frame, lap_s, timetable.arc_time_s,
