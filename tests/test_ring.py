@@ -269,3 +269,103 @@ def test_resume_at_any_moment_carries_on_without_a_repeat(slots, before, after):
     again = resume(ring.layout, Synthetic(origin=n0), sentinel, ap.current, stored, same)
     drive(again, ap, after)
     expected_flight(ap.flown)
+
+
+# ---- the ground station SIGKILLed at the worst moments (issue 17), then resumed ----------
+def _killed(ring: Ring, ap: FakeAutopilot, after_s: int, resumed: bool) -> None:
+    """The old writer is gone. Left alone (``resumed`` False) the vehicle flies its fresh
+    path and stops in the sentinel; resumed (from MISSION_CURRENT and the ring read back, as
+    `patrol --resume` does), the new writer carries on. Either way every flown item is the
+    stream's next, none twice."""
+    for _ in range(after_s):
+        ap.complete()
+    if not resumed:
+        for _ in range(3 * ring.layout.slots):
+            ap.complete()
+        expected_flight(ap.flown)
+        assert ap.stopped, "the sentinel holds the vehicle"
+        return
+    cur = ap.slots[ap.current]
+    assert cur.command == MAV_CMD_NAV_WAYPOINT, "resumed within the lead"
+    stored = [ap.slots[s] for s in range(len(ap.slots))]
+    again = resume(ring.layout, Synthetic(origin=cur.x - 473_900_000), sentinel, ap.current,
+                   stored, same)
+    drive(again, ap, [(3, 4, [])] * 40)
+    expected_flight(ap.flown)
+    assert not ap.stopped and again.items_written > 40
+
+
+def _until(ring: Ring, ap: FakeAutopilot, pred) -> Write:
+    """Fly and refill (no loss) until the ring's next write satisfies ``pred``."""
+    t = 0.0
+    for _ in range(2000):
+        w = ring.next_write(t)
+        if w is not None and pred(w):
+            return w
+        if w is None:
+            ap.complete()
+            t += 1.0
+            ring.observe(ap.current)
+        else:
+            assert ap.write(w, None)
+            ring.acknowledged(w)
+    raise AssertionError("no such write")
+
+
+@pytest.mark.parametrize("resumed", [False, True])
+def test_sigkill_mid_prepare(resumed):
+    """Killed between MISSION_WRITE_PARTIAL_LIST and the last item of a refill's prepare
+    (k of its items stored, no MISSION_ACK): the half-written slots lie beyond the
+    sentinel, which still stands; a resume finds the sentinel and writes them again."""
+    for k in range(0, 6):
+        ring, ap = new_ring(20, batch=6)
+        w = _until(ring, ap, lambda w: not w.commit and len(w.items) >= 6)
+        assert not ap.write(w, k)  # k items land, then the ground station is gone
+        _killed(ring, ap, 2, resumed)
+
+
+@pytest.mark.parametrize("landed", [False, True])
+@pytest.mark.parametrize("resumed", [False, True])
+def test_sigkill_mid_commit(landed, resumed):
+    """Killed while a commit (the old sentinel's slot replaced) was in flight: the item
+    landed without its acknowledgement, or not at all; both leave a safe ring."""
+    ring, ap = new_ring(20, batch=4)
+    w = _until(ring, ap, lambda w: w.commit)
+    ap.write(w, None if landed else 0)
+    _killed(ring, ap, 1, resumed)
+
+
+@pytest.mark.parametrize("resumed", [False, True])
+def test_sigkill_at_the_wrap(resumed):
+    """Killed just as the vehicle took the DO_JUMP back to the ring's first slot (the last
+    slot flown, MISSION_CURRENT the first): the resume finds the stream position in the
+    first slot, one ring on from where it began."""
+    ring, ap = new_ring(20, batch=4)
+    last = ring.layout.jump_seq - 1
+    was = ap.current
+    for _ in range(400):
+        while (w := ring.next_write(float(ring.flying))) is not None:  # refills, no loss
+            assert ap.write(w, None)
+            ring.acknowledged(w)
+        if was == last and ap.current == FIRST:
+            break
+        was = ap.current
+        ap.complete()
+        ring.observe(ap.current)
+    assert was == last and ap.current == FIRST and ring.flying >= ring.layout.slots
+    _killed(ring, ap, 0, resumed)
+
+
+def test_a_prepare_writes_at_most_a_batch():
+    """With most of the ring free (a resume, an outage), the sentinel moves on after one
+    batch, not after the whole room: the first refill must land within a short lead."""
+    ring, ap = new_ring(30, batch=4)
+    for _ in range(20):  # the writer was away while the vehicle flew 20 items
+        ap.complete()
+    ring.observe(ap.current)
+    assert ring.room() > 4
+    w = ring.next_write(float(ring.flying))
+    assert w is not None and not w.commit
+    assert ring.prepared_to == ring.written + 4 and len(w.items) == 4  # 2 fresh, 2 sentinel
+    drive(ring, ap, [(1, 6, [])] * 30)
+    expected_flight(ap.flown)

@@ -63,7 +63,7 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
         if resume:
             assert replay.start_record is not None
             clock = VehicleClock(replay.start_record, rate=clock_rate)
-            ring = resume_ring(client, link, vehicle, replay, options, clock,
+            ring = resume_ring(stored, link, vehicle, replay, options, clock,
                                time.monotonic() + timeout_s)
             say(f"resumed: the vehicle flies slot {ring.layout.seq_of(ring.flying)} "
                 f"(lap {ring.stream.pos(ring.flying).lap}), {ring.written - ring.flying} "  # type: ignore[attr-defined]

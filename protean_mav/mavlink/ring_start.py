@@ -128,10 +128,11 @@ def least_capacity(replay, vehicle, options: PatrolOptions, most: int) -> int:
     return lo
 
 
-def resume_ring(client: MissionClient, link, vehicle, replay, options: PatrolOptions,
+def resume_ring(stored: list[MissionItem], link, vehicle, replay, options: PatrolOptions,
                 clock, deadline: float) -> Ring:
-    """The ring of a vehicle already patrolling: read back, checked against the key."""
-    stored = client.download(MAV_MISSION_TYPE_MISSION)
+    """The ring of a vehicle already patrolling (``stored``: its mission, read back just
+    before), checked against the key. A resume must start within the vehicle's lead, so
+    the mission is read once (it was read twice: 1-3 s more under load, and at a loss)."""
     current = None
     t_s = None
     while (current is None or t_s is None) and time.monotonic() < deadline:
