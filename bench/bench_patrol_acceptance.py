@@ -27,8 +27,8 @@ replay error against the key's timetable), never from what the patrol says of it
 Prints one progress line per step (elapsed wall time first), the results as a Markdown
 block for BENCHMARKS.md, and exits 1 when any check fails.
 
-Run: `python -m bench.bench_patrol_acceptance` (about 35 minutes at the default speed-ups,
-10x); `--laps 2 --only clean` for a short look.
+Run: `python -m bench.bench_patrol_acceptance` (about 45 minutes at the default speed-ups,
+10x, the lossy run 5x); `--laps 2 --only clean` for a short look.
 """
 
 from __future__ import annotations
@@ -512,8 +512,11 @@ def main(argv=None) -> int:
     ap.add_argument("--speedup", type=float, default=10.0,
                     help="SITL speed-up of the clean and kill runs (20x ran dry in lap 7 "
                          "once at load 7 on 2 cores)")
-    ap.add_argument("--lossy-speedup", type=float, default=10.0,
-                    help="SITL speed-up of the lossy run (each loss costs a re-send timeout)")
+    ap.add_argument("--lossy-speedup", type=float, default=5.0,
+                    help="SITL speed-up of the lossy run (each loss costs a re-send timeout "
+                         "of wall time: at 10x the campus zig-zags were flown at 8.2 items "
+                         "a wall second and refilled at 7.0 through 20 %% loss, and the ring "
+                         "drained in each)")
     ap.add_argument("--resume-speedup", type=float, default=10.0,
                     help="SITL speed-up of the kill-and-resume run (a --resume under load "
                          "takes ~10 s of wall time to start: 200 s of lead at 20x)")

@@ -142,6 +142,14 @@ class KillingRelay:
 HOLD = ("--on-exhausted", "hold")
 
 
+class _Unsaid(Checks):
+    """judge_flight's checks, kept without a progress line: this bench reports two."""
+
+    def check(self, run: str, what: str, ok: bool, detail: str = "") -> bool:
+        self.rows.append((run, what, bool(ok), detail))
+        return bool(ok)
+
+
 def run_killed(checks: Checks, work: Path, mode: str, laps: int, speedup: float) -> dict:
     from protean_mav.mission.frame import LocalFrame
 
@@ -190,7 +198,7 @@ def run_killed(checks: Checks, work: Path, mode: str, laps: int, speedup: float)
     slots = ring_slots(p.stderr()) or CAPACITY - 2
     # judged as the acceptance runs are; of their checks, this bench keeps the order and
     # the replay (the 0.6 m share and the lead are the acceptance runs' own)
-    judged = Checks()
+    judged = _Unsaid()
     res.update(judge_flight(judged, name, outdir, track, laps * per, slots, [q.summary()]))
     checks.check(name, judged.rows[1][1], judged.rows[1][2], judged.rows[1][3])
     tr = pr.read_track(track)
