@@ -24,6 +24,7 @@ import json
 import sys
 import time
 from array import array
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -68,11 +69,13 @@ class KeeperRun:
     def __init__(self, link, vehicle, replay, *, clock_rate: float | None = None, stream=None,
                  tty: bool | None = None, limits: KeeperLimits | None = None,
                  ground_clock=time.time):
-        p = replay.planned.geo.params
         self.link, self.vehicle, self.replay = link, vehicle, replay
-        self.keeper = TimeKeeper(limits or KeeperLimits(
-            cruise_mps=replay.planned.plan.speed_mps,
-            max_speed_mps=p.max_speed_mps or replay.planned.plan.speed_mps / 0.85))
+        if limits is None:  # the plan's (a caller that knows them spares planning it here)
+            p = replay.planned.geo.params
+            limits = KeeperLimits(
+                cruise_mps=replay.planned.plan.speed_mps,
+                max_speed_mps=p.max_speed_mps or replay.planned.plan.speed_mps / 0.85)
+        self.keeper = TimeKeeper(limits)
         start = replay.start_record
         assert isinstance(start, MissionStart)  # replay_for_flight / upload --start set it
         self.clock = VehicleClock(start, rate=clock_rate)
@@ -91,8 +94,12 @@ class KeeperRun:
         self.last_rx = time.monotonic()
         self.lost = False
         self.finished = False
-        self.last_seq = len(replay.planned.plan.path) - 1
         self._next_hb = self._next_status = 0.0  # wall times of the loop's 1 Hz duties
+
+    @cached_property
+    def last_seq(self) -> int:
+        """The plan's last waypoint index (the mission has finished past it)."""
+        return len(self.replay.planned.plan.path) - 1
 
     @property
     def link_lost_wall_s(self) -> float:
@@ -234,6 +241,8 @@ class KeeperRun:
             out.update(lag_median_s=round(float(np.median(a)), 3),
                        lag_p95_s=round(float(np.percentile(a, 95)), 3),
                        lag_max_s=round(float(a.max()), 3))
+        if lags.size and np.isfinite(self.replay.duration_s):  # an endless patrol has no
+            # "after the first lap" of a bounded plan (and planning one took it a second)
             lap_s = self.replay.duration_s / self.replay.planned.plan.laps
             t = np.array(self.lags.t_s, dtype=np.float64)
             later = np.abs(lags[(t > lap_s) & (t <= self.replay.duration_s)])

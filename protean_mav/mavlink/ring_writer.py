@@ -33,6 +33,7 @@ from ..errors import ProteanError
 from ..mission.items import MissionItem
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from ..patrol.ring import Ring, Write
+from ..planning.timekeeper import KeeperLimits
 from .keeper_link import KeeperRun
 from .mission_client import MissionClient
 from .mission_protocol import codec
@@ -63,6 +64,17 @@ class PatrolOptions:
     batch: int | None = None
 
 
+def _lap_limits(replay, ring: Ring) -> KeeperLimits:
+    """The law's limits at the lap the vehicle flies (``_lap_speed`` keeps them so), from
+    the lap the ring has planned: not from the key's mission planned as a bounded plan,
+    which cost a resume ~1 s of wall time under load before its loop ran, while the
+    vehicle flew its lead."""
+    lap = replay.patrol.lap(ring.stream.pos(max(ring.flying, ring.stream.origin)).lap)  # type: ignore[attr-defined]
+    top = replay.patrol.params.max_speed_mps
+    return KeeperLimits(cruise_mps=lap.speed_mps,
+                        max_speed_mps=max(top or lap.speed_mps / 0.85, lap.speed_mps))
+
+
 class _SourceFile:
     """What ``control.write_start_file`` names as the mission file."""
 
@@ -76,7 +88,8 @@ class PatrolRun(KeeperRun):
 
     def __init__(self, link, vehicle, replay, ring: Ring, client: MissionClient, *,
                  options: PatrolOptions, stream=None, clock_rate=None):
-        super().__init__(link, vehicle, replay, clock_rate=clock_rate, stream=stream)
+        super().__init__(link, vehicle, replay, clock_rate=clock_rate, stream=stream,
+                         limits=_lap_limits(replay, ring))
         self.ring, self.client, self.options = ring, client, options
         self.writer: Any = None  # the PartialWrite in flight
         self.write: Write | None = None
