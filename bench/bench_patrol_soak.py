@@ -155,13 +155,15 @@ def main(argv=None) -> int:
     ap.add_argument("--probe-hours", type=float, default=0.2)
     ap.add_argument("--warm-s", type=float, default=600.0,
                     help="patrol seconds before RSS growth is counted")
+    ap.add_argument("--work", type=Path, default=None,
+                    help="keep the runs' files here (the patrol's progress lines, the track)")
     ap.add_argument("--write", action="store_true", help="update BENCHMARKS.md")
     args = ap.parse_args(argv)
     started = f"{datetime.now(UTC):%H:%M}"
     load0 = pr.load_str()
     probes, res = [], None
     with tempfile.TemporaryDirectory() as tmp:
-        work = Path(tmp)
+        work = args.work or Path(tmp)
         for k, sp in enumerate(float(v) for v in args.probe.split(",") if v):
             p = soak(work / f"probe{k}", args.probe_hours, sp, warm_s=0.0, log=None)
             probes.append(p)

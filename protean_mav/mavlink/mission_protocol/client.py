@@ -565,7 +565,7 @@ class _CapacityProbe:
     """After NO_SPACE: the largest count the vehicle accepts, by bisection over MISSION_COUNT.
 
     Each probe the vehicle accepts (it asks for item 0) is cancelled at once with
-    MISSION_ACK(OPERATION_CANCELLED); each is tried three times before the vehicle is
+    MISSION_ACK(OPERATION_CANCELLED); each is tried ATTEMPTS times before the vehicle is
     taken to have stopped answering. Ends the upload with a "no_space" error.
 
     Neither answer says which MISSION_COUNT it answers. A probe sent again because its
@@ -579,7 +579,12 @@ class _CapacityProbe:
     the answers still due, so that none reaches the upload that follows.
     """
 
-    ATTEMPTS = 3
+    #: Sends of one probe before the vehicle is taken to have stopped answering. A probe is
+    #: one exchange (MISSION_COUNT up, its answer down): at 20 % loss each way 36 % of them
+    #: fail, so with 3 tries one of a bisection's ~10 probes went unanswered in about a
+    #: third of the uploads ("did not answer when asked how many fit": `patrol` at 20 %
+    #: loss, twice in one afternoon); 0.36^8 is 3 in 10,000 a probe.
+    ATTEMPTS = 8
 
     def __init__(self, upload: Upload, n: int, stale: int = 0, least: int | None = None):
         self.up = upload
