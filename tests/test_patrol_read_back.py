@@ -50,6 +50,7 @@ def _unsure_run(monkeypatch):
     run = PatrolRun.__new__(PatrolRun)  # the loop's state the read-back uses, no link
     run.ring, run.writer, run.lost, run._next_read_back = ring, None, False, 0.0
     run.link = SimpleNamespace(mav=Recorder())
+    run.clock = SimpleNamespace(rate=None)  # the vehicle clock's rate: real time
     run.vehicle = SimpleNamespace(system_id=VEHICLE[0], component_id=VEHICLE[1])
     clock = [100.0]
     monkeypatch.setattr(ring_writer.time, "monotonic", lambda: clock[0])

@@ -369,3 +369,34 @@ def test_a_prepare_writes_at_most_a_batch():
     assert ring.prepared_to == ring.written + 4 and len(w.items) == 4  # 2 fresh, 2 sentinel
     drive(ring, ap, [(1, 6, [])] * 30)
     expected_flight(ap.flown)
+
+
+def _late_writer(ring: Ring, ap: FakeAutopilot, lag: int) -> None:
+    """A writer whose view of the vehicle is ``lag`` items old when its write lands (the
+    write's round trips), one write every other item: it falls behind, and near the
+    sentinel it commits slots the vehicle reaches before the write does."""
+    for step in range(200):
+        ap.complete()
+        if step % 2:
+            continue
+        ring.observe(ap.current)
+        w = ring.next_write(float(ring.flying))  # Synthetic: item n is due at n s
+        if w is None:
+            continue
+        for _ in range(lag):
+            ap.complete()
+        assert ap.write(w, None)
+        ring.acknowledged(w)
+
+
+def test_a_commit_keeps_a_margin_from_the_vehicle():
+    """The driver's view of the vehicle is a round trip old (at 16x in a zig-zag, several
+    slots): a commit needs ``commit_margin_s`` of lead, so it never lands on the slot
+    flown or the one loaded next; without the margin the fake autopilot catches one."""
+    ring, ap = new_ring(12, batch=3, low_lead_s=100.0)
+    ring.commit_margin_s = 4.0
+    _late_writer(ring, ap, lag=2)
+    expected_flight(ap.flown)
+    ring, ap = new_ring(12, batch=3, low_lead_s=100.0)
+    with pytest.raises(AssertionError, match="wrote slot"):
+        _late_writer(ring, ap, lag=2)

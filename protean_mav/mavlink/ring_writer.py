@@ -45,6 +45,13 @@ LAW_HZ = 12.0
 READ_BACK_S = 0.5
 #: Longest the loop handles received messages before it looks at the writes and the law.
 DRAIN_S = 0.05
+#: Wall seconds a commit may take to land (its round trips, a re-send under loss or load),
+#: and the least margin in the vehicle's seconds: the ring commits a slot only while the
+#: vehicle is that far from it (``Ring.may_commit``), their product at a simulator's
+#: speed-up: at 16x in a zig-zag the vehicle reaches a slot every 0.08 s of wall time,
+#: and a commit decided two slots ahead could land on the slot it already flew.
+COMMIT_WALL_S = 1.0
+COMMIT_MARGIN_MIN_S = 5.0
 
 
 
@@ -190,6 +197,8 @@ class PatrolRun(KeeperRun):
     def _next_write(self) -> None:
         if self.writer is not None or self.lost:
             return
+        self.ring.commit_margin_s = max(COMMIT_MARGIN_MIN_S,
+                                        COMMIT_WALL_S * (self.clock.rate or 1.0))
         seq = self.ring.unsure_slot()
         if seq is not None:
             self._read_back(seq)  # or the next MISSION_CURRENT tells (docs/patrol.md)

@@ -161,13 +161,17 @@ class Ring:
 
     def __init__(self, layout: RingLayout, stream: Stream, sentinel: Sentinel, *,
                  written: int, flying: int, batch: int | None = None,
-                 low_lead_s: float = 60.0):
+                 low_lead_s: float = 60.0, commit_margin_s: float = 0.0):
         self.layout = layout
         self.stream = stream
         self.sentinel = sentinel
         S = layout.sentinel_len
         self.batch = max(S, batch if batch is not None else max(S, layout.slots // 4))
         self.low_lead_s = low_lead_s
+        #: A commit is sent only while the vehicle is this many seconds (of its time) from
+        #: the slot: the driver's view of where it flies is a round trip old, and a commit
+        #: takes round trips. See ``may_commit``.
+        self.commit_margin_s = commit_margin_s
         self.written = written  # fresh items end here; the sentinel block starts here
         self.flying = flying  # stream position of the item the vehicle flies
         self.prepared_to: int | None = None  # a prepare planned: new sentinel at this n
@@ -299,6 +303,16 @@ class Ring:
         item the autopilot has loaded."""
         return not self.exhausted and self._next_nav(self.flying, n) < n
 
+    def may_commit(self, t_s: float) -> bool:
+        """The old sentinel's next slot may be replaced at mission time ``t_s``: it is
+        neither flown nor loaded next (``may_write_slot``), and the vehicle reaches it no
+        sooner than ``commit_margin_s`` from now (when the last fresh waypoint is due: the
+        lead). Without the margin, at 16x in a zig-zag (a slot every 0.08 s of wall time) a
+        commit decided two slots ahead could land on the slot already flown, the sentinel's
+        RTL, where ArduPilot's ``replace_cmd`` changes nothing until the item restarts."""
+        return self.may_write_slot(self.fresh_end) and \
+            self.lead_s(t_s) >= self.commit_margin_s
+
     def next_write(self, t_s: float) -> Write | None:
         """The next partial write to send, or None (nothing to do, or nothing allowed).
         Send it, then call ``acknowledged`` or ``failed`` with it."""
@@ -310,7 +324,7 @@ class Ring:
             low = self.lead_s(t_s) < self.low_lead_s
             if room < self.batch and not (low and room >= S):
                 return None
-            if not self.may_write_slot(self.written):
+            if not self.may_commit(t_s):
                 return None  # the sentinel is about to be flown: a refill cannot help
             b = self.written + min(room, self.batch)  # at most a batch: see the class
             self.prepared_to = b
@@ -318,7 +332,7 @@ class Ring:
         if self._pending:
             return self._pending[0]
         n = self.fresh_end
-        if not self.may_write_slot(n):
+        if not self.may_commit(t_s):
             return None  # too late: MISSION_CURRENT (or a read-back) will tell
         return Write(self.layout.seq_of(n), (self._item(n),), n, True)
 
