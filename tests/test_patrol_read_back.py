@@ -51,6 +51,7 @@ def _unsure_run(monkeypatch):
     run.ring, run.writer, run.lost, run._next_read_back = ring, None, False, 0.0
     run.link = SimpleNamespace(mav=Recorder())
     run.clock = SimpleNamespace(rate=None)  # the vehicle clock's rate: real time
+    run._current_seen, run.lags = True, [(0.0, 0.0)]  # the loop has heard the vehicle
     run.vehicle = SimpleNamespace(system_id=VEHICLE[0], component_id=VEHICLE[1])
     clock = [100.0]
     monkeypatch.setattr(ring_writer.time, "monotonic", lambda: clock[0])
@@ -94,3 +95,20 @@ def test_an_answer_for_another_slot_changes_nothing(monkeypatch):
     other = codec.item_message(replace(item, seq=slot + 1), GCS)
     run.handle(on_wire(Side(VEHICLE), other))
     assert ring.commit_unsure and ring.unsure_slot() == slot
+
+
+def test_no_write_before_the_loop_has_heard_the_vehicle(monkeypatch):
+    """A resumed ring places the vehicle where it was when the ring was read back, seconds
+    ago, and the mission time is 0 before the first fix: nothing is written until this
+    loop has heard a MISSION_CURRENT and a fix (a commit decided earlier landed on the
+    sentinel the vehicle already held on, bench_patrol_kill)."""
+    run, ring, _ = _unsure_run(monkeypatch)
+    run._current_seen = False
+    run._next_write()
+    assert run.link.mav.sent == []
+    run._current_seen, run.lags = True, []
+    run._next_write()
+    assert run.link.mav.sent == []
+    run.lags = [(0.0, 0.0)]
+    run._next_write()
+    assert len(run.link.mav.sent) == 1  # now the read-back goes out

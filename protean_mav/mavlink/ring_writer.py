@@ -110,6 +110,12 @@ class PatrolRun(KeeperRun):
         self._next_law = 0.0
         self._next_read_back = 0.0
         self._in_ring = ring.flying > ring.stream.origin  # type: ignore[attr-defined]
+        # A MISSION_CURRENT heard by this loop. A resume's ring places the vehicle where it
+        # was seconds ago (read back, the lap planned, ~10 s of wall time under load), and
+        # before the first fix the mission time is 0: a commit decided then (the slot "two
+        # ahead", the lead "minutes") landed on the sentinel the vehicle already held on,
+        # and the ring took it for fresh path (bench_patrol_kill, mid-write, 5x).
+        self._current_seen = False
         replay.leg_window = self._leg_window
 
     def _leg_window(self) -> tuple[float, float] | None:
@@ -143,6 +149,7 @@ class PatrolRun(KeeperRun):
                 self._in_ring = True
             if self._in_ring:  # before: home, a copter's take-off (not the ring's)
                 self.ring.observe(seq)
+                self._current_seen = True
             self.feed.feed(msg)
             self.last_rx = time.monotonic()
             return
@@ -195,8 +202,8 @@ class PatrolRun(KeeperRun):
             self.failure_texts = [*self.failure_texts[-4:], machine.error.text]
 
     def _next_write(self) -> None:
-        if self.writer is not None or self.lost:
-            return
+        if self.writer is not None or self.lost or not (self._current_seen and self.lags):
+            return  # not before this loop has heard where the vehicle is, and its time
         self.ring.commit_margin_s = max(COMMIT_MARGIN_MIN_S,
                                         COMMIT_WALL_S * (self.clock.rate or 1.0))
         seq = self.ring.unsure_slot()
@@ -251,6 +258,7 @@ class PatrolRun(KeeperRun):
         self.link.set_message_interval(self.vehicle.system_id, self.vehicle.component_id,
                                        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000)
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGTERM,)}
+        self._drop_backlog()
         try:
             while not self._done():
                 now = time.monotonic()
@@ -282,6 +290,14 @@ class PatrolRun(KeeperRun):
                     self.link.mav.send(m)
         self._status(final=True)
         return self.summary()
+
+    def _drop_backlog(self, most_s: float = 1.0) -> None:
+        """Drop what queued on the link before this loop began (a resume's start takes
+        seconds): telemetry of where the vehicle was, which the ring would take for where
+        it is. No write is in flight yet; MISSION_CURRENT and the fixes come again."""
+        end = time.monotonic() + most_s
+        while time.monotonic() < end and self.link.recv(0.0) is not None:
+            pass
 
     def _on_signal(self, signum, frame) -> None:
         self.stop_requested = True
