@@ -356,21 +356,6 @@ def test_sigkill_at_the_wrap(resumed):
     _killed(ring, ap, 0, resumed)
 
 
-def test_a_prepare_writes_at_most_a_batch():
-    """With most of the ring free (a resume, an outage), the sentinel moves on after one
-    batch, not after the whole room: the first refill must land within a short lead."""
-    ring, ap = new_ring(30, batch=4)
-    for _ in range(20):  # the writer was away while the vehicle flew 20 items
-        ap.complete()
-    ring.observe(ap.current)
-    assert ring.room() > 4
-    w = ring.next_write(float(ring.flying))
-    assert w is not None and not w.commit
-    assert ring.prepared_to == ring.written + 4 and len(w.items) == 4  # 2 fresh, 2 sentinel
-    drive(ring, ap, [(1, 6, [])] * 30)
-    expected_flight(ap.flown)
-
-
 def _late_writer(ring: Ring, ap: FakeAutopilot, lag: int) -> None:
     """A writer whose view of the vehicle is ``lag`` items old when its write lands (the
     write's round trips), one write every other item: it falls behind, and near the

@@ -50,7 +50,7 @@ DRAIN_S = 0.05
 #: vehicle is that far from it (``Ring.may_commit``), their product at a simulator's
 #: speed-up: at 16x in a zig-zag the vehicle reaches a slot every 0.08 s of wall time,
 #: and a commit decided two slots ahead could land on the slot it already flew.
-COMMIT_WALL_S = 1.0
+COMMIT_WALL_S = 0.5
 COMMIT_MARGIN_MIN_S = 5.0
 
 

@@ -146,12 +146,7 @@ class Ring:
     ``sentinel(b)`` gives the sentinel block that follows fresh item b - 1 (its items'
     seq are set here). ``batch`` is the fewest fresh items a refill writes (the ring
     writes as soon as that many slots behind the vehicle are free, or ``sentinel_len``
-    when the lead is below ``low_lead_s``), and at most ``batch``: after a resume, a link
-    outage or a stalled ground station the room can be most of the ring, and the sentinel
-    moves only once the whole prepare is acknowledged. One prepare of it all (52 items, a
-    SIGKILLed `patrol` resumed 4 items before the sentinel, protean-sitl at 5x) took longer
-    than those 4 items' path, and the vehicle stopped in the sentinel; a batch at a time
-    moves it on after a quarter of the round trips, the rest follows at once.
+    when the lead is below ``low_lead_s``).
 
     The commit replaces the sentinel one slot at a time, in order, each write acknowledged
     before the next is sent: slots before ``written + committed`` hold fresh items, the
@@ -326,7 +321,7 @@ class Ring:
                 return None
             if not self.may_commit(t_s):
                 return None  # the sentinel is about to be flown: a refill cannot help
-            b = self.written + min(room, self.batch)  # at most a batch: see the class
+            b = self.written + room
             self.prepared_to = b
             self._pending = self._prepare_writes(self.written + S, b)
         if self._pending:
