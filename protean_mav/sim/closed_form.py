@@ -30,7 +30,13 @@ NAV_WAYPOINTs (no hold). ``schedule_rover`` returns None for anything else; the 
 the stepped follower then.
 
 Cost: O(steps not in a closed-form phase + phases) per mission; for the zig-zag of a 12 km
-perimeter about a third of the steps (the turns) are taken one by one.
+perimeter about a third of the steps (the turns) are taken one by one. That is about 0.85 s
+of CPU in Python for the lap's 14,000 s of flight, so the same system is also compiled:
+``sim/_rover_kernel.c``, this module's phases and float operations in the same order in C
+(``math.hypot`` and the arc's complex end asked of Python), built by ``pip install`` as an
+optional extension. It returns the very arrays this module computes, bit for bit
+(tests/test_closed_form.py), in about a tenth of the time; where it is not built, this
+module flies the mission with the same results. This module stays the specification.
 
 This module is longer than 400 lines because it is one discrete system: the piecewise track
 it produces, the per-segment phases that must agree step for step with the stepped
@@ -43,6 +49,7 @@ from __future__ import annotations
 import cmath
 import math
 from collections.abc import Sequence
+from types import ModuleType
 
 import numpy as np
 
@@ -53,6 +60,14 @@ from .piecewise import ARC, LINE, POINTS, PiecewiseTrack, arc_sums
 from .targets import Target, corner_speed
 
 _TWO_PI = 2.0 * math.pi
+
+_kernel: ModuleType | None
+try:  # the compiled kernel (sim/_rover_kernel.c), built by `pip install`; optional
+    from . import _rover_kernel as _kernel
+except ImportError:  # not built (no C compiler): this module's Python, the same numbers
+    _kernel = None
+# the kernel's target codes
+_T_WAYPOINT, _T_SPEED, _T_HOLD, _T_OTHER = 0, 1, 2, 3
 
 
 def _wrap_pi(a: float) -> float:
@@ -68,8 +83,80 @@ def schedule_rover(targets: Sequence[Target], limits: VehicleLimits, dt_s: float
     discrete system has one. None when the mission or vehicle is not of that kind."""
     if limits.kind != ROVER:
         return None
+    targets = list(targets)
+    if _kernel is not None:
+        fields = [(t.seq, t.command, t.x, t.y, t.z, t.radius_m, t.hold_s, t.speed_mps)
+                  for t in targets]
+        return _fly_compiled(fields, limits, dt_s, acceptance_radius_m, cruise_speed_mps,
+                             max_steps, start_seq)
     flight = _RoverFlight(limits, dt_s, acceptance_radius_m, cruise_speed_mps, max_steps)
-    return flight.fly(list(targets), start_seq)
+    return flight.fly(targets, start_seq)
+
+
+def schedule_rover_fields(fields: Sequence[tuple], limits: VehicleLimits, dt_s: float, *,
+                          acceptance_radius_m: float, cruise_speed_mps: float | None,
+                          max_steps: int, start_seq: int = 1) -> PiecewiseTrack | None:
+    """``schedule_rover`` of the targets whose fields are ``fields`` (``Target``'s order, as
+    ``targets.target_fields`` gives them): the compiled kernel reads them as they are, no
+    Target built (a 12 km lap has 6,000)."""
+    if limits.kind == ROVER and _kernel is not None:
+        return _fly_compiled(fields, limits, dt_s, acceptance_radius_m, cruise_speed_mps,
+                             max_steps, start_seq)
+    return schedule_rover([Target(*f) for f in fields], limits, dt_s,
+                          acceptance_radius_m=acceptance_radius_m,
+                          cruise_speed_mps=cruise_speed_mps, max_steps=max_steps,
+                          start_seq=start_seq)
+
+
+def _fly_compiled(fields: Sequence[tuple], lim: VehicleLimits, dt_s: float, radius_m: float,
+                  cruise_speed_mps: float | None, max_steps: int,
+                  start_seq: int) -> PiecewiseTrack | None:
+    """``_RoverFlight.fly`` by the compiled kernel (sim/_rover_kernel.c): the same track,
+    every float bit for bit (tests/test_closed_form.py). ``fields``: each target's seq,
+    command, x, y, z, radius_m, hold_s, speed_mps (Target's first eight, in order)."""
+    n = len(fields)
+    if n:
+        cols = list(zip(*fields))
+        seq = cols[0]
+        cmd = np.array(cols[1], dtype=np.int64)
+        tx, ty, tr, hold, ts = (np.array(cols[c], dtype=np.float64) for c in (2, 3, 5, 6, 7))
+    else:
+        seq, cmd = (), np.zeros(0, dtype=np.int64)
+        tx = ty = tr = hold = ts = np.zeros(0)
+    # the kernel's code of each target: what _RoverFlight.fly and turn_speed ask of it
+    waypoint = (cmd == MAV_CMD_NAV_WAYPOINT) & ~(np.isnan(tx) | np.isnan(ty))
+    codes = np.full(n, _T_OTHER, dtype=np.int8)
+    codes[waypoint] = np.where(hold[waypoint] > 0.0, _T_HOLD, _T_WAYPOINT)
+    codes[cmd == MAV_CMD_DO_CHANGE_SPEED] = _T_SPEED
+    vmax = lim.max_speed_mps
+    mt = math.radians(lim.max_yaw_rate_dps) * dt_s
+    zl, zr = cmath.exp(1j * mt), cmath.exp(-1j * mt)
+    assert _kernel is not None  # called only with the kernel built
+    out = _kernel.fly(codes, tx, ty, tr, ts, float(dt_s), lim.max_accel_mps2, mt, vmax,
+                      float(radius_m), min(vmax, cruise_speed_mps or vmax), int(max_steps),
+                      zl.real, zl.imag, zr.real, zr.imag, int(start_seq), math.hypot,
+                      _arc_offset)
+    if out is None:
+        return None
+    k, finished, ev_i, ev_k, k0, kind, pi, px, py, line, arc = out
+    dt = float(dt_s)
+    events = tuple(ReachedEvent(seq[i], j * dt, "reached")
+                   for i, j in zip(np.frombuffer(ev_i, np.int64).tolist(),
+                                   np.frombuffer(ev_k, np.int64).tolist()))
+    return PiecewiseTrack(
+        dt_s=dt, n_steps=k, events=events, finished=bool(finished),
+        piece_k0=np.frombuffer(k0, np.int64), piece_kind=np.frombuffer(kind, np.int8),
+        piece_i=np.frombuffer(pi, np.int64), px=np.frombuffer(px), py=np.frombuffer(py),
+        line=np.frombuffer(line).reshape(-1, 6), arc=np.frombuffer(arc).reshape(-1, 7))
+
+
+def _arc_offset(zr: float, zi: float, n: int, wr: float, wi: float, v0: float, inc: float,
+                dt: float) -> tuple[float, float]:
+    """Where a turning run of n steps ends, relative to its start: ``_RoverFlight._turning``'s
+    own complex arithmetic, for the compiled kernel (so that it is the same to the bit)."""
+    S1, S2 = arc_sums(complex(zr, zi), n)
+    q = dt * complex(wr, wi) * (v0 * S1 + inc * S2)
+    return q.real, q.imag
 
 
 class _RoverFlight:
