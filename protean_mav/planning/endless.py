@@ -14,16 +14,17 @@ must not plan 24 hours of laps. Two properties make a lap addressable:
 - **Time.** Every lap lasts t_max (``period_s``): lap L is flown from mission time L t_max
   to (L+1) t_max, at its own cruise speed (a DO_CHANGE_SPEED in front of its waypoints)
   chosen so that the vehicle's kinematics (the schedule of key version 3,
-  protean_mav.sim.closed_form) fly it in t_max to within one physics step
-  (``_solve_speed``: secant on 1/speed, the speed rounded to float32 as MAVLink carries
-  it). No lap's start depends on the laps before it.
+  protean_mav.sim.closed_form) fly it in t_max to within one physics step where such a
+  speed exists (``_LapFlight.solve``: a guarded secant on 1/speed, the speed rounded to
+  float32 as MAVLink carries it; a lap whose flight time jumps past t_max between two
+  float32 speeds, or that no speed flies in t_max, ends off it: docs/patrol.md). No lap's
+  start depends on the laps before it.
 
 The kinematic flight of lap L >= 1 starts with the vehicle arriving at its first vertex
 from lap L-1: it flies from rest at home to the start of lap L-1's last leg, that leg at
 the nominal speed, then lap L; lap L's times are counted from the moment it reaches lap
 L's first vertex. The entry state (speed, course) so obtained is the one a vehicle coming
-from lap L-1 has, up to the phase of the physics step; each lap is within one step
-(20 ms) of t_max. The differences are millimetres of position and at most a physics step
+from lap L-1 has, up to the phase of the physics step. The differences are millimetres of position and at most a physics step
 of time per lap, which the time-keeper (``keep-time``, ``patrol``) takes out.
 
 Lap 0 is flown from rest at home at mission time 0, like every mission.
@@ -61,6 +62,72 @@ from .schedule import KINEMATIC_DT_S
 LAP_CACHE = 8
 #: Secant steps of the per-lap speed; each is one kinematic flight of a lap.
 SPEED_ITERATIONS = 8
+#: Further steps once a too-slow and a too-fast flight bracket the lap's speed (bisection).
+BRACKET_ITERATIONS = 12
+#: Flights of the scan that follows the secant when all its flights fell on one side.
+SCAN_FLIGHTS = 6
+#: The slowest trial speed is the nominal one (path length / t_max) over this: a vehicle
+#: that cuts every corner by its acceptance radius flies a shorter path than the polyline,
+#: so a lap may need less than the nominal speed, never a quarter of it; and its flight
+#: stays well inside the horizon of ``_LapFlight.fly`` (20 t_max + 600 s).
+MIN_SPEED_FACTOR_INV = 4.0
+
+
+#: The endless patrol's waypoint radius is at least this many times the vehicle's turning
+#: radius at the plan's cruise speed (a rover: speed / yaw rate; a copter: speed^2 / accel).
+TURN_RADIUS_MARGIN = 1.1
+
+
+def patrol_radius_m(params, cruise_mps: float) -> float:
+    """The acceptance radius an endless patrol flies: the mission's, or, when the vehicle can
+    turn inside a tighter circle at ``cruise_mps``, TURN_RADIUS_MARGIN times its turning
+    radius there, rounded up to a centimetre.
+
+    A rover or copter turns for the next waypoint as soon as it is within the radius (WP_RADIUS
+    / WPNAV_RADIUS on ArduPilot, which keep no per-item radius), so a radius that is large
+    against the zig-zag's spacing cuts the protean path short of its waypoints: on the campus
+    patrol's 0.8 m, 3-5 % of the zig-zag waypoints are passed more than 0.6 m away, by the
+    key's own timetable (100 % within 0.6 m at the 0.6 m this gives there). Not below the
+    turning radius: a vehicle circling at its turn rate passes within its turning radius of
+    every point inside its circle, so a radius at least that wide is always entered, while
+    a narrower one can be circled for ever (the rover's known orbit, pinned in
+    tests/test_sim_kinematics.py). Margin 1.1: the laps' own speeds differ from the plan's
+    by a few per cent. The price (campus, 44 laps): 7 laps end up to 1.1 s off t_max, their
+    flight time jumping between adjacent float32 speeds (at 0.8 m: within 0.06 s)."""
+    radius_m = float(params.acceptance_radius_m)
+    lim = vehicle_limits(params)
+    v = min(float(cruise_mps), lim.max_speed_mps)
+    if not (math.isfinite(v) and v > 0):
+        return radius_m
+    if lim.kind == "copter":
+        turn_m = v * v / lim.max_accel_mps2
+    else:
+        turn_m = v / math.radians(lim.max_yaw_rate_dps)
+    tight_m = math.ceil(TURN_RADIUS_MARGIN * turn_m * 100.0 - 1e-9) / 100.0
+    return min(radius_m, tight_m)
+
+
+def with_patrol_radius(planned, bound_mission: dict | None):
+    """``planned`` with the acceptance radius an endless patrol flies (``patrol_radius_m``)
+    recorded in its mission's parameters, so the key carries it (its timetable and the
+    WP_RADIUS `patrol` sets are flown with it), and the sentence that says so (None when
+    the mission's radius stands). A key bound before this rule existed keeps the radius it
+    recorded (its timetable does not change): ``bound_mission``, the key's mission, says
+    which."""
+    p = planned.geo.params
+    mission_m = float(p.acceptance_radius_m)
+    radius_m = patrol_radius_m(p, planned.plan.speed_mps)
+    if bound_mission is not None:
+        recorded = key_mission(bound_mission, "key", "").params.acceptance_radius_m
+        if float(recorded) == mission_m:
+            return planned, None
+    if radius_m >= mission_m:
+        return planned, None
+    geo = replace(planned.geo, params=replace(p, acceptance_radius_m=radius_m))
+    return replace(planned, geo=geo), (
+        f"the endless patrol flies its waypoints within {radius_m:g} m (the mission's "
+        f"acceptance radius is {mission_m:g} m; the vehicle turns inside {radius_m:g} m at "
+        f"{planned.plan.speed_mps:.2f} m/s, and a wider radius cuts the zig-zag)")
 
 
 class _LapShift:
@@ -266,12 +333,30 @@ class _LapFlight:
 
     def solve(self, period_s: float):
         """The float32 speed whose flight takes ``period_s`` from t0 to the last waypoint,
-        to within a physics step: (speed, track, t0, due times)."""
+        to within a physics step where one exists: (speed, track, t0, due times).
+
+        A secant on u = 1/speed (a rover's lap time is nearly affine in it), kept inside
+        the speeds that can do: never below the nominal speed (path length / t_max: no
+        faster flight exists) nor above the vehicle's top speed, always in the direction
+        the last flight's error asks, and, once one flight was too slow and another too
+        fast, inside that bracket (bisected in u when the secant leaves it). A copter's
+        lap time is not even monotonic in its speed: a waypoint entered within the
+        acceptance radius together with the next one at one speed is overshot and flown
+        back to at a slightly higher one (seconds of a lap), and an unguarded secant
+        through two such flights went to the 1e-3 m/s floor, whose flight could not
+        finish (the copter patrol's "did not finish a lap", issue 17)."""
         lim = self.patrol.limits.max_speed_mps
-        speed = f32(self.targets[self.speed_item].speed_mps)
+        nominal = f32(self.targets[self.speed_item].speed_mps)
+        lo_u = MIN_SPEED_FACTOR_INV / min(lim, nominal)  # u = 1/speed: the slowest flown
+        hi_u = 1.0 / lim
+        speed = nominal
         best = None
         prev = None
-        for _ in range(SPEED_ITERATIONS):
+        slow: float | None = None  # u of the latest flight too slow (err > 0)
+        fast: float | None = None  # u of the latest flight too fast (err < 0)
+        scan: list[float] | None = None
+        tried = {speed}
+        for k in range(SPEED_ITERATIONS + BRACKET_ITERATIONS):
             track, t0, due = self.fly(speed)
             d = float(due[-1] - t0)
             err = d - period_s
@@ -280,16 +365,53 @@ class _LapFlight:
             if abs(err) <= 0.5 * KINEMATIC_DT_S:
                 break
             u = 1.0 / speed
+            if err > 0:
+                slow = u
+            else:
+                fast = u
+            bracket = slow is not None and fast is not None
+            if not bracket and (scan is not None or k + 1 >= SPEED_ITERATIONS):
+                if scan is None:
+                    scan = self._scan(1.0 / nominal, hi_u if err > 0 else lo_u, tried)
+                scan = [v for v in scan if v not in tried]
+                if not scan:
+                    break
+                speed = scan.pop(0)
+                tried.add(speed)
+                continue
             if prev is not None and prev[1] != d:
                 # secant on u = 1/speed: the flight's time is nearly affine in it
                 u_new = u + (period_s - d) * (u - prev[0]) / (d - prev[1])
             else:
                 u_new = u * period_s / d
             prev = (u, d)
-            nxt = f32(min(lim, max(1e-3, 1.0 / u_new)))
-            if nxt == speed:
+            if (u_new < u) != (err > 0):  # the secant turned back: the proportional step
+                u_new = u * period_s / d
+            u_new = min(lo_u, max(hi_u, u_new))
+            if bracket:
+                assert slow is not None and fast is not None
+                a, b = min(slow, fast), max(slow, fast)
+                if not a < u_new < b:
+                    u_new = 0.5 * (a + b)
+            nxt = f32(1.0 / u_new)
+            if nxt == speed and bracket:
                 break
+            if not bracket and nxt in tried:  # no step left on this side: the scan
+                scan = self._scan(1.0 / nominal, hi_u if err > 0 else lo_u, tried)
+                if not scan:
+                    break
+                nxt = scan.pop(0)
             speed = nxt
+            tried.add(speed)
         assert best is not None
         _, speed, track, t0, due = best
         return speed, track, t0, due
+
+    @staticmethod
+    def _scan(u0: float, far: float, tried: set) -> list[float]:
+        """When every flight so far fell on one side of t_max (a copter's lap time can turn
+        back as its speed rises) and the secant has no step left: SCAN_FLIGHTS speeds evenly
+        in u from the nominal one to the end of that side, for a flight on the other side
+        (then bisected) or, failing that, the lap nearest t_max."""
+        grid = [f32(1.0 / (u0 + (far - u0) * (j + 1) / SCAN_FLIGHTS)) for j in range(SCAN_FLIGHTS)]
+        return [v for v in grid if v not in tried]
