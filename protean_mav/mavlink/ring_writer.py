@@ -33,6 +33,7 @@ from ..errors import ProteanError
 from ..mission.items import MissionItem
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from ..patrol.ring import Ring, Write
+from ..planning.timekeeper import KeeperLimits
 from .keeper_link import KeeperRun
 from .mission_client import MissionClient
 from .mission_protocol import codec
@@ -44,6 +45,13 @@ LAW_HZ = 12.0
 READ_BACK_S = 0.5
 #: Longest the loop handles received messages before it looks at the writes and the law.
 DRAIN_S = 0.05
+#: Wall seconds a commit may take to land (its round trips, a re-send under loss or load),
+#: and the least margin in the vehicle's seconds: the ring commits a slot only while the
+#: vehicle is that far from it (``Ring.may_commit``), their product at a simulator's
+#: speed-up: at 16x in a zig-zag the vehicle reaches a slot every 0.08 s of wall time,
+#: and a commit decided two slots ahead could land on the slot it already flew.
+COMMIT_WALL_S = 0.5
+COMMIT_MARGIN_MIN_S = 5.0
 
 
 
@@ -63,6 +71,17 @@ class PatrolOptions:
     batch: int | None = None
 
 
+def _lap_limits(replay, ring: Ring) -> KeeperLimits:
+    """The law's limits at the lap the vehicle flies (``_lap_speed`` keeps them so), from
+    the lap the ring has planned: not from the key's mission planned as a bounded plan,
+    which cost a resume ~1 s of wall time under load before its loop ran, while the
+    vehicle flew its lead."""
+    lap = replay.patrol.lap(ring.stream.pos(max(ring.flying, ring.stream.origin)).lap)  # type: ignore[attr-defined]
+    top = replay.patrol.params.max_speed_mps
+    return KeeperLimits(cruise_mps=lap.speed_mps,
+                        max_speed_mps=max(top or lap.speed_mps / 0.85, lap.speed_mps))
+
+
 class _SourceFile:
     """What ``control.write_start_file`` names as the mission file."""
 
@@ -76,7 +95,8 @@ class PatrolRun(KeeperRun):
 
     def __init__(self, link, vehicle, replay, ring: Ring, client: MissionClient, *,
                  options: PatrolOptions, stream=None, clock_rate=None):
-        super().__init__(link, vehicle, replay, clock_rate=clock_rate, stream=stream)
+        super().__init__(link, vehicle, replay, clock_rate=clock_rate, stream=stream,
+                         limits=_lap_limits(replay, ring))
         self.ring, self.client, self.options = ring, client, options
         self.writer: Any = None  # the PartialWrite in flight
         self.write: Write | None = None
@@ -90,6 +110,12 @@ class PatrolRun(KeeperRun):
         self._next_law = 0.0
         self._next_read_back = 0.0
         self._in_ring = ring.flying > ring.stream.origin  # type: ignore[attr-defined]
+        # A MISSION_CURRENT heard by this loop. A resume's ring places the vehicle where it
+        # was seconds ago (read back, the lap planned, ~10 s of wall time under load), and
+        # before the first fix the mission time is 0: a commit decided then (the slot "two
+        # ahead", the lead "minutes") landed on the sentinel the vehicle already held on,
+        # and the ring took it for fresh path (bench_patrol_kill, mid-write, 5x).
+        self._current_seen = False
         replay.leg_window = self._leg_window
 
     def _leg_window(self) -> tuple[float, float] | None:
@@ -123,6 +149,7 @@ class PatrolRun(KeeperRun):
                 self._in_ring = True
             if self._in_ring:  # before: home, a copter's take-off (not the ring's)
                 self.ring.observe(seq)
+                self._current_seen = True
             self.feed.feed(msg)
             self.last_rx = time.monotonic()
             return
@@ -175,8 +202,10 @@ class PatrolRun(KeeperRun):
             self.failure_texts = [*self.failure_texts[-4:], machine.error.text]
 
     def _next_write(self) -> None:
-        if self.writer is not None or self.lost:
-            return
+        if self.writer is not None or self.lost or not (self._current_seen and self.lags):
+            return  # not before this loop has heard where the vehicle is, and its time
+        self.ring.commit_margin_s = max(COMMIT_MARGIN_MIN_S,
+                                        COMMIT_WALL_S * (self.clock.rate or 1.0))
         seq = self.ring.unsure_slot()
         if seq is not None:
             self._read_back(seq)  # or the next MISSION_CURRENT tells (docs/patrol.md)
@@ -229,6 +258,7 @@ class PatrolRun(KeeperRun):
         self.link.set_message_interval(self.vehicle.system_id, self.vehicle.component_id,
                                        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000)
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGTERM,)}
+        self._drop_backlog()
         try:
             while not self._done():
                 now = time.monotonic()
@@ -260,6 +290,14 @@ class PatrolRun(KeeperRun):
                     self.link.mav.send(m)
         self._status(final=True)
         return self.summary()
+
+    def _drop_backlog(self, most_s: float = 1.0) -> None:
+        """Drop what queued on the link before this loop began (a resume's start takes
+        seconds): telemetry of where the vehicle was, which the ring would take for where
+        it is. No write is in flight yet; MISSION_CURRENT and the fixes come again."""
+        end = time.monotonic() + most_s
+        while time.monotonic() < end and self.link.recv(0.0) is not None:
+            pass
 
     def _on_signal(self, signum, frame) -> None:
         self.stop_requested = True
