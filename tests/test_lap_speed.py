@@ -1,4 +1,4 @@
-"""The endless patrol's per-lap speed (planning/endless.py ``_LapFlight.solve``), without
+"""The endless patrol's per-lap speed (planning/lap_flight.py ``LapFlight.solve``), without
 sockets: a copter's lap time is not monotonic in its cruise speed (a waypoint entered within
 the acceptance radius together with the next one at one speed is overshot and flown back
 to at a slightly higher one), and the unguarded secant of before went through two such
@@ -14,15 +14,16 @@ import pytest
 from copter_yard import yard_mission
 
 from protean_mav.mission.geojson import load_mission, mission_document
-from protean_mav.planning import endless
-from protean_mav.planning.endless import EndlessPatrol, _LapFlight, f32
+from protean_mav.planning import lap_flight
+from protean_mav.planning.endless import EndlessPatrol
 from protean_mav.planning.key import MissionKey
+from protean_mav.planning.lap_flight import LapFlight, f32
 from protean_mav.planning.plan_mission import plan_new_mission
 from protean_mav.sim.kinematics import COPTER, VehicleLimits
 from protean_mav.sim.targets import Target
 
 
-class _Flight(_LapFlight):
+class _Flight(LapFlight):
     """A lap flight whose duration is a given function of the trial speed (the solver's
     input), recording the speeds tried."""
 
@@ -53,7 +54,7 @@ def test_a_lap_time_that_turns_back_keeps_the_search_inside_the_vehicles_speeds(
     f = _Flight(f32(1.8149), 4.0, duration)
     speed, _, _, due = f.solve(150.0)
     assert min(f.tried) >= f32(1.8149) / 4 and max(f.tried) <= 4.0  # never a 1e-3 m/s trial
-    assert abs(due[-1] - 150.0) <= 0.5 * endless.KINEMATIC_DT_S
+    assert abs(due[-1] - 150.0) <= 0.5 * lap_flight.KINEMATIC_DT_S
     assert speed == pytest.approx(310.0 / (150.0 - 18.6), abs=1e-3)
 
 

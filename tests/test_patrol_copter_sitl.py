@@ -29,7 +29,7 @@ from protean_mav.mission.mavlink_enums import MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_
 # Once xfail (not strict): `patrol` ended 4 of 6 runs of this module, each with a fresh key,
 # with "the simulated vehicle did not finish a lap with the given limits". The cause: a
 # copter's lap time is not monotonic in its cruise speed, and the per-lap speed search (a
-# secant on 1/speed, planning/endless.py _LapFlight.solve) went through two such flights to
+# secant on 1/speed, planning/lap_flight.py LapFlight.solve) went through two such flights to
 # a 1e-3 m/s trial whose flight could not finish (6 of 12 seeded yard keys; without sockets:
 # tests/test_lap_speed.py). Fixed; 10 of 10 fresh-key runs of this module passed (2026-12-17).
 pytestmark = pytest.mark.xdist_group("patrol_sitl")

@@ -25,6 +25,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from ..errors import LinkError
 from ..fileio import write_atomic
 from ..fleet.document import FleetFileError
@@ -161,8 +163,6 @@ class FleetKeeper:
 
     # ---- the loop -----------------------------------------------------------------------
     def run(self, *, duration_s: float | None = None) -> dict:
-        from pymavlink.dialects.v20 import ardupilotmega as M
-
         end = None if duration_s is None else time.monotonic() + duration_s
         for link in self.links:
             link.discard_backlog()  # telemetry that waited while the others were started
