@@ -57,7 +57,7 @@ def _drawing_from(keys):
     """``plan_new_key`` draws its fresh keys from ``keys`` (in order) instead of the CSPRNG."""
     stream = iter(keys)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(plan_mission, "new_key", lambda source: next(stream))
+        mp.setattr(plan_mission, "new_key", lambda source, timing=None: next(stream))
         yield
 
 
