@@ -53,7 +53,7 @@ def upload_fleet(fleet_file: Path, urls, only, *, start, keep_time, unlock, drop
     if keep_time and not start:
         raise MissionInputError("--keep-time needs --start (it holds a started mission)")
     check_flags(False, start, opts["verify"], keep_time, opts["backend"])
-    doc, _ = check_fleet_folder(fleet_file, fleet_file.parent / "fleet.key", unlock)
+    doc, fkey = check_fleet_folder(fleet_file, fleet_file.parent / "fleet.key", unlock)
     ids = system_ids(doc)
     links = connect_map(urls, ids)
     order = ids if not only else _only(only, ids)
@@ -98,15 +98,8 @@ def upload_fleet(fleet_file: Path, urls, only, *, start, keep_time, unlock, drop
         click.echo(f"protean-mav: fleet: {len(ups)} vehicle(s) uploaded"
                    + (", started" if start else ""))
         if members is not None:
-            from ..fleet.checks import load_fleet_key
-            from ..fleet.plan import document_timetable
-            from ..mavlink.fleet_flight import open_fleet_links
-            from ..mavlink.fleet_keeper import FleetKeeper
-            from ..mission.start_time import parse_utc
+            from ..mavlink.fleet_flight import fleet_keeper, open_fleet_links
 
-            fkey = load_fleet_key(fleet_file.parent / "fleet.key", unlock)
-            first = parse_utc(fkey.start_utc, source="fleet key").timestamp() \
-                if fkey.start_utc else None
             # the time-keeper reads each link once: the vehicles sharing one are told
             # apart by system id (each upload had its own socket)
             for _, up in ups:
@@ -114,13 +107,8 @@ def upload_fleet(fleet_file: Path, urls, only, *, start, keep_time, unlock, drop
             shared = open_fleet_links({s: links[s] for s, _ in ups}, baud=opts["baud"],
                                       signing_key=opts["signing_key"])
             try:
-                kept = sorted((m.member_on(shared[links[sid]]) for sid, m in members.items()),
-                              key=lambda m: m.slot)
-                timetable = document_timetable(doc, fkey,
-                                               [m.run.replay.planned for m in kept])[0]
-                FleetKeeper(fleet_file.parent, fkey, kept, float(doc["lap_s"]), timetable,
-                            start_unix_s=first,
-                            drop_after_s=drop_after_s).run()
+                kept = [m.member_on(shared[links[sid]]) for sid, m in members.items()]
+                fleet_keeper(fleet_file, doc, fkey, kept, drop_after_s=drop_after_s).run()
             finally:
                 for link in shared.values():
                     link.close()

@@ -52,6 +52,20 @@ def ground_start_unix_s(folder: Path) -> float:
     return parse_utc(text, source=str(path)).timestamp()
 
 
+def fleet_keeper(fleet_file: Path, doc: dict, fkey, members: list[FleetMember], *,
+                 drop_after_s: float, stream=None) -> FleetKeeper:
+    """The time-keeper of a checked fleet file ``doc`` (its fleet key ``fkey``) for
+    ``members``: on the fleet timetable recomputed from their plans, from the fleet key's
+    start time or else the earliest vehicle start (`keep-time --fleet` and `upload
+    --start --keep-time` alike)."""
+    start = parse_utc(fkey.start_utc, source="fleet key").timestamp() \
+        if fkey.start_utc else None
+    members = sorted(members, key=lambda m: m.slot)
+    timetable = document_timetable(doc, fkey, [m.run.replay.planned for m in members])[0]
+    return FleetKeeper(Path(fleet_file).parent, fkey, members, float(doc["lap_s"]), timetable,
+                       start_unix_s=start, drop_after_s=drop_after_s, stream=stream)
+
+
 def keep_fleet_time(fleet_file: Path, key_path: Path | None, url_specs, *, baud=None,
                     signing_key=None, timeout_s: float = 15.0, duration_s=None,
                     drop_after_s: float = 20.0, unlock=None, stream=None) -> dict:
@@ -73,13 +87,8 @@ def keep_fleet_time(fleet_file: Path, key_path: Path | None, url_specs, *, baud=
             members.append(FleetMember(v["slot"], sid, link,
                                        KeeperRun(link, vehicle, replay, stream=stream),
                                        ground_start_unix_s(folder)))
-        start = parse_utc(fkey.start_utc, source="fleet key").timestamp() \
-            if fkey.start_utc else None
-        timetable = document_timetable(doc, fkey, [m.run.replay.planned for m in members])[0]
-        keeper = FleetKeeper(base, fkey, members, float(doc["lap_s"]), timetable,
-                             start_unix_s=start,
-                             drop_after_s=drop_after_s, stream=stream)
-        return keeper.run(duration_s=duration_s)
+        return fleet_keeper(fleet_file, doc, fkey, members, drop_after_s=drop_after_s,
+                            stream=stream).run(duration_s=duration_s)
     finally:
         for link in links.values():
             link.close()
