@@ -17,6 +17,7 @@ from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
 from ..fleet.checks import check_fleet_folder
 from ..fleet.plan import document_timetable, schedules_xy
+from ..fleet.where import fleet_clock
 from ..formats.mission_source import load_mission_source
 from ..mission.start_time import MissionStart, read_start
 from ..planning.key import load_key
@@ -108,8 +109,9 @@ def load_fleet(fleet_file: str | Path, key_path: str | Path | None,
     planned = [m.planned for m in loaded]
     lap_s = float(doc["lap_s"])
     timetable, frame, route = document_timetable(doc, fkey, planned)
-    for slot, m in enumerate(loaded):
-        m.schedule_time = lambda t, k=slot: float(timetable.schedule_time(k, t))
+    for slot, m in enumerate(loaded):  # the fleet clock the time-keeper flies (fleet.where)
+        clock = fleet_clock(timetable, slot)
+        m.schedule_time = lambda t, c=clock: c(t)[0]
     watch = RouteWatch(route, frame, lap_s, timetable.arc_time_s,
                        SENSOR_RANGE_M if sensor_range_m is None else sensor_range_m)
     return LoadedFleet({int(v["system_id"]): m for v, m in zip(vehicles, loaded)}, watch,
