@@ -68,6 +68,16 @@ class CommandAck:
     at_unix_s: float  # wall-clock time the ACK was received
 
 
+#: Re-sends of a command before "no COMMAND_ACK". One try is an exchange (the command up,
+#: its ACK down): at 30 % loss each way 51 % of them fail, and with 5 re-sends one command
+#: in 57 lost all six: the MISSION_START of `patrol --slots 10` at 30 % loss (BENCHMARKS.md
+#: "patrol-radio"), after the vehicle had taken it and was flying the ring; the patrol
+#: ended without start.json, so nothing could resume it. 0.51^11: 6 in 10,000. A start's
+#: commands are safe to repeat (mode, arm, MISSION_START: ArduPilot restarts no mission
+#: already running; see ``_result`` in sitl/commands.py).
+COMMAND_RETRIES = 10
+
+
 def command_long(
     link: Link,
     vehicle: Vehicle,
@@ -77,7 +87,7 @@ def command_long(
     what: str,
     deadline: float,
     step_timeout_s: float = 1.0,
-    retries: int = 5,
+    retries: int = COMMAND_RETRIES,
     stamped: bool = False,
 ) -> CommandAck:
     """Send COMMAND_LONG until acknowledged; LinkError with a sentence unless ACCEPTED.
