@@ -90,10 +90,10 @@ class FakeAutopilot:
         return lost_after is None
 
 
-def new_ring(slots: int, batch=None, low_lead_s=5.0, origin=0):
+def new_ring(slots: int, batch=None, low_lead_s=5.0, origin=0, top_up_lead_s=None):
     layout = RingLayout(FIRST, slots)
     ring, items = Ring.start(layout, Synthetic(origin), sentinel, batch=batch,
-                             low_lead_s=low_lead_s)
+                             low_lead_s=low_lead_s, top_up_lead_s=top_up_lead_s)
     mission = {0: MissionItem(seq=0, frame=0, command=MAV_CMD_NAV_WAYPOINT)}
     mission.update({it.seq: it for it in items})
     assert max(mission) == layout.jump_seq and mission[layout.jump_seq].command == MAV_CMD_DO_JUMP
@@ -152,9 +152,9 @@ events = st.lists(st.tuples(st.integers(0, 12), st.integers(0, 4), st.lists(loss
 
 @settings(max_examples=150, deadline=None)
 @given(slots=st.integers(RingLayout.min_slots(2), 40), batch=st.one_of(st.none(),
-       st.integers(1, 12)), ev=events)
-def test_every_flown_item_is_the_next_none_twice(slots, batch, ev):
-    ring, ap = new_ring(slots, batch)
+       st.integers(1, 12)), ev=events, top_up=st.one_of(st.none(), st.floats(0.0, 40.0)))
+def test_every_flown_item_is_the_next_none_twice(slots, batch, ev, top_up):
+    ring, ap = new_ring(slots, batch, top_up_lead_s=top_up)
     drive(ring, ap, ev)
     expected_flight(ap.flown)
     if ap.stopped:
@@ -192,6 +192,21 @@ def test_steady_refills_keep_the_lead():
     expected_flight(ap.flown)
     assert not ap.stopped and min(low[5:]) >= 20 - 2 - 4 - 2
     assert ring.items_written > 500
+
+
+def test_a_ring_with_lead_to_spare_is_topped_up():
+    """With ``top_up_lead_s`` of fresh path or more, a sentinel's worth of free slots is
+    refilled at once (a long leg frees fewer than a batch before the next zig-zag); below
+    it the ring waits for a batch, as without the top-up."""
+    for top_up, expect in ((None, None), (10.0, 2), (30.0, None)):
+        ring, ap = new_ring(24, batch=8, top_up_lead_s=top_up)
+        for _ in range(3):  # two waypoints and a speed item flown: 2 slots free
+            ap.complete()
+        ring.observe(ap.current)
+        assert ring.room() >= 2 and ring.room() < 8 and 10.0 <= ring.lead_s(3.0) < 30.0
+        w = ring.next_write(3.0)
+        got = None if w is None else ring.prepared_to - ring.written
+        assert got == expect or (expect is not None and got >= expect), (top_up, got)
 
 
 def test_lead_and_exhaustion():

@@ -25,6 +25,10 @@ from .ring_writer import PatrolOptions, same_item, say
 DEFAULT_CAPACITY = 700
 #: The least fresh path (seconds) a ring must hold to be worth flying.
 MIN_LEAD_S = 30.0
+#: With this much fresh path (seconds) or more the ring is topped up as soon as a sentinel's
+#: worth of slots is free, not a batch (``Ring``'s top-up): more than a zig-zag's worth of
+#: a ring of the campus patrol's 58 slots (~70 s), so the vehicle is on or before a long leg.
+TOP_UP_LEAD_S = 90.0
 
 
 def home_of(replay) -> MissionItem:
@@ -78,7 +82,7 @@ def new_ring(replay, vehicle, capacity: int, options: PatrolOptions) -> tuple[Ri
     stream = KeyStream(replay.patrol)
     ring, items = Ring.start(layout, stream, sentinel_factory(stream, options.on_exhausted,
                                                                home_of(replay)),
-                             batch=options.batch)
+                             batch=options.batch, top_up_lead_s=TOP_UP_LEAD_S)
     check_lead(ring)
     head = [replace(it, seq=k) for k, it in enumerate(before_ring(replay, vehicle))]
     return ring, head + items
@@ -155,5 +159,6 @@ def resume_ring(stored: list[MissionItem], link, vehicle, replay, options: Patro
     stream = stream_at(replay, n0, pos)
     ring = resume(layout, stream, sentinel_factory(stream, options.on_exhausted,
                                                    home_of(replay)),
-                  current, stored, same_item, batch=options.batch)
+                  current, stored, same_item, batch=options.batch,
+                  top_up_lead_s=TOP_UP_LEAD_S)
     return ring

@@ -146,7 +146,13 @@ class Ring:
     ``sentinel(b)`` gives the sentinel block that follows fresh item b - 1 (its items'
     seq are set here). ``batch`` is the fewest fresh items a refill writes (the ring
     writes as soon as that many slots behind the vehicle are free, or ``sentinel_len``
-    when the lead is below ``low_lead_s``).
+    when the lead is below ``low_lead_s`` or at least ``top_up_lead_s``).
+
+    The top-up: on a long leg the vehicle frees a slot a minute or so, fewer than a batch
+    before the next zig-zag, and it entered the zig-zag with those slots empty; a link
+    that refills more slowly than a zig-zag is flown (20 % loss at 5x: BENCHMARKS.md,
+    "Lead at 20 % loss") then has that much less path to spend. With plenty of lead the
+    link has time to spare, so the ring is kept full, a couple of slots at a time.
 
     The commit replaces the sentinel one slot at a time, in order, each write acknowledged
     before the next is sent: slots before ``written + committed`` hold fresh items, the
@@ -156,13 +162,15 @@ class Ring:
 
     def __init__(self, layout: RingLayout, stream: Stream, sentinel: Sentinel, *,
                  written: int, flying: int, batch: int | None = None,
-                 low_lead_s: float = 60.0, commit_margin_s: float = 0.0):
+                 low_lead_s: float = 60.0, top_up_lead_s: float | None = None,
+                 commit_margin_s: float = 0.0):
         self.layout = layout
         self.stream = stream
         self.sentinel = sentinel
         S = layout.sentinel_len
         self.batch = max(S, batch if batch is not None else max(S, layout.slots // 4))
         self.low_lead_s = low_lead_s
+        self.top_up_lead_s = top_up_lead_s  # None: no top-up
         #: A commit is sent only while the vehicle is this many seconds (of its time) from
         #: the slot: the driver's view of where it flies is a round trip old, and a commit
         #: takes round trips. See ``may_commit``.
@@ -316,8 +324,10 @@ class Ring:
             if self.exhausted:
                 return None
             room = self.room()
-            low = self.lead_s(t_s) < self.low_lead_s
-            if room < self.batch and not (low and room >= S):
+            lead = self.lead_s(t_s)
+            small_ok = lead < self.low_lead_s or (self.top_up_lead_s is not None
+                                                  and lead >= self.top_up_lead_s)
+            if room < self.batch and not (small_ok and room >= S):
                 return None
             if not self.may_commit(t_s):
                 return None  # the sentinel is about to be flown: a refill cannot help
