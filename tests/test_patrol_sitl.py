@@ -51,8 +51,32 @@ def background(*args: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def heard_all(sitl: Sitl) -> None:
+    """Return once the SITL has read every datagram sent to it before this call: a new
+    ground station is answered only after the SITL has read its heartbeat (udpin answers
+    the peers it has heard), and its socket hands datagrams over in the order they came.
+    A patrol that has just exited may have sent writes the SITL, behind on its physics
+    at 20x under load, had not read yet: counted after another key's `--resume`, they
+    looked like its own (MISSION_WRITE_PARTIAL_LIST 122 -> 126)."""
+    from pymavlink import mavutil
+
+    m = mavutil.mavlink_connection(sitl.url, source_system=251)
+    try:
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                 mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            if m.recv_match(blocking=True, timeout=0.5) is not None:
+                return
+        raise AssertionError("protean-sitl answered no new ground station in 30 s")
+    finally:
+        m.close()
+
+
 def writes_received(sitl: Sitl, stats) -> dict[str, int]:
-    """The WRITES frames the SITL has received so far (its SIGUSR1 snapshot)."""
+    """The WRITES frames the SITL has received so far (its SIGUSR1 snapshot), once it has
+    read all that was sent to it (``heard_all``)."""
+    heard_all(sitl)
     before = stats.stat().st_mtime_ns if stats.exists() else None
     sitl.proc.send_signal(signal.SIGUSR1)
     deadline = time.monotonic() + 10.0
