@@ -89,7 +89,10 @@ def plan_yard(tmp_path, vehicle="rover", laps=2, name="o", state="0.4,0.644"):
 
 
 def wait_mission_end(url_port: int, last_seq: int, timeout_s: float) -> None:
-    """A pymavlink GCS that waits for MISSION_ITEM_REACHED of the last item."""
+    """A pymavlink GCS that waits for MISSION_ITEM_REACHED of the last item, or for
+    MISSION_CURRENT saying the mission is complete (its mission_state; ArduPilot's
+    GCS_MAVLink sends it too): at a high speed-up the mission can end before this ground
+    station is heard, and MISSION_ITEM_REACHED is sent once."""
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil  # after MAVLINK20 is set (protean_mav.mavlink.link)
 
@@ -101,8 +104,14 @@ def wait_mission_end(url_port: int, last_seq: int, timeout_s: float) -> None:
             if time.monotonic() >= next_hb:
                 conn.mav.heartbeat_send(6, 8, 0, 0, 0)  # GCS heartbeat: "I am here"
                 next_hb = time.monotonic() + 0.5
-            m = conn.recv_match(type="MISSION_ITEM_REACHED", blocking=True, timeout=0.5)
-            if m is not None and m.seq >= last_seq:
+            m = conn.recv_match(type=["MISSION_ITEM_REACHED", "MISSION_CURRENT"],
+                                blocking=True, timeout=0.5)
+            if m is None:
+                continue
+            if m.get_type() == "MISSION_ITEM_REACHED" and m.seq >= last_seq:
+                return
+            if (m.get_type() == "MISSION_CURRENT"
+                    and getattr(m, "mission_state", 0) == mavutil.mavlink.MISSION_STATE_COMPLETE):
                 return
         raise AssertionError(f"mission did not reach item {last_seq} within {timeout_s} s")
     finally:

@@ -28,7 +28,11 @@ from protean_mav.planning.planned import uploaded_items
 from protean_mav.planning.replay import Replay
 from protean_mav.planning.track_vs_plan import replay_error
 
-SPEEDUP = 40.0
+SPEEDUP = 40.0  # a flight with the time-keeper (a ground station on the wall clock)
+#: A flight without it: protean-sitl steps fixed-dt physics on simulated time, and the track
+#: and replay_error are on the vehicle's clock (aligned at the motion's start), so such a
+#: flight is the same track at any speed-up; only the wall time it takes differs.
+FREE_SPEEDUP = 200.0
 pytestmark = pytest.mark.slow
 
 
@@ -36,12 +40,14 @@ def fly(tmp_path, out, planned, sitl_args=(), upload_args=(), track="track.csv")
     """Upload --start on a fresh SITL and fly to the end; (track, upload's stdout)."""
     lon0, lat0 = planned.home_lonlat
     csv = tmp_path / track
-    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv),
+    kept = "--keep-time" in upload_args
+    speedup = SPEEDUP if kept else FREE_SPEEDUP
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(speedup), "--track", str(csv),
               "--vehicle", planned.geo.params.vehicle, *sitl_args) as sitl:
         up = run_cli("upload", str(out), "--connect", sitl.url, "--start", "--timeout", "60",
                      *upload_args, timeout_s=90)
         assert up.returncode == 0, up.stderr
-        if "--keep-time" not in upload_args:
+        if not kept:
             wait_mission_end(sitl.port, len(uploaded_items(planned)) - 1,
                               timeout_s=Replay(planned).duration_s / SPEEDUP * 3 + 20)
     return read_sitl_track(csv), up.stdout
@@ -96,7 +102,8 @@ def test_radius_cut_without_set_params_set_by_default_and_restored(tmp_path):
 
     lon0, lat0 = planned.home_lonlat
     csv = tmp_path / "set.csv"
-    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv)) as s:
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(FREE_SPEEDUP), "--track",
+              str(csv)) as s:
         up = run_cli("upload", str(out), "--connect", s.url, "--start", "--timeout", "60")
         assert up.returncode == 0, up.stderr
         assert "WP_RADIUS set from 2 to 0.5 (0.5 m, confirmed)" in up.stdout
