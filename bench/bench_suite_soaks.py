@@ -6,6 +6,7 @@ environment variables, so a soak is the very same test with a larger number:
     python -m bench.bench_suite_soaks bundled-keys --size 50     # key streams per mission (suite: 8)
     python -m bench.bench_suite_soaks sitl-fuzz --size 100000    # hostile datagrams (suite: 30,000)
     python -m bench.bench_suite_soaks lossy-uploads --size 20    # consecutive lossy uploads (suite: 10)
+    python -m bench.bench_suite_soaks live-clock --size 60       # wall s at 1x/0.5x (suite: 20)
 
 Prints each soak's result and wall time; exits non-zero if one failed.
 """
@@ -28,6 +29,10 @@ SOAKS = {
     "lossy-uploads": ("PROTEAN_MAV_LOSSY_RUNS", 20, [
         "tests/test_upload_sitl.py::test_consecutive_lossy_verified_uploads",
         "tests/test_upload_ftp.py::test_consecutive_lossy_ftp_uploads_bit_identical"]),
+    # issue 24: watch and serve judged over 30 s of flight at 0.5x (60 s of wall time) and 1x
+    "live-clock": ("PROTEAN_MAV_LIVE_CLOCK_WALL_S", 60, [
+        "tests/test_live_clock.py::test_watch_and_serve_on_the_vehicle_clock[0.5]",
+        "tests/test_live_clock.py::test_watch_and_serve_on_the_vehicle_clock[1.0]"]),
 }
 
 

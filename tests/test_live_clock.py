@@ -1,7 +1,10 @@
 """Issue 24, run as a user would: `watch` and `serve` against protean-sitl at speed-up 5,
 0.5 and 1, the campus rover on its timetable (flying the uploaded mission, which ally
-replay predicts), judged over 30 s of simulated flight; then both views with the ground
-station's clock an hour wrong (the views' clock seam), in-process.
+replay predicts), judged over 30 s of simulated flight at 5x and over 20 s of wall time at
+1x and 0.5x (20 and 10 s of flight: a view on the ground station's clock would be 0.5 s of
+mission time off after 1 s of wall time at 0.5x, so the window decides; the issue's 30 s at
+every speed-up is `python -m bench.bench_suite_soaks live-clock`); then both views with the
+ground station's clock an hour wrong (the views' clock seam), in-process.
 
 The SITL's own track CSV is the independent record: every compared fix must be one of its
 samples, and the key's prediction for a row's mission time must be where the track was at
@@ -11,6 +14,7 @@ that time of the vehicle's clock (start.json's start_time_boot_ms + t_s).
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -31,7 +35,9 @@ from protean_mav.planning.vehicle_clock import BOOT, GPS
 # one worker runs this module: its module-scoped fixtures are built once (Makefile: loadgroup)
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("live_clock")]
 
-FLIGHT_S = 30.0  # simulated seconds of flight judged
+FLIGHT_S = 30.0  # simulated seconds of flight judged (the issue's window)
+#: At 1x and 0.5x the flight is cut to this many seconds of wall time (the soak: 60)
+SLOW_WALL_S = float(os.environ.get("PROTEAN_MAV_LIVE_CLOCK_WALL_S", "20"))
 ERROR_P95_M = 0.5
 BEHIND_S = 0.5
 GEOD = Geod(ellps="WGS84")
@@ -103,8 +109,9 @@ def judge(name, errors, behinds, clocks):
 
 def fly_watch_and_serve(campus, tmp_path, speedup: float) -> dict:
     """`watch` (a process) and `serve` against one SITL at ``speedup`` for FLIGHT_S of
-    simulated flight. -> {watch rows, watch's exit, serve's states, outdir, track}."""
-    wall_s = FLIGHT_S / speedup
+    simulated flight (at most SLOW_WALL_S of wall time). -> {watch rows, watch's exit,
+    serve's states, outdir, track}."""
+    wall_s = min(FLIGHT_S / speedup, SLOW_WALL_S)
     sitl, out, track = started_sitl(campus, tmp_path, speedup)
     states = []
     try:
@@ -126,9 +133,9 @@ def fly_watch_and_serve(campus, tmp_path, speedup: float) -> dict:
 
 @pytest.fixture(scope="module")
 def slow_flights(campus, tmp_path_factory):
-    """The 0.5x and 1x flights (60 s and 30 s of wall time, nearly all of it waiting on the
-    simulator's clock) flown side by side, each with its own SITL, serve and watch: the
-    module then waits 60 s, not 90 s. Each is judged on its own SITL's track."""
+    """The 0.5x and 1x flights (SLOW_WALL_S of wall time each, nearly all of it waiting on
+    the simulator's clock) flown side by side, each with its own SITL, serve and watch: the
+    module then waits once, not twice. Each is judged on its own SITL's track."""
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(2) as pool:
