@@ -1,8 +1,10 @@
 """`protean-mav upload` through the project's SITL stand-in (ArduPilot flavour).
 
-* 10 consecutive `upload --verify --via mission` runs (20 and more in
+* 5 consecutive `upload --verify --via mission` runs (20 and more in
   `bench.bench_suite_soaks lossy-uploads`) over a link losing 20 % of datagrams
-  each way (the same through MAVLink FTP: tests/test_upload_ftp.py),
+  each way (the same through MAVLink FTP: tests/test_upload_ftp.py), each run three lossy
+  transfers of 51 items (the backup read, the upload, the verify read; ~35-70 re-sent
+  in the upload alone),
   each mission bit-identical to the plan (checked by --verify, and independently by a
   pymavlink download of our own afterwards). Mission size is kept modest (50 items +
   home) so the runs stay within the suite's time budget; the FTP test uploads 200.
@@ -12,6 +14,7 @@
 from __future__ import annotations
 
 import json
+import os
 from datetime import UTC, datetime, timedelta
 
 import pytest
@@ -28,7 +31,10 @@ from protean_mav.formats.qgc_plan import plan_json, read_plan
 
 SITL_HOME = (8.545594, 47.397742, 488.0)  # protean-sitl's default home (lon, lat, alt)
 N_ITEMS = 100
-LOSSY_ITEMS = 50  # upload + verify at 20 % loss: about 3-4 s a run
+LOSSY_ITEMS = 50  # upload + verify at 20 % loss: about 3-6 s a run
+#: consecutive lossy uploads: 5 in the suite (10 before 2026-12-17: 53 s of the suite's
+#: time); the soak sets PROTEAN_MAV_LOSSY_RUNS (20, as for the FTP path)
+MISSION_LOSSY_RUNS = int(os.environ.get("PROTEAN_MAV_LOSSY_RUNS", "5"))
 
 
 def _plan(tmp_path, n=N_ITEMS, vehicle="rover"):
@@ -43,7 +49,8 @@ def _plan(tmp_path, n=N_ITEMS, vehicle="rover"):
 def test_consecutive_lossy_verified_uploads(tmp_path, capsys):
     outdir, items = _plan(tmp_path, n=LOSSY_ITEMS)
     stored = consecutive_lossy_runs(capsys, outdir, items, seed=11, via="mission",
-                               said="path: mission protocol (--via mission)")
+                               said="path: mission protocol (--via mission)",
+                               runs=MISSION_LOSSY_RUNS)
     assert (stored[0].x, stored[0].y) == (473977420, 85455940)
 
 

@@ -381,12 +381,13 @@ def stored_mission(url):
 LOSSY_RUNS = int(os.environ.get("PROTEAN_MAV_LOSSY_RUNS", "10"))
 
 
-def consecutive_lossy_runs(capsys, outdir, items, *, seed: int, via: str, said: str):
-    """LOSSY_RUNS consecutive `upload --verify --via VIA` on one SITL losing 20 % each way; each
+def consecutive_lossy_runs(capsys, outdir, items, *, seed: int, via: str, said: str,
+                           runs: int = LOSSY_RUNS):
+    """``runs`` (LOSSY_RUNS) consecutive `upload --verify --via VIA` on one SITL losing 20 % each way; each
     must print ``said`` and verify; then the stored mission, read by a fresh client, must
     be the plan bit for bit (item 0 is home on the ArduPilot flavour). Returns it."""
     with Sitl("--loss", "0.2", "--seed", str(seed)) as sitl:
-        for run in range(LOSSY_RUNS):
+        for run in range(runs):
             rc = cli_main(["upload", str(outdir), "--connect", sitl.url, "--verify",
                            "--timeout", "90", "--via", via])
             out, err = capsys.readouterr()
