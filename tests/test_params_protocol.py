@@ -20,16 +20,20 @@ from protean_mav.mavlink.params import (
 )
 
 
-def _client(url):
+def _client(url, **kw):
     link = open_link(url)
     vehicle = find_autopilot(link, timeout_s=10)
-    return link, ParamClient(link, vehicle, deadline=time.monotonic() + 60)
+    return link, ParamClient(link, vehicle, deadline=time.monotonic() + 60, **kw)
 
 
 def test_read_and_set_confirmed_through_a_lossy_link():
-    """30 % of the datagrams lost each way: every read and set still ends confirmed."""
+    """30 % of the datagrams lost each way: every read and set still ends confirmed. The
+    retry rule is what is checked, not the 1 s a radio link waits: on loopback a try waits
+    0.3 s (half the exchanges lose a datagram, so at 1 s the test waited ~20 s), and an
+    answer later than that arrives while the next try is out, which the client must also
+    sort out (a late PARAM_VALUE of the old value is not the set's confirmation)."""
     with Sitl("--loss", "0.3", "--seed", "5") as sitl:
-        link, c = _client(sitl.url)
+        link, c = _client(sitl.url, step_timeout_s=0.3)
         try:
             assert c.read("WP_RADIUS").value == 2.0
             for k in range(1, 11):
@@ -47,7 +51,7 @@ def test_a_refused_value_and_an_unknown_parameter_are_errors():
         try:
             with pytest.raises(LinkError, match="kept 2"):
                 c.set("WP_RADIUS", 0.01)  # below the SITL's (and ArduPilot's) range
-            c.retries = 1
+            c.retries, c.step_timeout_s = 1, 0.3  # 8 tries (the vehicle is heard), not 8 s
             with pytest.raises(LinkError, match="no PARAM_VALUE for NO_SUCH_PARAM"):
                 c.read("NO_SUCH_PARAM")
         finally:
