@@ -1,5 +1,5 @@
 """End to end on the SITL: plan a bundled mission, `upload --verify --start`, fly it at
-40x, then check the flown track against the plan and against ally replay from the key.
+200x, then check the flown track against the plan and against ally replay from the key.
 
 Out of the box: the mission gives no limits and no timing, so `plan` schedules by the
 rover's default limits (ArduPilot's ATC_ACCEL_MAX 1 m/s^2, ATC_STR_RAT_MAX 120 deg/s, which
@@ -23,7 +23,10 @@ from protean_mav.planning.planned import uploaded_items
 from protean_mav.planning.replay import Replay
 from protean_mav.planning.track_vs_plan import reference_misses, replay_error
 
-SPEEDUP = 40.0
+# No ground station steers the flight: protean-sitl steps fixed-dt physics on simulated time
+# and the track is on the vehicle's clock, so the track is the same at any speed-up (40x
+# before 2026-12-17; tests/test_keeper_sitl.py's FREE_SPEEDUP)
+SPEEDUP = 200.0
 
 
 @pytest.mark.slow
