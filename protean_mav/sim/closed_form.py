@@ -57,7 +57,7 @@ from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOIN
 from .events import ReachedEvent
 from .kinematics import ROVER, VehicleLimits
 from .piecewise import ARC, LINE, POINTS, PiecewiseTrack, arc_sums
-from .targets import Target, corner_speed
+from .targets import Target, corner_speed, through_last_nav
 
 _TWO_PI = 2.0 * math.pi
 
@@ -114,6 +114,7 @@ def _fly_compiled(fields: Sequence[tuple], lim: VehicleLimits, dt_s: float, radi
     """``_RoverFlight.fly`` by the compiled kernel (sim/_rover_kernel.c): the same track,
     every float bit for bit (tests/test_closed_form.py). ``fields``: each target's seq,
     command, x, y, z, radius_m, hold_s, speed_mps (Target's first eight, in order)."""
+    fields = fields[:through_last_nav([f[1] for f in fields])]
     n = len(fields)
     if n:
         cols = list(zip(*fields))
@@ -212,6 +213,7 @@ class _RoverFlight:
 
     # ---- mission ---------------------------------------------------------------------
     def fly(self, targets: list[Target], start_seq: int) -> PiecewiseTrack | None:
+        targets = targets[:through_last_nav([t.command for t in targets])]
         events: list[ReachedEvent] = []
         self._record_step()  # the start
         finished = True

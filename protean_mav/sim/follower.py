@@ -47,7 +47,6 @@ from ..mission.mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_JUMP,
     MAV_CMD_NAV_LAND,
-    MAV_CMD_NAV_LAST,
     MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
@@ -56,11 +55,12 @@ from ..mission.mavlink_enums import (
 from .events import ReachedEvent
 from .kinematics import COPTER, VehicleLimits, VehicleState, approach_speed, step_copter, step_rover
 from .navigation import Navigator, StraightLine
-from .targets import Target, turn_speed
+from .targets import Target, is_nav, turn_speed
 
 LANDED_Z_M = 0.05
 JUMP_REPEAT_FOREVER = -1  # AP_MISSION_JUMP_REPEAT_FOREVER
 MAX_JUMPS_IN_A_ROW = 64  # AP_Mission::get_next_cmd's max_loops
+MAX_DO_SKIPS = 255  # AP_Mission::advance_current_nav_cmd's max_loops (DO commands passed over)
 
 
 class Mover:
@@ -291,43 +291,75 @@ class MissionFollower:
     def _next_nav(self, i: int) -> Target | None:
         """The navigation item after index ``i``, jumps followed but not counted
         (``AP_Mission::get_next_nav_cmd``); None if there is none."""
-        i += 1
-        jumps = 0
-        while i < len(self.targets):
-            tgt = self.targets[i]
-            if tgt.command == MAV_CMD_DO_JUMP:
-                jumps += 1
-                j = self._follow_jump(i, count=False)
-                if j is None or jumps > MAX_JUMPS_IN_A_ROW:
-                    return None
-                i = j
-            elif tgt.command <= MAV_CMD_NAV_LAST:
-                return tgt
-            else:
-                i += 1
+        k = i + 1
+        while (j := self._next_cmd(k, count=False)) is not None:
+            if is_nav(self.targets[j].command):
+                return self.targets[j]
+            k = j + 1
         return None
 
-    def _begin(self, i: int, loaded: Target | None = None) -> None:
-        """Make target ``i`` current (after following jumps); items that need no flying
-        complete at once. ``loaded``: the next navigation item as loaded earlier, flown in
-        place of what is stored now."""
-        s = self.mover.state
+    def _next_cmd(self, i: int, count: bool) -> int | None:
+        """Index of the first item at or after index ``i`` that is not a DO_JUMP, the jumps
+        on the way followed (``AP_Mission::get_next_cmd``; ``count``: this pass runs them,
+        its increment_jump_num_times_if_found); None: no such item, the mission ends."""
         jumps = 0
+        seen: set[int] = set()
+        while i < len(self.targets):
+            if self.targets[i].command != MAV_CMD_DO_JUMP:
+                return i
+            jumps += 1
+            if jumps > MAX_JUMPS_IN_A_ROW or (not count and i in seen):
+                return None  # max_loops, or (not counting) the same jump twice: no way out
+            seen.add(i)
+            j = self._follow_jump(i, count=count)
+            if j is None:
+                return None
+            i = j
+        return None
+
+    def _run_do(self, tgt: Target) -> str:
+        """Start a DO (or condition) command: DO_CHANGE_SPEED sets the cruise speed, any
+        other is ignored; how it is to be reported."""
+        if tgt.command == MAV_CMD_DO_CHANGE_SPEED:
+            self.set_speed(tgt.speed_mps)
+            return "reached"
+        return "ignored"
+
+    def _begin(self, i: int, loaded: Target | None = None) -> None:
+        """Go on from index ``i`` as ``AP_Mission::advance_current_nav_cmd`` does: follow the
+        items (jumps counted) to the next navigation item and start it; of the DO commands
+        on the way the first starts then, the others as ``advance_current_do_cmd`` finds
+        them after it (jumps not counted; docs/sitl.md, "When DO commands run"). Navigation
+        items that need no flying complete at once. ``loaded``: the next navigation item as
+        loaded earlier, flown in place of what is stored now."""
+        s = self.mover.state
         while True:
-            if i >= len(self.targets):
-                self._finish()
-                return
+            first_do: int | None = None
+            how = ""
+            skipped = 0
+            while True:
+                j = self._next_cmd(i, count=True)
+                if j is None:  # no next navigation item: the mission is complete (the DO
+                    self._finish()  # started on the way is never verified, nor reported)
+                    return
+                if is_nav(self.targets[j].command):
+                    break
+                if first_do is None:
+                    first_do = j
+                    how = self._run_do(self.targets[j])
+                else:  # passed over: advance_current_do_cmd may find it below
+                    skipped += 1
+                    if skipped > MAX_DO_SKIPS:
+                        self._finish()
+                        return
+                i = j + 1
+            if first_do is not None:
+                self._report(self.targets[first_do].seq, how)
+                self._run_do_chain(first_do)
+            i = j
             tgt = self.targets[i]
             cmd = tgt.command
-            if cmd == MAV_CMD_DO_JUMP:
-                jumps += 1
-                j = self._follow_jump(i, count=True)
-                if j is None or jumps > MAX_JUMPS_IN_A_ROW:
-                    self._finish()
-                    return
-                i = j
-                continue
-            if loaded is not None and cmd <= MAV_CMD_NAV_LAST:
+            if loaded is not None:
                 if loaded.seq == tgt.seq:
                     tgt, cmd = loaded, loaded.command
                 loaded = None
@@ -352,19 +384,28 @@ class MissionFollower:
                 self._goal, self._phase = (gx, gy, z), "loiter_approach"
             elif cmd == MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 self._goal, self._phase = (*self.home_xy, here_z), "rtl"
-            else:
-                if cmd == MAV_CMD_DO_CHANGE_SPEED:
-                    self.set_speed(tgt.speed_mps)
-                    how = "reached"
-                else:
-                    how = "ignored"
-                self._report(tgt.seq, how)
+            else:  # a navigation command not flown here (a rover's take-off, ...)
+                self._report(tgt.seq, "ignored")
                 i += 1
                 continue
             break
         self._loaded = self._next_nav(i)
         self._end_speed = self._corner_speed(i)
         self.navigator.reset(np.array((s.x, s.y)), np.array(self._goal[:2]))
+
+    def _run_do_chain(self, first: int) -> None:
+        """The DO commands after the one at index ``first`` up to the next navigation item,
+        as ``AP_Mission::advance_current_do_cmd`` / ``get_next_do_cmd`` find them: from the
+        item after the last one run, jumps followed but not counted. ArduPilot runs them
+        one per mission update after the navigation item started (milliseconds); here they
+        run at once, before it is set up, so its corner speed sees the last speed."""
+        k = first + 1
+        for _ in range(len(self.targets) + MAX_DO_SKIPS):
+            j = self._next_cmd(k, count=False)
+            if j is None or is_nav(self.targets[j].command):
+                return
+            self._report(self.targets[j].seq, self._run_do(self.targets[j]))
+            k = j + 1
 
     def _corner_speed(self, i: int) -> float:
         """Speed allowed when passing target ``i``: slower the sharper the turn to the next

@@ -19,9 +19,29 @@ from ..mission.mavlink_enums import (
     GLOBAL_FRAMES,
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_JUMP,
+    MAV_CMD_NAV_LAST,
     MAV_CMD_NAV_WAYPOINT,
     xy_is_latlon,
 )
+
+MAV_CMD_NAV_SET_YAW_SPEED = 213  # ArduPilot's dialect: a navigation command above NAV_LAST
+
+
+def is_nav(command: int) -> bool:
+    """A navigation command, as ArduPilot's ``AP_Mission::is_nav_cmd`` says: ids up to
+    NAV_LAST, and NAV_SET_YAW_SPEED; every other command is a DO (or condition) command."""
+    return command <= MAV_CMD_NAV_LAST or command == MAV_CMD_NAV_SET_YAW_SPEED
+
+
+def through_last_nav(commands: Sequence[int]) -> int:
+    """How many items a mission without jumps flies: up to its last navigation item. The
+    DO commands after it are started but never reported, or never run, as ArduPilot's
+    ``AP_Mission::advance_current_nav_cmd`` finds no next navigation item and completes the
+    mission (docs/sitl.md, "When DO commands run")."""
+    n = len(commands)
+    while n and not is_nav(commands[n - 1]):
+        n -= 1
+    return n
 
 
 @dataclass(frozen=True)
