@@ -122,6 +122,27 @@ def test_a_version_5_key_plans_writes_its_speeds_and_replays_from_the_key(tmp_pa
     assert again.exit_code != 0 and "new keyed key" in str(again.exception)
 
 
+def test_keygen_makes_a_keyed_timing_key_that_plan_then_uses(tmp_path):
+    runner = CliRunner()
+    kt = tmp_path / "kt.key"
+    res = runner.invoke(cli, ["keygen", str(kt), "--keyed-timing", "0.4,4"])
+    assert res.exit_code == 0, res.output
+    key = load_key(kt)
+    assert key.version == TIMING_VERSION and key.timing == (0.4, 4) and key.mission is None
+    assert (kt.stat().st_mode & 0o777) == 0o600
+    res = runner.invoke(cli, ["plan", str(MISSIONS / "case2_square.geojson"), "-o",
+                              str(tmp_path / "out"), "--key", str(kt), "--json"])
+    assert res.exit_code == 0, res.output
+    bound = load_key(kt)
+    assert bound.timing == (0.4, 4) and planned_from_key(bound).speed_changes
+    for bad in (["--state", "0.4,0.644"], ["--source", "catmap"]):
+        res = runner.invoke(cli, ["keygen", str(tmp_path / "x.key"), "--keyed-timing", "0.4,4",
+                                  *bad])
+        assert res.exit_code != 0 and "keyed source" in str(res.exception)
+    res = runner.invoke(cli, ["keygen", str(tmp_path / "y.key"), "--keyed-timing", "1.5,4"])
+    assert res.exit_code != 0 and "SPREAD,GROUP" in str(res.exception)
+
+
 @pytest.mark.parametrize("doc, msg", [
     ({"version": 5}, "needs its keyed timing"),
     ({"version": 3, "timing": {"kind": "keyed", "spread": 0.4, "group": 4}},

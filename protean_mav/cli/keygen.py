@@ -18,6 +18,7 @@ Examples:
   protean-mav keygen paper.key --state 0.4,0.644   # the paper's case-study state
   protean-mav keygen old.key --source catmap       # a random cat-map key (version 1)
   protean-mav keygen team.key --passphrase         # encrypted (age scrypt): age -d opens it
+  protean-mav keygen kt.key --keyed-timing 0.4,4   # keyed timing (version 5, docs/adversary.md)
 
 The key holds a secret drawn from the operating system's CSPRNG (256 bits for the keyed
 source, the default; a cat-map state for --source catmap or --state); it is
@@ -39,18 +40,27 @@ binds the key to the mission it plans; share the bound key with allies for `repl
 @click.option("--passphrase", is_flag=True,
               help="Write the key encrypted under a passphrase (asked twice on the terminal, "
                    "or --passphrase-file / $PROTEAN_MAV_PASSPHRASE).")
+@click.option("--keyed-timing", "keyed_timing_text", metavar="SPREAD,GROUP",
+              help="A key with keyed timing (key-format version 5, docs/adversary.md): the "
+                   "zig-zag's speed drawn from the key too, one factor in 1 +- SPREAD per "
+                   "GROUP segments; e.g. 0.4,4. Keyed source only.")
 @passphrase_file_option
 def command(path: Path, force: bool, start_utc: str | None, state: str | None,
-            source: str | None, passphrase: bool, unlock):
+            source: str | None, passphrase: bool, keyed_timing_text: str | None, unlock):
     """Create a new secret mission key (mode 0600)."""
     from ..chaos import check_initial_state
     from ..errors import ProteanError
     from ..planning.key import DEFAULT_SOURCE, MissionKey, new_key, parse_start, save_key
+    from .options import parse_timing
 
     if path.exists() and not force:
         raise ProteanError(f"{path} exists; pass --force to replace it (the old key is lost)")
     if state is not None and source == "keyed":
         raise ProteanError("--state is a cat-map state; it cannot make a keyed key")
+    timing = parse_timing(keyed_timing_text)
+    if timing is not None and (state is not None or source == "catmap"):
+        raise ProteanError("--keyed-timing needs the keyed source (a cat-map key has no "
+                           "keyed timing): leave out --state and --source catmap")
     if state is not None:
         try:
             x0, y0 = (float(v) for v in state.split(","))
@@ -59,7 +69,7 @@ def command(path: Path, force: bool, start_utc: str | None, state: str | None,
         check_initial_state(x0, y0)
         key = MissionKey(x0=x0, y0=y0)
     else:
-        key = new_key(source or DEFAULT_SOURCE)
+        key = new_key(source or DEFAULT_SOURCE, timing=timing)
     if start_utc:
         parse_start(start_utc)
         key = key.with_start(start_utc)
