@@ -18,10 +18,11 @@ a command it does not implement):
   point with ``verify_nav_wp`` first, which reports it reached; Copter loiters there): the
   mission goes no further, the item stays current.
 - ``DO_JUMP`` (177): go on at item param1, param2 times (-1: forever), as ArduPilot's
-  ``AP_Mission::get_next_cmd``: a jump is followed when the next item is looked for, its
-  count kept per jump item; once it has run its count the mission goes on after it; a
-  target of 0 or beyond the mission ends the mission there, and so do 64 jumps in a row
-  with no other item between them. A jump is not "reached" (ArduPilot reports none).
+  ``AP_Mission::get_next_cmd`` (``sequence.py``). A jump is not "reached" (ArduPilot
+  reports none).
+
+DO commands run as ArduPilot runs them (``_begin``; docs/sitl.md, "When DO commands run"):
+those between navigation items k and k+1 when k completes, before k+1 starts.
 
 ``replace_targets`` is a partial write while flying (ArduPilot's ``AP_Mission::replace_cmd``:
 "replacing the current active command will have no effect until the command is
@@ -55,12 +56,10 @@ from ..mission.mavlink_enums import (
 from .events import ReachedEvent
 from .kinematics import COPTER, VehicleLimits, VehicleState, approach_speed, step_copter, step_rover
 from .navigation import Navigator, StraightLine
+from .sequence import MAX_DO_SKIPS, MissionSequence
 from .targets import Target, is_nav, turn_speed
 
 LANDED_Z_M = 0.05
-JUMP_REPEAT_FOREVER = -1  # AP_MISSION_JUMP_REPEAT_FOREVER
-MAX_JUMPS_IN_A_ROW = 64  # AP_Mission::get_next_cmd's max_loops
-MAX_DO_SKIPS = 255  # AP_Mission::advance_current_nav_cmd's max_loops (DO commands passed over)
 
 
 class Mover:
@@ -128,7 +127,7 @@ class MissionFollower:
     ):
         if not (math.isfinite(acceptance_radius_m) and acceptance_radius_m > 0):
             raise ValueError("acceptance radius must be a positive number of metres")
-        self.targets = list(targets)
+        self._seq = MissionSequence(targets)
         self.mover = mover
         self.home_xy = (float(home_xy[0]), float(home_xy[1]))
         self.acceptance_radius_m = float(acceptance_radius_m)
@@ -138,8 +137,6 @@ class MissionFollower:
         self.on_reached = on_reached
         self.t_s = float(t_s)
         self.events: list[ReachedEvent] = []
-        self._index = {t.seq: i for i, t in enumerate(self.targets)}
-        self._jumps: dict[int, int] = {}  # DO_JUMP seq -> times it has run
         self._active: Target | None = None  # the item flown, as it was when it started
         self._loaded: Target | None = None  # the next navigation item, as loaded then
         self._i = -1
@@ -156,6 +153,11 @@ class MissionFollower:
 
     # ---- public ------------------------------------------------------------------------
     @property
+    def targets(self) -> list[Target]:
+        """The stored items, as the follower flies them now."""
+        return self._seq.targets
+
+    @property
     def current_seq(self) -> int:
         return -1 if self.finished or self._active is None else self._active.seq
 
@@ -165,19 +167,18 @@ class MissionFollower:
 
     def set_current(self, seq: int) -> None:
         """Jump to item ``seq`` (MISSION_SET_CURRENT); nothing is reported for the jump."""
-        if seq not in self._index:
+        if seq not in self._seq.index:
             raise IndexError(f"no mission item {seq}")
         self.finished = False
-        self._begin(self._index[seq])
+        self._begin(self._seq.index[seq])
 
     def replace_targets(self, targets: Sequence[Target]) -> None:
         """The stored mission changed under the flight (a partial write): go on with
         ``targets``, the item flown and the next navigation item kept as loaded (see the
         module's note); a DO_JUMP's count of runs is kept."""
-        self.targets = list(targets)
-        self._index = {t.seq: i for i, t in enumerate(self.targets)}
+        self._seq.replace(targets)
         if not self.finished and self._active is not None:
-            self._i = self._index.get(self._active.seq, self._i)
+            self._i = self._seq.index.get(self._active.seq, self._i)
 
     @property
     def active_target(self) -> Target | None:
@@ -273,50 +274,6 @@ class MissionFollower:
         self._goal = None
         self._active = self._loaded = None
 
-    def _follow_jump(self, i: int, count: bool) -> int | None:
-        """Where the DO_JUMP at index ``i`` leads (an index; None: the mission ends there);
-        ``count``: this pass runs the jump (``get_next_cmd``'s increment_jump_num_times)."""
-        tgt = self.targets[i]
-        if tgt.jump_seq == 0 or tgt.jump_seq not in self._index:
-            return None  # an invalid target: ArduPilot finds no next command
-        if tgt.repeat == JUMP_REPEAT_FOREVER:
-            return self._index[tgt.jump_seq]
-        run = self._jumps.get(tgt.seq, 0)
-        if run < tgt.repeat:
-            if count:
-                self._jumps[tgt.seq] = run + 1
-            return self._index[tgt.jump_seq]
-        return i + 1  # run its count: on with the item after it
-
-    def _next_nav(self, i: int) -> Target | None:
-        """The navigation item after index ``i``, jumps followed but not counted
-        (``AP_Mission::get_next_nav_cmd``); None if there is none."""
-        k = i + 1
-        while (j := self._next_cmd(k, count=False)) is not None:
-            if is_nav(self.targets[j].command):
-                return self.targets[j]
-            k = j + 1
-        return None
-
-    def _next_cmd(self, i: int, count: bool) -> int | None:
-        """Index of the first item at or after index ``i`` that is not a DO_JUMP, the jumps
-        on the way followed (``AP_Mission::get_next_cmd``; ``count``: this pass runs them,
-        its increment_jump_num_times_if_found); None: no such item, the mission ends."""
-        jumps = 0
-        seen: set[int] = set()
-        while i < len(self.targets):
-            if self.targets[i].command != MAV_CMD_DO_JUMP:
-                return i
-            jumps += 1
-            if jumps > MAX_JUMPS_IN_A_ROW or (not count and i in seen):
-                return None  # max_loops, or (not counting) the same jump twice: no way out
-            seen.add(i)
-            j = self._follow_jump(i, count=count)
-            if j is None:
-                return None
-            i = j
-        return None
-
     def _run_do(self, tgt: Target) -> str:
         """Start a DO (or condition) command: DO_CHANGE_SPEED sets the cruise speed, any
         other is ignored; how it is to be reported."""
@@ -329,7 +286,7 @@ class MissionFollower:
         """Go on from index ``i`` as ``AP_Mission::advance_current_nav_cmd`` does: follow the
         items (jumps counted) to the next navigation item and start it; of the DO commands
         on the way the first starts then, the others as ``advance_current_do_cmd`` finds
-        them after it (jumps not counted; docs/sitl.md, "When DO commands run"). Navigation
+        them after it (``MissionSequence.do_chain``). Navigation
         items that need no flying complete at once. ``loaded``: the next navigation item as
         loaded earlier, flown in place of what is stored now."""
         s = self.mover.state
@@ -338,7 +295,7 @@ class MissionFollower:
             how = ""
             skipped = 0
             while True:
-                j = self._next_cmd(i, count=True)
+                j = self._seq.next_cmd(i, count=True)
                 if j is None:  # no next navigation item: the mission is complete (the DO
                     self._finish()  # started on the way is never verified, nor reported)
                     return
@@ -355,7 +312,8 @@ class MissionFollower:
                 i = j + 1
             if first_do is not None:
                 self._report(self.targets[first_do].seq, how)
-                self._run_do_chain(first_do)
+                for k in self._seq.do_chain(first_do):  # advance_current_do_cmd
+                    self._report(self.targets[k].seq, self._run_do(self.targets[k]))
             i = j
             tgt = self.targets[i]
             cmd = tgt.command
@@ -389,23 +347,9 @@ class MissionFollower:
                 i += 1
                 continue
             break
-        self._loaded = self._next_nav(i)
+        self._loaded = self._seq.next_nav(i)
         self._end_speed = self._corner_speed(i)
         self.navigator.reset(np.array((s.x, s.y)), np.array(self._goal[:2]))
-
-    def _run_do_chain(self, first: int) -> None:
-        """The DO commands after the one at index ``first`` up to the next navigation item,
-        as ``AP_Mission::advance_current_do_cmd`` / ``get_next_do_cmd`` find them: from the
-        item after the last one run, jumps followed but not counted. ArduPilot runs them
-        one per mission update after the navigation item started (milliseconds); here they
-        run at once, before it is set up, so its corner speed sees the last speed."""
-        k = first + 1
-        for _ in range(len(self.targets) + MAX_DO_SKIPS):
-            j = self._next_cmd(k, count=False)
-            if j is None or is_nav(self.targets[j].command):
-                return
-            self._report(self.targets[j].seq, self._run_do(self.targets[j]))
-            k = j + 1
 
     def _corner_speed(self, i: int) -> float:
         """Speed allowed when passing target ``i``: slower the sharper the turn to the next

@@ -20,11 +20,10 @@ from ..mission.mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_JUMP,
     MAV_CMD_NAV_LAST,
+    MAV_CMD_NAV_SET_YAW_SPEED,
     MAV_CMD_NAV_WAYPOINT,
     xy_is_latlon,
 )
-
-MAV_CMD_NAV_SET_YAW_SPEED = 213  # ArduPilot's dialect: a navigation command above NAV_LAST
 
 
 def is_nav(command: int) -> bool:
