@@ -66,9 +66,12 @@ def main() -> None:
     ap.add_argument("--drop-at", type=float, default=1.8, help="laps")
     ap.add_argument("--drop-after", type=float, default=20.0, help="s of vehicle time")
     ap.add_argument("--mission", default=str(ROOT / "missions" / "campus_patrol.geojson"))
+    ap.add_argument("--keep", metavar="DIR", help="fly in DIR and keep its files (tracks, "
+                    "fleet folder) for a look afterwards; default: a temporary folder")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-fleet-") as d:
-        tmp = Path(d)
+        tmp = Path(a.keep) if a.keep else Path(d)
+        tmp.mkdir(parents=True, exist_ok=True)
         out = tmp / "fleet"
         t0 = time.monotonic()
         plan(out, a.mission, (11, 12, 13), "--laps", str(a.laps))

@@ -30,7 +30,7 @@ from upload_helpers import REPO, Sitl, run_cli
 from protean_mav.fleet.checks import check_fleet_folder, planned_fleet
 from protean_mav.fleet.coverage import measure
 from protean_mav.fleet.records import read_start
-from protean_mav.fleet.where import fleet_respacing
+from protean_mav.fleet.where import fleet_clock, fleet_respacing
 from protean_mav.formats.track_csv import read_sitl_track
 from protean_mav.planning.replay import Replay
 
@@ -180,7 +180,17 @@ def fly(tmp: Path, out: Path, *, speedup: float, order: list[int], shared: list[
             s.close()
         if channel is not None:
             channel.close()
-    flown = FlownFleet(out, fleet, doc, keeper=summary, upload_stdout=said)
+    return load_flown(tmp, out, keeper=summary, upload_stdout=said, fleet=fleet, doc=doc)
+
+
+def load_flown(tmp: Path, out: Path, *, keeper: dict | None = None, upload_stdout: str = "",
+               fleet=None, doc: dict | None = None) -> FlownFleet:
+    """The flown fleet of a folder ``fly`` flew in (``tmp``: the SITLs' tracks; ``out``: the
+    fleet folder with its start and drop records), e.g. one the bench kept (--keep)."""
+    if doc is None or fleet is None:
+        doc, fkey = check_fleet_folder(out / "fleet.json", out / "fleet.key")
+        fleet = planned_fleet(doc, fkey)
+    flown = FlownFleet(out, fleet, doc, keeper=keeper or {}, upload_stdout=upload_stdout)
     starts = read_start((out / "fleet-start.json").read_bytes(), "fleet-start.json")
     if (out / "drop.json").exists():
         flown.drop = json.loads((out / "drop.json").read_text())
@@ -273,13 +283,14 @@ def route_xy(flown: FlownFleet) -> np.ndarray:
 
 def replay_p95(flown: FlownFleet, sysid: int, t0: float, t1: float, rule=None) -> float:
     """p95 distance between the flown track and the fleet key's replay of ``sysid`` over
-    [t0, t1] (fleet mission time); after a drop, at the re-spaced timetable's times."""
+    [t0, t1] (fleet mission time): where ``fleet where`` puts it, its own schedule at the
+    fleet timetable's time (fleet.where.fleet_clock), after a drop at the re-spaced fleet
+    time (``rule``)."""
     v = next(v for v in flown.fleet.vehicles if v.system_id == sysid)
     tr = flown.tracks[sysid]
     sel = (tr["t"] >= t0) & (tr["t"] <= t1)
-    t = tr["t"][sel]
-    if rule is not None:
-        t = np.array([rule.schedule_time(v.slot, float(x)) for x in t])
+    clock = fleet_clock(flown.fleet.timetable, v.slot, rule)
+    t = np.array([clock(float(x))[0] for x in tr["t"][sel]])
     pred = Replay(v.planned).positions(t)
     px, py = flown.fleet.frame.to_enu(pred[:, 1], pred[:, 0])
     return float(np.percentile(np.hypot(px - tr["x"][sel], py - tr["y"][sel]), 95))
