@@ -7,7 +7,7 @@ keep-time drops it after ``--drop-after`` seconds of its time.
 Prints one JSON document: per vehicle the replay p95 over lap 2 to the drop, the minimum
 separation on the flown tracks before the drop, the max idleness over that window against
 lap / 3, the two others' spacing error and replay p95 (fleet key + drop time) from one
-lap after the drop to the end.
+lap after the drop to the end, and their replay p95 from the drop to the end.
 
     flock /work/heavy.lock .venv/bin/python -m bench.bench_fleet_sitl --speedup 5 --laps 4
 """
@@ -56,6 +56,9 @@ def measure(flown) -> dict:
         out["spacing_error_after"] = round(spacing_error(flown, *others, *after), 4)
         out["replay_after_drop_p95_m"] = {s: round(replay_p95(flown, s, *after, rule=rule), 3)
                                           for s in others}
+        # and over all of it from the drop on, the re-spacing lap included
+        out["replay_from_drop_p95_m"] = {s: round(replay_p95(flown, s, rule.drop_s, end,
+                                                             rule=rule), 3) for s in others}
     return out
 
 

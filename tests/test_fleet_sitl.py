@@ -101,8 +101,10 @@ def test_flown_fleet_measures(flown):
     }
     print(json.dumps({"fleet_sitl": res}))
     # its SITL is stopped at the first status line past DROP_AT_LAPS (one a wall second:
-    # 15 s of its time); its last fix is the drop time, noticed DROP_AFTER_S later
-    assert DROP_AT_LAPS * lap <= drop.drop_s <= DROP_AT_LAPS * lap + 25, flown.drop
+    # 15 s of its time); the drop time is when its silence passes DROP_AFTER_S
+    first = DROP_AT_LAPS * lap + DROP_AFTER_S
+    assert first - 1 <= drop.drop_s <= first + 25, flown.drop
+    assert "its last fix at" in flown.drop["reason"], flown.drop
     assert flown.keeper["fleet"]["12"]["dropped"] and flown.keeper["drop"]["slot"] == 1
     assert res["min_separation_m"] >= flown.doc["min_separation_m"], res
 

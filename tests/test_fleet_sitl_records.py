@@ -13,6 +13,7 @@ from protean_mav.errors import MissionInputError
 from protean_mav.fleet.document import FleetFileError
 from protean_mav.fleet.keys import new_fleet_key
 from protean_mav.fleet.records import connect_map, drop_document, read_drop
+from protean_mav.web.sources import load_fleet
 
 
 def test_connect_map():
@@ -46,6 +47,11 @@ def test_fleet_drop_then_where(tmp_path, capsys):
     out = tmp_path / "f"
     assert main(["plan", src, "-o", str(out), "--vehicles", "3", "--system-ids", "4,5,6"]) == 0
     fleet = str(out / "fleet.json")
+    # the command post (serve --fleet) on the fleet timetable, until drop.json appears
+    served = load_fleet(fleet, None)
+    served.drops.poll_s = 0.0  # look at every prediction (the server: every 0.5 s)
+    before = {s: m.schedule_time(100.0) for s, m in served.missions.items()}
+    assert None not in before.values()
     capsys.readouterr()
     assert main(["fleet", "drop", fleet, "5"]) == 2  # no --at and nothing flying
     assert "fleet-start.json is missing" in capsys.readouterr().err
@@ -59,3 +65,8 @@ def test_fleet_drop_then_where(tmp_path, capsys):
     assert main(["fleet", "where", fleet, "--at", "100", "--drop", "5@30", "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == recorded
     assert [r["lat"] is None for r in recorded] == [False, True, False]
+    # ... then predicts what `fleet where` replays: the others re-spaced, 5 nowhere
+    after = {s: m.schedule_time(100.0) for s, m in served.missions.items()}
+    assert after == {r["system_id"]: r["schedule_s"] for r in recorded}
+    assert after[4] != before[4] and after[6] != before[6]
+    assert served.missions[5].schedule_time(29.0) is not None  # before its drop: predicted

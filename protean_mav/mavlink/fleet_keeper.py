@@ -9,8 +9,9 @@ on the ground station's clock, the earliest start of the fleet (or the fleet key
 ``d x rate`` seconds behind at its own start (protean_mav.fleet.records): the law catches it
 up within its speed reserve, whatever order the vehicles were started in.
 
-A vehicle is dropped when its link stays lost for ``drop_after_s`` of its own time, or when
-``drop.json`` appears beside the fleet file (``protean-mav fleet drop SYSID``). Then the
+A vehicle is dropped when its link stays lost for ``drop_after_s`` of its own time (the
+drop time is then the fleet's time when that is noticed, so that the others' re-spacing
+starts when they can fly it), or when ``drop.json`` appears beside the fleet file (``protean-mav fleet drop SYSID``). Then the
 others are re-spaced by protean_mav.fleet.drop from the drop time alone, the record is
 written (authenticated by the fleet key) for allies, and the dropped vehicle is no longer
 commanded. One drop per fleet: the rule re-spaces N to N - 1.
@@ -152,9 +153,13 @@ class FleetKeeper:
                                             round(silent_s, 1), "note": "not re-spaced: "
                                             "one drop per fleet"}})
                     continue
-                self.drop(m, m.run.lags[-1][0],
+                # the re-spacing starts now, when the others learn of the drop: from its
+                # last fix (drop_after_s ago) they would start drop_after_s x |shift| / R
+                # behind their new timetables (campus: 1.7 s, 1.8 m) and catch up by feedback
+                last_fix_s = m.run.lags[-1][0]
+                self.drop(m, max(self.now_s(), last_fix_s),
                           f"link lost for {silent_s:.0f} s of its time (--drop-after "
-                          f"{self.drop_after_s:g})")
+                          f"{self.drop_after_s:g}; its last fix at {last_fix_s:.1f} s)")
                 return
 
     def _say(self, row: dict) -> None:

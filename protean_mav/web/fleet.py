@@ -24,7 +24,9 @@ leaves this module.
 
 A fleet (``serve --fleet``): each vehicle's prediction is its schedule at the fleet
 timetable's time (``LoadedMission.schedule_time``), and each state also holds ``arc_m``,
-``gap_ahead_m``, ``gap_behind_m``, ``gap_ahead_s``, ``gap_behind_s``; ``GET /api/state``
+``gap_ahead_m``, ``gap_behind_m``, ``gap_ahead_s``, ``gap_behind_s``; once drop.json
+records a vehicle dropped, the others are predicted on the re-spaced timetable and the
+dropped one's ``predicted`` is null (web/sources.py ``DropWatch``); ``GET /api/state``
 adds ``"fleet": {"mission_s", "lap_s", "route_length_m", "sensor_range_m", "idlest":
 {"lat", "lon", "arc_m", "idle_s"} | null}`` (web/fleet_view.py).
 """
@@ -72,7 +74,8 @@ class VehicleEntry:
     fixes: int = 0
     state: dict = field(default_factory=dict)
     feed: ClockFeed | None = None  # its clock (when it has a key with a start)
-    schedule_time: Callable[[float], float] | None = None  # a fleet's: its timetable
+    # a fleet's: its timetable (None once it dropped out: no prediction)
+    schedule_time: Callable[[float], float | None] | None = None
 
 
 def assign_keys(missions: list[LoadedMission], explicit: dict[int, LoadedMission]
@@ -207,10 +210,11 @@ class Fleet:
             reading = (clock.at(v.fix_boot_ms) if fix is not None and fresh else None) \
                 or clock.now(at)
             t_s, source = reading.t_s, reading.source
-            own_s = t_s if v.schedule_time is None else float(v.schedule_time(t_s))
-            plat, plon, _ = r.position_at(own_s)
-            predicted = {"lat": round(plat, 7), "lon": round(plon, 7)}
-            if fix is not None and fresh:
+            own_s = t_s if v.schedule_time is None else v.schedule_time(t_s)
+            if own_s is not None:  # None: a fleet's vehicle dropped out (drop.json)
+                plat, plon, _ = r.position_at(own_s)
+                predicted = {"lat": round(plat, 7), "lon": round(plon, 7)}
+            if fix is not None and fresh and own_s is not None:
                 lat, lon = fix[0], fix[1]
                 _, _, d = self._geod.inv(lon, lat, plon, plat)
                 err = round(float(d), 2)

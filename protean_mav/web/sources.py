@@ -9,6 +9,7 @@ there gives the start time and the vehicle's system id.
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,9 @@ from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
 from ..fleet.checks import check_fleet_folder
 from ..fleet.plan import document_timetable, schedules_xy
-from ..fleet.where import fleet_clock
+from ..fleet.drop import Respacing
+from ..fleet.records import DROP_FILE, read_drop
+from ..fleet.where import fleet_clock, fleet_respacing
 from ..formats.mission_source import load_mission_source
 from ..mission.start_time import MissionStart, read_start
 from ..planning.key import load_key
@@ -35,8 +38,9 @@ class LoadedMission:
     planned: PlannedMission
     replay: Replay  # start set when known
     system_id: int | None  # the vehicle start.json names, if any
-    # a fleet's vehicle: mission time -> time on its own schedule (the fleet timetable)
-    schedule_time: Callable[[float], float] | None = None
+    # a fleet's vehicle: mission time -> time on its own schedule (the fleet timetable;
+    # None once it has dropped out)
+    schedule_time: Callable[[float], float | None] | None = None
 
 
 def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMission:
@@ -79,11 +83,54 @@ def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMissio
     return LoadedMission(key_path, planned, Replay(planned, start or key.start_utc), system_id)
 
 
+class DropWatch:
+    """The fleet clock of every vehicle (fleet.where.fleet_clock) with the drop that
+    drop.json records beside the fleet file, once it appears (keep-time --fleet writes it
+    when it drops a vehicle, `fleet drop` when an operator does): the command post then
+    predicts the others on the re-spaced timetable, as the time-keeper flies them and
+    `fleet where` replays them, and the dropped vehicle nowhere. The file is looked for at
+    most every ``poll_s`` (wall); read once, the drop holds (one drop per fleet)."""
+
+    def __init__(self, path: Path, fkey, timetable, planned: list[PlannedMission],
+                 lap_s: float, *, poll_s: float = 0.5, clock=time.monotonic):
+        self.path, self.fkey, self.timetable = path, fkey, timetable
+        self.planned, self.lap_s = planned, lap_s
+        self.poll_s, self.clock = poll_s, clock
+        self.rule: Respacing | None = None
+        self._next_look = -float("inf")
+        self._clocks = [fleet_clock(timetable, k) for k in range(len(planned))]
+
+    def _look(self) -> None:
+        now = self.clock()
+        if self.rule is not None or now < self._next_look:
+            return
+        self._next_look = now + self.poll_s
+        try:
+            raw = self.path.read_bytes()
+        except FileNotFoundError:
+            return
+        doc = read_drop(raw, str(self.path), self.fkey)  # a forged one: FleetFileError
+        self.rule = fleet_respacing(self.planned, self.lap_s, int(doc["slot"]),
+                                    float(doc["drop_s"]))
+        self._clocks = [fleet_clock(self.timetable, k, self.rule)
+                        for k in range(len(self.planned))]
+
+    def schedule_time(self, slot: int, t_s: float) -> float | None:
+        """Vehicle ``slot``'s own-schedule time at fleet time ``t_s``; None once it has
+        dropped out (``t_s`` past its drop)."""
+        self._look()
+        rule = self.rule
+        if rule is not None and slot == rule.dropped_slot and t_s >= rule.drop_s:
+            return None
+        return self._clocks[slot](t_s)[0]
+
+
 @dataclass
 class LoadedFleet:
     missions: dict[int, LoadedMission]  # sysid -> its mission, on the fleet timetable
     watch: RouteWatch  # the route, for gaps and idleness
     timetable_xy_at: Callable  # fleet time -> (N, T, 2): every vehicle on the timetable
+    drops: DropWatch  # the drop drop.json records, once it does
 
 
 def load_fleet(fleet_file: str | Path, key_path: str | Path | None,
@@ -109,10 +156,10 @@ def load_fleet(fleet_file: str | Path, key_path: str | Path | None,
     planned = [m.planned for m in loaded]
     lap_s = float(doc["lap_s"])
     timetable, frame, route = document_timetable(doc, fkey, planned)
+    drops = DropWatch(fleet_file.parent / DROP_FILE, fkey, timetable, planned, lap_s)
     for slot, m in enumerate(loaded):  # the fleet clock the time-keeper flies (fleet.where)
-        clock = fleet_clock(timetable, slot)
-        m.schedule_time = lambda t, c=clock: c(t)[0]
+        m.schedule_time = lambda t, k=slot: drops.schedule_time(k, t)
     watch = RouteWatch(route, frame, lap_s, timetable.arc_time_s,
                        SENSOR_RANGE_M if sensor_range_m is None else sensor_range_m)
     return LoadedFleet({int(v["system_id"]): m for v, m in zip(vehicles, loaded)}, watch,
-                       schedules_xy(planned, frame, timetable))
+                       schedules_xy(planned, frame, timetable), drops)
