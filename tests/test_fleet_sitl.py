@@ -36,8 +36,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("fleet_sitl")]
 
 SPEEDUP = 15.0
 LAPS = 3
-DROP_AT_LAPS = 1.5
-DROP_AFTER_S = 15.0
+DROP_AT_LAPS = 1.35
+DROP_AFTER_S = 10.0
 ORDER = [13, 11, 12]
 YARD = [(0, 0), (40, 0), (40, 40), (0, 40)]
 

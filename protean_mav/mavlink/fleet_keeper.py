@@ -42,7 +42,7 @@ from .link import Link
 __all__ = ["FleetMember", "FleetKeeper"]
 
 DROP_POLL_S = 0.5  # wall seconds between looks for drop.json
-DRAIN_PER_TURN = 40  # messages read from one link before the next link's turn
+DRAIN_PER_TURN = 200  # messages read from one link before the next link's turn (6 ms)
 #: Positions at 4 Hz of the vehicle's time (one vehicle's keep-time asks 10 Hz): the law was
 #: tuned with fixes 0.1 to 0.8 s apart (planning/timekeeper.py), and one process holding
 #: several simulators at speed-up reads every vehicle's stream.
@@ -186,14 +186,7 @@ class FleetKeeper:
             self._watch_links(now)
             self._wait(max(0.0, due - time.monotonic()))
             for link in self.links:  # a share of each in turn: one busy link starves none
-                for _ in range(DRAIN_PER_TURN):
-                    msg = link.recv(0.0)
-                    if msg is None:
-                        break
-                    for m in self.members:
-                        if (m.link is link and not m.dropped
-                                and msg.get_srcSystem() == m.system_id):
-                            m.run.handle(msg)
+                self._read_turn(link)
         out: dict[str, dict] = {"fleet": {str(m.system_id): {**m.run.summary(), "dropped": m.dropped,
                                             "lost": m.gone}
                          for m in self.members}}
@@ -201,6 +194,31 @@ class FleetKeeper:
             out["drop"] = {"slot": self.rule.dropped_slot, "drop_s": self.rule.drop_s}
         self._say({"summary": out})
         return out
+
+    def _read_turn(self, link: Link) -> None:
+        """Up to DRAIN_PER_TURN messages of ``link``, each to the vehicle that sent it;
+        of its positions only the newest is steered by. A fix costs the law about a
+        millisecond (the lag on the timetable), a parse some 30 us: at 15x three vehicles
+        send 180 fixes a wall second, and a keeper that took every one fell behind on a
+        loaded 2-core machine, then steered by seconds-old fixes (vehicle 12 commanded
+        twice in 150 s, 18 s behind). One fresh fix a turn keeps the law on the present
+        whatever the load; every other message (ACKs, the current item, the clock's) is
+        handled in order, before it."""
+        newest: dict[int, object] = {}
+        mine = {m.system_id: m for m in self.members if m.link is link and not m.dropped}
+        for _ in range(DRAIN_PER_TURN):
+            msg = link.recv(0.0)
+            if msg is None:
+                break
+            m = mine.get(msg.get_srcSystem())
+            if m is None:
+                continue
+            if msg.get_type() == "GLOBAL_POSITION_INT":
+                newest[m.system_id] = msg
+            else:
+                m.run.handle(msg)
+        for sid, msg in newest.items():
+            mine[sid].run.handle(msg)
 
     def _wait(self, timeout_s: float) -> None:
         fds = [fd for fd in (link.fileno() for link in self.links) if fd is not None]

@@ -17,8 +17,8 @@ from pathlib import Path
 from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
 from ..fleet.checks import check_fleet_folder
-from ..fleet.plan import document_timetable, schedules_xy
 from ..fleet.drop import Respacing
+from ..fleet.plan import document_timetable, schedules_xy
 from ..fleet.records import DROP_FILE, read_drop
 from ..fleet.where import fleet_clock, fleet_respacing
 from ..formats.mission_source import load_mission_source
