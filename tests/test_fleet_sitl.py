@@ -6,8 +6,8 @@ flight, shared by every assertion (the campus patrol at full length is
 bench/bench_fleet_sitl.py).
 
 The route is a 40 m square, lap 80 s, 3 laps, flown at 15x. Windows on the fleet's
-timetable: lap 1 is the catching up of the staggered starts; lap 2 to the drop (1.5 laps)
-is the held patrol; the drop's re-spacing takes one lap, after which the two are measured.
+timetable: lap 1 is the catching up of the staggered starts; lap 2 to the drop (12's SITL
+stopped at 1.35 laps, dropped 10 s of its time later) is the held patrol; the drop's re-spacing takes one lap, after which the two are measured.
 Figures are printed as one JSON line (pytest -s).
 """
 
@@ -39,6 +39,7 @@ LAPS = 3
 DROP_AT_LAPS = 1.35
 DROP_AFTER_S = 10.0
 ORDER = [13, 11, 12]
+REPLAY_P95_M = 1.0  # lap 2 to the drop; twice that after it (test_flown_fleet_measures)
 YARD = [(0, 0), (40, 0), (40, 40), (0, 40)]
 
 
@@ -72,11 +73,16 @@ def test_fleet_uploaded_started_in_order_and_brought_onto_one_timetable(flown):
 
 def test_flown_fleet_measures(flown):
     """The drop is detected and recorded; the vehicles keep the stated separation on their
-    flown tracks. The issue's thresholds (replay p95 <= 0.5 m, idleness within 10 % of
-    lap / 3, spacing within 10 % after the drop, replay p95 <= 1 m after it) are printed
-    here and measured at full length in bench/bench_fleet_sitl.py (BENCHMARKS.md): on this
-    short, sped-up flight the time-keeper's commands lag the vehicles by seconds of their
-    time whenever the machine is loaded, so they are not asserted here."""
+    flown tracks and match the fleet key's replay (the fleet timetable, after the drop the
+    re-spaced one) to REPLAY_P95_M, twice what the issue asks (0.5 m; 1 m after the drop):
+    a margin for a loaded machine, where at 15x a wall second's stall is 15 s of the
+    vehicles' time (2026-12-17, load average 5 to 6: 0.07 to 0.12 m; 11 after the drop
+    0.51 m). A keeper that falls seconds behind is 5 to 20 m off (before it steered by the
+    newest fix of a read turn: 17 to 21 m). The issue's thresholds themselves, idleness
+    within 10 % of lap / 3 (the 5 m sensor range takes some 5 s, 19 % of this short lap, off
+    the longest gap of a fleet exactly on its timetable) and the spacing within 10 % after
+    the drop are printed here and measured at full length in bench/bench_fleet_sitl.py
+    (BENCHMARKS.md)."""
     lap = flown.fleet.lap_s
     ids = [v.system_id for v in flown.fleet.vehicles]
     assert flown.drop is not None and flown.drop["system_id"] == 12, flown.drop
@@ -107,6 +113,8 @@ def test_flown_fleet_measures(flown):
     assert "its last fix at" in flown.drop["reason"], flown.drop
     assert flown.keeper["fleet"]["12"]["dropped"] and flown.keeper["drop"]["slot"] == 1
     assert res["min_separation_m"] >= flown.doc["min_separation_m"], res
+    assert max(res["replay_p95_m"].values()) <= REPLAY_P95_M, res
+    assert max(res["replay_after_drop_p95_m"].values()) <= 2 * REPLAY_P95_M, res
 
 
 def test_fleet_where_replays_the_recorded_drop(flown, capsys):

@@ -70,3 +70,34 @@ def test_fleet_drop_then_where(tmp_path, capsys):
     assert after == {r["system_id"]: r["schedule_s"] for r in recorded}
     assert after[4] != before[4] and after[6] != before[6]
     assert served.missions[5].schedule_time(29.0) is not None  # before its drop: predicted
+
+
+def test_keeper_steers_by_the_newest_fix_of_a_read_turn():
+    """Of a turn's backlog each vehicle's law gets every other message in order, then only
+    its newest position (a fix costs the law ~1 ms: taking every one, a loaded keeper fell
+    seconds behind); a vehicle of another link or dropped gets nothing."""
+    from types import SimpleNamespace
+
+    from pymavlink.dialects.v20 import ardupilotmega as M
+
+    from protean_mav.mavlink.fleet_keeper import FleetKeeper
+
+    def msg(sysid, m):
+        m._header = SimpleNamespace(srcSystem=sysid, srcComponent=1)
+        return m
+
+    def fix(sysid, t_ms):
+        return msg(sysid, M.MAVLink_global_position_int_message(t_ms, 0, 0, 0, 0, 0, 0, 0, 0))
+
+    backlog = [fix(1, 100), msg(1, M.MAVLink_mission_current_message(3)), fix(2, 100),
+               fix(1, 200), msg(2, M.MAVLink_command_ack_message(178, 0)), fix(1, 300),
+               fix(3, 100), fix(2, 200)]
+    link = SimpleNamespace(recv=lambda _t: backlog.pop(0) if backlog else None)
+    got: dict[int, list] = {1: [], 2: [], 3: []}
+    members = [SimpleNamespace(system_id=s, link=link, dropped=s == 3,
+                               run=SimpleNamespace(handle=got[s].append)) for s in (1, 2, 3)]
+    keeper = SimpleNamespace(members=members)
+    FleetKeeper._read_turn(keeper, link)  # type: ignore[arg-type]
+    seen = {s: [(m.get_type(), getattr(m, "time_boot_ms", None)) for m in got[s]] for s in got}
+    assert seen == {1: [("MISSION_CURRENT", None), ("GLOBAL_POSITION_INT", 300)],
+                    2: [("COMMAND_ACK", None), ("GLOBAL_POSITION_INT", 200)], 3: []}
