@@ -42,7 +42,10 @@ from .link import Link
 __all__ = ["FleetMember", "FleetKeeper"]
 
 DROP_POLL_S = 0.5  # wall seconds between looks for drop.json
-DRAIN_PER_TURN = 200  # messages read from one link before the next link's turn (6 ms)
+#: messages read from one link, per vehicle on it, before the next link's turn (3 ms): a
+#: link that carries two vehicles carries twice the telemetry, and with one share for
+#: every link its backlog grew twice as fast
+DRAIN_PER_VEHICLE = 100
 #: Positions at 4 Hz of the vehicle's time (one vehicle's keep-time asks 10 Hz): the law was
 #: tuned with fixes 0.1 to 0.8 s apart (planning/timekeeper.py), and one process holding
 #: several simulators at speed-up reads every vehicle's stream.
@@ -196,7 +199,8 @@ class FleetKeeper:
         return out
 
     def _read_turn(self, link: Link) -> None:
-        """Up to DRAIN_PER_TURN messages of ``link``, each to the vehicle that sent it;
+        """Up to DRAIN_PER_VEHICLE messages of ``link`` per vehicle on it, each to the
+        vehicle that sent it;
         of its positions only the newest is steered by. A fix costs the law about a
         millisecond (the lag on the timetable), a parse some 30 us: at 15x three vehicles
         send 180 fixes a wall second, and a keeper that took every one fell behind on a
@@ -206,7 +210,7 @@ class FleetKeeper:
         handled in order, before it."""
         newest: dict[int, object] = {}
         mine = {m.system_id: m for m in self.members if m.link is link and not m.dropped}
-        for _ in range(DRAIN_PER_TURN):
+        for _ in range(DRAIN_PER_VEHICLE * max(1, len(mine))):
             msg = link.recv(0.0)
             if msg is None:
                 break
