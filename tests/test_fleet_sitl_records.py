@@ -101,3 +101,20 @@ def test_keeper_steers_by_the_newest_fix_of_a_read_turn():
     seen = {s: [(m.get_type(), getattr(m, "time_boot_ms", None)) for m in got[s]] for s in got}
     assert seen == {1: [("MISSION_CURRENT", None), ("GLOBAL_POSITION_INT", 300)],
                     2: [("COMMAND_ACK", None), ("GLOBAL_POSITION_INT", 200)], 3: []}
+
+
+def test_speed_acks_are_taken_only_when_addressed_to_us():
+    """On a radio shared with another ground station (several vehicles behind one port),
+    a COMMAND_ACK counts for the time-keeper only when it targets its system and component
+    (or 0), as MAVLink routing delivers it."""
+    from types import SimpleNamespace
+
+    from pymavlink.dialects.v20 import ardupilotmega as M
+
+    from protean_mav.mavlink.keeper_link import KeeperRun
+
+    run = SimpleNamespace(link=SimpleNamespace(source_system=255, source_component=190))
+    for target, ours in (((255, 190), True), ((0, 0), True), ((254, 190), False),
+                         ((255, 1), False)):
+        ack = M.MAVLink_command_ack_message(178, 0, 0, 0, *target)
+        assert KeeperRun._acks_us(run, ack) is ours, target  # type: ignore[arg-type]

@@ -139,7 +139,8 @@ class KeeperRun:
                 self.finished = True
         elif kind == "GLOBAL_POSITION_INT":
             self._fix(msg)
-        elif kind == "COMMAND_ACK" and msg.command == MAV_CMD_DO_CHANGE_SPEED:
+        elif kind == "COMMAND_ACK" and msg.command == MAV_CMD_DO_CHANGE_SPEED \
+                and self._acks_us(msg):
             self._ack(msg)
 
     def _fix(self, msg) -> None:
@@ -192,6 +193,18 @@ class KeeperRun:
         self.pending[1] = min(255, conf + 1)
         self.pending[2] = now + ACK_RESEND_S
         self.pending[3] += 1
+
+    def _acks_us(self, msg) -> bool:
+        """A COMMAND_ACK is ours when it targets our system and component (or 0: a vehicle
+        that does not fill them in), as MAVLink routing delivers it: on a radio shared
+        with another ground station, that one's speed command acknowledged is not ours."""
+        ours = (getattr(self.link, "source_system", None),
+                getattr(self.link, "source_component", None))
+        for field_name, mine in zip(("target_system", "target_component"), ours, strict=True):
+            got = getattr(msg, field_name, 0) or 0
+            if mine is not None and got not in (0, mine):
+                return False
+        return True
 
     def _ack(self, msg) -> None:
         if msg.result == M.MAV_RESULT_ACCEPTED:
