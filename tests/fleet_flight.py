@@ -285,12 +285,16 @@ def replay_p95(flown: FlownFleet, sysid: int, t0: float, t1: float, rule=None) -
     """p95 distance between the flown track and the fleet key's replay of ``sysid`` over
     [t0, t1] (fleet mission time): where ``fleet where`` puts it, its own schedule at the
     fleet timetable's time (fleet.where.fleet_clock), after a drop at the re-spaced fleet
-    time (``rule``)."""
+    time (``rule``); up to a tenth of a lap before its own schedule's end."""
     v = next(v for v in flown.fleet.vehicles if v.system_id == sysid)
     tr = flown.tracks[sysid]
     sel = (tr["t"] >= t0) & (tr["t"] <= t1)
     clock = fleet_clock(flown.fleet.timetable, v.slot, rule)
-    t = np.array([clock(float(x))[0] for x in tr["t"][sel]])
+    t = np.array([clock(float(x))[0] for x in tr["t"]])
+    # nor its last turn home on its own schedule: a vehicle re-spaced ahead ends its
+    # mission earlier in fleet time, stopped within the acceptance radius of its end
+    sel &= t <= v.planned.track.duration_s - flown.fleet.lap_s / 10
+    t = t[sel]
     pred = Replay(v.planned).positions(t)
     px, py = flown.fleet.frame.to_enu(pred[:, 1], pred[:, 0])
     return float(np.percentile(np.hypot(px - tr["x"][sel], py - tr["y"][sel]), 95))

@@ -76,8 +76,8 @@ def test_flown_fleet_measures(flown):
     flown tracks and match the fleet key's replay (the fleet timetable, after the drop the
     re-spaced one) to REPLAY_P95_M, twice what the issue asks (0.5 m; 1 m after the drop):
     a margin for a loaded machine, where at 15x a wall second's stall is 15 s of the
-    vehicles' time (2026-12-17, load average 5 to 6: 0.07 to 0.12 m; 11 after the drop
-    0.51 m). A keeper that falls seconds behind is 5 to 20 m off (before it steered by the
+    vehicles' time (2026-12-17, load average 5 to 7, two runs: 0.06 to 0.31 m; after the
+    drop 0.07 to 0.20 m). A keeper that falls seconds behind is 5 to 20 m off (before it steered by the
     newest fix of a read turn: 17 to 21 m). The issue's thresholds themselves, idleness
     within 10 % of lap / 3 (the 5 m sensor range takes some 5 s, 19 % of this short lap, off
     the longest gap of a fleet exactly on its timetable) and the spacing within 10 % after
