@@ -70,6 +70,13 @@ def test_fleet_drop_then_where(tmp_path, capsys):
     assert after == {r["system_id"]: r["schedule_s"] for r in recorded}
     assert after[4] != before[4] and after[6] != before[6]
     assert served.missions[5].schedule_time(29.0) is not None  # before its drop: predicted
+    # a drop.json of another fleet key is said once and not applied
+    other = load_fleet(fleet, None)
+    other.drops.poll_s = 0.0
+    (out / "drop.json").write_bytes(drop_document(new_fleet_key(), 5, 1, 30.0, "forged"))
+    capsys.readouterr()
+    assert [other.missions[s].schedule_time(100.0) for s in (4, 5)] == [before[4], before[5]]
+    assert capsys.readouterr().err.count("not written with this fleet key") == 1
 
 
 def test_keeper_steers_by_the_newest_fix_of_a_read_turn():

@@ -11,8 +11,8 @@ up within its speed reserve, whatever order the vehicles were started in.
 
 A vehicle is dropped when its link stays lost for ``drop_after_s`` of its own time (the
 drop time is then the fleet's time when that is noticed, so that the others' re-spacing
-starts when they can fly it), or when ``drop.json`` appears beside the fleet file (``protean-mav fleet drop SYSID``). Then the
-others are re-spaced by protean_mav.fleet.drop from the drop time alone, the record is
+starts when they can fly it), or when ``drop.json`` appears beside the fleet file
+(``protean-mav fleet drop SYSID``). Then the others are re-spaced by protean_mav.fleet.drop from the drop time alone, the record is
 written (authenticated by the fleet key) for allies, and the dropped vehicle is no longer
 commanded. One drop per fleet: the rule re-spaces N to N - 1.
 """
@@ -200,8 +200,7 @@ class FleetKeeper:
 
     def _read_turn(self, link: Link) -> None:
         """Up to DRAIN_PER_VEHICLE messages of ``link`` per vehicle on it, each to the
-        vehicle that sent it;
-        of its positions only the newest is steered by. A fix costs the law about a
+        vehicle that sent it; of its positions only the newest is steered by. A fix costs the law about a
         millisecond (the lag on the timetable), a parse some 30 us: at 15x three vehicles
         send 180 fixes a wall second, and a keeper that took every one fell behind on a
         loaded 2-core machine, then steered by seconds-old fixes (vehicle 12 commanded

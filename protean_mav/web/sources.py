@@ -9,6 +9,7 @@ there gives the start time and the vehicle's system id.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,6 +18,7 @@ from pathlib import Path
 from ..encryption import Unlock
 from ..errors import KeyFileError, MissionInputError
 from ..fleet.checks import check_fleet_folder
+from ..fleet.document import FleetFileError
 from ..fleet.drop import Respacing
 from ..fleet.plan import document_timetable, schedules_xy
 from ..fleet.records import DROP_FILE, read_drop
@@ -98,6 +100,7 @@ class DropWatch:
         self.poll_s, self.clock = poll_s, clock
         self.rule: Respacing | None = None
         self._next_look = -float("inf")
+        self._refused = False
         self._clocks = [fleet_clock(timetable, k) for k in range(len(planned))]
 
     def _look(self) -> None:
@@ -109,7 +112,13 @@ class DropWatch:
             raw = self.path.read_bytes()
         except FileNotFoundError:
             return
-        doc = read_drop(raw, str(self.path), self.fkey)  # a forged one: FleetFileError
+        try:
+            doc = read_drop(raw, str(self.path), self.fkey)
+        except FleetFileError as exc:  # not this fleet key's: said once, not applied
+            if not self._refused:
+                self._refused = True
+                sys.stderr.write(f"protean-mav serve: {exc}; predicting without it\n")
+            return
         self.rule = fleet_respacing(self.planned, self.lap_s, int(doc["slot"]),
                                     float(doc["drop_s"]))
         self._clocks = [fleet_clock(self.timetable, k, self.rule)
