@@ -4,7 +4,8 @@ uploaded from the fleet file and started in the order 13, 11, 12, held by
 ``upload --start --keep-time``; vehicle 12's SITL is stopped at ``--drop-at`` laps and
 keep-time drops it after ``--drop-after`` seconds of its time.
 
-Prints one JSON document: per vehicle the replay p95 over lap 2 to the drop, the minimum
+Prints one JSON document: per vehicle the waypoints flown (each the key's next, where the
+key puts it), the replay p95 over lap 2 to the drop, the minimum
 separation on the flown tracks before the drop, the max idleness over that window against
 lap / 3, the two others' spacing error and replay p95 (fleet key + drop time) from one
 lap after the drop to the end, and their replay p95 from the drop to the end.
@@ -33,6 +34,7 @@ from fleet_flight import (  # noqa: E402
     replay_p95,
     respacing,
     spacing_error,
+    waypoints_flown,
 )
 
 
@@ -45,6 +47,9 @@ def measure(flown) -> dict:
     drop_s = flown.drop["drop_s"] if flown.drop else end
     held = (lap, drop_s)
     out["replay_p95_m"] = {s: round(replay_p95(flown, s, *held), 3) for s in ids}
+    # each waypoint flown past (a change of the track's current item) the key's next,
+    # within the acceptance radius + 1 m of where the key puts it
+    out["waypoints_flown"] = {s: waypoints_flown(flown, s) for s in ids}
     out["min_separation_m"] = round(min_separation(flown, ids, 0.0, drop_s), 3)
     out["max_idle_s"] = round(max_idleness(flown, ids, *held), 2)
     out["max_idle_vs_lap_over_3"] = round(out["max_idle_s"] / (lap / 3) - 1, 4)

@@ -201,7 +201,8 @@ def load_flown(tmp: Path, out: Path, *, keeper: dict | None = None, upload_stdou
             starts["vehicles"][str(v.system_id)]["offset_s"]
         x, y = fleet.frame.to_enu(tr.lon_deg, tr.lat_deg)
         flown.tracks[v.system_id] = {"t": t, "x": np.asarray(x), "y": np.asarray(y),
-                                     "lat": tr.lat_deg, "lon": tr.lon_deg}
+                                     "lat": tr.lat_deg, "lon": tr.lon_deg,
+                                     "item": tr.current_item}
     return flown
 
 
@@ -298,6 +299,35 @@ def replay_p95(flown: FlownFleet, sysid: int, t0: float, t1: float, rule=None) -
     pred = Replay(v.planned).positions(t)
     px, py = flown.fleet.frame.to_enu(pred[:, 1], pred[:, 0])
     return float(np.percentile(np.hypot(px - tr["x"][sel], py - tr["y"][sel]), 95))
+
+
+def waypoints_flown(flown: FlownFleet, sysid: int, margin_m: float = 1.0) -> dict:
+    """Every waypoint ``sysid`` flew past against its key's mission: each time the track's
+    current item changes (a -> b), the vehicle must be within the acceptance radius (plus
+    ``margin_m``) of the key's waypoint a and of every waypoint between a and b (zig-zag
+    points closer together than the radius are passed at once), and b must come after a.
+    ``flown``: waypoints passed; ``in_order``: those the key's next and where the key puts
+    them; ``last``: the last one passed (0-based into the key's path, laps included)."""
+    v = next(v for v in flown.fleet.vehicles if v.system_id == sysid)
+    pl = v.planned
+    layout = pl.layout.stored(home_is_item0=True)  # protean-sitl numbers items as ArduPilot
+    wp_of = {layout.waypoint_seq(k): k for k in range(layout.waypoints)}
+    tol = float(pl.geo.params.acceptance_radius_m) + margin_m
+    wx, wy = flown.fleet.frame.to_enu(pl.lonlat[:, 0], pl.lonlat[:, 1])
+    tr = flown.tracks[sysid]
+    cur = np.asarray(tr["item"], dtype=np.int64)
+    change = np.flatnonzero(np.diff(cur) != 0) + 1
+    passed, good, expect = 0, 0, 0
+    last = -1
+    for i in change:
+        a, b = int(cur[i - 1]), int(cur[i])
+        ks = [wp_of[s] for s in range(a, max(a, b)) if s in wp_of]
+        for k in ks:
+            passed += 1
+            near = np.hypot(tr["x"][i] - wx[k], tr["y"][i] - wy[k]) <= tol
+            good += int(near and k == expect and b > a)
+            expect, last = k + 1, k
+    return {"flown": passed, "in_order": good, "last": last, "of": layout.waypoints}
 
 
 def respacing(flown: FlownFleet):

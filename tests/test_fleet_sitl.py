@@ -24,6 +24,7 @@ from fleet_flight import (
     replay_p95,
     respacing,
     spacing_error,
+    waypoints_flown,
 )
 from fleet_helpers import mission
 from upload_helpers import Sitl, free_udp_port, run_cli, stored_mission
@@ -110,6 +111,14 @@ def test_flown_fleet_measures(flown):
     assert "its last fix at" in flown.drop["reason"], flown.drop
     assert flown.keeper["fleet"]["12"]["dropped"] and flown.keeper["drop"]["slot"] == 1
     assert res["min_separation_m"] >= flown.doc["min_separation_m"], res
+    # every waypoint each vehicle flew past is its key's next, where its key puts it (a
+    # position check at each change of the track's current item: no clock in it, so it
+    # holds on a loaded machine); the two kept to the end flew all but the last
+    for s in ids:
+        wp = waypoints_flown(flown, s)
+        assert wp["flown"] > 0 and wp["in_order"] == wp["flown"], (s, wp)
+        if s != 12:
+            assert wp["last"] >= wp["of"] - 2, (s, wp)
 
 
 
