@@ -4,10 +4,11 @@ uploaded from the fleet file and started in the order 13, 11, 12, held by
 ``upload --start --keep-time``; vehicle 12's SITL is stopped at ``--drop-at`` laps and
 keep-time drops it after ``--drop-after`` seconds of its time.
 
-Prints one JSON document: per vehicle the replay p95 over lap 2 to the drop, the minimum
+Prints one JSON document: per vehicle the waypoints flown (each the key's next, where the
+key puts it), the replay p95 over lap 2 to the drop, the minimum
 separation on the flown tracks before the drop, the max idleness over that window against
 lap / 3, the two others' spacing error and replay p95 (fleet key + drop time) from one
-lap after the drop to the end.
+lap after the drop to the end, and their replay p95 from the drop to the end.
 
     flock /work/heavy.lock .venv/bin/python -m bench.bench_fleet_sitl --speedup 5 --laps 4
 """
@@ -33,6 +34,7 @@ from fleet_flight import (  # noqa: E402
     replay_p95,
     respacing,
     spacing_error,
+    waypoints_flown,
 )
 
 
@@ -45,6 +47,9 @@ def measure(flown) -> dict:
     drop_s = flown.drop["drop_s"] if flown.drop else end
     held = (lap, drop_s)
     out["replay_p95_m"] = {s: round(replay_p95(flown, s, *held), 3) for s in ids}
+    # each waypoint flown past (a change of the track's current item) the key's next,
+    # within the acceptance radius + 1 m of where the key puts it
+    out["waypoints_flown"] = {s: waypoints_flown(flown, s) for s in ids}
     out["min_separation_m"] = round(min_separation(flown, ids, 0.0, drop_s), 3)
     out["max_idle_s"] = round(max_idleness(flown, ids, *held), 2)
     out["max_idle_vs_lap_over_3"] = round(out["max_idle_s"] / (lap / 3) - 1, 4)
@@ -56,6 +61,9 @@ def measure(flown) -> dict:
         out["spacing_error_after"] = round(spacing_error(flown, *others, *after), 4)
         out["replay_after_drop_p95_m"] = {s: round(replay_p95(flown, s, *after, rule=rule), 3)
                                           for s in others}
+        # and over all of it from the drop on, the re-spacing lap included
+        out["replay_from_drop_p95_m"] = {s: round(replay_p95(flown, s, rule.drop_s, end,
+                                                             rule=rule), 3) for s in others}
     return out
 
 
@@ -66,9 +74,12 @@ def main() -> None:
     ap.add_argument("--drop-at", type=float, default=1.8, help="laps")
     ap.add_argument("--drop-after", type=float, default=20.0, help="s of vehicle time")
     ap.add_argument("--mission", default=str(ROOT / "missions" / "campus_patrol.geojson"))
+    ap.add_argument("--keep", metavar="DIR", help="fly in DIR and keep its files (tracks, "
+                    "fleet folder) for a look afterwards; default: a temporary folder")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-fleet-") as d:
-        tmp = Path(d)
+        tmp = Path(a.keep) if a.keep else Path(d)
+        tmp.mkdir(parents=True, exist_ok=True)
         out = tmp / "fleet"
         t0 = time.monotonic()
         plan(out, a.mission, (11, 12, 13), "--laps", str(a.laps))

@@ -30,7 +30,7 @@ from upload_helpers import REPO, Sitl, run_cli
 from protean_mav.fleet.checks import check_fleet_folder, planned_fleet
 from protean_mav.fleet.coverage import measure
 from protean_mav.fleet.records import read_start
-from protean_mav.fleet.where import fleet_respacing
+from protean_mav.fleet.where import fleet_clock, fleet_respacing
 from protean_mav.formats.track_csv import read_sitl_track
 from protean_mav.planning.replay import Replay
 
@@ -180,7 +180,17 @@ def fly(tmp: Path, out: Path, *, speedup: float, order: list[int], shared: list[
             s.close()
         if channel is not None:
             channel.close()
-    flown = FlownFleet(out, fleet, doc, keeper=summary, upload_stdout=said)
+    return load_flown(tmp, out, keeper=summary, upload_stdout=said, fleet=fleet, doc=doc)
+
+
+def load_flown(tmp: Path, out: Path, *, keeper: dict | None = None, upload_stdout: str = "",
+               fleet=None, doc: dict | None = None) -> FlownFleet:
+    """The flown fleet of a folder ``fly`` flew in (``tmp``: the SITLs' tracks; ``out``: the
+    fleet folder with its start and drop records), e.g. one the bench kept (--keep)."""
+    if doc is None or fleet is None:
+        doc, fkey = check_fleet_folder(out / "fleet.json", out / "fleet.key")
+        fleet = planned_fleet(doc, fkey)
+    flown = FlownFleet(out, fleet, doc, keeper=keeper or {}, upload_stdout=upload_stdout)
     starts = read_start((out / "fleet-start.json").read_bytes(), "fleet-start.json")
     if (out / "drop.json").exists():
         flown.drop = json.loads((out / "drop.json").read_text())
@@ -191,7 +201,8 @@ def fly(tmp: Path, out: Path, *, speedup: float, order: list[int], shared: list[
             starts["vehicles"][str(v.system_id)]["offset_s"]
         x, y = fleet.frame.to_enu(tr.lon_deg, tr.lat_deg)
         flown.tracks[v.system_id] = {"t": t, "x": np.asarray(x), "y": np.asarray(y),
-                                     "lat": tr.lat_deg, "lon": tr.lon_deg}
+                                     "lat": tr.lat_deg, "lon": tr.lon_deg,
+                                     "item": tr.current_item}
     return flown
 
 
@@ -273,16 +284,50 @@ def route_xy(flown: FlownFleet) -> np.ndarray:
 
 def replay_p95(flown: FlownFleet, sysid: int, t0: float, t1: float, rule=None) -> float:
     """p95 distance between the flown track and the fleet key's replay of ``sysid`` over
-    [t0, t1] (fleet mission time); after a drop, at the re-spaced timetable's times."""
+    [t0, t1] (fleet mission time): where ``fleet where`` puts it, its own schedule at the
+    fleet timetable's time (fleet.where.fleet_clock), after a drop at the re-spaced fleet
+    time (``rule``); up to a tenth of a lap before its own schedule's end."""
     v = next(v for v in flown.fleet.vehicles if v.system_id == sysid)
     tr = flown.tracks[sysid]
     sel = (tr["t"] >= t0) & (tr["t"] <= t1)
-    t = tr["t"][sel]
-    if rule is not None:
-        t = np.array([rule.schedule_time(v.slot, float(x)) for x in t])
+    clock = fleet_clock(flown.fleet.timetable, v.slot, rule)
+    t = np.array([clock(float(x))[0] for x in tr["t"]])
+    # nor its last turn home on its own schedule: a vehicle re-spaced ahead ends its
+    # mission earlier in fleet time, stopped within the acceptance radius of its end
+    sel &= t <= v.planned.track.duration_s - flown.fleet.lap_s / 10
+    t = t[sel]
     pred = Replay(v.planned).positions(t)
     px, py = flown.fleet.frame.to_enu(pred[:, 1], pred[:, 0])
     return float(np.percentile(np.hypot(px - tr["x"][sel], py - tr["y"][sel]), 95))
+
+
+def waypoints_flown(flown: FlownFleet, sysid: int, margin_m: float = 1.0) -> dict:
+    """Every waypoint ``sysid`` flew past against its key's mission: each time the track's
+    current item changes (a -> b), the vehicle must be within the acceptance radius (plus
+    ``margin_m``) of the key's waypoint a and of every waypoint between a and b (zig-zag
+    points closer together than the radius are passed at once), and b must come after a.
+    ``flown``: waypoints passed; ``in_order``: those the key's next and where the key puts
+    them; ``last``: the last one passed (0-based into the key's path, laps included)."""
+    v = next(v for v in flown.fleet.vehicles if v.system_id == sysid)
+    pl = v.planned
+    layout = pl.layout.stored(home_is_item0=True)  # protean-sitl numbers items as ArduPilot
+    wp_of = {layout.waypoint_seq(k): k for k in range(layout.waypoints)}
+    tol = float(pl.geo.params.acceptance_radius_m) + margin_m
+    wx, wy = flown.fleet.frame.to_enu(pl.lonlat[:, 0], pl.lonlat[:, 1])
+    tr = flown.tracks[sysid]
+    cur = np.asarray(tr["item"], dtype=np.int64)
+    change = np.flatnonzero(np.diff(cur) != 0) + 1
+    passed, good, expect = 0, 0, 0
+    last = -1
+    for i in change:
+        a, b = int(cur[i - 1]), int(cur[i])
+        ks = [wp_of[s] for s in range(a, max(a, b)) if s in wp_of]
+        for k in ks:
+            passed += 1
+            near = np.hypot(tr["x"][i] - wx[k], tr["y"][i] - wy[k]) <= tol
+            good += int(near and k == expect and b > a)
+            expect, last = k + 1, k
+    return {"flown": passed, "in_order": good, "last": last, "of": layout.waypoints}
 
 
 def respacing(flown: FlownFleet):

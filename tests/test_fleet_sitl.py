@@ -6,8 +6,8 @@ flight, shared by every assertion (the campus patrol at full length is
 bench/bench_fleet_sitl.py).
 
 The route is a 40 m square, lap 80 s, 3 laps, flown at 15x. Windows on the fleet's
-timetable: lap 1 is the catching up of the staggered starts; lap 2 to the drop (1.5 laps)
-is the held patrol; the drop's re-spacing takes one lap, after which the two are measured.
+timetable: lap 1 is the catching up of the staggered starts; lap 2 to the drop (12's SITL
+stopped at 1.35 laps, dropped 10 s of its time later) is the held patrol; the drop's re-spacing takes one lap, after which the two are measured.
 Figures are printed as one JSON line (pytest -s).
 """
 
@@ -24,6 +24,7 @@ from fleet_flight import (
     replay_p95,
     respacing,
     spacing_error,
+    waypoints_flown,
 )
 from fleet_helpers import mission
 from upload_helpers import Sitl, free_udp_port, run_cli, stored_mission
@@ -36,8 +37,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("fleet_sitl")]
 
 SPEEDUP = 15.0
 LAPS = 3
-DROP_AT_LAPS = 1.5
-DROP_AFTER_S = 15.0
+DROP_AT_LAPS = 1.35
+DROP_AFTER_S = 10.0
 ORDER = [13, 11, 12]
 YARD = [(0, 0), (40, 0), (40, 40), (0, 40)]
 
@@ -71,12 +72,15 @@ def test_fleet_uploaded_started_in_order_and_brought_onto_one_timetable(flown):
 
 
 def test_flown_fleet_measures(flown):
-    """The drop is detected and recorded; the vehicles keep the stated separation on their
-    flown tracks. The issue's thresholds (replay p95 <= 0.5 m, idleness within 10 % of
-    lap / 3, spacing within 10 % after the drop, replay p95 <= 1 m after it) are printed
-    here and measured at full length in bench/bench_fleet_sitl.py (BENCHMARKS.md): on this
-    short, sped-up flight the time-keeper's commands lag the vehicles by seconds of their
-    time whenever the machine is loaded, so they are not asserted here."""
+    """The drop is detected and recorded (its time when noticed, the last fix said); the
+    vehicles keep the stated separation on their flown tracks. The issue's replay p95
+    (<= 0.5 m; <= 1 m after the drop), idleness (within 10 % of lap / 3: the 5 m sensor
+    range takes some 5 s, 19 % of this short lap, off the longest gap of a fleet exactly
+    on its timetable) and spacing (within 10 % after the drop) are printed (pytest -s), not
+    asserted, and measured at full length in bench/bench_fleet_sitl.py (BENCHMARKS.md):
+    at 15x a wall second's stall is 15 s of the vehicles' time, and the replay p95 that
+    was 0.06 to 0.31 m in two runs by hand (load 5 to 7) was 10 to 16 m under the lock with
+    `-n 2` beside tests/test_fleet.py (2026-12-17): no margin a loaded machine keeps."""
     lap = flown.fleet.lap_s
     ids = [v.system_id for v in flown.fleet.vehicles]
     assert flown.drop is not None and flown.drop["system_id"] == 12, flown.drop
@@ -101,10 +105,21 @@ def test_flown_fleet_measures(flown):
     }
     print(json.dumps({"fleet_sitl": res}))
     # its SITL is stopped at the first status line past DROP_AT_LAPS (one a wall second:
-    # 15 s of its time); its last fix is the drop time, noticed DROP_AFTER_S later
-    assert DROP_AT_LAPS * lap <= drop.drop_s <= DROP_AT_LAPS * lap + 25, flown.drop
+    # 15 s of its time); the drop time is when its silence passes DROP_AFTER_S
+    first = DROP_AT_LAPS * lap + DROP_AFTER_S
+    assert first - 1 <= drop.drop_s <= first + 25, flown.drop
+    assert "its last fix at" in flown.drop["reason"], flown.drop
     assert flown.keeper["fleet"]["12"]["dropped"] and flown.keeper["drop"]["slot"] == 1
     assert res["min_separation_m"] >= flown.doc["min_separation_m"], res
+    # every waypoint each vehicle flew past is its key's next, where its key puts it (a
+    # position check at each change of the track's current item: no clock in it, so it
+    # holds on a loaded machine); the two kept to the end flew all but the last
+    for s in ids:
+        wp = waypoints_flown(flown, s)
+        assert wp["flown"] > 0 and wp["in_order"] == wp["flown"], (s, wp)
+        if s != 12:
+            assert wp["last"] >= wp["of"] - 2, (s, wp)
+
 
 
 def test_fleet_where_replays_the_recorded_drop(flown, capsys):

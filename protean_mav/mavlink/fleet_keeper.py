@@ -9,9 +9,10 @@ on the ground station's clock, the earliest start of the fleet (or the fleet key
 ``d x rate`` seconds behind at its own start (protean_mav.fleet.records): the law catches it
 up within its speed reserve, whatever order the vehicles were started in.
 
-A vehicle is dropped when its link stays lost for ``drop_after_s`` of its own time, or when
-``drop.json`` appears beside the fleet file (``protean-mav fleet drop SYSID``). Then the
-others are re-spaced by protean_mav.fleet.drop from the drop time alone, the record is
+A vehicle is dropped when its link stays lost for ``drop_after_s`` of its own time (the
+drop time is then the fleet's time when that is noticed, so that the others' re-spacing
+starts when they can fly it), or when ``drop.json`` appears beside the fleet file
+(``protean-mav fleet drop SYSID``). Then the others are re-spaced by protean_mav.fleet.drop from the drop time alone, the record is
 written (authenticated by the fleet key) for allies, and the dropped vehicle is no longer
 commanded. One drop per fleet: the rule re-spaces N to N - 1.
 """
@@ -41,7 +42,10 @@ from .link import Link
 __all__ = ["FleetMember", "FleetKeeper"]
 
 DROP_POLL_S = 0.5  # wall seconds between looks for drop.json
-DRAIN_PER_TURN = 40  # messages read from one link before the next link's turn
+#: messages read from one link, per vehicle on it, before the next link's turn (3 ms): a
+#: link that carries two vehicles carries twice the telemetry, and with one share for
+#: every link its backlog grew twice as fast
+DRAIN_PER_VEHICLE = 100
 #: Positions at 4 Hz of the vehicle's time (one vehicle's keep-time asks 10 Hz): the law was
 #: tuned with fixes 0.1 to 0.8 s apart (planning/timekeeper.py), and one process holding
 #: several simulators at speed-up reads every vehicle's stream.
@@ -152,9 +156,13 @@ class FleetKeeper:
                                             round(silent_s, 1), "note": "not re-spaced: "
                                             "one drop per fleet"}})
                     continue
-                self.drop(m, m.run.lags[-1][0],
+                # the re-spacing starts now, when the others learn of the drop: from its
+                # last fix (drop_after_s ago) they would start drop_after_s x |shift| / R
+                # behind their new timetables (campus: 1.7 s, 1.8 m) and catch up by feedback
+                last_fix_s = m.run.lags[-1][0]
+                self.drop(m, max(self.now_s(), last_fix_s),
                           f"link lost for {silent_s:.0f} s of its time (--drop-after "
-                          f"{self.drop_after_s:g})")
+                          f"{self.drop_after_s:g}; its last fix at {last_fix_s:.1f} s)")
                 return
 
     def _say(self, row: dict) -> None:
@@ -181,14 +189,7 @@ class FleetKeeper:
             self._watch_links(now)
             self._wait(max(0.0, due - time.monotonic()))
             for link in self.links:  # a share of each in turn: one busy link starves none
-                for _ in range(DRAIN_PER_TURN):
-                    msg = link.recv(0.0)
-                    if msg is None:
-                        break
-                    for m in self.members:
-                        if (m.link is link and not m.dropped
-                                and msg.get_srcSystem() == m.system_id):
-                            m.run.handle(msg)
+                self._read_turn(link)
         out: dict[str, dict] = {"fleet": {str(m.system_id): {**m.run.summary(), "dropped": m.dropped,
                                             "lost": m.gone}
                          for m in self.members}}
@@ -196,6 +197,31 @@ class FleetKeeper:
             out["drop"] = {"slot": self.rule.dropped_slot, "drop_s": self.rule.drop_s}
         self._say({"summary": out})
         return out
+
+    def _read_turn(self, link: Link) -> None:
+        """Up to DRAIN_PER_VEHICLE messages of ``link`` per vehicle on it, each to the
+        vehicle that sent it; of its positions only the newest is steered by. A fix costs the law about a
+        millisecond (the lag on the timetable), a parse some 30 us: at 15x three vehicles
+        send 180 fixes a wall second, and a keeper that took every one fell behind on a
+        loaded 2-core machine, then steered by seconds-old fixes (vehicle 12 commanded
+        twice in 150 s, 18 s behind). One fresh fix a turn keeps the law on the present
+        whatever the load; every other message (ACKs, the current item, the clock's) is
+        handled in order, before it."""
+        newest: dict[int, object] = {}
+        mine = {m.system_id: m for m in self.members if m.link is link and not m.dropped}
+        for _ in range(DRAIN_PER_VEHICLE * max(1, len(mine))):
+            msg = link.recv(0.0)
+            if msg is None:
+                break
+            m = mine.get(msg.get_srcSystem())
+            if m is None:
+                continue
+            if msg.get_type() == "GLOBAL_POSITION_INT":
+                newest[m.system_id] = msg
+            else:
+                m.run.handle(msg)
+        for sid, msg in newest.items():
+            mine[sid].run.handle(msg)
 
     def _wait(self, timeout_s: float) -> None:
         fds = [fd for fd in (link.fileno() for link in self.links) if fd is not None]
