@@ -47,10 +47,10 @@ def test_plan_writes_a_private_entry_replay_reads_with_the_same_bytes(planned_ke
                                                                       monkeypatch):
     key_path, cache = planned_key
     monkeypatch.setenv(schedule_cache.ENV_DIR, str(cache))
-    entries = list(cache.iterdir())
-    assert len(entries) == 1
+    entries = sorted(cache.iterdir(), key=lambda p: p.suffix)  # .npz, then its .steps
+    assert [p.suffix for p in entries] == [".npz", ".steps"]  # the table: test_step_table
     assert stat.S_IMODE(os.stat(cache).st_mode) == 0o700
-    assert stat.S_IMODE(os.stat(entries[0]).st_mode) == 0o600
+    assert all(stat.S_IMODE(os.stat(p).st_mode) == 0o600 for p in entries)
     key = load_key(key_path)
     assert cached_replay(key) is not None  # the answer below comes from the entry
     assert entries[0].name == schedule_cache.entry_name(key, "mission")

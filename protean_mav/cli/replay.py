@@ -40,9 +40,6 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
     """Predict the vehicle's position from the mission key alone."""
     from ..errors import ProteanError
     from ..mission.start_time import read_start_file
-    from ..planning.endless_laps import LapNotCached
-    from ..planning.key import open_key
-    from ..planning.timed_track import cached_replay
 
     if start_file is not None:
         start_utc, _ = read_start_file(start_file)
@@ -52,9 +49,24 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
         raise ProteanError("a series needs both --from and --to")
     if not (step_s > 0):
         raise ProteanError("--step must be positive")
+    # The schedule cache's step tables first (planning.step_table): the answer with neither
+    # numpy nor pyproj imported, nor the key module; None sends us the long way (below).
+    from ..planning.step_table import KeyTables
+
+    tables = KeyTables.open(key_path)
+    if tables is not None:
+        times = _times(at, t_from, t_to, step_s, start_utc or tables.start_utc)
+        fast = tables.positions(times)
+        if fast is not None:
+            return _write(times, fast, out)
+
+    from ..planning.endless_laps import LapNotCached
+    from ..planning.key import open_key
+    from ..planning.timed_track import cached_replay
+
     kf = open_key(key_path, unlock)
     key = kf.key
-    # The schedule cache first: the answer without importing the planner and the solver.
+    # The schedule cache next: the answer without importing the planner and the solver.
     # Not for an encrypted key: its owner keeps the key sealed at rest, and the cache would
     # be a plaintext copy of its future path.
     use_cache = not kf.sealed
@@ -67,6 +79,19 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
 
     if replay is None:
         replay = planned_replay()
+    times = _times(at, t_from, t_to, step_s, start_utc or key.start_utc)
+    import numpy as np
+
+    try:
+        pos = replay.positions(np.asarray(times))
+    except LapNotCached:  # an endless patrol's lap not cached yet: plan it (and keep it)
+        pos = planned_replay().positions(np.asarray(times))
+    _write(times, pos, out)
+
+
+def _times(at, t_from, t_to, step_s: float, start_utc: str | None) -> list[float]:
+    """The asked times, seconds since the mission's start (ISO-8601 from ``start_utc``)."""
+    from ..errors import ProteanError
 
     def seconds(text: str) -> float:
         try:
@@ -74,26 +99,29 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
         except ValueError:
             from ..mission.start_time import parse_utc
 
-            return replay.seconds_since_start(parse_utc(text, source="time"))
+            if not start_utc:
+                raise ProteanError(
+                    "no mission start time: give --start (ISO-8601) or the start.json "
+                    "written by `upload --start`, or use seconds since start") from None
+            return (parse_utc(text, source="time") - parse_utc(start_utc)).total_seconds()
 
     if at is not None:
-        times = [seconds(at)]
-    else:
-        t0, t1 = seconds(t_from), seconds(t_to)
-        if t1 < t0:
-            raise ProteanError("--to is before --from")
-        n = int((t1 - t0) // step_s) + 1
-        if n > 10_000_000:
-            raise ProteanError(f"{n} samples asked; use a larger --step")
-        times = [t0 + k * step_s for k in range(n)]
-    import numpy as np
+        return [seconds(at)]
+    t0, t1 = seconds(t_from), seconds(t_to)
+    if t1 < t0:
+        raise ProteanError("--to is before --from")
+    n = int((t1 - t0) // step_s) + 1
+    if n > 10_000_000:
+        raise ProteanError(f"{n} samples asked; use a larger --step")
+    return [t0 + k * step_s for k in range(n)]
 
-    try:
-        pos = replay.positions(np.asarray(times))
-    except LapNotCached:  # an endless patrol's lap not cached yet: plan it (and keep it)
-        pos = planned_replay().positions(np.asarray(times))
-    lines = (json.dumps({"t_s": round(t, 6), "lat": round(float(lat), 9),
-                         "lon": round(float(lon), 9), "alt_m": round(float(alt), 3)}) + "\n"
+
+def _write(times, pos, out) -> None:
+    """The positions as JSON lines, on stdout or into ``out`` (atomically, mode 0600)."""
+    from ..planning.step_table import DECIMALS
+
+    lines = (json.dumps({"t_s": round(t, 6), "lat": round(float(lat), DECIMALS),
+                         "lon": round(float(lon), DECIMALS), "alt_m": round(float(alt), 3)}) + "\n"
              for t, (lat, lon, alt) in zip(times, pos))
     if out is None:
         sys.stdout.writelines(lines)  # click 8.5 deprecates get_text_stream

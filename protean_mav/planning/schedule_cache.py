@@ -33,7 +33,6 @@ least recently written entries go first.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
 import os
 import zipfile
@@ -42,62 +41,27 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
 from ..errors import OutputError
 from ..fileio import secret_file_problem, write_atomic
 from ..mission.frame import LocalFrame
 from ..sim.piecewise import PiecewiseTrack
+from . import step_table
+from .cache_names import CACHE_FORMAT, ENV_DIR, cache_dir, entry_stem, source_digest
 from .key import MissionKey
 from .polyline import Polyline
 
-#: Bump when what an entry holds changes.
-CACHE_FORMAT = 1
-ENV_DIR = "PROTEAN_MAV_CACHE_DIR"
+__all__ = ["CACHE_FORMAT", "ENV_DIR", "MAX_BYTES", "cache_dir", "entry_name", "load", "store",
+           "source_digest", "store_mission", "trim"]
+
 #: The cache's size: beyond it the least recently written entries go.
 MAX_BYTES = 256 * 1024 * 1024
-_PACKAGE = Path(__file__).resolve().parent.parent
-_source_digest: bytes | None = None
-
-
-def cache_dir() -> Path | None:
-    """The cache's folder, or None when the cache is off."""
-    env = os.environ.get(ENV_DIR)
-    if env is not None:
-        return None if env.strip().lower() in ("", "off", "0", "no") else Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "protean-mav" / "schedules"
-
-
-def _walk_sources(folder: str, rel: str, h) -> None:
-    # ``rel``: the folder's path inside the package (built up, not os.path.relpath: that was
-    # a third of a cached replay's own time)
-    for e in sorted(os.scandir(folder), key=lambda e: e.name):
-        if e.is_dir(follow_symlinks=False):
-            if e.name != "__pycache__":
-                _walk_sources(e.path, rel + e.name + "/", h)
-        elif e.name.endswith((".py", ".c", ".so")):  # the compiled kernel too
-            st = e.stat()
-            h.update(f"{rel}{e.name}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
-
-
-def source_digest() -> bytes:
-    """A digest of the package's source files (names, sizes, modification times): changes
-    when the code that computes a schedule may have (an upgrade, an edit)."""
-    global _source_digest
-    if _source_digest is None:
-        h = hashlib.sha256()
-        _walk_sources(str(_PACKAGE), "", h)
-        _source_digest = h.digest()
-    return _source_digest
+#: The suffixes of the cache's files: numpy entries, and step tables (planning.step_table).
+SUFFIXES = (".npz", ".steps")
 
 
 def entry_name(key: MissionKey, what: str) -> str:
     """The entry's file name for ``what`` ("mission", "lap 17", ...) of ``key``."""
-    h = hashlib.sha256(b"protean-mav schedule cache\0")
-    h.update(f"{CACHE_FORMAT}\0{__version__}\0{what}\0".encode())
-    h.update(source_digest())
-    h.update(key.with_start(None).to_json().encode())
-    return h.hexdigest() + ".npz"
+    return entry_stem(key.with_start(None).to_json(), what) + ".npz"
 
 
 def track_arrays(track: PiecewiseTrack | Polyline) -> dict[str, np.ndarray]:
@@ -125,18 +89,18 @@ def store(key: MissionKey, what: str, arrays: dict[str, np.ndarray]) -> Path | N
     try:
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
         path = write_atomic(folder / name, buf.getvalue(), secret=True)
-        _trim(folder)
+        trim(folder)
         return path
     except (OSError, OutputError):  # a cache never fails the command
         return None
 
 
-def _trim(folder: Path) -> None:
+def trim(folder: Path) -> None:
     """Remove the least recently written entries beyond MAX_BYTES (a 12 km lap's track is
     about 2 MB, an endless lap's 40 kB)."""
     entries = []
     for e in os.scandir(folder):
-        if e.name.endswith(".npz") and e.is_file(follow_symlinks=False):
+        if e.name.endswith(SUFFIXES) and e.is_file(follow_symlinks=False):
             st = e.stat()
             entries.append((st.st_mtime_ns, st.st_size, e.path))
     total = sum(size for _, size, _ in entries)
@@ -180,5 +144,8 @@ def frame_from_arrays(a) -> LocalFrame:
 def store_mission(key: MissionKey, track: PiecewiseTrack | Polyline,
                   frame: LocalFrame) -> Path | None:
     """Cache a bounded mission's replay track (what ``cached_replay`` reads)."""
-    return store(key, "mission", {**track_arrays(track), **frame_arrays(frame)})
+    path = store(key, "mission", {**track_arrays(track), **frame_arrays(frame)})
+    if isinstance(track, PiecewiseTrack) and track.n_steps <= step_table.MAX_BOUNDED_STEPS:
+        step_table.write(key, "mission", track, frame)  # replay --at without numpy
+    return path
 

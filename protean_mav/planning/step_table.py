@@ -1,0 +1,258 @@
+"""Step tables: a kinematic track's position after every physics step, already in lon/lat,
+kept in the schedule cache so that ``replay --at`` answers in pure Python.
+
+Why: a cold ``replay --at`` from the schedule cache's numpy entry spent most of its time
+importing numpy and pyproj (0.25-0.4 s each on this machine, more under load; BENCHMARKS.md,
+endless section), above the 0.5 s issue 23 allows. A step table is read with ``open``,
+``seek`` and ``struct``: two records per asked time, nothing to import.
+
+What a table holds (``<stem>.steps`` beside the ``.npz`` entry, named the same way,
+``planning.cache_names``, for ``what + " steps"``): a magic line, a JSON header line (the
+entry's own name, ``dt_s``, ``n_steps``, the lap's ``offset_s``/``end_s``, ``alt_m``), then
+``n_steps + 1`` records of two little-endian float64: the (lon, lat) pyproj gives
+(``LocalFrame.to_lonlat``) for the position after each step (``PiecewiseTrack.xy_at_step``).
+An endless key also has a timetable table ("endless timetable steps": period, altitude).
+
+Why the answer is the same bytes as the replay's (tests/test_step_table.py checks it): the
+replay computes the position at ``t`` as ``p_k + f (p_k+1 - p_k)`` in ENU with
+``u = t / dt``, ``k = floor(u)``, ``f = u - k`` and projects that point with pyproj; here
+the same ``k`` and ``f`` interpolate the projected ends. A step is a few centimetres, so
+the two differ by the projection's curvature over it (~1e-17 degrees) plus pyproj's own
+rounding (a few ulps, ~1e-14 degrees): under ``EPS_DEG``. The answer is printed rounded to
+1e-9 degrees; when a coordinate lies within ``EPS_DEG`` of a rounding boundary (about one
+ask in 250), or near the antimeridian or a pole, the table does not answer (None) and the
+replay computes it as before, with numpy and pyproj.
+
+Tables are written by the process that has the track (``plan`` for a bounded mission of
+at most ``MAX_BOUNDED_STEPS`` steps, the replay that plans or loads an endless lap) and
+read only by ``KeyTables``; like every entry they are private (0600, checked on reading).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+from pathlib import Path
+from typing import Any
+
+from . import cache_names
+from .cache_names import TIMETABLE_ENTRY, lap_entry
+
+#: Bump when a table's layout or meaning changes (it is also in the entry's name).
+STEP_FORMAT = 1
+MAGIC = b"protean-mav step table 1\n"
+SUFFIX = ".steps"
+#: How far the interpolated lon/lat may be from pyproj's, degrees (0.1 micrometre): the
+#: largest difference seen over 100,000 times of five campus laps was 4.3e-14 (6 ulps of
+#: the latitude); tests/test_step_table.py checks it stays under EPS_DEG / 10.
+EPS_DEG = 1e-12
+#: Decimals of the printed lat/lon (cli/replay.py).
+DECIMALS = 9
+#: A bounded mission's table is written by `plan` only up to this many steps (33 min of
+#: flight at 50 Hz: about 0.1 s of pyproj, 1.6 MB; the campus patrol's 1,420 s fits): beyond
+#: it (the 12 km lap's 14,000 s would cost `plan` 1-2 s) the replay reads the .npz entry.
+MAX_BOUNDED_STEPS = 100_000
+TIMETABLE = TIMETABLE_ENTRY + " steps"
+_RECORD = struct.Struct("<2d")
+_TWO = struct.Struct("<4d")
+
+
+def table_what(what: str) -> str:
+    """The step table's name for the entry ``what`` ("mission", "endless lap 3")."""
+    return what + " steps"
+
+
+def _path(folder: Path, stem_json: str, what: str) -> tuple[str, Path]:
+    stem = cache_names.entry_stem(stem_json, what)
+    return stem, folder / (stem + SUFFIX)
+
+
+# ---- writing: by the process that has the track (numpy and pyproj imported) -------------
+
+def write(key, what: str, track, frame, *, offset_s: float = 0.0,
+          end_s: float | None = None, alt_m: float = 0.0) -> Path | None:
+    """Write the step table of ``track`` (a PiecewiseTrack) in ``frame`` for the entry
+    ``what`` of ``key``, unless it exists; best effort (None when off or unwritable)."""
+    from ..sim.piecewise import PiecewiseTrack
+
+    folder = cache_names.cache_dir()
+    if folder is None or not isinstance(track, PiecewiseTrack):
+        return None
+    stem, path = _path(folder, key.with_start(None).to_json(), table_what(what))
+    if path.exists():
+        return path
+    import numpy as np
+
+    x, y = track.xy_at_step(np.arange(track.n_steps + 1, dtype=np.int64))
+    lon, lat = frame.to_lonlat(x, y)
+    body = np.column_stack([lon, lat]).astype("<f8").tobytes()
+    header = {"entry": stem, "dt_s": float(track.dt_s), "n_steps": int(track.n_steps),
+              "offset_s": float(offset_s), "end_s": None if end_s is None else float(end_s),
+              "alt_m": float(alt_m)}
+    return _write(folder, path, header, body)
+
+
+def write_timetable(key, period_s: float, alt_m: float) -> Path | None:
+    folder = cache_names.cache_dir()
+    if folder is None:
+        return None
+    stem, path = _path(folder, key.with_start(None).to_json(), TIMETABLE)
+    if path.exists():
+        return path
+    return _write(folder, path, {"entry": stem, "period_s": float(period_s),
+                                 "alt_m": float(alt_m)}, b"")
+
+
+def _write(folder: Path, path: Path, header: dict, body: bytes) -> Path | None:
+    from ..errors import OutputError
+    from ..fileio import write_atomic
+    from . import schedule_cache
+
+    data = MAGIC + json.dumps(header, allow_nan=False).encode() + b"\n" + body
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        out = write_atomic(path, data, secret=True)
+        schedule_cache.trim(folder)
+        return out
+    except (OSError, OutputError, ValueError):  # a cache never fails the command
+        return None
+
+
+# ---- reading: pure Python ---------------------------------------------------------------
+
+class _Table:
+    """One open step table: its header and its records."""
+
+    def __init__(self, path: Path, stem: str):
+        self.f = open(path, "rb")  # noqa: SIM115 (kept open while KeyTables answers)
+        if self.f.read(len(MAGIC)) != MAGIC:
+            raise ValueError("not a step table")
+        self.h: dict[str, Any] = json.loads(self.f.readline())
+        if self.h.get("entry") != stem:
+            raise ValueError("another entry")
+        self.data_at = self.f.tell()
+        records = self.h.get("n_steps", -1) + 1
+        if os.fstat(self.f.fileno()).st_size != self.data_at + records * _RECORD.size:
+            raise ValueError("a truncated step table")
+
+    def lonlat(self, t_s: float) -> tuple[float, float] | None:
+        """(lon, lat) after ``t_s`` s of the track (PiecewiseTrack.enu_at's k and f), or
+        None where the interpolation may not be pyproj's to EPS_DEG."""
+        dt, n = self.h["dt_s"], self.h["n_steps"]
+        u = min(max(t_s / dt, 0.0), float(n))
+        k = math.floor(u)
+        f = u - k
+        if k < n:
+            self.f.seek(self.data_at + k * _RECORD.size)
+            lon0, lat0, lon1, lat1 = _TWO.unpack(self.f.read(_TWO.size))
+        else:
+            self.f.seek(self.data_at + n * _RECORD.size)
+            lon0, lat0 = lon1, lat1 = _RECORD.unpack(self.f.read(_RECORD.size))
+        if abs(lon1 - lon0) > 1.0 or abs(lat0) > 89.0:  # the antimeridian, a pole
+            return None
+        return lon0 + f * (lon1 - lon0), lat0 + f * (lat1 - lat0)
+
+    def close(self) -> None:
+        self.f.close()
+
+
+def _settled(v: float) -> bool:
+    """True when every value within EPS_DEG of ``v`` prints the same (round to DECIMALS)."""
+    return round(v - EPS_DEG, DECIMALS) == round(v + EPS_DEG, DECIMALS)
+
+
+class KeyTables:
+    """The step tables of a plaintext key file, read without numpy, pyproj or the key
+    module (``open`` returns None when the file is not a plaintext key this can answer)."""
+
+    def __init__(self, folder: Path, stem_json: str, endless: bool, start_utc: str | None):
+        self.folder, self.stem_json, self.endless = folder, stem_json, endless
+        self.start_utc = start_utc
+        self._tables: dict[str, _Table | None] = {}
+
+    @classmethod
+    def open(cls, key_path: str | os.PathLike) -> KeyTables | None:
+        """The key's tables, or None: cache off, or the file sealed, not a key, not private
+        (the key module then says why, as for any command)."""
+        from ..fileio import secret_file_problem
+
+        folder = cache_names.cache_dir()
+        if folder is None:
+            return None
+        p = Path(key_path)
+        try:
+            raw = p.read_bytes()
+            if secret_file_problem(p, private=True) is not None:
+                return None
+            doc = json.loads(raw.decode("utf-8"), parse_constant=_reject)
+        except (OSError, UnicodeDecodeError, ValueError):
+            return None  # a sealed key (not JSON), unreadable: the key module decides
+        if not isinstance(doc, dict) or doc.get("format") != "protean-mav-key":
+            return None
+        start = doc.get("start_utc")
+        doc["start_utc"] = None
+        try:  # as MissionKey.to_json writes it: a key file written by us is this very text
+            stem_json = json.dumps(doc, sort_keys=True, indent=1, allow_nan=False) + "\n"
+        except (TypeError, ValueError):
+            return None
+        return cls(folder, stem_json, doc.get("patrol") == "endless",
+                   start if isinstance(start, str) else None)
+
+    def _table(self, what: str) -> _Table | None:
+        if what not in self._tables:
+            stem, path = _path(self.folder, self.stem_json, what)
+            table = None
+            try:
+                from ..fileio import secret_file_problem
+
+                if path.is_file() and secret_file_problem(path) is None:
+                    table = _Table(path, stem)
+            except (OSError, ValueError, KeyError):
+                table = None  # damaged or not private: the replay reads the .npz entry
+            self._tables[what] = table
+        return self._tables[what]
+
+    def positions(self, times: list[float]) -> list[tuple[float, float, float]] | None:
+        """(lat, lon, alt_m) at mission times ``times`` as the replay answers them (to
+        DECIMALS), or None when a table is missing or a time is not settled."""
+        try:
+            return self._positions(times)
+        except (OSError, ValueError, KeyError, TypeError, struct.error):
+            return None
+        finally:
+            for t in self._tables.values():
+                if t is not None:
+                    t.close()
+            self._tables.clear()
+
+    def _positions(self, times: list[float]) -> list[tuple[float, float, float]] | None:
+        timetable = self._table(TIMETABLE) if self.endless else None
+        if self.endless and timetable is None:
+            return None
+        out = []
+        for t in times:
+            if not math.isfinite(t):
+                return None
+            if timetable is not None:  # LapTimetable.enu_at: the lap flown then
+                lap = max(0, math.floor(t / timetable.h["period_s"]))
+                table = self._table(table_what(lap_entry(lap)))
+                if table is None:
+                    return None
+                end = table.h["end_s"]
+                t_track = min(t, end) - table.h["offset_s"]
+            else:
+                table = self._table(table_what("mission"))
+                if table is None:
+                    return None
+                t_track = t
+            ll = table.lonlat(t_track)
+            if ll is None or not (_settled(ll[0]) and _settled(ll[1])):
+                return None
+            out.append((ll[1], ll[0], table.h["alt_m"]))
+        return out
+
+
+def _reject(name: str):
+    raise ValueError(name)

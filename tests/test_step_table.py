@@ -1,0 +1,143 @@
+"""Step tables (protean_mav.planning.step_table): `replay --at` of an endless patrol answers
+from the schedule cache in pure Python (neither numpy nor pyproj imported) with the very
+bytes the replay computes with them, for laps 0, 7 and 172 (23.9 h); a table that is
+damaged or exposed is never read; a time near a rounding boundary goes the long way."""
+
+from __future__ import annotations
+
+import os
+import random
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import KEYED_SECRET
+
+from protean_mav.cli import cli
+from protean_mav.mission.bundled import resolve
+from protean_mav.mission.geojson import load_mission, mission_document
+from protean_mav.planning import schedule_cache, step_table
+from protean_mav.planning.cache_names import lap_entry
+from protean_mav.planning.key import MissionKey, save_key
+from protean_mav.planning.plan_mission import plan_new_mission
+from protean_mav.planning.replay import EndlessReplay
+
+LAPS = (0, 7, 172)
+
+
+def _replay(key_path, times, cache) -> str:
+    res = CliRunner().invoke(cli, ["replay", str(key_path), "--from", str(times[0]), "--to",
+                                   str(times[1]), "--step", str(times[2])],
+                             env={schedule_cache.ENV_DIR: str(cache)}, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    return res.stdout
+
+
+@pytest.fixture(scope="module")
+def endless(tmp_path_factory):
+    """The campus patrol as an endless key (a fixed secret), laps 0, 7 and 172 planned by a
+    replay that keeps them: their .npz entries and step tables."""
+    tmp = tmp_path_factory.mktemp("steps")
+    cache = tmp / "cache"
+    geo = load_mission(resolve("missions/campus_patrol.geojson"))
+    key = MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET)
+    key = key.bound_to(mission_document(plan_new_mission(geo, source=key.entropy()).geo))
+    key = key.as_endless()
+    key_path = save_key(key, tmp / "patrol.key")
+    mp = pytest.MonkeyPatch()
+    mp.setenv(schedule_cache.ENV_DIR, str(cache))
+    replay = EndlessReplay(key, cache=True)
+    period = replay.patrol.period_s
+    replay.positions(np.array([L * period + 1.0 for L in LAPS]))  # plans them, keeps them
+    yield key_path, cache, replay, period
+    mp.undo()
+
+
+def test_the_tables_answer_with_the_replays_bytes(endless, monkeypatch):
+    key_path, cache, replay, period = endless
+    monkeypatch.setenv(schedule_cache.ENV_DIR, str(cache))
+    tables = step_table.KeyTables.open(key_path)
+    assert tables is not None and tables.endless
+    answered = asked = 0
+    for L in LAPS:  # a series over each lap: the table's answer is the uncached one
+        series = (L * period - 3.3 if L else -3.3, L * period + period + 2.0, period / 13)
+        fresh = _replay(key_path, series, "off")
+        assert _replay(key_path, series, cache) == fresh
+        lines = fresh.splitlines()
+        times = [series[0] + k * series[2] for k in range(len(lines))]
+        for t, line in zip(times, lines):  # each time alone, from the table
+            fast = tables.positions([t])
+            asked += max(0, int(t // period)) in LAPS  # (the next lap is not cached)
+            if fast is not None:  # None: within EPS_DEG of a rounding boundary
+                lat, lon, alt = fast[0]
+                assert (f'"lat": {round(lat, 9)!r}, "lon": {round(lon, 9)!r}, '
+                        f'"alt_m": {round(alt, 3)!r}') in line
+                answered += 1
+    assert asked >= 40 and answered >= 0.9 * asked
+
+
+def test_interpolated_lonlat_is_pyprojs_to_a_tenth_of_eps(endless, monkeypatch):
+    key_path, cache, replay, period = endless
+    monkeypatch.setenv(schedule_cache.ENV_DIR, str(cache))
+    tables = step_table.KeyTables.open(key_path)
+    assert tables is not None
+    rng = random.Random(23)
+    times = [L * period + rng.uniform(0.0, period) for L in LAPS for _ in range(1000)]
+    ref = replay.positions(np.array(times))
+    worst = 0.0
+    unsettled = 0
+    laps = {L: tables._table(step_table.table_what(lap_entry(L))) for L in LAPS}
+    for t, (lat, lon, _) in zip(times, ref):
+        table = laps[int(t // period)]
+        assert table is not None
+        ll = table.lonlat(min(t, table.h["end_s"]) - table.h["offset_s"])
+        assert ll is not None
+        worst = max(worst, abs(ll[0] - lon), abs(ll[1] - lat))
+        unsettled += not (step_table._settled(ll[0]) and step_table._settled(ll[1]))
+    assert worst < step_table.EPS_DEG / 10
+    assert unsettled < 0.02 * len(times)  # 2 EPS_DEG of every 1e-9 degrees: ~0.4 %
+
+
+def test_a_fresh_process_answers_without_numpy_or_pyproj(endless):
+    key_path, cache, _, period = endless
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "protean_mav", "replay",
+                           str(key_path), "--at", repr(172 * period + 100.25)],
+                          env=dict(os.environ, **{schedule_cache.ENV_DIR: str(cache)}),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    imported = {line.split("|")[-1].strip() for line in proc.stderr.splitlines()
+                if line.startswith("import time:")}
+    assert '"t_s": ' in proc.stdout
+    assert "protean_mav.planning.step_table" in imported
+    assert not {"numpy", "pyproj", "protean_mav.planning.key"} & imported
+
+
+@pytest.mark.parametrize("damage", ["truncated", "readable by others", "another key's"])
+def test_a_damaged_or_exposed_table_is_not_read(endless, tmp_path, monkeypatch, damage):
+    key_path, cache, _, period = endless
+    t = 7 * period + 42.5
+    what = step_table.table_what(lap_entry(7))
+    mine = tmp_path / "cache"
+    mine.mkdir(mode=0o700)
+    for p in cache.iterdir():  # a copy of the cache, lap 7's table damaged
+        (mine / p.name).write_bytes(p.read_bytes())
+        os.chmod(mine / p.name, 0o600)
+    monkeypatch.setenv(schedule_cache.ENV_DIR, str(mine))
+    tables = step_table.KeyTables.open(key_path)
+    assert tables is not None
+    stem, path = step_table._path(mine, tables.stem_json, what)
+    assert tables.positions([t]) is not None
+    data = path.read_bytes()
+    if damage == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif damage == "readable by others":
+        os.chmod(path, 0o644)
+    else:  # another lap's table under lap 7's name: its own name inside says so
+        _, other = step_table._path(mine, tables.stem_json, step_table.table_what(lap_entry(0)))
+        path.write_bytes(other.read_bytes())
+    tables = step_table.KeyTables.open(key_path)
+    assert tables is not None and tables.positions([t]) is None
+    series = (t, t + 1.0, 1.0)
+    assert _replay(key_path, series, mine) == _replay(key_path, series, "off")
