@@ -21,9 +21,12 @@ message in the order it arrived, whoever reads it (the vehicle's clock is follow
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import os
 import re
 import select
+import sys
 import time
 from dataclasses import dataclass
 
@@ -50,6 +53,7 @@ def mavutil():
     dialect modules, about 0.2 s of a command's start and more of its exit."""
     os.environ["MAVLINK20"] = "1"
     os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
+    _defer("pymavlink.mavexpression")
     from pymavlink import mavutil as _mavutil
 
     if not _mavutil.mavlink.WIRE_PROTOCOL_VERSION.startswith("2"):
@@ -58,6 +62,26 @@ def mavutil():
             "set MAVLINK20=1 in the environment"
         )
     return _mavutil
+
+
+def _defer(name: str) -> None:
+    """Import module ``name`` lazily (the standard library's ``importlib.util.LazyLoader``):
+    it runs when first used. mavutil imports mavexpression (its ``evaluate_expression``,
+    for MAVExplorer's graph expressions, which this tool never asks), and mavexpression
+    imports numpy through mavextra and quaternion: 0.2-0.4 s of every command that opens a
+    link (an FTP upload takes 2 s in all), for nothing."""
+    if name in sys.modules:
+        return
+    spec = importlib.util.find_spec(name)
+    if spec is None or spec.loader is None:
+        return
+    spec.loader = importlib.util.LazyLoader(spec.loader)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    parent, _, child = name.rpartition(".")
+    if parent:  # `from parent import child` then takes it as it is, without loading it
+        setattr(importlib.import_module(parent), child, module)
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from ..errors import InfeasibleMissionError, MissionInputError
 from .items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, lon_to_e7
@@ -46,6 +45,9 @@ from .mavlink_enums import (
 )
 from .spec import VEHICLES
 
+if TYPE_CHECKING:  # numpy is imported where arrays are built: reading a .plan for upload
+    import numpy as np  # (fence_items_e7) needs none of it (0.2-0.4 s of start-up)
+
 #: MAVLink mission sequence numbers are uint16; ArduPilot also keeps item 0 for home.
 MAX_MISSION_ITEMS = MAX_PLAN_ITEMS
 
@@ -61,6 +63,8 @@ def _finite_pos(name: str, v: float) -> float:
 
 
 def _lonlat_array(points, what: str) -> np.ndarray:
+    import numpy as np
+
     arr = np.asarray(points, dtype=float)
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise ValueError(f"{what} must be a (K, 2) array of [lon, lat], got shape {arr.shape}")
@@ -163,12 +167,16 @@ def build_mission_items(
 
 def _deg_to_e7_array(deg: np.ndarray) -> np.ndarray:
     """``deg_to_e7`` element-wise, bit for bit (same float64 product, round half away from 0)."""
+    import numpy as np
+
     v = np.asarray(deg, dtype=np.float64) * 1e7
     return np.where(v >= 0, np.floor(v + 0.5), -np.floor(-v + 0.5)).astype(np.int64)
 
 
 def _ring_vertices(ring, what: str) -> list[tuple[float, float]]:
     """A ring's vertices as (lon, lat), without the closing repeat; at least 3."""
+    import numpy as np
+
     if hasattr(ring, "exterior"):  # a shapely Polygon: its exterior ring
         ring = list(ring.exterior.coords)
     pts = [tuple(float(v) for v in p[:2]) for p in ring]
