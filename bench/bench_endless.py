@@ -14,13 +14,18 @@ Plans the bundled campus patrol with `plan --endless` (a fresh key), then for T 
   ``protean_mav.planning.replay``, the time from reading the key to the position
   (``Replay.from_key_file(...).position_at``): what "cold" costs beyond the imports.
 
-Then one `python -X importtime` run of a cached ask: its largest imports.
+Then one `python -X importtime` run of a cached ask: its largest imports. With
+``--baseline REV`` (e.g. ``main``) the first and cached asks of that revision too, unpacked
+with ``git archive`` in the same run, each in its own cache folder (another source digest).
+A cached ask of this tree reads the lap's step table (planning.step_table): pure Python.
 The package is byte-compiled first, as `pip install` leaves it.
-Prints a Markdown block for BENCHMARKS.md. Run: `python -m bench.bench_endless`.
+Prints a Markdown block for BENCHMARKS.md. Run: `python -m bench.bench_endless
+[--baseline main]`.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import platform
 import statistics
@@ -46,11 +51,14 @@ print(time.perf_counter() - t0)
 """
 
 
-def _replay(key: Path, t_s: float, env: dict, *extra: str) -> tuple[float, float, str]:
-    """(wall s, CPU s, stderr) of one cold `replay --at`."""
+def _replay(key: Path, t_s: float, env: dict, *extra: str,
+            tree: Path = ROOT) -> tuple[float, float, str]:
+    """(wall s, CPU s, stderr) of one cold `replay --at` (of the package in ``tree``)."""
     t0 = time.perf_counter()
+    if tree != ROOT:
+        env = dict(env, PYTHONPATH=str(tree))
     proc = subprocess.Popen([sys.executable, *extra, "-m", "protean_mav", "replay", str(key),
-                             "--at", repr(t_s)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                             "--at", repr(t_s)], cwd=tree, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     err = proc.stderr.read() if proc.stderr else ""
     _, status, usage = os.wait4(proc.pid, 0)
@@ -64,11 +72,20 @@ def _s(xs: list[float]) -> str:
     return f"{statistics.median(xs):.2f} ({min(xs):.2f}-{max(xs):.2f})"
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", help="also time this git revision's first and cached asks")
+    args = ap.parse_args(argv)
     subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "protean_mav")],
                    check=True, capture_output=True)
     rows = []
+    base_rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        base_tree = None
+        if args.baseline:
+            from bench.bench_field import unpack
+
+            base_tree = unpack(args.baseline, Path(tmp) / "baseline")
         cache = Path(tmp) / "cache"
         env = dict(os.environ, PROTEAN_MAV_CACHE_DIR=str(cache))
         off = dict(os.environ, PROTEAN_MAV_CACHE_DIR="off")
@@ -89,6 +106,11 @@ def main() -> None:
                                       text=True)
                 answers.append(float(proc.stdout.strip()))
             rows.append((label, t_s, first, cached, planned, answers))
+            if base_tree is not None:
+                benv = dict(env, PROTEAN_MAV_CACHE_DIR=str(Path(tmp) / "cache-baseline"))
+                bfirst = _replay(key, t_s, benv, tree=base_tree)
+                bcached = [_replay(key, t_s, benv, tree=base_tree) for _ in range(RUNS)]
+                base_rows.append((label, t_s, bfirst, bcached))
         _, _, imp = _replay(key, TIMES_S[1][1], env, "-X", "importtime")
         load1 = os.getloadavg()
     cum: dict[str, int] = {}
@@ -115,13 +137,22 @@ def main() -> None:
               f"| {_s([w for w, _, _ in planned])} | "
               f"{statistics.median(c for _, c, _ in planned):.2f} | "
               f"{1e3 * statistics.median(answers):.0f} |")
+    if base_rows:
+        print(f"\nThe baseline `{args.baseline}` in the same run (its own cache folder):\n")
+        print("| T | lap | first ask: s (CPU s) | cached, median (min-max) s | CPU s, median |")
+        print("|---|---|---|---|---|")
+        for label, t_s, first, cached in base_rows:
+            print(f"| {label} ({t_s:g} s) | {int(t_s // 500)} | {first[0]:.2f} ({first[1]:.2f})"
+                  f" | {_s([w for w, _, _ in cached])} | "
+                  f"{statistics.median(c for _, c, _ in cached):.2f} |")
     print("\nImports of a cached ask (`python -X importtime`, cumulative, one run):\n")
     print("| module | ms |\n|---|---:|")
     for v, n in top:
         print(f"| {n} | {v / 1000:.1f} |")
     shown = {n for _, n in top} | set(cum)
     print("\nNot imported by a cached ask: " + ", ".join(
-        m for m in ("shapely", "pymavlink", "matplotlib", "bokeh", "protean_mav.planning.planner",
+        m for m in ("numpy", "pyproj", "shapely", "pymavlink", "matplotlib", "bokeh",
+                    "protean_mav.planning.key", "protean_mav.planning.planner",
                     "protean_mav.sim.closed_form") if m not in shown) + ".")
 
 

@@ -11,13 +11,23 @@
      before its TerminateSession (the vehicle's verdict on the file) is answered
      (``mavproxy_ftp.py``: ``send_more_writes`` -> ``put_finished``); ours ends after
      that verdict, and after the WP_RADIUS check (read, set) unless ``--no-set-params``.
+     The installed MAVProxy (1.8.74: pyproject.toml keeps it below 1.8.75, which requires
+     vtk and opencv) runs with ``set param_ftp 0``: its parameter module downloads the
+     parameters by FTP one second after it hears the vehicle, and its FTP module's
+     ``cmd_get`` starts with ``terminate_session()``, which fails the put in progress
+     ("Failed to send waypoints"), on every run through this radio, where the put takes
+     longer than that second (without the radio model it ends first:
+     tests/test_ftp_mavproxy.py). 1.8.75 rewrote the FTP module (queued transfers,
+     sessions of their own) and needs no such setting: ``--mavproxy DIR`` adds a MAVProxy
+     installed in DIR (``pip install --no-deps --target DIR MAVProxy==1.8.75``; its FTP and
+     wp modules run headless without vtk or opencv).
    Contestants alternate within each repeat. Target: ours <= MAVProxy.
 2. Read-back: the vehicle holds 300 items; ``FtpLink.read`` + decode of @MISSION, timed
    alone (in a process of each tree: link, heartbeat, then the read), at 0 % and 10 % loss
    each way (``--seed`` 1..N), 50 ms and 57,600 baud. Target: 10 % loss <= 2x loss-free.
 
 Usage: ``python -m bench.bench_ftp_peers [--repeats 5] [--seeds 5] [--baseline main]
-[--write]`` (``--write`` replaces this benchmark's section of BENCHMARKS.md).
+[--mavproxy DIR] [--write]`` (``--write`` replaces this benchmark's section of BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -71,10 +81,10 @@ READ_PROBE = textwrap.dedent('''
 ''')
 
 
-def _mavproxy() -> str:
-    exe = Path(sys.executable).with_name("mavproxy.py")
+def _mavproxy(home: Path | None = None) -> str:
+    exe = (home / "bin" / "mavproxy.py") if home else Path(sys.executable).with_name("mavproxy.py")
     if not exe.exists():
-        raise SystemExit("mavproxy.py is not installed in this environment")
+        raise SystemExit(f"{exe} is not installed")
     return str(exe)
 
 
@@ -92,12 +102,19 @@ def time_ours(tree: Path, outdir: Path, url: str, *extra: str) -> float:
     return took
 
 
-def time_mavproxy(wpfile: Path, url: str, workdir: Path) -> float:
+def time_mavproxy(wpfile: Path, url: str, workdir: Path, home: Path | None = None) -> float:
+    """One `wp ftpload` of the installed MAVProxy (``home`` None: with ``set param_ftp 0``,
+    the module docstring says why) or of the one installed in ``home``."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    setting = "set param_ftp 0; "
+    if home is not None:
+        env["PYTHONPATH"] = str(home)
+        setting = ""
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, _mavproxy(), f"--master={url}",
+    proc = subprocess.Popen([sys.executable, _mavproxy(home), f"--master={url}",
                              "--target-system=1", "--target-component=1", "--daemon",
-                             "--non-interactive", f"--cmd=module load ftp; wp ftpload {wpfile}"],
+                             "--non-interactive",
+                             f"--cmd=module load ftp; {setting}wp ftpload {wpfile}"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             cwd=workdir, env=env)
     took = None
@@ -116,7 +133,19 @@ def time_mavproxy(wpfile: Path, url: str, workdir: Path) -> float:
     return took
 
 
-def bench_upload(trees: dict[str, Path], repeats: int, work: Path) -> dict[str, list[float]]:
+def mavproxy_version(home: Path | None = None) -> str:
+    env = dict(os.environ, PYTHONPATH=str(home)) if home else None
+    code = ("from importlib.metadata import version; import MAVProxy, os; "
+            "print(version('MAVProxy'))") if home is None else (
+            "import MAVProxy, os, glob; d = os.path.dirname(os.path.dirname(MAVProxy.__file__)); "
+            "print(glob.glob(os.path.join(d, 'mavproxy-*.dist-info'))[0].split('-')[1]"
+            ".replace('.dist', ''))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    return out.stdout.strip() or "?"
+
+
+def bench_upload(trees: dict[str, Path], repeats: int, work: Path,
+                 mavproxy: Path | None = None) -> dict[str, list[float]]:
     items = sample_items(UPLOAD_ITEMS)
     outdir = work / "mission"
     outdir.mkdir()
@@ -128,11 +157,17 @@ def bench_upload(trees: dict[str, Path], repeats: int, work: Path) -> dict[str, 
                    trees.items()]
     contestants.append(("protean-mav upload --via ftp --no-set-params, this tree",
                         trees["this tree"], ("--no-set-params",)))
+    peers: list[tuple[str, None, tuple]] = [
+        (f"MAVProxy {mavproxy_version()} wp ftpload (set param_ftp 0)", None, ())]
+    if mavproxy is not None:
+        peers.append((f"MAVProxy {mavproxy_version(mavproxy)} wp ftpload", None,
+                      (str(mavproxy),)))
     for k in range(repeats):
-        order = contestants + [("MAVProxy wp ftpload", None, ())]
+        order = contestants + peers
         for name, tree, extra in order[k % len(order):] + order[:k % len(order)]:
             with Sitl("--latency-ms", str(LATENCY_MS), "--baud", str(BAUD)) as sitl:
-                took = (time_mavproxy(wpfile, sitl.url, work) if tree is None
+                took = (time_mavproxy(wpfile, sitl.url, work,
+                                      Path(extra[0]) if extra else None) if tree is None
                         else time_ours(tree, outdir, sitl.url, *extra))
             times.setdefault(name, []).append(took)
             print(f"upload {k + 1}/{repeats} {name}: {took:.2f} s", flush=True)
@@ -180,7 +215,8 @@ def render(args, up: dict, rb: dict, load0, load1, started: str) -> str:
              f"({datetime.now(UTC):%Y-%m-%d})", "",
              f"Machine: {platform.machine()}, {cpu_model()}, {os.cpu_count()} cores, Python "
              f"{platform.python_version()}; `python -m bench.bench_ftp_peers --repeats "
-             f"{args.repeats} --seeds {args.seeds} --baseline {args.baseline}` (started "
+             f"{args.repeats} --seeds {args.seeds} --baseline {args.baseline}"
+             + (f" --mavproxy {args.mavproxy}" if args.mavproxy else "") + "` (started "
              f"{started} UTC); load average {load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f} at "
              f"the start, {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f} at the end (the "
              "machine is shared). Baseline = `" + args.baseline + "` from `git archive`, "
@@ -211,6 +247,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=5, help="lossy read-back runs per tree")
     ap.add_argument("--baseline", default="main", help="git revision of today's code")
+    ap.add_argument("--mavproxy", type=Path, help="also time the MAVProxy installed in DIR "
+                    "(pip install --no-deps --target DIR MAVProxy==1.8.75)")
     ap.add_argument("--skip-upload", action="store_true")
     ap.add_argument("--skip-readback", action="store_true")
     ap.add_argument("--write", action="store_true", help="update BENCHMARKS.md")
@@ -223,7 +261,8 @@ def main(argv=None) -> int:
         base.mkdir()
         compile_bytecode(ROOT)
         trees = {"this tree": ROOT, args.baseline: unpack(args.baseline, base)}
-        up = {} if args.skip_upload else bench_upload(trees, args.repeats, work)
+        up = {} if args.skip_upload else bench_upload(trees, args.repeats, work,
+                                                     args.mavproxy)
         rb = {} if args.skip_readback else bench_readback(trees, args.seeds, work)
     text = render(args, up, rb, load0, os.getloadavg(), started)
     print(text)
