@@ -47,16 +47,22 @@ def test_plan_writes_a_private_entry_replay_reads_with_the_same_bytes(planned_ke
                                                                       monkeypatch):
     key_path, cache = planned_key
     monkeypatch.setenv(schedule_cache.ENV_DIR, str(cache))
-    entries = sorted(cache.iterdir(), key=lambda p: p.suffix)  # .npz, then its .steps
-    assert [p.suffix for p in entries] == [".npz", ".steps"]  # the table: test_step_table
+    entries = list(cache.iterdir())
+    assert len(entries) == 1
     assert stat.S_IMODE(os.stat(cache).st_mode) == 0o700
-    assert all(stat.S_IMODE(os.stat(p).st_mode) == 0o600 for p in entries)
+    assert stat.S_IMODE(os.stat(entries[0]).st_mode) == 0o600
     key = load_key(key_path)
     assert cached_replay(key) is not None  # the answer below comes from the entry
     assert entries[0].name == schedule_cache.entry_name(key, "mission")
     cached = _run(["replay", str(key_path), *SERIES], cache)
     fresh = _run(["replay", str(key_path), *SERIES], "off")
     assert cached == fresh and cached.count("\n") == 78
+    # that replay kept the track's step table too (planning.step_table), and the next
+    # answer comes from it, the same bytes
+    tables = sorted(p.suffix for p in cache.iterdir())
+    assert tables == [".npz", ".steps"]
+    assert all(stat.S_IMODE(os.stat(p).st_mode) == 0o600 for p in cache.iterdir())
+    assert _run(["replay", str(key_path), *SERIES], cache) == fresh
 
 
 def test_entries_are_named_by_content_not_by_start(planned_key):

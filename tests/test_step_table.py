@@ -38,7 +38,7 @@ def _replay(key_path, times, cache) -> str:
 @pytest.fixture(scope="module")
 def endless(tmp_path_factory):
     """The campus patrol as an endless key (a fixed secret), laps 0, 7 and 172 planned by a
-    replay that keeps them: their .npz entries and step tables."""
+    replay that keeps them: their .npz entries and step tables (as `replay` writes them)."""
     tmp = tmp_path_factory.mktemp("steps")
     cache = tmp / "cache"
     geo = load_mission(resolve("missions/campus_patrol.geojson"))
@@ -50,7 +50,9 @@ def endless(tmp_path_factory):
     mp.setenv(schedule_cache.ENV_DIR, str(cache))
     replay = EndlessReplay(key, cache=True)
     period = replay.patrol.period_s
-    replay.positions(np.array([L * period + 1.0 for L in LAPS]))  # plans them, keeps them
+    times = [L * period + 1.0 for L in LAPS]
+    replay.positions(np.array(times))  # plans them, keeps their .npz entries
+    replay.keep_step_tables(key, times)  # what `replay` does after answering the long way
     yield key_path, cache, replay, period
     mp.undo()
 

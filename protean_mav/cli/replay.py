@@ -85,8 +85,11 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
     try:
         pos = replay.positions(np.asarray(times))
     except LapNotCached:  # an endless patrol's lap not cached yet: plan it (and keep it)
-        pos = planned_replay().positions(np.asarray(times))
+        replay = planned_replay()
+        pos = replay.positions(np.asarray(times))
     _write(times, pos, out)
+    if use_cache:  # the next ask of these times: from the step tables
+        replay.keep_step_tables(key, times)
 
 
 def _times(at, t_from, t_to, step_s: float, start_utc: str | None) -> list[float]:

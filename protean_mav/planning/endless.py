@@ -44,7 +44,7 @@ from ..errors import InfeasibleMissionError, KeyFileError, MissionInputError
 from ..mission.frame import LocalFrame
 from ..mission.items import MissionItem
 from . import schedule_cache
-from .endless_laps import Lap, LapTimetable, lap_entry, store_lap_tables, store_timetable
+from .endless_laps import Lap, LapTimetable, lap_entry, store_timetable
 from .key import MissionKey, endless_refusal
 from .key_binding import key_mission
 from .lap_flight import LapFlight, f32, lap_items
@@ -172,9 +172,6 @@ class EndlessPatrol(LapTimetable):
                     store_timetable(self.key, self.period_s, self.home_frame,
                                     self.params.altitude_or_default_m)
                     self._timetable_stored = True
-            if self._cache:  # what `replay --at` reads without numpy (planning.step_table)
-                store_lap_tables(self.key, lap, self.home_frame, self.period_s,
-                                 self.params.altitude_or_default_m)
             self._laps[L] = lap
             while len(self._laps) > LAP_CACHE:
                 self._laps.popitem(last=False)

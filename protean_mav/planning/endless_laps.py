@@ -18,13 +18,13 @@ import numpy as np
 
 from ..mission.frame import LocalFrame
 from ..sim.piecewise import PiecewiseTrack
-from . import schedule_cache, step_table
+from . import schedule_cache
 from .cache_names import TIMETABLE_ENTRY, lap_entry
 from .key import MissionKey
 from .polyline import Polyline as _Polyline
 
 __all__ = ["TIMETABLE_ENTRY", "CachedLaps", "EndlessTrack", "Lap", "LapNotCached",
-           "LapTimetable", "lap_entry", "store_lap_tables", "store_timetable"]
+           "LapTimetable", "lap_entry", "store_timetable"]
 
 
 class LapNotCached(LookupError):
@@ -155,7 +155,6 @@ class CachedLaps(LapTimetable):
             if a is None:
                 raise LapNotCached(L)
             lap = self._laps[int(L)] = Lap.from_arrays(a)
-            store_lap_tables(self.key, lap, self.home_frame, self.period_s, self.altitude_m)
         return lap
 
 
@@ -183,13 +182,3 @@ def store_timetable(key: MissionKey, period_s: float, home_frame: LocalFrame,
     schedule_cache.store(key, TIMETABLE_ENTRY, {"timetable": np.array(
         [period_s, home_frame.lon0_deg, home_frame.lat0_deg, altitude_m])})
 
-
-def store_lap_tables(key: MissionKey, lap: Lap, home_frame: LocalFrame, period_s: float,
-                     altitude_m: float) -> None:
-    """The step tables ``replay --at`` answers from without numpy (planning.step_table):
-    the lap's, and the timetable's; each written once (best effort)."""
-    if lap.track is None:
-        return
-    step_table.write(key, lap_entry(lap.lap), lap.track, home_frame,
-                     offset_s=lap.track_offset_s, end_s=lap.end_s, alt_m=altitude_m)
-    step_table.write_timetable(key, period_s, altitude_m)

@@ -45,7 +45,6 @@ from ..errors import OutputError
 from ..fileio import secret_file_problem, write_atomic
 from ..mission.frame import LocalFrame
 from ..sim.piecewise import PiecewiseTrack
-from . import step_table
 from .cache_names import CACHE_FORMAT, ENV_DIR, cache_dir, entry_stem, source_digest
 from .key import MissionKey
 from .polyline import Polyline
@@ -144,8 +143,5 @@ def frame_from_arrays(a) -> LocalFrame:
 def store_mission(key: MissionKey, track: PiecewiseTrack | Polyline,
                   frame: LocalFrame) -> Path | None:
     """Cache a bounded mission's replay track (what ``cached_replay`` reads)."""
-    path = store(key, "mission", {**track_arrays(track), **frame_arrays(frame)})
-    if isinstance(track, PiecewiseTrack) and track.n_steps <= step_table.MAX_BOUNDED_STEPS:
-        step_table.write(key, "mission", track, frame)  # replay --at without numpy
-    return path
+    return store(key, "mission", {**track_arrays(track), **frame_arrays(frame)})
 

@@ -23,9 +23,10 @@ rounding (a few ulps, ~1e-14 degrees): under ``EPS_DEG``. The answer is printed 
 ask in 250), or near the antimeridian or a pole, the table does not answer (None) and the
 replay computes it as before, with numpy and pyproj.
 
-Tables are written by the process that has the track (``plan`` for a bounded mission of
-at most ``MAX_BOUNDED_STEPS`` steps, the replay that plans or loads an endless lap) and
-read only by ``KeyTables``; like every entry they are private (0600, checked on reading).
+Tables are written by ``replay`` when it answered the long way (``keep``: the endless laps
+asked, or a bounded mission's track of at most ``MAX_BOUNDED_STEPS`` steps), so the next
+ask of them is fast; they are read only by ``KeyTables``; like every entry they are
+private (0600, checked on reading).
 """
 
 from __future__ import annotations
@@ -50,9 +51,9 @@ SUFFIX = ".steps"
 EPS_DEG = 1e-12
 #: Decimals of the printed lat/lon (cli/replay.py).
 DECIMALS = 9
-#: A bounded mission's table is written by `plan` only up to this many steps (33 min of
-#: flight at 50 Hz: about 0.1 s of pyproj, 1.6 MB; the campus patrol's 1,420 s fits): beyond
-#: it (the 12 km lap's 14,000 s would cost `plan` 1-2 s) the replay reads the .npz entry.
+#: A bounded mission's table is written only up to this many steps (33 min of flight at
+#: 50 Hz: about 0.15 s of pyproj, 1.6 MB; the campus patrol's 1,420 s fits): beyond it (the
+#: 12 km lap's 14,000 s would cost its first replay 1-2 s) the replay reads the .npz entry.
 MAX_BOUNDED_STEPS = 100_000
 TIMETABLE = TIMETABLE_ENTRY + " steps"
 _RECORD = struct.Struct("<2d")
@@ -92,6 +93,29 @@ def write(key, what: str, track, frame, *, offset_s: float = 0.0,
               "offset_s": float(offset_s), "end_s": None if end_s is None else float(end_s),
               "alt_m": float(alt_m)}
     return _write(folder, path, header, body)
+
+
+def keep(key, track, frame, times, *, max_laps: int = 8) -> None:
+    """The tables of what answered ``times``: a bounded mission's kinematic track (of at
+    most MAX_BOUNDED_STEPS steps), or an endless patrol's laps (the first ``max_laps`` of
+    those asked: each costs about 0.05 s of pyproj) and its timetable. Written by `replay`
+    after it answered the long way, not by `plan`: a table costs pyproj a call per step,
+    which every plan (a hundred in the test suite) would pay for a replay that may never
+    come."""
+    from .endless_laps import EndlessTrack
+
+    if isinstance(track, EndlessTrack):
+        patrol = track.patrol
+        laps = sorted({max(0, math.floor(t / patrol.period_s)) for t in times
+                       if math.isfinite(t)})
+        for L in laps[:max_laps]:
+            lap = patrol.lap(L)  # just answered: in memory
+            if lap.track is not None:
+                write(key, lap_entry(L), lap.track, patrol.home_frame,
+                      offset_s=lap.track_offset_s, end_s=lap.end_s, alt_m=track.altitude_m)
+        write_timetable(key, patrol.period_s, track.altitude_m)
+    elif getattr(track, "n_steps", MAX_BOUNDED_STEPS + 1) <= MAX_BOUNDED_STEPS:
+        write(key, "mission", track, frame)
 
 
 def write_timetable(key, period_s: float, alt_m: float) -> Path | None:

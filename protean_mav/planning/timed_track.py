@@ -64,6 +64,13 @@ class TimedTrack:
         lon, lat = self._frame.to_lonlat(e, n)
         return np.column_stack([lat, lon, alt])
 
+    def keep_step_tables(self, key: MissionKey, times) -> None:
+        """Write the schedule cache's step tables of what answers ``times`` (``replay
+        --at``'s next ask of them then needs neither numpy nor pyproj; planning.step_table)."""
+        from .step_table import keep
+
+        keep(key, self._track, self._frame, times)
+
     def position_at(self, t_s: float) -> tuple[float, float, float]:
         lat, lon, alt = self.positions([t_s])[0]
         return float(lat), float(lon), float(alt)
