@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import os
 import stat
+import tempfile
 from pathlib import Path
 
 from .errors import OutputError
@@ -59,8 +60,6 @@ def write_many_atomic(files: dict, *, secret: bool = False) -> list[Path]:
     one of them is complete are they renamed into place. Any OSError before that point
     leaves every target as it was and is raised as an OutputError naming the file.
     """
-    import tempfile  # here, not at the top: `replay --at`'s fast path reads, never writes
-
     mode = output_mode(secret)
     staged: list[tuple[str, Path]] = []
     made: list[Path] = []  # folders created here, removed again if the batch fails

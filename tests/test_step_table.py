@@ -129,7 +129,7 @@ def test_a_damaged_or_exposed_table_is_not_read(endless, tmp_path, monkeypatch, 
     monkeypatch.setenv(schedule_cache.ENV_DIR, str(mine))
     tables = step_table.KeyTables.open(key_path)
     assert tables is not None
-    stem, path = step_table._path(mine, tables.stem_json, what)
+    stem, path = step_table.table_path(mine, tables.stem_json, what)
     assert tables.positions([t]) is not None
     data = path.read_bytes()
     if damage == "truncated":
@@ -137,7 +137,7 @@ def test_a_damaged_or_exposed_table_is_not_read(endless, tmp_path, monkeypatch, 
     elif damage == "readable by others":
         os.chmod(path, 0o644)
     else:  # another lap's table under lap 7's name: its own name inside says so
-        _, other = step_table._path(mine, tables.stem_json, step_table.table_what(lap_entry(0)))
+        _, other = step_table.table_path(mine, tables.stem_json, step_table.table_what(lap_entry(0)))
         path.write_bytes(other.read_bytes())
     tables = step_table.KeyTables.open(key_path)
     assert tables is not None and tables.positions([t]) is None

@@ -29,8 +29,7 @@ import math
 from collections.abc import Sequence
 
 from ..errors import MissionInputError, clip
-from ..mission.item_builder import fence_items_e7
-from ..mission.items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, wire_problem
+from ..mission.items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, fence_items_e7, wire_problem
 from ..mission.mavlink_enums import (
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,

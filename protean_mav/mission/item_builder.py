@@ -26,27 +26,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+
+import numpy as np
 
 from ..errors import InfeasibleMissionError, MissionInputError
-from .items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, lon_to_e7
+from .items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, fence_items_e7, lon_to_e7
 from .layout import MissionLayout
 from .mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_MISSION,
-    MAV_MISSION_TYPE_FENCE,
 )
 from .spec import VEHICLES
-
-if TYPE_CHECKING:  # numpy is imported where arrays are built: reading a .plan for upload
-    import numpy as np  # (fence_items_e7) needs none of it (0.2-0.4 s of start-up)
 
 #: MAVLink mission sequence numbers are uint16; ArduPilot also keeps item 0 for home.
 MAX_MISSION_ITEMS = MAX_PLAN_ITEMS
@@ -63,8 +57,6 @@ def _finite_pos(name: str, v: float) -> float:
 
 
 def _lonlat_array(points, what: str) -> np.ndarray:
-    import numpy as np
-
     arr = np.asarray(points, dtype=float)
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise ValueError(f"{what} must be a (K, 2) array of [lon, lat], got shape {arr.shape}")
@@ -167,16 +159,12 @@ def build_mission_items(
 
 def _deg_to_e7_array(deg: np.ndarray) -> np.ndarray:
     """``deg_to_e7`` element-wise, bit for bit (same float64 product, round half away from 0)."""
-    import numpy as np
-
     v = np.asarray(deg, dtype=np.float64) * 1e7
     return np.where(v >= 0, np.floor(v + 0.5), -np.floor(-v + 0.5)).astype(np.int64)
 
 
 def _ring_vertices(ring, what: str) -> list[tuple[float, float]]:
     """A ring's vertices as (lon, lat), without the closing repeat; at least 3."""
-    import numpy as np
-
     if hasattr(ring, "exterior"):  # a shapely Polygon: its exterior ring
         ring = list(ring.exterior.coords)
     pts = [tuple(float(v) for v in p[:2]) for p in ring]
@@ -187,25 +175,6 @@ def _ring_vertices(ring, what: str) -> list[tuple[float, float]]:
     if len(verts) < 3:
         raise MissionInputError(f"{what} has {len(verts)} vertices; a fence polygon needs 3")
     return verts
-
-
-def fence_items_e7(polygons: Sequence[tuple[bool, Sequence[tuple[int, int]]]]) -> list[MissionItem]:
-    """Fence items from ``(inclusion, [(lat_e7, lon_e7), ...])`` polygons, seq from 0.
-
-    Frame MAV_FRAME_GLOBAL and autocontinue 0, as MAVSDK's .plan importer makes them (fence
-    vertices have no altitude and are never "continued"), so a fence read back from a .plan by
-    either tool compares equal item by item.
-    """
-    items: list[MissionItem] = []
-    for inclusion, verts in polygons:
-        cmd = (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if inclusion
-               else MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
-        n = len(verts)
-        for lat_e7, lon_e7 in verts:
-            items.append(MissionItem(seq=len(items), frame=MAV_FRAME_GLOBAL, command=cmd,
-                                     autocontinue=0, param1=float(n), x=int(lat_e7),
-                                     y=int(lon_e7), z=0.0, mission_type=MAV_MISSION_TYPE_FENCE))
-    return items
 
 
 def build_fence_items(boundary_lonlat, obstacles_lonlat: Sequence) -> list[MissionItem]:

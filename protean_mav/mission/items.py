@@ -14,7 +14,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 from ..errors import MissionInputError, clip
-from .mavlink_enums import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_MISSION_TYPE_MISSION
+from .mavlink_enums import (
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_MISSION_TYPE_FENCE,
+    MAV_MISSION_TYPE_MISSION,
+)
 
 #: MAVLink mission counts and sequence numbers are uint16: at most this many items per plan.
 MAX_PLAN_ITEMS = 65535
@@ -168,3 +175,22 @@ def compare_items(
 def _display(it: MissionItem) -> tuple:
     return (it.seq, it.frame, it.command, it.autocontinue, it.param1, it.param2, it.param3,
             it.param4, it.x, it.y, it.z, it.mission_type)
+
+
+def fence_items_e7(polygons: Sequence[tuple[bool, Sequence[tuple[int, int]]]]) -> list[MissionItem]:
+    """Fence items from ``(inclusion, [(lat_e7, lon_e7), ...])`` polygons, seq from 0.
+
+    Frame MAV_FRAME_GLOBAL and autocontinue 0, as MAVSDK's .plan importer makes them (fence
+    vertices have no altitude and are never "continued"), so a fence read back from a .plan by
+    either tool compares equal item by item.
+    """
+    items: list[MissionItem] = []
+    for inclusion, verts in polygons:
+        cmd = (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if inclusion
+               else MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+        n = len(verts)
+        for lat_e7, lon_e7 in verts:
+            items.append(MissionItem(seq=len(items), frame=MAV_FRAME_GLOBAL, command=cmd,
+                                     autocontinue=0, param1=float(n), x=int(lat_e7),
+                                     y=int(lon_e7), z=0.0, mission_type=MAV_MISSION_TYPE_FENCE))
+    return items

@@ -45,12 +45,14 @@ from ..errors import OutputError
 from ..fileio import secret_file_problem, write_atomic
 from ..mission.frame import LocalFrame
 from ..sim.piecewise import PiecewiseTrack
+from . import step_table
 from .cache_names import CACHE_FORMAT, ENV_DIR, cache_dir, entry_stem, source_digest
 from .key import MissionKey
 from .polyline import Polyline
 
 __all__ = ["CACHE_FORMAT", "ENV_DIR", "MAX_BYTES", "cache_dir", "entry_name", "load", "store",
-           "source_digest", "store_mission", "trim"]
+           "source_digest", "store_mission", "store_step_table", "store_timetable_table",
+           "trim"]
 
 #: The cache's size: beyond it the least recently written entries go.
 MAX_BYTES = 256 * 1024 * 1024
@@ -85,13 +87,52 @@ def store(key: MissionKey, what: str, arrays: dict[str, np.ndarray]) -> Path | N
     buf = io.BytesIO()
     named: dict[str, Any] = {"entry": np.frombuffer(name.encode(), dtype=np.uint8), **arrays}
     np.savez(buf, **named)
+    return _put(folder, folder / name, buf.getvalue())
+
+
+def _put(folder: Path, path: Path, data: bytes) -> Path | None:
     try:
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        path = write_atomic(folder / name, buf.getvalue(), secret=True)
+        out = write_atomic(path, data, secret=True)
         trim(folder)
-        return path
+        return out
     except (OSError, OutputError):  # a cache never fails the command
         return None
+
+
+def store_step_table(key: MissionKey, what: str, track: PiecewiseTrack, frame: LocalFrame, *,
+                     offset_s: float = 0.0, end_s: float | None = None,
+                     alt_m: float = 0.0) -> Path | None:
+    """Write the step table (planning.step_table) of ``track`` in ``frame`` for the entry
+    ``what`` of ``key``, unless it exists; best effort (None when off or unwritable). Costs
+    pyproj one call per step: about 0.05 s for an endless lap of 500 s."""
+    folder = cache_dir()
+    if folder is None:
+        return None
+    stem, path = step_table.table_path(folder, key.with_start(None).to_json(),
+                                       step_table.table_what(what))
+    if path.exists():
+        return path
+    x, y = track.xy_at_step(np.arange(track.n_steps + 1, dtype=np.int64))
+    lon, lat = frame.to_lonlat(x, y)
+    header = {"entry": stem, "dt_s": float(track.dt_s), "n_steps": int(track.n_steps),
+              "offset_s": float(offset_s), "end_s": None if end_s is None else float(end_s),
+              "alt_m": float(alt_m)}
+    return _put(folder, path, step_table.encode(
+        header, np.column_stack([lon, lat]).astype("<f8").tobytes()))
+
+
+def store_timetable_table(key: MissionKey, period_s: float, alt_m: float) -> Path | None:
+    """An endless key's timetable for the step tables (period, altitude)."""
+    folder = cache_dir()
+    if folder is None:
+        return None
+    stem, path = step_table.table_path(folder, key.with_start(None).to_json(),
+                                       step_table.TIMETABLE)
+    if path.exists():
+        return path
+    return _put(folder, path, step_table.encode({"entry": stem, "period_s": float(period_s),
+                                                 "alt_m": float(alt_m)}))
 
 
 def trim(folder: Path) -> None:

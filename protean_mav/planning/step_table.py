@@ -23,7 +23,8 @@ rounding (a few ulps, ~1e-14 degrees): under ``EPS_DEG``. The answer is printed 
 ask in 250), or near the antimeridian or a pole, the table does not answer (None) and the
 replay computes it as before, with numpy and pyproj.
 
-Tables are written by ``replay`` when it answered the long way (``keep``: the endless laps
+Tables are written by ``replay`` when it answered the long way (``TimedTrack.
+keep_step_tables``, through ``schedule_cache.store_step_table``: the endless laps
 asked, or a bounded mission's track of at most ``MAX_BOUNDED_STEPS`` steps), so the next
 ask of them is fast; they are read only by ``KeyTables``; like every entry they are
 private (0600, checked on reading).
@@ -38,6 +39,7 @@ import struct
 from pathlib import Path
 from typing import Any
 
+from ..fileio import secret_file_problem
 from . import cache_names
 from .cache_names import TIMETABLE_ENTRY, lap_entry
 
@@ -65,83 +67,19 @@ def table_what(what: str) -> str:
     return what + " steps"
 
 
-def _path(folder: Path, stem_json: str, what: str) -> tuple[str, Path]:
+def table_path(folder: Path, stem_json: str, what: str) -> tuple[str, Path]:
+    """(the entry's stem, its file) of the table ``what`` of the key whose JSON without its
+    start is ``stem_json``."""
     stem = cache_names.entry_stem(stem_json, what)
     return stem, folder / (stem + SUFFIX)
 
 
-# ---- writing: by the process that has the track (numpy and pyproj imported) -------------
+# ---- the file ---------------------------------------------------------------------------
 
-def write(key, what: str, track, frame, *, offset_s: float = 0.0,
-          end_s: float | None = None, alt_m: float = 0.0) -> Path | None:
-    """Write the step table of ``track`` (a PiecewiseTrack) in ``frame`` for the entry
-    ``what`` of ``key``, unless it exists; best effort (None when off or unwritable)."""
-    from ..sim.piecewise import PiecewiseTrack
-
-    folder = cache_names.cache_dir()
-    if folder is None or not isinstance(track, PiecewiseTrack):
-        return None
-    stem, path = _path(folder, key.with_start(None).to_json(), table_what(what))
-    if path.exists():
-        return path
-    import numpy as np
-
-    x, y = track.xy_at_step(np.arange(track.n_steps + 1, dtype=np.int64))
-    lon, lat = frame.to_lonlat(x, y)
-    body = np.column_stack([lon, lat]).astype("<f8").tobytes()
-    header = {"entry": stem, "dt_s": float(track.dt_s), "n_steps": int(track.n_steps),
-              "offset_s": float(offset_s), "end_s": None if end_s is None else float(end_s),
-              "alt_m": float(alt_m)}
-    return _write(folder, path, header, body)
-
-
-def keep(key, track, frame, times, *, max_laps: int = 8) -> None:
-    """The tables of what answered ``times``: a bounded mission's kinematic track (of at
-    most MAX_BOUNDED_STEPS steps), or an endless patrol's laps (the first ``max_laps`` of
-    those asked: each costs about 0.05 s of pyproj) and its timetable. Written by `replay`
-    after it answered the long way, not by `plan`: a table costs pyproj a call per step,
-    which every plan (a hundred in the test suite) would pay for a replay that may never
-    come."""
-    from .endless_laps import EndlessTrack
-
-    if isinstance(track, EndlessTrack):
-        patrol = track.patrol
-        laps = sorted({max(0, math.floor(t / patrol.period_s)) for t in times
-                       if math.isfinite(t)})
-        for L in laps[:max_laps]:
-            lap = patrol.lap(L)  # just answered: in memory
-            if lap.track is not None:
-                write(key, lap_entry(L), lap.track, patrol.home_frame,
-                      offset_s=lap.track_offset_s, end_s=lap.end_s, alt_m=track.altitude_m)
-        write_timetable(key, patrol.period_s, track.altitude_m)
-    elif getattr(track, "n_steps", MAX_BOUNDED_STEPS + 1) <= MAX_BOUNDED_STEPS:
-        write(key, "mission", track, frame)
-
-
-def write_timetable(key, period_s: float, alt_m: float) -> Path | None:
-    folder = cache_names.cache_dir()
-    if folder is None:
-        return None
-    stem, path = _path(folder, key.with_start(None).to_json(), TIMETABLE)
-    if path.exists():
-        return path
-    return _write(folder, path, {"entry": stem, "period_s": float(period_s),
-                                 "alt_m": float(alt_m)}, b"")
-
-
-def _write(folder: Path, path: Path, header: dict, body: bytes) -> Path | None:
-    from ..errors import OutputError
-    from ..fileio import write_atomic
-    from . import schedule_cache
-
-    data = MAGIC + json.dumps(header, allow_nan=False).encode() + b"\n" + body
-    try:
-        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        out = write_atomic(path, data, secret=True)
-        schedule_cache.trim(folder)
-        return out
-    except (OSError, OutputError, ValueError):  # a cache never fails the command
-        return None
+def encode(header: dict, lonlat_le: bytes = b"") -> bytes:
+    """A table's bytes: the magic line, ``header`` as a JSON line, the records (written by
+    ``schedule_cache.store_step_table``, which has numpy and pyproj)."""
+    return MAGIC + json.dumps(header, allow_nan=False).encode() + b"\n" + lonlat_le
 
 
 # ---- reading: pure Python ---------------------------------------------------------------
@@ -200,8 +138,6 @@ class KeyTables:
     def open(cls, key_path: str | os.PathLike) -> KeyTables | None:
         """The key's tables, or None: cache off, or the file sealed, not a key, not private
         (the key module then says why, as for any command)."""
-        from ..fileio import secret_file_problem
-
         folder = cache_names.cache_dir()
         if folder is None:
             return None
@@ -226,11 +162,9 @@ class KeyTables:
 
     def _table(self, what: str) -> _Table | None:
         if what not in self._tables:
-            stem, path = _path(self.folder, self.stem_json, what)
+            stem, path = table_path(self.folder, self.stem_json, what)
             table = None
             try:
-                from ..fileio import secret_file_problem
-
                 if path.is_file() and secret_file_problem(path) is None:
                     table = _Table(path, stem)
             except (OSError, ValueError, KeyError):

@@ -10,6 +10,7 @@ endless key, its positions raise ``endless_laps.LapNotCached`` for a lap not cac
 
 from __future__ import annotations
 
+import math
 from datetime import datetime
 
 import numpy as np
@@ -17,9 +18,12 @@ import numpy as np
 from ..errors import ProteanError
 from ..mission.frame import LocalFrame
 from ..mission.start_time import MissionStart, parse_utc
+from ..sim.piecewise import PiecewiseTrack
 from . import schedule_cache
+from .cache_names import lap_entry
 from .endless_laps import CachedLaps, EndlessTrack
 from .key import MissionKey
+from .step_table import MAX_BOUNDED_STEPS
 
 
 class TimedTrack:
@@ -64,12 +68,28 @@ class TimedTrack:
         lon, lat = self._frame.to_lonlat(e, n)
         return np.column_stack([lat, lon, alt])
 
-    def keep_step_tables(self, key: MissionKey, times) -> None:
-        """Write the schedule cache's step tables of what answers ``times`` (``replay
-        --at``'s next ask of them then needs neither numpy nor pyproj; planning.step_table)."""
-        from .step_table import keep
-
-        keep(key, self._track, self._frame, times)
+    def keep_step_tables(self, key: MissionKey, times, *, max_laps: int = 8) -> None:
+        """Write the schedule cache's step tables (planning.step_table) of what answers
+        ``times``, so that ``replay --at``'s next ask of them needs neither numpy nor pyproj:
+        a bounded mission's kinematic track of at most MAX_BOUNDED_STEPS steps, or an endless
+        patrol's laps (the first ``max_laps`` of those asked) and its timetable. `replay`
+        calls it after answering the long way; `plan` does not: a table costs pyproj one call
+        per step (0.15-0.3 s for the campus patrol), which every plan would pay for a replay
+        that may never come."""
+        track = self._track
+        if isinstance(track, EndlessTrack):
+            patrol = track.patrol
+            laps = sorted({max(0, math.floor(t / patrol.period_s)) for t in times
+                           if math.isfinite(t)})
+            for L in laps[:max_laps]:
+                lap = patrol.lap(L)  # just answered: in memory
+                if isinstance(lap.track, PiecewiseTrack):
+                    schedule_cache.store_step_table(
+                        key, lap_entry(L), lap.track, patrol.home_frame,
+                        offset_s=lap.track_offset_s, end_s=lap.end_s, alt_m=track.altitude_m)
+            schedule_cache.store_timetable_table(key, patrol.period_s, track.altitude_m)
+        elif isinstance(track, PiecewiseTrack) and track.n_steps <= MAX_BOUNDED_STEPS:
+            schedule_cache.store_step_table(key, "mission", track, self._frame)
 
     def position_at(self, t_s: float) -> tuple[float, float, float]:
         lat, lon, alt = self.positions([t_s])[0]
