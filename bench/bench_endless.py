@@ -85,6 +85,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.baseline:
             from bench.bench_field import unpack
 
+            (Path(tmp) / "baseline").mkdir()
             base_tree = unpack(args.baseline, Path(tmp) / "baseline")
         cache = Path(tmp) / "cache"
         env = dict(os.environ, PROTEAN_MAV_CACHE_DIR=str(cache))
