@@ -57,10 +57,10 @@ def test_plan_writes_a_private_entry_replay_reads_with_the_same_bytes(planned_ke
     cached = _run(["replay", str(key_path), *SERIES], cache)
     fresh = _run(["replay", str(key_path), *SERIES], "off")
     assert cached == fresh and cached.count("\n") == 78
-    # that replay kept the track's step table too (planning.step_table), and the next
-    # answer comes from it, the same bytes
+    # that replay kept the track's step tables too (planning.step_table: the index and the
+    # chunk of steps the series asked), and the next answer comes from them, the same bytes
     tables = sorted(p.suffix for p in cache.iterdir())
-    assert tables == [".npz", ".steps"]
+    assert tables == [".npz", ".steps", ".steps"]
     assert all(stat.S_IMODE(os.stat(p).st_mode) == 0o600 for p in cache.iterdir())
     assert _run(["replay", str(key_path), *SERIES], cache) == fresh
 

@@ -92,9 +92,11 @@ def test_interpolated_lonlat_is_pyprojs_to_a_tenth_of_eps(endless, monkeypatch):
     unsettled = 0
     laps = {L: tables._table(step_table.table_what(lap_entry(L))) for L in LAPS}
     for t, (lat, lon, _) in zip(times, ref):
-        table = laps[int(t // period)]
-        assert table is not None
-        ll = table.lonlat(min(t, table.h["end_s"]) - table.h["offset_s"])
+        L = int(t // period)
+        index = laps[L]
+        assert index is not None
+        ll = tables._lonlat(lap_entry(L), index,
+                            min(t, index.h["end_s"]) - index.h["offset_s"])
         assert ll is not None
         worst = max(worst, abs(ll[0] - lon), abs(ll[1] - lat))
         unsettled += not (step_table._settled(ll[0]) and step_table._settled(ll[1]))
@@ -120,7 +122,7 @@ def test_a_fresh_process_answers_without_numpy_or_pyproj(endless):
 def test_a_damaged_or_exposed_table_is_not_read(endless, tmp_path, monkeypatch, damage):
     key_path, cache, _, period = endless
     t = 7 * period + 42.5
-    what = step_table.table_what(lap_entry(7))
+    what = step_table.chunk_what(lap_entry(7), 0)  # a lap of 500 s: one chunk
     mine = tmp_path / "cache"
     mine.mkdir(mode=0o700)
     for p in cache.iterdir():  # a copy of the cache, lap 7's table damaged
@@ -137,9 +139,41 @@ def test_a_damaged_or_exposed_table_is_not_read(endless, tmp_path, monkeypatch, 
     elif damage == "readable by others":
         os.chmod(path, 0o644)
     else:  # another lap's table under lap 7's name: its own name inside says so
-        _, other = step_table.table_path(mine, tables.stem_json, step_table.table_what(lap_entry(0)))
+        _, other = step_table.table_path(mine, tables.stem_json,
+                                         step_table.chunk_what(lap_entry(0), 0))
         path.write_bytes(other.read_bytes())
     tables = step_table.KeyTables.open(key_path)
     assert tables is not None and tables.positions([t]) is None
     series = (t, t + 1.0, 1.0)
     assert _replay(key_path, series, mine) == _replay(key_path, series, "off")
+
+
+def test_a_bounded_missions_chunks_are_written_as_times_are_asked(tmp_path, monkeypatch):
+    """The campus patrol as a bounded mission: 70,987 steps, two chunks; a series across
+    the chunks' shared step (t = 1000 s) and the track's end comes back the same from them."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(schedule_cache.ENV_DIR, str(cache))
+    res = CliRunner().invoke(cli, ["plan", str(resolve("missions/campus_patrol.geojson")),
+                                   "-o", str(tmp_path / "out")],
+                             env={schedule_cache.ENV_DIR: str(cache)}, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    key_path = tmp_path / "out" / "patrol.key"
+    series = (999.9, 1000.1, 0.01)  # steps 49,995 to 50,005: both chunks
+    fresh = _replay(key_path, series, "off")
+    assert _replay(key_path, series, cache) == fresh  # from the .npz; keeps chunks 0 and 1
+    tables = step_table.KeyTables.open(key_path)
+    assert tables is not None and not tables.endless
+    n = tables._table(step_table.table_what("mission")).h["n_steps"]
+    assert n > step_table.CHUNK_STEPS
+    assert {p.name for p in cache.iterdir() if p.suffix == ".steps"} == {
+        step_table.table_path(cache, tables.stem_json, w)[1].name
+        for w in (step_table.table_what("mission"), step_table.chunk_what("mission", 0),
+                  step_table.chunk_what("mission", 1))}
+    lines = fresh.splitlines()
+    times = [series[0] + k * series[2] for k in range(len(lines))]
+    answered = tables.positions(times) or [tables.positions([t]) for t in times]
+    assert sum(a is not None for a in answered) >= 0.9 * len(times)
+    assert _replay(key_path, series, cache) == fresh  # now from the tables
+    end = (n * 0.02 - 0.05, n * 0.02 + 3.0, 0.5)  # the last step, and after the end
+    assert _replay(key_path, end, cache) == _replay(key_path, end, "off")
+    assert _replay(key_path, end, cache) == _replay(key_path, end, "off")

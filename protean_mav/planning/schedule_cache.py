@@ -100,26 +100,37 @@ def _put(folder: Path, path: Path, data: bytes) -> Path | None:
         return None
 
 
-def store_step_table(key: MissionKey, what: str, track: PiecewiseTrack, frame: LocalFrame, *,
-                     offset_s: float = 0.0, end_s: float | None = None,
-                     alt_m: float = 0.0) -> Path | None:
-    """Write the step table (planning.step_table) of ``track`` in ``frame`` for the entry
-    ``what`` of ``key``, unless it exists; best effort (None when off or unwritable). Costs
-    pyproj one call per step: about 0.05 s for an endless lap of 500 s."""
+def store_step_table(key: MissionKey, what: str, track: PiecewiseTrack, frame: LocalFrame,
+                     chunks, *, offset_s: float = 0.0, end_s: float | None = None,
+                     alt_m: float = 0.0) -> None:
+    """Write the step tables (planning.step_table) of ``track`` in ``frame`` for the entry
+    ``what`` of ``key``: its index and the ``chunks`` asked, each unless it exists; best
+    effort. A chunk costs pyproj one call per step: about 0.05 s for an endless lap of
+    500 s, 0.1-0.2 s for a full chunk."""
     folder = cache_dir()
     if folder is None:
-        return None
-    stem, path = step_table.table_path(folder, key.with_start(None).to_json(),
-                                       step_table.table_what(what))
-    if path.exists():
-        return path
-    x, y = track.xy_at_step(np.arange(track.n_steps + 1, dtype=np.int64))
-    lon, lat = frame.to_lonlat(x, y)
-    header = {"entry": stem, "dt_s": float(track.dt_s), "n_steps": int(track.n_steps),
-              "offset_s": float(offset_s), "end_s": None if end_s is None else float(end_s),
-              "alt_m": float(alt_m)}
-    return _put(folder, path, step_table.encode(
-        header, np.column_stack([lon, lat]).astype("<f8").tobytes()))
+        return
+    stem_json = key.with_start(None).to_json()
+    stem, path = step_table.table_path(folder, stem_json, step_table.table_what(what))
+    n = int(track.n_steps)
+    if not path.exists():
+        header = {"entry": stem, "dt_s": float(track.dt_s), "n_steps": n,
+                  "offset_s": float(offset_s),
+                  "end_s": None if end_s is None else float(end_s), "alt_m": float(alt_m),
+                  "chunk_steps": step_table.CHUNK_STEPS}
+        if _put(folder, path, step_table.encode(header)) is None:
+            return
+    for c in sorted(set(chunks)):
+        stem, path = step_table.table_path(folder, stem_json, step_table.chunk_what(what, c))
+        if path.exists():
+            continue
+        k0 = c * step_table.CHUNK_STEPS
+        k1 = min(k0 + step_table.CHUNK_STEPS, n)
+        x, y = track.xy_at_step(np.arange(k0, k1 + 1, dtype=np.int64))
+        lon, lat = frame.to_lonlat(x, y)
+        _put(folder, path, step_table.encode(
+            {"entry": stem, "k0": k0, "k1": k1},
+            np.column_stack([lon, lat]).astype("<f8").tobytes()))
 
 
 def store_timetable_table(key: MissionKey, period_s: float, alt_m: float) -> Path | None:

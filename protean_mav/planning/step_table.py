@@ -6,12 +6,14 @@ importing numpy and pyproj (0.25-0.4 s each on this machine, more under load; BE
 endless section), above the 0.5 s issue 23 allows. A step table is read with ``open``,
 ``seek`` and ``struct``: two records per asked time, nothing to import.
 
-What a table holds (``<stem>.steps`` beside the ``.npz`` entry, named the same way,
-``planning.cache_names``, for ``what + " steps"``): a magic line, a JSON header line (the
-entry's own name, ``dt_s``, ``n_steps``, the lap's ``offset_s``/``end_s``, ``alt_m``), then
-``n_steps + 1`` records of two little-endian float64: the (lon, lat) pyproj gives
-(``LocalFrame.to_lonlat``) for the position after each step (``PiecewiseTrack.xy_at_step``).
-An endless key also has a timetable table ("endless timetable steps": period, altitude).
+What a track's tables hold (``<stem>.steps`` files beside the ``.npz`` entry, named the
+same way, ``planning.cache_names``): each a magic line and a JSON header line (the entry's
+own name and what follows). The index (``what + " steps"``): ``dt_s``, ``n_steps``, the
+lap's ``offset_s``/``end_s``, ``alt_m``. Chunk c (``what + " steps c"``): steps ``k0`` to
+``k1`` (CHUNK_STEPS of them and the next one), then a record for each, two little-endian
+float64: the (lon, lat) pyproj gives (``LocalFrame.to_lonlat``) for the position after
+that step (``PiecewiseTrack.xy_at_step``). An endless key also has a timetable ("endless
+timetable steps": period, altitude).
 
 Why the answer is the same bytes as the replay's (tests/test_step_table.py checks it): the
 replay computes the position at ``t`` as ``p_k + f (p_k+1 - p_k)`` in ENU with
@@ -24,9 +26,8 @@ ask in 250), or near the antimeridian or a pole, the table does not answer (None
 replay computes it as before, with numpy and pyproj.
 
 Tables are written by ``replay`` when it answered the long way (``TimedTrack.
-keep_step_tables``, through ``schedule_cache.store_step_table``: the endless laps
-asked, or a bounded mission's track of at most ``MAX_BOUNDED_STEPS`` steps), so the next
-ask of them is fast; they are read only by ``KeyTables``; like every entry they are
+keep_step_tables``, through ``schedule_cache.store_step_table``: the chunks of the times
+asked, of an endless lap or a bounded mission), so the next ask there is fast; they are read only by ``KeyTables``; like every entry they are
 private (0600, checked on reading).
 """
 
@@ -53,18 +54,38 @@ SUFFIX = ".steps"
 EPS_DEG = 1e-12
 #: Decimals of the printed lat/lon (cli/replay.py).
 DECIMALS = 9
-#: A bounded mission's table is written only up to this many steps (33 min of flight at
-#: 50 Hz: about 0.15 s of pyproj, 1.6 MB; the campus patrol's 1,420 s fits): beyond it (the
-#: 12 km lap's 14,000 s would cost its first replay 1-2 s) the replay reads the .npz entry.
-MAX_BOUNDED_STEPS = 100_000
+#: Steps per chunk file (1,000 s of flight at 50 Hz, 0.8 MB, 0.1-0.2 s of pyproj to write):
+#: an endless lap of 500 s is one chunk; the 12 km lap's 14,000 s is 15, each written when a
+#: time in it is first asked.
+CHUNK_STEPS = 50_000
 TIMETABLE = TIMETABLE_ENTRY + " steps"
 _RECORD = struct.Struct("<2d")
 _TWO = struct.Struct("<4d")
 
 
 def table_what(what: str) -> str:
-    """The step table's name for the entry ``what`` ("mission", "endless lap 3")."""
+    """The step index's name for the entry ``what`` ("mission", "endless lap 3"): its
+    header says the track's step, its steps, its lap's offset and end, its altitude."""
     return what + " steps"
+
+
+def chunk_what(what: str, c: int) -> str:
+    """Chunk ``c`` of ``what``'s steps: the records of steps c * CHUNK_STEPS up to (and
+    with) (c + 1) * CHUNK_STEPS, the last one shared with the next chunk."""
+    return f"{what} steps {int(c)}"
+
+
+def step_at(t_s: float, dt_s: float, n_steps: int) -> tuple[int, float]:
+    """The step before ``t_s`` s of the track and how far past it, as
+    ``PiecewiseTrack.enu_at`` takes them (``u = clip(t / dt, 0, n)``, ``k = floor(u)``)."""
+    u = min(max(t_s / dt_s, 0.0), float(n_steps))
+    k = math.floor(u)
+    return k, u - k
+
+
+def chunk_of(k: int, n_steps: int) -> int:
+    """The chunk holding steps ``k`` and ``min(k + 1, n_steps)``."""
+    return min(k, max(n_steps - 1, 0)) // CHUNK_STEPS
 
 
 def table_path(folder: Path, stem_json: str, what: str) -> tuple[str, Path]:
@@ -85,7 +106,7 @@ def encode(header: dict, lonlat_le: bytes = b"") -> bytes:
 # ---- reading: pure Python ---------------------------------------------------------------
 
 class _Table:
-    """One open step table: its header and its records."""
+    """One open step file (an index, a chunk, a timetable): its header and its records."""
 
     def __init__(self, path: Path, stem: str):
         self.f = open(path, "rb")  # noqa: SIM115 (kept open while KeyTables answers)
@@ -94,27 +115,23 @@ class _Table:
         self.h: dict[str, Any] = json.loads(self.f.readline())
         if self.h.get("entry") != stem:
             raise ValueError("another entry")
+        if self.h.get("chunk_steps", CHUNK_STEPS) != CHUNK_STEPS:
+            raise ValueError("another chunk size")
         self.data_at = self.f.tell()
-        records = self.h.get("n_steps", -1) + 1
+        records = self.h["k1"] - self.h["k0"] + 1 if "k0" in self.h else 0
         if os.fstat(self.f.fileno()).st_size != self.data_at + records * _RECORD.size:
             raise ValueError("a truncated step table")
 
-    def lonlat(self, t_s: float) -> tuple[float, float] | None:
-        """(lon, lat) after ``t_s`` s of the track (PiecewiseTrack.enu_at's k and f), or
-        None where the interpolation may not be pyproj's to EPS_DEG."""
-        dt, n = self.h["dt_s"], self.h["n_steps"]
-        u = min(max(t_s / dt, 0.0), float(n))
-        k = math.floor(u)
-        f = u - k
-        if k < n:
-            self.f.seek(self.data_at + k * _RECORD.size)
-            lon0, lat0, lon1, lat1 = _TWO.unpack(self.f.read(_TWO.size))
-        else:
-            self.f.seek(self.data_at + n * _RECORD.size)
-            lon0, lat0 = lon1, lat1 = _RECORD.unpack(self.f.read(_RECORD.size))
-        if abs(lon1 - lon0) > 1.0 or abs(lat0) > 89.0:  # the antimeridian, a pole
-            return None
-        return lon0 + f * (lon1 - lon0), lat0 + f * (lat1 - lat0)
+    def records(self, k: int, k_next: int) -> tuple[float, float, float, float]:
+        """(lon, lat) of steps ``k`` and ``k_next`` (k or k + 1) of this chunk."""
+        k0, k1 = self.h["k0"], self.h["k1"]
+        if not k0 <= k <= k_next <= k1:
+            raise ValueError("a step outside the chunk")
+        self.f.seek(self.data_at + (k - k0) * _RECORD.size)
+        if k_next == k + 1:
+            return _TWO.unpack(self.f.read(_TWO.size))
+        lon, lat = _RECORD.unpack(self.f.read(_RECORD.size))
+        return lon, lat, lon, lat
 
     def close(self) -> None:
         self.f.close()
@@ -185,6 +202,19 @@ class KeyTables:
                     t.close()
             self._tables.clear()
 
+    def _lonlat(self, what: str, index: _Table, t_track: float) -> tuple[float, float] | None:
+        """(lon, lat) after ``t_track`` s of ``what``'s track, or None (a chunk not kept, or
+        where the interpolation may not be pyproj's to EPS_DEG)."""
+        n = index.h["n_steps"]
+        k, f = step_at(t_track, index.h["dt_s"], n)
+        chunk = self._table(chunk_what(what, chunk_of(k, n)))
+        if chunk is None:
+            return None
+        lon0, lat0, lon1, lat1 = chunk.records(k, min(k + 1, n))
+        if abs(lon1 - lon0) > 1.0 or abs(lat0) > 89.0:  # the antimeridian, a pole
+            return None
+        return lon0 + f * (lon1 - lon0), lat0 + f * (lat1 - lat0)
+
     def _positions(self, times: list[float]) -> list[tuple[float, float, float]] | None:
         timetable = self._table(TIMETABLE) if self.endless else None
         if self.endless and timetable is None:
@@ -194,21 +224,21 @@ class KeyTables:
             if not math.isfinite(t):
                 return None
             if timetable is not None:  # LapTimetable.enu_at: the lap flown then
-                lap = max(0, math.floor(t / timetable.h["period_s"]))
-                table = self._table(table_what(lap_entry(lap)))
-                if table is None:
+                what = lap_entry(max(0, math.floor(t / timetable.h["period_s"])))
+                index = self._table(table_what(what))
+                if index is None:
                     return None
-                end = table.h["end_s"]
-                t_track = min(t, end) - table.h["offset_s"]
+                t_track = min(t, index.h["end_s"]) - index.h["offset_s"]
             else:
-                table = self._table(table_what("mission"))
-                if table is None:
+                what = "mission"
+                index = self._table(table_what(what))
+                if index is None:
                     return None
                 t_track = t
-            ll = table.lonlat(t_track)
+            ll = self._lonlat(what, index, t_track)
             if ll is None or not (_settled(ll[0]) and _settled(ll[1])):
                 return None
-            out.append((ll[1], ll[0], table.h["alt_m"]))
+            out.append((ll[1], ll[0], index.h["alt_m"]))
         return out
 
 

@@ -23,7 +23,7 @@ from . import schedule_cache
 from .cache_names import lap_entry
 from .endless_laps import CachedLaps, EndlessTrack
 from .key import MissionKey
-from .step_table import MAX_BOUNDED_STEPS
+from .step_table import chunk_of, step_at
 
 
 class TimedTrack:
@@ -68,28 +68,44 @@ class TimedTrack:
         lon, lat = self._frame.to_lonlat(e, n)
         return np.column_stack([lat, lon, alt])
 
-    def keep_step_tables(self, key: MissionKey, times, *, max_laps: int = 8) -> None:
+    def keep_step_tables(self, key: MissionKey, times, *, max_chunks: int = 8) -> None:
         """Write the schedule cache's step tables (planning.step_table) of what answers
-        ``times``, so that ``replay --at``'s next ask of them needs neither numpy nor pyproj:
-        a bounded mission's kinematic track of at most MAX_BOUNDED_STEPS steps, or an endless
-        patrol's laps (the first ``max_laps`` of those asked) and its timetable. `replay`
-        calls it after answering the long way; `plan` does not: a table costs pyproj one call
-        per step (0.15-0.3 s for the campus patrol), which every plan would pay for a replay
-        that may never come."""
+        ``times``, so that ``replay --at``'s next ask there needs neither numpy nor pyproj:
+        the chunks of a bounded mission's kinematic track, or of an endless patrol's laps
+        (and its timetable), that hold the times, at most ``max_chunks`` of them. `replay`
+        calls it after answering the long way; `plan` does not: a table costs pyproj one
+        call per step (0.15-0.3 s for the campus patrol), which every plan would pay for a
+        replay that may never come."""
         track = self._track
-        if isinstance(track, EndlessTrack):
-            patrol = track.patrol
-            laps = sorted({max(0, math.floor(t / patrol.period_s)) for t in times
-                           if math.isfinite(t)})
-            for L in laps[:max_laps]:
-                lap = patrol.lap(L)  # just answered: in memory
-                if isinstance(lap.track, PiecewiseTrack):
-                    schedule_cache.store_step_table(
-                        key, lap_entry(L), lap.track, patrol.home_frame,
-                        offset_s=lap.track_offset_s, end_s=lap.end_s, alt_m=track.altitude_m)
-            schedule_cache.store_timetable_table(key, patrol.period_s, track.altitude_m)
-        elif isinstance(track, PiecewiseTrack) and track.n_steps <= MAX_BOUNDED_STEPS:
-            schedule_cache.store_step_table(key, "mission", track, self._frame)
+        wanted: dict[str, set[int]] = {}  # entry -> its chunks
+        what: dict[str, tuple[PiecewiseTrack, float, float | None, float]] = {}
+        for t in times:
+            if not math.isfinite(t):
+                continue
+            if isinstance(track, EndlessTrack):
+                L = max(0, math.floor(t / track.patrol.period_s))
+                lap = track.patrol.lap(L)  # just answered: in memory
+                if not isinstance(lap.track, PiecewiseTrack):
+                    continue
+                name, t_track = lap_entry(L), min(t, lap.end_s) - lap.track_offset_s
+                what[name] = (lap.track, lap.track_offset_s, lap.end_s, track.altitude_m)
+            elif isinstance(track, PiecewiseTrack):
+                name, t_track = "mission", t
+                what[name] = (track, 0.0, None, 0.0)
+            else:
+                return  # a constant-speed polyline: no steps to tabulate
+            tr = what[name][0]
+            k, _ = step_at(t_track, tr.dt_s, tr.n_steps)
+            wanted.setdefault(name, set()).add(chunk_of(k, tr.n_steps))
+            if sum(map(len, wanted.values())) >= max_chunks:
+                break
+        frame = track.patrol.home_frame if isinstance(track, EndlessTrack) else self._frame
+        for name, chunks in wanted.items():
+            tr, offset, end, alt = what[name]
+            schedule_cache.store_step_table(key, name, tr, frame, chunks, offset_s=offset,
+                                            end_s=end, alt_m=alt)
+        if isinstance(track, EndlessTrack) and wanted:
+            schedule_cache.store_timetable_table(key, track.patrol.period_s, track.altitude_m)
 
     def position_at(self, t_s: float) -> tuple[float, float, float]:
         lat, lon, alt = self.positions([t_s])[0]
