@@ -30,19 +30,15 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import InfeasibleMissionError, MissionInputError
-from .items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, lon_to_e7
+from .items import MAX_PLAN_ITEMS, MissionItem, deg_to_e7, fence_items_e7, lon_to_e7
 from .layout import MissionLayout
 from .mavlink_enums import (
     MAV_CMD_DO_CHANGE_SPEED,
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_MISSION,
-    MAV_MISSION_TYPE_FENCE,
 )
 from .spec import VEHICLES
 
@@ -179,25 +175,6 @@ def _ring_vertices(ring, what: str) -> list[tuple[float, float]]:
     if len(verts) < 3:
         raise MissionInputError(f"{what} has {len(verts)} vertices; a fence polygon needs 3")
     return verts
-
-
-def fence_items_e7(polygons: Sequence[tuple[bool, Sequence[tuple[int, int]]]]) -> list[MissionItem]:
-    """Fence items from ``(inclusion, [(lat_e7, lon_e7), ...])`` polygons, seq from 0.
-
-    Frame MAV_FRAME_GLOBAL and autocontinue 0, as MAVSDK's .plan importer makes them (fence
-    vertices have no altitude and are never "continued"), so a fence read back from a .plan by
-    either tool compares equal item by item.
-    """
-    items: list[MissionItem] = []
-    for inclusion, verts in polygons:
-        cmd = (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if inclusion
-               else MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
-        n = len(verts)
-        for lat_e7, lon_e7 in verts:
-            items.append(MissionItem(seq=len(items), frame=MAV_FRAME_GLOBAL, command=cmd,
-                                     autocontinue=0, param1=float(n), x=int(lat_e7),
-                                     y=int(lon_e7), z=0.0, mission_type=MAV_MISSION_TYPE_FENCE))
-    return items
 
 
 def build_fence_items(boundary_lonlat, obstacles_lonlat: Sequence) -> list[MissionItem]:

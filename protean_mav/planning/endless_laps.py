@@ -19,15 +19,12 @@ import numpy as np
 from ..mission.frame import LocalFrame
 from ..sim.piecewise import PiecewiseTrack
 from . import schedule_cache
+from .cache_names import TIMETABLE_ENTRY, lap_entry
 from .key import MissionKey
 from .polyline import Polyline as _Polyline
 
-#: The schedule cache's name of an endless key's timetable (period, home) and of its laps.
-TIMETABLE_ENTRY = "endless timetable"
-
-
-def lap_entry(L: int) -> str:
-    return f"endless lap {int(L)}"
+__all__ = ["TIMETABLE_ENTRY", "CachedLaps", "EndlessTrack", "Lap", "LapNotCached",
+           "LapTimetable", "lap_entry", "store_timetable"]
 
 
 class LapNotCached(LookupError):
@@ -184,3 +181,4 @@ def store_timetable(key: MissionKey, period_s: float, home_frame: LocalFrame,
                     altitude_m: float) -> None:
     schedule_cache.store(key, TIMETABLE_ENTRY, {"timetable": np.array(
         [period_s, home_frame.lon0_deg, home_frame.lat0_deg, altitude_m])})
+

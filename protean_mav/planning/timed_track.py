@@ -10,6 +10,7 @@ endless key, its positions raise ``endless_laps.LapNotCached`` for a lap not cac
 
 from __future__ import annotations
 
+import math
 from datetime import datetime
 
 import numpy as np
@@ -17,9 +18,12 @@ import numpy as np
 from ..errors import ProteanError
 from ..mission.frame import LocalFrame
 from ..mission.start_time import MissionStart, parse_utc
+from ..sim.piecewise import PiecewiseTrack
 from . import schedule_cache
+from .cache_names import lap_entry
 from .endless_laps import CachedLaps, EndlessTrack
 from .key import MissionKey
+from .step_table import chunk_of, step_at
 
 
 class TimedTrack:
@@ -63,6 +67,45 @@ class TimedTrack:
         e, n, alt = self._track.enu_at(t)  # type: ignore[attr-defined]
         lon, lat = self._frame.to_lonlat(e, n)
         return np.column_stack([lat, lon, alt])
+
+    def keep_step_tables(self, key: MissionKey, times, *, max_chunks: int = 8) -> None:
+        """Write the schedule cache's step tables (planning.step_table) of what answers
+        ``times``, so that ``replay --at``'s next ask there needs neither numpy nor pyproj:
+        the chunks of a bounded mission's kinematic track, or of an endless patrol's laps
+        (and its timetable), that hold the times, at most ``max_chunks`` of them. `replay`
+        calls it after answering the long way; `plan` does not: a table costs pyproj one
+        call per step (0.15-0.3 s for the campus patrol), which every plan would pay for a
+        replay that may never come."""
+        track = self._track
+        wanted: dict[str, set[int]] = {}  # entry -> its chunks
+        what: dict[str, tuple[PiecewiseTrack, float, float | None, float]] = {}
+        for t in times:
+            if not math.isfinite(t):
+                continue
+            if isinstance(track, EndlessTrack):
+                L = max(0, math.floor(t / track.patrol.period_s))
+                lap = track.patrol.lap(L)  # just answered: in memory
+                if not isinstance(lap.track, PiecewiseTrack):
+                    continue
+                name, t_track = lap_entry(L), min(t, lap.end_s) - lap.track_offset_s
+                what[name] = (lap.track, lap.track_offset_s, lap.end_s, track.altitude_m)
+            elif isinstance(track, PiecewiseTrack):
+                name, t_track = "mission", t
+                what[name] = (track, 0.0, None, 0.0)
+            else:
+                return  # a constant-speed polyline: no steps to tabulate
+            tr = what[name][0]
+            k, _ = step_at(t_track, tr.dt_s, tr.n_steps)
+            wanted.setdefault(name, set()).add(chunk_of(k, tr.n_steps))
+            if sum(map(len, wanted.values())) >= max_chunks:
+                break
+        frame = track.patrol.home_frame if isinstance(track, EndlessTrack) else self._frame
+        for name, chunks in wanted.items():
+            tr, offset, end, alt = what[name]
+            schedule_cache.store_step_table(key, name, tr, frame, chunks, offset_s=offset,
+                                            end_s=end, alt_m=alt)
+        if isinstance(track, EndlessTrack) and wanted:
+            schedule_cache.store_timetable_table(key, track.patrol.period_s, track.altitude_m)
 
     def position_at(self, t_s: float) -> tuple[float, float, float]:
         lat, lon, alt = self.positions([t_s])[0]
