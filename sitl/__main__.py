@@ -76,7 +76,9 @@ def _home(ctx, param, value):
               help="Rate of position/attitude messages, simulated time.")
 @click.option("--world", "world_path", type=click.Path(dir_okay=False),
               help="Mission GeoJSON whose obstacles (known and unknown) the vehicle meets: "
-                   "it avoids them with TangentBug and a range sensor.")
+                   "it avoids them with TangentBug and a range sensor, no faster than it can "
+                   "stop within the sensor's range, and gives up a waypoint off the file's "
+                   "route not reached in 2x its obstacle-free time (the paper's Sec. 4).")
 @click.option("--sensor-range-m", type=float, default=0.5, show_default=True,
               help="Range of the obstacle sensor used with --world.")
 @click.option("--wind", default=None, metavar="MPS[,FROM_DEG[,GUST_MPS]]",
@@ -110,19 +112,22 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
         from .vehicle import SitlConfig, Vehicle
 
         key = load_signing_key(signing_key) if signing_key else None
-        navigator = None
+        navigator = reference_xy = None
         if world_path:
             from protean_mav.mission.frame import LocalFrame
 
-            from .config import world_navigator
+            from .config import world_navigator, world_reference_xy
 
-            navigator = world_navigator(world_path, LocalFrame(home[1], home[0]), sensor_range_m)
+            home_frame = LocalFrame(home[1], home[0])
+            navigator = world_navigator(world_path, home_frame, sensor_range_m)
+            reference_xy = world_reference_xy(world_path, home_frame)
         disturbance = _disturbance(wind, speed_factor, seed)
         cfg = SitlConfig(connect=connect, home=home, vehicle=vehicle, speedup=speedup,
                          telemetry_hz=telemetry_hz, capacity=capacity, sysid=sysid,
                          track_path=track_path, signing_key=key, loss=loss,
                          latency_ms=latency_ms, duplicate=duplicate, baud=baud, seed=seed,
-                         navigator=navigator, disturbance=disturbance, ftp=not no_ftp)
+                         navigator=navigator, reference_xy=reference_xy,
+                         disturbance=disturbance, ftp=not no_ftp)
         v = Vehicle(cfg)
         v.open()
     except ProteanError as exc:

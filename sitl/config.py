@@ -1,7 +1,8 @@
 """protean-sitl's configuration: what a vehicle is started with, and its mode tables.
 
 ``SitlConfig`` holds everything ``protean-sitl``'s options set (validated in one place);
-``world_navigator`` builds the obstacle-avoiding navigator of ``--world``.
+``world_navigator`` builds the obstacle-avoiding navigator of ``--world``, ``world_reference_xy``
+the mission's reference points there (Sec. 4's time rule never gives them up).
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ class SitlConfig:
     baud: int = 0
     seed: int = 0
     navigator: Navigator | None = None
+    # --world: the route's reference points (ENU, around home); every other waypoint is an
+    # additional one, given up when late (sim.late_rule, the paper's Sec. 4). None: no rule.
+    reference_xy: np.ndarray | None = None
     disturbance: object | None = None  # protean_mav.sim.disturbance.Disturbance
     ftp: bool = True  # serve @MISSION/@FENCE/@RALLY over MAVLink FTP (--no-ftp: False)
 
@@ -65,9 +69,7 @@ class SitlConfig:
 
 
 
-def world_navigator(mission_path, frame: LocalFrame, sensor_range_m: float = 0.5):
-    """``--world``: TangentBug with a ``sensor_range_m`` range sensor against every obstacle
-    (known and unknown) of a mission file, projected into the SITL's local ``frame``."""
+def _world_mission(mission_path, frame: LocalFrame):
     geo = load_mission(mission_path)
     if not geo.obstacles:
         raise MissionInputError(f"--world {mission_path}: the mission has no obstacle")
@@ -75,6 +77,27 @@ def world_navigator(mission_path, frame: LocalFrame, sensor_range_m: float = 0.5
     def enu(lonlat):
         return np.column_stack(frame.to_enu(lonlat[:, 0], lonlat[:, 1]))
 
+    return geo, enu
+
+
+def world_reference_xy(mission_path, frame: LocalFrame) -> np.ndarray:
+    """``--world``: the reference points of the mission file's route in the SITL's ``frame``
+    (ENU metres): its vertices and the points where it crosses a danger zone's border (the
+    planner splits the route there, ``planning.planner``); the key does not move them."""
+    geo, enu = _world_mission(mission_path, frame)
+    route = shapely.LineString(enu(np.asarray(geo.patrol_lonlat, dtype=float)))
+    pts = [np.asarray(route.coords, dtype=float)[:, :2]]
+    for zone in geo.danger:
+        cut = route.intersection(shapely.transform(zone.geometry, enu).boundary)
+        pts.extend(np.asarray(g.coords, dtype=float)[:, :2] for g in getattr(cut, "geoms", [cut])
+                   if not g.is_empty)
+    return np.vstack(pts)
+
+
+def world_navigator(mission_path, frame: LocalFrame, sensor_range_m: float = 0.5):
+    """``--world``: TangentBug with a ``sensor_range_m`` range sensor against every obstacle
+    (known and unknown) of a mission file, projected into the SITL's local ``frame``."""
+    geo, enu = _world_mission(mission_path, frame)
     world = World(Obstacle(o.name, shapely.transform(o.geometry, enu), o.known)
                   for o in geo.obstacles)
     try:

@@ -62,6 +62,7 @@ from protean_mav.mission.mavlink_enums import (
     xy_is_latlon,
 )
 from protean_mav.sim.follower import MissionFollower, ReachedEvent
+from protean_mav.sim.late_rule import LateWaypointRule
 from protean_mav.sim.targets import targets_from_items, without_item_radius
 
 from .outbox import SEVERITY_INFO, SEVERITY_WARNING, ForMe, Send, say
@@ -139,6 +140,8 @@ class MissionService:
         #: the vehicle wires its handler here; True when the vehicle flies to the item.
         self.guided_goto: Callable[[MissionItem], bool] | None = None
         self.follower: MissionFollower | None = None  # the mission flown in AUTO
+        self._late: LateWaypointRule | None = None  # --world: Sec. 4's time rule
+        self._speed_held = False
         self.reached: list[ReachedEvent] = []
 
     # -- storage and protocol -------------------------------------------------------------
@@ -238,9 +241,16 @@ class MissionService:
         f = self.follower
         assert f is not None  # flight control flies the mission only when there is one
         st = self.state
+        nav = self.setup.config.navigator
+        self._keep_stoppable(f, nav, dt_s)
         f.step(dt_s)
-        if getattr(self.setup.config.navigator, "unreachable", False) and not f.finished:
+        if not f.finished and getattr(nav, "unreachable", False):
             say(self._send, SEVERITY_WARNING, f"Item {f.current_seq} unreachable (obstacle): skipped")
+            f.skip_current()
+        elif self._late is not None and self._late.late(f):
+            # STATUSTEXT holds 50 characters
+            say(self._send, SEVERITY_WARNING,
+                f"Item {f.current_seq} late {self._late.factor:g}x (obstacle): skipped")
             f.skip_current()
         if f.current_seq >= 0 and f.current_seq != st.mission_current:
             self.set_current(f.current_seq, announce=True)
@@ -250,6 +260,23 @@ class MissionService:
             self.send_current()
             return True
         return False
+
+    def _keep_stoppable(self, f: MissionFollower, nav, dt_s: float) -> None:
+        """With an obstacle-avoiding navigator (--world), no faster than the vehicle can stop
+        within its sensor's range (TangentBug's ``safe_speed_mps``): faster, it drives into
+        an unknown obstacle before it can brake, as ArduPilot's proximity avoidance limits the
+        speed by the distance it can stop in (libraries/AC_Avoidance/AC_Avoid.cpp,
+        ``get_max_speed``). Said once per mission."""
+        safe = getattr(nav, "safe_speed_mps", None)
+        if safe is None:
+            return
+        v = safe(dt_s)
+        if f.cruise_mps > v:
+            f.cruise_mps = v
+            if not self._speed_held:
+                self._speed_held = True
+                say(self._send, SEVERITY_WARNING,
+                    f"Speed held at {v:.2f} m/s to stop in sensor range")
 
     def idle(self, dt_s: float) -> None:
         """A step not flown in AUTO: a paused mission keeps simulated time (event times,
@@ -263,6 +290,10 @@ class MissionService:
             self._targets(), self.state.body, acceptance_radius_m=acceptance_radius_m(p, kind),
             cruise_speed_mps=cruise_mps(p, kind), navigator=self.setup.config.navigator,
             on_reached=self._on_follower_reached, start_seq=start_seq, t_s=self.state.sim_t)
+        ref = self.setup.config.reference_xy
+        self._late = None if ref is None else LateWaypointRule(
+            ref, max_accel_mps2=self.state.body.limits.max_accel_mps2)
+        self._speed_held = False
         self.state.mission_state = MissionState.NOT_STARTED  # until armed in AUTO
         if not self.follower.finished:
             self.set_current(self.follower.current_seq, announce=True)

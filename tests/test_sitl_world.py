@@ -86,10 +86,12 @@ def test_world_without_obstacles_is_one_line_error(tmp_path):
     assert len(p.stderr.strip().splitlines()) == 1 and "--sensor-range-m 0.1" in p.stderr
 
 
-def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
-    """In-process SITL (unpaced): a waypoint walled into an unknown block is given up once
-    TangentBug has gone round the block (STATUSTEXT, no MISSION_ITEM_REACHED), the mission
-    goes on to the end, and the track never enters the block."""
+def _fly_block(tmp_path, *, speed_mps: float, side_m: float, route: bool):
+    """In-process SITL (unpaced): a zig-zag east whose item 5 is walled into an unknown
+    square block (``side_m``) of the world file; ``route``: the file's patrol route is the
+    mission's first and last waypoint, so every other item is an additional one (Sec. 4's
+    time rule applies to them). Returns (vehicle, navigator, block, frame, track xy,
+    STATUSTEXTs, items)."""
     import os
 
     os.environ.setdefault("MAVLINK20", "1")
@@ -97,41 +99,94 @@ def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
     from sitl_helpers import HOME, zigzag_mission
 
     from protean_mav.sitl import SitlConfig, Vehicle
-    from protean_mav.sitl.config import world_navigator
+    from protean_mav.sitl.config import world_navigator, world_reference_xy
+    from protean_mav.sitl.state import MissionState
 
-    items = zigzag_mission(9, copter=False, spacing_m=5.0, speed_mps=1.0)
+    items = zigzag_mission(9, copter=False, spacing_m=5.0, speed_mps=speed_mps)
     frame = LocalFrame(HOME[1], HOME[0])
-    lon_k, lat_k = items[5].y / 1e7, items[5].x / 1e7
-    ek, nk = frame.to_enu(lon_k, lat_k)
-    block = box(ek - 1.2, nk - 1.2, ek + 1.2, nk + 1.2)
+
+    def enu(it):
+        return np.array(frame.to_enu(it.y / 1e7, it.x / 1e7), dtype=float)
+
+    ek, nk = enu(items[5])
+    h = side_m / 2.0
+    block = box(ek - h, nk - h, ek + h, nk + h)
     ll = shapely.transform(block, lambda c: np.column_stack(frame.to_lonlat(c[:, 0], c[:, 1])))
-    route = [frame.to_lonlat(0.0, -5.0), frame.to_lonlat(40.0, -5.0)]
+    ends = [enu(items[2]), enu(items[-1])] if route else [(0.0, -5.0), (40.0, -5.0)]
+    line = [list(map(float, frame.to_lonlat(*p))) for p in ends]
     doc = {"type": "FeatureCollection", "features": [
         {"type": "Feature", "properties": {"role": "patrol", "speed_mps": 1.0, "alpha_m": 1.0},
-         "geometry": {"type": "LineString", "coordinates": [list(map(float, p)) for p in route]}},
+         "geometry": {"type": "LineString", "coordinates": line}},
         {"type": "Feature", "properties": {"role": "obstacle", "known": False, "name": "block"},
          "geometry": mapping(ll)}]}
     world_file = tmp_path / "world.geojson"
     world_file.write_text(json.dumps(doc))
     track_csv = tmp_path / "track.csv"
     nav = world_navigator(world_file, frame)
+    ref = world_reference_xy(world_file, frame) if route else None
     v = Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=0, navigator=nav,
-                               track_path=str(track_csv)))
+                           reference_xy=ref, track_path=str(track_csv)))
     assert nav.max_accel_mps2 == v.state.body.limits.max_accel_mps2  # braking told to TangentBug
     # ArduPilot (and the SITL) ignore the items' 1 m radius: WP_RADIUS rules, as `upload` sets it
     assert v.params.table.set("WP_RADIUS", 1.0)
+    texts: list[str] = []
+    send = v.mission._send
+
+    def spy(msg) -> None:
+        if msg.get_type() == "STATUSTEXT":
+            texts.append(msg.text)
+        send(msg)
+
+    v.mission._send = spy
     v.open()
     try:
         v.mission.replace_plan(0, items)
         v.flight.arm()
         v.flight.set_mode(v.setup.modes["AUTO"])
-        v.run(sim_seconds=400.0)
+        while v.state.mission_state != MissionState.COMPLETE and v.state.sim_t < 400.0:
+            v.run(sim_seconds=5.0)
     finally:
         v.close()
-    how = {e.seq: e.how for e in v.mission.reached}
-    assert how[5] == "skipped"
-    assert [s for s, h in how.items() if h == "reached"] == [1, 2, 3, 4, 6, 7, 8]
     flown = read_sitl_track(track_csv)  # the SITL writes the track module's vehicle layout
     assert track_csv.read_text().startswith(sitl_header())
     x, y = frame.to_enu(flown.lon_deg, flown.lat_deg)
-    assert not shapely.LineString(np.column_stack([x, y])).intersects(block)
+    return v, nav, block, frame, np.column_stack([x, y]), flown, texts, items
+
+
+def test_item_inside_an_obstacle_is_skipped_not_reported_reached(tmp_path):
+    """A waypoint walled into an unknown block is given up once TangentBug has gone round
+    the block (STATUSTEXT, no MISSION_ITEM_REACHED), the mission goes on to the end, and the
+    track never enters the block."""
+    v, _nav, block, _frame, xy, _flown, _texts, _items = _fly_block(
+        tmp_path, speed_mps=1.0, side_m=2.4, route=False)
+    how = {e.seq: e.how for e in v.mission.reached}
+    assert how[5] == "skipped"
+    assert [s for s, h in how.items() if h == "reached"] == [1, 2, 3, 4, 6, 7, 8]
+    assert not shapely.LineString(xy).intersects(block)
+
+
+def test_world_fast_mission_never_enters_and_late_waypoint_is_given_up(tmp_path):
+    """Asked for 2 m/s (a rover braking at 1 m/s/s needs 2 m to stop, four times the 0.5 m
+    sensor's range), the SITL holds the speed at what it can stop in within the sensor's
+    range (main's code drove through the block); the waypoint inside the 3 x 3 m block, an
+    additional one, is given up by the paper's Sec. 4 rule after 2x its obstacle-free time,
+    not after a lap round the block; every other waypoint is reached."""
+    v, nav, block, frame, xy, flown, texts, items = _fly_block(
+        tmp_path, speed_mps=2.0, side_m=3.0, route=True)
+    assert not shapely.LineString(xy).intersects(block), "the track entered the unknown block"
+    safe = nav.safe_speed_mps(v.setup.dt_s)
+    assert safe < 1.0 and float(np.max(flown.speed_mps)) <= safe + 1e-3  # the CSV's mm/s
+    assert f"Speed held at {safe:.2f} m/s to stop in sensor range" in texts, texts
+    ev = {e.seq: e for e in v.mission.reached}
+    assert ev[5].how == "skipped"
+    assert [s for s, e in ev.items() if e.how == "reached"] == [1, 2, 3, 4, 6, 7, 8]
+    assert "Item 5 late 2x (obstacle): skipped" in texts, texts
+    # item 5's clock started where the vehicle was when item 4 was reached (within WP_RADIUS
+    # of it): 2 x (straight distance / speed + the time to reach that speed)
+    t4 = ev[4].t_s
+    here = np.array([np.interp(t4, flown.t_s, xy[:, 0]), np.interp(t4, flown.t_s, xy[:, 1])])
+    x5, y5 = frame.to_enu(items[5].y / 1e7, items[5].x / 1e7)
+    d = float(np.hypot(x5 - here[0], y5 - here[1]))
+    assert 4.0 < d < 6.0
+    budget = 2.0 * (d / safe + safe / v.state.body.limits.max_accel_mps2)
+    assert ev[5].t_s - t4 == pytest.approx(budget, abs=0.25)  # 10 Hz track: <= 0.1 m off
