@@ -96,7 +96,8 @@ def fly(mission: str, option, work: Path, keys: Path | None = None) -> dict:
                        flown.lon_deg, flown.speed_mps)
     return {"mission": mission, "option": option, "version": key.version,
             "items": len(items), "median_m": err.median_m, "p95_m": err.p95_m,
-            "max_m": err.max_m, "flown_s": err.flown_s, "predicted_s": err.predicted_s,
+            "max_m": err.max_m, "within_0_5_m": err.within_0_5_m, "flown_s": err.flown_s,
+            "predicted_s": err.predicted_s,
             "samples": err.n, "wall_s": wall, "world": bool(world),
             "items_sha256": items_sha}
 
@@ -123,13 +124,14 @@ def main() -> int:
              f"{platform.python_version()}; SITL at {SPEEDUP:g}x; load average at the end "
              f"{os.getloadavg()[0]:.1f}.", "",
              "| mission | keyed timing | key version | items | replay median / p95 / max (m) "
-             "| flown / predicted (s) | wall s | items SHA-256 |",
-             "|---|---|---:|---:|---|---|---:|---|"]
+             "| within 0.5 m | flown / predicted (s) | wall s | items SHA-256 |",
+             "|---|---|---:|---:|---|---:|---|---:|---|"]
     for r in rows:
         opt = "none" if r["option"] is None else f"{r['option'][0]}, {r['option'][1]}"
         lines.append(f"| {r['mission']}{' (world)' if r['world'] else ''} | {opt} | "
                      f"{r['version']} | {r['items']} | {r['median_m']:.3f} / {r['p95_m']:.3f} / "
-                     f"{r['max_m']:.3f} | {r['flown_s']:.1f} / {r['predicted_s']:.1f} | "
+                     f"{r['max_m']:.3f} | {100 * r['within_0_5_m']:.1f} % | "
+                     f"{r['flown_s']:.1f} / {r['predicted_s']:.1f} | "
                      f"{r['wall_s']:.0f} | {r['items_sha256'][:12]} |")
     print("\n".join(lines))
     if not quick and keys is None and only is None:

@@ -12,7 +12,16 @@
    campus patrol (shots in the danger zone), the large-obstacle scene (shots near the
    obstacles) and case 2's square (sharp 90-degree corners, shots everywhere).
 
-Run: `flock /work/heavy.lock python -m bench.bench_learned [--quick] [--part training|options]`
+3. The floor under every predictor (`--part floor`, no training): on the same keyed AWG
+   path of each option, the shots drawn as `assess` draws them (seed 0, 10,000), the share
+   of shots an adversary who knew the vehicle's *true* position and velocity at the
+   decision moment would hit by extrapolating that velocity in a straight line to the
+   arrival (aim 1 s + T_f 1 s; hit radius 0.5 m) - the moments when the next seconds hold no
+   turn and no speed change -, and, on the plan, the share of the exposed time whose next
+   T_f = 1 s and next 2 s pass no waypoint and no speed change. The key moves neither
+   without shorter segments (more items per lap).
+
+Run: `flock /work/heavy.lock python -m bench.bench_learned [--quick] [--part training|options|floor]`
 (prints Markdown for BENCHMARKS.md and docs/adversary.md; the raw JSON goes to
 docs/adversary_learned_PART.json). `--part plot` draws docs/figures/adversary_pareto.png
 from docs/adversary_learned_options.json and docs/adversary_replay_sitl.json (matplotlib;
@@ -108,6 +117,8 @@ def main() -> int:
         lines += training(shots, out)
     if "options" in parts:
         lines += options(shots, out)
+    if "floor" in parts:
+        lines += floor(int(shots), out)
     print("\n".join(lines))
     if not quick:
         name = "_".join(parts)
@@ -162,6 +173,56 @@ def options(shots: str, out: dict) -> list[str]:
                 f"{pct(by_f['knows-route'])} | {pct(by_f['learned'])} | "
                 f"{bp['predictor']} {pct(bp)} | {speed:.3f} / {limit:.3f} | {items:.1f} | "
                 f"{mae:.3f} | {maa:.3f} | {wall:.0f} |")
+            print(lines[-1], file=sys.stderr, flush=True)
+    return lines
+
+
+def floor(shots: int, out: dict) -> list[str]:
+    """3. the straight-line floor of each option (module docstring)."""
+    sys.path.insert(0, str(ROOT))
+    import numpy as np
+
+    from protean_mav.adversary.assess import build_scenario
+    from protean_mav.adversary.shots import draw_shots, wilson_interval
+    from protean_mav.mission.geojson import load_mission
+    from protean_mav.planning.parameters import resolve_new_mission
+
+    lines = ["", "| scene | keyed timing (spread, group) | straight-line floor, flown (true "
+             "velocity, 2 s) | same, planned | planned: next 1 s / 2 s without a waypoint or "
+             "speed change |", "|---|---|---:|---:|---:|"]
+    for mission, exp, opts in SCENES:
+        geo = resolve_new_mission(load_mission(MISSIONS / f"{mission}.geojson"))
+        for option in opts:
+            sc = build_scenario(geo, seed=0, paths=("awg-keyed",), flown=True,
+                                exposure=exp[1], timing=option)
+            row: dict = {"mission": mission, "option": option}
+            cells = []
+            for spec in sc.specs:  # planned, then flown
+                tg = spec.target
+                rng = np.random.default_rng(np.random.SeedSequence([0, 7]))
+                t0, _obs, truth, _wp = draw_shots(tg, sc.observer, sc.shooter, shots, rng)
+                h = float(sc.shooter.horizons_s[0])  # aim + T_f = 1 s
+                eps = 0.05  # the true velocity: the track's over the last 50 ms
+                now = tg.at(t0)
+                vel = (now - tg.at(t0 - eps)) / eps
+                hit = np.hypot(*(now + h * vel - truth[:, 0]).T) <= sc.shooter.radius_m
+                k = int(hit.sum())
+                lo, hi = wilson_interval(k, shots)
+                track = "flown" if tg.flown else "planned"
+                row[track] = {"rate": k / shots, "ci99": [lo, hi]}
+                cells.append((track, f"{100 * k / shots:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"))
+                if not tg.flown:  # the plan: no waypoint (a turn) and no speed change ahead
+                    turns = np.asarray(tg.t_s, dtype=float)  # every planned point is a turn
+                    for w in (1.0, h):
+                        nxt = np.searchsorted(turns, t0, side="right")
+                        clear = turns[np.minimum(nxt, len(turns) - 1)] > t0 + w
+                        row[f"planned_clear_{w:g}s"] = float(np.mean(clear))
+            by = dict(cells)
+            name = "none (today)" if option is None else f"{option[0]}, {option[1]}"
+            lines.append(f"| {mission} | {name} | {by['flown']} | {by['planned']} | "
+                         f"{100 * row['planned_clear_1s']:.1f} / "
+                         f"{100 * row[f'planned_clear_{h:g}s']:.1f} % |")
+            out["runs"].append(row)
             print(lines[-1], file=sys.stderr, flush=True)
     return lines
 

@@ -47,6 +47,7 @@ class ReplayError:
     max_m: float
     flown_s: float
     predicted_s: float
+    within_0_5_m: float = float("nan")  # fraction of the samples within 0.5 m of the replay
 
     def __str__(self) -> str:
         return (f"replay error over {self.n} track samples: median {self.median_m:.3f} m, "
@@ -67,7 +68,8 @@ def replay_error(replay, frame, t_s, lat, lon, speed_mps, from_s: float = 0.0,
     px, py = frame.to_enu(pred[:, 1], pred[:, 0])
     err = np.hypot(px - x, py - y)
     return ReplayError(int(after.sum()), float(np.median(err)), float(np.percentile(err, 95)),
-                       float(err.max()), _flown_s(t_s, speed_mps, t0), float(replay.duration_s))
+                       float(err.max()), _flown_s(t_s, speed_mps, t0), float(replay.duration_s),
+                       float(np.mean(err <= 0.5)))
 
 
 def _flown_s(t_s: np.ndarray, speed_mps, t0: float) -> float:

@@ -77,34 +77,45 @@ class Scan:
         k = np.flatnonzero(self.hit)
         return self.pos + self.ranges_m[k, None] * self.dirs[k]
 
-    @cached_property
+    @property
     def segments(self) -> list[BoundarySegment]:
         """The continuous sensed boundary pieces (TangentBug's intervals of continuity)."""
+        return self._pieces[0]
+
+    @property
+    def ray_segment(self) -> np.ndarray:
+        """(N,) index into ``segments`` of the piece each ray's hit belongs to; -1 for rays
+        that hit nothing (TangentBug asks "which piece is this ray's" every step)."""
+        return self._pieces[1]
+
+    @cached_property
+    def _pieces(self) -> tuple[list[BoundarySegment], np.ndarray]:
         n = len(self.angles)
         h = self.hit
-        if not h.any():
-            return []
+        label = np.full(n, -1, dtype=np.int64)
+        if not self.any_hit:
+            return [], label
         p = self.points
         nxt = np.roll(np.arange(n), -1)
         gap = np.hypot(*(p[nxt] - p).T)  # NaN where either end missed
         link = h & h[nxt] & (gap <= self.jump_m)  # ray k continues into ray k+1
-        if link.all():
+        breaks = np.flatnonzero(~link)  # the last ray of every run
+        if breaks.size == 0:
             rays = np.arange(n)
-            return [BoundarySegment(rays, p[rays], True)]
-        start = int(np.flatnonzero(~link)[0]) + 1  # first ray after a break
-        order = (start + np.arange(n)) % n
-        ll = link[order]
-        hh = h[order]
-        # a new run starts wherever the previous ray did not link into this one
-        new_run = np.empty(n, dtype=bool)
-        new_run[0] = True
-        new_run[1:] = ~ll[:-1]
-        run_id = np.cumsum(new_run)
+            label[:] = 0
+            return [BoundarySegment(rays, p[rays], True)], label
+        # A run of linked rays ends at a break and starts after the break before it; every
+        # ray of a run that ends on a hit is a hit. The pieces are listed from the first ray
+        # after the first break on, so the run ending at the first break (it wraps past
+        # ray N-1) comes last.
+        ends = np.flatnonzero(h[breaks])
         out = []
-        for rid in np.unique(run_id[hh]):
-            sel = order[(run_id == rid) & hh]
-            out.append(BoundarySegment(sel, p[sel], False))
-        return out
+        for i in (*ends[ends > 0], *ends[ends == 0]):
+            first = int(breaks[i - 1]) + 1 - (n if i == 0 else 0)
+            rays = np.arange(first, int(breaks[i]) + 1) % n
+            label[rays] = len(out)
+            out.append(BoundarySegment(rays, p[rays], False))
+        return out, label
 
     def nearest(self) -> tuple[int, float]:
         """(ray index, range) of the closest hit; (-1, inf) when nothing is hit."""

@@ -52,6 +52,7 @@ from .sensor import EdgeSet, RangeSensor, Scan
 MOTION_TO_GOAL = "motion-to-goal"
 BOUNDARY_FOLLOWING = "boundary-following"
 UNREACHABLE = "unreachable"
+_FIFTHS = np.arange(5.0)  # the brake guard's five directions, from the velocity to the aim
 
 
 def _corridor_clear(pts: np.ndarray, pos: np.ndarray, dirs: np.ndarray, length_m: float,
@@ -311,10 +312,10 @@ class TangentBug:
         return pos + self.lookahead_m * h
 
     def _segment_of(self, scan: Scan, ray: int):
-        for seg in scan.segments:
-            if ray in seg.rays:
-                return seg
-        raise AssertionError("a hit ray belongs to no boundary piece")  # pragma: no cover
+        k = int(scan.ray_segment[ray])
+        if k < 0:
+            raise AssertionError("a hit ray belongs to no boundary piece")  # pragma: no cover
+        return scan.segments[k]
 
     def _followed(self, scan: Scan, pos):
         """The boundary piece being followed and its point nearest to the robot.
@@ -342,7 +343,7 @@ class TangentBug:
         j = int(np.argmin(dist))
         # hysteresis: squeezed between two pieces, do not hop from one to the other
         if (r_near < min(float(dist[j]) - 0.25 * self.clearance_m, self.clearance_m)
-                and k_near not in seg.rays):
+                and scan.ray_segment[k_near] != scan.ray_segment[ray]):
             seg = self._segment_of(scan, k_near)
             j = int(np.argmin(np.hypot(*(seg.points - pos).T)))
         return seg, seg.points[j]
@@ -404,7 +405,7 @@ class TangentBug:
         span = 0.0
         if np.hypot(*d) > 1e-9:
             span = (math.atan2(d[1], d[0]) - a0 + math.pi) % (2.0 * math.pi) - math.pi
-        ang = a0 + np.linspace(0.0, span, 5)
+        ang = a0 + _FIFTHS * (span / 4.0)  # np.linspace(0, span, 5), bit for bit
         dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
         pts = scan.hit_points
         r0 = float(np.sqrt(((pts - pos) ** 2).sum(axis=1).min()))
