@@ -233,10 +233,13 @@ def pareto_table() -> str:
     runs = json.loads((ROOT / "docs" / "adversary_learned_options.json").read_text())["runs"]
     sitl_file = ROOT / "docs" / "adversary_replay_sitl.json"
     sitl = json.loads(sitl_file.read_text())["rows"] if sitl_file.exists() else []
+    floor_file = ROOT / "docs" / "adversary_learned_floor.json"
+    floors = json.loads(floor_file.read_text())["runs"] if floor_file.exists() else []
     base = {r["mission"]: r["items_per_lap"] for r in runs if "--keyed-timing" not in r["args"]}
-    lines = ["| scene | keyed timing (spread, group) | best flown | best planned | required "
-             "speed / limit (m/s) | items per lap (x without) | replay p95 on the SITL (m) | "
-             "MAE (m) / MAA (rad) |", "|---|---|---|---|---:|---:|---:|---:|"]
+    lines = ["| scene | keyed timing (spread, group) | best flown | best planned | straight-line "
+             "floor, flown | required speed / limit (m/s) | items per lap (x without) | "
+             "replay p95 on the SITL (m) | MAE (m) / MAA (rad) |",
+             "|---|---|---|---|---:|---:|---:|---:|---:|"]
     for r in runs:
         opt = (r["args"][r["args"].index("--keyed-timing") + 1]
                if "--keyed-timing" in r["args"] else None)
@@ -248,9 +251,13 @@ def pareto_table() -> str:
               (x["option"] is None if want is None else
                x["option"] is not None and [float(v) for v in x["option"]] == want)]
         p95 = f"{fl[0]['p95_m']:.3f}" if fl else "not flown"
+        fo = [x for x in floors if x["mission"] == r["mission"] and
+              (x["option"] is None if want is None else
+               x["option"] is not None and [float(v) for v in x["option"]] == want)]
+        floor = f"{100 * fo[0]['flown']['rate']:.1f}" if fo else "-"
         lines.append(
             f"| {r['mission']} | {'none (today)' if opt is None else opt.replace(',', ', ')} | "
-            f"{bf['predictor']} {pct(bf)} | {bp['predictor']} {pct(bp)} | "
+            f"{bf['predictor']} {pct(bf)} | {bp['predictor']} {pct(bp)} | {floor} | "
             f"{r['required_speed_mps']:.3f} / {r['cruise_limit_mps']:.3f} | "
             f"{r['items_per_lap']:.1f} ({r['items_per_lap'] / base[r['mission']]:.2f}x) | "
             f"{p95} | {r['mae_m']:.3f} / {r['maa_rad']:.3f} |")
