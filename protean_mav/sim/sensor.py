@@ -109,7 +109,7 @@ class Scan:
         # after the first break on, so the run ending at the first break (it wraps past
         # ray N-1) comes last.
         ends = np.flatnonzero(h[breaks])
-        out = []
+        out: list[BoundarySegment] = []
         for i in (*ends[ends > 0], *ends[ends == 0]):
             first = int(breaks[i - 1]) + 1 - (n if i == 0 else 0)
             rays = np.arange(first, int(breaks[i]) + 1) % n
