@@ -247,7 +247,7 @@ class MissionService:
         if not f.finished and getattr(nav, "unreachable", False):
             say(self._send, SEVERITY_WARNING, f"Item {f.current_seq} unreachable (obstacle): skipped")
             f.skip_current()
-        elif self._late is not None and self._late.late(f):
+        elif self._late is not None and self._late.late(f, dt_s):
             # STATUSTEXT holds 50 characters
             say(self._send, SEVERITY_WARNING,
                 f"Item {f.current_seq} late {self._late.factor:g}x (obstacle): skipped")

@@ -45,8 +45,8 @@ class LateWaypointRule:
         self.factor = float(factor)
         self.max_accel_mps2 = float(max_accel_mps2)
         self._seq = -1
-        self._deadline_s = math.inf
-        self._reference = False
+        self._elapsed_s = 0.0
+        self._budget_s = math.inf
 
     def is_reference(self, x: float, y: float) -> bool:
         if not len(self.reference_xy):
@@ -54,21 +54,24 @@ class LateWaypointRule:
         d = np.hypot(self.reference_xy[:, 0] - x, self.reference_xy[:, 1] - y)
         return bool(d.min() <= REFERENCE_TOL_M)
 
-    def late(self, follower) -> bool:
+    def late(self, follower, dt_s: float) -> bool:
         """True when the follower's current waypoint is an additional one whose time is up
-        (the caller gives it up: ``follower.skip_current()``). Call it every step."""
+        (the caller gives it up: ``follower.skip_current()``). Call it after every flown
+        step of ``dt_s``: only flown time counts (a vehicle paused out of AUTO is not late)."""
         if follower.finished:
             return False
         seq = follower.current_seq
-        tgt = follower.active_target
         if seq != self._seq:  # a new target: start its obstacle-free clock
             self._seq = seq
-            self._deadline_s = math.inf
-            self._reference = True
-            if tgt is not None and tgt.command == MAV_CMD_NAV_WAYPOINT and tgt.has_xy:
+            self._elapsed_s = 0.0
+            self._budget_s = math.inf
+            tgt = follower.active_target
+            if (tgt is not None and tgt.command == MAV_CMD_NAV_WAYPOINT and tgt.has_xy
+                    and not self.is_reference(tgt.x, tgt.y)):
                 s = follower.mover.state
-                self._reference = self.is_reference(tgt.x, tgt.y)
                 v = max(follower.cruise_mps, 1e-3)
                 free_s = math.hypot(tgt.x - s.x, tgt.y - s.y) / v + v / self.max_accel_mps2
-                self._deadline_s = follower.t_s + self.factor * free_s
-        return not self._reference and follower.t_s >= self._deadline_s
+                self._budget_s = self.factor * free_s
+            return False
+        self._elapsed_s += dt_s
+        return self._elapsed_s >= self._budget_s
