@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -24,6 +24,14 @@ from .world import World, polygon_edges
 
 #: Parallel ray/edge pairs are skipped below this |cross product| (metres, edge length scale).
 _EPS_PARALLEL = 1e-12
+
+
+@lru_cache(maxsize=8)
+def _next_ray(n: int) -> np.ndarray:
+    """Index of the ray after each ray (k + 1, wrapping): built once per ray count."""
+    nxt = np.roll(np.arange(n), -1)
+    nxt.flags.writeable = False
+    return nxt
 
 
 @dataclass(frozen=True)
@@ -96,7 +104,7 @@ class Scan:
         if not self.any_hit:
             return [], label
         p = self.points
-        nxt = np.roll(np.arange(n), -1)
+        nxt = _next_ray(n)
         gap = np.hypot(*(p[nxt] - p).T)  # NaN where either end missed
         link = h & h[nxt] & (gap <= self.jump_m)  # ray k continues into ray k+1
         breaks = np.flatnonzero(~link)  # the last ray of every run
