@@ -209,8 +209,8 @@ def floor(shots: int, out: dict) -> list[str]:
                 k = int(hit.sum())
                 lo, hi = wilson_interval(k, shots)
                 track = "flown" if tg.flown else "planned"
-                row[track] = {"rate": k / shots, "ci99": [lo, hi]}
-                cells.append((track, f"{100 * k / shots:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"))
+                row[track] = {"rate": k / shots, "hits": k, "ci99": [lo, hi]}
+                cells.append((track, pct(row[track])))
                 if not tg.flown:  # the plan: no waypoint (a turn) and no speed change ahead
                     turns = np.asarray(tg.t_s, dtype=float)  # every planned point is a turn
                     for w in (1.0, h):
