@@ -155,7 +155,7 @@ class EdgeSet:
         """Distance from (x, y) to every edge."""
         wx, wy = x - self.ax, y - self.ay
         ex, ey = self.ex, self.ey
-        u = np.clip((wx * ex + wy * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+        u = np.minimum(np.maximum((wx * ex + wy * ey) / (ex * ex + ey * ey), 0.0), 1.0)
         dx, dy = wx - u * ex, wy - u * ey
         return np.sqrt(dx * dx + dy * dy)
 

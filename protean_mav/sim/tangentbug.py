@@ -63,7 +63,7 @@ def _corridor_clear(pts: np.ndarray, pos: np.ndarray, dirs: np.ndarray, length_m
         return np.ones(len(dirs), dtype=bool)
     rel = pts - pos  # (M, 2)
     p = rel @ dirs.T  # (M, D) projections
-    s = np.clip(p, 0.0, length_m)
+    s = np.minimum(np.maximum(p, 0.0), length_m)  # np.clip, without its wrapper's cost
     d2 = (rel * rel).sum(axis=1)[:, None] - 2.0 * s * p + s * s
     return d2.min(axis=0) >= margin_m * margin_m
 
