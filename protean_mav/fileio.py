@@ -47,18 +47,21 @@ def output_mode(secret: bool) -> int:
     return base & ~current_umask()
 
 
-def write_atomic(path: str | os.PathLike, data: bytes | str, *, secret: bool = False) -> Path:
+def write_atomic(path: str | os.PathLike, data: bytes | str, *, secret: bool = False,
+                 durable: bool = True) -> Path:
     """Write ``data`` to ``path`` atomically; mode 0600 when ``secret`` (module docstring)."""
-    write_many_atomic({path: data}, secret=secret)
+    write_many_atomic({path: data}, secret=secret, durable=durable)
     return Path(path)
 
 
-def write_many_atomic(files: dict, *, secret: bool = False) -> list[Path]:
+def write_many_atomic(files: dict, *, secret: bool = False, durable: bool = True) -> list[Path]:
     """Write several files so that either all of them are replaced or none is.
 
     All contents are first written to temporary files beside their targets; only when every
     one of them is complete are they renamed into place. Any OSError before that point
     leaves every target as it was and is raised as an OutputError naming the file.
+    ``durable=False`` skips the fsync before the rename: for a cache, whose reader rejects
+    a file a crash left short (4-5 ms per file here, more on a busy disk).
     """
     mode = output_mode(secret)
     staged: list[tuple[str, Path]] = []
@@ -82,7 +85,8 @@ def write_many_atomic(files: dict, *, secret: bool = False) -> list[Path]:
                     os.fchmod(fh.fileno(), mode)
                     fh.write(data.encode("utf-8") if isinstance(data, str) else data)
                     fh.flush()
-                    os.fsync(fh.fileno())
+                    if durable:
+                        os.fsync(fh.fileno())
         except OSError as exc:
             raise OutputError(target, _reason(exc, target)) from None
         for tmp, target in staged:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -60,6 +61,11 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
         if fast is not None:
             return _write(times, fast, out)
 
+    # The long way imports numpy: one BLAS thread, unless the user says otherwise. Nothing
+    # here multiplies matrices, and OpenBLAS starting a thread per core was 50 ms of CPU and
+    # 0.15 s of wall of a first `replay --at` on a loaded 2-core machine (BENCHMARKS.md,
+    # endless section). Must precede numpy's import: this is the first on this path.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from ..planning.endless_laps import LapNotCached
     from ..planning.key import open_key
     from ..planning.timed_track import cached_replay
@@ -88,7 +94,8 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
         replay = planned_replay()
         pos = replay.positions(np.asarray(times))
     _write(times, pos, out)
-    if use_cache:  # the next ask of these times: from the step tables
+    if use_cache:  # the next ask of these times: from the step tables (the answer is out)
+        sys.stdout.flush()
         replay.keep_step_tables(key, times)
 
 

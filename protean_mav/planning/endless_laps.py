@@ -94,7 +94,9 @@ class LapTimetable:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         x, y = np.empty(t.shape), np.empty(t.shape)
         laps = np.maximum(0, np.floor(t / self.period_s)).astype(np.int64)
-        for L in np.unique(laps).tolist():
+        # sorted(set()), not np.unique: numpy 2's unique asks np.ma.is_masked, and importing
+        # numpy.ma was 30-80 ms of a first `replay --at` (BENCHMARKS.md, endless section)
+        for L in sorted(set(laps.tolist())):
             sel = laps == L
             lap = self.lap(int(L))
             tt = np.minimum(t[sel], lap.end_s)

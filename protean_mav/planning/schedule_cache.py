@@ -60,9 +60,20 @@ MAX_BYTES = 256 * 1024 * 1024
 SUFFIXES = (".npz", ".steps")
 
 
+def key_json(key: MissionKey) -> str:
+    """``key``'s JSON without its start, which names its entries: the last key's kept (a
+    replay names 5-6 entries of one key, 3-4 ms of json each on this machine)."""
+    if _last_key[0] is not key:
+        _last_key[:] = [key, key.with_start(None).to_json()]
+    return _last_key[1]
+
+
+_last_key: list = [None, ""]
+
+
 def entry_name(key: MissionKey, what: str) -> str:
     """The entry's file name for ``what`` ("mission", "lap 17", ...) of ``key``."""
-    return entry_stem(key.with_start(None).to_json(), what) + ".npz"
+    return entry_stem(key_json(key), what) + ".npz"
 
 
 def track_arrays(track: PiecewiseTrack | Polyline) -> dict[str, np.ndarray]:
@@ -93,7 +104,9 @@ def store(key: MissionKey, what: str, arrays: dict[str, np.ndarray]) -> Path | N
 def _put(folder: Path, path: Path, data: bytes) -> Path | None:
     try:
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        out = write_atomic(path, data, secret=True)
+        # not durable: an entry a crash left short is not read (the zip's or the table's own
+        # size check), only written again
+        out = write_atomic(path, data, secret=True, durable=False)
         trim(folder)
         return out
     except (OSError, OutputError):  # a cache never fails the command
@@ -110,7 +123,7 @@ def store_step_table(key: MissionKey, what: str, track: PiecewiseTrack, frame: L
     folder = cache_dir()
     if folder is None:
         return
-    stem_json = key.with_start(None).to_json()
+    stem_json = key_json(key)
     stem, path = step_table.table_path(folder, stem_json, step_table.table_what(what))
     n = int(track.n_steps)
     if not path.exists():
@@ -138,8 +151,7 @@ def store_timetable_table(key: MissionKey, period_s: float, alt_m: float) -> Pat
     folder = cache_dir()
     if folder is None:
         return None
-    stem, path = step_table.table_path(folder, key.with_start(None).to_json(),
-                                       step_table.TIMETABLE)
+    stem, path = step_table.table_path(folder, key_json(key), step_table.TIMETABLE)
     if path.exists():
         return path
     return _put(folder, path, step_table.encode({"entry": stem, "period_s": float(period_s),
