@@ -27,10 +27,14 @@ from protean_mav.planning.replay import EndlessReplay
 LAPS = (0, 7, 172)
 
 
-def _replay(key_path, times, cache) -> str:
-    res = CliRunner().invoke(cli, ["replay", str(key_path), "--from", str(times[0]), "--to",
-                                   str(times[1]), "--step", str(times[2])],
-                             env={schedule_cache.ENV_DIR: str(cache)}, catch_exceptions=False)
+def _replay(key_path, times, cache, at: bool = False) -> str:
+    args = (["--at", repr(times[0])] if at else
+            ["--from", str(times[0]), "--to", str(times[1]), "--step", str(times[2])])
+    # OPENBLAS_NUM_THREADS: `replay` sets it for its own numpy import; restored after
+    res = CliRunner().invoke(cli, ["replay", str(key_path), *args],
+                             env={schedule_cache.ENV_DIR: str(cache), "OPENBLAS_NUM_THREADS":
+                                  os.environ.get("OPENBLAS_NUM_THREADS")},
+                             catch_exceptions=False)
     assert res.exit_code == 0, res.output
     return res.stdout
 
@@ -78,6 +82,21 @@ def test_the_tables_answer_with_the_replays_bytes(endless, monkeypatch):
                         f'"alt_m": {round(alt, 3)!r}') in line
                 answered += 1
     assert asked >= 40 and answered >= 0.9 * asked
+
+
+def test_a_first_ask_of_each_lap_answers_with_the_uncached_bytes(endless, tmp_path):
+    """`replay --at` of laps 0, 7 and 172 on a machine with nothing cached (lap 0 plans with
+    no timetable cached, laps 7 and 172 with it), then again from the tables it left: each
+    answer the very bytes of the replay with the cache off."""
+    key_path, _, _, period = endless
+    cache = tmp_path / "cache"
+    times = [L * period + f for L, f in zip(LAPS, (61.3, 0.7 * period, period - 0.05))]
+    off = [_replay(key_path, (t, t, 1.0), "off", at=True) for t in times]
+    assert [_replay(key_path, (t, t, 1.0), cache, at=True) for t in times] == off
+    assert len({p.name for p in cache.iterdir() if p.suffix == ".steps"}) == 1 + 2 * len(LAPS)
+    tables = step_table.KeyTables.open(key_path)
+    assert tables is not None and tables.positions(times) is not None  # (all settled here)
+    assert [_replay(key_path, (t, t, 1.0), cache, at=True) for t in times] == off
 
 
 def test_interpolated_lonlat_is_pyprojs_to_a_tenth_of_eps(endless, monkeypatch):
