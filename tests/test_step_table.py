@@ -18,7 +18,7 @@ from conftest import KEYED_SECRET
 from protean_mav.cli import cli
 from protean_mav.mission.bundled import resolve
 from protean_mav.mission.geojson import load_mission, mission_document
-from protean_mav.planning import schedule_cache, step_table
+from protean_mav.planning import cache_names, schedule_cache, step_table
 from protean_mav.planning.cache_names import lap_entry
 from protean_mav.planning.key import MissionKey, save_key
 from protean_mav.planning.plan_mission import plan_new_mission
@@ -196,3 +196,17 @@ def test_a_bounded_missions_chunks_are_written_as_times_are_asked(tmp_path, monk
     end = (n * 0.02 - 0.05, n * 0.02 + 3.0, 0.5)  # the last step, and after the end
     assert _replay(key_path, end, cache) == _replay(key_path, end, "off")
     assert _replay(key_path, end, cache) == _replay(key_path, end, "off")
+
+
+def test_entry_names_follow_the_key_asked(endless):
+    """schedule_cache keeps the last key's JSON: asking for two keys in turn names each
+    one's own entries, as the key's JSON itself does."""
+    key_path, _, replay, _ = endless
+    a = replay.key
+    b = a.with_start("2026-12-17T10:00:00Z")  # the same entries: the start is left out
+    c = MissionKey(None, None, source="keyed", keyed_secret=bytes(32))
+    for key in (a, c, b, c, a):
+        assert schedule_cache.entry_name(key, "mission") == cache_names.entry_stem(
+            key.with_start(None).to_json(), "mission") + ".npz"
+    assert schedule_cache.entry_name(a, "x") == schedule_cache.entry_name(b, "x")
+    assert schedule_cache.entry_name(a, "x") != schedule_cache.entry_name(c, "x")

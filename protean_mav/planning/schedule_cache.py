@@ -62,13 +62,16 @@ SUFFIXES = (".npz", ".steps")
 
 def key_json(key: MissionKey) -> str:
     """``key``'s JSON without its start, which names its entries: the last key's kept (a
-    replay names 5-6 entries of one key, 3-4 ms of json each on this machine)."""
-    if _last_key[0] is not key:
-        _last_key[:] = [key, key.with_start(None).to_json()]
-    return _last_key[1]
+    replay names 5-6 entries of one key, 3-4 ms of json each on this machine). One tuple,
+    read once: a thread naming another key's entry meanwhile cannot pair the two."""
+    global _last_key
+    last = _last_key
+    if last[0] is not key:
+        last = _last_key = (key, key.with_start(None).to_json())
+    return last[1]
 
 
-_last_key: list = [None, ""]
+_last_key: tuple[MissionKey | None, str] = (None, "")
 
 
 def entry_name(key: MissionKey, what: str) -> str:
