@@ -4,9 +4,11 @@ time up to 24 h in < 0.5 s; a lap's schedule from the key and the lap number, or
 Plans the bundled campus patrol with `plan --endless` (a fresh key), then for T = 1 min,
 1 h and 23.9 h runs, in fresh interpreters:
 
-- the first ask of T's lap on this machine (``first``): the schedule cache
-  (protean_mav.planning.schedule_cache, a private folder of this run) does not hold the lap,
-  so the command plans it from the key and the lap number, and keeps it;
+- the first ask of T's lap on this machine (``first``, RUNS times, each with its own empty
+  cache folder but the last, which fills the run's): the schedule cache
+  (protean_mav.planning.schedule_cache) does not hold the lap, so the command plans it from
+  the key and the lap number, answers, then keeps it (its step tables are written after the
+  answer: both the time to the answer on stdout and the time to exit are reported);
 - ``RUNS`` asks after it (``cached``): the lap read from the cache, the planner and the
   solver not imported;
 - ``RUNS`` asks with the cache off (``PROTEAN_MAV_CACHE_DIR=off``): every ask plans;
@@ -14,7 +16,9 @@ Plans the bundled campus patrol with `plan --endless` (a fresh key), then for T 
   ``protean_mav.planning.replay``, the time from reading the key to the position
   (``Replay.from_key_file(...).position_at``): what "cold" costs beyond the imports.
 
-Then one `python -X importtime` run of a cached ask: its largest imports. With
+Then the floor (``FLOOR``: the interpreter, click, numpy and pyproj, the long path's
+imports, each in fresh interpreters) and one `python -X importtime` run of a cached ask and
+of a first ask: their largest imports. With
 ``--baseline REV`` (e.g. ``main``) the first and cached asks of that revision too, unpacked
 with ``git archive`` in the same run, each in its own cache folder (another source digest).
 A cached ask of this tree reads the lap's step table (planning.step_table): pure Python.
