@@ -60,8 +60,9 @@ def write_many_atomic(files: dict, *, secret: bool = False, durable: bool = True
     All contents are first written to temporary files beside their targets; only when every
     one of them is complete are they renamed into place. Any OSError before that point
     leaves every target as it was and is raised as an OutputError naming the file.
-    ``durable=False`` skips the fsync before the rename: for a cache, whose reader rejects
-    a file a crash left short (4-5 ms per file here, more on a busy disk).
+    ``durable=False`` skips the fsync before the rename (4-5 ms a file here, more on a busy
+    disk): only for a cache file whose reader detects any damage a crash may leave (the
+    schedule cache's checksummed zips), never for an output.
     """
     mode = output_mode(secret)
     staged: list[tuple[str, Path]] = []

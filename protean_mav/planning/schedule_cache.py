@@ -101,15 +101,16 @@ def store(key: MissionKey, what: str, arrays: dict[str, np.ndarray]) -> Path | N
     buf = io.BytesIO()
     named: dict[str, Any] = {"entry": np.frombuffer(name.encode(), dtype=np.uint8), **arrays}
     np.savez(buf, **named)
-    return _put(folder, folder / name, buf.getvalue())
+    # not durable (no fsync): whatever a crash leaves of a zip fails its CRC-32 or its
+    # directory on reading, and is written again. Step tables stay durable: they carry no
+    # checksum, and a file of the right length whose pages were never written reads as zeros
+    return _put(folder, folder / name, buf.getvalue(), durable=False)
 
 
-def _put(folder: Path, path: Path, data: bytes) -> Path | None:
+def _put(folder: Path, path: Path, data: bytes, *, durable: bool = True) -> Path | None:
     try:
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        # not durable: an entry a crash left short is not read (the zip's or the table's own
-        # size check), only written again
-        out = write_atomic(path, data, secret=True, durable=False)
+        out = write_atomic(path, data, secret=True, durable=durable)
         trim(folder)
         return out
     except (OSError, OutputError):  # a cache never fails the command
