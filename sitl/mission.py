@@ -142,6 +142,7 @@ class MissionService:
         self.follower: MissionFollower | None = None  # the mission flown in AUTO
         self._late: LateWaypointRule | None = None  # --world: Sec. 4's time rule
         self._speed_held = False
+        self._unknown_world = True
         self.reached: list[ReachedEvent] = []
 
     # -- storage and protocol -------------------------------------------------------------
@@ -263,12 +264,12 @@ class MissionService:
 
     def _keep_stoppable(self, f: MissionFollower, nav, dt_s: float) -> None:
         """With an obstacle-avoiding navigator (--world), no faster than the vehicle can stop
-        within its sensor's range (TangentBug's ``safe_speed_mps``): faster, it drives into
-        an unknown obstacle before it can brake, as ArduPilot's proximity avoidance limits the
+        within its sensor's range (TangentBug's ``safe_speed_mps``) while the world holds an
+        obstacle the plan does not know: faster, it drives into one before it can brake, as ArduPilot's proximity avoidance limits the
         speed by the distance it can stop in (libraries/AC_Avoidance/AC_Avoid.cpp,
         ``get_max_speed``). Said once per mission."""
         safe = getattr(nav, "safe_speed_mps", None)
-        if safe is None:
+        if safe is None or not self._unknown_world:
             return
         v = safe(dt_s)
         if f.cruise_mps > v:
@@ -290,8 +291,13 @@ class MissionService:
             self._targets(), self.state.body, acceptance_radius_m=acceptance_radius_m(p, kind),
             cruise_speed_mps=cruise_mps(p, kind), navigator=self.setup.config.navigator,
             on_reached=self._on_follower_reached, start_seq=start_seq, t_s=self.state.sim_t)
+        nav = self.setup.config.navigator
+        world = getattr(getattr(nav, "sensor", None), "world", None)
+        # both --world rules are for obstacles the plan does not know: among known ones only
+        # (kept off by the planner) the vehicle flies its mission as planned
+        self._unknown_world = world is None or bool(world.unknown)
         ref = self.setup.config.reference_xy
-        self._late = None if ref is None else LateWaypointRule(
+        self._late = None if ref is None or not self._unknown_world else LateWaypointRule(
             ref, max_accel_mps2=self.state.body.limits.max_accel_mps2)
         self._speed_held = False
         self.state.mission_state = MissionState.NOT_STARTED  # until armed in AUTO

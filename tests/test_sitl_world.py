@@ -188,5 +188,7 @@ def test_world_fast_mission_never_enters_and_late_waypoint_is_given_up(tmp_path)
     x5, y5 = frame.to_enu(items[5].y / 1e7, items[5].x / 1e7)
     d = float(np.hypot(x5 - here[0], y5 - here[1]))
     assert 4.0 < d < 6.0
-    budget = 2.0 * (d / safe + safe / v.state.body.limits.max_accel_mps2)
-    assert ev[5].t_s - t4 == pytest.approx(budget, abs=0.25)  # 10 Hz track: <= 0.1 m off
+    lim = v.state.body.limits
+    budget = 2.0 * (d / safe + safe / lim.max_accel_mps2)  # plus 2x the turn to face it
+    turn_s = 2.0 * np.radians(30.0) / np.radians(lim.max_yaw_rate_dps)  # the zig-zag: < 30 deg
+    assert budget - 0.25 <= ev[5].t_s - t4 <= budget + turn_s + 0.25  # 10 Hz track

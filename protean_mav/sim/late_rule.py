@@ -6,7 +6,8 @@ higher than the time to reach it in an environment without obstacles)".
 navigator (protean-sitl ``--world``): when a waypoint becomes the target, its obstacle-free
 time is its straight-line distance from where the vehicle is then, at the cruise speed, plus
 the time to reach that speed from rest (``cruise / max_accel``, as ``sim.offline`` counts
-it); a waypoint still not reached after ``factor`` times that is given up. Reference
+it), plus, for a rover, the time to turn to face it at its yaw-rate limit; a waypoint still
+not reached after ``factor`` times that (counted in flown steps) is given up. Reference
 waypoints (the route's vertices and its danger-zone crossings, given as ``reference_xy``)
 are never given up by this rule: the paper keeps them (the navigator may still call one
 unreachable).
@@ -70,7 +71,12 @@ class LateWaypointRule:
                     and not self.is_reference(tgt.x, tgt.y)):
                 s = follower.mover.state
                 v = max(follower.cruise_mps, 1e-3)
-                free_s = math.hypot(tgt.x - s.x, tgt.y - s.y) / v + v / self.max_accel_mps2
+                dx, dy = tgt.x - s.x, tgt.y - s.y
+                free_s = math.hypot(dx, dy) / v + v / self.max_accel_mps2
+                lim = follower.mover.limits
+                if not follower.mover.is_copter:  # a rover first turns to face it
+                    err = (math.atan2(dy, dx) - s.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+                    free_s += abs(err) / math.radians(lim.max_yaw_rate_dps)
                 self._budget_s = self.factor * free_s
             return False
         self._elapsed_s += dt_s
