@@ -18,7 +18,16 @@ As in ArduPilot:
   replaced (or, with option NO_CLEAR, patched from ``start``) exactly as a
   mission-protocol upload replaces it (current item reset to 0, AUTO restarted). A refused
   file is NAK FailErrno with EINVAL and leaves the stored mission untouched;
-* one upload at a time.
+* one upload at a time;
+* requests wait in a queue of ``QUEUE_DEPTH`` (5) for one worker, as in ``GCS_FTP.h``
+  (``ObjectBuffer<Transaction> requests{AP_MAVLINK_FTP_MAX_SESSIONS}``, 5):
+  ``GCS_FTP::handle_file_transfer_protocol`` pushes each request and *drops* it when the
+  queue is full ("if the push fails we drop the message ... treating it like lost data"),
+  with no NAK. The worker (``GCS_FTP::worker``) pops them in order; with the queue empty it
+  sleeps 2 ms (``hal.scheduler->delay(2)``) before it looks again, so requests that arrive
+  together queue up; a BurstReadFile holds the worker until the burst ends
+  (``handle_request`` loops over the whole burst), so requests that arrive meanwhile wait
+  behind it, and the sixth is dropped.
 
 Where we differ: ArduPilot's ``finish_upload`` applies any uploaded file to the *mission*,
 whatever its name, so a write to fence.dat would overwrite the mission; here writes to
@@ -31,6 +40,7 @@ from __future__ import annotations
 
 import errno
 import struct
+from collections import deque
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -49,6 +59,8 @@ from .outbox import SEVERITY_INFO, ForMe, Now, Send, say
 
 STAT_SIZE = 1024 * 1024  # what AP_Filesystem_Mission::stat reports for every file
 FRAME_BYTES = 12 + P.PAYLOAD_LEN  # a MAVLink 2 FILE_TRANSFER_PROTOCOL frame, unsigned
+QUEUE_DEPTH = 5  # GCS_FTP.h: ObjectBuffer<Transaction> requests{AP_MAVLINK_FTP_MAX_SESSIONS}
+WORKER_SLEEP_S = 0.002  # GCS_FTP::worker: delay(2) while the queue is empty
 
 
 class _Upload:
@@ -150,7 +162,9 @@ class FtpService:
         interval = 3.0 * FRAME_BYTES * 10.0 / baud if baud else 0.0
         self.server = FtpServer(MissionFiles(mission, send), burst_interval_s=interval) \
             if enabled else None
-        self.counters = {"ftp_naks": 0}
+        self.counters = {"ftp_naks": 0, "ftp_queue_drops": 0}
+        self._queue: deque[tuple[tuple, bytes]] = deque()  # (peer, payload) for the worker
+        self._wake_at: float | None = None  # when the idle worker looks at the queue again
 
     def handlers(self) -> dict[str, Callable[[Any], None]]:
         return {"FILE_TRANSFER_PROTOCOL": self._h_file_transfer_protocol}
@@ -161,15 +175,35 @@ class FtpService:
         if self.server is None:
             self._unknown_command(msg)
             return
-        peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        self._reply(self.server.feed(bytes(msg.payload), peer, self._now()))
+        if len(self._queue) >= QUEUE_DEPTH:
+            self.counters["ftp_queue_drops"] += 1  # ArduPilot drops it: no answer at all
+            return
+        self._queue.append(((msg.get_srcSystem(), msg.get_srcComponent()), bytes(msg.payload)))
+        if self._wake_at is None and not self.server.busy:
+            self._wake_at = self._now() + WORKER_SLEEP_S
 
     def poll(self, now: float) -> None:
-        if self.server is not None and self.server.busy:
-            self._reply(self.server.poll(now))
+        """The worker: the burst it is sending, then the queued requests in order."""
+        server = self.server
+        if server is None:
+            return
+        if server.busy:
+            self._reply(server.poll(now))
+            if server.busy:
+                return
+            self._wake_at = now if self._queue else None  # burst over: on to the queue
+        if self._wake_at is None or now < self._wake_at:
+            return
+        while self._queue and not server.busy:
+            peer, raw = self._queue.popleft()
+            self._reply(server.feed(raw, peer, now))
+        self._wake_at = None  # queue empty, or a burst holds the worker (its end wakes it)
 
     def next_due(self) -> float | None:
-        return self.server.next_due() if self.server is not None else None
+        if self.server is None:
+            return None
+        due = [t for t in (self.server.next_due(), self._wake_at) if t is not None]
+        return min(due) if due else None
 
     def _reply(self, replies) -> None:
         for (sysid, compid), raw in replies:

@@ -178,11 +178,27 @@ def test_read_empty_file():
     assert c.error is None and c.result == b""
 
 
-def test_read_lost_open_answer_is_asked_again():
+def test_read_lost_open_answer_the_burst_behind_it_says_the_file_opened():
+    """BurstReadFile goes right behind OpenFileRO; when the open's answer is lost, the
+    burst's data tells the file opened: nothing is asked again."""
     data = _file(3000)
-    c, _ = _read(MemFs({"f": data}), path="f",
+    c, w = _read(MemFs({"f": data}), path="f",
                  fault=_drop("down", lambda p: p.req_opcode == P.OP_OPEN_FILE_RO))
-    assert c.result == data and c.retransmissions >= 1
+    assert c.result == data and c.retransmissions == 0
+    assert [p.opcode for d, p in w.log if d == "up"] == [
+        P.OP_OPEN_FILE_RO, P.OP_BURST_READ_FILE, P.OP_TERMINATE_SESSION]
+
+
+def test_probe_sends_its_close_behind_the_open_and_ends_at_the_open_answer():
+    c = FtpClient()
+    w = Wire(c, FtpServer(MemFs({"f": b"abc"})))
+    w.run(c.probe("f", 0.0))
+    assert c.error is None and c.result == 3
+    assert [p.opcode for d, p in w.log if d == "up"] == [
+        P.OP_OPEN_FILE_RO, P.OP_TERMINATE_SESSION]
+    assert w.now == pytest.approx(0.04)  # one round trip
+    w.run(c.probe("nope", w.now))
+    assert c.error.nak == P.ERR_FILE_NOT_FOUND
 
 
 def test_read_lost_open_request():
@@ -329,7 +345,7 @@ def test_a_session_an_earlier_run_left_open_is_reset_on_demand():
     w = Wire(c, s)
     w.run(c.read("f", 0.0))
     assert c.error is None and c.result == data and w.now < 1.0
-    ops = [p.opcode for d, p in w.log if d == "up"]
+    ops = [p.opcode for d, p in w.log if d == "up" and p.opcode != P.OP_BURST_READ_FILE]
     assert ops[:3] == [P.OP_OPEN_FILE_RO, P.OP_RESET_SESSIONS, P.OP_OPEN_FILE_RO]
     w.run(c.read("f", w.now))  # the next operation: no reset
     assert [p.opcode for d, p in w.log if d == "up"].count(P.OP_RESET_SESSIONS) == 1

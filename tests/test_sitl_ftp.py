@@ -24,7 +24,7 @@ from protean_mav.sitl import SitlConfig, Vehicle
 
 
 def _vehicle(**kw):
-    return Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10, **kw))
+    return Vehicle(SitlConfig(**{"connect": "udpin:127.0.0.1:0", "speedup": 10, **kw}))
 
 
 def _ftp(v):
@@ -229,3 +229,43 @@ def test_a_file_larger_than_the_vehicle_holds_is_no_space():
         finally:
             link.close()
         assert v.mission.plans[0] == []
+
+
+def test_the_vehicle_queues_five_requests_and_our_upload_fits_the_queue():
+    """ArduPilot's GCS_FTP queues 5 requests and drops the rest unanswered; eight that
+    arrive together (one datagram) get five answers. Our upload and read-back over a fast
+    loopback link, where nothing else spaces the requests, lose none to the queue (so
+    need no re-send: a re-send there would be the round-trip timer's, e.g. the close's
+    verdict taking longer than a loaded machine's 50 ms), and on a slow link with latency
+    more than 5 writes are in flight, spaced by the answers, and none is lost either."""
+    items = zigzag_mission(300, copter=False)  # 48 WriteFile blocks
+    with _vehicle(latency_ms=20, baud=115200, speedup=1) as radio:
+        link, _veh, ftp = _ftp(radio)
+        try:
+            write_mission(ftp, items)
+        finally:
+            link.close()
+        assert ftp.client.most_in_flight > 5
+        assert radio.ftp.counters["ftp_queue_drops"] == 0
+        assert [it.key() for it in radio.mission.plans[0]] == [it.key() for it in items]
+    with _vehicle() as v:
+        m = gcs(v.port)
+        wait_heartbeat(m)
+        frames = b"".join(
+            m.mav.file_transfer_protocol_encode(0, 1, 1, list(P.request(
+                100 + 2 * i, 7, P.OP_NONE).pack())).pack(m.mav) for i in range(8))
+        m.write(frames)
+        answered = set()
+        while (msg := recv(m, "FILE_TRANSFER_PROTOCOL", 1.0)) is not None:
+            answered.add(P.Payload.unpack(msg.payload).seq - 1)
+        assert answered == {100 + 2 * i for i in range(5)}  # the first five, in order
+        assert v.ftp.counters["ftp_queue_drops"] == 3
+        m.close()
+        link, _veh, ftp = _ftp(v)
+        try:
+            write_mission(ftp, items)
+            back = read_plan(ftp, 0)
+        finally:
+            link.close()
+        assert [it.key() for it in back] == [it.key() for it in items]
+        assert v.ftp.counters["ftp_queue_drops"] == 3  # none of ours

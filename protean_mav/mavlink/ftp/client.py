@@ -20,12 +20,23 @@ and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
   (``retries`` timeouts in a row with no answer to any request in flight) ends the
   operation with an error, as does a NAK. With several writes in flight, one whose answers
   keep getting lost while the others are answered is not a silence: the vehicle is there;
-* reads: OpenFileRO, then BurstReadFile; data is placed by offset, so duplicates and
-  late packets of an earlier burst do no harm; gaps left by loss are filled with
-  ReadFile; the end of file is a short packet, or NAK EndOfFile to a ReadFile (the size
-  in OpenFileRO's answer is ignored: ArduPilot reports 1 MiB for its mission files);
-* writes: CreateFile, WriteFile blocks of 239 bytes with up to ``window`` in flight, then
-  TerminateSession, whose answer is the verdict (ArduPilot parses a mission there);
+* reads: OpenFileRO with BurstReadFile right behind it (ArduPilot serves its request
+  queue in order, so the burst finds the file open: one round trip less); data is placed
+  by offset, so duplicates and late packets of an earlier burst do no harm; gaps left by
+  loss are filled with ReadFile; the end of file is a short packet, or NAK EndOfFile to a
+  ReadFile (the size in OpenFileRO's answer is ignored: ArduPilot reports 1 MiB for its
+  mission files). Once every byte is here the read is done: its TerminateSession goes out
+  and its answer is not waited for (the next operation takes a new session); a probe
+  sends its TerminateSession right behind the OpenFileRO and ends at the open's answer;
+* writes: CreateFile, WriteFile blocks of 239 bytes, then TerminateSession, whose answer
+  is the verdict (ArduPilot parses a mission there). ArduPilot queues at most
+  ``QUEUE_DEPTH`` (5) FTP requests and drops the rest without a word
+  (``GCS_FTP::handle_file_transfer_protocol``), so up to 5 writes are in flight at any
+  time, and up to ``window`` only while no more than 5 were sent in the last
+  ``QUEUE_DRAIN_S`` (on a slow link the answers come back spaced by its air time, and so
+  do the writes they release: they never arrive together). The server answers in order:
+  an answer to a later write while an earlier one waits means the earlier one was dropped
+  or its answer lost; it is sent again at once, and from then on at most 5 are in flight;
 * a NAK Fail to a *repeated* open or create means the first one arrived and the file is
   open (ArduPilot re-executes a request when its one-deep reply cache moved on).
 
@@ -44,7 +55,9 @@ from . import protocol as P
 from .protocol import FtpError
 
 BURST_PACKETS = 2000  # most answers one BurstReadFile may get (ArduPilot's transfer_size)
-READ_WINDOW = 5  # ReadFile requests in flight filling gaps (ArduPilot queues 5 FTP requests)
+QUEUE_DEPTH = 5  # FTP requests ArduPilot queues (GCS_FTP.h: ObjectBuffer ... requests{5})
+QUEUE_DRAIN_S = 0.02  # more than QUEUE_DEPTH in flight only if no more were sent in this time
+READ_WINDOW = QUEUE_DEPTH  # ReadFile requests in flight filling gaps
 NO_SESSION_WAIT_S = 3.0  # after NAK NoSessionsAvailable (ArduPilot frees idle sessions at 3 s)
 _DOING = {"reset": "ResetSessions", "open": "opening", "create": "creating", "burst": "reading",
           "read": "reading", "write": "writing", "terminate": "closing", "truncate": "truncating"}
@@ -55,6 +68,7 @@ class _Pending:
     payload: P.Payload
     sent_at: float
     tries: int = 0  # re-sends so far
+    order: int = 0  # when it was (last) sent, counted in requests sent
 
 
 class FtpClient:
@@ -76,12 +90,15 @@ class FtpClient:
         self._may_reset = reset_first
         self._reset_pending = False
         self.retransmissions = 0
+        self.most_in_flight = 0  # the most writes in flight at once (last write)
         self.done = True
         self.result: bytes | None = None
         self.error: FtpError | None = None
         self._op: str | None = None
         self._pending: dict[int, _Pending] = {}  # seq -> request waiting for its answer
         self._silences = 0  # timeouts in a row with no answer from the vehicle
+        self._sent = 0  # requests sent so far (``_Pending.order``)
+        self._piped: _Pending | None = None  # sent right behind the open, not yet its turn
 
     # -- starting an operation -------------------------------------------------------------
     def read(self, path: str, now: float) -> list[bytes]:
@@ -104,6 +121,9 @@ class FtpClient:
         self._blocks = list(range(0, len(self._data), P.DATA_LEN)) or []
         self._acked: set[int] = set()
         self._next_block = 0
+        self._write_times: list[float] = []  # when writes went out (the last QUEUE_DEPTH)
+        self._capped = False  # a write was dropped: no more than QUEUE_DEPTH in flight
+        self.most_in_flight = 0
         return self._first(now)
 
     def probe(self, path: str, now: float) -> list[bytes]:
@@ -130,6 +150,7 @@ class FtpClient:
         self._op, self.path = op, path
         self.done, self.result, self.error = False, None, None
         self._pending.clear()
+        self._piped = None
         self._silences = 0  # timeouts in a row with no answer from the vehicle
         self.session = self._session_next
         self._session_next = (self._session_next + 1) & 0xFF
@@ -156,7 +177,11 @@ class FtpClient:
             return self._finish(None)
         path = P.path_data(self.path)
         if self._op in ("read", "probe"):
-            return self._request("open", P.OP_OPEN_FILE_RO, now, data=path)
+            out = self._request("open", P.OP_OPEN_FILE_RO, now, data=path)
+            if self._op == "read":
+                return out + self._pipe("burst", P.OP_BURST_READ_FILE, now,
+                                        size=self.burst_size)
+            return out + self._pipe("terminate", P.OP_TERMINATE_SESSION, now)
         if self._op == "write":
             op = P.OP_CREATE_FILE if self._create else P.OP_OPEN_FILE_WO
             return self._request("create", op, now, data=path)
@@ -195,21 +220,40 @@ class FtpClient:
 
     # -- sending ---------------------------------------------------------------------------
     def _request(self, step: str, opcode: int, now: float, *, data: bytes = b"",
-                 offset: int = 0, size: int | None = None) -> list[bytes]:
+                 offset: int = 0, size: int | None = None, keep: bool = False) -> list[bytes]:
         self._step = step
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFFFF
         sid = 0 if opcode == P.OP_RESET_SESSIONS else self.session
         req = P.request(seq, sid, opcode, offset=offset, data=data, size=size)
-        if step not in ("write", "read"):
+        if step not in ("write", "read") and not keep:
             self._pending.clear()
-        self._pending[seq] = _Pending(req, now)
+            self._piped = None
+        self._sent += 1
+        self._pending[seq] = _Pending(req, now, order=self._sent)
         if step == "burst":
             self._last_burst_packet = now
             # leave the burst's answer numbers behind, so that late packets of this burst
             # never pass for answers to a later request
             self._seq = (seq + BURST_PACKETS + 1) & 0xFFFF
         return [req.pack()]
+
+    def _pipe(self, step: str, opcode: int, now: float, **kw) -> list[bytes]:
+        """Send the next step's request right behind the current one (the server takes
+        them in order); the step stays where it is until the current one is answered."""
+        here = self._step
+        out = self._request(step, opcode, now, keep=True, **kw)
+        self._step = here
+        self._piped = next(p for p in self._pending.values() if p.order == self._sent)
+        return out
+
+    def _take_piped(self, now: float) -> None:
+        """The open was answered (or its burst came): the pipelined burst is the step now."""
+        self._pending = {k: v for k, v in self._pending.items() if v is self._piped}
+        self._piped = None
+        self._step = "burst"
+        self._burst_got = 0
+        self._last_burst_packet = now
 
     def _finish(self, result) -> list[bytes]:
         self.done, self.result = True, result
@@ -240,10 +284,7 @@ class FtpClient:
         rto = self.timer.rto_s
         for p in self._pending.values():
             if now >= p.sent_at + rto:
-                p.tries += 1
-                self.retransmissions += 1
-                p.sent_at = now
-                out.append(p.payload.pack())
+                out += self._resend(p, now)
         if out:
             # One timeout of a request in flight: a silence of the vehicle, unless something
             # else it had in flight was answered since the last one (``feed`` resets the
@@ -253,6 +294,16 @@ class FtpClient:
                 return self._silence()
             self.timer.backoff()  # two silences at the same timeout, then doubling
         return out
+
+    def _resend(self, p: _Pending, now: float) -> list[bytes]:
+        p.tries += 1
+        self.retransmissions += 1
+        p.sent_at = now
+        self._sent += 1
+        p.order = self._sent
+        if p.payload.opcode == P.OP_WRITE_FILE:
+            self._write_times.append(now)
+        return [p.payload.pack()]
 
     def _silence(self) -> list[bytes]:
         if self._op == "read" and self._step == "terminate":
@@ -273,6 +324,22 @@ class FtpClient:
             return []  # not a payload we can read: as if lost
         if r.opcode not in (P.OP_ACK, P.OP_NAK):
             return []
+        piped = self._piped
+        if (self._step == "open" and piped is not None and r.session == self.session
+                and r.req_opcode == piped.payload.opcode
+                and (r.seq - 1 - piped.payload.seq) & 0xFFFF < BURST_PACKETS):
+            # The request behind the open was answered before the open was: the open's
+            # answer was lost, or the open itself. Data (or the end of the file) means the
+            # file opened; anything else is forgotten, and asked again after the open.
+            if r.req_opcode == P.OP_BURST_READ_FILE and (
+                    r.opcode == P.OP_ACK or r.nak_code == P.ERR_EOF):
+                self._silences = 0
+                self.timer.new_step()
+                self._take_piped(now)
+            else:
+                self._pending.pop(piped.payload.seq, None)
+                self._piped = None
+                return []
         if self._step in ("burst", "read") and r.session == self.session and r.req_opcode in (
                 P.OP_BURST_READ_FILE, P.OP_READ_FILE):
             return self._read_answer(r, now)
@@ -323,8 +390,13 @@ class FtpClient:
                                   f"{self._nak_text(r)}", r.nak_code)
             if step == "open" and self._op == "probe":
                 self._size = int.from_bytes(r.data[:4], "little") if r.size >= 4 and not nak else 0
+                if self._piped is not None:
+                    return self._finish(self._size)  # its TerminateSession is on its way
                 return self._request("terminate", P.OP_TERMINATE_SESSION, now)
             if step == "open":
+                if self._piped is not None:
+                    self._take_piped(now)  # the burst is on its way already
+                    return []
                 return self._burst(now, 0)
             return self._send_writes(now)
         if step == "write":
@@ -333,7 +405,15 @@ class FtpClient:
                                   f"{p.payload.offset}: {self._nak_text(r)}", r.nak_code,
                                   self._errno(r))
             self._acked.add(p.payload.offset)
-            return self._send_writes(now)
+            # answered in order: a write sent before this one and still waiting was dropped
+            # (a full queue, loss) or its answer lost; again now, not after a timeout
+            # (only an answer to a first send tells its place in the order: Karn's rule)
+            out = []
+            for q in list(self._pending.values()) if p.tries == 0 else []:
+                if q.order < p.order and q.payload.opcode == P.OP_WRITE_FILE:
+                    self._capped = True
+                    out += self._resend(q, now)
+            return out + self._send_writes(now)
         if step == "terminate":
             if nak and self._op == "write":
                 return self._fail(f"the vehicle rejected {self.path} when it was closed: "
@@ -354,12 +434,26 @@ class FtpClient:
             return self._request("terminate", P.OP_TERMINATE_SESSION, now)
         out = []
         self._step = "write"
-        while len(self._pending) < self.window and self._next_block < len(self._blocks):
+        while self._next_block < len(self._blocks) and self._may_write(now):
             off = self._blocks[self._next_block]
             self._next_block += 1
+            self._write_times.append(now)
             out += self._request("write", P.OP_WRITE_FILE, now, offset=off,
                                  data=self._data[off:off + P.DATA_LEN])
+        self.most_in_flight = max(self.most_in_flight, len(self._pending))
         return out
+
+    def _may_write(self, now: float) -> bool:
+        """Room for one more write: fewer than QUEUE_DEPTH in flight, or fewer than
+        ``window`` while fewer than QUEUE_DEPTH went out in the last QUEUE_DRAIN_S (so no
+        more than QUEUE_DEPTH can reach the vehicle's queue at once)."""
+        n = len(self._pending)
+        if n < min(QUEUE_DEPTH, self.window):
+            return True
+        if self._capped or n >= self.window:
+            return False
+        del self._write_times[:-QUEUE_DEPTH]
+        return sum(1 for t in self._write_times if now - t < QUEUE_DRAIN_S) < QUEUE_DEPTH
 
     # -- reading ---------------------------------------------------------------------------
     def _contiguous(self) -> int:
@@ -475,8 +569,9 @@ class FtpClient:
     def _fill(self, now: float) -> list[bytes]:
         missing = self._missing()
         if not missing:
-            self._pending.clear()
-            return self._request("terminate", P.OP_TERMINATE_SESSION, now)
+            out = self._request("terminate", P.OP_TERMINATE_SESSION, now)
+            self._finish(self._assembled())  # the answer to the close is not waited for
+            return out
         asked = {p.payload.offset for p in self._pending.values()}
         out = []
         for off, size in missing:

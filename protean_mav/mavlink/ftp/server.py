@@ -20,6 +20,11 @@ SITL stands in for), which differs from the MAVLink guide in a few places:
   mission files parse an upload there) and the answer is NAK FailErrno with the errno;
 * a session idle for ``SESSION_KILL_S`` is closed.
 
+Requests are executed as they are fed. ArduPilot's request queue (5 deep, one worker,
+requests dropped when it is full, a burst holding the worker to its end) is the caller's:
+``sitl/ftp.py`` feeds this server from such a queue; fed directly, a new request from the
+burst's client ends the burst.
+
 ``feed(raw, peer, now)`` takes one payload (251 bytes) from ``peer`` and returns the
 replies ``[(peer, payload bytes), ...]`` to send now; ``poll(now)`` returns burst packets
 that are due. Nothing here can raise on hostile input.
