@@ -164,6 +164,8 @@ class FtpService:
             if enabled else None
         self.counters = {"ftp_naks": 0, "ftp_queue_drops": 0}
         self._queue: deque[tuple[tuple, bytes]] = deque()  # (peer, payload) for the worker
+        # None: every request served as it comes (no queue, no drops; the fuzz tests)
+        self.queue_depth: int | None = QUEUE_DEPTH
         self._wake_at: float | None = None  # when the idle worker looks at the queue again
 
     def handlers(self) -> dict[str, Callable[[Any], None]]:
@@ -175,7 +177,11 @@ class FtpService:
         if self.server is None:
             self._unknown_command(msg)
             return
-        if len(self._queue) >= QUEUE_DEPTH:
+        if self.queue_depth is None:
+            peer = (msg.get_srcSystem(), msg.get_srcComponent())
+            self._reply(self.server.feed(bytes(msg.payload), peer, self._now()))
+            return
+        if len(self._queue) >= self.queue_depth:
             self.counters["ftp_queue_drops"] += 1  # ArduPilot drops it: no answer at all
             return
         self._queue.append(((msg.get_srcSystem(), msg.get_srcComponent()), bytes(msg.payload)))

@@ -67,6 +67,9 @@ def test_fifty_thousand_random_ftp_payloads():
                                                      .pack()))  # a polite goodbye
     items = zigzag_mission(150, copter=False)
     with Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", speedup=10)) as v:
+        # the fuzz is the server's: every payload must reach it as it comes, not only the
+        # 5 that ArduPilot's request queue holds at once (that queue: test_sitl_ftp.py)
+        v.ftp.queue_depth = None
         m = gcs(v.port)
         wait_heartbeat(m)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

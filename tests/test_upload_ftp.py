@@ -159,10 +159,10 @@ def test_a_vehicle_silent_on_autopilot_version_still_gets_ftp_and_the_read_is_th
                         read_mission_first=True)
         try:
             be.connect(10)
-            requests = v.ftp.server.counters["requests"]
+            requests = be.ftp.client.requests_sent
             got = be.download(0)
             got_fence = be.download(1)
-            assert v.ftp.server.counters["requests"] == requests  # no FTP request more
+            assert be.ftp.client.requests_sent == requests  # no FTP request more
             be.upload(items[:5], 0)  # the prefetched copy is dropped by a write
             assert [b.key() for b in be.download(0)] == [i.key() for i in items[:5]]
         finally:

@@ -48,6 +48,7 @@ across files.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 from ..mission_protocol.timer import RoundTripTimer
@@ -72,11 +73,14 @@ class _Pending:
 
 
 class FtpClient:
-    def __init__(self, *, session: int = 0, seq: int = 0, window: int = 8, retries: int = 12,
+    def __init__(self, *, session: int | None = None, seq: int = 0, window: int = 8,
+                 retries: int = 12,
                  burst_size: int = P.DATA_LEN, min_timeout_s: float = 0.05,
                  max_timeout_s: float = 2.0, initial_timeout_s: float = 1.0,
                  reset_first: bool = True):
-        self._session_next = session & 0xFF
+        # a random first session id: a session an earlier run (process) left open, its
+        # close lost on the radio, is not this run's (ArduPilot frees it after 3 s idle)
+        self._session_next = (os.urandom(1)[0] if session is None else session) & 0xFF
         self._seq = seq & 0xFFFF
         self.window = max(1, window)
         self.retries = retries
@@ -99,6 +103,7 @@ class FtpClient:
         self._silences = 0  # timeouts in a row with no answer from the vehicle
         self._sent = 0  # requests sent so far (``_Pending.order``)
         self._piped: _Pending | None = None  # sent right behind the open, not yet its turn
+        self._unclosed: bytes | None = None  # a read's close whose answer was not waited for
 
     # -- starting an operation -------------------------------------------------------------
     def read(self, path: str, now: float) -> list[bytes]:
@@ -157,6 +162,9 @@ class FtpClient:
         self._step = ""
 
     def _first(self, now: float) -> list[bytes]:
+        if self._unclosed is not None:  # the last read's close once more, ahead of this
+            again, self._unclosed = [self._unclosed], None  # (its answer is not looked at)
+            return again + self._first(now)
         if self._reset_pending:
             self._reset_pending = False
             return self._request("reset", P.OP_RESET_SESSIONS, now)
@@ -200,6 +208,11 @@ class FtpClient:
             return len(self._data), len(self._data)
         n = len(self.result) if isinstance(self.result, bytes) else 0
         return n, n
+
+    @property
+    def requests_sent(self) -> int:
+        """Requests sent so far, re-sends included."""
+        return self._sent
 
     @property
     def head(self) -> bytes:
@@ -571,6 +584,7 @@ class FtpClient:
         if not missing:
             out = self._request("terminate", P.OP_TERMINATE_SESSION, now)
             self._finish(self._assembled())  # the answer to the close is not waited for
+            self._unclosed = out[0]
             return out
         asked = {p.payload.offset for p in self._pending.values()}
         out = []
