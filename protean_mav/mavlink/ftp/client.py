@@ -70,6 +70,7 @@ class _Pending:
     sent_at: float
     tries: int = 0  # re-sends so far
     order: int = 0  # when it was (last) sent, counted in requests sent
+    ahead: int = 0  # writes in flight before it when it was (last) sent
 
 
 class FtpClient:
@@ -101,6 +102,7 @@ class FtpClient:
         self._op: str | None = None
         self._pending: dict[int, _Pending] = {}  # seq -> request waiting for its answer
         self._silences = 0  # timeouts in a row with no answer from the vehicle
+        self._ack_gap_s = 0.0
         self._sent = 0  # requests sent so far (``_Pending.order``)
         self._piped: _Pending | None = None  # sent right behind the open, not yet its turn
         self._unclosed: bytes | None = None  # a read's close whose answer was not waited for
@@ -129,6 +131,8 @@ class FtpClient:
         self._write_times: list[float] = []  # when writes went out (the last QUEUE_DEPTH)
         self._capped = False  # a write was dropped: no more than QUEUE_DEPTH in flight
         self.most_in_flight = 0
+        self._ack_gap_s = 0.0  # time between answers to writes in flight (moving average)
+        self._last_ack: float | None = None
         return self._first(now)
 
     def probe(self, path: str, now: float) -> list[bytes]:
@@ -226,7 +230,14 @@ class FtpClient:
             return None
         if self._step == "burst":
             return self._last_burst_packet + self._burst_timeout()
-        return min(p.sent_at for p in self._pending.values()) + self.timer.rto_s
+        return min(self._due(p) for p in self._pending.values())
+
+    def _due(self, p: _Pending) -> float:
+        """When ``p`` is late: the round-trip timeout, plus, for a write, the time the
+        vehicle takes to answer the writes sent before it (it answers in order, one
+        every ``_ack_gap_s``), so a window's last write is not given up on the timeout of
+        its first one (each needless re-send costs the radio one more answer)."""
+        return p.sent_at + self.timer.rto_s + p.ahead * self._ack_gap_s
 
     def _burst_timeout(self) -> float:
         return max(self.timer.rto_s, 4.0 * self._burst_gap_s)
@@ -294,9 +305,8 @@ class FtpClient:
             # the stream stopped: ask again from the first missing byte
             return self._next_read(now, stalled=True)
         out = []
-        rto = self.timer.rto_s
         for p in self._pending.values():
-            if now >= p.sent_at + rto:
+            if now >= self._due(p):
                 out += self._resend(p, now)
         if out:
             # One timeout of a request in flight: a silence of the vehicle, unless something
@@ -316,6 +326,7 @@ class FtpClient:
         p.order = self._sent
         if p.payload.opcode == P.OP_WRITE_FILE:
             self._write_times.append(now)
+            p.ahead = sum(1 for q in self._pending.values() if q.order < p.order)
         return [p.payload.pack()]
 
     def _silence(self) -> list[bytes]:
@@ -418,6 +429,11 @@ class FtpClient:
                                   f"{p.payload.offset}: {self._nak_text(r)}", r.nak_code,
                                   self._errno(r))
             self._acked.add(p.payload.offset)
+            if self._last_ack is not None and len(self._pending) > 0:
+                gap = now - self._last_ack  # answers back to back: the vehicle's pace
+                self._ack_gap_s = gap if not self._ack_gap_s else (
+                    0.8 * self._ack_gap_s + 0.2 * gap)
+            self._last_ack = now
             # answered in order: a write sent before this one and still waiting was dropped
             # (a full queue, loss) or its answer lost; again now, not after a timeout
             # (only an answer to a first send tells its place in the order: Karn's rule)
@@ -451,8 +467,10 @@ class FtpClient:
             off = self._blocks[self._next_block]
             self._next_block += 1
             self._write_times.append(now)
+            ahead = len(self._pending)
             out += self._request("write", P.OP_WRITE_FILE, now, offset=off,
                                  data=self._data[off:off + P.DATA_LEN])
+            self._pending[(self._seq - 1) & 0xFFFF].ahead = ahead
         self.most_in_flight = max(self.most_in_flight, len(self._pending))
         return out
 
