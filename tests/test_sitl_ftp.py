@@ -33,6 +33,16 @@ def _ftp(v):
     return link, veh, FtpLink(link, veh, deadline=time.monotonic() + 60)
 
 
+def _round_trip(v, items):
+    """Write ``items`` to ``v`` by FTP and read the mission back: (FtpLink, items read)."""
+    link, _veh, ftp = _ftp(v)
+    try:
+        write_mission(ftp, items)
+        return ftp, read_plan(ftp, 0)
+    finally:
+        link.close()
+
+
 def _raw(m, payload: P.Payload, timeout_s=3.0) -> P.Payload:
     """One request from a raw pymavlink GCS, its answer."""
     m.mav.file_transfer_protocol_send(0, 1, 1, list(payload.pack()))
@@ -65,12 +75,7 @@ def test_ftp_write_leaves_the_vehicle_as_a_mission_protocol_upload_does():
         assert upload(m, zigzag_mission(30, copter=False)) == ML.MAV_MISSION_ACCEPTED
         by_ftp.mission.set_current(7)
         m.close()
-        link, _veh, ftp = _ftp(by_ftp)
-        try:
-            write_mission(ftp, items)
-            back = read_plan(ftp, 0)
-        finally:
-            link.close()
+        _ftp_link, back = _round_trip(by_ftp, items)
         a, b = by_protocol, by_ftp
         assert [it.key() for it in b.mission.plans[0]] == [it.key() for it in a.mission.plans[0]]
         assert [it.key() for it in back] == [it.key() for it in items]
@@ -261,11 +266,6 @@ def test_the_vehicle_queues_five_requests_and_our_upload_fits_the_queue():
         assert answered == {100 + 2 * i for i in range(5)}  # the first five, in order
         assert v.ftp.counters["ftp_queue_drops"] == 3
         m.close()
-        link, _veh, ftp = _ftp(v)
-        try:
-            write_mission(ftp, items)
-            back = read_plan(ftp, 0)
-        finally:
-            link.close()
+        _ftp_link, back = _round_trip(v, items)
         assert [it.key() for it in back] == [it.key() for it in items]
         assert v.ftp.counters["ftp_queue_drops"] == 3  # none of ours
