@@ -236,8 +236,10 @@ class FtpClient:
         """When ``p`` is late: the round-trip timeout, plus, for a write, the time the
         vehicle takes to answer the writes sent before it (it answers in order, one
         every ``_ack_gap_s``), so a window's last write is not given up on the timeout of
-        its first one (each needless re-send costs the radio one more answer)."""
-        return p.sent_at + self.timer.rto_s + p.ahead * self._ack_gap_s
+        its first one (each needless re-send costs the radio one more answer). At most
+        twice the timeout: on a lossy link the gaps are the losses', not the pace's."""
+        rto = self.timer.rto_s
+        return p.sent_at + rto + min(rto, p.ahead * self._ack_gap_s)
 
     def _burst_timeout(self) -> float:
         return max(self.timer.rto_s, 4.0 * self._burst_gap_s)
