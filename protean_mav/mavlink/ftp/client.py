@@ -230,7 +230,16 @@ class FtpClient:
             return None
         if self._step == "burst":
             return self._last_burst_packet + self._burst_timeout()
-        return min(self._due(p) for p in self._pending.values())
+        due = min(self._due(p) for p in self._pending.values())
+        wake = self._write_wake()
+        return due if wake is None else min(due, wake)
+
+    def _write_wake(self) -> float | None:
+        """When the next write beyond QUEUE_DEPTH may go (None: not waiting for that)."""
+        if (self._step != "write" or self._capped or self._next_block >= len(self._blocks)
+                or len(self._pending) >= self.window or len(self._write_times) < QUEUE_DEPTH):
+            return None
+        return self._write_times[-QUEUE_DEPTH] + QUEUE_DRAIN_S
 
     def _due(self, p: _Pending) -> float:
         """When ``p`` is late: the round-trip timeout, plus, for a write, the time the
@@ -318,6 +327,9 @@ class FtpClient:
             if self._silences > self.retries:
                 return self._silence()
             self.timer.backoff()  # two silences at the same timeout, then doubling
+        wake = self._write_wake()
+        if wake is not None and now >= wake:
+            out += self._send_writes(now)  # the last QUEUE_DEPTH writes left long enough ago
         return out
 
     def _resend(self, p: _Pending, now: float) -> list[bytes]:
@@ -486,7 +498,8 @@ class FtpClient:
         if self._capped or n >= self.window:
             return False
         del self._write_times[:-QUEUE_DEPTH]
-        return sum(1 for t in self._write_times if now - t < QUEUE_DRAIN_S) < QUEUE_DEPTH
+        # (the same sum as _write_wake's, so that at its time this is true)
+        return sum(1 for t in self._write_times if t + QUEUE_DRAIN_S > now) < QUEUE_DEPTH
 
     # -- reading ---------------------------------------------------------------------------
     def _contiguous(self) -> int:
