@@ -11,7 +11,8 @@ and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
 
 * every request has a new seq number; an answer must carry that seq + 1 and name the
   request's opcode (``req_opcode``), else it is stale and ignored;
-* each operation uses a fresh session id (ArduPilot keeps the client's id); when the
+* each operation uses a fresh session id, the first one random (ArduPilot keeps the
+  client's id, so a session an earlier run left open is not reused); when the
   client's first open or create is refused as busy at its first try (NAK Fail or
   NoSessionsAvailable: a session an earlier run left open), ResetSessions closes it and
   the step is asked again (one round trip on demand, not before every run);
