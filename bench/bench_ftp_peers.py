@@ -193,9 +193,13 @@ def bench_readback(trees: dict[str, Path], seeds: int, work: Path) -> dict:
                 proc = subprocess.run([sys.executable, str(probe),
                                        f"udpout:127.0.0.1:{v.port}"], env=env,
                                       capture_output=True, text=True, timeout=900)
-            if proc.returncode != 0:
-                raise SystemExit(f"read-back ({name}, loss {loss}, seed {seed}) failed: "
-                                 f"{proc.stderr.strip()[-500:]}")
+            if proc.returncode != 0:  # a failure is a result: counted, the run goes on
+                why = proc.stderr.strip().splitlines()[-1:] or ["?"]
+                out.setdefault(name, {}).setdefault(loss, []).append(
+                    {"s": None, "resent": 0, "failed": why[0]})
+                print(f"read-back {name}, loss {loss:.0%}, seed {seed}: FAILED {why[0]}",
+                      flush=True)
+                continue
             r = json.loads(proc.stdout)
             if r["items"] != READ_ITEMS:
                 raise SystemExit(f"read-back ({name}) returned {r['items']} items")
@@ -232,12 +236,20 @@ def render(args, up: dict, rb: dict, load0, load1, started: str) -> str:
               "| tree | loss | runs | best / median / worst s | re-sent (median) | "
               "median / loss-free median |", "|---|---|---|---|---|---|"]
     for name, by_loss in rb.items():
-        base = statistics.median(r["s"] for r in by_loss[0.0])
+        ok0 = [r["s"] for r in by_loss[0.0] if r["s"] is not None]
+        base = statistics.median(ok0) if ok0 else float("nan")
         for loss, runs in by_loss.items():
-            xs = [r["s"] for r in runs]
-            lines.append(f"| {name} | {loss:.0%} | {len(runs)} | {_fmt(xs)} | "
+            xs = [r["s"] for r in runs if r["s"] is not None]
+            failed = len(runs) - len(xs)
+            n = f"{len(runs)}" + (f" ({failed} failed)" if failed else "")
+            lines.append(f"| {name} | {loss:.0%} | {n} | {_fmt(xs) if xs else '-'} | "
                          f"{statistics.median(r['resent'] for r in runs):.0f} | "
-                         f"{statistics.median(xs) / base:.2f}x |")
+                         + (f"{statistics.median(xs) / base:.2f}x |" if xs else "- |"))
+    for name, by_loss in rb.items():
+        for loss, runs in by_loss.items():
+            for r in runs:
+                if r["s"] is None:
+                    lines.append(f"\n{name}, {loss:.0%}: failed: `{r['failed']}`")
     lines += ["", END]
     return "\n".join(lines)
 

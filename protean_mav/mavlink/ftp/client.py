@@ -522,7 +522,12 @@ class FtpClient:
                     self._end, r.offset + r.size)
         p = next(iter(self._pending.values()), None)
         if self._step != "burst" or p is None:
-            return []  # a late packet of a burst already given up: its data is kept
+            # a late packet of a burst already given up: its data is kept, and the vehicle
+            # is not silent (ArduPilot finishes a burst before it serves what is queued
+            # behind it, so the ReadFile asked meanwhile are answered after it)
+            if r.opcode == P.OP_ACK and r.size:
+                self._silences = 0
+            return []
         # a burst's answers count on from the request's seq + 1, one per packet
         if (r.seq - 1 - p.payload.seq) & 0xFFFF >= BURST_PACKETS:
             return []
