@@ -24,7 +24,7 @@ from protean_mav.formats.track_csv import read_sitl_track
 pytestmark = pytest.mark.xdist_group("web_serve")
 
 TELEMETRY_PERIOD_S = 0.1  # protean-sitl's default --telemetry-hz 10
-LOAD_JITTER_S = 0.25  # scheduling delay on a loaded 2-core machine (see below)
+LOAD_JITTER_S = 0.25  # the server's reader behind the test's observer, loaded (see below)
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +35,46 @@ def planned_pair(tmp_path_factory):
                     str(d / name))
         assert p.returncode == 0, p.stderr
     return d
+
+
+class VehicleStamps:
+    """A ground station of its own on one SITL's stream: the newest GLOBAL_POSITION_INT
+    ``time_boot_ms`` it has received (vehicle seconds), read without blocking."""
+
+    def __init__(self, url: str):
+        from pymavlink import mavutil
+
+        self.conn = mavutil.mavlink_connection(url, source_system=252)
+        self.conn.mav.heartbeat_send(6, 8, 0, 0, 0)  # udpin answers the peers it has heard
+        self.newest: float | None = None
+        self.stamps: dict[tuple[int, int], float] = {}  # (lat, lon) in 1e-7 deg -> stamp
+        end = time.monotonic() + 10.0
+        while self.newest is None and time.monotonic() < end:
+            m = self.conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.5)
+            if m is not None:
+                self._add(m)
+
+    def _add(self, m) -> None:
+        t = m.time_boot_ms / 1000.0
+        self.newest = max(self.newest or 0.0, t)
+        self.stamps.setdefault((m.lat, m.lon), t)
+
+    def newest_s(self) -> float | None:
+        while (m := self.conn.recv_match(type="GLOBAL_POSITION_INT", blocking=False)):
+            self._add(m)
+        return self.newest
+
+    def age_s(self, actual: dict, newest_s: float | None) -> float:
+        """Vehicle seconds between ``newest_s`` and the fix ``actual`` (/api/state's); inf
+        when this observer has not seen that fix."""
+        t = self.stamps.get((round(actual["lat"] * 1e7), round(actual["lon"] * 1e7)))
+        return float("inf") if t is None or newest_s is None else newest_s - t
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.conn.close()
 
 
 def markers(page) -> dict:
@@ -81,12 +121,28 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
                          Array.from(d[k]).every(v => Number.isFinite(v))); }""",
                     timeout=20000)
                 first = markers(page)
-                t_end = time.monotonic() + 3.0
-                while time.monotonic() < t_end:
-                    w0 = time.time()
-                    doc = srv.get("/api/state")
-                    samples.append(((w0, time.time()), doc))
-                    time.sleep(0.1)
+                with VehicleStamps(s1.url) as m1, VehicleStamps(s2.url) as m2:
+                    # The server, busy with the page it has just served, may be behind the
+                    # streams for a moment (1.06 s of the vehicle's time once, at load 5):
+                    # the samples begin once it has caught up (a server that never does
+                    # fails here), and then it must stay caught up.
+                    end = time.monotonic() + 15.0
+                    while True:
+                        before = (m1.newest_s(), m2.newest_s())
+                        vs = json.loads(srv.get("/api/state"))["vehicles"]
+                        if all(m.age_s(v["actual"], b) <= TELEMETRY_PERIOD_S + LOAD_JITTER_S
+                               for m, v, b in zip((m1, m2), vs, before, strict=True)):
+                            break
+                        assert time.monotonic() < end, ("the server never caught up", vs)
+                        time.sleep(0.1)
+                    t_end = time.monotonic() + 3.0
+                    while time.monotonic() < t_end:
+                        # each vehicle's newest stamp this observer of its stream has,
+                        # read just before the request went out
+                        before = (m1.newest_s(), m2.newest_s())
+                        doc = srv.get("/api/state")
+                        samples.append((before, doc))
+                        time.sleep(0.1)
                 later = markers(page)
                 page_html = page.content()
                 frames = list(P.websocket_frames)
@@ -103,11 +159,17 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
     for key in (alpha / "patrol.key", bravo / "patrol.key"):
         for secret in secrets_of(key):
             assert not any(secret in r for r in received), secret
-    # /api/state: the exact shape, and each fix is a sample of that SITL's own track,
-    # at most one telemetry period older than the freshest one seen.
-    states = [(w, json.loads(d)) for w, d in samples]  # w: (request sent, answer read)
+    # /api/state: the exact shape, and each fix is a sample of that SITL's own track, at
+    # most one telemetry period older than the newest fix of that vehicle an observer of
+    # its stream (VehicleStamps) held when the request went out: judged on the vehicle's
+    # own clock (the track's time_s is its time_boot_ms), not on the wall clock, which a
+    # SITL starved on a loaded 2-core machine fell behind by 0.7 s (the fixes it then sent
+    # were fresh, and older than the wall clock said). LOAD_JITTER_S: the server's reader
+    # thread may take that much longer than the observer to read the same datagram. A
+    # server that answered from a stale snapshot would be seconds behind.
+    states = [(b, json.loads(d)) for b, d in samples]  # b: the observer's stamps (s)
     assert len(states) >= 10
-    for _w, st in states:
+    for _b, st in states:
         assert set(st) == {"vehicles", "t_utc"}
         assert [v["sysid"] for v in st["vehicles"]] == [1, 2]
         for v in st["vehicles"]:
@@ -123,34 +185,22 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
     geod = Geod(ellps="WGS84")
     for s in (1, 2):
         tr = read_sitl_track(tracks[s])
-        lo, hi, misses = [], [], []
-        for (w0, w1), st in states:
+        ages, misses = [], []
+        for before, st in states:
             a = st["vehicles"][s - 1]["actual"]
             _, _, d = geod.inv(np.full(len(tr.t_s), a["lon"]), np.full(len(tr.t_s), a["lat"]),
                                tr.lon_deg, tr.lat_deg)
             k = int(np.argmin(d))
             misses.append(float(d[k]))
             assert abs(tr.alt_m[k] - a["alt_m"]) < 0.01
-            # wall clock minus the fix's simulated time, when the request left and when its
-            # answer was read: the server answered somewhere in between
-            lo.append(w0 - tr.t_s[k])
-            hi.append(w1 - tr.t_s[k])
+            assert before[s - 1] is not None, "the observer heard no fix of the vehicle"
+            ages.append(before[s - 1] - tr.t_s[k])  # vehicle seconds the fix is behind
         assert max(misses) < 0.05, misses  # the fix is a track sample (1e-7 deg rounding)
-        lo_a, hi_a = np.array(lo), np.array(hi)
-        # How much older a fix was than the freshest fix seen, bounded from above: its latest
-        # possible age minus the freshest's earliest. The bound exceeds the true spread by at
-        # most the two requests' round trips, so those are allowed, and one telemetry period,
-        # and LOAD_JITTER_S: two SITLs, the server and chromium on two cores fall behind the
-        # wall clock by that much now and then (0.27 s once here at load average 4.6). A
-        # server that answered from a stale snapshot would be seconds behind.
-        j = int(np.argmin(lo_a))
-        spread_s = hi_a - lo_a[j]
-        allowed_s = TELEMETRY_PERIOD_S + LOAD_JITTER_S + (hi_a - lo_a) + (hi_a[j] - lo_a[j])
+        ages_s = np.array(ages)
         print(f"system {s}: {len(states)} states, fix misses the track by <= "
-              f"{max(misses):.3f} m, staleness spread <= {spread_s.max():.3f} s, request "
-              f"round trips {np.median(hi_a - lo_a):.3f} s median")
-        assert np.all(spread_s <= allowed_s), (spread_s.round(3).tolist(),
-                                               allowed_s.round(3).tolist())
+              f"{max(misses):.3f} m, behind the observer's newest by <= {ages_s.max():.3f} s "
+              f"of the vehicle's time (median {np.median(ages_s):.3f} s)")
+        assert np.all(ages_s <= TELEMETRY_PERIOD_S + LOAD_JITTER_S), ages_s.round(3).tolist()
 
 
 @needs_chromium

@@ -153,8 +153,14 @@ class PatrolRun(KeeperRun):
             self.feed.feed(msg)
             self.last_rx = time.monotonic()
             return
+        # A copter's take-off (before the ring) is no leg to keep time on: read as seconds
+        # "behind" (the timetable's first waypoint is due while it climbs), it drove the law
+        # to its ceiling and wound the integral up (the speed after the take-off 2.5 %
+        # above the plan's, for good); keep-time leaves the take-off out by the waypoint
+        # index (KeeperRun._fix), which a ring's slot is not.
         if msg.get_type() == "MISSION_ITEM_REACHED" or (
-                msg.get_type() == "GLOBAL_POSITION_INT" and not self._law_due()):
+                msg.get_type() == "GLOBAL_POSITION_INT" and (
+                    not self._in_ring or not self._law_due())):
             self.feed.feed(msg)
             self.last_rx = time.monotonic()
             return
