@@ -21,6 +21,29 @@ def run_cli(*args, cwd=None, check=False, timeout=120) -> subprocess.CompletedPr
     return proc
 
 
+def run_cli_here(*args, check=False) -> subprocess.CompletedProcess:
+    """``run_cli`` without a new process: protean-mav's ``main(argv)`` in this one, its
+    output captured (click's CliRunner isolation: sys.stdout/stderr, bytes and text). For
+    checks of what a command says and writes (help texts, one-line errors), not of the
+    process (exit by signal, start-up imports, file modes under another umask): those
+    keep ``run_cli``. Saves the ~0.4 s start-up of a Python process (1 s under load)."""
+    from click.testing import CliRunner
+
+    from protean_mav.cli import main
+
+    argv = [str(a) for a in args]
+    with CliRunner().isolation(env={"MPLBACKEND": "Agg"}) as (out, err, _):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:  # a command that exits by itself
+            rc = exc.code if isinstance(exc.code, int) else 1
+        stdout, stderr = out.getvalue().decode(), err.getvalue().decode()
+    proc = subprocess.CompletedProcess(["protean-mav", *argv], rc, stdout, stderr)
+    if check and rc != 0:
+        raise AssertionError(f"protean-mav {' '.join(argv)} failed:\n{stderr}")
+    return proc
+
+
 def plan_json(mission, outdir, *extra) -> dict:
     proc = run_cli("plan", mission, "-o", outdir, "--json", *extra, check=True)
     return json.loads(proc.stdout)

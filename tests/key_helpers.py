@@ -132,3 +132,48 @@ def files_holding(roots, needle: str, since_ns: int) -> list[str]:
                 if needle.lower().encode() in data:
                     hits.append(str(p))
     return hits
+
+
+#: The scrypt work factor (log2 N) of the test-only passphrase keys of ``age_seal_fast``:
+#: rage calibrates its own to about a second of work on this machine (15 here, 2 s under
+#: the suite's load) for every seal and every open; 10 costs some 30 ms. The product's
+#: calibrated default is still sealed and opened by the tests that encrypt through
+#: protean-mav (key encrypt, keygen --passphrase, plan --passphrase, rewrap).
+FAST_WORK_FACTOR = 10
+
+
+def age_seal_fast(plaintext: bytes, passphrase: str,
+                  work_factor: int = FAST_WORK_FACTOR) -> bytes:
+    """An age v1 file under ``passphrase`` with a low scrypt work factor, for fixtures that
+    are opened many times (pyrage has no work-factor argument). Written to the age spec
+    (age-encryption.org/v1: the scrypt recipient stanza, the header HMAC, the STREAM
+    payload of one final chunk, so ``plaintext`` must be at most 64 KiB) with the
+    ``cryptography`` package; age 1.1.1 and pyrage open it (checked when it was written).
+    """
+    import base64
+    import hashlib
+    import hmac
+
+    from cryptography.hazmat.primitives import hashes
+    from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
+    from cryptography.hazmat.primitives.kdf.hkdf import HKDF
+
+    assert len(plaintext) <= 64 * 1024
+
+    def b64(data: bytes) -> bytes:
+        return base64.b64encode(data).rstrip(b"=")
+
+    def hkdf(ikm: bytes, salt: bytes, info: bytes) -> bytes:
+        return HKDF(hashes.SHA256(), 32, salt, info).derive(ikm)
+
+    file_key, salt, nonce = os.urandom(16), os.urandom(16), os.urandom(16)
+    wrap_key = hashlib.scrypt(passphrase.encode(), salt=b"age-encryption.org/v1/scrypt" + salt,
+                              n=2 ** work_factor, r=8, p=1, dklen=32,
+                              maxmem=256 * 2 ** work_factor * 8 + 2 ** 20)
+    body = b64(ChaCha20Poly1305(wrap_key).encrypt(b"\0" * 12, file_key, None))
+    header = (b"age-encryption.org/v1\n-> scrypt " + b64(salt) + b" %d\n" % work_factor
+              + body + b"\n---")
+    mac = hmac.new(hkdf(file_key, b"", b"header"), header, hashlib.sha256).digest()
+    payload = ChaCha20Poly1305(hkdf(file_key, nonce, b"payload")).encrypt(
+        b"\0" * 11 + b"\x01", plaintext, None)  # chunk 0, the last one
+    return header + b" " + b64(mac) + b"\n" + nonce + payload

@@ -7,7 +7,7 @@ import stat
 
 import numpy as np
 import pytest
-from cli_helpers import MISSIONS, paper_key, plan_json, run_cli, snapshot
+from cli_helpers import MISSIONS, paper_key, plan_json, run_cli, run_cli_here, snapshot
 
 from protean_mav.planning.replay import Replay
 
@@ -214,8 +214,8 @@ def test_bad_keys_fail_cleanly(tmp_path):
 def test_help_has_examples():
     from protean_mav.cli import COMMANDS
 
-    for cmd in COMMANDS:
-        proc = run_cli(cmd, "--help", check=True)
+    for cmd in COMMANDS:  # help texts: in this process (cli_helpers.run_cli_here)
+        proc = run_cli_here(cmd, "--help", check=True)
         assert "Examples:" in proc.stdout and "protean-mav " + cmd in proc.stdout
 
 

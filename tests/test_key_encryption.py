@@ -16,10 +16,11 @@ import time
 from pathlib import Path
 
 import pytest
-from cli_helpers import MISSIONS
+from cli_helpers import MISSIONS, run_cli_here
 from key_helpers import (
     AGE,
     PROTEAN,
+    age_seal_fast,
     cli_env,
     files_holding,
     listing,
@@ -208,12 +209,12 @@ def test_replay_from_an_encrypted_key_writes_no_plaintext(planned, tmp_path):
 
 @pytest.fixture(scope="module")
 def sealed_keys(planned, identities, tmp_path_factory):
-    """The planned key under a passphrase and to the age identity (via protean-mav)."""
+    """The planned key under a passphrase (at a low scrypt work factor: the tests below
+    open it some 15 times; protean-mav's own sealing is tested in section 2) and to the age
+    identity (via protean-mav)."""
     out, raw, _ = planned
     d = tmp_path_factory.mktemp("sealed")
-    pw = secret_file(d / "pw", PASSPHRASE)
-    run_cli("key", "encrypt", out / "patrol.key", "-o", d / "p.key", "--passphrase",
-            "--passphrase-file", pw, check=True)
+    secret_file(d / "p.key", "").write_bytes(age_seal_fast(raw, PASSPHRASE))
     run_cli("key", "share", out / "patrol.key", "-o", d / "r.key", "--to",
             identities["ed25519"][1], check=True)
     return d
@@ -342,7 +343,7 @@ KEY_READERS = ["plan", "replay", "metrics", "watch", "keep-time", "serve", "uplo
 
 @pytest.mark.parametrize("name", KEY_READERS)
 def test_every_key_reader_has_the_shared_options(name):
-    proc = run_cli(name, "--help")
+    proc = run_cli_here(name, "--help")  # a help text: in this process
     assert proc.returncode == 0, proc.stderr
     assert "--passphrase-file" in proc.stdout and "--identity" in proc.stdout
 

@@ -9,7 +9,7 @@ import time
 
 import pytest
 from conftest import yard_mission
-from key_helpers import files_holding, one_line_error, run_cli, secret_file
+from key_helpers import age_seal_fast, files_holding, one_line_error, run_cli, secret_file
 from upload_helpers import Sitl
 from web_helpers import Serve
 
@@ -27,6 +27,12 @@ def test_command_post_and_time_keeper_run_from_an_encrypted_key(tmp_path):
     run_cli("plan", src, "-o", out, "--passphrase", "--passphrase-file", pw, check=True)
     key = out / "patrol.key"
     assert key.read_bytes().startswith(b"age-encryption.org/v1\n-> scrypt ")
+    # the key plan sealed is opened five times below: the same key sealed again at a low
+    # scrypt work factor (about a second less each; opening plan's own seal is tested in
+    # tests/test_key_encryption.py)
+    from pyrage import passphrase
+
+    key.write_bytes(age_seal_fast(passphrase.decrypt(key.read_bytes(), PASSPHRASE), PASSPHRASE))
     _i, _f, (lon, lat, alt) = read_plan((out / "mission.plan").read_text())
     with Sitl("--home", f"{lat},{lon},{alt}") as sitl:
         up = run_cli("upload", out, "--connect", sitl.url, "--start", "--timeout", "30")

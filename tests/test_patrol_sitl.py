@@ -94,10 +94,11 @@ def flown(tmp_path_factory):
     (MAVSDK's MissionRawServer, a vehicle storing 10 items) run beside it."""
     out = tmp_path_factory.mktemp("patrol")
     other = tmp_path_factory.mktemp("other")
-    for d in (out, other):
-        proc = cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o", str(d),
-                   "--endless")
-        assert proc.returncode == 0, proc.stderr
+    plans = [background("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o",
+                        str(d), "--endless") for d in (out, other)]  # side by side
+    for p in plans:
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
     track, stats = out / "track.csv", out / "stats.json"
     small_stats = other / "small-stats.json"
     ap, small = MavsdkAutopilot(), Sitl("--capacity", "10", "--stats-file", str(small_stats))
@@ -105,8 +106,8 @@ def flown(tmp_path_factory):
                 "--stats-file", str(stats))
     try:
         bad = {"mavsdk": background("patrol", str(out), "--connect", ap.url, "--laps", "1"),
-               "small": background("patrol", str(out), "--connect", small.url, "--laps", "1")}
-        hours0 = cli("patrol", str(out), "--connect", sitl.url, "--hours", "0")
+               "small": background("patrol", str(out), "--connect", small.url, "--laps", "1"),
+               "hours0": background("patrol", str(out), "--connect", sitl.url, "--hours", "0")}
         first = cli("patrol", str(out), "--connect", sitl.url, "--laps", "1")
         again = cli("patrol", str(out), "--connect", sitl.url, "--resume", "--hours",
                     str(720 / 3600))  # on to 720 s of mission time, from where it is
@@ -126,7 +127,8 @@ def flown(tmp_path_factory):
         for p in bad.values():
             if p.poll() is None:
                 p.kill()
-    return {"out": out, "track": track, "first": first, "again": again, "hours0": hours0,
+    return {"out": out, "track": track, "first": first, "again": again,
+            "hours0": refused["hours0"],
             "wrong": (wrong, before, after), "mavsdk": (refused["mavsdk"], mavsdk_missions),
             "small": (refused["small"], small_writes)}
 

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli_here
 from upload_helpers import REPO, Sitl, run_cli
 from web_helpers import Serve, browser_page, needs_chromium, one_line_error, secrets_of
 
@@ -281,7 +282,7 @@ def test_serve_says_it_binds_loopback_and_answers_api_without_vehicles(planned_p
 
 
 def test_serve_help_has_examples():
-    proc = run_cli("serve", "--help")
+    proc = run_cli_here("serve", "--help")  # a help text: in this process
     assert proc.returncode == 0 and "Examples:" in proc.stdout and "/api/state" in proc.stdout
 
 
