@@ -25,7 +25,7 @@ from protean_mav.formats.track_csv import read_sitl_track
 pytestmark = pytest.mark.xdist_group("web_serve")
 
 TELEMETRY_PERIOD_S = 0.1  # protean-sitl's default --telemetry-hz 10
-LOAD_JITTER_S = 0.25  # the server's reader behind the test's observer, loaded (see below)
+LOAD_JITTER_S = 1.0  # the server's reader behind the test's observer, loaded (see below)
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +131,7 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
                     while True:
                         before = (m1.newest_s(), m2.newest_s())
                         vs = json.loads(srv.get("/api/state"))["vehicles"]
-                        if all(m.age_s(v["actual"], b) <= TELEMETRY_PERIOD_S + LOAD_JITTER_S
+                        if all(m.age_s(v["actual"], b) <= 2 * TELEMETRY_PERIOD_S
                                for m, v, b in zip((m1, m2), vs, before, strict=True)):
                             break
                         assert time.monotonic() < end, ("the server never caught up", vs)
@@ -162,12 +162,14 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
             assert not any(secret in r for r in received), secret
     # /api/state: the exact shape, and each fix is a sample of that SITL's own track, at
     # most one telemetry period older than the newest fix of that vehicle an observer of
-    # its stream (VehicleStamps) held when the request went out: judged on the vehicle's
-    # own clock (the track's time_s is its time_boot_ms), not on the wall clock, which a
-    # SITL starved on a loaded 2-core machine fell behind by 0.7 s (the fixes it then sent
-    # were fresh, and older than the wall clock said). LOAD_JITTER_S: the server's reader
-    # thread may take that much longer than the observer to read the same datagram. A
-    # server that answered from a stale snapshot would be seconds behind.
+    # its stream (VehicleStamps) held when the request went out, as a rule (the median),
+    # and never more than LOAD_JITTER_S behind: judged on the vehicle's own clock (the
+    # track's time_s is its time_boot_ms), not on the wall clock, which a SITL starved on
+    # a loaded 2-core machine fell behind by 0.7 s (the fixes it then sent were fresh, and
+    # older than the wall clock said). LOAD_JITTER_S: the server's reader thread may take
+    # that much longer than the observer to read the same datagram (0.6 s once at load 9,
+    # two busy loops beside the suite's two workers). A server that answered from a stale
+    # snapshot would be behind in every answer.
     states = [(b, json.loads(d)) for b, d in samples]  # b: the observer's stamps (s)
     assert len(states) >= 10
     for _b, st in states:
@@ -201,7 +203,10 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
         print(f"system {s}: {len(states)} states, fix misses the track by <= "
               f"{max(misses):.3f} m, behind the observer's newest by <= {ages_s.max():.3f} s "
               f"of the vehicle's time (median {np.median(ages_s):.3f} s)")
-        assert np.all(ages_s <= TELEMETRY_PERIOD_S + LOAD_JITTER_S), ages_s.round(3).tolist()
+        # typically within a telemetry period; now and then (load 9: 0.6 s) as far behind
+        # as the machine lets the server's reader fall behind the observer
+        assert np.median(ages_s) <= 2 * TELEMETRY_PERIOD_S, ages_s.round(3).tolist()
+        assert np.all(ages_s <= LOAD_JITTER_S), ages_s.round(3).tolist()
 
 
 @needs_chromium
