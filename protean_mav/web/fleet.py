@@ -76,6 +76,8 @@ class VehicleEntry:
     feed: ClockFeed | None = None  # its clock (when it has a key with a start)
     # a fleet's: its timetable (None once it dropped out: no prediction)
     schedule_time: Callable[[float], float | None] | None = None
+    # (lat, lon, own timetable s) of the fix whose schedule_s is still to be worked out
+    schedule_of: tuple[float, float, float] | None = None
 
 
 def assign_keys(missions: list[LoadedMission], explicit: dict[int, LoadedMission]
@@ -199,8 +201,9 @@ class Fleet:
         actual: dict | None = None
         predicted: dict | None = None
         err: float | None = None
-        sched: float | None = None
+        sched: float | None = None  # (for a fresh fix, ``_settle`` fills it in)
         source: str | None = None
+        v.schedule_of = None
         if fix is not None:
             lat, lon, alt, _ = fix
             actual = {"lat": round(lat, 7), "lon": round(lon, 7), "alt_m": round(alt, 3)}
@@ -218,7 +221,12 @@ class Fleet:
                 lat, lon = fix[0], fix[1]
                 _, _, d = self._geod.inv(lon, lat, plon, plat)
                 err = round(float(d), 2)
-                sched = round(r.schedule_lag_s(lat, lon, own_s), 2)
+                # the schedule lag (a nearest-pass search, 40 ms on a loaded 2-core
+                # machine) is worked out when the state is read (``_settle``), for the
+                # newest fix only: for every fix, two 10 Hz vehicles took the reader
+                # thread most of a loaded CPU, and its answers fell 0.4 to 0.8 s of the
+                # vehicles' time behind their streams (tests/test_web_serve.py)
+                v.schedule_of = (lat, lon, own_s)
                 if self.watch is not None:
                     self._visit(t_s, lat, lon)
         return {"sysid": v.sysid, "actual": actual, "predicted": predicted, "error_m": err,
@@ -292,9 +300,20 @@ class Fleet:
         """[(state, fix received unix s or None)] in system-id order."""
         return self.fleet_snapshot()[0]
 
+    def _settle(self, v: VehicleEntry) -> None:
+        """The schedule lag of the newest fix, if it is still to be worked out (under the
+        lock)."""
+        if v.schedule_of is not None and v.replay is not None:
+            lat, lon, own_s = v.schedule_of
+            v.state = {**v.state, "schedule_s": round(v.replay.schedule_lag_s(lat, lon, own_s),
+                                                      2)}
+        v.schedule_of = None
+
     def fleet_snapshot(self) -> tuple[list[tuple[dict, float | None]], dict | None]:
         """(``snapshot()``, the fleet's view or None: ``_fleet_view``)."""
         with self._lock:
+            for v in self.vehicles.values():
+                self._settle(v)
             snap = [(dict(v.state), v.fix[3] if v.fix else None)
                     for _, v in sorted(self.vehicles.items())]
             view = self._fleet_view([st for st, _ in snap])
