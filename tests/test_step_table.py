@@ -18,7 +18,7 @@ from conftest import KEYED_SECRET
 from protean_mav.cli import cli
 from protean_mav.mission.bundled import resolve
 from protean_mav.mission.geojson import load_mission, mission_document
-from protean_mav.planning import schedule_cache, step_table
+from protean_mav.planning import cache_names, schedule_cache, step_table
 from protean_mav.planning.cache_names import lap_entry
 from protean_mav.planning.key import MissionKey, save_key
 from protean_mav.planning.plan_mission import plan_new_mission
@@ -27,10 +27,14 @@ from protean_mav.planning.replay import EndlessReplay
 LAPS = (0, 7, 172)
 
 
-def _replay(key_path, times, cache) -> str:
-    res = CliRunner().invoke(cli, ["replay", str(key_path), "--from", str(times[0]), "--to",
-                                   str(times[1]), "--step", str(times[2])],
-                             env={schedule_cache.ENV_DIR: str(cache)}, catch_exceptions=False)
+def _replay(key_path, times, cache, at: bool = False) -> str:
+    args = (["--at", repr(times[0])] if at else
+            ["--from", str(times[0]), "--to", str(times[1]), "--step", str(times[2])])
+    # OPENBLAS_NUM_THREADS: `replay` sets it for its own numpy import; restored after
+    res = CliRunner().invoke(cli, ["replay", str(key_path), *args],
+                             env={schedule_cache.ENV_DIR: str(cache), "OPENBLAS_NUM_THREADS":
+                                  os.environ.get("OPENBLAS_NUM_THREADS")},
+                             catch_exceptions=False)
     assert res.exit_code == 0, res.output
     return res.stdout
 
@@ -78,6 +82,21 @@ def test_the_tables_answer_with_the_replays_bytes(endless, monkeypatch):
                         f'"alt_m": {round(alt, 3)!r}') in line
                 answered += 1
     assert asked >= 40 and answered >= 0.9 * asked
+
+
+def test_a_first_ask_of_each_lap_answers_with_the_uncached_bytes(endless, tmp_path):
+    """`replay --at` of laps 0, 7 and 172 on a machine with nothing cached (lap 0 plans with
+    no timetable cached, laps 7 and 172 with it), then again from the tables it left: each
+    answer the very bytes of the replay with the cache off."""
+    key_path, _, _, period = endless
+    cache = tmp_path / "cache"
+    times = [L * period + f for L, f in zip(LAPS, (61.3, 0.7 * period, period - 0.05))]
+    off = [_replay(key_path, (t, t, 1.0), "off", at=True) for t in times]
+    assert [_replay(key_path, (t, t, 1.0), cache, at=True) for t in times] == off
+    assert len({p.name for p in cache.iterdir() if p.suffix == ".steps"}) == 1 + 2 * len(LAPS)
+    tables = step_table.KeyTables.open(key_path)
+    assert tables is not None and tables.positions(times) is not None  # (all settled here)
+    assert [_replay(key_path, (t, t, 1.0), cache, at=True) for t in times] == off
 
 
 def test_interpolated_lonlat_is_pyprojs_to_a_tenth_of_eps(endless, monkeypatch):
@@ -177,3 +196,17 @@ def test_a_bounded_missions_chunks_are_written_as_times_are_asked(tmp_path, monk
     end = (n * 0.02 - 0.05, n * 0.02 + 3.0, 0.5)  # the last step, and after the end
     assert _replay(key_path, end, cache) == _replay(key_path, end, "off")
     assert _replay(key_path, end, cache) == _replay(key_path, end, "off")
+
+
+def test_entry_names_follow_the_key_asked(endless):
+    """schedule_cache keeps the last key's JSON: asking for two keys in turn names each
+    one's own entries, as the key's JSON itself does."""
+    key_path, _, replay, _ = endless
+    a = replay.key
+    b = a.with_start("2026-12-17T10:00:00Z")  # the same entries: the start is left out
+    c = MissionKey(None, None, source="keyed", keyed_secret=bytes(32))
+    for key in (a, c, b, c, a):
+        assert schedule_cache.entry_name(key, "mission") == cache_names.entry_stem(
+            key.with_start(None).to_json(), "mission") + ".npz"
+    assert schedule_cache.entry_name(a, "x") == schedule_cache.entry_name(b, "x")
+    assert schedule_cache.entry_name(a, "x") != schedule_cache.entry_name(c, "x")
