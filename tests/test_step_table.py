@@ -210,3 +210,36 @@ def test_entry_names_follow_the_key_asked(endless):
             key.with_start(None).to_json(), "mission") + ".npz"
     assert schedule_cache.entry_name(a, "x") == schedule_cache.entry_name(b, "x")
     assert schedule_cache.entry_name(a, "x") != schedule_cache.entry_name(c, "x")
+
+
+def test_keep_tables_keeps_every_lap_a_series_touches(endless, tmp_path):
+    """`replay --from --to --keep-tables`: an ally prepares a tablet once, and every lap of the
+    series has its step table (without the flag: the first 8 chunks only); the answers are the
+    uncached replay's bytes, and --keep-tables with --at is refused in one line."""
+    key_path, _, _, period = endless
+    series = (0.0, 10 * period - 1.0, period / 2)
+    plain, kept = tmp_path / "plain", tmp_path / "kept"
+    out_plain = _replay(key_path, series, plain)
+    res = CliRunner().invoke(cli, ["replay", str(key_path), "--from", str(series[0]), "--to",
+                                   str(series[1]), "--step", str(series[2]), "--keep-tables"],
+                             env={schedule_cache.ENV_DIR: str(kept), "OPENBLAS_NUM_THREADS":
+                                  os.environ.get("OPENBLAS_NUM_THREADS")},
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert res.stdout == out_plain == _replay(key_path, series, "off")
+
+    def tabled_laps(cache):  # the laps whose step table answers (two times each: one may
+        monkey = pytest.MonkeyPatch()  # sit on a rounding boundary and go the long way)
+        monkey.setenv(schedule_cache.ENV_DIR, str(cache))
+        try:
+            tables = step_table.KeyTables.open(key_path)
+            assert tables is not None
+            return {L for L in range(10) if any(tables.positions([L * period + f]) is not None
+                                                 for f in (7.0, 0.4 * period))}
+        finally:
+            monkey.undo()
+
+    assert tabled_laps(plain) == set(range(8))
+    assert tabled_laps(kept) == set(range(10))
+    bad = CliRunner().invoke(cli, ["replay", str(key_path), "--at", "5", "--keep-tables"])
+    assert bad.exit_code != 0 and "--keep-tables goes with a series" in str(bad.exception)

@@ -20,6 +20,13 @@ Examples:
   protean-mav replay out/campus/patrol.key --at 2026-12-13T10:15:00Z --start-file out/campus/start.json
   protean-mav replay out/campus/patrol.key --from 0 --to 600 --step 1 -o predicted.jsonl
   protean-mav replay ally.key.age --identity ~/.ssh/id_ed25519 --at 42.5
+  protean-mav replay out/patrol/patrol.key --from 0 --to 86400 --step 60 -o day.jsonl --keep-tables
+
+A first ask of a lap plans it (about 0.7-1 s on a 2-core machine, most of it importing
+numpy and pyproj); the answer is then kept in the schedule cache, and later asks there
+take about 0.2 s. --keep-tables with a series keeps every lap the series touches, so a
+tablet prepared once (24 h of the campus patrol: about 15 s) answers any --at of that
+day quickly; a key sealed with a passphrase or identity is never cached.
 
 T is seconds since mission start, or an ISO-8601 time when a start time is known (from
 the key, --start, or the start.json that `upload --start` writes). Output: JSON lines with
@@ -36,8 +43,11 @@ future path, so the file is written with mode 0600, like the key.""",
               help="start.json written by `upload --start`.")
 @click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the JSON lines to this file (atomically, mode 0600), not stdout.")
+@click.option("--keep-tables", is_flag=True,
+              help="With a series: keep every lap it touches in the schedule cache (not only "
+                   "the first 8), so later --at asks there answer without planning.")
 @key_access_options
-def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlock):
+def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep_tables, unlock):
     """Predict the vehicle's position from the mission key alone."""
     from ..errors import ProteanError
     from ..mission.start_time import read_start_file
@@ -50,6 +60,8 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
         raise ProteanError("a series needs both --from and --to")
     if not (step_s > 0):
         raise ProteanError("--step must be positive")
+    if keep_tables and at is not None:
+        raise ProteanError("--keep-tables goes with a series (--from/--to), not --at")
     # The schedule cache's step tables first (planning.step_table): the answer with neither
     # numpy nor pyproj imported, nor the key module; None sends us the long way (below).
     from ..planning.step_table import KeyTables
@@ -76,6 +88,9 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
     # Not for an encrypted key: its owner keeps the key sealed at rest, and the cache would
     # be a plaintext copy of its future path.
     use_cache = not kf.sealed
+    if keep_tables and not use_cache:
+        raise ProteanError("--keep-tables: an encrypted key's replay is never cached (the cache "
+                           "would hold its future path in plaintext)")
     replay = cached_replay(key, start_utc) if use_cache else None
 
     def planned_replay():
@@ -96,7 +111,7 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, unlo
     _write(times, pos, out)
     if use_cache:  # the next ask of these times: from the step tables (the answer is out)
         sys.stdout.flush()
-        replay.keep_step_tables(key, times)
+        replay.keep_step_tables(key, times, max_chunks=None if keep_tables else 8)
 
 
 def _times(at, t_from, t_to, step_s: float, start_utc: str | None) -> list[float]:

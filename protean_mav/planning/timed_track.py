@@ -68,14 +68,15 @@ class TimedTrack:
         lon, lat = self._frame.to_lonlat(e, n)
         return np.column_stack([lat, lon, alt])
 
-    def keep_step_tables(self, key: MissionKey, times, *, max_chunks: int = 8) -> None:
+    def keep_step_tables(self, key: MissionKey, times, *, max_chunks: int | None = 8) -> None:
         """Write the schedule cache's step tables (planning.step_table) of what answers
         ``times``, so that ``replay --at``'s next ask there needs neither numpy nor pyproj:
         the chunks of a bounded mission's kinematic track, or of an endless patrol's laps
         (and its timetable), that hold the times, at most ``max_chunks`` of them. `replay`
         calls it after answering the long way; `plan` does not: a table costs pyproj one
         call per step (0.15-0.3 s for the campus patrol), which every plan would pay for a
-        replay that may never come."""
+        replay that may never come. ``max_chunks`` None: every chunk the times touch
+        (`replay --keep-tables`, an ally preparing a tablet for a whole patrol)."""
         track = self._track
         wanted: dict[str, set[int]] = {}  # entry -> its chunks
         what: dict[str, tuple[PiecewiseTrack, float, float | None, float]] = {}
@@ -97,7 +98,7 @@ class TimedTrack:
             tr = what[name][0]
             k, _ = step_at(t_track, tr.dt_s, tr.n_steps)
             wanted.setdefault(name, set()).add(chunk_of(k, tr.n_steps))
-            if sum(map(len, wanted.values())) >= max_chunks:
+            if max_chunks is not None and sum(map(len, wanted.values())) >= max_chunks:
                 break
         frame = track.patrol.home_frame if isinstance(track, EndlessTrack) else self._frame
         for name, chunks in wanted.items():
