@@ -29,6 +29,9 @@ Examples:
   python -c "from protean_mav.mavlink.signing import create_signing_key as c; c('link.key')"
   protean-sitl --signing-key link.key
 \b
+  # a copter on ArduCopter 4.4: the speed item after the take-off is lost (docs/sitl.md)
+  protean-sitl --vehicle copter --copter-version 4.4.4
+\b
   # meet the obstacles of a mission file (also unknown ones) with TangentBug, 0.5 m sensor
   protean-sitl --world missions/scene_unknown.geojson --speedup 20 --track flown.csv
 """
@@ -92,9 +95,14 @@ def _home(ctx, param, value):
 @click.option("--no-ftp", "no_ftp", is_flag=True,
               help="Do not serve the @MISSION/@FENCE/@RALLY files over MAVLink FTP (and do "
                    "not advertise FTP): ground stations must use the mission protocol.")
+@click.option("--copter-version", "copter_version", default=None, metavar="X.Y[.Z]",
+              help="Behave as this ArduCopter release and report it in AUTOPILOT_VERSION: "
+                   "4.2 to 4.4 lose the DO_CHANGE_SPEED after NAV_TAKEOFF (the first "
+                   "waypoint flies WPNAV_SPEED); default: 4.5's behaviour.")
 def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, signing_key,
                  loss, latency_ms, duplicate, baud, seed, telemetry_hz, world_path,
-                 sensor_range_m, wind, speed_factor, port_file, stats_file, no_ftp):
+                 sensor_range_m, wind, speed_factor, port_file, stats_file, no_ftp,
+                 copter_version):
     """Run a kinematic MAVLink vehicle (ArduPilot flavour) that ground stations can fly.
 
     The first stdout line is "listening on HOST:PORT" (udpin) or "sending to HOST:PORT from
@@ -122,7 +130,8 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
                          telemetry_hz=telemetry_hz, capacity=capacity, sysid=sysid,
                          track_path=track_path, signing_key=key, loss=loss,
                          latency_ms=latency_ms, duplicate=duplicate, baud=baud, seed=seed,
-                         navigator=navigator, disturbance=disturbance, ftp=not no_ftp)
+                         navigator=navigator, disturbance=disturbance, ftp=not no_ftp,
+                         copter_version=copter_version)
         v = Vehicle(cfg)
         v.open()
     except ProteanError as exc:
@@ -149,7 +158,8 @@ def main_command(connect, home, vehicle, speedup, track_path, capacity, sysid, s
     if port_file:
         write_atomic(port_file, f"{v.port}\n")
     click.echo(f"{vehicle} at {home[0]:.7f},{home[1]:.7f},{home[2]:.1f} sysid {sysid}, "
-               f"speedup {speedup:g}" + (f", signing key {fingerprint(key)}" if key else ""))
+               f"speedup {speedup:g}" + (f", signing key {fingerprint(key)}" if key else "")
+               + (f", as ArduCopter {cfg.firmware}" if copter_version else ""))
     sys.stdout.flush()
     try:
         v.run()

@@ -13,6 +13,7 @@ import numpy as np
 import shapely
 
 from protean_mav.errors import MissionInputError
+from protean_mav.mavlink.firmware import FirmwareVersion, copter_loses_takeoff_speed
 from protean_mav.mission.frame import LocalFrame
 from protean_mav.mission.geojson import load_mission
 from protean_mav.sim.kinematics import COPTER, ROVER
@@ -47,6 +48,20 @@ class SitlConfig:
     navigator: Navigator | None = None
     disturbance: object | None = None  # protean_mav.sim.disturbance.Disturbance
     ftp: bool = True  # serve @MISSION/@FENCE/@RALLY over MAVLink FTP (--no-ftp: False)
+    #: --copter-version: the ArduCopter release modelled and reported (AUTOPILOT_VERSION);
+    #: None: 4.5's behaviour, reported as protean-sitl's own version
+    copter_version: str | None = None
+
+    @property
+    def firmware(self) -> FirmwareVersion | None:
+        """The --copter-version as a FirmwareVersion, or None."""
+        return None if self.copter_version is None else FirmwareVersion.parse(self.copter_version)
+
+    @property
+    def takeoff_drops_speed(self) -> bool:
+        """ArduCopter 4.2-4.4: the DO_CHANGE_SPEED after NAV_TAKEOFF is lost (follower.py)."""
+        fw = self.firmware
+        return fw is not None and copter_loses_takeoff_speed(fw)
 
     def validate(self) -> None:
         if self.vehicle not in (ROVER, COPTER):
@@ -62,6 +77,13 @@ class SitlConfig:
             raise MissionInputError("--capacity must be between 1 and 65535 items")
         if not (1 <= self.sysid <= 255 and 0 <= self.compid <= 255):
             raise MissionInputError("--sysid must be between 1 and 255")
+        if self.copter_version is not None:
+            if self.vehicle != COPTER:
+                raise MissionInputError("--copter-version needs --vehicle copter")
+            try:
+                FirmwareVersion.parse(self.copter_version)
+            except ValueError as exc:
+                raise MissionInputError(f"--copter-version: {exc}") from None
 
 
 

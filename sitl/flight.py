@@ -30,7 +30,14 @@ from protean_mav.sim.targets import Target, targets_from_items
 
 from .mission import MissionService
 from .outbox import SEVERITY_INFO, Send, say
-from .params import ParamTable, acceptance_radius_m, cruise_mps, set_cruise, vehicle_limits
+from .params import (
+    ParamTable,
+    acceptance_radius_m,
+    cruise_mps,
+    rtl_mps,
+    set_cruise,
+    vehicle_limits,
+)
 from .state import VehicleSetup, VehicleState
 
 #: Modes in which flight control's own follower flies (a target, home, the landing point).
@@ -202,11 +209,16 @@ class FlightControl:
         self.set_mode(self.setup.modes["GUIDED"], quiet=True)
         self._fly_to(targets)
 
+    def _guided_cruise_mps(self) -> float:
+        """RTL flies RTL_SPEED (0: WPNAV_SPEED), GUIDED and LAND WPNAV_SPEED."""
+        p, kind = self.params, self.setup.kind
+        return rtl_mps(p, kind) if self.mode == "RTL" else cruise_mps(p, kind)
+
     def _fly_to(self, targets: Sequence[Target]) -> None:
         p, kind = self.params, self.setup.kind
         self.guided = MissionFollower(
             targets, self.state.body, acceptance_radius_m=acceptance_radius_m(p, kind),
-            cruise_speed_mps=cruise_mps(p, kind), navigator=self.setup.config.navigator,
+            cruise_speed_mps=self._guided_cruise_mps(), navigator=self.setup.config.navigator,
             start_seq=0, t_s=self.state.sim_t)
 
     # -- speed and parameters ----------------------------------------------------------------
@@ -225,4 +237,4 @@ class FlightControl:
         self.mission.retune(radius, cruise)
         if self.guided is not None:
             self.guided.acceptance_radius_m = radius
-            self.guided.set_speed(cruise)
+            self.guided.set_speed(self._guided_cruise_mps())

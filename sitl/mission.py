@@ -262,7 +262,8 @@ class MissionService:
         self.follower = MissionFollower(
             self._targets(), self.state.body, acceptance_radius_m=acceptance_radius_m(p, kind),
             cruise_speed_mps=cruise_mps(p, kind), navigator=self.setup.config.navigator,
-            on_reached=self._on_follower_reached, start_seq=start_seq, t_s=self.state.sim_t)
+            on_reached=self._on_follower_reached, start_seq=start_seq, t_s=self.state.sim_t,
+            takeoff_drops_speed=self.setup.config.takeoff_drops_speed)
         self.state.mission_state = MissionState.NOT_STARTED  # until armed in AUTO
         if not self.follower.finished:
             self.set_current(self.follower.current_seq, announce=True)
@@ -288,6 +289,7 @@ class MissionService:
         """The parameters changed: the flown mission takes the new radius and speed."""
         if self.follower is not None:
             self.follower.acceptance_radius_m = acceptance_radius
+            self.follower.default_cruise_mps = cruise
             self.follower.set_speed(cruise)
 
     def set_speed(self, speed_mps: float) -> None:

@@ -51,6 +51,7 @@ COPTER_PARAMS = (
               "max horizontal acceleration (cm/s/s)"),
     ParamSpec("WPNAV_ACCEL_Z", 200.0, 50.0, 1000.0, "max vertical acceleration (cm/s/s)"),
     ParamSpec("SIM_SPEED_MAX", _COPTER.max_speed_mps, 0.1, 50.0, "vehicle's top speed (m/s)"),
+    ParamSpec("RTL_SPEED", 0.0, 0.0, 2000.0, "RTL's speed (cm/s); 0: WPNAV_SPEED"),
 )
 
 COMMON_PARAMS = (
@@ -180,6 +181,14 @@ def acceptance_radius_m(table: ParamTable, kind: str) -> float:
 def cruise_mps(table: ParamTable, kind: str) -> float:
     """WPNAV_SPEED (cm/s) on a copter, WP_SPEED (m/s) on a rover."""
     return table["WPNAV_SPEED"] / 100.0 if kind == COPTER else table["WP_SPEED"]
+
+
+def rtl_mps(table: ParamTable, kind: str) -> float:
+    """A copter's RTL speed: RTL_SPEED (cm/s), 0 meaning WPNAV_SPEED (ArduCopter's
+    ``ModeRTL::init``: ``wp_and_spline_init(g.rtl_speed_cms)``); a rover's cruise speed."""
+    if kind == COPTER and table["RTL_SPEED"] > 0:
+        return table["RTL_SPEED"] / 100.0
+    return cruise_mps(table, kind)
 
 
 def set_cruise(table: ParamTable, kind: str, speed_mps: float) -> None:

@@ -192,7 +192,9 @@ class Telemetry:
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             uid = 0x5052_4F54_0000_0000 | setup.config.sysid  # "PROT" + sysid
             caps = CAPABILITIES | (M.MAV_PROTOCOL_CAPABILITY_FTP if self.ftp else 0)
-            return M.MAVLink_autopilot_version_message(caps, FLIGHT_SW_VERSION, 0, 0, 0,
+            fw = setup.config.firmware  # --copter-version, else our own version
+            sw = fw.flight_sw_version if fw is not None else FLIGHT_SW_VERSION
+            return M.MAVLink_autopilot_version_message(caps, sw, 0, 0, 0,
                                                        b"protean\0", [0] * 8, [0] * 8, 0, 0,
                                                        uid)
         return None

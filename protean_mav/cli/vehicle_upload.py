@@ -39,6 +39,8 @@ class VehicleUpload:
             from ..mavlink.signing import load_signing_key
 
             key = load_signing_key(signing_key)
+        from ..mavlink.upload import PymavlinkBackend
+
         be: UploadBackend
         if backend == "mavsdk":
             from ..mavlink.mavsdk_backend import MavsdkBackend
@@ -46,8 +48,6 @@ class VehicleUpload:
             be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=self.deadline,
                                target_system=target_system)
         else:
-            from ..mavlink.upload import PymavlinkBackend
-
             be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=self.deadline,
                                   target_system=target_system)
         if key is None and not quiet_unsigned:
@@ -56,6 +56,12 @@ class VehicleUpload:
         # link; the mission itself goes the way --via chooses. Its ``link`` is used only
         # with the pymavlink backend (--restore-params and --keep-time refuse another).
         self.link_be: Any = be
+        # AUTOPILOT_VERSION (whoever asks: the FTP check does) for the copter speed rule
+        self.versions: Any = None
+        if isinstance(be, PymavlinkBackend):
+            from ..mavlink.firmware import VersionWatch
+
+            self.versions = VersionWatch(be.link)
         self.be = ChosenPath(be, via, log=self.say, read_mission_first=True)  # backup read
         self.report: Any = None
 
@@ -73,6 +79,7 @@ class VehicleUpload:
             mission_radius_m,
             radius_param,
         )
+        from ..mavlink.takeoff_speed import apply_takeoff_speed
         from ..mavlink.transfer_progress import TransferProgress
         from ..mavlink.upload import run_upload
 
@@ -80,7 +87,10 @@ class VehicleUpload:
         params: dict[str, ParamClient] = {}
 
         def ask_radius_early(vehicle) -> None:
-            # the radius parameter is read while the mission goes up (one round trip less)
+            # the radius parameter and the firmware version are asked for while the mission
+            # goes up (a round trip less each)
+            if self.versions is not None and vehicle.is_ardupilot and vehicle.is_copter:
+                self.versions.ask(vehicle)
             rp = radius_param(vehicle)
             if self.backend == "pymavlink" and rp is not None and mission_radius_m(src.items):
                 params["client"] = ParamClient(link_be.link, vehicle, deadline=self.deadline)
@@ -94,15 +104,24 @@ class VehicleUpload:
             on_connected=ask_radius_early,
         )
         if self.backend != "pymavlink":
+            copter = report.vehicle.is_ardupilot and report.vehicle.is_copter
             self.say("warning: the mavsdk backend does not check the vehicle's "
-                     "acceptance-radius parameter; use --backend pymavlink to have it set")
+                     "acceptance-radius parameter" + (" nor its firmware (ArduCopter 4.2-4.4 "
+                                                      "needs WPNAV_SPEED set)" if copter else "")
+                     + "; use --backend pymavlink to have it set")
             return
+        client = params.get("client") or ParamClient(link_be.link, report.vehicle,
+                                                     deadline=self.deadline)
         radius_m = mission_radius_m(report.uploaded_items)
         if radius_m is not None:
-            client = params.get("client") or ParamClient(link_be.link, report.vehicle,
-                                                         deadline=self.deadline)
             self.say(apply_acceptance_radius(client, radius_m, src.outdir,
                                              set_params=not self.no_set_params))
+        vehicle = report.vehicle
+        version = (self.versions.read(vehicle, deadline=self.deadline)
+                   if vehicle.is_ardupilot and vehicle.is_copter else None)
+        for line in apply_takeoff_speed(client, report.uploaded_items, src.outdir, version,
+                                        set_params=not self.no_set_params):
+            self.say(line)
 
     def start(self):
         from ..mavlink.control import write_start_file

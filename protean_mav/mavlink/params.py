@@ -206,23 +206,32 @@ def apply_acceptance_radius(client: ParamClient, radius_m: float, restore_dir, *
     if not set_params:
         return (f"warning: {rp.name} is {old.value:g} ({old_m:g} m) and this autopilot ignores "
                 f"the items' {radius_m:g} m: the zig-zag will be cut (--no-set-params)")
-    path = Path(restore_dir) / RESTORE_FILE_NAME
-    doc: dict[str, Any] = {"format": RESTORE_FILE_FORMAT, "version": 1,
-                           "system_id": vehicle.system_id, "params": {}}
-    if path.exists():  # a second upload keeps the value from before the first
-        try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            pass
-    doc.setdefault("params", {}).setdefault(rp.name, {"value": old.value, "type": old.param_type})
-    write_atomic(path, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    path = record_old_value(restore_dir, vehicle, old)
     new = client.set(rp.name, rp.from_metres(radius_m), old.param_type)
     return (f"{rp.name} set from {old.value:g} to {new.value:g} ({radius_m:g} m, confirmed); "
             f"the old value is in {path} (`upload --restore-params` puts it back)")
 
 
+def record_old_value(restore_dir, vehicle: Vehicle, old: ParamValue) -> Path:
+    """Keep a parameter's value from before we set it in ``restore_dir/params-restore.json``
+    (for ``restore_params``): written before the PARAM_SET, and a second upload keeps the
+    value from before the first."""
+    path = Path(restore_dir) / RESTORE_FILE_NAME
+    doc: dict[str, Any] = {"format": RESTORE_FILE_FORMAT, "version": 1,
+                           "system_id": vehicle.system_id, "params": {}}
+    if path.exists():
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            pass
+    doc.setdefault("params", {}).setdefault(old.name, {"value": old.value,
+                                                       "type": old.param_type})
+    write_atomic(path, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    return path
+
+
 def restore_params(client: ParamClient, restore_dir) -> str:
-    """Set back every parameter recorded by ``apply_acceptance_radius``; remove the record."""
+    """Set back every parameter recorded by ``record_old_value``; remove the record."""
     path = Path(restore_dir) / RESTORE_FILE_NAME
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))

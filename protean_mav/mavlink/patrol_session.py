@@ -18,11 +18,13 @@ from ..planning.replay import EndlessReplay
 from ..planning.vehicle_clock import VehicleClock
 from .autopilot import find_autopilot
 from .control import start_mission, write_start_file
+from .firmware import VersionWatch
 from .keeper_link import open_vehicle_link
 from .mission_client import MissionClient
 from .params import ParamClient, apply_acceptance_radius
 from .ring_start import before_ring, home_of, resume_ring, upload_ring
 from .ring_writer import PatrolOptions, PatrolRun, _SourceFile, check_options, say
+from .takeoff_speed import apply_takeoff_speed
 
 
 def probe_partial_write(client: MissionClient, stored: list[MissionItem],
@@ -73,11 +75,18 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
             ring = upload_ring(client, replay, vehicle, options)
             # the vehicle's own waypoint radius (ArduPilot Rover keeps no per-item one), as
             # `upload` sets it: the timetable's zig-zag is flown with the mission's radius
-            say(apply_acceptance_radius(ParamClient(link, vehicle,
-                                                    deadline=time.monotonic() + 30.0),
-                                        replay.patrol.params.acceptance_radius_m,
+            params = ParamClient(link, vehicle, deadline=time.monotonic() + 30.0)
+            say(apply_acceptance_radius(params, replay.patrol.params.acceptance_radius_m,
                                         Path(outdir)))
             items = before_ring(replay, vehicle) + [ring._item(n) for n in range(ring.written)]
+            # ArduCopter 4.2-4.4 would fly the ring at WPNAV_SPEED (takeoff_speed.py)
+            version = None
+            if vehicle.is_ardupilot and vehicle.is_copter:
+                watch = VersionWatch(link)
+                version = watch.read(vehicle, deadline=time.monotonic() + 3.0)
+                watch.close()
+            for line in apply_takeoff_speed(params, items, Path(outdir), version):
+                say(line)
             record = start_mission(link, vehicle, items, deadline=time.monotonic() + 30.0,
                                    log=say)
             path = write_start_file(_SourceFile(Path(outdir)), vehicle, record,

@@ -36,6 +36,12 @@ MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION = _mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
 MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = _mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
 MAV_CMD_NAV_RALLY_POINT = _mavlink.MAV_CMD_NAV_RALLY_POINT
 
+def is_nav(command: int) -> bool:
+    """A navigation command, as ArduPilot's ``AP_Mission::is_nav_cmd`` says: ids up to
+    NAV_LAST, and NAV_SET_YAW_SPEED; every other command is a DO (or condition) command."""
+    return command <= MAV_CMD_NAV_LAST or command == MAV_CMD_NAV_SET_YAW_SPEED
+
+
 FENCE_COMMANDS = frozenset({
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,

@@ -24,6 +24,13 @@ a command it does not implement):
 DO commands run as ArduPilot runs them (``_begin``; docs/sitl.md, "When DO commands run"):
 those between navigation items k and k+1 when k completes, before k+1 starts.
 
+``takeoff_drops_speed`` (protean-sitl ``--copter-version 4.2`` to ``4.4``): ArduCopter
+4.2-4.4 flies a take-off, a landing and an RTL without WPNav, and the waypoint started next
+re-initialises it at ``WPNAV_SPEED`` (``ModeAuto::wp_start`` -> ``wp_and_spline_init(0)``):
+the speed a DO_CHANGE_SPEED set before that waypoint is lost, and the follower goes back to
+``default_cruise_mps`` there (docs/sitl.md, "Copter versions"). Off, it flies 4.5's rule
+(PR #25654: the commanded speed is kept).
+
 ``replace_targets`` is a partial write while flying (ArduPilot's ``AP_Mission::replace_cmd``:
 "replacing the current active command will have no effect until the command is
 restarted"): the item being flown keeps the target it started with, and so does the next
@@ -124,6 +131,7 @@ class MissionFollower:
         on_reached: Callable[[ReachedEvent], None] | None = None,
         start_seq: int = 1,
         t_s: float = 0.0,
+        takeoff_drops_speed: bool = False,
     ):
         if not (math.isfinite(acceptance_radius_m) and acceptance_radius_m > 0):
             raise ValueError("acceptance radius must be a positive number of metres")
@@ -133,6 +141,9 @@ class MissionFollower:
         self.acceptance_radius_m = float(acceptance_radius_m)
         lim = mover.limits
         self.cruise_mps = min(lim.max_speed_mps, cruise_speed_mps or lim.max_speed_mps)
+        #: the vehicle's own cruise speed (WPNAV_SPEED), what a re-initialised WPNav flies
+        self.default_cruise_mps = self.cruise_mps
+        self.takeoff_drops_speed = takeoff_drops_speed
         self.navigator = navigator if navigator is not None else StraightLine()
         self.on_reached = on_reached
         self.t_s = float(t_s)
@@ -322,9 +333,11 @@ class MissionFollower:
                     tgt, cmd = loaded, loaded.command
                 loaded = None
             self._i = i
+            copter = self.mover.is_copter
+            if copter and self.takeoff_drops_speed and _wpnav_restarts(self._active, tgt):
+                self.cruise_mps = min(self.default_cruise_mps, self.mover.limits.max_speed_mps)
             self._active = tgt
             self.item_started_s = self.t_s
-            copter = self.mover.is_copter
             self._radius = tgt.radius_m if tgt.radius_m > 0 else self.acceptance_radius_m
             here_z = s.z if copter else 0.0
             z = (tgt.z if not math.isnan(tgt.z) else here_z) if copter else 0.0
@@ -367,3 +380,18 @@ class MissionFollower:
         else:
             nxt = self.targets[j] if j < len(self.targets) else None
         return turn_speed(tgt, nxt, s.x, s.y, self.cruise_mps)
+
+
+#: Navigation items ArduCopter flies without WPNav (the position controller alone, or RTL's
+#: and LAND's own controllers), and those that start WPNav (``ModeAuto::wp_start``).
+_NO_WPNAV = (MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LAND, MAV_CMD_NAV_RETURN_TO_LAUNCH)
+_WP_START = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LAND)
+
+
+def _wpnav_restarts(prev: Target | None, nxt: Target) -> bool:
+    """Does ArduCopter re-initialise WPNav (at WPNAV_SPEED) when ``nxt`` starts after
+    ``prev``? When WPNav was idle through ``prev`` and ``nxt`` flies to a position (a NAV_LAND
+    without one descends where it is)."""
+    if prev is None or prev.command not in _NO_WPNAV or nxt.command not in _WP_START:
+        return False
+    return nxt.command != MAV_CMD_NAV_LAND or nxt.has_xy

@@ -19,17 +19,10 @@ from ..mission.mavlink_enums import (
     GLOBAL_FRAMES,
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_JUMP,
-    MAV_CMD_NAV_LAST,
-    MAV_CMD_NAV_SET_YAW_SPEED,
     MAV_CMD_NAV_WAYPOINT,
     xy_is_latlon,
 )
-
-
-def is_nav(command: int) -> bool:
-    """A navigation command, as ArduPilot's ``AP_Mission::is_nav_cmd`` says: ids up to
-    NAV_LAST, and NAV_SET_YAW_SPEED; every other command is a DO (or condition) command."""
-    return command <= MAV_CMD_NAV_LAST or command == MAV_CMD_NAV_SET_YAW_SPEED
+from ..mission.mavlink_enums import is_nav as is_nav  # the follower and sequence ask here
 
 
 def through_last_nav(commands: Sequence[int]) -> int:

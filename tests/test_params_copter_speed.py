@@ -1,0 +1,259 @@
+"""ArduCopter 4.2-4.4 drops the DO_CHANGE_SPEED after NAV_TAKEOFF (docs/sitl.md, "Copter
+versions"): protean-sitl --copter-version models it, and `upload` sets WPNAV_SPEED to the
+first leg's planned speed on those versions (protean_mav/mavlink/takeoff_speed.py).
+
+One copter yard plan, two short flights at 200x on a SITL as ArduCopter 4.4.4: with the
+fix (the replay's p95 within 0.5 m, WPNAV_SPEED read back by MAVProxy, then restored) and
+without it (--no-set-params, the radius set by an independent ground station so that only
+the speed differs: the copter flies WPNAV_SPEED's 10 m/s and the replay is metres off).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import mavproxy_path, plan_yard, stop, wait_mission_end
+from test_keeper_sitl import error, read_param
+from upload_helpers import ScriptedVehicle, Sitl, run_cli
+
+from protean_mav.formats.track_csv import read_sitl_track
+from protean_mav.mavlink.autopilot import Vehicle, find_autopilot
+from protean_mav.mavlink.firmware import FirmwareVersion, VersionWatch, loses_takeoff_speed
+from protean_mav.mavlink.link import open_link
+from protean_mav.mavlink.params import ParamClient
+from protean_mav.mavlink.takeoff_speed import apply_takeoff_speed, first_leg_speed_mps
+from protean_mav.mission.items import MissionItem
+from protean_mav.mission.mavlink_enums import (
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+)
+from protean_mav.planning.planned import uploaded_items
+from protean_mav.sim.follower import MissionFollower, Mover
+from protean_mav.sim.kinematics import COPTER, VehicleLimits
+from protean_mav.sim.targets import Target
+
+SPEEDUP = 200.0  # no ground station steers: the track is the same at any speed-up
+AS_44 = ("--vehicle", "copter", "--copter-version", "4.4.4")
+
+
+def _copter(autopilot=3, vehicle_type=2) -> Vehicle:
+    return Vehicle(system_id=1, component_id=1, autopilot=autopilot, vehicle_type=vehicle_type)
+
+
+# ---- the rule, offline -------------------------------------------------------------------
+
+
+def test_which_firmware_loses_the_speed_after_takeoff():
+    v = FirmwareVersion.parse("4.4.4")
+    assert FirmwareVersion.from_flight_sw_version(v.flight_sw_version) == v
+    assert str(v) == "4.4.4" and str(FirmwareVersion.parse("4.2")) == "4.2.0"
+    with pytest.raises(ValueError):
+        FirmwareVersion.parse("4.x")
+    copter = _copter()
+    assert [loses_takeoff_speed(copter, FirmwareVersion.parse(t))
+            for t in ("4.1.5", "4.2.0", "4.3.8", "4.4.4", "4.5.0", "4.6.2")] == \
+        [False, True, True, True, False, False]
+    assert loses_takeoff_speed(copter, None) is None  # unknown: warned, not guessed
+    assert loses_takeoff_speed(_copter(vehicle_type=10), FirmwareVersion.parse("4.4")) is False
+    assert loses_takeoff_speed(_copter(autopilot=12), FirmwareVersion.parse("4.4")) is False
+
+
+def test_first_leg_speed_is_the_one_in_force_when_the_first_waypoint_after_takeoff_starts():
+    def it(seq, cmd, p1=0.0, p2=0.0):
+        return MissionItem(seq, 3, cmd, param1=p1, param2=p2)
+
+    items = [it(0, MAV_CMD_NAV_WAYPOINT), it(1, MAV_CMD_NAV_TAKEOFF),
+             it(2, MAV_CMD_DO_CHANGE_SPEED, 1.0, 2.5), it(3, MAV_CMD_DO_CHANGE_SPEED, 2.0, 9.0),
+             it(4, MAV_CMD_NAV_WAYPOINT), it(5, MAV_CMD_DO_CHANGE_SPEED, 1.0, 4.0),
+             it(6, MAV_CMD_NAV_WAYPOINT)]
+    assert first_leg_speed_mps(items) == 2.5  # the climb rate (type 2) is not it
+    assert first_leg_speed_mps([items[0], items[2], items[4]]) is None  # no take-off
+    assert first_leg_speed_mps(items[:2] + items[4:]) is None  # no speed item before the leg
+
+
+def test_unknown_version_warns_in_one_line_and_sets_nothing(tmp_path):
+    """An ArduPilot copter that never answers AUTOPILOT_VERSION: the watch gives up (None)
+    and the policy warns without touching a parameter (the client has no link to use)."""
+    with ScriptedVehicle(autopilot=3, vehicle_type=2) as sv:
+        link = open_link(sv.url)
+        try:
+            vehicle = find_autopilot(link, timeout_s=5)
+            watch = VersionWatch(link)
+            assert watch.read(vehicle, deadline=time.monotonic() + 5, timeout_s=0.3) is None
+        finally:
+            link.close()
+    items = [MissionItem(0, 3, MAV_CMD_NAV_TAKEOFF),
+             MissionItem(1, 3, MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=3.0),
+             MissionItem(2, 3, MAV_CMD_NAV_WAYPOINT)]
+    lines = apply_takeoff_speed(ParamClient(None, vehicle, deadline=0.0), items, tmp_path,  # type: ignore[arg-type]
+                                None)
+    assert len(lines) == 1 and lines[0].startswith("warning: ")
+    assert "did not answer AUTOPILOT_VERSION" in lines[0] and "3 m/s" in lines[0]
+    assert not (tmp_path / "params-restore.json").exists()
+
+
+@pytest.mark.parametrize("drops", [False, True])
+def test_the_follower_as_44_flies_the_first_leg_at_wpnav_speed(drops):
+    """Take-off, DO 2 m/s, WP A, DO 3 m/s, WP B with WPNAV_SPEED 8 m/s: as 4.5 the leg to A
+    is flown at 2 m/s; as 4.4 at 8 m/s (the speed item lost), and the one between A and B
+    holds on both."""
+    t = [Target(0, MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 0.0), Target(1, MAV_CMD_NAV_TAKEOFF, z=5.0),
+         Target(2, MAV_CMD_DO_CHANGE_SPEED, speed_mps=2.0),
+         Target(3, MAV_CMD_NAV_WAYPOINT, 100.0, 0.0, 5.0),
+         Target(4, MAV_CMD_DO_CHANGE_SPEED, speed_mps=3.0),
+         Target(5, MAV_CMD_NAV_WAYPOINT, 200.0, 0.0, 5.0)]
+    f = MissionFollower(t, Mover(VehicleLimits.default(COPTER)), acceptance_radius_m=1.0,
+                        cruise_speed_mps=8.0, takeoff_drops_speed=drops)
+    cruise = {}
+    while not f.finished and f.t_s < 600:
+        f.step(0.05)
+        cruise.setdefault(f.current_seq, set()).add(f.cruise_mps)
+    assert f.finished
+    assert cruise[3] == ({8.0} if drops else {2.0})
+    assert cruise[5] == {3.0}
+
+
+# ---- on the SITL as ArduCopter 4.4.4 -------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def yard(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("copter44")
+    out, planned = plan_yard(tmp, "copter", laps=1)
+    return tmp, out, planned
+
+
+def _fly(tmp, out, planned, name, *upload_args, before=None, during=None, after=None,
+         until_seq=None):
+    """A fresh SITL as 4.4.4, `upload --start`, flown to the end (or until item
+    ``until_seq`` is current); (track, upload stdout, (what ``during(sitl)`` returned, what
+    ``after(sitl)`` returned once it has flown))."""
+    lon0, lat0 = planned.home_lonlat
+    csv = tmp / f"{name}.csv"
+    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv),
+              *AS_44) as sitl:
+        if before is not None:
+            before(sitl.port)
+        up = run_cli("upload", str(out), "--connect", sitl.url, "--start", "--timeout", "60",
+                     *upload_args, timeout_s=90)
+        assert up.returncode == 0, up.stderr
+        got = during(sitl) if during is not None else None
+        if until_seq is None:
+            wait_mission_end(sitl.port, len(uploaded_items(planned)) - 1, timeout_s=30)
+        else:
+            _wait_current(sitl.port, until_seq, timeout_s=30)
+        then = after(sitl) if after is not None else None
+    return read_sitl_track(csv), up.stdout, (got, then)
+
+
+def _mavproxy_param(port: int, name: str, tmp) -> float:
+    """MAVProxy (headless) fetches one parameter; the value it prints."""
+    log = tmp / "mavproxy.out"
+    cmd = [sys.executable, mavproxy_path(), f"--master=udpout:127.0.0.1:{port}",
+           "--target-system=1", "--target-component=1", "--daemon", "--non-interactive",
+           f"--cmd=param fetch {name}"]
+    with open(log, "w") as f:
+        proc = subprocess.Popen(cmd, cwd=tmp, stdout=f, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+        try:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:
+                for line in log.read_text(errors="replace").splitlines():
+                    words = line.replace("=", " ").split()
+                    if len(words) >= 2 and words[0] == name:
+                        return float(words[1])
+                time.sleep(0.1)
+        finally:
+            stop(proc)
+    raise AssertionError(f"MAVProxy printed no {name}:\n{log.read_text()[-2000:]}")
+
+
+def test_upload_sets_wpnav_speed_on_44_the_flight_matches_the_replay_and_restore(yard):
+    tmp, out, planned = yard
+    speed = first_leg_speed_mps(uploaded_items(planned))
+    assert speed is not None
+
+    def judged(sitl):  # while it flies: MAVProxy reads WPNAV_SPEED back
+        return _mavproxy_param(sitl.port, "WPNAV_SPEED", tmp)
+
+    def restore(sitl):  # once it has flown: --restore-params (the copter hovers at the end)
+        back = run_cli("upload", str(out), "--connect", sitl.url, "--restore-params")
+        assert back.returncode == 0, back.stderr
+        return back.stdout, read_param(sitl.port, "WPNAV_SPEED")
+
+    flown, said, (mavproxy_cms, (restored, after)) = _fly(tmp, out, planned, "fixed",
+                                                          during=judged, after=restore)
+    assert f"WPNAV_SPEED set from 1000 to {np.float32(speed * 100):g} cm/s" in said, said
+    assert "ArduCopter 4.4.4 drops the DO_CHANGE_SPEED after NAV_TAKEOFF" in said
+    assert f"cost: RTL returns at {speed:g} m/s (RTL_SPEED 0: WPNAV_SPEED)" in said
+    assert mavproxy_cms == pytest.approx(speed * 100, abs=1e-3)
+    err = error(planned, flown)
+    print(json.dumps({"copter_44_fixed": {"p95_m": round(err.p95_m, 3),
+                                          "flown_s": round(err.flown_s, 1),
+                                          "predicted_s": round(err.predicted_s, 1)}}))
+    assert err.p95_m <= 0.5, str(err)
+    assert abs(err.flown_s - err.predicted_s) < 2.0
+    assert "restored WPNAV_RADIUS = 200, WPNAV_SPEED = 1000 (confirmed)" in restored
+    assert after == 1000.0 and not (out / "params-restore.json").exists()
+
+
+def test_without_the_fix_the_44_copter_flies_wpnav_speed_and_the_replay_is_wrong(yard):
+    tmp, out, planned = yard
+    radius_cm = 100 * planned.geo.params.acceptance_radius_m
+
+    def set_radius(port):  # an independent ground station: only the speed differs
+        set_param(port, "WPNAV_RADIUS", radius_cm)
+
+    speed = first_leg_speed_mps(uploaded_items(planned))
+    # a third of the mission says enough (and the rest would cost a second of the suite)
+    flown, said, _ = _fly(tmp, out, planned, "unfixed", "--no-set-params", before=set_radius,
+                          until_seq=len(planned.lonlat) // 3)
+    assert "warning: ArduCopter 4.4.4 drops the DO_CHANGE_SPEED after NAV_TAKEOFF" in said
+    assert "it will fly at WPNAV_SPEED 10 m/s" in said
+    err = error(planned, flown)
+    top = float(np.max(flown.speed_mps))
+    print(json.dumps({"copter_44_unfixed": {"p95_m": round(err.p95_m, 2), "top_mps": top,
+                                            "flown_s": round(err.flown_s, 1),
+                                            "predicted_s": round(err.predicted_s, 1)}}))
+    assert top > 2.5 * speed  # toward WPNAV_SPEED (10 m/s) on the 1-2 m legs, not 1.4
+    assert err.p95_m > 5.0
+
+
+def _wait_current(port: int, seq: int, timeout_s: float) -> None:
+    """A pymavlink ground station waits for MISSION_CURRENT (streamed) at ``seq`` or later."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=250)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+            m = conn.recv_match(type="MISSION_CURRENT", blocking=True, timeout=0.5)
+            if m is not None and m.seq >= seq:
+                return
+        raise AssertionError(f"item {seq} not current within {timeout_s} s")
+    finally:
+        conn.close()
+
+
+def set_param(port: int, name: str, value: float) -> None:
+    """An independent pymavlink ground station sets one parameter and sees it set."""
+    from pymavlink import mavutil
+
+    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=252)
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            m.mav.param_set_send(1, 1, name.encode(), value, 9)
+            p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if p is not None and p.param_id == name and p.param_value == value:
+                return
+        raise AssertionError(f"{name} not set to {value}")
+    finally:
+        m.close()
