@@ -8,7 +8,6 @@ acceptance radius 0.5 m), flown at 40x. Figures are printed as JSON lines (pytes
 from __future__ import annotations
 
 import json
-import os
 import socket
 import subprocess
 import sys
@@ -18,6 +17,7 @@ import time
 import numpy as np
 import pytest
 from conftest import plan_yard, wait_mission_end
+from flight_judge import error, read_param
 from upload_helpers import REPO, ScriptedVehicle, Sitl, free_udp_port, run_cli, stderr_lines
 
 from protean_mav.formats.track_csv import read_sitl_track
@@ -26,7 +26,6 @@ from protean_mav.planning.key import load_key
 from protean_mav.planning.key_binding import planned_from_key
 from protean_mav.planning.planned import uploaded_items
 from protean_mav.planning.replay import Replay
-from protean_mav.planning.track_vs_plan import replay_error
 
 SPEEDUP = 40.0  # a flight with the time-keeper (a ground station on the wall clock)
 #: A flight without it: protean-sitl steps fixed-dt physics on simulated time, and the track
@@ -53,12 +52,6 @@ def fly(tmp_path, out, planned, sitl_args=(), upload_args=(), track="track.csv")
     return read_sitl_track(csv), up.stdout
 
 
-def error(planned, flown, from_s=0.0):
-    frame = LocalFrame(*planned.home_lonlat)
-    return replay_error(Replay(planned), frame, flown.t_s, flown.lat_deg, flown.lon_deg,
-                        flown.speed_mps, from_s=from_s, alt_m=flown.alt_m)
-
-
 def awg_misses(planned, flown, slack_m):
     """Waypoints the flown track never came within the acceptance radius (+ slack) of:
     [(index, closest distance m)]."""
@@ -68,24 +61,6 @@ def awg_misses(planned, flown, slack_m):
     d = np.hypot(x[None, :] - wx[:, None], y[None, :] - wy[:, None]).min(axis=1)
     limit = planned.geo.params.acceptance_radius_m + slack_m
     return [(int(k), float(d[k])) for k in np.flatnonzero(d > limit)]
-
-
-def read_param(port: int, name: str) -> float:
-    """An independent pymavlink ground station reads one parameter."""
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
-
-    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=251)
-    try:
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:
-            m.mav.param_request_read_send(1, 1, name.encode(), -1)
-            p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-            if p is not None and p.param_id == name:
-                return float(p.param_value)
-        raise AssertionError(f"no PARAM_VALUE for {name}")
-    finally:
-        m.close()
 
 
 # ---- 0. the acceptance radius reaches the vehicle -----------------------------------------

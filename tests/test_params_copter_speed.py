@@ -18,7 +18,7 @@ import time
 import numpy as np
 import pytest
 from conftest import mavproxy_path, plan_yard, stop, wait_mission_end
-from test_keeper_sitl import error, read_param
+from flight_judge import error, read_param, set_param
 from upload_helpers import ScriptedVehicle, Sitl, run_cli
 
 from protean_mav.formats.track_csv import read_sitl_track
@@ -240,20 +240,3 @@ def _wait_current(port: int, seq: int, timeout_s: float) -> None:
         raise AssertionError(f"item {seq} not current within {timeout_s} s")
     finally:
         conn.close()
-
-
-def set_param(port: int, name: str, value: float) -> None:
-    """An independent pymavlink ground station sets one parameter and sees it set."""
-    from pymavlink import mavutil
-
-    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=252)
-    try:
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:
-            m.mav.param_set_send(1, 1, name.encode(), value, 9)
-            p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-            if p is not None and p.param_id == name and p.param_value == value:
-                return
-        raise AssertionError(f"{name} not set to {value}")
-    finally:
-        m.close()
