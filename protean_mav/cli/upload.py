@@ -39,7 +39,10 @@ ArduPilot Rover and Copter ignore the acceptance radius in the items and use WP_
 WPNAV_RADIUS: when that is larger than the mission's radius, upload sets it (PARAM_SET
 confirmed by PARAM_VALUE) and records the old value in OUTDIR/params-restore.json;
 --restore-params puts it back (and uploads nothing); --no-set-params leaves it. PX4 honours
-the items' radius. --keep-time (with --start) then runs `protean-mav keep-time` on this
+the items' radius. ArduCopter 4.2-4.4 (read from AUTOPILOT_VERSION) loses the speed item
+after NAV_TAKEOFF and would fly WPNAV_SPEED: upload sets WPNAV_SPEED to the first leg's
+planned speed the same way (it is also RTL's speed when RTL_SPEED is 0, and GUIDED's; the
+output says so). --keep-time (with --start) then runs `protean-mav keep-time` on this
 link with OUTDIR/patrol.key until the mission ends.
 The upload is one transaction: the vehicle's mission and fence are read first, the fence
 goes up before the mission, and a failure puts the old ones back, so the vehicle ends with
@@ -80,7 +83,8 @@ holds them all to the fleet's one timetable (keep-time --fleet).""",
               show_default=True,
               help="MAVLink FTP (@MISSION file) when the vehicle has it, or insist on one path.")
 @click.option("--no-set-params", "no_set_params", is_flag=True,
-              help="Leave the vehicle's acceptance-radius parameter alone (warns).")
+              help="Leave the vehicle's acceptance-radius and copter speed parameters "
+                   "alone (warns).")
 @click.option("--restore-params", "restore", is_flag=True,
               help="Put back the parameters an earlier upload changed; upload nothing.")
 @click.option("--keep-time", "keep_time", is_flag=True,
