@@ -189,16 +189,16 @@ def test_upload_sets_wpnav_speed_on_44_the_flight_matches_the_replay_and_restore
 
     flown, said, (mavproxy_cms, (restored, after)) = _fly(tmp, out, planned, "fixed",
                                                           during=judged, after=restore)
-    assert f"WPNAV_SPEED set from 1000 to {np.float32(speed * 100):g} cm/s" in said, said
-    assert "ArduCopter 4.4.4 drops the DO_CHANGE_SPEED after NAV_TAKEOFF" in said
-    assert f"cost: RTL returns at {speed:g} m/s (RTL_SPEED 0: WPNAV_SPEED)" in said
-    assert mavproxy_cms == pytest.approx(speed * 100, abs=1e-3)
     err = error(planned, flown)
     print(json.dumps({"copter_44_fixed": {"p95_m": round(err.p95_m, 3),
                                           "flown_s": round(err.flown_s, 1),
                                           "predicted_s": round(err.predicted_s, 1)}}))
     assert err.p95_m <= 0.5, str(err)
     assert abs(err.flown_s - err.predicted_s) < 2.0
+    assert f"WPNAV_SPEED set from 1000 to {np.float32(speed * 100):g} cm/s" in said, said
+    assert "ArduCopter 4.4.4 drops the DO_CHANGE_SPEED after NAV_TAKEOFF" in said
+    assert f"cost: RTL returns at {speed:g} m/s (RTL_SPEED 0: WPNAV_SPEED)" in said
+    assert mavproxy_cms == pytest.approx(speed * 100, abs=1e-3)
     assert "restored WPNAV_RADIUS = 200, WPNAV_SPEED = 1000 (confirmed)" in restored
     assert after == 1000.0 and not (out / "params-restore.json").exists()
 
