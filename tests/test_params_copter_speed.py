@@ -3,7 +3,9 @@ versions"): protean-sitl --copter-version models it, and `upload` sets WPNAV_SPE
 first leg's planned speed on those versions (protean_mav/mavlink/takeoff_speed.py).
 
 One copter yard plan, two short flights at 200x on a SITL as ArduCopter 4.4.4: with the
-fix (the replay's p95 within 0.5 m, WPNAV_SPEED read back by MAVProxy, then restored) and
+fix (the replay's p95 within 0.5 m, WPNAV_SPEED read back by an independent pymavlink
+ground station, then restored; MAVProxy's `param fetch` read the same value on 2026-12-18
+but cost 2.8 s of a quiet machine and 8 s of a loaded one, so it is not run here) and
 without it (--no-set-params, the radius set by an independent ground station so that only
 the speed differs: the copter flies WPNAV_SPEED's 10 m/s and the replay is metres off).
 """
@@ -11,15 +13,13 @@ the speed differs: the copter flies WPNAV_SPEED's 10 m/s and the replay is metre
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
-from conftest import mavproxy_path, plan_yard, stop, wait_mission_end
+from conftest import plan_yard, wait_mission_end
 from flight_judge import error, read_param, set_param
-from upload_helpers import ScriptedVehicle, Sitl, run_cli
+from upload_helpers import ScriptedVehicle, run_cli
 
 from protean_mav.formats.track_csv import read_sitl_track
 from protean_mav.mavlink.autopilot import Vehicle, find_autopilot
@@ -37,9 +37,9 @@ from protean_mav.planning.planned import uploaded_items
 from protean_mav.sim.follower import MissionFollower, Mover
 from protean_mav.sim.kinematics import COPTER, VehicleLimits
 from protean_mav.sim.targets import Target
+from protean_mav.sitl import SitlConfig, SitlVehicle
 
 SPEEDUP = 200.0  # no ground station steers: the track is the same at any speed-up
-AS_44 = ("--vehicle", "copter", "--copter-version", "4.4.4")
 
 
 def _copter(autopilot=3, vehicle_type=2) -> Vehicle:
@@ -131,47 +131,26 @@ def yard(tmp_path_factory):
 
 def _fly(tmp, out, planned, name, *upload_args, before=None, during=None, after=None,
          until_seq=None):
-    """A fresh SITL as 4.4.4, `upload --start`, flown to the end (or until item
-    ``until_seq`` is current); (track, upload stdout, (what ``during(sitl)`` returned, what
-    ``after(sitl)`` returned once it has flown))."""
+    """A fresh SITL (in-process) as 4.4.4, `upload --start`, flown to the end (or until
+    item ``until_seq`` is current); (track, upload stdout, (what ``during(port)`` returned,
+    what ``after(port)`` returned once it has flown))."""
     lon0, lat0 = planned.home_lonlat
     csv = tmp / f"{name}.csv"
-    with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP), "--track", str(csv),
-              *AS_44) as sitl:
+    cfg = SitlConfig(connect="udpin:127.0.0.1:0", vehicle=COPTER, copter_version="4.4.4",
+                     home=(lat0, lon0, 0.0), speedup=SPEEDUP, track_path=str(csv))
+    with SitlVehicle(cfg) as v:
         if before is not None:
-            before(sitl.port)
-        up = run_cli("upload", str(out), "--connect", sitl.url, "--start", "--timeout", "60",
-                     *upload_args, timeout_s=90)
+            before(v.port)
+        up = run_cli("upload", str(out), "--connect", f"udpout:127.0.0.1:{v.port}", "--start",
+                     "--timeout", "60", *upload_args, timeout_s=90)
         assert up.returncode == 0, up.stderr
-        got = during(sitl) if during is not None else None
+        got = during(v.port) if during is not None else None
         if until_seq is None:
-            wait_mission_end(sitl.port, len(uploaded_items(planned)) - 1, timeout_s=30)
+            wait_mission_end(v.port, len(uploaded_items(planned)) - 1, timeout_s=30)
         else:
-            _wait_current(sitl.port, until_seq, timeout_s=30)
-        then = after(sitl) if after is not None else None
+            _wait_current(v.port, until_seq, timeout_s=30)
+        then = after(v.port) if after is not None else None
     return read_sitl_track(csv), up.stdout, (got, then)
-
-
-def _mavproxy_param(port: int, name: str, tmp) -> float:
-    """MAVProxy (headless) fetches one parameter; the value it prints."""
-    log = tmp / "mavproxy.out"
-    cmd = [sys.executable, mavproxy_path(), f"--master=udpout:127.0.0.1:{port}",
-           "--target-system=1", "--target-component=1", "--daemon", "--non-interactive",
-           f"--cmd=param fetch {name}"]
-    with open(log, "w") as f:
-        proc = subprocess.Popen(cmd, cwd=tmp, stdout=f, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL)
-        try:
-            deadline = time.monotonic() + 30
-            while time.monotonic() < deadline:
-                for line in log.read_text(errors="replace").splitlines():
-                    words = line.replace("=", " ").split()
-                    if len(words) >= 2 and words[0] == name:
-                        return float(words[1])
-                time.sleep(0.1)
-        finally:
-            stop(proc)
-    raise AssertionError(f"MAVProxy printed no {name}:\n{log.read_text()[-2000:]}")
 
 
 def test_upload_sets_wpnav_speed_on_44_the_flight_matches_the_replay_and_restore(yard):
@@ -179,16 +158,17 @@ def test_upload_sets_wpnav_speed_on_44_the_flight_matches_the_replay_and_restore
     speed = first_leg_speed_mps(uploaded_items(planned))
     assert speed is not None
 
-    def judged(sitl):  # while it flies: MAVProxy reads WPNAV_SPEED back
-        return _mavproxy_param(sitl.port, "WPNAV_SPEED", tmp)
+    def judged(port):  # while it flies: an independent ground station reads it back
+        return read_param(port, "WPNAV_SPEED")
 
-    def restore(sitl):  # once it has flown: --restore-params (the copter hovers at the end)
-        back = run_cli("upload", str(out), "--connect", sitl.url, "--restore-params")
+    def restore(port):  # once it has flown: --restore-params (the copter hovers at the end)
+        back = run_cli("upload", str(out), "--connect", f"udpout:127.0.0.1:{port}",
+                       "--restore-params")
         assert back.returncode == 0, back.stderr
-        return back.stdout, read_param(sitl.port, "WPNAV_SPEED")
+        return back.stdout, read_param(port, "WPNAV_SPEED")
 
-    flown, said, (mavproxy_cms, (restored, after)) = _fly(tmp, out, planned, "fixed",
-                                                          during=judged, after=restore)
+    flown, said, (judged_cms, (restored, after)) = _fly(tmp, out, planned, "fixed",
+                                                        during=judged, after=restore)
     err = error(planned, flown)
     print(json.dumps({"copter_44_fixed": {"p95_m": round(err.p95_m, 3),
                                           "flown_s": round(err.flown_s, 1),
@@ -198,7 +178,7 @@ def test_upload_sets_wpnav_speed_on_44_the_flight_matches_the_replay_and_restore
     assert f"WPNAV_SPEED set from 1000 to {np.float32(speed * 100):g} cm/s" in said, said
     assert "ArduCopter 4.4.4 drops the DO_CHANGE_SPEED after NAV_TAKEOFF" in said
     assert f"cost: RTL returns at {speed:g} m/s (RTL_SPEED 0: WPNAV_SPEED)" in said
-    assert mavproxy_cms == pytest.approx(speed * 100, abs=1e-3)
+    assert judged_cms == pytest.approx(speed * 100, abs=1e-3)
     assert "restored WPNAV_RADIUS = 200, WPNAV_SPEED = 1000 (confirmed)" in restored
     assert after == 1000.0 and not (out / "params-restore.json").exists()
 
