@@ -35,12 +35,13 @@ FREE_SPEEDUP = 200.0
 pytestmark = pytest.mark.slow
 
 
-def fly(tmp_path, out, planned, sitl_args=(), upload_args=(), track="track.csv"):
+def fly(tmp_path, out, planned, sitl_args=(), upload_args=(), track="track.csv",
+        kept_speedup=SPEEDUP):
     """Upload --start on a fresh SITL and fly to the end; (track, upload's stdout)."""
     lon0, lat0 = planned.home_lonlat
     csv = tmp_path / track
     kept = "--keep-time" in upload_args
-    speedup = SPEEDUP if kept else FREE_SPEEDUP
+    speedup = kept_speedup if kept else FREE_SPEEDUP
     with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(speedup), "--track", str(csv),
               "--vehicle", planned.geo.params.vehicle, *sitl_args) as sitl:
         up = run_cli("upload", str(out), "--connect", sitl.url, "--start", "--timeout", "60",
@@ -124,17 +125,22 @@ def test_out_of_the_box_bundled_campus_patrol_as_a_copter(tmp_path):
 # ---- 3./4. disturbances and the time-keeper ---------------------------------------------
 
 
-@pytest.mark.parametrize("vehicle,disturbance", [
-    ("rover", ("--speed-factor", "0.9")),
-    ("copter", ("--wind", "4,270,1.5", "--seed", "1")),
+# The copter in wind at 20x, not 40x: the keeper steers by fixes it reads on the wall clock,
+# so a host that starves it for 25 ms costs the vehicle 1 s of simulated control at 40x.
+# At 40x its p95 was 0.64 m alone (3 runs) but 1.10 m in a loaded full suite (clean clone,
+# 2026-12-18); the wind's gusts are what the law must catch in time, the rover's steady
+# 0.9 speed factor is not.
+@pytest.mark.parametrize("vehicle,disturbance,speedup", [
+    ("rover", ("--speed-factor", "0.9"), SPEEDUP),
+    ("copter", ("--wind", "4,270,1.5", "--seed", "1"), 20.0),
 ])
-def test_keep_time_holds_a_disturbed_vehicle(tmp_path, vehicle, disturbance):
+def test_keep_time_holds_a_disturbed_vehicle(tmp_path, vehicle, disturbance, speedup):
     out, planned = plan_yard(tmp_path, vehicle, laps=2)
     lap_s = Replay(planned).duration_s / 2
     flown, _ = fly(tmp_path, out, planned, sitl_args=disturbance, track="free.csv")
     without = error(planned, flown, from_s=lap_s)
     flown, said = fly(tmp_path, out, planned, sitl_args=disturbance,
-                      upload_args=("--keep-time",), track="kept.csv")
+                      upload_args=("--keep-time",), track="kept.csv", kept_speedup=speedup)
     summary = json.loads(said.strip().splitlines()[-1])["summary"]
     kept = error(planned, flown, from_s=lap_s)
     print(json.dumps({f"{vehicle} {' '.join(disturbance)}": {
