@@ -24,8 +24,9 @@ acceptance radius of 0.8 m. What this prints:
 3. **The law makes it so**: the follower flown offline with the patrol's law
    (``TimeKeeper``, the lag taken on the leg flown, as the ring's ``leg_window``) from a
    start 0.1 s late: the law asks 3.03-3.06 m/s, the lag does not shrink, a close pair
-   flips, the law goes to its 4.0 m/s ceiling, and the replay p95 over 15-40 s is about
-   9 m; without the law the same late start stays at 0.28 m.
+   flips, the law goes to its 4.0 m/s ceiling, and the replay p95 over 15-40 s is 8.98 m;
+   without the law the same late start stays at 0.28 m. Gentler gains do not cure it
+   (max_boost 0.02: 1.41 m; catch_up_s 10: 1.76 m); 0.3 s early: 3.42 m, none 0.83 m.
 
 Part 0 needs no key: eight of those waypoints flown from rest at cruise speeds 2.50 to
 3.55 m/s; the time of the last one jumps by 3 s between 3.10 and 3.15 m/s.
@@ -95,14 +96,16 @@ class Lap0:
         r = {e.seq: e.t_s for e in tr.events if e.how == "reached"}
         return r[self.i11], r[self.i12], tr
 
-    def with_law(self, late_s: float, law: bool, fix_every_s: float = 0.4) -> float:
-        """Replay p95 (m) over 15-40 s of a flight that starts ``late_s`` behind."""
+    def with_law(self, late_s: float, law: bool, fix_every_s: float = 0.4, **gains) -> float:
+        """Replay p95 (m) over 15-40 s of a flight that starts ``late_s`` behind; ``gains``:
+        KeeperLimits fields other than today's."""
         lap, fl = self.lap, self.flight
         due = np.concatenate([[0.0], lap.t_s])
         tg = np.arange(0.0, 60.0, 0.01)
         gx, gy = self.patrol.enu_at(tg)
         keeper = TimeKeeper(KeeperLimits(cruise_mps=lap.speed_mps,
-                                         max_speed_mps=self.patrol.limits.max_speed_mps))
+                                         max_speed_mps=self.patrol.limits.max_speed_mps,
+                                         **gains))
         nxt = [4.5]  # after the climb to the first waypoint, as the ring's law
 
         def on_step(f):
@@ -147,10 +150,14 @@ def parts(key: Path) -> None:
     for v in (v0, 3.041, 3.5, 4.0):
         _, _, due = lap0.flight.fly(f32(v))
         print(f"   lap 0 flown at {v:.3f} m/s ends at {due[-1]:.2f} s")
-    print("3. the patrol's law from a late start: replay p95 15-40 s (m)")
-    for late in (0.0, 0.1, 0.3):
-        print(f"   {late:.1f} s late: law {lap0.with_law(late, True):5.2f}, "
-              f"none {lap0.with_law(late, False):5.2f}")
+    lates = (0.0, 0.1, 0.3, 1.0, -0.3)
+    print(f"3. the patrol's law from a start late by {lates} s: replay p95 15-40 s (m)")
+    for name, law, gains in (("today's law", True, {}), ("max_boost 0.05", True,
+                             {"max_boost": 0.05}), ("max_boost 0.02", True, {"max_boost": 0.02}),
+                             ("catch_up_s 10", True, {"catch_up_s": 10.0}),
+                             ("no law", False, {})):
+        p95 = [f"{lap0.with_law(late, law, **gains):5.2f}" for late in lates]
+        print(f"   {name:15s} {' '.join(p95)}")
 
 
 def main(argv: list[str] | None = None) -> int:
