@@ -1,7 +1,7 @@
 """Why one copter ring flight left the key's timetable (replay p95 7.85 m): a diagnosis,
 offline, in about 5 s (no SITL, no sockets).
 
-The key (bench/data/copter_close_pair.key, the one fresh key of issue-ci3's nine whose copter
+The key (tests/data/copter_close_pair.key, the one fresh key of issue-ci3's nine whose copter
 ring flight of tests/test_patrol_copter_sitl.py failed) has two zig-zag waypoints in lap 0,
 stream items 11 (12.758, -0.311) and 12 (12.478, 0.689) m ENU, 1.04 m apart with an
 acceptance radius of 0.8 m. What this prints:
@@ -53,7 +53,7 @@ from protean_mav.planning.timekeeper import KeeperLimits, TimeKeeper  # noqa: E4
 from protean_mav.sim.kinematics import COPTER, VehicleLimits  # noqa: E402
 from protean_mav.sim.simulate import simulate_items  # noqa: E402
 
-KEY = ROOT / "bench" / "data" / "copter_close_pair.key"
+KEY = ROOT / "tests" / "data" / "copter_close_pair.key"
 #: Lap 0's waypoints 7-14 of that key (ENU m): items 4 and 5 here are its items 11 and 12.
 PAIR_WPS = np.array([(6.522, -1.112), (9.851, 0.823), (10.553, 0.656), (10.886, 0.600),
                      (12.758, -0.311), (12.478, 0.689), (13.875, 0.656), (14.947, -0.845)])

@@ -18,15 +18,14 @@ import time
 
 import numpy as np
 import pytest
-from conftest import KEYED_SECRET
 from copter_yard import ALT_M, yard_mission
 from patrol_track import key_replay, read_track, replay_error, start_s, waypoint_order
 from upload_helpers import REPO, Sitl, stored_mission
 
+from protean_mav.fileio import write_atomic
 from protean_mav.mavlink.autopilot import find_autopilot
 from protean_mav.mavlink.link import open_link
 from protean_mav.mission.mavlink_enums import MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_TAKEOFF
-from protean_mav.planning.key import MissionKey, save_key
 
 # Once xfail (not strict): `patrol` ended 4 of 6 runs of this module, each with a fresh key,
 # with "the simulated vehicle did not finish a lap with the given limits". The cause: a
@@ -39,12 +38,19 @@ from protean_mav.planning.key import MissionKey, save_key
 # (ring_writer.PatrolRun.handle), which left the copter 2.5 % fast; where two zig-zag
 # waypoints lie within each other's acceptance radius that decided between passing both
 # at once, as planned, and 1.2 s lost going back. Fixed: 5 of 9 fresh keys failed before,
-# 5 of 5 passed after; one of those 9 keys still fails (the SITL's flight of that pair
-# departs from the lap's planned flight at the planned speed: reported, not fixed here).
-# The key is fixed now, so that every run flies the same zig-zag.
+# 5 of 5 passed after; one of those 9 keys still failed (p95 7.85 m; 0.73 m once
+# issue-copter set WPNAV_SPEED). Not a departure of the SITL from the lap's planned flight:
+# both fly sim/follower.py, and at the lap's speed the SITL flew it to 0.06 m. The law asked
+# +5 % for a 0.1 s lag, and on a copter's zig-zag that flips a pair of waypoints reached at
+# once into one overshot and flown back to (1.3 s; faster is later there:
+# bench/bench_copter_close_pair.py). The copter patrol's law now leaves lags under 0.5 s
+# alone (ring_writer.COPTER_LAG_DEADBAND_S): that key 0.057 m, four others 0.022-0.051 m
+# (before: 0.057-1.52 m). This module flies that key (tests/data/copter_close_pair.key), so
+# every run flies the same, once failing, zig-zag.
 pytestmark = pytest.mark.xdist_group("patrol_sitl")
 
 SLOTS = 40
+CLOSE_PAIR_KEY = REPO / "tests" / "data" / "copter_close_pair.key"
 PATROL_S = 40.0
 
 
@@ -84,8 +90,7 @@ def flown(tmp_path_factory):
     out = work / "key"
     out.mkdir()
     # a fixed key: the flight is the same zig-zag every run (see the note above)
-    save_key(MissionKey(None, None, source="keyed", keyed_secret=KEYED_SECRET),
-             out / "patrol.key")
+    write_atomic(out / "patrol.key", CLOSE_PAIR_KEY.read_bytes(), secret=True)
     proc = cli("plan", str(mission), "-o", str(out), "--endless", "--key",
                str(out / "patrol.key"))
     assert proc.returncode == 0, proc.stderr

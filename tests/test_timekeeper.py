@@ -9,6 +9,7 @@ time) - and applying each command as DO_CHANGE_SPEED does.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -91,6 +92,24 @@ def test_bad_limits_refused():
         KeeperLimits(cruise_mps=2.0, max_speed_mps=1.0)
     with pytest.raises(ValueError):
         KeeperLimits(cruise_mps=0.0, max_speed_mps=1.0)
+    with pytest.raises(ValueError):
+        KeeperLimits(cruise_mps=1.0, max_speed_mps=2.0, lag_deadband_s=-0.1)
+
+
+def test_within_the_lag_deadband_the_cruise_speed_is_asked_and_the_integral_dropped():
+    # the copter patrol's law (ring_writer.COPTER_LAG_DEADBAND_S): a lag inside the band
+    # brings the vehicle back to the plan's speed, one outside it is acted on as before
+    k = TimeKeeper(replace(LIM, lag_deadband_s=0.5))
+    u = k.update(0.0, 0.8)
+    assert u is not None and u > 1.0
+    k.confirmed(u)
+    k.update(1.0, 0.8)
+    assert k.integral > 0.0
+    assert k.update(2.0, 0.3) == 1.0 and k.integral == 0.0  # back to the cruise speed at once
+    k.confirmed(1.0)
+    assert all(k.update(3.0 + t, lag) is None for t, lag in enumerate((-0.3, 0.49, 0.0)))
+    u = k.update(6.0, 0.6)
+    assert u is not None and u > 1.0  # outside the band: acted on as before
 
 
 # ---- flying offline ---------------------------------------------------------------------

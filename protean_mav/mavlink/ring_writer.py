@@ -71,6 +71,13 @@ class PatrolOptions:
     batch: int | None = None
 
 
+#: The copter patrol's lag dead band (``KeeperLimits.lag_deadband_s``): issue-ci3's copter
+#: ring flight that failed (replay p95 0.73 m on main; 7.85 m before issue-copter) flew the
+#: plan to 0.06 m with it, 5 keys 0.036-0.057 m (against 0.057-1.52 m without); 0.2 s and
+#: 0.3 s left 0.22 m on that key.
+COPTER_LAG_DEADBAND_S = 0.5
+
+
 def _lap_limits(replay, ring: Ring) -> KeeperLimits:
     """The law's limits at the lap the vehicle flies (``_lap_speed`` keeps them so), from
     the lap the ring has planned: not from the key's mission planned as a bounded plan,
@@ -78,8 +85,10 @@ def _lap_limits(replay, ring: Ring) -> KeeperLimits:
     vehicle flew its lead."""
     lap = replay.patrol.lap(ring.stream.pos(max(ring.flying, ring.stream.origin)).lap)  # type: ignore[attr-defined]
     top = replay.patrol.params.max_speed_mps
+    copter = replay.patrol.params.vehicle == "copter"
     return KeeperLimits(cruise_mps=lap.speed_mps,
-                        max_speed_mps=max(top or lap.speed_mps / 0.85, lap.speed_mps))
+                        max_speed_mps=max(top or lap.speed_mps / 0.85, lap.speed_mps),
+                        lag_deadband_s=COPTER_LAG_DEADBAND_S if copter else 0.0)
 
 
 class _SourceFile:

@@ -41,6 +41,12 @@ class KeeperLimits:
     integral_s: float = 10.0
     max_boost: float = 0.6  # never more than (1 + max_boost) x cruise
     deadband_mps: float = 0.02  # smaller changes are not sent
+    #: A lag smaller than this (s, either way) asks for the cruise speed and drops the
+    #: integral. 0 for a rover; the copter patrol's (mavlink/ring_writer.py): a copter's
+    #: zig-zag flight time is neither monotonic nor continuous in its speed (two waypoints
+    #: reached at once at the lap's speed, one overshot and flown back to at +4.5 %:
+    #: bench/bench_copter_close_pair.py), so +5 % asked for a 0.1 s lag cost seconds.
+    lag_deadband_s: float = 0.0
     min_interval_s: float = 0.5  # mission seconds between two commands
     link_timeout_s: float = 3.0
 
@@ -50,6 +56,8 @@ class KeeperLimits:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
+        if not (math.isfinite(self.lag_deadband_s) and self.lag_deadband_s >= 0):
+            raise ValueError(f"lag_deadband_s must be 0 or more, got {self.lag_deadband_s!r}")
         if self.cruise_mps > self.max_speed_mps:
             raise ValueError(f"cruise {self.cruise_mps:g} m/s exceeds the vehicle's "
                              f"{self.max_speed_mps:g} m/s")
@@ -84,6 +92,8 @@ class TimeKeeper:
             dt = 0.0  # a gap (link lost) or a clock step: do not integrate across it
         self._t_prev = t_s
         self.lag_s = lag_s
+        if abs(lag_s) < lim.lag_deadband_s:  # on time: the plan's speed, as the lap's flight
+            lag_s, self.integral = 0.0, 0.0
         raw = lim.cruise_mps * (1.0 + lag_s / lim.catch_up_s + self.integral)
         u = min(lim.ceiling_mps, max(lim.floor_mps, raw))
         clamped_up = raw > lim.ceiling_mps and lag_s > 0
