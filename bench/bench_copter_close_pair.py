@@ -27,6 +27,9 @@ acceptance radius of 0.8 m. What this prints:
    flips, the law goes to its 4.0 m/s ceiling, and the replay p95 over 15-40 s is 8.98 m;
    without the law the same late start stays at 0.28 m. Gentler gains do not cure it
    (max_boost 0.02: 1.41 m; catch_up_s 10: 1.76 m); 0.3 s early: 3.42 m, none 0.83 m.
+   The copter patrol's law now has a lag dead band of 0.5 s (``lag_deadband_s``): as no
+   law below it (0.28 m, 0.83 m); a start 1.0 s late still runs it to 11.07 m (no law:
+   2.59 m): on this zig-zag the speed cannot buy time back, at any gain.
 
 Part 0 needs no key: eight of those waypoints flown from rest at cruise speeds 2.50 to
 3.55 m/s; the time of the last one jumps by 3 s between 3.10 and 3.15 m/s.
@@ -38,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -45,6 +49,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 
+from protean_mav.fileio import write_atomic  # noqa: E402
 from protean_mav.planning.key import load_key  # noqa: E402
 from protean_mav.planning.lap_flight import LapFlight, f32  # noqa: E402
 from protean_mav.planning.replay import Replay  # noqa: E402
@@ -73,7 +78,10 @@ class Lap0:
     """Lap 0 of the key flown by the follower as its LapFlight flies it, with a hook."""
 
     def __init__(self, key: Path):
-        self.patrol = Replay.from_key(load_key(key)).patrol  # type: ignore[attr-defined]
+        with tempfile.TemporaryDirectory() as tmp:  # a clone's copy is not mode 0600
+            own = Path(tmp) / "patrol.key"
+            write_atomic(own, key.read_bytes(), secret=True)
+            self.patrol = Replay.from_key(load_key(own)).patrol  # type: ignore[attr-defined]
         self.lap = self.patrol.lap(0)
         self.flight = LapFlight(self.patrol, self.lap.lonlat, None, self.lap.speed_mps)
         fl = self.flight
@@ -155,9 +163,10 @@ def parts(key: Path) -> None:
     for name, law, gains in (("today's law", True, {}), ("max_boost 0.05", True,
                              {"max_boost": 0.05}), ("max_boost 0.02", True, {"max_boost": 0.02}),
                              ("catch_up_s 10", True, {"catch_up_s": 10.0}),
+                             ("lag_deadband_s .5", True, {"lag_deadband_s": 0.5}),
                              ("no law", False, {})):
         p95 = [f"{lap0.with_law(late, law, **gains):5.2f}" for late in lates]
-        print(f"   {name:15s} {' '.join(p95)}")
+        print(f"   {name:17s} {' '.join(p95)}")
 
 
 def main(argv: list[str] | None = None) -> int:
