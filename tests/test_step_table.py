@@ -243,3 +243,6 @@ def test_keep_tables_keeps_every_lap_a_series_touches(endless, tmp_path):
     assert tabled_laps(kept) == set(range(10))
     bad = CliRunner().invoke(cli, ["replay", str(key_path), "--at", "5", "--keep-tables"])
     assert bad.exit_code != 0 and "--keep-tables goes with a series" in str(bad.exception)
+    off = CliRunner().invoke(cli, ["replay", str(key_path), "--from", "0", "--to", "9",
+                                   "--keep-tables"], env={schedule_cache.ENV_DIR: "off"})
+    assert off.exit_code != 0 and "the schedule cache is off" in str(off.exception)

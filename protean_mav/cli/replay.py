@@ -62,6 +62,12 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
         raise ProteanError("--step must be positive")
     if keep_tables and at is not None:
         raise ProteanError("--keep-tables goes with a series (--from/--to), not --at")
+    if keep_tables:
+        from ..planning.cache_names import ENV_DIR, cache_dir
+
+        if cache_dir() is None:
+            raise ProteanError(f"--keep-tables: the schedule cache is off ({ENV_DIR}); "
+                               "nothing would be kept")
     # The schedule cache's step tables first (planning.step_table): the answer with neither
     # numpy nor pyproj imported, nor the key module; None sends us the long way (below).
     from ..planning.step_table import KeyTables
