@@ -206,3 +206,35 @@ def test_progress_drawn_on_a_terminal(tmp_path):
     assert "mission upload: item 300 of 300" in tty_text
     assert "mission verify: item 300 of 300" in tty_text
     assert "300 items uploaded" in proc.stdout
+
+
+@pytest.mark.parametrize("op", ["read", "write"])
+def test_mavsdk_refuses_ftp_at_its_first_answer(op):
+    """MAVSDK's FTP server (no root folder here) refuses every open with a NAK that carries
+    session 0 whatever the request's (mavlink_ftp_server.cpp answers with a fresh
+    PayloadHeader). That refusal ends the operation at the first answer: the client once
+    dropped it as another session's and asked again for 12 timeouts (14 s an upload)."""
+    import time
+
+    from protean_mav.mavlink.autopilot import find_autopilot
+    from protean_mav.mavlink.ftp import mission_dat
+    from protean_mav.mavlink.ftp.protocol import ERR_FAIL, FtpError
+    from protean_mav.mavlink.ftp_transfer import FtpLink
+    from protean_mav.mavlink.link import open_link
+
+    with mavsdk_autopilot() as ap:
+        link = open_link(ap.url)
+        try:
+            vehicle = find_autopilot(link, timeout_s=10)
+            ftp = FtpLink(link, vehicle, deadline=time.monotonic() + 20, session=0x5A)
+            now = time.monotonic()
+            path = mission_dat.PATHS[0]
+            first = (ftp.client.read(path, now) if op == "read"
+                     else ftp.client.write(path, b"\x00" * 600, now))
+            with pytest.raises(FtpError) as refused:
+                ftp.run(first)
+        finally:
+            link.close()
+    assert refused.value.nak == ERR_FAIL, refused.value
+    assert "cannot" in str(refused.value)
+    assert ftp.client.retransmissions == 0  # every request answered at its first send

@@ -61,6 +61,7 @@ QUEUE_DEPTH = 5  # FTP requests ArduPilot queues (GCS_FTP.h: ObjectBuffer ... re
 QUEUE_DRAIN_S = 0.02  # more than QUEUE_DEPTH in flight only if no more were sent in this time
 READ_WINDOW = QUEUE_DEPTH  # ReadFile requests in flight filling gaps
 NO_SESSION_WAIT_S = 3.0  # after NAK NoSessionsAvailable (ArduPilot frees idle sessions at 3 s)
+_OPENS = (P.OP_OPEN_FILE_RO, P.OP_OPEN_FILE_WO, P.OP_CREATE_FILE)
 _DOING = {"reset": "ResetSessions", "open": "opening", "create": "creating", "burst": "reading",
           "read": "reading", "write": "writing", "terminate": "closing", "truncate": "truncating"}
 
@@ -385,7 +386,11 @@ class FtpClient:
         p = self._pending.get((r.seq - 1) & 0xFFFF)
         if p is None or p.payload.opcode != r.req_opcode:
             return []  # stale or foreign answer
-        if r.req_opcode != P.OP_RESET_SESSIONS and r.session != self.session:
+        if (r.req_opcode != P.OP_RESET_SESSIONS and r.session != self.session
+                and not (r.session == 0 and r.opcode == P.OP_NAK and r.req_opcode in _OPENS)):
+            # but a refused open (it makes no session) from MAVSDK's server, which answers
+            # with session 0 whatever ours (mavlink_ftp_server.cpp: a fresh PayloadHeader;
+            # ArduPilot keeps ours): dropped, it was asked again 12 times (14 s an upload)
             return []
         if p.tries == 0:
             self.timer.sample(now - p.sent_at)
