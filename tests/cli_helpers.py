@@ -21,22 +21,25 @@ def run_cli(*args, cwd=None, check=False, timeout=120) -> subprocess.CompletedPr
     return proc
 
 
-def run_cli_here(*args, check=False) -> subprocess.CompletedProcess:
+def run_cli_here(*args, check=False, env=None) -> subprocess.CompletedProcess:
     """``run_cli`` without a new process: protean-mav's ``main(argv)`` in this one, its
     output captured (click's CliRunner isolation: sys.stdout/stderr, bytes and text). For
     checks of what a command says and writes (help texts, one-line errors), not of the
     process (exit by signal, start-up imports, file modes under another umask): those
-    keep ``run_cli``. Saves the ~0.4 s start-up of a Python process (1 s under load)."""
+    keep ``run_cli``. Saves the ~0.4 s start-up of a Python process (1 s under load).
+    ``env``: variables set for the call (None as a value: unset)."""
     from click.testing import CliRunner
 
     from protean_mav.cli import main
 
     argv = [str(a) for a in args]
-    with CliRunner().isolation(env={"MPLBACKEND": "Agg"}) as (out, err, _):
+    with CliRunner().isolation(env={"MPLBACKEND": "Agg", **(env or {})}) as (out, err, _):
         try:
             rc = main(argv)
         except SystemExit as exc:  # a command that exits by itself
             rc = exc.code if isinstance(exc.code, int) else 1
+        sys.stdout.flush()  # what a command wrote with sys.stdout.write and never flushed
+        sys.stderr.flush()  # (replay's lines): the buffers hold it, not yet ``out``/``err``
         stdout, stderr = out.getvalue().decode(), err.getvalue().decode()
     proc = subprocess.CompletedProcess(["protean-mav", *argv], rc, stdout, stderr)
     if check and rc != 0:

@@ -19,7 +19,6 @@ import time
 from pathlib import Path
 
 import pytest
-from upload_helpers import run_cli
 
 from protean_mav.planning.key import load_key
 from protean_mav.planning.key_binding import planned_from_key
@@ -72,7 +71,11 @@ def yard_mission(vehicle: str = "rover", laps: int = 2) -> dict:
 
 def plan_yard(tmp_path, vehicle="rover", laps=2, name="o", state="0.4,0.644"):
     """Plan the yard patrol with a key of cat-map state ``state`` (fixed, so every run flies
-    the same zig-zag; None: a new random key)."""
+    the same zig-zag; None: a new random key). keygen and plan run in this process (the
+    tests that use it are about the flight, not about the planning process): two Python
+    start-ups less per mission, 1-3 s under the suite's load."""
+    from cli_helpers import run_cli_here
+
     src = tmp_path / f"yard_{vehicle}.geojson"
     src.write_text(json.dumps(yard_mission(vehicle, laps)))
     out = tmp_path / name
@@ -80,9 +83,9 @@ def plan_yard(tmp_path, vehicle="rover", laps=2, name="o", state="0.4,0.644"):
     if state:
         out.mkdir()
         key = out / "patrol.key"  # where upload --keep-time looks for it
-        assert run_cli("keygen", str(key), "--state", state).returncode == 0
+        assert run_cli_here("keygen", key, "--state", state).returncode == 0
         extra = ["--key", str(key)]
-    proc = run_cli("plan", str(src), "-o", str(out), "--json", *extra)
+    proc = run_cli_here("plan", src, "-o", out, "--json", *extra)
     assert proc.returncode == 0, proc.stderr
     planned = planned_from_key(load_key(out / "patrol.key"))
     return out, planned

@@ -93,6 +93,18 @@ def run_cli(*args, check=False, timeout=120, env=None) -> subprocess.CompletedPr
     return proc
 
 
+def run_here(*args, check=False) -> subprocess.CompletedProcess:
+    """``run_cli`` in this process (``cli_helpers.run_cli_here``), no passphrase in the
+    environment: for a command whose key is plaintext or whose secret comes from a file on
+    its command line (--passphrase-file, --identity), which never asks a terminal. What is
+    about the process (a prompt on a terminal, no terminal at all, the child's TMPDIR, the
+    environment variable) keeps ``run_cli``. A Python start-up less per call (0.5-1.5 s
+    under the suite's load; test_key_encryption.py makes some 40 such calls)."""
+    from cli_helpers import run_cli_here
+
+    return run_cli_here(*args, check=check, env={"PROTEAN_MAV_PASSPHRASE": None})
+
+
 def secret_file(path: Path, text: str) -> Path:
     path.write_text(text)
     path.chmod(0o600)

@@ -1,9 +1,12 @@
 """Issue 20: mission keys encrypted at rest and shared by public key, judged by the real
 `age` CLI (Debian's age 1.1.1, installed by .ci/run) in both directions.
 
-Everything runs as a new user would: protean-mav, age, age-keygen and ssh-keygen as
-subprocesses; passphrases are typed on a pseudo-terminal (the way a person types them) or
-read from a --passphrase-file, never given on a command line.
+Everything runs as a new user would: age, age-keygen and ssh-keygen as subprocesses,
+protean-mav as one wherever the process matters (a prompt on a pseudo-terminal, no terminal
+at all, the child's TMPDIR, the passphrase in its environment) and in this process
+(``run_here``) where its secret comes from a file on its command line; passphrases are
+typed on a pseudo-terminal (the way a person types them) or read from a --passphrase-file,
+never given on a command line.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from key_helpers import (
     one_line_error,
     pty_run,
     run_cli,
+    run_here,
     secret_file,
 )
 
@@ -42,7 +46,7 @@ MISSION = MISSIONS / "case1_octagon.geojson"
 def planned(tmp_path_factory):
     """The octagon planned with a fresh plaintext key: (folder, key bytes, secret hex)."""
     d = tmp_path_factory.mktemp("plain")
-    run_cli("plan", MISSION, "-o", d / "o", check=True)
+    run_here("plan", MISSION, "-o", d / "o", check=True)
     key = d / "o" / "patrol.key"
     raw = key.read_bytes()
     hx = json.loads(raw)["secret"]["keyed"]
@@ -68,7 +72,7 @@ def identities(tmp_path_factory):
 
 
 def replay_lines(key: Path, *extra: str) -> list[str]:
-    proc = run_cli("replay", key, "--from", "0", "--to", "120", "--step", "7.5", *extra)
+    proc = run_here("replay", key, "--from", "0", "--to", "120", "--step", "7.5", *extra)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout.splitlines()
 
@@ -84,7 +88,7 @@ def test_age_opens_a_key_we_share_to_age_and_ssh_recipients(planned, identities,
                     f"{identities['rsa'][1]}\n")
     for armor in ([], ["--armor"]):
         shared = tmp_path / f"ally{len(armor)}.key.age"
-        proc = run_cli("key", "share", out / "patrol.key", "--to", identities["age"][1],
+        proc = run_here("key", "share", out / "patrol.key", "--to", identities["age"][1],
                        "-R", pubs, "-o", shared, *armor)
         assert proc.returncode == 0, proc.stderr
         assert hx not in proc.stdout + proc.stderr
@@ -129,7 +133,7 @@ def test_we_open_keys_age_encrypted_and_plan_the_same_files(planned, identities,
                              ("s", to_ssh, ["-i", identities["ed25519"][0]]),
                              ("p", under_passphrase, ["--passphrase-file", pw])):
         before = key.read_bytes()
-        proc = run_cli("plan", MISSION, "-o", tmp_path / name, "--key", key, *extra)
+        proc = run_here("plan", MISSION, "-o", tmp_path / name, "--key", key, *extra)
         assert proc.returncode == 0, proc.stderr
         for f in ("mission.plan", "mission.waypoints", "path.geojson"):
             assert (tmp_path / name / f).read_bytes() == (out / f).read_bytes(), (name, f)
@@ -140,10 +144,10 @@ def test_we_open_keys_age_encrypted_and_plan_the_same_files(planned, identities,
 @needs_age
 def test_age_opens_keygen_and_plan_passphrase_keys_as_the_same_json(tmp_path):
     pw = secret_file(tmp_path / "pw", PASSPHRASE + "\n")
-    proc = run_cli("keygen", tmp_path / "k.key", "--passphrase", "--passphrase-file", pw)
+    proc = run_here("keygen", tmp_path / "k.key", "--passphrase", "--passphrase-file", pw)
     assert proc.returncode == 0, proc.stderr
     assert "encrypted under a passphrase" in proc.stdout
-    proc = run_cli("plan", MISSION, "-o", tmp_path / "o", "--passphrase-file", pw,
+    proc = run_here("plan", MISSION, "-o", tmp_path / "o", "--passphrase-file", pw,
                    "--passphrase", "--json")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
@@ -159,7 +163,7 @@ def test_age_opens_keygen_and_plan_passphrase_keys_as_the_same_json(tmp_path):
         # the fingerprint is the key's (its JSON), not the ciphertext's
         if key.parent.name == "o":
             dec.chmod(0o600)
-            info = json.loads(run_cli("key", "info", dec, "--json", check=True).stdout)
+            info = json.loads(run_here("key", "info", dec, "--json", check=True).stdout)
             assert info["fingerprint"] == summary["key_fingerprint"]
             assert info["encrypted"] is None
     assert not files_holding([tmp_path / "o"], doc["secret"]["keyed"], 0)
@@ -177,7 +181,7 @@ def test_replay_from_an_encrypted_key_writes_no_plaintext(planned, tmp_path):
     plain.chmod(0o600)
     pw = secret_file(tmp_path / "pw", PASSPHRASE)
     sealed = folder / "patrol.key"
-    proc = run_cli("key", "encrypt", plain, "-o", sealed, "--passphrase",
+    proc = run_here("key", "encrypt", plain, "-o", sealed, "--passphrase",
                    "--passphrase-file", pw)
     assert proc.returncode == 0, proc.stderr
     plain.unlink()  # from here on, only the sealed key exists
@@ -215,7 +219,7 @@ def sealed_keys(planned, identities, tmp_path_factory):
     out, raw, _ = planned
     d = tmp_path_factory.mktemp("sealed")
     secret_file(d / "p.key", "").write_bytes(age_seal_fast(raw, PASSPHRASE))
-    run_cli("key", "share", out / "patrol.key", "-o", d / "r.key", "--to",
+    run_here("key", "share", out / "patrol.key", "-o", d / "r.key", "--to",
             identities["ed25519"][1], check=True)
     return d
 
@@ -261,10 +265,10 @@ def test_bad_secrets_and_damaged_files_are_one_line_and_write_nothing(
         extra = (["-i", identities["ed25519"][0]] if how == "tampered-mac"
                  else ["--passphrase-file", pw])
     before = listing(tmp_path)
-    proc = run_cli("replay", key, "--at", "10", *extra)
+    proc = run_here("replay", key, "--at", "10", *extra)
     one_line_error(proc, *words)
     assert proc.stdout == ""
-    proc = run_cli("plan", MISSION, "-o", tmp_path / "o", "--key", key, *extra)
+    proc = run_here("plan", MISSION, "-o", tmp_path / "o", "--key", key, *extra)
     one_line_error(proc, *words)
     assert not (tmp_path / "o").exists()
     assert listing(tmp_path) == before
@@ -352,14 +356,14 @@ def test_offline_readers_give_the_same_results_from_an_encrypted_key(planned, se
                                                                     identities, tmp_path):
     out, _, _ = planned
     pw = secret_file(tmp_path / "pw", PASSPHRASE)
-    plain = run_cli("metrics", out / "patrol.key", "--json", check=True).stdout
-    sealed = run_cli("metrics", sealed_keys / "p.key", "--json", "--passphrase-file", pw,
+    plain = run_here("metrics", out / "patrol.key", "--json", check=True).stdout
+    sealed = run_here("metrics", sealed_keys / "p.key", "--json", "--passphrase-file", pw,
                      check=True).stdout
     assert sealed == plain
-    shared = run_cli("metrics", sealed_keys / "r.key", "--json", "-i", identities["ed25519"][0],
+    shared = run_here("metrics", sealed_keys / "r.key", "--json", "-i", identities["ed25519"][0],
                      check=True).stdout
     assert shared == plain
-    proc = run_cli("plot", sealed_keys / "p.key", "-o", tmp_path / "p.png",
+    proc = run_here("plot", sealed_keys / "p.key", "-o", tmp_path / "p.png",
                    "--passphrase-file", pw)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -368,8 +372,8 @@ def test_offline_readers_give_the_same_results_from_an_encrypted_key(planned, se
     folder = tmp_path / "sealed_plan"
     shutil.copytree(out, folder)
     shutil.copy(sealed_keys / "p.key", folder / "patrol.key")
-    a = run_cli("assess", out, *args, check=True, timeout=300).stdout
-    b = run_cli("assess", folder, "--passphrase-file", pw, *args, check=True, timeout=300).stdout
+    a = run_here("assess", out, *args, check=True).stdout
+    b = run_here("assess", folder, "--passphrase-file", pw, *args, check=True).stdout
     assert json.loads(a) == json.loads(b)
 
 
@@ -379,29 +383,29 @@ def test_offline_readers_give_the_same_results_from_an_encrypted_key(planned, se
 def test_key_info_tells_everything_but_the_secret(planned, sealed_keys, identities, tmp_path):
     out, raw, hx = planned
     pw = secret_file(tmp_path / "pw", PASSPHRASE)
-    plain = json.loads(run_cli("key", "info", out / "patrol.key", "--json", check=True).stdout)
+    plain = json.loads(run_here("key", "info", out / "patrol.key", "--json", check=True).stdout)
     assert plain["encrypted"] is None and plain["source"] == "keyed"
     assert plain["mission"] and plain["laps"] >= 1 and plain["version"] == 3
-    p = run_cli("key", "info", sealed_keys / "p.key", "--passphrase-file", pw, "--json",
+    p = run_here("key", "info", sealed_keys / "p.key", "--passphrase-file", pw, "--json",
                 check=True).stdout
     info = json.loads(p)
     assert info["encrypted"]["to"] == "passphrase"
     assert [s["type"] for s in info["encrypted"]["stanzas"]] == ["scrypt"]
     assert info["fingerprint"] == plain["fingerprint"]  # the key's, not the ciphertext's
     both = tmp_path / "both.age"
-    run_cli("key", "share", out / "patrol.key", "--to", identities["rsa"][1], "--to",
+    run_here("key", "share", out / "patrol.key", "--to", identities["rsa"][1], "--to",
             identities["age"][1], "-R", str(identities["ed25519"][0]) + ".pub", "-o", both,
             check=True)
-    text = run_cli("key", "info", both, check=True).stdout  # no identity: the header alone
+    text = run_here("key", "info", both, check=True).stdout  # no identity: the header alone
     assert "3 recipients" in text and "locked" in text
-    head = json.loads(run_cli("key", "info", both, "--json", check=True).stdout)
+    head = json.loads(run_here("key", "info", both, "--json", check=True).stdout)
     kinds = sorted(s["type"] for s in head["encrypted"]["stanzas"])
     assert kinds == ["X25519", "ssh-ed25519", "ssh-rsa"]
-    share_said = run_cli("key", "share", out / "patrol.key", "--to", identities["rsa"][1],
+    share_said = run_here("key", "share", out / "patrol.key", "--to", identities["rsa"][1],
                          "-o", tmp_path / "x.age", check=True).stdout
     rsa_tag = next(s["tag"] for s in head["encrypted"]["stanzas"] if s["type"] == "ssh-rsa")
     assert f"[tag {rsa_tag}]" in share_said  # who it is for can be checked against the header
-    opened = json.loads(run_cli("key", "info", both, "--json", "-i", identities["age"][0],
+    opened = json.loads(run_here("key", "info", both, "--json", "-i", identities["age"][0],
                                 check=True).stdout)
     assert opened["fingerprint"] == plain["fingerprint"]
     for doc in (p, text, share_said, json.dumps(opened)):
@@ -414,52 +418,52 @@ def test_rewrap_changes_the_protection_not_the_key(planned, sealed_keys, identit
     new = secret_file(tmp_path / "new", "another passphrase")
     key = tmp_path / "k.key"
     shutil.copy(sealed_keys / "p.key", key)
-    fp = json.loads(run_cli("key", "info", out / "patrol.key", "--json",
+    fp = json.loads(run_here("key", "info", out / "patrol.key", "--json",
                             check=True).stdout)["fingerprint"]
-    said = run_cli("key", "rewrap", key, "--passphrase-file", old, "--new-passphrase-file", new,
+    said = run_here("key", "rewrap", key, "--passphrase-file", old, "--new-passphrase-file", new,
                    check=True).stdout
     assert fp in said
-    one_line_error(run_cli("replay", key, "--at", "1", "--passphrase-file", old),
+    one_line_error(run_here("replay", key, "--at", "1", "--passphrase-file", old),
                    "wrong passphrase")
-    assert run_cli("replay", key, "--at", "1", "--passphrase-file", new,
-                   check=True).stdout == run_cli("replay", out / "patrol.key", "--at", "1",
+    assert run_here("replay", key, "--at", "1", "--passphrase-file", new,
+                   check=True).stdout == run_here("replay", out / "patrol.key", "--at", "1",
                                                  check=True).stdout
-    run_cli("key", "rewrap", key, "--passphrase-file", new, "--to", identities["age"][1],
+    run_here("key", "rewrap", key, "--passphrase-file", new, "--to", identities["age"][1],
             check=True)
-    info = json.loads(run_cli("key", "info", key, "-i", identities["age"][0], "--json",
+    info = json.loads(run_here("key", "info", key, "-i", identities["age"][0], "--json",
                               check=True).stdout)
     assert info["encrypted"]["to"] == "recipients" and info["fingerprint"] == fp
     # plan cannot bind a mission to a key only its recipients can seal again
-    run_cli("keygen", tmp_path / "unbound.key", check=True)
-    run_cli("key", "share", tmp_path / "unbound.key", "--to", identities["age"][1], "-o",
+    run_here("keygen", tmp_path / "unbound.key", check=True)
+    run_here("key", "share", tmp_path / "unbound.key", "--to", identities["age"][1], "-o",
             tmp_path / "unbound.age", check=True)
-    other = run_cli("plan", MISSION, "-o", tmp_path / "o", "--key", tmp_path / "unbound.age",
+    other = run_here("plan", MISSION, "-o", tmp_path / "o", "--key", tmp_path / "unbound.age",
                     "-i", identities["age"][0])
     one_line_error(other, "encrypted to recipients", "nothing written")
     assert not (tmp_path / "o").exists()
     # decrypt gives back the very bytes the key was
-    run_cli("key", "decrypt", key, "-o", tmp_path / "back.key", "-i", identities["age"][0],
+    run_here("key", "decrypt", key, "-o", tmp_path / "back.key", "-i", identities["age"][0],
             check=True)
     assert (tmp_path / "back.key").read_bytes() == raw
     assert ((tmp_path / "back.key").stat().st_mode & 0o777) == 0o600
-    one_line_error(run_cli("key", "encrypt", key, "--passphrase", "--passphrase-file", new),
+    one_line_error(run_here("key", "encrypt", key, "--passphrase", "--passphrase-file", new),
                    "already encrypted")
-    one_line_error(run_cli("key", "rewrap", tmp_path / "back.key", "--passphrase",
+    one_line_error(run_here("key", "rewrap", tmp_path / "back.key", "--passphrase",
                            "--new-passphrase-file", new), "not encrypted")
 
 
 def test_plan_binds_a_passphrase_keygen_key_and_keeps_it_sealed(tmp_path):
     pw = secret_file(tmp_path / "pw", PASSPHRASE)
-    run_cli("keygen", tmp_path / "team.key", "--passphrase", "--passphrase-file", pw,
+    run_here("keygen", tmp_path / "team.key", "--passphrase", "--passphrase-file", pw,
             check=True)
     before = tmp_path / "team.key"
     # alpha below what any key fits on this mission (up to ~1.66-1.86 m by key): a fresh
     # random key whose path is longer than average must not fail this test
-    proc = run_cli("plan", MISSION, "-o", tmp_path / "o", "--key", before, "--alpha", "1.0",
+    proc = run_here("plan", MISSION, "-o", tmp_path / "o", "--key", before, "--alpha", "1.0",
                    "--passphrase-file", pw, "--json")
     assert proc.returncode == 0, proc.stderr
     assert before.read_bytes().startswith(b"age-encryption.org/v1\n-> scrypt ")
-    info = json.loads(run_cli("key", "info", before, "--passphrase-file", pw, "--json",
+    info = json.loads(run_here("key", "info", before, "--passphrase-file", pw, "--json",
                               check=True).stdout)
     assert info["mission"] and info["fingerprint"] == json.loads(proc.stdout)["key_fingerprint"]
     from protean_mav.cli.key_access import KeyAccess
@@ -498,12 +502,12 @@ def test_plan_passphrase_on_a_plaintext_key_encrypts_it_in_place(planned, tmp_pa
     key.write_bytes(raw)
     key.chmod(0o600)
     pw = secret_file(tmp_path / "pw", PASSPHRASE)
-    proc = run_cli("plan", MISSION, "-o", tmp_path / "o", "--key", key, "--passphrase",
+    proc = run_here("plan", MISSION, "-o", tmp_path / "o", "--key", key, "--passphrase",
                    "--passphrase-file", pw, "--json")
     assert proc.returncode == 0, proc.stderr
     assert key.read_bytes().startswith(b"age-encryption.org/v1\n-> scrypt ")
     assert hx.encode() not in key.read_bytes()
     assert json.loads(proc.stdout)["key_fingerprint"] == json.loads(
-        run_cli("key", "info", out / "patrol.key", "--json", check=True).stdout)["fingerprint"]
+        run_here("key", "info", out / "patrol.key", "--json", check=True).stdout)["fingerprint"]
     for f in ("mission.plan", "mission.waypoints", "path.geojson"):
         assert (tmp_path / "o" / f).read_bytes() == (out / f).read_bytes()
