@@ -6,7 +6,7 @@ import json
 import socket
 
 import pytest
-from cli_helpers import MISSIONS, paper_key, plan_json, run_cli, snapshot
+from cli_helpers import MISSIONS, paper_key, plan_json, run_cli, run_cli_here, snapshot
 
 CAMPUS = MISSIONS / "campus_patrol.geojson"
 OCT = MISSIONS / "case1_octagon.geojson"
@@ -60,7 +60,7 @@ def _free_port() -> int:
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, args, msg):
     before = snapshot(tmp_path)
-    proc = run_cli("assess", CAMPUS, *args, "--plot", tmp_path / "x.png", "-q")
+    proc = run_cli_here("assess", CAMPUS, *args, "--plot", tmp_path / "x.png", "-q")
     assert proc.returncode != 0 and msg in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
     assert snapshot(tmp_path) == before
@@ -73,7 +73,7 @@ def test_unreachable_scheduler_and_key_of_another_mission(tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()
     key = paper_key(tmp_path)
     plan_json(OCT, tmp_path / "oct", "--key", key)  # binds the key to the octagon
-    proc = run_cli("assess", CAMPUS, "--key", key, "--plot", tmp_path / "x.png", "-q")
+    proc = run_cli_here("assess", CAMPUS, "--key", key, "--plot", tmp_path / "x.png", "-q")
     assert proc.returncode != 0 and "belongs to another mission" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()
 

@@ -1,7 +1,8 @@
 """`protean-mav figures`: every figure of the paper drawn from our implementation.
 
-The command runs as a user runs it (a subprocess, real files); the data behind the figures
-is checked against what the paper says it shows (Sec. 3-5).
+The command runs as a user runs it (a subprocess, real files); its refusals, --only, --list
+and --help in this process (what they say and write, not the process); the data behind the
+figures is checked against what the paper says it shows (Sec. 3-5).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import struct
 
 import numpy as np
 import pytest
-from cli_helpers import run_cli
+from cli_helpers import run_cli, run_cli_here
 
 from protean_mav.paper import figures as F
 from protean_mav.sim.offline import REACH_RADIUS_M
@@ -51,18 +52,18 @@ def test_figures_command_writes_every_png(tmp_path):
 
 
 def test_only_subset_and_list(tmp_path):
-    proc = run_cli("figures", "-o", tmp_path, "--only", "fig3, 7,fig3", "-q")
+    proc = run_cli_here("figures", "-o", tmp_path, "--only", "fig3, 7,fig3", "-q")
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fig3.png", "fig7.png"]
     assert proc.stderr == ""
-    listing = run_cli("figures", "--list")
+    listing = run_cli_here("figures", "--list")
     assert listing.returncode == 0 and len(listing.stdout.splitlines()) == len(F.FIGURES)
 
 
 @pytest.mark.parametrize("args", [("--only", "fig4"), ("--only", ","), ()])
 def test_bad_figure_requests_fail_in_one_line(tmp_path, args):
     out = tmp_path / "x"
-    proc = run_cli("figures", *(("-o", out) if args else ()), *args)
+    proc = run_cli_here("figures", *(("-o", out) if args else ()), *args)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
     assert proc.stderr.startswith("protean-mav: error: ")
@@ -72,13 +73,13 @@ def test_bad_figure_requests_fail_in_one_line(tmp_path, args):
 def test_output_that_is_a_file_is_refused(tmp_path):
     f = tmp_path / "file"
     f.write_text("x")
-    proc = run_cli("figures", "-o", f, "--only", "fig3")
+    proc = run_cli_here("figures", "-o", f, "--only", "fig3")
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert f.read_text() == "x"
 
 
 def test_help_has_examples():
-    proc = run_cli("figures", "--help")
+    proc = run_cli_here("figures", "--help")
     assert proc.returncode == 0 and "protean-mav figures -o docs/figures" in proc.stdout
 
 

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import json
 import socket
-import subprocess
-import sys
 import threading
 import time
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli_here
 from conftest import plan_yard, wait_mission_end
 from flight_judge import error, read_param
 from upload_helpers import REPO, ScriptedVehicle, Sitl, free_udp_port, run_cli, stderr_lines
@@ -268,25 +267,27 @@ def test_keep_time_refuses_a_key_for_another_mission(tmp_path):
     with Sitl("--home", f"{lat0},{lon0},0", "--speedup", str(SPEEDUP)) as sitl:
         up = run_cli("upload", str(out), "--connect", sitl.url)
         assert up.returncode == 0, up.stderr
-        proc = run_cli("keep-time", "--connect", sitl.url, "--key", str(other / "patrol.key"),
-                       "--start", "2026-12-13T10:00:00Z", "--timeout", "10")
+        proc = run_cli_here("keep-time", "--connect", sitl.url, "--key",
+                            other / "patrol.key", "--start", "2026-12-13T10:00:00Z",
+                            "--timeout", "10")
     _one_line_error(proc, "another mission")
 
 
 def test_upload_keep_time_refuses_another_missions_key_before_connecting(tmp_path):
     out, _ = plan_yard(tmp_path, laps=1)
     other, _ = plan_yard(tmp_path, laps=1, name="other", state=None)
-    proc = run_cli("upload", str(out), "--connect", f"udpout:127.0.0.1:{free_udp_port()}",
-                   "--start", "--keep-time", "--key", str(other / "patrol.key"))
+    proc = run_cli_here("upload", out, "--connect", f"udpout:127.0.0.1:{free_udp_port()}",
+                        "--start", "--keep-time", "--key", other / "patrol.key")
     _one_line_error(proc, "another mission")
-    proc = run_cli("upload", str(out), "--connect", "udpout:127.0.0.1:9", "--keep-time")
+    proc = run_cli_here("upload", out, "--connect", "udpout:127.0.0.1:9", "--keep-time")
     _one_line_error(proc, "--keep-time needs --start")
 
 
 def test_keep_time_without_a_heartbeat(tmp_path):
     out, _ = plan_yard(tmp_path, laps=1)
-    proc = run_cli("keep-time", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--key",
-                   str(out / "patrol.key"), "--start", "2026-12-13T10:00:00Z", "--timeout", "1")
+    proc = run_cli_here("keep-time", "--connect", f"udpout:127.0.0.1:{free_udp_port()}",
+                        "--key", out / "patrol.key", "--start", "2026-12-13T10:00:00Z",
+                        "--timeout", "1")
     _one_line_error(proc, "heartbeat")
 
 
@@ -296,12 +297,11 @@ def test_keep_time_with_a_vehicle_that_refuses_the_speed_command(tmp_path):
     # WP_RADIUS it never reports: ParamClient's rule for a vehicle that is heard)
     with ScriptedVehicle("deny_speed", autopilot=3, plans={0: uploaded_items(planned)}) as v:
         start = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(time.time() - 30))
-        proc = run_cli("keep-time", "--connect", v.url, "--key", str(out / "patrol.key"),
-                       "--start", start, "--timeout", "10", "--duration", "20")
+        proc = run_cli_here("keep-time", "--connect", v.url, "--key", out / "patrol.key",
+                            "--start", start, "--timeout", "10", "--duration", "20")
     _one_line_error(proc, "DO_CHANGE_SPEED", "denied")
 
 
 def test_help_carries_examples():
-    proc = subprocess.run([sys.executable, "-m", "protean_mav", "keep-time", "--help"],
-                          capture_output=True, text=True, cwd=REPO)
+    proc = run_cli_here("keep-time", "--help")  # a help text: in this process
     assert "Examples:" in proc.stdout and "--keep-time" in proc.stdout

@@ -31,9 +31,8 @@ LOAD_JITTER_S = 1.0  # the server's reader behind the test's observer, loaded (s
 @pytest.fixture(scope="module")
 def planned_pair(tmp_path_factory):
     d = tmp_path_factory.mktemp("fleet")
-    for name in ("alpha", "bravo"):
-        p = run_cli("plan", str(REPO / "missions" / "campus_patrol.geojson"), "-o",
-                    str(d / name))
+    for name in ("alpha", "bravo"):  # in this process: the tests are about serve
+        p = run_cli_here("plan", REPO / "missions" / "campus_patrol.geojson", "-o", d / name)
         assert p.returncode == 0, p.stderr
     return d
 
@@ -103,10 +102,16 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
     with Sitl("--home", f"{lat},{lon},{alt}", "--sysid", "1", "--track", str(tracks[1])) as s1, \
             Sitl("--home", f"{lat},{lon},{alt}", "--sysid", "2", "--track",
                  str(tracks[2])) as s2:
-        for sitl, out in ((s1, alpha), (s2, bravo)):
-            up = run_cli("upload", str(out), "--connect", sitl.url, "--verify", "--start",
-                         "--timeout", "30")
-            assert up.returncode == 0, up.stderr
+        # both uploads at once, in this process (as tests/test_web_serve_fleet.py does):
+        # the CLI's start-up is paid once, and the second vehicle does not wait for the first
+        from concurrent.futures import ThreadPoolExecutor
+
+        from protean_mav.cli import main
+
+        with ThreadPoolExecutor(2) as pool:
+            assert list(pool.map(lambda so: main([
+                "upload", str(so[1]), "--connect", so[0].url, "--verify", "--start",
+                "--timeout", "30"]), ((s1, alpha), (s2, bravo)))) == [0, 0]
         # keys matched by the system id in each start.json
         with Serve("--connect", s1.url, "--connect", s2.url, "--key", str(alpha),
                    "--key", str(bravo / "patrol.key")) as srv:
@@ -249,12 +254,12 @@ def free_tcp_port_in_use():
 
 def test_serve_bad_input_is_one_line(planned_pair, tmp_path):
     key = str(planned_pair / "alpha")
-    one_line_error(run_cli("serve", "--connect", "udpout:127.0.0.1:9", "--key",
-                           str(tmp_path / "nope"), "--duration", "1"), "no such")
+    one_line_error(run_cli_here("serve", "--connect", "udpout:127.0.0.1:9", "--key",
+                                str(tmp_path / "nope"), "--duration", "1"), "no such")
     holder, port = free_tcp_port_in_use()
     try:
-        one_line_error(run_cli("serve", "--connect", "udpout:127.0.0.1:9", "--key", key,
-                               "--port", str(port), "--duration", "1"), "cannot listen",
+        one_line_error(run_cli_here("serve", "--connect", "udpout:127.0.0.1:9", "--key", key,
+                                    "--port", str(port), "--duration", "1"), "cannot listen",
                        str(port))
     finally:
         holder.close()
@@ -262,18 +267,18 @@ def test_serve_bad_input_is_one_line(planned_pair, tmp_path):
     mixed = tmp_path / "mixed"
     shutil.copytree(planned_pair / "alpha", mixed)
     shutil.copy2(planned_pair / "bravo" / "patrol.key", mixed / "patrol.key")
-    one_line_error(run_cli("serve", "--connect", "udpout:127.0.0.1:9", "--key", str(mixed),
-                           "--duration", "1"), "another mission")
+    one_line_error(run_cli_here("serve", "--connect", "udpout:127.0.0.1:9", "--key", mixed,
+                                "--duration", "1"), "another mission")
     # a key started on another vehicle than the one named
     started = tmp_path / "started"
     shutil.copytree(planned_pair / "alpha", started)
     (started / "start.json").write_text(json.dumps({
         "format": "protean-mav start", "version": 1, "start_utc": "2026-12-13T10:00:00Z",
         "vehicle": {"system_id": 7}}))
-    one_line_error(run_cli("serve", "--connect", "udpout:127.0.0.1:9", "--key",
-                           f"3={started}", "--duration", "1"), "system 7")
-    one_line_error(run_cli("serve", "--connect", "bogus:1", "--key", key, "--duration", "1"),
-                   "bogus")
+    one_line_error(run_cli_here("serve", "--connect", "udpout:127.0.0.1:9", "--key",
+                                f"3={started}", "--duration", "1"), "system 7")
+    one_line_error(run_cli_here("serve", "--connect", "bogus:1", "--key", key, "--duration",
+                                "1"), "bogus")
 
 
 def test_serve_says_it_binds_loopback_and_answers_api_without_vehicles(planned_pair):
