@@ -131,25 +131,26 @@ def fly_watch_and_serve(campus, tmp_path, speedup: float) -> dict:
                 outdir=out, track=track, wall_s=wall_s)
 
 
+SPEEDUPS = (5.0, 0.5, 1.0)
+
+
 @pytest.fixture(scope="module")
-def slow_flights(campus, tmp_path_factory):
-    """The 0.5x and 1x flights (SLOW_WALL_S of wall time each, nearly all of it waiting on
-    the simulator's clock) flown side by side, each with its own SITL, serve and watch: the
-    module then waits once, not twice. Each is judged on its own SITL's track."""
+def flights(campus, tmp_path_factory):
+    """The 5x, 0.5x and 1x flights flown side by side, each with its own SITL, serve and
+    watch: the module waits once (SLOW_WALL_S, nearly all of it on the simulators' clocks;
+    the 5x one's 6 s lie inside it), not three times. Each is judged on its own SITL's
+    track."""
     from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(2) as pool:
+    with ThreadPoolExecutor(len(SPEEDUPS)) as pool:
         runs = {s: pool.submit(fly_watch_and_serve, campus, tmp_path_factory.mktemp(f"x{s:g}"),
-                               s) for s in (0.5, 1.0)}
+                               s) for s in SPEEDUPS}
         return {s: f.result() for s, f in runs.items()}
 
 
-@pytest.mark.parametrize("speedup", [5.0, 0.5, 1.0])
-def test_watch_and_serve_on_the_vehicle_clock(campus, tmp_path, speedup, request):
-    if speedup in (0.5, 1.0):
-        run = request.getfixturevalue("slow_flights")[speedup]
-    else:
-        run = fly_watch_and_serve(campus, tmp_path, speedup)
+@pytest.mark.parametrize("speedup", SPEEDUPS)
+def test_watch_and_serve_on_the_vehicle_clock(flights, speedup):
+    run = flights[speedup]
     wall_s, out, track, states = run["wall_s"], run["outdir"], run["track"], run["states"]
     assert run["returncode"] == 0, run["err"]
     rows = [json.loads(ln) for ln in run["out"].splitlines()]
