@@ -450,9 +450,38 @@ def typed_mavlink_numbers(trees: dict[str, ast.Module]) -> list[str]:
     return out
 
 
+#: The one module whose numbers are written out: pymavlink's dialect costs 60-115 ms to import,
+#: and the planner and replay need only these; tests/test_mavlink_enums.py pins each to it.
+NUMBERS_MODULE = "protean_mav/mission/mavlink_enums.py"
+
+
 def test_no_mavlink_number_is_typed_by_hand():
     trees = {p.relative_to(ROOT).as_posix(): _tree(p) for p in _package_files()}
+    del trees[NUMBERS_MODULE]  # KeyError if it moved: then move this line with it
     assert typed_mavlink_numbers(trees) == []
+
+
+def external_closure(roots: tuple[str, ...]) -> set[str]:
+    """Every absolute non-package import (``numpy``, ``pymavlink.dialects``, ...) reached from
+    ``roots`` through the package's own imports, lazy ones included."""
+    graph, mods = import_graph(), _modules()
+    seen, todo = set(), list(roots)
+    while todo:
+        m = todo.pop()
+        if m not in seen:
+            seen.add(m)
+            todo += graph[m]
+    return {name for m in seen for _, name in absolute_imports(mods[m])
+            if not name.startswith("protean_mav")}
+
+
+def test_planning_and_replay_do_not_load_pymavlink():
+    """`plan` and a first `replay --at` of a lap need the model's numbers, not the dialect."""
+    reached = external_closure(("protean_mav.planning.plan_mission",
+                                "protean_mav.planning.endless_laps",
+                                "protean_mav.planning.replay"))
+    assert "numpy" in reached and "pyproj" in reached  # the walk reaches the libraries
+    assert sorted(n for n in reached if n.startswith("pymavlink")) == []
 
 
 def test_the_number_check_catches_each_way_of_typing_one():

@@ -1,9 +1,13 @@
 """The MAVLink numbers of the mission model: the commands, frames and mission types this
 project's items use, and the one rule for what x/y of an item mean.
 
-Values come from pymavlink's generated dialect (MAVLink's XML), not typed in by hand. They
-live with the model (``mission.items``, the item builder, the file formats, the follower)
-so that the model depends on nothing in ``protean_mav.mavlink``; the protocol's own numbers
+The values are pymavlink's generated dialect's (MAVLink's XML), written out here because
+importing that dialect costs 60-115 ms (its 400 message classes), a fifth of the first
+``replay --at`` of a lap and of every ``plan``, which need only these 30-odd numbers;
+``tests/test_mavlink_enums.py`` pins every one of them, and COMMANDS_WITH_LOCATION, to the
+installed pymavlink, so a dialect that moves a number fails the suite. They live with the
+model (``mission.items``, the item builder, the file formats, the follower) so that the
+model depends on nothing in ``protean_mav.mavlink``; the protocol's own numbers
 (MAV_MISSION_RESULT) are ``mavlink.mission_protocol.constants``.
 
 The frame rule. MISSION_ITEM_INT's x/y are "local: x position in metres * 1e4, global:
@@ -18,23 +22,21 @@ location is one this rule calls a location.
 
 from __future__ import annotations
 
-from pymavlink.dialects.v20 import ardupilotmega as _mavlink
-
 # -- MAV_CMD used by this project -------------------------------------------------------
-MAV_CMD_NAV_WAYPOINT = _mavlink.MAV_CMD_NAV_WAYPOINT
-MAV_CMD_NAV_RETURN_TO_LAUNCH = _mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
-MAV_CMD_NAV_LAND = _mavlink.MAV_CMD_NAV_LAND
-MAV_CMD_NAV_TAKEOFF = _mavlink.MAV_CMD_NAV_TAKEOFF
-MAV_CMD_DO_CHANGE_SPEED = _mavlink.MAV_CMD_DO_CHANGE_SPEED
-MAV_CMD_DO_JUMP = _mavlink.MAV_CMD_DO_JUMP
-MAV_CMD_NAV_LOITER_UNLIM = _mavlink.MAV_CMD_NAV_LOITER_UNLIM
-MAV_CMD_NAV_LAST = _mavlink.MAV_CMD_NAV_LAST  # ids up to this are navigation commands
-MAV_CMD_NAV_SET_YAW_SPEED = _mavlink.MAV_CMD_NAV_SET_YAW_SPEED  # and this one (AP_Mission)
-MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = _mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
-MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = _mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
-MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION = _mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
-MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = _mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
-MAV_CMD_NAV_RALLY_POINT = _mavlink.MAV_CMD_NAV_RALLY_POINT
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_DO_JUMP = 177
+MAV_CMD_NAV_LOITER_UNLIM = 17
+MAV_CMD_NAV_LAST = 95  # ids up to this are navigation commands
+MAV_CMD_NAV_SET_YAW_SPEED = 213  # and this one (AP_Mission)
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
+MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION = 5003
+MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
+MAV_CMD_NAV_RALLY_POINT = 5100
 
 def is_nav(command: int) -> bool:
     """A navigation command, as ArduPilot's ``AP_Mission::is_nav_cmd`` says: ids up to
@@ -51,18 +53,20 @@ NAV_COMMANDS_WITH_POSITION = frozenset(
     {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LAND}
 )
 #: Every command whose params 5/6 are a location (the XML's hasLocation).
-COMMANDS_WITH_LOCATION = frozenset(
-    k for k, e in _mavlink.enums["MAV_CMD"].items() if e.has_location
-)
+COMMANDS_WITH_LOCATION = frozenset({
+    16, 17, 18, 19, 21, 22, 23, 24, 25, 31, 34, 35, 36, 80, 81, 82, 84, 85, 94, 179, 188,
+    189, 192, 195, 201, 252, 4001, 4501, 5000, 5001, 5002, 5003, 5004, 5100, 30001, 31000,
+    31001, 31002, 31003, 31004, 31005, 31006, 31007, 31008, 31009, 43003,
+})
 
 # -- MAV_FRAME ------------------------------------------------------------------------------
-MAV_FRAME_GLOBAL = _mavlink.MAV_FRAME_GLOBAL
-MAV_FRAME_MISSION = _mavlink.MAV_FRAME_MISSION
-MAV_FRAME_GLOBAL_RELATIVE_ALT = _mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
-MAV_FRAME_GLOBAL_INT = _mavlink.MAV_FRAME_GLOBAL_INT
-MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = _mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-MAV_FRAME_GLOBAL_TERRAIN_ALT = _mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT
-MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = _mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_MISSION = 2
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_FRAME_GLOBAL_INT = 5
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+MAV_FRAME_GLOBAL_TERRAIN_ALT = 10
+MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = 11
 
 #: Frames whose x/y are latitude/longitude and whose z is an altitude.
 GLOBAL_FRAMES = frozenset({
@@ -80,15 +84,15 @@ def xy_is_latlon(frame: int, command: int) -> bool:
 
 
 # -- MAV_AUTOPILOT and MAV_TYPE a .plan names (firmwareType, vehicleType) ------------------
-MAV_AUTOPILOT_ARDUPILOTMEGA = _mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
-MAV_TYPE_QUADROTOR = _mavlink.MAV_TYPE_QUADROTOR
-MAV_TYPE_GROUND_ROVER = _mavlink.MAV_TYPE_GROUND_ROVER
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_TYPE_QUADROTOR = 2
+MAV_TYPE_GROUND_ROVER = 10
 
 # -- MAV_MISSION_TYPE -------------------------------------------------------------------------
-MAV_MISSION_TYPE_MISSION = _mavlink.MAV_MISSION_TYPE_MISSION
-MAV_MISSION_TYPE_FENCE = _mavlink.MAV_MISSION_TYPE_FENCE
-MAV_MISSION_TYPE_RALLY = _mavlink.MAV_MISSION_TYPE_RALLY
-MAV_MISSION_TYPE_ALL = _mavlink.MAV_MISSION_TYPE_ALL
+MAV_MISSION_TYPE_MISSION = 0
+MAV_MISSION_TYPE_FENCE = 1
+MAV_MISSION_TYPE_RALLY = 2
+MAV_MISSION_TYPE_ALL = 255
 MISSION_TYPES = (MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_RALLY)
 TYPE_NAMES = {
     MAV_MISSION_TYPE_MISSION: "mission",
