@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protean_mav.errors import MissionInputError
-from protean_mav.formats import e7_text
+from protean_mav.formats import e7_float, e7_text
 from protean_mav.formats.geojson_out import path_geojson
 from protean_mav.formats.qgc_plan import plan_json, read_plan
 from protean_mav.formats.wpl import read_waypoints, waypoints_text
@@ -337,6 +337,15 @@ def test_latlon_text_survives_rounding_and_truncating_readers(v):
     assert deg_to_e7(value) == v  # QGC, MAVSDK, protean-mav
     assert int(value * 1e7) == v  # MAVProxy, Mission Planner
     assert abs(value * 1e7 - v) <= 0.25 + 1e-6
+
+
+def test_the_float_is_the_texts_value():
+    """e7_float skips the text; JSON writers' bytes rest on it giving the very same double."""
+    rng = np.random.default_rng(7)
+    vs = [int(v) for v in rng.integers(-1800000000, 1800000001, 40_000)]
+    vs += [k * 10**7 + d for k in range(-180, 181) for d in (-1, 0, 1)] + list(range(-999, 1000))
+    bad = [v for v in vs if repr(e7_float(v)) != repr(float(e7_text(v)))]
+    assert bad == []
 
 
 # ------------------------------------------------------------------------------ GeoJSON out
