@@ -71,10 +71,11 @@ def _feature(geometry: dict, properties: dict) -> dict:
     return {"type": "Feature", "properties": _scalar(properties), "geometry": geometry}
 
 
-def _point_line(i: int, lon: float, lat: float, t_s: float, awg: bool, lap: int) -> str:
-    """One waypoint Feature, spelled out: json.dumps per point dominated the run time on long
-    plans. Same bytes as json.dumps would give (floats use repr, as the json module does)."""
-    x, y = _pos(lon, lat)
+def _point_line(i: int, xy: list[float], t_s: float, awg: bool, lap: int) -> str:
+    """One waypoint Feature at ``xy`` (a ``_pos``), spelled out: json.dumps per point
+    dominated the run time on long plans. Same bytes as json.dumps would give (floats use
+    repr, as the json module does)."""
+    x, y = xy
     t = round(float(t_s), 6) + 0.0
     return (f'{{"type": "Feature", "properties": {{"role": "waypoint", "seq": {i}, '
             f'"t_s": {t!r}, "awg": {"true" if awg else "false"}, "lap": {int(lap)}}}, '
@@ -183,11 +184,12 @@ def path_geojson_arrays(
         for k, v in altered_properties.items():
             if k not in props:
                 props[k] = v
-    features.append(_feature({"type": "LineString", "coordinates": _line_coords(wps)}, props))
+    wp_coords = _line_coords(wps)  # rounded once: the altered line's and the Points'
+    features.append(_feature({"type": "LineString", "coordinates": wp_coords}, props))
     if not (np.all(np.isfinite(wps)) and np.all(np.isfinite(t))):
         raise ValueError("non-finite waypoint coordinate or time")
-    point_lines = [_point_line(i, lon, lat, ti, a, lp) for i, ((lon, lat), ti, a, lp) in
-                   enumerate(zip(wps.tolist(), t.tolist(), awg.tolist(), laps.tolist()))]
+    point_lines = [_point_line(i, xy, ti, a, lp) for i, (xy, ti, a, lp) in
+                   enumerate(zip(wp_coords, t.tolist(), awg.tolist(), laps.tolist()))]
     for role, polys in (("danger", danger), ("obstacle", obstacles)):
         for k, poly in enumerate(polys, start=1):
             pname = getattr(poly, "name", None) or f"{role} #{k}"
