@@ -19,15 +19,10 @@ As in ArduPilot:
   mission-protocol upload replaces it (current item reset to 0, AUTO restarted). A refused
   file is NAK FailErrno with EINVAL and leaves the stored mission untouched;
 * one upload at a time;
-* requests wait in a queue of ``QUEUE_DEPTH`` (5) for one worker, as in ``GCS_FTP.h``
-  (``ObjectBuffer<Transaction> requests{AP_MAVLINK_FTP_MAX_SESSIONS}``, 5):
-  ``GCS_FTP::handle_file_transfer_protocol`` pushes each request and *drops* it when the
-  queue is full ("if the push fails we drop the message ... treating it like lost data"),
-  with no NAK. The worker (``GCS_FTP::worker``) pops them in order; with the queue empty it
-  sleeps 2 ms (``hal.scheduler->delay(2)``) before it looks again, so requests that arrive
-  together queue up; a BurstReadFile holds the worker until the burst ends
-  (``handle_request`` loops over the whole burst), so requests that arrive meanwhile wait
-  behind it, and the sixth is dropped.
+* requests wait in a queue of 5 for one worker, as in ``GCS_FTP.h`` and
+  ``GCS_FTP::handle_file_transfer_protocol`` / ``GCS_FTP::worker``: the sixth is dropped
+  without a word, a BurstReadFile holds the worker until the burst ends
+  (``protean_mav.mavlink.ftp.server.RequestQueue``, which names the source lines).
 
 Where we differ: ArduPilot's ``finish_upload`` applies any uploaded file to the *mission*,
 whatever its name, so a write to fence.dat would overwrite the mission; here writes to
@@ -40,7 +35,6 @@ from __future__ import annotations
 
 import errno
 import struct
-from collections import deque
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -49,7 +43,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from protean_mav.mavlink.ftp import mission_dat as mf
 from protean_mav.mavlink.ftp import protocol as P
-from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer
+from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer, RequestQueue
 from protean_mav.mavlink.mission_protocol.constants import MAV_MISSION_ACCEPTED
 from protean_mav.mission.items import MissionItem
 from protean_mav.mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
@@ -59,8 +53,6 @@ from .outbox import SEVERITY_INFO, ForMe, Now, Send, say
 
 STAT_SIZE = 1024 * 1024  # what AP_Filesystem_Mission::stat reports for every file
 FRAME_BYTES = 12 + P.PAYLOAD_LEN  # a MAVLink 2 FILE_TRANSFER_PROTOCOL frame, unsigned
-QUEUE_DEPTH = 5  # GCS_FTP.h: ObjectBuffer<Transaction> requests{AP_MAVLINK_FTP_MAX_SESSIONS}
-WORKER_SLEEP_S = 0.002  # GCS_FTP::worker: delay(2) while the queue is empty
 
 
 class _Upload:
@@ -163,10 +155,18 @@ class FtpService:
         self.server = FtpServer(MissionFiles(mission, send), burst_interval_s=interval) \
             if enabled else None
         self.counters = {"ftp_naks": 0, "ftp_queue_drops": 0}
-        self._queue: deque[tuple[tuple, bytes]] = deque()  # (peer, payload) for the worker
-        # None: every request served as it comes (no queue, no drops; the fuzz tests)
-        self.queue_depth: int | None = QUEUE_DEPTH
-        self._wake_at: float | None = None  # when the idle worker looks at the queue again
+        # ArduPilot's 5-deep request queue and worker in front of the server
+        self.queue = RequestQueue(self.server) if self.server is not None else None
+
+    @property
+    def queue_depth(self) -> int | None:
+        """None: every request served as it comes (no queue, no drops; the fuzz tests)."""
+        return self.queue.depth if self.queue is not None else None
+
+    @queue_depth.setter
+    def queue_depth(self, depth: int | None) -> None:
+        if self.queue is not None:
+            self.queue.depth = depth
 
     def handlers(self) -> dict[str, Callable[[Any], None]]:
         return {"FILE_TRANSFER_PROTOCOL": self._h_file_transfer_protocol}
@@ -174,42 +174,20 @@ class FtpService:
     def _h_file_transfer_protocol(self, msg) -> None:
         if not self._for_me(msg):
             return
-        if self.server is None:
+        if self.queue is None:
             self._unknown_command(msg)
             return
-        if self.queue_depth is None:
-            peer = (msg.get_srcSystem(), msg.get_srcComponent())
-            self._reply(self.server.feed(bytes(msg.payload), peer, self._now()))
-            return
-        if len(self._queue) >= self.queue_depth:
-            self.counters["ftp_queue_drops"] += 1  # ArduPilot drops it: no answer at all
-            return
-        self._queue.append(((msg.get_srcSystem(), msg.get_srcComponent()), bytes(msg.payload)))
-        if self._wake_at is None and not self.server.busy:
-            self._wake_at = self._now() + WORKER_SLEEP_S
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        self._reply(self.queue.feed(bytes(msg.payload), peer, self._now()))
+        self.counters["ftp_queue_drops"] = self.queue.drops
 
     def poll(self, now: float) -> None:
         """The worker: the burst it is sending, then the queued requests in order."""
-        server = self.server
-        if server is None:
-            return
-        if server.busy:
-            self._reply(server.poll(now))
-            if server.busy:
-                return
-            self._wake_at = now if self._queue else None  # burst over: on to the queue
-        if self._wake_at is None or now < self._wake_at:
-            return
-        while self._queue and not server.busy:
-            peer, raw = self._queue.popleft()
-            self._reply(server.feed(raw, peer, now))
-        self._wake_at = None  # queue empty, or a burst holds the worker (its end wakes it)
+        if self.queue is not None:
+            self._reply(self.queue.poll(now))
 
     def next_due(self) -> float | None:
-        if self.server is None:
-            return None
-        due = [t for t in (self.server.next_due(), self._wake_at) if t is not None]
-        return min(due) if due else None
+        return self.queue.next_due() if self.queue is not None else None
 
     def _reply(self, replies) -> None:
         for (sysid, compid), raw in replies:

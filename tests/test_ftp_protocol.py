@@ -15,7 +15,7 @@ import pytest
 
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp.client import FtpClient
-from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer
+from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer, RequestQueue
 
 PEER = (255, 190)
 
@@ -84,11 +84,14 @@ class Wire:
                 self.k += 1
                 heapq.heappush(self.q, (self.now + self.latency_s, self.k, direction, c))
 
+    def server_due(self):
+        return self.now + 0.001 if self.s.busy else None
+
     def run(self, first, limit_s=120.0):
         self.put("up", first)
         while not self.c.done:
             times = [t for t in (self.q[0][0] if self.q else None, self.c.next_timeout,
-                                 self.now + 0.001 if self.s.busy else None) if t is not None]
+                                 self.server_due()) if t is not None]
             if not times:
                 break
             self.now = max(self.now, min(times))
@@ -102,6 +105,17 @@ class Wire:
                     self.put("up", self.c.feed(raw, self.now))
             self.put("up", self.c.poll(self.now))
         return self.c
+
+
+class QueuedWire(Wire):
+    """A Wire to ArduPilot's request queue (5 deep, one worker, a burst holds it) in front of
+    the server, its bursts paced as on a radio (``burst_interval_s``)."""
+
+    def __init__(self, client, server, **kw):
+        super().__init__(client, RequestQueue(server), **kw)
+
+    def server_due(self):
+        return self.s.next_due()
 
 
 def _file(n, seed=1):
@@ -279,6 +293,42 @@ def test_read_survives_a_vehicle_silent_for_two_seconds_mid_burst():
     w.run(c.read("f", 0.0))
     assert c.error is None and c.result == data
     assert w.now > 2.0  # it really went through the silence
+
+
+def test_read_behind_a_burst_the_client_gave_up_on_does_not_pile_up_bursts():
+    """The flake of test_sitl_ftp.py::test_ftp_obeys_the_link_faults, made deterministic.
+    The burst piped behind the open is lost, the one asked again loses its first two
+    packets, so the client asks a third time while the second streams: ArduPilot's worker
+    finishes a burst before it serves what is queued behind it, so the second's packets
+    (the whole file, 32 paced packets, 2.2 s) come before any answer to the third. They
+    are the vehicle's answers: the client must count them as such, and keep their data
+    (the packet at offset 239 is lost in every burst: that gap is ReadFile's). Main's
+    client (acc0b9c) took them for noise and asked again at each timeout, each new burst
+    queued behind older ones that kept the worker busy, and failed with 'no answer from
+    the vehicle after 13 tries' (the failing SITL run's trace, 13 bursts in 20 s)."""
+    data = _file(7610)  # 200 mission items: 31 full packets and a short one
+    bursts = [0]
+
+    def fault(d, n, raw):
+        p = P.Payload.unpack(raw)
+        if d == "up" and p.opcode == P.OP_BURST_READ_FILE:
+            bursts[0] += 1
+            return [] if bursts[0] == 1 else [raw]  # the burst behind the open is lost
+        if d == "down" and p.req_opcode == P.OP_BURST_READ_FILE and (
+                p.offset == P.DATA_LEN or (bursts[0] == 2 and p.offset == 0)):
+            return []  # the first two packets of the burst asked again; offset 239 always
+        return [raw]
+    c = FtpClient(session=9)
+    server = FtpServer(MemFs({"f": data}), burst_interval_s=3.0 * 263 * 10 / 115200)
+    w = QueuedWire(c, server, latency_s=0.01, fault=fault)
+    w.run(c.read("f", 0.0))
+    assert c.error is None and c.result == data
+    asked = [p for d, p in w.log if d == "up" and p.opcode == P.OP_BURST_READ_FILE]
+    # the lost one, the one asked again, two asked before its first packet came (each
+    # then streams the file once, in turn): 4; main's client asked 13 and failed
+    assert len(asked) <= 4, [p.describe() for p in asked]
+    assert w.s.drops == 0  # never more requests than the queue holds
+    assert w.now < 4 * 32 * server.burst_interval_s  # done after those bursts (main: never)
 
 
 def test_read_duplicated_packets_each_way():

@@ -308,9 +308,8 @@ class FtpClient:
         if self._step == "burst":
             if now < self._last_burst_packet + self._burst_timeout():
                 return []
-            p = next(iter(self._pending.values()))
-            p.tries += 1
-            if p.tries > self.retries:
+            self._silences += 1  # nothing of any burst of this read for a burst timeout
+            if self._silences > self.retries:
                 return self._silence()
             self.retransmissions += 1
             self.timer.backoff()  # a silent vehicle is asked less and less often
@@ -515,31 +514,31 @@ class FtpClient:
     def _read_answer(self, r: P.Payload, now: float) -> list[bytes]:
         if r.req_opcode == P.OP_READ_FILE:
             return self._readfile_answer(r, now)
-        if r.opcode == P.OP_ACK and r.size:
+        data = r.opcode == P.OP_ACK and r.size > 0
+        if data:
             self._chunks.setdefault(r.offset, r.data)  # placed by offset: late ones too
             if r.size < self.burst_size:  # a short packet is the file's end
                 self._end = r.offset + r.size if self._end is None else min(
                     self._end, r.offset + r.size)
+        # the vehicle answered (the session is this read's alone): the silences end here
+        self._silences = 0
         p = next(iter(self._pending.values()), None)
-        if self._step != "burst" or p is None:
-            # a late packet of a burst already given up: its data is kept, and the vehicle
-            # is not silent (ArduPilot finishes a burst before it serves what is queued
-            # behind it, so the ReadFile asked meanwhile are answered after it)
-            if r.opcode == P.OP_ACK and r.size:
-                self._silences = 0
-            return []
         # a burst's answers count on from the request's seq + 1, one per packet
-        if (r.seq - 1 - p.payload.seq) & 0xFFFF >= BURST_PACKETS:
-            return []
-        self._silences = 0  # the vehicle answered: the silences in a row end here
+        if (self._step != "burst" or p is None
+                or (r.seq - 1 - p.payload.seq) & 0xFFFF >= BURST_PACKETS):
+            # A packet of an earlier burst of this read, one the client gave up on: its
+            # data is kept, and the vehicle is not silent but busy. ArduPilot's worker
+            # finishes a burst before it serves what is queued behind it (the burst asked
+            # again, the ReadFile of the gaps), so the stall timer waits on: asked again
+            # on every timeout, bursts of the whole file would pile up in the queue, each
+            # served after the one before, never the one waited for.
+            if data and self._step == "burst":
+                self._burst_packet(now)
+            return self._fill(now) if self._complete() else []
         if r.opcode == P.OP_ACK:
             if r.size == 0:
                 return []
-            self.timer.new_step()  # data flows: a back-off from a stall is over
-            gap = now - self._last_burst_packet
-            g = self._burst_gap_s
-            self._burst_gap_s = 0.8 * g + 0.2 * gap if g else gap
-            self._last_burst_packet = now
+            self._burst_packet(now)
             self._burst_got += 1
             if not r.burst_complete:
                 return []
@@ -548,6 +547,18 @@ class FtpClient:
             return self._next_read(now)  # the burst reached the end (found by ReadFile)
         return self._fail(f"the vehicle stopped the read of {self.path}: {self._nak_text(r)}",
                           r.nak_code)
+
+    def _burst_packet(self, now: float) -> None:
+        """A data packet of a burst: the stream's pace, and the stall timer starts again."""
+        self.timer.new_step()  # data flows: a back-off from a stall is over
+        gap = now - self._last_burst_packet
+        g = self._burst_gap_s
+        self._burst_gap_s = 0.8 * g + 0.2 * gap if g else gap
+        self._last_burst_packet = now
+
+    def _complete(self) -> bool:
+        """Every byte of the file is here (its end is known and no gap is left)."""
+        return self._end is not None and not self._missing()
 
     def _readfile_answer(self, r: P.Payload, now: float) -> list[bytes]:
         key = (r.seq - 1) & 0xFFFF
@@ -586,11 +597,8 @@ class FtpClient:
         rest of the file while its end is unknown - is asked for with several ReadFile in
         flight at once, each re-sent on its own timeout (a lossy link pays about one round
         trip per round of losses, not one per lost packet)."""
-        old = next(iter(self._pending.values()), None)
-        if stalled and old is not None and self._burst_got == 0:
-            out = self._burst(now, self._contiguous())
-            next(iter(self._pending.values())).tries = old.tries  # counts against the budget
-            return out
+        if stalled and self._burst_got == 0:
+            return self._burst(now, self._contiguous())
         self._pending.clear()
         self._step = "read"
         return self._fill(now)

@@ -20,10 +20,10 @@ SITL stands in for), which differs from the MAVLink guide in a few places:
   mission files parse an upload there) and the answer is NAK FailErrno with the errno;
 * a session idle for ``SESSION_KILL_S`` is closed.
 
-Requests are executed as they are fed. ArduPilot's request queue (5 deep, one worker,
-requests dropped when it is full, a burst holding the worker to its end) is the caller's:
-``sitl/ftp.py`` feeds this server from such a queue; fed directly, a new request from the
-burst's client ends the burst.
+Requests are executed as they are fed; fed directly, a new request from the burst's client
+ends the burst. ArduPilot's request queue in front of it (5 deep, one worker, requests
+dropped when it is full, a burst holding the worker to its end) is ``RequestQueue``: the
+SITL (``sitl/ftp.py``) and the in-memory tests serve through it.
 
 ``feed(raw, peer, now)`` takes one payload (251 bytes) from ``peer`` and returns the
 replies ``[(peer, payload bytes), ...]`` to send now; ``poll(now)`` returns burst packets
@@ -44,6 +44,8 @@ SESSION_BUSY_S = 3.0  # ArduPilot FTP_SESSION_TIMEOUT
 SESSION_KILL_S = 20.0  # ArduPilot FTP_SESSION_KILL_TIMEOUT
 BURST_PACKETS = 2000  # ArduPilot's transfer_size
 MAX_PER_POLL = 64  # burst packets released by one poll() when the link is not paced
+QUEUE_DEPTH = 5  # GCS_FTP.h: ObjectBuffer<Transaction> requests{AP_MAVLINK_FTP_MAX_SESSIONS}
+WORKER_SLEEP_S = 0.002  # GCS_FTP::worker: delay(2) while the queue is empty
 
 
 class FsError(Exception):
@@ -332,3 +334,64 @@ class FtpServer:
                 reply_offset += len(chunk)  # the NAK that follows names the end
             rseq = (rseq + 1) & 0xFFFF
         self._burst = _Burst(peer, s, replies, now)
+
+
+class RequestQueue:
+    """ArduPilot's FTP request queue and its one worker in front of an ``FtpServer``.
+
+    ``GCS_FTP::handle_file_transfer_protocol`` pushes each request into
+    ``ObjectBuffer<Transaction> requests{AP_MAVLINK_FTP_MAX_SESSIONS}`` (5) and *drops* it
+    when the queue is full, with no NAK ("we're treating it like lost data"); the worker
+    (``GCS_FTP::worker``) pops them in order, sleeping 2 ms (``delay(2)``) whenever the queue
+    is empty, so requests that arrive together wait together; a BurstReadFile holds the
+    worker until the burst ends (``handle_request`` loops over its packets), so what arrives
+    meanwhile waits behind it, never cuts it short. ``depth=None`` serves every request as it
+    comes (no queue, no drops). The same ``feed``/``poll``/``next_due`` as the server:
+    ``feed`` only queues (the answers come from ``poll``); ``drops`` counts the requests lost
+    to a full queue."""
+
+    def __init__(self, server: FtpServer, *, depth: int | None = QUEUE_DEPTH,
+                 worker_sleep_s: float = WORKER_SLEEP_S):
+        self.server = server
+        self.depth = depth
+        self.worker_sleep_s = worker_sleep_s
+        self.drops = 0
+        self._queue: deque[tuple[tuple, bytes]] = deque()  # (peer, payload) for the worker
+        self._wake_at: float | None = None  # when the idle worker looks at the queue again
+
+    def feed(self, raw, peer: tuple, now: float) -> list[tuple[tuple, bytes]]:
+        if self.depth is None:
+            return self.server.feed(raw, peer, now)
+        if len(self._queue) >= self.depth:
+            self.drops += 1  # ArduPilot drops it: no answer at all
+            return []
+        self._queue.append((peer, bytes(raw)))
+        if self._wake_at is None and not self.server.busy:
+            self._wake_at = now + self.worker_sleep_s
+        return []
+
+    def poll(self, now: float) -> list[tuple[tuple, bytes]]:
+        """The worker: the burst it is sending, then the queued requests in order."""
+        server = self.server
+        out: list[tuple[tuple, bytes]] = []
+        if server.busy:
+            out += server.poll(now)
+            if server.busy:
+                return out
+            self._wake_at = now if self._queue else None  # burst over: on to the queue
+        if self._wake_at is None or now < self._wake_at:
+            return out
+        while self._queue and not server.busy:
+            peer, raw = self._queue.popleft()
+            out += server.feed(raw, peer, now)
+        self._wake_at = None  # queue empty, or a burst holds the worker (its end wakes it)
+        return out
+
+    @property
+    def busy(self) -> bool:
+        """A burst is streaming or requests wait for the worker."""
+        return self.server.busy or bool(self._queue)
+
+    def next_due(self) -> float | None:
+        due = [t for t in (self.server.next_due(), self._wake_at) if t is not None]
+        return min(due) if due else None
