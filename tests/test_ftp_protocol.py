@@ -519,6 +519,22 @@ def test_server_sessions_run_out_while_busy_and_free_after_idle():
     assert r.opcode == P.OP_ACK and all(x is None for x in s.sessions)
 
 
+def test_server_has_five_sessions_as_ardupilot_and_a_sixth_busy_is_no_sessions():
+    """GCS_FTP.h: Session sessions[AP_MAVLINK_FTP_MAX_SESSIONS] (5). The NAK for a sixth is
+    built in the worker's one reply buffer, so the reply before it cannot be re-sent: a
+    re-request of it runs again (here: a second open of an open file, NAK Fail)."""
+    s = FtpServer(MemFs({"f": b"x"}))
+    for sid in range(1, 6):
+        (r,) = _ask(s, P.request(sid * 10, sid, P.OP_OPEN_FILE_RO, data=b"f"), now=0.0)
+        assert r.opcode == P.OP_ACK, sid
+    (r,) = _ask(s, P.request(60, 6, P.OP_OPEN_FILE_RO, data=b"f"), now=1.0)
+    assert r.nak_code == P.ERR_NO_SESSIONS_AVAILABLE and s.counters["rerequests"] == 0
+    (r,) = _ask(s, P.request(50, 5, P.OP_OPEN_FILE_RO, data=b"f"), now=1.0)
+    assert r.nak_code == P.ERR_FAIL and s.counters["rerequests"] == 0
+    (r,) = _ask(s, P.request(60, 6, P.OP_OPEN_FILE_RO, data=b"f"), now=3.5)  # idle 3 s
+    assert r.opcode == P.OP_ACK
+
+
 def test_server_burst_is_paced_and_ends_with_eof():
     data = _file(239 * 3 + 10)
     s = FtpServer(MemFs({"f": data}), burst_interval_s=0.1)

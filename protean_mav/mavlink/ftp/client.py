@@ -26,8 +26,11 @@ and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
   by offset, so duplicates and late packets of an earlier burst do no harm; gaps left by
   loss are filled with ReadFile; the end of file is a short packet, or NAK EndOfFile to a
   ReadFile (the size in OpenFileRO's answer is ignored: ArduPilot reports 1 MiB for its
-  mission files). Once every byte is here the read is done: its TerminateSession goes out
-  and its answer is not waited for (the next operation takes a new session); a probe
+  mission files). A burst asked again waits in the vehicle's queue behind the one still
+  streaming, so the packets of every burst of the read are the vehicle's answers (their
+  data kept, the stall timer restarted), and a stall is a silence of the whole stream,
+  counted as any other. Once every byte is here the read is done: its TerminateSession
+  goes out and its answer is not waited for (the next operation takes a new session); a probe
   sends its TerminateSession right behind the OpenFileRO and ends at the open's answer;
 * writes: CreateFile, WriteFile blocks of 239 bytes, then TerminateSession, whose answer
   is the verdict (ArduPilot parses a mission there). ArduPilot queues at most
@@ -177,8 +180,8 @@ class FtpClient:
 
     def _busy_reset(self, p: _Pending, r: P.Payload, now: float) -> list[bytes] | None:
         """The first open/create of this client refused at its first try as busy (Fail,
-        NoSessionsAvailable: ArduPilot's one session is held, by an earlier run that never
-        closed it): ResetSessions, then the same step again. None when not that case."""
+        NoSessionsAvailable: a session of an earlier run that never closed it is held, or
+        all five are): ResetSessions, then the same step again. None when not that case."""
         if not (self._may_reset and p.tries == 0 and r.nak_code in (
                 P.ERR_FAIL, P.ERR_NO_SESSIONS_AVAILABLE)):
             return None

@@ -3,8 +3,12 @@
 Its behaviour follows ArduPilot's ``libraries/GCS_MAVLink/GCS_FTP.cpp`` (the server our
 SITL stands in for), which differs from the MAVLink guide in a few places:
 
-* the session id is the client's: a request on an unknown session claims a session slot
-  (the one idle longest, if idle for ``SESSION_BUSY_S``; else NAK NoSessionsAvailable);
+* the session id is the client's: a request on an unknown session claims one of the
+  ``MAX_SESSIONS`` (5) session slots (``GCS_FTP.h``: ``Session
+  sessions[AP_MAVLINK_FTP_MAX_SESSIONS]``, 5; ``GCS_FTP::worker``), the one idle longest,
+  if it is idle (closed, or silent for ``SESSION_BUSY_S``); else NAK NoSessionsAvailable,
+  built in the worker's one reply buffer, so the last reply is no longer there for a
+  re-request (and a buffer holding that NAK is never sent again as one);
   ReadFile/WriteFile on a session without an open file are NAK FileNotFound;
 * a request whose seq is one below the last reply sent to the same client and session
   is a re-request: the last reply goes out again, nothing is executed twice;
@@ -39,7 +43,7 @@ from dataclasses import dataclass, field
 
 from . import protocol as P
 
-MAX_SESSIONS = 4
+MAX_SESSIONS = 5  # GCS_FTP.h: AP_MAVLINK_FTP_MAX_SESSIONS
 SESSION_BUSY_S = 3.0  # ArduPilot FTP_SESSION_TIMEOUT
 SESSION_KILL_S = 20.0  # ArduPilot FTP_SESSION_KILL_TIMEOUT
 BURST_PACKETS = 2000  # ArduPilot's transfer_size
@@ -136,10 +140,14 @@ class FtpServer:
         session = self._session(peer, sid, now)
         if session is None:
             nak = self._nak(seq, sid, opcode, P.ERR_NO_SESSIONS_AVAILABLE)
-            return [(peer, nak.pack())]  # not remembered for re-requests, as in ArduPilot
+            self._last = (peer, nak)  # ArduPilot's one reply buffer: the last reply is gone
+            return [(peer, nak.pack())]
         last = self._last
         if (last is not None and last[0] == peer and last[1].session == sid
-                and (seq + 1) & 0xFFFF == last[1].seq):
+                and (seq + 1) & 0xFFFF == last[1].seq
+                and last[1].data[:1] != bytes([P.ERR_NO_SESSIONS_AVAILABLE])):
+            # (ArduPilot tests the buffer's data[0], whatever the reply: a NAK
+            # NoSessionsAvailable, or data whose first byte happens to be 5, is not re-sent)
             self.counters["rerequests"] += 1
             session.last_send = now or 1e-9
             return [(peer, last[1].pack())]
