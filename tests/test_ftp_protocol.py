@@ -231,6 +231,34 @@ def test_read_behind_a_burst_the_client_gave_up_on_does_not_pile_up_bursts():
     assert w.now < 4 * 32 * server.burst_interval_s  # done after those bursts (main: never)
 
 
+def test_the_next_operation_waits_behind_a_burst_of_the_read_before():
+    """A read can end while a burst it asked again is still queued: the vehicle streams it
+    to the end (ArduPilot cannot cancel a burst) before it serves the next operation, here
+    a second read of a 400-packet file paced at 115,200 baud, 27 s of packets. Those are
+    answers to an earlier session of ours, so the vehicle is not silent: main's client
+    (acc0b9c) counted 13 timeouts of the open and gave up ('no answer ... 13 tries')."""
+    data = _file(239 * 400 + 11)
+    bursts = [0]
+
+    def fault(d, n, raw):
+        p = P.Payload.unpack(raw)
+        if d == "up" and p.opcode == P.OP_BURST_READ_FILE:
+            bursts[0] += 1
+            return [] if bursts[0] == 1 else [raw]  # the burst behind the open is lost
+        if (d == "down" and p.req_opcode == P.OP_BURST_READ_FILE and bursts[0] == 2
+                and p.offset < 2 * P.DATA_LEN):
+            return []  # and the first two packets of the one asked again
+        return [raw]
+    c = FtpClient(session=9)
+    server = FtpServer(MemFs({"f": data}), burst_interval_s=3.0 * 263 * 10 / 115200)
+    w = QueuedWire(c, server, latency_s=0.01, fault=fault)
+    w.run(c.read("f", 0.0))
+    assert c.error is None and c.result == data
+    assert server.busy  # the burst asked last streams on
+    w.run(c.read("f", w.now))
+    assert c.error is None and c.result == data
+
+
 def test_read_duplicated_packets_each_way():
     data = _file(5000)
     c, _ = _read(MemFs({"f": data}), path="f", fault=lambda d, n, raw: [raw, raw])
@@ -357,7 +385,7 @@ def test_write_one_block_whose_answers_keep_getting_lost_is_not_a_dead_link():
     """15 answers in a row to one block lost (more than the 12 retries) while the vehicle
     answers the other writes in flight: the upload goes on and completes. A silence is a
     timeout with no answer to anything; CI saw 20 % loss end an upload this way."""
-    data = _file(239 * 400)
+    data = _file(239 * 400 + 11)
     fs = MemFs()
     c, w = _write(fs, data, path="f", window=8,
                   fault=_drop("down", lambda p: p.req_opcode == P.OP_WRITE_FILE

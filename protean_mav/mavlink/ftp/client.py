@@ -53,6 +53,7 @@ across files.
 from __future__ import annotations
 
 import os
+from collections import deque
 from dataclasses import dataclass
 
 from ..mission_protocol.timer import RoundTripTimer
@@ -110,6 +111,8 @@ class FtpClient:
         self._sent = 0  # requests sent so far (``_Pending.order``)
         self._piped: _Pending | None = None  # sent right behind the open, not yet its turn
         self._unclosed: bytes | None = None  # a read's close whose answer was not waited for
+        self._earlier: deque[int] = deque(maxlen=8)  # session ids of the last operations
+        self.session = -1  # this operation's session id (-1: none yet)
 
     # -- starting an operation -------------------------------------------------------------
     def read(self, path: str, now: float) -> list[bytes]:
@@ -165,6 +168,8 @@ class FtpClient:
         self._pending.clear()
         self._piped = None
         self._silences = 0  # timeouts in a row with no answer from the vehicle
+        if self.session >= 0:
+            self._earlier.append(self.session)
         self.session = self._session_next
         self._session_next = (self._session_next + 1) & 0xFF
         self._step = ""
@@ -365,6 +370,15 @@ class FtpClient:
             return []  # not a payload we can read: as if lost
         if r.opcode not in (P.OP_ACK, P.OP_NAK):
             return []
+        if (r.session != self.session and r.session in self._earlier
+                and r.req_opcode != P.OP_RESET_SESSIONS):
+            # An answer to an earlier operation of ours (a burst asked again streams the
+            # whole file, after that read was done): the vehicle is there, its one worker
+            # still busy with it, and what we ask now waits in its queue behind it.
+            self._silences = 0
+            if self._step == "burst":
+                self._last_burst_packet = now
+            return []
         piped = self._piped
         if (self._step == "open" and piped is not None and r.session == self.session
                 and r.req_opcode == piped.payload.opcode
@@ -537,14 +551,14 @@ class FtpClient:
             # served after the one before, never the one waited for.
             if data and self._step == "burst":
                 self._burst_packet(now)
-            return self._fill(now) if self._complete() else []
+            return self._fill(now) if data and self._complete() else []
         if r.opcode == P.OP_ACK:
             if r.size == 0:
                 return []
             self._burst_packet(now)
             self._burst_got += 1
-            if not r.burst_complete:
-                return []
+            if not r.burst_complete and not self._complete():
+                return []  # (the gaps an earlier burst left may be filled before its end)
             return self._next_read(now)
         if r.nak_code == P.ERR_EOF:
             return self._next_read(now)  # the burst reached the end (found by ReadFile)
