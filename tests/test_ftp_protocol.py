@@ -195,6 +195,31 @@ def test_read_survives_a_vehicle_silent_for_two_seconds_mid_burst():
     assert w.now > 2.0  # it really went through the silence
 
 
+def _burst_asked_again(also=lambda p: False):
+    """Fault: the BurstReadFile piped behind the open is lost, and so are the first two
+    packets of the burst asked again (and every burst packet ``also`` names)."""
+    bursts = [0]
+
+    def fault(d, n, raw):
+        p = P.Payload.unpack(raw)
+        if d == "up" and p.opcode == P.OP_BURST_READ_FILE:
+            bursts[0] += 1
+            return [] if bursts[0] == 1 else [raw]
+        if d == "down" and p.req_opcode == P.OP_BURST_READ_FILE and (
+                (bursts[0] == 2 and p.offset < 2 * P.DATA_LEN) or also(p)):
+            return []
+        return [raw]
+    return fault
+
+
+def _radio(data, fault):
+    """A client and ArduPilot's queue and server holding ``data`` as "f", bursts paced as
+    at 115,200 baud (ArduPilot's burst_delay_ms: 3 x 263 bytes of air time), 10 ms each way."""
+    c = FtpClient(session=9)
+    server = FtpServer(MemFs({"f": data}), burst_interval_s=3.0 * 263 * 10 / 115200)
+    return c, server, QueuedWire(c, server, latency_s=0.01, fault=fault)
+
+
 def test_read_behind_a_burst_the_client_gave_up_on_does_not_pile_up_bursts():
     """The flake of test_sitl_ftp.py::test_ftp_obeys_the_link_faults, made deterministic.
     The burst piped behind the open is lost, the one asked again loses its first two
@@ -207,20 +232,7 @@ def test_read_behind_a_burst_the_client_gave_up_on_does_not_pile_up_bursts():
     queued behind older ones that kept the worker busy, and failed with 'no answer from
     the vehicle after 13 tries' (the failing SITL run's trace, 13 bursts in 20 s)."""
     data = _file(7610)  # 200 mission items: 31 full packets and a short one
-    bursts = [0]
-
-    def fault(d, n, raw):
-        p = P.Payload.unpack(raw)
-        if d == "up" and p.opcode == P.OP_BURST_READ_FILE:
-            bursts[0] += 1
-            return [] if bursts[0] == 1 else [raw]  # the burst behind the open is lost
-        if d == "down" and p.req_opcode == P.OP_BURST_READ_FILE and (
-                p.offset == P.DATA_LEN or (bursts[0] == 2 and p.offset == 0)):
-            return []  # the first two packets of the burst asked again; offset 239 always
-        return [raw]
-    c = FtpClient(session=9)
-    server = FtpServer(MemFs({"f": data}), burst_interval_s=3.0 * 263 * 10 / 115200)
-    w = QueuedWire(c, server, latency_s=0.01, fault=fault)
+    c, server, w = _radio(data, _burst_asked_again(also=lambda p: p.offset == P.DATA_LEN))
     w.run(c.read("f", 0.0))
     assert c.error is None and c.result == data
     asked = [p for d, p in w.log if d == "up" and p.opcode == P.OP_BURST_READ_FILE]
@@ -238,20 +250,7 @@ def test_the_next_operation_waits_behind_a_burst_of_the_read_before():
     answers to an earlier session of ours, so the vehicle is not silent: main's client
     (acc0b9c) counted 13 timeouts of the open and gave up ('no answer ... 13 tries')."""
     data = _file(239 * 400 + 11)
-    bursts = [0]
-
-    def fault(d, n, raw):
-        p = P.Payload.unpack(raw)
-        if d == "up" and p.opcode == P.OP_BURST_READ_FILE:
-            bursts[0] += 1
-            return [] if bursts[0] == 1 else [raw]  # the burst behind the open is lost
-        if (d == "down" and p.req_opcode == P.OP_BURST_READ_FILE and bursts[0] == 2
-                and p.offset < 2 * P.DATA_LEN):
-            return []  # and the first two packets of the one asked again
-        return [raw]
-    c = FtpClient(session=9)
-    server = FtpServer(MemFs({"f": data}), burst_interval_s=3.0 * 263 * 10 / 115200)
-    w = QueuedWire(c, server, latency_s=0.01, fault=fault)
+    c, server, w = _radio(data, _burst_asked_again())
     w.run(c.read("f", 0.0))
     assert c.error is None and c.result == data
     assert server.busy  # the burst asked last streams on
