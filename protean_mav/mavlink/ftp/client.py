@@ -21,6 +21,8 @@ and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
   (``retries`` timeouts in a row with no answer to any request in flight) ends the
   operation with an error, as does a NAK. With several writes in flight, one whose answers
   keep getting lost while the others are answered is not a silence: the vehicle is there;
+  nor are answers to one of our last operations' sessions (a read may end while a burst it
+  asked again still streams: ArduPilot's worker serves what we ask next after it);
 * reads: OpenFileRO with BurstReadFile right behind it (ArduPilot serves its request
   queue in order, so the burst finds the file open: one round trip less); data is placed
   by offset, so duplicates and late packets of an earlier burst do no harm; gaps left by
