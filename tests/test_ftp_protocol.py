@@ -247,8 +247,9 @@ def test_the_next_operation_waits_behind_a_burst_of_the_read_before():
     """A read can end while a burst it asked again is still queued: the vehicle streams it
     to the end (ArduPilot cannot cancel a burst) before it serves the next operation, here
     a second read of a 400-packet file paced at 115,200 baud, 27 s of packets. Those are
-    answers to an earlier session of ours, so the vehicle is not silent: main's client
-    (acc0b9c) counted 13 timeouts of the open and gave up ('no answer ... 13 tries')."""
+    answers to an earlier session of ours, so the vehicle is not silent. Main's client
+    (acc0b9c) fails the first read already (the pile-up above); with only that fixed, the
+    second read's open timed out 13 times ('FTP opening f: no answer ... 13 tries')."""
     data = _file(239 * 400 + 11)
     c, server, w = _radio(data, _burst_asked_again())
     w.run(c.read("f", 0.0))
