@@ -395,11 +395,6 @@ class RequestQueue:
         self._wake_at = None  # queue empty, or a burst holds the worker (its end wakes it)
         return out
 
-    @property
-    def busy(self) -> bool:
-        """A burst is streaming or requests wait for the worker."""
-        return self.server.busy or bool(self._queue)
-
     def next_due(self) -> float | None:
         due = [t for t in (self.server.next_due(), self._wake_at) if t is not None]
         return min(due) if due else None
