@@ -94,7 +94,7 @@ def main(argv=None) -> int:
             print(f"{server:6} loss {loss:.0%}: {sum(fails.values())} of {a.seeds} failed "
                   f"{fails or ''}; write+read fake s median {statistics.median(took):.2f}, "
                   f"p99 {took[int(0.99 * (len(took) - 1))]:.2f}, max {took[-1]:.2f}; "
-                  f"{time.perf_counter() - t0:.0f} s of CPU time", flush=True)
+                  f"{time.perf_counter() - t0:.0f} s wall", flush=True)
     return 1 if bad else 0
 
 
