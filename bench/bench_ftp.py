@@ -30,8 +30,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from upload_helpers import Sitl, sample_items  # noqa: E402
 
-from bench import write_section  # noqa: E402
-from bench.bench_upload import _cpu_model  # noqa: E402
+from bench import cpu_model, write_section  # noqa: E402
 from protean_mav.cli import main as cli_main  # noqa: E402
 from protean_mav.formats.qgc_plan import plan_json  # noqa: E402
 
@@ -76,7 +75,7 @@ def render(rows: list[dict], repeat: int) -> str:
         BEGIN, "",
         f"### Mission upload + verify: MAVLink FTP vs the mission protocol "
         f"({datetime.now(UTC):%Y-%m-%d})", "",
-        f"Machine: {platform.machine()} ({_cpu_model()}), {os.cpu_count()} cores, Python "
+        f"Machine: {platform.machine()} ({cpu_model()}), {os.cpu_count()} cores, Python "
         f"{platform.python_version()}; `python -m bench.bench_ftp`; load average {load:.1f} "
         f"at the end (the machine is shared).", "",
         f"`protean-mav upload --verify` of one plan (home + N items) to one "
