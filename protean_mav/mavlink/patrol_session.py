@@ -18,13 +18,12 @@ from ..planning.replay import EndlessReplay
 from ..planning.vehicle_clock import VehicleClock
 from .autopilot import find_autopilot
 from .control import start_mission, write_start_file
-from .firmware import VersionWatch
 from .keeper_link import open_vehicle_link
 from .mission_client import MissionClient
 from .params import ParamClient, apply_acceptance_radius
 from .ring_start import before_ring, home_of, resume_ring, upload_ring
 from .ring_writer import PatrolOptions, PatrolRun, _SourceFile, check_options, say
-from .takeoff_speed import apply_takeoff_speed
+from .takeoff_speed import check_takeoff_speed
 
 
 def probe_partial_write(client: MissionClient, stored: list[MissionItem],
@@ -80,12 +79,8 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
                                         Path(outdir)))
             items = before_ring(replay, vehicle) + [ring._item(n) for n in range(ring.written)]
             # ArduCopter 4.2-4.4 would fly the ring at WPNAV_SPEED (takeoff_speed.py)
-            version = None
-            if vehicle.is_ardupilot and vehicle.is_copter:
-                watch = VersionWatch(link)
-                version = watch.read(vehicle, deadline=time.monotonic() + 3.0)
-                watch.close()
-            for line in apply_takeoff_speed(params, items, Path(outdir), version):
+            for line in check_takeoff_speed(params, items, Path(outdir),
+                                            deadline=time.monotonic() + 3.0):
                 say(line)
             record = start_mission(link, vehicle, items, deadline=time.monotonic() + 30.0,
                                    log=say)

@@ -18,6 +18,10 @@ is). The DO_CHANGE_SPEED items stay in the mission, so the same upload flies the
 default; ``ModeRTL::init`` calls ``wp_and_spline_init(RTL_SPEED)``), of SmartRTL and GUIDED
 go-tos, and of AUTO entered again after another mode (``ModeAuto::init`` re-initialises
 WPNav); the upload says so in its output.
+
+``check_takeoff_speed`` is the whole rule as every caller runs it (``upload``, each vehicle
+of a fleet upload, ``patrol``'s start): an ArduPilot copter's AUTOPILOT_VERSION, then
+``apply_takeoff_speed``.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from collections.abc import Iterable
 
 from ..errors import LinkError
 from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_TAKEOFF, is_nav
-from .firmware import FirmwareVersion, loses_takeoff_speed
+from .firmware import FirmwareVersion, VersionWatch, loses_takeoff_speed
 from .params import ParamClient, _f32, record_old_value
 
 WPNAV_SPEED = "WPNAV_SPEED"  # cm/s (libraries/AC_WPNav/AC_WPNav.cpp)
@@ -53,6 +57,25 @@ def first_leg_speed_mps(items: Iterable) -> float | None:
         elif is_nav(cmd) and took_off:
             return speed
     return None
+
+
+def check_takeoff_speed(client: ParamClient, items, restore_dir, *, deadline: float,
+                        versions: VersionWatch | None = None, set_params: bool = True
+                        ) -> list[str]:
+    """The rule for one vehicle about to fly ``items``: on an ArduPilot copter read its
+    AUTOPILOT_VERSION (the one ``versions`` kept, whoever asked, else asked now on the
+    client's link; None when it never answers), then ``apply_takeoff_speed``; the lines to
+    show. Every other vehicle costs no message."""
+    vehicle = client.vehicle
+    version = None
+    if vehicle.is_ardupilot and vehicle.is_copter:
+        watch = versions if versions is not None else VersionWatch(client.link)
+        try:
+            version = watch.read(vehicle, deadline=deadline)
+        finally:
+            if versions is None:
+                watch.close()
+    return apply_takeoff_speed(client, items, restore_dir, version, set_params=set_params)
 
 
 def apply_takeoff_speed(client: ParamClient, items, restore_dir,
