@@ -13,6 +13,8 @@ the speed differs: the copter flies WPNAV_SPEED's 10 m/s and the replay is metre
 from __future__ import annotations
 
 import json
+import socket
+import sys
 import time
 
 import numpy as np
@@ -96,6 +98,26 @@ def test_unknown_version_warns_in_one_line_and_sets_nothing(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("warning: ")
     assert "did not answer AUTOPILOT_VERSION" in lines[0] and "3 m/s" in lines[0]
     assert not (tmp_path / "params-restore.json").exists()
+
+
+def test_a_mavsdk_upload_builds_without_the_pymavlink_backend(monkeypatch):
+    """`upload --backend mavsdk` (one vehicle, or each of a fleet): VehicleUpload imports
+    neither PymavlinkBackend nor a version watch (the copter speed rule is not checked on
+    that path: it says so). The module is blocked in sys.modules while it is built, so an
+    import of it would raise; the vehicle's address is a socket of the test's own."""
+    from protean_mav.cli.vehicle_upload import VehicleUpload
+
+    monkeypatch.setitem(sys.modules, "protean_mav.mavlink.upload", None)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))
+        up = VehicleUpload(None, f"udpout:127.0.0.1:{sink.getsockname()[1]}", None,
+                           baud=None, verify=False, signing_key=None, timeout_s=5.0,
+                           backend="mavsdk", via="mission", no_set_params=False,
+                           quiet_unsigned=True)
+        try:
+            assert up.versions is None and up.link_be.name == "mavsdk"
+        finally:
+            up.close()
 
 
 @pytest.mark.parametrize("drops", [False, True])

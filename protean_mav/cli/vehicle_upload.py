@@ -5,9 +5,13 @@ with its report lines, and the check that a --keep-time key is the uploaded miss
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
+
+if TYPE_CHECKING:
+    from ..mavlink.firmware import VersionWatch
+    from ..mavlink.upload import UploadBackend
 
 
 def check_flags(restore, start, verify, keep_time, backend) -> None:
@@ -27,7 +31,6 @@ class VehicleUpload:
 
     def __init__(self, src, url, target_system, *, baud, verify, signing_key, timeout_s,
                  backend, via, no_set_params, quiet_unsigned, label: str = ""):
-        from ..mavlink.upload import UploadBackend
         from ..mavlink.upload_path import ChosenPath
 
         self.src, self.verify, self.backend = src, verify, backend
@@ -39,29 +42,28 @@ class VehicleUpload:
             from ..mavlink.signing import load_signing_key
 
             key = load_signing_key(signing_key)
-        from ..mavlink.upload import PymavlinkBackend
-
         be: UploadBackend
+        # AUTOPILOT_VERSION (whoever asks: the FTP check does) for the copter speed rule;
+        # the mavsdk backend has no link of ours to watch (nor imports the other backend)
+        self.versions: VersionWatch | None = None
         if backend == "mavsdk":
             from ..mavlink.mavsdk_backend import MavsdkBackend
 
             be = MavsdkBackend(url, baud=baud, signing_key=key, deadline=self.deadline,
                                target_system=target_system)
         else:
+            from ..mavlink.firmware import VersionWatch
+            from ..mavlink.upload import PymavlinkBackend
+
             be = PymavlinkBackend(url, baud=baud, signing_key=key, deadline=self.deadline,
                                   target_system=target_system)
+            self.versions = VersionWatch(be.link)
         if key is None and not quiet_unsigned:
             self.say(UNSIGNED_WARNING)
         # the parameter protocol and keep-time talk on the mission-protocol backend's own
         # link; the mission itself goes the way --via chooses. Its ``link`` is used only
         # with the pymavlink backend (--restore-params and --keep-time refuse another).
         self.link_be: Any = be
-        # AUTOPILOT_VERSION (whoever asks: the FTP check does) for the copter speed rule
-        self.versions: Any = None
-        if isinstance(be, PymavlinkBackend):
-            from ..mavlink.firmware import VersionWatch
-
-            self.versions = VersionWatch(be.link)
         self.be = ChosenPath(be, via, log=self.say, read_mission_first=True)  # backup read
         self.report: Any = None
 
@@ -79,7 +81,7 @@ class VehicleUpload:
             mission_radius_m,
             radius_param,
         )
-        from ..mavlink.takeoff_speed import apply_takeoff_speed
+        from ..mavlink.takeoff_speed import check_takeoff_speed
         from ..mavlink.transfer_progress import TransferProgress
         from ..mavlink.upload import run_upload
 
@@ -116,10 +118,8 @@ class VehicleUpload:
         if radius_m is not None:
             self.say(apply_acceptance_radius(client, radius_m, src.outdir,
                                              set_params=not self.no_set_params))
-        vehicle = report.vehicle
-        version = (self.versions.read(vehicle, deadline=self.deadline)
-                   if vehicle.is_ardupilot and vehicle.is_copter else None)
-        for line in apply_takeoff_speed(client, report.uploaded_items, src.outdir, version,
+        for line in check_takeoff_speed(client, report.uploaded_items, src.outdir,
+                                        deadline=self.deadline, versions=self.versions,
                                         set_params=not self.no_set_params):
             self.say(line)
 
