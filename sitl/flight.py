@@ -35,7 +35,7 @@ from .params import (
     acceptance_radius_m,
     cruise_mps,
     rtl_mps,
-    set_cruise,
+    set_rover_cruise,
     vehicle_limits,
 )
 from .state import VehicleSetup, VehicleState
@@ -59,6 +59,9 @@ class FlightControl:
         self._send = send
         self._announce = announce  # telemetry: send this message id now
         self.guided: MissionFollower | None = None  # GUIDED / RTL / LAND
+        #: the cruise parameter the followers last took (a copter's WPNAV_SPEED applies in
+        #: flight only when it changes: ``params_changed``)
+        self._taken_cruise_mps = cruise_mps(params, setup.kind)
         state.custom_mode = setup.initial_mode
 
     @property
@@ -119,6 +122,8 @@ class FlightControl:
             return False
         changed = custom_mode != self.state.custom_mode
         self.state.custom_mode = custom_mode
+        if changed and self.setup.is_copter and self.mode == "AUTO":
+            self.mission.auto_entered_again()
         self._enter_mode()
         if changed and not quiet:
             say(self._send, SEVERITY_INFO, f"Mode {self.setup.mode_names[custom_mode]}")
@@ -223,18 +228,36 @@ class FlightControl:
 
     # -- speed and parameters ----------------------------------------------------------------
     def set_cruise(self, speed_mps: float) -> None:
-        """MAV_CMD_DO_CHANGE_SPEED: the cruise parameter and every follower."""
-        set_cruise(self.params, self.setup.kind, speed_mps)
+        """MAV_CMD_DO_CHANGE_SPEED as a command: every follower's speed. ArduCopter writes no
+        parameter (4.0-4.4 ``GCS_MAVLINK_Copter::handle_command_long_packet``:
+        ``wp_nav->set_speed_xy``; 4.5+ ``handle_MAV_CMD_DO_CHANGE_SPEED``: the mode's
+        ``set_speed_xy``; both set WPNav's desired speed, not ``WPNAV_SPEED``): the speed
+        lasts until WPNav is set up again. A rover's WP_SPEED follows it (Rover's source
+        not checked)."""
+        if not self.setup.is_copter:
+            set_rover_cruise(self.params, speed_mps)
         self.mission.set_speed(speed_mps)
         if self.guided is not None:
             self.guided.set_speed(speed_mps)
 
     def params_changed(self) -> None:
-        """A parameter was set: limits, acceptance radius and cruise speed at once."""
+        """A parameter was set: limits and acceptance radius at once. A rover's followers
+        take WP_SPEED again; a copter's take WPNAV_SPEED only when it changed, and then only
+        where WPNav runs on its default (``AC_WPNav::update_wpnav`` compares it with the
+        value it last took, under ``_check_wp_speed_change``): a PARAM_SET of any other
+        parameter leaves a commanded speed alone, and RTL flying its own RTL_SPEED keeps it."""
         p, kind = self.params, self.setup.kind
         self.state.body.limits = vehicle_limits(p, kind)
         radius, cruise = acceptance_radius_m(p, kind), cruise_mps(p, kind)
-        self.mission.retune(radius, cruise)
-        if self.guided is not None:
-            self.guided.acceptance_radius_m = radius
-            self.guided.set_speed(self._guided_cruise_mps())
+        changed = cruise != self._taken_cruise_mps
+        self._taken_cruise_mps = cruise
+        copter = self.setup.is_copter
+        self.mission.retune(radius, cruise if changed or not copter else None)
+        g = self.guided
+        if g is None:
+            return
+        g.acceptance_radius_m = radius
+        if not copter:
+            g.set_speed(self._guided_cruise_mps())
+        elif changed and not (self.mode == "RTL" and p["RTL_SPEED"] > 0):
+            g.wpnav_speed_changed(cruise)

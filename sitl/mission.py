@@ -322,12 +322,28 @@ class MissionService:
             self.send_current()
         return True
 
-    def retune(self, acceptance_radius: float, cruise: float) -> None:
-        """The parameters changed: the flown mission takes the new radius and speed."""
+    def retune(self, acceptance_radius: float, cruise: float | None) -> None:
+        """The parameters changed: the flown mission takes the new radius at once, and the
+        cruise parameter ``cruise`` (m/s) when flight control hands it over (None: not):
+        a rover flies it, a copter takes it as WPNAV_SPEED (``wpnav_speed_changed``)."""
+        f = self.follower
+        if f is None:
+            return
+        f.acceptance_radius_m = acceptance_radius
+        if cruise is None:
+            return
+        if self.setup.is_copter:
+            f.wpnav_speed_changed(cruise)
+        else:
+            f.default_cruise_mps = cruise
+            f.set_speed(cruise)
+
+    def auto_entered_again(self) -> None:
+        """A copter switched into AUTO from another mode: ``ModeAuto::init`` sets WPNav up
+        at WPNAV_SPEED (and 4.5 clears its speed override), so the mission goes on at
+        WPNAV_SPEED until its next speed item, on every version (docs/sitl.md)."""
         if self.follower is not None:
-            self.follower.acceptance_radius_m = acceptance_radius
-            self.follower.default_cruise_mps = cruise
-            self.follower.set_speed(cruise)
+            self.follower.restart_wpnav()
 
     def set_speed(self, speed_mps: float) -> None:
         """MAV_CMD_DO_CHANGE_SPEED."""

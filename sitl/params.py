@@ -191,9 +191,7 @@ def rtl_mps(table: ParamTable, kind: str) -> float:
     return cruise_mps(table, kind)
 
 
-def set_cruise(table: ParamTable, kind: str, speed_mps: float) -> None:
-    """MAV_CMD_DO_CHANGE_SPEED: the cruise parameter follows the commanded speed."""
-    if kind == COPTER:
-        table.set("WPNAV_SPEED", min(5000.0, speed_mps * 100.0))
-    else:
-        table.set("WP_SPEED", min(50.0, speed_mps))
+def set_rover_cruise(table: ParamTable, speed_mps: float) -> None:
+    """A rover's MAV_CMD_DO_CHANGE_SPEED command: WP_SPEED follows the commanded speed (a
+    copter's writes no parameter: ``FlightControl.set_cruise``)."""
+    table.set("WP_SPEED", min(50.0, speed_mps))

@@ -31,6 +31,14 @@ the speed a DO_CHANGE_SPEED set before that waypoint is lost, and the follower g
 ``default_cruise_mps`` there (docs/sitl.md, "Copter versions"). Off, it flies 4.5's rule
 (PR #25654: the commanded speed is kept).
 
+A copter's speed and the WPNAV_SPEED parameter (the live SITL's calls; offline nothing
+calls them): ``set_speed`` is a DO_CHANGE_SPEED (an item, or the command), which ArduCopter
+4.5 also keeps as ``desired_speed_override``; ``wpnav_speed_changed`` is a WPNAV_SPEED the
+vehicle took, applied in flight only while WPNav runs on its default
+(``AC_WPNav::update_wpnav``: ``_check_wp_speed_change``, set by ``wp_and_spline_init`` when
+it is given no speed); ``restart_wpnav`` is AUTO entered again (``ModeAuto::init``:
+``wp_and_spline_init()`` at WPNAV_SPEED, the override cleared).
+
 ``replace_targets`` is a partial write while flying (ArduPilot's ``AP_Mission::replace_cmd``:
 "replacing the current active command will have no effect until the command is
 restarted"): the item being flown keeps the target it started with, and so does the next
@@ -144,6 +152,11 @@ class MissionFollower:
         #: the vehicle's own cruise speed (WPNAV_SPEED), what a re-initialised WPNav flies
         self.default_cruise_mps = self.cruise_mps
         self.takeoff_drops_speed = takeoff_drops_speed
+        #: a DO_CHANGE_SPEED ran since WPNav was set up (4.5's ``desired_speed_override``)
+        self.speed_commanded = False
+        #: WPNav runs on its default: a changed WPNAV_SPEED applies in flight
+        #: (``AC_WPNav::_check_wp_speed_change``)
+        self.speed_follows_param = True
         self.navigator = navigator if navigator is not None else StraightLine()
         self.on_reached = on_reached
         self.t_s = float(t_s)
@@ -208,8 +221,24 @@ class MissionFollower:
             self._complete("skipped")
 
     def set_speed(self, speed_mps: float) -> None:
+        """A DO_CHANGE_SPEED (mission item or command): the cruise speed from now on."""
         if speed_mps > 0 and math.isfinite(speed_mps):
             self.cruise_mps = min(float(speed_mps), self.mover.limits.max_speed_mps)
+            self.speed_commanded = True
+
+    def wpnav_speed_changed(self, speed_mps: float) -> None:
+        """The vehicle's WPNAV_SPEED changed (m/s): the default of every WPNav set up from now
+        on, and the speed flown now if WPNav runs on its default (``update_wpnav``)."""
+        self.default_cruise_mps = min(float(speed_mps), self.mover.limits.max_speed_mps)
+        if self.speed_follows_param:
+            self.cruise_mps = self.default_cruise_mps
+
+    def restart_wpnav(self) -> None:
+        """AUTO entered again (``ModeAuto::init``): WPNAV_SPEED until the next speed item,
+        on every version."""
+        self.cruise_mps = self.default_cruise_mps
+        self.speed_commanded = False
+        self.speed_follows_param = True
 
     def step(self, dt_s: float) -> None:
         """Advance the mission and the vehicle by ``dt_s`` of simulated time."""
@@ -334,8 +363,16 @@ class MissionFollower:
                 loaded = None
             self._i = i
             copter = self.mover.is_copter
-            if copter and self.takeoff_drops_speed and _wpnav_restarts(self._active, tgt):
-                self.cruise_mps = min(self.default_cruise_mps, self.mover.limits.max_speed_mps)
+            if copter and _wpnav_restarts(self._active, tgt):
+                # ModeAuto::wp_start -> wp_and_spline_init: 4.2-4.4 at WPNAV_SPEED always,
+                # 4.5 at the commanded speed if one was given (then WPNAV_SPEED is not
+                # followed in flight)
+                if self.takeoff_drops_speed or not self.speed_commanded:
+                    self.cruise_mps = min(self.default_cruise_mps,
+                                          self.mover.limits.max_speed_mps)
+                    self.speed_follows_param = True
+                else:
+                    self.speed_follows_param = False
             self._active = tgt
             self.item_started_s = self.t_s
             self._radius = tgt.radius_m if tgt.radius_m > 0 else self.acceptance_radius_m

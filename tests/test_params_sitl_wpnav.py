@@ -1,0 +1,153 @@
+"""protean-sitl's copter speed against ArduCopter's source (docs/sitl.md, "Copter versions"):
+what a PARAM_SET, a DO_CHANGE_SPEED command and a mode change out of AUTO and back do to
+the speed flown, as 4.4 and as 4.5.
+
+In process and without a loop thread: the vehicle's services get the messages a ground
+station would send (the parameter and command services' own handlers) and the physics is
+stepped by hand, so each case costs milliseconds and nothing races. The mission is
+ArduCopter-shaped: home, NAV_TAKEOFF, DO_CHANGE_SPEED 3 m/s, two far waypoints; WPNAV_SPEED
+is its default 10 m/s, so every speed below says which rule ran.
+"""
+
+from __future__ import annotations
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from protean_mav.mission.items import MissionItem, deg_to_e7
+from protean_mav.mission.mavlink_enums import (
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_MISSION_TYPE_MISSION,
+)
+from protean_mav.sim.kinematics import COPTER
+from protean_mav.sitl import SitlConfig, Vehicle
+
+HOME = (47.397742, 8.545594, 488.0)
+PLANNED_MPS = 3.0  # the mission's DO_CHANGE_SPEED
+WPNAV_MPS = 10.0  # WPNAV_SPEED's default, 1000 cm/s
+
+
+def _mission() -> list[MissionItem]:
+    lat, lon, alt = HOME
+    rel = MAV_FRAME_GLOBAL_RELATIVE_ALT
+
+    def wp(seq, north_deg):
+        return MissionItem(seq, rel, MAV_CMD_NAV_WAYPOINT, x=deg_to_e7(lat + north_deg),
+                           y=deg_to_e7(lon), z=10.0)
+
+    return [MissionItem(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, x=deg_to_e7(lat),
+                        y=deg_to_e7(lon), z=alt),
+            MissionItem(1, rel, MAV_CMD_NAV_TAKEOFF, z=10.0),
+            MissionItem(2, rel, MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=PLANNED_MPS),
+            wp(3, 0.01), wp(4, 0.02)]  # 1.1 km each: no waypoint is reached in a test
+
+
+@pytest.fixture(params=["4.4.4", "4.5.7"])
+def copter(request):
+    """A copter SITL as ``version`` flying the mission's first leg (item 3 current,
+    2 simulated seconds after the take-off)."""
+    v = Vehicle(SitlConfig(connect="udpin:127.0.0.1:0", vehicle=COPTER, home=HOME,
+                           speedup=0.0, copter_version=request.param))
+    v.open()
+    try:
+        v.mission.replace_plan(MAV_MISSION_TYPE_MISSION, _mission())
+        v.flight.set_mode(v.setup.modes["AUTO"])
+        v.flight.arm()
+        _fly_until(v, lambda: v.state.mission_current == 3)
+        _fly(v, 2.0)
+        yield v
+    finally:
+        v.close()
+
+
+def _fly(v: Vehicle, sim_s: float) -> None:
+    for _ in range(int(round(sim_s / v.setup.dt_s))):
+        v.flight.step()
+
+
+def _fly_until(v: Vehicle, done, limit_s: float = 60.0) -> None:
+    for _ in range(int(limit_s / v.setup.dt_s)):
+        if done():
+            return
+        v.flight.step()
+    raise AssertionError(f"not done within {limit_s} simulated s")
+
+
+def _speed(v: Vehicle) -> float:
+    f = v.mission.follower
+    assert f is not None and not f.finished
+    return f.cruise_mps
+
+
+def _param_set(v: Vehicle, name: str, value: float) -> None:
+    v.params.handlers()["PARAM_SET"](M.MAVLink_param_set_message(
+        1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
+
+
+def _change_speed(v: Vehicle, mps: float) -> None:
+    v.commands.handlers()["COMMAND_LONG"](M.MAVLink_command_long_message(
+        1, 1, MAV_CMD_DO_CHANGE_SPEED, 0, 1.0, mps, -1.0, 0, 0, 0, 0))
+
+
+def _is_44(v: Vehicle) -> bool:
+    return v.cfg.copter_version == "4.4.4"
+
+
+def test_the_first_leg_flies_what_each_version_flies(copter):
+    """The ground truth of the cases below: 4.4 lost the speed item at the take-off."""
+    assert _speed(copter) == (WPNAV_MPS if _is_44(copter) else PLANNED_MPS)
+
+
+def test_a_param_set_of_another_parameter_leaves_a_commanded_speed_alone(copter):
+    """``AC_WPNav::update_wpnav`` takes WPNAV_SPEED only when it differs from the value it
+    last took: a PARAM_SET of WPNAV_RADIUS, or of WPNAV_SPEED to the value it has, leaves a
+    commanded speed as it was (the SITL re-applied WPNAV_SPEED on any PARAM_SET)."""
+    _change_speed(copter, 4.0)
+    _param_set(copter, "WPNAV_RADIUS", 150.0)
+    _param_set(copter, "WPNAV_SPEED", 1000.0)
+    _fly(copter, 0.5)
+    assert _speed(copter) == 4.0
+    assert copter.mission.follower.acceptance_radius_m == 1.5  # the radius does apply
+
+
+def test_a_changed_wpnav_speed_applies_in_flight_only_where_wpnav_runs_on_its_default(copter):
+    """4.4's WPNav was set up at its default after the take-off (``wp_start`` ->
+    ``wp_and_spline_init(0)``: ``_check_wp_speed_change``), so a new WPNAV_SPEED applies at
+    once; 4.5's was set up at the commanded speed (``desired_speed_override``), so it flies
+    on at that and keeps the new WPNAV_SPEED for the next set-up."""
+    _param_set(copter, "WPNAV_SPEED", 600.0)
+    _fly(copter, 0.5)
+    assert _speed(copter) == (6.0 if _is_44(copter) else PLANNED_MPS)
+    assert copter.mission.follower.default_cruise_mps == 6.0
+
+
+def test_a_change_speed_command_sets_the_speed_not_the_parameter(copter):
+    """COMMAND_LONG DO_CHANGE_SPEED: WPNav's desired speed (``set_speed_xy``), accepted;
+    WPNAV_SPEED stays 1000 cm/s (the SITL wrote the parameter)."""
+    _change_speed(copter, 4.0)
+    _fly(copter, 0.5)
+    assert _speed(copter) == 4.0
+    assert copter.params.table["WPNAV_SPEED"] == 1000.0
+
+
+def test_auto_left_and_entered_again_flies_wpnav_speed_on_every_version(copter):
+    """``ModeAuto::init`` calls ``wp_and_spline_init()`` (and 4.5 clears
+    ``desired_speed_override``): after AUTO -> GUIDED -> AUTO the leg goes on at
+    WPNAV_SPEED until the next speed item (the SITL kept the speed it had); a DO_CHANGE_SPEED
+    after that applies again. MISSION_START's AUTO while in AUTO changes nothing."""
+    modes = copter.setup.modes
+    _change_speed(copter, 4.0)
+    copter.flight.set_mode(modes["AUTO"])  # already AUTO: no mode change, no set-up
+    assert _speed(copter) == 4.0
+    copter.flight.set_mode(modes["GUIDED"])
+    _fly(copter, 1.0)
+    copter.flight.set_mode(modes["AUTO"])
+    _fly(copter, 0.5)
+    assert copter.state.mission_current == 3  # resumed, not restarted
+    assert _speed(copter) == WPNAV_MPS
+    _change_speed(copter, 5.0)
+    assert _speed(copter) == 5.0
