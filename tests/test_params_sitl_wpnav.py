@@ -151,3 +151,40 @@ def test_auto_left_and_entered_again_flies_wpnav_speed_on_every_version(copter):
     assert _speed(copter) == WPNAV_MPS
     _change_speed(copter, 5.0)
     assert _speed(copter) == 5.0
+
+
+# ---- what the time-keeper does about it ------------------------------------------------------
+
+
+def test_the_time_keeper_commands_its_speed_again_when_a_copter_reenters_auto():
+    """A patrol or keep-time copter paused by its operator (AUTO -> GUIDED -> AUTO) flies
+    WPNAV_SPEED after the pause (the rule above): the keeper, told the speed it commanded
+    is gone by the vehicle's HEARTBEATs, commands the law's speed at the next fix. A rover's
+    mode changes, and AUTO reported again, change nothing."""
+    from conftest import yard_mission
+
+    from protean_mav.mavlink.autopilot import Vehicle
+    from protean_mav.mavlink.keeper_link import KeeperRun
+    from protean_mav.mission.geojson import parse_mission
+    from protean_mav.planning.plan_mission import plan_new_mission
+    from protean_mav.planning.replay import Replay
+
+    planned = plan_new_mission(parse_mission(yard_mission("rover", 1), source="test"), 0.4, 0.644)
+    replay = Replay(planned, "2026-12-13T10:00:00Z")
+    wire = M.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def heartbeat(vehicle_type: int, custom_mode: int):
+        return wire.decode(bytearray(M.MAVLink_heartbeat_message(
+            vehicle_type, 3, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode, 4,
+            3).pack(wire)))
+
+    cruise = planned.plan.speed_mps
+    for vehicle_type, auto, other, resets in ((2, 3, 4, True), (10, 10, 4, False)):
+        run = KeeperRun(None, Vehicle(1, 1, 3, vehicle_type), replay)
+        k = run.keeper
+        run.handle(heartbeat(vehicle_type, auto))
+        run.handle(heartbeat(vehicle_type, auto))  # AUTO again, never left: nothing
+        assert k.update(10.0, 0.0) is None  # on time at the plan's speed: nothing to send
+        run.handle(heartbeat(vehicle_type, other))
+        run.handle(heartbeat(vehicle_type, auto))
+        assert k.update(10.1, 0.0) == (cruise if resets else None)

@@ -87,6 +87,7 @@ class KeeperRun:
         self.tty = tty if tty is not None else bool(getattr(self.stream, "isatty", None)
                                                     and self.stream.isatty())
         self.seq: int | None = None
+        self._was_not_auto = False  # a HEARTBEAT said another mode since the last AUTO
         self.clock_source: str | None = None  # which rule of vehicle_clock placed the fixes
         self.pending: list[float] | None = None  # [speed, confirmation, next send wall, tries]
         self.fixes = 0
@@ -133,6 +134,8 @@ class KeeperRun:
             self.seq = None
         if kind == "MISSION_CURRENT":
             self.seq = int(msg.seq)
+        elif kind == "HEARTBEAT":
+            self._mode(msg)
         elif kind == "MISSION_ITEM_REACHED":
             idx = self.replay.waypoint_index(int(msg.seq), self.vehicle.home_is_item0)
             if idx >= self.last_seq:
@@ -142,6 +145,20 @@ class KeeperRun:
         elif kind == "COMMAND_ACK" and msg.command == MAV_CMD_DO_CHANGE_SPEED \
                 and self._acks_us(msg):
             self._ack(msg)
+
+    def _mode(self, msg) -> None:
+        """An ArduPilot copter switched into AUTO from another mode (an operator's pause in
+        LOITER or GUIDED, say) flies WPNAV_SPEED until the mission's next speed item, on
+        every version (``ModeAuto::init``; docs/sitl.md, "A copter's speed in flight"): the
+        speed commanded before is gone, so the law commands its speed again at the next
+        fix. (ArduPilot's other vehicles and PX4 are left as they were: not read.)"""
+        v = self.vehicle
+        if msg.get_srcComponent() != v.component_id or not (v.is_ardupilot and v.is_copter):
+            return
+        auto = v.in_auto(int(msg.base_mode), int(msg.custom_mode))
+        if auto and self._was_not_auto:
+            self.keeper.speed_reset()
+        self._was_not_auto = not auto
 
     def _fix(self, msg) -> None:
         reading = self.clock.at(msg.time_boot_ms)

@@ -111,3 +111,9 @@ class TimeKeeper:
     def confirmed(self, speed_mps: float) -> None:
         """The vehicle acknowledged ``speed_mps`` (COMMAND_ACK): it flies that now."""
         self.commanded_mps = speed_mps
+
+    def speed_reset(self) -> None:
+        """The vehicle dropped the commanded speed (an ArduPilot copter entering AUTO again
+        flies its WPNAV_SPEED): the next update commands the law's speed again."""
+        self.commanded_mps = math.nan
+        self._t_cmd = None
