@@ -229,7 +229,7 @@ class FlightControl:
     # -- speed and parameters ----------------------------------------------------------------
     def set_cruise(self, speed_mps: float) -> None:
         """MAV_CMD_DO_CHANGE_SPEED as a command: every follower's speed. ArduCopter writes no
-        parameter (4.0-4.4 ``GCS_MAVLINK_Copter::handle_command_long_packet``:
+        parameter (before 4.5 ``GCS_MAVLINK_Copter::handle_command_long_packet``:
         ``wp_nav->set_speed_xy``; 4.5+ ``handle_MAV_CMD_DO_CHANGE_SPEED``: the mode's
         ``set_speed_xy``; both set WPNav's desired speed, not ``WPNAV_SPEED``): the speed
         lasts until WPNav is set up again. A rover's WP_SPEED follows it (Rover's source
