@@ -31,9 +31,10 @@ the speed a DO_CHANGE_SPEED set before that waypoint is lost, and the follower g
 ``default_cruise_mps`` there (docs/sitl.md, "Copter versions"). Off, it flies 4.5's rule
 (PR #25654: the commanded speed is kept).
 
-A copter's speed and the WPNAV_SPEED parameter (the live SITL's calls; offline nothing
-calls them): ``set_speed`` is a DO_CHANGE_SPEED (an item, or the command), which ArduCopter
-4.5 also keeps as ``desired_speed_override``; ``wpnav_speed_changed`` is a WPNAV_SPEED the
+A copter's speed and the WPNAV_SPEED parameter: ``set_speed`` is a DO_CHANGE_SPEED (an
+item, or the command), which ArduCopter 4.5 also keeps as ``desired_speed_override``; the
+live SITL alone calls the other two (docs/sitl.md, "A copter's speed in flight"):
+``wpnav_speed_changed`` is a WPNAV_SPEED the
 vehicle took, applied in flight only while WPNav runs on its default
 (``AC_WPNav::update_wpnav``: ``_check_wp_speed_change``, set by ``wp_and_spline_init`` when
 it is given no speed); ``restart_wpnav`` is AUTO entered again (``ModeAuto::init``:
