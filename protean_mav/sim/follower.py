@@ -24,21 +24,8 @@ a command it does not implement):
 DO commands run as ArduPilot runs them (``_begin``; docs/sitl.md, "When DO commands run"):
 those between navigation items k and k+1 when k completes, before k+1 starts.
 
-``takeoff_drops_speed`` (protean-sitl ``--copter-version 4.2`` to ``4.4``): ArduCopter
-4.2-4.4 flies a take-off, a landing and an RTL without WPNav, and the waypoint started next
-re-initialises it at ``WPNAV_SPEED`` (``ModeAuto::wp_start`` -> ``wp_and_spline_init(0)``):
-the speed a DO_CHANGE_SPEED set before that waypoint is lost, and the follower goes back to
-``default_cruise_mps`` there (docs/sitl.md, "Copter versions"). Off, it flies 4.5's rule
-(PR #25654: the commanded speed is kept).
-
-A copter's speed and the WPNAV_SPEED parameter: ``set_speed`` is a DO_CHANGE_SPEED (an
-item, or the command), which ArduCopter 4.5 also keeps as ``desired_speed_override``; the
-live SITL alone calls the other two (docs/sitl.md, "A copter's speed in flight"):
-``wpnav_speed_changed`` is a WPNAV_SPEED the
-vehicle took, applied in flight only while WPNav runs on its default
-(``AC_WPNav::update_wpnav``: ``_check_wp_speed_change``, set by ``wp_and_spline_init`` when
-it is given no speed); ``restart_wpnav`` is AUTO entered again (``ModeAuto::init``:
-``wp_and_spline_init()`` at WPNAV_SPEED, the override cleared).
+A copter's speed (``takeoff_drops_speed``, the DO_CHANGE_SPEED command, WPNAV_SPEED in
+flight, AUTO entered again) follows ArduCopter's WPNav: ``wpnav_speed.WpnavSpeed``.
 
 ``replace_targets`` is a partial write while flying (ArduPilot's ``AP_Mission::replace_cmd``:
 "replacing the current active command will have no effect until the command is
@@ -74,6 +61,7 @@ from .kinematics import COPTER, VehicleLimits, VehicleState, approach_speed, ste
 from .navigation import Navigator, StraightLine
 from .sequence import MAX_DO_SKIPS, MissionSequence
 from .targets import Target, is_nav, turn_speed
+from .wpnav_speed import WpnavSpeed
 
 LANDED_Z_M = 0.05
 
@@ -121,7 +109,7 @@ class Mover:
             step_rover(s, self.limits, s.x + s.vx * 1e-3, s.y + s.vy * 1e-3, 0.0, dt_s)
 
 
-class MissionFollower:
+class MissionFollower(WpnavSpeed):
     """AUTO mode: fly ``targets`` in order with a ``Mover``.
 
     ``step(dt_s)`` advances simulated time by ``dt_s``; ``current_seq`` is the item being
@@ -148,16 +136,7 @@ class MissionFollower:
         self.mover = mover
         self.home_xy = (float(home_xy[0]), float(home_xy[1]))
         self.acceptance_radius_m = float(acceptance_radius_m)
-        lim = mover.limits
-        self.cruise_mps = min(lim.max_speed_mps, cruise_speed_mps or lim.max_speed_mps)
-        #: the vehicle's own cruise speed (WPNAV_SPEED), what a re-initialised WPNav flies
-        self.default_cruise_mps = self.cruise_mps
-        self.takeoff_drops_speed = takeoff_drops_speed
-        #: a DO_CHANGE_SPEED ran since WPNav was set up (4.5's ``desired_speed_override``)
-        self.speed_commanded = False
-        #: WPNav runs on its default: a changed WPNAV_SPEED applies in flight
-        #: (``AC_WPNav::_check_wp_speed_change``)
-        self.speed_follows_param = True
+        self._init_speed(cruise_speed_mps, takeoff_drops_speed)
         self.navigator = navigator if navigator is not None else StraightLine()
         self.on_reached = on_reached
         self.t_s = float(t_s)
@@ -177,6 +156,9 @@ class MissionFollower:
             self._begin(first)
 
     # ---- public ------------------------------------------------------------------------
+    def _top_speed_mps(self) -> float:
+        return self.mover.limits.max_speed_mps
+
     @property
     def targets(self) -> list[Target]:
         """The stored items, as the follower flies them now."""
@@ -220,26 +202,6 @@ class MissionFollower:
         """Give up the current item (reported as "skipped") and go on with the next."""
         if not self.finished:
             self._complete("skipped")
-
-    def set_speed(self, speed_mps: float) -> None:
-        """A DO_CHANGE_SPEED (mission item or command): the cruise speed from now on."""
-        if speed_mps > 0 and math.isfinite(speed_mps):
-            self.cruise_mps = min(float(speed_mps), self.mover.limits.max_speed_mps)
-            self.speed_commanded = True
-
-    def wpnav_speed_changed(self, speed_mps: float) -> None:
-        """The vehicle's WPNAV_SPEED changed (m/s): the default of every WPNav set up from now
-        on, and the speed flown now if WPNav runs on its default (``update_wpnav``)."""
-        self.default_cruise_mps = min(float(speed_mps), self.mover.limits.max_speed_mps)
-        if self.speed_follows_param:
-            self.cruise_mps = self.default_cruise_mps
-
-    def restart_wpnav(self) -> None:
-        """AUTO entered again (``ModeAuto::init``): WPNAV_SPEED until the next speed item,
-        on every version."""
-        self.cruise_mps = self.default_cruise_mps
-        self.speed_commanded = False
-        self.speed_follows_param = True
 
     def step(self, dt_s: float) -> None:
         """Advance the mission and the vehicle by ``dt_s`` of simulated time."""
@@ -364,16 +326,8 @@ class MissionFollower:
                 loaded = None
             self._i = i
             copter = self.mover.is_copter
-            if copter and _wpnav_restarts(self._active, tgt):
-                # ModeAuto::wp_start -> wp_and_spline_init: 4.2-4.4 at WPNAV_SPEED always,
-                # 4.5 at the commanded speed if one was given (then WPNAV_SPEED is not
-                # followed in flight)
-                if self.takeoff_drops_speed or not self.speed_commanded:
-                    self.cruise_mps = min(self.default_cruise_mps,
-                                          self.mover.limits.max_speed_mps)
-                    self.speed_follows_param = True
-                else:
-                    self.speed_follows_param = False
+            if copter:
+                self._wp_start(self._active, tgt)
             self._active = tgt
             self.item_started_s = self.t_s
             self._radius = tgt.radius_m if tgt.radius_m > 0 else self.acceptance_radius_m
@@ -418,18 +372,3 @@ class MissionFollower:
         else:
             nxt = self.targets[j] if j < len(self.targets) else None
         return turn_speed(tgt, nxt, s.x, s.y, self.cruise_mps)
-
-
-#: Navigation items ArduCopter flies without WPNav (the position controller alone, or RTL's
-#: and LAND's own controllers), and those that start WPNav (``ModeAuto::wp_start``).
-_NO_WPNAV = (MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LAND, MAV_CMD_NAV_RETURN_TO_LAUNCH)
-_WP_START = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LAND)
-
-
-def _wpnav_restarts(prev: Target | None, nxt: Target) -> bool:
-    """Does ArduCopter re-initialise WPNav (at WPNAV_SPEED) when ``nxt`` starts after
-    ``prev``? When WPNav was idle through ``prev`` and ``nxt`` flies to a position (a NAV_LAND
-    without one descends where it is)."""
-    if prev is None or prev.command not in _NO_WPNAV or nxt.command not in _WP_START:
-        return False
-    return nxt.command != MAV_CMD_NAV_LAND or nxt.has_xy
