@@ -21,13 +21,18 @@ and MAVProxy's ``mavproxy_ftp.py`` as the clients to be compatible with):
   (``retries`` timeouts in a row with no answer to any request in flight) ends the
   operation with an error, as does a NAK. With several writes in flight, one whose answers
   keep getting lost while the others are answered is not a silence: the vehicle is there;
+  nor are answers to one of our last operations' sessions (a read may end while a burst it
+  asked again still streams: ArduPilot's worker serves what we ask next after it);
 * reads: OpenFileRO with BurstReadFile right behind it (ArduPilot serves its request
   queue in order, so the burst finds the file open: one round trip less); data is placed
   by offset, so duplicates and late packets of an earlier burst do no harm; gaps left by
   loss are filled with ReadFile; the end of file is a short packet, or NAK EndOfFile to a
   ReadFile (the size in OpenFileRO's answer is ignored: ArduPilot reports 1 MiB for its
-  mission files). Once every byte is here the read is done: its TerminateSession goes out
-  and its answer is not waited for (the next operation takes a new session); a probe
+  mission files). A burst asked again waits in the vehicle's queue behind the one still
+  streaming, so the packets of every burst of the read are the vehicle's answers (their
+  data kept, the stall timer restarted), and a stall is a silence of the whole stream,
+  counted as any other. Once every byte is here the read is done: its TerminateSession
+  goes out and its answer is not waited for (the next operation takes a new session); a probe
   sends its TerminateSession right behind the OpenFileRO and ends at the open's answer;
 * writes: CreateFile, WriteFile blocks of 239 bytes, then TerminateSession, whose answer
   is the verdict (ArduPilot parses a mission there). ArduPilot queues at most
@@ -50,6 +55,7 @@ across files.
 from __future__ import annotations
 
 import os
+from collections import deque
 from dataclasses import dataclass
 
 from ..mission_protocol.timer import RoundTripTimer
@@ -107,6 +113,8 @@ class FtpClient:
         self._sent = 0  # requests sent so far (``_Pending.order``)
         self._piped: _Pending | None = None  # sent right behind the open, not yet its turn
         self._unclosed: bytes | None = None  # a read's close whose answer was not waited for
+        self._earlier: deque[int] = deque(maxlen=8)  # session ids of the last operations
+        self.session = -1  # this operation's session id (-1: none yet)
 
     # -- starting an operation -------------------------------------------------------------
     def read(self, path: str, now: float) -> list[bytes]:
@@ -162,6 +170,8 @@ class FtpClient:
         self._pending.clear()
         self._piped = None
         self._silences = 0  # timeouts in a row with no answer from the vehicle
+        if self.session >= 0:
+            self._earlier.append(self.session)
         self.session = self._session_next
         self._session_next = (self._session_next + 1) & 0xFF
         self._step = ""
@@ -177,8 +187,8 @@ class FtpClient:
 
     def _busy_reset(self, p: _Pending, r: P.Payload, now: float) -> list[bytes] | None:
         """The first open/create of this client refused at its first try as busy (Fail,
-        NoSessionsAvailable: ArduPilot's one session is held, by an earlier run that never
-        closed it): ResetSessions, then the same step again. None when not that case."""
+        NoSessionsAvailable: a session of an earlier run that never closed it is held, or
+        all five are): ResetSessions, then the same step again. None when not that case."""
         if not (self._may_reset and p.tries == 0 and r.nak_code in (
                 P.ERR_FAIL, P.ERR_NO_SESSIONS_AVAILABLE)):
             return None
@@ -308,9 +318,8 @@ class FtpClient:
         if self._step == "burst":
             if now < self._last_burst_packet + self._burst_timeout():
                 return []
-            p = next(iter(self._pending.values()))
-            p.tries += 1
-            if p.tries > self.retries:
+            self._silences += 1  # nothing of any burst of this read for a burst timeout
+            if self._silences > self.retries:
                 return self._silence()
             self.retransmissions += 1
             self.timer.backoff()  # a silent vehicle is asked less and less often
@@ -362,6 +371,15 @@ class FtpClient:
         except P.FtpFormatError:
             return []  # not a payload we can read: as if lost
         if r.opcode not in (P.OP_ACK, P.OP_NAK):
+            return []
+        if (r.session != self.session and r.session in self._earlier
+                and r.req_opcode != P.OP_RESET_SESSIONS):
+            # An answer to an earlier operation of ours (a burst asked again streams the
+            # whole file, after that read was done): the vehicle is there, its one worker
+            # still busy with it, and what we ask now waits in its queue behind it.
+            self._silences = 0
+            if self._step == "burst":
+                self._last_burst_packet = now
             return []
         piped = self._piped
         if (self._step == "open" and piped is not None and r.session == self.session
@@ -515,39 +533,51 @@ class FtpClient:
     def _read_answer(self, r: P.Payload, now: float) -> list[bytes]:
         if r.req_opcode == P.OP_READ_FILE:
             return self._readfile_answer(r, now)
-        if r.opcode == P.OP_ACK and r.size:
+        data = r.opcode == P.OP_ACK and r.size > 0
+        if data:
             self._chunks.setdefault(r.offset, r.data)  # placed by offset: late ones too
             if r.size < self.burst_size:  # a short packet is the file's end
                 self._end = r.offset + r.size if self._end is None else min(
                     self._end, r.offset + r.size)
+        # the vehicle answered (the session is this read's alone): the silences end here
+        self._silences = 0
         p = next(iter(self._pending.values()), None)
-        if self._step != "burst" or p is None:
-            # a late packet of a burst already given up: its data is kept, and the vehicle
-            # is not silent (ArduPilot finishes a burst before it serves what is queued
-            # behind it, so the ReadFile asked meanwhile are answered after it)
-            if r.opcode == P.OP_ACK and r.size:
-                self._silences = 0
-            return []
         # a burst's answers count on from the request's seq + 1, one per packet
-        if (r.seq - 1 - p.payload.seq) & 0xFFFF >= BURST_PACKETS:
-            return []
-        self._silences = 0  # the vehicle answered: the silences in a row end here
+        if (self._step != "burst" or p is None
+                or (r.seq - 1 - p.payload.seq) & 0xFFFF >= BURST_PACKETS):
+            # A packet of an earlier burst of this read, one the client gave up on: its
+            # data is kept, and the vehicle is not silent but busy. ArduPilot's worker
+            # finishes a burst before it serves what is queued behind it (the burst asked
+            # again, the ReadFile of the gaps), so the stall timer waits on: asked again
+            # on every timeout, bursts of the whole file would pile up in the queue, each
+            # served after the one before, never the one waited for.
+            if data and self._step == "burst":
+                self._burst_packet(now)
+            return self._fill(now) if data and self._complete() else []
         if r.opcode == P.OP_ACK:
             if r.size == 0:
                 return []
-            self.timer.new_step()  # data flows: a back-off from a stall is over
-            gap = now - self._last_burst_packet
-            g = self._burst_gap_s
-            self._burst_gap_s = 0.8 * g + 0.2 * gap if g else gap
-            self._last_burst_packet = now
+            self._burst_packet(now)
             self._burst_got += 1
-            if not r.burst_complete:
-                return []
+            if not r.burst_complete and not self._complete():
+                return []  # (the gaps an earlier burst left may be filled before its end)
             return self._next_read(now)
         if r.nak_code == P.ERR_EOF:
             return self._next_read(now)  # the burst reached the end (found by ReadFile)
         return self._fail(f"the vehicle stopped the read of {self.path}: {self._nak_text(r)}",
                           r.nak_code)
+
+    def _burst_packet(self, now: float) -> None:
+        """A data packet of a burst: the stream's pace, and the stall timer starts again."""
+        self.timer.new_step()  # data flows: a back-off from a stall is over
+        gap = now - self._last_burst_packet
+        g = self._burst_gap_s
+        self._burst_gap_s = 0.8 * g + 0.2 * gap if g else gap
+        self._last_burst_packet = now
+
+    def _complete(self) -> bool:
+        """Every byte of the file is here (its end is known and no gap is left)."""
+        return self._end is not None and not self._missing()
 
     def _readfile_answer(self, r: P.Payload, now: float) -> list[bytes]:
         key = (r.seq - 1) & 0xFFFF
@@ -586,11 +616,8 @@ class FtpClient:
         rest of the file while its end is unknown - is asked for with several ReadFile in
         flight at once, each re-sent on its own timeout (a lossy link pays about one round
         trip per round of losses, not one per lost packet)."""
-        old = next(iter(self._pending.values()), None)
-        if stalled and old is not None and self._burst_got == 0:
-            out = self._burst(now, self._contiguous())
-            next(iter(self._pending.values())).tries = old.tries  # counts against the budget
-            return out
+        if stalled and self._burst_got == 0:
+            return self._burst(now, self._contiguous())
         self._pending.clear()
         self._step = "read"
         return self._fill(now)
