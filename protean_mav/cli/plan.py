@@ -179,6 +179,7 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
 
         changed = changed or key.version != ENDLESS_VERSION
         key = key.as_endless()
+        _check_laps(key, path, creating)
     rewrite = creating or changed or encrypting
     if sealed_to_recipients and changed:
         _refuse_rewrite(key_path)
@@ -208,6 +209,22 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
         click.echo(json.dumps(info, indent=2, sort_keys=True))
     else:
         _print_human(info, sys.stdout)
+
+
+def _check_laps(key, path, creating: bool) -> None:
+    """An endless key's first laps must fit their t_max (planning.endless.unfit_lap): a new
+    key that cannot is refused; a key planned before is kept (its timetable is what allies
+    replay), and said to overrun (`patrol` and `replay` say so again per lap)."""
+    from ..errors import InfeasibleMissionError
+    from ..planning.endless import EndlessPatrol, unfit_lap
+
+    why = unfit_lap(EndlessPatrol(key))
+    if why is None:
+        return
+    if creating:
+        raise InfeasibleMissionError(f"{path}: {why}; nothing written")
+    click.echo(f"protean-mav: warning: {why} (this key was planned before: kept; its late "
+               "laps are taken up by the next one, docs/patrol.md)", err=True)
 
 
 def _refuse_rewrite(key_path) -> None:

@@ -104,8 +104,13 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
 
         return Replay.from_key(key, start_utc, cache=use_cache)
 
+    from ..planning.lap_fit import LapFitNotes
+
+    # an endless lap that overruns its t_max: one warning line per lap (planning.lap_fit)
+    notes = LapFitNotes(lambda text: click.echo(f"protean-mav: warning: {text}", err=True))
     if replay is None:
         replay = planned_replay()
+    replay.watch_lap_fit(notes)
     times = _times(at, t_from, t_to, step_s, start_utc or key.start_utc)
     import numpy as np
 
@@ -113,6 +118,7 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
         pos = replay.positions(np.asarray(times))
     except LapNotCached:  # an endless patrol's lap not cached yet: plan it (and keep it)
         replay = planned_replay()
+        replay.watch_lap_fit(notes)
         pos = replay.positions(np.asarray(times))
     _write(times, pos, out)
     if use_cache:  # the next ask of these times: from the step tables (the answer is out)

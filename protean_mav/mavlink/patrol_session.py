@@ -14,6 +14,7 @@ from ..mission.items import MissionItem
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from ..mission.start_time import read_start
 from ..planning.key import open_key
+from ..planning.lap_fit import LapFitNotes
 from ..planning.replay import EndlessReplay
 from ..planning.vehicle_clock import VehicleClock
 from .autopilot import find_autopilot
@@ -53,6 +54,8 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
                            "with `protean-mav plan MISSION -o OUTDIR --endless`")
     start = read_start(outdir) if resume else None
     replay = EndlessReplay(key, start)
+    # a lap that overruns its t_max: said once, as the patrol plans it (planning.lap_fit)
+    replay.patrol.fit_watch = LapFitNotes(lambda text: say(f"warning: {text}"))
     link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
     try:
         vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)

@@ -43,7 +43,7 @@ import numpy as np
 from ..errors import InfeasibleMissionError, KeyFileError, MissionInputError
 from ..mission.frame import LocalFrame
 from ..mission.items import MissionItem
-from . import schedule_cache
+from . import lap_fit, schedule_cache
 from .endless_laps import Lap, LapTimetable, lap_entry, store_timetable
 from .key import MissionKey, endless_refusal
 from .key_binding import key_mission
@@ -151,6 +151,7 @@ class EndlessPatrol(LapTimetable):
         self.limits = vehicle_limits(self.params)
         self.cruise_max_mps = cruise_limit_mps(self.params) or self.limits.max_speed_mps
         self._laps: OrderedDict[int, Lap] = OrderedDict()
+        self._alone_laps: OrderedDict[int, Lap] = OrderedDict()  # laps flown alone, late
         self._timetable_stored = False
         self._cache = cache  # laps read from and kept in the schedule cache
 
@@ -165,19 +166,43 @@ class EndlessPatrol(LapTimetable):
             if cached is not None:
                 lap = Lap.from_arrays(cached)
             else:  # planned, then kept for the next process (the same bits either way)
-                lap = self._plan_lap(L)
+                lap = self._plan_lap(L, self._carry_s(L))
                 if self._cache:
                     schedule_cache.store(self.key, lap_entry(L), lap.arrays())
                 if self._cache and not self._timetable_stored:
                     store_timetable(self.key, self.period_s, self.home_frame,
                                     self.params.altitude_or_default_m)
                     self._timetable_stored = True
-            self._laps[L] = lap
+            self._laps[L] = self._watched(lap)
             while len(self._laps) > LAP_CACHE:
                 self._laps.popitem(last=False)
         else:
             self._laps.move_to_end(L)
         return lap
+
+    def _alone(self, L: int) -> Lap:
+        """Lap L flown from its own start, L t_max (what lap L + 1's start depends on):
+        the lap itself unless it starts late, planned here otherwise."""
+        lap = self._laps.get(L)
+        if lap is None and self._cache:
+            cached = schedule_cache.load(self.key, lap_entry(L))
+            lap = Lap.from_arrays(cached) if cached is not None else None
+        if lap is not None and lap_fit.late_start_s(lap, self.period_s) == 0.0:
+            return lap
+        alone = self._alone_laps.get(L)
+        if alone is None:
+            alone = self._alone_laps[L] = self._plan_lap(L, 0.0, check=False)
+            while len(self._alone_laps) > LAP_CACHE:
+                self._alone_laps.popitem(last=False)
+        return alone
+
+    def _carry_s(self, L: int) -> float:
+        """How late lap L starts: lap L - 1's overrun of t_max, flown alone, beyond the
+        tolerance (``lap_fit.carry_s``); 0 for lap 0 and when the laps keep constant speed
+        (each then takes t_max exactly)."""
+        if L == 0 or self.timing != "kinematic":
+            return 0.0
+        return lap_fit.carry_s(self._alone(L - 1), self.period_s)
 
     def _points(self, L: int):
         """The plan of the laps from ``base`` to L (one lap, or two for the warm-up leg;
@@ -193,7 +218,10 @@ class EndlessPatrol(LapTimetable):
             lap_forward(k, closed) == lap_forward(base + k, closed) for k in range(L - base + 1))
         return plan, base
 
-    def _plan_lap(self, L: int) -> Lap:
+    def _plan_lap(self, L: int, carry_s: float, *, check: bool = True) -> Lap:
+        """Lap L, starting ``carry_s`` after L t_max (lap L - 1 overran: then flown from
+        the vehicle finishing lap L - 1, at the speed that ends it at (L + 1) t_max, up to
+        the vehicle's top speed); ``check``: refuse a speed above the cruise limit."""
         plan, base = self._points(L)
         r = L - base
         own = plan.lap == r
@@ -204,6 +232,7 @@ class EndlessPatrol(LapTimetable):
         lon, lat = self.frame.to_lonlat(xy[:, 0], xy[:, 1])
         lonlat = np.column_stack([lon, lat])
         warm_lonlat = None
+        warm_speed = None
         if r > 0:
             prev = np.flatnonzero(plan.lap == r - 1)
             prev_last = prev[-1]
@@ -212,14 +241,20 @@ class EndlessPatrol(LapTimetable):
             while first - 1 >= 0 and plan.leg[first - 1] == last_leg and plan.lap[first - 1] == r - 1 \
                     and plan.kind[first - 1] == ADDITIONAL:
                 first -= 1
+            if carry_s > 0.0:  # the vehicle is still on lap L - 1: all of it, at its speed
+                first = prev[0]
+                warm_speed = self._alone(L - 1).speed_mps
             warm = plan.path[max(0, first - 1):prev_last + 1]  # the leg's start vertex on
             wlon, wlat = self.frame.to_lonlat(warm[:, 0], warm[:, 1])
             warm_lonlat = np.column_stack([wlon, wlat])
-        start_s = L * self.period_s
+        start_s = L * self.period_s + carry_s
+        # the time the lap has; never below a quarter of t_max (lap L - 1 more than 1.75
+        # t_max: this lap ends late too, and says so, lap_fit.fit_notes)
+        lap_time_s = max(self.period_s - carry_s, 0.25 * self.period_s)
         # the lap's path from its first vertex (lap L-1's last point) to its last
         lap_path = plan.path[own_idx[0] - 1:own_idx[-1] + 1] if r > 0 else xy
         seg = np.hypot(*np.diff(lap_path, axis=0).T)
-        nominal = f32(float(seg.sum()) / self.period_s)
+        nominal = f32(float(seg.sum()) / lap_time_s)
         index = _index(plan)[own_idx]
         if self.timing != "kinematic":  # the plan's constant speed: each lap takes t_max
             t = start_s + np.cumsum(seg) / nominal
@@ -227,9 +262,10 @@ class EndlessPatrol(LapTimetable):
             self._check_speed(L, nominal)
             return Lap(L, xy, lonlat, plan.kind[own_idx], plan.leg[own_idx], index, t_s,
                        nominal, start_s, float(t_s[-1]))
-        flight = LapFlight(self, lonlat, warm_lonlat, nominal)
-        speed, track, t0, t_due = flight.solve(self.period_s)
-        self._check_speed(L, speed)
+        flight = LapFlight(self, lonlat, warm_lonlat, nominal, warm_speed)
+        speed, track, t0, t_due = flight.solve(lap_time_s)
+        if check and carry_s == 0.0:  # a late lap may use the speed reserve: it catches up
+            self._check_speed(L, speed)
         offset = start_s - t0
         return Lap(L, xy, lonlat, plan.kind[own_idx], plan.leg[own_idx], index,
                    t_due + offset, speed, start_s, float(t_due[-1] + offset), track, offset)
@@ -250,3 +286,53 @@ class EndlessPatrol(LapTimetable):
 
 def _index(plan) -> np.ndarray:
     return plan.index if plan.index is not None else np.zeros(len(plan.path), dtype=np.int32)
+
+
+#: Laps `plan --endless` flies before it writes a key (``unfit_lap``): a rover's lap is a
+#: closed-form schedule (~0.05 s each on the campus patrol: 0.37 s for 8); a copter's is stepped
+#: (``simulate_items``, 0.3-4 s a lap of the 150 s yard), so it checks fewer.
+PLAN_CHECK_LAPS = {"rover": 8, "copter": 2}
+
+
+def unfit_lap(patrol: EndlessPatrol, laps: int | None = None) -> str | None:
+    """Why the first of ``patrol``'s first laps (PLAN_CHECK_LAPS of its vehicle) that
+    cannot be flown in t_max cannot, with what would change it; None when they all fit.
+    A lap fits when it ends within ``lap_fit.OVERRUN_TOLERANCE_S`` of its t_max at a speed
+    within the vehicle's cruise limit (its top speed less the speed reserve)."""
+    P = patrol.period_s
+    n = laps if laps is not None else PLAN_CHECK_LAPS.get(patrol.limits.kind, 1)
+    top, cruise = patrol.limits.max_speed_mps, patrol.cruise_max_mps
+    vehicle = patrol.params.vehicle
+    for L in range(n):
+        carry = patrol._carry_s(L)
+        if carry > 0.0:  # lap L - 1, flown alone, overran
+            L -= 1
+            break
+        lap = patrol._alone(L)  # flown alone (no cruise check: said below)
+        if (lap_fit.overruns(lap, P) or lap.speed_mps > cruise * (1.0 + 1e-6)):
+            break
+    else:
+        return None
+    lap = patrol._alone(L)
+    over = lap_fit.overrun_s(lap, P)
+    why = []
+    if over > lap_fit.OVERRUN_TOLERANCE_S:
+        at_top = lap.speed_mps >= f32(top) * (1.0 - 1e-6)
+        why.append(f"the {vehicle} takes {P + over:.2f} s " + (
+            f"at its top speed of {top:g} m/s" if at_top else
+            f"at best, at {lap.speed_mps:.2f} m/s (no speed up to its top speed of {top:g} "
+            "m/s does better)") + ", slowing for the zig-zag's sharp turns, so its laps "
+            "would overlap")
+    if lap.speed_mps > cruise * (1.0 + 1e-6):
+        why.append(f"it needs {lap.speed_mps:.3f} m/s, above the {cruise:.3f} m/s the "
+                   f"{vehicle} may cruise at (its top speed less the --speed-reserve a late "
+                   "vehicle catches up with)")
+    p = patrol.params
+    # Not a longer t_max: the zig-zag has a waypoint every tau s (eq. 10), so a longer lap
+    # brings as many more turns as it gives time (case study 1: 173 s of flight for 120 s,
+    # 273 s for 180 s, 337 s for 240 s).
+    return (f"lap {L} of this endless patrol cannot be flown in its t_max of {P:g} s: "
+            + "; ".join(why) + "; fly fewer or gentler zig-zags: a larger --tau (now "
+            f"{p.tau_s:g} s; a longer --tmax adds as many turns as time), a smaller --alpha "
+            f"(now {p.alpha_m:g} m), or a wider --acceptance-radius (now "
+            f"{p.acceptance_radius_m:g} m: the {vehicle} turns sooner)")

@@ -12,6 +12,7 @@ the cache does not hold it (``LapNotCached``). A lap in the cache is the very la
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,9 +82,17 @@ class LapTimetable:
 
     period_s: float
     home_frame: LocalFrame
+    #: Called with each lap as it is read or planned, and the period (``lap_fit.
+    #: LapFitNotes``: the warning a command prints once for a lap that overruns t_max).
+    fit_watch: Callable[[Lap, float], None] | None = None
 
     def lap(self, L: int) -> Lap:
         raise NotImplementedError
+
+    def _watched(self, lap: Lap) -> Lap:
+        if self.fit_watch is not None:
+            self.fit_watch(lap, self.period_s)
+        return lap
 
     def lap_number(self, t_s: float) -> int:
         """The lap flown at mission time ``t_s`` (0 before the start)."""
@@ -156,7 +165,7 @@ class CachedLaps(LapTimetable):
             a = schedule_cache.load(self.key, lap_entry(L))
             if a is None:
                 raise LapNotCached(L)
-            lap = self._laps[int(L)] = Lap.from_arrays(a)
+            lap = self._laps[int(L)] = self._watched(Lap.from_arrays(a))
         return lap
 
 

@@ -63,11 +63,12 @@ class LapFlight:
     """Lap L's kinematic flight at a trial speed: from rest at home, (lap L-1's last leg,
     at the nominal speed,) the lap's DO_CHANGE_SPEED and its waypoints."""
 
-    def __init__(self, patrol: LapPatrol, lonlat: np.ndarray, warm_lonlat, nominal: float):
+    def __init__(self, patrol: LapPatrol, lonlat: np.ndarray, warm_lonlat, nominal: float,
+                 warm_speed: float | None = None):
         self.patrol = patrol
         items: list[MissionItem] = [home_item(patrol.home_lonlat, 0.0)]
-        if warm_lonlat is not None:
-            items += lap_items(patrol, warm_lonlat, nominal)
+        if warm_lonlat is not None:  # at ``warm_speed`` when given, else the nominal speed
+            items += lap_items(patrol, warm_lonlat, nominal if warm_speed is None else warm_speed)
         self.first_own = len(items) + 1  # item of the lap's first waypoint
         items += lap_items(patrol, lonlat, nominal)
         items = [replace(it, seq=k) for k, it in enumerate(items)]

@@ -23,6 +23,7 @@ from . import schedule_cache
 from .cache_names import lap_entry
 from .endless_laps import CachedLaps, EndlessTrack
 from .key import MissionKey
+from .lap_fit import fit_notes
 from .step_table import chunk_of, step_at
 
 
@@ -68,6 +69,12 @@ class TimedTrack:
         lon, lat = self._frame.to_lonlat(e, n)
         return np.column_stack([lat, lon, alt])
 
+    def watch_lap_fit(self, notes) -> None:
+        """Have an endless patrol's timetable tell ``notes`` (``lap_fit.LapFitNotes``) of
+        each lap it reads or plans, so a lap that overruns t_max is said once."""
+        if isinstance(self._track, EndlessTrack):
+            self._track.patrol.fit_watch = notes
+
     def keep_step_tables(self, key: MissionKey, times, *, max_chunks: int | None = 8) -> None:
         """Write the schedule cache's step tables (planning.step_table) of what answers
         ``times``, so that ``replay --at``'s next ask there needs neither numpy nor pyproj:
@@ -86,7 +93,10 @@ class TimedTrack:
             if isinstance(track, EndlessTrack):
                 L = max(0, math.floor(t / track.patrol.period_s))
                 lap = track.patrol.lap(L)  # just answered: in memory
-                if not isinstance(lap.track, PiecewiseTrack):
+                # no table for a lap that overruns t_max or starts late: the step tables
+                # answer without reading the lap, so replay would no longer say so
+                if not isinstance(lap.track, PiecewiseTrack) or fit_notes(
+                        lap, track.patrol.period_s):
                     continue
                 name, t_track = lap_entry(L), min(t, lap.end_s) - lap.track_offset_s
                 what[name] = (lap.track, lap.track_offset_s, lap.end_s, track.altitude_m)

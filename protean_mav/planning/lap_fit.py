@@ -1,0 +1,91 @@
+"""Whether an endless patrol's laps fit their t_max, and the sentences that say when one
+does not (docs/patrol.md, "A lap that does not fit its t_max").
+
+Lap L is due from L t_max to (L + 1) t_max. Its speed is searched so that the vehicle's
+kinematics fly it in t_max (``lap_flight.LapFlight.solve``); when no speed within the
+vehicle's limits does (its top speed reached, or a copter stopping at every sharp turn of
+the zig-zag, whose lap time then no speed brings down), the lap's last waypoint is due
+after (L + 1) t_max: it *overruns*. ``planning.endless`` then starts lap L + 1 when lap L
+ends and flies it faster, to end on time (``carry_s``); `plan --endless` refuses a new key
+whose checked laps overrun; `patrol` and `replay` say so once per lap (``LapFitNotes``).
+
+Pure: no I/O, nothing heavier than the laps' own fields (the replay's cached path imports
+this module: no planner, no solver).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+#: A lap overruns when its last waypoint is due more than this after its t_max. Below it
+#: the laps' own float32 speeds leave their ends (a lap's flight time can jump by ~2.8 s
+#: between adjacent float32 speeds: docs/patrol.md), and the time-keeper's law takes it
+#: out on the next legs; the timetable is left as it is there (keys planned before keep
+#: their bits).
+OVERRUN_TOLERANCE_S = 0.5
+
+
+def overrun_s(lap, period_s: float) -> float:
+    """How long after its t_max lap ``lap`` (an ``endless_laps.Lap``) ends (negative:
+    before)."""
+    return float(lap.end_s) - (lap.lap + 1) * float(period_s)
+
+
+def late_start_s(lap, period_s: float) -> float:
+    """How long after L t_max lap L starts: the overrun of lap L - 1 it takes on."""
+    return float(lap.start_s) - lap.lap * float(period_s)
+
+
+def overruns(lap, period_s: float) -> bool:
+    return overrun_s(lap, period_s) > OVERRUN_TOLERANCE_S
+
+
+def carry_s(previous_alone, period_s: float) -> float:
+    """How late lap L starts, given lap L - 1 flown alone (from its own start, L - 1 t_max):
+    its overrun when that is more than the tolerance, else 0 (the timetable of a key whose
+    laps fit does not move)."""
+    o = overrun_s(previous_alone, period_s)
+    return o if o > OVERRUN_TOLERANCE_S else 0.0
+
+
+def fit_notes(lap, period_s: float) -> list[tuple[int, str]]:
+    """What a lap's timetable says about the fit of its laps: (lap number, sentence) for
+    lap L - 1 when lap L starts late (it overran), and for lap L when it ends late."""
+    L, P = lap.lap, float(period_s)
+    notes = []
+    late = late_start_s(lap, P)
+    if late > OVERRUN_TOLERANCE_S:
+        notes.append((L - 1, (
+            f"lap {L - 1} of this endless patrol cannot be flown in its t_max of {P:g} s "
+            f"(it takes {P + late:.2f} s): lap {L} starts {late:.2f} s late and is flown "
+            "faster to end on time; plan a new key with fewer or gentler "
+            "zig-zags (`plan --endless` says how; docs/patrol.md)")))
+    over = overrun_s(lap, P)
+    if over > OVERRUN_TOLERANCE_S:
+        if late > OVERRUN_TOLERANCE_S:
+            text = (f"lap {L} of this endless patrol, started {late:.2f} s late, cannot "
+                    f"make that up: it ends {over:.2f} s after its t_max, and lap {L + 1}'s "
+                    f"timetable, which counts lap {L} flown from its own start, is off by "
+                    "that much; plan a new key with fewer or gentler zig-zags (`plan "
+                    "--endless` says how; docs/patrol.md)")
+        else:
+            text = (f"lap {L} of this endless patrol cannot be flown in its t_max of "
+                    f"{P:g} s (it takes {P + over:.2f} s): lap {L + 1} starts {over:.2f} s "
+                    "late and is flown faster to end on time; plan a new key with fewer or "
+                    "gentler zig-zags (`plan --endless` says how; docs/patrol.md)")
+        notes.append((L, text))
+    return notes
+
+
+class LapFitNotes:
+    """Says each lap's fit note once (``say``: the command's warning line)."""
+
+    def __init__(self, say: Callable[[str], None]):
+        self.say = say
+        self._said: set[int] = set()
+
+    def __call__(self, lap, period_s: float) -> None:
+        for L, text in fit_notes(lap, period_s):
+            if L not in self._said:
+                self._said.add(L)
+                self.say(text)

@@ -1,0 +1,120 @@
+"""An endless lap that cannot be flown in t_max (planning/lap_fit.py): `plan --endless`
+refuses a new key whose laps overrun, the next lap starts when the late one ends and is
+flown faster to end on time (the timetable stays one the vehicle flies), and `replay`
+says so once per lap. Rover keys only: a rover's lap is a closed-form schedule (~0.05 s),
+a copter's is stepped (seconds); the copter key of the issue (tests/data/
+copter_close_pair.key, lap 0 154.42 s for 150 s) is flown by tests/test_patrol_copter_sitl.py,
+whose patrol says so too."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from protean_mav.cli import cli
+from protean_mav.mission.bundled import resolve
+from protean_mav.mission.geojson import load_mission, mission_document
+from protean_mav.planning import lap_fit
+from protean_mav.planning.endless import EndlessPatrol, unfit_lap, with_patrol_radius
+from protean_mav.planning.key import MissionKey, save_key
+from protean_mav.planning.plan_mission import plan_new_mission
+from protean_mav.planning.schedule import KINEMATIC_DT_S
+
+WARNING = "lap 0 of this endless patrol cannot be flown in its t_max"
+
+
+@pytest.fixture(scope="module")
+def late_key() -> MissionKey:
+    """Case study 2's square with tau 1.2 s and no speed reserve, seed "g": lap 0 takes
+    ~2.4 s more than t_max (the rover near its top speed, slowing for the zig-zag's turns);
+    lap 1 can make that up, lap 2 fits (found by a scan of taus and seeds: at tau 1.1-1.2
+    s a third to a half of the laps overrun, at 1.25 s and above none of 48)."""
+    geo = load_mission(resolve("missions/case2_square.geojson"))
+    geo = replace(geo, params=replace(geo.params, tau_s=1.2, speed_reserve_pct=0.0))
+    key = MissionKey(None, None, source="keyed", keyed_secret=hashlib.sha256(b"g").digest())
+    planned, _ = with_patrol_radius(plan_new_mission(geo, source=key.entropy()), None)
+    return key.bound_to(mission_document(planned.geo)).as_endless()
+
+
+def test_the_lap_after_a_late_one_starts_when_it_ends_and_ends_on_time(late_key):
+    patrol = EndlessPatrol(late_key)
+    P = patrol.period_s
+    lap0, lap1, lap2 = patrol.lap(0), patrol.lap(1), patrol.lap(2)
+    late = lap_fit.overrun_s(lap0, P)
+    assert lap0.start_s == 0.0 and 1.0 < late < 5.0
+    # near the top speed, and no speed does better (a scan of 201 speeds from 0.6 to 1 m/s:
+    # 101.42 s at best, at 0.998 m/s; the lap time is not monotonic there)
+    assert 0.9 < lap0.speed_mps <= patrol.limits.max_speed_mps
+    # lap 1 starts where the vehicle finishes lap 0 (on main: at t_max, its first waypoint
+    # due before lap 0's last), and is flown faster to end at 2 t_max
+    assert lap1.start_s == lap0.end_s
+    assert lap1.t_s[0] > lap0.t_s[-1]
+    assert abs(lap_fit.overrun_s(lap1, P)) <= 0.5 * KINEMATIC_DT_S + 1e-9
+    assert lap1.speed_mps > patrol._alone(1).speed_mps
+    assert lap2.start_s == 2 * P and not lap_fit.fit_notes(lap2, P)
+    # the timetable over the overrun is lap 0's own flight (lap 1's track flies lap 0 in
+    # full), to the few centimetres of lap 0 flown alone slowing for its last waypoint
+    # (the stitched laps' bound, tests/test_endless.py)
+    t = np.linspace(P - 5.0, lap0.end_s, 40)
+    e0, n0, _ = lap0.track.enu_at(np.minimum(t, lap0.end_s) - lap0.track_offset_s)
+    x, y = patrol.enu_at(t)
+    assert np.max(np.hypot(x - e0, y - n0)) < 0.1
+    # what `plan --endless` says of this key: lap 0, at the rover's top speed, and what to change
+    why = unfit_lap(EndlessPatrol(late_key))
+    assert why is not None and why.startswith(WARNING) and "top speed of 1 m/s" in why
+    assert "--tau (now 1.2 s" in why and "--alpha (now" in why
+
+
+def test_plan_endless_refuses_a_new_key_whose_laps_overrun(tmp_path):
+    """Case study 1 (t_max 120 s, no speed reserve) as an endless patrol: every fresh key's
+    laps take 35-60 s more than t_max at the rover's top speed (150 of 150 laps of three
+    keys measured); on main `plan --endless` wrote the key, and `patrol` flew laps that
+    overlap."""
+    out = tmp_path / "o"
+    res = CliRunner().invoke(cli, ["plan", "missions/case1_octagon.geojson", "-o", str(out),
+                                   "--endless"])
+    assert res.exit_code != 0
+    msg = str(res.exception)
+    assert "\n" not in msg and WARNING in msg and "of 120 s" in msg, msg
+    assert "--tau" in msg and msg.endswith("nothing written")
+    assert not (out / "patrol.key").exists() and not (out / "path.geojson").exists()
+
+
+def test_replay_and_plan_say_once_which_lap_overruns(tmp_path, late_key):
+    key_path = tmp_path / "patrol.key"
+    save_key(late_key, key_path)
+    runner = CliRunner()
+    for _ in range(2):  # planned, then from the schedule cache (no step tables for lap 0)
+        res = runner.invoke(cli, ["replay", str(key_path), "--from", "0", "--to", "300",
+                                  "--step", "10"])
+        assert res.exit_code == 0, res.output
+        warnings = [ln for ln in res.stderr.splitlines() if "warning" in ln]
+        assert len(warnings) == 1 and WARNING in warnings[0], res.stderr
+        assert "lap 1 starts" in warnings[0]
+        assert len([json.loads(r) for r in res.stdout.splitlines()]) == 31
+    # planned again with its key (a key planned before): kept, and said to overrun
+    res = runner.invoke(cli, ["plan", "missions/case2_square.geojson", "-o", str(tmp_path),
+                              "--endless", "--key", str(key_path), "--tau", "1.2",
+                              "--speed-reserve", "0"])
+    assert res.exit_code == 0, res.output
+    assert "warning: " + WARNING in res.stderr and "kept" in res.stderr
+
+
+def test_a_lap_that_cannot_make_up_its_late_start_says_so():
+    class _Lap:
+        lap, start_s, end_s = 3, 3 * 100.0 + 7.0, 4 * 100.0 + 2.0
+
+    notes = lap_fit.fit_notes(_Lap(), 100.0)
+    assert [n for n, _ in notes] == [2, 3]
+    assert "lap 3 starts 7.00 s late" in notes[0][1]
+    assert "cannot make that up: it ends 2.00 s after its t_max" in notes[1][1]
+    said: list[str] = []
+    watch = lap_fit.LapFitNotes(said.append)
+    watch(_Lap(), 100.0)
+    watch(_Lap(), 100.0)
+    assert len(said) == 2
