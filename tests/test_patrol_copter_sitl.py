@@ -111,6 +111,8 @@ def test_copter_takes_off_and_flies_the_ring(flown):
     out, track, run, stored, _ = flown
     assert run.returncode == 0, run.stderr
     assert f"ring of {SLOTS} slots" in run.stderr
+    # this key's lap 0 takes 154.42 s of its 150 s (planning/lap_fit.py): said, once
+    assert run.stderr.count("warning: lap 0 of this endless patrol cannot be flown") == 1
     s = json.loads(run.stdout.strip().splitlines()[-1])["summary"]
     assert s["items_written"] > SLOTS and not s["exhausted"], s
     # home, the take-off, the ring, the DO_JUMP back to the slot after the take-off

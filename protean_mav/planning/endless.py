@@ -17,8 +17,11 @@ must not plan 24 hours of laps. Two properties make a lap addressable:
   protean_mav.sim.closed_form) fly it in t_max to within one physics step where such a
   speed exists (``lap_flight.LapFlight.solve``: a guarded secant on 1/speed, the speed rounded to
   float32 as MAVLink carries it; a lap whose flight time jumps past t_max between two
-  float32 speeds, or that no speed flies in t_max, ends off it: docs/patrol.md). No lap's
-  start depends on the laps before it.
+  float32 speeds ends off it by up to ~1 s: docs/patrol.md). No lap's start depends on the
+  laps before it, except after a lap that no speed flies in t_max (``planning.lap_fit``):
+  lap L + 1 then starts when lap L, flown from its own start, ends, and is flown from the
+  vehicle finishing lap L, faster, to end at (L + 2) t_max (``_carry_s``: one lap back,
+  never more; `plan --endless` refuses a new key whose first laps overrun).
 
 The kinematic flight of lap L >= 1 starts with the vehicle arriving at its first vertex
 from lap L-1: it flies from rest at home to the start of lap L-1's last leg, that leg at

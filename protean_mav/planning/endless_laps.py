@@ -46,8 +46,10 @@ class Lap:
     index: np.ndarray  # (K,) j = 1..M_i of an additional waypoint, 0 on a vertex
     t_s: np.ndarray  # (K,) mission time each point is reached (due)
     speed_mps: float  # the lap's cruise speed (float32-exact)
-    start_s: float  # mission time the lap starts (L * period)
-    end_s: float  # when its last point is due (start of the next lap, within a step)
+    start_s: float  # mission time the lap starts (L * period; later after a lap that
+    #                 overran it: planning.lap_fit)
+    end_s: float  # when its last point is due ((L + 1) * period, within a step, unless the
+    #               lap overruns: planning.lap_fit)
     track: PiecewiseTrack | _Polyline | None = None  # the kinematic flight, or None
     track_offset_s: float = 0.0  # mission time = track time + offset
 
