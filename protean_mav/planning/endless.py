@@ -258,6 +258,8 @@ class EndlessPatrol(LapTimetable):
         lap_path = plan.path[own_idx[0] - 1:own_idx[-1] + 1] if r > 0 else xy
         seg = np.hypot(*np.diff(lap_path, axis=0).T)
         nominal = f32(float(seg.sum()) / lap_time_s)
+        if carry_s > 0.0:  # the search starts at the nominal speed: not above the top one
+            nominal = min(nominal, f32(self.limits.max_speed_mps))
         index = _index(plan)[own_idx]
         if self.timing != "kinematic":  # the plan's constant speed: each lap takes t_max
             t = start_s + np.cumsum(seg) / nominal
