@@ -227,9 +227,10 @@ def zigzag_within(outdir: Path, tr: dict, until_s: float) -> tuple[int, int, int
 
 
 def judge_flight(checks: Checks, run: str, outdir: Path, track: Path, until_s: float,
-                 slots: int, summaries: list[dict | None], *, p95_from_s: float = 0.0) -> dict:
+                 slots: int, summaries: list[dict | None], *, p95_from_s: float = 0.0,
+                 first_seq: int = 1) -> dict:
     tr = pr.read_track(track)
-    order = pr.waypoint_order(outdir, tr, until_s, slots)
+    order = pr.waypoint_order(outdir, tr, until_s, slots, first_seq=first_seq)
     t, err = pr.replay_error(outdir, tr)
     sel = (t >= p95_from_s) & (t <= until_s)
     p95 = float(np.percentile(err[sel], 95)) if sel.any() else float("nan")

@@ -19,7 +19,12 @@ bench_patrol_acceptance): every waypoint flown, before and after the kill and up
 last fresh one, the key's next, none twice, none skipped; the replay p95 over the N laps;
 and at the end the vehicle still, on the last fresh waypoint.
 
-Run: `python -m bench.bench_patrol_kill [--laps 2] [--speedup 10] [--only mid-write,wrap]`
+``--vehicle copter``: the same campus loop flown by a copter (bench/patrol_runs.py
+``COPTER_CAMPUS``): home, the take-off, slots 2..58, the DO_JUMP; the wrap is
+MISSION_CURRENT 58 -> 2; killed and resumed in the air.
+
+Run: `python -m bench.bench_patrol_kill [--laps 2] [--speedup 10] [--only mid-write,wrap]
+[--vehicle copter]`
 (about 3 minutes a run at the defaults: the
 resume takes ~9 s of wall time to start on a loaded 2-core machine, and must come within
 the lead, ~60 s of the vehicle's time at a refill in a zig-zag: 20x was too fast for it). Prints the results as Markdown; exit 1 when a
@@ -50,7 +55,6 @@ from bench.bench_patrol_acceptance import (
     judge_flight,
     machine,
     period_s,
-    plan_endless,
     pr_home,
     ring_slots,
     say,
@@ -150,15 +154,19 @@ class _Unsaid(Checks):
         return bool(ok)
 
 
-def run_killed(checks: Checks, work: Path, mode: str, laps: int, speedup: float) -> dict:
+def run_killed(checks: Checks, work: Path, mode: str, laps: int, speedup: float,
+               vehicle: str = "rover") -> dict:
     from protean_mav.mission.frame import LocalFrame
 
-    name = f"kill-{mode}"
-    outdir = plan_endless(work / f"{name}-key")
+    fl = pr.flown(vehicle)
+    name = f"kill-{mode}" if vehicle == "rover" else f"kill-{mode}-{vehicle}"
+    outdir = fl.plan(work / f"{name}-key")
     per = period_s(outdir)
-    s, track, _ = sitl(work, name, "--capacity", str(CAPACITY), "--speedup", str(speedup))
-    relay = KillingRelay(s.port, mode, 1, CAPACITY - 1)  # home 0, slots 1..58, jump 59
-    res: dict = {"mode": mode}
+    s, track, _ = sitl(work, name, "--vehicle", fl.vehicle, "--capacity", str(CAPACITY),
+                       "--speedup", str(speedup))
+    # rover: home 0, slots 1..58, jump 59; copter: home 0, take-off 1, slots 2..58, jump 59
+    relay = KillingRelay(s.port, mode, fl.first_seq, CAPACITY - 1)
+    res: dict = {"mode": mode, "vehicle": vehicle}
     try:
         say(f"{name}: patrol --laps {laps} through the relay; SIGKILL at the {mode} moment")
         p = Patrol(work, name, outdir, relay.url, "--laps", str(laps), *HOLD)
@@ -195,14 +203,16 @@ def run_killed(checks: Checks, work: Path, mode: str, laps: int, speedup: float)
     finally:
         relay.close()
         s.close()
-    slots = ring_slots(p.stderr()) or CAPACITY - 2
+    slots = ring_slots(p.stderr()) or CAPACITY - fl.first_seq - 1
     # judged as the acceptance runs are; of their checks, this bench keeps the order and
     # the replay (the 0.6 m share and the lead are the acceptance runs' own)
     judged = _Unsaid()
-    res.update(judge_flight(judged, name, outdir, track, laps * per, slots, [q.summary()]))
+    res.update(judge_flight(judged, name, outdir, track, laps * per, slots, [q.summary()],
+                            p95_from_s=fl.judged_from_s, first_seq=fl.first_seq))
     checks.check(name, judged.rows[1][1], judged.rows[1][2], judged.rows[1][3])
     tr = pr.read_track(track)
-    order = pr.waypoint_order(outdir, tr, res.get("t_end_s", laps * per) + 5.0, slots)
+    order = pr.waypoint_order(outdir, tr, res.get("t_end_s", laps * per) + 5.0, slots,
+                              first_seq=fl.first_seq)
     checks.check(name, "every waypoint flown, to the last fresh one, the key's next, none "
                  "twice", order["flown"] > 0 and order["not_the_next"] == 0,
                  f"{order['in_order']} of {order['flown']} in order, "
@@ -227,6 +237,9 @@ def main(argv=None) -> int:
     ap.add_argument("--laps", type=int, default=1)
     ap.add_argument("--speedup", type=float, default=5.0)
     ap.add_argument("--only", default="mid-write,wrap")
+    ap.add_argument("--vehicle", choices=("rover", "copter"), default="rover",
+                    help="the campus patrol flown by a rover, or by a copter (take-off, then "
+                         "the ring: slots 2..58; the replay judged after the first 15 s)")
     ap.add_argument("--work", type=Path, default=None, help="keep the runs' files here")
     a = ap.parse_args(argv)
     checks = Checks()
@@ -236,9 +249,9 @@ def main(argv=None) -> int:
         work = a.work or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
         for mode in a.only.split(","):
-            results.append(run_killed(checks, work, mode, a.laps, a.speedup))
+            results.append(run_killed(checks, work, mode, a.laps, a.speedup, a.vehicle))
     print(f"\nMachine: {machine()}; `python -m bench.bench_patrol_kill --laps {a.laps} "
-          f"--speedup {a.speedup:g}`; load average {load0} at the start, {pr.load_str()} at "
+          f"--speedup {a.speedup:g} --vehicle {a.vehicle}`; load average {load0} at the start, {pr.load_str()} at "
           f"the end; {len(checks.rows) - len(checks.failed)} of {len(checks.rows)} checks "
           "passed.\n")
     print("| killed at | t s (lead s) at the kill | resumed | waypoints flown / in order / "

@@ -14,9 +14,16 @@ up (the patrol not exhausted, every waypoint the next, p95 <= 0.5 m, the patrol'
 < 1 s); the soak then runs at ``--speedup`` (give the highest that kept up). The patrol's
 work per position fix sets the ceiling: it handles 10 fixes per simulated second.
 
-Usage: ``python -m bench.bench_patrol_soak --hours 8 --speedup S [--probe 4,8,16]
-[--wall-budget-min M] [--write]`` (``--speedup 0``: the highest probe that kept up). 8 h
-at speed-up S takes 8/S hours of wall time.
+``--vehicle copter`` flies the same campus loop as a copter (bench/patrol_runs.py
+``COPTER_CAMPUS``): home, the take-off, the ring, the DO_JUMP back to the slot after the
+take-off (``--capacity`` 103), ``--on-exhausted loiter``; the take-off is not in the key's
+timetable, so the replay error is judged from 15 s of mission time on (as
+tests/test_patrol_copter_sitl.py); a copter's lap is planned by stepping its kinematics
+(seconds of CPU a lap, in the patrol's loop), which the ring's lead must cover.
+
+Usage: ``python -m bench.bench_patrol_soak --hours 8 --speedup S [--vehicle copter]
+[--probe 4,8,16] [--wall-budget-min M] [--write]`` (``--speedup 0``: the highest probe
+that kept up). 8 h at speed-up S takes 8/S hours of wall time.
 """
 
 from __future__ import annotations
@@ -42,13 +49,18 @@ END = "<!-- end section: patrol-soak -->"
 SLOTS = 100
 
 
-def soak(work: Path, hours: float, speedup: float, warm_s: float, log=print) -> dict:
-    outdir = pr.plan_endless(work / "key")
-    r = pr.run(outdir, work / "run", sitl_args=["--capacity", str(SLOTS + 2), "--speedup",
+def soak(work: Path, hours: float, speedup: float, warm_s: float, log=print,
+         vehicle: str = "rover") -> dict:
+    fl = pr.flown(vehicle)
+    outdir = fl.plan(work / "key")
+    r = pr.run(outdir, work / "run", sitl_args=["--vehicle", fl.vehicle, "--capacity",
+                                                str(fl.capacity(SLOTS)), "--speedup",
                                                 f"{speedup:g}"],
-               patrol_args=["--slots", str(SLOTS), "--hours", f"{hours:g}"],
+               patrol_args=["--slots", str(SLOTS), "--hours", f"{hours:g}",
+                            "--on-exhausted", fl.on_exhausted],
                timeout_s=hours * 3600.0 / speedup * 3 + 600.0, log=log)
-    out: dict = {"hours": hours, "speedup": speedup, "rc": r.returncode, "wall_s": r.wall_s,
+    out: dict = {"vehicle": vehicle, "hours": hours, "speedup": speedup, "rc": r.returncode,
+                 "wall_s": r.wall_s,
                  "summary": r.summary, "patrol_cpu_s": r.patrol_cpu_s,
                  "sitl_cpu_s": r.sitl_cpu_s, "maxrss_mb": r.patrol_maxrss_kb / 1024,
                  "stderr": r.stderr.strip().splitlines()[-3:]}
@@ -59,10 +71,13 @@ def soak(work: Path, hours: float, speedup: float, warm_s: float, log=print) -> 
     until = min(hours * 3600.0, float(tr["time_s"][-1] - pr.start_s(outdir)))
     replay = pr.key_replay(outdir)
     t, err = pr.replay_error(outdir, tr, replay)
+    judged = t >= fl.judged_from_s  # a copter's take-off is not in the timetable
+    t, err = t[judged], err[judged]
     out["flown_s"] = until
     out["p95_by_hour"] = pr.p95_by_hour(t, err, until)
     out["p95_all"] = float(np.percentile(err[t <= until], 95))
-    out["order"] = pr.waypoint_order(outdir, tr, until, SLOTS, replay=replay)
+    out["order"] = pr.waypoint_order(outdir, tr, until, SLOTS, first_seq=fl.first_seq,
+                                     replay=replay)
     out["rss"] = r.rss_kb
     out["rss_start_mb"], out["rss_end_mb"], out["rss_growth_mb"] = pr.rss_growth_mb(
         r.rss_kb, warm_s)
@@ -92,7 +107,8 @@ def render(args, probes, res, started, load0, load1) -> str:
              f"{load0} at the start, {load1} at the end (the machine is shared: other "
              "engineers' work ran beside it).", "",
              f"The real `protean-mav patrol --slots {SLOTS} --hours H` (campus patrol, "
-             f"endless key) against `protean-sitl --capacity {SLOTS + 2} --speedup S`; judged "
+             f"endless key, {args.vehicle}) against `protean-sitl --vehicle {args.vehicle} "
+             f"--capacity {pr.flown(args.vehicle).capacity(SLOTS)} --speedup S`; judged "
              "from the SITL's track (replay error against the key's timetable; every waypoint "
              "reached against the key's next) and the patrol process seen from outside (RSS "
              "from /proc, CPU from wait4).", ""]
@@ -143,6 +159,9 @@ def _row(r: dict) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicle", choices=("rover", "copter"), default="rover",
+                    help="the campus patrol flown by a rover, or by a copter (take-off, then "
+                         "the ring; at 10 m; the replay judged after the first 15 s)")
     ap.add_argument("--hours", type=float, default=8.0)
     ap.add_argument("--speedup", type=float, default=None,
                     help="the soak's speed-up (0: the highest probe that kept up; none: only "
@@ -165,7 +184,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or Path(tmp)
         for k, sp in enumerate(float(v) for v in args.probe.split(",") if v):
-            p = soak(work / f"probe{k}", args.probe_hours, sp, warm_s=0.0, log=None)
+            p = soak(work / f"probe{k}", args.probe_hours, sp, warm_s=0.0, log=None,
+                     vehicle=args.vehicle)
             probes.append(p)
             print(_row(p), flush=True)
         speedup = args.speedup
@@ -176,7 +196,7 @@ def main(argv=None) -> int:
             hours = args.hours
             if args.wall_budget_min:  # what fits the wall time there is (said in the result)
                 hours = min(hours, round(speedup * args.wall_budget_min / 60.0, 2))
-            res = soak(work / "soak", hours, speedup, args.warm_s)
+            res = soak(work / "soak", hours, speedup, args.warm_s, vehicle=args.vehicle)
             res["hours_asked"] = args.hours
             print(_row(res), flush=True)
     text = render(args, probes, res, started, load0, pr.load_str())

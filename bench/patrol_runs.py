@@ -52,10 +52,57 @@ REFILL_UP = ("MISSION_WRITE_PARTIAL_LIST", "MISSION_ITEM_INT", "MISSION_ITEM", "
 REFILL_DOWN = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
 
 
-def plan_endless(outdir: Path) -> Path:
-    subprocess.run([sys.executable, "-m", "protean_mav", "plan", str(MISSION), "-o",
+def plan_endless(outdir: Path, mission: Path = MISSION) -> Path:
+    subprocess.run([sys.executable, "-m", "protean_mav", "plan", str(mission), "-o",
                     str(outdir), "--endless"], cwd=ROOT, check=True, capture_output=True)
     return outdir
+
+
+#: The campus loop flown by a copter: at 10 m, the yard copter's 4 m/s ceiling. Not the
+#: copter tests' yard loop (tests/copter_yard.py, t_max 150 s): some of its laps cannot be
+#: flown in t_max (a fresh key's laps 2 and 3 planned 15.1 s and 9.7 s over, docs/patrol.md),
+#: and a late lap shows in the replay error whatever the ring does; the campus laps of
+#: 500 s fit (4 of 4 within 0.04 s of t_max, ~1.1 m/s, 90 items).
+COPTER_CAMPUS = {"vehicle": "copter", "altitude_m": 10.0, "max_speed_mps": 4.0}
+
+
+@dataclass(frozen=True)
+class Flown:
+    """What one vehicle kind's patrol runs need: its mission (a fresh key each run), the
+    SITL's ``--vehicle`` and the ring's place in the mission (``patrol/stream.py``
+    ``first_ring_seq``): home, on a copter the take-off, the ring, the DO_JUMP."""
+
+    vehicle: str
+    mission: dict | None  # a GeoJSON written next to the key; None: missions/campus
+    first_seq: int
+    #: Mission time before which the replay error is not judged: a copter's take-off is
+    #: not in the key's timetable (lap 0 starts at the MISSION_START, the copter climbs
+    #: first and the law catches it up on the first legs; tests/test_patrol_copter_sitl.py
+    #: judges from 15 s too).
+    judged_from_s: float = 0.0
+    on_exhausted: str = "rtl"
+
+    def plan(self, outdir: Path) -> Path:
+        if self.mission is None:
+            return plan_endless(outdir)
+        path = outdir.parent / f"{outdir.name}-{self.vehicle}.geojson"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.mission))
+        return plan_endless(outdir, path)
+
+    def capacity(self, slots: int) -> int:
+        return self.first_seq + slots + 1
+
+
+def flown(vehicle: str) -> Flown:
+    """The campus patrol, flown by a rover or by a copter (``COPTER_CAMPUS``)."""
+    if vehicle == "rover":
+        return Flown("rover", None, 1)
+    doc = json.loads(MISSION.read_text())
+    for f in doc["features"]:
+        if f["properties"].get("role") == "patrol":
+            f["properties"].update(COPTER_CAMPUS)
+    return Flown("copter", doc, 2, judged_from_s=15.0, on_exhausted="loiter")
 
 
 @dataclass
