@@ -181,11 +181,18 @@ class EndlessReplay(Replay):
     def timetable_lag_s(self, lat: float, lon: float, t_s: float,
                         index: int | None = None) -> float:
         """As ``Replay.timetable_lag_s``: on the leg the vehicle flies (``leg_window``, the
-        ring's current item), else the nearest pass within 15 s."""
+        ring's current item), else the nearest pass within 15 s. A vehicle past the leg's
+        end is past the waypoint the ring thinks it flies to: a MISSION_CURRENT it has
+        not heard (lost on the radio, or dropped while its loop planned a lap); the time
+        since that waypoint was due is no lag (bench_patrol_soak, copter at 8x: read as
+        1.3 s late on time, the ceiling asked for 0.8 s, 0.47 s early for good inside the
+        copter's dead band, replay p95 0.53 m): the nearest pass then."""
         window = self.leg_window() if self.leg_window is not None else None
-        if window is None:
-            return self.schedule_lag_s(lat, lon, t_s, window_s=15.0)
-        return float(t_s - self._closest_time(lat, lon, *window))
+        if window is not None:
+            tau = self._closest_time(lat, lon, *window)
+            if tau < window[1] - 1e-6:
+                return float(t_s - tau)
+        return self.schedule_lag_s(lat, lon, t_s, window_s=15.0)
 
     def item_lag_s(self, lat: float, lon: float, t_s: float, index: int) -> float | None:
         return None
