@@ -7,101 +7,15 @@ direction. Every test names the fault it survives (or the error it must report).
 
 from __future__ import annotations
 
-import heapq
 import random
 import struct
 
 import pytest
+from ftp_wire import PEER, MemFs, QueuedWire, Wire
 
 from protean_mav.mavlink.ftp import protocol as P
 from protean_mav.mavlink.ftp.client import FtpClient
-from protean_mav.mavlink.ftp.server import FileSystem, FsError, FtpServer
-
-PEER = (255, 190)
-
-
-class MemFs(FileSystem):
-    """Files in a dict; a write replaces the file on close; ``reject`` refuses closes."""
-
-    def __init__(self, files=None, reject=False):
-        self.files = dict(files or {})
-        self.reject = reject
-        self.closed_writes = 0
-
-    def stat_size(self, path):
-        if path not in self.files:
-            raise FsError(P.ERR_FILE_NOT_FOUND)
-        return len(self.files[path])
-
-    def open_read(self, path):
-        self.stat_size(path)
-        return self.files[path]
-
-    def open_write(self, path, create):
-        if not create and path not in self.files:
-            raise FsError(P.ERR_FILE_NOT_FOUND)
-        return [path, bytearray(b"" if create else self.files[path])]
-
-    def write(self, handle, offset, data):
-        buf = handle[1]
-        if len(buf) < offset + len(data):
-            buf.extend(bytes(offset + len(data) - len(buf)))
-        buf[offset:offset + len(data)] = data
-
-    def close_write(self, handle):
-        self.closed_writes += 1
-        if self.reject:
-            raise FsError(P.ERR_FAIL_ERRNO, 22)
-        self.files[handle[0]] = bytes(handle[1])
-
-    def truncate(self, path, size):
-        if path not in self.files:
-            raise FsError(P.ERR_FILE_NOT_FOUND)
-        self.files[path] = self.files[path][:size]
-
-
-class Wire:
-    """Client <-> server with a one-way latency; ``fault(direction, n, payload)`` returns
-    the payloads to deliver instead (``[]`` drops, two copies duplicate)."""
-
-    def __init__(self, client, server, *, latency_s=0.02, fault=None):
-        self.c, self.s = client, server
-        self.latency_s = latency_s
-        self.fault = fault
-        self.now = 0.0
-        self.q: list = []
-        self.k = 0
-        self.sent = {"up": 0, "down": 0}
-        self.log: list[tuple[str, P.Payload]] = []
-
-    def put(self, direction, payloads):
-        for raw in payloads:
-            n = self.sent[direction]
-            self.sent[direction] += 1
-            self.log.append((direction, P.Payload.unpack(raw)))
-            copies = self.fault(direction, n, raw) if self.fault else [raw]
-            for c in copies:
-                self.k += 1
-                heapq.heappush(self.q, (self.now + self.latency_s, self.k, direction, c))
-
-    def run(self, first, limit_s=120.0):
-        self.put("up", first)
-        while not self.c.done:
-            times = [t for t in (self.q[0][0] if self.q else None, self.c.next_timeout,
-                                 self.now + 0.001 if self.s.busy else None) if t is not None]
-            if not times:
-                break
-            self.now = max(self.now, min(times))
-            assert self.now < limit_s, "the client hangs"
-            self.put("down", [raw for _p, raw in self.s.poll(self.now)])
-            while self.q and self.q[0][0] <= self.now:
-                _, _, d, raw = heapq.heappop(self.q)
-                if d == "up":
-                    self.put("down", [r for _p, r in self.s.feed(raw, PEER, self.now)])
-                else:
-                    self.put("up", self.c.feed(raw, self.now))
-            self.put("up", self.c.poll(self.now))
-        return self.c
+from protean_mav.mavlink.ftp.server import FsError, FtpServer
 
 
 def _file(n, seed=1):
@@ -281,6 +195,70 @@ def test_read_survives_a_vehicle_silent_for_two_seconds_mid_burst():
     assert w.now > 2.0  # it really went through the silence
 
 
+def _burst_asked_again(also=lambda p: False):
+    """Fault: the BurstReadFile piped behind the open is lost, and so are the first two
+    packets of the burst asked again (and every burst packet ``also`` names)."""
+    bursts = [0]
+
+    def fault(d, n, raw):
+        p = P.Payload.unpack(raw)
+        if d == "up" and p.opcode == P.OP_BURST_READ_FILE:
+            bursts[0] += 1
+            return [] if bursts[0] == 1 else [raw]
+        if d == "down" and p.req_opcode == P.OP_BURST_READ_FILE and (
+                (bursts[0] == 2 and p.offset < 2 * P.DATA_LEN) or also(p)):
+            return []
+        return [raw]
+    return fault
+
+
+def _radio(data, fault):
+    """A client and ArduPilot's queue and server holding ``data`` as "f", bursts paced as
+    at 115,200 baud (ArduPilot's burst_delay_ms: 3 x 263 bytes of air time), 10 ms each way."""
+    c = FtpClient(session=9)
+    server = FtpServer(MemFs({"f": data}), burst_interval_s=3.0 * 263 * 10 / 115200)
+    return c, server, QueuedWire(c, server, latency_s=0.01, fault=fault)
+
+
+def test_read_behind_a_burst_the_client_gave_up_on_does_not_pile_up_bursts():
+    """The flake of test_sitl_ftp.py::test_ftp_obeys_the_link_faults, made deterministic.
+    The burst piped behind the open is lost, the one asked again loses its first two
+    packets, so the client asks a third time while the second streams: ArduPilot's worker
+    finishes a burst before it serves what is queued behind it, so the second's packets
+    (the whole file, 32 paced packets, 2.2 s) come before any answer to the third. They
+    are the vehicle's answers: the client must count them as such, and keep their data
+    (the packet at offset 239 is lost in every burst: that gap is ReadFile's). Main's
+    client (acc0b9c) took them for noise and asked again at each timeout, each new burst
+    queued behind older ones that kept the worker busy, and failed with 'no answer from
+    the vehicle after 13 tries' (the failing SITL run's trace, 13 bursts in 20 s)."""
+    data = _file(7610)  # 200 mission items: 31 full packets and a short one
+    c, server, w = _radio(data, _burst_asked_again(also=lambda p: p.offset == P.DATA_LEN))
+    w.run(c.read("f", 0.0))
+    assert c.error is None and c.result == data
+    asked = [p for d, p in w.log if d == "up" and p.opcode == P.OP_BURST_READ_FILE]
+    # the lost one, the one asked again, two asked before its first packet came (each
+    # then streams the file once, in turn): 4; main's client asked 13 and failed
+    assert len(asked) <= 4, [p.describe() for p in asked]
+    assert w.s.drops == 0  # never more requests than the queue holds
+    assert w.now < 4 * 32 * server.burst_interval_s  # done after those bursts (main: never)
+
+
+def test_the_next_operation_waits_behind_a_burst_of_the_read_before():
+    """A read can end while a burst it asked again is still queued: the vehicle streams it
+    to the end (ArduPilot cannot cancel a burst) before it serves the next operation, here
+    a second read of a 400-packet file paced at 115,200 baud, 27 s of packets. Those are
+    answers to an earlier session of ours, so the vehicle is not silent. Main's client
+    (acc0b9c) fails the first read already (the pile-up above); with only that fixed, the
+    second read's open timed out 13 times ('FTP opening f: no answer ... 13 tries')."""
+    data = _file(239 * 400 + 11)
+    c, server, w = _radio(data, _burst_asked_again())
+    w.run(c.read("f", 0.0))
+    assert c.error is None and c.result == data
+    assert server.busy  # the burst asked last streams on
+    w.run(c.read("f", w.now))
+    assert c.error is None and c.result == data
+
+
 def test_read_duplicated_packets_each_way():
     data = _file(5000)
     c, _ = _read(MemFs({"f": data}), path="f", fault=lambda d, n, raw: [raw, raw])
@@ -407,7 +385,7 @@ def test_write_one_block_whose_answers_keep_getting_lost_is_not_a_dead_link():
     """15 answers in a row to one block lost (more than the 12 retries) while the vehicle
     answers the other writes in flight: the upload goes on and completes. A silence is a
     timeout with no answer to anything; CI saw 20 % loss end an upload this way."""
-    data = _file(239 * 400)
+    data = _file(239 * 400 + 11)
     fs = MemFs()
     c, w = _write(fs, data, path="f", window=8,
                   fault=_drop("down", lambda p: p.req_opcode == P.OP_WRITE_FILE
@@ -567,6 +545,22 @@ def test_server_sessions_run_out_while_busy_and_free_after_idle():
     assert r.opcode == P.OP_ACK
     (r,) = _ask(s, P.request(50, 0, P.OP_RESET_SESSIONS), now=5.1)
     assert r.opcode == P.OP_ACK and all(x is None for x in s.sessions)
+
+
+def test_server_has_five_sessions_as_ardupilot_and_a_sixth_busy_is_no_sessions():
+    """GCS_FTP.h: Session sessions[AP_MAVLINK_FTP_MAX_SESSIONS] (5). The NAK for a sixth is
+    built in the worker's one reply buffer, so the reply before it cannot be re-sent: a
+    re-request of it runs again (here: a second open of an open file, NAK Fail)."""
+    s = FtpServer(MemFs({"f": b"x"}))
+    for sid in range(1, 6):
+        (r,) = _ask(s, P.request(sid * 10, sid, P.OP_OPEN_FILE_RO, data=b"f"), now=0.0)
+        assert r.opcode == P.OP_ACK, sid
+    (r,) = _ask(s, P.request(60, 6, P.OP_OPEN_FILE_RO, data=b"f"), now=1.0)
+    assert r.nak_code == P.ERR_NO_SESSIONS_AVAILABLE and s.counters["rerequests"] == 0
+    (r,) = _ask(s, P.request(50, 5, P.OP_OPEN_FILE_RO, data=b"f"), now=1.0)
+    assert r.nak_code == P.ERR_FAIL and s.counters["rerequests"] == 0
+    (r,) = _ask(s, P.request(60, 6, P.OP_OPEN_FILE_RO, data=b"f"), now=3.5)  # idle 3 s
+    assert r.opcode == P.OP_ACK
 
 
 def test_server_burst_is_paced_and_ends_with_eof():
