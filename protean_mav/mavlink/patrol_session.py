@@ -14,17 +14,17 @@ from ..mission.items import MissionItem
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from ..mission.start_time import read_start
 from ..planning.key import open_key
+from ..planning.lap_fit import LapFitNotes
 from ..planning.replay import EndlessReplay
 from ..planning.vehicle_clock import VehicleClock
 from .autopilot import find_autopilot
 from .control import start_mission, write_start_file
-from .firmware import VersionWatch
 from .keeper_link import open_vehicle_link
 from .mission_client import MissionClient
 from .params import ParamClient, apply_acceptance_radius
 from .ring_start import before_ring, home_of, resume_ring, upload_ring
 from .ring_writer import PatrolOptions, PatrolRun, _SourceFile, check_options, say
-from .takeoff_speed import apply_takeoff_speed
+from .takeoff_speed import check_takeoff_speed
 
 
 def probe_partial_write(client: MissionClient, stored: list[MissionItem],
@@ -53,6 +53,8 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
                            "with `protean-mav plan MISSION -o OUTDIR --endless`")
     start = read_start(outdir) if resume else None
     replay = EndlessReplay(key, start)
+    # a lap that overruns its t_max: said once, as the patrol plans it (planning.lap_fit)
+    replay.patrol.fit_watch = LapFitNotes(lambda text: say(f"warning: {text}"))
     link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
     try:
         vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)
@@ -80,12 +82,8 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
                                         Path(outdir)))
             items = before_ring(replay, vehicle) + [ring._item(n) for n in range(ring.written)]
             # ArduCopter 4.2-4.4 would fly the ring at WPNAV_SPEED (takeoff_speed.py)
-            version = None
-            if vehicle.is_ardupilot and vehicle.is_copter:
-                watch = VersionWatch(link)
-                version = watch.read(vehicle, deadline=time.monotonic() + 3.0)
-                watch.close()
-            for line in apply_takeoff_speed(params, items, Path(outdir), version):
+            for line in check_takeoff_speed(params, items, Path(outdir),
+                                            deadline=time.monotonic() + 3.0):
                 say(line)
             record = start_mission(link, vehicle, items, deadline=time.monotonic() + 30.0,
                                    log=say)

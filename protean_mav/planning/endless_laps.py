@@ -12,6 +12,7 @@ the cache does not hold it (``LapNotCached``). A lap in the cache is the very la
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,8 +46,10 @@ class Lap:
     index: np.ndarray  # (K,) j = 1..M_i of an additional waypoint, 0 on a vertex
     t_s: np.ndarray  # (K,) mission time each point is reached (due)
     speed_mps: float  # the lap's cruise speed (float32-exact)
-    start_s: float  # mission time the lap starts (L * period)
-    end_s: float  # when its last point is due (start of the next lap, within a step)
+    start_s: float  # mission time the lap starts (L * period; later after a lap that
+    #                 overran it: planning.lap_fit)
+    end_s: float  # when its last point is due ((L + 1) * period, within a step, unless the
+    #               lap overruns: planning.lap_fit)
     track: PiecewiseTrack | _Polyline | None = None  # the kinematic flight, or None
     track_offset_s: float = 0.0  # mission time = track time + offset
 
@@ -81,9 +84,17 @@ class LapTimetable:
 
     period_s: float
     home_frame: LocalFrame
+    #: Called with each lap as it is read or planned, and the period (``lap_fit.
+    #: LapFitNotes``: the warning a command prints once for a lap that overruns t_max).
+    fit_watch: Callable[[Lap, float], None] | None = None
 
     def lap(self, L: int) -> Lap:
         raise NotImplementedError
+
+    def _watched(self, lap: Lap) -> Lap:
+        if self.fit_watch is not None:
+            self.fit_watch(lap, self.period_s)
+        return lap
 
     def lap_number(self, t_s: float) -> int:
         """The lap flown at mission time ``t_s`` (0 before the start)."""
@@ -156,7 +167,7 @@ class CachedLaps(LapTimetable):
             a = schedule_cache.load(self.key, lap_entry(L))
             if a is None:
                 raise LapNotCached(L)
-            lap = self._laps[int(L)] = Lap.from_arrays(a)
+            lap = self._laps[int(L)] = self._watched(Lap.from_arrays(a))
         return lap
 
 
