@@ -308,17 +308,12 @@ def unfit_lap(patrol: EndlessPatrol, laps: int | None = None) -> str | None:
     n = laps if laps is not None else PLAN_CHECK_LAPS.get(patrol.limits.kind, 1)
     top, cruise = patrol.limits.max_speed_mps, patrol.cruise_max_mps
     vehicle = patrol.params.vehicle
-    for L in range(n):
-        carry = patrol._carry_s(L)
-        if carry > 0.0:  # lap L - 1, flown alone, overran
-            L -= 1
-            break
+    for L in range(n):  # (lap L starts on time: lap L - 1 passed this very check)
         lap = patrol._alone(L)  # flown alone (no cruise check: said below)
         if (lap_fit.overruns(lap, P) or lap.speed_mps > cruise * (1.0 + 1e-6)):
             break
     else:
         return None
-    lap = patrol._alone(L)
     over = lap_fit.overrun_s(lap, P)
     why = []
     if over > lap_fit.OVERRUN_TOLERANCE_S:

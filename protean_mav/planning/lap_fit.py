@@ -23,6 +23,9 @@ from collections.abc import Callable
 #: out on the next legs; the timetable is left as it is there (keys planned before keep
 #: their bits).
 OVERRUN_TOLERANCE_S = 0.5
+#: What every note ends with.
+_ADVICE = ("plan a new key with fewer or gentler zig-zags (`plan --endless` says how; "
+           "docs/patrol.md)")
 
 
 def overrun_s(lap, period_s: float) -> float:
@@ -48,6 +51,12 @@ def carry_s(previous_alone, period_s: float) -> float:
     return o if o > OVERRUN_TOLERANCE_S else 0.0
 
 
+def _overran(L: int, P: float, by_s: float) -> str:
+    return (f"lap {L} of this endless patrol cannot be flown in its t_max of {P:g} s (it "
+            f"takes {P + by_s:.2f} s): lap {L + 1} starts {by_s:.2f} s late and is flown "
+            "faster to end on time; " + _ADVICE)
+
+
 def fit_notes(lap, period_s: float) -> list[tuple[int, str]]:
     """What a lap's timetable says about the fit of its laps: (lap number, sentence) for
     lap L - 1 when lap L starts late (it overran), and for lap L when it ends late."""
@@ -55,24 +64,16 @@ def fit_notes(lap, period_s: float) -> list[tuple[int, str]]:
     notes = []
     late = late_start_s(lap, P)
     if late > OVERRUN_TOLERANCE_S:
-        notes.append((L - 1, (
-            f"lap {L - 1} of this endless patrol cannot be flown in its t_max of {P:g} s "
-            f"(it takes {P + late:.2f} s): lap {L} starts {late:.2f} s late and is flown "
-            "faster to end on time; plan a new key with fewer or gentler "
-            "zig-zags (`plan --endless` says how; docs/patrol.md)")))
+        notes.append((L - 1, _overran(L - 1, P, late)))
     over = overrun_s(lap, P)
     if over > OVERRUN_TOLERANCE_S:
         if late > OVERRUN_TOLERANCE_S:
             text = (f"lap {L} of this endless patrol, started {late:.2f} s late, cannot "
                     f"make that up: it ends {over:.2f} s after its t_max, and lap {L + 1}'s "
                     f"timetable, which counts lap {L} flown from its own start, is off by "
-                    "that much; plan a new key with fewer or gentler zig-zags (`plan "
-                    "--endless` says how; docs/patrol.md)")
+                    "that much; " + _ADVICE)
         else:
-            text = (f"lap {L} of this endless patrol cannot be flown in its t_max of "
-                    f"{P:g} s (it takes {P + over:.2f} s): lap {L + 1} starts {over:.2f} s "
-                    "late and is flown faster to end on time; plan a new key with fewer or "
-                    "gentler zig-zags (`plan --endless` says how; docs/patrol.md)")
+            text = _overran(L, P, over)
         notes.append((L, text))
     return notes
 
