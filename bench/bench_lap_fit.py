@@ -1,7 +1,7 @@
 """How many endless laps cannot be flown in t_max, by how much, and why (planning/lap_fit.py;
 BENCHMARKS.md "lap-fit"). In process, no SITL: for each mission, seeded keyed keys bound as
 `plan --endless` binds them (the patrol radius included; a seed stands for a fresh key,
-reproducibly), each lap L flown alone from L t_max (``EndlessPatrol._alone``: the speed
+reproducibly), each lap L flown alone from L t_max (``EndlessPatrol.lap_alone``: the speed
 search of ``LapFlight.solve``, no cruise check) and as the timetable schedules it (after a
 late lap: started late, flown faster).
 
@@ -50,14 +50,14 @@ def measure(mission: str, vehicle: str | None, keys: int, laps: int) -> dict:
         P, top = patrol.period_s, patrol.limits.max_speed_mps
         for L in range(laps):
             c = time.process_time()
-            alone = patrol._alone(L)
+            alone = patrol.lap_alone(L)
             flown = patrol._plan_lap(L, patrol._carry_s(L), check=False)
             row["cpu_s"] += time.process_time() - c
             row["laps"] += 1
             if lap_fit.overruns(alone, P):
                 row["late"].append(lap_fit.overrun_s(alone, P))
                 row["at_top"] += alone.speed_mps >= top * (1.0 - 1e-6)
-            row["over_cruise"] += alone.speed_mps > patrol.cruise_max_mps * (1.0 + 1e-6)
+            row["over_cruise"] += patrol.above_cruise(alone.speed_mps)
             if lap_fit.late_start_s(flown, P) > 0.0:
                 row["after_late"] += 1
                 row["after_late_late"] += lap_fit.overruns(flown, P)

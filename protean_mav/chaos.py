@@ -229,9 +229,9 @@ class KeyedSource:
                  timing: tuple[float, int] | None = None):
         _check_secret(secret)
         self.secret = secret
-        # 4: an endless patrol's key (planning.key), drawing version 3's points;
+        # 4 and 6: an endless patrol's key (planning.key), drawing version 3's points;
         # 5: keyed timing (planning.keyed_timing), version 3's points and schedule recipe
-        self.key_version = _check_key_version(key_version, (2, 3, 4, KEYED_TIMING_VERSION))
+        self.key_version = _check_key_version(key_version, (2, 3, 4, KEYED_TIMING_VERSION, 6))
         if (timing is not None) != (self.key_version == KEYED_TIMING_VERSION):
             raise MissionInputError(f"keyed timing is key-format version {KEYED_TIMING_VERSION}, "
                                     "and only it")

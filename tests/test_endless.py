@@ -1,6 +1,6 @@
 """The endless patrol's timetable (protean_mav.planning.endless): lap N from the key and N
 alone, the same waypoints as a plan of every lap, continuous across laps, and the key that
-says so (version 4; bounded keys unchanged: tests/test_golden.py)."""
+says so (version 6, or 4 made before; bounded keys unchanged: tests/test_golden.py)."""
 
 from __future__ import annotations
 
@@ -107,12 +107,16 @@ def test_endless_replay_answers_any_hour(patrol, campus_key):
 
 
 def test_key_records_an_endless_patrol(tmp_path, campus_key):
-    assert campus_key.version == 4 and campus_key.endless
+    assert campus_key.version == 6 and campus_key.endless and campus_key.catches_up
     doc = json.loads(campus_key.to_json())
-    assert doc["patrol"] == "endless" and doc["version"] == 4
+    assert doc["patrol"] == "endless" and doc["version"] == 6
     path = save_key(campus_key, tmp_path / "patrol.key")
     back = load_key(path)
     assert back == campus_key and back.fingerprint() == campus_key.fingerprint()
+    # a version 4 key (made before catch-up) reads back as one, and stays one
+    v4 = replace(campus_key, version=4)
+    back = load_key(save_key(v4, tmp_path / "v4.key"))
+    assert back == v4 and not back.catches_up and back.as_endless() is back
     # a bounded key of the same secret keeps version 3 and no "patrol" field
     bounded = replace(campus_key, endless=False, version=3)
     assert "patrol" not in json.loads(bounded.to_json())

@@ -103,8 +103,8 @@ def test_keyed_key_round_trip_never_shows_the_secret(tmp_path):
     ({**V1_KEY, "version": 2, "source": "chacha"}, "unknown entropy source"),
     ({**V1_KEY, "version": 2, "source": "keyed", "secret": {"keyed": "00" * 16}}, "32 bytes"),
     ({**V1_KEY, "version": 2, "source": "keyed", "secret": {"keyed": "zz"}}, "damaged"),
-    # 4 is an endless patrol's (test_endless.py), 5 keyed timing's (test_keyed_timing.py)
-    ({**V1_KEY, "version": 6}, "version 6"),
+    # 4 and 6 are an endless patrol's (test_endless.py), 5 keyed timing's (test_keyed_timing.py)
+    ({**V1_KEY, "version": 7}, "version 7"),
     ({**V1_KEY, "version": 3, "source": "keyed", "secret": {"keyed": "00" * 16}}, "32 bytes"),
 ])
 def test_damaged_version_2_and_3_keys_are_one_sentence(tmp_path, doc, msg):

@@ -55,7 +55,7 @@ def test_the_lap_after_a_late_one_starts_when_it_ends_and_ends_on_time(late_key)
     assert lap1.start_s == lap0.end_s
     assert lap1.t_s[0] > lap0.t_s[-1]
     assert abs(lap_fit.overrun_s(lap1, P)) <= 0.5 * KINEMATIC_DT_S + 1e-9
-    assert lap1.speed_mps > patrol._alone(1).speed_mps
+    assert lap1.speed_mps > patrol.lap_alone(1).speed_mps
     assert lap2.start_s == 2 * P and not lap_fit.fit_notes(lap2, P)
     # the timetable over the overrun is lap 0's own flight (lap 1's track flies lap 0 in
     # full), to the few centimetres of lap 0 flown alone slowing for its last waypoint
@@ -115,6 +115,6 @@ def test_a_lap_that_cannot_make_up_its_late_start_says_so():
     assert "cannot make that up: it ends 2.00 s after its t_max" in notes[1][1]
     said: list[str] = []
     watch = lap_fit.LapFitNotes(said.append)
-    watch(_Lap(), 100.0)
-    watch(_Lap(), 100.0)
+    watch(notes)
+    watch(notes)
     assert len(said) == 2

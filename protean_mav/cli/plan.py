@@ -168,17 +168,17 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
         planned, note = with_patrol_radius(planned, key.mission)
         if note:
             click.echo(f"protean-mav: {note}", err=True)
-    if key.endless:  # bound as the bounded mission it extends
-        from dataclasses import replace as _replace
+    from dataclasses import replace as _replace
 
+    endless_version = key.version if key.endless else None
+    if endless_version is not None:  # bound as the bounded mission it extends
         key = _replace(key, endless=False, version=3)
         endless = True
     key, changed = bind_key(key, planned)
-    if endless:
-        from ..planning.key import ENDLESS_VERSION
-
-        changed = changed or key.version != ENDLESS_VERSION
-        key = key.as_endless()
+    if endless:  # an endless key keeps its version (a version 4 key keeps its timetable)
+        changed = changed or endless_version is None
+        key = key.as_endless() if endless_version is None else _replace(
+            key, endless=True, version=endless_version)
         _check_laps(key, path, creating)
     rewrite = creating or changed or encrypting
     if sealed_to_recipients and changed:
@@ -223,8 +223,11 @@ def _check_laps(key, path, creating: bool) -> None:
         return
     if creating:
         raise InfeasibleMissionError(f"{path}: {why}; nothing written")
-    click.echo(f"protean-mav: warning: {why} (this key was planned before: kept; its late "
-               "laps are taken up by the next one, docs/patrol.md)", err=True)
+    then = ("its late laps are taken up by the next one" if key.catches_up else
+            "a key of format version 4: the lap after a late one starts at its t_max all the "
+            "same, while the vehicle still flies the late one")
+    click.echo(f"protean-mav: warning: {why} (this key was planned before: kept; {then}, "
+               "docs/patrol.md)", err=True)
 
 
 def _refuse_rewrite(key_path) -> None:

@@ -97,20 +97,19 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
     if keep_tables and not use_cache:
         raise ProteanError("--keep-tables: an encrypted key's replay is never cached (the cache "
                            "would hold its future path in plaintext)")
-    replay = cached_replay(key, start_utc) if use_cache else None
-
-    def planned_replay():
-        from ..planning.replay import Replay
-
-        return Replay.from_key(key, start_utc, cache=use_cache)
-
     from ..planning.lap_fit import LapFitNotes
 
     # an endless lap that overruns its t_max: one warning line per lap (planning.lap_fit)
     notes = LapFitNotes(lambda text: click.echo(f"protean-mav: warning: {text}", err=True))
+    replay = cached_replay(key, start_utc, notes) if use_cache else None
+
+    def planned_replay():
+        from ..planning.replay import Replay
+
+        return Replay.from_key(key, start_utc, cache=use_cache, fit_watch=notes)
+
     if replay is None:
         replay = planned_replay()
-    replay.watch_lap_fit(notes)
     times = _times(at, t_from, t_to, step_s, start_utc or key.start_utc)
     import numpy as np
 
@@ -118,7 +117,6 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
         pos = replay.positions(np.asarray(times))
     except LapNotCached:  # an endless patrol's lap not cached yet: plan it (and keep it)
         replay = planned_replay()
-        replay.watch_lap_fit(notes)
         pos = replay.positions(np.asarray(times))
     _write(times, pos, out)
     if use_cache:  # the next ask of these times: from the step tables (the answer is out)

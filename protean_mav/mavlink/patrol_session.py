@@ -52,9 +52,8 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
         raise KeyFileError(f"{key_path} is a bounded mission's key; plan an endless patrol "
                            "with `protean-mav plan MISSION -o OUTDIR --endless`")
     start = read_start(outdir) if resume else None
-    replay = EndlessReplay(key, start)
     # a lap that overruns its t_max: said once, as the patrol plans it (planning.lap_fit)
-    replay.patrol.fit_watch = LapFitNotes(lambda text: say(f"warning: {text}"))
+    replay = EndlessReplay(key, start, fit_watch=LapFitNotes(lambda text: say(f"warning: {text}")))
     link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
     try:
         vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)

@@ -21,7 +21,8 @@ must not plan 24 hours of laps. Two properties make a lap addressable:
   laps before it, except after a lap that no speed flies in t_max (``planning.lap_fit``):
   lap L + 1 then starts when lap L, flown from its own start, ends, and is flown from the
   vehicle finishing lap L, faster, to end at (L + 2) t_max (``_carry_s``: one lap back,
-  never more; `plan --endless` refuses a new key whose first laps overrun).
+  never more; `plan --endless` refuses a new key whose first laps overrun). That is key
+  version 6's timetable; a version 4 key (made before) starts every lap at L t_max.
 
 The kinematic flight of lap L >= 1 starts with the vehicle arriving at its first vertex
 from lap L-1: it flies from rest at home to the start of lap L-1's last leg, that leg at
@@ -47,7 +48,7 @@ from ..errors import InfeasibleMissionError, KeyFileError, MissionInputError
 from ..mission.frame import LocalFrame
 from ..mission.items import MissionItem
 from . import lap_fit, schedule_cache
-from .endless_laps import Lap, LapTimetable, lap_entry, store_timetable
+from .endless_laps import FitWatch, Lap, LapTimetable, lap_entry, store_timetable
 from .key import MissionKey, endless_refusal
 from .key_binding import key_mission
 from .lap_flight import LapFlight, f32, lap_items
@@ -130,9 +131,11 @@ class _LapShift:
 
 
 class EndlessPatrol(LapTimetable):
-    """The timetable of an endless patrol key: ``lap(L)``, ``lap_at(t)``, ``enu_at(t)``."""
+    """The timetable of an endless patrol key: ``lap(L)``, ``lap_at(t)``, ``enu_at(t)``;
+    ``fit_watch`` is told each lap's fit notes as it is planned or read (``FitWatch``)."""
 
-    def __init__(self, key: MissionKey, *, cache: bool = False):
+    def __init__(self, key: MissionKey, *, cache: bool = False,
+                 fit_watch: FitWatch | None = None):
         why = endless_refusal(key)
         if why is not None:
             raise KeyFileError(why)
@@ -157,6 +160,7 @@ class EndlessPatrol(LapTimetable):
         self._alone_laps: OrderedDict[int, Lap] = OrderedDict()  # laps flown alone, late
         self._timetable_stored = False
         self._cache = cache  # laps read from and kept in the schedule cache
+        self.fit_watch = fit_watch
 
     # ---- laps ------------------------------------------------------------------------
     def lap(self, L: int) -> Lap:
@@ -183,9 +187,10 @@ class EndlessPatrol(LapTimetable):
             self._laps.move_to_end(L)
         return lap
 
-    def _alone(self, L: int) -> Lap:
-        """Lap L flown from its own start, L t_max (what lap L + 1's start depends on):
-        the lap itself unless it starts late, planned here otherwise."""
+    def lap_alone(self, L: int) -> Lap:
+        """Lap L flown from its own start, L t_max, whatever its speed (what lap L + 1's
+        start depends on; what `plan --endless` checks, ``unfit_lap``): the lap itself
+        unless it starts late, planned here otherwise."""
         lap = self._laps.get(L)
         if lap is None and self._cache:
             cached = schedule_cache.load(self.key, lap_entry(L))
@@ -202,10 +207,10 @@ class EndlessPatrol(LapTimetable):
     def _carry_s(self, L: int) -> float:
         """How late lap L starts: lap L - 1's overrun of t_max, flown alone, beyond the
         tolerance (``lap_fit.carry_s``); 0 for lap 0 and when the laps keep constant speed
-        (each then takes t_max exactly)."""
-        if L == 0 or self.timing != "kinematic":
+        (each then takes t_max exactly), and for a version 4 key (no catch-up)."""
+        if L == 0 or self.timing != "kinematic" or not self.key.catches_up:
             return 0.0
-        return lap_fit.carry_s(self._alone(L - 1), self.period_s)
+        return lap_fit.carry_s(self.lap_alone(L - 1), self.period_s)
 
     def _points(self, L: int):
         """The plan of the laps from ``base`` to L (one lap, or two for the warm-up leg;
@@ -246,7 +251,7 @@ class EndlessPatrol(LapTimetable):
                 first -= 1
             if carry_s > 0.0:  # the vehicle is still on lap L - 1: all of it, at its speed
                 first = prev[0]
-                warm_speed = self._alone(L - 1).speed_mps
+                warm_speed = self.lap_alone(L - 1).speed_mps
             warm = plan.path[max(0, first - 1):prev_last + 1]  # the leg's start vertex on
             wlon, wlat = self.frame.to_lonlat(warm[:, 0], warm[:, 1])
             warm_lonlat = np.column_stack([wlon, wlat])
@@ -275,8 +280,13 @@ class EndlessPatrol(LapTimetable):
         return Lap(L, xy, lonlat, plan.kind[own_idx], plan.leg[own_idx], index,
                    t_due + offset, speed, start_s, float(t_due[-1] + offset), track, offset)
 
+    def above_cruise(self, speed_mps: float) -> bool:
+        """Is ``speed_mps`` above the vehicle's cruise limit (its top speed less the speed
+        reserve), beyond float32 rounding?"""
+        return speed_mps > self.cruise_max_mps * (1.0 + 1e-6)
+
     def _check_speed(self, L: int, speed: float) -> None:
-        if speed > self.cruise_max_mps * (1.0 + 1e-6):
+        if self.above_cruise(speed):
             raise InfeasibleMissionError(
                 f"lap {L} of this endless patrol needs {speed:.3f} m/s to take t_max "
                 f"{self.period_s:g} s; the vehicle may cruise at {self.cruise_max_mps:.3f} m/s: "
@@ -309,8 +319,9 @@ def unfit_lap(patrol: EndlessPatrol, laps: int | None = None) -> str | None:
     top, cruise = patrol.limits.max_speed_mps, patrol.cruise_max_mps
     vehicle = patrol.params.vehicle
     for L in range(n):  # (lap L starts on time: lap L - 1 passed this very check)
-        lap = patrol._alone(L)  # flown alone (no cruise check: said below)
-        if (lap_fit.overruns(lap, P) or lap.speed_mps > cruise * (1.0 + 1e-6)):
+        lap = patrol.lap_alone(L)  # flown alone (no cruise check: said below)
+        fast = patrol.above_cruise(lap.speed_mps)
+        if lap_fit.overruns(lap, P) or fast:
             break
     else:
         return None
@@ -323,7 +334,7 @@ def unfit_lap(patrol: EndlessPatrol, laps: int | None = None) -> str | None:
             f"at best, at {lap.speed_mps:.2f} m/s (no speed up to its top speed of {top:g} "
             "m/s does better)") + ", slowing for the zig-zag's sharp turns, so its laps "
             "would overlap")
-    if lap.speed_mps > cruise * (1.0 + 1e-6):
+    if fast:
         why.append(f"it needs {lap.speed_mps:.3f} m/s, above the {cruise:.3f} m/s the "
                    f"{vehicle} may cruise at (its top speed less the --speed-reserve a late "
                    "vehicle catches up with)")

@@ -19,13 +19,17 @@ import numpy as np
 
 from ..mission.frame import LocalFrame
 from ..sim.piecewise import PiecewiseTrack
-from . import schedule_cache
+from . import lap_fit, schedule_cache
 from .cache_names import TIMETABLE_ENTRY, lap_entry
 from .key import MissionKey
 from .polyline import Polyline as _Polyline
 
-__all__ = ["TIMETABLE_ENTRY", "CachedLaps", "EndlessTrack", "Lap", "LapNotCached",
+__all__ = ["TIMETABLE_ENTRY", "CachedLaps", "EndlessTrack", "FitWatch", "Lap", "LapNotCached",
            "LapTimetable", "lap_entry", "store_timetable"]
+
+#: Told each lap's ``lap_fit.fit_notes`` as the timetable reads or plans the lap
+#: (``lap_fit.LapFitNotes``: the warning a command prints once for a lap that overruns).
+FitWatch = Callable[[list[tuple[int, str]]], None]
 
 
 class LapNotCached(LookupError):
@@ -82,18 +86,17 @@ class LapTimetable:
     """Positions and knots at mission times from laps of ``period_s`` (``lap(L)``) around
     ``home_frame``'s origin."""
 
+    key: MissionKey
     period_s: float
     home_frame: LocalFrame
-    #: Called with each lap as it is read or planned, and the period (``lap_fit.
-    #: LapFitNotes``: the warning a command prints once for a lap that overruns t_max).
-    fit_watch: Callable[[Lap, float], None] | None = None
+    fit_watch: FitWatch | None  # given to the constructor (``FitWatch``)
 
     def lap(self, L: int) -> Lap:
         raise NotImplementedError
 
     def _watched(self, lap: Lap) -> Lap:
         if self.fit_watch is not None:
-            self.fit_watch(lap, self.period_s)
+            self.fit_watch(lap_fit.fit_notes(lap, self.period_s, self.key.catches_up))
         return lap
 
     def lap_number(self, t_s: float) -> int:
@@ -148,18 +151,20 @@ class CachedLaps(LapTimetable):
     LapNotCached when the cache does not hold lap L."""
 
     def __init__(self, key: MissionKey, period_s: float, home_frame: LocalFrame,
-                 altitude_m: float):
+                 altitude_m: float, fit_watch: FitWatch | None = None):
         self.key, self.period_s, self.home_frame = key, period_s, home_frame
         self.altitude_m = altitude_m
+        self.fit_watch = fit_watch
         self._laps: dict[int, Lap] = {}
 
     @classmethod
-    def from_cache(cls, key: MissionKey) -> CachedLaps | None:
+    def from_cache(cls, key: MissionKey, fit_watch: FitWatch | None = None
+                   ) -> CachedLaps | None:
         a = schedule_cache.load(key, TIMETABLE_ENTRY)
         if a is None:
             return None
         period_s, lon0, lat0, alt = (float(v) for v in a["timetable"])
-        return cls(key, period_s, LocalFrame(lon0, lat0), alt)
+        return cls(key, period_s, LocalFrame(lon0, lat0), alt, fit_watch)
 
     def lap(self, L: int) -> Lap:
         lap = self._laps.get(int(L))

@@ -34,7 +34,7 @@ tests/test_key_compat.py):
   speed). Only endless keys are written as version 4, so that an older release, which
   would ignore the "patrol" field and replay the mission as ``laps`` bounded laps at one
   speed (a wrong position, silently), refuses the key instead. A bounded key's version and
-  waypoints do not change.
+  waypoints do not change. (The endless keys up to acc0b9c: new ones are version 6.)
 
 - version 5: *keyed timing* (``"timing": {"kind": "keyed", "spread": S, "group": G}``,
   ``MissionKey.timing``): version 3's points and schedule recipe, and the zig-zag's speed
@@ -43,8 +43,16 @@ tests/test_key_compat.py):
   such keys are version 5, so that an older release refuses one instead of replaying it at
   one speed (a wrong position, silently).
 
+- version 6 (new endless keys): version 4 with *catch-up* (``MissionKey.catches_up``,
+  planning.lap_fit): after a lap that overruns t_max, the next lap starts when it ends and
+  is flown faster to end on time; a version 4 key starts it at its t_max all the same (the
+  laps overlap, and the commands say so per late lap). An older release refuses a version
+  6 key instead of replaying that lap at the old time. Endless keys have no keyed timing:
+  versions 5 and 6 do not combine (``endless_refusal``).
+
 A key is saved in the version it was read in (a version 1 key byte for byte as before, so
-that older protean-mav releases keep reading it); new keys are version 3.
+that older protean-mav releases keep reading it); new keys are version 3, version 5 with
+keyed timing, version 6 when endless (a version 4 key planned again stays version 4).
 
 The file is created with mode 0600 and its contents are never printed or logged; the
 *fingerprint* (a short hash of the whole key) is what two people compare aloud. The file may
@@ -63,7 +71,6 @@ import math
 import os
 import secrets
 from dataclasses import dataclass, field, replace
-from datetime import datetime
 from pathlib import Path
 
 from ..chaos import (
@@ -77,20 +84,23 @@ from ..chaos import (
     check_initial_state,
     dyadic_depth,
 )
-from ..encryption import Envelope, Protection, Unlock, is_sealed, open_sealed
+from ..encryption import Envelope, Protection, Unlock
 from ..errors import KeyFileError, ProteanError
-from ..fileio import secret_file_problem, write_atomic
-from ..mission.start_time import parse_utc
+from ..fileio import write_atomic
+from .key_reading import mission_and_start, read_secret_file, reject_constant
+from .key_reading import parse_start as parse_start  # the key's name for it (keygen, plan)
 
 FORMAT = "protean-mav-key"
 VERSION = NEWEST_KEY_VERSION  # the newest format; this release writes new keys in it
-READABLE_VERSIONS = (1, 2, 3, 4, KEYED_TIMING_VERSION)
+READABLE_VERSIONS = (1, 2, 3, 4, KEYED_TIMING_VERSION, 6)
 
 #: The key-format version of keyed timing (see the module docstring).
 TIMING_VERSION = KEYED_TIMING_VERSION
 
-#: The key-format version of an endless patrol's key (see the module docstring).
-ENDLESS_VERSION = 4
+#: The key-format version of a new endless patrol's key (with catch-up), and those of every
+#: endless key (version 4: no catch-up). See the module docstring.
+ENDLESS_VERSION = 6
+ENDLESS_VERSIONS = (4, ENDLESS_VERSION)
 
 #: The source of keys made without an explicit choice (keygen, plan without --key).
 #: Keyed, because the cat map falls to the state-recovery attack: docs/adversary.md.
@@ -106,7 +116,7 @@ class MissionKey:
     source: str = "catmap"
     keyed_secret: bytes | None = field(default=None, repr=False)  # 32 bytes (source "keyed")
     version: int = VERSION  # key-format version: the recipe (module docstring)
-    endless: bool = False  # an endless patrol (version 4): laps without end, one per t_max
+    endless: bool = False  # an endless patrol (version 4 or 6): laps without end, one per t_max
     timing: tuple[float, int] | None = None  # keyed timing (spread, group): version 5 only
 
     def __post_init__(self):
@@ -116,9 +126,9 @@ class MissionKey:
             raise ProteanError(f"no key-format version {self.version!r}")
         if self.version == 1 and self.source != "catmap":
             raise ProteanError("a version 1 key is a cat-map key")
-        if self.endless != (self.version == ENDLESS_VERSION):
-            raise ProteanError(f"an endless patrol's key is version {ENDLESS_VERSION}, "
-                               "and only it")
+        if self.endless != (self.version in ENDLESS_VERSIONS):
+            raise ProteanError(f"an endless patrol's key is version {ENDLESS_VERSION} (or 4, "
+                               "made before), and only it")
         if self.endless and self.source != "keyed":
             raise ProteanError(endless_refusal(self))
         if (self.timing is not None) != (self.version == TIMING_VERSION):
@@ -178,13 +188,20 @@ class MissionKey:
     def with_start(self, start_utc: str | None) -> MissionKey:
         return replace(self, start_utc=start_utc)
 
+    @property
+    def catches_up(self) -> bool:
+        """Does the lap after a late one start when that one ends (version 6, lap_fit)?"""
+        return self.version == ENDLESS_VERSION
+
     def as_endless(self) -> MissionKey:
-        """This key for an endless patrol (version 4): the same waypoints for every
-        (lap, leg, index), laps without end. Only a keyed key of version 3 or later can be
-        endless (``endless_refusal`` says why another cannot)."""
+        """This key for an endless patrol (version 6; an endless key as it is: a version 4
+        key keeps its timetable): version 3's waypoints, laps without end. Only a keyed key
+        of version 3 or later can be endless (``endless_refusal`` says why not)."""
         why = endless_refusal(self)
         if why is not None:
             raise KeyFileError(why)
+        if self.endless:
+            return self
         return replace(self, endless=True, version=ENDLESS_VERSION)
 
 
@@ -270,11 +287,6 @@ class KeyFile:
         return self.envelope is not None
 
 
-def parse_start(value: str) -> datetime:
-    """ISO-8601 with a timezone ('Z' allowed) -> aware datetime (``start_time.parse_utc``)."""
-    return parse_utc(value)
-
-
 def load_key(path: str | os.PathLike, unlock: Unlock | None = None) -> MissionKey:
     """Read and validate a key file, plaintext or sealed with age (opened with ``unlock``);
     every problem is one KeyFileError sentence."""
@@ -288,32 +300,10 @@ def open_key(path: str | os.PathLike, unlock: Unlock | None = None) -> KeyFile:
     return KeyFile(p, parse_key(plain, p), envelope, protection)
 
 
-def read_secret_file(p: Path, unlock: Unlock | None = None, what: str = "key"
-                     ) -> tuple[bytes, Envelope | None, Protection | None]:
-    """A key file's plaintext, with how it was protected: (plaintext, its age envelope or
-    None, the Protection that seals it again or None). Mission keys and fleet keys
-    (protean_mav.fleet.keys) are read here: the same checks, the same age sealing."""
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise KeyFileError(f"cannot read {what} {p}: "
-                           f"{exc.strerror or exc.__class__.__name__}") from None
-    sealed = is_sealed(raw)
-    # A sealed key is made to travel (others may read it); a plaintext one is not. Either
-    # must be the user's own file in a folder no one else can swap it in (fileio): anyone
-    # can seal a key of their own to the user's recipient.
-    problem = secret_file_problem(p, private=not sealed)
-    if problem:
-        raise KeyFileError(f"{what} {problem}")
-    if not sealed:
-        return raw, None, None
-    return open_sealed(raw, str(p), unlock)
-
-
 def parse_key(raw: bytes, p: Path) -> MissionKey:
     """A key from its JSON bytes (``p`` names it in messages)."""
     try:
-        doc = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+        doc = json.loads(raw.decode("utf-8"), parse_constant=reject_constant)
     except (UnicodeDecodeError, ValueError):
         raise KeyFileError(f"{p} is not a protean-mav key (not JSON)") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
@@ -349,9 +339,9 @@ def parse_key(raw: bytes, p: Path) -> MissionKey:
         except ProteanError:
             raise KeyFileError(f"{p}: the secret is not a usable cat-map state") from None
     mission, start = mission_and_start(doc, p)
-    patrol = doc.get("patrol", "bounded" if version != ENDLESS_VERSION else None)
-    if (patrol == "endless") != (version == ENDLESS_VERSION) or patrol not in ("bounded",
-                                                                              "endless"):
+    endless = version in ENDLESS_VERSIONS
+    patrol = doc.get("patrol", None if endless else "bounded")
+    if (patrol == "endless") != endless or patrol not in ("bounded", "endless"):
         raise KeyFileError(f"{p}: the patrol kind {patrol!r} does not fit a version "
                            f"{version} key")
     if patrol == "endless" and source != "keyed":
@@ -377,22 +367,3 @@ def _timing_of(doc: dict, version: int, source: str, p: Path) -> tuple[float, in
     except ProteanError as exc:
         raise KeyFileError(f"{p}: {exc}") from None
     return float(spread), int(group)  # type: ignore[arg-type]
-
-
-def mission_and_start(doc: dict, p: Path) -> tuple[dict | None, str | None]:
-    """A key document's ``mission`` and ``start_utc``, checked (mission keys and fleet
-    keys, protean_mav.fleet.keys, share them)."""
-    mission = doc.get("mission")
-    if mission is not None and not isinstance(mission, dict):
-        raise KeyFileError(f"{p}: the mission section is damaged")
-    start = doc.get("start_utc")
-    if start is not None:
-        try:
-            parse_start(start)
-        except ProteanError:
-            raise KeyFileError(f"{p}: start_utc is not an ISO-8601 time") from None
-    return mission, start
-
-
-def _reject_constant(name: str):
-    raise ValueError(name)

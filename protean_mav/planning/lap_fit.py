@@ -6,8 +6,10 @@ kinematics fly it in t_max (``lap_flight.LapFlight.solve``); when no speed withi
 vehicle's limits does (its top speed reached, or a copter stopping at every sharp turn of
 the zig-zag, whose lap time then no speed brings down), the lap's last waypoint is due
 after (L + 1) t_max: it *overruns*. ``planning.endless`` then starts lap L + 1 when lap L
-ends and flies it faster, to end on time (``carry_s``); `plan --endless` refuses a new key
-whose checked laps overrun; `patrol` and `replay` say so once per lap (``LapFitNotes``).
+ends and flies it faster, to end on time (``carry_s``; key-format version 6: a version 4
+key, made before, starts lap L + 1 at its t_max all the same, its laps overlapping);
+`plan --endless` refuses a new key whose checked laps overrun; `patrol`, `replay`,
+`watch`, `serve` and `keep-time` say so once per lap (``LapFitNotes``).
 
 Pure: no I/O, nothing heavier than the laps' own fields (the replay's cached path imports
 this module: no planner, no solver).
@@ -15,7 +17,7 @@ this module: no planner, no solver).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 #: A lap overruns when its last waypoint is due more than this after its t_max. Below it
 #: the laps' own float32 speeds leave their ends (a lap's flight time can jump by ~2.8 s
@@ -57,9 +59,19 @@ def _overran(L: int, P: float, by_s: float) -> str:
             "faster to end on time; " + _ADVICE)
 
 
-def fit_notes(lap, period_s: float) -> list[tuple[int, str]]:
+def _overlapped(L: int, P: float, by_s: float) -> str:
+    return (f"lap {L} of this endless patrol cannot be flown in its t_max of {P:g} s (it "
+            f"takes {P + by_s:.2f} s), and this key (format version 4, made before late laps "
+            f"were caught up) starts lap {L + 1} at its t_max all the same: the vehicle, "
+            f"still on lap {L}, is about {by_s:.2f} s behind the timetable as lap {L + 1} "
+            "starts, and where it is predicted then is off by that much; " + _ADVICE)
+
+
+def fit_notes(lap, period_s: float, catch_up: bool = True) -> list[tuple[int, str]]:
     """What a lap's timetable says about the fit of its laps: (lap number, sentence) for
-    lap L - 1 when lap L starts late (it overran), and for lap L when it ends late."""
+    lap L - 1 when lap L starts late (it overran), and for lap L when it ends late.
+    ``catch_up``: the key's timetable starts the lap after a late one late (version 6);
+    without (version 4) it starts it on time, and the sentence says what that means."""
     L, P = lap.lap, float(period_s)
     notes = []
     late = late_start_s(lap, P)
@@ -73,20 +85,22 @@ def fit_notes(lap, period_s: float) -> list[tuple[int, str]]:
                     f"timetable, which counts lap {L} flown from its own start, is off by "
                     "that much; " + _ADVICE)
         else:
-            text = _overran(L, P, over)
+            text = _overran(L, P, over) if catch_up else _overlapped(L, P, over)
         notes.append((L, text))
     return notes
 
 
 class LapFitNotes:
-    """Says each lap's fit note once (``say``: the command's warning line)."""
+    """Says each lap's fit note once (``say``: the command's warning line). An endless
+    timetable (``endless_laps.LapTimetable``) is given one as its ``fit_watch`` and calls
+    it with each lap's ``fit_notes`` as it reads or plans the lap."""
 
     def __init__(self, say: Callable[[str], None]):
         self.say = say
         self._said: set[int] = set()
 
-    def __call__(self, lap, period_s: float) -> None:
-        for L, text in fit_notes(lap, period_s):
+    def __call__(self, notes: Sequence[tuple[int, str]]) -> None:
+        for L, text in notes:
             if L not in self._said:
                 self._said.add(L)
                 self.say(text)

@@ -28,7 +28,7 @@ from ..mission.start_time import MissionStart, read_start
 from ..sim.piecewise import PiecewiseTrack
 from . import schedule_cache
 from .endless import EndlessPatrol
-from .endless_laps import EndlessTrack
+from .endless_laps import EndlessTrack, FitWatch
 from .key import MissionKey, load_key
 from .key_binding import planned_from_key
 from .planned import PlannedMission
@@ -55,14 +55,16 @@ class Replay(TimedTrack):
 
     @classmethod
     def from_key(cls, key: MissionKey, start_utc: str | MissionStart | None = None, *,
-                 cache: bool = False) -> Replay:
+                 cache: bool = False, fit_watch: FitWatch | None = None) -> Replay:
         """The replay of ``key``: its bounded mission, or an endless patrol's timetable
         (``EndlessReplay``: laps planned one at a time, as they are asked for). With
         ``cache`` (the key is kept in plaintext, so a plaintext copy of its track adds no
         exposure) the track, or each lap planned, is put in the schedule cache
-        (``planning.schedule_cache``), which ``replay --at`` reads before planning."""
+        (``planning.schedule_cache``), which ``replay --at`` reads before planning.
+        ``fit_watch``: an endless lap's fit notes (``lap_fit.LapFitNotes``)."""
         if key.endless:
-            return EndlessReplay(key, start_utc or key.start_utc, cache=cache)
+            return EndlessReplay(key, start_utc or key.start_utc, cache=cache,
+                                 fit_watch=fit_watch)
         replay = cls(planned_from_key(key), start_utc or key.start_utc)
         if cache:
             replay.cache(key)
@@ -75,8 +77,9 @@ class Replay(TimedTrack):
     @classmethod
     def from_key_file(cls, path: str | os.PathLike,
                       start_utc: str | MissionStart | None = None,
-                      unlock: Unlock | None = None) -> Replay:
-        return cls.from_key(load_key(path, unlock), start_utc)
+                      unlock: Unlock | None = None, fit_watch: FitWatch | None = None
+                      ) -> Replay:
+        return cls.from_key(load_key(path, unlock), start_utc, fit_watch=fit_watch)
 
     def schedule_lag_s(self, lat: float, lon: float, t_s: float,
                        window_s: float = 30.0) -> float:
@@ -152,9 +155,9 @@ class EndlessReplay(Replay):
     preview_s = 3600.0
 
     def __init__(self, key: MissionKey, start_utc: str | MissionStart | None = None, *,
-                 cache: bool = False):
+                 cache: bool = False, fit_watch: FitWatch | None = None):
         self.key = key
-        self.patrol = EndlessPatrol(key, cache=cache)
+        self.patrol = EndlessPatrol(key, cache=cache, fit_watch=fit_watch)
         self._set_start(start_utc)
         self._t_wp = None
         self._frame = self.patrol.home_frame
@@ -199,17 +202,18 @@ class EndlessReplay(Replay):
 
 
 def replay_for_flight(key_path, start_utc: str | None = None, start_file=None,
-                      unlock: Unlock | None = None) -> Replay:
+                      unlock: Unlock | None = None, fit_watch: FitWatch | None = None
+                      ) -> Replay:
     """The replay of a flying mission, for `watch` and `keep-time`: the key, and the start
     time from ``start_utc`` (ISO-8601), from ``start_file`` (start.json or the folder
     holding it, with the vehicle's clock it records) or else from the key;
-    MissionInputError when there is none."""
+    MissionInputError when there is none. ``fit_watch``: as ``Replay.from_key``."""
     if start_utc and start_file:
         raise MissionInputError("give --start or --start-file, not both")
     start: str | MissionStart | None = start_utc
     if start_file is not None:
         start = read_start(start_file)
-    replay = Replay.from_key_file(key_path, start, unlock)
+    replay = Replay.from_key_file(key_path, start, unlock, fit_watch)
     if replay.start is None:
         raise MissionInputError(
             "no mission start time: give --start, or --start-file with the start.json "

@@ -21,7 +21,7 @@ from ..mission.start_time import MissionStart, parse_utc
 from ..sim.piecewise import PiecewiseTrack
 from . import schedule_cache
 from .cache_names import lap_entry
-from .endless_laps import CachedLaps, EndlessTrack
+from .endless_laps import CachedLaps, EndlessTrack, FitWatch
 from .key import MissionKey
 from .lap_fit import fit_notes
 from .step_table import chunk_of, step_at
@@ -68,12 +68,6 @@ class TimedTrack:
         e, n, alt = self._track.enu_at(t)  # type: ignore[attr-defined]
         lon, lat = self._frame.to_lonlat(e, n)
         return np.column_stack([lat, lon, alt])
-
-    def watch_lap_fit(self, notes) -> None:
-        """Have an endless patrol's timetable tell ``notes`` (``lap_fit.LapFitNotes``) of
-        each lap it reads or plans, so a lap that overruns t_max is said once."""
-        if isinstance(self._track, EndlessTrack):
-            self._track.patrol.fit_watch = notes
 
     def keep_step_tables(self, key: MissionKey, times, *, max_chunks: int | None = 8) -> None:
         """Write the schedule cache's step tables (planning.step_table) of what answers
@@ -123,13 +117,14 @@ class TimedTrack:
         return float(lat), float(lon), float(alt)
 
 
-def cached_replay(key: MissionKey, start_utc: str | MissionStart | None = None
-                  ) -> TimedTrack | None:
+def cached_replay(key: MissionKey, start_utc: str | MissionStart | None = None,
+                  fit_watch: FitWatch | None = None) -> TimedTrack | None:
     """The replay of ``key`` from the schedule cache, nothing planned; None when the cache
-    holds no track of it (a bounded key) or no timetable (an endless key)."""
+    holds no track of it (a bounded key) or no timetable (an endless key). ``fit_watch``:
+    an endless lap's fit notes (``lap_fit.LapFitNotes``)."""
     start = start_utc or key.start_utc
     if key.endless:
-        laps = CachedLaps.from_cache(key)
+        laps = CachedLaps.from_cache(key, fit_watch)
         if laps is None:
             return None
         return TimedTrack(EndlessTrack(laps, laps.altitude_m), laps.home_frame, start)
