@@ -1,28 +1,30 @@
 """An endless lap that cannot be flown in t_max (planning/lap_fit.py): `plan --endless`
 refuses a new key whose laps overrun, the next lap starts when the late one ends and is
 flown faster to end on time (the timetable stays one the vehicle flies), and `replay`
-says so once per lap. Rover keys only: a rover's lap is a closed-form schedule (~0.05 s),
+says so once per lap, as do `watch`, `serve` and `keep-time`. Key-format version 6; a
+version 4 key (made before) keeps its timetable: the lap after a late one at its t_max,
+and says what that means. Rover keys only: a rover's lap is a closed-form schedule (~0.05 s),
 a copter's is stepped (seconds); the copter key of the issue (tests/data/
 copter_close_pair.key, lap 0 154.42 s for 150 s) is flown by tests/test_patrol_copter_sitl.py,
 whose patrol says so too."""
 
 from __future__ import annotations
 
-import hashlib
 import json
+import socket
 from dataclasses import replace
+from datetime import UTC, datetime, timedelta
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli_here
 from click.testing import CliRunner
+from late_key import late_endless_key
 
 from protean_mav.cli import cli
-from protean_mav.mission.bundled import resolve
-from protean_mav.mission.geojson import load_mission, mission_document
 from protean_mav.planning import lap_fit
-from protean_mav.planning.endless import EndlessPatrol, unfit_lap, with_patrol_radius
+from protean_mav.planning.endless import EndlessPatrol, unfit_lap
 from protean_mav.planning.key import MissionKey, save_key
-from protean_mav.planning.plan_mission import plan_new_mission
 from protean_mav.planning.schedule import KINEMATIC_DT_S
 
 WARNING = "lap 0 of this endless patrol cannot be flown in its t_max"
@@ -30,15 +32,8 @@ WARNING = "lap 0 of this endless patrol cannot be flown in its t_max"
 
 @pytest.fixture(scope="module")
 def late_key() -> MissionKey:
-    """Case study 2's square with tau 1.2 s and no speed reserve, seed "g": lap 0 takes
-    ~2.4 s more than t_max (the rover near its top speed, slowing for the zig-zag's turns);
-    lap 1 can make that up, lap 2 fits (found by a scan of taus and seeds: at tau 1.1-1.2
-    s a third to a half of the laps overrun, at 1.25 s and above none of 48)."""
-    geo = load_mission(resolve("missions/case2_square.geojson"))
-    geo = replace(geo, params=replace(geo.params, tau_s=1.2, speed_reserve_pct=0.0))
-    key = MissionKey(None, None, source="keyed", keyed_secret=hashlib.sha256(b"g").digest())
-    planned, _ = with_patrol_radius(plan_new_mission(geo, source=key.entropy()), None)
-    return key.bound_to(mission_document(planned.geo)).as_endless()
+    """Lap 0 ~2.4 s over t_max, lap 1 can make that up, lap 2 fits (tests/late_key.py)."""
+    return late_endless_key()
 
 
 def test_the_lap_after_a_late_one_starts_when_it_ends_and_ends_on_time(late_key):
@@ -118,3 +113,57 @@ def test_a_lap_that_cannot_make_up_its_late_start_says_so():
     watch(notes)
     watch(notes)
     assert len(said) == 2
+
+
+def test_a_version_4_key_starts_the_lap_after_a_late_one_at_its_t_max(late_key):
+    """A key made before catch-up (version 4) keeps its timetable (byte for byte that of
+    acc0b9c: tests/test_golden_endless.py): lap 1 from t_max, the vehicle still on lap 0;
+    its note says so, and `plan` keeps the key's version."""
+    patrol = EndlessPatrol(replace(late_key, version=4))
+    P = patrol.period_s
+    lap0, lap1 = patrol.lap(0), patrol.lap(1)
+    assert lap_fit.overrun_s(lap0, P) > 1.0 and lap1.start_s == P
+    assert not lap_fit.fit_notes(lap1, P, catch_up=False)
+    [(n, text)] = lap_fit.fit_notes(lap0, P, catch_up=False)
+    assert n == 0 and text.startswith(WARNING) and "format version 4" in text
+    assert "starts lap 1 at its t_max all the same" in text and "flown faster" not in text
+
+
+def _quiet_link() -> str:
+    """A loopback UDP port nothing sends to (the OS's pick, then freed)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return f"udpin:127.0.0.1:{s.getsockname()[1]}"
+
+
+def _flight_folder(tmp_path, key: MissionKey):
+    """A folder holding ``key``, started 10 s ago (the lap flown now: lap 0, late)."""
+    start = datetime.now(UTC) - timedelta(seconds=10)
+    out = tmp_path / f"v{key.version}"
+    out.mkdir(mode=0o700)
+    save_key(key.with_start(start.isoformat().replace("+00:00", "Z")), out / "patrol.key")
+    return out
+
+
+@pytest.mark.parametrize("command, version", [("watch", 4), ("keep-time", 6)])
+def test_watch_and_keep_time_say_the_late_lap_flown_now(tmp_path, late_key, command, version):
+    """Before the link opens (a link that hears nothing: 1 s of wall, no vehicle needed)."""
+    out = _flight_folder(tmp_path, replace(late_key, version=version))
+    res = run_cli_here(command, "--connect", _quiet_link(), "--key",
+                       out / "patrol.key", "--timeout", "1")
+    assert res.returncode != 0 and "heartbeat" in res.stderr, res.stderr
+    warnings = [ln for ln in res.stderr.splitlines() if "warning" in ln]
+    assert len(warnings) == 1 and warnings[0].startswith("protean-mav: warning: " + WARNING)
+    assert ("format version 4" in warnings[0]) == (version == 4)
+
+
+def test_serve_says_the_late_lap_its_prediction_reaches(tmp_path, late_key):
+    """System 1's prediction, made before any vehicle is heard (its key holds the start)."""
+    out = _flight_folder(tmp_path, late_key)
+    res = run_cli_here("serve", "--connect", _quiet_link(), "--key", f"1={out}", "--port", "0",
+                       "--duration", "0")
+    assert res.returncode == 0, res.stderr
+    warnings = [ln for ln in res.stderr.splitlines() if "warning" in ln]
+    assert len(warnings) == 1, res.stderr
+    assert warnings[0].startswith(f"protean-mav serve: {out}: warning: {WARNING}")
+    assert "lap 1 starts 2.44 s late" in warnings[0]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .options import flight_options
+from .options import flight_options, late_lap_warnings, plan_lap_now
 
 
 @click.command(
@@ -29,7 +29,10 @@ each waypoint's time. It never moves a waypoint. If the link drops, the vehicle 
 last speed; when the link returns, keep-time resumes. First it downloads the vehicle's
 mission and refuses a key made for another. On a terminal: one status line per second
 (ahead/behind in seconds, commanded speed); otherwise one JSON line per second and a final
-{"summary": ...} line. Ends when the mission does (or after --duration).
+{"summary": ...} line. Ends when the mission does (or after --duration). An endless
+patrol's lap that cannot be flown in its t_max is said once on stderr, as the vehicle
+reaches it (the lap flown now: at the start): the vehicle cannot keep to that lap's
+timetable, whatever speed it is commanded.
 
 \b
 --fleet FLEET_FILE holds every vehicle of a fleet (plan --vehicles N) to the fleet's one
@@ -77,7 +80,9 @@ def command(url, baud, key_path, start_utc, start_file, duration_s, signing_key,
     from ..mavlink.keeper_link import check_vehicle_mission, open_vehicle_link, run_keeper
     from ..planning.replay import replay_for_flight
 
-    replay = replay_for_flight(key_path, start_utc, start_file, unlock)
+    replay = replay_for_flight(key_path, start_utc, start_file, unlock,
+                               fit_watch=late_lap_warnings())
+    plan_lap_now(replay)
     link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
     try:
         vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)

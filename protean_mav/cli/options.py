@@ -116,6 +116,22 @@ def limits_from(kw: dict):
     return replace(DEFAULT_LIMITS, **given)
 
 
+def late_lap_warnings(prefix: str = "protean-mav"):
+    """What an endless timetable is given as its ``fit_watch``: a warning line on stderr
+    (``PREFIX: warning: ...``) once per lap that overruns its t_max (planning.lap_fit)."""
+    from ..planning.lap_fit import LapFitNotes
+
+    return LapFitNotes(lambda text: click.echo(f"{prefix}: warning: {text}", err=True))
+
+
+def plan_lap_now(replay) -> None:
+    """Plan the lap an endless patrol flies now (this machine's clock) before a link opens:
+    a late one is said at once, and the first fix does not wait for its planning."""
+    from datetime import UTC, datetime
+
+    replay.position_at(replay.seconds_since_start(datetime.now(UTC)))
+
+
 def parse_timing(value: str | None) -> tuple[float, int] | None:
     """``--keyed-timing SPREAD,GROUP`` as (spread, group); None when not given."""
     if value is None:

@@ -69,7 +69,11 @@ and a red x marks the point of the route unvisited longest now (a vehicle within
 --sensor-range visits it; before telemetry the timetable's visits count, then only
 telemetry's). /api/state then adds arc_m and gap_ahead_m/_s, gap_behind_m/_s per vehicle
 and "fleet": {"mission_s", "lap_s", "route_length_m", "sensor_range_m", "idlest": {"lat",
-"lon", "arc_m", "idle_s"}}.""",
+"lon", "arc_m", "idle_s"}}.
+
+An endless patrol's lap that cannot be flown in its t_max is said once on stderr, as the
+prediction reaches it (the page shows the key's timetable, which the vehicle cannot keep
+on that lap).""",
 )
 @click.option("--connect", "urls", required=True, multiple=True, metavar="URL",
               help="Vehicle link (pymavlink syntax); repeat for several links.")
@@ -141,10 +145,13 @@ def command(urls, keys, fleet_file, fleet_key, sensor_range_m, host, port, origi
         from ..mavlink.signing import load_signing_key
 
         sign = load_signing_key(signing_key)
+    from .options import late_lap_warnings
+
     explicit, implicit = {}, []
     for value in keys:
         sysid, path = _parse_key(value)
-        m = load_mission(path, unlock)
+        # an endless lap that overruns its t_max: one line, as a prediction reaches it
+        m = load_mission(path, unlock, late_lap_warnings(f"protean-mav serve: {path}"))
         if sysid is None:
             implicit.append(m)
             continue

@@ -6,7 +6,7 @@ import time
 
 import click
 
-from .options import flight_options
+from .options import flight_options, late_lap_warnings, plan_lap_now
 
 
 @click.command(
@@ -19,7 +19,8 @@ Examples:
       --start 2026-12-13T10:00:00Z --ghost udpout:127.0.0.1:14551 --duration 600
 
 \b
-The start time comes from --start, from the start.json that `upload --start` wrote
+An endless patrol's lap that cannot be flown in its t_max is said once on stderr, as the
+watch reaches it (the lap flown now: at the start). The start time comes from --start, from the start.json that `upload --start` wrote
 (--start-file OUTDIR or FILE), or else from the key. Where the vehicle should be is read
 on the vehicle's own clock: its GPS time (SYSTEM_TIME), else its boot clock since the start
 start.json recorded on it; this machine's clock only as a last resort ("clock" says which).
@@ -52,7 +53,9 @@ def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, 
     from ..mavlink.watch import MissionWatch
     from ..planning.replay import replay_for_flight
 
-    replay = replay_for_flight(key_path, start_utc, start_file, unlock)
+    replay = replay_for_flight(key_path, start_utc, start_file, unlock,
+                               fit_watch=late_lap_warnings())
+    plan_lap_now(replay)
     key = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key

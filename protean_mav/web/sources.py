@@ -25,6 +25,7 @@ from ..fleet.records import DROP_FILE, read_drop
 from ..fleet.where import fleet_clock, fleet_respacing
 from ..formats.mission_source import load_mission_source
 from ..mission.start_time import MissionStart, read_start
+from ..planning.endless_laps import FitWatch
 from ..planning.key import load_key
 from ..planning.key_binding import key_mismatch, planned_from_key
 from ..planning.planned import PlannedMission
@@ -45,9 +46,11 @@ class LoadedMission:
     schedule_time: Callable[[float], float | None] | None = None
 
 
-def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMission:
+def load_mission(path: str | Path, unlock: Unlock | None = None,
+                 fit_watch: FitWatch | None = None) -> LoadedMission:
     """The mission of an output folder of ``plan`` or of a key file (opened with ``unlock``
-    when encrypted)."""
+    when encrypted); ``fit_watch``: an endless timetable's late-lap notes (``lap_fit.
+    LapFitNotes``)."""
 
     p = Path(path)
     if p.is_dir():
@@ -60,7 +63,8 @@ def load_mission(path: str | Path, unlock: Unlock | None = None) -> LoadedMissio
     else:
         raise MissionInputError(f"{p}: no such output folder or key file")
     key = load_key(key_path, unlock)
-    endless = Replay.from_key(key) if key.endless else None  # its route: the bounded plan
+    # an endless key's route is the bounded plan
+    endless = Replay.from_key(key, fit_watch=fit_watch) if key.endless else None
     planned = endless.planned if endless is not None else planned_from_key(key)
     folder = key_path.parent
     plan_file = folder / "mission.plan"
