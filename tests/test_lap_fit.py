@@ -167,3 +167,16 @@ def test_serve_says_the_late_lap_its_prediction_reaches(tmp_path, late_key):
     assert len(warnings) == 1, res.stderr
     assert warnings[0].startswith(f"protean-mav serve: {out}: warning: {WARNING}")
     assert "lap 1 starts 2.44 s late" in warnings[0]
+
+
+def test_plan_keeps_a_version_4_key_as_it_is(tmp_path, late_key):
+    """Planned again with its key, a version 4 key stays version 4, the file untouched (on
+    faf2132 `plan` rewrote every endless key it planned again)."""
+    key_path = tmp_path / "patrol.key"
+    save_key(replace(late_key, version=4), key_path)
+    before = key_path.read_bytes()
+    res = run_cli_here("plan", "missions/case2_square.geojson", "-o", tmp_path, "--endless",
+                       "--key", key_path, "--tau", "1.2", "--speed-reserve", "0")
+    assert res.returncode == 0, res.stderr
+    assert key_path.read_bytes() == before and json.loads(before)["version"] == 4
+    assert "warning: " + WARNING in res.stderr and "kept; a key of format version 4" in res.stderr
