@@ -19,15 +19,16 @@ Examples:
       --start 2026-12-13T10:00:00Z --ghost udpout:127.0.0.1:14551 --duration 600
 
 \b
-An endless patrol's lap that cannot be flown in its t_max is said once on stderr, as the
-watch reaches it (the lap flown now: at the start). The start time comes from --start, from the start.json that `upload --start` wrote
+The start time comes from --start, from the start.json that `upload --start` wrote
 (--start-file OUTDIR or FILE), or else from the key. Where the vehicle should be is read
 on the vehicle's own clock: its GPS time (SYSTEM_TIME), else its boot clock since the start
 start.json recorded on it; this machine's clock only as a last resort ("clock" says which).
 A clock here more than 1 s off the vehicle's GPS time is reported once on stderr. On a
 terminal the view is redrawn; otherwise one JSON line per tick is printed (t_utc, t_s,
 clock, predicted, actual, error_m, behind_s: seconds behind the key's timetable, negative
-ahead) and a final {"summary": ...} line. --ghost sends the prediction as a second MAVLink vehicle
+ahead) and a final {"summary": ...} line. An endless patrol's lap that cannot be flown in
+its t_max is said once on stderr, as the watch reaches it (the lap flown now: at the
+start). --ghost sends the prediction as a second MAVLink vehicle
 (system id 241 unless --ghost-sysid; HEARTBEAT + GLOBAL_POSITION_INT) for QGroundControl
 or MAVProxy. Ctrl-C stops.""",
 )
