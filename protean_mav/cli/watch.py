@@ -6,7 +6,7 @@ import time
 
 import click
 
-from .options import flight_options
+from .options import flight_options, late_lap_warnings, plan_lap_now
 
 
 @click.command(
@@ -26,7 +26,9 @@ start.json recorded on it; this machine's clock only as a last resort ("clock" s
 A clock here more than 1 s off the vehicle's GPS time is reported once on stderr. On a
 terminal the view is redrawn; otherwise one JSON line per tick is printed (t_utc, t_s,
 clock, predicted, actual, error_m, behind_s: seconds behind the key's timetable, negative
-ahead) and a final {"summary": ...} line. --ghost sends the prediction as a second MAVLink vehicle
+ahead) and a final {"summary": ...} line. An endless patrol's lap that cannot be flown in
+its t_max is said once on stderr, as the watch reaches it (the lap flown now: at the
+start). --ghost sends the prediction as a second MAVLink vehicle
 (system id 241 unless --ghost-sysid; HEARTBEAT + GLOBAL_POSITION_INT) for QGroundControl
 or MAVProxy. Ctrl-C stops.""",
 )
@@ -52,7 +54,9 @@ def command(url, baud, key_path, start_utc, start_file, ghost_url, ghost_sysid, 
     from ..mavlink.watch import MissionWatch
     from ..planning.replay import replay_for_flight
 
-    replay = replay_for_flight(key_path, start_utc, start_file, unlock)
+    replay = replay_for_flight(key_path, start_utc, start_file, unlock,
+                               fit_watch=late_lap_warnings())
+    plan_lap_now(replay)
     key = None
     if signing_key is not None:
         from ..mavlink.signing import load_signing_key
