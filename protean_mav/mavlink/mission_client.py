@@ -32,6 +32,12 @@ __all__ = ["MissionClient", "PartialWriteResult", "PartialWriteUnsupported", "Up
            "write_partial"]
 
 
+#: Item requests in flight in a download from ArduPilot: MAVProxy's ``wp list`` window
+#: (MAVProxy/modules/lib/mission_item_protocol.py, ``missing_wps_to_request``), so the
+#: vehicle's radio never holds more item answers than a real ground station asks for.
+DOWNLOAD_WINDOW = 5
+
+
 class PartialWriteUnsupported(LinkError):
     """The vehicle has no partial mission writes (MISSION_WRITE_PARTIAL_LIST answered
     MAV_MISSION_UNSUPPORTED, or ignored while its heartbeat came): a LinkError a caller can
@@ -77,6 +83,13 @@ class MissionClient:
                     last_heard=self._last_heard, peer_name=self.vehicle.describe(),
                     progress=progress)
 
+    @property
+    def download_window(self) -> int:
+        """Item requests a download keeps in flight: ``DOWNLOAD_WINDOW`` on ArduPilot, which
+        answers each request on its own, one at a time elsewhere (PX4 ends a download on a
+        request out of turn; see ``mission_protocol.client.Download``)."""
+        return DOWNLOAD_WINDOW if self.vehicle.is_ardupilot else 1
+
     def _run(self, machine):
         for m in machine.start(time.monotonic()):
             self.link.mav.send(m)
@@ -86,7 +99,7 @@ class MissionClient:
         """Ask for the vehicle's ``mission_type`` plan and return the running download: the
         caller feeds it while it drives the link for something else (``feed``/``poll``,
         sending what they return), then ``finish`` drives it to its end."""
-        machine = Download(**self._kw(mission_type, None))
+        machine = Download(window=self.download_window, **self._kw(mission_type, None))
         for m in machine.start(time.monotonic()):
             self.link.mav.send(m)
         return machine
@@ -131,7 +144,8 @@ class MissionClient:
     def upload(self, items: Sequence[MissionItem], mission_type: int = MAV_MISSION_TYPE_MISSION,
                progress: Progress | None = None) -> UploadResult:
         """Upload ``items`` (numbered 0..n-1 by the caller); LinkError on any failure."""
-        return self._run(Upload(items, **self._kw(mission_type, progress)))
+        return self._run(Upload(items, readback_window=self.download_window,
+                                **self._kw(mission_type, progress)))
 
     def write_partial(self, items: Sequence[MissionItem], start_seq: int,
                       mission_type: int = MAV_MISSION_TYPE_MISSION,
@@ -149,7 +163,8 @@ class MissionClient:
     def download(self, mission_type: int = MAV_MISSION_TYPE_MISSION,
                  progress: Progress | None = None) -> list[MissionItem]:
         """Read what the vehicle stores; LinkError on failure."""
-        return self._run(Download(**self._kw(mission_type, progress)))
+        return self._run(Download(window=self.download_window,
+                                  **self._kw(mission_type, progress)))
 
     def clear(self, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
         self._run(Clear(**self._kw(mission_type, None)))

@@ -166,27 +166,67 @@ class _Transfer:
 
 
 class Download(_Transfer):
-    """Read what the vehicle stores; ``result`` is the list of MissionItems."""
+    """Read what the vehicle stores; ``result`` is the list of MissionItems.
+
+    ``window``: item requests kept in flight. 1 asks for one item at a time, the only way
+    PX4 serves a download (``mavlink_mission.cpp``, ``handle_mission_request_both``:
+    a request for any seq but the expected one or the one before it ends the transfer
+    with MAV_MISSION_ERROR, "Req. WP was unexpected"), and MAVSDK's and QGroundControl's
+    way. ArduPilot answers every MISSION_REQUEST_INT on its own (``MissionItemProtocol::
+    handle_mission_request_int`` keeps no download state), so a ground station may ask
+    for several items before the first answer: MAVProxy's ``wp list`` keeps 5 requests
+    out (``mission_item_protocol.py``, ``missing_wps_to_request``). One at a time, a
+    download costs a round trip per item (2 x 50 ms + air time on a 57,600-baud radio:
+    about 34 s for 300 items); with 5 in flight a fifth of that.
+    """
 
     verb = "download"
+
+    def __init__(self, *, window: int = 1, **kw):
+        super().__init__(**kw)
+        if window < 1:
+            raise ValueError(f"window must be >= 1, not {window}")
+        self.window = window
 
     def start(self, now: float) -> list:
         self.items: list[MissionItem] = []
         self.count: int | None = None
+        self.early: dict[int, MissionItem] = {}  # answers beyond the contiguous prefix
+        self.asked: dict[int, float] = {}  # seq -> when its request last went out
+        self.resent: set[int] = set()  # seqs asked more than once (Karn: no sample)
+        self.sent_at = now
+        self.fresh = True
         return self._ask(now)
 
     def _request(self) -> object:
-        if self.count is None:
-            return codec.request_list_message(self.target, self.mission_type)
-        return codec.request_message(self.target, len(self.items), self.mission_type)
+        """What opens the transfer (and is sent again until it is answered)."""
+        return codec.request_list_message(self.target, self.mission_type)
+
+    def _sampled(self, now: float) -> None:
+        if self.fresh:
+            self.timer.sample(now - self.sent_at)
 
     def _ask(self, now: float) -> list:
+        """A new step (MISSION_COUNT, or an item, arrived): the requests the window lacks."""
         self.silent = 0
         self.timer.new_step()
-        self.sent_at = now
-        self.fresh = True
-        self.step_deadline = now + self.timer.rto_s
-        return [self._request()]
+        if self.count is None:
+            self.sent_at = now
+            self.fresh = True
+            self.step_deadline = now + self.timer.rto_s
+            return [self._request()]
+        out = []
+        for seq in range(len(self.items), min(self.count, len(self.items) + self.window)):
+            if seq not in self.early and seq not in self.asked:
+                self.asked[seq] = now
+                out.append(codec.request_message(self.target, seq, self.mission_type))
+        self._rearm()
+        return out
+
+    def _rearm(self) -> None:
+        """The step times out one timeout after the oldest request still unanswered."""
+        if self.asked:
+            self.step_deadline = min(self.asked.values()) + self.timer.rto_s
 
     def _step(self) -> tuple[int, int, str]:
         if self.count is None:
@@ -202,19 +242,22 @@ class Download(_Transfer):
             self.count = msg.count
             return self._next(now)
         if (self.count is not None and t in codec.ITEM_TYPES
-                and msg.seq == len(self.items)):
-            self._sampled(now)
-            self.items.append(codec.item_from_message(msg))
+                and msg.seq in self.asked and msg.seq not in self.early):
+            seq = msg.seq
+            sent = self.asked.pop(seq)
+            if seq in self.resent:
+                self.timer.unsampled()  # Karn: which send it answers is unknown
+            else:
+                self.timer.sample(now - sent)
+            self.early[seq] = codec.item_from_message(msg)
+            while len(self.items) in self.early:
+                self.items.append(self.early.pop(len(self.items)))
             if self.progress:
                 self.progress(len(self.items), self.count)
             return self._next(now)
         if t == "MISSION_ACK" and msg.type != MAV_MISSION_ACCEPTED:
             return self._rejected(msg.type)
         return []
-
-    def _sampled(self, now: float) -> None:
-        if self.fresh:
-            self.timer.sample(now - self.sent_at)
 
     def _next(self, now: float) -> list:
         assert self.count is not None  # set by MISSION_COUNT before any item is taken
@@ -235,11 +278,21 @@ class Download(_Transfer):
         if self._give_up(self.silent, now, answered=step == "item"):
             return self._silence(k, n, step, now)
         self.timer.backoff()
-        self.retransmissions += 1
-        self.fresh = False
-        self.sent_at = now
-        self.step_deadline = now + self.timer.rto_s
-        return [self._request()]
+        if self.count is None:
+            self.retransmissions += 1
+            self.fresh = False
+            self.sent_at = now
+            self.step_deadline = now + self.timer.rto_s
+            return [self._request()]
+        # ask again for every request of the window that has waited a timeout
+        late = sorted(s for s, at in self.asked.items() if now - at >= self.timer.rto_s
+                      or s == len(self.items))
+        for seq in late:
+            self.asked[seq] = now
+            self.resent.add(seq)
+        self.retransmissions += len(late)
+        self._rearm()
+        return [codec.request_message(self.target, seq, self.mission_type) for seq in late]
 
 
 class Clear(Download):
@@ -279,9 +332,11 @@ class Upload(_Transfer):
     verb = "upload"
     first = 0  # seq of items[0] (a PartialWrite starts elsewhere)
 
-    def __init__(self, items: Sequence[MissionItem], *, least: int | None = None, **kw):
+    def __init__(self, items: Sequence[MissionItem], *, least: int | None = None,
+                 readback_window: int = 1, **kw):
         super().__init__(**kw)
         self.least = least
+        self.readback_window = readback_window  # the read-back's ``Download.window``
         self.items = list(items)
         for i, it in enumerate(self.items):
             if it.seq != self.first + i or it.mission_type != self.mission_type:
@@ -422,7 +477,7 @@ class Upload(_Transfer):
         self.sub = Download(own=self.own, target=self.target, mission_type=self.mission_type,
                             timer=self.timer, deadline=self.deadline, retries=self.retries,
                             link_lost_s=self.link_lost_s, last_heard=self.last_heard,
-                            peer_name=self.peer_name)
+                            peer_name=self.peer_name, window=self.readback_window)
         return self.sub.start(now)
 
     def _inner(self, msg, now: float) -> list:
