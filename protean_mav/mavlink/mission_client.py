@@ -28,14 +28,21 @@ from .mission_protocol.client import (
 )
 from .mission_protocol.timer import RoundTripTimer
 
-__all__ = ["MissionClient", "PartialWriteResult", "PartialWriteUnsupported", "UploadResult",
-           "write_partial"]
+__all__ = ["DOWNLOAD_WINDOW", "MissionClient", "PartialWriteResult", "PartialWriteUnsupported",
+           "UploadResult", "download_window", "write_partial"]
 
 
 #: Item requests in flight in a download from ArduPilot: MAVProxy's ``wp list`` window
 #: (MAVProxy/modules/lib/mission_item_protocol.py, ``missing_wps_to_request``), so the
 #: vehicle's radio never holds more item answers than a real ground station asks for.
 DOWNLOAD_WINDOW = 5
+
+
+def download_window(vehicle: Vehicle) -> int:
+    """Item requests a download from ``vehicle`` keeps in flight: ``DOWNLOAD_WINDOW`` on
+    ArduPilot, which answers each request on its own, one at a time elsewhere (PX4 ends a
+    download on a request out of turn; see ``mission_protocol.client.Download``)."""
+    return DOWNLOAD_WINDOW if vehicle.is_ardupilot else 1
 
 
 class PartialWriteUnsupported(LinkError):
@@ -85,10 +92,7 @@ class MissionClient:
 
     @property
     def download_window(self) -> int:
-        """Item requests a download keeps in flight: ``DOWNLOAD_WINDOW`` on ArduPilot, which
-        answers each request on its own, one at a time elsewhere (PX4 ends a download on a
-        request out of turn; see ``mission_protocol.client.Download``)."""
-        return DOWNLOAD_WINDOW if self.vehicle.is_ardupilot else 1
+        return download_window(self.vehicle)
 
     def _run(self, machine):
         for m in machine.start(time.monotonic()):

@@ -193,6 +193,8 @@ class Download(_Transfer):
         self.count: int | None = None
         self.early: dict[int, MissionItem] = {}  # answers beyond the contiguous prefix
         self.asked: dict[int, float] = {}  # seq -> when its request last went out
+        self.turn: dict[int, int] = {}  # seq -> number of that send, counting all requests
+        self.sends = 0
         self.resent: set[int] = set()  # seqs asked more than once (Karn: no sample)
         self.sent_at = now
         self.fresh = True
@@ -216,12 +218,28 @@ class Download(_Transfer):
             self.step_deadline = now + self.timer.rto_s
             return [self._request()]
         out = []
-        for seq in range(len(self.items), min(self.count, len(self.items) + self.window)):
+        seq = len(self.items)
+        while len(self.asked) < self.window and seq < self.count:
             if seq not in self.early and seq not in self.asked:
-                self.asked[seq] = now
-                out.append(codec.request_message(self.target, seq, self.mission_type))
+                out.append(self._item_request(seq, now))
+            seq += 1
         self._rearm()
         return out
+
+    def _item_request(self, seq: int, now: float) -> object:
+        self.asked[seq] = now
+        self.sends += 1
+        self.turn[seq] = self.sends
+        return codec.request_message(self.target, seq, self.mission_type)
+
+    def _overtaken(self, turn: int, now: float) -> list:
+        """Requests sent before the one just answered and still unanswered: lost, or their
+        answers were (the vehicle answers in turn and a radio delivers in order), so they
+        are asked again at once rather than after a timeout (TCP's fast retransmit)."""
+        lost = sorted(s for s, t in self.turn.items() if t < turn and s in self.asked)
+        self.resent.update(lost)
+        self.retransmissions += len(lost)
+        return [self._item_request(s, now) for s in lost]
 
     def _rearm(self) -> None:
         """The step times out one timeout after the oldest request still unanswered."""
@@ -245,6 +263,7 @@ class Download(_Transfer):
                 and msg.seq in self.asked and msg.seq not in self.early):
             seq = msg.seq
             sent = self.asked.pop(seq)
+            resend = self._overtaken(self.turn.pop(seq), now)
             if seq in self.resent:
                 self.timer.unsampled()  # Karn: which send it answers is unknown
             else:
@@ -254,7 +273,7 @@ class Download(_Transfer):
                 self.items.append(self.early.pop(len(self.items)))
             if self.progress:
                 self.progress(len(self.items), self.count)
-            return self._next(now)
+            return resend + self._next(now)
         if t == "MISSION_ACK" and msg.type != MAV_MISSION_ACCEPTED:
             return self._rejected(msg.type)
         return []
@@ -274,6 +293,11 @@ class Download(_Transfer):
             return self._silence(k, n, step, now)
         if now < self.step_deadline:
             return []
+        # the requests of the window that have waited a timeout (none: the timeout grew)
+        late = sorted(s for s, at in self.asked.items() if at + self.timer.rto_s <= now)
+        if self.count is not None and not late:
+            self._rearm()
+            return []
         self.silent += 1
         if self._give_up(self.silent, now, answered=step == "item"):
             return self._silence(k, n, step, now)
@@ -284,26 +308,17 @@ class Download(_Transfer):
             self.sent_at = now
             self.step_deadline = now + self.timer.rto_s
             return [self._request()]
-        # ask again for every request of the window that has waited a timeout
-        late = sorted(s for s, at in self.asked.items() if now - at >= self.timer.rto_s
-                      or s == len(self.items))
-        for seq in late:
-            self.asked[seq] = now
-            self.resent.add(seq)
+        self.resent.update(late)
         self.retransmissions += len(late)
+        out = [self._item_request(seq, now) for seq in late]
         self._rearm()
-        return [codec.request_message(self.target, seq, self.mission_type) for seq in late]
+        return out
 
 
 class Clear(Download):
     """MISSION_CLEAR_ALL -> MISSION_ACK; ``result`` is True."""
 
     verb = "clear"
-
-    def start(self, now: float) -> list:
-        self.count = None
-        self.items = []
-        return self._ask(now)
 
     def _request(self) -> object:
         return codec.clear_all_message(self.target, self.mission_type)

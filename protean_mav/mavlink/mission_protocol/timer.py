@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-
 #: RFC 6298's G (2.4), as a share of SRTT. A radio's round trips cluster at the unqueued
 #: time, so RTTVAR decays to a millisecond or two, while an answer that waits behind a
 #: telemetry burst (194 bytes, 34 ms at 57,600 baud) comes 20-30 % later: at SRTT + 4 RTTVAR
