@@ -405,11 +405,18 @@ class FtpClient:
         if p is None or p.payload.opcode != r.req_opcode:
             return []  # stale or foreign answer
         if (r.req_opcode != P.OP_RESET_SESSIONS and r.session != self.session
-                and not (r.session == 0 and r.opcode == P.OP_NAK and r.req_opcode in _OPENS)):
-            # but a refused open (it makes no session) from MAVSDK's server, which answers
-            # with session 0 whatever ours (mavlink_ftp_server.cpp: a fresh PayloadHeader;
-            # ArduPilot keeps ours): dropped, it was asked again 12 times (14 s an upload)
+                and not (r.session == 0 and r.req_opcode in _OPENS)):
+            # but an answer to an open from MAVSDK's server, which answers with session 0
+            # whatever ours (mavlink_ftp_server.cpp: a fresh PayloadHeader; ArduPilot keeps
+            # ours): dropped, it was asked again 12 times (14 s an upload)
             return []
+        if r.session != self.session and r.opcode == P.OP_ACK and r.req_opcode in _OPENS:
+            # MAVSDK's server opened the file but names no session of ours: a server with
+            # files of its own (FtpServer.set_root_dir), not ArduPilot's @MISSION, @FENCE and
+            # @RALLY, whose writes change the plans; a file written there changes nothing
+            return self._fail(f"the vehicle's FTP server answered opening {self.path} with "
+                              f"session 0, not ours ({self.session}): MAVSDK's file server "
+                              f"(its files are not ArduPilot's mission files)")
         if p.tries == 0:
             self.timer.sample(now - p.sent_at)
         else:
