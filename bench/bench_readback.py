@@ -45,6 +45,7 @@ from upload_helpers import sample_items  # noqa: E402
 
 from bench import cpu_model, write_section  # noqa: E402
 from bench.bench_field import compile_bytecode, unpack  # noqa: E402
+from bench.bench_ftp_peers import _mavproxy as mavproxy_exe  # noqa: E402
 from protean_mav.mission.items import renumber  # noqa: E402
 from protean_mav.sitl import SitlConfig, Vehicle  # noqa: E402
 
@@ -109,8 +110,7 @@ def _probe(script: Path, url: str, tree: Path) -> dict:
 
 
 def _mavproxy(url: str, work: Path) -> dict:
-    exe = Path(sys.executable).with_name("mavproxy.py")
-    proc = subprocess.Popen([sys.executable, str(exe), f"--master={url}",
+    proc = subprocess.Popen([sys.executable, mavproxy_exe(), f"--master={url}",
                              "--target-system=1", "--target-component=1", "--daemon",
                              "--non-interactive", "--cmd=set param_ftp 0; wp list"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

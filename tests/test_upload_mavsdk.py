@@ -208,45 +208,9 @@ def test_progress_drawn_on_a_terminal(tmp_path):
     assert "300 items uploaded" in proc.stdout
 
 
-@pytest.mark.parametrize("op", ["read", "write"])
-def test_mavsdk_refuses_ftp_at_its_first_answer(op):
-    """MAVSDK's FTP server (no root folder here) refuses every open with a NAK that carries
-    session 0 whatever the request's (mavlink_ftp_server.cpp answers with a fresh
-    PayloadHeader). That refusal ends the operation at the first answer: the client once
-    dropped it as another session's and asked again for 12 timeouts (14 s an upload)."""
-    import time
-
-    from protean_mav.mavlink.autopilot import find_autopilot
-    from protean_mav.mavlink.ftp import mission_dat
-    from protean_mav.mavlink.ftp.protocol import ERR_FAIL, FtpError
-    from protean_mav.mavlink.ftp_transfer import FtpLink
-    from protean_mav.mavlink.link import open_link
-
-    with mavsdk_autopilot() as ap:
-        link = open_link(ap.url)
-        try:
-            vehicle = find_autopilot(link, timeout_s=10)
-            ftp = FtpLink(link, vehicle, deadline=time.monotonic() + 20, session=0x5A)
-            now = time.monotonic()
-            path = mission_dat.PATHS[0]
-            first = (ftp.client.read(path, now) if op == "read"
-                     else ftp.client.write(path, b"\x00" * 600, now))
-            with pytest.raises(FtpError) as refused:
-                ftp.run(first)
-        finally:
-            link.close()
-    assert refused.value.nak == ERR_FAIL, refused.value
-    assert "cannot" in str(refused.value)
-    assert ftp.client.retransmissions == 0  # every request answered at its first send
-
-
-@pytest.mark.parametrize("op", ["read", "write"])
-def test_mavsdk_file_server_open_ends_at_its_first_answer(op, tmp_path):
-    """With a root folder (FtpServer.set_root_dir) that holds @MISSION/mission.dat, MAVSDK's
-    FTP server opens the file and answers with session 0, not ours. Those files are not
-    ArduPilot's plans (writing one changes no mission), so the operation ends at that
-    first answer; dropped as another session's, it was asked again until the FTP attempt
-    gave up: an `upload --verify` of 20 items took 14.3 s instead of 1.0 s."""
+def _first_ftp_operation(op: str, root=None):
+    """One FTP read or write of @MISSION/mission.dat to a MAVSDK vehicle (its FtpServer
+    serving ``root``, if given); the FtpError it ends in, and the client."""
     import time
 
     from mavsdk.plugins.ftp_server.ftp_server import FtpServer
@@ -257,11 +221,11 @@ def test_mavsdk_file_server_open_ends_at_its_first_answer(op, tmp_path):
     from protean_mav.mavlink.ftp_transfer import FtpLink
     from protean_mav.mavlink.link import open_link
 
-    (tmp_path / "@MISSION").mkdir()
-    (tmp_path / "@MISSION" / "mission.dat").write_bytes(b"\x00" * 10)
     with mavsdk_autopilot() as ap:
-        files = FtpServer(ap.mavsdk.server_component())
-        files.set_root_dir(str(tmp_path))
+        files = None
+        if root is not None:
+            files = FtpServer(ap.mavsdk.server_component())
+            files.set_root_dir(str(root))
         link = open_link(ap.url)
         try:
             vehicle = find_autopilot(link, timeout_s=10)
@@ -274,6 +238,34 @@ def test_mavsdk_file_server_open_ends_at_its_first_answer(op, tmp_path):
                 ftp.run(first)
         finally:
             link.close()
-            files.destroy()
-    assert "session 0" in str(refused.value) and "MAVSDK" in str(refused.value)
-    assert ftp.client.retransmissions == 0  # the first answer ended it
+            if files is not None:
+                files.destroy()
+    return refused.value, ftp.client
+
+
+@pytest.mark.parametrize("op", ["read", "write"])
+def test_mavsdk_refuses_ftp_at_its_first_answer(op):
+    """MAVSDK's FTP server (no root folder here) refuses every open with a NAK that carries
+    session 0 whatever the request's (mavlink_ftp_server.cpp answers with a fresh
+    PayloadHeader). That refusal ends the operation at the first answer: the client once
+    dropped it as another session's and asked again for 12 timeouts (14 s an upload)."""
+    from protean_mav.mavlink.ftp.protocol import ERR_FAIL
+
+    refused, client = _first_ftp_operation(op)
+    assert refused.nak == ERR_FAIL, refused
+    assert "cannot" in str(refused)
+    assert client.retransmissions == 0  # every request answered at its first send
+
+
+@pytest.mark.parametrize("op", ["read", "write"])
+def test_mavsdk_file_server_open_ends_at_its_first_answer(op, tmp_path):
+    """With a root folder (FtpServer.set_root_dir) that holds @MISSION/mission.dat, MAVSDK's
+    FTP server opens the file and answers with session 0, not ours. Those files are not
+    ArduPilot's plans (writing one changes no mission), so the operation ends at that
+    first answer; dropped as another session's, it was asked again until the FTP attempt
+    gave up: an `upload --verify` of 20 items took 14.3 s instead of 1.0 s."""
+    (tmp_path / "@MISSION").mkdir()
+    (tmp_path / "@MISSION" / "mission.dat").write_bytes(b"\x00" * 10)
+    refused, client = _first_ftp_operation(op, tmp_path)
+    assert "session 0" in str(refused) and "MAVSDK" in str(refused)
+    assert client.retransmissions == 0  # the first answer ended it
