@@ -160,6 +160,7 @@ class MissionClient:
         on any other failure (MAV_MISSION_* code in the sentence)."""
         # once this vehicle has taken a partial write, silence is loss, never "unsupported"
         result = self._run(PartialWrite(items, start_seq, known_supported=self.partial_writes_seen,
+                                        readback_window=self.download_window,
                                         **self._kw(mission_type, progress)))
         self.partial_writes_seen = True
         return result
