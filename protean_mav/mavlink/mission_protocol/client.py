@@ -223,7 +223,7 @@ class Download(_Transfer):
             if seq not in self.early and seq not in self.asked:
                 out.append(self._item_request(seq, now))
             seq += 1
-        self._rearm()
+        self._rearm(now)
         return out
 
     def _item_request(self, seq: int, now: float) -> object:
@@ -241,10 +241,9 @@ class Download(_Transfer):
         self.retransmissions += len(lost)
         return [self._item_request(s, now) for s in lost]
 
-    def _rearm(self) -> None:
+    def _rearm(self, now: float) -> None:
         """The step times out one timeout after the oldest request still unanswered."""
-        if self.asked:
-            self.step_deadline = min(self.asked.values()) + self.timer.rto_s
+        self.step_deadline = min(self.asked.values(), default=now) + self.timer.rto_s
 
     def _step(self) -> tuple[int, int, str]:
         if self.count is None:
@@ -296,7 +295,7 @@ class Download(_Transfer):
         # the requests of the window that have waited a timeout (none: the timeout grew)
         late = sorted(s for s, at in self.asked.items() if at + self.timer.rto_s <= now)
         if self.count is not None and not late:
-            self._rearm()
+            self._rearm(now)
             return []
         self.silent += 1
         if self._give_up(self.silent, now, answered=step == "item"):
@@ -311,7 +310,7 @@ class Download(_Transfer):
         self.resent.update(late)
         self.retransmissions += len(late)
         out = [self._item_request(seq, now) for seq in late]
-        self._rearm()
+        self._rearm(now)
         return out
 
 
