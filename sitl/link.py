@@ -203,28 +203,46 @@ class UdpLink:
 
     # ---- send --------------------------------------------------------------------------
     def send(self, data: bytes, now: float) -> None:
-        """Queue one MAVLink frame for every peer, through the faults."""
+        """Queue one MAVLink frame for every peer, through the faults.
+
+        The radio transmits a frame once and every ground station in range hears it, so
+        the frame's air time at ``baud`` is charged once, not once a peer: charged a peer,
+        a ground station that had just left (its address is kept PEER_TIMEOUT_S) halved
+        the next one's bandwidth, and a 301-item mission read took 17.5 s instead of 7.1.
+        Loss and duplication stay per peer (each receiver has its own reception); a
+        duplicate is a second transmission and is charged again."""
         f = self.faults
-        for addr in self.peers(now):
-            tally_frames(data, self.stats.tx_air)
+        peers = self.peers(now)
+        if not peers:
+            return
+        tally_frames(data, self.stats.tx_air)
+        first = self._on_air(data, now)
+        for addr in peers:
             if f.loss and self._rng.random() < f.loss:
                 self.stats.tx_lost += 1
                 continue
             copies = 2 if (f.duplicate and self._rng.random() < f.duplicate) else 1
-            for _c in range(copies):
-                at = now + f.latency_ms / 1000.0
-                if f.baud:
-                    start = max(self._tx_free_at, now)
-                    if start - now > MAX_BACKLOG_S:
-                        self.stats.tx_overflow += 1
-                        continue
-                    self._tx_free_at = start + len(data) * 10.0 / f.baud
-                    at = self._tx_free_at + f.latency_ms / 1000.0
-                if at <= now and not self._txq:
+            for c in range(copies):
+                at = first if c == 0 else self._on_air(data, now)
+                if at is None:
+                    self.stats.tx_overflow += 1
+                elif at <= now and not self._txq:
                     self._sendto(data, addr)
                 else:
                     self._n += 1
                     heapq.heappush(self._txq, (at, self._n, data, addr))
+
+    def _on_air(self, data: bytes, now: float) -> float | None:
+        """When one transmission of ``data`` reaches the ground (None: the backlog is full
+        and the radio drops it)."""
+        f = self.faults
+        if not f.baud:
+            return now + f.latency_ms / 1000.0
+        start = max(self._tx_free_at, now)
+        if start - now > MAX_BACKLOG_S:
+            return None
+        self._tx_free_at = start + len(data) * 10.0 / f.baud
+        return self._tx_free_at + f.latency_ms / 1000.0
 
     def flush(self, now: float) -> None:
         while self._txq and self._txq[0][0] <= now:

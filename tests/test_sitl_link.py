@@ -89,6 +89,26 @@ def test_latency_and_baud_cap():
     peer.close()
 
 
+def test_baud_cap_charges_a_frame_once_whatever_the_peers():
+    # A radio transmits a frame once and every ground station hears it: a second peer (one
+    # that left keeps its address 30 s) must not halve the first one's bandwidth.
+    link, peer = _pair(LinkFaults(baud=57600))
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other.bind(("127.0.0.1", 0))
+    t0 = time.monotonic()
+    link.accept_peer(other.getsockname(), t0)
+    for _ in range(50):
+        link.send(b"z" * 100, t0)
+    due = sorted(at - t0 for at, _n, _data, _addr in link._txq)
+    assert len(due) == 100 and due[-2:] == [due[-1]] * 2  # both peers, the same moment
+    assert abs(due[-1] - 50 * 100 * 10 / 57600) < 1e-9  # 5,000 bytes once, not twice
+    assert link.stats.tx_air  # tallied once a frame (the bytes are not MAVLink: id -1)
+    assert link.stats.tx_air[-1][1] == 5000
+    link.close()
+    peer.close()
+    other.close()
+
+
 def test_vehicle_over_a_slow_radio():
     """End to end: a 57600-baud, 100 ms link still serves commands, more slowly."""
     from protean_mav.sitl import SitlConfig, Vehicle
