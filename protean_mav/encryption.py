@@ -24,11 +24,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-import pyrage
-from pyrage import passphrase as age_passphrase
-from pyrage import ssh as age_ssh
-from pyrage import x25519 as age_x25519
-
 from .errors import KeyFileError
 from .fileio import secret_file_problem
 
@@ -39,6 +34,16 @@ SSH_KINDS = ("ssh-ed25519", "ssh-rsa")
 #: How `key info` names each stanza type of the age spec (plugins keep their own name).
 STANZA_NAMES = {"scrypt": "passphrase (scrypt)", "X25519": "age X25519 key",
                 "ssh-ed25519": "SSH ed25519 key", "ssh-rsa": "SSH RSA key"}
+
+
+def _age() -> Any:
+    """pyrage (its ``passphrase``, ``ssh`` and ``x25519`` modules are attributes), imported
+    on the first seal or open: most commands read plaintext keys, and a first `replay --at`
+    paid 2-7 ms for it (BENCHMARKS.md, endless section; tests/test_architecture.py,
+    LAZY_IMPORTS)."""
+    import pyrage
+
+    return pyrage
 
 
 def is_sealed(data: bytes) -> bool:
@@ -145,8 +150,9 @@ class Recipient:
         return f"{self.kind} {self.comment or '(no comment)'} [tag {self.tag}]"
 
     def age(self) -> Any:
-        return (age_x25519.Recipient.from_str(self.text) if self.kind == "X25519"
-                else age_ssh.Recipient.from_str(self.text))
+        age = _age()
+        return (age.x25519.Recipient.from_str(self.text) if self.kind == "X25519"
+                else age.ssh.Recipient.from_str(self.text))
 
 
 def parse_recipient(text: str, where: str = "recipient") -> Recipient:
@@ -165,7 +171,7 @@ def parse_recipient(text: str, where: str = "recipient") -> Recipient:
     try:
         r.age()
         r.tag  # noqa: B018 - the key blob must be base64 too
-    except (pyrage.RecipientError, binascii.Error, ValueError, IndexError):
+    except (_age().RecipientError, binascii.Error, ValueError, IndexError):
         raise KeyFileError(f"{where}: {_clip(text)!r} is not a valid {r.kind} public key") \
             from None
     return r
@@ -204,17 +210,18 @@ def read_identities(path: str | Path,
         raise KeyFileError(f"cannot read identity {p}: {exc.strerror or exc}") from None
     if problem:
         raise KeyFileError(f"identity {problem}")
+    age = _age()
     if b"PRIVATE KEY-----" in data:
         try:
-            return [age_ssh.Identity.from_buffer(data)]
-        except pyrage.IdentityError as exc:
+            return [age.ssh.Identity.from_buffer(data)]
+        except age.IdentityError as exc:
             if "decrypted first" not in str(exc):
                 raise KeyFileError(f"identity {p} is not an SSH ed25519 or RSA private key "
                                    "age can use") from None
         if ask_passphrase is None:
             raise KeyFileError(f"identity {p} is a passphrase-protected SSH key and nothing "
                                "here can ask for its passphrase")
-        return [age_ssh.Identity.from_buffer(
+        return [age.ssh.Identity.from_buffer(
             _unlocked_ssh_key(data, ask_passphrase(f"Passphrase for SSH key {p}: "), p))]
     if is_sealed(data):
         raise KeyFileError(f"identity {p} is itself encrypted; this release reads plain "
@@ -225,8 +232,8 @@ def read_identities(path: str | Path,
         if not line or line.startswith("#"):
             continue
         try:
-            out.append(age_x25519.Identity.from_str(line))
-        except pyrage.IdentityError:
+            out.append(age.x25519.Identity.from_str(line))
+        except age.IdentityError:
             raise KeyFileError(f"identity {p}:{n} is not an AGE-SECRET-KEY-1... line") from None
     if not out:
         raise KeyFileError(f"identity {p} holds no identity")
@@ -287,9 +294,10 @@ class Protection:
             raise KeyFileError("an empty passphrase protects nothing")
 
     def seal(self, plaintext: bytes) -> bytes:
+        age = _age()
         if self.passphrase is not None:
-            return age_passphrase.encrypt(plaintext, self.passphrase, armored=self.armored)
-        return pyrage.encrypt(plaintext, [r.age() for r in self.recipients],
+            return age.passphrase.encrypt(plaintext, self.passphrase, armored=self.armored)
+        return age.encrypt(plaintext, [r.age() for r in self.recipients],
                               armored=self.armored)
 
     def describe(self) -> str:
@@ -307,13 +315,14 @@ def open_sealed(data: bytes, name: str,
     if unlock is None:
         raise KeyFileError(f"{name} is encrypted to {env.describe()}, and nothing here can "
                            "ask for the means to open it")
+    age = _age()
     if env.passphrase:
         tried = False
         for pw in unlock.passphrases(name):
             tried = True
             try:
-                plain = age_passphrase.decrypt(data, pw)
-            except pyrage.DecryptError as exc:
+                plain = age.passphrase.decrypt(data, pw)
+            except age.DecryptError as exc:
                 if str(exc) == "Decryption failed":
                     continue  # the scrypt stanza does not open: wrong passphrase
                 raise _damaged(name, exc) from None
@@ -328,8 +337,8 @@ def open_sealed(data: bytes, name: str,
         raise KeyFileError(f"{name} is encrypted to {env.describe()}: give --identity FILE "
                            "(your age identity or SSH private key)")
     try:
-        plain = pyrage.decrypt(data, list(identities))
-    except pyrage.DecryptError as exc:
+        plain = age.decrypt(data, list(identities))
+    except age.DecryptError as exc:
         if str(exc) == "No matching keys found":
             raise KeyFileError(f"none of the identities given ({unlock.identity_names()}) "
                                f"opens {name}; it is encrypted to {env.describe()}") from None

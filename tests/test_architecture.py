@@ -271,6 +271,9 @@ LAZY_IMPORTS: dict[tuple[str, str], str] = {
     ("protean_mav/encryption.py", "cryptography"):
         "110 ms to import, for every command that reads a key; needed only to unlock a "
         "passphrase-protected SSH identity",
+    ("protean_mav/encryption.py", "pyrage"):
+        "2-7 ms of every command that reads a key (a first `replay --at`: BENCHMARKS.md, "
+        "endless section); needed only to seal or open an encrypted one",
 }
 
 

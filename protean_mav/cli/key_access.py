@@ -12,7 +12,6 @@ every user of the machine (``ps``).
 from __future__ import annotations
 
 import functools
-import getpass
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -113,6 +112,8 @@ def ask_hidden(prompt: str, without_terminal: str) -> str:
         from ..errors import KeyFileError
 
         raise KeyFileError(without_terminal)
+    import getpass  # its termios: only when a passphrase is asked for
+
     return getpass.getpass(prompt)
 
 

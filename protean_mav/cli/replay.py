@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
@@ -84,6 +85,33 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
     # 0.15 s of wall of a first `replay --at` on a loaded 2-core machine (BENCHMARKS.md,
     # endless section). Must precede numpy's import: this is the first on this path.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # No cyclic garbage collection until the answer: the imports of numpy, pyproj, shapely
+    # and the planner make some 300,000 objects, none of them garbage, and the collector
+    # walked them about 90 times (gen0 and gen1 passes), 15-30 ms of a first `replay --at`
+    # (BENCHMARKS.md, endless section). Nothing is lost: collected once back on.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        cached_key, replay, planned, times, pos = _long_way(
+            key_path, unlock, at, t_from, t_to, step_s, start_utc, keep_tables)
+    finally:
+        if collecting:
+            gc.enable()
+    _write(times, pos, out)
+    if cached_key is None:  # a sealed key: nothing kept
+        return
+    sys.stdout.flush()  # the answer is out: then the cache
+    if planned is not None:  # the laps planned
+        planned.store_planned()
+    # the next ask of these times: from the step tables
+    replay.keep_step_tables(cached_key, times, max_chunks=None if keep_tables else 8)
+
+
+def _long_way(key_path, unlock, at, t_from, t_to, step_s, start_utc, keep_tables):
+    """The answer from the key: (the key, None when it is sealed (nothing of it cached);
+    the replay that answered; the one planned here, whose laps to store, or None; the
+    times; the positions)."""
+    from ..errors import ProteanError
     from ..planning.endless_laps import LapNotCached
     from ..planning.key import open_key
     from ..planning.timed_track import cached_replay
@@ -98,18 +126,21 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
         raise ProteanError("--keep-tables: an encrypted key's replay is never cached (the cache "
                            "would hold its future path in plaintext)")
     replay = cached_replay(key, start_utc) if use_cache else None
+    planned = None
 
     def planned_replay():
         from ..planning.replay import Replay
 
-        return Replay.from_key(key, start_utc, cache=use_cache)
+        r = Replay.from_key(key, start_utc, cache=use_cache)
+        r.hold_cache_writes()  # written after the answer (store_planned)
+        return r
 
     from ..planning.lap_fit import LapFitNotes
 
     # an endless lap that overruns its t_max: one warning line per lap (planning.lap_fit)
     notes = LapFitNotes(lambda text: click.echo(f"protean-mav: warning: {text}", err=True))
     if replay is None:
-        replay = planned_replay()
+        replay = planned = planned_replay()
     replay.watch_lap_fit(notes)
     times = _times(at, t_from, t_to, step_s, start_utc or key.start_utc)
     import numpy as np
@@ -117,13 +148,10 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
     try:
         pos = replay.positions(np.asarray(times))
     except LapNotCached:  # an endless patrol's lap not cached yet: plan it (and keep it)
-        replay = planned_replay()
+        replay = planned = planned_replay()
         replay.watch_lap_fit(notes)
         pos = replay.positions(np.asarray(times))
-    _write(times, pos, out)
-    if use_cache:  # the next ask of these times: from the step tables (the answer is out)
-        sys.stdout.flush()
-        replay.keep_step_tables(key, times, max_chunks=None if keep_tables else 8)
+    return key if use_cache else None, replay, planned, times, pos
 
 
 def _times(at, t_from, t_to, step_s: float, start_utc: str | None) -> list[float]:

@@ -157,6 +157,12 @@ class EndlessPatrol(LapTimetable):
         self._alone_laps: OrderedDict[int, Lap] = OrderedDict()  # laps flown alone, late
         self._timetable_stored = False
         self._cache = cache  # laps read from and kept in the schedule cache
+        self._unstored: list[Lap] = []  # planned, not in the cache yet (``hold_writes``)
+
+    #: Set by a command that answers before it writes (`replay`): the laps it plans wait in
+    #: memory for ``store_planned`` (writing a lap's entry was 5-15 ms of a first `replay
+    #: --at`, before its answer).
+    hold_writes = False
 
     # ---- laps ------------------------------------------------------------------------
     def lap(self, L: int) -> Lap:
@@ -171,11 +177,9 @@ class EndlessPatrol(LapTimetable):
             else:  # planned, then kept for the next process (the same bits either way)
                 lap = self._plan_lap(L, self._carry_s(L))
                 if self._cache:
-                    schedule_cache.store(self.key, lap_entry(L), lap.arrays())
-                if self._cache and not self._timetable_stored:
-                    store_timetable(self.key, self.period_s, self.home_frame,
-                                    self.params.altitude_or_default_m)
-                    self._timetable_stored = True
+                    self._unstored.append(lap)
+                    if not self.hold_writes:
+                        self.store_planned()
             self._laps[L] = self._watched(lap)
             while len(self._laps) > LAP_CACHE:
                 self._laps.popitem(last=False)
@@ -183,29 +187,57 @@ class EndlessPatrol(LapTimetable):
             self._laps.move_to_end(L)
         return lap
 
+    def store_planned(self) -> None:
+        """Put the laps planned and not stored yet in the schedule cache (best effort)."""
+        laps, self._unstored = self._unstored, []
+        for lap in laps:
+            schedule_cache.store(self.key, lap_entry(lap.lap), lap.arrays())
+        if laps and not self._timetable_stored:
+            store_timetable(self.key, self.period_s, self.home_frame,
+                            self.params.altitude_or_default_m)
+            self._timetable_stored = True
+
     def _alone(self, L: int) -> Lap:
         """Lap L flown from its own start, L t_max (what lap L + 1's start depends on):
         the lap itself unless it starts late, planned here otherwise."""
-        lap = self._laps.get(L)
-        if lap is None and self._cache:
-            cached = schedule_cache.load(self.key, lap_entry(L))
-            lap = Lap.from_arrays(cached) if cached is not None else None
-        if lap is not None and lap_fit.late_start_s(lap, self.period_s) == 0.0:
-            return lap
-        alone = self._alone_laps.get(L)
+        alone = self._alone_at_hand(L)
         if alone is None:
             alone = self._alone_laps[L] = self._plan_lap(L, 0.0, check=False)
             while len(self._alone_laps) > LAP_CACHE:
                 self._alone_laps.popitem(last=False)
         return alone
 
+    def _alone_at_hand(self, L: int) -> Lap | None:
+        """``_alone(L)`` when nothing needs flying: the lap (in memory or in the cache)
+        when it starts on time, or lap L flown alone before; else None."""
+        lap = self._laps.get(L)
+        if lap is None and self._cache:
+            cached = schedule_cache.load(self.key, lap_entry(L))
+            lap = Lap.from_arrays(cached) if cached is not None else None
+        if lap is not None and lap_fit.late_start_s(lap, self.period_s) == 0.0:
+            return lap
+        return self._alone_laps.get(L)
+
     def _carry_s(self, L: int) -> float:
         """How late lap L starts: lap L - 1's overrun of t_max, flown alone, beyond the
         tolerance (``lap_fit.carry_s``); 0 for lap 0 and when the laps keep constant speed
-        (each then takes t_max exactly)."""
+        (each then takes t_max exactly).
+
+        Lap L - 1 is flown only as far as that takes when it is not at hand: its speed
+        search stops at its first flight within ``lap_fit.FIT_PROOF_S`` of t_max, which
+        proves the lap fits (the full search keeps its closest flight: at least as
+        close); only a lap no such flight proves is searched in full (``_alone``). Campus
+        patrol: 2-3 flights instead of 3-19 (a first `replay --at`, which plans lap L - 1
+        only for this)."""
         if L == 0 or self.timing != "kinematic":
             return 0.0
-        return lap_fit.carry_s(self._alone(L - 1), self.period_s)
+        alone = self._alone_at_hand(L - 1)
+        if alone is None:
+            probe = self._plan_lap(L - 1, 0.0, check=False, within_s=lap_fit.FIT_PROOF_S)
+            if lap_fit.proves_fit(probe, self.period_s):
+                return 0.0
+            alone = self._alone(L - 1)
+        return lap_fit.carry_s(alone, self.period_s)
 
     def _points(self, L: int):
         """The plan of the laps from ``base`` to L (one lap, or two for the warm-up leg;
@@ -221,10 +253,13 @@ class EndlessPatrol(LapTimetable):
             lap_forward(k, closed) == lap_forward(base + k, closed) for k in range(L - base + 1))
         return plan, base
 
-    def _plan_lap(self, L: int, carry_s: float, *, check: bool = True) -> Lap:
+    def _plan_lap(self, L: int, carry_s: float, *, check: bool = True,
+                  within_s: float | None = None) -> Lap:
         """Lap L, starting ``carry_s`` after L t_max (lap L - 1 overran: then flown from
         the vehicle finishing lap L - 1, at the speed that ends it at (L + 1) t_max, up to
-        the vehicle's top speed); ``check``: refuse a speed above the cruise limit."""
+        the vehicle's top speed); ``check``: refuse a speed above the cruise limit;
+        ``within_s``: the speed search's first flight within that of the lap's time
+        (``LapFlight.solve``), not the lap itself: a probe of its fit (``_carry_s``)."""
         plan, base = self._points(L)
         r = L - base
         own = plan.lap == r
@@ -268,7 +303,7 @@ class EndlessPatrol(LapTimetable):
             return Lap(L, xy, lonlat, plan.kind[own_idx], plan.leg[own_idx], index, t_s,
                        nominal, start_s, float(t_s[-1]))
         flight = LapFlight(self, lonlat, warm_lonlat, nominal, warm_speed)
-        speed, track, t0, t_due = flight.solve(lap_time_s)
+        speed, track, t0, t_due = flight.solve(lap_time_s, within_s=within_s)
         if check and carry_s == 0.0:  # a late lap may use the speed reserve: it catches up
             self._check_speed(L, speed)
         offset = start_s - t0

@@ -23,6 +23,12 @@ from collections.abc import Callable
 #: out on the next legs; the timetable is left as it is there (keys planned before keep
 #: their bits).
 OVERRUN_TOLERANCE_S = 0.5
+#: A lap flown alone (from L t_max) that ends within this of its t_max is proved to fit
+#: (``proves_fit``): its speed search keeps its closest flight, so the lap ends at least as
+#: close, under OVERRUN_TOLERANCE_S: no carry. A hundredth of a second under the tolerance:
+#: its end is counted from L t_max, whose rounding grows with L (still under 1e-3 s at L
+#: t_max = 2^43 s).
+FIT_PROOF_S = OVERRUN_TOLERANCE_S - 0.01
 #: What every note ends with.
 _ADVICE = ("plan a new key with fewer or gentler zig-zags (`plan --endless` says how; "
            "docs/patrol.md)")
@@ -41,6 +47,13 @@ def late_start_s(lap, period_s: float) -> float:
 
 def overruns(lap, period_s: float) -> bool:
     return overrun_s(lap, period_s) > OVERRUN_TOLERANCE_S
+
+
+def proves_fit(flight, period_s: float) -> bool:
+    """True when ``flight`` (lap L flown alone at one speed of its search, an
+    ``endless_laps.Lap``) proves that lap L fits: ``carry_s`` of lap L + 1 is then 0
+    whatever speed the full search ends on (planning.endless ``_carry_s``)."""
+    return abs(overrun_s(flight, period_s)) <= FIT_PROOF_S
 
 
 def carry_s(previous_alone, period_s: float) -> float:

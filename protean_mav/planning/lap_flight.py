@@ -106,9 +106,12 @@ class LapFlight:
             track.t_s, track.x, track.y, track.z)
         return flown, t0, due
 
-    def solve(self, period_s: float):
+    def solve(self, period_s: float, *, within_s: float | None = None):
         """The float32 speed whose flight takes ``period_s`` from t0 to the last waypoint,
-        to within a physics step where one exists: (speed, track, t0, due times).
+        to within a physics step where one exists: (speed, track, t0, due times). With
+        ``within_s``, the first flight of the search that ends within ``within_s`` of
+        ``period_s`` instead (the search's full answer is then at least as close: what
+        ``lap_fit`` needs to know that a lap fits, for a fraction of the flights).
 
         A secant on u = 1/speed (a rover's lap time is nearly affine in it), kept inside
         the speeds that can do: never below the nominal speed (path length / t_max: no
@@ -137,7 +140,8 @@ class LapFlight:
             err = d - period_s
             if best is None or abs(err) < abs(best[0]):
                 best = (err, speed, track, t0, due)
-            if abs(err) <= 0.5 * KINEMATIC_DT_S:
+            if abs(err) <= 0.5 * KINEMATIC_DT_S or (within_s is not None
+                                                    and abs(err) <= within_s):
                 break
             u = 1.0 / speed
             if err > 0:

@@ -72,6 +72,14 @@ class Replay(TimedTrack):
         """Put this mission's track in the schedule cache for ``key`` (best effort)."""
         schedule_cache.store_mission(key, self._track, self._frame)  # type: ignore[arg-type]
 
+    def hold_cache_writes(self) -> None:
+        """Keep what is planned from now on for the schedule cache in memory until
+        ``store_planned`` (`replay` answers first): an endless patrol's laps. A bounded
+        mission's track was put there by ``from_key``."""
+
+    def store_planned(self) -> None:
+        """Put what ``hold_cache_writes`` held in the schedule cache (best effort)."""
+
     @classmethod
     def from_key_file(cls, path: str | os.PathLike,
                       start_utc: str | MissionStart | None = None,
@@ -159,6 +167,13 @@ class EndlessReplay(Replay):
         self._t_wp = None
         self._frame = self.patrol.home_frame
         self._track = EndlessTrack(self.patrol, self.patrol.params.altitude_or_default_m)
+
+    def hold_cache_writes(self) -> None:
+        self.patrol.hold_writes = True
+
+    def store_planned(self) -> None:
+        self.patrol.store_planned()
+        self.patrol.hold_writes = False
 
     @cached_property
     def planned(self) -> PlannedMission:  # type: ignore[override]
