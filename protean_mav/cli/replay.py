@@ -50,6 +50,28 @@ future path, so the file is written with mode 0600, like the key.""",
 @key_access_options
 def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep_tables, unlock):
     """Predict the vehicle's position from the mission key alone."""
+    # No cyclic garbage collection until the answer is out: what this imports (numpy,
+    # pyproj, shapely, the planner), plans and writes makes next to no cyclic garbage, and
+    # the collector's full pass over the objects of those imports, which fell before the
+    # answer, was 2 % of a first `replay --at`'s instructions (valgrind: BENCHMARKS.md,
+    # endless section). Back on for the cache's writes.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        times, pos, keep = _answer(key_path, at, t_from, t_to, step_s, start_utc, start_file,
+                                   keep_tables, unlock)
+        _write(times, pos, out)
+    finally:
+        if collecting:
+            gc.enable()
+    if keep is not None:  # the answer is out: then the schedule cache
+        sys.stdout.flush()
+        keep()
+
+
+def _answer(key_path, at, t_from, t_to, step_s, start_utc, start_file, keep_tables, unlock):
+    """(the asked times, their positions, what to keep in the schedule cache once they are
+    written: a function, or None)."""
     from ..errors import ProteanError
     from ..mission.start_time import read_start_file
 
@@ -78,33 +100,25 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
         times = _times(at, t_from, t_to, step_s, start_utc or tables.start_utc)
         fast = tables.positions(times)
         if fast is not None:
-            return _write(times, fast, out)
+            return times, fast, None
 
     # The long way imports numpy: one BLAS thread, unless the user says otherwise. Nothing
     # here multiplies matrices, and OpenBLAS starting a thread per core was 50 ms of CPU and
     # 0.15 s of wall of a first `replay --at` on a loaded 2-core machine (BENCHMARKS.md,
     # endless section). Must precede numpy's import: this is the first on this path.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    # No cyclic garbage collection until the answer: the imports of numpy, pyproj, shapely
-    # and the planner make some 300,000 objects, none of them garbage, and the collector
-    # walked them about 90 times (gen0 and gen1 passes), 15-30 ms of a first `replay --at`
-    # (BENCHMARKS.md, endless section). Nothing is lost: collected once back on.
-    collecting = gc.isenabled()
-    gc.disable()
-    try:
-        cached_key, replay, planned, times, pos = _long_way(
-            key_path, unlock, at, t_from, t_to, step_s, start_utc, keep_tables)
-    finally:
-        if collecting:
-            gc.enable()
-    _write(times, pos, out)
+    cached_key, replay, planned, times, pos = _long_way(
+        key_path, unlock, at, t_from, t_to, step_s, start_utc, keep_tables)
     if cached_key is None:  # a sealed key: nothing kept
-        return
-    sys.stdout.flush()  # the answer is out: then the cache
-    if planned is not None:  # the laps planned
-        planned.store_planned()
-    # the next ask of these times: from the step tables
-    replay.keep_step_tables(cached_key, times, max_chunks=None if keep_tables else 8)
+        return times, pos, None
+
+    def keep():
+        if planned is not None:  # the laps planned
+            planned.store_planned()
+        # the next ask of these times: from the step tables
+        replay.keep_step_tables(cached_key, times, max_chunks=None if keep_tables else 8)
+
+    return times, pos, keep
 
 
 def _long_way(key_path, unlock, at, t_from, t_to, step_s, start_utc, keep_tables):
