@@ -64,8 +64,8 @@ def test_a_lap_proved_to_fit_carries_what_its_full_search_carries(
     """For each lap L, the carry a fresh patrol finds (lap L - 1 probed: its search stopped
     at the first flight within FIT_PROOF_S of t_max) is the carry of lap L - 1's full
     search, as on main; the probe proves some laps (fewer flights) and not others (the full
-    search then: the late key's overrunning laps, the campus lap whose flight time jumps
-    across t_max between two float32 speeds, when a key has one)."""
+    search then, flown once: the late key's overrunning laps, a campus lap whose flight
+    time jumps across t_max between two float32 speeds, when a key has one)."""
     key = campus if which == "campus" else late
     flown = _flights(monkeypatch)
     proved = unproved = 0
@@ -77,13 +77,15 @@ def test_a_lap_proved_to_fit_carries_what_its_full_search_carries(
         probe_flights = len(flown)
         del flown[:]
         full = patrol._plan_lap(L - 1, 0.0, check=False)  # lap L - 1's full search
+        full_flights = len(flown)
         assert carry == lap_fit.carry_s(full, P), L
         if lap_fit.proves_fit(patrol._plan_lap(L - 1, 0.0, check=False,
                                                within_s=lap_fit.FIT_PROOF_S), P):
             proved += 1
-            assert carry == 0.0 and probe_flights <= len(flown)
-        else:
+            assert carry == 0.0 and probe_flights <= full_flights
+        else:  # the probe was the full search: no second one
             unproved += 1
+            assert probe_flights == full_flights
     assert proved >= 2 and unproved >= unproved_min, (proved, unproved)
 
 

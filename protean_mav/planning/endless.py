@@ -197,12 +197,13 @@ class EndlessPatrol(LapTimetable):
                             self.params.altitude_or_default_m)
             self._timetable_stored = True
 
-    def _alone(self, L: int) -> Lap:
+    def _alone(self, L: int, searched: Lap | None = None) -> Lap:
         """Lap L flown from its own start, L t_max (what lap L + 1's start depends on):
-        the lap itself unless it starts late, planned here otherwise."""
+        the lap itself unless it starts late, planned here otherwise (``searched``: it is,
+        from a probe that ran the whole search)."""
         alone = self._alone_at_hand(L)
         if alone is None:
-            alone = self._alone_laps[L] = self._plan_lap(L, 0.0, check=False)
+            alone = self._alone_laps[L] = searched or self._plan_lap(L, 0.0, check=False)
             while len(self._alone_laps) > LAP_CACHE:
                 self._alone_laps.popitem(last=False)
         return alone
@@ -226,9 +227,9 @@ class EndlessPatrol(LapTimetable):
         Lap L - 1 is flown only as far as that takes when it is not at hand: its speed
         search stops at its first flight within ``lap_fit.FIT_PROOF_S`` of t_max, which
         proves the lap fits (the full search keeps its closest flight: at least as
-        close); only a lap no such flight proves is searched in full (``_alone``). Campus
-        patrol: 2-3 flights instead of 3-19 (a first `replay --at`, which plans lap L - 1
-        only for this)."""
+        close); a search that no flight stopped was the full one, and is lap L - 1 alone.
+        Campus patrol: 2-3 flights instead of 3-19 (a first `replay --at`, which plans
+        lap L - 1 only for this)."""
         if L == 0 or self.timing != "kinematic":
             return 0.0
         alone = self._alone_at_hand(L - 1)
@@ -236,7 +237,8 @@ class EndlessPatrol(LapTimetable):
             probe = self._plan_lap(L - 1, 0.0, check=False, within_s=lap_fit.FIT_PROOF_S)
             if lap_fit.proves_fit(probe, self.period_s):
                 return 0.0
-            alone = self._alone(L - 1)
+            alone = self._alone(L - 1, probe if lap_fit.searched_in_full(probe, self.period_s)
+                                else None)
         return lap_fit.carry_s(alone, self.period_s)
 
     def _points(self, L: int):

@@ -56,6 +56,14 @@ def proves_fit(flight, period_s: float) -> bool:
     return abs(overrun_s(flight, period_s)) <= FIT_PROOF_S
 
 
+def searched_in_full(flight, period_s: float) -> bool:
+    """True when the search that ``flight`` ended (one stopped at its first flight within
+    FIT_PROOF_S of t_max) was never stopped so: its closest flight ends farther from t_max
+    than FIT_PROOF_S, plus 1 ms for the rounding of its end (``FIT_PROOF_S``). It is then
+    the full search's lap, bit for bit."""
+    return abs(overrun_s(flight, period_s)) > FIT_PROOF_S + 1e-3
+
+
 def carry_s(previous_alone, period_s: float) -> float:
     """How late lap L starts, given lap L - 1 flown alone (from its own start, L - 1 t_max):
     its overrun when that is more than the tolerance, else 0 (the timetable of a key whose
