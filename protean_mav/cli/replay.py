@@ -23,9 +23,9 @@ Examples:
   protean-mav replay ally.key.age --identity ~/.ssh/id_ed25519 --at 42.5
   protean-mav replay out/patrol/patrol.key --from 0 --to 86400 --step 60 -o day.jsonl --keep-tables
 
-A first ask of a lap plans it (about 0.7-1 s on a 2-core machine, most of it importing
-numpy and pyproj); the answer is then kept in the schedule cache, and later asks there
-take about 0.2 s. --keep-tables with a series keeps every lap the series touches, so a
+A first ask of a lap plans it (0.3-0.45 s to the answer on a 2-core machine, most of it
+importing numpy, pyproj and shapely); the answer is then kept in the schedule cache, and
+later asks there take about 0.1-0.2 s. --keep-tables with a series keeps every lap the series touches, so a
 tablet prepared once (24 h of the campus patrol: about 15 s) answers any --at of that
 day quickly; a key sealed with a passphrase or identity is never cached.
 
