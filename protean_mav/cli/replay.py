@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
@@ -22,9 +23,9 @@ Examples:
   protean-mav replay ally.key.age --identity ~/.ssh/id_ed25519 --at 42.5
   protean-mav replay out/patrol/patrol.key --from 0 --to 86400 --step 60 -o day.jsonl --keep-tables
 
-A first ask of a lap plans it (about 0.7-1 s on a 2-core machine, most of it importing
-numpy and pyproj); the answer is then kept in the schedule cache, and later asks there
-take about 0.2 s. --keep-tables with a series keeps every lap the series touches, so a
+A first ask of a lap plans it (0.3-0.45 s to the answer on a 2-core machine, most of it
+importing numpy, pyproj and shapely); the answer is then kept in the schedule cache, and
+later asks there take about 0.1-0.2 s. --keep-tables with a series keeps every lap the series touches, so a
 tablet prepared once (24 h of the campus patrol: about 15 s) answers any --at of that
 day quickly; a key sealed with a passphrase or identity is never cached.
 
@@ -49,6 +50,28 @@ future path, so the file is written with mode 0600, like the key.""",
 @key_access_options
 def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep_tables, unlock):
     """Predict the vehicle's position from the mission key alone."""
+    # No cyclic garbage collection until the answer is out: what this imports (numpy,
+    # pyproj, shapely, the planner), plans and writes makes next to no cyclic garbage, and
+    # the collector's full pass over the objects of those imports, which fell before the
+    # answer, was 2 % of a first `replay --at`'s instructions (valgrind: BENCHMARKS.md,
+    # endless section). Back on for the cache's writes.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        times, pos, keep = _answer(key_path, at, t_from, t_to, step_s, start_utc, start_file,
+                                   keep_tables, unlock)
+        _write(times, pos, out)
+    finally:
+        if collecting:
+            gc.enable()
+    if keep is not None:  # the answer is out: then the schedule cache
+        sys.stdout.flush()
+        keep()
+
+
+def _answer(key_path, at, t_from, t_to, step_s, start_utc, start_file, keep_tables, unlock):
+    """(the asked times, their positions, what to keep in the schedule cache once they are
+    written: a function, or None)."""
     from ..errors import ProteanError
     from ..mission.start_time import read_start_file
 
@@ -77,13 +100,32 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
         times = _times(at, t_from, t_to, step_s, start_utc or tables.start_utc)
         fast = tables.positions(times)
         if fast is not None:
-            return _write(times, fast, out)
+            return times, fast, None
 
     # The long way imports numpy: one BLAS thread, unless the user says otherwise. Nothing
     # here multiplies matrices, and OpenBLAS starting a thread per core was 50 ms of CPU and
     # 0.15 s of wall of a first `replay --at` on a loaded 2-core machine (BENCHMARKS.md,
     # endless section). Must precede numpy's import: this is the first on this path.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    cached_key, replay, planned, times, pos = _long_way(
+        key_path, unlock, at, t_from, t_to, step_s, start_utc, keep_tables)
+    if cached_key is None:  # a sealed key: nothing kept
+        return times, pos, None
+
+    def keep():
+        if planned is not None:  # the laps planned
+            planned.store_planned()
+        # the next ask of these times: from the step tables
+        replay.keep_step_tables(cached_key, times, max_chunks=None if keep_tables else 8)
+
+    return times, pos, keep
+
+
+def _long_way(key_path, unlock, at, t_from, t_to, step_s, start_utc, keep_tables):
+    """The answer from the key: (the key, None when it is sealed (nothing of it cached);
+    the replay that answered; the one planned here, whose laps to store, or None; the
+    times; the positions)."""
+    from ..errors import ProteanError
     from ..planning.endless_laps import LapNotCached
     from ..planning.key import open_key
     from ..planning.timed_track import cached_replay
@@ -102,26 +144,26 @@ def command(key_path, at, t_from, t_to, step_s, start_utc, start_file, out, keep
     # an endless lap that overruns its t_max: one warning line per lap (planning.lap_fit)
     notes = LapFitNotes(lambda text: click.echo(f"protean-mav: warning: {text}", err=True))
     replay = cached_replay(key, start_utc, notes) if use_cache else None
+    planned = None
 
     def planned_replay():
         from ..planning.replay import Replay
 
-        return Replay.from_key(key, start_utc, cache=use_cache, fit_watch=notes)
+        r = Replay.from_key(key, start_utc, cache=use_cache, fit_watch=notes)
+        r.hold_cache_writes()  # written after the answer (store_planned)
+        return r
 
     if replay is None:
-        replay = planned_replay()
+        replay = planned = planned_replay()
     times = _times(at, t_from, t_to, step_s, start_utc or key.start_utc)
     import numpy as np
 
     try:
         pos = replay.positions(np.asarray(times))
     except LapNotCached:  # an endless patrol's lap not cached yet: plan it (and keep it)
-        replay = planned_replay()
+        replay = planned = planned_replay()
         pos = replay.positions(np.asarray(times))
-    _write(times, pos, out)
-    if use_cache:  # the next ask of these times: from the step tables (the answer is out)
-        sys.stdout.flush()
-        replay.keep_step_tables(key, times, max_chunks=None if keep_tables else 8)
+    return key if use_cache else None, replay, planned, times, pos
 
 
 def _times(at, t_from, t_to, step_s: float, start_utc: str | None) -> list[float]:
