@@ -6,8 +6,8 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: install example demo demo-web test lint bench clean
 
-# the compiled schedule kernel is built by the install: a changed source builds it again
-$(STAMP): pyproject.toml protean_mav/sim/_rover_kernel.c
+# the compiled schedule kernels are built by the install: a changed source builds it again
+$(STAMP): pyproject.toml protean_mav/sim/_rover_kernel.c protean_mav/sim/_copter_kernel.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'

@@ -16,6 +16,7 @@ from ..mission.item_builder import build_mission_items
 from ..mission.items import MissionItem, home_item
 from ..mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED
 from ..sim.closed_form import PiecewiseTrack, schedule_rover
+from ..sim.copter_kernel import CopterTrack, fly_copter
 from ..sim.simulate import Track, simulate_items
 from ..sim.targets import targets_from_items
 from .polyline import Polyline as _Polyline
@@ -84,10 +85,14 @@ class LapFlight:
         p = self.patrol
         nominal = tg[1].speed_mps if tg[1].command == MAV_CMD_DO_CHANGE_SPEED else speed
         horizon_s = 20.0 * p.period_s + 600.0
-        track: PiecewiseTrack | Track | None = schedule_rover(tg, p.limits, KINEMATIC_DT_S,
+        max_steps = int(math.ceil(horizon_s / KINEMATIC_DT_S))
+        track: PiecewiseTrack | CopterTrack | Track | None = schedule_rover(
+            tg, p.limits, KINEMATIC_DT_S, acceptance_radius_m=p.params.acceptance_radius_m,
+            cruise_speed_mps=nominal, max_steps=max_steps)
+        if track is None:  # a copter: its follower's steps in C (the same floats)
+            track = fly_copter(tg, p.limits, KINEMATIC_DT_S,
                                acceptance_radius_m=p.params.acceptance_radius_m,
-                               cruise_speed_mps=nominal,
-                               max_steps=int(math.ceil(horizon_s / KINEMATIC_DT_S)))
+                               cruise_speed_mps=nominal, max_steps=max_steps)
         if track is None:
             items = [replace(it, param2=speed) if k == self.speed_item else it
                      for k, it in enumerate(self.items)]
