@@ -11,9 +11,9 @@ import pytest
 
 from protean_mav.mission.mavlink_enums import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
 from protean_mav.sim import copter_kernel
+from protean_mav.sim.follower import MissionFollower, Mover
 from protean_mav.sim.kinematics import VehicleLimits
 from protean_mav.sim.simulate import fly_follower
-from protean_mav.sim.follower import MissionFollower, Mover
 from protean_mav.sim.targets import Target
 
 pytestmark = pytest.mark.skipif(copter_kernel._kernel is None,

@@ -4,6 +4,7 @@ waypoint radius, start) or a resumed one, then ``ring_writer.PatrolRun``."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from dataclasses import replace
@@ -13,6 +14,7 @@ from ..errors import KeyFileError, LinkError, ProteanError
 from ..mission.items import MissionItem
 from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from ..mission.start_time import read_start
+from ..patrol.lap_worker import WORKER_KINDS, LapWorker
 from ..planning.key import open_key
 from ..planning.lap_fit import LapFitNotes
 from ..planning.replay import EndlessReplay
@@ -41,6 +43,23 @@ def probe_partial_write(client: MissionClient, stored: list[MissionItem],
                         "(ArduPilot has it; MAVSDK's MissionRawServer does not)") from None
 
 
+#: Where the patrol plans its laps (patrol/lap_worker.py): a child ``process`` (the
+#: default), a ``thread``, or ``loop`` (in the message loop, as before the worker: kept to
+#: measure against, BENCHMARKS.md "Copter lap planning"). PROTEAN_MAV_LAP_WORKER sets it.
+LAP_WORKER_ENV = "PROTEAN_MAV_LAP_WORKER"
+
+
+def lap_worker(patrol) -> LapWorker | None:
+    kind = os.environ.get(LAP_WORKER_ENV, "process")
+    if kind == "loop":
+        return None
+    if kind not in WORKER_KINDS:
+        raise ProteanError(f"{LAP_WORKER_ENV} must be one of {', '.join(WORKER_KINDS)} or "
+                           f"loop, not {kind!r}")
+    return LapWorker(patrol, kind, on_error=lambda L, why: say(
+        f"lap {L} could not be planned off the loop ({why}); the loop plans it"))
+
+
 def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, resume=False,
                signing_key=None, target_system=None, timeout_s: float = 15.0, unlock=None,
                stream=None, clock_rate: float | None = None) -> dict:
@@ -55,7 +74,13 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
     replay = EndlessReplay(key, start)
     # a lap that overruns its t_max: said once, as the patrol plans it (planning.lap_fit)
     replay.patrol.fit_watch = LapFitNotes(lambda text: say(f"warning: {text}"))
-    link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
+    worker = lap_worker(replay.patrol)  # started now: it is ready by the time a lap is due
+    try:
+        link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
+    except BaseException:
+        if worker is not None:
+            worker.close()
+        raise
     try:
         vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)
         copter_key = replay.patrol.params.vehicle == "copter"
@@ -92,6 +117,7 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
             replay = replay.started_at(record.start)
             say(f"patrol started at {record.started_iso}: ring of {ring.layout.slots} slots "
                 f"(recorded in {path})")
+        ring.stream.planner = worker  # type: ignore[attr-defined]
         run = PatrolRun(link, vehicle, replay, ring, client, options=options, stream=stream,
                         clock_rate=clock_rate)
         summary = run.run()
@@ -104,4 +130,6 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
                 f"({options.on_exhausted}); plan and start a new patrol")
         return summary
     finally:
+        if worker is not None:
+            worker.close()
         link.close()

@@ -102,6 +102,14 @@ class _SourceFile:
 class PatrolRun(KeeperRun):
     """The patrol's loop: the time-keeper's, plus the ring's writes."""
 
+    #: the longest wall time between two messages this loop handled, and the mission time
+    #: it ended at (a copter lap planned in the loop showed here: BENCHMARKS.md)
+    max_gap_s = 0.0
+    max_gap_t_s = 0.0
+    _last_handled: float | None = None
+    _said_waiting: int | None = None  # the lap a "not planned yet" line named
+    lap_waits = 0
+
     def __init__(self, link, vehicle, replay, ring: Ring, client: MissionClient, *,
                  options: PatrolOptions, stream=None, clock_rate=None):
         super().__init__(link, vehicle, replay, clock_rate=clock_rate, stream=stream,
@@ -143,6 +151,10 @@ class PatrolRun(KeeperRun):
     # messages: MISSION_CURRENT feeds the ring, not the keeper's waypoint index (a slot of
     # a ring is no fixed waypoint: the lag is taken from the path's nearest pass)
     def handle(self, msg) -> None:
+        now = time.monotonic()
+        if self._last_handled is not None and now - self._last_handled > self.max_gap_s:
+            self.max_gap_s, self.max_gap_t_s = now - self._last_handled, self.t_s
+        self._last_handled = now
         if self.writer is not None:
             for m in self.writer.feed(msg, time.monotonic()):
                 self.link.mav.send(m)
@@ -226,6 +238,7 @@ class PatrolRun(KeeperRun):
             self._read_back(seq)  # or the next MISSION_CURRENT tells (docs/patrol.md)
             return
         w = self.ring.next_write(self.t_s)
+        self._say_waiting()
         if w is None:
             return
         items = [replace(it, seq=w.start_seq + k) for k, it in enumerate(w.items)]
@@ -236,6 +249,22 @@ class PatrolRun(KeeperRun):
         self.write = w
         for m in self.writer.start(time.monotonic()):
             self.link.mav.send(m)
+
+    def _say_waiting(self) -> None:
+        """One line when the ring's refill waits for a lap the worker has not planned yet
+        (patrol/lap_worker.py) while the lead runs low: the operator sees the lead shrink
+        and why, not a silent stall (the status rows carry ``planning_lap`` meanwhile)."""
+        r = self.ring
+        L = getattr(r.stream, "unplanned_lap", None)
+        if not r.held_back or L is None or L == self._said_waiting:
+            return
+        lead = r.lead_s(self.t_s)
+        if lead >= r.low_lead_s:
+            return
+        self._said_waiting = L
+        self.lap_waits += 1
+        say(f"lap {L} is not planned yet (its planning takes longer than the vehicle "
+            f"flies): the ring waits for it with {lead:.0f} s of fresh path left")
 
     def _read_back(self, seq: int) -> None:
         """Ask for the item in ``seq``, the slot the vehicle flies whose commit went
@@ -329,13 +358,17 @@ class PatrolRun(KeeperRun):
                "lead_s": round(lead, 1), "lag_s": round(lag, 2),
                "speed_mps": round(self.keeper.commanded_mps, 3),
                "link": "lost" if self.lost else "ok",
-               **({"exhausted": True} if r.exhausted else {})}
+               **({"exhausted": True} if r.exhausted else {}),
+               **({"planning_lap": r.stream.unplanned_lap}  # type: ignore[attr-defined]
+                  if r.held_back else {})}
         if self.tty:
             self.stream.write(
                 f"\rt {self.t_s:8.1f} s  lap {pos.lap:4d}  slot {row['slot']:4d}  written "
                 f"{r.items_written:6d}  lead {lead:6.1f} s  lag {lag:6.2f} s"
                 + ("  LINK LOST" if self.lost else "")
-                + ("  EXHAUSTED: on-exhausted action" if r.exhausted else "") + "\x1b[K"
+                + ("  EXHAUSTED: on-exhausted action" if r.exhausted else "")
+                + (f"  WAITING FOR LAP {row['planning_lap']}" if r.held_back else "")
+                + "\x1b[K"
                 + ("\n" if final else ""))
         else:
             self.stream.write(json.dumps(row, separators=(",", ":")) + "\n")
@@ -347,6 +380,10 @@ class PatrolRun(KeeperRun):
                    write_failure_texts=self.failure_texts,
                    exhausted=self.ring.exhausted,
                    min_lead_s=None if math.isinf(self.min_lead_s) else round(self.min_lead_s, 1),
+                   loop_max_gap_s=round(self.max_gap_s, 3),
+                   loop_max_gap_t_s=round(self.max_gap_t_s, 1), lap_waits=self.lap_waits,
+                   laps_planned_off_loop=getattr(getattr(self.ring.stream, "planner", None),
+                                                 "planned", None),
                    stopped="signal" if self.stop_requested else None)
         return out
 

@@ -62,6 +62,9 @@ class Stream(Protocol):
 
     def due_s(self, n: int) -> float: ...
 
+    # optional: ``ready_end(upto)``, the stream positions before it may be written now
+    # (patrol/stream.py: laps planned off the loop); without it, any position may be.
+
 
 @dataclass(frozen=True)
 class RingLayout:
@@ -182,6 +185,9 @@ class Ring:
         self.committed = 0  # slots of the old sentinel block replaced so far
         self.commit_unsure = False  # the next commit slot was sent and not acknowledged
         self.items_written = 0  # items acknowledged by the vehicle, for progress
+        #: the last refill decided was cut short by the stream's ``ready_end`` (a lap not
+        #: planned yet): the driver says so when the lead runs low
+        self.held_back = False
 
     # ---- the first upload ------------------------------------------------------------
     @classmethod
@@ -324,6 +330,11 @@ class Ring:
             if self.exhausted:
                 return None
             room = self.room()
+            ready_end = getattr(self.stream, "ready_end", None)
+            if ready_end is not None:
+                ready = ready_end(self.flying + self.layout.slots) - self.written
+                self.held_back = ready < room
+                room = int(min(room, ready))
             lead = self.lead_s(t_s)
             small_ok = lead < self.low_lead_s or (self.top_up_lead_s is not None
                                                   and lead >= self.top_up_lead_s)

@@ -4,14 +4,18 @@ The stream is the key's endless sequence of mission items, lap after lap: lap L'
 DO_CHANGE_SPEED (its cruise speed, planning/endless.py) then its waypoints. Position n of
 the stream is (lap, k) counted from an *origin*: a new patrol starts at lap 0, item 0; a
 resumed one at the item the vehicle flies (found from the key's timetable). Laps are
-planned as the stream reaches them (EndlessPatrol keeps a few). Pure.
+planned as the stream reaches them (EndlessPatrol keeps a few), or, given a ``planner``
+(patrol/lap_worker.py), ahead of it off the patrol's loop: ``ready_end`` then says how far
+the ring may write without waiting for a lap. Pure but for that planner.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime
+from typing import Protocol
 
 from ..mission.item_builder import build_mission_items
 from ..mission.items import MissionItem
@@ -36,14 +40,25 @@ class StreamPos:
     k: int  # 0: the lap's DO_CHANGE_SPEED; 1..: its waypoints
 
 
+class LapPlanner(Protocol):
+    """What plans laps off the loop (patrol/lap_worker.py's LapWorker)."""
+
+    def ready(self, L: int) -> bool: ...
+
+    def want(self, L: int) -> None: ...
+
+
 class KeyStream:
     """Items of the key's endless patrol by stream position n >= ``origin``."""
 
     def __init__(self, patrol: EndlessPatrol, origin: int = 0,
-                 at: StreamPos = StreamPos(0, 0)):
+                 at: StreamPos = StreamPos(0, 0), planner: LapPlanner | None = None):
         self.patrol = patrol
         self.origin = origin
         self.at = at
+        self.planner = planner
+        #: the first lap ``ready_end`` found not planned yet
+        self.unplanned_lap: int | None = None
         self._lap_items: dict[int, list[MissionItem]] = {}
         self._lap_first: dict[int, int] = {at.lap: origin - at.k}  # n of a lap's item 0
 
@@ -68,6 +83,27 @@ class KeyStream:
                 return StreamPos(L, n - first)
             self._lap_first[L + 1] = first + size
             L += 1
+
+    def ready_end(self, upto: int) -> float:
+        """Stream positions before this are of laps already planned (infinite without a
+        planner): the ring writes no further. The planner is asked for the first lap not
+        planned once it starts less than a lap (the lap before it) past ``upto``, the
+        furthest position the ring may write soon: a lap is asked for about a lap's flight
+        before the ring needs it."""
+        if self.planner is None:
+            return math.inf
+        L = max(self._lap_first)
+        while self.planner.ready(L):
+            self._lap_first[L + 1] = self._lap_first[L] + len(self.lap_items(L))
+            L += 1
+        first = self._lap_first[L]
+        prev = L - 1  # its items, if at hand (never planned again for this)
+        ahead = len(self.lap_items(prev)) if prev in self._lap_items or (
+            prev >= 0 and self.patrol.has_lap(prev)) else 0
+        if first < upto + ahead:
+            self.planner.want(L)
+        self.unplanned_lap = L
+        return first
 
     def item(self, n: int) -> MissionItem:
         p = self.pos(n)

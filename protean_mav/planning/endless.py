@@ -183,6 +183,24 @@ class EndlessPatrol(LapTimetable):
             self._laps.move_to_end(L)
         return lap
 
+    def has_lap(self, L: int) -> bool:
+        """Lap L is planned here (``lap(L)`` returns at once)."""
+        return int(L) in self._laps
+
+    def adopt(self, lap: Lap) -> None:
+        """Lap ``lap.lap`` as planned elsewhere from this key (patrol/lap_worker.py: the
+        same function of the key and L, so the same bits), kept as ``lap`` keeps one."""
+        if lap.lap in self._laps:
+            return
+        self._laps[lap.lap] = self._watched(lap)
+        while len(self._laps) > LAP_CACHE:
+            self._laps.popitem(last=False)
+
+    @property
+    def uses_cache(self) -> bool:
+        """Laps are read from and kept in the schedule cache."""
+        return self._cache
+
     def _alone(self, L: int) -> Lap:
         """Lap L flown from its own start, L t_max (what lap L + 1's start depends on):
         the lap itself unless it starts late, planned here otherwise."""

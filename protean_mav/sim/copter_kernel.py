@@ -93,5 +93,5 @@ def fly_copter(targets: Sequence[Target], limits: VehicleLimits, dt_s: float, *,
     times = np.frombuffer(ev_t, dtype=f64)
     events = tuple(ReachedEvent(targets[int(i)].seq, float(s), "reached")
                    for i, s in zip(idx, times))
-    arr = [np.frombuffer(b, dtype=f64) for b in (t, x, y, z)]
-    return CopterTrack(*arr, events=events, finished=bool(finished))
+    t_s, xs, ys, zs = (np.frombuffer(b, dtype=f64) for b in (t, x, y, z))
+    return CopterTrack(t_s, xs, ys, zs, events, bool(finished))
