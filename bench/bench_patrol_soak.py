@@ -157,6 +157,16 @@ def _row(r: dict) -> str:
             f"{r['patrol_cpu_s'] / max(1e-9, h):.0f} |")
 
 
+def _loop_line(r: dict) -> str:
+    """The patrol loop's worst gap between two handled messages (its summary), and where
+    its laps were planned (PROTEAN_MAV_LAP_WORKER; none: a patrol before the worker)."""
+    s = r.get("summary") or {}
+    return (f"loop: worst gap {s.get('loop_max_gap_s')} s (ending at t = "
+            f"{s.get('loop_max_gap_t_s')} s), laps planned off the loop "
+            f"{s.get('laps_planned_off_loop')}, lap waits {s.get('lap_waits')}, min lead "
+            f"{s.get('min_lead_s')} s; worker {os.environ.get('PROTEAN_MAV_LAP_WORKER', '-')}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicle", choices=("rover", "copter"), default="rover",
@@ -188,6 +198,7 @@ def main(argv=None) -> int:
                      vehicle=args.vehicle)
             probes.append(p)
             print(_row(p), flush=True)
+            print(_loop_line(p), flush=True)
         speedup = args.speedup
         if speedup == 0:  # the highest probe that kept up
             kept = [p["speedup"] for p in probes if p.get("kept_up")]
@@ -199,6 +210,7 @@ def main(argv=None) -> int:
             res = soak(work / "soak", hours, speedup, args.warm_s, vehicle=args.vehicle)
             res["hours_asked"] = args.hours
             print(_row(res), flush=True)
+            print(_loop_line(res), flush=True)
     text = render(args, probes, res, started, load0, pr.load_str())
     print(text)
     if args.write:

@@ -74,13 +74,8 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
     replay = EndlessReplay(key, start)
     # a lap that overruns its t_max: said once, as the patrol plans it (planning.lap_fit)
     replay.patrol.fit_watch = LapFitNotes(lambda text: say(f"warning: {text}"))
-    worker = lap_worker(replay.patrol)  # started now: it is ready by the time a lap is due
-    try:
-        link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
-    except BaseException:
-        if worker is not None:
-            worker.close()
-        raise
+    link = open_vehicle_link(url, baud=baud, signing_key=signing_key)
+    worker: LapWorker | None = None
     try:
         vehicle = find_autopilot(link, timeout_s=timeout_s, target_system=target_system)
         copter_key = replay.patrol.params.vehicle == "copter"
@@ -117,6 +112,9 @@ def run_patrol(outdir: Path, url: str, options: PatrolOptions, *, baud=None, res
             replay = replay.started_at(record.start)
             say(f"patrol started at {record.started_iso}: ring of {ring.layout.slots} slots "
                 f"(recorded in {path})")
+        # laps from here on are planned off the loop; the first it asks for is needed about
+        # a lap's flight later (not before the ring is found: a resume must be quick)
+        worker = lap_worker(replay.patrol)
         ring.stream.planner = worker  # type: ignore[attr-defined]
         run = PatrolRun(link, vehicle, replay, ring, client, options=options, stream=stream,
                         clock_rate=clock_rate)

@@ -10,10 +10,10 @@ would have planned (tests/test_lap_worker.py). Two kinds:
 
 - ``process`` (the default): a child process (multiprocessing, ``spawn``: no fork of a
   process that may hold threads) fed lap numbers through a pipe; the lap comes back as its
-  arrays (``Lap.arrays``, the schedule cache's form). Its CPU does not compete with the
-  loop's for the interpreter lock. It ignores SIGINT (the terminal's Ctrl-C reaches the
-  whole process group; the patrol stops it) and ends when the pipe closes, so a patrol
-  killed with SIGKILL leaves no worker behind.
+  arrays (``Lap.arrays``, the schedule cache's form). It does not compete with the loop
+  for the interpreter lock, and it runs at a lower priority (``CHILD_NICE``). It ignores
+  SIGINT (the terminal's Ctrl-C reaches the whole process group; the patrol stops it) and
+  ends when the pipe closes, so a patrol killed with SIGKILL leaves no worker behind.
 - ``thread``: a daemon thread in the patrol's process (no start-up cost; its Python
   bytecode shares the interpreter lock with the loop: it gets a turn every
   ``sys.getswitchinterval()``, 5 ms).
@@ -26,6 +26,7 @@ moment loses a lap in memory, no file.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue
 import signal
 import threading
@@ -37,8 +38,12 @@ from ..planning.endless_laps import Lap
 
 WORKER_KINDS = ("process", "thread")
 
-#: Seconds ``close`` waits for the worker to end before it is terminated (a process) or
-#: left to die with the patrol (a daemon thread).
+#: The child's niceness over the patrol's: on a busy machine the loop gets the CPU first
+#: (the lap it plans is due a lap's flight later).
+CHILD_NICE = 5
+
+#: Seconds ``close`` waits for the worker to end: a process is terminated (SIGTERM, then
+#: SIGKILL after this long), a daemon thread mid-lap is left to end with the patrol.
 CLOSE_WAIT_S = 2.0
 
 
@@ -46,6 +51,7 @@ def _plan_in_child(conn, key, cache: bool) -> None:
     """The ``process`` worker: lap numbers in, (L, arrays or None, error text) out, until
     the pipe closes or None comes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the patrol stops it, not the terminal
+    os.nice(CHILD_NICE)
     patrol = EndlessPatrol(key, cache=cache)
     while True:
         try:
@@ -147,10 +153,26 @@ class LapWorker:
             self.planned += 1
             got += 1
 
-    def _next_result(self):
+    def wait(self, timeout_s: float) -> int:
+        """Block until the worker hands over a lap (or ``timeout_s`` passes), then ``poll``:
+        for a caller that cannot go on without a lap (a resume's start, a test)."""
+        got = self.poll()
+        if got or not self.pending:
+            return got
+        item = self._next_result(timeout_s)
+        if item is not None:
+            self._put_back = item
+        return self.poll()
+
+    _put_back: Any = None
+
+    def _next_result(self, timeout_s: float = 0.0):
+        if self._put_back is not None:
+            item, self._put_back = self._put_back, None
+            return item
         if self._conn is not None:
             try:
-                if not self._conn.poll(0):
+                if not self._conn.poll(timeout_s):
                     return None
                 return self._conn.recv()
             except (EOFError, OSError):
@@ -160,7 +182,8 @@ class LapWorker:
                 self._conn = None
                 return None
         try:
-            return self._results.get_nowait()
+            return self._results.get(timeout=timeout_s) if timeout_s > 0 else \
+                self._results.get_nowait()
         except queue.Empty:
             return None
 
@@ -175,14 +198,11 @@ class LapWorker:
         if self._closed:
             return
         self._closed = True
-        if self._proc is not None:
-            try:
-                self._conn.send(None)
-            except (OSError, BrokenPipeError, AttributeError):
-                pass
+        if self._proc is not None:  # it writes nothing: ended where it is
+            self._proc.terminate()
             self._proc.join(CLOSE_WAIT_S)
             if self._proc.is_alive():
-                self._proc.terminate()
+                self._proc.kill()
                 self._proc.join(CLOSE_WAIT_S)
             if self._conn is not None:
                 self._conn.close()
