@@ -10,6 +10,7 @@ import json
 import os
 import pickle
 import select
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -140,29 +141,45 @@ def test_stopping_the_worker_mid_lap_leaves_no_process(yard_key):
         os.kill(pid, 0)
 
 
-def test_a_patrol_killed_leaves_no_worker(yard_key):
-    # A patrol process with a worker, killed with SIGKILL (no cleanup runs): its worker sees
-    # the pipe close and ends.
+@pytest.mark.parametrize("how", ["SIGKILL", "Ctrl-C"])
+def test_a_patrol_stopped_or_killed_leaves_no_worker(yard_key, how):
+    # A process with a worker planning a lap: SIGKILL (no cleanup runs: the worker sees the
+    # pipe close), or Ctrl-C (SIGINT to the whole process group, as a terminal sends it:
+    # the worker ignores it, the patrol's KeyboardInterrupt stops it; no traceback).
     code = ("import pickle, sys, time\n"
             "from protean_mav.patrol.lap_worker import LapWorker\n"
             "from protean_mav.planning.endless import EndlessPatrol\n"
             "w = LapWorker(EndlessPatrol(pickle.loads(sys.stdin.buffer.read())), 'process')\n"
-            "w.want(0); w.wait(120.0)\n"
-            "print(w._proc.pid, flush=True)\n"
-            "w.want(1)\n"
-            "time.sleep(600)\n")
+            "try:\n"
+            "    w.want(0); w.wait(120.0)\n"
+            "    print(w._proc.pid, flush=True)\n"
+            "    w.want(1)\n"
+            "    time.sleep(600)\n"
+            "except KeyboardInterrupt:\n"
+            "    print('stopped', flush=True)\n"
+            "finally:\n"
+            "    w.close()\n")
     proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, cwd=REPO)
-    assert proc.stdin is not None and proc.stdout is not None
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPO,
+                            start_new_session=True)
+    assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
     proc.stdin.write(pickle.dumps(yard_key))
     proc.stdin.close()
     child = int(proc.stdout.readline())
     fd = os.pidfd_open(child)
     try:
-        proc.kill()
+        if how == "SIGKILL":
+            proc.kill()
+        else:
+            os.killpg(proc.pid, signal.SIGINT)
         proc.wait(30)
         ready, _, _ = select.select([fd], [], [], 60.0)  # readable when the worker ends
-        assert ready, "the worker outlived the killed patrol by a minute"
+        assert ready, "the worker outlived the patrol by a minute"
     finally:
         os.close(fd)
-        proc.stdout.close()
+    out, err = proc.stdout.read().decode(), proc.stderr.read().decode()
+    proc.stdout.close()
+    proc.stderr.close()
+    if how == "Ctrl-C":
+        assert out.strip() == "stopped" and proc.returncode == 0
+        assert "Traceback" not in err, err

@@ -51,6 +51,7 @@ def _plan_in_child(conn, key, cache: bool) -> None:
     """The ``process`` worker: lap numbers in, (L, arrays or None, error text) out, until
     the pipe closes or None comes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the patrol stops it, not the terminal
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # (blocked from its start)
     os.nice(CHILD_NICE)
     patrol = EndlessPatrol(key, cache=cache)
     while True:
@@ -97,7 +98,13 @@ class LapWorker:
             self._conn, child = ctx.Pipe()
             self._proc = ctx.Process(target=_plan_in_child, name="protean-mav-laps",
                                      args=(child, patrol.key, patrol.uses_cache), daemon=True)
-            self._proc.start()
+            # a Ctrl-C while the child imports would print its traceback: it starts with
+            # SIGINT blocked (the mask survives exec) and ignores it from then on
+            old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                self._proc.start()
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
             child.close()
         else:
             own = EndlessPatrol(patrol.key, cache=patrol.uses_cache)
