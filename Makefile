@@ -7,7 +7,8 @@ STAMP  := $(VENV)/.installed
 .PHONY: install example demo demo-web test lint bench clean
 
 # the compiled schedule kernels are built by the install: a changed source builds it again
-$(STAMP): pyproject.toml protean_mav/sim/_rover_kernel.c protean_mav/sim/_copter_kernel.c
+$(STAMP): pyproject.toml protean_mav/sim/_rover_kernel.c protean_mav/sim/_copter_kernel.c \
+		protean_mav/sim/_kernel_buf.h
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'

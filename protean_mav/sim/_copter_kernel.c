@@ -24,60 +24,19 @@
 #include <stdint.h>
 #include <string.h>
 
-#define PYMIN(a, b) ((b) < (a) ? (b) : (a))
-#define PYMAX(a, b) ((b) > (a) ? (b) : (a))
+#include "_kernel_buf.h" /* PYMIN, PYMAX, Buf, buf_push, take, call_hypot */
 
 /* target codes (copter_kernel._codes) */
 #define T_WAYPOINT 0 /* NAV_WAYPOINT with a position and an altitude, no hold */
 #define T_SPEED 1    /* DO_CHANGE_SPEED */
 
 typedef struct {
-    char *p;
-    size_t len, cap;
-} Buf;
-
-static int buf_push(Buf *b, const void *src, size_t n) {
-    if (b->len + n > b->cap) {
-        size_t cap = b->cap ? b->cap : 65536;
-        while (cap < b->len + n) cap *= 2;
-        char *q = realloc(b->p, cap);
-        if (!q) return -1;
-        b->p = q;
-        b->cap = cap;
-    }
-    memcpy(b->p + b->len, src, n);
-    b->len += n;
-    return 0;
-}
-
-static PyObject *take(Buf *b) {
-    PyObject *o = PyByteArray_FromStringAndSize(b->p ? b->p : "", (Py_ssize_t)b->len);
-    free(b->p);
-    b->p = NULL;
-    b->len = b->cap = 0;
-    return o;
-}
-
-typedef struct {
     PyObject *hypot;
     int failed; /* a Python call raised, or out of memory */
 } Ctx;
 
-/* math.hypot(a, b), by vectorcall */
 static double py_hypot(Ctx *c, double a, double b) {
-    if (c->failed) return 0.0;
-    PyObject *args[2] = {PyFloat_FromDouble(a), PyFloat_FromDouble(b)};
-    PyObject *r = NULL;
-    if (args[0] && args[1]) r = PyObject_Vectorcall(c->hypot, args, 2, NULL);
-    Py_XDECREF(args[0]);
-    Py_XDECREF(args[1]);
-    if (!r) {
-        c->failed = 1;
-        return 0.0;
-    }
-    double h = PyFloat_AsDouble(r);
-    Py_DECREF(r);
-    return h;
+    return c->failed ? 0.0 : call_hypot(c->hypot, a, b, &c->failed);
 }
 
 static PyObject *fly(PyObject *self, PyObject *args) {
@@ -223,19 +182,11 @@ static PyObject *fly(PyObject *self, PyObject *args) {
     }
     result = Py_BuildValue("iNNNNNN", finished, take(&rt), take(&rx), take(&ry), take(&rz),
                            take(&ev_seq), take(&ev_t));
-done:
-    free(rt.p);
-    free(rx.p);
-    free(ry.p);
-    free(rz.p);
-    free(ev_seq.p);
-    free(ev_t.p);
-    PyBuffer_Release(&bcode);
-    PyBuffer_Release(&bx);
-    PyBuffer_Release(&by);
-    PyBuffer_Release(&bz);
-    PyBuffer_Release(&br);
-    PyBuffer_Release(&bs);
+done:;
+    Buf *bufs[] = {&rt, &rx, &ry, &rz, &ev_seq, &ev_t};
+    for (size_t m = 0; m < sizeof bufs / sizeof bufs[0]; m++) free(bufs[m]->p);
+    Py_buffer *views[] = {&bcode, &bx, &by, &bz, &br, &bs};
+    for (size_t m = 0; m < sizeof views / sizeof views[0]; m++) PyBuffer_Release(views[m]);
     return result;
 }
 
@@ -247,9 +198,12 @@ static PyMethodDef methods[] = {
      "mission it does not cover."},
     {NULL, NULL, 0, NULL}};
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_copter_kernel",
-                                    "The copter's stepped flight, compiled "
-                                    "(protean_mav.sim.copter_kernel).",
-                                    -1, methods};
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT,
+    .m_name = "_copter_kernel",
+    .m_doc = "The copter's stepped flight, compiled (protean_mav.sim.copter_kernel).",
+    .m_size = -1,
+    .m_methods = methods,
+};
 
 PyMODINIT_FUNC PyInit__copter_kernel(void) { return PyModule_Create(&module); }

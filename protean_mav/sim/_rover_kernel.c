@@ -22,8 +22,7 @@
 #include <stdint.h>
 #include <string.h>
 
-#define PYMIN(a, b) ((b) < (a) ? (b) : (a))
-#define PYMAX(a, b) ((b) > (a) ? (b) : (a))
+#include "_kernel_buf.h" /* PYMIN, PYMAX, Buf, buf_push, take, call_hypot */
 
 /* piece kinds, as protean_mav/sim/piecewise.py */
 #define POINTS 0
@@ -41,25 +40,6 @@
 
 #define RUN_ERROR (-2)
 #define RUN_NONE (-1)
-
-typedef struct {
-    char *p;
-    size_t len, cap;
-} Buf;
-
-static int buf_push(Buf *b, const void *src, size_t n) {
-    if (b->len + n > b->cap) {
-        size_t cap = b->cap ? b->cap : 4096;
-        while (cap < b->len + n) cap *= 2;
-        char *q = realloc(b->p, cap);
-        if (!q) return -1;
-        b->p = q;
-        b->cap = cap;
-    }
-    memcpy(b->p + b->len, src, n);
-    b->len += n;
-    return 0;
-}
 
 typedef struct {
     double dt, a, dv, mt, vmax, radius, cruise;
@@ -86,14 +66,7 @@ static double pymod(double vx, double wx) {
 static double wrap_pi(double a) { return pymod(a + PI, TWO_PI) - PI; }
 
 static double py_hypot(Flight *f, double a, double b) {
-    PyObject *r = PyObject_CallFunction(f->hypot, "dd", a, b);
-    if (!r) {
-        f->failed = 1;
-        return 0.0;
-    }
-    double h = PyFloat_AsDouble(r);
-    Py_DECREF(r);
-    return h;
+    return call_hypot(f->hypot, a, b, &f->failed);
 }
 
 static void push_piece(Flight *f, int kind, long long index) {
@@ -404,11 +377,6 @@ static double corner(Flight *f, const signed char *code, const double *tx, const
     if (na < 1e-9 || nb < 1e-9) return 0.0;
     double c = (ax * bx + ay * by) / (na * nb);
     return c > 0.0 ? f->cruise * c : 0.0;
-}
-
-static PyObject *take(Buf *b) {
-    PyObject *o = PyByteArray_FromStringAndSize(b->p ? b->p : "", (Py_ssize_t)b->len);
-    return o;
 }
 
 static void free_flight(Flight *f) {
