@@ -35,6 +35,7 @@ from ..mission.mavlink_enums import MAV_MISSION_TYPE_MISSION
 from ..patrol.ring import Ring, Write
 from ..planning.timekeeper import KeeperLimits
 from .keeper_link import KeeperRun
+from .loop_gaps import LoopGaps
 from .mission_client import MissionClient
 from .mission_protocol import codec
 from .mission_protocol.client import PartialWrite
@@ -102,11 +103,7 @@ class _SourceFile:
 class PatrolRun(KeeperRun):
     """The patrol's loop: the time-keeper's, plus the ring's writes."""
 
-    #: the longest wall time between two messages this loop handled, and the mission time
-    #: it ended at (a copter lap planned in the loop showed here: BENCHMARKS.md)
-    max_gap_s = 0.0
-    max_gap_t_s = 0.0
-    _last_handled: float | None = None
+    gaps: LoopGaps | None = None  # the loop's gaps between two handled messages
     _said_waiting: int | None = None  # the lap a "not planned yet" line named
     lap_waits = 0
 
@@ -134,6 +131,7 @@ class PatrolRun(KeeperRun):
         # and the ring took it for fresh path (bench_patrol_kill, mid-write, 5x).
         self._current_seen = False
         replay.leg_window = self._leg_window
+        self.gaps = LoopGaps()
 
     def _leg_window(self) -> tuple[float, float] | None:
         """When the waypoint the vehicle flies to and the one before it are due."""
@@ -151,10 +149,8 @@ class PatrolRun(KeeperRun):
     # messages: MISSION_CURRENT feeds the ring, not the keeper's waypoint index (a slot of
     # a ring is no fixed waypoint: the lag is taken from the path's nearest pass)
     def handle(self, msg) -> None:
-        now = time.monotonic()
-        if self._last_handled is not None and now - self._last_handled > self.max_gap_s:
-            self.max_gap_s, self.max_gap_t_s = now - self._last_handled, self.t_s
-        self._last_handled = now
+        if self.gaps is not None:
+            self.gaps.tick(time.monotonic(), self.t_s)
         if self.writer is not None:
             for m in self.writer.feed(msg, time.monotonic()):
                 self.link.mav.send(m)
@@ -380,8 +376,8 @@ class PatrolRun(KeeperRun):
                    write_failure_texts=self.failure_texts,
                    exhausted=self.ring.exhausted,
                    min_lead_s=None if math.isinf(self.min_lead_s) else round(self.min_lead_s, 1),
-                   loop_max_gap_s=round(self.max_gap_s, 3),
-                   loop_max_gap_t_s=round(self.max_gap_t_s, 1), lap_waits=self.lap_waits,
+                   **(self.gaps.summary() if self.gaps is not None else {}),
+                   lap_waits=self.lap_waits,
                    laps_planned_off_loop=getattr(getattr(self.ring.stream, "planner", None),
                                                  "planned", None),
                    stopped="signal" if self.stop_requested else None)
