@@ -32,10 +32,12 @@ from protean_mav.sim import copter_kernel
 REPO = Path(__file__).resolve().parents[1]
 
 
-def yard_key_of(folder: Path, seed: bytes) -> MissionKey:
-    """An endless copter key of the yard loop (t_max 150 s, ~150 items a lap)."""
+def yard_key_of(folder: Path, seed: bytes, tmax_s: float = 150.0) -> MissionKey:
+    """An endless copter key of the yard loop (~1 item a second of t_max)."""
+    doc = yard_mission()
+    doc["features"][0]["properties"]["tmax_s"] = tmax_s
     path = folder / "yard.geojson"
-    path.write_text(json.dumps(yard_mission()))
+    path.write_text(json.dumps(doc))
     geo = load_mission(path)
     key = MissionKey(None, None, source="keyed", keyed_secret=hashlib.sha256(seed).digest())
     planned = plan_new_mission(geo, source=key.entropy())
@@ -73,8 +75,9 @@ def test_the_worker_hands_over_the_laps_the_loop_would_plan(yard_key, kind):
 
 def test_the_ring_goes_on_deciding_while_a_slow_lap_is_planned(tmp_path, monkeypatch):
     # The slow lap: the copter's follower stepped in Python (a machine where the compiled
-    # kernel was not built), 1.4 s of CPU for lap 1 of this key, planned by a thread worker.
-    key = yard_key_of(tmp_path, b"11")
+    # kernel was not built), 0.7 s of CPU for lap 1 of this key (t_max 75 s, 76 items a lap),
+    # planned by a thread worker.
+    key = yard_key_of(tmp_path, b"11", tmax_s=75.0)
     patrol = EndlessPatrol(key)
     patrol.lap(0)  # the first upload's lap, planned before the loop as `patrol` does
     kernel = copter_kernel._kernel
@@ -130,12 +133,12 @@ def test_a_refill_held_back_by_a_lap_is_said_once_as_the_lead_runs_low(capsys):
     assert run.lap_waits == 1
 
 
-def test_stopping_the_worker_mid_lap_leaves_no_process(yard_key):
+def test_stopping_the_worker_while_it_works_leaves_no_process(yard_key):
     worker = LapWorker(EndlessPatrol(yard_key), "process")
     for L in range(6):
         worker.want(L)
     pid = worker._proc.pid
-    worker.close()  # at once: the child is importing or planning
+    worker.close()  # at once: the child is importing or planning, and writes nothing
     assert not worker.alive
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
