@@ -144,6 +144,22 @@ def test_stopping_the_worker_while_it_works_leaves_no_process(yard_key):
         os.kill(pid, 0)
 
 
+def test_a_worker_that_died_leaves_its_laps_to_the_loop(yard_key):
+    said = []
+    worker = LapWorker(EndlessPatrol(yard_key), "process",
+                       on_error=lambda L, why: said.append((L, why)))
+    fd = os.pidfd_open(worker._proc.pid)
+    try:
+        os.kill(worker._proc.pid, signal.SIGKILL)
+        assert select.select([fd], [], [], 60.0)[0]
+    finally:
+        os.close(fd)
+    worker.want(3)
+    assert worker.ready(3) and 3 in worker.failed and not worker.pending
+    assert said == [(3, "the lap worker ended")]
+    worker.close()
+
+
 @pytest.mark.parametrize("how", ["SIGKILL", "Ctrl-C"])
 def test_a_patrol_stopped_or_killed_leaves_no_worker(yard_key, how):
     # A process with a worker planning a lap: SIGKILL (no cleanup runs: the worker sees the

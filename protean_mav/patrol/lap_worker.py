@@ -134,13 +134,17 @@ class LapWorker:
         if self._closed or L in self.pending or self.ready(L):
             return
         self.pending.add(L)
-        if self._conn is not None:
+        if self._proc is not None:
             try:
+                if self._conn is None:
+                    raise BrokenPipeError
                 self._conn.send(L)
             except (OSError, BrokenPipeError):  # the worker died: the loop plans it
                 self._give_up(L, "the lap worker ended")
-        else:
+        elif self._thread is not None and self._thread.is_alive():
             self._requests.put(L)
+        else:
+            self._give_up(L, "the lap worker ended")
 
     def poll(self) -> int:
         """Hand the laps the worker finished to the timetable; how many."""
