@@ -20,12 +20,12 @@ class LoopGaps:
         """A message handled at wall time ``now`` (monotonic), mission time ``t_s``."""
         if self.last is not None:
             gap = now - self.last
+            if gap > self.max_s:
+                self.max_s, self.max_t_s = gap, t_s
             if gap > BOUNDS_S[0]:
                 for k, b in enumerate(BOUNDS_S):
                     if gap > b:
                         self.over[k] += 1
-                if gap > self.max_s:
-                    self.max_s, self.max_t_s = gap, t_s
         self.last = now
 
     def summary(self) -> dict:
