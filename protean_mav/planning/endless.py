@@ -15,21 +15,19 @@ must not plan 24 hours of laps. Two properties make a lap addressable:
   to (L+1) t_max, at its own cruise speed (a DO_CHANGE_SPEED in front of its waypoints)
   chosen so that the vehicle's kinematics (the schedule of key version 3,
   protean_mav.sim.closed_form) fly it in t_max to within one physics step where such a
-  speed exists (``lap_flight.LapFlight.solve``: a guarded secant on 1/speed, the speed rounded to
-  float32 as MAVLink carries it; a lap whose flight time jumps past t_max between two
-  float32 speeds ends off it by up to ~1 s: docs/patrol.md). No lap's start depends on the
-  laps before it, except after a lap that no speed flies in t_max (``planning.lap_fit``):
-  lap L + 1 then starts when lap L, flown from its own start, ends, and is flown from the
-  vehicle finishing lap L, faster, to end at (L + 2) t_max (``_carry_s``: one lap back,
-  never more; `plan --endless` refuses a new key whose first laps overrun). That is key
-  version 6's timetable; a version 4 key (made before) starts every lap at L t_max.
+  speed exists (``lap_flight.LapFlight.solve``; the speed is float32 as MAVLink carries
+  it, and a lap whose flight time jumps past t_max between two float32 speeds ends off it
+  by up to ~1 s: docs/patrol.md). No lap's start depends on the laps before it, except
+  after a lap that no speed flies in t_max (``planning.lap_fit``): lap L + 1 then starts
+  when lap L, flown from its own start, ends, and is flown faster to end at (L + 2) t_max
+  (``_carry_s``: one lap back; `plan --endless` refuses a new key whose first laps
+  overrun). That is key version 6's timetable; a version 4 key starts every lap at L t_max.
 
 The kinematic flight of lap L >= 1 starts with the vehicle arriving at its first vertex
 from lap L-1: it flies from rest at home to the start of lap L-1's last leg, that leg at
 the nominal speed, then lap L; lap L's times are counted from the moment it reaches lap
-L's first vertex. The entry state (speed, course) so obtained is the one a vehicle coming
-from lap L-1 has, up to the phase of the physics step. The differences are millimetres of position and at most a physics step
-of time per lap, which the time-keeper (``keep-time``, ``patrol``) takes out.
+L's first vertex: the entry state (speed, course) of a vehicle coming from lap L-1, up to
+millimetres and a physics step per lap, which the time-keeper takes out.
 
 Lap 0 is flown from rest at home at mission time 0, like every mission.
 
@@ -163,9 +161,8 @@ class EndlessPatrol(LapTimetable):
         self.fit_watch = fit_watch
         self._unstored: list[Lap] = []  # planned, not in the cache yet (``hold_writes``)
 
-    #: Set by a command that answers before it writes (`replay`): the laps it plans wait in
-    #: memory for ``store_planned`` (writing a lap's entry was 5-15 ms of a first `replay
-    #: --at`, before its answer).
+    #: Set by a command that answers before it writes (`replay`): planned laps wait for
+    #: ``store_planned`` (a lap's entry was 5-15 ms of a first `replay --at`).
     hold_writes = False
 
     # ---- laps ------------------------------------------------------------------------
@@ -184,12 +181,30 @@ class EndlessPatrol(LapTimetable):
                     self._unstored.append(lap)
                     if not self.hold_writes:
                         self.store_planned()
-            self._laps[L] = self._watched(lap)
-            while len(self._laps) > LAP_CACHE:
-                self._laps.popitem(last=False)
+            self._keep(lap)
         else:
             self._laps.move_to_end(L)
         return lap
+
+    def has_lap(self, L: int) -> bool:
+        """Lap L is planned here (``lap(L)`` returns at once)."""
+        return int(L) in self._laps
+
+    def adopt(self, lap: Lap) -> None:
+        """Lap ``lap.lap`` as planned elsewhere from this key (patrol/lap_worker.py: the
+        same function of the key and L, so the same bits), kept as ``lap`` keeps one."""
+        if lap.lap not in self._laps:
+            self._keep(lap)
+
+    def _keep(self, lap: Lap) -> None:
+        self._laps[lap.lap] = self._watched(lap)
+        while len(self._laps) > LAP_CACHE:
+            self._laps.popitem(last=False)
+
+    @property
+    def uses_cache(self) -> bool:
+        """Laps are read from and kept in the schedule cache."""
+        return self._cache
 
     def store_planned(self) -> None:
         """Put the laps planned and not stored yet in the schedule cache (best effort)."""
@@ -214,7 +229,7 @@ class EndlessPatrol(LapTimetable):
         return alone
 
     def _alone_at_hand(self, L: int) -> Lap | None:
-        """``_alone(L)`` when nothing needs flying: the lap (in memory or in the cache)
+        """``lap_alone(L)`` when nothing needs flying: the lap (in memory or in the cache)
         when it starts on time, or lap L flown alone before; else None."""
         lap = self._laps.get(L)
         if lap is None and self._cache:
@@ -232,9 +247,8 @@ class EndlessPatrol(LapTimetable):
         Lap L - 1 is flown only as far as that takes when it is not at hand: its speed
         search stops at its first flight within ``lap_fit.FIT_PROOF_S`` of t_max, which
         proves the lap fits (the full search keeps its closest flight: at least as
-        close); a search that no flight stopped was the full one, and is lap L - 1 alone.
-        Campus patrol: 2-3 flights instead of 3-19 (a first `replay --at`, which plans
-        lap L - 1 only for this)."""
+        close); a search that no flight stopped was the full one, and is lap L - 1 alone
+        (campus patrol: 2-3 flights instead of 3-19)."""
         if L == 0 or self.timing != "kinematic" or not self.key.catches_up:
             return 0.0
         alone = self._alone_at_hand(L - 1)
