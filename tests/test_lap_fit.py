@@ -10,6 +10,7 @@ whose patrol says so too."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import socket
 from dataclasses import replace
@@ -24,7 +25,7 @@ from late_key import late_endless_key
 from protean_mav.cli import cli
 from protean_mav.planning import lap_fit
 from protean_mav.planning.endless import EndlessPatrol, unfit_lap
-from protean_mav.planning.key import MissionKey, save_key
+from protean_mav.planning.key import MissionKey, load_key, save_key
 from protean_mav.planning.schedule import KINEMATIC_DT_S
 
 WARNING = "lap 0 of this endless patrol cannot be flown in its t_max"
@@ -78,6 +79,45 @@ def test_plan_endless_refuses_a_new_key_whose_laps_overrun(tmp_path):
     assert "\n" not in msg and WARNING in msg and "of 120 s" in msg, msg
     assert "--tau" in msg and msg.endswith("nothing written")
     assert not (out / "patrol.key").exists() and not (out / "path.geojson").exists()
+
+
+def _campus_secret(i: int) -> bytes:
+    return hashlib.sha256(b"campus-%d" % i).digest()
+
+
+def _draws(monkeypatch, seeds):
+    """The CSPRNG's 32-byte keyed secrets, in turn from ``seeds`` (then the real ones)."""
+    import protean_mav.planning.key as key_module
+
+    real, queue = key_module.secrets.token_bytes, [_campus_secret(i) for i in seeds]
+    monkeypatch.setattr(key_module.secrets, "token_bytes",
+                        lambda n: queue.pop(0) if n == 32 and queue else real(n))
+    return queue
+
+
+def test_plan_endless_draws_a_fresh_key_again_when_its_first_laps_overrun(tmp_path,
+                                                                         monkeypatch):
+    """About 1 fresh key in 10 of the bundled campus patrol flies one of its first 8 laps
+    in more than t_max + 0.5 s (secrets "campus-N", N < 30: 6, 21 and 22); faf2132 refused
+    the mission for it, so `plan --endless` of the bundled example failed 1 run in 10.
+    A fresh key is drawn again, as plan_new_key draws one whose laps need more speed."""
+    queue = _draws(monkeypatch, [6, 21, 0])
+    out = tmp_path / "o"
+    res = CliRunner().invoke(cli, ["plan", "missions/campus_patrol.geojson", "-o", str(out),
+                                   "--endless"])
+    assert res.exit_code == 0, res.output
+    assert queue == [] and "warning" not in res.stderr
+    key = load_key(out / "patrol.key")
+    assert key.keyed_secret == _campus_secret(0) and key.version == 6
+    # a key given by the user is never swapped: refused (new) or kept with a warning
+    import protean_mav.cli.plan as plan_cli
+
+    monkeypatch.setattr(plan_cli, "NEW_ENDLESS_DRAWS", 2)
+    _draws(monkeypatch, [6, 22])
+    res = CliRunner().invoke(cli, ["plan", "missions/campus_patrol.geojson", "-o",
+                                   str(tmp_path / "r"), "--endless"])
+    assert res.exit_code != 0 and "so did 1 more fresh keys" in str(res.exception)
+    assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
 
 
 def test_replay_and_plan_say_once_which_lap_overruns(tmp_path, late_key):

@@ -126,6 +126,13 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
         from ..planning.key import endless_refusal, new_key
 
         raise MissionInputError(str(endless_refusal(new_key("catmap"))))
+    def draw_key():
+        try:
+            return plan_new_key(geo, start_utc or None, source=wanted or DEFAULT_SOURCE,
+                                limits=limits, timing=keyed_timing)
+        except LimitError as exc:  # the planner names the mission; the user knows the file
+            raise LimitError(f"{path}: {exc}") from None
+
     seal: Protection | None = None  # how the key file is written: plaintext, or sealed
     sealed_to_recipients = encrypting = False
     try:
@@ -134,9 +141,7 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
                 parse_start(start_utc)
             if passphrase:  # asked before the planning, not after
                 seal = Protection(passphrase=unlock.new_passphrase(key_path))
-            planned, key = plan_new_key(geo, start_utc or None,
-                                        source=wanted or DEFAULT_SOURCE, limits=limits,
-                                        timing=keyed_timing)
+            planned, key = draw_key()
         else:
             kf = open_key(key_path, unlock)
             key, seal = kf.key, kf.protection  # a passphrase key is sealed again with its own
@@ -160,26 +165,26 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
         planned, note = fit_capacity(planned, key, max_items)
         if note:
             click.echo(f"protean-mav: {note}", err=True)
-    limits.check("items", item_count(planned), str(path),
-                 f"{planned.geo.params.laps} lap(s); --max-items N flies fewer laps to fit N")
-    if endless:  # the radius the patrol flies, recorded in the key (planning.endless)
-        from ..planning.endless import with_patrol_radius
-
-        planned, note = with_patrol_radius(planned, key.mission)
+    endless = endless or key.endless
+    if endless:
+        planned, key, changed, note = _endless_bound(planned, key)
+        why = _unfit(key)
+        for _ in range(1, NEW_ENDLESS_DRAWS if creating else 1):
+            if why is None:
+                break
+            # a fresh key whose first laps overrun: drawn again, as plan_new_key draws a key
+            # again whose laps need more speed than the vehicle has (its docstring: what
+            # rejecting a key tells an adversary)
+            planned, key = draw_key()
+            planned, key, changed, note = _endless_bound(planned, key)
+            why = _unfit(key)
         if note:
             click.echo(f"protean-mav: {note}", err=True)
-    from dataclasses import replace as _replace
-
-    endless_version = key.version if key.endless else None
-    if endless_version is not None:  # bound as the bounded mission it extends
-        key = _replace(key, endless=False, version=3)
-        endless = True
-    key, changed = bind_key(key, planned)
-    if endless:  # an endless key keeps its version (a version 4 key keeps its timetable)
-        changed = changed or endless_version is None
-        key = key.as_endless() if endless_version is None else _replace(
-            key, endless=True, version=endless_version)
-        _check_laps(key, path, creating)
+        _say_unfit(why, key, path, creating)
+    else:
+        key, changed = bind_key(key, planned)
+    limits.check("items", item_count(planned), str(path),
+                 f"{planned.geo.params.laps} lap(s); --max-items N flies fewer laps to fit N")
     rewrite = creating or changed or encrypting
     if sealed_to_recipients and changed:
         _refuse_rewrite(key_path)
@@ -211,18 +216,49 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
         _print_human(info, sys.stdout)
 
 
-def _check_laps(key, path, creating: bool) -> None:
-    """An endless key's first laps must fit their t_max (planning.endless.unfit_lap): a new
-    key that cannot is refused; a key planned before is kept (its timetable is what allies
-    replay), and said to overrun (`patrol` and `replay` say so again per lap)."""
-    from ..errors import InfeasibleMissionError
+#: Fresh keys `plan --endless` draws before it refuses the mission: about 1 fresh key in 12
+#: of the bundled campus patrol flies a lap of its first 8 in more than t_max + 0.5 s
+#: (2026-12-18; a lap 4 of 500.56 s at best), so 8 draws all fail about once in 10^8.
+NEW_ENDLESS_DRAWS = 8
+
+
+def _endless_bound(planned, key):
+    """An endless key bound to ``planned``: (the plan with the radius the patrol flies, the
+    key, whether the key changed, the radius's note or None). An endless key keeps its
+    version (a version 4 key keeps its timetable); a new one is version 6."""
+    from dataclasses import replace
+
+    from ..planning.endless import with_patrol_radius
+    from ..planning.key_binding import bind_key
+
+    planned, note = with_patrol_radius(planned, key.mission)  # recorded in the key
+    version = key.version if key.endless else None
+    if version is not None:  # bound as the bounded mission it extends
+        key = replace(key, endless=False, version=3)
+    key, changed = bind_key(key, planned)
+    changed = changed or version is None
+    key = key.as_endless() if version is None else replace(key, endless=True, version=version)
+    return planned, key, changed, note
+
+
+def _unfit(key) -> str | None:
+    """Why the key's first laps do not fit their t_max (planning.endless.unfit_lap)."""
     from ..planning.endless import EndlessPatrol, unfit_lap
 
-    why = unfit_lap(EndlessPatrol(key))
+    return unfit_lap(EndlessPatrol(key))
+
+
+def _say_unfit(why: str | None, key, path, creating: bool) -> None:
+    """An endless key's first laps must fit their t_max: new keys that cannot (every one of
+    ``NEW_ENDLESS_DRAWS``) are refused; a key planned before is kept (its timetable is what
+    allies replay), and said to overrun (`patrol` and `replay` say so again per lap)."""
+    from ..errors import InfeasibleMissionError
+
     if why is None:
         return
     if creating:
-        raise InfeasibleMissionError(f"{path}: {why}; nothing written")
+        raise InfeasibleMissionError(f"{path}: {why} (so did {NEW_ENDLESS_DRAWS - 1} more "
+                                     "fresh keys); nothing written")
     then = ("its late laps are taken up by the next one" if key.catches_up else
             "a key of format version 4: the lap after a late one starts at its t_max all the "
             "same, while the vehicle still flies the late one")
