@@ -86,11 +86,8 @@ class CommandService:
             return A
         if cmd == M.MAV_CMD_NAV_TAKEOFF:
             return flight.takeoff(p[6])
-        if cmd == M.MAV_CMD_DO_CHANGE_SPEED:
-            if p[1] > 0 and math.isfinite(p[1]):
-                flight.set_cruise(float(p[1]))
-                return A
-            return D
+        if cmd == M.MAV_CMD_DO_CHANGE_SPEED:  # param1 speed type, param2 m/s
+            return flight.change_speed(p[0], p[1])
         if cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
             seq = int(p[0]) if math.isfinite(p[0]) else -1
             return A if self.mission.set_current(seq) else D

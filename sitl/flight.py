@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
@@ -35,7 +36,6 @@ from .params import (
     acceptance_radius_m,
     cruise_mps,
     rtl_mps,
-    set_rover_cruise,
     vehicle_limits,
 )
 from .state import VehicleSetup, VehicleState
@@ -45,6 +45,11 @@ GUIDED_MODES = ("GUIDED", "RTL", "LAND")
 LANDED_Z_M = 0.05
 AIRBORNE_Z_M = 0.5  # a copter above this refuses a disarm without the force code
 FORCE_DISARM = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2 that disarms in the air
+#: Rover's ``AR_WPNav::set_speed_max`` refuses less (AR_WPNav.cpp, ``AR_WPNAV_SPEED_MIN``)
+ROVER_SPEED_MIN_MPS = 0.05
+#: Rover modes whose ``set_desired_speed`` reaches WPNav (``ModeAuto``, ``ModeGuided`` with a
+#: target, ``ModeRTL``); ``Mode::set_desired_speed`` of the others refuses
+ROVER_SPEED_MODES = ("AUTO", "GUIDED", "RTL")
 
 
 class FlightControl:
@@ -62,6 +67,9 @@ class FlightControl:
         #: the cruise parameter the followers last took (a copter's WPNAV_SPEED applies in
         #: flight only when it changes: ``params_changed``)
         self._taken_cruise_mps = cruise_mps(params, setup.kind)
+        #: a copter's commanded climb / descent rate (DO_CHANGE_SPEED speed type 2 / 3, m/s),
+        #: over WPNAV_SPEED_UP / _DN until the next mode change (``change_speed``)
+        self._vertical_mps: dict[str, float] = {}
         state.custom_mode = setup.initial_mode
 
     @property
@@ -122,8 +130,15 @@ class FlightControl:
             return False
         changed = custom_mode != self.state.custom_mode
         self.state.custom_mode = custom_mode
-        if changed and self.setup.is_copter and self.mode == "AUTO":
+        if changed and self._vertical_mps:
+            self._vertical_mps.clear()
+            self.state.body.limits = vehicle_limits(self.params, self.setup.kind)
+        if changed and self.mode == "AUTO":
+            # copter: ModeAuto::init -> wp_and_spline_init(); rover: ModeAuto::_enter ->
+            # g2.wp_nav.init() (no speed: WP_SPEED, the parameter read now)
             self.mission.auto_entered_again()
+        if changed and not self.setup.is_copter:
+            self.guided = None  # ModeGuided / ModeRTL::_enter: wp_nav.init() (WP_SPEED)
         self._enter_mode()
         if changed and not quiet:
             say(self._send, SEVERITY_INFO, f"Mode {self.setup.mode_names[custom_mode]}")
@@ -220,44 +235,97 @@ class FlightControl:
         return rtl_mps(p, kind) if self.mode == "RTL" else cruise_mps(p, kind)
 
     def _fly_to(self, targets: Sequence[Target]) -> None:
+        """Fly ``targets`` in GUIDED / RTL / LAND. A rover's new target in the mode it is in
+        keeps the speed WPNav has (``ModeGuided::set_desired_location`` does not call
+        ``wp_nav.init()``; only entering the mode does: ``set_mode`` drops the follower)."""
         p, kind = self.params, self.setup.kind
+        speed = self._guided_cruise_mps()
+        if not self.setup.is_copter and self.guided is not None:
+            speed = self.guided.cruise_mps
         self.guided = MissionFollower(
             targets, self.state.body, acceptance_radius_m=acceptance_radius_m(p, kind),
-            cruise_speed_mps=self._guided_cruise_mps(), navigator=self.setup.config.navigator,
+            cruise_speed_mps=speed, navigator=self.setup.config.navigator,
             start_seq=0, t_s=self.state.sim_t)
 
     # -- speed and parameters ----------------------------------------------------------------
-    def set_cruise(self, speed_mps: float) -> None:
-        """MAV_CMD_DO_CHANGE_SPEED as a command: every follower's speed. ArduCopter writes no
-        parameter (before 4.5 ``GCS_MAVLINK_Copter::handle_command_long_packet``:
-        ``wp_nav->set_speed_xy``; 4.5+ ``handle_MAV_CMD_DO_CHANGE_SPEED``: the mode's
-        ``set_speed_xy``; both set WPNav's desired speed, not ``WPNAV_SPEED``): the speed
-        lasts until WPNav is set up again. A rover's WP_SPEED follows it (Rover's source
-        not checked)."""
-        if not self.setup.is_copter:
-            set_rover_cruise(self.params, speed_mps)
-        self.mission.set_speed(speed_mps)
-        if self.guided is not None:
-            self.guided.set_speed(speed_mps)
+    def change_speed(self, speed_type: float, speed_mps: float) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED as a command (COMMAND_LONG or COMMAND_INT): param1 the
+        speed type, param2 the speed (m/s); the MAV_RESULT. Neither vehicle writes its cruise
+        parameter: the speed lasts until WPNav is set up again (docs/sitl.md, "Speeds
+        commanded").
+
+        Rover (``GCS_MAVLINK_Rover::handle_command_int_packet``): a climb or descent speed
+        (2, 3) and SPEED_TYPE_ENUM_END are DENIED, airspeed is taken as ground speed; then
+        ``control_mode->set_desired_speed(param2)``, FAILED when it refuses: in AUTO, RTL
+        and GUIDED with a target it is ``AR_WPNav::set_speed_max`` (refuses below 0.05 m/s;
+        sets ``_base_speed_max``, never ``WP_SPEED``); HOLD, MANUAL and GUIDED without a
+        target refuse. Copter (master's ``handle_MAV_CMD_DO_CHANGE_SPEED``): param2 not
+        positive or SPEED_TYPE_ENUM_END DENIED; 0 and 1 the horizontal speed
+        (``set_speed_NE_ms``; pre-4.5 ``wp_nav->set_speed_xy``), 2 the climb rate
+        (``set_speed_up``), 3 the descent rate (``set_speed_down``), over WPNAV_SPEED_UP /
+        _DN until the next mode change sets the controllers up from the parameters; any
+        other type FAILED."""
+        kind = int(speed_type) if math.isfinite(speed_type) else M.SPEED_TYPE_ENUM_END
+        if self.setup.is_copter:
+            return self._copter_change_speed(kind, speed_mps)
+        if kind in (M.SPEED_TYPE_CLIMB_SPEED, M.SPEED_TYPE_DESCENT_SPEED,
+                    M.SPEED_TYPE_ENUM_END):
+            return M.MAV_RESULT_DENIED
+        name = self.mode
+        if not (math.isfinite(speed_mps) and speed_mps >= ROVER_SPEED_MIN_MPS) \
+                or name not in ROVER_SPEED_MODES:
+            return M.MAV_RESULT_FAILED
+        if name == "AUTO":
+            self.mission.set_speed(float(speed_mps))
+        elif self.guided is None:  # GUIDED waiting for a target: ModeGuided's Stop submode
+            return M.MAV_RESULT_FAILED
+        else:
+            self.guided.set_speed(float(speed_mps))
+        return M.MAV_RESULT_ACCEPTED
+
+    def _copter_change_speed(self, kind: int, speed_mps: float) -> int:
+        if not (math.isfinite(speed_mps) and speed_mps > 0) or kind == M.SPEED_TYPE_ENUM_END:
+            return M.MAV_RESULT_DENIED
+        if kind in (M.SPEED_TYPE_AIRSPEED, M.SPEED_TYPE_GROUNDSPEED):
+            self.mission.set_speed(float(speed_mps))
+            if self.guided is not None:
+                self.guided.set_speed(float(speed_mps))
+            return M.MAV_RESULT_ACCEPTED
+        if kind not in (M.SPEED_TYPE_CLIMB_SPEED, M.SPEED_TYPE_DESCENT_SPEED):
+            return M.MAV_RESULT_FAILED
+        self._vertical_mps["climb" if kind == M.SPEED_TYPE_CLIMB_SPEED else "descent"] = \
+            float(speed_mps)
+        self.state.body.limits = self._limits()
+        return M.MAV_RESULT_ACCEPTED
+
+    def _limits(self):
+        """The body's limits: the parameters', with a commanded climb / descent rate."""
+        lim = vehicle_limits(self.params, self.setup.kind)
+        v = self._vertical_mps
+        if not v:
+            return lim
+        return replace(lim, max_climb_mps=v.get("climb", lim.max_climb_mps),
+                       max_descent_mps=v.get("descent", lim.max_descent_mps))
 
     def params_changed(self) -> None:
-        """A parameter was set: limits and acceptance radius at once. A rover's followers
-        take WP_SPEED again; a copter's take WPNAV_SPEED only when it changed, and then only
-        where WPNav runs on its default (``AC_WPNav::update_wpnav`` compares it with the
-        value it last took, under ``_check_wp_speed_change``): a PARAM_SET of any other
-        parameter leaves a commanded speed alone, and RTL flying its own RTL_SPEED keeps it."""
+        """A parameter was set: limits and acceptance radius at once. A rover's speed does
+        not change: ``AR_WPNav`` reads ``WP_SPEED`` only in ``init()`` (entering AUTO,
+        GUIDED or RTL), and ``update_speed_max`` follows ``_base_speed_max``, not the
+        parameter, so a new WP_SPEED is flown from the next mode change into AUTO / GUIDED.
+        A copter's followers take WPNAV_SPEED only when it changed, and then only where
+        WPNav runs on its default (``AC_WPNav::update_wpnav`` compares it with the value it
+        last took, under ``_check_wp_speed_change``): a PARAM_SET of any other parameter
+        leaves a commanded speed alone, and RTL flying its own RTL_SPEED keeps it."""
         p, kind = self.params, self.setup.kind
-        self.state.body.limits = vehicle_limits(p, kind)
+        self.state.body.limits = self._limits()
         radius, cruise = acceptance_radius_m(p, kind), cruise_mps(p, kind)
         changed = cruise != self._taken_cruise_mps
         self._taken_cruise_mps = cruise
         copter = self.setup.is_copter
-        self.mission.retune(radius, cruise if changed or not copter else None)
+        self.mission.retune(radius, cruise if changed and copter else None)
         g = self.guided
         if g is None:
             return
         g.acceptance_radius_m = radius
-        if not copter:
-            g.set_speed(self._guided_cruise_mps())
-        elif changed and not (self.mode == "RTL" and p["RTL_SPEED"] > 0):
+        if copter and changed and not (self.mode == "RTL" and p["RTL_SPEED"] > 0):
             g.wpnav_speed_changed(cruise)

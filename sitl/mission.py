@@ -143,6 +143,9 @@ class MissionService:
         self._late: LateWaypointRule | None = None  # --world: Sec. 4's time rule
         self._speed_held = False
         self._unknown_world = True
+        #: a rover's DO_CHANGE_SPEED command in AUTO before its mission runs (disarmed):
+        #: ``AR_WPNav::set_speed_max`` holds it until ``wp_nav.init()`` (AUTO entered again)
+        self._rover_speed_mps: float | None = None
         self.reached: list[ReachedEvent] = []
 
     # -- storage and protocol -------------------------------------------------------------
@@ -184,11 +187,13 @@ class MissionService:
         if mission_type != MAV_MISSION_TYPE_MISSION:
             return
         st = self.state
-        self.follower = None
+        flown, self.follower = self.follower, None
         st.mission_current = 0
         st.mission_state = MissionState.NOT_STARTED if len(items) > 1 else MissionState.NO_MISSION
         if self.setup.mode_name(st.custom_mode) == "AUTO":
             self.enter_auto()
+            if flown is not None and self.follower is not None:
+                _carry_speed(flown, self.follower)
         self.send_current()
 
     def _item_written(self, mission_type: int, items: list[MissionItem], seq: int) -> None:
@@ -301,6 +306,8 @@ class MissionService:
         self._late = None if ref is None or not self._unknown_world else LateWaypointRule(
             ref, max_accel_mps2=self.state.body.limits.max_accel_mps2)
         self._speed_held = False
+        if self._rover_speed_mps is not None and not self.setup.is_copter:
+            self.follower.set_speed(self._rover_speed_mps)
         self.state.mission_state = MissionState.NOT_STARTED  # until armed in AUTO
         if not self.follower.finished:
             self.set_current(self.follower.current_seq, announce=True)
@@ -323,32 +330,37 @@ class MissionService:
         return True
 
     def retune(self, acceptance_radius: float, cruise: float | None) -> None:
-        """The parameters changed: the flown mission takes the new radius at once, and the
-        cruise parameter ``cruise`` (m/s) when flight control hands it over (None: not):
-        a rover flies it, a copter takes it as WPNAV_SPEED (``wpnav_speed_changed``)."""
+        """The parameters changed: the flown mission takes the new radius at once, and a
+        copter's changed WPNAV_SPEED ``cruise`` (m/s) when flight control hands it over
+        (``wpnav_speed_changed``; None: not). A rover's is never handed over: Rover reads
+        WP_SPEED only when WPNav is set up (``auto_entered_again``)."""
         f = self.follower
         if f is None:
             return
         f.acceptance_radius_m = acceptance_radius
-        if cruise is None:
-            return
-        if self.setup.is_copter:
+        if cruise is not None:
             f.wpnav_speed_changed(cruise)
-        else:
-            f.default_cruise_mps = cruise
-            f.set_speed(cruise)
 
     def auto_entered_again(self) -> None:
-        """A copter switched into AUTO from another mode: ``ModeAuto::init`` sets WPNav up
-        at WPNAV_SPEED (and 4.5 clears its speed override), so the mission goes on at
-        WPNAV_SPEED until its next speed item, on every version (docs/sitl.md)."""
-        if self.follower is not None:
-            self.follower.restart_wpnav()
+        """AUTO entered from another mode. A copter: ``ModeAuto::init`` sets WPNav up at
+        WPNAV_SPEED (and 4.5 clears its speed override); a rover: ``ModeAuto::_enter`` calls
+        ``g2.wp_nav.init()``, whose ``_base_speed_max`` is WP_SPEED as it is now. Either way
+        the mission goes on at the cruise parameter until its next speed item (docs/sitl.md).
+        """
+        self._rover_speed_mps = None
+        f = self.follower
+        if f is None:
+            return
+        if not self.setup.is_copter:
+            f.default_cruise_mps = cruise_mps(self.params, self.setup.kind)
+        f.restart_wpnav()
 
     def set_speed(self, speed_mps: float) -> None:
-        """MAV_CMD_DO_CHANGE_SPEED."""
+        """MAV_CMD_DO_CHANGE_SPEED's horizontal speed, in AUTO (flight control checks it)."""
         if self.follower is not None:
             self.follower.set_speed(speed_mps)
+        elif not self.setup.is_copter:
+            self._rover_speed_mps = speed_mps
 
     def _on_follower_reached(self, ev: ReachedEvent) -> None:
         self.reached.append(ev)
@@ -372,3 +384,15 @@ class MissionService:
         if not self.set_current(int(msg.seq)):
             say(self._send, SEVERITY_WARNING, f"Mission item {msg.seq} does not exist")
             self.send_current()
+
+
+def _carry_speed(flown: MissionFollower, new: MissionFollower) -> None:
+    """A whole upload in AUTO: the new mission's follower flies on at the speed the old one
+    had. Neither autopilot sets WPNav up again for it (Rover's ``ModeAuto::update`` and
+    Copter's ``ModeAuto::run``: a mission change restarts the current navigation command,
+    ``AP_Mission::restart_current_nav_cmd``, and neither calls ``wp_nav.init()`` /
+    ``wp_and_spline_init`` there)."""
+    new.cruise_mps = min(flown.cruise_mps, new._top_speed_mps())
+    new.default_cruise_mps = flown.default_cruise_mps
+    new.speed_commanded = flown.speed_commanded
+    new.speed_follows_param = flown.speed_follows_param

@@ -189,9 +189,3 @@ def rtl_mps(table: ParamTable, kind: str) -> float:
     if kind == COPTER and table["RTL_SPEED"] > 0:
         return table["RTL_SPEED"] / 100.0
     return cruise_mps(table, kind)
-
-
-def set_rover_cruise(table: ParamTable, speed_mps: float) -> None:
-    """A rover's MAV_CMD_DO_CHANGE_SPEED command: WP_SPEED follows the commanded speed (a
-    copter's writes no parameter: ``FlightControl.set_cruise``)."""
-    table.set("WP_SPEED", min(50.0, speed_mps))

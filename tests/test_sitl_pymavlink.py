@@ -113,13 +113,15 @@ def test_commands_and_modes(vehicle):
     assert command(m, ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ML.MAV_RESULT_ACCEPTED
     hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.base_mode & ML.MAV_MODE_FLAG_SAFETY_ARMED)
     assert hb is not None
-    assert command(m, ML.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0, -1) == ML.MAV_RESULT_ACCEPTED
+    # Rover's GUIDED without a target (ModeGuided's Stop submode) refuses a speed
+    assert command(m, ML.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0, -1) == ML.MAV_RESULT_FAILED
     # guided goto 30 m north with DO_REPOSITION (COMMAND_INT, degE7)
     m.mav.command_int_send(1, 1, ML.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                            ML.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, 0,
                            473977420 + 2698, 85455940, 0)
     ack = recv(m, "COMMAND_ACK", 3.0, lambda a: a.command == ML.MAV_CMD_DO_REPOSITION)
     assert ack.result == ML.MAV_RESULT_ACCEPTED
+    assert command(m, ML.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0, -1) == ML.MAV_RESULT_ACCEPTED
     lp = recv(m, "LOCAL_POSITION_NED", 20.0, lambda p: p.x > 28.0)
     assert lp is not None and abs(lp.y) < 1.0
     assert command(m, ML.MAV_CMD_COMPONENT_ARM_DISARM, 0) == ML.MAV_RESULT_ACCEPTED
