@@ -159,8 +159,9 @@ def test_auto_left_and_entered_again_flies_wpnav_speed_on_every_version(copter):
 def test_the_time_keeper_commands_its_speed_again_when_a_copter_reenters_auto():
     """A patrol or keep-time copter paused by its operator (AUTO -> GUIDED -> AUTO) flies
     WPNAV_SPEED after the pause (the rule above): the keeper, told the speed it commanded
-    is gone by the vehicle's HEARTBEATs, commands the law's speed at the next fix. A rover's
-    mode changes, and AUTO reported again, change nothing."""
+    is gone by the vehicle's HEARTBEATs, commands the law's speed at the next fix. So does a
+    rover (``ModeAuto::_enter`` -> ``wp_nav.init()``: WP_SPEED; tests/test_params_sitl_rover_
+    speed.py). AUTO reported again, never left, changes nothing."""
     from conftest import yard_mission
 
     from protean_mav.mavlink.autopilot import Vehicle
@@ -179,7 +180,7 @@ def test_the_time_keeper_commands_its_speed_again_when_a_copter_reenters_auto():
             3).pack(wire)))
 
     cruise = planned.plan.speed_mps
-    for vehicle_type, auto, other, resets in ((2, 3, 4, True), (10, 10, 4, False)):
+    for vehicle_type, auto, other in ((2, 3, 4), (10, 10, 4)):  # copter, rover
         run = KeeperRun(None, Vehicle(1, 1, 3, vehicle_type), replay)
         k = run.keeper
         run.handle(heartbeat(vehicle_type, auto))
@@ -187,4 +188,4 @@ def test_the_time_keeper_commands_its_speed_again_when_a_copter_reenters_auto():
         assert k.update(10.0, 0.0) is None  # on time at the plan's speed: nothing to send
         run.handle(heartbeat(vehicle_type, other))
         run.handle(heartbeat(vehicle_type, auto))
-        assert k.update(10.1, 0.0) == (cruise if resets else None)
+        assert k.update(10.1, 0.0) == cruise

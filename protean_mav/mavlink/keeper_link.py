@@ -147,13 +147,16 @@ class KeeperRun:
             self._ack(msg)
 
     def _mode(self, msg) -> None:
-        """An ArduPilot copter switched into AUTO from another mode (an operator's pause in
-        LOITER or GUIDED, say) flies WPNAV_SPEED until the mission's next speed item, on
-        every version (``ModeAuto::init``; docs/sitl.md, "A copter's speed in flight"): the
-        speed commanded before is gone, so the law commands its speed again at the next
-        fix. (ArduPilot's other vehicles and PX4 are left as they were: not read.)"""
+        """An ArduPilot copter or rover switched into AUTO from another mode (an operator's
+        pause in LOITER, HOLD or GUIDED, say) flies its cruise parameter until the mission's
+        next speed item (Copter ``ModeAuto::init``: WPNAV_SPEED; Rover ``ModeAuto::_enter``
+        -> ``wp_nav.init()``: WP_SPEED; docs/sitl.md, "A copter's speed in flight", "Speeds
+        commanded"): the speed commanded before is gone, so the law commands its speed again
+        at the next fix. Out of AUTO nothing is commanded (``_fix``). (ArduPilot's other
+        vehicles and PX4 are left as they were: not read.)"""
         v = self.vehicle
-        if msg.get_srcComponent() != v.component_id or not (v.is_ardupilot and v.is_copter):
+        if msg.get_srcComponent() != v.component_id or not (
+                v.is_ardupilot and (v.is_copter or v.is_rover)):
             return
         auto = v.in_auto(int(msg.base_mode), int(msg.custom_mode))
         if auto and self._was_not_auto:
@@ -189,6 +192,10 @@ class KeeperRun:
             if t_sched > self.replay.duration_s + 30.0:
                 self.finished = True  # the end was not reported; the timetable is over
             return  # past the timetable: nothing left to keep
+        if self._was_not_auto:
+            # out of AUTO (a pause; a rover's HOLD): Rover refuses the speed (FAILED, which
+            # would end the run) and both drop it when AUTO is entered again (``_mode``)
+            return
         u = self.keeper.update(t, lag)
         if u is not None:
             self.pending = [u, 0, 0.0, 0]
