@@ -154,3 +154,23 @@ def command(m, cmd: int, *params, timeout_s: float = 5.0, target=(1, 1)):
     ack = recv(m, "COMMAND_ACK", timeout_s, lambda a: a.command == cmd and _mine(m)(a))
     assert ack is not None, f"no COMMAND_ACK for command {cmd}"
     return ack.result
+
+
+# ---- an in-process Vehicle stepped by hand (no loop thread) ---------------------------------
+def fly(v, sim_s: float) -> None:
+    """Step ``v``'s physics for ``sim_s`` simulated seconds."""
+    for _ in range(int(round(sim_s / v.setup.dt_s))):
+        v.flight.step()
+
+
+def mission_speed(v) -> float:
+    """The speed the mission's follower flies now (it must be flying)."""
+    f = v.mission.follower
+    assert f is not None and not f.finished
+    return f.cruise_mps
+
+
+def param_set(v, name: str, value: float) -> None:
+    """A ground station's PARAM_SET, through the parameter service's own handler."""
+    v.params.handlers()["PARAM_SET"](mavutil.mavlink.MAVLink_param_set_message(
+        1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32))

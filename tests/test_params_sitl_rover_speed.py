@@ -11,15 +11,10 @@ from __future__ import annotations
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
+from sitl_helpers import fly, mission_speed, param_set
 
+from protean_mav.mission import mavlink_enums as E
 from protean_mav.mission.items import MissionItem, deg_to_e7
-from protean_mav.mission.mavlink_enums import (
-    MAV_CMD_DO_CHANGE_SPEED,
-    MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT,
-    MAV_MISSION_TYPE_MISSION,
-)
 from protean_mav.sim.kinematics import COPTER, ROVER
 from protean_mav.sitl import SitlConfig, Vehicle
 
@@ -30,15 +25,15 @@ WP_SPEED_MPS = 5.0  # the SITL rover's WP_SPEED
 
 def _wp(seq: int, north_deg: float) -> MissionItem:
     lat, lon, _ = HOME
-    return MissionItem(seq, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
+    return MissionItem(seq, E.MAV_FRAME_GLOBAL_RELATIVE_ALT, E.MAV_CMD_NAV_WAYPOINT,
                        x=deg_to_e7(lat + north_deg), y=deg_to_e7(lon), z=0.0)
 
 
 def _mission(speed_item: bool = True) -> list[MissionItem]:
     lat, lon, alt = HOME
-    home = MissionItem(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, x=deg_to_e7(lat),
+    home = MissionItem(0, E.MAV_FRAME_GLOBAL, E.MAV_CMD_NAV_WAYPOINT, x=deg_to_e7(lat),
                        y=deg_to_e7(lon), z=alt)
-    body = [MissionItem(0, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_DO_CHANGE_SPEED,
+    body = [MissionItem(0, E.MAV_FRAME_GLOBAL_RELATIVE_ALT, E.MAV_CMD_DO_CHANGE_SPEED,
                         param1=1.0, param2=PLANNED_MPS)] if speed_item else []
     body += [_wp(0, 0.01), _wp(0, 0.02)]  # 1.1 km each: no waypoint is reached in a test
     return [home] + [MissionItem(i + 1, it.frame, it.command, param1=it.param1,
@@ -57,30 +52,20 @@ def rover():
     """A rover in AUTO flying the mission's first leg at the speed item's 2 m/s."""
     v = _open(ROVER)
     try:
-        v.mission.replace_plan(MAV_MISSION_TYPE_MISSION, _mission())
+        v.mission.replace_plan(E.MAV_MISSION_TYPE_MISSION, _mission())
         v.flight.set_mode(v.setup.modes["AUTO"])
         v.flight.arm()
-        _fly(v, 2.0)
+        fly(v, 2.0)
         assert v.state.mission_current == 2
         yield v
     finally:
         v.close()
 
 
-def _fly(v: Vehicle, sim_s: float) -> None:
-    for _ in range(int(round(sim_s / v.setup.dt_s))):
-        v.flight.step()
 
 
-def _speed(v: Vehicle) -> float:
-    f = v.mission.follower
-    assert f is not None and not f.finished
-    return f.cruise_mps
 
 
-def _param_set(v: Vehicle, name: str, value: float) -> None:
-    v.params.handlers()["PARAM_SET"](M.MAVLink_param_set_message(
-        1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
 
 
 def _change_speed(v: Vehicle, mps: float, speed_type: float = 1.0) -> int:
@@ -90,7 +75,7 @@ def _change_speed(v: Vehicle, mps: float, speed_type: float = 1.0) -> int:
     v.commands._send = lambda m: acks.append(m) if m.get_type() == "COMMAND_ACK" else send(m)
     try:
         v.commands.handlers()["COMMAND_LONG"](M.MAVLink_command_long_message(
-            1, 1, MAV_CMD_DO_CHANGE_SPEED, 0, speed_type, mps, -1.0, 0, 0, 0, 0))
+            1, 1, E.MAV_CMD_DO_CHANGE_SPEED, 0, speed_type, mps, -1.0, 0, 0, 0, 0))
     finally:
         v.commands._send = send
     assert len(acks) == 1
@@ -100,9 +85,9 @@ def _change_speed(v: Vehicle, mps: float, speed_type: float = 1.0) -> int:
 def test_the_command_sets_the_speed_not_wp_speed(rover):
     """``GCS_MAVLINK_Rover``: ``control_mode->set_desired_speed`` -> ``AR_WPNav::
     set_speed_max`` (``_base_speed_max``); WP_SPEED keeps its value (the SITL wrote it)."""
-    assert _speed(rover) == PLANNED_MPS
+    assert mission_speed(rover) == PLANNED_MPS
     assert _change_speed(rover, 4.0) == M.MAV_RESULT_ACCEPTED
-    assert _speed(rover) == 4.0
+    assert mission_speed(rover) == 4.0
     assert rover.params.table["WP_SPEED"] == WP_SPEED_MPS
 
 
@@ -110,12 +95,13 @@ def test_a_param_set_changes_no_speed_in_flight(rover):
     """``AR_WPNav`` reads WP_SPEED only in ``init()``: a PARAM_SET of another parameter
     leaves a commanded speed alone, and a new WP_SPEED is not flown until WPNav is set up
     again (the SITL's rover took WP_SPEED again on any PARAM_SET)."""
+    param_set(rover, "WP_SPEED", 3.0)
+    assert mission_speed(rover) == PLANNED_MPS  # the speed item's, not the new WP_SPEED
     _change_speed(rover, 4.0)
-    _param_set(rover, "WP_RADIUS", 3.0)
-    _param_set(rover, "WP_SPEED", 3.0)
-    _fly(rover, 0.5)
-    assert _speed(rover) == 4.0
+    param_set(rover, "WP_RADIUS", 3.0)
     assert rover.mission.follower.acceptance_radius_m == 3.0  # the radius does apply
+    fly(rover, 0.5)
+    assert mission_speed(rover) == 4.0
 
 
 def test_auto_entered_again_flies_wp_speed_as_it_is_then(rover):
@@ -125,17 +111,17 @@ def test_auto_entered_again_flies_wp_speed_as_it_is_then(rover):
     modes = rover.setup.modes
     _change_speed(rover, 4.0)
     rover.flight.set_mode(modes["AUTO"])
-    assert _speed(rover) == 4.0
+    assert mission_speed(rover) == 4.0
     rover.flight.set_mode(modes["HOLD"])
-    _fly(rover, 1.0)
+    fly(rover, 1.0)
     rover.flight.set_mode(modes["AUTO"])
     assert rover.state.mission_current == 2  # resumed, not restarted
-    assert _speed(rover) == WP_SPEED_MPS
-    _param_set(rover, "WP_SPEED", 3.0)
-    assert _speed(rover) == WP_SPEED_MPS
+    assert mission_speed(rover) == WP_SPEED_MPS
+    param_set(rover, "WP_SPEED", 3.0)
+    assert mission_speed(rover) == WP_SPEED_MPS
     rover.flight.set_mode(modes["HOLD"])
     rover.flight.set_mode(modes["AUTO"])
-    assert _speed(rover) == 3.0
+    assert mission_speed(rover) == 3.0
 
 
 def test_the_command_is_refused_where_rover_refuses_it(rover):
@@ -144,10 +130,10 @@ def test_the_command_is_refused_where_rover_refuses_it(rover):
     FAILED. The SITL accepted each, taking climb and descent speeds as horizontal."""
     assert _change_speed(rover, 3.0, speed_type=2.0) == M.MAV_RESULT_DENIED
     assert _change_speed(rover, 3.0, speed_type=3.0) == M.MAV_RESULT_DENIED
-    assert _speed(rover) == PLANNED_MPS
+    assert mission_speed(rover) == PLANNED_MPS
     assert _change_speed(rover, 0.01) == M.MAV_RESULT_FAILED
     assert _change_speed(rover, 3.0, speed_type=0.0) == M.MAV_RESULT_ACCEPTED
-    assert _speed(rover) == 3.0
+    assert mission_speed(rover) == 3.0
     rover.flight.set_mode(rover.setup.modes["HOLD"])
     assert _change_speed(rover, 4.0) == M.MAV_RESULT_FAILED
 
@@ -156,9 +142,9 @@ def test_a_whole_upload_in_auto_keeps_the_speed(rover):
     """A new mission in AUTO sets no WPNav up (``ModeAuto::update``: a mission change
     restarts the current command, ``restart_current_nav_cmd``): a mission without a speed
     item flies on at the speed the old one's item set (the SITL restarted it at WP_SPEED)."""
-    rover.mission.replace_plan(MAV_MISSION_TYPE_MISSION, _mission(speed_item=False))
-    _fly(rover, 0.5)
-    assert _speed(rover) == PLANNED_MPS
+    rover.mission.replace_plan(E.MAV_MISSION_TYPE_MISSION, _mission(speed_item=False))
+    fly(rover, 0.5)
+    assert mission_speed(rover) == PLANNED_MPS
 
 
 def test_a_new_guided_target_keeps_the_speed():
@@ -170,7 +156,7 @@ def test_a_new_guided_target_keeps_the_speed():
         v.flight.arm()
         assert v.flight.guided_item(_wp(0, 0.01))
         assert _change_speed(v, 3.0) == M.MAV_RESULT_ACCEPTED
-        _fly(v, 0.5)
+        fly(v, 0.5)
         assert v.flight.guided_item(_wp(0, 0.02))
         assert v.flight.guided.cruise_mps == 3.0
         v.flight.set_mode(v.setup.modes["HOLD"])
@@ -191,7 +177,7 @@ def test_a_copter_flies_climb_and_descent_speeds_as_vertical_rates():
         assert _change_speed(v, 1.0, speed_type=2.0) == M.MAV_RESULT_ACCEPTED
         assert _change_speed(v, 0.5, speed_type=3.0) == M.MAV_RESULT_ACCEPTED
         assert (body.limits.max_climb_mps, body.limits.max_descent_mps) == (1.0, 0.5)
-        _param_set(v, "WPNAV_RADIUS", 150.0)
+        param_set(v, "WPNAV_RADIUS", 150.0)
         assert body.limits.max_climb_mps == 1.0  # a PARAM_SET keeps it
         assert _change_speed(v, 1.0, speed_type=4.0) == M.MAV_RESULT_DENIED
         assert _change_speed(v, 1.0, speed_type=7.0) == M.MAV_RESULT_FAILED

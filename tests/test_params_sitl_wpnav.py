@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
+from sitl_helpers import fly, mission_speed, param_set
 
 from protean_mav.mission.items import MissionItem, deg_to_e7
 from protean_mav.mission.mavlink_enums import (
@@ -58,15 +59,12 @@ def copter(request):
         v.flight.set_mode(v.setup.modes["AUTO"])
         v.flight.arm()
         _fly_until(v, lambda: v.state.mission_current == 3)
-        _fly(v, 2.0)
+        fly(v, 2.0)
         yield v
     finally:
         v.close()
 
 
-def _fly(v: Vehicle, sim_s: float) -> None:
-    for _ in range(int(round(sim_s / v.setup.dt_s))):
-        v.flight.step()
 
 
 def _fly_until(v: Vehicle, done, limit_s: float = 60.0) -> None:
@@ -77,15 +75,8 @@ def _fly_until(v: Vehicle, done, limit_s: float = 60.0) -> None:
     raise AssertionError(f"not done within {limit_s} simulated s")
 
 
-def _speed(v: Vehicle) -> float:
-    f = v.mission.follower
-    assert f is not None and not f.finished
-    return f.cruise_mps
 
 
-def _param_set(v: Vehicle, name: str, value: float) -> None:
-    v.params.handlers()["PARAM_SET"](M.MAVLink_param_set_message(
-        1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
 
 
 def _change_speed(v: Vehicle, mps: float) -> None:
@@ -99,7 +90,7 @@ def _is_44(v: Vehicle) -> bool:
 
 def test_the_first_leg_flies_what_each_version_flies(copter):
     """The ground truth of the cases below: 4.4 lost the speed item at the take-off."""
-    assert _speed(copter) == (WPNAV_MPS if _is_44(copter) else PLANNED_MPS)
+    assert mission_speed(copter) == (WPNAV_MPS if _is_44(copter) else PLANNED_MPS)
 
 
 def test_a_param_set_of_another_parameter_leaves_a_commanded_speed_alone(copter):
@@ -107,10 +98,10 @@ def test_a_param_set_of_another_parameter_leaves_a_commanded_speed_alone(copter)
     last took: a PARAM_SET of WPNAV_RADIUS, or of WPNAV_SPEED to the value it has, leaves a
     commanded speed as it was (the SITL re-applied WPNAV_SPEED on any PARAM_SET)."""
     _change_speed(copter, 4.0)
-    _param_set(copter, "WPNAV_RADIUS", 150.0)
-    _param_set(copter, "WPNAV_SPEED", 1000.0)
-    _fly(copter, 0.5)
-    assert _speed(copter) == 4.0
+    param_set(copter, "WPNAV_RADIUS", 150.0)
+    param_set(copter, "WPNAV_SPEED", 1000.0)
+    fly(copter, 0.5)
+    assert mission_speed(copter) == 4.0
     assert copter.mission.follower.acceptance_radius_m == 1.5  # the radius does apply
 
 
@@ -119,9 +110,9 @@ def test_a_changed_wpnav_speed_applies_in_flight_only_where_wpnav_runs_on_its_de
     ``wp_and_spline_init(0)``: ``_check_wp_speed_change``), so a new WPNAV_SPEED applies at
     once; 4.5's was set up at the commanded speed (``desired_speed_override``), so it flies
     on at that and keeps the new WPNAV_SPEED for the next set-up."""
-    _param_set(copter, "WPNAV_SPEED", 600.0)
-    _fly(copter, 0.5)
-    assert _speed(copter) == (6.0 if _is_44(copter) else PLANNED_MPS)
+    param_set(copter, "WPNAV_SPEED", 600.0)
+    fly(copter, 0.5)
+    assert mission_speed(copter) == (6.0 if _is_44(copter) else PLANNED_MPS)
     assert copter.mission.follower.default_cruise_mps == 6.0
 
 
@@ -129,8 +120,8 @@ def test_a_change_speed_command_sets_the_speed_not_the_parameter(copter):
     """COMMAND_LONG DO_CHANGE_SPEED: WPNav's desired speed (``set_speed_xy``), accepted;
     WPNAV_SPEED stays 1000 cm/s (the SITL wrote the parameter)."""
     _change_speed(copter, 4.0)
-    _fly(copter, 0.5)
-    assert _speed(copter) == 4.0
+    fly(copter, 0.5)
+    assert mission_speed(copter) == 4.0
     assert copter.params.table["WPNAV_SPEED"] == 1000.0
 
 
@@ -142,15 +133,15 @@ def test_auto_left_and_entered_again_flies_wpnav_speed_on_every_version(copter):
     modes = copter.setup.modes
     _change_speed(copter, 4.0)
     copter.flight.set_mode(modes["AUTO"])  # already AUTO: no mode change, no set-up
-    assert _speed(copter) == 4.0
+    assert mission_speed(copter) == 4.0
     copter.flight.set_mode(modes["GUIDED"])
-    _fly(copter, 1.0)
+    fly(copter, 1.0)
     copter.flight.set_mode(modes["AUTO"])
-    _fly(copter, 0.5)
+    fly(copter, 0.5)
     assert copter.state.mission_current == 3  # resumed, not restarted
-    assert _speed(copter) == WPNAV_MPS
+    assert mission_speed(copter) == WPNAV_MPS
     _change_speed(copter, 5.0)
-    assert _speed(copter) == 5.0
+    assert mission_speed(copter) == 5.0
 
 
 # ---- what the time-keeper does about it ------------------------------------------------------
