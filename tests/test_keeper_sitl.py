@@ -302,6 +302,21 @@ def test_keep_time_with_a_vehicle_that_refuses_the_speed_command(tmp_path):
     _one_line_error(proc, "DO_CHANGE_SPEED", "denied")
 
 
+def test_keep_time_commands_nothing_while_the_vehicle_is_out_of_auto(tmp_path):
+    """An ArduPilot rover in HOLD (an operator's pause) answers a speed command FAILED
+    (Rover's ``Mode::set_desired_speed``) and drops any speed when AUTO is entered again
+    (``wp_nav.init()``): the keeper sends none, so the refusing vehicle ends no run."""
+    out, planned = plan_yard(tmp_path, laps=1)
+    with ScriptedVehicle("deny_speed", autopilot=3, plans={0: uploaded_items(planned)},
+                         custom_mode=4) as v:  # HOLD
+        start = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(time.time() - 30))
+        proc = run_cli_here("keep-time", "--connect", v.url, "--key", out / "patrol.key",
+                            "--start", start, "--timeout", "10", "--duration", "3")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])["summary"]
+    assert summary["fixes"] > 0 and summary["commands_acknowledged"] == 0
+
+
 def test_help_carries_examples():
     proc = run_cli_here("keep-time", "--help")  # a help text: in this process
     assert "Examples:" in proc.stdout and "--keep-time" in proc.stdout

@@ -178,7 +178,8 @@ class ScriptedVehicle(threading.Thread):
     def __init__(self, behaviour="normal", *, autopilot=12, vehicle_type=10, capacity=1000,
                  drop_after=5, sysid=1, seed=0, signing_key: bytes | None = None,
                  drop_type: int | None = None, nak: tuple[int, int, int] | None = None,
-                 ardupilot_mission: bool = False, plans: dict | None = None):
+                 ardupilot_mission: bool = False, plans: dict | None = None,
+                 custom_mode: int | None = None):
         super().__init__(daemon=True)
         from pymavlink import mavutil
 
@@ -191,6 +192,10 @@ class ScriptedVehicle(threading.Thread):
         self.behaviour = behaviour
         self.autopilot = autopilot
         self.vehicle_type = vehicle_type
+        # the HEARTBEAT's custom mode: "deny_speed" flies its mission (10, a rover's AUTO;
+        # out of AUTO the time-keeper commands nothing), the others 0
+        self.custom_mode = custom_mode if custom_mode is not None else (
+            10 if behaviour == "deny_speed" else 0)
         self.drop_after = drop_after
         self.drop_type = drop_type
         rng = random.Random(seed)
@@ -266,7 +271,8 @@ class ScriptedVehicle(threading.Thread):
                                                        85456000, 0, 0, 0, 0, 0, 0)
             if now >= next_hb:
                 if self._peer_known and self.behaviour != "mute" and not self._dropped():
-                    self.conn.mav.heartbeat_send(self.vehicle_type, self.autopilot, 0, 0, 0)
+                    self.conn.mav.heartbeat_send(self.vehicle_type, self.autopilot, 0,
+                                                 self.custom_mode, 0)
                 next_hb = now + 0.5
             due = self.server.next_due()
             wait_s = 0.05 if due is None else min(0.05, max(0.0, due - now))
