@@ -15,7 +15,8 @@ repeats); what is this vehicle's is here:
   (item 0 is home) or the current item, pauses when AUTO is left, and reports each item
   reached (MISSION_ITEM_REACHED) and the current one (MISSION_CURRENT),
 * what a new mission does (``_plan_changed``): the flown mission is dropped, the current
-  item goes back to 0, AUTO restarts from item 1.
+  item goes back to 0, AUTO restarts from item 1 at the speed flown (``_carry_speed``;
+  ArduPilot goes on at the current index instead: docs/sitl.md, "Speeds commanded").
 
 Owns ``mission_current`` and ``mission_state`` of the VehicleState, the follower and the
 items reached. Reads the flight's ``armed`` and ``custom_mode``; it never changes them:
