@@ -99,7 +99,8 @@ def test_bad_limits_refused():
 def test_within_the_lag_deadband_the_cruise_speed_is_asked_and_the_integral_dropped():
     # the copter patrol's law (ring_writer.COPTER_LAG_DEADBAND_S): a lag inside the band
     # brings the vehicle back to the plan's speed, one outside it is acted on as before
-    k = TimeKeeper(replace(LIM, lag_deadband_s=0.5))
+    # (without the band's creep: test_a_lag_inside_the_dead_band_is_taken_back_slowly)
+    k = TimeKeeper(replace(LIM, lag_deadband_s=0.5, creep_s=0.0))
     u = k.update(0.0, 0.8)
     assert u is not None and u > 1.0
     k.confirmed(u)
@@ -212,3 +213,51 @@ def test_status_line_on_a_terminal_and_json_off_one():
     assert rows[0] == {"t_s": 42.0, "behind_s": 1.25, "speed_mps": round(
         planned.plan.speed_mps, 3), "link": "ok", "commands": 0}
     assert rows[1]["link"] == "lost"
+
+
+def _lap_steps(limits: KeeperLimits, laps: int, step_s: float, lap_s: float = 500.0,
+               fix_every_s: float = 1.0):
+    """The copter patrol's drift, scripted: each lap starts ``step_s`` later than the last
+    ended (a lap planned to end off t_max), and the vehicle's lag moves by (cruise - u) /
+    cruise a second at the commanded speed u. (largest |lag| over the last half, commands,
+    largest |u / cruise - 1| inside the band.)"""
+    k = TimeKeeper(limits)
+    lag, u, sent, worst, most = 0.0, limits.cruise_mps, 0, 0.0, 0.0
+    n_fix = int(lap_s / fix_every_s)
+    for L in range(laps):
+        lag += step_s
+        for j in range(n_fix):
+            got = k.update((L * n_fix + j) * fix_every_s, lag)
+            if got is not None:
+                k.confirmed(got)
+                u, sent = got, sent + 1
+            if abs(lag) < limits.lag_deadband_s:
+                most = max(most, abs(u / limits.cruise_mps - 1.0))
+            lag += fix_every_s * (limits.cruise_mps - u) / limits.cruise_mps
+            if L >= laps // 2:
+                worst = max(worst, abs(lag))
+    return worst, sent, most
+
+
+def test_a_lag_inside_the_dead_band_is_taken_back_slowly():
+    # 8 h of 500 s copter laps, each starting 0.04 s late: inside the 0.5 s band the lag was
+    # never taken back, and walked to the band's edge (0.55 m at 1.1 m/s; the 2 h copter
+    # soak: 0.02 -> 0.14 s); now the band's creep takes it back, by steps of a tenth of a per
+    # cent, a few a lap, never a speed far from the lap's (the oscillation the band is for)
+    lim = KeeperLimits(cruise_mps=1.1, max_speed_mps=4.0, lag_deadband_s=0.5)
+    for step in (0.04, -0.04):
+        worst, sent, most = _lap_steps(lim, 58, step)
+        assert worst < 0.12, worst
+        assert sent <= 4 * 58 and most < 0.01, (sent, most)
+    worst, sent, _ = _lap_steps(replace(lim, creep_s=0.0), 58, 0.04)
+    assert worst > 0.45 and sent <= 58  # without the creep: the walk to the band's edge
+
+
+def test_the_creep_is_only_inside_a_dead_band():
+    # a rover's law (no band) is unchanged by it: the same commands either way
+    lags = [0.03 * np.sin(0.1 * j) + 0.002 * j for j in range(300)]
+    runs = []
+    for creep in (0.0, 60.0):
+        k = TimeKeeper(replace(LIM, creep_s=creep))
+        runs.append([k.update(0.5 * j, lag) for j, lag in enumerate(lags)])
+    assert runs[0] == runs[1] and runs[0][0] is None and any(u is not None for u in runs[0])

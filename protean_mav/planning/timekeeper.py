@@ -47,6 +47,14 @@ class KeeperLimits:
     #: reached at once at the lap's speed, one overshot and flown back to at +4.5 %:
     #: bench/bench_copter_close_pair.py), so +5 % asked for a 0.1 s lag cost seconds.
     lag_deadband_s: float = 0.0
+    #: Inside a lag dead band, the lag is taken back over this many seconds (s; 0: not at
+    #: all, the cruise speed), by ``creep_step_mps`` or more at a time. Without it a lag
+    #: under the band was never taken back, and the copter's laps, each planned to end up
+    #: to 0.04 s off t_max (the stepped flight, planning/lap_flight.py), walked it from lap
+    #: to lap (2 h copter soak at 8x: 0.02 -> 0.14 s, replay p95 0.022 -> 0.16 m; the band
+    #: is 0.55 m at 1.1 m/s). 60 s: a 0.5 s lag asks +0.8 %, 0.06 s one step.
+    creep_s: float = 60.0
+    creep_step_mps: float = 0.001
     min_interval_s: float = 0.5  # mission seconds between two commands
     link_timeout_s: float = 3.0
 
@@ -56,8 +64,10 @@ class KeeperLimits:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        if not (math.isfinite(self.lag_deadband_s) and self.lag_deadband_s >= 0):
-            raise ValueError(f"lag_deadband_s must be 0 or more, got {self.lag_deadband_s!r}")
+        for name in ("lag_deadband_s", "creep_s", "creep_step_mps"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be 0 or more, got {v!r}")
         if self.cruise_mps > self.max_speed_mps:
             raise ValueError(f"cruise {self.cruise_mps:g} m/s exceeds the vehicle's "
                              f"{self.max_speed_mps:g} m/s")
@@ -92,9 +102,14 @@ class TimeKeeper:
             dt = 0.0  # a gap (link lost) or a clock step: do not integrate across it
         self._t_prev = t_s
         self.lag_s = lag_s
-        if abs(lag_s) < lim.lag_deadband_s:  # on time: the plan's speed, as the lap's flight
+        deadband_mps = lim.deadband_mps
+        if abs(lag_s) < lim.lag_deadband_s:  # near the plan's speed, as the lap's flight
+            creep = lag_s / lim.creep_s if lim.creep_s > 0 else 0.0
             lag_s, self.integral = 0.0, 0.0
-        raw = lim.cruise_mps * (1.0 + lag_s / lim.catch_up_s + self.integral)
+            raw = lim.cruise_mps * (1.0 + creep)
+            deadband_mps = lim.creep_step_mps if lim.creep_s > 0 else deadband_mps
+        else:
+            raw = lim.cruise_mps * (1.0 + lag_s / lim.catch_up_s + self.integral)
         u = min(lim.ceiling_mps, max(lim.floor_mps, raw))
         clamped_up = raw > lim.ceiling_mps and lag_s > 0
         clamped_down = raw < lim.floor_mps and lag_s < 0
@@ -103,7 +118,7 @@ class TimeKeeper:
         self.wanted_mps = u
         if self._t_cmd is not None and t_s - self._t_cmd < lim.min_interval_s:
             return None
-        if abs(u - self.commanded_mps) < lim.deadband_mps:
+        if abs(u - self.commanded_mps) < deadband_mps:
             return None
         self._t_cmd = t_s
         return u
