@@ -52,9 +52,11 @@ class KeeperLimits:
     #: under the band was never taken back, and the copter's laps, each planned to end up
     #: to 0.04 s off t_max (the stepped flight, planning/lap_flight.py), walked it from lap
     #: to lap (2 h copter soak at 8x: 0.02 -> 0.14 s, replay p95 0.022 -> 0.16 m; the band
-    #: is 0.55 m at 1.1 m/s). 60 s: a 0.5 s lag asks +0.8 %, 0.06 s one step.
-    creep_s: float = 60.0
-    creep_step_mps: float = 0.001
+    #: is 0.55 m at 1.1 m/s). 120 s: a 0.5 s lag asks +0.4 %, at 1.1 m/s 0.06 s a step;
+    #: slow beside the seconds a copter lap's planning stalls the patrol's loop (at 8x up
+    #: to a minute of the vehicle's time without a command: a shorter creep overshoots).
+    creep_s: float = 120.0
+    creep_step_mps: float = 0.0005
     min_interval_s: float = 0.5  # mission seconds between two commands
     link_timeout_s: float = 3.0
 
