@@ -62,3 +62,28 @@ def test_a_vehicle_past_the_rings_leg_is_judged_on_the_nearest_pass(replay):
         assert replay.timetable_lag_s(lat, lon, t) == pytest.approx(0.3, abs=0.01)
     finally:
         replay.leg_window = None
+
+
+def test_a_new_lap_is_not_commanded_its_own_speed(replay):
+    # The ring's DO_CHANGE_SPEED in front of each lap sets the lap's speed; the law took
+    # the old lap's speed for the vehicle's and sent the new one again at every lap start
+    # (the copter soak's 3 commands in 0.5 h at 8x on main: all three that, 1.084 -> 1.106,
+    # 1.106 -> 1.076, 1.076 -> 1.099 m/s). On time at the lap start: nothing to command.
+    from protean_mav.mavlink.ring_writer import PatrolRun
+    from protean_mav.planning.timekeeper import KeeperLimits, TimeKeeper
+
+    P = replay.patrol.period_s
+    L = next(k for k in range(1, 6) if abs(replay.patrol.lap(k).speed_mps
+                                             - replay.patrol.lap(k - 1).speed_mps) > 0.03)
+    run = PatrolRun.__new__(PatrolRun)  # the loop's lap bookkeeping, no link
+    run.replay, run._cruise_lap = replay, -1
+    v0 = replay.patrol.lap(L - 1).speed_mps
+    run.keeper = TimeKeeper(KeeperLimits(cruise_mps=v0, max_speed_mps=2 * v0))
+    run.t_s = (L - 1) * P + 10.0
+    run._lap_speed()
+    assert run.keeper.update(run.t_s, 0.0) is None
+    run.t_s = L * P + 1.0
+    run._lap_speed()
+    assert run.keeper.limits.cruise_mps == replay.patrol.lap(L).speed_mps
+    assert run.keeper.update(run.t_s, 0.0) is None
+    assert run.keeper.update(run.t_s + 1.0, 1.0) is not None  # a lag is still acted on

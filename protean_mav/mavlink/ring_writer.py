@@ -201,6 +201,8 @@ class PatrolRun(KeeperRun):
             self.keeper.limits = replace(self.keeper.limits, cruise_mps=lap.speed_mps,
                                          max_speed_mps=max(self.keeper.limits.max_speed_mps,
                                                            lap.speed_mps))
+            if self._cruise_lap >= 0:  # the lap's speed item sets it: no command to repeat it
+                self.keeper.confirmed(lap.speed_mps)
             self._cruise_lap = L
 
     def _write_done(self) -> None:
