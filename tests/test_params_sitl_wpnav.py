@@ -188,3 +188,43 @@ def test_the_time_keeper_commands_its_speed_again_when_a_copter_reenters_auto():
         run.handle(heartbeat(vehicle_type, other))
         run.handle(heartbeat(vehicle_type, auto))
         assert k.update(10.1, 0.0) == (cruise if resets else None)
+
+
+def test_an_ack_after_the_auto_heartbeat_is_of_a_command_flown_in_auto():
+    """An ArduPilot copter answers DO_CHANGE_SPEED in its command handler and a HEARTBEAT
+    carries the mode it is in when sent, so on a link that keeps the vehicle's order an ack
+    that arrives after the HEARTBEAT saying AUTO again is of a command the vehicle took in
+    AUTO: its speed stands (confirming it is right); one handled before the return to AUTO
+    is acknowledged before that HEARTBEAT, and the reset after it stands."""
+    from conftest import yard_mission
+
+    from protean_mav.mavlink.autopilot import Vehicle
+    from protean_mav.mavlink.keeper_link import KeeperRun
+    from protean_mav.mission.geojson import parse_mission
+    from protean_mav.planning.plan_mission import plan_new_mission
+    from protean_mav.planning.replay import Replay
+
+    planned = plan_new_mission(parse_mission(yard_mission("copter", 1), source="test"), 0.4, 0.644)
+    replay = Replay(planned, "2026-12-13T10:00:00Z")
+    wire = M.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def msg(m):
+        return wire.decode(bytearray(m.pack(wire)))
+
+    def hb(custom_mode):
+        return msg(M.MAVLink_heartbeat_message(2, 3, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                               custom_mode, 4, 3))
+
+    ack = msg(M.MAVLink_command_ack_message(MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_ACCEPTED))
+    u = 1.234
+    for order, flies in (((hb(4), ack, hb(3)), None), ((hb(4), hb(3), ack), u)):
+        run = KeeperRun(None, Vehicle(1, 1, 3, 2), replay)
+        run.handle(hb(3))
+        run.pending = [u, 0, 0.0, 1]  # a DO_CHANGE_SPEED in flight, sent before AUTO again
+        for m in order:
+            run.handle(m)
+        if flies is None:  # taken in GUIDED, gone with AUTO: the law commands again
+            assert run.keeper.commanded_mps != run.keeper.commanded_mps  # NaN
+            assert run.keeper.update(10.0, 0.0) is not None
+        else:
+            assert run.keeper.commanded_mps == flies
