@@ -190,12 +190,9 @@ def test_the_time_keeper_commands_its_speed_again_when_a_copter_reenters_auto():
         assert k.update(10.1, 0.0) == (cruise if resets else None)
 
 
-def test_an_ack_after_the_auto_heartbeat_is_of_a_command_flown_in_auto():
-    """An ArduPilot copter answers DO_CHANGE_SPEED in its command handler and a HEARTBEAT
-    carries the mode it is in when sent, so on a link that keeps the vehicle's order an ack
-    that arrives after the HEARTBEAT saying AUTO again is of a command the vehicle took in
-    AUTO: its speed stands (confirming it is right); one handled before the return to AUTO
-    is acknowledged before that HEARTBEAT, and the reset after it stands."""
+def _copter_keeper():
+    """A keep-time run of a yard copter plan (no link: messages handed to it) and the
+    vehicle's messages: heartbeat(custom mode), the DO_CHANGE_SPEED ack(result)."""
     from conftest import yard_mission
 
     from protean_mav.mavlink.autopilot import Vehicle
@@ -215,16 +212,59 @@ def test_an_ack_after_the_auto_heartbeat_is_of_a_command_flown_in_auto():
         return msg(M.MAVLink_heartbeat_message(2, 3, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                                                custom_mode, 4, 3))
 
-    ack = msg(M.MAVLink_command_ack_message(MAV_CMD_DO_CHANGE_SPEED, M.MAV_RESULT_ACCEPTED))
-    u = 1.234
-    for order, flies in (((hb(4), ack, hb(3)), None), ((hb(4), hb(3), ack), u)):
-        run = KeeperRun(None, Vehicle(1, 1, 3, 2), replay)
-        run.handle(hb(3))
-        run.pending = [u, 0, 0.0, 1]  # a DO_CHANGE_SPEED in flight, sent before AUTO again
+    def ack(result):
+        return msg(M.MAVLink_command_ack_message(MAV_CMD_DO_CHANGE_SPEED, result))
+
+    return (lambda: KeeperRun(None, Vehicle(1, 1, 3, 2), replay)), hb, ack
+
+
+AUTO, GUIDED, LOITER = 3, 4, 5  # ArduCopter's custom modes
+
+
+def test_no_ack_overwrites_the_speed_reset_of_a_return_to_auto():
+    """A copter paused (GUIDED, LOITER) drops the command in flight: an ack that arrives
+    after that, before or after the HEARTBEAT saying AUTO again, confirms nothing, and the
+    law commands its speed again in AUTO. (ArduPilot acks in its command handler,
+    ``GCS_MAVLINK::handle_command_long``, and a HEARTBEAT carries the mode when sent, so on
+    a link that keeps the vehicle's order an ack after AUTO's HEARTBEAT is of a command
+    taken in AUTO; confirming it would be right too, and costs one command less.)"""
+    new_run, hb, ack = _copter_keeper()
+    ok = ack(M.MAV_RESULT_ACCEPTED)
+    for order in ((hb(GUIDED), ok, hb(AUTO)), (hb(GUIDED), hb(AUTO), ok)):
+        run = new_run()
+        run.handle(hb(AUTO))
+        run.pending = [1.234, 0, 0.0, 1]  # a DO_CHANGE_SPEED in flight, sent in AUTO
         for m in order:
             run.handle(m)
-        if flies is None:  # taken in GUIDED, gone with AUTO: the law commands again
-            assert run.keeper.commanded_mps != run.keeper.commanded_mps  # NaN
-            assert run.keeper.update(10.0, 0.0) is not None
-        else:
-            assert run.keeper.commanded_mps == flies
+        assert run.pending is None and run.acked == 0
+        assert run.keeper.commanded_mps != run.keeper.commanded_mps  # NaN: reset
+        assert run.keeper.update(10.0, 0.0) is not None
+
+
+def test_a_copter_paused_in_loiter_does_not_end_the_keeper():
+    """ArduCopter 4.5+ answers a DO_CHANGE_SPEED in LOITER with FAILED (the mode has no
+    ``set_speed_NE_ms``; GCS_MAVLink_Copter.cpp ``handle_MAV_CMD_DO_CHANGE_SPEED``), and its
+    HEARTBEAT says LOITER up to a second after the switch: the keeper ended the run with a
+    LinkError at an operator's pause. Now the next HEARTBEAT judges a FAILED: LOITER
+    forgives it, and nothing is commanded until AUTO; FAILED in AUTO still ends the run."""
+    from protean_mav.errors import LinkError
+
+    new_run, hb, ack = _copter_keeper()
+    failed = ack(M.MAV_RESULT_FAILED)
+    run = new_run()
+    run.handle(hb(AUTO))
+    run.pending = [1.5, 0, 0.0, 1]  # sent in AUTO, handled in LOITER
+    run.handle(failed)
+    assert run.pending is None
+    run.handle(hb(LOITER))  # forgiven
+    run.pending = [1.5, 0, 0.0, 1]
+    run.handle(failed)  # refused in LOITER, the mode known: nothing to judge
+    run.handle(hb(LOITER))
+    run.handle(hb(AUTO))
+    assert run.keeper.update(10.0, 0.0) is not None  # AUTO again: the law's speed again
+    run.handle(failed)
+    with pytest.raises(LinkError, match="failed MAV_CMD_DO_CHANGE_SPEED"):
+        run.handle(hb(AUTO))
+    for result in (M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED):  # as before, at once
+        with pytest.raises(LinkError):
+            new_run().handle(ack(result))

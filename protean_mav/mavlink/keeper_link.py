@@ -88,6 +88,7 @@ class KeeperRun:
                                                     and self.stream.isatty())
         self.seq: int | None = None
         self._was_not_auto = False  # a HEARTBEAT said another mode since the last AUTO
+        self._failed_in: str | None = None  # a FAILED answer the next HEARTBEAT judges
         self.clock_source: str | None = None  # which rule of vehicle_clock placed the fixes
         self.pending: list[float] | None = None  # [speed, confirmation, next send wall, tries]
         self.fixes = 0
@@ -151,7 +152,9 @@ class KeeperRun:
         LOITER or GUIDED, say) flies WPNAV_SPEED until the mission's next speed item, on
         every version (``ModeAuto::init``; docs/sitl.md, "A copter's speed in flight"): the
         speed commanded before is gone, so the law commands its speed again at the next
-        fix. (ArduPilot's other vehicles and PX4 are left as they were: not read.)"""
+        fix. While it is in another mode the law commands nothing (its speed is the
+        mode's) and drops the command in flight: no ack after that can confirm a speed the
+        return to AUTO reset. (ArduPilot's other vehicles and PX4: not read.)"""
         v = self.vehicle
         if msg.get_srcComponent() != v.component_id or not (v.is_ardupilot and v.is_copter):
             return
@@ -159,6 +162,11 @@ class KeeperRun:
         if auto and self._was_not_auto:
             self.keeper.speed_reset()
         self._was_not_auto = not auto
+        failed, self._failed_in = self._failed_in, None
+        if failed is not None and auto:  # refused in AUTO: the keeper cannot set its speed
+            raise LinkError(failed)
+        if not auto:  # paused (LOITER, say): nothing to keep until AUTO; no re-send
+            self.pending = None
 
     def _fix(self, msg) -> None:
         reading = self.clock.at(msg.time_boot_ms)
@@ -189,6 +197,8 @@ class KeeperRun:
             if t_sched > self.replay.duration_s + 30.0:
                 self.finished = True  # the end was not reported; the timetable is over
             return  # past the timetable: nothing left to keep
+        if self._was_not_auto:
+            return  # a copter out of AUTO (_mode): its speed is the mode's, not the law's
         u = self.keeper.update(t, lag)
         if u is not None:
             self.pending = [u, 0, 0.0, 0]
@@ -231,8 +241,18 @@ class KeeperRun:
                 self.pending = None
             return
         if msg.result in _REFUSALS:
-            raise LinkError(f"{self.vehicle.describe()} {_REFUSALS[msg.result]} "
-                            f"MAV_CMD_DO_CHANGE_SPEED: the time-keeper cannot set its speed")
+            why = (f"{self.vehicle.describe()} {_REFUSALS[msg.result]} "
+                   f"MAV_CMD_DO_CHANGE_SPEED: the time-keeper cannot set its speed")
+            v = self.vehicle
+            if msg.result == M.MAV_RESULT_FAILED and v.is_ardupilot and v.is_copter:
+                # ArduCopter 4.5+ answers FAILED in a mode without a speed to set (LOITER:
+                # ``Mode::set_speed_NE_ms``), and its HEARTBEAT says the new mode up to a
+                # second later: an operator's pause ended the run. The next one decides.
+                self.pending = None
+                if not self._was_not_auto:
+                    self._failed_in = why
+                return
+            raise LinkError(why)
 
     # ---- the loop ----------------------------------------------------------------------
     def run(self, *, duration_s: float | None = None) -> dict:
