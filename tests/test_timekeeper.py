@@ -251,6 +251,15 @@ def test_a_lag_inside_the_dead_band_is_taken_back_slowly():
         assert sent <= 4 * 58 and most < 0.01, (sent, most)
     worst, sent, _ = _lap_steps(replace(lim, creep_s=0.0), 58, 0.04)
     assert worst > 0.45 and sent <= 58  # without the creep: the walk to the band's edge
+    # a lag misread by 0.07 s at a sharp turn asks nothing (a step there once cost 0.47 s);
+    # one from 0.1 s is crept back to under 0.03 s, then the plan's speed exactly again
+    k = TimeKeeper(lim)
+    assert all(k.update(0.5 * j, lag) is None for j, lag in enumerate((0.0, 0.07, 0.0, -0.07)))
+    u = k.update(3.0, 0.12)
+    assert u is not None and u == pytest.approx(1.1 * (1 + 0.12 / lim.creep_s))
+    k.confirmed(u)
+    assert k.update(4.0, 0.09) is None  # still creeping, less than a step from it
+    assert k.update(5.0, 0.02) == 1.1
 
 
 def test_the_creep_is_only_inside_a_dead_band():

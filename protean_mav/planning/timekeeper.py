@@ -57,6 +57,11 @@ class KeeperLimits:
     #: to a minute of the vehicle's time without a command: a shorter creep overshoots).
     creep_s: float = 120.0
     creep_step_mps: float = 0.0005
+    #: The creep starts at a lag of ``creep_from_s`` and stops under ``creep_to_s`` (s):
+    #: a lag read 0.07 s off at a sharp turn asked a step there, and on the copter's
+    #: zig-zag a step of 0.1 % lost 0.47 s at the next turn (8 h soak at 8x, lap 13).
+    creep_from_s: float = 0.1
+    creep_to_s: float = 0.03
     min_interval_s: float = 0.5  # mission seconds between two commands
     link_timeout_s: float = 3.0
 
@@ -66,7 +71,8 @@ class KeeperLimits:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        for name in ("lag_deadband_s", "creep_s", "creep_step_mps"):
+        for name in ("lag_deadband_s", "creep_s", "creep_step_mps", "creep_from_s",
+                     "creep_to_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be 0 or more, got {v!r}")
@@ -92,6 +98,7 @@ class TimeKeeper:
         self.lag_s = 0.0
         self._t_prev: float | None = None
         self._t_cmd: float | None = None
+        self._creeping = False
 
     def update(self, t_s: float, lag_s: float) -> float | None:
         """One fix: mission time ``t_s`` and the schedule lag there (seconds behind, negative
@@ -106,11 +113,17 @@ class TimeKeeper:
         self.lag_s = lag_s
         deadband_mps = lim.deadband_mps
         if abs(lag_s) < lim.lag_deadband_s:  # near the plan's speed, as the lap's flight
-            creep = lag_s / lim.creep_s if lim.creep_s > 0 else 0.0
+            if abs(lag_s) >= lim.creep_from_s:
+                self._creeping = True
+            elif abs(lag_s) < lim.creep_to_s:
+                self._creeping = False
+            raw = lim.cruise_mps
+            if lim.creep_s > 0:  # creeping, by steps; else back to the plan's speed exactly
+                creep = lag_s / lim.creep_s if self._creeping else 0.0
+                raw, deadband_mps = raw * (1.0 + creep), (lim.creep_step_mps if creep else 1e-9)
             lag_s, self.integral = 0.0, 0.0
-            raw = lim.cruise_mps * (1.0 + creep)
-            deadband_mps = lim.creep_step_mps if lim.creep_s > 0 else deadband_mps
         else:
+            self._creeping = False
             raw = lim.cruise_mps * (1.0 + lag_s / lim.catch_up_s + self.integral)
         u = min(lim.ceiling_mps, max(lim.floor_mps, raw))
         clamped_up = raw > lim.ceiling_mps and lag_s > 0
