@@ -49,10 +49,11 @@ class KeeperLimits:
     lag_deadband_s: float = 0.0
     #: Inside a lag dead band, the lag is taken back over this many seconds (s; 0: not at
     #: all, the cruise speed), by ``creep_step_mps`` or more at a time. Without it a lag
-    #: under the band was never taken back, and the copter's laps, each planned to end up
-    #: to 0.04 s off t_max (the stepped flight, planning/lap_flight.py), walked it from lap
-    #: to lap (2 h copter soak at 8x: 0.02 -> 0.14 s, replay p95 0.022 -> 0.16 m; the band
-    #: is 0.55 m at 1.1 m/s). 120 s: a 0.5 s lag asks +0.4 %, at 1.1 m/s 0.06 s a step;
+    #: under the band was never taken back: the laps' planned ends one physics step off
+    #: t_max, and a sharp turn that costs tenths of a second at once, added up from lap to
+    #: lap (2 h copter soak at 8x: 0.02 -> 0.14 s, replay p95 0.022 -> 0.16 m; the band is
+    #: 0.55 m at 1.1 m/s; 8 h with the creep: p95 0.032-0.093 m an hour, BENCHMARKS.md
+    #: "patrol-soak"). 120 s: a 0.5 s lag asks +0.4 %, at 1.1 m/s 0.06 s a step;
     #: slow beside the seconds a copter lap's planning stalls the patrol's loop (at 8x up
     #: to a minute of the vehicle's time without a command: a shorter creep overshoots).
     creep_s: float = 120.0
