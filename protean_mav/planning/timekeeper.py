@@ -47,6 +47,22 @@ class KeeperLimits:
     #: reached at once at the lap's speed, one overshot and flown back to at +4.5 %:
     #: bench/bench_copter_close_pair.py), so +5 % asked for a 0.1 s lag cost seconds.
     lag_deadband_s: float = 0.0
+    #: Inside a lag dead band, the lag is taken back over this many seconds (s; 0: not at
+    #: all, the cruise speed), by ``creep_step_mps`` or more at a time. Without it a lag
+    #: under the band was never taken back: the laps' planned ends one physics step off
+    #: t_max, and a sharp turn that costs tenths of a second at once, added up from lap to
+    #: lap (2 h copter soak at 8x: 0.02 -> 0.14 s, replay p95 0.022 -> 0.16 m; the band is
+    #: 0.55 m at 1.1 m/s; 8 h with the creep: p95 0.032-0.093 m an hour, BENCHMARKS.md
+    #: "patrol-soak"). 120 s: a 0.5 s lag asks +0.4 %, at 1.1 m/s 0.06 s a step;
+    #: slow beside the seconds a copter lap's planning stalls the patrol's loop (at 8x up
+    #: to a minute of the vehicle's time without a command: a shorter creep overshoots).
+    creep_s: float = 120.0
+    creep_step_mps: float = 0.0005
+    #: The creep starts at a lag of ``creep_from_s`` and stops under ``creep_to_s`` (s):
+    #: a lag read 0.07 s off at a sharp turn asked a step there, and on the copter's
+    #: zig-zag a step of 0.1 % lost 0.47 s at the next turn (8 h soak at 8x, lap 13).
+    creep_from_s: float = 0.1
+    creep_to_s: float = 0.03
     min_interval_s: float = 0.5  # mission seconds between two commands
     link_timeout_s: float = 3.0
 
@@ -56,8 +72,11 @@ class KeeperLimits:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        if not (math.isfinite(self.lag_deadband_s) and self.lag_deadband_s >= 0):
-            raise ValueError(f"lag_deadband_s must be 0 or more, got {self.lag_deadband_s!r}")
+        for name in ("lag_deadband_s", "creep_s", "creep_step_mps", "creep_from_s",
+                     "creep_to_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be 0 or more, got {v!r}")
         if self.cruise_mps > self.max_speed_mps:
             raise ValueError(f"cruise {self.cruise_mps:g} m/s exceeds the vehicle's "
                              f"{self.max_speed_mps:g} m/s")
@@ -80,6 +99,7 @@ class TimeKeeper:
         self.lag_s = 0.0
         self._t_prev: float | None = None
         self._t_cmd: float | None = None
+        self._creeping = False
 
     def update(self, t_s: float, lag_s: float) -> float | None:
         """One fix: mission time ``t_s`` and the schedule lag there (seconds behind, negative
@@ -92,9 +112,20 @@ class TimeKeeper:
             dt = 0.0  # a gap (link lost) or a clock step: do not integrate across it
         self._t_prev = t_s
         self.lag_s = lag_s
-        if abs(lag_s) < lim.lag_deadband_s:  # on time: the plan's speed, as the lap's flight
+        deadband_mps = lim.deadband_mps
+        if abs(lag_s) < lim.lag_deadband_s:  # near the plan's speed, as the lap's flight
+            if abs(lag_s) >= lim.creep_from_s:
+                self._creeping = True
+            elif abs(lag_s) < lim.creep_to_s:
+                self._creeping = False
+            raw = lim.cruise_mps
+            if lim.creep_s > 0:  # creeping, by steps; else back to the plan's speed exactly
+                creep = lag_s / lim.creep_s if self._creeping else 0.0
+                raw, deadband_mps = raw * (1.0 + creep), (lim.creep_step_mps if creep else 1e-9)
             lag_s, self.integral = 0.0, 0.0
-        raw = lim.cruise_mps * (1.0 + lag_s / lim.catch_up_s + self.integral)
+        else:
+            self._creeping = False
+            raw = lim.cruise_mps * (1.0 + lag_s / lim.catch_up_s + self.integral)
         u = min(lim.ceiling_mps, max(lim.floor_mps, raw))
         clamped_up = raw > lim.ceiling_mps and lag_s > 0
         clamped_down = raw < lim.floor_mps and lag_s < 0
@@ -103,7 +134,7 @@ class TimeKeeper:
         self.wanted_mps = u
         if self._t_cmd is not None and t_s - self._t_cmd < lim.min_interval_s:
             return None
-        if abs(u - self.commanded_mps) < lim.deadband_mps:
+        if abs(u - self.commanded_mps) < deadband_mps:
             return None
         self._t_cmd = t_s
         return u
