@@ -382,6 +382,7 @@ def test_laps_on_the_command_line_too(tmp_path):
     proc = run_limited(["plan", OCT, "-o", tmp_path / "o", "--laps", "1000000000"],
                        memory_mib=1024, cpu_s=60)
     one_line(proc, str(OCT), "--limit-path-points")
+    assert proc.stderr.count(str(OCT)) == 1, proc.stderr  # the file named once
 
 
 def test_raising_a_limit_lets_a_large_plan_through(tmp_path):

@@ -74,6 +74,7 @@ they hold the future path.""",
 def command(mission, outdir, key_path, max_items, start_utc, source, passphrase, endless,
             keyed_timing_text, as_json, unlock, **overrides):
     """Plan a protean patrol mission from a GeoJSON (or GeoPackage, Shapefile, KML) file."""
+    from contextlib import contextmanager
     from dataclasses import replace
 
     from ..encryption import Protection
@@ -126,16 +127,20 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
         from ..planning.key import endless_refusal, new_key
 
         raise MissionInputError(str(endless_refusal(new_key("catmap"))))
-    def draw_key():
+    @contextmanager
+    def named():  # the planner's limits name the mission; the user knows the file
         try:
-            return plan_new_key(geo, start_utc or None, source=wanted or DEFAULT_SOURCE,
-                                limits=limits, timing=keyed_timing)
-        except LimitError as exc:  # the planner names the mission; the user knows the file
+            yield
+        except LimitError as exc:
             raise LimitError(f"{path}: {exc}") from None
+
+    def draw_key():
+        return plan_new_key(geo, start_utc or None, source=wanted or DEFAULT_SOURCE,
+                            limits=limits, timing=keyed_timing)
 
     seal: Protection | None = None  # how the key file is written: plaintext, or sealed
     sealed_to_recipients = encrypting = False
-    try:
+    with named():
         if creating:  # a fresh key, drawn again if its laps need more speed than it has
             if start_utc:
                 parse_start(start_utc)
@@ -159,8 +164,6 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
                     "make a new key or drop --source"
                 )
             planned = plan_new_mission(geo, source=key.entropy(), limits=limits)
-    except LimitError as exc:  # the planner names the mission; the user knows the file
-        raise LimitError(f"{path}: {exc}") from None
     if max_items is not None:
         planned, note = fit_capacity(planned, key, max_items)
         if note:
@@ -175,7 +178,8 @@ def command(mission, outdir, key_path, max_items, start_utc, source, passphrase,
             # a fresh key whose first laps overrun: drawn again, as plan_new_key draws a key
             # again whose laps need more speed than the vehicle has (its docstring: what
             # rejecting a key tells an adversary)
-            planned, key = draw_key()
+            with named():
+                planned, key = draw_key()
             planned, key, changed, note = _endless_bound(planned, key)
             why = _unfit(key)
         if note:
