@@ -76,13 +76,15 @@ class KeyStream:
         if n < self.origin:
             raise IndexError(f"stream position {n} is before the origin {self.origin}")
         L = max(k for k, first in self._lap_first.items() if first <= n)
-        while True:
-            first = self._lap_first[L]
-            size = len(self.lap_items(L))
-            if n < first + size:
-                return StreamPos(L, n - first)
-            self._lap_first[L + 1] = first + size
+        while n >= self._next_first(L):
             L += 1
+        return StreamPos(L, n - self._lap_first[L])
+
+    def _next_first(self, L: int) -> int:
+        """Stream position of lap L + 1's item 0 (lap L's first known), recorded."""
+        nxt = self._lap_first[L] + len(self.lap_items(L))
+        self._lap_first[L + 1] = nxt
+        return nxt
 
     def ready_end(self, upto: int) -> float:
         """Stream positions before this are of laps already planned (infinite without a
@@ -94,7 +96,7 @@ class KeyStream:
             return math.inf
         L = max(self._lap_first)
         while self.planner.ready(L):
-            self._lap_first[L + 1] = self._lap_first[L] + len(self.lap_items(L))
+            self._next_first(L)
             L += 1
         first = self._lap_first[L]
         prev = L - 1  # its items, if at hand (never planned again for this)
