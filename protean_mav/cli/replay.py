@@ -139,10 +139,10 @@ def _long_way(key_path, unlock, at, t_from, t_to, step_s, start_utc, keep_tables
     if keep_tables and not use_cache:
         raise ProteanError("--keep-tables: an encrypted key's replay is never cached (the cache "
                            "would hold its future path in plaintext)")
-    from ..planning.lap_fit import LapFitNotes
+    from .options import late_lap_warnings
 
     # an endless lap that overruns its t_max: one warning line per lap (planning.lap_fit)
-    notes = LapFitNotes(lambda text: click.echo(f"protean-mav: warning: {text}", err=True))
+    notes = late_lap_warnings()
     replay = cached_replay(key, start_utc, notes) if use_cache else None
     planned = None
 
