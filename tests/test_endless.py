@@ -154,7 +154,9 @@ def test_plan_endless_cli(tmp_path):
     assert load_key(out / "patrol.key") == key
     res = runner.invoke(cli, ["replay", str(out / "patrol.key"), "--at", str(23.9 * 3600)])
     assert res.exit_code == 0, res.output
-    row = json.loads(res.output)
+    # the answer on stdout (stderr may say a lap near it overruns: ~1 lap in 80 of a fresh
+    # key, 500.58 s for lap 171 of one, planning.lap_fit)
+    row = json.loads(res.stdout)
     assert row["t_s"] == 86040.0 and 47.39 < row["lat"] < 47.40
     res = runner.invoke(cli, ["plan", "missions/campus_patrol.geojson", "-o", str(tmp_path / "c"),
                               "--endless", "--source", "catmap"])
