@@ -199,11 +199,14 @@ def test_serve_two_sitl_vehicles_live(planned_pair, tmp_path):
             _, _, d = geod.inv(np.full(len(tr.t_s), a["lon"]), np.full(len(tr.t_s), a["lat"]),
                                tr.lon_deg, tr.lat_deg)
             k = int(np.argmin(d))
-            misses.append(float(d[k]))
+            misses.append(_off_track_m(tr, k, a["lon"], a["lat"]))
             assert abs(tr.alt_m[k] - a["alt_m"]) < 0.01
             assert before[s - 1] is not None, "the observer heard no fix of the vehicle"
             ages.append(before[s - 1] - tr.t_s[k])  # vehicle seconds the fix is behind
-        assert max(misses) < 0.05, misses  # the fix is a track sample (1e-7 deg rounding)
+        # the fix is on the flown track (1e-7 deg rounding): a track row, or between two
+        # when the position stream's phase differs from the track's (seen in a clean clone:
+        # 0.045-0.050 m from the nearest row, one row's travel)
+        assert max(misses) < 0.05, misses
         ages_s = np.array(ages)
         print(f"system {s}: {len(states)} states, fix misses the track by <= "
               f"{max(misses):.3f} m, behind the observer's newest by <= {ages_s.max():.3f} s "
@@ -316,3 +319,21 @@ def test_serve_with_signing_hears_only_a_vehicle_with_its_key(planned_pair, tmp_
                         break  # 3 s of silence is enough to call it unheard
             v = st["vehicles"][0]
             assert (v["link_ok"] and v["actual"] is not None) is heard, (sign, v)
+
+
+def _off_track_m(tr, k: int, lon: float, lat: float) -> float:
+    """Metres from (lon, lat) to the track's polyline next to its row k (the segments
+    k-1..k and k..k+1; local flat-earth metres, exact to well under a millimetre here)."""
+    m_lat = 111_132.0
+    m_lon = m_lat * np.cos(np.radians(lat))
+    best = np.inf
+    for i, j in ((k - 1, k), (k, k + 1)):
+        if i < 0 or j >= len(tr.t_s):
+            continue
+        ax, ay = (tr.lon_deg[i] - lon) * m_lon, (tr.lat_deg[i] - lat) * m_lat
+        bx, by = (tr.lon_deg[j] - lon) * m_lon, (tr.lat_deg[j] - lat) * m_lat
+        dx, dy = bx - ax, by - ay
+        L2 = dx * dx + dy * dy
+        u = 0.0 if L2 == 0 else min(1.0, max(0.0, -(ax * dx + ay * dy) / L2))
+        best = min(best, float(np.hypot(ax + u * dx, ay + u * dy)))
+    return best
